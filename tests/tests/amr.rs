@@ -49,7 +49,7 @@ fn three_level_impact_matches_the_uniform_finest_mesh() {
     assert!(dl < 0.01, "bar length {} vs {}", amr.tip, uniform.tip);
     // The bar shortened (it hit the wall) and flowed plastically.
     assert!(amr.tip < 2.347 * 0.9 && amr.eps_p > 0.5);
-    assert!(amr.energy_error < 1e-2, "energy error {}", amr.energy_error);
+    assert!(amr.energy_error < 5e-3, "energy error {}", amr.energy_error);
     assert!(amr.mass_error < 1e-12, "mass error {}", amr.mass_error);
     // The point of AMR: far fewer cell updates than the uniform mesh.
     assert!(
@@ -95,6 +95,23 @@ fn assert_properly_nested(h: &Hierarchy) {
             );
         }
     }
+}
+
+#[test]
+fn a_finer_hierarchy_matches_its_uniform_mesh_too() {
+    // 3 levels from 8x24 (finest 72x216, several patches per level, so the
+    // fine levels are not rectangles) against the uniform 72x216 run.
+    let amr = impact(&["mesh.cells=[8,24]"]);
+    let uniform = impact(&["mesh.cells=[72,216]", "amr.max_levels=1"]);
+    println!(
+        "8x24+2 levels: eps_p {:.4} tip {:.4} energy {:.2e}; uniform 72x216: eps_p {:.4} tip {:.4}",
+        amr.eps_p, amr.tip, amr.energy_error, uniform.eps_p, uniform.tip
+    );
+    assert!((amr.eps_p - uniform.eps_p).abs() < 0.03 * uniform.eps_p);
+    assert!((amr.tip - uniform.tip).abs() < 0.005 * uniform.tip);
+    assert!(amr.energy_error < 5e-3, "energy error {}", amr.energy_error);
+    assert!(amr.mass_error < 1e-12);
+    assert!((amr.zone_cycles as f64) < 0.6 * uniform.zone_cycles as f64);
 }
 
 #[test]
@@ -179,6 +196,35 @@ fn a_shock_crossing_a_static_patch_keeps_energy() {
     );
     let (m0, m) = sim.masses();
     assert!(((m - m0) / m0).abs() < 1e-13);
+}
+
+#[test]
+fn an_l_shaped_fine_level_keeps_energy() {
+    // Two static boxes whose union is not a rectangle (kept apart by a high
+    // clustering efficiency): the lower patch's ghost row is partly another
+    // patch and partly coarse, and the coarse part must exert no force on the
+    // fine interface nodes.
+    let mut sim = run(
+        "verify/piston.toml",
+        &[
+            "mesh.cells=[200,2]",
+            "mesh.hi=[100.0,1.0]",
+            "amr.max_levels=2",
+            "amr.efficiency=0.95",
+            "amr.buffer=0",
+            "amr.static=[{level=1,box={lo=[20.0,0.0],hi=[40.0,1.0]}},\
+             {level=1,box={lo=[40.0,0.0],hi=[60.0,0.5]}}]",
+        ],
+    );
+    let boxes = sim.patch_boxes();
+    assert!(boxes[1].len() >= 2, "not an L-shape: {:?}", boxes[1]);
+    let a = sim.audit_energy();
+    let err = (a.now.total() - a.initial - a.boundary_work).abs() / a.boundary_work.abs();
+    println!("piston with an L-shaped fine level: |E - E0 - W| / W = {err:.2e}");
+    assert!(
+        err < 1e-4,
+        "interface energy error {err:e} of the piston work"
+    );
 }
 
 #[test]

@@ -166,6 +166,17 @@ fn first_failure(patches: &[Patch]) -> Result<(), StepFailure> {
     Ok(())
 }
 
+/// Ghost cells inside the active box that do not act (across a coarse–fine
+/// interface where the level's union of patches is not a rectangle) exert no
+/// force: the pass over the box computed theirs from coarse ghost data.
+#[inline]
+fn zero_inactive(inactive: &[usize], cell: &mut crate::mesh::patch::CellFields) {
+    for &c in inactive {
+        cell.corner[c] = [0.0; 8];
+        cell.visc_corner[c] = [0.0; 8];
+    }
+}
+
 /// Predictor (steps 1–9) on one patch.
 fn predict<const RZ: bool>(
     patch: &mut Patch,
@@ -217,6 +228,7 @@ fn predict<const RZ: bool>(
         &mut cell.viscosity,
         &mut cell.corner,
     );
+    zero_inactive(&patch.inactive, cell);
     move_stage(patch, p.dt, drive, false);
     cell_stage::<RZ, false>(patch, materials, p.dt, p.cfl).0
 }
@@ -265,6 +277,7 @@ fn correct<const RZ: bool>(
             &node.force_scale,
             &mut cell.corner,
         );
+        zero_inactive(&patch.inactive, cell);
     }
     move_stage(patch, p.dt, drive, true);
     let (fault, limit) = cell_stage::<RZ, true>(patch, materials, p.dt, p.cfl);

@@ -573,7 +573,7 @@ fn amr_params(scene: &Scene, map: &Mapping, domain: &Domain<2>) -> AmrParams {
         max_levels: a.max_levels as usize,
         ratio: r,
         regrid_interval: u64::from(a.regrid_interval.unwrap_or(4)),
-        buffer: i64::from(a.buffer.unwrap_or(2)),
+        buffer: i64::from(a.buffer.unwrap_or(1)),
         cluster: ClusterParams {
             efficiency: a.efficiency.unwrap_or(0.7),
             min_patch: ((min_fine + r - 1) / r).max(1),

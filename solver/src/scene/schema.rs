@@ -573,7 +573,7 @@ pub struct AmrSpec {
     pub ratio: u32,
     /// Coarse steps between regrids.
     pub regrid_interval: Option<u32>,
-    /// Buffer cells around tags, in cells of the tagged level (default 2).
+    /// Buffer cells around tags, in cells of the tagged level (default 1).
     pub buffer: Option<u32>,
     /// Clustering efficiency.
     pub efficiency: Option<f64>,
