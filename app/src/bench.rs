@@ -36,6 +36,10 @@ pub struct BenchArgs {
     /// uniform mesh of its finest resolution, run to the end on one thread).
     #[arg(long)]
     pub skip_amr: bool,
+    /// Skip the workbench cost study (the same run bare and under the steering
+    /// loop with a TUI and a web client drawing at 20 Hz).
+    #[arg(long)]
+    pub skip_workbench: bool,
 }
 
 struct Case {
@@ -196,6 +200,96 @@ fn amr_study(repeat: usize) -> Result<(), String> {
     Ok(())
 }
 
+/// One run of the workbench study: paper/impact_2d.toml to 30 us on one
+/// thread, bare (`steer = false`) or under the steering loop while another
+/// thread renders the TUI into an off-screen terminal and serialises the web
+/// status and patches at 20 Hz. Returns the wall time.
+fn workbench_run(steer: bool) -> Result<f64, String> {
+    use crate::steer::{self, LoopConfig, NoObserver, Steer};
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let text = scenes::find("paper/impact_2d.toml")
+        .ok_or("bundled scene missing")?
+        .text;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .map_err(|e| e.to_string())?;
+    let mut sim = Simulation::from_text(text, &[]).map_err(|e| e.to_string())?;
+    if !steer {
+        return pool.install(|| {
+            let t0 = Instant::now();
+            while !sim.finished() {
+                sim.step().map_err(|e| e.to_string())?;
+            }
+            Ok(t0.elapsed().as_secs_f64())
+        });
+    }
+    let (handle, commands, snapshots, mut watch) = steer::channels("bench");
+    let done = Arc::new(AtomicBool::new(false));
+    let ui = {
+        let done = done.clone();
+        std::thread::spawn(move || {
+            let backend = ratatui::backend::TestBackend::new(120, 40);
+            let mut term = ratatui::Terminal::new(backend).unwrap_or_else(|e| match e {});
+            let mut app = crate::tui::App::new(watch.borrow_and_update().clone());
+            let mut frames = 0usize;
+            while !done.load(Ordering::SeqCst) {
+                app.snap = watch.borrow_and_update().clone();
+                if term.draw(|f| crate::tui::draw(f, &app)).is_ok() {
+                    frames += 1;
+                }
+                let status = crate::web::status_json(&app.snap).to_string();
+                let patches = serde_json::to_string(&app.snap.boxes).unwrap_or_default();
+                std::hint::black_box((status, patches));
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
+            frames
+        })
+    };
+    let stop = AtomicBool::new(false);
+    let sim_ref = &mut sim;
+    let stop_ref = &stop;
+    let wall = pool.install(move || {
+        let t0 = Instant::now();
+        let mut s = Steer::new(sim_ref, LoopConfig::default(), snapshots);
+        let end = s.run(&commands, stop_ref, &mut NoObserver);
+        (t0.elapsed().as_secs_f64(), end)
+    });
+    done.store(true, Ordering::SeqCst);
+    drop(handle);
+    let frames = ui
+        .join()
+        .map_err(|_| "the UI thread panicked".to_string())?;
+    match wall.1 {
+        steer::LoopEnd::Completed if frames > 0 => Ok(wall.0),
+        steer::LoopEnd::Completed => Err("the UI drew no frame".into()),
+        other => Err(format!("the steered run ended with {other:?}")),
+    }
+}
+
+/// The workbench's cost: the same run bare and steered (best of `repeat`).
+fn workbench_study(repeat: usize) -> Result<(), String> {
+    let best = |steer: bool| -> Result<f64, String> {
+        let mut best = f64::INFINITY;
+        for _ in 0..repeat.max(1) {
+            best = best.min(workbench_run(steer)?);
+        }
+        Ok(best)
+    };
+    let bare = best(false)?;
+    let steered = best(true)?;
+    println!();
+    println!(
+        "Workbench cost: paper/impact_2d.toml to 30 us, 1 solver thread; TUI + web status at 20 Hz"
+    );
+    println!(
+        "bare loop {bare:.3} s, steered {steered:.3} s: {:+.1}% (target <= 5%)",
+        100.0 * (steered / bare - 1.0)
+    );
+    Ok(())
+}
+
 /// Run the benchmark and print the table.
 pub fn bench(args: &BenchArgs) -> ExitCode {
     println!(
@@ -249,6 +343,12 @@ pub fn bench(args: &BenchArgs) -> ExitCode {
         && let Err(e) = amr_study(args.repeat)
     {
         eprintln!("error: AMR study: {e}");
+        return ExitCode::from(3);
+    }
+    if !args.skip_workbench
+        && let Err(e) = workbench_study(args.repeat)
+    {
+        eprintln!("error: workbench study: {e}");
         return ExitCode::from(3);
     }
     ExitCode::SUCCESS

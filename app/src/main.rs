@@ -13,6 +13,9 @@ mod bench;
 mod report;
 mod run;
 mod scenes;
+mod steer;
+mod tui;
+mod web;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -55,6 +58,9 @@ pub struct RunArgs {
     /// Continue from an HDF5 checkpoint.
     #[arg(long, value_name = "FILE.h5")]
     pub restart: Option<PathBuf>,
+    /// Start held before the first step (resume from the TUI or the web API).
+    #[arg(long)]
+    pub paused: bool,
 }
 
 #[derive(Subcommand, Debug)]

@@ -38,6 +38,11 @@ impl Diagnostic for SceneDiagnostic {
 
 /// Print a scene issue for `file` (whose text is `text`) to stderr.
 pub fn scene_error(file: &str, text: &str, issue: &SceneIssue) {
+    eprintln!("{}", scene_error_text(file, text, issue));
+}
+
+/// A scene issue for `file` rendered as a diagnostic pointing at the TOML.
+pub fn scene_error_text(file: &str, text: &str, issue: &SceneIssue) -> String {
     let key = if issue.key.is_empty() {
         String::new()
     } else {
@@ -58,5 +63,5 @@ pub fn scene_error(file: &str, text: &str, issue: &SceneIssue) {
         span,
         label: issue.reason.clone(),
     };
-    eprintln!("{:?}", miette::Report::new(d));
+    format!("{:?}", miette::Report::new(d))
 }

@@ -2,17 +2,20 @@
 //! output files, map the outcome to the exit status.
 
 use crate::RunArgs;
-use crate::report::scene_error;
+use crate::report::{scene_error, scene_error_text};
 use crate::scenes;
+use crate::steer::{self, LoopConfig, LoopEnd, Observer, Request, Snapshot, Steer};
+use crate::{tui, web};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use spall_solver::{Scene, Simulation, SolverError};
 use spall_viz::{HistoryRow, HistoryWriter, RunInfo, Summary};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant};
+use tokio::sync::watch;
 
 /// Exit status for an invalid command line or scene.
 pub const EXIT_INVALID: u8 = 2;
@@ -89,6 +92,12 @@ pub fn check(arg: &str, set: &[String]) -> ExitCode {
 }
 
 fn report_build_error(src: &SceneText, e: SolverError) {
+    for line in build_error_lines(src, e) {
+        eprintln!("{line}");
+    }
+}
+
+fn build_error_lines(src: &SceneText, e: SolverError) -> Vec<String> {
     match e {
         SolverError::Scene(mut issue) => {
             if issue.span.is_none() && issue.from_override.is_none() {
@@ -102,9 +111,9 @@ fn report_build_error(src: &SceneText, e: SolverError) {
                     .collect();
                 issue.span = spall_solver::scene::find_span(&src.text, &segs);
             }
-            scene_error(&src.name, &src.text, &issue);
+            vec![scene_error_text(&src.name, &src.text, &issue)]
         }
-        other => eprintln!("error: {}: {other}", src.name),
+        other => vec![format!("error: {}: {other}", src.name)],
     }
 }
 
@@ -120,9 +129,6 @@ pub fn run(args: &RunArgs) -> ExitCode {
     }
     if args.restart.is_some() {
         return not_in_build("--restart", "recording (HDF5 checkpoints)");
-    }
-    if args.web.is_some() {
-        return not_in_build("--web", "workbench");
     }
     if args.threads == Some(0) {
         eprintln!("error: --threads must be at least 1");
@@ -153,11 +159,17 @@ pub fn run(args: &RunArgs) -> ExitCode {
             return ExitCode::from(EXIT_INVALID);
         }
     };
-    if !args.headless && std::io::stdout().is_terminal() {
-        eprintln!(
-            "note: the terminal UI is not in this build yet (it arrives with the workbench issue); running headless"
-        );
-    }
+    let listener = match &args.web {
+        Some(addr) => match web::bind(addr) {
+            Ok(l) => Some(l),
+            Err(e) => {
+                eprintln!("error: --web {addr}: {e}");
+                return ExitCode::from(EXIT_INVALID);
+            }
+        },
+        None => None,
+    };
+    let interactive = !args.headless && std::io::stdout().is_terminal();
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
@@ -166,93 +178,211 @@ pub fn run(args: &RunArgs) -> ExitCode {
             eprintln!("warning: Ctrl-C will not stop the run cleanly: {e}");
         }
     }
-    pool.install(|| headless(&src, &scene, &out, threads, &stop))
+    let (handle, commands, snapshots, watch) = steer::channels(&scene.scene.title);
+    if let Some(listener) = listener {
+        match web::serve(listener, handle.clone(), watch.clone()) {
+            Ok(url) => {
+                if !interactive {
+                    eprintln!("web: serving the workbench on {url}");
+                }
+            }
+            Err(e) => {
+                eprintln!("error: --web: {e}");
+                return ExitCode::from(EXIT_INVALID);
+            }
+        }
+    }
+    let cfg = LoopConfig {
+        start_paused: args.paused,
+        ..LoopConfig::default()
+    };
+    let solver = {
+        let stop = stop.clone();
+        let out = out.clone();
+        std::thread::Builder::new()
+            .name("spall-solver".into())
+            .spawn(move || {
+                pool.install(move || {
+                    solve(
+                        &src, &scene, &out, threads, &stop, &commands, snapshots, cfg,
+                    )
+                })
+            })
+    };
+    let solver = match solver {
+        Ok(j) => j,
+        Err(e) => {
+            eprintln!("error: cannot start the solver thread: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let ui_error = if interactive {
+        tui::run(&handle, watch, &solver).err()
+    } else {
+        progress(watch, &solver);
+        None
+    };
+    drop(handle);
+    let finished = match solver.join() {
+        Ok(f) => f,
+        Err(_) => {
+            eprintln!("error: the solver thread panicked; see the message above");
+            return ExitCode::from(1);
+        }
+    };
+    if let Some(e) = ui_error {
+        eprintln!("error: the terminal UI failed: {e}");
+    }
+    for line in &finished.lines {
+        eprintln!("{line}");
+    }
+    ExitCode::from(finished.code)
 }
 
-/// The headless loop: step to the end with a progress bar, write the outputs.
-fn headless(
+/// What the solver thread hands back: the exit status and the lines to print
+/// once the terminal is restored.
+pub struct Finished {
+    /// Exit status.
+    pub code: u8,
+    /// Messages for stderr.
+    pub lines: Vec<String>,
+}
+
+/// The headless progress bar: follows the snapshots until the solver ends.
+fn progress(mut watch: watch::Receiver<Arc<Snapshot>>, solver: &std::thread::JoinHandle<Finished>) {
+    let mut bar: Option<ProgressBar> = None;
+    while !solver.is_finished() {
+        let snap = watch.borrow_and_update().clone();
+        if snap.status.ended() {
+            break;
+        }
+        if snap.status != steer::RunStatus::Starting {
+            let b = bar.get_or_insert_with(|| progress_bar(snap.t_end));
+            b.set_position((1000.0 * snap.t / snap.t_end.max(1e-300)) as u64);
+            b.set_message(format!(
+                "t = {:.4e} us, cycle {}, dt = {:.3e}{}",
+                snap.t,
+                snap.cycle,
+                snap.dt,
+                if snap.paused { " (paused)" } else { "" }
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+}
+
+/// Writes `history.csv` rows every `every` cycles and keeps the largest cell count.
+struct HistoryObserver {
+    history: HistoryWriter,
+    every: u64,
+    io_time: Duration,
+    max_cells: u64,
+}
+
+impl HistoryObserver {
+    fn record(&mut self, sim: &mut Simulation) -> Result<(), String> {
+        let t = Instant::now();
+        let row = HistoryRow::observe(sim);
+        let r = self.history.write(&row).map_err(|e| e.to_string());
+        self.io_time += t.elapsed();
+        r
+    }
+}
+
+impl Observer for HistoryObserver {
+    fn after_step(&mut self, sim: &mut Simulation) -> Result<(), String> {
+        let cells = sim.hierarchy().cells_per_level().iter().sum::<usize>() as u64;
+        self.max_cells = self.max_cells.max(cells);
+        if sim.cycle().is_multiple_of(self.every) {
+            self.record(sim)?;
+        }
+        Ok(())
+    }
+}
+
+/// The solver thread: build the simulation, run the steering loop, write the
+/// outputs (also after a failure or a quit), publish the final snapshot.
+#[allow(clippy::too_many_arguments)]
+fn solve(
     src: &SceneText,
     scene: &Scene,
     out: &Path,
     threads: usize,
     stop: &AtomicBool,
-) -> ExitCode {
+    commands: &mpsc::Receiver<Request>,
+    snapshots: watch::Sender<Arc<Snapshot>>,
+    cfg: LoopConfig,
+) -> Finished {
     let wall = Instant::now();
+    let mut lines = Vec::new();
+    let fail = |snapshots: &watch::Sender<Arc<Snapshot>>, lines: Vec<String>, code: u8| {
+        let mut s = Snapshot::starting(&scene.scene.title);
+        s.status = steer::RunStatus::Failed;
+        s.error = lines.first().cloned();
+        snapshots.send_replace(Arc::new(s));
+        Finished { code, lines }
+    };
     let mut sim = match Simulation::from_scene(scene) {
         Ok(s) => s,
         Err(e) => {
-            report_build_error(src, e);
-            return ExitCode::from(EXIT_INVALID);
+            return fail(&snapshots, build_error_lines(src, e), EXIT_INVALID);
         }
     };
-    let mut io_time = Duration::ZERO;
     let t_io = Instant::now();
-    let mut history = match HistoryWriter::create(&out.join("history.csv"), &sim.probe_columns()) {
+    let history = match HistoryWriter::create(&out.join("history.csv"), &sim.probe_columns()) {
         Ok(h) => h,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_INVALID);
-        }
+        Err(e) => return fail(&snapshots, vec![format!("error: {e}")], EXIT_INVALID),
     };
-    let mut failure: Option<String> = None;
-    let mut numerical = false;
-    let mut io_error: Option<String> = None;
-    let record = |sim: &mut Simulation, history: &mut HistoryWriter, io_time: &mut Duration| {
-        let t = Instant::now();
-        let row = HistoryRow::observe(sim);
-        let r = history.write(&row);
-        *io_time += t.elapsed();
-        r
+    let mut obs = HistoryObserver {
+        history,
+        every: scene.output.history_every.max(1),
+        io_time: Duration::ZERO,
+        max_cells: sim.hierarchy().cells_per_level().iter().sum::<usize>() as u64,
     };
-    if let Err(e) = record(&mut sim, &mut history, &mut io_time) {
-        io_error = Some(e.to_string());
-    }
-    io_time += t_io.elapsed();
+    let mut io_error = obs.record(&mut sim).err();
+    obs.io_time += t_io.elapsed();
 
-    let bar = progress_bar(sim.t_end());
-    let every = scene.output.history_every;
-    let mut last_draw = Instant::now();
-    let mut max_cells = sim.hierarchy().cells_per_level().iter().sum::<usize>() as u64;
-    while !sim.finished() && io_error.is_none() {
-        if stop.load(Ordering::SeqCst) {
-            failure = Some(format!(
+    let end = if io_error.is_some() {
+        LoopEnd::Output(io_error.take().unwrap_or_default())
+    } else {
+        let mut steer = Steer::new(&mut sim, cfg.clone(), snapshots.clone());
+        steer.run(commands, stop, &mut obs)
+    };
+    let (failure, numerical) = match &end {
+        LoopEnd::Completed => (None, false),
+        LoopEnd::Quit => (
+            Some(format!(
+                "stopped by the user (quit) at t = {:.6e} us, cycle {}",
+                sim.time(),
+                sim.cycle()
+            )),
+            false,
+        ),
+        LoopEnd::Interrupted => (
+            Some(format!(
                 "interrupted by the user at t = {:.6e} us, cycle {}",
                 sim.time(),
                 sim.cycle()
-            ));
-            break;
+            )),
+            false,
+        ),
+        LoopEnd::Failed { message, numerical } => (Some(message.clone()), *numerical),
+        LoopEnd::Output(e) => {
+            io_error = Some(e.clone());
+            (None, false)
         }
-        if let Err(e) = sim.step() {
-            numerical = e.is_numerical();
-            failure = Some(e.to_string());
-            break;
-        }
-        max_cells = max_cells.max(sim.hierarchy().cells_per_level().iter().sum::<usize>() as u64);
-        if sim.cycle() % every == 0
-            && let Err(e) = record(&mut sim, &mut history, &mut io_time)
-        {
-            io_error = Some(e.to_string());
-        }
-        if last_draw.elapsed() > Duration::from_millis(100) {
-            bar.set_position((1000.0 * sim.time() / sim.t_end()) as u64);
-            bar.set_message(format!(
-                "t = {:.4e} us, cycle {}, dt = {:.3e}",
-                sim.time(),
-                sim.cycle(),
-                sim.dt()
-            ));
-            last_draw = Instant::now();
-        }
-    }
-    bar.finish_and_clear();
+    };
     if io_error.is_none()
-        && let Err(e) = record(&mut sim, &mut history, &mut io_time)
+        && let Err(e) = obs.record(&mut sim)
     {
-        io_error = Some(e.to_string());
+        io_error = Some(e);
     }
     let t = Instant::now();
     let mut write_errors = Vec::new();
-    if let Err(e) = history.flush() {
+    if let Err(e) = obs.history.flush() {
         write_errors.push(e.to_string());
     }
     if let Err(e) = spall_viz::write_cells(&out.join("cells.csv"), &sim.cell_records()) {
@@ -261,7 +391,7 @@ fn headless(
     if let Err(e) = spall_viz::write_nodes(&out.join("nodes.csv"), &sim.node_records()) {
         write_errors.push(e.to_string());
     }
-    io_time += t.elapsed();
+    obs.io_time += t.elapsed();
     if let Some(e) = io_error.take() {
         write_errors.push(e);
     }
@@ -271,30 +401,38 @@ fn headless(
         error: error.clone(),
         wall_s: wall.elapsed().as_secs_f64(),
         threads,
-        io_s: io_time.as_secs_f64(),
-        max_cells,
+        io_s: obs.io_time.as_secs_f64(),
+        max_cells: obs.max_cells,
     };
     let summary = Summary::new(&mut sim, &info);
     if let Err(e) = summary.write(&out.join("summary.json")) {
         write_errors.push(e.to_string());
     }
     for e in &write_errors {
-        eprintln!("error: {e}");
+        lines.push(format!("error: {e}"));
     }
-    print_summary(&summary, out);
-    if let Some(f) = &failure {
-        eprintln!("error: {}: {f}", src.name);
-        eprintln!(
+    lines.extend(summary_lines(&summary, out));
+    let code = if let Some(f) = &failure {
+        lines.push(format!("error: {}: {f}", src.name));
+        lines.push(format!(
             "the last good state (t = {:.6e} us) is in {}",
             sim.time(),
             out.display()
-        );
-        return ExitCode::from(if numerical { EXIT_NUMERICAL } else { 130 });
-    }
-    if !write_errors.is_empty() {
-        return ExitCode::from(1);
-    }
-    ExitCode::SUCCESS
+        ));
+        if numerical { EXIT_NUMERICAL } else { 130 }
+    } else if !write_errors.is_empty() {
+        1
+    } else {
+        0
+    };
+    let status = match (&end, code) {
+        (LoopEnd::Completed, 0) => steer::RunStatus::Completed,
+        (LoopEnd::Quit | LoopEnd::Interrupted, _) => steer::RunStatus::Stopped,
+        _ => steer::RunStatus::Failed,
+    };
+    let mut steer = Steer::new(&mut sim, cfg, snapshots);
+    steer.publish(status, error);
+    Finished { code, lines }
 }
 
 fn progress_bar(t_end: f64) -> ProgressBar {
@@ -308,8 +446,8 @@ fn progress_bar(t_end: f64) -> ProgressBar {
     bar
 }
 
-fn print_summary(s: &Summary, out: &Path) {
-    eprintln!(
+fn summary_lines(s: &Summary, out: &Path) -> Vec<String> {
+    let mut lines = vec![format!(
         "{}: {} at t = {:.6e} us after {} cycles; {} cells; wall {:.2} s, grind {:.1} ns/cell-cycle on {} thread(s); energy error {:.2e}, mass error {:.1e}; max eps_p {:.4}; outputs in {}",
         s.scene,
         s.status,
@@ -323,14 +461,14 @@ fn print_summary(s: &Summary, out: &Path) {
         s.mass.relative_error,
         s.max.eps_p,
         out.display()
-    );
+    )];
     if s.energy.relative_error > 1e-2 && s.cells.per_level.len() > 1 {
-        eprintln!(
-            "warning: the energy error {:.1e} exceeds 1%. On an adaptive hierarchy this \
-             usually means a coarse-fine interface sat in steep gradients: a larger \
-             amr.buffer keeps the interfaces further from the tagged cells (README, \
-             \"AMR accuracy\").",
+        lines.push(format!(
+            "warning: the energy error {:.1e} exceeds 1%. On an adaptive hierarchy a larger \
+             amr.buffer keeps the coarse-fine interfaces further from steep gradients \
+             (README, \"AMR\").",
             s.energy.relative_error
-        );
+        ));
     }
+    lines
 }

@@ -261,11 +261,7 @@ fn a_numerical_failure_exits_3_and_keeps_the_last_good_state() {
 
 #[test]
 fn later_capabilities_are_refused_clearly() {
-    for flag in [
-        ["--rerun", "x.rrd"],
-        ["--web", "127.0.0.1:8080"],
-        ["--restart", "c.h5"],
-    ] {
+    for flag in [["--rerun", "x.rrd"], ["--restart", "c.h5"]] {
         let o = spall(&[
             "run",
             &inputs("verify/sod.toml"),
@@ -276,4 +272,22 @@ fn later_capabilities_are_refused_clearly() {
         assert_eq!(o.status.code(), Some(2));
         assert!(String::from_utf8_lossy(&o.stderr).contains("not in this build"));
     }
+}
+
+#[test]
+fn a_bad_web_address_exits_2_before_running() {
+    let out = tmp("badweb");
+    let o = spall(&[
+        "run",
+        &inputs("verify/sod.toml"),
+        "--headless",
+        "--out",
+        out.to_str().unwrap_or(""),
+        "--web",
+        "no-such-host.invalid:x",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--web no-such-host.invalid:x"), "{err}");
+    assert!(!out.join("summary.json").exists(), "nothing is run");
 }

@@ -66,6 +66,10 @@ pub enum SolverError {
     #[error("invalid scene: {0}")]
     Scene(SceneIssue),
 
+    /// A steering command the current run cannot honour (workbench).
+    #[error("{0}")]
+    Steering(String),
+
     /// A cell's volume became zero or negative: the mesh tangled.
     #[error("non-positive cell volume {volume:.6e} at t = {t:.6e} us, {loc}: the mesh tangled")]
     NegativeVolume {
@@ -139,7 +143,7 @@ impl SolverError {
     /// Whether the error is a numerical failure of a run (exit status 3) rather
     /// than a bad scene (exit status 2).
     pub fn is_numerical(&self) -> bool {
-        !matches!(self, SolverError::Scene(_))
+        !matches!(self, SolverError::Scene(_) | SolverError::Steering(_))
     }
 }
 

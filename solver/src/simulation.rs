@@ -9,6 +9,7 @@
 use crate::amr::integrate::{HierarchyContext, advance};
 use crate::amr::level::Hierarchy;
 use crate::amr::regrid::{AmrParams, RegridContext, regrid};
+use crate::amr::tag::{Indicator, TagField};
 use crate::diagnostics::{self, CellRecord, Energies, Maxima, NodeRecord};
 use crate::error::{CellLoc, SolverError};
 use crate::lagrange::cells::CellFault;
@@ -302,6 +303,79 @@ impl Simulation {
         let changed = regrid(&mut self.hierarchy.levels, &self.amr, &ctx);
         self.timers.regrid += started.elapsed();
         changed
+    }
+
+    /// The AMR error indicators (eq. 22), in scene order.
+    pub fn indicators(&self) -> &[Indicator] {
+        &self.amr.indicators
+    }
+
+    /// Whether the hierarchy can have levels above the base.
+    pub fn adaptive(&self) -> bool {
+        self.amr.max_levels > 1
+    }
+
+    /// Change indicator `index`'s threshold (takes effect at the next regrid).
+    pub fn set_threshold(&mut self, index: usize, value: f64) -> Result<(), SolverError> {
+        let n = self.amr.indicators.len();
+        let ind = self.amr.indicators.get_mut(index).ok_or_else(|| {
+            SolverError::Steering(format!(
+                "no AMR indicator {index}: this scene has {n} (numbered from 0)"
+            ))
+        })?;
+        if !(value.is_finite() && value > 0.0) {
+            return Err(SolverError::Steering(format!(
+                "an indicator threshold must be a positive number, not {value}"
+            )));
+        }
+        ind.threshold = value;
+        Ok(())
+    }
+
+    /// Change the field indicator `index` watches.
+    pub fn set_indicator_field(
+        &mut self,
+        index: usize,
+        field: TagField,
+    ) -> Result<(), SolverError> {
+        let n = self.amr.indicators.len();
+        let ind = self.amr.indicators.get_mut(index).ok_or_else(|| {
+            SolverError::Steering(format!(
+                "no AMR indicator {index}: this scene has {n} (numbered from 0)"
+            ))
+        })?;
+        ind.field = field;
+        Ok(())
+    }
+
+    /// Whether regridding runs every `regrid_interval` cycles.
+    pub fn regridding(&self) -> bool {
+        self.amr.enabled
+    }
+
+    /// Switch periodic regridding on or off (the hierarchy is kept as it is).
+    pub fn set_regridding(&mut self, on: bool) -> Result<(), SolverError> {
+        if !self.adaptive() {
+            return Err(SolverError::Steering(
+                "this scene has a single level (amr.max_levels = 1): there is no regridding to switch"
+                    .into(),
+            ));
+        }
+        self.amr.enabled = on;
+        Ok(())
+    }
+
+    /// Whether the ALE advection (remap) runs; `None` when the scene has no ALE.
+    pub fn advection(&self) -> Option<bool> {
+        None
+    }
+
+    /// Switch the ALE advection on or off.
+    pub fn set_advection(&mut self, _on: bool) -> Result<(), SolverError> {
+        Err(SolverError::Steering(
+            "this run has no ALE: mesh relaxation and remap are not in this build yet (they arrive with the ALE issue)"
+                .into(),
+        ))
     }
 
     /// Whether the run reached `t_end` (or `max_cycles`).

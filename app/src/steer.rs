@@ -1,0 +1,965 @@
+//! The control loop (DESIGN.md §4): one solver thread owns the [`Simulation`];
+//! commands arrive over a channel and apply between whole steps; cheap
+//! [`Snapshot`]s go out through a watch channel to the TUI, the web server and
+//! the progress bar. Headless mode is the same loop with no UI attached.
+
+use serde::Serialize;
+use spall_solver::Simulation;
+use spall_solver::amr::tag::TagField;
+use std::collections::VecDeque;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+use tokio::sync::{oneshot, watch};
+
+/// A steering command (CONTRACT §5). Applied between two whole steps.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Command {
+    /// Hold the run after the current step.
+    Pause,
+    /// Continue a paused run.
+    Resume,
+    /// Pause a running run, resume a paused one (the TUI's space bar).
+    TogglePause,
+    /// Advance exactly one step while paused (pauses a running run first).
+    Step,
+    /// Set indicator `index`'s threshold.
+    SetThreshold {
+        /// Indicator number (scene order, from 0).
+        index: usize,
+        /// New threshold (> 0).
+        value: f64,
+    },
+    /// Multiply indicator `index`'s threshold by `factor` (the TUI's `+`/`-`).
+    ScaleThreshold {
+        /// Indicator number.
+        index: usize,
+        /// Factor (> 0).
+        factor: f64,
+    },
+    /// Make indicator `index` watch `field` (a scene field name).
+    SetField {
+        /// Indicator number.
+        index: usize,
+        /// Field name (`internal_energy`, `eps_p`, ...).
+        field: String,
+    },
+    /// Make indicator `index` watch the next field in the list (the TUI's `f`).
+    NextField {
+        /// Indicator number.
+        index: usize,
+    },
+    /// Switch the ALE advection on or off.
+    SetAdvection(bool),
+    /// Toggle the ALE advection.
+    ToggleAdvection,
+    /// Switch periodic AMR regridding on or off.
+    SetAmr(bool),
+    /// Toggle periodic AMR regridding.
+    ToggleAmr,
+    /// Regrid now.
+    Regrid,
+    /// Write a checkpoint now.
+    Checkpoint,
+    /// Stop the run; the outputs are written as at the end of a run.
+    Quit,
+}
+
+/// The answer to a command: a message on success, the reason on refusal.
+pub type Reply = Result<String, String>;
+
+/// A command and, optionally, where to send its reply.
+#[derive(Debug)]
+pub struct Request {
+    /// The command.
+    pub cmd: Command,
+    /// Reply channel (the web API waits on it; the TUI reads `Snapshot::message`).
+    pub reply: Option<oneshot::Sender<Reply>>,
+}
+
+/// A cloneable handle that sends commands to the solver thread.
+#[derive(Clone, Debug)]
+pub struct Handle {
+    tx: mpsc::Sender<Request>,
+}
+
+impl Handle {
+    /// Send a command without waiting for its reply. False when the solver
+    /// thread has ended.
+    pub fn send(&self, cmd: Command) -> bool {
+        self.tx.send(Request { cmd, reply: None }).is_ok()
+    }
+
+    /// Send a command; its reply arrives on the returned receiver. `None` when
+    /// the solver thread has ended.
+    pub fn request(&self, cmd: Command) -> Option<oneshot::Receiver<Reply>> {
+        let (tx, rx) = oneshot::channel();
+        self.tx
+            .send(Request {
+                cmd,
+                reply: Some(tx),
+            })
+            .ok()?;
+        Some(rx)
+    }
+}
+
+/// The state of the run as the UIs show it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunStatus {
+    /// Building the initial state.
+    Starting,
+    /// Stepping.
+    Running,
+    /// Held between steps.
+    Paused,
+    /// Reached `t_end`.
+    Completed,
+    /// Stopped on a numerical failure or an output error.
+    Failed,
+    /// Stopped by the user (quit or Ctrl-C).
+    Stopped,
+}
+
+impl RunStatus {
+    /// Lower-case name (the web API's `status`).
+    pub fn name(self) -> &'static str {
+        match self {
+            RunStatus::Starting => "starting",
+            RunStatus::Running => "running",
+            RunStatus::Paused => "paused",
+            RunStatus::Completed => "completed",
+            RunStatus::Failed => "failed",
+            RunStatus::Stopped => "stopped",
+        }
+    }
+
+    /// Whether the solver loop has ended.
+    pub fn ended(self) -> bool {
+        matches!(
+            self,
+            RunStatus::Completed | RunStatus::Failed | RunStatus::Stopped
+        )
+    }
+}
+
+/// One AMR indicator as the UIs show it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct IndicatorView {
+    /// Field name.
+    pub field: &'static str,
+    /// Threshold.
+    pub threshold: f64,
+}
+
+/// One patch's index box on its level (`hi` inclusive).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct PatchBox {
+    /// Level (0 = base).
+    pub level: usize,
+    /// Lower cell index.
+    pub lo: [i64; 2],
+    /// Upper cell index (inclusive).
+    pub hi: [i64; 2],
+}
+
+/// A point of the short histories the UIs plot.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct HistoryPoint {
+    /// Cycle.
+    pub cycle: u64,
+    /// Time (µs).
+    pub t: f64,
+    /// Step (µs).
+    pub dt: f64,
+    /// Total energy (Mbar·cm³, per unit depth in planar 2D).
+    pub energy: f64,
+    /// Energy audit's relative error.
+    pub energy_error: f64,
+}
+
+/// What the solver thread publishes: scalars, short histories, patch boxes.
+/// Cheap to build (no field arrays) and shared as `Arc<Snapshot>`.
+#[derive(Clone, Debug, Serialize)]
+pub struct Snapshot {
+    /// Scene title.
+    pub title: String,
+    /// Run state.
+    pub status: RunStatus,
+    /// Time (µs).
+    pub t: f64,
+    /// End time (µs).
+    pub t_end: f64,
+    /// Completed cycles.
+    pub cycle: u64,
+    /// Last step (µs).
+    pub dt: f64,
+    /// Whether the run is held (paused, or ended).
+    pub paused: bool,
+    /// ALE advection on/off; `None` when the scene has no ALE.
+    pub advection: Option<bool>,
+    /// Whether periodic regridding runs.
+    pub amr: bool,
+    /// Whether the scene has levels above the base.
+    pub adaptive: bool,
+    /// The AMR indicators.
+    pub indicators: Vec<IndicatorView>,
+    /// Cells per level.
+    pub cells_per_level: Vec<usize>,
+    /// Patches per level.
+    pub patches_per_level: Vec<usize>,
+    /// Every patch's box.
+    pub boxes: Vec<PatchBox>,
+    /// The base level's cells (nx, ny).
+    pub base_cells: [i64; 2],
+    /// Refinement ratio.
+    pub ratio: i64,
+    /// Energy audit's relative error now.
+    pub energy_error: f64,
+    /// Total energy now.
+    pub energy: f64,
+    /// Wall ns per cell update over the time spent stepping.
+    pub grind_ns: f64,
+    /// Regrid + interlevel time as a fraction of the stepping time.
+    pub amr_overhead: f64,
+    /// Seconds spent stepping (pauses excluded).
+    pub busy_s: f64,
+    /// The last points of the history (oldest first).
+    pub history: Vec<HistoryPoint>,
+    /// The reply to the last command (or a notice from the solver thread).
+    pub message: Option<String>,
+    /// Why the run stopped, when it failed or was stopped.
+    pub error: Option<String>,
+    /// Snapshot serial number (increases with every publication).
+    pub serial: u64,
+}
+
+impl Snapshot {
+    /// The placeholder published before the simulation is built.
+    pub fn starting(title: &str) -> Self {
+        Snapshot {
+            title: title.to_string(),
+            status: RunStatus::Starting,
+            t: 0.0,
+            t_end: 0.0,
+            cycle: 0,
+            dt: 0.0,
+            paused: false,
+            advection: None,
+            amr: false,
+            adaptive: false,
+            indicators: Vec::new(),
+            cells_per_level: Vec::new(),
+            patches_per_level: Vec::new(),
+            boxes: Vec::new(),
+            base_cells: [0, 0],
+            ratio: 1,
+            energy_error: 0.0,
+            energy: 0.0,
+            grind_ns: 0.0,
+            amr_overhead: 0.0,
+            busy_s: 0.0,
+            history: Vec::new(),
+            message: None,
+            error: None,
+            serial: 0,
+        }
+    }
+
+    /// Total cells over the levels.
+    pub fn cells(&self) -> usize {
+        self.cells_per_level.iter().sum()
+    }
+
+    /// Total patches over the levels.
+    pub fn patches(&self) -> usize {
+        self.patches_per_level.iter().sum()
+    }
+}
+
+/// The channels of [`channels`].
+pub type Channels = (
+    Handle,
+    mpsc::Receiver<Request>,
+    watch::Sender<Arc<Snapshot>>,
+    watch::Receiver<Arc<Snapshot>>,
+);
+
+/// Make the channels: the command handle, its receiver, and the snapshot
+/// watch pair (starting from [`Snapshot::starting`]).
+pub fn channels(title: &str) -> Channels {
+    let (tx, rx) = mpsc::channel();
+    let (stx, srx) = watch::channel(Arc::new(Snapshot::starting(title)));
+    (Handle { tx }, rx, stx, srx)
+}
+
+/// Called after every step (history rows and other per-cycle outputs).
+pub trait Observer {
+    /// Observe the state after a step; an error stops the run.
+    fn after_step(&mut self, sim: &mut Simulation) -> Result<(), String>;
+}
+
+/// An observer that does nothing.
+pub struct NoObserver;
+
+impl Observer for NoObserver {
+    fn after_step(&mut self, _sim: &mut Simulation) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+/// How the loop ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum LoopEnd {
+    /// Reached `t_end` (or `max_cycles`).
+    Completed,
+    /// A `quit` command.
+    Quit,
+    /// Ctrl-C (the stop flag).
+    Interrupted,
+    /// A step failed; `numerical` is false for non-numerical failures.
+    Failed {
+        /// The error message (place and values).
+        message: String,
+        /// Whether it is a numerical failure (exit 3).
+        numerical: bool,
+    },
+    /// An output (observer) error.
+    Output(String),
+}
+
+/// Settings of the loop.
+#[derive(Clone, Debug)]
+pub struct LoopConfig {
+    /// Start held before the first step.
+    pub start_paused: bool,
+    /// Least time between two snapshots while running.
+    pub publish_every: Duration,
+    /// How many history points the snapshot keeps.
+    pub history_len: usize,
+}
+
+impl Default for LoopConfig {
+    fn default() -> Self {
+        LoopConfig {
+            start_paused: false,
+            publish_every: Duration::from_millis(50),
+            history_len: 400,
+        }
+    }
+}
+
+/// The solver side of the workbench: the simulation plus the steering state.
+pub struct Steer<'a> {
+    sim: &'a mut Simulation,
+    cfg: LoopConfig,
+    paused: bool,
+    history: VecDeque<HistoryPoint>,
+    message: Option<String>,
+    busy: Duration,
+    serial: u64,
+    snapshots: watch::Sender<Arc<Snapshot>>,
+}
+
+impl<'a> Steer<'a> {
+    /// Wrap a simulation.
+    pub fn new(
+        sim: &'a mut Simulation,
+        cfg: LoopConfig,
+        snapshots: watch::Sender<Arc<Snapshot>>,
+    ) -> Self {
+        let paused = cfg.start_paused;
+        Steer {
+            sim,
+            cfg,
+            paused,
+            history: VecDeque::new(),
+            message: None,
+            busy: Duration::ZERO,
+            serial: 0,
+            snapshots,
+        }
+    }
+
+    /// Record a history point and publish a snapshot with this status.
+    pub fn publish(&mut self, status: RunStatus, error: Option<String>) {
+        let snap = self.snapshot(status, error);
+        self.snapshots.send_replace(Arc::new(snap));
+    }
+
+    fn record_point(&mut self) -> (f64, f64) {
+        let audit = self.sim.audit_energy();
+        let point = HistoryPoint {
+            cycle: self.sim.cycle(),
+            t: self.sim.time(),
+            dt: self.sim.dt(),
+            energy: audit.now.total(),
+            energy_error: audit.relative_error,
+        };
+        if self.history.back().map(|p| p.cycle) != Some(point.cycle) {
+            if self.history.len() >= self.cfg.history_len.max(1) {
+                self.history.pop_front();
+            }
+            self.history.push_back(point);
+        }
+        (point.energy, point.energy_error)
+    }
+
+    /// Build a snapshot now (also records a history point).
+    pub fn snapshot(&mut self, status: RunStatus, error: Option<String>) -> Snapshot {
+        let (energy, energy_error) = self.record_point();
+        self.serial += 1;
+        let sim = &*self.sim;
+        let h = sim.hierarchy();
+        let mut boxes = Vec::new();
+        for (level, bs) in sim.patch_boxes().iter().enumerate() {
+            boxes.extend(bs.iter().map(|b| PatchBox {
+                level,
+                lo: b.lo,
+                hi: b.hi,
+            }));
+        }
+        let base = h.levels[0].domain.cells;
+        let busy = self.busy.as_secs_f64();
+        let timers = sim.timers();
+        let overhead = (timers.regrid + timers.interlevel).as_secs_f64();
+        Snapshot {
+            title: sim.title().to_string(),
+            status,
+            t: sim.time(),
+            t_end: sim.t_end(),
+            cycle: sim.cycle(),
+            dt: sim.dt(),
+            paused: self.paused || status.ended(),
+            advection: sim.advection(),
+            amr: sim.adaptive() && sim.regridding(),
+            adaptive: sim.adaptive(),
+            indicators: sim
+                .indicators()
+                .iter()
+                .map(|i| IndicatorView {
+                    field: i.field.name(),
+                    threshold: i.threshold,
+                })
+                .collect(),
+            cells_per_level: h.cells_per_level(),
+            patches_per_level: h.patches_per_level(),
+            boxes,
+            base_cells: [base.len(0), base.len(1)],
+            ratio: h.ratio,
+            energy_error,
+            energy,
+            grind_ns: if sim.zone_cycles() > 0 {
+                1e9 * busy / sim.zone_cycles() as f64
+            } else {
+                0.0
+            },
+            amr_overhead: if busy > 0.0 { overhead / busy } else { 0.0 },
+            busy_s: busy,
+            history: self.history.iter().copied().collect(),
+            message: self.message.clone(),
+            error,
+            serial: self.serial,
+        }
+    }
+
+    fn status(&self) -> RunStatus {
+        if self.paused {
+            RunStatus::Paused
+        } else {
+            RunStatus::Running
+        }
+    }
+
+    fn step(&mut self, obs: &mut dyn Observer) -> Option<LoopEnd> {
+        let started = Instant::now();
+        let r = self.sim.step();
+        self.busy += started.elapsed();
+        if let Err(e) = r {
+            return Some(LoopEnd::Failed {
+                message: e.to_string(),
+                numerical: e.is_numerical(),
+            });
+        }
+        if let Err(e) = obs.after_step(self.sim) {
+            return Some(LoopEnd::Output(e));
+        }
+        None
+    }
+
+    /// Apply one command between steps (`Step` is counted by [`Steer::run`]).
+    pub fn apply(&mut self, cmd: &Command) -> Result<String, String> {
+        let sim = &mut *self.sim;
+        let no_amr = || {
+            "this scene has a single level (amr.max_levels = 1): it has no AMR indicators"
+                .to_string()
+        };
+        match cmd {
+            Command::Pause => {
+                self.paused = true;
+                Ok(format!("paused at cycle {}", sim.cycle()))
+            }
+            Command::Resume => {
+                self.paused = false;
+                Ok("resumed".into())
+            }
+            Command::TogglePause => {
+                self.paused = !self.paused;
+                Ok(if self.paused {
+                    format!("paused at cycle {}", sim.cycle())
+                } else {
+                    "resumed".into()
+                })
+            }
+            Command::Step => Ok("step".into()),
+            Command::SetThreshold { index, value } => {
+                if !sim.adaptive() {
+                    return Err(no_amr());
+                }
+                let field = sim.indicators().get(*index).map(|i| i.field.name());
+                sim.set_threshold(*index, *value)
+                    .map_err(|e| e.to_string())?;
+                Ok(format!(
+                    "indicator {index} ({}) threshold {value:.4e} (from the next regrid)",
+                    field.unwrap_or("?")
+                ))
+            }
+            Command::ScaleThreshold { index, factor } => {
+                if !sim.adaptive() {
+                    return Err(no_amr());
+                }
+                let cur = sim
+                    .indicators()
+                    .get(*index)
+                    .map(|i| i.threshold)
+                    .ok_or_else(|| {
+                        if sim.indicators().is_empty() {
+                            "this scene has no AMR indicators (only static refinement)".to_string()
+                        } else {
+                            format!("no AMR indicator {index}")
+                        }
+                    })?;
+                let value = cur * factor;
+                let field = sim.indicators()[*index].field.name();
+                sim.set_threshold(*index, value)
+                    .map_err(|e| e.to_string())?;
+                Ok(format!(
+                    "indicator {index} ({field}) threshold {value:.4e} (from the next regrid)"
+                ))
+            }
+            Command::SetField { index, field } => {
+                if !sim.adaptive() {
+                    return Err(no_amr());
+                }
+                let f = TagField::from_name(field).ok_or_else(|| {
+                    let names: Vec<&str> = TagField::ALL.iter().map(|(n, _)| *n).collect();
+                    format!(
+                        "unknown indicator field {field:?}; one of {}",
+                        names.join(", ")
+                    )
+                })?;
+                sim.set_indicator_field(*index, f)
+                    .map_err(|e| e.to_string())?;
+                Ok(format!("indicator {index} watches {field}"))
+            }
+            Command::NextField { index } => {
+                if !sim.adaptive() {
+                    return Err(no_amr());
+                }
+                let cur = sim
+                    .indicators()
+                    .get(*index)
+                    .map(|i| i.field)
+                    .ok_or_else(|| format!("no AMR indicator {index}"))?;
+                let k = TagField::ALL
+                    .iter()
+                    .position(|(_, f)| *f == cur)
+                    .unwrap_or(0);
+                let (name, next) = TagField::ALL[(k + 1) % TagField::ALL.len()];
+                sim.set_indicator_field(*index, next)
+                    .map_err(|e| e.to_string())?;
+                Ok(format!("indicator {index} watches {name}"))
+            }
+            Command::SetAdvection(on) => {
+                sim.set_advection(*on).map_err(|e| e.to_string())?;
+                Ok(format!("advection {}", if *on { "on" } else { "off" }))
+            }
+            Command::ToggleAdvection => {
+                let on = !sim.advection().unwrap_or(false);
+                sim.set_advection(on).map_err(|e| e.to_string())?;
+                Ok(format!("advection {}", if on { "on" } else { "off" }))
+            }
+            Command::SetAmr(on) => {
+                sim.set_regridding(*on).map_err(|e| e.to_string())?;
+                Ok(format!("AMR regridding {}", if *on { "on" } else { "off" }))
+            }
+            Command::ToggleAmr => {
+                let on = !sim.regridding();
+                sim.set_regridding(on).map_err(|e| e.to_string())?;
+                Ok(format!("AMR regridding {}", if on { "on" } else { "off" }))
+            }
+            Command::Regrid => {
+                if !sim.adaptive() {
+                    return Err(
+                        "this scene has a single level (amr.max_levels = 1): nothing to regrid"
+                            .into(),
+                    );
+                }
+                let started = Instant::now();
+                let changed = sim.regrid();
+                self.busy += started.elapsed();
+                Ok(format!(
+                    "regridded ({}): cells per level {:?}",
+                    if changed { "changed" } else { "unchanged" },
+                    sim.hierarchy().cells_per_level()
+                ))
+            }
+            Command::Checkpoint => Err(
+                "checkpoints are not in this build yet (HDF5 checkpoints arrive with the recording issue)"
+                    .into(),
+            ),
+            Command::Quit => Ok(format!("stopping at cycle {}", sim.cycle())),
+        }
+    }
+
+    /// Run to the end, applying commands between steps. `stop` is the Ctrl-C
+    /// flag. The last snapshot is published by the caller (after the outputs
+    /// are written), see [`Steer::publish`].
+    pub fn run(
+        &mut self,
+        commands: &mpsc::Receiver<Request>,
+        stop: &AtomicBool,
+        obs: &mut dyn Observer,
+    ) -> LoopEnd {
+        let mut last_publish = Instant::now();
+        self.publish(self.status(), None);
+        let mut connected = true;
+        loop {
+            if stop.load(Ordering::SeqCst) {
+                return LoopEnd::Interrupted;
+            }
+            // Drain the commands; while held, wait for one.
+            let mut steps = 0usize;
+            let mut changed = false;
+            loop {
+                let req = if self.paused && steps == 0 && !changed && connected {
+                    match commands.recv_timeout(Duration::from_millis(100)) {
+                        Ok(r) => Some(r),
+                        Err(mpsc::RecvTimeoutError::Timeout) => break,
+                        Err(mpsc::RecvTimeoutError::Disconnected) => {
+                            connected = false;
+                            None
+                        }
+                    }
+                } else {
+                    match commands.try_recv() {
+                        Ok(r) => Some(r),
+                        Err(mpsc::TryRecvError::Empty) => None,
+                        Err(mpsc::TryRecvError::Disconnected) => {
+                            connected = false;
+                            None
+                        }
+                    }
+                };
+                let Some(req) = req else { break };
+                changed = true;
+                let quit = req.cmd == Command::Quit;
+                let reply = if req.cmd == Command::Step {
+                    if self.sim.finished() {
+                        Err("the run has reached its end time".to_string())
+                    } else {
+                        if !self.paused {
+                            self.paused = true;
+                        }
+                        steps += 1;
+                        Ok(format!("step to cycle {}", self.sim.cycle() + steps as u64))
+                    }
+                } else {
+                    self.apply(&req.cmd)
+                };
+                self.message = Some(match &reply {
+                    Ok(m) => m.clone(),
+                    Err(e) => format!("refused: {e}"),
+                });
+                if let Some(tx) = req.reply {
+                    // The requester may have given up waiting; that is fine.
+                    let _ = tx.send(reply);
+                }
+                if quit {
+                    return LoopEnd::Quit;
+                }
+            }
+            if !connected && self.paused && steps == 0 {
+                // Nobody can resume a held run any more.
+                return LoopEnd::Quit;
+            }
+            if self.sim.finished() {
+                return LoopEnd::Completed;
+            }
+            let todo = if self.paused { steps } else { 1 };
+            for _ in 0..todo {
+                if let Some(end) = self.step(obs) {
+                    return end;
+                }
+                if self.sim.finished() {
+                    return LoopEnd::Completed;
+                }
+            }
+            if changed || todo > 0 && last_publish.elapsed() >= self.cfg.publish_every {
+                self.publish(self.status(), None);
+                last_publish = Instant::now();
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::type_complexity)]
+mod tests {
+    use super::*;
+
+    fn sim(text: &str, set: &[&str]) -> Simulation {
+        let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+        let scene = spall_solver::scene::load(text, &set).expect("scene");
+        Simulation::from_scene(&scene).expect("build")
+    }
+
+    const IMPACT: &str = include_str!("../../inputs/paper/impact_2d.toml");
+    const SOD: &str = include_str!("../../inputs/verify/sod.toml");
+
+    /// Run the loop on its own thread; return the handle, the snapshots and
+    /// the join handle yielding (end, cycle).
+    fn spawn(
+        text: &'static str,
+        set: &'static [&'static str],
+        paused: bool,
+    ) -> (
+        Handle,
+        watch::Receiver<Arc<Snapshot>>,
+        std::thread::JoinHandle<(LoopEnd, u64, Vec<f64>)>,
+    ) {
+        let (handle, rx, stx, srx) = channels("test");
+        let join = std::thread::spawn(move || {
+            let mut s = sim(text, set);
+            let stop = AtomicBool::new(false);
+            let cfg = LoopConfig {
+                start_paused: paused,
+                ..LoopConfig::default()
+            };
+            let mut steer = Steer::new(&mut s, cfg, stx);
+            let end = steer.run(&rx, &stop, &mut NoObserver);
+            steer.publish(RunStatus::Stopped, None);
+            let th = s.indicators().iter().map(|i| i.threshold).collect();
+            (end, s.cycle(), th)
+        });
+        (handle, srx, join)
+    }
+
+    fn ask(h: &Handle, cmd: Command) -> Reply {
+        h.request(cmd)
+            .expect("solver alive")
+            .blocking_recv()
+            .expect("reply")
+    }
+
+    fn wait_for(
+        srx: &mut watch::Receiver<Arc<Snapshot>>,
+        f: impl Fn(&Snapshot) -> bool,
+    ) -> Arc<Snapshot> {
+        let until = Instant::now() + Duration::from_secs(30);
+        loop {
+            let s = srx.borrow_and_update().clone();
+            if f(&s) {
+                return s;
+            }
+            assert!(Instant::now() < until, "timed out waiting; last {s:?}");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    #[test]
+    fn pause_holds_the_cycle_and_step_advances_exactly_one() {
+        let (h, mut srx, join) = spawn(IMPACT, &[], true);
+        let s0 = wait_for(&mut srx, |s| s.status == RunStatus::Paused);
+        assert_eq!(s0.cycle, 0);
+        std::thread::sleep(Duration::from_millis(300));
+        assert_eq!(srx.borrow().cycle, 0, "a paused run must not step");
+        for k in 1..=3u64 {
+            assert!(ask(&h, Command::Step).is_ok());
+            let s = wait_for(&mut srx, |s| s.cycle >= k);
+            assert_eq!(s.cycle, k, "one step per step command");
+        }
+        std::thread::sleep(Duration::from_millis(200));
+        assert_eq!(srx.borrow().cycle, 3);
+        assert!(ask(&h, Command::Resume).is_ok());
+        wait_for(&mut srx, |s| s.cycle > 10 && s.status == RunStatus::Running);
+        assert!(ask(&h, Command::Pause).is_ok());
+        let held = wait_for(&mut srx, |s| s.status == RunStatus::Paused).cycle;
+        std::thread::sleep(Duration::from_millis(300));
+        assert_eq!(srx.borrow().cycle, held, "pause holds the cycle count");
+        assert!(ask(&h, Command::Quit).is_ok());
+        let (end, cycle, _) = join.join().expect("solver thread");
+        assert_eq!(end, LoopEnd::Quit);
+        assert_eq!(cycle, held);
+    }
+
+    #[test]
+    fn threshold_changes_reach_the_tagger() {
+        let (h, mut srx, join) = spawn(IMPACT, &[], true);
+        let s0 = wait_for(&mut srx, |s| s.status == RunStatus::Paused);
+        assert_eq!(s0.cells_per_level.len(), 3, "{:?}", s0.cells_per_level);
+        assert!(s0.cells_per_level[2] > 0);
+        // Some steps first, so the fields have gradients for the indicator.
+        for _ in 0..8 {
+            assert!(ask(&h, Command::Step).is_ok());
+        }
+        wait_for(&mut srx, |s| s.cycle == 8);
+        // A threshold no cell reaches: the next regrid removes the fine levels.
+        let r = ask(
+            &h,
+            Command::SetThreshold {
+                index: 0,
+                value: 1e6,
+            },
+        );
+        assert!(r.is_ok(), "{r:?}");
+        let r = ask(&h, Command::Regrid);
+        assert!(r.is_ok(), "{r:?}");
+        let s = wait_for(&mut srx, |s| s.indicators[0].threshold == 1e6);
+        assert_eq!(
+            s.cells_per_level.iter().skip(1).sum::<usize>(),
+            0,
+            "{:?}",
+            s.cells_per_level
+        );
+        // Back to a low threshold: the levels return.
+        let r = ask(
+            &h,
+            Command::ScaleThreshold {
+                index: 0,
+                factor: 1e-8,
+            },
+        );
+        assert!(r.is_ok(), "{r:?}");
+        assert!(ask(&h, Command::Regrid).is_ok());
+        let s = wait_for(&mut srx, |s| s.indicators[0].threshold < 1e-1);
+        assert!((s.indicators[0].threshold - 1e-2).abs() < 1e-12);
+        assert!(
+            s.cells_per_level.len() > 1 && s.cells_per_level[1] > 0,
+            "{:?}",
+            s.cells_per_level
+        );
+        // A field change reaches it too.
+        assert!(
+            ask(
+                &h,
+                Command::SetField {
+                    index: 0,
+                    field: "eps_p".into()
+                }
+            )
+            .is_ok()
+        );
+        let s = wait_for(&mut srx, |s| s.indicators[0].field == "eps_p");
+        assert_eq!(s.indicators.len(), 1);
+        assert!(ask(&h, Command::NextField { index: 0 }).is_ok());
+        wait_for(&mut srx, |s| s.indicators[0].field == "damage");
+        // Bad values are refused with a reason, the run goes on.
+        let e = ask(
+            &h,
+            Command::SetThreshold {
+                index: 0,
+                value: -1.0,
+            },
+        )
+        .unwrap_err();
+        assert!(e.contains("positive"), "{e}");
+        let e = ask(
+            &h,
+            Command::SetThreshold {
+                index: 3,
+                value: 1.0,
+            },
+        )
+        .unwrap_err();
+        assert!(e.contains("no AMR indicator 3"), "{e}");
+        let e = ask(
+            &h,
+            Command::SetField {
+                index: 0,
+                field: "colour".into(),
+            },
+        )
+        .unwrap_err();
+        assert!(e.contains("eps_p"), "{e}");
+        // Regridding off: cells stay put over many cycles.
+        assert!(ask(&h, Command::SetAmr(false)).is_ok());
+        let before = wait_for(&mut srx, |s| !s.amr).boxes.clone();
+        let c = srx.borrow().cycle;
+        for _ in 0..12 {
+            assert!(ask(&h, Command::Step).is_ok());
+        }
+        let s = wait_for(&mut srx, |s| s.cycle >= c + 12);
+        assert_eq!(s.boxes, before, "no regrid while AMR regridding is off");
+        assert!(ask(&h, Command::ToggleAmr).is_ok());
+        wait_for(&mut srx, |s| s.amr);
+        assert!(ask(&h, Command::Quit).is_ok());
+        let (end, _, th) = join.join().expect("solver thread");
+        assert_eq!(end, LoopEnd::Quit);
+        assert!((th[0] - 1e-2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn commands_the_scene_cannot_honour_are_refused_with_a_reason() {
+        let (h, mut srx, join) = spawn(SOD, &[], true);
+        wait_for(&mut srx, |s| s.status == RunStatus::Paused);
+        let e = ask(&h, Command::ToggleAdvection).unwrap_err();
+        assert!(e.contains("no ALE"), "{e}");
+        let e = ask(&h, Command::SetAdvection(true)).unwrap_err();
+        assert!(e.contains("no ALE"), "{e}");
+        let e = ask(&h, Command::ToggleAmr).unwrap_err();
+        assert!(e.contains("single level"), "{e}");
+        let e = ask(&h, Command::Regrid).unwrap_err();
+        assert!(e.contains("single level"), "{e}");
+        let e = ask(
+            &h,
+            Command::ScaleThreshold {
+                index: 0,
+                factor: 1.1,
+            },
+        )
+        .unwrap_err();
+        assert!(e.contains("single level"), "{e}");
+        let e = ask(&h, Command::Checkpoint).unwrap_err();
+        assert!(e.contains("checkpoint"), "{e}");
+        let s = wait_for(&mut srx, |s| {
+            s.message
+                .as_deref()
+                .is_some_and(|m| m.contains("checkpoint"))
+        });
+        assert!(
+            s.message
+                .as_deref()
+                .is_some_and(|m| m.starts_with("refused"))
+        );
+        assert_eq!(s.cycle, 0, "refused commands do not step");
+        // Resumed, the run reaches its end and the loop reports it.
+        assert!(ask(&h, Command::Resume).is_ok());
+        let (end, cycle, _) = join.join().expect("solver thread");
+        assert_eq!(end, LoopEnd::Completed);
+        assert!(cycle > 0);
+    }
+
+    #[test]
+    fn the_stop_flag_interrupts_between_steps() {
+        let (handle, rx, stx, _srx) = channels("test");
+        let mut s = sim(IMPACT, &[]);
+        let stop = AtomicBool::new(true);
+        let mut steer = Steer::new(&mut s, LoopConfig::default(), stx);
+        assert_eq!(steer.run(&rx, &stop, &mut NoObserver), LoopEnd::Interrupted);
+        drop(handle);
+        assert_eq!(s.cycle(), 0);
+    }
+}

@@ -1,0 +1,78 @@
+#!/usr/bin/env bash
+# Drive the TUI in a real terminal (tmux): start a real scene paused, step,
+# change a threshold, toggle advection and AMR, open the help, resume, pause,
+# quit — and check the screen after each key.
+# Usage: tui_tmux.sh SPALL_BINARY SCENE OUT_DIR
+set -euo pipefail
+bin=$1 scene=$2 out=$3
+session="spall-tui-$$"
+trap 'tmux kill-session -t "$session" 2>/dev/null || true' EXIT
+rm -rf "$out"
+tmux new-session -d -s "$session" -x 120 -y 40 \
+  "'$bin' run '$scene' --paused --threads 1 --out '$out'; echo \"EXIT=\$?\"; sleep 60"
+
+screen() { tmux capture-pane -p -t "$session"; }
+# expect TEXT [SECONDS]: wait until the screen shows TEXT.
+expect() {
+  local text=$1 limit=${2:-20} t=0
+  while ! screen | grep -qF -- "$text"; do
+    sleep 0.1
+    t=$((t + 1))
+    if [ "$t" -ge $((limit * 10)) ]; then
+      echo "FAIL: the screen never showed: $text" >&2
+      screen >&2
+      exit 1
+    fi
+  done
+  echo "ok: $text"
+}
+# absent TEXT: the screen does not show TEXT.
+absent() {
+  sleep 0.3
+  if screen | grep -qF -- "$1"; then
+    echo "FAIL: the screen still shows: $1" >&2
+    screen >&2
+    exit 1
+  fi
+  echo "ok: gone: $1"
+}
+key() { tmux send-keys -t "$session" "$@"; }
+
+expect "status   paused" 60
+expect "cycle    0"
+expect "levels   3  (AMR regrid on)"
+expect "> 0: internal_energy"
+expect "threshold 2.0000e-2"
+key s
+expect "cycle    1"
+key s
+expect "cycle    2"
+sleep 0.5
+screen | grep -qF "cycle    2" || { echo "FAIL: a paused run moved on" >&2; exit 1; }
+key +
+expect "threshold 2.2000e-2"
+key -
+expect "threshold 1.9800e-2"
+key a
+expect "refused: this run has no ALE"
+key r
+expect "(AMR regrid off)"
+key r
+expect "(AMR regrid on)"
+key g
+expect "regridded"
+key c
+expect "refused: checkpoints are not in this build yet"
+key '?'
+expect "write a checkpoint now"
+key Escape
+absent "write a checkpoint now"
+key Space
+expect "status   running"
+key Space
+expect "status   paused"
+key q
+expect "EXIT=130" 60
+test -s "$out/summary.json" || { echo "FAIL: no summary.json" >&2; exit 1; }
+grep -q '"stopped by the user' "$out/summary.json" || { echo "FAIL: summary does not say it was stopped" >&2; exit 1; }
+echo "ok: quit wrote $out/summary.json"
