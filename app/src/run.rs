@@ -179,12 +179,14 @@ pub fn run(args: &RunArgs) -> ExitCode {
         }
     }
     let (handle, commands, snapshots, watch) = steer::channels(&scene.scene.title);
+    let mut web_url = None;
     if let Some(listener) = listener {
         match web::serve(listener, handle.clone(), watch.clone()) {
             Ok(url) => {
                 if !interactive {
                     eprintln!("web: serving the workbench on {url}");
                 }
+                web_url = Some(url);
             }
             Err(e) => {
                 eprintln!("error: --web: {e}");
@@ -217,7 +219,7 @@ pub fn run(args: &RunArgs) -> ExitCode {
         }
     };
     let ui_error = if interactive {
-        tui::run(&handle, watch, &solver).err()
+        tui::run(&handle, watch, &solver, web_url).err()
     } else {
         progress(watch, &solver);
         None

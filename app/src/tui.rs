@@ -99,6 +99,8 @@ pub struct App {
     pub help: bool,
     /// A notice of the UI itself (e.g. "stopping...").
     pub notice: Option<String>,
+    /// The web page's address, when `--web` serves one.
+    pub web: Option<String>,
 }
 
 impl App {
@@ -109,6 +111,7 @@ impl App {
             selected: 0,
             help: false,
             notice: None,
+            web: None,
         }
     }
 
@@ -318,6 +321,13 @@ pub fn draw(f: &mut Frame, app: &App) {
         Paragraph::new(Line::from(vec![
             Span::styled(" spall ", Style::default().add_modifier(Modifier::BOLD)),
             Span::raw(s.title.clone()),
+            Span::styled(
+                app.web
+                    .as_ref()
+                    .map(|u| format!("   web {u}"))
+                    .unwrap_or_default(),
+                Style::default().fg(Color::Cyan),
+            ),
             Span::styled("   ? help", Style::default().fg(Color::DarkGray)),
         ])),
         top,
@@ -438,9 +448,10 @@ pub fn run(
     handle: &Handle,
     mut watch: watch::Receiver<Arc<Snapshot>>,
     solver: &std::thread::JoinHandle<Finished>,
+    web: Option<String>,
 ) -> std::io::Result<()> {
     let mut terminal = ratatui::init();
-    let r = event_loop(&mut terminal, handle, &mut watch, solver);
+    let r = event_loop(&mut terminal, handle, &mut watch, solver, web);
     ratatui::restore();
     r
 }
@@ -450,8 +461,10 @@ fn event_loop(
     handle: &Handle,
     watch: &mut watch::Receiver<Arc<Snapshot>>,
     solver: &std::thread::JoinHandle<Finished>,
+    web: Option<String>,
 ) -> std::io::Result<()> {
     let mut app = App::new(watch.borrow_and_update().clone());
+    app.web = web;
     let mut quitting = false;
     let mut dirty = true;
     let mut last_draw = Instant::now() - Duration::from_secs(1);
@@ -574,7 +587,8 @@ mod tests {
 
     #[test]
     fn status_panel_shows_the_run() {
-        let app = App::new(Arc::new(snap()));
+        let mut app = App::new(Arc::new(snap()));
+        app.web = Some("http://127.0.0.1:8080/".into());
         let screen = render(&app, 110, 34).join("\n");
         for want in [
             "running",
@@ -593,6 +607,7 @@ mod tests {
             "1: eps_p",
             "total energy",
             "dt (us)",
+            "web http://127.0.0.1:8080/",
         ] {
             assert!(screen.contains(want), "missing {want:?} in\n{screen}");
         }

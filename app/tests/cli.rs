@@ -291,3 +291,53 @@ fn a_bad_web_address_exits_2_before_running() {
     assert!(err.contains("--web no-such-host.invalid:x"), "{err}");
     assert!(!out.join("summary.json").exists(), "nothing is run");
 }
+
+#[test]
+fn ctrl_c_stops_a_headless_run_cleanly_and_writes_the_summary() {
+    use std::io::{BufRead, BufReader};
+    let out = tmp("sigint");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_spall"))
+        .args([
+            "run",
+            &inputs("paper/impact_2d.toml"),
+            "--headless",
+            "--threads",
+            "1",
+            "--web",
+            "127.0.0.1:0",
+            "--set",
+            "time.t_end=100000.0",
+            "--out",
+            out.to_str().unwrap_or(""),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spall starts");
+    let err = child.stderr.take().expect("stderr");
+    let mut lines = BufReader::new(err).lines().map_while(Result::ok);
+    // The server is up once this line is printed; the run is then stepping.
+    assert!(lines.any(|l| l.starts_with("web: serving")));
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(kill.success());
+    let rest: Vec<String> = lines.collect();
+    let status = child.wait().expect("spall exits");
+    assert_eq!(status.code(), Some(130), "{rest:?}");
+    let s = summary(&out);
+    assert_eq!(s["status"], "failed");
+    assert!(
+        s["error"]
+            .as_str()
+            .unwrap_or("")
+            .contains("interrupted by the user"),
+        "{s}"
+    );
+    assert!(s["cycles"].as_u64().unwrap_or(0) > 0);
+    assert!(out.join("cells.csv").exists() && out.join("nodes.csv").exists());
+    let history = std::fs::read_to_string(out.join("history.csv")).expect("history");
+    assert!(history.lines().count() > 2);
+}
