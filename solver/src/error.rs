@@ -66,6 +66,10 @@ pub enum SolverError {
     #[error("invalid scene: {0}")]
     Scene(SceneIssue),
 
+    /// A checkpoint does not fit the scene it is restored into.
+    #[error("the checkpoint does not fit this scene: {0}")]
+    Restart(String),
+
     /// A steering command the current run cannot honour (workbench).
     #[error("{0}")]
     Steering(String),
@@ -143,7 +147,7 @@ impl SolverError {
     /// Whether the error is a numerical failure of a run (exit status 3) rather
     /// than a bad scene (exit status 2).
     pub fn is_numerical(&self) -> bool {
-        !matches!(self, SolverError::Scene(_) | SolverError::Steering(_))
+        !matches!(self, SolverError::Scene(_) | SolverError::Steering(_) | SolverError::Restart(_))
     }
 }
 

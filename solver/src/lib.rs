@@ -38,6 +38,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod amr;
+pub mod checkpoint;
 pub mod diagnostics;
 pub mod error;
 pub mod lagrange;
