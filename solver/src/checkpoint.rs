@@ -29,7 +29,8 @@ pub const CELL_ARRAYS: [&str; 7] = [
     "volume_defect",
 ];
 /// Strength arrays of a patch, in [`PatchData::strength`] order.
-pub const STRENGTH_ARRAYS: [&str; 5] = ["stress_xx", "stress_yy", "stress_xy", "eps_p", "hardening"];
+pub const STRENGTH_ARRAYS: [&str; 5] =
+    ["stress_xx", "stress_yy", "stress_xy", "eps_p", "hardening"];
 
 /// One patch's persistent arrays (time level n, ghost layers included).
 #[derive(Clone, Debug, PartialEq)]
@@ -327,9 +328,8 @@ impl Simulation {
         }
         let mut indicators = Vec::with_capacity(state.indicators.len());
         for (k, i) in state.indicators.iter().enumerate() {
-            let field = TagField::from_name(&i.field).ok_or_else(|| {
-                mismatch(format!("indicator {k}: unknown field {:?}", i.field))
-            })?;
+            let field = TagField::from_name(&i.field)
+                .ok_or_else(|| mismatch(format!("indicator {k}: unknown field {:?}", i.field)))?;
             indicators.push(Indicator {
                 field,
                 threshold: i.threshold,
@@ -355,12 +355,19 @@ impl Simulation {
                     )));
                 }
                 levels[l - 1].fill_ghosts();
-                let fine = build_fine_level(&levels[l - 1], None, &ls.boxes, r, r.pow(l as u32), &ctx);
+                let fine =
+                    build_fine_level(&levels[l - 1], None, &ls.boxes, r, r.pow(l as u32), &ctx);
                 levels.push(fine);
             }
             mark_leaves(levels, r);
         }
-        for (l, (lv, ls)) in sim.hierarchy.levels.iter_mut().zip(&state.levels).enumerate() {
+        for (l, (lv, ls)) in sim
+            .hierarchy
+            .levels
+            .iter_mut()
+            .zip(&state.levels)
+            .enumerate()
+        {
             if lv.patches.len() != ls.patches.len() {
                 return Err(mismatch(format!(
                     "level {l}: {} patch boxes but {} patch data",
@@ -449,7 +456,11 @@ mod tests {
 
     #[test]
     fn a_single_level_run_restored_mid_way_ends_bit_identical() {
-        check_restart(&["amr.max_levels=1", "mesh.cells=[8,24]", "time.t_end=8.0"], 17, 400);
+        check_restart(
+            &["amr.max_levels=1", "mesh.cells=[8,24]", "time.t_end=8.0"],
+            17,
+            400,
+        );
     }
 
     #[test]
@@ -459,8 +470,7 @@ mod tests {
         let other = crate::scene::load(IMPACT, &["mesh.cells=[6,18]".to_string()]).expect("scene");
         let e = Simulation::restore(&other, &state).expect_err("refused");
         assert!(e.to_string().contains("base level"), "{e}");
-        let elastic =
-            crate::scene::load(IMPACT, &["amr.max_levels=1".to_string()]).expect("scene");
+        let elastic = crate::scene::load(IMPACT, &["amr.max_levels=1".to_string()]).expect("scene");
         let e = Simulation::restore(&elastic, &state).expect_err("refused");
         assert!(e.to_string().contains("levels"), "{e}");
     }

@@ -147,7 +147,10 @@ impl SolverError {
     /// Whether the error is a numerical failure of a run (exit status 3) rather
     /// than a bad scene (exit status 2).
     pub fn is_numerical(&self) -> bool {
-        !matches!(self, SolverError::Scene(_) | SolverError::Steering(_) | SolverError::Restart(_))
+        !matches!(
+            self,
+            SolverError::Scene(_) | SolverError::Steering(_) | SolverError::Restart(_)
+        )
     }
 }
 

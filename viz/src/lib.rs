@@ -4,6 +4,8 @@
 //! Every writer names the file it failed on. The summary is written atomically
 //! (a temporary file, then a rename), so a crash never leaves half a summary.
 
+pub mod h5;
+
 use serde::Serialize;
 use spall_solver::Simulation;
 use spall_solver::diagnostics::{CellRecord, NodeRecord};
@@ -22,6 +24,14 @@ pub enum VizError {
         path: PathBuf,
         /// Why.
         source: std::io::Error,
+    },
+    /// An HDF5 file could not be written or read (or is not spall's).
+    #[error("{path}: {what}")]
+    Hdf5 {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        what: String,
     },
     /// The summary could not be encoded.
     #[error("cannot encode {path}: {source}")]

@@ -110,6 +110,9 @@ pub fn maxima(levels: &[Level], r: i64) -> Maxima {
 pub struct CellRecord {
     /// Level.
     pub level: usize,
+    /// Corner node positions, counter-clockwise from (i, j): (i, j), (i+1, j),
+    /// (i+1, j+1), (i, j+1).
+    pub corners: [[f64; 2]; 4],
     /// Cell index i on its level.
     pub i: i64,
     /// Cell index j on its level.
@@ -160,8 +163,13 @@ pub fn cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRecord> {
         let c = p.ext.cell(i, j);
         let g = p.global(i, j);
         let [x, y] = p.centroid(i, j);
+        let corner = |a: isize, b: isize| {
+            let n = p.ext.node(i + a, j + b);
+            [p.node.x_0[n], p.node.y_0[n]]
+        };
         out.push(CellRecord {
             level: l,
+            corners: [corner(0, 0), corner(1, 0), corner(1, 1), corner(0, 1)],
             i: g[0],
             j: g[1],
             x,

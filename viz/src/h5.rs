@@ -1,0 +1,703 @@
+//! HDF5 files: checkpoints that restart bit-exactly (`checkpoint_<cycle>.h5`,
+//! written atomically: a temporary file, then a rename), field dumps
+//! (`fields_<n>.h5`) with one `fields.xdmf` describing the whole series for
+//! ParaView and VisIt, and a summary of either kind for `spall inspect`.
+//!
+//! Checkpoint layout (format `spall-checkpoint`, version
+//! [`FORMAT_VERSION`]): root attributes hold the clock, the audit
+//! accumulators and the steering state, `scene` the resolved scene TOML;
+//! `drive` the boundary drives; `indicators/{threshold,epsilon}` with the
+//! fields in the `fields` attribute; `level_<l>/boxes` (`[n, 4]`: lo x, lo y,
+//! hi x, hi y) and `level_<l>/patch_<k>/{node_*, cell_*, strength_*,
+//! material}` (whole arrays, ghost layers included).
+//!
+//! Field dump layout: `xy` (`[4n, 2]`, the corners of every leaf cell),
+//! `quads` (`[n, 4]`, indices into `xy`), and one `[n]` dataset per cell field
+//! (`level`, `rho`, `p`, `e`, `eps_p`, `damage`, `volume`, `mass`).
+
+use crate::VizError;
+use hdf5::types::VarLenUnicode;
+use spall_solver::checkpoint::{
+    CELL_ARRAYS, FORMAT_VERSION, IndicatorState, LevelState, NODE_ARRAYS, PatchData, RunState,
+    STRENGTH_ARRAYS,
+};
+use spall_solver::diagnostics::CellRecord;
+use spall_solver::mesh::ibox::IBox;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The `format` attribute of a checkpoint.
+pub const CHECKPOINT_FORMAT: &str = "spall-checkpoint";
+/// The `format` attribute of a field dump.
+pub const FIELDS_FORMAT: &str = "spall-fields";
+/// The cell fields of a dump, in order.
+pub const DUMP_FIELDS: [&str; 8] = [
+    "level", "rho", "p", "e", "eps_p", "damage", "volume", "mass",
+];
+
+fn h5err(path: &Path, what: impl std::fmt::Display) -> VizError {
+    VizError::Hdf5 {
+        path: path.to_path_buf(),
+        what: what.to_string(),
+    }
+}
+
+fn vlu(path: &Path, s: &str) -> Result<VarLenUnicode, VizError> {
+    s.parse::<VarLenUnicode>()
+        .map_err(|e| h5err(path, format!("cannot store text: {e}")))
+}
+
+struct W<'a> {
+    path: &'a Path,
+}
+
+impl W<'_> {
+    fn attr_f64(&self, loc: &hdf5::Location, name: &str, v: f64) -> Result<(), VizError> {
+        loc.new_attr::<f64>()
+            .create(name)
+            .and_then(|a| a.write_scalar(&v))
+            .map_err(|e| h5err(self.path, format!("attribute {name}: {e}")))
+    }
+    fn attr_u64(&self, loc: &hdf5::Location, name: &str, v: u64) -> Result<(), VizError> {
+        loc.new_attr::<u64>()
+            .create(name)
+            .and_then(|a| a.write_scalar(&v))
+            .map_err(|e| h5err(self.path, format!("attribute {name}: {e}")))
+    }
+    fn attr_str(&self, loc: &hdf5::Location, name: &str, v: &str) -> Result<(), VizError> {
+        let s = vlu(self.path, v)?;
+        loc.new_attr::<VarLenUnicode>()
+            .create(name)
+            .and_then(|a| a.write_scalar(&s))
+            .map_err(|e| h5err(self.path, format!("attribute {name}: {e}")))
+    }
+    fn data<T: hdf5::H5Type>(
+        &self,
+        g: &hdf5::Group,
+        name: &str,
+        shape: &[usize],
+        v: &[T],
+    ) -> Result<(), VizError> {
+        g.new_dataset::<T>()
+            .shape(shape.to_vec())
+            .create(name)
+            .and_then(|d| d.write_raw(v))
+            .map_err(|e| h5err(self.path, format!("dataset {name}: {e}")))
+    }
+}
+
+struct R<'a> {
+    path: &'a Path,
+}
+
+impl R<'_> {
+    fn attr_f64(&self, loc: &hdf5::Location, name: &str) -> Result<f64, VizError> {
+        loc.attr(name)
+            .and_then(|a| a.read_scalar::<f64>())
+            .map_err(|e| {
+                h5err(
+                    self.path,
+                    format!("attribute {name} missing or unreadable: {e}"),
+                )
+            })
+    }
+    fn attr_u64(&self, loc: &hdf5::Location, name: &str) -> Result<u64, VizError> {
+        loc.attr(name)
+            .and_then(|a| a.read_scalar::<u64>())
+            .map_err(|e| {
+                h5err(
+                    self.path,
+                    format!("attribute {name} missing or unreadable: {e}"),
+                )
+            })
+    }
+    fn attr_str(&self, loc: &hdf5::Location, name: &str) -> Result<String, VizError> {
+        loc.attr(name)
+            .and_then(|a| a.read_scalar::<VarLenUnicode>())
+            .map(|s| s.as_str().to_string())
+            .map_err(|e| {
+                h5err(
+                    self.path,
+                    format!("attribute {name} missing or unreadable: {e}"),
+                )
+            })
+    }
+    fn data<T: hdf5::H5Type>(&self, g: &hdf5::Group, name: &str) -> Result<Vec<T>, VizError> {
+        g.dataset(name)
+            .and_then(|d| d.read_raw::<T>())
+            .map_err(|e| {
+                h5err(
+                    self.path,
+                    format!("dataset {name} missing or unreadable: {e}"),
+                )
+            })
+    }
+    fn group(&self, g: &hdf5::Group, name: &str) -> Result<hdf5::Group, VizError> {
+        g.group(name)
+            .map_err(|e| h5err(self.path, format!("group {name} missing: {e}")))
+    }
+}
+
+fn open(path: &Path) -> Result<hdf5::File, VizError> {
+    if !path.exists() {
+        return Err(h5err(path, "no such file"));
+    }
+    hdf5::File::open(path).map_err(|e| {
+        h5err(
+            path,
+            format!("not a readable HDF5 file (truncated or foreign?): {e}"),
+        )
+    })
+}
+
+fn format_of(path: &Path, f: &hdf5::File) -> Result<String, VizError> {
+    R { path }.attr_str(f, "format").map_err(|_| {
+        h5err(
+            path,
+            "an HDF5 file, but not one spall wrote (no format attribute)",
+        )
+    })
+}
+
+fn temporary(path: &Path) -> PathBuf {
+    let mut s = path.as_os_str().to_owned();
+    s.push(".tmp");
+    PathBuf::from(s)
+}
+
+/// Write a checkpoint atomically (a temporary file beside `path`, then a
+/// rename), so a crash never leaves a half-written checkpoint under the name.
+pub fn write_checkpoint(path: &Path, state: &RunState, scene_toml: &str) -> Result<(), VizError> {
+    let tmp = temporary(path);
+    let _ = std::fs::remove_file(&tmp);
+    {
+        let w = W { path: &tmp };
+        let f = hdf5::File::create(&tmp).map_err(|e| h5err(&tmp, format!("cannot create: {e}")))?;
+        w.attr_str(&f, "format", CHECKPOINT_FORMAT)?;
+        w.attr_u64(&f, "version", u64::from(FORMAT_VERSION))?;
+        w.attr_str(&f, "spall_version", env!("CARGO_PKG_VERSION"))?;
+        w.attr_str(&f, "scene", scene_toml)?;
+        for (name, v) in [
+            ("t", state.t),
+            ("dt_last", state.dt_last),
+            ("dt_next", state.dt_next),
+            ("initial_energy", state.initial_energy),
+            ("max_energy", state.max_energy),
+            ("initial_mass", state.initial_mass),
+            ("boundary_work", state.boundary_work),
+            ("interface_work", state.interface_work),
+        ] {
+            w.attr_f64(&f, name, v)?;
+        }
+        for (name, v) in [
+            ("cycle", state.cycle),
+            ("zone_cycles", state.zone_cycles),
+            ("retries", state.retries),
+            ("regridding", u64::from(state.regridding)),
+            ("ratio", state.ratio as u64),
+            ("levels", state.levels.len() as u64),
+        ] {
+            w.attr_u64(&f, name, v)?;
+        }
+        w.data(&f, "drive", &[state.drive.len()], &state.drive)?;
+        let ind = f
+            .create_group("indicators")
+            .map_err(|e| h5err(&tmp, format!("group indicators: {e}")))?;
+        let fields: Vec<&str> = state.indicators.iter().map(|i| i.field.as_str()).collect();
+        w.attr_str(&ind, "fields", &fields.join(","))?;
+        let th: Vec<f64> = state.indicators.iter().map(|i| i.threshold).collect();
+        let ep: Vec<f64> = state.indicators.iter().map(|i| i.epsilon).collect();
+        w.data(&ind, "threshold", &[th.len()], &th)?;
+        w.data(&ind, "epsilon", &[ep.len()], &ep)?;
+        for (l, lv) in state.levels.iter().enumerate() {
+            let g = f
+                .create_group(&format!("level_{l}"))
+                .map_err(|e| h5err(&tmp, format!("group level_{l}: {e}")))?;
+            let boxes: Vec<i64> = lv
+                .boxes
+                .iter()
+                .flat_map(|b| [b.lo[0], b.lo[1], b.hi[0], b.hi[1]])
+                .collect();
+            w.data(&g, "boxes", &[lv.boxes.len(), 4], &boxes)?;
+            for (k, p) in lv.patches.iter().enumerate() {
+                let pg = g
+                    .create_group(&format!("patch_{k}"))
+                    .map_err(|e| h5err(&tmp, format!("group patch_{k}: {e}")))?;
+                for (name, v) in NODE_ARRAYS.iter().zip(&p.node) {
+                    w.data(&pg, &format!("node_{name}"), &[v.len()], v)?;
+                }
+                for (name, v) in CELL_ARRAYS.iter().zip(&p.cell) {
+                    w.data(&pg, &format!("cell_{name}"), &[v.len()], v)?;
+                }
+                for (name, v) in STRENGTH_ARRAYS.iter().zip(&p.strength) {
+                    w.data(&pg, &format!("strength_{name}"), &[v.len()], v)?;
+                }
+                w.data(&pg, "material", &[p.material.len()], &p.material)?;
+            }
+        }
+        f.flush()
+            .map_err(|e| h5err(&tmp, format!("cannot flush: {e}")))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| VizError::Io {
+        path: path.to_path_buf(),
+        source: e,
+    })
+}
+
+/// A checkpoint read back: the state and the resolved scene that wrote it.
+#[derive(Clone, Debug)]
+pub struct Checkpoint {
+    /// The state.
+    pub state: RunState,
+    /// The resolved scene TOML.
+    pub scene: String,
+    /// The spall version that wrote it.
+    pub spall_version: String,
+}
+
+/// Read a checkpoint; truncated, foreign or inconsistent files are refused
+/// with the reason.
+pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, VizError> {
+    let f = open(path)?;
+    let format = format_of(path, &f)?;
+    if format != CHECKPOINT_FORMAT {
+        return Err(h5err(
+            path,
+            format!("a {format} file, not a checkpoint (spall writes checkpoint_<cycle>.h5)"),
+        ));
+    }
+    let r = R { path };
+    let version = r.attr_u64(&f, "version")?;
+    if version != u64::from(FORMAT_VERSION) {
+        return Err(h5err(
+            path,
+            format!(
+                "checkpoint format version {version}; this spall reads version {FORMAT_VERSION}"
+            ),
+        ));
+    }
+    let ind = r.group(&f, "indicators")?;
+    let fields = r.attr_str(&ind, "fields")?;
+    let th: Vec<f64> = r.data(&ind, "threshold")?;
+    let ep: Vec<f64> = r.data(&ind, "epsilon")?;
+    let names: Vec<&str> = if fields.is_empty() {
+        Vec::new()
+    } else {
+        fields.split(',').collect()
+    };
+    if names.len() != th.len() || th.len() != ep.len() {
+        return Err(h5err(
+            path,
+            "indicators: fields, thresholds and epsilons differ in number",
+        ));
+    }
+    let indicators = names
+        .iter()
+        .zip(th.iter().zip(&ep))
+        .map(|(f, (t, e))| IndicatorState {
+            field: f.to_string(),
+            threshold: *t,
+            epsilon: *e,
+        })
+        .collect();
+    let nlev = r.attr_u64(&f, "levels")? as usize;
+    let mut levels = Vec::with_capacity(nlev);
+    for l in 0..nlev {
+        let g = r.group(&f, &format!("level_{l}"))?;
+        let flat: Vec<i64> = r.data(&g, "boxes")?;
+        if flat.len() % 4 != 0 {
+            return Err(h5err(path, format!("level_{l}/boxes is not [n, 4]")));
+        }
+        let boxes: Vec<IBox<2>> = flat
+            .chunks_exact(4)
+            .map(|b| IBox {
+                lo: [b[0], b[1]],
+                hi: [b[2], b[3]],
+            })
+            .collect();
+        let mut patches = Vec::with_capacity(boxes.len());
+        for k in 0..boxes.len() {
+            let pg = r.group(&g, &format!("patch_{k}"))?;
+            let mut node = Vec::new();
+            for name in NODE_ARRAYS {
+                node.push(r.data::<f64>(&pg, &format!("node_{name}"))?);
+            }
+            let mut cell = Vec::new();
+            for name in CELL_ARRAYS {
+                cell.push(r.data::<f64>(&pg, &format!("cell_{name}"))?);
+            }
+            let mut strength = Vec::new();
+            if pg.link_exists("strength_eps_p") {
+                for name in STRENGTH_ARRAYS {
+                    strength.push(r.data::<f64>(&pg, &format!("strength_{name}"))?);
+                }
+            }
+            let material = r.data::<u16>(&pg, "material")?;
+            patches.push(PatchData {
+                node,
+                cell,
+                strength,
+                material,
+            });
+        }
+        levels.push(LevelState { boxes, patches });
+    }
+    let state = RunState {
+        t: r.attr_f64(&f, "t")?,
+        cycle: r.attr_u64(&f, "cycle")?,
+        dt_last: r.attr_f64(&f, "dt_last")?,
+        dt_next: r.attr_f64(&f, "dt_next")?,
+        initial_energy: r.attr_f64(&f, "initial_energy")?,
+        max_energy: r.attr_f64(&f, "max_energy")?,
+        initial_mass: r.attr_f64(&f, "initial_mass")?,
+        boundary_work: r.attr_f64(&f, "boundary_work")?,
+        interface_work: r.attr_f64(&f, "interface_work")?,
+        zone_cycles: r.attr_u64(&f, "zone_cycles")?,
+        retries: r.attr_u64(&f, "retries")?,
+        drive: r.data(&f, "drive")?,
+        indicators,
+        regridding: r.attr_u64(&f, "regridding")? != 0,
+        ratio: r.attr_u64(&f, "ratio")? as i64,
+        levels,
+    };
+    Ok(Checkpoint {
+        state,
+        scene: r.attr_str(&f, "scene")?,
+        spall_version: r.attr_str(&f, "spall_version")?,
+    })
+}
+
+/// Write a field dump of the leaf cells (see the module doc for the layout).
+pub fn write_fields(path: &Path, t: f64, cycle: u64, cells: &[CellRecord]) -> Result<(), VizError> {
+    let tmp = temporary(path);
+    let _ = std::fs::remove_file(&tmp);
+    {
+        let w = W { path: &tmp };
+        let f = hdf5::File::create(&tmp).map_err(|e| h5err(&tmp, format!("cannot create: {e}")))?;
+        w.attr_str(&f, "format", FIELDS_FORMAT)?;
+        w.attr_f64(&f, "t", t)?;
+        w.attr_u64(&f, "cycle", cycle)?;
+        let n = cells.len();
+        let xy: Vec<f64> = cells
+            .iter()
+            .flat_map(|c| c.corners.iter().flat_map(|p| [p[0], p[1]]))
+            .collect();
+        let quads: Vec<i64> = (0..4 * n as i64).collect();
+        w.data(&f, "xy", &[4 * n, 2], &xy)?;
+        w.data(&f, "quads", &[n, 4], &quads)?;
+        let columns: [Vec<f64>; 8] = [
+            cells.iter().map(|c| c.level as f64).collect(),
+            cells.iter().map(|c| c.rho).collect(),
+            cells.iter().map(|c| c.p).collect(),
+            cells.iter().map(|c| c.e).collect(),
+            cells.iter().map(|c| c.eps_p).collect(),
+            cells.iter().map(|c| c.damage).collect(),
+            cells.iter().map(|c| c.volume).collect(),
+            cells.iter().map(|c| c.mass).collect(),
+        ];
+        for (name, v) in DUMP_FIELDS.iter().zip(&columns) {
+            w.data(&f, name, &[n], v)?;
+        }
+        f.flush()
+            .map_err(|e| h5err(&tmp, format!("cannot flush: {e}")))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| VizError::Io {
+        path: path.to_path_buf(),
+        source: e,
+    })
+}
+
+/// One dump of a series: its time, file name (relative to the XDMF) and cell count.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DumpEntry {
+    /// Time (µs).
+    pub t: f64,
+    /// File name beside the XDMF.
+    pub file: String,
+    /// Leaf cells in the dump.
+    pub cells: usize,
+}
+
+/// The XDMF (version 3) text describing every dump as a temporal collection
+/// of quadrilateral grids with cell data.
+pub fn xdmf_text(entries: &[DumpEntry]) -> String {
+    let mut s = String::new();
+    s.push_str("<?xml version=\"1.0\" ?>\n<!DOCTYPE Xdmf SYSTEM \"Xdmf.dtd\" []>\n");
+    s.push_str("<Xdmf Version=\"3.0\">\n  <Domain>\n");
+    s.push_str("    <Grid Name=\"spall\" GridType=\"Collection\" CollectionType=\"Temporal\">\n");
+    for e in entries {
+        let n = e.cells;
+        let _ = writeln!(
+            s,
+            "      <Grid Name=\"t={:.6e}\" GridType=\"Uniform\">",
+            e.t
+        );
+        let _ = writeln!(s, "        <Time Value=\"{:.17e}\"/>", e.t);
+        let _ = writeln!(
+            s,
+            "        <Topology TopologyType=\"Quadrilateral\" NumberOfElements=\"{n}\">\n          <DataItem Dimensions=\"{n} 4\" NumberType=\"Int\" Precision=\"8\" Format=\"HDF\">{}:/quads</DataItem>\n        </Topology>",
+            e.file
+        );
+        let _ = writeln!(
+            s,
+            "        <Geometry GeometryType=\"XY\">\n          <DataItem Dimensions=\"{} 2\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">{}:/xy</DataItem>\n        </Geometry>",
+            4 * n,
+            e.file
+        );
+        for f in DUMP_FIELDS {
+            let _ = writeln!(
+                s,
+                "        <Attribute Name=\"{f}\" AttributeType=\"Scalar\" Center=\"Cell\">\n          <DataItem Dimensions=\"{n}\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">{}:/{f}</DataItem>\n        </Attribute>",
+                e.file
+            );
+        }
+        s.push_str("      </Grid>\n");
+    }
+    s.push_str("    </Grid>\n  </Domain>\n</Xdmf>\n");
+    s
+}
+
+/// Write `fields.xdmf` (atomically) for the dumps so far.
+pub fn write_xdmf(path: &Path, entries: &[DumpEntry]) -> Result<(), VizError> {
+    let tmp = temporary(path);
+    std::fs::write(&tmp, xdmf_text(entries))
+        .and_then(|_| std::fs::rename(&tmp, path))
+        .map_err(|e| VizError::Io {
+            path: path.to_path_buf(),
+            source: e,
+        })
+}
+
+/// A human-readable summary of a checkpoint or a field dump (`spall inspect`).
+pub fn describe(path: &Path) -> Result<String, VizError> {
+    let f = open(path)?;
+    let format = format_of(path, &f)?;
+    let r = R { path };
+    let mut s = String::new();
+    match format.as_str() {
+        CHECKPOINT_FORMAT => {
+            let c = read_checkpoint(path)?;
+            let st = &c.state;
+            let title = c
+                .scene
+                .lines()
+                .find_map(|l| l.trim().strip_prefix("title = "))
+                .unwrap_or("?")
+                .to_string();
+            let _ = writeln!(
+                s,
+                "{}: spall checkpoint (format {FORMAT_VERSION}, written by spall {})",
+                path.display(),
+                c.spall_version
+            );
+            let _ = writeln!(s, "scene: {title}");
+            let _ = writeln!(
+                s,
+                "t = {:.6e} us, cycle {}, next dt {:.4e} us",
+                st.t, st.cycle, st.dt_next
+            );
+            let _ = writeln!(s, "levels: {} (ratio {})", st.levels.len(), st.ratio);
+            for (l, lv) in st.levels.iter().enumerate() {
+                let cells: i64 = lv.boxes.iter().map(|b| b.len(0) * b.len(1)).sum();
+                let _ = writeln!(s, "  level {l}: {} patches, {cells} cells", lv.boxes.len());
+            }
+            let mut fields: Vec<String> = NODE_ARRAYS.iter().map(|n| format!("node_{n}")).collect();
+            fields.extend(CELL_ARRAYS.iter().map(|n| format!("cell_{n}")));
+            if st
+                .levels
+                .first()
+                .and_then(|l| l.patches.first())
+                .is_some_and(|p| !p.strength.is_empty())
+            {
+                fields.extend(STRENGTH_ARRAYS.iter().map(|n| format!("strength_{n}")));
+            }
+            fields.push("material".into());
+            let _ = writeln!(s, "fields per patch: {}", fields.join(", "));
+            let ind: Vec<String> = st
+                .indicators
+                .iter()
+                .map(|i| format!("{} > {}", i.field, i.threshold))
+                .collect();
+            let _ = writeln!(
+                s,
+                "steering: regridding {}, indicators [{}]",
+                if st.regridding { "on" } else { "off" },
+                ind.join(", ")
+            );
+            let _ = writeln!(
+                s,
+                "energy: initial {:.6e}, boundary work {:.6e}; cell updates {}",
+                st.initial_energy, st.boundary_work, st.zone_cycles
+            );
+        }
+        FIELDS_FORMAT => {
+            let t = r.attr_f64(&f, "t")?;
+            let cycle = r.attr_u64(&f, "cycle")?;
+            let levels: Vec<f64> = r.data(&f, "level")?;
+            let nlev = levels.iter().fold(0.0f64, |a, &b| a.max(b)) as usize + 1;
+            let mut per = vec![0usize; if levels.is_empty() { 0 } else { nlev }];
+            for l in &levels {
+                per[*l as usize] += 1;
+            }
+            let _ = writeln!(s, "{}: spall field dump", path.display());
+            let _ = writeln!(s, "t = {t:.6e} us, cycle {cycle}");
+            let _ = writeln!(s, "leaf cells: {} (per level {:?})", levels.len(), per);
+            let _ = writeln!(s, "fields: xy, quads, {}", DUMP_FIELDS.join(", "));
+        }
+        other => {
+            let _ = writeln!(s, "{}: format {other}", path.display());
+        }
+    }
+    Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use spall_solver::Simulation;
+
+    const IMPACT: &str = include_str!("../../inputs/paper/impact_2d.toml");
+
+    fn dir(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("spall-h5-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).expect("temp dir");
+        d
+    }
+
+    fn amr_run(cycles: u64) -> Simulation {
+        let mut sim = Simulation::from_text(IMPACT, &[]).expect("scene");
+        while sim.cycle() < cycles {
+            sim.step().expect("step");
+        }
+        sim
+    }
+
+    #[test]
+    fn a_checkpoint_reads_back_to_the_same_state() {
+        let d = dir("roundtrip");
+        let sim = amr_run(10);
+        let state = sim.run_state();
+        assert!(state.levels.len() > 1);
+        let path = d.join("checkpoint_10.h5");
+        write_checkpoint(&path, &state, "title = \"x\"\n").expect("write");
+        assert!(!temporary(&path).exists(), "the temporary file was renamed");
+        let back = read_checkpoint(&path).expect("read");
+        assert_eq!(back.state, state);
+        assert_eq!(back.scene, "title = \"x\"\n");
+        let text = describe(&path).expect("describe");
+        assert!(text.contains("cycle 10"), "{text}");
+        assert!(text.contains("levels: 3"), "{text}");
+        assert!(text.contains("cell_density"), "{text}");
+    }
+
+    #[test]
+    fn truncated_and_foreign_files_are_refused() {
+        let d = dir("bad");
+        let sim = amr_run(2);
+        let good = d.join("checkpoint_2.h5");
+        write_checkpoint(&good, &sim.run_state(), "").expect("write");
+        let bytes = std::fs::read(&good).expect("read");
+        let cut = d.join("cut.h5");
+        std::fs::write(&cut, &bytes[..bytes.len() / 2]).expect("write");
+        let e = read_checkpoint(&cut).expect_err("truncated").to_string();
+        assert!(e.contains("cut.h5"), "{e}");
+        let junk = d.join("junk.h5");
+        std::fs::write(&junk, b"not hdf5 at all").expect("write");
+        let e = read_checkpoint(&junk).expect_err("junk").to_string();
+        assert!(e.contains("not a readable HDF5 file"), "{e}");
+        let foreign = d.join("foreign.h5");
+        {
+            let f = hdf5::File::create(&foreign).expect("create");
+            f.new_dataset::<f64>()
+                .shape([3])
+                .create("data")
+                .expect("dataset");
+        }
+        let e = read_checkpoint(&foreign).expect_err("foreign").to_string();
+        assert!(e.contains("not one spall wrote"), "{e}");
+        let dump = d.join("fields_0.h5");
+        write_fields(&dump, 0.0, 0, &sim.cell_records()).expect("dump");
+        let e = read_checkpoint(&dump).expect_err("a dump").to_string();
+        assert!(e.contains("not a checkpoint"), "{e}");
+        let e = read_checkpoint(&d.join("missing.h5"))
+            .expect_err("missing")
+            .to_string();
+        assert!(e.contains("no such file"), "{e}");
+    }
+
+    #[test]
+    fn the_xdmf_names_datasets_that_exist_with_its_shapes() {
+        let d = dir("xdmf");
+        let mut sim = amr_run(0);
+        let mut entries = Vec::new();
+        for k in 0..3 {
+            let cells = sim.cell_records();
+            let file = format!("fields_{k}.h5");
+            write_fields(&d.join(&file), sim.time(), sim.cycle(), &cells).expect("dump");
+            entries.push(DumpEntry {
+                t: sim.time(),
+                file,
+                cells: cells.len(),
+            });
+            for _ in 0..5 {
+                sim.step().expect("step");
+            }
+        }
+        let xdmf = d.join("fields.xdmf");
+        write_xdmf(&xdmf, &entries).expect("xdmf");
+        let text = std::fs::read_to_string(&xdmf).expect("read");
+        let opts = roxmltree::ParsingOptions {
+            allow_dtd: true,
+            ..Default::default()
+        };
+        let doc = roxmltree::Document::parse_with_options(&text, opts).expect("well-formed XML");
+        let grids: Vec<_> = doc
+            .descendants()
+            .filter(|n| n.has_tag_name("Grid") && n.attribute("GridType") == Some("Uniform"))
+            .collect();
+        assert_eq!(grids.len(), 3);
+        let mut checked = 0;
+        for item in doc.descendants().filter(|n| n.has_tag_name("DataItem")) {
+            let dims: Vec<usize> = item
+                .attribute("Dimensions")
+                .expect("Dimensions")
+                .split_whitespace()
+                .map(|x| x.parse().expect("a number"))
+                .collect();
+            let (file, data) = item
+                .text()
+                .expect("path")
+                .trim()
+                .split_once(":/")
+                .expect("file:/dataset");
+            let f = hdf5::File::open(d.join(file)).expect("the file exists");
+            let ds = f.dataset(data).expect("the dataset exists");
+            assert_eq!(ds.shape(), dims, "{file}:/{data}");
+            checked += 1;
+        }
+        assert_eq!(checked, 3 * (2 + DUMP_FIELDS.len()));
+        // The quadrilaterals are the leaf cells: their corners enclose each
+        // cell's volume (planar: area per unit depth).
+        let f = hdf5::File::open(d.join("fields_2.h5")).expect("open");
+        let xy: Vec<f64> = f.dataset("xy").and_then(|x| x.read_raw()).expect("xy");
+        let vol: Vec<f64> = f
+            .dataset("volume")
+            .and_then(|x| x.read_raw())
+            .expect("volume");
+        for (k, v) in vol.iter().enumerate() {
+            let q = &xy[8 * k..8 * k + 8];
+            let area = 0.5
+                * ((q[0] * q[3] - q[2] * q[1])
+                    + (q[2] * q[5] - q[4] * q[3])
+                    + (q[4] * q[7] - q[6] * q[5])
+                    + (q[6] * q[1] - q[0] * q[7]));
+            assert!(
+                (area - v).abs() <= 1e-12 * v.abs().max(1e-30),
+                "cell {k}: {area} vs {v}"
+            );
+        }
+        let text = describe(&d.join("fields_2.h5")).expect("describe");
+        assert!(text.contains("cycle 10"), "{text}");
+    }
+}
