@@ -10,6 +10,7 @@
 
 mod alloc_count;
 mod bench;
+mod outputs;
 mod report;
 mod run;
 mod scenes;
@@ -79,6 +80,31 @@ enum Command {
     Scenes,
     /// Measure grind time (wall ns per cell update) on 1 and 2 threads.
     Bench(bench::BenchArgs),
+    /// Summarise a checkpoint or a field dump (time, cycle, levels, patches, fields).
+    Inspect {
+        /// A checkpoint_<cycle>.h5 or fields_<n>.h5 file.
+        file: PathBuf,
+    },
+}
+
+fn inspect(file: &std::path::Path) -> ExitCode {
+    if file.extension().is_some_and(|e| e == "rrd") {
+        eprintln!(
+            "error: {}: Rerun recordings are not in this build yet (they arrive with the recording issue's Rerun part)",
+            file.display()
+        );
+        return ExitCode::from(run::EXIT_INVALID);
+    }
+    match spall_viz::h5::describe(file) {
+        Ok(text) => {
+            print!("{text}");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(run::EXIT_INVALID)
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -91,5 +117,6 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Command::Bench(args) => bench::bench(&args),
+        Command::Inspect { file } => inspect(&file),
     }
 }

@@ -2,13 +2,15 @@
 //! output files, map the outcome to the exit status.
 
 use crate::RunArgs;
+use crate::outputs::Outputs;
 use crate::report::{scene_error, scene_error_text};
 use crate::scenes;
-use crate::steer::{self, LoopConfig, LoopEnd, Observer, Request, Snapshot, Steer};
+use crate::steer::{self, LoopConfig, LoopEnd, Request, Snapshot, Steer};
 use crate::{tui, web};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use spall_solver::{Scene, Simulation, SolverError};
-use spall_viz::{HistoryRow, HistoryWriter, RunInfo, Summary};
+use spall_viz::h5::Checkpoint;
+use spall_viz::{RunInfo, Summary};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -127,9 +129,6 @@ pub fn run(args: &RunArgs) -> ExitCode {
     if args.rerun.is_some() || args.rerun_serve {
         return not_in_build("--rerun / --rerun-serve", "recording");
     }
-    if args.restart.is_some() {
-        return not_in_build("--restart", "recording (HDF5 checkpoints)");
-    }
     if args.threads == Some(0) {
         eprintln!("error: --threads must be at least 1");
         return ExitCode::from(EXIT_INVALID);
@@ -137,6 +136,16 @@ pub fn run(args: &RunArgs) -> ExitCode {
     let (src, scene) = match load(&args.scene, &args.set) {
         Ok(x) => x,
         Err(code) => return code,
+    };
+    let restart = match &args.restart {
+        Some(file) => match read_restart(file, &scene) {
+            Ok(cp) => Some(cp),
+            Err(e) => {
+                eprintln!("error: --restart {}: {e}", file.display());
+                return ExitCode::from(EXIT_INVALID);
+            }
+        },
+        None => None,
     };
     let out = args
         .out
@@ -206,7 +215,7 @@ pub fn run(args: &RunArgs) -> ExitCode {
             .spawn(move || {
                 pool.install(move || {
                     solve(
-                        &src, &scene, &out, threads, &stop, &commands, snapshots, cfg,
+                        &src, &scene, &out, threads, &stop, &commands, snapshots, cfg, restart,
                     )
                 })
             })
@@ -239,6 +248,39 @@ pub fn run(args: &RunArgs) -> ExitCode {
         eprintln!("{line}");
     }
     ExitCode::from(finished.code)
+}
+
+/// Read a checkpoint and check that `scene` is the scene that wrote it (only
+/// `time.t_end`, `time.max_cycles` and `[output]` may differ).
+fn read_restart(file: &Path, scene: &Scene) -> Result<Checkpoint, String> {
+    let cp = spall_viz::h5::read_checkpoint(file).map_err(|e| e.to_string())?;
+    let parse = |text: &str| -> Result<toml::Table, String> {
+        let mut t: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+        if let Some(toml::Value::Table(time)) = t.get_mut("time") {
+            time.remove("t_end");
+            time.remove("max_cycles");
+        }
+        t.remove("output");
+        Ok(t)
+    };
+    let then = parse(&cp.scene).map_err(|e| format!("its scene text does not parse: {e}"))?;
+    let now = parse(&spall_solver::scene::to_toml(scene))?;
+    if then != now {
+        let mut keys: Vec<&String> = then.keys().chain(now.keys()).collect();
+        keys.sort();
+        keys.dedup();
+        let differ: Vec<String> = keys
+            .into_iter()
+            .filter(|k| then.get(*k) != now.get(*k))
+            .map(|k| format!("[{k}]"))
+            .collect();
+        return Err(format!(
+            "it was written by a different scene ({} differ); only time.t_end, time.max_cycles \
+             and [output] may change on a restart",
+            differ.join(", ")
+        ));
+    }
+    Ok(cp)
 }
 
 /// What the solver thread hands back: the exit status and the lines to print
@@ -276,35 +318,6 @@ fn progress(mut watch: watch::Receiver<Arc<Snapshot>>, solver: &std::thread::Joi
     }
 }
 
-/// Writes `history.csv` rows every `every` cycles and keeps the largest cell count.
-struct HistoryObserver {
-    history: HistoryWriter,
-    every: u64,
-    io_time: Duration,
-    max_cells: u64,
-}
-
-impl HistoryObserver {
-    fn record(&mut self, sim: &mut Simulation) -> Result<(), String> {
-        let t = Instant::now();
-        let row = HistoryRow::observe(sim);
-        let r = self.history.write(&row).map_err(|e| e.to_string());
-        self.io_time += t.elapsed();
-        r
-    }
-}
-
-impl Observer for HistoryObserver {
-    fn after_step(&mut self, sim: &mut Simulation) -> Result<(), String> {
-        let cells = sim.hierarchy().cells_per_level().iter().sum::<usize>() as u64;
-        self.max_cells = self.max_cells.max(cells);
-        if sim.cycle().is_multiple_of(self.every) {
-            self.record(sim)?;
-        }
-        Ok(())
-    }
-}
-
 /// The solver thread: build the simulation, run the steering loop, write the
 /// outputs (also after a failure or a quit), publish the final snapshot.
 #[allow(clippy::too_many_arguments)]
@@ -317,6 +330,7 @@ fn solve(
     commands: &mpsc::Receiver<Request>,
     snapshots: watch::Sender<Arc<Snapshot>>,
     cfg: LoopConfig,
+    restart: Option<Checkpoint>,
 ) -> Finished {
     let wall = Instant::now();
     let mut lines = Vec::new();
@@ -327,31 +341,26 @@ fn solve(
         snapshots.send_replace(Arc::new(s));
         Finished { code, lines }
     };
-    let mut sim = match Simulation::from_scene(scene) {
+    let built = match &restart {
+        Some(cp) => Simulation::restore(scene, &cp.state),
+        None => Simulation::from_scene(scene),
+    };
+    let mut sim = match built {
         Ok(s) => s,
         Err(e) => {
             return fail(&snapshots, build_error_lines(src, e), EXIT_INVALID);
         }
     };
-    let t_io = Instant::now();
-    let history = match HistoryWriter::create(&out.join("history.csv"), &sim.probe_columns()) {
-        Ok(h) => h,
+    let mut obs = match Outputs::start(out, scene, &mut sim) {
+        Ok(o) => o,
         Err(e) => return fail(&snapshots, vec![format!("error: {e}")], EXIT_INVALID),
     };
-    let mut obs = HistoryObserver {
-        history,
-        every: scene.output.history_every.max(1),
-        io_time: Duration::ZERO,
-        max_cells: sim.hierarchy().cells_per_level().iter().sum::<usize>() as u64,
-    };
-    let mut io_error = obs.record(&mut sim).err();
-    obs.io_time += t_io.elapsed();
+    let mut io_error = None;
 
-    let end = if io_error.is_some() {
-        LoopEnd::Output(io_error.take().unwrap_or_default())
-    } else {
+    let (end, memory) = {
         let mut steer = Steer::new(&mut sim, cfg.clone(), snapshots.clone());
-        steer.run(commands, stop, &mut obs)
+        let end = steer.run(commands, stop, &mut obs);
+        (end, steer.into_memory())
     };
     let (failure, numerical) = match &end {
         LoopEnd::Completed => (None, false),
@@ -382,10 +391,15 @@ fn solve(
     {
         io_error = Some(e);
     }
+    if io_error.is_none()
+        && let Err(e) = obs.finish(&sim)
+    {
+        io_error = Some(e);
+    }
     let t = Instant::now();
     let mut write_errors = Vec::new();
-    if let Err(e) = obs.history.flush() {
-        write_errors.push(e.to_string());
+    if let Err(e) = obs.flush() {
+        write_errors.push(e);
     }
     if let Err(e) = spall_viz::write_cells(&out.join("cells.csv"), &sim.cell_records()) {
         write_errors.push(e.to_string());
@@ -405,6 +419,7 @@ fn solve(
         threads,
         io_s: obs.io_time.as_secs_f64(),
         max_cells: obs.max_cells,
+        zone_cycles_at_start: restart.as_ref().map_or(0, |c| c.state.zone_cycles),
     };
     let summary = Summary::new(&mut sim, &info);
     if let Err(e) = summary.write(&out.join("summary.json")) {
@@ -432,7 +447,7 @@ fn solve(
         (LoopEnd::Quit | LoopEnd::Interrupted, _) => steer::RunStatus::Stopped,
         _ => steer::RunStatus::Failed,
     };
-    let mut steer = Steer::new(&mut sim, cfg, snapshots);
+    let mut steer = Steer::with_memory(&mut sim, cfg, snapshots, memory);
     steer.publish(status, error);
     Finished { code, lines }
 }

@@ -299,6 +299,11 @@ pub fn channels(title: &str) -> Channels {
 pub trait Observer {
     /// Observe the state after a step; an error stops the run.
     fn after_step(&mut self, sim: &mut Simulation) -> Result<(), String>;
+
+    /// Write a checkpoint now (the `checkpoint` command); the message says where.
+    fn checkpoint(&mut self, _sim: &mut Simulation) -> Result<String, String> {
+        Err("this run writes no files, so no checkpoints".into())
+    }
 }
 
 /// An observer that does nothing.
@@ -356,11 +361,20 @@ pub struct Steer<'a> {
     sim: &'a mut Simulation,
     cfg: LoopConfig,
     paused: bool,
+    memory: Memory,
+    snapshots: watch::Sender<Arc<Snapshot>>,
+}
+
+/// What the loop remembers between snapshots (kept across [`Steer::into_memory`]
+/// and [`Steer::with_memory`], so the final snapshot continues the histories).
+#[derive(Clone, Debug, Default)]
+pub struct Memory {
     history: VecDeque<HistoryPoint>,
     message: Option<String>,
     busy: Duration,
     serial: u64,
-    snapshots: watch::Sender<Arc<Snapshot>>,
+    /// Cell updates when the loop started (a restart continues the count).
+    zone_cycles_at_start: u64,
 }
 
 impl<'a> Steer<'a> {
@@ -370,17 +384,33 @@ impl<'a> Steer<'a> {
         cfg: LoopConfig,
         snapshots: watch::Sender<Arc<Snapshot>>,
     ) -> Self {
+        let memory = Memory {
+            zone_cycles_at_start: sim.zone_cycles(),
+            ..Memory::default()
+        };
+        Self::with_memory(sim, cfg, snapshots, memory)
+    }
+
+    /// Wrap a simulation, continuing an earlier loop's memory.
+    pub fn with_memory(
+        sim: &'a mut Simulation,
+        cfg: LoopConfig,
+        snapshots: watch::Sender<Arc<Snapshot>>,
+        memory: Memory,
+    ) -> Self {
         let paused = cfg.start_paused;
         Steer {
             sim,
             cfg,
             paused,
-            history: VecDeque::new(),
-            message: None,
-            busy: Duration::ZERO,
-            serial: 0,
+            memory,
             snapshots,
         }
+    }
+
+    /// Release the simulation, keeping what the loop remembers.
+    pub fn into_memory(self) -> Memory {
+        self.memory
     }
 
     /// Record a history point and publish a snapshot with this status.
@@ -398,11 +428,11 @@ impl<'a> Steer<'a> {
             energy: audit.now.total(),
             energy_error: audit.relative_error,
         };
-        if self.history.back().map(|p| p.cycle) != Some(point.cycle) {
-            if self.history.len() >= self.cfg.history_len.max(1) {
-                self.history.pop_front();
+        if self.memory.history.back().map(|p| p.cycle) != Some(point.cycle) {
+            if self.memory.history.len() >= self.cfg.history_len.max(1) {
+                self.memory.history.pop_front();
             }
-            self.history.push_back(point);
+            self.memory.history.push_back(point);
         }
         (point.energy, point.energy_error)
     }
@@ -410,7 +440,7 @@ impl<'a> Steer<'a> {
     /// Build a snapshot now (also records a history point).
     pub fn snapshot(&mut self, status: RunStatus, error: Option<String>) -> Snapshot {
         let (energy, energy_error) = self.record_point();
-        self.serial += 1;
+        self.memory.serial += 1;
         let sim = &*self.sim;
         let h = sim.hierarchy();
         let mut boxes = Vec::new();
@@ -422,7 +452,7 @@ impl<'a> Steer<'a> {
             }));
         }
         let base = h.levels[0].domain.cells;
-        let busy = self.busy.as_secs_f64();
+        let busy = self.memory.busy.as_secs_f64();
         let timers = sim.timers();
         let overhead = (timers.regrid + timers.interlevel).as_secs_f64();
         Snapshot {
@@ -451,17 +481,17 @@ impl<'a> Steer<'a> {
             ratio: h.ratio,
             energy_error,
             energy,
-            grind_ns: if sim.zone_cycles() > 0 {
-                1e9 * busy / sim.zone_cycles() as f64
+            grind_ns: if sim.zone_cycles() > self.memory.zone_cycles_at_start {
+                1e9 * busy / (sim.zone_cycles() - self.memory.zone_cycles_at_start) as f64
             } else {
                 0.0
             },
             amr_overhead: if busy > 0.0 { overhead / busy } else { 0.0 },
             busy_s: busy,
-            history: self.history.iter().copied().collect(),
-            message: self.message.clone(),
+            history: self.memory.history.iter().copied().collect(),
+            message: self.memory.message.clone(),
             error,
-            serial: self.serial,
+            serial: self.memory.serial,
         }
     }
 
@@ -476,7 +506,7 @@ impl<'a> Steer<'a> {
     fn step(&mut self, obs: &mut dyn Observer) -> Option<LoopEnd> {
         let started = Instant::now();
         let r = self.sim.step();
-        self.busy += started.elapsed();
+        self.memory.busy += started.elapsed();
         if let Err(e) = r {
             return Some(LoopEnd::Failed {
                 message: e.to_string(),
@@ -609,17 +639,14 @@ impl<'a> Steer<'a> {
                 }
                 let started = Instant::now();
                 let changed = sim.regrid();
-                self.busy += started.elapsed();
+                self.memory.busy += started.elapsed();
                 Ok(format!(
                     "regridded ({}): cells per level {:?}",
                     if changed { "changed" } else { "unchanged" },
                     sim.hierarchy().cells_per_level()
                 ))
             }
-            Command::Checkpoint => Err(
-                "checkpoints are not in this build yet (HDF5 checkpoints arrive with the recording issue)"
-                    .into(),
-            ),
+            Command::Checkpoint => Err("a checkpoint needs the run's outputs".into()),
             Command::Quit => Ok(format!("stopping at cycle {}", sim.cycle())),
         }
     }
@@ -666,7 +693,9 @@ impl<'a> Steer<'a> {
                 let Some(req) = req else { break };
                 changed = true;
                 let quit = req.cmd == Command::Quit;
-                let reply = if req.cmd == Command::Step {
+                let reply = if req.cmd == Command::Checkpoint {
+                    obs.checkpoint(self.sim)
+                } else if req.cmd == Command::Step {
                     if self.sim.finished() {
                         Err("the run has reached its end time".to_string())
                     } else {
@@ -679,7 +708,7 @@ impl<'a> Steer<'a> {
                 } else {
                     self.apply(&req.cmd)
                 };
-                self.message = Some(match &reply {
+                self.memory.message = Some(match &reply {
                     Ok(m) => m.clone(),
                     Err(e) => format!("refused: {e}"),
                 });

@@ -245,7 +245,15 @@ fn every_endpoint_and_command_over_http() {
 
     // Commands this run cannot honour, and bad requests: 400 with a reason.
     refused(&a, &url, r#"{"cmd":"set_advection","on":true}"#, "no ALE");
-    refused(&a, &url, r#"{"cmd":"checkpoint"}"#, "not in this build");
+    let v = ok(&a, &url, r#"{"cmd":"checkpoint"}"#);
+    assert!(out.join("checkpoint_1.h5").exists(), "{v}");
+    assert!(
+        v["message"]
+            .as_str()
+            .unwrap_or("")
+            .contains("checkpoint_1.h5"),
+        "{v}"
+    );
     refused(&a, &url, "{not json", "invalid JSON");
     refused(&a, &url, r#"["pause"]"#, "JSON object");
     refused(&a, &url, r#"{"command":"pause"}"#, "missing \"cmd\"");

@@ -76,6 +76,10 @@ pub struct RunState {
     pub dt_last: f64,
     /// Next step (µs).
     pub dt_next: f64,
+    /// The stable step the last step found (µs).
+    pub dt_stable: f64,
+    /// The end time of the run that wrote the state (µs).
+    pub t_end: f64,
     /// Energy at t = 0.
     pub initial_energy: f64,
     /// Largest |E| seen.
@@ -153,7 +157,7 @@ fn mismatch(what: String) -> SolverError {
     SolverError::Restart(what)
 }
 
-fn put(dst: &mut Vec<f64>, src: &[f64], what: &str, at: &str) -> Result<(), SolverError> {
+fn put(dst: &mut [f64], src: &[f64], what: &str, at: &str) -> Result<(), SolverError> {
     if dst.len() != src.len() {
         return Err(mismatch(format!(
             "{at}: {what} has {} values, this scene's patch needs {}",
@@ -256,6 +260,8 @@ impl Simulation {
             cycle: self.cycle,
             dt_last: self.dt_last,
             dt_next: self.dt_next,
+            dt_stable: self.dt_stable,
+            t_end: self.control.t_end,
             initial_energy: self.initial_energy,
             max_energy: self.max_energy,
             initial_mass: self.initial_mass,
@@ -382,7 +388,13 @@ impl Simulation {
         sim.t = state.t;
         sim.cycle = state.cycle;
         sim.dt_last = state.dt_last;
-        sim.dt_next = state.dt_next;
+        sim.dt_stable = state.dt_stable;
+        sim.dt_next = if state.t_end == sim.control.t_end {
+            state.dt_next
+        } else {
+            // A continuation to another end time: the next step is fitted to it.
+            sim.next_step(state.dt_stable, state.dt_last)
+        };
         sim.initial_energy = state.initial_energy;
         sim.max_energy = state.max_energy;
         sim.initial_mass = state.initial_mass;
@@ -461,6 +473,31 @@ mod tests {
             17,
             400,
         );
+    }
+
+    #[test]
+    fn a_restart_with_a_later_end_time_continues() {
+        let short = crate::scene::load(IMPACT, &["time.t_end=3.0".to_string()]).expect("scene");
+        let mut sim = Simulation::from_scene(&short).expect("build");
+        run_to(&mut sim, u64::MAX);
+        assert!(sim.reached_end());
+        let state = sim.run_state();
+        let long = crate::scene::load(IMPACT, &["time.t_end=6.0".to_string()]).expect("scene");
+        let mut more = Simulation::restore(&long, &state).expect("restore");
+        assert!(
+            more.dt_next() > 0.1 * state.dt_last,
+            "{} vs {}",
+            more.dt_next(),
+            state.dt_last
+        );
+        run_to(&mut more, u64::MAX);
+        assert!(more.reached_end() && (more.time() - 6.0).abs() < 1e-12);
+        // Close to a run straight to 6 us (the step sequence near 3 us and so
+        // the regrid times differ: 0.15% in max eps_p here).
+        let mut whole = Simulation::from_scene(&long).expect("build");
+        run_to(&mut whole, u64::MAX);
+        let (a, b) = (more.maxima().eps_p, whole.maxima().eps_p);
+        assert!((a - b).abs() < 5e-3 * b, "{a} vs {b}");
     }
 
     #[test]

@@ -178,6 +178,8 @@ pub struct Simulation {
     pub(crate) cycle: u64,
     pub(crate) dt_last: f64,
     pub(crate) dt_next: f64,
+    /// The stable step the last step found (before growth and end-time limits).
+    pub(crate) dt_stable: f64,
     pub(crate) dt_limit: (DtLimit, usize, usize),
     pub(crate) amr: AmrParams,
     pub(crate) boundaries: Boundaries,
@@ -270,15 +272,8 @@ impl Simulation {
         self.dt_limit = (outcome.limit.0, outcome.limit.1, outcome.limit.2);
         self.timers.interlevel += outcome.interlevel;
         let limit = self.comm.min(outcome.stable);
-        let mut next = limit.min(self.control.growth * dt).min(self.control.dt_max);
-        let remaining = self.control.t_end - self.t;
-        if next > remaining {
-            next = remaining;
-        } else if remaining < 1.3 * next {
-            // Split the rest into two even steps rather than leave a sliver.
-            next = 0.5 * remaining;
-        }
-        self.dt_next = next;
+        self.dt_stable = limit;
+        self.dt_next = self.next_step(limit, dt);
         self.timers.lagrange += started.elapsed() - outcome.interlevel;
         if self.amr.enabled
             && self.amr.max_levels > 1
@@ -288,6 +283,22 @@ impl Simulation {
             self.regrid();
         }
         Ok(())
+    }
+
+    /// The step after one of `dt` whose stable limit is `stable`: limited by
+    /// the growth factor and `dt_max`, and fitted to the time left.
+    pub(crate) fn next_step(&self, stable: f64, dt: f64) -> f64 {
+        let mut next = stable
+            .min(self.control.growth * dt)
+            .min(self.control.dt_max);
+        let remaining = self.control.t_end - self.t;
+        if next > remaining {
+            next = remaining;
+        } else if remaining < 1.3 * next {
+            // Split the rest into two even steps rather than leave a sliver.
+            next = 0.5 * remaining;
+        }
+        next
     }
 
     /// Regrid the levels above the base now (also the workbench's "regrid now").

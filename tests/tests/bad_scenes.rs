@@ -212,8 +212,6 @@ fn not_yet_built_capabilities_are_refused_not_ignored() {
     let base = scene_text("verify/sod.toml");
     for (o, key) in [
         ("ale.enabled=true", "ale.enabled"),
-        ("output.checkpoint_every=1.0", "output.checkpoint_every"),
-        ("output.fields_every=1.0", "output.fields_every"),
         (
             "material.0.failure={kind='johnson_cook', d1=0.5, d2=0, d3=0, d4=0, d5=0}",
             "material[0].failure",
@@ -222,5 +220,13 @@ fn not_yet_built_capabilities_are_refused_not_ignored() {
         let i = issue(&base, &[o]);
         assert_eq!(i.key, key);
         assert!(i.reason.contains("not in this build"), "{}", i.reason);
+    }
+    for (o, key) in [
+        ("output.checkpoint_every=0.0", "output.checkpoint_every"),
+        ("output.fields_every=-1.0", "output.fields_every"),
+    ] {
+        let i = issue(&base, &[o]);
+        assert_eq!(i.key, key);
+        assert!(i.reason.contains("positive"), "{}", i.reason);
     }
 }

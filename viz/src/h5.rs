@@ -181,6 +181,8 @@ pub fn write_checkpoint(path: &Path, state: &RunState, scene_toml: &str) -> Resu
             ("t", state.t),
             ("dt_last", state.dt_last),
             ("dt_next", state.dt_next),
+            ("dt_stable", state.dt_stable),
+            ("t_end", state.t_end),
             ("initial_energy", state.initial_energy),
             ("max_energy", state.max_energy),
             ("initial_mass", state.initial_mass),
@@ -305,7 +307,7 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, VizError> {
     for l in 0..nlev {
         let g = r.group(&f, &format!("level_{l}"))?;
         let flat: Vec<i64> = r.data(&g, "boxes")?;
-        if flat.len() % 4 != 0 {
+        if !flat.len().is_multiple_of(4) {
             return Err(h5err(path, format!("level_{l}/boxes is not [n, 4]")));
         }
         let boxes: Vec<IBox<2>> = flat
@@ -347,6 +349,8 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, VizError> {
         cycle: r.attr_u64(&f, "cycle")?,
         dt_last: r.attr_f64(&f, "dt_last")?,
         dt_next: r.attr_f64(&f, "dt_next")?,
+        dt_stable: r.attr_f64(&f, "dt_stable")?,
+        t_end: r.attr_f64(&f, "t_end")?,
         initial_energy: r.attr_f64(&f, "initial_energy")?,
         max_energy: r.attr_f64(&f, "max_energy")?,
         initial_mass: r.attr_f64(&f, "initial_mass")?,

@@ -363,6 +363,8 @@ pub struct RunInfo {
     pub io_s: f64,
     /// Most cells at any time.
     pub max_cells: u64,
+    /// Cell updates already done when this process started (a restart).
+    pub zone_cycles_at_start: u64,
 }
 
 impl Summary {
@@ -376,8 +378,10 @@ impl Summary {
         let final_cells = per_level.iter().sum::<u64>();
         let timers = sim.timers();
         let zc = sim.zone_cycles();
-        let grind = if zc > 0 {
-            timers.lagrange.as_secs_f64() * 1e9 / zc as f64
+        // This process's updates: a restart continues the count of the run.
+        let own = zc.saturating_sub(info.zone_cycles_at_start);
+        let grind = if own > 0 {
+            timers.lagrange.as_secs_f64() * 1e9 / own as f64
         } else {
             0.0
         };

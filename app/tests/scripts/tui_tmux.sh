@@ -62,7 +62,8 @@ expect "(AMR regrid on)"
 key g
 expect "regridded"
 key c
-expect "refused: checkpoints are not in this build yet"
+expect "checkpoint written"
+test -s "$out/checkpoint_2.h5" || { echo "FAIL: no checkpoint_2.h5" >&2; exit 1; }
 key '?'
 expect "write a checkpoint now"
 key Escape

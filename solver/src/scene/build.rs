@@ -542,6 +542,7 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
         cycle: 0,
         dt_last: 0.0,
         dt_next: dt0,
+        dt_stable: stable,
         dt_limit: limit,
         amr,
         boundaries,

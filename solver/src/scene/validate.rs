@@ -497,17 +497,15 @@ pub fn validate(s: &Scene) -> R {
     if o.history_every == 0 {
         return err("output.history_every", "must be >= 1");
     }
-    if o.fields_every.is_some() {
-        return err(
-            "output.fields_every",
-            "HDF5 field dumps are not in this build yet (they arrive with the recording issue)",
-        );
-    }
-    if o.checkpoint_every.is_some() {
-        return err(
-            "output.checkpoint_every",
-            "HDF5 checkpoints are not in this build yet (they arrive with the recording issue)",
-        );
+    for (name, v) in [
+        ("output.fields_every", &o.fields_every),
+        ("output.checkpoint_every", &o.checkpoint_every),
+    ] {
+        if let Some(q) = v
+            && !(q.get() > 0.0 && q.get().is_finite())
+        {
+            return err(name, "must be a positive time (us between files)");
+        }
     }
     let mut probes = HashSet::new();
     for (k, p) in o.probe.iter().enumerate() {

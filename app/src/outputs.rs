@@ -1,0 +1,188 @@
+//! The files a run writes while it steps (CONTRACT §4): `history.csv` rows
+//! every `history_every` cycles, `checkpoint_<cycle>.h5` every
+//! `checkpoint_every` µs (and on the `checkpoint` command), `fields_<n>.h5`
+//! every `fields_every` µs with `fields.xdmf` rewritten after each dump.
+
+use crate::steer::Observer;
+use spall_solver::{Scene, Simulation};
+use spall_viz::h5::{DumpEntry, write_checkpoint, write_fields, write_xdmf};
+use spall_viz::{HistoryRow, HistoryWriter};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// A periodic schedule in simulated time.
+#[derive(Clone, Copy, Debug)]
+struct Every {
+    every: f64,
+    next: f64,
+}
+
+impl Every {
+    /// The first due time strictly after `t`.
+    fn after(every: f64, t: f64) -> Self {
+        let k = (t / every * (1.0 + 1e-12)).floor() + 1.0;
+        Every {
+            every,
+            next: k * every,
+        }
+    }
+
+    /// Whether a file is due at `t`; advances the schedule past `t`.
+    fn due(&mut self, t: f64) -> bool {
+        if t < self.next * (1.0 - 1e-12) {
+            return false;
+        }
+        *self = Every::after(self.every, t);
+        true
+    }
+}
+
+/// The run's output files.
+pub struct Outputs {
+    out: PathBuf,
+    history: HistoryWriter,
+    history_every: u64,
+    scene_toml: String,
+    checkpoints: Option<Every>,
+    fields: Option<Every>,
+    dumps: Vec<DumpEntry>,
+    /// Time spent writing files.
+    pub io_time: Duration,
+    /// Largest number of cells seen.
+    pub max_cells: u64,
+    /// Checkpoints written (paths).
+    pub written: Vec<PathBuf>,
+}
+
+impl Outputs {
+    /// Create `history.csv` and the schedules; write the first history row and,
+    /// when field dumps are asked for, the first dump.
+    pub fn start(out: &Path, scene: &Scene, sim: &mut Simulation) -> Result<Outputs, String> {
+        let started = Instant::now();
+        let history = HistoryWriter::create(&out.join("history.csv"), &sim.probe_columns())
+            .map_err(|e| e.to_string())?;
+        let t = sim.time();
+        let mut o = Outputs {
+            out: out.to_path_buf(),
+            history,
+            history_every: scene.output.history_every.max(1),
+            scene_toml: spall_solver::scene::to_toml(scene),
+            checkpoints: scene
+                .output
+                .checkpoint_every
+                .map(|q| Every::after(q.get(), t)),
+            fields: scene.output.fields_every.map(|q| Every::after(q.get(), t)),
+            dumps: Vec::new(),
+            io_time: Duration::ZERO,
+            max_cells: sim.hierarchy().cells_per_level().iter().sum::<usize>() as u64,
+            written: Vec::new(),
+        };
+        o.record(sim)?;
+        if o.fields.is_some() {
+            o.dump(sim)?;
+        }
+        o.io_time += started.elapsed();
+        Ok(o)
+    }
+
+    /// Write a history row now.
+    pub fn record(&mut self, sim: &mut Simulation) -> Result<(), String> {
+        let t = Instant::now();
+        let row = HistoryRow::observe(sim);
+        let r = self.history.write(&row).map_err(|e| e.to_string());
+        self.io_time += t.elapsed();
+        r
+    }
+
+    /// Flush `history.csv`.
+    pub fn flush(&mut self) -> Result<(), String> {
+        self.history.flush().map_err(|e| e.to_string())
+    }
+
+    /// Write `checkpoint_<cycle>.h5` now.
+    pub fn write_checkpoint(&mut self, sim: &Simulation) -> Result<PathBuf, String> {
+        let t = Instant::now();
+        let path = self.out.join(format!("checkpoint_{}.h5", sim.cycle()));
+        let r = write_checkpoint(&path, &sim.run_state(), &self.scene_toml)
+            .map(|()| path.clone())
+            .map_err(|e| e.to_string());
+        self.io_time += t.elapsed();
+        if r.is_ok() {
+            self.written.push(path);
+        }
+        r
+    }
+
+    /// Write the next `fields_<n>.h5` and rewrite `fields.xdmf`.
+    pub fn dump(&mut self, sim: &Simulation) -> Result<(), String> {
+        let t = Instant::now();
+        let cells = sim.cell_records();
+        let file = format!("fields_{}.h5", self.dumps.len());
+        write_fields(&self.out.join(&file), sim.time(), sim.cycle(), &cells)
+            .map_err(|e| e.to_string())?;
+        self.dumps.push(DumpEntry {
+            t: sim.time(),
+            file,
+            cells: cells.len(),
+        });
+        write_xdmf(&self.out.join("fields.xdmf"), &self.dumps).map_err(|e| e.to_string())?;
+        self.io_time += t.elapsed();
+        Ok(())
+    }
+
+    /// At the end of a run: a last field dump unless one was just written.
+    pub fn finish(&mut self, sim: &Simulation) -> Result<(), String> {
+        if self.fields.is_some() && self.dumps.last().is_none_or(|d| d.t < sim.time()) {
+            self.dump(sim)?;
+        }
+        Ok(())
+    }
+}
+
+impl Observer for Outputs {
+    fn after_step(&mut self, sim: &mut Simulation) -> Result<(), String> {
+        let cells = sim.hierarchy().cells_per_level().iter().sum::<usize>() as u64;
+        self.max_cells = self.max_cells.max(cells);
+        if sim.cycle().is_multiple_of(self.history_every) {
+            self.record(sim)?;
+        }
+        let t = sim.time();
+        if self.checkpoints.as_mut().is_some_and(|c| c.due(t)) {
+            self.write_checkpoint(sim)?;
+        }
+        if self.fields.as_mut().is_some_and(|f| f.due(t)) {
+            self.dump(sim)?;
+        }
+        Ok(())
+    }
+
+    fn checkpoint(&mut self, sim: &mut Simulation) -> Result<String, String> {
+        self.write_checkpoint(sim)
+            .map(|p| format!("checkpoint written: {}", p.display()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn schedules_fire_once_per_interval_and_resume_after_a_restart() {
+        let mut e = Every::after(1.0, 0.0);
+        let mut fired = Vec::new();
+        let mut t = 0.0;
+        while t < 5.05 {
+            t += 0.3;
+            if e.due(t) {
+                fired.push((t * 10.0f64).round() / 10.0);
+            }
+        }
+        assert_eq!(fired, vec![1.2, 2.1, 3.0, 4.2, 5.1]);
+        // Restarted at t = 2.1: the next file is due at 3.
+        let e = Every::after(1.0, 2.1);
+        assert_eq!(e.next, 3.0);
+        // Exactly on a due time counts as past it.
+        let e = Every::after(0.5, 1.0);
+        assert_eq!(e.next, 1.5);
+    }
+}

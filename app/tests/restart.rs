@@ -1,0 +1,242 @@
+//! Checkpoints and restart through the command line (CONTRACT §2, §4):
+//! `--restart` ends bit-identical to an uninterrupted run, with and without
+//! AMR; corrupt, truncated, foreign and mismatched checkpoints exit 2 with the
+//! reason; field dumps come with an XDMF series; `spall inspect` summarises.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn spall(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_spall"))
+        .args(args)
+        .output()
+        .expect("spall runs")
+}
+
+fn inputs(rel: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../inputs")
+        .join(rel)
+        .to_string_lossy()
+        .into_owned()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("spall-restart-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn run(out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "run".to_string(),
+        inputs("paper/impact_2d.toml"),
+        "--headless".into(),
+        "--threads".into(),
+        "1".into(),
+        "--out".into(),
+        out.to_string_lossy().into_owned(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    spall(&refs)
+}
+
+fn checkpoints(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<(u64, PathBuf)> = std::fs::read_dir(dir)
+        .expect("out dir")
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter_map(|p| {
+            let n = p.file_name()?.to_str()?;
+            let c = n
+                .strip_prefix("checkpoint_")?
+                .strip_suffix(".h5")?
+                .parse()
+                .ok()?;
+            Some((c, p))
+        })
+        .collect();
+    v.sort();
+    v.into_iter().map(|(_, p)| p).collect()
+}
+
+fn same_file(a: &Path, b: &Path) {
+    let (x, y) = (
+        std::fs::read(a).expect("first"),
+        std::fs::read(b).expect("second"),
+    );
+    assert!(x == y, "{} and {} differ", a.display(), b.display());
+}
+
+fn check_restart(name: &str, set: &[&str]) {
+    let whole = tmp(&format!("{name}-whole"));
+    let mut args: Vec<&str> = vec!["--set", "output.checkpoint_every=10.0"];
+    for s in set {
+        args.extend(["--set", s]);
+    }
+    let o = run(&whole, &args);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let cps = checkpoints(&whole);
+    assert!(cps.len() >= 3, "{cps:?}");
+    // Continue from the first checkpoint (t = 10 us) in a fresh directory.
+    let resumed = tmp(&format!("{name}-resumed"));
+    let cp = cps[0].to_string_lossy().into_owned();
+    let mut args2: Vec<&str> = vec!["--restart", &cp];
+    for s in set {
+        args2.extend(["--set", s]);
+    }
+    let o = run(&resumed, &args2);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    same_file(&whole.join("cells.csv"), &resumed.join("cells.csv"));
+    same_file(&whole.join("nodes.csv"), &resumed.join("nodes.csv"));
+    let s: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(resumed.join("summary.json")).expect("summary"),
+    )
+    .expect("JSON");
+    assert_eq!(s["status"], "completed");
+    let w: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(whole.join("summary.json")).expect("summary"),
+    )
+    .expect("JSON");
+    assert_eq!(s["cycles"], w["cycles"]);
+    assert_eq!(s["zone_cycles"], w["zone_cycles"]);
+    assert_eq!(s["energy"], w["energy"]);
+}
+
+#[test]
+fn a_restarted_amr_run_ends_bit_identical() {
+    check_restart("amr", &[]);
+}
+
+#[test]
+fn a_restarted_single_level_run_ends_bit_identical() {
+    check_restart("uniform", &["amr.max_levels=1", "mesh.cells=[8,24]"]);
+}
+
+#[test]
+fn bad_checkpoints_exit_2_with_the_reason() {
+    let d = tmp("bad");
+    let o = run(
+        &d,
+        &[
+            "--set",
+            "output.checkpoint_every=10.0",
+            "--set",
+            "time.t_end=10.0",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(0));
+    let good = checkpoints(&d).pop().expect("a checkpoint");
+    let bytes = std::fs::read(&good).expect("read");
+    let cut = d.join("truncated.h5");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).expect("write");
+    let junk = d.join("junk.h5");
+    std::fs::write(&junk, b"\x89HDF\r\n\x1a\n but then nothing").expect("write");
+    let dump = d.join("fields.h5");
+    let dumps = tmp("dump");
+    let o = run(
+        &dumps,
+        &[
+            "--set",
+            "output.fields_every=5.0",
+            "--set",
+            "time.t_end=5.0",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(0));
+    std::fs::copy(dumps.join("fields_0.h5"), &dump).expect("copy");
+    for (file, why) in [
+        (cut.clone(), "not a readable HDF5 file"),
+        (junk.clone(), "not a readable HDF5 file"),
+        (dump.clone(), "not a checkpoint"),
+        (d.join("missing.h5"), "no such file"),
+    ] {
+        let out = tmp("bad-out");
+        let f = file.to_string_lossy().into_owned();
+        let o = run(&out, &["--restart", &f]);
+        assert_eq!(o.status.code(), Some(2), "{f}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(&format!("--restart {f}")), "{err}");
+        assert!(err.contains(why), "{f}: {err}");
+        assert!(!out.join("summary.json").exists(), "nothing runs");
+    }
+    // A checkpoint of another scene.
+    let f = good.to_string_lossy().into_owned();
+    let o = run(
+        &tmp("other"),
+        &["--restart", &f, "--set", "material.0.strength.a=0.005"],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("different scene") && err.contains("[material]"),
+        "{err}"
+    );
+    // A longer end time is a continuation, not a different scene.
+    let o = run(
+        &tmp("longer"),
+        &["--restart", &f, "--set", "time.t_end=12.0"],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+#[test]
+fn field_dumps_come_with_an_xdmf_series_and_inspect_summarises_files() {
+    let d = tmp("fields");
+    let o = run(
+        &d,
+        &[
+            "--set",
+            "output.fields_every=10.0",
+            "--set",
+            "output.checkpoint_every=15.0",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(0));
+    for k in 0..4 {
+        assert!(d.join(format!("fields_{k}.h5")).exists(), "fields_{k}.h5");
+    }
+    assert!(!d.join("fields_4.h5").exists(), "t = 0, 10, 20, 30 only");
+    let xdmf = std::fs::read_to_string(d.join("fields.xdmf")).expect("xdmf");
+    assert_eq!(xdmf.matches("GridType=\"Uniform\"").count(), 4);
+    assert!(xdmf.contains("fields_3.h5:/xy"));
+    let cp = checkpoints(&d);
+    assert_eq!(cp.len(), 2, "t = 15 and 30: {cp:?}");
+    let o = spall(&["inspect", &cp[0].to_string_lossy()]);
+    assert_eq!(o.status.code(), Some(0));
+    let text = String::from_utf8_lossy(&o.stdout);
+    for want in [
+        "spall checkpoint",
+        "levels: 3",
+        "level 2:",
+        "cell_density",
+        "steering: regridding on",
+    ] {
+        assert!(text.contains(want), "{want}: {text}");
+    }
+    let o = spall(&["inspect", &d.join("fields_2.h5").to_string_lossy()]);
+    assert_eq!(o.status.code(), Some(0));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("field dump") && text.contains("t = 2.0"),
+        "{text}"
+    );
+    let o = spall(&["inspect", &d.join("summary.json").to_string_lossy()]);
+    assert_eq!(o.status.code(), Some(2));
+}
