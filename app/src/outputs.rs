@@ -6,6 +6,7 @@
 use crate::steer::Observer;
 use spall_solver::{Scene, Simulation};
 use spall_viz::h5::{DumpEntry, write_checkpoint, write_fields, write_xdmf};
+use spall_viz::plots::{PlotSeries, write_plots};
 use spall_viz::{HistoryRow, HistoryWriter};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -52,6 +53,8 @@ pub struct Outputs {
     pub max_cells: u64,
     /// Checkpoints written (paths).
     pub written: Vec<PathBuf>,
+    /// What the end-of-run plots draw.
+    series: PlotSeries,
 }
 
 impl Outputs {
@@ -76,6 +79,7 @@ impl Outputs {
             io_time: Duration::ZERO,
             max_cells: sim.hierarchy().cells_per_level().iter().sum::<usize>() as u64,
             written: Vec::new(),
+            series: PlotSeries::default(),
         };
         o.record(sim)?;
         if o.fields.is_some() {
@@ -89,6 +93,17 @@ impl Outputs {
     pub fn record(&mut self, sim: &mut Simulation) -> Result<(), String> {
         let t = Instant::now();
         let row = HistoryRow::observe(sim);
+        if self.series.t.last().is_none_or(|&t| row.t > t) {
+            self.series.push(
+                row.t,
+                row.kinetic,
+                row.internal,
+                row.kinetic + row.internal - row.boundary_work,
+                row.dt,
+                row.max_eps_p,
+                sim.hierarchy().cells_per_level(),
+            );
+        }
         let r = self.history.write(&row).map_err(|e| e.to_string());
         self.io_time += t.elapsed();
         r
@@ -136,6 +151,18 @@ impl Outputs {
             self.dump(sim)?;
         }
         Ok(())
+    }
+
+    /// The PNG plots of the history (`history_*.png`), when there are at least
+    /// two points to draw.
+    pub fn plots(&mut self) -> Result<Vec<PathBuf>, String> {
+        if self.series.len() < 2 {
+            return Ok(Vec::new());
+        }
+        let t = Instant::now();
+        let r = write_plots(&self.out, &self.series).map_err(|e| e.to_string());
+        self.io_time += t.elapsed();
+        r
     }
 }
 

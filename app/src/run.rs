@@ -401,6 +401,11 @@ fn solve(
     if let Err(e) = obs.flush() {
         write_errors.push(e);
     }
+    // The plots are a convenience: a machine without fonts still gets every
+    // contract file and a clean exit status.
+    if let Err(e) = obs.plots() {
+        lines.push(format!("warning: no history plots: {e}"));
+    }
     if let Err(e) = spall_viz::write_cells(&out.join("cells.csv"), &sim.cell_records()) {
         write_errors.push(e.to_string());
     }

@@ -93,6 +93,14 @@ tip.x,tip.y,tip.u,tip.v,foot.x,foot.y,foot.u,foot.v,centre.p,centre.rho,centre.e
     for k in ["failed_cells", "first_failure_time", "fragments"] {
         assert!(s["failure"].get(k).is_some(), "failure.{k}");
     }
+    // The end-of-run plots of the history.
+    for name in ["energy", "dt", "eps_p", "cells"] {
+        let png = std::fs::read(out.join(format!("history_{name}.png"))).expect("plot written");
+        assert!(
+            png.starts_with(b"\x89PNG\r\n\x1a\n") && png.len() > 20_000,
+            "history_{name}.png"
+        );
+    }
 }
 
 #[test]

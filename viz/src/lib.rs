@@ -5,6 +5,7 @@
 //! (a temporary file, then a rename), so a crash never leaves half a summary.
 
 pub mod h5;
+pub mod plots;
 
 use serde::Serialize;
 use spall_solver::Simulation;
@@ -28,6 +29,14 @@ pub enum VizError {
     /// An HDF5 file could not be written or read (or is not spall's).
     #[error("{path}: {what}")]
     Hdf5 {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        what: String,
+    },
+    /// A plot could not be drawn or written.
+    #[error("cannot draw {path}: {what}")]
+    Plot {
         /// The file.
         path: PathBuf,
         /// What went wrong.
