@@ -50,9 +50,18 @@ pub struct RunArgs {
     /// Record the run to a Rerun .rrd file.
     #[arg(long, value_name = "FILE.rrd")]
     pub rerun: Option<PathBuf>,
-    /// Serve the Rerun web viewer and stream to it.
+    /// Serve the Rerun web viewer and stream to it (127.0.0.1, see --rerun-web-port).
     #[arg(long)]
     pub rerun_serve: bool,
+    /// HTTP port of the served Rerun web viewer.
+    #[arg(long, value_name = "PORT", default_value_t = 9090)]
+    pub rerun_web_port: u16,
+    /// gRPC port the served web viewer reads the recording from.
+    #[arg(long, value_name = "PORT", default_value_t = 9876)]
+    pub rerun_grpc_port: u16,
+    /// Stream to an already running Rerun viewer (default rerun+http://127.0.0.1:9876/proxy).
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "rerun+http://127.0.0.1:9876/proxy")]
+    pub rerun_connect: Option<String>,
     /// Serve the web page and JSON API on ADDR (default bind 127.0.0.1).
     #[arg(long, value_name = "ADDR")]
     pub web: Option<String>,
@@ -80,7 +89,7 @@ enum Command {
     Scenes,
     /// Measure grind time (wall ns per cell update) on 1 and 2 threads.
     Bench(bench::BenchArgs),
-    /// Summarise a checkpoint or a field dump (time, cycle, levels, patches, fields).
+    /// Summarise a checkpoint, a field dump or a Rerun recording (time, cycle, levels, patches, fields).
     Inspect {
         /// A checkpoint_<cycle>.h5 or fields_<n>.h5 file.
         file: PathBuf,
@@ -88,14 +97,12 @@ enum Command {
 }
 
 fn inspect(file: &std::path::Path) -> ExitCode {
-    if file.extension().is_some_and(|e| e == "rrd") {
-        eprintln!(
-            "error: {}: Rerun recordings are not in this build yet (they arrive with the recording issue's Rerun part)",
-            file.display()
-        );
-        return ExitCode::from(run::EXIT_INVALID);
-    }
-    match spall_viz::h5::describe(file) {
+    let r = if file.extension().is_some_and(|e| e == "rrd") {
+        spall_viz::record::describe_rrd(file)
+    } else {
+        spall_viz::h5::describe(file)
+    };
+    match r {
         Ok(text) => {
             print!("{text}");
             ExitCode::SUCCESS

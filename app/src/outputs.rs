@@ -7,6 +7,7 @@ use crate::steer::Observer;
 use spall_solver::{Scene, Simulation};
 use spall_viz::h5::{DumpEntry, write_checkpoint, write_fields, write_xdmf};
 use spall_viz::plots::{PlotSeries, write_plots};
+use spall_viz::record::Recorder;
 use spall_viz::{HistoryRow, HistoryWriter};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -55,12 +56,19 @@ pub struct Outputs {
     pub written: Vec<PathBuf>,
     /// What the end-of-run plots draw.
     series: PlotSeries,
+    /// The Rerun recording and its frame schedule.
+    recorder: Option<(Recorder, Every)>,
 }
 
 impl Outputs {
     /// Create `history.csv` and the schedules; write the first history row and,
     /// when field dumps are asked for, the first dump.
-    pub fn start(out: &Path, scene: &Scene, sim: &mut Simulation) -> Result<Outputs, String> {
+    pub fn start(
+        out: &Path,
+        scene: &Scene,
+        sim: &mut Simulation,
+        recorder: Option<Recorder>,
+    ) -> Result<Outputs, String> {
         let started = Instant::now();
         let history = HistoryWriter::create(&out.join("history.csv"), &sim.probe_columns())
             .map_err(|e| e.to_string())?;
@@ -80,7 +88,15 @@ impl Outputs {
             max_cells: sim.hierarchy().cells_per_level().iter().sum::<usize>() as u64,
             written: Vec::new(),
             series: PlotSeries::default(),
+            recorder: recorder.map(|r| {
+                let every = scene
+                    .output
+                    .rerun_every
+                    .map_or(sim.t_end() / 100.0, |q| q.get());
+                (r, Every::after(every, t))
+            }),
         };
+        o.frame(sim)?;
         o.record(sim)?;
         if o.fields.is_some() {
             o.dump(sim)?;
@@ -105,6 +121,36 @@ impl Outputs {
             );
         }
         let r = self.history.write(&row).map_err(|e| e.to_string());
+        if let Some((rec, _)) = self.recorder.as_mut() {
+            let h = sim.hierarchy();
+            let scalars = vec![
+                ("scalars/energy/kinetic", row.kinetic),
+                ("scalars/energy/internal", row.internal),
+                ("scalars/energy/total", row.kinetic + row.internal),
+                ("scalars/dt", row.dt),
+                ("scalars/max_eps_p", row.max_eps_p),
+                ("scalars/cells", row.cells as f64),
+                (
+                    "scalars/patches",
+                    h.patches_per_level().iter().sum::<usize>() as f64,
+                ),
+                // Connected bodies of unfailed cells: one until failure exists.
+                ("scalars/fragments", 1.0),
+            ];
+            rec.scalars(row.t, row.cycle, scalars)
+                .map_err(|e| e.to_string())?;
+        }
+        self.io_time += t.elapsed();
+        r
+    }
+
+    /// Log a Rerun frame (patches, mesh, fields) now, when recording.
+    pub fn frame(&mut self, sim: &Simulation) -> Result<(), String> {
+        let t = Instant::now();
+        let r = match self.recorder.as_mut() {
+            Some((rec, _)) => rec.frame(sim).map_err(|e| e.to_string()),
+            None => Ok(()),
+        };
         self.io_time += t.elapsed();
         r
     }
@@ -150,7 +196,23 @@ impl Outputs {
         if self.fields.is_some() && self.dumps.last().is_none_or(|d| d.t < sim.time()) {
             self.dump(sim)?;
         }
+        if let Some((rec, every)) = self.recorder.as_mut() {
+            let t = Instant::now();
+            // The last frame, unless the schedule just wrote it.
+            let just = (every.next - every.every - sim.time()).abs() <= 1e-9 * every.every;
+            if !just {
+                rec.frame(sim).map_err(|e| e.to_string())?;
+            }
+            rec.flush().map_err(|e| e.to_string())?;
+            self.io_time += t.elapsed();
+        }
         Ok(())
+    }
+
+    /// Hand over the recorder (its servers must outlive the run when the
+    /// web viewer is served).
+    pub fn take_recorder(&mut self) -> Option<Recorder> {
+        self.recorder.take().map(|(r, _)| r)
     }
 
     /// The PNG plots of the history (`history_*.png`), when there are at least
@@ -179,6 +241,9 @@ impl Observer for Outputs {
         }
         if self.fields.as_mut().is_some_and(|f| f.due(t)) {
             self.dump(sim)?;
+        }
+        if self.recorder.as_mut().is_some_and(|(_, e)| e.due(t)) {
+            self.frame(sim)?;
         }
         Ok(())
     }

@@ -10,6 +10,7 @@ use crate::{tui, web};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use spall_solver::{Scene, Simulation, SolverError};
 use spall_viz::h5::Checkpoint;
+use spall_viz::record::{Recorder, RecorderConfig, ServeConfig};
 use spall_viz::{RunInfo, Summary};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -119,16 +120,8 @@ fn build_error_lines(src: &SceneText, e: SolverError) -> Vec<String> {
     }
 }
 
-fn not_in_build(flag: &str, issue: &str) -> ExitCode {
-    eprintln!("error: {flag} is not in this build yet (it arrives with the {issue} issue)");
-    ExitCode::from(EXIT_INVALID)
-}
-
 /// `spall run`.
 pub fn run(args: &RunArgs) -> ExitCode {
-    if args.rerun.is_some() || args.rerun_serve {
-        return not_in_build("--rerun / --rerun-serve", "recording");
-    }
     if args.threads == Some(0) {
         eprintln!("error: --threads must be at least 1");
         return ExitCode::from(EXIT_INVALID);
@@ -179,6 +172,36 @@ pub fn run(args: &RunArgs) -> ExitCode {
         None => None,
     };
     let interactive = !args.headless && std::io::stdout().is_terminal();
+    let recorder = if args.rerun.is_some() || args.rerun_serve || args.rerun_connect.is_some() {
+        let cfg = RecorderConfig {
+            file: args.rerun.as_ref().map(|f| {
+                if f.is_absolute() || f.parent().is_some_and(|p| !p.as_os_str().is_empty()) {
+                    f.clone()
+                } else {
+                    out.join(f)
+                }
+            }),
+            serve: args.rerun_serve.then_some(ServeConfig {
+                web_port: args.rerun_web_port,
+                grpc_port: args.rerun_grpc_port,
+            }),
+            connect: args.rerun_connect.clone(),
+        };
+        match Recorder::new(&cfg, "spall") {
+            Ok(r) => {
+                if let Some(url) = &r.viewer_url {
+                    eprintln!("rerun: serving the web viewer on {url}");
+                }
+                Some(r)
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(EXIT_INVALID);
+            }
+        }
+    } else {
+        None
+    };
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
@@ -216,6 +239,7 @@ pub fn run(args: &RunArgs) -> ExitCode {
                 pool.install(move || {
                     solve(
                         &src, &scene, &out, threads, &stop, &commands, snapshots, cfg, restart,
+                        recorder,
                     )
                 })
             })
@@ -246,6 +270,18 @@ pub fn run(args: &RunArgs) -> ExitCode {
     }
     for line in &finished.lines {
         eprintln!("{line}");
+    }
+    if let Some(url) = finished
+        .recorder
+        .as_ref()
+        .and_then(|r| r.viewer_url.clone())
+        && !stop.load(Ordering::SeqCst)
+    {
+        // The recording stays viewable until the user is done with it.
+        eprintln!("rerun: the run has ended; the web viewer stays up on {url} until Ctrl-C");
+        while !stop.load(Ordering::SeqCst) {
+            std::thread::sleep(Duration::from_millis(100));
+        }
     }
     ExitCode::from(finished.code)
 }
@@ -290,6 +326,8 @@ pub struct Finished {
     pub code: u8,
     /// Messages for stderr.
     pub lines: Vec<String>,
+    /// The recording, kept alive while its web viewer is still wanted.
+    pub recorder: Option<Recorder>,
 }
 
 /// The headless progress bar: follows the snapshots until the solver ends.
@@ -331,6 +369,7 @@ fn solve(
     snapshots: watch::Sender<Arc<Snapshot>>,
     cfg: LoopConfig,
     restart: Option<Checkpoint>,
+    recorder: Option<Recorder>,
 ) -> Finished {
     let wall = Instant::now();
     let mut lines = Vec::new();
@@ -339,7 +378,11 @@ fn solve(
         s.status = steer::RunStatus::Failed;
         s.error = lines.first().cloned();
         snapshots.send_replace(Arc::new(s));
-        Finished { code, lines }
+        Finished {
+            code,
+            lines,
+            recorder: None,
+        }
     };
     let built = match &restart {
         Some(cp) => Simulation::restore(scene, &cp.state),
@@ -351,7 +394,7 @@ fn solve(
             return fail(&snapshots, build_error_lines(src, e), EXIT_INVALID);
         }
     };
-    let mut obs = match Outputs::start(out, scene, &mut sim) {
+    let mut obs = match Outputs::start(out, scene, &mut sim, recorder) {
         Ok(o) => o,
         Err(e) => return fail(&snapshots, vec![format!("error: {e}")], EXIT_INVALID),
     };
@@ -454,7 +497,11 @@ fn solve(
     };
     let mut steer = Steer::with_memory(&mut sim, cfg, snapshots, memory);
     steer.publish(status, error);
-    Finished { code, lines }
+    Finished {
+        code,
+        lines,
+        recorder: obs.take_recorder(),
+    }
 }
 
 fn progress_bar(t_end: f64) -> ProgressBar {

@@ -268,26 +268,6 @@ fn a_numerical_failure_exits_3_and_keeps_the_last_good_state() {
 }
 
 #[test]
-fn later_capabilities_are_refused_clearly() {
-    for flag in [["--rerun", "x.rrd"], ["--rerun-serve", ""]] {
-        let o = spall(
-            &[
-                "run",
-                &inputs("verify/sod.toml"),
-                "--headless",
-                flag[0],
-                flag[1],
-            ]
-            .into_iter()
-            .filter(|a| !a.is_empty())
-            .collect::<Vec<_>>(),
-        );
-        assert_eq!(o.status.code(), Some(2));
-        assert!(String::from_utf8_lossy(&o.stderr).contains("not in this build"));
-    }
-}
-
-#[test]
 fn a_bad_web_address_exits_2_before_running() {
     let out = tmp("badweb");
     let o = spall(&[

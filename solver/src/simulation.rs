@@ -536,6 +536,34 @@ impl Simulation {
         out
     }
 
+    /// Each patch's extent in physical coordinates per level: the bounding
+    /// box (lo, hi) of its nodes (the mesh moves, so index boxes do not say
+    /// where a patch is).
+    pub fn patch_extents(&self) -> Vec<Vec<([f64; 2], [f64; 2])>> {
+        self.hierarchy
+            .levels
+            .iter()
+            .map(|l| {
+                l.patches
+                    .iter()
+                    .map(|p| {
+                        let mut lo = [f64::INFINITY; 2];
+                        let mut hi = [f64::NEG_INFINITY; 2];
+                        for j in 0..=p.ext.ny as isize {
+                            for i in 0..=p.ext.nx as isize {
+                                let n = p.ext.node(i, j);
+                                let (x, y) = (p.node.x_0[n], p.node.y_0[n]);
+                                lo = [lo[0].min(x), lo[1].min(y)];
+                                hi = [hi[0].max(x), hi[1].max(y)];
+                            }
+                        }
+                        (lo, hi)
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
     /// Patch boxes per level (cheap, for the workbench and recorder).
     pub fn patch_boxes(&self) -> Vec<Vec<IBox<2>>> {
         self.hierarchy.levels.iter().map(|l| l.boxes()).collect()

@@ -6,6 +6,7 @@
 
 pub mod h5;
 pub mod plots;
+pub mod record;
 
 use serde::Serialize;
 use spall_solver::Simulation;
@@ -34,6 +35,9 @@ pub enum VizError {
         /// What went wrong.
         what: String,
     },
+    /// The Rerun recording could not be opened or written.
+    #[error("Rerun recording: {0}")]
+    Recording(String),
     /// A plot could not be drawn or written.
     #[error("cannot draw {path}: {what}")]
     Plot {

@@ -662,6 +662,8 @@ pub struct OutputSpec {
     pub fields_every: Option<Q<Time>>,
     /// µs between checkpoints.
     pub checkpoint_every: Option<Q<Time>>,
+    /// µs between Rerun frames (patches, mesh, fields); default t_end / 100.
+    pub rerun_every: Option<Q<Time>>,
     /// Probes.
     #[serde(default)]
     pub probe: Vec<ProbeSpec>,
@@ -673,6 +675,7 @@ impl Default for OutputSpec {
             history_every: 1,
             fields_every: None,
             checkpoint_every: None,
+            rerun_every: None,
             probe: Vec::new(),
         }
     }

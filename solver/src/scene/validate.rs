@@ -500,6 +500,7 @@ pub fn validate(s: &Scene) -> R {
     for (name, v) in [
         ("output.fields_every", &o.fields_every),
         ("output.checkpoint_every", &o.checkpoint_every),
+        ("output.rerun_every", &o.rerun_every),
     ] {
         if let Some(q) = v
             && !(q.get() > 0.0 && q.get().is_finite())

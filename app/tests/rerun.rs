@@ -1,0 +1,171 @@
+//! The Rerun flags of CONTRACT §2: `--rerun FILE.rrd` records (and `spall
+//! inspect` reads it back), `--rerun-serve` serves the Rerun web viewer and its
+//! gRPC source from the process on 127.0.0.1 and keeps them up after the run
+//! until Ctrl-C.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+fn inputs(rel: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../inputs")
+        .join(rel)
+        .to_string_lossy()
+        .into_owned()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("spall-rerun-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
+#[test]
+fn rerun_records_a_file_that_inspect_reads() {
+    let out = tmp("file");
+    let o = Command::new(env!("CARGO_BIN_EXE_spall"))
+        .args([
+            "run",
+            &inputs("paper/impact_2d.toml"),
+            "--headless",
+            "--threads",
+            "1",
+            "--out",
+            out.to_str().unwrap_or(""),
+            "--rerun",
+            "run.rrd",
+            "--set",
+            "time.t_end=10.0",
+            "--set",
+            "output.rerun_every=1.0",
+        ])
+        .output()
+        .expect("spall runs");
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let rrd = out.join("run.rrd");
+    assert!(
+        rrd.exists(),
+        "a bare file name goes into the output directory"
+    );
+    let o = Command::new(env!("CARGO_BIN_EXE_spall"))
+        .args(["inspect", rrd.to_str().unwrap_or("")])
+        .output()
+        .expect("inspect runs");
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let text = String::from_utf8_lossy(&o.stdout);
+    // Frames at t = 0, 1, ..., 10 us: 11, on 3 levels; the four fields.
+    assert!(text.contains("frames: 11; levels recorded: 3"), "{text}");
+    assert!(
+        text.contains("fields: damage, density, eps_p, pressure"),
+        "{text}"
+    );
+    assert!(
+        text.contains("sim_time 0.000000e0 .. 1.000000e1 us"),
+        "{text}"
+    );
+    // Not a recording: exit 2 with the reason.
+    let junk = out.join("junk.rrd");
+    std::fs::write(&junk, b"definitely not rerun").expect("write");
+    let o = Command::new(env!("CARGO_BIN_EXE_spall"))
+        .args(["inspect", junk.to_str().unwrap_or("")])
+        .output()
+        .expect("inspect runs");
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("junk.rrd"));
+}
+
+#[test]
+fn rerun_serve_serves_the_web_viewer_and_its_source() {
+    let out = tmp("serve");
+    let (web, grpc) = (free_port(), free_port());
+    let mut child = Command::new(env!("CARGO_BIN_EXE_spall"))
+        .args([
+            "run",
+            &inputs("paper/impact_2d.toml"),
+            "--headless",
+            "--threads",
+            "1",
+            "--out",
+            out.to_str().unwrap_or(""),
+            "--rerun-serve",
+            "--rerun-web-port",
+            &web.to_string(),
+            "--rerun-grpc-port",
+            &grpc.to_string(),
+            "--set",
+            "time.t_end=5.0",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spall starts");
+    let err = child.stderr.take().expect("stderr");
+    let mut lines = BufReader::new(err).lines().map_while(Result::ok);
+    let url = lines
+        .by_ref()
+        .find_map(|l| {
+            l.strip_prefix("rerun: serving the web viewer on ")
+                .map(str::to_string)
+        })
+        .expect("the viewer's address");
+    assert!(url.starts_with(&format!("http://127.0.0.1:{web}")), "{url}");
+    assert!(url.contains(&format!("127.0.0.1%3A{grpc}")), "{url}");
+    // The run ends; the viewer stays up.
+    assert!(lines.any(|l| l.contains("the web viewer stays up")));
+    let agent: ureq::Agent = ureq::Agent::config_builder()
+        .timeout_global(Some(Duration::from_secs(60)))
+        .build()
+        .into();
+    let mut r = agent.get(&url).call().expect("GET the viewer");
+    assert_eq!(r.status().as_u16(), 200);
+    let html = r.body_mut().read_to_string().expect("html");
+    assert!(html.contains("re_viewer_bg.wasm"), "{html:.300}");
+    let mut r = agent
+        .get(&format!("http://127.0.0.1:{web}/re_viewer_bg.wasm"))
+        .call()
+        .expect("GET the wasm");
+    assert_eq!(r.status().as_u16(), 200);
+    let wasm = r
+        .body_mut()
+        .with_config()
+        .limit(200_000_000)
+        .read_to_vec()
+        .expect("wasm");
+    assert!(
+        wasm.starts_with(b"\0asm") && wasm.len() > 1_000_000,
+        "{}",
+        wasm.len()
+    );
+    assert!(
+        std::net::TcpStream::connect(("127.0.0.1", grpc)).is_ok(),
+        "the gRPC source listens"
+    );
+    // Ctrl-C ends it; the run had completed.
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(kill.success());
+    let status = child.wait().expect("exit");
+    assert_eq!(status.code(), Some(0));
+    assert!(out.join("summary.json").exists());
+}

@@ -1,0 +1,553 @@
+//! Rerun recordings (the `rerun` crate): to a `.rrd` file, served live with
+//! the Rerun web viewer from this process, or streamed to a running viewer.
+//!
+//! Timelines: `sim_time` (the simulated time; 1 µs of simulation is logged as
+//! 1 s of the timeline) and `cycle`. Entities, per recorded frame:
+//! * `patches/level_<l>` — Boxes2D, each patch's physical extent, one colour
+//!   per level ([`LEVEL_COLOURS`]);
+//! * `mesh/level_<l>` — LineStrips2D, the outline of every leaf cell;
+//! * `fields/<f>` for `eps_p`, `damage`, `pressure`, `density` — Mesh3D at
+//!   z = 0, each leaf cell two triangles coloured by the viridis map over the
+//!   range stated beside it in the same entity (`colour_range` = [min, max]),
+//!   plus the raw per-cell values (`values`, in the order of `cells.csv`);
+//! * `scalars/<name>` — Scalars: kinetic, internal and total energy, dt, max
+//!   εp, cells, patches, fragments.
+
+use crate::VizError;
+use rerun::components::Scalar;
+use rerun::{AnyValues, Boxes2D, Color, LineStrips2D, Mesh3D, RecordingStream, Scalars};
+use spall_solver::Simulation;
+use spall_solver::diagnostics::CellRecord;
+use std::path::PathBuf;
+
+/// One colour per level (RGB), shared with the TUI's and the page's palettes in spirit.
+pub const LEVEL_COLOURS: [[u8; 3]; 6] = [
+    [150, 150, 150],
+    [60, 200, 200],
+    [220, 220, 60],
+    [220, 70, 220],
+    [70, 220, 70],
+    [220, 70, 70],
+];
+
+/// The cell fields recorded as coloured meshes.
+pub const RECORDED_FIELDS: [&str; 4] = ["eps_p", "damage", "pressure", "density"];
+
+/// Where the recording goes.
+#[derive(Clone, Debug, Default)]
+pub struct RecorderConfig {
+    /// Write an `.rrd` file.
+    pub file: Option<PathBuf>,
+    /// Serve the Rerun web viewer (and its gRPC source) on 127.0.0.1.
+    pub serve: Option<ServeConfig>,
+    /// Stream to a running viewer at this gRPC URL
+    /// (`rerun+http://127.0.0.1:9876/proxy`).
+    pub connect: Option<String>,
+}
+
+/// Ports of `--rerun-serve`.
+#[derive(Clone, Copy, Debug)]
+pub struct ServeConfig {
+    /// The web viewer's HTTP port (0: any free one).
+    pub web_port: u16,
+    /// The gRPC port the viewer reads from.
+    pub grpc_port: u16,
+}
+
+/// The scalars logged per history row, by entity path.
+pub type ScalarRow = Vec<(&'static str, f64)>;
+
+/// The scalars of `sim` now (energies, dt, max εp, cells, patches, fragments).
+pub fn scalar_row(sim: &mut Simulation) -> ScalarRow {
+    let audit = sim.audit_energy();
+    let max = sim.maxima();
+    let h = sim.hierarchy();
+    vec![
+        ("scalars/energy/kinetic", audit.now.kinetic),
+        ("scalars/energy/internal", audit.now.internal),
+        ("scalars/energy/total", audit.now.total()),
+        ("scalars/energy/relative_error", audit.relative_error),
+        ("scalars/dt", sim.dt()),
+        ("scalars/max_eps_p", max.eps_p),
+        (
+            "scalars/cells",
+            h.cells_per_level().iter().sum::<usize>() as f64,
+        ),
+        (
+            "scalars/patches",
+            h.patches_per_level().iter().sum::<usize>() as f64,
+        ),
+        // Connected bodies of unfailed cells: one until failure exists (issue 5).
+        ("scalars/fragments", 1.0),
+    ]
+}
+
+/// Work for the logging thread.
+enum Job {
+    Scalars {
+        t: f64,
+        cycle: u64,
+        row: ScalarRow,
+    },
+    Frame {
+        t: f64,
+        cycle: u64,
+        cells: Vec<CellRecord>,
+        extents: Vec<Vec<([f64; 2], [f64; 2])>>,
+    },
+    Flush(std::sync::mpsc::Sender<Result<(), String>>),
+}
+
+/// A live recording. The solver thread only copies what a frame needs (the
+/// leaf cells and the patch extents) and hands it to a logging thread, which
+/// builds the meshes and feeds the Rerun streams; the queue is bounded, so a
+/// slow sink holds the solver back rather than filling the memory.
+pub struct Recorder {
+    jobs: Option<std::sync::mpsc::SyncSender<Job>>,
+    worker: Option<std::thread::JoinHandle<()>>,
+    error: std::sync::Arc<std::sync::Mutex<Option<String>>>,
+    // Dropping it stops the web viewer's HTTP server.
+    _web: Option<Box<dyn std::any::Any + Send>>,
+    /// The web viewer's address, when serving.
+    pub viewer_url: Option<String>,
+    /// Frames logged.
+    pub frames: u64,
+}
+
+fn rr(what: &str, e: impl std::fmt::Display) -> VizError {
+    VizError::Recording(format!("{what}: {e}"))
+}
+
+struct Worker {
+    streams: Vec<RecordingStream>,
+    eps_max: f64,
+    /// Levels of the previous frame (to clear the ones that vanished).
+    levels: usize,
+}
+
+impl Worker {
+    fn each(
+        &self,
+        f: impl Fn(&RecordingStream) -> Result<(), rerun::RecordingStreamError>,
+    ) -> Result<(), String> {
+        for s in &self.streams {
+            f(s).map_err(|e| format!("cannot log: {e}"))?;
+        }
+        Ok(())
+    }
+
+    fn set_time(&self, t: f64, cycle: u64) {
+        for s in &self.streams {
+            s.set_duration_secs("sim_time", t);
+            s.set_time_sequence("cycle", cycle as i64);
+        }
+    }
+
+    fn run(&mut self, job: Job) -> Result<(), String> {
+        match job {
+            Job::Scalars { t, cycle, row } => {
+                self.set_time(t, cycle);
+                self.each(|s| {
+                    for (path, v) in &row {
+                        s.log(*path, &Scalars::single(*v))?;
+                    }
+                    Ok(())
+                })
+            }
+            Job::Frame {
+                t,
+                cycle,
+                cells,
+                extents,
+            } => {
+                self.set_time(t, cycle);
+                self.frame(&cells, &extents)
+            }
+            Job::Flush(reply) => {
+                let mut r = Ok(());
+                for s in &self.streams {
+                    if let Err(e) = s.flush_blocking() {
+                        r = Err(format!("cannot flush the recording: {e}"));
+                    }
+                }
+                let _ = reply.send(r);
+                Ok(())
+            }
+        }
+    }
+
+    fn frame(
+        &mut self,
+        cells: &[CellRecord],
+        extents: &[Vec<([f64; 2], [f64; 2])>],
+    ) -> Result<(), String> {
+        let levels = extents.len();
+        let previous = self.levels;
+        self.levels = levels;
+        self.each(|s| {
+            for (l, ex) in extents.iter().enumerate() {
+                let c = LEVEL_COLOURS[l.min(LEVEL_COLOURS.len() - 1)];
+                let mins: Vec<[f32; 2]> = ex
+                    .iter()
+                    .map(|(lo, _)| [lo[0] as f32, lo[1] as f32])
+                    .collect();
+                let sizes: Vec<[f32; 2]> = ex
+                    .iter()
+                    .map(|(lo, hi)| [(hi[0] - lo[0]) as f32, (hi[1] - lo[1]) as f32])
+                    .collect();
+                s.log(
+                    format!("patches/level_{l}"),
+                    &Boxes2D::from_mins_and_sizes(mins, sizes)
+                        .with_colors([Color::from_rgb(c[0], c[1], c[2])])
+                        .with_draw_order(10.0 + l as f32),
+                )?;
+                let strips: Vec<Vec<[f32; 2]>> = cells
+                    .iter()
+                    .filter(|r| r.level == l)
+                    .map(|r| {
+                        let q = r.corners;
+                        [q[0], q[1], q[2], q[3], q[0]]
+                            .iter()
+                            .map(|p| [p[0] as f32, p[1] as f32])
+                            .collect()
+                    })
+                    .collect();
+                s.log(
+                    format!("mesh/level_{l}"),
+                    &LineStrips2D::new(strips)
+                        .with_colors([Color::from_rgb(c[0], c[1], c[2])])
+                        .with_radii([rerun::Radius::new_ui_points(0.5)]),
+                )?;
+            }
+            // Levels that vanished since the last frame are cleared.
+            for l in levels..previous {
+                s.log(format!("patches/level_{l}"), &rerun::Clear::flat())?;
+                s.log(format!("mesh/level_{l}"), &rerun::Clear::flat())?;
+            }
+            Ok(())
+        })?;
+        let max_eps = cells.iter().map(|c| c.eps_p).fold(0.0, f64::max);
+        self.eps_max = self.eps_max.max(max_eps);
+        for name in RECORDED_FIELDS {
+            let values: Vec<f64> = cells.iter().map(|c| field(c, name)).collect();
+            let range = colour_range(name, &values, self.eps_max);
+            let mesh = coloured_mesh(cells, &values, range);
+            self.each(|s| {
+                s.log(format!("fields/{name}"), &mesh)?;
+                s.log(
+                    format!("fields/{name}"),
+                    &AnyValues::default()
+                        .with_component::<Scalar>("values", values.iter().copied())
+                        .with_component::<Scalar>("colour_range", [range.0, range.1]),
+                )
+            })?;
+        }
+        Ok(())
+    }
+}
+
+impl Recorder {
+    /// Open the sinks of `cfg` and start the logging thread.
+    pub fn new(cfg: &RecorderConfig, app: &'static str) -> Result<Recorder, VizError> {
+        let mut streams = Vec::new();
+        let mut web = None;
+        let mut viewer_url = None;
+        if let Some(file) = &cfg.file {
+            let rec = rerun::RecordingStreamBuilder::new(app)
+                .save(file)
+                .map_err(|e| rr(&format!("cannot record to {}", file.display()), e))?;
+            streams.push(rec);
+        }
+        if let Some(s) = cfg.serve {
+            let rec = rerun::RecordingStreamBuilder::new(app)
+                .serve_grpc_opts(
+                    "127.0.0.1",
+                    s.grpc_port,
+                    rerun::ServerOptions {
+                        memory_limit: rerun::MemoryLimit::from_fraction_of_total(0.25),
+                        ..Default::default()
+                    },
+                )
+                .map_err(|e| rr("cannot serve the recording over gRPC", e))?;
+            let server = rerun::web_viewer::WebViewerConfig {
+                bind_ip: "127.0.0.1".to_string(),
+                web_port: s.web_port.into(),
+                connect_to: vec![format!("rerun+http://127.0.0.1:{}/proxy", s.grpc_port)],
+                open_browser: false,
+                ..Default::default()
+            }
+            .host_web_viewer()
+            .map_err(|e| rr("cannot serve the Rerun web viewer", e))?;
+            viewer_url = Some(format!(
+                "{}?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{}%2Fproxy",
+                server.server_url(),
+                s.grpc_port
+            ));
+            web = Some(Box::new(server) as Box<dyn std::any::Any + Send>);
+            streams.push(rec);
+        }
+        if let Some(url) = &cfg.connect {
+            let rec = rerun::RecordingStreamBuilder::new(app)
+                .connect_grpc_opts(url.clone())
+                .map_err(|e| rr(&format!("cannot connect to the viewer at {url}"), e))?;
+            streams.push(rec);
+        }
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Job>(4);
+        let error = std::sync::Arc::new(std::sync::Mutex::new(None));
+        let worker = {
+            let error = error.clone();
+            let mut w = Worker {
+                streams,
+                eps_max: 0.0,
+                levels: 0,
+            };
+            std::thread::Builder::new()
+                .name("spall-rerun".into())
+                .spawn(move || {
+                    for job in rx {
+                        if let Err(e) = w.run(job)
+                            && let Ok(mut slot) = error.lock()
+                        {
+                            slot.get_or_insert(e);
+                        }
+                    }
+                })
+                .map_err(|e| rr("cannot start the logging thread", e))?
+        };
+        Ok(Recorder {
+            jobs: Some(tx),
+            worker: Some(worker),
+            error,
+            _web: web,
+            viewer_url,
+            frames: 0,
+        })
+    }
+
+    fn send(&self, job: Job) -> Result<(), VizError> {
+        if let Some(e) = self.error.lock().ok().and_then(|e| e.clone()) {
+            return Err(VizError::Recording(e));
+        }
+        self.jobs
+            .as_ref()
+            .ok_or_else(|| VizError::Recording("the recording is closed".into()))?
+            .send(job)
+            .map_err(|_| VizError::Recording("the logging thread has stopped".into()))
+    }
+
+    /// Log one row of scalars (see [`scalar_row`]).
+    pub fn scalars(&mut self, t: f64, cycle: u64, row: ScalarRow) -> Result<(), VizError> {
+        self.send(Job::Scalars { t, cycle, row })
+    }
+
+    /// Log a whole frame: patches, the mesh and the cell fields.
+    pub fn frame(&mut self, sim: &Simulation) -> Result<(), VizError> {
+        self.send(Job::Frame {
+            t: sim.time(),
+            cycle: sim.cycle(),
+            cells: sim.cell_records(),
+            extents: sim.patch_extents(),
+        })?;
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// Wait until everything logged so far is written (at the end of a run).
+    pub fn flush(&self) -> Result<(), VizError> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        self.send(Job::Flush(tx))?;
+        rx.recv()
+            .map_err(|_| VizError::Recording("the logging thread has stopped".into()))?
+            .map_err(VizError::Recording)?;
+        match self.error.lock().ok().and_then(|e| e.clone()) {
+            Some(e) => Err(VizError::Recording(e)),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        // Close the queue, then let the thread finish what it has.
+        self.jobs = None;
+        if let Some(w) = self.worker.take() {
+            let _ = w.join();
+        }
+    }
+}
+
+/// A recorded field of a leaf cell.
+pub fn field(c: &CellRecord, name: &str) -> f64 {
+    match name {
+        "eps_p" => c.eps_p,
+        "damage" => c.damage,
+        "pressure" => c.p,
+        "density" => c.rho,
+        _ => f64::NAN,
+    }
+}
+
+/// The colour range of a field: εp from 0 to the largest value seen so far
+/// in the run, damage 0 to 1, pressure symmetric about 0, density its range
+/// in the frame.
+pub fn colour_range(name: &str, values: &[f64], eps_max: f64) -> (f64, f64) {
+    let (lo, hi) = values
+        .iter()
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    let (lo, hi) = match name {
+        "eps_p" => (0.0, eps_max),
+        "damage" => (0.0, 1.0),
+        "pressure" => {
+            let m = lo.abs().max(hi.abs());
+            (-m, m)
+        }
+        _ => (lo, hi),
+    };
+    if hi > lo {
+        (lo, hi)
+    } else {
+        // Empty, constant or non-finite: a unit range from the value.
+        let m = if lo.is_finite() { lo } else { 0.0 };
+        (m, m + 1.0)
+    }
+}
+
+/// Viridis, from 9 control points, at s in [0, 1].
+pub fn viridis(s: f64) -> [u8; 3] {
+    const P: [[f64; 3]; 9] = [
+        [68.0, 1.0, 84.0],
+        [71.0, 44.0, 122.0],
+        [59.0, 81.0, 139.0],
+        [44.0, 113.0, 142.0],
+        [33.0, 144.0, 141.0],
+        [39.0, 173.0, 129.0],
+        [92.0, 200.0, 99.0],
+        [170.0, 220.0, 50.0],
+        [253.0, 231.0, 37.0],
+    ];
+    let s = if s.is_finite() {
+        s.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let x = s * (P.len() - 1) as f64;
+    let k = (x.floor() as usize).min(P.len() - 2);
+    let f = x - k as f64;
+    let mut out = [0u8; 3];
+    for (c, o) in out.iter_mut().enumerate() {
+        *o = (P[k][c] + f * (P[k + 1][c] - P[k][c])).round() as u8;
+    }
+    out
+}
+
+fn coloured_mesh(cells: &[CellRecord], values: &[f64], range: (f64, f64)) -> Mesh3D {
+    let mut pos = Vec::with_capacity(4 * cells.len());
+    let mut tri = Vec::with_capacity(2 * cells.len());
+    let mut col = Vec::with_capacity(4 * cells.len());
+    for (k, (c, v)) in cells.iter().zip(values).enumerate() {
+        let rgb = viridis((v - range.0) / (range.1 - range.0));
+        for p in c.corners {
+            pos.push([p[0] as f32, p[1] as f32, 0.0]);
+            col.push(Color::from_rgb(rgb[0], rgb[1], rgb[2]));
+        }
+        let b = 4 * k as u32;
+        tri.push([b, b + 1, b + 2]);
+        tri.push([b, b + 2, b + 3]);
+    }
+    Mesh3D::new(pos)
+        .with_triangle_indices(tri)
+        .with_vertex_colors(col)
+}
+
+/// A summary of a `.rrd` recording (for `spall inspect`): entities, frames,
+/// the `sim_time` and `cycle` ranges, levels and fields.
+pub fn describe_rrd(path: &std::path::Path) -> Result<String, VizError> {
+    use rerun::external::re_log_encoding::DecoderApp;
+    use rerun::log::{Chunk, LogMsg};
+    use std::collections::{BTreeMap, BTreeSet};
+    use std::fmt::Write as _;
+    let bad = |what: String| VizError::Recording(format!("{}: {what}", path.display()));
+    let f = std::fs::File::open(path).map_err(|e| bad(format!("cannot open: {e}")))?;
+    let mut rows: BTreeMap<String, usize> = BTreeMap::new();
+    let mut cycles: BTreeSet<i64> = BTreeSet::new();
+    let mut sim_time = (i64::MAX, i64::MIN);
+    let mut messages = 0usize;
+    for msg in DecoderApp::decode_lazy(std::io::BufReader::new(f)) {
+        let msg = msg.map_err(|e| bad(format!("not a readable Rerun recording: {e}")))?;
+        messages += 1;
+        if let LogMsg::ArrowMsg(_, arrow) = msg {
+            let c = Chunk::from_arrow_msg(&arrow).map_err(|e| bad(format!("bad chunk: {e}")))?;
+            *rows.entry(c.entity_path().to_string()).or_default() += c.num_rows();
+            for (name, col) in c.timelines() {
+                match name.as_str() {
+                    "cycle" => cycles.extend(col.times_raw().iter().copied()),
+                    "sim_time" => {
+                        for &t in col.times_raw() {
+                            sim_time = (sim_time.0.min(t), sim_time.1.max(t));
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+    if messages == 0 {
+        return Err(bad("empty: not a Rerun recording".into()));
+    }
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{}: Rerun recording, {messages} messages",
+        path.display()
+    );
+    if sim_time.0 <= sim_time.1 {
+        // 1 µs of simulation is 1 s of the sim_time timeline (stored in ns).
+        let _ = writeln!(
+            s,
+            "sim_time {:.6e} .. {:.6e} us; cycles {} .. {} ({} logged)",
+            sim_time.0 as f64 * 1e-9,
+            sim_time.1 as f64 * 1e-9,
+            cycles.first().copied().unwrap_or(0),
+            cycles.last().copied().unwrap_or(0),
+            cycles.len()
+        );
+    }
+    let levels = rows
+        .keys()
+        .filter(|e| e.starts_with("/patches/level_"))
+        .count();
+    let frames = rows.get("/patches/level_0").copied().unwrap_or(0);
+    let _ = writeln!(s, "frames: {frames}; levels recorded: {levels}");
+    let fields: Vec<&str> = rows
+        .keys()
+        .filter_map(|e| e.strip_prefix("/fields/"))
+        .collect();
+    let _ = writeln!(s, "fields: {}", fields.join(", "));
+    let _ = writeln!(s, "entities (rows):");
+    for (e, n) in &rows {
+        let _ = writeln!(s, "  {e} ({n})");
+    }
+    Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn colour_map_and_ranges() {
+        assert_eq!(viridis(0.0), [68, 1, 84]);
+        assert_eq!(viridis(1.0), [253, 231, 37]);
+        assert_eq!(viridis(2.0), viridis(1.0));
+        assert_eq!(viridis(f64::NAN), viridis(0.0));
+        assert_eq!(colour_range("eps_p", &[0.1, 0.3], 0.5), (0.0, 0.5));
+        assert_eq!(colour_range("damage", &[0.1], 0.0), (0.0, 1.0));
+        assert_eq!(colour_range("pressure", &[-0.2, 0.1], 0.0), (-0.2, 0.2));
+        assert_eq!(colour_range("density", &[2.0, 3.0], 0.0), (2.0, 3.0));
+        assert_eq!(colour_range("density", &[2.0, 2.0], 0.0), (2.0, 3.0));
+        assert_eq!(colour_range("eps_p", &[0.0], 0.0), (0.0, 1.0));
+    }
+}
