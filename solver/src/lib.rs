@@ -45,6 +45,7 @@ pub mod lagrange;
 pub mod material;
 pub mod mesh;
 pub mod parallel;
+pub mod remap;
 pub mod scene;
 pub mod simulation;
 
