@@ -30,24 +30,42 @@ pub enum Order {
     Second,
 }
 
+/// What a cell remap returns besides the new densities.
+#[derive(Clone, Debug, Default)]
+pub struct Remapped {
+    /// New volumes V0 + ΔV (eq. 15).
+    pub volumes: Vec<f64>,
+    /// Per quantity, the amount F u_face through each constant-i edge (the
+    /// cell on the edge's low side gains it), indexed as [`EdgeFluxes::fi`].
+    pub flux_i: Vec<Vec<f64>>,
+    /// Per quantity, the same through each constant-j edge.
+    pub flux_j: Vec<Vec<f64>>,
+}
+
 /// Remap the conserved densities `u[k]` (each one value per cell, row by row
-/// `i + j nx`) of cells with old volumes `v0` through the edge fluxes `f`.
-/// Returns the new volumes V0 + ΔV (eq. 15); `u` is overwritten with the new
-/// densities. Fluxes through the block's boundary edges take the boundary
-/// cell's own value (a boundary that only slides sweeps nothing).
+/// `i + j nx`) of cells with old volumes `v0` through the edge fluxes `f`;
+/// `u` is overwritten with the new densities. Fluxes through the block's
+/// boundary edges take the boundary cell's own value (a boundary that only
+/// slides sweeps nothing). The amounts through every edge are returned too:
+/// the nodal remap builds its dual mass fluxes from the mass's.
 pub fn remap_cells(
     b: Block,
     f: &EdgeFluxes,
     v0: &[f64],
     u: &mut [Vec<f64>],
     order: Order,
-) -> Vec<f64> {
+) -> Remapped {
     let (nx, ny) = (b.nx, b.ny);
     let cell = |i: usize, j: usize| i + j * nx;
     let v1: Vec<f64> = (0..ny)
         .flat_map(|j| (0..nx).map(move |i| (i, j)))
         .map(|(i, j)| v0[cell(i, j)] + f.cell_volume_change(b, i, j))
         .collect();
+    let mut out = Remapped {
+        volumes: Vec::new(),
+        flux_i: Vec::with_capacity(u.len()),
+        flux_j: Vec::with_capacity(u.len()),
+    };
     for q in u.iter_mut() {
         let slope_i = |i: usize, j: usize| -> f64 {
             if order == Order::First || i == 0 || i + 1 == nx {
@@ -117,8 +135,11 @@ pub fn remap_cells(
                 q[c] = total / v1[c];
             }
         }
+        out.flux_i.push(fi_u);
+        out.flux_j.push(fj_u);
     }
-    v1
+    out.volumes = v1;
+    out
 }
 
 #[cfg(test)]
@@ -179,7 +200,7 @@ mod tests {
             let v0 = volumes(b, &x, &y, rz);
             let mut u = vec![vec![2.5; b.nx * b.ny], field.clone()];
             let before: f64 = v0.iter().zip(&u[1]).map(|(v, q)| v * q).sum();
-            let v1 = remap_cells(b, &f, &v0, &mut u, Order::Second);
+            let v1 = remap_cells(b, &f, &v0, &mut u, Order::Second).volumes;
             for q in &u[0] {
                 prop_assert!((q - 2.5).abs() < 1e-14, "{q}");
             }
