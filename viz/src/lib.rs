@@ -1,5 +1,7 @@
 //! spall-viz: the files a run leaves behind (CONTRACT §4): `summary.json`,
-//! `history.csv`, `cells.csv` and `nodes.csv`.
+//! `history.csv`, `cells.csv` and `nodes.csv` here; HDF5 checkpoints, field
+//! dumps and their XDMF in [`h5`]; PNG plots in [`plots`]; Rerun recordings in
+//! [`record`].
 //!
 //! Every writer names the file it failed on. The summary is written atomically
 //! (a temporary file, then a rename), so a crash never leaves half a summary.
