@@ -212,6 +212,7 @@ pub fn run(args: &RunArgs) -> ExitCode {
     }
     let (handle, commands, snapshots, watch) = steer::channels(&scene.scene.title);
     let mut web_url = None;
+    let viewer_url = recorder.as_ref().and_then(|r| r.viewer_url.clone());
     if let Some(listener) = listener {
         match web::serve(listener, handle.clone(), watch.clone()) {
             Ok(url) => {
@@ -252,7 +253,21 @@ pub fn run(args: &RunArgs) -> ExitCode {
         }
     };
     let ui_error = if interactive {
-        tui::run(&handle, watch, &solver, web_url).err()
+        let links = [
+            web_url.map(|u| format!("web {u}")),
+            viewer_url.map(|u| format!("rerun {u}")),
+        ]
+        .into_iter()
+        .flatten()
+        .collect::<Vec<_>>()
+        .join("  ");
+        tui::run(
+            &handle,
+            watch,
+            &solver,
+            (!links.is_empty()).then_some(links),
+        )
+        .err()
     } else {
         progress(watch, &solver);
         None

@@ -99,7 +99,7 @@ pub struct App {
     pub help: bool,
     /// A notice of the UI itself (e.g. "stopping...").
     pub notice: Option<String>,
-    /// The web page's address, when `--web` serves one.
+    /// The addresses served (web page, Rerun viewer), shown in the title bar.
     pub web: Option<String>,
 }
 
@@ -324,7 +324,7 @@ pub fn draw(f: &mut Frame, app: &App) {
             Span::styled(
                 app.web
                     .as_ref()
-                    .map(|u| format!("   web {u}"))
+                    .map(|u| format!("   {u}"))
                     .unwrap_or_default(),
                 Style::default().fg(Color::Cyan),
             ),
@@ -588,7 +588,7 @@ mod tests {
     #[test]
     fn status_panel_shows_the_run() {
         let mut app = App::new(Arc::new(snap()));
-        app.web = Some("http://127.0.0.1:8080/".into());
+        app.web = Some("web http://127.0.0.1:8080/".into());
         let screen = render(&app, 110, 34).join("\n");
         for want in [
             "running",
