@@ -856,7 +856,15 @@ mod tests {
         assert!(r.is_ok(), "{r:?}");
         let r = ask(&h, Command::Regrid);
         assert!(r.is_ok(), "{r:?}");
-        let s = wait_for(&mut srx, |s| s.indicators[0].threshold == 1e6);
+        // The snapshot after the regrid (its reply is the last message).
+        let regridded = |s: &Snapshot| {
+            s.message
+                .as_deref()
+                .is_some_and(|m| m.starts_with("regridded"))
+        };
+        let s = wait_for(&mut srx, |s| {
+            s.indicators[0].threshold == 1e6 && regridded(s)
+        });
         assert_eq!(
             s.cells_per_level.iter().skip(1).sum::<usize>(),
             0,
@@ -873,7 +881,9 @@ mod tests {
         );
         assert!(r.is_ok(), "{r:?}");
         assert!(ask(&h, Command::Regrid).is_ok());
-        let s = wait_for(&mut srx, |s| s.indicators[0].threshold < 1e-1);
+        let s = wait_for(&mut srx, |s| {
+            s.indicators[0].threshold < 1e-1 && regridded(s)
+        });
         assert!((s.indicators[0].threshold - 1e-2).abs() < 1e-12);
         assert!(
             s.cells_per_level.len() > 1 && s.cells_per_level[1] > 0,

@@ -35,6 +35,13 @@ pub trait FlowStress: Sync {
         let _ = hardening;
         self.hardening(eps_p).1
     }
+    /// Y_h(εp + d) and its slope, given the cached Y_h(εp) = `hardening`:
+    /// laws that can continue from it avoid a transcendental function when
+    /// the increment is small (the radial return's usual case).
+    fn hardening_after(&self, eps_p: f64, hardening: f64, d: f64) -> (f64, f64) {
+        let _ = hardening;
+        self.hardening(eps_p + d)
+    }
     /// Rate and thermal factor at equivalent strain rate `rate` (1/µs) and
     /// homologous temperature `t_star`.
     fn factor(&self, _rate: f64, _t_star: f64) -> f64 {
@@ -134,6 +141,21 @@ impl FlowStress for PowerLaw {
         }
         let y = self.a * base.powf(self.c);
         (y, self.c * y / base)
+    }
+    #[inline]
+    fn hardening_after(&self, eps_p: f64, hardening: f64, d: f64) -> (f64, f64) {
+        let base = self.b + eps_p.max(0.0);
+        let x = d / base;
+        if !(base > 0.0 && hardening > 0.0 && eps_p >= 0.0 && (0.0..1e-3).contains(&x)) {
+            return self.hardening(eps_p + d);
+        }
+        // (1 + x)^c = exp(c ln(1 + x)) by series: for |x| < 1e-3 the
+        // truncation (x^6 and (c x)^5 terms) is below 1e-15 relative.
+        let ln1p = x * (1.0 - x * (0.5 - x * (1.0 / 3.0 - x * (0.25 - x * 0.2))));
+        let z = self.c * ln1p;
+        let e = 1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z * (1.0 / 24.0 + z / 120.0))));
+        let y = hardening * e;
+        (y, self.c * y / (base + d))
     }
 }
 
@@ -376,7 +398,7 @@ pub fn radial_return<F: FlowStress>(
     let mut d = ((sigma - y0) / (g3 + (h0 * factor).max(0.0))).min(hi);
     let mut yh = hardening;
     for _ in 0..60 {
-        let (h, dh) = law.hardening(eps_p + d);
+        let (h, dh) = law.hardening_after(eps_p, hardening, d);
         yh = h;
         let r = sigma - g3 * d - h * factor;
         if r.abs() <= 1e-13 * sigma {
@@ -426,6 +448,23 @@ mod tests {
             a: 0.0046,
             b: 0.008,
             c: 0.1,
+        }
+    }
+
+    #[test]
+    fn power_law_continuation_matches_powf() {
+        let law = al();
+        for &eps in &[0.0, 1e-4, 0.01, 0.3, 1.7] {
+            let (h, _) = law.hardening(eps);
+            for &d in &[0.0, 1e-9, 3e-7, 2e-6, 5e-5, 1e-3, -1e-6, 0.05] {
+                let (y, dy) = law.hardening_after(eps, h, d);
+                let (ye, dye) = law.hardening(eps + d);
+                assert!((y - ye).abs() <= 4e-16 * ye, "eps {eps} d {d}: {y} vs {ye}");
+                assert!(
+                    (dy - dye).abs() <= 4e-16 * dye.abs(),
+                    "slope at eps {eps} d {d}"
+                );
+            }
         }
     }
 
