@@ -22,11 +22,12 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
+/// Two distinct free ports (both held while they are chosen).
+fn free_ports() -> (u16, u16) {
+    let a = std::net::TcpListener::bind("127.0.0.1:0").expect("a free port");
+    let b = std::net::TcpListener::bind("127.0.0.1:0").expect("a free port");
+    let port = |l: &std::net::TcpListener| l.local_addr().map(|a| a.port()).expect("port");
+    (port(&a), port(&b))
 }
 
 #[test]
@@ -96,7 +97,7 @@ fn rerun_records_a_file_that_inspect_reads() {
 #[test]
 fn rerun_serve_serves_the_web_viewer_and_its_source() {
     let out = tmp("serve");
-    let (web, grpc) = (free_port(), free_port());
+    let (web, grpc) = free_ports();
     let mut child = Command::new(env!("CARGO_BIN_EXE_spall"))
         .args([
             "run",
