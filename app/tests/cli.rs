@@ -2,43 +2,10 @@
 //! messages that name the file and key, the output files and their headers,
 //! and that a failed run still writes its summary and last good state.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn spall(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_spall"))
-        .args(args)
-        .output()
-        .expect("spall runs")
-}
-
-fn inputs(rel: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../inputs")
-        .join(rel)
-        .to_string_lossy()
-        .into_owned()
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("spall-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-fn first_line(p: &Path) -> String {
-    std::fs::read_to_string(p)
-        .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-        .lines()
-        .next()
-        .unwrap_or("")
-        .to_string()
-}
-
-fn summary(dir: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");
-    serde_json::from_str(&text).expect("valid JSON")
-}
+use common::{first_line, inputs, spall, summary, tmp};
+use std::process::Command;
 
 #[test]
 fn a_run_writes_every_file_with_the_contract_columns() {

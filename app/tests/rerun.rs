@@ -3,24 +3,12 @@
 //! gRPC source from the process on 127.0.0.1 and keeps them up after the run
 //! until Ctrl-C.
 
+mod common;
+
+use common::{assert_ok, impact_args, spall, tmp};
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
-
-fn inputs(rel: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../inputs")
-        .join(rel)
-        .to_string_lossy()
-        .into_owned()
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("spall-rerun-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
 
 /// Two distinct free ports (both held while they are chosen).
 fn free_ports() -> (u16, u16) {
@@ -33,45 +21,25 @@ fn free_ports() -> (u16, u16) {
 #[test]
 fn rerun_records_a_file_that_inspect_reads() {
     let out = tmp("file");
-    let o = Command::new(env!("CARGO_BIN_EXE_spall"))
-        .args([
-            "run",
-            &inputs("paper/impact_2d.toml"),
-            "--headless",
-            "--threads",
-            "1",
-            "--out",
-            out.to_str().unwrap_or(""),
+    let o = common::run_impact(
+        &out,
+        &[
             "--rerun",
             "run.rrd",
             "--set",
             "time.t_end=10.0",
             "--set",
             "output.rerun_every=1.0",
-        ])
-        .output()
-        .expect("spall runs");
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
+        ],
     );
+    assert_ok(&o);
     let rrd = out.join("run.rrd");
     assert!(
         rrd.exists(),
         "a bare file name goes into the output directory"
     );
-    let o = Command::new(env!("CARGO_BIN_EXE_spall"))
-        .args(["inspect", rrd.to_str().unwrap_or("")])
-        .output()
-        .expect("inspect runs");
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let o = spall(&["inspect", rrd.to_str().unwrap_or("")]);
+    assert_ok(&o);
     let text = String::from_utf8_lossy(&o.stdout);
     // Frames at t = 0, 1, ..., 10 us: 11, on 3 levels; the four fields.
     assert!(text.contains("frames: 11; levels recorded: 3"), "{text}");
@@ -86,10 +54,7 @@ fn rerun_records_a_file_that_inspect_reads() {
     // Not a recording: exit 2 with the reason.
     let junk = out.join("junk.rrd");
     std::fs::write(&junk, b"definitely not rerun").expect("write");
-    let o = Command::new(env!("CARGO_BIN_EXE_spall"))
-        .args(["inspect", junk.to_str().unwrap_or("")])
-        .output()
-        .expect("inspect runs");
+    let o = spall(&["inspect", junk.to_str().unwrap_or("")]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("junk.rrd"));
 }
@@ -98,23 +63,20 @@ fn rerun_records_a_file_that_inspect_reads() {
 fn rerun_serve_serves_the_web_viewer_and_its_source() {
     let out = tmp("serve");
     let (web, grpc) = free_ports();
+    let (web_s, grpc_s) = (web.to_string(), grpc.to_string());
     let mut child = Command::new(env!("CARGO_BIN_EXE_spall"))
-        .args([
-            "run",
-            &inputs("paper/impact_2d.toml"),
-            "--headless",
-            "--threads",
-            "1",
-            "--out",
-            out.to_str().unwrap_or(""),
-            "--rerun-serve",
-            "--rerun-web-port",
-            &web.to_string(),
-            "--rerun-grpc-port",
-            &grpc.to_string(),
-            "--set",
-            "time.t_end=5.0",
-        ])
+        .args(impact_args(
+            &out,
+            &[
+                "--rerun-serve",
+                "--rerun-web-port",
+                &web_s,
+                "--rerun-grpc-port",
+                &grpc_s,
+                "--set",
+                "time.t_end=5.0",
+            ],
+        ))
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()

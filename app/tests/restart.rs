@@ -3,44 +3,10 @@
 //! AMR; corrupt, truncated, foreign and mismatched checkpoints exit 2 with the
 //! reason; field dumps come with an XDMF series; `spall inspect` summarises.
 
+mod common;
+
+use common::{assert_ok, run_impact as run, spall, summary, tmp};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn spall(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_spall"))
-        .args(args)
-        .output()
-        .expect("spall runs")
-}
-
-fn inputs(rel: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../inputs")
-        .join(rel)
-        .to_string_lossy()
-        .into_owned()
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("spall-restart-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-fn run(out: &Path, extra: &[&str]) -> Output {
-    let mut args = vec![
-        "run".to_string(),
-        inputs("paper/impact_2d.toml"),
-        "--headless".into(),
-        "--threads".into(),
-        "1".into(),
-        "--out".into(),
-        out.to_string_lossy().into_owned(),
-    ];
-    args.extend(extra.iter().map(|s| s.to_string()));
-    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-    spall(&refs)
-}
 
 fn checkpoints(dir: &Path) -> Vec<PathBuf> {
     let mut v: Vec<(u64, PathBuf)> = std::fs::read_dir(dir)
@@ -76,12 +42,7 @@ fn check_restart(name: &str, set: &[&str]) {
         args.extend(["--set", s]);
     }
     let o = run(&whole, &args);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_ok(&o);
     let cps = checkpoints(&whole);
     assert!(cps.len() >= 3, "{cps:?}");
     // Continue from the first checkpoint (t = 10 us) in a fresh directory.
@@ -92,26 +53,28 @@ fn check_restart(name: &str, set: &[&str]) {
         args2.extend(["--set", s]);
     }
     let o = run(&resumed, &args2);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_ok(&o);
     same_file(&whole.join("cells.csv"), &resumed.join("cells.csv"));
     same_file(&whole.join("nodes.csv"), &resumed.join("nodes.csv"));
-    let s: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(resumed.join("summary.json")).expect("summary"),
-    )
-    .expect("JSON");
+    let s = summary(&resumed);
     assert_eq!(s["status"], "completed");
-    let w: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(whole.join("summary.json")).expect("summary"),
-    )
-    .expect("JSON");
+    let w = summary(&whole);
     assert_eq!(s["cycles"], w["cycles"]);
     assert_eq!(s["zone_cycles"], w["zone_cycles"]);
     assert_eq!(s["energy"], w["energy"]);
+    // It really continued: a run from t = 0 would end identical too, but its
+    // history would start at cycle 0, not at the checkpoint's cycle.
+    let cycle: u64 = cps[0]
+        .file_stem()
+        .and_then(|n| n.to_str()?.strip_prefix("checkpoint_")?.parse().ok())
+        .expect("checkpoint cycle");
+    let history = std::fs::read_to_string(resumed.join("history.csv")).expect("history");
+    let first = history.lines().nth(1).expect("a history row");
+    assert!(
+        first.starts_with(&format!("{cycle},")),
+        "the resumed history starts at {first:.40}, not at cycle {cycle}"
+    );
+    assert!(cycle > 0);
 }
 
 #[test]
@@ -188,12 +151,7 @@ fn bad_checkpoints_exit_2_with_the_reason() {
         &tmp("longer"),
         &["--restart", &f, "--set", "time.t_end=12.0"],
     );
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_ok(&o);
 }
 
 #[test]

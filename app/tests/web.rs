@@ -2,26 +2,15 @@
 //! on 127.0.0.1 (every endpoint, every command, the 400s), and the live page in
 //! headless Chromium showing a status that updates.
 
+mod common;
+
+use common::{impact_args, summary, tmp};
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
-
-fn inputs(rel: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../inputs")
-        .join(rel)
-        .to_string_lossy()
-        .into_owned()
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("spall-web-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
 
 /// A `spall run --headless --web 127.0.0.1:0` process and its URL.
 struct Server {
@@ -32,21 +21,12 @@ struct Server {
 
 impl Server {
     fn start(out: &Path, extra: &[&str]) -> Server {
+        let mut args = vec!["--web", "127.0.0.1:0"];
+        args.extend_from_slice(extra);
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_spall"));
-        cmd.args([
-            "run",
-            &inputs("paper/impact_2d.toml"),
-            "--headless",
-            "--threads",
-            "1",
-            "--web",
-            "127.0.0.1:0",
-            "--out",
-            out.to_str().unwrap_or(""),
-        ])
-        .args(extra)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped());
+        cmd.args(impact_args(out, &args))
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped());
         let mut child = cmd.spawn().expect("spall starts");
         let err = child.stderr.take().expect("stderr");
         let (tx, rx) = mpsc::channel();
@@ -303,9 +283,7 @@ fn every_endpoint_and_command_over_http() {
         Some(130),
         "a stopped run is not a completed one: {lines:?}"
     );
-    let summary: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary"))
-            .expect("JSON");
+    let summary = summary(&out);
     assert_eq!(summary["status"], "failed");
     assert!(
         summary["error"]

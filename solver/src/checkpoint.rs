@@ -492,12 +492,12 @@ mod tests {
         );
         run_to(&mut more, u64::MAX);
         assert!(more.reached_end() && (more.time() - 6.0).abs() < 1e-12);
-        // Close to a run straight to 6 us (the step sequence near 3 us and so
-        // the regrid times differ: 0.15% in max eps_p here).
+        // Close to a run straight to 6 us: the step sequence near 3 us, and so
+        // the regrid times, differ; measured 0.145% in max eps_p, bound 2x that.
         let mut whole = Simulation::from_scene(&long).expect("build");
         run_to(&mut whole, u64::MAX);
         let (a, b) = (more.maxima().eps_p, whole.maxima().eps_p);
-        assert!((a - b).abs() < 5e-3 * b, "{a} vs {b}");
+        assert!((a - b).abs() < 3e-3 * b, "{a} vs {b}");
     }
 
     #[test]
