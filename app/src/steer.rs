@@ -519,13 +519,10 @@ impl<'a> Steer<'a> {
         None
     }
 
-    /// Apply one command between steps (`Step` is counted by [`Steer::run`]).
-    pub fn apply(&mut self, cmd: &Command) -> Result<String, String> {
+    /// Apply one command between steps (an accepted `Step` is then taken by
+    /// [`Steer::run`]); `checkpoint` goes to the observer, which owns the files.
+    pub fn apply(&mut self, cmd: &Command, obs: &mut dyn Observer) -> Result<String, String> {
         let sim = &mut *self.sim;
-        let no_amr = || {
-            "this scene has a single level (amr.max_levels = 1): it has no AMR indicators"
-                .to_string()
-        };
         match cmd {
             Command::Pause => {
                 self.paused = true;
@@ -543,46 +540,35 @@ impl<'a> Steer<'a> {
                     "resumed".into()
                 })
             }
-            Command::Step => Ok("step".into()),
-            Command::SetThreshold { index, value } => {
-                if !sim.adaptive() {
-                    return Err(no_amr());
+            Command::Step => {
+                // Taken by the loop after this reply: hold the run, one step.
+                if sim.finished() {
+                    return Err("the run has reached its end time".to_string());
                 }
-                let field = sim.indicators().get(*index).map(|i| i.field.name());
+                self.paused = true;
+                Ok(format!("step from cycle {}", sim.cycle()))
+            }
+            Command::SetThreshold { index, value } => {
+                let field = sim.indicator(*index).map_err(|e| e.to_string())?.field;
                 sim.set_threshold(*index, *value)
                     .map_err(|e| e.to_string())?;
                 Ok(format!(
                     "indicator {index} ({}) threshold {value:.4e} (from the next regrid)",
-                    field.unwrap_or("?")
+                    field.name()
                 ))
             }
             Command::ScaleThreshold { index, factor } => {
-                if !sim.adaptive() {
-                    return Err(no_amr());
-                }
-                let cur = sim
-                    .indicators()
-                    .get(*index)
-                    .map(|i| i.threshold)
-                    .ok_or_else(|| {
-                        if sim.indicators().is_empty() {
-                            "this scene has no AMR indicators (only static refinement)".to_string()
-                        } else {
-                            format!("no AMR indicator {index}")
-                        }
-                    })?;
-                let value = cur * factor;
-                let field = sim.indicators()[*index].field.name();
+                let ind = sim.indicator(*index).map_err(|e| e.to_string())?;
+                let value = ind.threshold * factor;
                 sim.set_threshold(*index, value)
                     .map_err(|e| e.to_string())?;
                 Ok(format!(
-                    "indicator {index} ({field}) threshold {value:.4e} (from the next regrid)"
+                    "indicator {index} ({}) threshold {value:.4e} (from the next regrid)",
+                    ind.field.name()
                 ))
             }
             Command::SetField { index, field } => {
-                if !sim.adaptive() {
-                    return Err(no_amr());
-                }
+                sim.indicator(*index).map_err(|e| e.to_string())?;
                 let f = TagField::from_name(field).ok_or_else(|| {
                     let names: Vec<&str> = TagField::ALL.iter().map(|(n, _)| *n).collect();
                     format!(
@@ -595,22 +581,14 @@ impl<'a> Steer<'a> {
                 Ok(format!("indicator {index} watches {field}"))
             }
             Command::NextField { index } => {
-                if !sim.adaptive() {
-                    return Err(no_amr());
-                }
-                let cur = sim
-                    .indicators()
-                    .get(*index)
-                    .map(|i| i.field)
-                    .ok_or_else(|| format!("no AMR indicator {index}"))?;
-                let k = TagField::ALL
-                    .iter()
-                    .position(|(_, f)| *f == cur)
-                    .unwrap_or(0);
-                let (name, next) = TagField::ALL[(k + 1) % TagField::ALL.len()];
+                let next = sim
+                    .indicator(*index)
+                    .map_err(|e| e.to_string())?
+                    .field
+                    .next();
                 sim.set_indicator_field(*index, next)
                     .map_err(|e| e.to_string())?;
-                Ok(format!("indicator {index} watches {name}"))
+                Ok(format!("indicator {index} watches {}", next.name()))
             }
             Command::SetAdvection(on) => {
                 sim.set_advection(*on).map_err(|e| e.to_string())?;
@@ -646,7 +624,7 @@ impl<'a> Steer<'a> {
                     sim.hierarchy().cells_per_level()
                 ))
             }
-            Command::Checkpoint => Err("a checkpoint needs the run's outputs".into()),
+            Command::Checkpoint => obs.checkpoint(sim),
             Command::Quit => Ok(format!("stopping at cycle {}", sim.cycle())),
         }
     }
@@ -693,21 +671,10 @@ impl<'a> Steer<'a> {
                 let Some(req) = req else { break };
                 changed = true;
                 let quit = req.cmd == Command::Quit;
-                let reply = if req.cmd == Command::Checkpoint {
-                    obs.checkpoint(self.sim)
-                } else if req.cmd == Command::Step {
-                    if self.sim.finished() {
-                        Err("the run has reached its end time".to_string())
-                    } else {
-                        if !self.paused {
-                            self.paused = true;
-                        }
-                        steps += 1;
-                        Ok(format!("step to cycle {}", self.sim.cycle() + steps as u64))
-                    }
-                } else {
-                    self.apply(&req.cmd)
-                };
+                let reply = self.apply(&req.cmd, obs);
+                if req.cmd == Command::Step && reply.is_ok() {
+                    steps += 1;
+                }
                 self.memory.message = Some(match &reply {
                     Ok(m) => m.clone(),
                     Err(e) => format!("refused: {e}"),

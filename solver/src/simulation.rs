@@ -326,20 +326,37 @@ impl Simulation {
         self.amr.max_levels > 1
     }
 
-    /// Change indicator `index`'s threshold (takes effect at the next regrid).
-    pub fn set_threshold(&mut self, index: usize, value: f64) -> Result<(), SolverError> {
+    /// AMR indicator `index`, or why the scene has none by that number
+    /// (a single level, only static refinement, or too few indicators).
+    pub fn indicator(&self, index: usize) -> Result<Indicator, SolverError> {
+        if !self.adaptive() {
+            return Err(SolverError::Steering(
+                "this scene has a single level (amr.max_levels = 1): it has no AMR indicators"
+                    .into(),
+            ));
+        }
         let n = self.amr.indicators.len();
-        let ind = self.amr.indicators.get_mut(index).ok_or_else(|| {
+        if n == 0 {
+            return Err(SolverError::Steering(
+                "this scene has no AMR indicators (only static refinement)".into(),
+            ));
+        }
+        self.amr.indicators.get(index).copied().ok_or_else(|| {
             SolverError::Steering(format!(
                 "no AMR indicator {index}: this scene has {n} (numbered from 0)"
             ))
-        })?;
+        })
+    }
+
+    /// Change indicator `index`'s threshold (takes effect at the next regrid).
+    pub fn set_threshold(&mut self, index: usize, value: f64) -> Result<(), SolverError> {
+        self.indicator(index)?;
         if !(value.is_finite() && value > 0.0) {
             return Err(SolverError::Steering(format!(
                 "an indicator threshold must be a positive number, not {value}"
             )));
         }
-        ind.threshold = value;
+        self.amr.indicators[index].threshold = value;
         Ok(())
     }
 
@@ -349,13 +366,8 @@ impl Simulation {
         index: usize,
         field: TagField,
     ) -> Result<(), SolverError> {
-        let n = self.amr.indicators.len();
-        let ind = self.amr.indicators.get_mut(index).ok_or_else(|| {
-            SolverError::Steering(format!(
-                "no AMR indicator {index}: this scene has {n} (numbered from 0)"
-            ))
-        })?;
-        ind.field = field;
+        self.indicator(index)?;
+        self.amr.indicators[index].field = field;
         Ok(())
     }
 

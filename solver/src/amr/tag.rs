@@ -48,6 +48,12 @@ impl TagField {
         Self::ALL.iter().find(|(n, _)| *n == name).map(|(_, f)| *f)
     }
 
+    /// The next field of [`TagField::ALL`], wrapping around (the TUI's `f`).
+    pub fn next(self) -> TagField {
+        let k = Self::ALL.iter().position(|(_, f)| *f == self).unwrap_or(0);
+        Self::ALL[(k + 1) % Self::ALL.len()].1
+    }
+
     /// The scene name.
     pub fn name(self) -> &'static str {
         Self::ALL
