@@ -15,7 +15,7 @@
 //! `quads` (`[n, 4]`, indices into `xy`), and one `[n]` dataset per cell field
 //! (`level`, `rho`, `p`, `e`, `eps_p`, `damage`, `volume`, `mass`).
 
-use crate::VizError;
+use crate::{VizError, atomic};
 use hdf5::types::VarLenUnicode;
 use spall_solver::checkpoint::{
     CELL_ARRAYS, FORMAT_VERSION, IndicatorState, LevelState, NODE_ARRAYS, PatchData, RunState,
@@ -24,7 +24,7 @@ use spall_solver::checkpoint::{
 use spall_solver::diagnostics::CellRecord;
 use spall_solver::mesh::ibox::IBox;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The `format` attribute of a checkpoint.
 pub const CHECKPOINT_FORMAT: &str = "spall-checkpoint";
@@ -159,20 +159,12 @@ fn format_of(path: &Path, f: &hdf5::File) -> Result<String, VizError> {
     })
 }
 
-fn temporary(path: &Path) -> PathBuf {
-    let mut s = path.as_os_str().to_owned();
-    s.push(".tmp");
-    PathBuf::from(s)
-}
-
 /// Write a checkpoint atomically (a temporary file beside `path`, then a
 /// rename), so a crash never leaves a half-written checkpoint under the name.
 pub fn write_checkpoint(path: &Path, state: &RunState, scene_toml: &str) -> Result<(), VizError> {
-    let tmp = temporary(path);
-    let _ = std::fs::remove_file(&tmp);
-    {
-        let w = W { path: &tmp };
-        let f = hdf5::File::create(&tmp).map_err(|e| h5err(&tmp, format!("cannot create: {e}")))?;
+    atomic(path, |tmp| {
+        let w = W { path: tmp };
+        let f = hdf5::File::create(tmp).map_err(|e| h5err(tmp, format!("cannot create: {e}")))?;
         w.attr_str(&f, "format", CHECKPOINT_FORMAT)?;
         w.attr_u64(&f, "version", u64::from(FORMAT_VERSION))?;
         w.attr_str(&f, "spall_version", env!("CARGO_PKG_VERSION"))?;
@@ -204,7 +196,7 @@ pub fn write_checkpoint(path: &Path, state: &RunState, scene_toml: &str) -> Resu
         w.data(&f, "drive", &[state.drive.len()], &state.drive)?;
         let ind = f
             .create_group("indicators")
-            .map_err(|e| h5err(&tmp, format!("group indicators: {e}")))?;
+            .map_err(|e| h5err(tmp, format!("group indicators: {e}")))?;
         let fields: Vec<&str> = state.indicators.iter().map(|i| i.field.as_str()).collect();
         w.attr_str(&ind, "fields", &fields.join(","))?;
         let th: Vec<f64> = state.indicators.iter().map(|i| i.threshold).collect();
@@ -214,7 +206,7 @@ pub fn write_checkpoint(path: &Path, state: &RunState, scene_toml: &str) -> Resu
         for (l, lv) in state.levels.iter().enumerate() {
             let g = f
                 .create_group(&format!("level_{l}"))
-                .map_err(|e| h5err(&tmp, format!("group level_{l}: {e}")))?;
+                .map_err(|e| h5err(tmp, format!("group level_{l}: {e}")))?;
             let boxes: Vec<i64> = lv
                 .boxes
                 .iter()
@@ -224,7 +216,7 @@ pub fn write_checkpoint(path: &Path, state: &RunState, scene_toml: &str) -> Resu
             for (k, p) in lv.patches.iter().enumerate() {
                 let pg = g
                     .create_group(&format!("patch_{k}"))
-                    .map_err(|e| h5err(&tmp, format!("group patch_{k}: {e}")))?;
+                    .map_err(|e| h5err(tmp, format!("group patch_{k}: {e}")))?;
                 for (name, v) in NODE_ARRAYS.iter().zip(&p.node) {
                     w.data(&pg, &format!("node_{name}"), &[v.len()], v)?;
                 }
@@ -238,11 +230,7 @@ pub fn write_checkpoint(path: &Path, state: &RunState, scene_toml: &str) -> Resu
             }
         }
         f.flush()
-            .map_err(|e| h5err(&tmp, format!("cannot flush: {e}")))?;
-    }
-    std::fs::rename(&tmp, path).map_err(|e| VizError::Io {
-        path: path.to_path_buf(),
-        source: e,
+            .map_err(|e| h5err(tmp, format!("cannot flush: {e}")))
     })
 }
 
@@ -373,11 +361,9 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, VizError> {
 
 /// Write a field dump of the leaf cells (see the module doc for the layout).
 pub fn write_fields(path: &Path, t: f64, cycle: u64, cells: &[CellRecord]) -> Result<(), VizError> {
-    let tmp = temporary(path);
-    let _ = std::fs::remove_file(&tmp);
-    {
-        let w = W { path: &tmp };
-        let f = hdf5::File::create(&tmp).map_err(|e| h5err(&tmp, format!("cannot create: {e}")))?;
+    atomic(path, |tmp| {
+        let w = W { path: tmp };
+        let f = hdf5::File::create(tmp).map_err(|e| h5err(tmp, format!("cannot create: {e}")))?;
         w.attr_str(&f, "format", FIELDS_FORMAT)?;
         w.attr_f64(&f, "t", t)?;
         w.attr_u64(&f, "cycle", cycle)?;
@@ -403,11 +389,7 @@ pub fn write_fields(path: &Path, t: f64, cycle: u64, cells: &[CellRecord]) -> Re
             w.data(&f, name, &[n], v)?;
         }
         f.flush()
-            .map_err(|e| h5err(&tmp, format!("cannot flush: {e}")))?;
-    }
-    std::fs::rename(&tmp, path).map_err(|e| VizError::Io {
-        path: path.to_path_buf(),
-        source: e,
+            .map_err(|e| h5err(tmp, format!("cannot flush: {e}")))
     })
 }
 
@@ -463,13 +445,12 @@ pub fn xdmf_text(entries: &[DumpEntry]) -> String {
 
 /// Write `fields.xdmf` (atomically) for the dumps so far.
 pub fn write_xdmf(path: &Path, entries: &[DumpEntry]) -> Result<(), VizError> {
-    let tmp = temporary(path);
-    std::fs::write(&tmp, xdmf_text(entries))
-        .and_then(|_| std::fs::rename(&tmp, path))
-        .map_err(|e| VizError::Io {
-            path: path.to_path_buf(),
-            source: e,
+    atomic(path, |tmp| {
+        std::fs::write(tmp, xdmf_text(entries)).map_err(|source| VizError::Io {
+            path: tmp.to_path_buf(),
+            source,
         })
+    })
 }
 
 /// A human-readable summary of a checkpoint or a field dump (`spall inspect`).
@@ -562,7 +543,7 @@ mod tests {
 
     const IMPACT: &str = include_str!("../../inputs/paper/impact_2d.toml");
 
-    fn dir(name: &str) -> PathBuf {
+    fn dir(name: &str) -> std::path::PathBuf {
         let d = std::env::temp_dir().join(format!("spall-h5-{}-{name}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(&d).expect("temp dir");
@@ -585,7 +566,10 @@ mod tests {
         assert!(state.levels.len() > 1);
         let path = d.join("checkpoint_10.h5");
         write_checkpoint(&path, &state, "title = \"x\"\n").expect("write");
-        assert!(!temporary(&path).exists(), "the temporary file was renamed");
+        assert!(
+            !crate::temporary(&path).exists(),
+            "the temporary file was renamed"
+        );
         let back = read_checkpoint(&path).expect("read");
         assert_eq!(back.state, state);
         assert_eq!(back.scene, "title = \"x\"\n");

@@ -58,6 +58,26 @@ pub enum VizError {
     },
 }
 
+/// The temporary file an atomic write fills beside `path` (`<path>.tmp`).
+pub(crate) fn temporary(path: &Path) -> PathBuf {
+    let mut s = path.as_os_str().to_owned();
+    s.push(".tmp");
+    PathBuf::from(s)
+}
+
+/// Write `path` atomically: `write` fills the temporary file beside it, which
+/// is then renamed over `path`, so a crash never leaves a half-written file
+/// under the name.
+pub(crate) fn atomic(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<(), VizError>,
+) -> Result<(), VizError> {
+    let tmp = temporary(path);
+    let _ = std::fs::remove_file(&tmp);
+    write(&tmp)?;
+    std::fs::rename(&tmp, path).map_err(io(path))
+}
+
 fn io(path: &Path) -> impl Fn(std::io::Error) -> VizError + '_ {
     move |source| VizError::Io {
         path: path.to_path_buf(),
@@ -465,12 +485,12 @@ impl Summary {
 
     /// Write the summary atomically.
     pub fn write(&self, path: &Path) -> Result<(), VizError> {
-        let tmp = path.with_extension("json.tmp");
         let text = serde_json::to_string_pretty(self).map_err(|source| VizError::Json {
             path: path.to_path_buf(),
             source,
         })?;
-        std::fs::write(&tmp, text + "\n").map_err(io(&tmp))?;
-        std::fs::rename(&tmp, path).map_err(io(path))
+        atomic(path, |tmp| {
+            std::fs::write(tmp, text + "\n").map_err(io(tmp))
+        })
     }
 }
