@@ -85,7 +85,7 @@ impl Outputs {
             fields: scene.output.fields_every.map(|q| Every::after(q.get(), t)),
             dumps: Vec::new(),
             io_time: Duration::ZERO,
-            max_cells: sim.hierarchy().cells_per_level().iter().sum::<usize>() as u64,
+            max_cells: sim.hierarchy().num_cells() as u64,
             written: Vec::new(),
             series: PlotSeries::default(),
             recorder: recorder.map(|r| {
@@ -122,23 +122,7 @@ impl Outputs {
         }
         let r = self.history.write(&row).map_err(|e| e.to_string());
         if let Some((rec, _)) = self.recorder.as_mut() {
-            let h = sim.hierarchy();
-            let scalars = vec![
-                ("scalars/energy/kinetic", row.kinetic),
-                ("scalars/energy/internal", row.internal),
-                ("scalars/energy/total", row.kinetic + row.internal),
-                ("scalars/dt", row.dt),
-                ("scalars/max_eps_p", row.max_eps_p),
-                ("scalars/cells", row.cells as f64),
-                (
-                    "scalars/patches",
-                    h.patches_per_level().iter().sum::<usize>() as f64,
-                ),
-                // Connected bodies of unfailed cells: one until failure exists.
-                ("scalars/fragments", 1.0),
-            ];
-            rec.scalars(row.t, row.cycle, scalars)
-                .map_err(|e| e.to_string())?;
+            rec.scalars(&row).map_err(|e| e.to_string())?;
         }
         self.io_time += t.elapsed();
         r
@@ -196,11 +180,10 @@ impl Outputs {
         if self.fields.is_some() && self.dumps.last().is_none_or(|d| d.t < sim.time()) {
             self.dump(sim)?;
         }
-        if let Some((rec, every)) = self.recorder.as_mut() {
+        if let Some((rec, _)) = self.recorder.as_mut() {
             let t = Instant::now();
             // The last frame, unless the schedule just wrote it.
-            let just = (every.next - every.every - sim.time()).abs() <= 1e-9 * every.every;
-            if !just {
+            if rec.last_frame_t != Some(sim.time()) {
                 rec.frame(sim).map_err(|e| e.to_string())?;
             }
             rec.flush().map_err(|e| e.to_string())?;
@@ -230,7 +213,7 @@ impl Outputs {
 
 impl Observer for Outputs {
     fn after_step(&mut self, sim: &mut Simulation) -> Result<(), String> {
-        let cells = sim.hierarchy().cells_per_level().iter().sum::<usize>() as u64;
+        let cells = sim.hierarchy().num_cells() as u64;
         self.max_cells = self.max_cells.max(cells);
         if sim.cycle().is_multiple_of(self.history_every) {
             self.record(sim)?;

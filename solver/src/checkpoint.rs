@@ -106,17 +106,6 @@ pub struct RunState {
     pub levels: Vec<LevelState>,
 }
 
-impl RunState {
-    /// Number of cells over all levels.
-    pub fn cells(&self) -> usize {
-        self.levels
-            .iter()
-            .flat_map(|l| &l.boxes)
-            .map(|b| (b.len(0) * b.len(1)) as usize)
-            .sum()
-    }
-}
-
 fn capture(p: &Patch) -> PatchData {
     let n = &p.node;
     let c = &p.cell;

@@ -146,7 +146,7 @@ impl HistoryRow {
             max_eps_p: max.eps_p,
             max_damage: max.damage,
             failed_cells: 0,
-            cells: h.cells_per_level().iter().sum::<usize>() as u64,
+            cells: h.num_cells() as u64,
             patches: h.patches_per_level().iter().sum::<usize>() as u64,
             probes: sim.probe_values(),
         }

@@ -13,7 +13,7 @@
 //! * `scalars/<name>` — Scalars: kinetic, internal and total energy, dt, max
 //!   εp, cells, patches, fragments.
 
-use crate::VizError;
+use crate::{HistoryRow, VizError};
 use rerun::components::Scalar;
 use rerun::{AnyValues, Boxes2D, Color, LineStrips2D, Mesh3D, RecordingStream, Scalars};
 use spall_solver::Simulation;
@@ -57,26 +57,17 @@ pub struct ServeConfig {
 /// The scalars logged per history row, by entity path.
 pub type ScalarRow = Vec<(&'static str, f64)>;
 
-/// The scalars of `sim` now (energies, dt, max εp, cells, patches, fragments).
-pub fn scalar_row(sim: &mut Simulation) -> ScalarRow {
-    let audit = sim.audit_energy();
-    let max = sim.maxima();
-    let h = sim.hierarchy();
+/// The scalars of one history row (energies, dt, max εp, cells, patches,
+/// fragments), by entity path: what `history.csv` says, as time series.
+pub fn scalar_row(row: &HistoryRow) -> ScalarRow {
     vec![
-        ("scalars/energy/kinetic", audit.now.kinetic),
-        ("scalars/energy/internal", audit.now.internal),
-        ("scalars/energy/total", audit.now.total()),
-        ("scalars/energy/relative_error", audit.relative_error),
-        ("scalars/dt", sim.dt()),
-        ("scalars/max_eps_p", max.eps_p),
-        (
-            "scalars/cells",
-            h.cells_per_level().iter().sum::<usize>() as f64,
-        ),
-        (
-            "scalars/patches",
-            h.patches_per_level().iter().sum::<usize>() as f64,
-        ),
+        ("scalars/energy/kinetic", row.kinetic),
+        ("scalars/energy/internal", row.internal),
+        ("scalars/energy/total", row.kinetic + row.internal),
+        ("scalars/dt", row.dt),
+        ("scalars/max_eps_p", row.max_eps_p),
+        ("scalars/cells", row.cells as f64),
+        ("scalars/patches", row.patches as f64),
         // Connected bodies of unfailed cells: one until failure exists (issue 5).
         ("scalars/fragments", 1.0),
     ]
@@ -112,6 +103,8 @@ pub struct Recorder {
     pub viewer_url: Option<String>,
     /// Frames logged.
     pub frames: u64,
+    /// Simulated time of the last frame.
+    pub last_frame_t: Option<f64>,
 }
 
 fn rr(what: &str, e: impl std::fmt::Display) -> VizError {
@@ -321,6 +314,7 @@ impl Recorder {
             _web: web,
             viewer_url,
             frames: 0,
+            last_frame_t: None,
         })
     }
 
@@ -335,9 +329,13 @@ impl Recorder {
             .map_err(|_| VizError::Recording("the logging thread has stopped".into()))
     }
 
-    /// Log one row of scalars (see [`scalar_row`]).
-    pub fn scalars(&mut self, t: f64, cycle: u64, row: ScalarRow) -> Result<(), VizError> {
-        self.send(Job::Scalars { t, cycle, row })
+    /// Log the scalars of one history row (see [`scalar_row`]).
+    pub fn scalars(&mut self, row: &HistoryRow) -> Result<(), VizError> {
+        self.send(Job::Scalars {
+            t: row.t,
+            cycle: row.cycle,
+            row: scalar_row(row),
+        })
     }
 
     /// Log a whole frame: patches, the mesh and the cell fields.
@@ -349,6 +347,7 @@ impl Recorder {
             extents: sim.patch_extents(),
         })?;
         self.frames += 1;
+        self.last_frame_t = Some(sim.time());
         Ok(())
     }
 

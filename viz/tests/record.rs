@@ -5,7 +5,8 @@
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
 use spall_solver::Simulation;
-use spall_viz::record::{Recorder, RecorderConfig, scalar_row};
+use spall_viz::HistoryRow;
+use spall_viz::record::{Recorder, RecorderConfig};
 use std::collections::BTreeMap;
 
 const IMPACT: &str = include_str!("../../inputs/paper/impact_2d.toml");
@@ -73,8 +74,8 @@ fn a_recording_reads_back_with_rerun_decoder() {
         let mut frames = 1;
         while !sim.finished() {
             sim.step().expect("step");
-            let row = scalar_row(&mut sim);
-            rec.scalars(sim.time(), sim.cycle(), row).expect("scalars");
+            rec.scalars(&HistoryRow::observe(&mut sim))
+                .expect("scalars");
             if sim.cycle().is_multiple_of(20) {
                 rec.frame(&sim).expect("frame");
                 frames += 1;

@@ -322,6 +322,11 @@ pub struct Hierarchy {
 }
 
 impl Hierarchy {
+    /// Interior cells over all levels (no allocation, for per-step use).
+    pub fn num_cells(&self) -> usize {
+        self.levels.iter().map(Level::num_cells).sum()
+    }
+
     /// Interior cells on every level.
     pub fn cells_per_level(&self) -> Vec<usize> {
         self.levels.iter().map(Level::num_cells).collect()
