@@ -106,8 +106,7 @@ impl Handle {
 }
 
 /// The state of the run as the UIs show it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum RunStatus {
     /// Building the initial state.
     Starting,
@@ -166,7 +165,7 @@ pub struct PatchBox {
 }
 
 /// A point of the short histories the UIs plot.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct HistoryPoint {
     /// Cycle.
     pub cycle: u64,
@@ -182,7 +181,7 @@ pub struct HistoryPoint {
 
 /// What the solver thread publishes: scalars, short histories, patch boxes.
 /// Cheap to build (no field arrays) and shared as `Arc<Snapshot>`.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug)]
 pub struct Snapshot {
     /// Scene title.
     pub title: String,
@@ -224,8 +223,6 @@ pub struct Snapshot {
     pub grind_ns: f64,
     /// Regrid + interlevel time as a fraction of the stepping time.
     pub amr_overhead: f64,
-    /// Seconds spent stepping (pauses excluded).
-    pub busy_s: f64,
     /// The last points of the history (oldest first).
     pub history: Vec<HistoryPoint>,
     /// The reply to the last command (or a notice from the solver thread).
@@ -260,7 +257,6 @@ impl Snapshot {
             energy: 0.0,
             grind_ns: 0.0,
             amr_overhead: 0.0,
-            busy_s: 0.0,
             history: Vec::new(),
             message: None,
             error: None,
@@ -487,7 +483,6 @@ impl<'a> Steer<'a> {
                 0.0
             },
             amr_overhead: if busy > 0.0 { overhead / busy } else { 0.0 },
-            busy_s: busy,
             history: self.memory.history.iter().copied().collect(),
             message: self.memory.message.clone(),
             error,
