@@ -674,12 +674,19 @@ impl<'a> Steer<'a> {
                     Ok(m) => m.clone(),
                     Err(e) => format!("refused: {e}"),
                 });
+                if quit {
+                    if let Some(tx) = req.reply {
+                        let _ = tx.send(reply);
+                    }
+                    return LoopEnd::Quit;
+                }
+                // Publish before replying, so that whoever waited for the
+                // reply and then reads the status sees the command's effect.
+                self.publish(self.status(), None);
+                last_publish = Instant::now();
                 if let Some(tx) = req.reply {
                     // The requester may have given up waiting; that is fine.
                     let _ = tx.send(reply);
-                }
-                if quit {
-                    return LoopEnd::Quit;
                 }
             }
             if !connected && self.paused && steps == 0 {
@@ -794,6 +801,24 @@ mod tests {
         let (end, cycle, _) = join.join().expect("solver thread");
         assert_eq!(end, LoopEnd::Quit);
         assert_eq!(cycle, held);
+    }
+
+    #[test]
+    fn a_reply_arrives_after_the_snapshot_that_shows_its_effect() {
+        // A client that waits for a reply and then reads the status must see
+        // the command's effect, not the snapshot from before it (the web API's
+        // POST-then-GET relies on this).
+        let (h, srx, join) = spawn(IMPACT, &[], true);
+        for k in 1..=40 {
+            let value = 0.01 * k as f64;
+            let r = ask(&h, Command::SetThreshold { index: 0, value });
+            assert!(r.is_ok(), "{r:?}");
+            let s = srx.borrow().clone();
+            assert_eq!(s.indicators[0].threshold, value, "after reply {k}");
+            assert!(ask(&h, Command::Pause).is_ok());
+        }
+        assert!(ask(&h, Command::Quit).is_ok());
+        join.join().expect("solver thread");
     }
 
     #[test]
