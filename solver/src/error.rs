@@ -74,6 +74,10 @@ pub enum SolverError {
     #[error("{0}")]
     Steering(String),
 
+    /// The ALE relaxation and remap failed (the state before it is kept).
+    #[error("in the ALE remap: {0}")]
+    Remap(Box<SolverError>),
+
     /// A cell's volume became zero or negative: the mesh tangled.
     #[error("non-positive cell volume {volume:.6e} at t = {t:.6e} us, {loc}: the mesh tangled")]
     NegativeVolume {

@@ -20,6 +20,7 @@ use crate::material::Material;
 use crate::mesh::ibox::IBox;
 use crate::mesh::patch::PatchState;
 use crate::parallel::{Comm, Serial};
+use crate::remap::ale::AleParams;
 use crate::scene::build::Boundaries;
 use crate::scene::schema::{After, Geometry};
 use std::sync::Arc;
@@ -194,6 +195,43 @@ pub struct Simulation {
     pub(crate) zone_cycles: u64,
     pub(crate) retries: u64,
     pub(crate) timers: Timers,
+    /// ALE settings and tallies, when the scene remaps.
+    pub(crate) ale: Option<AleRun>,
+}
+
+/// The ALE settings of a run and what its remaps did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AleRun {
+    /// Settings from `[ale]`.
+    pub params: AleParams,
+    /// Whether the advection runs (the workbench switches it).
+    pub on: bool,
+    /// Remaps done.
+    pub remaps: u64,
+    /// Remaps whose nodes could not all reach their targets within the
+    /// displacement limit (Eulerian mode: the mesh catches up later).
+    pub unreached: u64,
+    /// Kinetic energy the momentum remap dissipated, in total.
+    pub kinetic_dissipated: f64,
+    /// The part of it not returned to internal energy (the audit's sink).
+    pub kinetic_lost: f64,
+    /// Cell updates of the remaps.
+    pub cell_updates: u64,
+}
+
+impl AleRun {
+    /// A run with these settings, advection on, nothing done yet.
+    pub fn new(params: AleParams) -> Self {
+        Self {
+            params,
+            on: true,
+            remaps: 0,
+            unreached: 0,
+            kinetic_dissipated: 0.0,
+            kinetic_lost: 0.0,
+            cell_updates: 0,
+        }
+    }
 }
 
 impl Simulation {
@@ -275,6 +313,7 @@ impl Simulation {
         self.dt_stable = limit;
         self.dt_next = self.next_step(limit, dt);
         self.timers.lagrange += started.elapsed() - outcome.interlevel;
+        self.maybe_remap()?;
         if self.amr.enabled
             && self.amr.max_levels > 1
             && self.cycle.is_multiple_of(self.amr.regrid_interval)
@@ -390,15 +429,94 @@ impl Simulation {
 
     /// Whether the ALE advection (remap) runs; `None` when the scene has no ALE.
     pub fn advection(&self) -> Option<bool> {
-        None
+        self.ale.as_ref().map(|a| a.on)
     }
 
-    /// Switch the ALE advection on or off.
-    pub fn set_advection(&mut self, _on: bool) -> Result<(), SolverError> {
-        Err(SolverError::Steering(
-            "this run has no ALE: mesh relaxation and remap are not in this build yet (they arrive with the ALE issue)"
-                .into(),
-        ))
+    /// Switch the ALE advection on or off (between steps; off, the mesh is
+    /// Lagrangian until it is switched on again).
+    pub fn set_advection(&mut self, on: bool) -> Result<(), SolverError> {
+        match self.ale.as_mut() {
+            Some(a) => {
+                a.on = on;
+                Ok(())
+            }
+            None => Err(SolverError::Steering(
+                "this run has no ALE: set ale.enabled = true in the scene to relax and remap"
+                    .into(),
+            )),
+        }
+    }
+
+    /// The ALE settings and tallies, when the scene remaps.
+    pub fn ale(&self) -> Option<&AleRun> {
+        self.ale.as_ref()
+    }
+
+    /// Relax and remap now if the ALE trigger says so (after a step).
+    fn maybe_remap(&mut self) -> Result<(), SolverError> {
+        let Some(ale) = self.ale.as_ref() else {
+            return Ok(());
+        };
+        if !ale.on || self.hierarchy.levels.len() != 1 {
+            return Ok(());
+        }
+        let params = ale.params;
+        let level = &self.hierarchy.levels[0];
+        if !params.due(self.cycle, || crate::remap::ale::level_distortion(level)) {
+            return Ok(());
+        }
+        self.remap_now()
+    }
+
+    /// Relax and remap the mesh now. On failure the state before it is kept.
+    pub fn remap_now(&mut self) -> Result<(), SolverError> {
+        let started = Instant::now();
+        let Some(params) = self.ale.as_ref().map(|a| a.params) else {
+            return Err(SolverError::Steering("this run has no ALE".into()));
+        };
+        let rz = self.geometry == Geometry::Axisymmetric;
+        let parity = self.ale.as_ref().is_some_and(|a| a.remaps % 2 == 1);
+        let level = &mut self.hierarchy.levels[0];
+        self.backup.resize_with(1, Vec::new);
+        let backup = &mut self.backup[0];
+        backup.resize_with(level.patches.len(), PatchState::default);
+        for (s, p) in backup.iter_mut().zip(&level.patches) {
+            s.capture(p);
+        }
+        let result = crate::remap::ale::remap_level(level, &self.materials, &params, rz, parity);
+        match result {
+            Ok(o) => {
+                let measure = self.measure;
+                if let Some(a) = self.ale.as_mut() {
+                    a.remaps += 1;
+                    a.unreached += u64::from(!o.reached);
+                    a.cell_updates += o.cell_updates;
+                    a.kinetic_dissipated += o.kinetic_dissipated * measure;
+                    if !params.return_kinetic {
+                        a.kinetic_lost += o.kinetic_dissipated * measure;
+                    }
+                }
+                self.timers.remap += started.elapsed();
+                Ok(())
+            }
+            Err(f) => {
+                let level = &mut self.hierarchy.levels[0];
+                for (s, p) in self.backup[0].iter().zip(&mut level.patches) {
+                    s.restore(p);
+                }
+                level.fill_ghosts();
+                self.timers.remap += started.elapsed();
+                let e = self.fault_error(
+                    0,
+                    StepFailure {
+                        patch: f.patch,
+                        fault: f.fault,
+                    },
+                    self.t,
+                );
+                Err(SolverError::Remap(Box::new(e)))
+            }
+        }
     }
 
     /// Whether the run reached `t_end` (or `max_cycles`).
@@ -483,7 +601,8 @@ impl Simulation {
         } else {
             self.max_energy
         };
-        let err = (now.total() - self.initial_energy - self.boundary_work).abs();
+        let lost = self.ale.as_ref().map_or(0.0, |a| a.kinetic_lost);
+        let err = (now.total() + lost - self.initial_energy - self.boundary_work).abs();
         EnergyAudit {
             initial: self.initial_energy,
             now,

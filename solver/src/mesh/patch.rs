@@ -524,6 +524,8 @@ pub struct Patch {
     pub runs: Vec<MaterialRun>,
     /// Results of the current step (faults, boundary work, stable step).
     pub step: crate::lagrange::StepScratch,
+    /// ALE data (empty unless the run remaps).
+    pub ale: crate::remap::ale::PatchAle,
 }
 
 impl Patch {
@@ -563,6 +565,7 @@ impl Patch {
             constraints: Vec::new(),
             runs: Vec::new(),
             step: crate::lagrange::StepScratch::default(),
+            ale: Default::default(),
         }
     }
 

@@ -3,6 +3,7 @@
 //! first time step.
 
 use super::initial::{InitialState, apply_initial_constraints};
+use super::schema::AleMode;
 use super::schema::*;
 use crate::amr::cluster::ClusterParams;
 use crate::amr::cluster::TagMap;
@@ -22,6 +23,8 @@ use crate::material::{
 };
 use crate::mesh::ibox::{Domain, IBox};
 use crate::mesh::patch::{Along, Constraint, Drive, Patch};
+use crate::remap::ale::{AleParams, Mode};
+use crate::simulation::AleRun;
 use crate::simulation::{
     Probe, ProbeTarget, RetryPolicy, Simulation, TimeControl, Timers, VelocityTable,
 };
@@ -267,7 +270,12 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
         faces[0] = FaceFill::Reflect;
     }
     let boxes = domain.cells.chop([max_patch, max_patch]);
-    let mut level = Level::new(0, domain, faces, &boxes, GHOSTS, strength, rz);
+    let ghosts = if scene.ale.enabled {
+        crate::remap::ale::ALE_GHOSTS
+    } else {
+        GHOSTS
+    };
+    let mut level = Level::new(0, domain, faces, &boxes, ghosts, strength, rz);
 
     // Point regions pick the cell whose centroid is nearest.
     let mut points = vec![None; scene.region.len()];
@@ -519,6 +527,26 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
     if !dt0.is_finite() {
         dt0 = 1e-4 * t_end;
     }
+    let ale = scene.ale.enabled.then(|| {
+        crate::remap::ale::prepare_level(&mut levels[0]);
+        let eulerian = scene.ale.mode == Some(AleMode::Eulerian);
+        AleRun::new(AleParams {
+            mode: if eulerian {
+                Mode::Eulerian
+            } else {
+                Mode::Relax
+            },
+            every: match (scene.ale.every, scene.ale.distortion) {
+                (None, None) => Some(1),
+                (e, _) => e,
+            },
+            distortion: scene.ale.distortion,
+            iterations: scene.ale.iterations.unwrap_or(2) as usize,
+            return_kinetic: scene.ale.return_kinetic.unwrap_or(true),
+            limit: 0.5,
+            max_passes: 8,
+        })
+    });
     let hierarchy = Hierarchy { levels, ratio };
     let drive = vec![None; tables.len()];
     let mut sim = Simulation {
@@ -556,6 +584,7 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
         zone_cycles: 0,
         retries: 0,
         timers: Timers::default(),
+        ale,
     };
     let e0 = sim.energies().total();
     sim.initial_energy = e0;

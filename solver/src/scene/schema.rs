@@ -549,6 +549,9 @@ pub struct AleSpec {
     pub distortion: Option<f64>,
     /// Relaxation iterations.
     pub iterations: Option<u32>,
+    /// Return the kinetic energy the momentum remap dissipates to internal
+    /// energy (default true: total energy is conserved); false only reports it.
+    pub return_kinetic: Option<bool>,
 }
 
 /// ALE modes.

@@ -412,10 +412,43 @@ pub fn validate(s: &Scene) -> R {
     }
 
     if s.ale.enabled {
-        return err(
-            "ale.enabled",
-            "mesh relaxation and remap are not in this build yet (they arrive with the ALE issue); use ale.enabled = false",
-        );
+        if s.amr.max_levels > 1 {
+            return err(
+                "ale.enabled",
+                "ALE on an AMR hierarchy is not in this build yet (composite-mesh relaxation comes with a later step of the ALE issue); use amr.max_levels = 1 with ALE, or ale.enabled = false",
+            );
+        }
+        if let Some(n) = s.ale.every
+            && n == 0
+        {
+            return err("ale.every", "must be >= 1 (cycles between remaps)");
+        }
+        if let Some(d) = s.ale.distortion
+            && !(d > 0.0 && d < 1.0)
+        {
+            return err(
+                "ale.distortion",
+                format!("must be in (0, 1): 1 - the smallest corner sine of a cell (got {d})"),
+            );
+        }
+        if let Some(n) = s.ale.iterations
+            && !(1..=100).contains(&n)
+        {
+            return err("ale.iterations", format!("must be in 1..=100 (got {n})"));
+        }
+        let mode = s.ale.mode.unwrap_or(AleMode::Relax);
+        if mode == AleMode::Eulerian && s.material.len() > 1 {
+            return err(
+                "ale.mode",
+                "an Eulerian mesh needs mixed cells when several materials meet, and this build has none: use mode = \"relax\" (material interfaces stay Lagrangian) or one material",
+            );
+        }
+        if mode == AleMode::Eulerian && s.ale.distortion.is_some() {
+            return err(
+                "ale.distortion",
+                "an Eulerian mesh returns to the initial mesh every `every` cycles; the distortion trigger is for mode = \"relax\"",
+            );
+        }
     }
 
     let a = &s.amr;

@@ -1,0 +1,787 @@
+//! ALE on a level of patches (paper §3, eq. 12–15; DESIGN §3.3): after a
+//! committed Lagrange step, move the nodes to a better mesh (equipotential
+//! relaxation, or back to the initial mesh in Eulerian mode) and remap the
+//! solution onto it.
+//!
+//! The remap is conservative and second order, directionally split: a sweep
+//! along i, then one along j (the order alternates from remap to remap). Each
+//! sweep moves, through the faces of that direction, the edge transport
+//! volumes F of eq. 13–15 (computed once from the old and new node
+//! positions, so the two sweeps together change every cell volume by exactly
+//! eq. 15), the mass F ρ_f, the internal energy M e_f (by mass), the
+//! deviatoric stress and εp by volume (eq. 14), and on the dual mesh the
+//! nodal momentum G u_f, with G the dual mass fluxes built from the cell-edge
+//! mass fluxes so that the nodal masses stay the quarter sums of the cell
+//! masses. Face values are upwind of the flux with van Leer-limited slopes
+//! (MUSCL, Colella's formulation). After the sweeps the stress is returned
+//! to the yield surface (paper step 4) and the pressure and sound speed come
+//! from the equation of state (step 5).
+//!
+//! The kinetic energy the momentum remap dissipates is computed node by node
+//! from the same face values (½ m u² before, plus the kinetic-energy fluxes,
+//! minus ½ m u² after; its sum over the level is exactly the loss) and is
+//! either returned to the surrounding cells' internal energy, so that total
+//! energy is conserved to round-off, or reported.
+//!
+//! Ghosts: the patches carry three ghost layers for ALE, so that every flux a
+//! patch computes for its own cells and nodes is computed from the same data,
+//! in the same order, as the neighbour that shares it; ghost values are
+//! refreshed between the sweeps. Cells beyond a physical face are not real:
+//! no flux crosses a face next to one. Nodes on a wall slide along it, nodes
+//! on free or driven faces, corners and material interfaces stay Lagrangian,
+//! so material never crosses an interface or leaves the domain.
+
+use super::advect_cell::van_leer;
+use super::swept::swept;
+use crate::amr::ghost::{Slot, exchange};
+use crate::amr::level::Level;
+use crate::lagrange::cells::{CellFault, Fault};
+use crate::material::Material;
+use crate::mesh::ibox::Domain;
+use crate::mesh::patch::{Along, Drive, Patch};
+use rayon::prelude::*;
+
+/// Ghost layers a level needs for ALE.
+pub const ALE_GHOSTS: usize = 3;
+
+/// Where the nodes go.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// Equipotential (Winslow) relaxation of the current mesh.
+    Relax,
+    /// Back to the initial mesh.
+    Eulerian,
+}
+
+/// ALE parameters of a run (`[ale]`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AleParams {
+    /// Relaxation or Eulerian return.
+    pub mode: Mode,
+    /// Remap every this many cycles.
+    pub every: Option<u64>,
+    /// Remap when the largest cell distortion (1 − smallest corner sine)
+    /// exceeds this.
+    pub distortion: Option<f64>,
+    /// Jacobi sweeps of the relaxation.
+    pub iterations: usize,
+    /// Return the kinetic energy the momentum remap dissipates to internal
+    /// energy (total energy conserved) instead of only reporting it.
+    pub return_kinetic: bool,
+    /// Largest node displacement of one remap, as a fraction of the node's
+    /// shortest edge (keeps every transport volume inside its donor cell).
+    pub limit: f64,
+    /// Largest number of relax-and-remap passes per cycle, when the nodes
+    /// cannot reach their targets within the displacement limit in one.
+    pub max_passes: usize,
+}
+
+impl AleParams {
+    /// Whether a remap is due after `cycle`, given the level's distortion
+    /// (evaluated only when needed).
+    pub fn due(&self, cycle: u64, distortion: impl FnOnce() -> f64) -> bool {
+        if let Some(n) = self.every
+            && n > 0
+            && cycle.is_multiple_of(n)
+        {
+            return true;
+        }
+        match self.distortion {
+            Some(limit) => distortion() > limit,
+            None => false,
+        }
+    }
+}
+
+/// How a node may move in a remap.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Mobility {
+    /// Stays where the Lagrange step put it (free and driven faces, corners,
+    /// material interfaces, ghosts).
+    #[default]
+    Lagrangian,
+    /// Moves freely (interior nodes and periodic faces).
+    Free,
+    /// Slides along a wall of constant x.
+    KeepX,
+    /// Slides along a wall of constant y.
+    KeepY,
+}
+
+/// Per-patch ALE data: which cells are real, how each node may move, the
+/// initial mesh (Eulerian targets), and scratch reused from remap to remap.
+#[derive(Clone, Debug, Default)]
+pub struct PatchAle {
+    /// Whether each cell (ghosts included) is part of the domain.
+    pub real: Vec<bool>,
+    /// How each node may move (ghost nodes: Lagrangian).
+    pub mobility: Vec<Mobility>,
+    /// Initial node x.
+    pub x_ref: Vec<f64>,
+    /// Initial node y.
+    pub y_ref: Vec<f64>,
+    /// Transport volumes through the low i- and j-faces of each cell.
+    vol: [Vec<f64>; 2],
+    /// Mass, energy, stress and εp fluxes of the current sweep.
+    mass: Vec<f64>,
+    energy: Vec<f64>,
+    hist: Vec<[f64; 4]>,
+    /// Nodal masses (ghost nodes included) at the start of the sweep.
+    nm: Vec<f64>,
+    /// Dual mass, momentum and kinetic-energy fluxes of the current sweep.
+    dual: Vec<f64>,
+    mom: Vec<[f64; 3]>,
+    /// Kinetic energy dissipated at each node in this remap.
+    pub dissipated: Vec<f64>,
+    /// Relaxation scratch.
+    tx: Vec<f64>,
+    ty: Vec<f64>,
+}
+
+/// What one remap of a level did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RemapOutcome {
+    /// Kinetic energy the momentum remap dissipated (per unit depth or per
+    /// radian, like the fields).
+    pub kinetic_dissipated: f64,
+    /// Relax-and-remap passes made.
+    pub passes: usize,
+    /// Whether every node reached its target.
+    pub reached: bool,
+    /// Interior cells remapped (cells × passes).
+    pub cell_updates: u64,
+}
+
+/// Where a remap failed: patch and fault.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RemapFailure {
+    /// Patch index.
+    pub patch: usize,
+    /// The fault.
+    pub fault: Fault,
+}
+
+/// Set up a level for ALE: real cells, node mobilities (from the boundary
+/// constraints and materials) and the initial mesh. Call after the level's
+/// fields, constraints and ghosts are in place.
+pub fn prepare_level(level: &mut Level) {
+    let domain = level.domain;
+    for p in &mut level.patches {
+        prepare_patch(p, &domain);
+    }
+}
+
+fn prepare_patch(p: &mut Patch, domain: &Domain<2>) {
+    let ext = p.ext;
+    let g = ext.ng as isize;
+    let (nx, ny) = (ext.nx as isize, ext.ny as isize);
+    let mut real = vec![false; ext.cell_len()];
+    for j in -g..ny + g {
+        for i in -g..nx + g {
+            let gl = p.global(i, j);
+            real[ext.cell(i, j)] = (0..2).all(|d| {
+                domain.periodic[d] || (gl[d] >= domain.cells.lo[d] && gl[d] <= domain.cells.hi[d])
+            });
+        }
+    }
+    let mut mobility = vec![Mobility::Lagrangian; ext.node_len()];
+    for j in 0..=ny {
+        for i in 0..=nx {
+            let n = ext.node(i, j);
+            let gl = p.global(i, j);
+            let mut faces = Vec::new();
+            for d in 0..2 {
+                if domain.periodic[d] {
+                    continue;
+                }
+                if gl[d] == domain.cells.lo[d] || gl[d] == domain.cells.hi[d] + 1 {
+                    faces.push(d);
+                }
+            }
+            let cells = [(i - 1, j - 1), (i, j - 1), (i, j), (i - 1, j)];
+            let mats: Vec<u16> = cells
+                .iter()
+                .filter(|&&(ci, cj)| real[ext.cell(ci, cj)])
+                .map(|&(ci, cj)| p.cell.material[ext.cell(ci, cj)])
+                .collect();
+            let interface = mats.windows(2).any(|w| w[0] != w[1]);
+            let cons: Vec<_> = p.constraints.iter().filter(|c| c.node == n).collect();
+            mobility[n] = if interface {
+                Mobility::Lagrangian
+            } else {
+                match faces.as_slice() {
+                    [] if cons.is_empty() => Mobility::Free,
+                    [d] => match cons.as_slice() {
+                        [c] if c.along == Along::Fixed
+                            && c.drive == Drive::Zero
+                            && c.n[*d] == 1.0
+                            && c.n[1 - *d] == 0.0 =>
+                        {
+                            if *d == 0 {
+                                Mobility::KeepX
+                            } else {
+                                Mobility::KeepY
+                            }
+                        }
+                        _ => Mobility::Lagrangian,
+                    },
+                    _ => Mobility::Lagrangian,
+                }
+            };
+        }
+    }
+    p.ale.real = real;
+    p.ale.mobility = mobility;
+    p.ale.x_ref.clone_from(&p.node.x_0);
+    p.ale.y_ref.clone_from(&p.node.y_0);
+    let (cl, nl) = (ext.cell_len(), ext.node_len());
+    p.ale.vol = [vec![0.0; cl], vec![0.0; cl]];
+    p.ale.mass = vec![0.0; cl];
+    p.ale.energy = vec![0.0; cl];
+    p.ale.hist = vec![[0.0; 4]; cl];
+    p.ale.nm = vec![0.0; nl];
+    p.ale.dual = vec![0.0; nl];
+    p.ale.mom = vec![[0.0; 3]; nl];
+    p.ale.dissipated = vec![0.0; nl];
+    p.ale.tx = vec![0.0; nl];
+    p.ale.ty = vec![0.0; nl];
+}
+
+/// The largest cell distortion of the level: 1 − the smallest sine of a
+/// corner angle over its interior cells (0 for rectangles, ≥ 1 for a
+/// degenerate or inverted corner).
+pub fn level_distortion(level: &Level) -> f64 {
+    level
+        .patches
+        .iter()
+        .map(patch_distortion)
+        .fold(0.0, f64::max)
+}
+
+fn patch_distortion(p: &Patch) -> f64 {
+    let ext = p.ext;
+    let (x, y) = (&p.node.x_0, &p.node.y_0);
+    let mut worst: f64 = 0.0;
+    for j in 0..ext.ny as isize {
+        for i in 0..ext.nx as isize {
+            let q = ext.cell_nodes(i, j);
+            for k in 0..4 {
+                let (c, a, b) = (q[k], q[(k + 1) % 4], q[(k + 3) % 4]);
+                let (ux, uy) = (x[a] - x[c], y[a] - y[c]);
+                let (vx, vy) = (x[b] - x[c], y[b] - y[c]);
+                let l = ux.hypot(uy) * vx.hypot(vy);
+                let s = if l > 0.0 {
+                    (ux * vy - uy * vx) / l
+                } else {
+                    -1.0
+                };
+                worst = worst.max(1.0 - s);
+            }
+        }
+    }
+    worst
+}
+
+/// Relax (or return) the level's mesh and remap the solution onto it; the
+/// state at time level n (`_0` arrays) is replaced. On failure the level is
+/// left part-way: the caller restores its copy.
+pub fn remap_level(
+    level: &mut Level,
+    materials: &[Material],
+    params: &AleParams,
+    rz: bool,
+    parity: bool,
+) -> Result<RemapOutcome, RemapFailure> {
+    let mut out = RemapOutcome::default();
+    level.fill_ghosts();
+    level.patches.par_iter_mut().for_each(|p| {
+        p.ale.dissipated.iter_mut().for_each(|d| *d = 0.0);
+    });
+    for pass in 0..params.max_passes.max(1) {
+        let reached = targets(level, params);
+        out.passes = pass + 1;
+        out.reached = reached;
+        fluxes(level, rz);
+        let order = if parity ^ (pass % 2 == 1) {
+            [1, 0]
+        } else {
+            [0, 1]
+        };
+        for d in order {
+            level.patches.par_iter_mut().for_each(|p| {
+                p.step.fault = sweep(p, d);
+            });
+            first_failure(level)?;
+            level.fill_ghosts();
+        }
+        // The nodes are at their new positions.
+        level.patches.par_iter_mut().for_each(|p| {
+            p.node.x_0.clone_from(&p.node.x_1);
+            p.node.y_0.clone_from(&p.node.y_1);
+        });
+        out.cell_updates += level.num_cells() as u64;
+        if reached || params.mode == Mode::Relax {
+            break;
+        }
+        level.fill_ghosts();
+    }
+    level.patches.par_iter_mut().for_each(|p| {
+        p.step.fault = finish(p, materials, params, rz);
+    });
+    first_failure(level)?;
+    out.kinetic_dissipated = level
+        .patches
+        .iter()
+        .map(|p| {
+            let ext = p.ext;
+            let mut s = 0.0;
+            for j in 0..=ext.ny as isize {
+                for i in 0..=ext.nx as isize {
+                    let n = ext.node(i, j);
+                    if p.owned.get(n).copied().unwrap_or(true) {
+                        s += p.ale.dissipated[n];
+                    }
+                }
+            }
+            s
+        })
+        .sum();
+    level.fill_ghosts();
+    Ok(out)
+}
+
+fn first_failure(level: &Level) -> Result<(), RemapFailure> {
+    for (k, p) in level.patches.iter().enumerate() {
+        if let Some(fault) = p.step.fault {
+            return Err(RemapFailure { patch: k, fault });
+        }
+    }
+    Ok(())
+}
+
+/// Target positions into `x_1`, `y_1` on every node (ghosts by exchange).
+/// Returns whether every node reached its target within the limit.
+fn targets(level: &mut Level, params: &AleParams) -> bool {
+    level.patches.par_iter_mut().for_each(|p| {
+        p.node.x_1.clone_from(&p.node.x_0);
+        p.node.y_1.clone_from(&p.node.y_0);
+        if params.mode == Mode::Eulerian {
+            let ext = p.ext;
+            for j in 0..=ext.ny as isize {
+                for i in 0..=ext.nx as isize {
+                    let n = ext.node(i, j);
+                    match p.ale.mobility[n] {
+                        Mobility::Lagrangian => {}
+                        Mobility::Free => {
+                            p.node.x_1[n] = p.ale.x_ref[n];
+                            p.node.y_1[n] = p.ale.y_ref[n];
+                        }
+                        Mobility::KeepX => p.node.y_1[n] = p.ale.y_ref[n],
+                        Mobility::KeepY => p.node.x_1[n] = p.ale.x_ref[n],
+                    }
+                }
+            }
+        }
+    });
+    let slots = [Slot::NodeX1, Slot::NodeY1];
+    exchange(&mut level.patches, &level.plan, &slots);
+    if params.mode == Mode::Relax {
+        for _ in 0..params.iterations.max(1) {
+            level.patches.par_iter_mut().for_each(winslow);
+            exchange(&mut level.patches, &level.plan, &slots);
+        }
+    }
+    let reached = level
+        .patches
+        .par_iter_mut()
+        .map(|p| limit_motion(p, params.limit))
+        .reduce(|| true, |a, b| a && b);
+    exchange(&mut level.patches, &level.plan, &slots);
+    reached
+}
+
+/// One Jacobi sweep of equipotential smoothing of the patch nodes' `x_1`,
+/// `y_1` (see [`super::relax::winslow_sweep`] for the formula); wall nodes
+/// smooth their tangential coordinate only.
+fn winslow(p: &mut Patch) {
+    let ext = p.ext;
+    let s = ext.node_stride();
+    let (x, y) = (&p.node.x_1, &p.node.y_1);
+    let (tx, ty) = (&mut p.ale.tx, &mut p.ale.ty);
+    for j in 0..=ext.ny as isize {
+        for i in 0..=ext.nx as isize {
+            let c = ext.node(i, j);
+            tx[c] = x[c];
+            ty[c] = y[c];
+            match p.ale.mobility[c] {
+                Mobility::Lagrangian => {}
+                Mobility::KeepX => ty[c] = 0.5 * (y[c - s] + y[c + s]),
+                Mobility::KeepY => tx[c] = 0.5 * (x[c - 1] + x[c + 1]),
+                Mobility::Free => {
+                    let (e, w, n, so) = (c + 1, c - 1, c + s, c - s);
+                    let (ne, nw, se, sw) = (n + 1, n - 1, so + 1, so - 1);
+                    let xxi = 0.5 * (x[e] - x[w]);
+                    let yxi = 0.5 * (y[e] - y[w]);
+                    let xeta = 0.5 * (x[n] - x[so]);
+                    let yeta = 0.5 * (y[n] - y[so]);
+                    let alpha = xeta * xeta + yeta * yeta;
+                    let beta = xxi * xeta + yxi * yeta;
+                    let gamma = xxi * xxi + yxi * yxi;
+                    let d = 2.0 * (alpha + gamma);
+                    if d > 0.0 {
+                        let cx = x[ne] - x[nw] - x[se] + x[sw];
+                        let cy = y[ne] - y[nw] - y[se] + y[sw];
+                        tx[c] =
+                            (alpha * (x[e] + x[w]) + gamma * (x[n] + x[so]) - 0.5 * beta * cx) / d;
+                        ty[c] =
+                            (alpha * (y[e] + y[w]) + gamma * (y[n] + y[so]) - 0.5 * beta * cy) / d;
+                    }
+                }
+            }
+        }
+    }
+    for j in 0..=ext.ny as isize {
+        for i in 0..=ext.nx as isize {
+            let c = ext.node(i, j);
+            p.node.x_1[c] = tx[c];
+            p.node.y_1[c] = ty[c];
+        }
+    }
+}
+
+/// Pull each patch node's target back towards its position so it moves at
+/// most `limit` times its shortest edge. Returns whether all were in reach.
+fn limit_motion(p: &mut Patch, limit: f64) -> bool {
+    let ext = p.ext;
+    let s = ext.node_stride();
+    let nf = &mut p.node;
+    let mut reached = true;
+    for j in 0..=ext.ny as isize {
+        for i in 0..=ext.nx as isize {
+            let c = ext.node(i, j);
+            let (dx, dy) = (nf.x_1[c] - nf.x_0[c], nf.y_1[c] - nf.y_0[c]);
+            if dx == 0.0 && dy == 0.0 {
+                continue;
+            }
+            let mut h = f64::INFINITY;
+            for o in [c + 1, c - 1, c + s, c - s] {
+                h = h.min((nf.x_0[o] - nf.x_0[c]).hypot(nf.y_0[o] - nf.y_0[c]));
+            }
+            let d = dx.hypot(dy);
+            let m = limit * h;
+            if d > m {
+                let f = m / d;
+                nf.x_1[c] = nf.x_0[c] + f * dx;
+                nf.y_1[c] = nf.y_0[c] + f * dy;
+                reached = false;
+            }
+        }
+    }
+    reached
+}
+
+/// Transport volumes through the low i- and j-face of every cell (eq. 13),
+/// zero next to a cell that is not real.
+fn fluxes(level: &mut Level, rz: bool) {
+    level.patches.par_iter_mut().for_each(|p| {
+        let ext = p.ext;
+        let g = ext.ng as isize;
+        let (nx, ny) = (ext.nx as isize, ext.ny as isize);
+        let nf = &p.node;
+        let p0 = |n: usize| [nf.x_0[n], nf.y_0[n]];
+        let p1 = |n: usize| [nf.x_1[n], nf.y_1[n]];
+        let [fi, fj] = &mut p.ale.vol;
+        fi.iter_mut().for_each(|v| *v = 0.0);
+        fj.iter_mut().for_each(|v| *v = 0.0);
+        let real = &p.ale.real;
+        for j in 1 - g..ny + g - 1 {
+            for i in 1 - g..nx + g - 1 {
+                let c = ext.cell(i, j);
+                if !real[c] {
+                    continue;
+                }
+                if real[ext.cell(i - 1, j)] {
+                    // Edge from node (i, j) up to (i, j+1): positive towards +i.
+                    let (a, b) = (ext.node(i, j), ext.node(i, j + 1));
+                    fi[c] = -swept(p0(a), p0(b), p1(a), p1(b), rz);
+                }
+                if real[ext.cell(i, j - 1)] {
+                    // Edge from node (i, j) to (i+1, j): positive towards +j.
+                    let (a, b) = (ext.node(i, j), ext.node(i + 1, j));
+                    fj[c] = swept(p0(a), p0(b), p1(a), p1(b), rz);
+                }
+            }
+        }
+    });
+}
+
+/// The face value of `q` at the face between cells (or nodes) `c − s` and
+/// `c` for a flux `flux` (positive: the low side gains, so the donor is `c`),
+/// upwind with a van Leer-limited slope evaluated at the middle of the
+/// swept region (`basis` is what the flux is a fraction of).
+#[inline]
+fn face(q: &[f64], basis: &[f64], c: usize, s: usize, flux: f64) -> f64 {
+    let (k, sign) = if flux > 0.0 { (c, -1.0) } else { (c - s, 1.0) };
+    let slope = van_leer(q[k] - q[k - s], q[k + s] - q[k]);
+    let b = basis[k];
+    let frac = if b > 0.0 {
+        (flux.abs() / b).min(1.0)
+    } else {
+        1.0
+    };
+    q[k] + sign * 0.5 * (1.0 - frac) * slope
+}
+
+/// One directional sweep (`d` = 0: through the i-faces, 1: the j-faces) of
+/// the cells and nodes of a patch whose ghosts are current.
+fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
+    let ext = p.ext;
+    let (nx, ny) = (ext.nx as isize, ext.ny as isize);
+    let g = ext.ng as isize;
+    let cs = ext.cell_stride();
+    let ns = ext.node_stride();
+    // Strides along and across the sweep, for cells and nodes.
+    let (ca, ct) = if d == 0 { (1, cs) } else { (cs, 1) };
+    let na = if d == 0 { 1 } else { ns };
+    let (n_d, n_t) = if d == 0 { (nx, ny) } else { (ny, nx) };
+    let at = |a: isize, t: isize| if d == 0 { (a, t) } else { (t, a) };
+    let a = &mut p.ale;
+    let cell = &mut p.cell;
+    let vol = &a.vol[d];
+    // Face fluxes: mass on the faces the nodes need, the rest on the faces of
+    // the patch's own cells.
+    for t in -1..=n_t {
+        for k in -1..=n_d + 1 {
+            let (i, j) = at(k, t);
+            let c = ext.cell(i, j);
+            let f = vol[c];
+            if f == 0.0 {
+                a.mass[c] = 0.0;
+                a.energy[c] = 0.0;
+                a.hist[c] = [0.0; 4];
+                continue;
+            }
+            let rho = face(&cell.density_0, &cell.volume_0, c, ca, f);
+            let m = f * rho;
+            a.mass[c] = m;
+            a.energy[c] = m * face(&cell.energy_0, &cell.mass, c, ca, m);
+            if let Some(s) = cell.strength.as_ref() {
+                a.hist[c] = [
+                    f * face(&s.stress_xx_0, &cell.volume_0, c, ca, f),
+                    f * face(&s.stress_yy_0, &cell.volume_0, c, ca, f),
+                    f * face(&s.stress_xy_0, &cell.volume_0, c, ca, f),
+                    f * face(&s.eps_p_0, &cell.volume_0, c, ca, f),
+                ];
+            }
+        }
+    }
+    // Nodal masses (quarter sums over real cells) before the sweep.
+    for j in 1 - g..ny + g {
+        for i in 1 - g..nx + g {
+            let n = ext.node(i, j);
+            let mut m = 0.0;
+            for c in [
+                ext.cell(i - 1, j - 1),
+                ext.cell(i, j - 1),
+                ext.cell(i, j),
+                ext.cell(i - 1, j),
+            ] {
+                if a.real[c] {
+                    m += 0.25 * cell.mass[c];
+                }
+            }
+            a.nm[n] = m;
+        }
+    }
+    // Dual fluxes between node (a, t) and (a+1, t), and what they carry.
+    let nodes = &mut p.node;
+    for t in 0..=n_t {
+        for k in -1..=n_d {
+            let (i, j) = at(k, t);
+            let n = ext.node(i, j);
+            let c = ext.cell(i, j);
+            let gflux = 0.25 * (a.mass[c - ct] + a.mass[c] + a.mass[c + ca - ct] + a.mass[c + ca]);
+            a.dual[n] = gflux;
+            if gflux == 0.0 {
+                a.mom[n] = [0.0; 3];
+                continue;
+            }
+            let uf = face(&nodes.u_0, &a.nm, n + na, na, gflux);
+            let vf = face(&nodes.v_0, &a.nm, n + na, na, gflux);
+            a.mom[n] = [gflux * uf, gflux * vf, gflux * 0.5 * (uf * uf + vf * vf)];
+        }
+    }
+    // Update the patch's cells.
+    let mut fault = None;
+    for j in 0..ny {
+        for i in 0..nx {
+            let c = ext.cell(i, j);
+            let v0 = cell.volume_0[c];
+            let m0 = cell.mass[c];
+            let v1 = v0 + vol[c + ca] - vol[c];
+            let m1 = m0 + a.mass[c + ca] - a.mass[c];
+            if !(v1 > 0.0 && m1 > 0.0 && v1.is_finite() && m1.is_finite()) {
+                let kind = if v1 > 0.0 {
+                    CellFault::NonFinite("mass", m1)
+                } else {
+                    CellFault::Volume(v1)
+                };
+                fault.get_or_insert(Fault { i, j, kind });
+                continue;
+            }
+            let e1 = (m0 * cell.energy_0[c] + a.energy[c + ca] - a.energy[c]) / m1;
+            cell.volume_0[c] = v1;
+            cell.mass[c] = m1;
+            cell.density_0[c] = m1 / v1;
+            cell.energy_0[c] = e1;
+            if let Some(s) = cell.strength.as_mut() {
+                let (h0, h1) = (a.hist[c], a.hist[c + ca]);
+                s.stress_xx_0[c] = (v0 * s.stress_xx_0[c] + h1[0] - h0[0]) / v1;
+                s.stress_yy_0[c] = (v0 * s.stress_yy_0[c] + h1[1] - h0[1]) / v1;
+                s.stress_xy_0[c] = (v0 * s.stress_xy_0[c] + h1[2] - h0[2]) / v1;
+                s.eps_p_0[c] = ((v0 * s.eps_p_0[c] + h1[3] - h0[3]) / v1).max(0.0);
+            }
+        }
+    }
+    // Update the patch's nodes.
+    for t in 0..=n_t {
+        for k in 0..=n_d {
+            let (i, j) = at(k, t);
+            let n = ext.node(i, j);
+            let m0 = a.nm[n];
+            let m1 = m0 + a.dual[n] - a.dual[n - na];
+            if m1 <= 0.0 {
+                continue;
+            }
+            let (hi, lo) = (a.mom[n], a.mom[n - na]);
+            let (u0, v0) = (nodes.u_0[n], nodes.v_0[n]);
+            let u1 = (m0 * u0 + hi[0] - lo[0]) / m1;
+            let v1 = (m0 * v0 + hi[1] - lo[1]) / m1;
+            a.dissipated[n] +=
+                0.5 * m0 * (u0 * u0 + v0 * v0) + hi[2] - lo[2] - 0.5 * m1 * (u1 * u1 + v1 * v1);
+            nodes.u_0[n] = u1;
+            nodes.v_0[n] = v1;
+        }
+    }
+    fault
+}
+
+/// After the sweeps: volumes from the new mesh, the velocity constraints,
+/// the kinetic energy returned, the stress returned to the yield surface,
+/// and the derived fields from the equation of state.
+fn finish(p: &mut Patch, materials: &[Material], params: &AleParams, rz: bool) -> Option<Fault> {
+    let ext = p.ext;
+    let (nx, ny) = (ext.nx as isize, ext.ny as isize);
+    let nodes = &mut p.node;
+    let cell = &mut p.cell;
+    // Node masses from the remapped cell masses.
+    let act = p.active;
+    let real = &p.ale.real;
+    crate::lagrange::accelerate::nodal_mass(
+        ext,
+        |i, j| act.contains(i, j) && real[ext.cell(i, j)],
+        &cell.mass,
+        &mut nodes.mass,
+        &mut nodes.inv_mass,
+    );
+    // Velocity constraints (walls, axis) hold after the remap; what
+    // projecting them out removes counts as dissipated.
+    for c in &p.constraints {
+        let n = c.node;
+        let normal = match c.along {
+            Along::Fixed => c.n,
+            Along::Radial | Along::Circle(_) => {
+                let (x, y) = (nodes.x_0[n], nodes.y_0[n]);
+                let l = x.hypot(y);
+                [x / l, y / l]
+            }
+        };
+        let value = match c.drive {
+            Drive::Zero => 0.0,
+            // A driven node is Lagrangian: keep the component it had.
+            Drive::Table(_) => continue,
+        };
+        let (u, v) = (nodes.u_0[n], nodes.v_0[n]);
+        let un = u * normal[0] + v * normal[1] - value;
+        let (u1, v1) = (u - un * normal[0], v - un * normal[1]);
+        let m = nodes.mass[n];
+        p.ale.dissipated[n] += 0.5 * m * (u * u + v * v - u1 * u1 - v1 * v1);
+        nodes.u_0[n] = u1;
+        nodes.v_0[n] = v1;
+    }
+    let mut fault = None;
+    for j in 0..ny {
+        for i in 0..nx {
+            let c = ext.cell(i, j);
+            let q = ext.cell_nodes(i, j);
+            let pts = q.map(|n| [nodes.x_0[n], nodes.y_0[n]]);
+            let v = super::swept::measure(&pts, rz);
+            if !(v > 0.0) {
+                fault.get_or_insert(Fault {
+                    i,
+                    j,
+                    kind: CellFault::Volume(v),
+                });
+                continue;
+            }
+            cell.volume_0[c] = v;
+            cell.density_0[c] = cell.mass[c] / v;
+            if params.return_kinetic {
+                let mut de = 0.0;
+                for n in q {
+                    if nodes.mass[n] > 0.0 {
+                        de += p.ale.dissipated[n] / (4.0 * nodes.mass[n]);
+                    }
+                }
+                cell.energy_0[c] += de;
+            }
+            let m = &materials[cell.material[c] as usize];
+            let rho = cell.density_0[c];
+            let e = cell.energy_0[c];
+            if let Some(s) = cell.strength.as_mut() {
+                let eps = s.eps_p_0[c];
+                let h = m.strength.hardening(eps);
+                s.hardening_0[c] = h;
+                if m.strength.has_stress() && h.is_finite() {
+                    let t_star = m.thermal.map_or(0.0, |t| t.t_star(e));
+                    let y = h * factor(m, t_star);
+                    let (sxx, syy, sxy) = (s.stress_xx_0[c], s.stress_yy_0[c], s.stress_xy_0[c]);
+                    let szz = -(sxx + syy);
+                    let j2x2 = sxx * sxx + syy * syy + szz * szz + 2.0 * sxy * sxy;
+                    let lim = 2.0 / 3.0 * y * y;
+                    if j2x2 > lim && j2x2 > 0.0 {
+                        // Paper step 4 / eq. 8: scale back to the yield surface.
+                        let k = (lim / j2x2).sqrt();
+                        s.stress_xx_0[c] = k * sxx;
+                        s.stress_yy_0[c] = k * syy;
+                        s.stress_xy_0[c] = k * sxy;
+                    }
+                }
+            }
+            let st = m.eos.state(rho, e);
+            let cs = (st.sound_speed2 + 4.0 * m.strength.shear_modulus() / (3.0 * rho)).sqrt();
+            if !(st.pressure.is_finite() && cs.is_finite()) {
+                let kind = if e.is_finite() {
+                    CellFault::NonFinite("pressure", st.pressure)
+                } else {
+                    CellFault::NonFinite("energy", e)
+                };
+                fault.get_or_insert(Fault { i, j, kind });
+                continue;
+            }
+            cell.pressure_0[c] = st.pressure;
+            cell.sound_speed_0[c] = cs;
+        }
+    }
+    fault
+}
+
+/// The rate-and-temperature factor of a material's flow stress at the
+/// reference rate (the remap knows no strain rate).
+fn factor(m: &Material, t_star: f64) -> f64 {
+    use crate::material::{FlowStress, StrengthModel};
+    match &m.strength {
+        StrengthModel::JohnsonCook(jc) => jc.factor(0.0, t_star),
+        _ => 1.0,
+    }
+}

@@ -1,0 +1,219 @@
+//! ALE (paper §3, eq. 12–15): the Lagrange step followed by a relaxation or
+//! an Eulerian return and the second-order conservative remap, against exact
+//! solutions (REFERENCE.md §2) and conservation audits.
+//!
+//! * Sod in Eulerian mode: the mesh stays where it started, the L1 density
+//!   error falls with resolution at the order of a capturing scheme, mass
+//!   and total energy are conserved to round-off through every remap;
+//! * cylindrical Sedov on the quarter plane in Eulerian mode: shock radius
+//!   within 3% of the exact 0.75 at t = 1 at three resolutions, and the peak
+//!   density each reaches (printed; it rises towards 6 with resolution);
+//! * a uniform flow through an Eulerian mesh stays uniform;
+//! * the kinetic energy the momentum remap dissipates is either returned
+//!   (total energy conserved) or reported as the audit's sink.
+
+use spall_tests::exact::riemann::{Primitive, RiemannSolution};
+use spall_tests::exact::sedov::Sedov;
+use spall_tests::{build, observed_order, run, run_with};
+
+const EULERIAN: [&str; 2] = ["ale.enabled=true", "ale.mode=\"eulerian\""];
+
+fn with<'a>(base: &[&'a str], more: &[&'a str]) -> Vec<&'a str> {
+    base.iter().chain(more).copied().collect()
+}
+
+fn audit_ok(sim: &mut spall_solver::Simulation, what: &str) {
+    let (m0, m1) = sim.masses();
+    assert!(((m1 - m0) / m0).abs() < 1e-12, "{what}: mass {m0} -> {m1}");
+    let audit = sim.audit_energy();
+    assert!(
+        audit.relative_error < 1e-12,
+        "{what}: energy error {}",
+        audit.relative_error
+    );
+}
+
+#[test]
+fn sod_in_eulerian_mode_converges_and_conserves() {
+    let ex = RiemannSolution::solve(
+        Primitive::new(1.0, 0.0, 1.0),
+        Primitive::new(0.125, 0.0, 0.1),
+        1.4,
+    );
+    let ns = [100, 200, 400];
+    let mut errs = Vec::new();
+    for &n in &ns {
+        let cells = format!("mesh.cells=[{n},1]");
+        let mut sim = run("verify/sod.toml", &with(&EULERIAN, &[&cells]));
+        audit_ok(&mut sim, &format!("Sod N = {n}"));
+        let ale = sim.ale().expect("ALE run");
+        assert_eq!(ale.remaps, sim.cycle(), "Eulerian: one remap per cycle");
+        let h = 1.0 / n as f64;
+        let mut err = 0.0;
+        for c in sim.cell_records() {
+            // The mesh is back where it started after every cycle.
+            let want = (c.i as f64 + 0.5) * h;
+            assert!((c.x - want).abs() < 1e-12, "cell {} at {}", c.i, c.x);
+            err += (c.rho - ex.sample((c.x - 0.5) / 0.25).rho).abs() * h;
+        }
+        println!(
+            "Sod Eulerian N = {n}: L1(rho) = {err:.4e}, {} cycles, KE dissipated by the remap {:.3e}",
+            sim.cycle(),
+            ale.kinetic_dissipated
+        );
+        errs.push(err);
+    }
+    let h: Vec<f64> = ns.iter().map(|n| 1.0 / *n as f64).collect();
+    let order = observed_order(&h, &errs);
+    println!("Sod Eulerian observed order {order:.3}");
+    assert!(errs[0] > errs[1] && errs[1] > errs[2], "{errs:?}");
+    assert!((0.55..1.3).contains(&order), "observed order {order}");
+    assert!(errs[2] < 8e-3, "L1 at N = 400: {}", errs[2]);
+}
+
+/// Shock radius from the radial density profile: where the bin-averaged
+/// density falls through halfway between the peak and the ambient density.
+fn shock_radius(cells: &[spall_solver::diagnostics::CellRecord], h: f64) -> (f64, f64) {
+    let nb = (1.2 / h) as usize;
+    let mut sum = vec![0.0; nb];
+    let mut cnt = vec![0.0; nb];
+    let mut peak: f64 = 0.0;
+    for c in cells {
+        peak = peak.max(c.rho);
+        let r = c.x.hypot(c.y);
+        let b = (r / h) as usize;
+        if b < nb {
+            sum[b] += c.rho;
+            cnt[b] += 1.0;
+        }
+    }
+    let prof: Vec<f64> = (0..nb)
+        .map(|b| if cnt[b] > 0.0 { sum[b] / cnt[b] } else { 1.0 })
+        .collect();
+    let top = prof.iter().cloned().fold(0.0, f64::max);
+    let half = 0.5 * (top + 1.0);
+    let k = (1..nb)
+        .rev()
+        .find(|&k| prof[k - 1] >= half && prof[k] < half)
+        .expect("a shock");
+    let (r0, r1) = ((k as f64 - 0.5) * h, (k as f64 + 0.5) * h);
+    let f = (prof[k - 1] - half) / (prof[k - 1] - prof[k]);
+    (r0 + f * (r1 - r0), peak)
+}
+
+#[test]
+fn sedov_in_eulerian_mode_puts_the_shock_at_the_exact_radius() {
+    let exact = Sedov::new(2, 1.4, 1.0, 0.311357);
+    let want = exact.shock_radius(1.0);
+    assert!((want - 0.75).abs() < 1e-3, "exact radius {want}");
+    let mut peaks = Vec::new();
+    for (n, patch) in [(40, 64), (60, 16), (80, 64)] {
+        let cells = format!("mesh.cells=[{n},{n}]");
+        let mp = format!("mesh.max_patch={patch}");
+        let mut sim = run("verify/sedov.toml", &with(&EULERIAN, &[&cells, &mp]));
+        audit_ok(&mut sim, &format!("Sedov N = {n}"));
+        let (r, peak) = shock_radius(&sim.cell_records(), 1.2 / n as f64);
+        println!(
+            "Sedov Eulerian N = {n} ({} patches): shock radius {r:.4} (exact {want:.4}, {:+.2}%), peak density {peak:.3} (exact 6)",
+            sim.hierarchy().levels[0].patches.len(),
+            100.0 * (r - want) / want
+        );
+        assert!((r - want).abs() < 0.03 * want, "N = {n}: shock at {r}");
+        peaks.push(peak);
+    }
+    assert!(
+        peaks[0] < peaks[1] && peaks[1] < peaks[2] && peaks[2] < 6.0,
+        "peak density must rise towards 6 with resolution: {peaks:?}"
+    );
+}
+
+#[test]
+fn a_uniform_flow_through_an_eulerian_mesh_stays_uniform() {
+    // A cold gas (no pressure, so free faces all round hold it): boundary
+    // nodes follow the flow, the interior returns to the initial mesh every
+    // cycle; the flow crosses a third of a cell in the run.
+    let text = r#"
+[scene]
+title = "uniform flow"
+geometry = "planar"
+[time]
+t_end = 0.004
+dt_initial = 1.0e-4
+dt_max = 1.0e-4
+[[material]]
+name = "gas"
+rho0 = 1.3
+eos = { kind = "ideal_gas", gamma = 1.4 }
+[mesh]
+kind = "box"
+lo = [0.0, 0.0]
+hi = [1.0, 0.6]
+cells = [30, 18]
+max_patch = 8
+[[region]]
+material = "gas"
+velocity = [0.7, -0.4]
+energy = 0.0
+[ale]
+enabled = true
+mode = "eulerian"
+"#;
+    let mut sim = spall_solver::Simulation::from_text(text, &[]).expect("scene");
+    run_with(&mut sim, |_| {}).expect("run");
+    assert!(sim.cycle() > 10);
+    let e0: f64 = 0.0;
+    // Round-off: each remap takes the volume from the new mesh, which agrees
+    // with V + sum of F (eq. 15) to the round-off of the swept areas.
+    for c in sim.cell_records() {
+        assert!(
+            (c.rho - 1.3).abs() < 1e-10,
+            "rho {} at {:?}",
+            c.rho,
+            (c.i, c.j)
+        );
+        assert!((c.e - e0).abs() < 1e-12, "e {} at {:?}", c.e, (c.i, c.j));
+    }
+    for n in sim.node_records() {
+        assert!(
+            (n.u - 0.7).abs() < 1e-12 && (n.v + 0.4).abs() < 1e-12,
+            "{n:?}"
+        );
+        let interior = n.i > 0 && n.i < 30 && n.j > 0 && n.j < 18;
+        if interior {
+            let (x, y) = (n.i as f64 / 30.0, n.j as f64 * 0.6 / 18.0);
+            assert!((n.x - x).abs() < 1e-12 && (n.y - y).abs() < 1e-12, "{n:?}");
+        }
+    }
+    audit_ok(&mut sim, "uniform flow");
+}
+
+#[test]
+fn the_remap_loss_is_returned_or_reported() {
+    let cells = "mesh.cells=[200,1]";
+    let mut kept = run("verify/sod.toml", &with(&EULERIAN, &[cells]));
+    let mut lost = run(
+        "verify/sod.toml",
+        &with(&EULERIAN, &[cells, "ale.return_kinetic=false"]),
+    );
+    let (a, b) = (
+        kept.ale().expect("ale").clone(),
+        lost.ale().expect("ale").clone(),
+    );
+    println!(
+        "returned: dissipated {:.4e}; reported: dissipated {:.4e}, lost {:.4e}",
+        a.kinetic_dissipated, b.kinetic_dissipated, b.kinetic_lost
+    );
+    assert_eq!(a.kinetic_lost, 0.0);
+    assert!(a.kinetic_dissipated > 0.0 && b.kinetic_lost > 0.0);
+    assert_eq!(b.kinetic_lost, b.kinetic_dissipated);
+    // Both audits close: the returned energy is in the cells, the reported
+    // loss is the audit's sink.
+    audit_ok(&mut kept, "returned");
+    audit_ok(&mut lost, "reported");
+    let (ek, el) = (kept.energies().total(), lost.energies().total());
+    assert!(
+        ((ek - el) - b.kinetic_lost).abs() < 0.05 * b.kinetic_lost,
+        "the totals differ by the loss: {ek} vs {el}"
+    );
+    let _ = build;
+}
