@@ -64,6 +64,20 @@ const CASES: &[Case] = &[
         ],
     },
     Case {
+        // The same flow on a mesh returned to its initial position and
+        // remapped after every Lagrange step: Lagrange + remap per cell update.
+        name: "gas + Eulerian remap every step: cylindrical Noh",
+        scene: "verify/noh.toml",
+        aspect: 1.0,
+        extra: &[
+            "mesh.hi=[1.0,1.0]",
+            "region=[{material='gas', radial_velocity=-1.0, energy=0.0}]",
+            "boundary=[{side='x-', kind='wall'}, {side='y-', kind='wall'}]",
+            "ale.enabled=true",
+            "ale.mode='eulerian'",
+        ],
+    },
+    Case {
         name: "elastic-plastic: aluminium impact",
         scene: "paper/impact_2d.toml",
         aspect: 3.0,

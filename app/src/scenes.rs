@@ -21,6 +21,7 @@ pub const SCENES: &[Bundled] = bundled![
     "paper/impact_rz.toml",
     "paper/vibrating_plate_2d.toml",
     "paper/vibrating_plate_static_amr.toml",
+    "verify/impact_ale.toml",
     "verify/noh.toml",
     "verify/piston.toml",
     "verify/sedov.toml",

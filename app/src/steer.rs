@@ -726,6 +726,7 @@ mod tests {
 
     const IMPACT: &str = include_str!("../../inputs/paper/impact_2d.toml");
     const SOD: &str = include_str!("../../inputs/verify/sod.toml");
+    const IMPACT_ALE: &str = include_str!("../../inputs/verify/impact_ale.toml");
 
     /// Run the loop on its own thread; return the handle, the snapshots and
     /// the join handle yielding (end, cycle).
@@ -935,6 +936,25 @@ mod tests {
         let (end, _, th) = join.join().expect("solver thread");
         assert_eq!(end, LoopEnd::Quit);
         assert!((th[0] - 1e-2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn advection_switches_off_and_on_between_steps() {
+        let (h, mut srx, join) = spawn(IMPACT_ALE, &["mesh.cells=[4,12]"], true);
+        let s0 = wait_for(&mut srx, |s| s.status == RunStatus::Paused);
+        assert_eq!(s0.advection, Some(true));
+        assert_eq!(
+            ask(&h, Command::ToggleAdvection),
+            Ok("advection off".into())
+        );
+        assert_eq!(srx.borrow().advection, Some(false));
+        assert_eq!(
+            ask(&h, Command::SetAdvection(true)),
+            Ok("advection on".into())
+        );
+        assert_eq!(srx.borrow().advection, Some(true));
+        assert!(ask(&h, Command::Quit).is_ok());
+        join.join().expect("solver thread");
     }
 
     #[test]

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{first_line, inputs, spall, summary, tmp};
+use common::{assert_ok, first_line, inputs, spall, summary, tmp};
 use std::process::Command;
 
 #[test]
@@ -232,6 +232,42 @@ fn a_numerical_failure_exits_3_and_keeps_the_last_good_state() {
     assert!(s["error"].as_str().expect("message").contains("level 0"));
     assert!(out.join("cells.csv").exists() && out.join("nodes.csv").exists());
     assert!(out.join("history.csv").exists());
+}
+
+#[test]
+fn a_tangling_lagrangian_impact_exits_3_and_runs_with_relaxation() {
+    // verify/impact_ale at 8x24: pure Lagrange stops (exit 3) with the place;
+    // the same scene with its relaxation completes (exit 0).
+    let lag = tmp("tangle_lagrange");
+    let ale = tmp("tangle_ale");
+    let args = |out: &std::path::Path, ale: bool| {
+        vec![
+            "run".to_string(),
+            "verify/impact_ale".to_string(),
+            "--headless".to_string(),
+            "--out".to_string(),
+            out.to_str().unwrap_or("").to_string(),
+            "--set".to_string(),
+            "mesh.cells=[8,24]".to_string(),
+            "--set".to_string(),
+            format!("ale.enabled={ale}"),
+        ]
+    };
+    let a = args(&lag, false);
+    let o = spall(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(
+        err.contains("level 0, patch 0, cell (") && err.contains("at t = "),
+        "{err}"
+    );
+    assert_eq!(summary(&lag)["status"], "failed");
+    let a = args(&ale, true);
+    let o = spall(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_ok(&o);
+    let s = summary(&ale);
+    assert_eq!(s["status"], "completed");
+    assert!(s["timers"]["remap_s"].as_f64().unwrap_or(0.0) > 0.0, "{s}");
 }
 
 #[test]

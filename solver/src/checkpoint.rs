@@ -104,6 +104,26 @@ pub struct RunState {
     pub ratio: i64,
     /// The levels.
     pub levels: Vec<LevelState>,
+    /// ALE tallies, for a run with `[ale]` (the remap count also sets the
+    /// order of the next remap's sweeps, so a restart continues bit for bit).
+    pub ale: Option<AleTally>,
+}
+
+/// What a run's ALE remaps have done, as a checkpoint keeps it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AleTally {
+    /// Whether the advection is on.
+    pub on: bool,
+    /// Remaps done.
+    pub remaps: u64,
+    /// Remaps that could not reach their targets.
+    pub unreached: u64,
+    /// Kinetic energy dissipated by the momentum remap.
+    pub kinetic_dissipated: f64,
+    /// The part not returned to internal energy.
+    pub kinetic_lost: f64,
+    /// Cell updates of the remaps.
+    pub cell_updates: u64,
 }
 
 fn capture(p: &Patch) -> PatchData {
@@ -280,6 +300,14 @@ impl Simulation {
                     patches: l.patches.iter().map(capture).collect(),
                 })
                 .collect(),
+            ale: self.ale.as_ref().map(|a| AleTally {
+                on: a.on,
+                remaps: a.remaps,
+                unreached: a.unreached,
+                kinetic_dissipated: a.kinetic_dissipated,
+                kinetic_lost: a.kinetic_lost,
+                cell_updates: a.cell_updates,
+            }),
         }
     }
 
@@ -301,6 +329,21 @@ impl Simulation {
                 state.levels.len(),
                 sim.amr.max_levels
             )));
+        }
+        match (sim.ale.is_some(), state.ale.is_some()) {
+            (false, true) => {
+                return Err(mismatch(
+                    "the checkpoint was written by an ALE run and the scene has ale.enabled = false"
+                        .into(),
+                ));
+            }
+            (true, false) => {
+                return Err(mismatch(
+                    "the checkpoint was written without ALE and the scene has ale.enabled = true (the patches' ghost layers differ)"
+                        .into(),
+                ));
+            }
+            _ => {}
         }
         if state.levels[0].boxes != sim.hierarchy.levels[0].boxes() {
             return Err(mismatch(
@@ -398,6 +441,14 @@ impl Simulation {
             .collect();
         sim.amr.indicators = indicators;
         sim.amr.enabled = state.regridding;
+        if let (Some(a), Some(t)) = (sim.ale.as_mut(), state.ale) {
+            a.on = t.on;
+            a.remaps = t.remaps;
+            a.unreached = t.unreached;
+            a.kinetic_dissipated = t.kinetic_dissipated;
+            a.kinetic_lost = t.kinetic_lost;
+            a.cell_updates = t.cell_updates;
+        }
         Ok(sim)
     }
 }
@@ -462,6 +513,45 @@ mod tests {
             17,
             400,
         );
+    }
+
+    #[test]
+    fn an_ale_run_restored_mid_way_ends_bit_identical() {
+        // Restored after an odd number of remaps: the sweep order must follow.
+        check_restart(
+            &[
+                "amr.max_levels=1",
+                "mesh.cells=[8,24]",
+                "time.t_end=8.0",
+                "mesh.max_patch=6",
+                "region[0].velocity=['0 m/s', '-1300 m/s']",
+                "ale.enabled=true",
+                "ale.every=1",
+            ],
+            17,
+            400,
+        );
+    }
+
+    #[test]
+    fn an_ale_checkpoint_needs_an_ale_scene() {
+        let set = |ale: bool| {
+            vec![
+                "amr.max_levels=1".to_string(),
+                "mesh.cells=[8,24]".to_string(),
+                format!("ale.enabled={ale}"),
+            ]
+        };
+        let with = crate::scene::load(IMPACT, &set(true)).expect("scene");
+        let without = crate::scene::load(IMPACT, &set(false)).expect("scene");
+        let mut sim = Simulation::from_scene(&with).expect("build");
+        run_to(&mut sim, 3);
+        let e = Simulation::restore(&without, &sim.run_state()).expect_err("mismatch");
+        assert!(e.to_string().contains("ALE"), "{e}");
+        let mut sim = Simulation::from_scene(&without).expect("build");
+        run_to(&mut sim, 3);
+        let e = Simulation::restore(&with, &sim.run_state()).expect_err("mismatch");
+        assert!(e.to_string().contains("ALE"), "{e}");
     }
 
     #[test]

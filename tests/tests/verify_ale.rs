@@ -215,5 +215,56 @@ fn the_remap_loss_is_returned_or_reported() {
         ((ek - el) - b.kinetic_lost).abs() < 0.05 * b.kinetic_lost,
         "the totals differ by the loss: {ek} vs {el}"
     );
-    let _ = build;
+}
+
+/// Height of the bar's tip: the middle node of the top row.
+fn tip_height(sim: &spall_solver::Simulation, nx: i64, ny: i64) -> f64 {
+    sim.node_records()
+        .iter()
+        .find(|n| n.i == nx / 2 && n.j == ny)
+        .map(|n| n.y)
+        .expect("tip node")
+}
+
+#[test]
+fn an_impact_that_tangles_the_lagrangian_mesh_runs_with_relaxation_and_converges() {
+    // Pure Lagrange: the splash's free-surface cells fold and the step
+    // collapses; the error names the cell, its place and the time.
+    let mut lag = build("verify/impact_ale.toml", &["ale.enabled=false"]);
+    let err = run_with(&mut lag, |_| {}).expect_err("the Lagrangian mesh must fail");
+    assert!(err.is_numerical(), "{err}");
+    let msg = err.to_string();
+    assert!(msg.contains("level 0, patch 0, cell ("), "{msg}");
+    println!("Lagrangian 12x36 at 1300 m/s: {msg}");
+    assert!(
+        !lag.finished(),
+        "stopped before the end: t = {}",
+        lag.time()
+    );
+    // Relaxed ALE at three resolutions: each runs to the end, conserves, and
+    // the final length converges.
+    let mut len = Vec::new();
+    for n in [8i64, 12, 16] {
+        let cells = format!("mesh.cells=[{n},{}]", 3 * n);
+        let mut sim = run("verify/impact_ale.toml", &[&cells]);
+        assert!(sim.reached_end());
+        audit_ok(&mut sim, &format!("impact {n}x{}", 3 * n));
+        let l = tip_height(&sim, n, 3 * n);
+        let ale = sim.ale().expect("ale");
+        println!(
+            "relaxed ALE {n}x{}: final length {l:.4} cm, {} remaps, {} cycles, KE dissipated by the remap {:.3e}",
+            3 * n,
+            ale.remaps,
+            sim.cycle(),
+            ale.kinetic_dissipated
+        );
+        len.push(l);
+    }
+    let (d1, d2) = ((len[1] - len[0]).abs(), (len[2] - len[1]).abs());
+    assert!(d2 < 0.6 * d1, "final length must converge: {len:?}");
+    assert!(
+        (0.2..0.3).contains(&len[2]),
+        "final length {} (measured 0.2485 at 16x48)",
+        len[2]
+    );
 }

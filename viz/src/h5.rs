@@ -194,6 +194,19 @@ pub fn write_checkpoint(path: &Path, state: &RunState, scene_toml: &str) -> Resu
             w.attr_u64(&f, name, v)?;
         }
         w.data(&f, "drive", &[state.drive.len()], &state.drive)?;
+        if let Some(a) = state.ale {
+            // on, remaps, unreached, kinetic_dissipated, kinetic_lost,
+            // cell_updates (counts are exact in f64 below 2^53).
+            let v = [
+                f64::from(u8::from(a.on)),
+                a.remaps as f64,
+                a.unreached as f64,
+                a.kinetic_dissipated,
+                a.kinetic_lost,
+                a.cell_updates as f64,
+            ];
+            w.data(&f, "ale", &[v.len()], &v)?;
+        }
         let ind = f
             .create_group("indicators")
             .map_err(|e| h5err(tmp, format!("group indicators: {e}")))?;
@@ -351,6 +364,22 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, VizError> {
         regridding: r.attr_u64(&f, "regridding")? != 0,
         ratio: r.attr_u64(&f, "ratio")? as i64,
         levels,
+        ale: if f.link_exists("ale") {
+            let v: Vec<f64> = r.data(&f, "ale")?;
+            if v.len() != 6 {
+                return Err(h5err(path, format!("ale: {} values, expected 6", v.len())));
+            }
+            Some(spall_solver::checkpoint::AleTally {
+                on: v[0] != 0.0,
+                remaps: v[1] as u64,
+                unreached: v[2] as u64,
+                kinetic_dissipated: v[3],
+                kinetic_lost: v[4],
+                cell_updates: v[5] as u64,
+            })
+        } else {
+            None
+        },
     };
     Ok(Checkpoint {
         state,
@@ -577,6 +606,25 @@ mod tests {
         assert!(text.contains("cycle 10"), "{text}");
         assert!(text.contains("levels: 3"), "{text}");
         assert!(text.contains("cell_density"), "{text}");
+    }
+
+    #[test]
+    fn an_ale_checkpoint_keeps_its_remap_tallies() {
+        let d = dir("ale");
+        let text = include_str!("../../inputs/verify/impact_ale.toml");
+        let set = ["mesh.cells=[4,12]".to_string()];
+        let mut sim = Simulation::from_text(text, &set).expect("scene");
+        for _ in 0..7 {
+            sim.step().expect("step");
+        }
+        let state = sim.run_state();
+        let tally = state.ale.expect("ALE tallies");
+        assert_eq!(tally.remaps, 7);
+        assert!(tally.kinetic_dissipated != 0.0);
+        let path = d.join("checkpoint_7.h5");
+        write_checkpoint(&path, &state, text).expect("write");
+        let back = read_checkpoint(&path).expect("read");
+        assert_eq!(back.state, state);
     }
 
     #[test]

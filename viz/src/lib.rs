@@ -293,6 +293,30 @@ pub struct Summary {
     pub timers: TimerSummary,
     /// Steps redone with a smaller Δt after a fault.
     pub retries: u64,
+    /// What the ALE relaxation and remap did (null without ALE).
+    pub ale: Option<AleSummary>,
+}
+
+/// ALE tallies: `"mode"`, `"advection"`, `"remaps"`, `"unreached"`,
+/// `"kinetic_dissipated"`, `"kinetic_lost"`, `"cell_updates"`.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct AleSummary {
+    /// "relax" or "eulerian".
+    pub mode: String,
+    /// Whether the advection was on at the end.
+    pub advection: bool,
+    /// Remaps done.
+    pub remaps: u64,
+    /// Remaps whose nodes could not all reach their targets within the
+    /// displacement limit in the passes allowed.
+    pub unreached: u64,
+    /// Kinetic energy the momentum remap dissipated, in total.
+    pub kinetic_dissipated: f64,
+    /// The part not returned to internal energy (`ale.return_kinetic =
+    /// false`): the energy audit counts it as a sink.
+    pub kinetic_lost: f64,
+    /// Cell updates of the remaps.
+    pub cell_updates: u64,
 }
 
 /// Cell counts: `"final"`, `"max"`, `"per_level"`.
@@ -415,8 +439,9 @@ impl Summary {
         let zc = sim.zone_cycles();
         // This process's updates: a restart continues the count of the run.
         let own = zc.saturating_sub(info.zone_cycles_at_start);
+        // Lagrange plus remap: an ALE run's cost per cell update includes it.
         let grind = if own > 0 {
-            timers.lagrange.as_secs_f64() * 1e9 / own as f64
+            (timers.lagrange + timers.remap).as_secs_f64() * 1e9 / own as f64
         } else {
             0.0
         };
@@ -480,6 +505,18 @@ impl Summary {
                 io_s: info.io_s,
             },
             retries: sim.retries(),
+            ale: sim.ale().map(|a| AleSummary {
+                mode: match a.params.mode {
+                    spall_solver::remap::ale::Mode::Relax => "relax".into(),
+                    spall_solver::remap::ale::Mode::Eulerian => "eulerian".into(),
+                },
+                advection: a.on,
+                remaps: a.remaps,
+                unreached: a.unreached,
+                kinetic_dissipated: a.kinetic_dissipated,
+                kinetic_lost: a.kinetic_lost,
+                cell_updates: a.cell_updates,
+            }),
         }
     }
 

@@ -27,13 +27,16 @@
 //! patch computes for its own cells and nodes is computed from the same data,
 //! in the same order, as the neighbour that shares it; ghost values are
 //! refreshed between the sweeps. Cells beyond a physical face are not real:
-//! no flux crosses a face next to one. Nodes on a wall slide along it, nodes
-//! on free or driven faces, corners and material interfaces stay Lagrangian,
-//! so material never crosses an interface or leaves the domain.
+//! no flux crosses a face next to one, so material never leaves the domain.
+//! Nodes on a wall slide along it; nodes on a free surface slide along the
+//! surface's polyline in relaxation mode (the surface cells' volumes then
+//! follow the new mesh: mass and energy stay exact, the density adjusts by
+//! the sliver the chord cuts); driven faces, corners and material interfaces
+//! stay Lagrangian, so material never crosses an interface.
 
 use super::advect_cell::van_leer;
 use super::swept::swept;
-use crate::amr::ghost::{Slot, exchange};
+use crate::amr::ghost::{FaceFill, Slot, exchange};
 use crate::amr::level::Level;
 use crate::lagrange::cells::{CellFault, Fault};
 use crate::material::Material;
@@ -106,6 +109,11 @@ pub enum Mobility {
     KeepX,
     /// Slides along a wall of constant y.
     KeepY,
+    /// On a free surface that runs along j (a face of constant i): slides
+    /// along the surface (relaxation mode only).
+    SurfaceJ,
+    /// On a free surface that runs along i (a face of constant j).
+    SurfaceI,
 }
 
 /// Per-patch ALE data: which cells are real, how each node may move, the
@@ -165,13 +173,13 @@ pub struct RemapFailure {
 /// constraints and materials) and the initial mesh. Call after the level's
 /// fields, constraints and ghosts are in place.
 pub fn prepare_level(level: &mut Level) {
-    let domain = level.domain;
+    let (domain, faces) = (level.domain, level.faces);
     for p in &mut level.patches {
-        prepare_patch(p, &domain);
+        prepare_patch(p, &domain, &faces);
     }
 }
 
-fn prepare_patch(p: &mut Patch, domain: &Domain<2>) {
+fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4]) {
     let ext = p.ext;
     let g = ext.ng as isize;
     let (nx, ny) = (ext.nx as isize, ext.ny as isize);
@@ -184,6 +192,11 @@ fn prepare_patch(p: &mut Patch, domain: &Domain<2>) {
             });
         }
     }
+    // A node on face d at global index gl: whether that face is free.
+    let free_face = |d: usize, gl: [i64; 2]| {
+        let side = usize::from(gl[d] != domain.cells.lo[d]);
+        faces[2 * d + side] == FaceFill::Free
+    };
     let mut mobility = vec![Mobility::Lagrangian; ext.node_len()];
     for j in 0..=ny {
         for i in 0..=nx {
@@ -221,6 +234,13 @@ fn prepare_patch(p: &mut Patch, domain: &Domain<2>) {
                                 Mobility::KeepX
                             } else {
                                 Mobility::KeepY
+                            }
+                        }
+                        [] if free_face(*d, gl) => {
+                            if *d == 0 {
+                                Mobility::SurfaceJ
+                            } else {
+                                Mobility::SurfaceI
                             }
                         }
                         _ => Mobility::Lagrangian,
@@ -378,6 +398,8 @@ fn targets(level: &mut Level, params: &AleParams) -> bool {
                         }
                         Mobility::KeepX => p.node.y_1[n] = p.ale.y_ref[n],
                         Mobility::KeepY => p.node.x_1[n] = p.ale.x_ref[n],
+                        // A free surface stays Lagrangian in Eulerian mode.
+                        Mobility::SurfaceI | Mobility::SurfaceJ => {}
                     }
                 }
             }
@@ -417,6 +439,15 @@ fn winslow(p: &mut Patch) {
                 Mobility::Lagrangian => {}
                 Mobility::KeepX => ty[c] = 0.5 * (y[c - s] + y[c + s]),
                 Mobility::KeepY => tx[c] = 0.5 * (x[c - 1] + x[c + 1]),
+                Mobility::SurfaceI | Mobility::SurfaceJ => {
+                    let o = if p.ale.mobility[c] == Mobility::SurfaceI {
+                        1
+                    } else {
+                        s
+                    };
+                    [tx[c], ty[c]] =
+                        along_surface([x[c - o], y[c - o]], [x[c], y[c]], [x[c + o], y[c + o]]);
+                }
                 Mobility::Free => {
                     let (e, w, n, so) = (c + 1, c - 1, c + s, c - s);
                     let (ne, nw, se, sw) = (n + 1, n - 1, so + 1, so - 1);
@@ -446,6 +477,25 @@ fn winslow(p: &mut Patch) {
             p.node.x_1[c] = tx[c];
             p.node.y_1[c] = ty[c];
         }
+    }
+}
+
+/// The point halfway along the polyline a → c → b: a free-surface node
+/// evens out its two boundary edges without leaving the surface.
+fn along_surface(a: [f64; 2], c: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    let la = (c[0] - a[0]).hypot(c[1] - a[1]);
+    let lb = (b[0] - c[0]).hypot(b[1] - c[1]);
+    let half = 0.5 * (la + lb);
+    if !(half > 0.0) {
+        return c;
+    }
+    if la < half {
+        // On c → b, at (half − la) from c.
+        let f = (half - la) / lb;
+        [c[0] + f * (b[0] - c[0]), c[1] + f * (b[1] - c[1])]
+    } else {
+        let f = half / la;
+        [a[0] + f * (c[0] - a[0]), a[1] + f * (c[1] - a[1])]
     }
 }
 
@@ -783,5 +833,242 @@ fn factor(m: &Material, t_star: f64) -> f64 {
     match &m.strength {
         StrengthModel::JohnsonCook(jc) => jc.factor(0.0, t_star),
         _ => 1.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Simulation;
+
+    /// An elastic-plastic block in uniform motion with a uniform deviator, on
+    /// 3 x 2 patches, free faces all round.
+    const BLOCK: &str = r#"
+[scene]
+title = "constant state"
+geometry = "planar"
+[time]
+t_end = 1.0
+[[material]]
+name = "metal"
+rho0 = 2.7
+eos = { kind = "linear", k = 0.76 }
+strength = { kind = "power_law", g = 0.25, a = 0.005, b = 0.01, c = 0.1 }
+[mesh]
+kind = "box"
+lo = [0.0, 0.0]
+hi = [1.2, 0.8]
+cells = [24, 16]
+max_patch = 8
+[[region]]
+material = "metal"
+velocity = [0.03, -0.02]
+energy = 0.001
+[ale]
+enabled = true
+mode = "relax"
+iterations = 3
+"#;
+
+    /// Displace the interior nodes by a smooth function of their global index
+    /// (the same on every patch that holds a node), then make the cells'
+    /// volumes, masses and the nodal masses consistent with the new mesh.
+    fn distort(sim: &mut Simulation, amp: f64) {
+        let level = &mut sim.hierarchy.levels[0];
+        let (nx, ny) = (24, 16);
+        let h = 0.05;
+        for p in &mut level.patches {
+            let ext = p.ext;
+            for j in 0..=ext.ny as isize {
+                for i in 0..=ext.nx as isize {
+                    let g = p.global(i, j);
+                    if g[0] <= 0 || g[1] <= 0 || g[0] >= nx || g[1] >= ny {
+                        continue;
+                    }
+                    let (a, b) = (g[0] as f64, g[1] as f64);
+                    let n = ext.node(i, j);
+                    p.node.x_0[n] += amp * h * (1.7 * a + 2.3 * b).sin();
+                    p.node.y_0[n] += amp * h * (0.9 * a - 1.3 * b).cos();
+                }
+            }
+        }
+        level.fill_ghosts();
+        for p in &mut level.patches {
+            let ext = p.ext;
+            for j in 0..ext.ny as isize {
+                for i in 0..ext.nx as isize {
+                    let c = ext.cell(i, j);
+                    let q = ext.cell_nodes(i, j);
+                    let v = crate::remap::swept::measure(
+                        &q.map(|n| [p.node.x_0[n], p.node.y_0[n]]),
+                        false,
+                    );
+                    assert!(v > 0.0);
+                    p.cell.volume_0[c] = v;
+                    p.cell.mass[c] = p.cell.density_0[c] * v;
+                    if let Some(s) = p.cell.strength.as_mut() {
+                        s.stress_xx_0[c] = 1.0e-3;
+                        s.stress_yy_0[c] = -4.0e-4;
+                        s.stress_xy_0[c] = 7.0e-4;
+                        s.eps_p_0[c] = 0.05;
+                    }
+                }
+            }
+        }
+        level.fill_ghosts();
+        for p in &mut level.patches {
+            let ext = p.ext;
+            let act = p.active;
+            let real = p.ale.real.clone();
+            crate::lagrange::accelerate::nodal_mass(
+                ext,
+                |i, j| act.contains(i, j) && real[ext.cell(i, j)],
+                &p.cell.mass,
+                &mut p.node.mass,
+                &mut p.node.inv_mass,
+            );
+        }
+        level.fill_ghosts();
+    }
+
+    fn totals(sim: &Simulation) -> (f64, f64, [f64; 2]) {
+        let e = sim.energies().total();
+        let (_, m) = sim.masses();
+        let mut mom = [0.0; 2];
+        for p in &sim.hierarchy.levels[0].patches {
+            let ext = p.ext;
+            for j in 0..=ext.ny as isize {
+                for i in 0..=ext.nx as isize {
+                    let n = ext.node(i, j);
+                    if p.owned[n] {
+                        mom[0] += p.node.mass[n] * p.node.u_0[n];
+                        mom[1] += p.node.mass[n] * p.node.v_0[n];
+                    }
+                }
+            }
+        }
+        (m, e, mom)
+    }
+
+    #[test]
+    fn a_constant_state_stays_constant_under_relaxation_and_totals_are_kept() {
+        let mut sim = Simulation::from_text(BLOCK, &[]).expect("scene");
+        assert_eq!(sim.hierarchy.levels[0].patches.len(), 6);
+        assert_eq!(sim.hierarchy.levels[0].ng, ALE_GHOSTS);
+        distort(&mut sim, 0.3);
+        let d0 = level_distortion(&sim.hierarchy.levels[0]);
+        let (m0, e0, p0) = totals(&sim);
+        for _ in 0..6 {
+            sim.remap_now().expect("remap");
+        }
+        let d1 = level_distortion(&sim.hierarchy.levels[0]);
+        assert!(
+            d1 < 0.5 * d0,
+            "relaxation must straighten the mesh: {d0} -> {d1}"
+        );
+        let (m1, e1, p1) = totals(&sim);
+        assert!(((m1 - m0) / m0).abs() < 1e-13, "mass {m0} -> {m1}");
+        assert!(((e1 - e0) / e0).abs() < 1e-13, "energy {e0} -> {e1}");
+        for k in 0..2 {
+            assert!(
+                (p1[k] - p0[k]).abs() < 1e-13 * m0,
+                "momentum {p0:?} -> {p1:?}"
+            );
+        }
+        for c in sim.cell_records() {
+            assert!(
+                (c.rho - 2.7).abs() < 1e-12,
+                "rho {} at {:?}",
+                c.rho,
+                (c.i, c.j)
+            );
+            assert!((c.e - 0.001).abs() < 1e-15, "e {} at {:?}", c.e, (c.i, c.j));
+            assert!(
+                (c.eps_p - 0.05).abs() < 1e-14,
+                "eps_p {} at {:?}",
+                c.eps_p,
+                (c.i, c.j)
+            );
+        }
+        for p in &sim.hierarchy.levels[0].patches {
+            let s = p.cell.strength.as_ref().expect("strength");
+            let ext = p.ext;
+            for j in 0..ext.ny as isize {
+                for i in 0..ext.nx as isize {
+                    let c = ext.cell(i, j);
+                    assert!((s.stress_xx_0[c] - 1.0e-3).abs() < 1e-16);
+                    assert!((s.stress_yy_0[c] + 4.0e-4).abs() < 1e-16);
+                    assert!((s.stress_xy_0[c] - 7.0e-4).abs() < 1e-16);
+                }
+            }
+        }
+        for n in sim.node_records() {
+            assert!(
+                (n.u - 0.03).abs() < 1e-15 && (n.v + 0.02).abs() < 1e-15,
+                "{n:?}"
+            );
+        }
+        let a = sim.ale().expect("ale");
+        assert_eq!(a.remaps, 6);
+        assert!(
+            a.kinetic_dissipated.abs() < 1e-18,
+            "{}",
+            a.kinetic_dissipated
+        );
+    }
+
+    #[test]
+    fn switched_off_the_mesh_stays_lagrangian_until_switched_on() {
+        let mut sim = Simulation::from_text(BLOCK, &["time.t_end=1e3".into()]).expect("scene");
+        for _ in 0..3 {
+            sim.step().expect("step");
+        }
+        assert_eq!(sim.ale().map(|a| a.remaps), Some(3));
+        sim.set_advection(false).expect("switch");
+        assert_eq!(sim.advection(), Some(false));
+        for _ in 0..4 {
+            sim.step().expect("step");
+        }
+        assert_eq!(sim.ale().map(|a| a.remaps), Some(3), "no remap while off");
+        sim.set_advection(true).expect("switch");
+        sim.step().expect("step");
+        assert_eq!(sim.ale().map(|a| a.remaps), Some(4));
+        let mut plain = Simulation::from_text(BLOCK, &["ale.enabled=false".into()]).expect("scene");
+        assert_eq!(plain.advection(), None);
+        let e = plain.set_advection(true).expect_err("no ALE");
+        assert!(e.to_string().contains("no ALE"), "{e}");
+    }
+
+    #[test]
+    fn a_stress_outside_the_yield_surface_after_a_remap_is_scaled_back() {
+        let mut sim = Simulation::from_text(BLOCK, &[]).expect("scene");
+        distort(&mut sim, 0.2);
+        for p in &mut sim.hierarchy.levels[0].patches {
+            let s = p.cell.strength.as_mut().expect("strength");
+            s.stress_xx_0.iter_mut().for_each(|v| *v = 0.05);
+            s.stress_yy_0.iter_mut().for_each(|v| *v = -0.05);
+        }
+        sim.hierarchy.levels[0].fill_ghosts();
+        sim.remap_now().expect("remap");
+        let m = &sim.materials[0];
+        for p in &sim.hierarchy.levels[0].patches {
+            let s = p.cell.strength.as_ref().expect("strength");
+            let ext = p.ext;
+            for j in 0..ext.ny as isize {
+                for i in 0..ext.nx as isize {
+                    let c = ext.cell(i, j);
+                    let (xx, yy, xy) = (s.stress_xx_0[c], s.stress_yy_0[c], s.stress_xy_0[c]);
+                    let zz = -(xx + yy);
+                    let j2x2 = xx * xx + yy * yy + zz * zz + 2.0 * xy * xy;
+                    let y = m.strength.hardening(s.eps_p_0[c]);
+                    assert!(
+                        (j2x2 - 2.0 / 3.0 * y * y).abs() < 1e-12 * y * y,
+                        "on the yield surface: {j2x2} vs {}",
+                        2.0 / 3.0 * y * y
+                    );
+                    assert_eq!(s.hardening_0[c], y);
+                }
+            }
+        }
     }
 }
