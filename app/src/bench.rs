@@ -66,13 +66,15 @@ const CASES: &[Case] = &[
     Case {
         // The same flow on a mesh returned to its initial position and
         // remapped after every Lagrange step: Lagrange + remap per cell update.
+        // Walls all round, so every boundary node slides and the whole mesh
+        // is Eulerian (a free outer face would carry its nodes inwards).
         name: "gas + Eulerian remap every step: cylindrical Noh",
         scene: "verify/noh.toml",
         aspect: 1.0,
         extra: &[
             "mesh.hi=[1.0,1.0]",
             "region=[{material='gas', radial_velocity=-1.0, energy=0.0}]",
-            "boundary=[{side='x-', kind='wall'}, {side='y-', kind='wall'}]",
+            "boundary=[{side='x-', kind='wall'}, {side='y-', kind='wall'}, {side='x+', kind='wall'}, {side='y+', kind='wall'}]",
             "ale.enabled=true",
             "ale.mode='eulerian'",
         ],

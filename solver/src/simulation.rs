@@ -23,6 +23,7 @@ use crate::parallel::{Comm, Serial};
 use crate::remap::ale::AleParams;
 use crate::scene::build::Boundaries;
 use crate::scene::schema::{After, Geometry};
+use rayon::prelude::*;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -480,9 +481,10 @@ impl Simulation {
         self.backup.resize_with(1, Vec::new);
         let backup = &mut self.backup[0];
         backup.resize_with(level.patches.len(), PatchState::default);
-        for (s, p) in backup.iter_mut().zip(&level.patches) {
-            s.capture(p);
-        }
+        backup
+            .par_iter_mut()
+            .zip(&level.patches)
+            .for_each(|(s, p)| s.capture(p));
         let result = crate::remap::ale::remap_level(level, &self.materials, &params, rz, parity);
         match result {
             Ok(o) => {

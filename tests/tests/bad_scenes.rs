@@ -157,6 +157,40 @@ const CASES: &[(&[&str], &str, &str)] = &[
         "2 components",
     ),
     (&["time=1"], "time", "invalid type"),
+    (&["ale.enabled=true", "ale.every=0"], "ale.every", ">= 1"),
+    (
+        &["ale.enabled=true", "ale.distortion=1.5"],
+        "ale.distortion",
+        "(0, 1)",
+    ),
+    (
+        &["ale.enabled=true", "ale.iterations=0"],
+        "ale.iterations",
+        "1..=100",
+    ),
+    (
+        &[
+            "ale.enabled=true",
+            "ale.mode='eulerian'",
+            "ale.distortion=0.5",
+        ],
+        "ale.distortion",
+        "relax",
+    ),
+    (
+        &[
+            "ale.enabled=true",
+            "ale.mode='eulerian'",
+            "material.1={name='air', rho0=0.001, eos={kind='ideal_gas', gamma=1.4}}",
+        ],
+        "ale.mode",
+        "mixed cells",
+    ),
+    (
+        &["ale.enabled=true", "ale.mode='lagrange'"],
+        "ale.mode",
+        "relax",
+    ),
 ];
 
 #[test]
@@ -211,13 +245,13 @@ fn uncovered_cells_are_refused() {
 fn not_yet_built_capabilities_are_refused_not_ignored() {
     let base = scene_text("verify/sod.toml");
     for (o, key) in [
-        ("ale.enabled=true", "ale.enabled"),
+        (&["ale.enabled=true", "amr.max_levels=2"][..], "ale.enabled"),
         (
-            "material.0.failure={kind='johnson_cook', d1=0.5, d2=0, d3=0, d4=0, d5=0}",
+            &["material.0.failure={kind='johnson_cook', d1=0.5, d2=0, d3=0, d4=0, d5=0}"][..],
             "material[0].failure",
         ),
     ] {
-        let i = issue(&base, &[o]);
+        let i = issue(&base, o);
         assert_eq!(i.key, key);
         assert!(i.reason.contains("not in this build"), "{}", i.reason);
     }

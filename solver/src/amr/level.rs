@@ -2,7 +2,7 @@
 //! cover of the level's region), and the plan that fills their ghosts.
 
 use super::ghost::{FaceFill, GhostPlan, Slot, exchange, fill_physical};
-use crate::mesh::fields::{CELL_FIELDS, CellField, NODE_FIELDS};
+use crate::mesh::fields::{CELL_FIELDS, CellField, NODE_FIELDS, NodeField};
 use crate::mesh::ibox::{Domain, IBox};
 use crate::mesh::patch::{LocalBox, Patch};
 
@@ -31,6 +31,10 @@ pub struct Level {
     step_cells: Vec<CellField>,
     /// Slots the next step reads on ghosts.
     step_slots: Vec<Slot>,
+    /// Cell fields a remap sweep changes.
+    remap_cells: Vec<CellField>,
+    /// Slots a remap sweep changes.
+    remap_slots: Vec<Slot>,
     /// Which patch holds each cell.
     lookup: Lookup,
 }
@@ -209,6 +213,15 @@ impl Level {
         .collect();
         let mut step_slots: Vec<Slot> = NODE_FIELDS.iter().map(|f| Slot::Node(*f)).collect();
         step_slots.extend(step_cells.iter().map(|f| Slot::Cell(*f)));
+        // What a remap sweep changes: the conserved fields and velocities
+        // (positions, pressure and sound speed are set after the sweeps).
+        let remap_cells: Vec<CellField> = cell_slots
+            .iter()
+            .copied()
+            .filter(|f| !matches!(f, CellField::Pressure | CellField::SoundSpeed))
+            .collect();
+        let mut remap_slots = vec![Slot::Node(NodeField::U), Slot::Node(NodeField::V)];
+        remap_slots.extend(remap_cells.iter().map(|f| Slot::Cell(*f)));
         Self {
             index,
             domain,
@@ -221,6 +234,8 @@ impl Level {
             full_slots,
             step_cells,
             step_slots,
+            remap_cells,
+            remap_slots,
             lookup,
         }
     }
@@ -243,6 +258,15 @@ impl Level {
         exchange(&mut self.patches, &self.plan, &self.step_slots);
         for p in &mut self.patches {
             fill_physical(p, &self.domain, &self.faces, &self.step_cells);
+        }
+    }
+
+    /// Fill the ghosts of what a remap sweep changed (conserved cell fields
+    /// and velocities), same-level copies and physical mirrors.
+    pub fn fill_remap_ghosts(&mut self) {
+        exchange(&mut self.patches, &self.plan, &self.remap_slots);
+        for p in &mut self.patches {
+            fill_physical(p, &self.domain, &self.faces, &self.remap_cells);
         }
     }
 

@@ -332,12 +332,12 @@ pub fn remap_level(
                 p.step.fault = sweep(p, d);
             });
             first_failure(level)?;
-            level.fill_ghosts();
+            level.fill_remap_ghosts();
         }
-        // The nodes are at their new positions.
+        // The nodes are at their new positions (x_1 is scratch again).
         level.patches.par_iter_mut().for_each(|p| {
-            p.node.x_0.clone_from(&p.node.x_1);
-            p.node.y_0.clone_from(&p.node.y_1);
+            std::mem::swap(&mut p.node.x_0, &mut p.node.x_1);
+            std::mem::swap(&mut p.node.y_0, &mut p.node.y_1);
         });
         out.cell_updates += level.num_cells() as u64;
         if reached || params.mode == Mode::Relax {
@@ -406,8 +406,8 @@ fn targets(level: &mut Level, params: &AleParams) -> bool {
         }
     });
     let slots = [Slot::NodeX1, Slot::NodeY1];
-    exchange(&mut level.patches, &level.plan, &slots);
     if params.mode == Mode::Relax {
+        exchange(&mut level.patches, &level.plan, &slots);
         for _ in 0..params.iterations.max(1) {
             level.patches.par_iter_mut().for_each(winslow);
             exchange(&mut level.patches, &level.plan, &slots);
@@ -513,14 +513,15 @@ fn limit_motion(p: &mut Patch, limit: f64) -> bool {
             if dx == 0.0 && dy == 0.0 {
                 continue;
             }
-            let mut h = f64::INFINITY;
+            // Squared lengths: a square root only for a node that is limited.
+            let mut h2 = f64::INFINITY;
             for o in [c + 1, c - 1, c + s, c - s] {
-                h = h.min((nf.x_0[o] - nf.x_0[c]).hypot(nf.y_0[o] - nf.y_0[c]));
+                let (ex, ey) = (nf.x_0[o] - nf.x_0[c], nf.y_0[o] - nf.y_0[c]);
+                h2 = h2.min(ex * ex + ey * ey);
             }
-            let d = dx.hypot(dy);
-            let m = limit * h;
-            if d > m {
-                let f = m / d;
+            let d2 = dx * dx + dy * dy;
+            if d2 > limit * limit * h2 {
+                let f = limit * (h2 / d2).sqrt();
                 nf.x_1[c] = nf.x_0[c] + f * dx;
                 nf.y_1[c] = nf.y_0[c] + f * dy;
                 reached = false;
@@ -565,21 +566,42 @@ fn fluxes(level: &mut Level, rz: bool) {
     });
 }
 
-/// The face value of `q` at the face between cells (or nodes) `c − s` and
-/// `c` for a flux `flux` (positive: the low side gains, so the donor is `c`),
-/// upwind with a van Leer-limited slope evaluated at the middle of the
-/// swept region (`basis` is what the flux is a fraction of).
-#[inline]
-fn face(q: &[f64], basis: &[f64], c: usize, s: usize, flux: f64) -> f64 {
-    let (k, sign) = if flux > 0.0 { (c, -1.0) } else { (c - s, 1.0) };
-    let slope = van_leer(q[k] - q[k - s], q[k + s] - q[k]);
-    let b = basis[k];
-    let frac = if b > 0.0 {
-        (flux.abs() / b).min(1.0)
-    } else {
-        1.0
-    };
-    q[k] + sign * 0.5 * (1.0 - frac) * slope
+/// The upwind side of the face between cells (or nodes) `c − s` and `c` for
+/// a flux `flux` (positive: the low side gains, so the donor is `c`): the
+/// donor and the factor of its limited slope at the middle of the swept
+/// region (`basis`: what the flux is a fraction of, at the donor). Shared by
+/// every field with the same basis.
+#[derive(Clone, Copy)]
+struct Upwind {
+    k: usize,
+    s: usize,
+    half: f64,
+}
+
+impl Upwind {
+    #[inline]
+    fn new(basis: &[f64], c: usize, s: usize, flux: f64) -> Self {
+        let (k, sign) = if flux > 0.0 { (c, -0.5) } else { (c - s, 0.5) };
+        let b = basis[k];
+        let frac = if b > 0.0 {
+            (flux.abs() / b).min(1.0)
+        } else {
+            1.0
+        };
+        Self {
+            k,
+            s,
+            half: sign * (1.0 - frac),
+        }
+    }
+
+    /// The face value of `q`: the donor's value plus its van Leer-limited
+    /// slope to the middle of the swept region (MUSCL).
+    #[inline]
+    fn value(&self, q: &[f64]) -> f64 {
+        let (k, s) = (self.k, self.s);
+        q[k] + self.half * van_leer(q[k] - q[k - s], q[k + s] - q[k])
+    }
 }
 
 /// One directional sweep (`d` = 0: through the i-faces, 1: the j-faces) of
@@ -611,16 +633,16 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
                 a.hist[c] = [0.0; 4];
                 continue;
             }
-            let rho = face(&cell.density_0, &cell.volume_0, c, ca, f);
-            let m = f * rho;
+            let by_volume = Upwind::new(&cell.volume_0, c, ca, f);
+            let m = f * by_volume.value(&cell.density_0);
             a.mass[c] = m;
-            a.energy[c] = m * face(&cell.energy_0, &cell.mass, c, ca, m);
+            a.energy[c] = m * Upwind::new(&cell.mass, c, ca, m).value(&cell.energy_0);
             if let Some(s) = cell.strength.as_ref() {
                 a.hist[c] = [
-                    f * face(&s.stress_xx_0, &cell.volume_0, c, ca, f),
-                    f * face(&s.stress_yy_0, &cell.volume_0, c, ca, f),
-                    f * face(&s.stress_xy_0, &cell.volume_0, c, ca, f),
-                    f * face(&s.eps_p_0, &cell.volume_0, c, ca, f),
+                    f * by_volume.value(&s.stress_xx_0),
+                    f * by_volume.value(&s.stress_yy_0),
+                    f * by_volume.value(&s.stress_xy_0),
+                    f * by_volume.value(&s.eps_p_0),
                 ];
             }
         }
@@ -656,8 +678,8 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
                 a.mom[n] = [0.0; 3];
                 continue;
             }
-            let uf = face(&nodes.u_0, &a.nm, n + na, na, gflux);
-            let vf = face(&nodes.v_0, &a.nm, n + na, na, gflux);
+            let up = Upwind::new(&a.nm, n + na, na, gflux);
+            let (uf, vf) = (up.value(&nodes.u_0), up.value(&nodes.v_0));
             a.mom[n] = [gflux * uf, gflux * vf, gflux * 0.5 * (uf * uf + vf * vf)];
         }
     }
