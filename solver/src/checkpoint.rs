@@ -124,6 +124,10 @@ pub struct AleTally {
     pub kinetic_lost: f64,
     /// Cell updates of the remaps.
     pub cell_updates: u64,
+    /// Mass in through open faces.
+    pub inflow_mass: f64,
+    /// Energy in through open faces.
+    pub inflow_energy: f64,
 }
 
 fn capture(p: &Patch) -> PatchData {
@@ -307,6 +311,8 @@ impl Simulation {
                 kinetic_dissipated: a.kinetic_dissipated,
                 kinetic_lost: a.kinetic_lost,
                 cell_updates: a.cell_updates,
+                inflow_mass: a.inflow_mass,
+                inflow_energy: a.inflow_energy,
             }),
         }
     }
@@ -448,6 +454,8 @@ impl Simulation {
             a.kinetic_dissipated = t.kinetic_dissipated;
             a.kinetic_lost = t.kinetic_lost;
             a.cell_updates = t.cell_updates;
+            a.inflow_mass = t.inflow_mass;
+            a.inflow_energy = t.inflow_energy;
         }
         Ok(sim)
     }

@@ -153,7 +153,8 @@ pub struct EnergyAudit {
     pub initial: f64,
     /// Current kinetic and internal energy.
     pub now: Energies,
-    /// Work done on the problem by boundaries and loads so far.
+    /// Work done on the problem by boundaries and loads so far, plus the
+    /// energy that came in through open faces (Eulerian mode).
     pub boundary_work: f64,
     /// |E − E₀ − W| / max(E₀, largest E observed).
     pub relative_error: f64,
@@ -218,6 +219,13 @@ pub struct AleRun {
     pub kinetic_lost: f64,
     /// Cell updates of the remaps.
     pub cell_updates: u64,
+    /// Whether the level has open faces (Eulerian mode, free faces): then
+    /// mass and energy cross the boundary in the remap.
+    pub open: bool,
+    /// Mass that came in through open faces (net).
+    pub inflow_mass: f64,
+    /// Energy that came in through open faces (net, internal and kinetic).
+    pub inflow_energy: f64,
 }
 
 impl AleRun {
@@ -231,6 +239,9 @@ impl AleRun {
             kinetic_dissipated: 0.0,
             kinetic_lost: 0.0,
             cell_updates: 0,
+            open: false,
+            inflow_mass: 0.0,
+            inflow_energy: 0.0,
         }
     }
 }
@@ -477,6 +488,10 @@ impl Simulation {
         };
         let rz = self.geometry == Geometry::Axisymmetric;
         let parity = self.ale.as_ref().is_some_and(|a| a.remaps % 2 == 1);
+        let open = self.ale.as_ref().is_some_and(|a| a.open);
+        // Open faces: what crosses them is the remap's change of the totals
+        // (inside, the remap conserves both to round-off).
+        let before = open.then(|| (self.masses().1, self.energies().total()));
         let level = &mut self.hierarchy.levels[0];
         self.backup.resize_with(1, Vec::new);
         let backup = &mut self.backup[0];
@@ -496,6 +511,18 @@ impl Simulation {
                     a.kinetic_dissipated += o.kinetic_dissipated * measure;
                     if !params.return_kinetic {
                         a.kinetic_lost += o.kinetic_dissipated * measure;
+                    }
+                }
+                if let Some((m0, e0)) = before {
+                    let (m1, e1) = (self.masses().1, self.energies().total());
+                    if let Some(a) = self.ale.as_mut() {
+                        a.inflow_mass += m1 - m0;
+                        let lost = if params.return_kinetic {
+                            0.0
+                        } else {
+                            o.kinetic_dissipated * measure
+                        };
+                        a.inflow_energy += e1 - e0 + lost;
                     }
                 }
                 self.timers.remap += started.elapsed();
@@ -604,13 +631,20 @@ impl Simulation {
             self.max_energy
         };
         let lost = self.ale.as_ref().map_or(0.0, |a| a.kinetic_lost);
-        let err = (now.total() + lost - self.initial_energy - self.boundary_work).abs();
+        let inflow = self.ale.as_ref().map_or(0.0, |a| a.inflow_energy);
+        let boundary_work = self.boundary_work + inflow;
+        let err = (now.total() + lost - self.initial_energy - boundary_work).abs();
         EnergyAudit {
             initial: self.initial_energy,
             now,
-            boundary_work: self.boundary_work,
+            boundary_work,
             relative_error: if scale > 0.0 { err / scale } else { 0.0 },
         }
+    }
+
+    /// Mass that came in through open faces (Eulerian mode), 0 otherwise.
+    pub fn mass_inflow(&self) -> f64 {
+        self.ale.as_ref().map_or(0.0, |a| a.inflow_mass)
     }
 
     /// Total mass at t = 0 and now.

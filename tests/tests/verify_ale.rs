@@ -8,6 +8,9 @@
 //! * cylindrical Sedov on the quarter plane in Eulerian mode: shock radius
 //!   within 3% of the exact 0.75 at t = 1 at three resolutions, and the peak
 //!   density each reaches (printed; it rises towards 6 with resolution);
+//! * planar Noh in Eulerian mode, the gas coming in through the open outer
+//!   face: the plateau state and the shock position, and the mass that came
+//!   in is exactly the inflow ρ u t;
 //! * a uniform flow through an Eulerian mesh stays uniform;
 //! * the kinetic energy the momentum remap dissipates is either returned
 //!   (total energy conserved) or reported as the audit's sink.
@@ -24,7 +27,11 @@ fn with<'a>(base: &[&'a str], more: &[&'a str]) -> Vec<&'a str> {
 
 fn audit_ok(sim: &mut spall_solver::Simulation, what: &str) {
     let (m0, m1) = sim.masses();
-    assert!(((m1 - m0) / m0).abs() < 1e-12, "{what}: mass {m0} -> {m1}");
+    let inflow = sim.mass_inflow();
+    assert!(
+        ((m1 - m0 - inflow) / m0).abs() < 1e-12,
+        "{what}: mass {m0} -> {m1}, {inflow} in through open faces"
+    );
     let audit = sim.audit_energy();
     assert!(
         audit.relative_error < 1e-12,
@@ -128,10 +135,57 @@ fn sedov_in_eulerian_mode_puts_the_shock_at_the_exact_radius() {
 }
 
 #[test]
+fn noh_in_eulerian_mode_through_an_open_face() {
+    use spall_tests::exact::noh;
+    for n in [100, 200] {
+        let cells = format!("mesh.cells=[{n},1]");
+        let mut sim = run("verify/noh.toml", &with(&EULERIAN, &[&cells]));
+        let t = sim.time();
+        audit_ok(&mut sim, &format!("Noh N = {n}"));
+        // The free x+ face is open: the gas at rho = 1, u = -1 came in.
+        let want = 1.0 * 1.0 * t * 0.01;
+        let got = sim.mass_inflow();
+        assert!((got - want).abs() < 1e-12, "inflow {got} vs {want}");
+        let ex = noh::state(1, 5.0 / 3.0, 1.0, 1.0, 0.1, t);
+        let cells = sim.cell_records();
+        let plateau: Vec<_> = cells.iter().filter(|c| c.x > 0.05 && c.x < 0.17).collect();
+        let mean = |f: &dyn Fn(&spall_solver::diagnostics::CellRecord) -> f64| {
+            plateau.iter().map(|c| f(c)).sum::<f64>() / plateau.len() as f64
+        };
+        let (rho, p) = (mean(&|c| c.rho), mean(&|c| c.p));
+        let x_shock = cells
+            .windows(2)
+            .find(|w| w[0].rho > 2.5 && w[1].rho <= 2.5)
+            .map(|w| 0.5 * (w[0].x + w[1].x))
+            .expect("a shock");
+        let r = noh::shock_radius(5.0 / 3.0, 1.0, t);
+        println!(
+            "Noh Eulerian N = {n}: plateau rho {rho:.4} (exact {}), p {p:.4} (exact {:.4}), shock at {x_shock:.4} (exact {r:.4}), inflow {got:.6}",
+            ex.rho, ex.p
+        );
+        assert!(
+            (rho - ex.rho).abs() < 0.01 * ex.rho,
+            "plateau density {rho}"
+        );
+        assert!((p - ex.p).abs() < 0.01 * ex.p, "plateau pressure {p}");
+        assert!((x_shock - r).abs() < 2.0 / n as f64, "shock at {x_shock}");
+        // Upstream of the shock the inflow state is kept.
+        for c in cells.iter().filter(|c| c.x > r + 0.1) {
+            assert!(
+                (c.rho - 1.0).abs() < 1e-9,
+                "upstream rho {} at {}",
+                c.rho,
+                c.x
+            );
+        }
+    }
+}
+
+#[test]
 fn a_uniform_flow_through_an_eulerian_mesh_stays_uniform() {
-    // A cold gas (no pressure, so free faces all round hold it): boundary
-    // nodes follow the flow, the interior returns to the initial mesh every
-    // cycle; the flow crosses a third of a cell in the run.
+    // A cold gas (no pressure, so the free faces exert no force on it): in
+    // Eulerian mode the free faces are open, every node returns to the
+    // initial mesh every cycle and the gas flows in and out through them.
     let text = r#"
 [scene]
 title = "uniform flow"
@@ -178,11 +232,8 @@ mode = "eulerian"
             (n.u - 0.7).abs() < 1e-12 && (n.v + 0.4).abs() < 1e-12,
             "{n:?}"
         );
-        let interior = n.i > 0 && n.i < 30 && n.j > 0 && n.j < 18;
-        if interior {
-            let (x, y) = (n.i as f64 / 30.0, n.j as f64 * 0.6 / 18.0);
-            assert!((n.x - x).abs() < 1e-12 && (n.y - y).abs() < 1e-12, "{n:?}");
-        }
+        let (x, y) = (n.i as f64 / 30.0, n.j as f64 * 0.6 / 18.0);
+        assert!((n.x - x).abs() < 1e-12 && (n.y - y).abs() < 1e-12, "{n:?}");
     }
     audit_ok(&mut sim, "uniform flow");
 }

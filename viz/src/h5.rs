@@ -196,7 +196,8 @@ pub fn write_checkpoint(path: &Path, state: &RunState, scene_toml: &str) -> Resu
         w.data(&f, "drive", &[state.drive.len()], &state.drive)?;
         if let Some(a) = state.ale {
             // on, remaps, unreached, kinetic_dissipated, kinetic_lost,
-            // cell_updates (counts are exact in f64 below 2^53).
+            // cell_updates, inflow_mass, inflow_energy (counts are exact in
+            // f64 below 2^53).
             let v = [
                 f64::from(u8::from(a.on)),
                 a.remaps as f64,
@@ -204,6 +205,8 @@ pub fn write_checkpoint(path: &Path, state: &RunState, scene_toml: &str) -> Resu
                 a.kinetic_dissipated,
                 a.kinetic_lost,
                 a.cell_updates as f64,
+                a.inflow_mass,
+                a.inflow_energy,
             ];
             w.data(&f, "ale", &[v.len()], &v)?;
         }
@@ -366,8 +369,8 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, VizError> {
         levels,
         ale: if f.link_exists("ale") {
             let v: Vec<f64> = r.data(&f, "ale")?;
-            if v.len() != 6 {
-                return Err(h5err(path, format!("ale: {} values, expected 6", v.len())));
+            if v.len() != 8 {
+                return Err(h5err(path, format!("ale: {} values, expected 8", v.len())));
             }
             Some(spall_solver::checkpoint::AleTally {
                 on: v[0] != 0.0,
@@ -376,6 +379,8 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, VizError> {
                 kinetic_dissipated: v[3],
                 kinetic_lost: v[4],
                 cell_updates: v[5] as u64,
+                inflow_mass: v[6],
+                inflow_energy: v[7],
             })
         } else {
             None

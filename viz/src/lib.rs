@@ -298,7 +298,8 @@ pub struct Summary {
 }
 
 /// ALE tallies: `"mode"`, `"advection"`, `"remaps"`, `"unreached"`,
-/// `"kinetic_dissipated"`, `"kinetic_lost"`, `"cell_updates"`.
+/// `"kinetic_dissipated"`, `"kinetic_lost"`, `"cell_updates"`,
+/// `"inflow_mass"`, `"inflow_energy"`.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct AleSummary {
     /// "relax" or "eulerian".
@@ -317,6 +318,10 @@ pub struct AleSummary {
     pub kinetic_lost: f64,
     /// Cell updates of the remaps.
     pub cell_updates: u64,
+    /// Mass that came in through open faces (Eulerian mode).
+    pub inflow_mass: f64,
+    /// Energy that came in through open faces (in `energy.boundary_work`).
+    pub inflow_energy: f64,
 }
 
 /// Cell counts: `"final"`, `"max"`, `"per_level"`.
@@ -482,7 +487,12 @@ impl Summary {
             mass: MassSummary {
                 initial: m0,
                 final_: m1,
-                relative_error: if m0 > 0.0 { (m1 - m0).abs() / m0 } else { 0.0 },
+                // Against what came in through open faces (Eulerian mode).
+                relative_error: if m0 > 0.0 {
+                    (m1 - m0 - sim.mass_inflow()).abs() / m0
+                } else {
+                    0.0
+                },
             },
             max: MaxSummary {
                 eps_p: max.eps_p,
@@ -516,6 +526,8 @@ impl Summary {
                 kinetic_dissipated: a.kinetic_dissipated,
                 kinetic_lost: a.kinetic_lost,
                 cell_updates: a.cell_updates,
+                inflow_mass: a.inflow_mass,
+                inflow_energy: a.inflow_energy,
             }),
         }
     }

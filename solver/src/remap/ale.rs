@@ -32,7 +32,10 @@
 //! surface's polyline in relaxation mode (the surface cells' volumes then
 //! follow the new mesh: mass and energy stay exact, the density adjusts by
 //! the sliver the chord cuts); driven faces, corners and material interfaces
-//! stay Lagrangian, so material never crosses an interface.
+//! stay Lagrangian, so material never crosses an interface. In Eulerian
+//! mode a free face is open: its nodes return to the initial mesh and the
+//! mirrored ghost states beyond it flow in or out (the caller tallies what
+//! crosses).
 
 use super::advect_cell::van_leer;
 use super::swept::swept;
@@ -122,6 +125,13 @@ pub enum Mobility {
 pub struct PatchAle {
     /// Whether each cell (ghosts included) is part of the domain.
     pub real: Vec<bool>,
+    /// Whether material may cross the faces of each cell: real cells, and in
+    /// Eulerian mode the ghosts beyond open (free) faces, whose mirrored
+    /// states flow in or out.
+    pub fluxed: Vec<bool>,
+    /// Nodes an Eulerian remap returns to the initial mesh (all but those
+    /// on driven or fixed faces and material interfaces).
+    pub euler: Vec<bool>,
     /// How each node may move (ghost nodes: Lagrangian).
     pub mobility: Vec<Mobility>,
     /// Initial node x.
@@ -171,25 +181,40 @@ pub struct RemapFailure {
 
 /// Set up a level for ALE: real cells, node mobilities (from the boundary
 /// constraints and materials) and the initial mesh. Call after the level's
-/// fields, constraints and ghosts are in place.
-pub fn prepare_level(level: &mut Level) {
+/// fields, constraints and ghosts are in place. Returns whether the level
+/// has open faces (Eulerian mode: free faces let material in and out).
+pub fn prepare_level(level: &mut Level, mode: Mode) -> bool {
     let (domain, faces) = (level.domain, level.faces);
+    let mut open = false;
     for p in &mut level.patches {
-        prepare_patch(p, &domain, &faces);
+        open |= prepare_patch(p, &domain, &faces, mode == Mode::Eulerian);
     }
+    open
 }
 
-fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4]) {
+fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4], eulerian: bool) -> bool {
     let ext = p.ext;
     let g = ext.ng as isize;
     let (nx, ny) = (ext.nx as isize, ext.ny as isize);
     let mut real = vec![false; ext.cell_len()];
+    let mut fluxed = vec![false; ext.cell_len()];
+    let mut open = false;
     for j in -g..ny + g {
         for i in -g..nx + g {
             let gl = p.global(i, j);
-            real[ext.cell(i, j)] = (0..2).all(|d| {
+            let c = ext.cell(i, j);
+            real[c] = (0..2).all(|d| {
                 domain.periodic[d] || (gl[d] >= domain.cells.lo[d] && gl[d] <= domain.cells.hi[d])
             });
+            // Beyond open faces only: every face the cell lies beyond is free.
+            let beyond_open = (0..2).all(|d| {
+                domain.periodic[d]
+                    || (gl[d] >= domain.cells.lo[d] && gl[d] <= domain.cells.hi[d])
+                    || (gl[d] < domain.cells.lo[d] && faces[2 * d] == FaceFill::Free)
+                    || (gl[d] > domain.cells.hi[d] && faces[2 * d + 1] == FaceFill::Free)
+            });
+            fluxed[c] = real[c] || (eulerian && beyond_open);
+            open |= fluxed[c] && !real[c];
         }
     }
     // A node on face d at global index gl: whether that face is free.
@@ -250,7 +275,31 @@ fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4]) {
             };
         }
     }
+    // Eulerian return: every node without a driven, fixed or curved
+    // constraint and off material interfaces (walls and the axis keep their
+    // normal coordinate, which the initial mesh shares).
+    let mut euler = vec![false; ext.node_len()];
+    for j in 0..=ny {
+        for i in 0..=nx {
+            let n = ext.node(i, j);
+            let cells = [(i - 1, j - 1), (i, j - 1), (i, j), (i - 1, j)];
+            let mats: Vec<u16> = cells
+                .iter()
+                .filter(|&&(ci, cj)| real[ext.cell(ci, cj)])
+                .map(|&(ci, cj)| p.cell.material[ext.cell(ci, cj)])
+                .collect();
+            let interface = mats.windows(2).any(|w| w[0] != w[1]);
+            euler[n] = !interface
+                && p.constraints
+                    .iter()
+                    .filter(|c| c.node == n)
+                    .all(|c| c.along == Along::Fixed && c.drive == Drive::Zero)
+                && p.constraints.iter().filter(|c| c.node == n).count() <= 1;
+        }
+    }
     p.ale.real = real;
+    p.ale.fluxed = fluxed;
+    p.ale.euler = euler;
     p.ale.mobility = mobility;
     p.ale.x_ref.clone_from(&p.node.x_0);
     p.ale.y_ref.clone_from(&p.node.y_0);
@@ -265,6 +314,7 @@ fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4]) {
     p.ale.dissipated = vec![0.0; nl];
     p.ale.tx = vec![0.0; nl];
     p.ale.ty = vec![0.0; nl];
+    open
 }
 
 /// The largest cell distortion of the level: 1 − the smallest sine of a
@@ -390,16 +440,17 @@ fn targets(level: &mut Level, params: &AleParams) -> bool {
             for j in 0..=ext.ny as isize {
                 for i in 0..=ext.nx as isize {
                     let n = ext.node(i, j);
+                    if !p.ale.euler[n] {
+                        continue;
+                    }
                     match p.ale.mobility[n] {
-                        Mobility::Lagrangian => {}
-                        Mobility::Free => {
+                        Mobility::KeepX => p.node.y_1[n] = p.ale.y_ref[n],
+                        Mobility::KeepY => p.node.x_1[n] = p.ale.x_ref[n],
+                        // Interior, open faces and their corners.
+                        _ => {
                             p.node.x_1[n] = p.ale.x_ref[n];
                             p.node.y_1[n] = p.ale.y_ref[n];
                         }
-                        Mobility::KeepX => p.node.y_1[n] = p.ale.y_ref[n],
-                        Mobility::KeepY => p.node.x_1[n] = p.ale.x_ref[n],
-                        // A free surface stays Lagrangian in Eulerian mode.
-                        Mobility::SurfaceI | Mobility::SurfaceJ => {}
                     }
                 }
             }
@@ -544,7 +595,7 @@ fn fluxes(level: &mut Level, rz: bool) {
         let [fi, fj] = &mut p.ale.vol;
         fi.iter_mut().for_each(|v| *v = 0.0);
         fj.iter_mut().for_each(|v| *v = 0.0);
-        let real = &p.ale.real;
+        let real = &p.ale.fluxed;
         for j in 1 - g..ny + g - 1 {
             for i in 1 - g..nx + g - 1 {
                 let c = ext.cell(i, j);
@@ -647,7 +698,8 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
             }
         }
     }
-    // Nodal masses (quarter sums over real cells) before the sweep.
+    // Nodal masses (quarter sums over the cells that exchange material)
+    // before the sweep.
     for j in 1 - g..ny + g {
         for i in 1 - g..nx + g {
             let n = ext.node(i, j);
@@ -658,7 +710,7 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
                 ext.cell(i, j),
                 ext.cell(i - 1, j),
             ] {
-                if a.real[c] {
+                if a.fluxed[c] {
                     m += 0.25 * cell.mass[c];
                 }
             }

@@ -528,9 +528,14 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
         dt0 = 1e-4 * t_end;
     }
     let ale = scene.ale.enabled.then(|| {
-        crate::remap::ale::prepare_level(&mut levels[0]);
         let eulerian = scene.ale.mode == Some(AleMode::Eulerian);
-        AleRun::new(AleParams {
+        let mode = if eulerian {
+            Mode::Eulerian
+        } else {
+            Mode::Relax
+        };
+        let open = crate::remap::ale::prepare_level(&mut levels[0], mode);
+        let mut run = AleRun::new(AleParams {
             mode: if eulerian {
                 Mode::Eulerian
             } else {
@@ -545,7 +550,9 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
             return_kinetic: scene.ale.return_kinetic.unwrap_or(true),
             limit: 0.5,
             max_passes: 8,
-        })
+        });
+        run.open = open;
+        run
     });
     let hierarchy = Hierarchy { levels, ratio };
     let drive = vec![None; tables.len()];
