@@ -315,7 +315,7 @@ fn an_impact_that_tangles_the_lagrangian_mesh_runs_with_relaxation_and_converges
     assert!(d2 < 0.6 * d1, "final length must converge: {len:?}");
     assert!(
         (0.2..0.3).contains(&len[2]),
-        "final length {} (measured 0.2485 at 16x48)",
+        "final length {} (measured 0.2495 at 16x48)",
         len[2]
     );
 }

@@ -12,8 +12,8 @@
 //! deviatoric stress and εp by volume (eq. 14), and on the dual mesh the
 //! nodal momentum G u_f, with G the dual mass fluxes built from the cell-edge
 //! mass fluxes so that the nodal masses stay the quarter sums of the cell
-//! masses. Face values are upwind of the flux with van Leer-limited slopes
-//! (MUSCL, Colella's formulation). After the sweeps the stress is returned
+//! masses. Face values are upwind of the flux with limited slopes (MUSCL,
+//! Colella's formulation with van Leer's monotonized central limiter). After the sweeps the stress is returned
 //! to the yield surface (paper step 4) and the pressure and sound speed come
 //! from the equation of state (step 5).
 //!
@@ -37,7 +37,6 @@
 //! mirrored ghost states beyond it flow in or out (the caller tallies what
 //! crosses).
 
-use super::advect_cell::van_leer;
 use super::swept::swept;
 use crate::amr::ghost::{FaceFill, Slot, exchange};
 use crate::amr::level::Level;
@@ -476,6 +475,7 @@ fn targets(level: &mut Level, params: &AleParams) -> bool {
 /// One Jacobi sweep of equipotential smoothing of the patch nodes' `x_1`,
 /// `y_1` (see [`super::relax::winslow_sweep`] for the formula); wall nodes
 /// smooth their tangential coordinate only.
+#[inline(never)]
 fn winslow(p: &mut Patch) {
     let ext = p.ext;
     let s = ext.node_stride();
@@ -552,6 +552,7 @@ fn along_surface(a: [f64; 2], c: [f64; 2], b: [f64; 2]) -> [f64; 2] {
 
 /// Pull each patch node's target back towards its position so it moves at
 /// most `limit` times its shortest edge. Returns whether all were in reach.
+#[inline(never)]
 fn limit_motion(p: &mut Patch, limit: f64) -> bool {
     let ext = p.ext;
     let s = ext.node_stride();
@@ -585,7 +586,15 @@ fn limit_motion(p: &mut Patch, limit: f64) -> bool {
 /// Transport volumes through the low i- and j-face of every cell (eq. 13),
 /// zero next to a cell that is not real.
 fn fluxes(level: &mut Level, rz: bool) {
-    level.patches.par_iter_mut().for_each(|p| {
+    level
+        .patches
+        .par_iter_mut()
+        .for_each(|p| patch_fluxes(p, rz));
+}
+
+#[inline(never)]
+fn patch_fluxes(p: &mut Patch, rz: bool) {
+    {
         let ext = p.ext;
         let g = ext.ng as isize;
         let (nx, ny) = (ext.nx as isize, ext.ny as isize);
@@ -614,7 +623,20 @@ fn fluxes(level: &mut Level, rz: bool) {
                 }
             }
         }
-    });
+    }
+}
+
+/// van Leer's monotonized central slope of the one-sided differences a and
+/// b: the central difference, limited to twice either one-sided difference,
+/// zero at an extremum (no division).
+#[inline]
+pub fn monotonized_central(a: f64, b: f64) -> f64 {
+    if a * b > 0.0 {
+        let m = (0.5 * (a + b)).abs().min(2.0 * a.abs()).min(2.0 * b.abs());
+        m.copysign(a)
+    } else {
+        0.0
+    }
 }
 
 /// The upwind side of the face between cells (or nodes) `c − s` and `c` for
@@ -646,17 +668,19 @@ impl Upwind {
         }
     }
 
-    /// The face value of `q`: the donor's value plus its van Leer-limited
-    /// slope to the middle of the swept region (MUSCL).
+    /// The face value of `q`: the donor's value plus its limited slope to
+    /// the middle of the swept region (MUSCL; van Leer's monotonized central
+    /// limiter as in Colella's formulation).
     #[inline]
     fn value(&self, q: &[f64]) -> f64 {
         let (k, s) = (self.k, self.s);
-        q[k] + self.half * van_leer(q[k] - q[k - s], q[k + s] - q[k])
+        q[k] + self.half * monotonized_central(q[k] - q[k - s], q[k + s] - q[k])
     }
 }
 
 /// One directional sweep (`d` = 0: through the i-faces, 1: the j-faces) of
 /// the cells and nodes of a patch whose ghosts are current.
+#[inline(never)]
 fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
     let ext = p.ext;
     let (nx, ny) = (ext.nx as isize, ext.ny as isize);
@@ -666,16 +690,23 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
     // Strides along and across the sweep, for cells and nodes.
     let (ca, ct) = if d == 0 { (1, cs) } else { (cs, 1) };
     let na = if d == 0 { 1 } else { ns };
-    let (n_d, n_t) = if d == 0 { (nx, ny) } else { (ny, nx) };
-    let at = |a: isize, t: isize| if d == 0 { (a, t) } else { (t, a) };
+    // Index ranges, rows outer and i inner (contiguous) in both directions:
+    // `grow(lo, hi)` widens the range along the sweep by (lo, hi).
+    let along = |lo: isize, hi: isize, t_lo: isize, t_hi: isize| {
+        if d == 0 {
+            (lo..=nx + hi, t_lo..=ny + t_hi)
+        } else {
+            (t_lo..=nx + t_hi, lo..=ny + hi)
+        }
+    };
     let a = &mut p.ale;
     let cell = &mut p.cell;
     let vol = &a.vol[d];
     // Face fluxes: mass on the faces the nodes need, the rest on the faces of
     // the patch's own cells.
-    for t in -1..=n_t {
-        for k in -1..=n_d + 1 {
-            let (i, j) = at(k, t);
+    let (ri, rj) = along(-1, 1, -1, 0);
+    for j in rj {
+        for i in ri.clone() {
             let c = ext.cell(i, j);
             let f = vol[c];
             if f == 0.0 {
@@ -719,9 +750,9 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
     }
     // Dual fluxes between node (a, t) and (a+1, t), and what they carry.
     let nodes = &mut p.node;
-    for t in 0..=n_t {
-        for k in -1..=n_d {
-            let (i, j) = at(k, t);
+    let (ri, rj) = along(-1, 0, 0, 0);
+    for j in rj {
+        for i in ri.clone() {
             let n = ext.node(i, j);
             let c = ext.cell(i, j);
             let gflux = 0.25 * (a.mass[c - ct] + a.mass[c] + a.mass[c + ca - ct] + a.mass[c + ca]);
@@ -768,9 +799,8 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
         }
     }
     // Update the patch's nodes.
-    for t in 0..=n_t {
-        for k in 0..=n_d {
-            let (i, j) = at(k, t);
+    for j in 0..=ny {
+        for i in 0..=nx {
             let n = ext.node(i, j);
             let m0 = a.nm[n];
             let m1 = m0 + a.dual[n] - a.dual[n - na];
@@ -779,8 +809,9 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
             }
             let (hi, lo) = (a.mom[n], a.mom[n - na]);
             let (u0, v0) = (nodes.u_0[n], nodes.v_0[n]);
-            let u1 = (m0 * u0 + hi[0] - lo[0]) / m1;
-            let v1 = (m0 * v0 + hi[1] - lo[1]) / m1;
+            let inv = 1.0 / m1;
+            let u1 = (m0 * u0 + hi[0] - lo[0]) * inv;
+            let v1 = (m0 * v0 + hi[1] - lo[1]) * inv;
             a.dissipated[n] +=
                 0.5 * m0 * (u0 * u0 + v0 * v0) + hi[2] - lo[2] - 0.5 * m1 * (u1 * u1 + v1 * v1);
             nodes.u_0[n] = u1;
@@ -793,6 +824,7 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
 /// After the sweeps: volumes from the new mesh, the velocity constraints,
 /// the kinetic energy returned, the stress returned to the yield surface,
 /// and the derived fields from the equation of state.
+#[inline(never)]
 fn finish(p: &mut Patch, materials: &[Material], params: &AleParams, rz: bool) -> Option<Fault> {
     let ext = p.ext;
     let (nx, ny) = (ext.nx as isize, ext.ny as isize);
