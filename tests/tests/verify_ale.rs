@@ -319,3 +319,38 @@ fn an_impact_that_tangles_the_lagrangian_mesh_runs_with_relaxation_and_converges
         len[2]
     );
 }
+
+#[test]
+fn the_relaxed_taylor_cylinder_in_rz_agrees_with_the_lagrangian_one() {
+    // Axisymmetric remap (volumes per radian): the Taylor cylinder of
+    // paper/impact_rz on one level, Lagrangian and relaxed every cycle. The
+    // final length agrees; the relaxed foot keeps its cells open, so the
+    // stable step stays larger.
+    let lag = run("paper/impact_rz.toml", &["amr.max_levels=1"]);
+    let mut ale = run(
+        "paper/impact_rz.toml",
+        &["amr.max_levels=1", "ale.enabled=true"],
+    );
+    audit_ok(&mut ale, "Taylor RZ relaxed");
+    let (nx, ny) = (16, 100);
+    let tip = |s: &spall_solver::Simulation| {
+        s.node_records()
+            .iter()
+            .find(|n| n.i == 0 && n.j == ny)
+            .map(|n| n.y)
+            .expect("tip")
+    };
+    let (a, b) = (tip(&lag), tip(&ale));
+    println!(
+        "Taylor RZ {nx}x{ny}: Lagrangian length {a:.5} in {} cycles, relaxed {b:.5} in {} cycles",
+        lag.cycle(),
+        ale.cycle()
+    );
+    assert!((a - b).abs() < 2e-3 * a, "{a} vs {b}");
+    assert!(
+        (ale.cycle() as f64) < 0.7 * lag.cycle() as f64,
+        "{} vs {} cycles",
+        ale.cycle(),
+        lag.cycle()
+    );
+}
