@@ -354,3 +354,97 @@ fn the_relaxed_taylor_cylinder_in_rz_agrees_with_the_lagrangian_one() {
         lag.cycle()
     );
 }
+
+#[test]
+fn an_eulerian_return_from_far_away_takes_several_passes_and_conserves() {
+    // Sod run Lagrangian (advection off) until the contact has moved several
+    // cells, then switched to Eulerian: the first remaps cannot bring the
+    // nodes back within half an edge each, so they take several passes, and
+    // the mesh is back on the initial one within a few cycles.
+    let mut sim = build("verify/sod.toml", &[EULERIAN[0], EULERIAN[1], "mesh.cells=[100,1]"]);
+    sim.set_advection(false).expect("switch");
+    while sim.time() < 0.15 {
+        sim.step().expect("step");
+    }
+    let moved = sim
+        .node_records()
+        .iter()
+        .map(|n| (n.x - n.i as f64 / 100.0).abs())
+        .fold(0.0, f64::max);
+    assert!(moved > 0.03, "the contact region moved {moved}, want several cells");
+    sim.set_advection(true).expect("switch");
+    let before = sim.ale().expect("ale").clone();
+    for _ in 0..12 {
+        sim.step().expect("step");
+    }
+    let after = sim.ale().expect("ale").clone();
+    let passes = after.cell_updates - before.cell_updates;
+    println!(
+        "return from {moved:.4} cm: {} remaps, {} cell updates of 100 cells, {} unreached",
+        after.remaps - before.remaps,
+        passes,
+        after.unreached - before.unreached
+    );
+    assert!(passes > 12 * 100, "more than one pass per remap at first");
+    for n in sim.node_records() {
+        assert!((n.x - n.i as f64 / 100.0).abs() < 1e-12, "{n:?}");
+    }
+    audit_ok(&mut sim, "Sod return");
+}
+
+#[test]
+fn the_distortion_trigger_remaps_only_when_the_mesh_needs_it() {
+    use spall_solver::remap::ale::level_distortion;
+    let set = |v: u32, ale: bool| {
+        vec![
+            "mesh.cells=[8,24]".to_string(),
+            format!("region[0].velocity=['0 m/s', '-{v} m/s']"),
+            format!("ale.enabled={ale}"),
+            "ale.every=1000000".to_string(),
+            "ale.distortion=0.4".to_string(),
+        ]
+    };
+    let text = spall_tests::scene_text("verify/impact_ale.toml");
+    let sim = |o: Vec<String>| spall_solver::Simulation::from_text(&text, &o).expect("scene");
+    // At 250 m/s the mesh never gets that distorted: no remap, and the run is
+    // the Lagrangian one bit for bit.
+    let mut quiet = sim(set(250, true));
+    let mut lag = sim(set(250, false));
+    run_with(&mut quiet, |_| {}).expect("run");
+    run_with(&mut lag, |_| {}).expect("run");
+    assert_eq!(quiet.ale().expect("ale").remaps, 0);
+    let bits = |s: &spall_solver::Simulation| {
+        s.node_records()
+            .iter()
+            .map(|n| (n.x.to_bits(), n.y.to_bits()))
+            .collect::<Vec<_>>()
+    };
+    assert!(bits(&quiet) == bits(&lag), "no remap: the Lagrangian result");
+    // At 600 m/s: the first remap comes right after the first step that
+    // takes the Lagrangian mesh past the threshold.
+    let mut lag = sim(set(600, false));
+    let mut first_lag = None;
+    run_with(&mut lag, |s| {
+        if first_lag.is_none() && level_distortion(&s.hierarchy().levels[0]) > 0.4 {
+            first_lag = Some(s.cycle());
+        }
+    })
+    .expect("run");
+    let mut ale = sim(set(600, true));
+    let mut first_remap = None;
+    run_with(&mut ale, |s| {
+        if first_remap.is_none() && s.ale().is_some_and(|a| a.remaps > 0) {
+            first_remap = Some(s.cycle());
+        }
+    })
+    .expect("run");
+    audit_ok(&mut ale, "distortion trigger");
+    let a = ale.ale().expect("ale");
+    println!(
+        "distortion trigger 0.4 at 600 m/s: first past it at cycle {first_lag:?}, first remap at {first_remap:?}; {} remaps in {} cycles",
+        a.remaps,
+        ale.cycle()
+    );
+    assert!(first_lag.is_some() && first_remap == first_lag);
+    assert!(a.remaps < ale.cycle());
+}
