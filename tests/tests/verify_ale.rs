@@ -361,7 +361,10 @@ fn an_eulerian_return_from_far_away_takes_several_passes_and_conserves() {
     // cells, then switched to Eulerian: the first remaps cannot bring the
     // nodes back within half an edge each, so they take several passes, and
     // the mesh is back on the initial one within a few cycles.
-    let mut sim = build("verify/sod.toml", &[EULERIAN[0], EULERIAN[1], "mesh.cells=[100,1]"]);
+    let mut sim = build(
+        "verify/sod.toml",
+        &[EULERIAN[0], EULERIAN[1], "mesh.cells=[100,1]"],
+    );
     sim.set_advection(false).expect("switch");
     while sim.time() < 0.15 {
         sim.step().expect("step");
@@ -371,7 +374,10 @@ fn an_eulerian_return_from_far_away_takes_several_passes_and_conserves() {
         .iter()
         .map(|n| (n.x - n.i as f64 / 100.0).abs())
         .fold(0.0, f64::max);
-    assert!(moved > 0.03, "the contact region moved {moved}, want several cells");
+    assert!(
+        moved > 0.03,
+        "the contact region moved {moved}, want several cells"
+    );
     sim.set_advection(true).expect("switch");
     let before = sim.ale().expect("ale").clone();
     for _ in 0..12 {
@@ -419,7 +425,10 @@ fn the_distortion_trigger_remaps_only_when_the_mesh_needs_it() {
             .map(|n| (n.x.to_bits(), n.y.to_bits()))
             .collect::<Vec<_>>()
     };
-    assert!(bits(&quiet) == bits(&lag), "no remap: the Lagrangian result");
+    assert!(
+        bits(&quiet) == bits(&lag),
+        "no remap: the Lagrangian result"
+    );
     // At 600 m/s: the first remap comes right after the first step that
     // takes the Lagrangian mesh past the threshold.
     let mut lag = sim(set(600, false));

@@ -543,6 +543,19 @@ pub fn describe(path: &Path) -> Result<String, VizError> {
                 if st.regridding { "on" } else { "off" },
                 ind.join(", ")
             );
+            if let Some(a) = st.ale {
+                let _ = writeln!(
+                    s,
+                    "ALE: advection {}, {} remaps ({} short of their targets), kinetic energy dissipated {:.4e} (not returned {:.4e}), in through open faces: mass {:.4e}, energy {:.4e}",
+                    if a.on { "on" } else { "off" },
+                    a.remaps,
+                    a.unreached,
+                    a.kinetic_dissipated,
+                    a.kinetic_lost,
+                    a.inflow_mass,
+                    a.inflow_energy
+                );
+            }
             let _ = writeln!(
                 s,
                 "energy: initial {:.6e}, boundary work {:.6e}; cell updates {}",
@@ -630,6 +643,8 @@ mod tests {
         write_checkpoint(&path, &state, text).expect("write");
         let back = read_checkpoint(&path).expect("read");
         assert_eq!(back.state, state);
+        let text = describe(&path).expect("describe");
+        assert!(text.contains("ALE: advection on, 7 remaps"), "{text}");
     }
 
     #[test]

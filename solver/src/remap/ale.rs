@@ -362,7 +362,9 @@ pub fn remap_level(
     parity: bool,
 ) -> Result<RemapOutcome, RemapFailure> {
     let mut out = RemapOutcome::default();
-    level.fill_ghosts();
+    // After a Lagrange step the positions and velocities on the ghosts are
+    // fresh (the step's own fill); the conserved fields are not all.
+    level.fill_remap_ghosts();
     level.patches.par_iter_mut().for_each(|p| {
         p.ale.dissipated.iter_mut().for_each(|d| *d = 0.0);
     });
