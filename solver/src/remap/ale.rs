@@ -693,7 +693,8 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
     let (ca, ct) = if d == 0 { (1, cs) } else { (cs, 1) };
     let na = if d == 0 { 1 } else { ns };
     // Index ranges, rows outer and i inner (contiguous) in both directions:
-    // `grow(lo, hi)` widens the range along the sweep by (lo, hi).
+    // `along(lo, hi, t_lo, t_hi)` widens the patch's range by (lo, hi) along
+    // the sweep and by (t_lo, t_hi) across it.
     let along = |lo: isize, hi: isize, t_lo: isize, t_hi: isize| {
         if d == 0 {
             (lo..=nx + hi, t_lo..=ny + t_hi)
@@ -787,16 +788,17 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
                 continue;
             }
             let e1 = (m0 * cell.energy_0[c] + a.energy[c + ca] - a.energy[c]) / m1;
+            let inv_v = 1.0 / v1;
             cell.volume_0[c] = v1;
             cell.mass[c] = m1;
-            cell.density_0[c] = m1 / v1;
+            cell.density_0[c] = m1 * inv_v;
             cell.energy_0[c] = e1;
             if let Some(s) = cell.strength.as_mut() {
                 let (h0, h1) = (a.hist[c], a.hist[c + ca]);
-                s.stress_xx_0[c] = (v0 * s.stress_xx_0[c] + h1[0] - h0[0]) / v1;
-                s.stress_yy_0[c] = (v0 * s.stress_yy_0[c] + h1[1] - h0[1]) / v1;
-                s.stress_xy_0[c] = (v0 * s.stress_xy_0[c] + h1[2] - h0[2]) / v1;
-                s.eps_p_0[c] = ((v0 * s.eps_p_0[c] + h1[3] - h0[3]) / v1).max(0.0);
+                s.stress_xx_0[c] = (v0 * s.stress_xx_0[c] + h1[0] - h0[0]) * inv_v;
+                s.stress_yy_0[c] = (v0 * s.stress_yy_0[c] + h1[1] - h0[1]) * inv_v;
+                s.stress_xy_0[c] = (v0 * s.stress_xy_0[c] + h1[2] - h0[2]) * inv_v;
+                s.eps_p_0[c] = ((v0 * s.eps_p_0[c] + h1[3] - h0[3]) * inv_v).max(0.0);
             }
         }
     }
