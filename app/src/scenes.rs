@@ -26,6 +26,7 @@ pub const SCENES: &[Bundled] = bundled![
     "verify/piston.toml",
     "verify/sedov.toml",
     "verify/sod.toml",
+    "verify/tension_strip.toml",
 ];
 
 /// Find a bundled scene by path (`paper/impact_2d.toml`), path without

@@ -14,7 +14,7 @@ use crate::scene::Scene;
 use crate::simulation::Simulation;
 
 /// Version of the layout (bumped when a field is added or changes meaning).
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 
 /// Node arrays of a patch, in [`PatchData::node`] order.
 pub const NODE_ARRAYS: [&str; 6] = ["x", "y", "u", "v", "mass", "inv_mass"];
@@ -29,8 +29,14 @@ pub const CELL_ARRAYS: [&str; 7] = [
     "volume_defect",
 ];
 /// Strength arrays of a patch, in [`PatchData::strength`] order.
-pub const STRENGTH_ARRAYS: [&str; 5] =
-    ["stress_xx", "stress_yy", "stress_xy", "eps_p", "hardening"];
+pub const STRENGTH_ARRAYS: [&str; 6] = [
+    "stress_xx",
+    "stress_yy",
+    "stress_xy",
+    "eps_p",
+    "hardening",
+    "damage",
+];
 
 /// One patch's persistent arrays (time level n, ghost layers included).
 #[derive(Clone, Debug, PartialEq)]
@@ -107,6 +113,8 @@ pub struct RunState {
     /// ALE tallies, for a run with `[ale]` (the remap count also sets the
     /// order of the next remap's sweeps, so a restart continues bit for bit).
     pub ale: Option<AleTally>,
+    /// When the first cell failed, if one has.
+    pub first_failure: Option<f64>,
 }
 
 /// What a run's ALE remaps have done, as a checkpoint keeps it.
@@ -157,6 +165,7 @@ fn capture(p: &Patch) -> PatchData {
                 &s.stress_xy_0,
                 &s.eps_p_0,
                 &s.hardening_0,
+                &s.damage_0,
             ]
             .into_iter()
             .cloned()
@@ -227,13 +236,14 @@ fn restore_patch(p: &mut Patch, d: &PatchData, at: &str) -> Result<(), SolverErr
     }
     c.volume_defect.clone_from(defect);
     match (c.strength.as_mut(), d.strength.len()) {
-        (Some(s), 5) => {
+        (Some(s), 6) => {
             for ((dst, src), name) in [
                 &mut s.stress_xx_0,
                 &mut s.stress_yy_0,
                 &mut s.stress_xy_0,
                 &mut s.eps_p_0,
                 &mut s.hardening_0,
+                &mut s.damage_0,
             ]
             .into_iter()
             .zip(&d.strength)
@@ -314,6 +324,7 @@ impl Simulation {
                 inflow_mass: a.inflow_mass,
                 inflow_energy: a.inflow_energy,
             }),
+            first_failure: self.first_failure,
         }
     }
 
@@ -447,6 +458,7 @@ impl Simulation {
             .collect();
         sim.amr.indicators = indicators;
         sim.amr.enabled = state.regridding;
+        sim.first_failure = state.first_failure;
         if let (Some(a), Some(t)) = (sim.ale.as_mut(), state.ale) {
             a.on = t.on;
             a.remaps = t.remaps;
@@ -539,6 +551,32 @@ mod tests {
             17,
             400,
         );
+    }
+
+    #[test]
+    fn a_run_restored_before_its_first_failure_fails_the_same_cells() {
+        let text = include_str!("../../inputs/verify/tension_strip.toml");
+        let scene = crate::scene::load(text, &[]).expect("scene");
+        let mut whole = Simulation::from_scene(&scene).expect("build");
+        run_to(&mut whole, 600);
+        assert_eq!(whole.failed_cells(), 0);
+        let state = whole.run_state();
+        let mut resumed = Simulation::restore(&scene, &state).expect("restore");
+        run_to(&mut whole, u64::MAX);
+        run_to(&mut resumed, u64::MAX);
+        assert_eq!(whole.failed_cells(), 8);
+        assert_eq!(
+            whole.first_failure_time().map(f64::to_bits),
+            resumed.first_failure_time().map(f64::to_bits)
+        );
+        let damage = |s: &Simulation| {
+            s.cell_records()
+                .iter()
+                .map(|c| c.damage.to_bits())
+                .collect::<Vec<_>>()
+        };
+        assert!(damage(&whole) == damage(&resumed), "bit-identical damage");
+        assert!(leaves(&whole) == leaves(&resumed), "bit-identical leaves");
     }
 
     #[test]

@@ -199,6 +199,8 @@ pub struct Simulation {
     pub(crate) timers: Timers,
     /// ALE settings and tallies, when the scene remaps.
     pub(crate) ale: Option<AleRun>,
+    /// Time of the step at whose end the first cell had failed (eq. 11).
+    pub(crate) first_failure: Option<f64>,
 }
 
 /// The ALE settings of a run and what its remaps did.
@@ -326,6 +328,12 @@ impl Simulation {
         self.dt_next = self.next_step(limit, dt);
         self.timers.lagrange += started.elapsed() - outcome.interlevel;
         self.maybe_remap()?;
+        if self.first_failure.is_none()
+            && self.materials.iter().any(|m| m.failure.is_some())
+            && self.failed_cells() > 0
+        {
+            self.first_failure = Some(self.t);
+        }
         if self.amr.enabled
             && self.amr.max_levels > 1
             && self.cycle.is_multiple_of(self.amr.regrid_interval)
@@ -658,6 +666,22 @@ impl Simulation {
     /// Field maxima over the leaf cells.
     pub fn maxima(&self) -> Maxima {
         diagnostics::maxima(&self.hierarchy.levels, self.hierarchy.ratio)
+    }
+
+    /// Failed leaf cells (D ≥ 1, eq. 11).
+    pub fn failed_cells(&self) -> u64 {
+        diagnostics::failed_cells(&self.hierarchy.levels, self.hierarchy.ratio)
+    }
+
+    /// Connected bodies of unfailed cells (face neighbours, across patches
+    /// and periodic boundaries).
+    pub fn fragments(&self) -> u64 {
+        diagnostics::fragments(&self.hierarchy.levels)
+    }
+
+    /// When the first cell failed (end of that step), if one has.
+    pub fn first_failure_time(&self) -> Option<f64> {
+        self.first_failure
     }
 
     /// The leaf cells (for `cells.csv`).

@@ -191,6 +191,19 @@ const CASES: &[(&[&str], &str, &str)] = &[
         "ale.mode",
         "relax",
     ),
+    (
+        &["material.0.failure={kind='johnson_cook', d1=0.5, d2=0, d3=0, d4=0, d5=0}"],
+        "material[0].failure",
+        "strength model that yields",
+    ),
+    (
+        &[
+            "material.0.strength={kind='power_law', g=0.2, a=0.004, b=0.01, c=0.1}",
+            "material.0.failure={kind='johnson_cook', d1=0.5, d2=0, d3=0, d4=0, d5=0, eps_dot0=0}",
+        ],
+        "material[0].failure.eps_dot0",
+        "> 0",
+    ),
 ];
 
 #[test]
@@ -247,7 +260,18 @@ fn not_yet_built_capabilities_are_refused_not_ignored() {
     for (o, key) in [
         (&["ale.enabled=true", "amr.max_levels=2"][..], "ale.enabled"),
         (
-            &["material.0.failure={kind='johnson_cook', d1=0.5, d2=0, d3=0, d4=0, d5=0}"][..],
+            &[
+                "material.0.strength={kind='power_law', g=0.2, a=0.004, b=0.01, c=0.1}",
+                "material.0.failure={kind='johnson_cook', d1=0.5, d2=0, d3=0, d4=0, d5=0, scatter={kind='uniform', width=0.1, seed=3}}",
+            ][..],
+            "material[0].failure.scatter",
+        ),
+        (
+            &[
+                "material.0.strength={kind='power_law', g=0.2, a=0.004, b=0.01, c=0.1}",
+                "material.0.failure={kind='johnson_cook', d1=0.5, d2=0, d3=0, d4=0, d5=0}",
+                "amr.max_levels=2",
+            ][..],
             "material[0].failure",
         ),
     ] {

@@ -180,6 +180,8 @@ pub fn write_checkpoint(path: &Path, state: &RunState, scene_toml: &str) -> Resu
             ("initial_mass", state.initial_mass),
             ("boundary_work", state.boundary_work),
             ("interface_work", state.interface_work),
+            // NaN: no cell has failed.
+            ("first_failure", state.first_failure.unwrap_or(f64::NAN)),
         ] {
             w.attr_f64(&f, name, v)?;
         }
@@ -367,6 +369,7 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, VizError> {
         regridding: r.attr_u64(&f, "regridding")? != 0,
         ratio: r.attr_u64(&f, "ratio")? as i64,
         levels,
+        first_failure: Some(r.attr_f64(&f, "first_failure")?).filter(|t| !t.is_nan()),
         ale: if f.link_exists("ale") {
             let v: Vec<f64> = r.data(&f, "ale")?;
             if v.len() != 8 {

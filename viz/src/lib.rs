@@ -145,7 +145,7 @@ impl HistoryRow {
             boundary_work: audit.boundary_work,
             max_eps_p: max.eps_p,
             max_damage: max.damage,
-            failed_cells: 0,
+            failed_cells: sim.failed_cells(),
             cells: h.num_cells() as u64,
             patches: h.patches_per_level().iter().sum::<usize>() as u64,
             probes: sim.probe_values(),
@@ -500,12 +500,10 @@ impl Summary {
                 pressure: max.pressure,
                 density: max.density,
             },
-            // No failure model in this build: no cell fails, and the base mesh is
-            // one logically rectangular (connected) body.
             failure: FailureSummary {
-                failed_cells: 0,
-                first_failure_time: None,
-                fragments: 1,
+                failed_cells: sim.failed_cells(),
+                first_failure_time: sim.first_failure_time(),
+                fragments: sim.fragments(),
             },
             timers: TimerSummary {
                 lagrange_s: timers.lagrange.as_secs_f64(),

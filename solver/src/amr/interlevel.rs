@@ -924,6 +924,7 @@ mod tests {
                 c: 0.1,
             }),
             thermal: None,
+            failure: None,
         }
     }
 

@@ -100,9 +100,87 @@ pub fn maxima(levels: &[Level], r: i64) -> Maxima {
         m.density = m.density.max(p.cell.density_0[c]);
         if let Some(s) = &p.cell.strength {
             m.eps_p = m.eps_p.max(s.eps_p_0[c]);
+            m.damage = m.damage.max(s.damage_0[c]);
         }
     });
     m
+}
+
+/// Damage of leaf cell `c` of `p` (0 without strength fields).
+#[inline]
+fn damage_of(p: &Patch, c: usize) -> f64 {
+    p.cell.strength.as_ref().map_or(0.0, |s| s.damage_0[c])
+}
+
+/// Number of failed leaf cells (D ≥ 1, eq. 11).
+pub fn failed_cells(levels: &[Level], r: i64) -> u64 {
+    let mut n = 0;
+    for_each_leaf(levels, r, |_, p, i, j| {
+        n += u64::from(crate::material::failure::failed(damage_of(
+            p,
+            p.ext.cell(i, j),
+        )));
+    });
+    n
+}
+
+/// Connected bodies of `solid` cells on an `nx` × `ny` grid (row by row),
+/// face neighbours joined, wrapping around along the periodic directions.
+pub fn count_bodies(nx: usize, ny: usize, periodic: [bool; 2], solid: &[bool]) -> u64 {
+    fn find(parent: &mut [usize], mut a: usize) -> usize {
+        while parent[a] != a {
+            parent[a] = parent[parent[a]];
+            a = parent[a];
+        }
+        a
+    }
+    let mut parent: Vec<usize> = (0..nx * ny).collect();
+    let mut join = |a: usize, b: usize| {
+        if solid[a] && solid[b] {
+            let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+            if ra != rb {
+                parent[ra.max(rb)] = ra.min(rb);
+            }
+        }
+    };
+    for j in 0..ny {
+        for i in 0..nx {
+            let c = i + j * nx;
+            if i + 1 < nx {
+                join(c, c + 1);
+            } else if periodic[0] && nx > 1 {
+                join(c, j * nx);
+            }
+            if j + 1 < ny {
+                join(c, c + nx);
+            } else if periodic[1] && ny > 1 {
+                join(c, i);
+            }
+        }
+    }
+    (0..nx * ny)
+        .filter(|&c| solid[c] && find(&mut parent, c) == c)
+        .count() as u64
+}
+
+/// Fragments: connected bodies of unfailed cells of a one-level mesh (face
+/// neighbours, across patches and periodic boundaries). Hierarchies are
+/// counted on their base level's index space once damage lives on them.
+pub fn fragments(levels: &[Level]) -> u64 {
+    let l0 = &levels[0];
+    let b = l0.domain.cells;
+    let (nx, ny) = (b.len(0) as usize, b.len(1) as usize);
+    let mut solid = vec![false; nx * ny];
+    for p in &l0.patches {
+        for j in 0..p.ext.ny as isize {
+            for i in 0..p.ext.nx as isize {
+                let g = p.global(i, j);
+                let k = (g[0] - b.lo[0]) as usize + (g[1] - b.lo[1]) as usize * nx;
+                solid[k] = !crate::material::failure::failed(damage_of(p, p.ext.cell(i, j)));
+            }
+        }
+    }
+    count_bodies(nx, ny, l0.domain.periodic, &solid)
 }
 
 /// One row of `cells.csv`.
@@ -180,8 +258,8 @@ pub fn cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRecord> {
             p: p.cell.pressure_0[c],
             e: p.cell.energy_0[c],
             eps_p: p.cell.strength.as_ref().map_or(0.0, |s| s.eps_p_0[c]),
-            damage: 0.0,
-            failed: false,
+            damage: damage_of(p, c),
+            failed: crate::material::failure::failed(damage_of(p, c)),
         });
     });
     out.sort_by_key(|r| (r.level, r.j, r.i));
@@ -212,4 +290,48 @@ pub fn node_records(level: &Level) -> Vec<NodeRecord> {
     }
     out.sort_by_key(|r| (r.j, r.i));
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid(rows: &[&str]) -> (usize, usize, Vec<bool>) {
+        // Rows top to bottom as drawn; '#' solid, '.' failed.
+        let ny = rows.len();
+        let nx = rows[0].len();
+        let mut v = vec![false; nx * ny];
+        for (r, row) in rows.iter().enumerate() {
+            let j = ny - 1 - r;
+            for (i, ch) in row.chars().enumerate() {
+                v[i + j * nx] = ch == '#';
+            }
+        }
+        (nx, ny, v)
+    }
+
+    #[test]
+    fn bodies_are_counted_by_face_neighbours() {
+        let (nx, ny, v) = grid(&["##..#", "#..##", "..#..", "#...#"]);
+        // {(0,3),(1,3),(0,2)}, {(4,3),(3,2),(4,2)}, {(2,1)}, {(0,0)}, {(4,0)}:
+        // diagonal contact does not join.
+        assert_eq!(count_bodies(nx, ny, [false, false], &v), 5);
+        let (nx, ny, v) = grid(&["....", "...."]);
+        assert_eq!(count_bodies(nx, ny, [false, false], &v), 0);
+        let (nx, ny, v) = grid(&["####", "####"]);
+        assert_eq!(count_bodies(nx, ny, [false, false], &v), 1);
+    }
+
+    #[test]
+    fn periodic_directions_wrap() {
+        // A ring cut in two places along a periodic i: two bodies, not three.
+        let (nx, ny, v) = grid(&["##.##.##"]);
+        assert_eq!(count_bodies(nx, ny, [false, false], &v), 3);
+        assert_eq!(count_bodies(nx, ny, [true, false], &v), 2);
+        let (nx, ny, v) = grid(&["#", ".", "#"]);
+        assert_eq!(count_bodies(nx, ny, [false, true], &v), 1);
+        // One cut of a periodic ring leaves one body.
+        let (nx, ny, v) = grid(&["###.####"]);
+        assert_eq!(count_bodies(nx, ny, [true, false], &v), 1);
+    }
 }

@@ -21,7 +21,10 @@
 use super::strain_rate::strain_rate;
 use super::timestep::{DtLimit, cell_dt};
 use super::volume::{quad_length, quad_volume};
-use crate::material::{Deviator, Eos, FlowStress, StrainRate, Thermal, strength::update_stress};
+use crate::material::failure::failed;
+use crate::material::{
+    Deviator, Eos, FlowStress, JcFailure, StrainRate, Thermal, strength::update_stress,
+};
 use crate::mesh::patch::{Extent, MaterialRun};
 
 /// Deviatoric stress and plastic strain arrays at one time level.
@@ -36,6 +39,8 @@ pub struct StressArrays<'a> {
     pub eps_p: &'a [f64],
     /// Cached Y_h(εp).
     pub hardening: &'a [f64],
+    /// Johnson–Cook damage D.
+    pub damage: &'a [f64],
 }
 
 /// Deviatoric stress and plastic strain arrays being written.
@@ -50,6 +55,8 @@ pub struct StressArraysMut<'a> {
     pub eps_p: &'a mut [f64],
     /// Cached Y_h(εp).
     pub hardening: &'a mut [f64],
+    /// Johnson–Cook damage D.
+    pub damage: &'a mut [f64],
 }
 
 /// What the cell stage reads.
@@ -164,6 +171,7 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
     eos: &E,
     law: &S,
     thermal: Option<Thermal>,
+    failure: Option<&JcFailure>,
     inp: &CellStageInput<'_>,
     out: &mut CellStageOutput<'_>,
 ) -> (Option<Fault>, DtLimit) {
@@ -253,30 +261,68 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
         let e1 = energy_0[k] - dt * work / m;
         let rho1 = m / v_new;
 
+        let st = eos.state(rho1, e1);
+        let mut pressure = st.pressure;
         if S::HAS_STRESS
             && let (Some(s0), Some(s1)) = (inp.stress_0.as_ref(), out.stress_1.as_mut())
         {
             let c = c0 + k;
-            let rate: StrainRate = strain_rate(&xh, &yh, &ub, &vb, vol_rate);
-            let t_star = thermal.map_or(0.0, |t| t.t_star(e1));
-            let old = Deviator {
-                xx: s0.xx[c],
-                yy: s0.yy[c],
-                xy: s0.xy[c],
-            };
-            let upd = update_stress(law, old, s0.eps_p[c], s0.hardening[c], &rate, dt, t_star);
-            s1.xx[c] = upd.s.xx;
-            s1.yy[c] = upd.s.yy;
-            s1.xy[c] = upd.s.xy;
-            s1.eps_p[c] = upd.eps_p;
-            s1.hardening[c] = upd.hardening;
+            // Damage is only read and written when the material can fail
+            // (without a failure model both time levels stay zero).
+            let d0 = if failure.is_some() { s0.damage[c] } else { 0.0 };
+            if failure.is_some() && failed(d0) {
+                // A failed cell (eq. 11) carries no deviator; εp stays.
+                s1.xx[c] = 0.0;
+                s1.yy[c] = 0.0;
+                s1.xy[c] = 0.0;
+                s1.eps_p[c] = s0.eps_p[c];
+                s1.hardening[c] = s0.hardening[c];
+                s1.damage[c] = d0;
+            } else {
+                let rate: StrainRate = strain_rate(&xh, &yh, &ub, &vb, vol_rate);
+                let t_star = thermal.map_or(0.0, |t| t.t_star(e1));
+                let old = Deviator {
+                    xx: s0.xx[c],
+                    yy: s0.yy[c],
+                    xy: s0.xy[c],
+                };
+                let upd = update_stress(law, old, s0.eps_p[c], s0.hardening[c], &rate, dt, t_star);
+                let mut s = upd.s;
+                let mut d1 = d0;
+                if let Some(f) = failure {
+                    // Paper steps 8 and 17: damage (eq. 9-10), then failure.
+                    d1 = f.damage(
+                        d0,
+                        upd.eps_p - s0.eps_p[c],
+                        dt,
+                        st.pressure,
+                        s.von_mises(),
+                        t_star,
+                    );
+                    if failed(d1) {
+                        s = Deviator::default();
+                    }
+                }
+                s1.xx[c] = s.xx;
+                s1.yy[c] = s.yy;
+                s1.xy[c] = s.xy;
+                s1.eps_p[c] = upd.eps_p;
+                s1.hardening[c] = upd.hardening;
+                if failure.is_some() {
+                    s1.damage[c] = d1;
+                }
+            }
+            if let Some(f) = failure
+                && failed(s1.damage[c])
+            {
+                pressure = f.failed_pressure(st.pressure);
+            }
         }
 
-        let st = eos.state(rho1, e1);
         volume_1[k] = v_new;
         density_1[k] = rho1;
         energy_1[k] = e1;
-        pressure_1[k] = st.pressure;
+        pressure_1[k] = pressure;
         if CORRECTOR {
             let cs = (st.sound_speed2 + g43 / rho1).sqrt();
             sound_speed_1[k] = cs;
@@ -411,6 +457,7 @@ mod tests {
                 xy: &st.stress_xy_0,
                 eps_p: &st.eps_p_0,
                 hardening: &st.hardening_0,
+                damage: &st.damage_0,
             }),
         };
         let mut out = CellStageOutput {
@@ -425,10 +472,11 @@ mod tests {
                 xy: &mut st.stress_xy_1,
                 eps_p: &mut st.eps_p_1,
                 hardening: &mut st.hardening_1,
+                damage: &mut st.damage_1,
             }),
         };
         let (fault, _) =
-            update_cells::<_, _, false, true>(ext, run, &eos, &law, None, &inp, &mut out);
+            update_cells::<_, _, false, true>(ext, run, &eos, &law, None, None, &inp, &mut out);
         assert!(fault.is_none());
         let s1 = Deviator {
             xx: st.stress_xx_1[c],
@@ -513,6 +561,7 @@ mod tests {
             run,
             &eos,
             &crate::material::NoStrength,
+            None,
             None,
             &inp,
             &mut out,

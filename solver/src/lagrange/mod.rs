@@ -370,6 +370,7 @@ fn cell_stage<const RZ: bool, const CORRECTOR: bool>(
                 xy: &s.stress_xy_0,
                 eps_p: &s.eps_p_0,
                 hardening: &s.hardening_0,
+                damage: &s.damage_0,
             }),
             Some(StressArraysMut {
                 xx: &mut s.stress_xx_1,
@@ -377,6 +378,7 @@ fn cell_stage<const RZ: bool, const CORRECTOR: bool>(
                 xy: &mut s.stress_xy_1,
                 eps_p: &mut s.eps_p_1,
                 hardening: &mut s.hardening_1,
+                damage: &mut s.damage_1,
             }),
         ),
         None => (None, None),
@@ -446,7 +448,16 @@ fn dispatch<const RZ: bool, const CORRECTOR: bool>(
             inp: &CellStageInput<'_>,
             out: &mut CellStageOutput<'_>,
         ) -> (Option<Fault>, DtLimit) {
-            update_cells::<E, S, RZ, CORRECTOR>(ext, run, eos, s, m.thermal, inp, out)
+            update_cells::<E, S, RZ, CORRECTOR>(
+                ext,
+                run,
+                eos,
+                s,
+                m.thermal,
+                m.failure.as_ref(),
+                inp,
+                out,
+            )
         }
         match &m.strength {
             StrengthModel::Fluid => {

@@ -5,9 +5,11 @@
 //! monomorphised for the pair (EOS, strength).
 
 pub mod eos;
+pub mod failure;
 pub mod strength;
 
 pub use eos::{Eos, EosState, IdealGas, Linear, MieGruneisen};
+pub use failure::{FailedMode, JcFailure};
 pub use strength::{
     Deviator, Elastic, FlowStress, JohnsonCook, NoStrength, PerfectPlastic, PowerLaw, StrainRate,
     StressUpdate,
@@ -123,6 +125,8 @@ pub struct Material {
     pub strength: StrengthModel,
     /// Temperature model, when `cv`, `t_room` and `t_melt` are all given.
     pub thermal: Option<Thermal>,
+    /// Johnson–Cook damage and failure, when the scene gives `failure`.
+    pub failure: Option<JcFailure>,
 }
 
 impl Material {

@@ -54,6 +54,8 @@ pub enum CellField {
     StressXy,
     /// Equivalent plastic strain εp.
     EpsP,
+    /// Johnson–Cook damage D (failed when D ≥ 1).
+    Damage,
 }
 
 /// Static properties of one cell field.
@@ -75,7 +77,7 @@ pub struct FieldInfo {
 
 /// The table of cell fields.
 #[rustfmt::skip]
-pub const CELL_FIELDS: [FieldInfo; 10] = [
+pub const CELL_FIELDS: [FieldInfo; 11] = [
     FieldInfo { field: CellField::Mass, name: "mass", basis: Basis::Derived, positive: true, advected: true, strength_only: false },
     FieldInfo { field: CellField::Volume, name: "volume", basis: Basis::Derived, positive: true, advected: true, strength_only: false },
     FieldInfo { field: CellField::Density, name: "rho", basis: Basis::Volume, positive: true, advected: false, strength_only: false },
@@ -86,6 +88,7 @@ pub const CELL_FIELDS: [FieldInfo; 10] = [
     FieldInfo { field: CellField::StressYy, name: "s_yy", basis: Basis::Volume, positive: false, advected: true, strength_only: true },
     FieldInfo { field: CellField::StressXy, name: "s_xy", basis: Basis::Volume, positive: false, advected: true, strength_only: true },
     FieldInfo { field: CellField::EpsP, name: "eps_p", basis: Basis::Volume, positive: true, advected: true, strength_only: true },
+    FieldInfo { field: CellField::Damage, name: "damage", basis: Basis::Volume, positive: true, advected: true, strength_only: true },
 ];
 
 /// Node fields.

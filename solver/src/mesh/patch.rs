@@ -233,6 +233,11 @@ pub struct StrengthFields {
     pub hardening_0: Vec<f64>,
     /// Y_h(εp) at the predictor / n+1.
     pub hardening_1: Vec<f64>,
+    /// Johnson–Cook damage D at n (eq. 9; zero without a failure model; the
+    /// cell has failed when D ≥ 1, eq. 11).
+    pub damage_0: Vec<f64>,
+    /// D at the predictor / n+1.
+    pub damage_1: Vec<f64>,
 }
 
 impl StrengthFields {
@@ -249,6 +254,8 @@ impl StrengthFields {
             eps_p_1: z(),
             hardening_0: z(),
             hardening_1: z(),
+            damage_0: z(),
+            damage_1: z(),
         }
     }
 
@@ -258,6 +265,7 @@ impl StrengthFields {
         std::mem::swap(&mut self.stress_xy_0, &mut self.stress_xy_1);
         std::mem::swap(&mut self.eps_p_0, &mut self.eps_p_1);
         std::mem::swap(&mut self.hardening_0, &mut self.hardening_1);
+        std::mem::swap(&mut self.damage_0, &mut self.damage_1);
     }
 }
 
@@ -346,6 +354,7 @@ impl CellFields {
             CellField::StressYy => s.map(|s| &s.stress_yy_0),
             CellField::StressXy => s.map(|s| &s.stress_xy_0),
             CellField::EpsP => s.map(|s| &s.eps_p_0),
+            CellField::Damage => s.map(|s| &s.damage_0),
         }
     }
 
@@ -363,6 +372,7 @@ impl CellFields {
             CellField::StressYy => s.map(|s| &mut s.stress_yy_0),
             CellField::StressXy => s.map(|s| &mut s.stress_xy_0),
             CellField::EpsP => s.map(|s| &mut s.eps_p_0),
+            CellField::Damage => s.map(|s| &mut s.damage_0),
         }
     }
 
@@ -386,7 +396,7 @@ impl CellFields {
 pub struct PatchState {
     node: [Vec<f64>; 4],
     cell: [Vec<f64>; 6],
-    strength: [Vec<f64>; 5],
+    strength: [Vec<f64>; 6],
     material: Vec<u16>,
     defect: Vec<f64>,
 }
@@ -416,6 +426,7 @@ impl PatchState {
                 &st.stress_xy_0,
                 &st.eps_p_0,
                 &st.hardening_0,
+                &st.damage_0,
             ]) {
                 d.clone_from(s);
             }
@@ -452,6 +463,7 @@ impl PatchState {
                 &mut st.stress_xy_0,
                 &mut st.eps_p_0,
                 &mut st.hardening_0,
+                &mut st.damage_0,
             ]) {
                 d.clone_from(s);
             }

@@ -139,10 +139,10 @@ pub struct PatchAle {
     pub y_ref: Vec<f64>,
     /// Transport volumes through the low i- and j-faces of each cell.
     vol: [Vec<f64>; 2],
-    /// Mass, energy, stress and εp fluxes of the current sweep.
+    /// Mass, energy, stress, εp and damage fluxes of the current sweep.
     mass: Vec<f64>,
     energy: Vec<f64>,
-    hist: Vec<[f64; 4]>,
+    hist: Vec<[f64; 5]>,
     /// Nodal masses (ghost nodes included) at the start of the sweep.
     nm: Vec<f64>,
     /// Dual mass, momentum and kinetic-energy fluxes of the current sweep.
@@ -306,7 +306,7 @@ fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4], euler
     p.ale.vol = [vec![0.0; cl], vec![0.0; cl]];
     p.ale.mass = vec![0.0; cl];
     p.ale.energy = vec![0.0; cl];
-    p.ale.hist = vec![[0.0; 4]; cl];
+    p.ale.hist = vec![[0.0; 5]; cl];
     p.ale.nm = vec![0.0; nl];
     p.ale.dual = vec![0.0; nl];
     p.ale.mom = vec![[0.0; 3]; nl];
@@ -715,7 +715,7 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
             if f == 0.0 {
                 a.mass[c] = 0.0;
                 a.energy[c] = 0.0;
-                a.hist[c] = [0.0; 4];
+                a.hist[c] = [0.0; 5];
                 continue;
             }
             let by_volume = Upwind::new(&cell.volume_0, c, ca, f);
@@ -728,6 +728,7 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
                     f * by_volume.value(&s.stress_yy_0),
                     f * by_volume.value(&s.stress_xy_0),
                     f * by_volume.value(&s.eps_p_0),
+                    f * by_volume.value(&s.damage_0),
                 ];
             }
         }
@@ -799,6 +800,7 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
                 s.stress_yy_0[c] = (v0 * s.stress_yy_0[c] + h1[1] - h0[1]) * inv_v;
                 s.stress_xy_0[c] = (v0 * s.stress_xy_0[c] + h1[2] - h0[2]) * inv_v;
                 s.eps_p_0[c] = ((v0 * s.eps_p_0[c] + h1[3] - h0[3]) * inv_v).max(0.0);
+                s.damage_0[c] = ((v0 * s.damage_0[c] + h1[4] - h0[4]) * inv_v).max(0.0);
             }
         }
     }
@@ -898,11 +900,18 @@ fn finish(p: &mut Patch, materials: &[Material], params: &AleParams, rz: bool) -
             let m = &materials[cell.material[c] as usize];
             let rho = cell.density_0[c];
             let e = cell.energy_0[c];
+            let mut failed_now = false;
             if let Some(s) = cell.strength.as_mut() {
                 let eps = s.eps_p_0[c];
                 let h = m.strength.hardening(eps);
                 s.hardening_0[c] = h;
-                if m.strength.has_stress() && h.is_finite() {
+                // Failure from the advected damage (eq. 11): no deviator.
+                failed_now = m.failure.is_some() && crate::material::failure::failed(s.damage_0[c]);
+                if failed_now {
+                    s.stress_xx_0[c] = 0.0;
+                    s.stress_yy_0[c] = 0.0;
+                    s.stress_xy_0[c] = 0.0;
+                } else if m.strength.has_stress() && h.is_finite() {
                     let t_star = m.thermal.map_or(0.0, |t| t.t_star(e));
                     let y = h * factor(m, t_star);
                     let (sxx, syy, sxy) = (s.stress_xx_0[c], s.stress_yy_0[c], s.stress_xy_0[c]);
@@ -929,7 +938,10 @@ fn finish(p: &mut Patch, materials: &[Material], params: &AleParams, rz: bool) -
                 fault.get_or_insert(Fault { i, j, kind });
                 continue;
             }
-            cell.pressure_0[c] = st.pressure;
+            cell.pressure_0[c] = match m.failure {
+                Some(f) if failed_now => f.failed_pressure(st.pressure),
+                _ => st.pressure,
+            };
             cell.sound_speed_0[c] = cs;
         }
     }

@@ -18,8 +18,8 @@ use crate::lagrange::timestep::{DtLimit, cell_dt};
 use crate::lagrange::viscosity::ViscosityCoefficients;
 use crate::lagrange::volume::{corner_vectors, quad_area, quad_centroid, quad_length, quad_volume};
 use crate::material::{
-    Elastic, EosModel, IdealGas, JohnsonCook, Linear, Material, MieGruneisen, PerfectPlastic,
-    PowerLaw, StrengthModel, Thermal,
+    Elastic, EosModel, IdealGas, JcFailure, JohnsonCook, Linear, Material, MieGruneisen,
+    PerfectPlastic, PowerLaw, StrengthModel, Thermal,
 };
 use crate::mesh::ibox::{Domain, IBox};
 use crate::mesh::patch::{Along, Constraint, Drive, Patch};
@@ -132,12 +132,32 @@ fn material(m: &MaterialSpec) -> Material {
         }),
         _ => None,
     };
+    let failure = m.failure.as_ref().map(|f| match f {
+        FailureSpec::JohnsonCook {
+            d1,
+            d2,
+            d3,
+            d4,
+            d5,
+            eps_dot0,
+            failed,
+            ..
+        } => JcFailure {
+            d: [d1.get(), d2.get(), d3.get(), d4.get(), d5.get()],
+            eps_dot0: eps_dot0.get(),
+            mode: match failed {
+                FailedMode::NoTension => crate::material::FailedMode::NoTension,
+                FailedMode::Void => crate::material::FailedMode::Void,
+            },
+        },
+    });
     Material {
         name: m.name.clone(),
         rho0,
         eos,
         strength,
         thermal,
+        failure,
     }
 }
 
@@ -592,6 +612,7 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
         retries: 0,
         timers: Timers::default(),
         ale,
+        first_failure: None,
     };
     let e0 = sim.energies().total();
     sim.initial_energy = e0;

@@ -151,11 +151,49 @@ pub fn validate(s: &Scene) -> R {
                 }
             }
         }
-        if m.failure.is_some() {
-            return err(
-                key("failure"),
-                "Johnson-Cook damage and failure are not in this build yet (they arrive with the failure issue); remove the table",
+        if let Some(FailureSpec::JohnsonCook {
+            d1,
+            d2,
+            d3,
+            d4,
+            d5,
+            eps_dot0,
+            scatter,
+            ..
+        }) = &m.failure
+        {
+            for (name, v) in [("d1", d1), ("d2", d2), ("d3", d3), ("d4", d4), ("d5", d5)] {
+                if !v.get().is_finite() {
+                    return err(key(&format!("failure.{name}")), "must be a finite number");
+                }
+            }
+            positive(&key("failure.eps_dot0"), eps_dot0.get())?;
+            let plastic = matches!(
+                m.strength,
+                Some(
+                    StrengthSpec::PerfectPlastic { .. }
+                        | StrengthSpec::PowerLaw { .. }
+                        | StrengthSpec::JohnsonCook { .. }
+                )
             );
+            if !plastic {
+                return err(
+                    key("failure"),
+                    "damage grows with plastic strain (eq. 9): the material needs a strength model that yields (perfect_plastic, power_law or johnson_cook)",
+                );
+            }
+            if scatter.is_some() {
+                return err(
+                    key("failure.scatter"),
+                    "the seeded scatter of the failure strain is not in this build yet (it comes with the next step of the failure issue); remove it",
+                );
+            }
+            if s.amr.max_levels > 1 {
+                return err(
+                    key("failure"),
+                    "damage on an AMR hierarchy is not in this build yet (refinement and coarsening of D come with the next step of the failure issue); use amr.max_levels = 1",
+                );
+            }
         }
         if let Some(cv) = m.cv {
             positive(&key("cv"), cv.get())?;

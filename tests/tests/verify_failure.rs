@@ -1,0 +1,111 @@
+//! Johnson–Cook damage and failure (paper eq. 9–11) in a run: the copper
+//! strip of `verify/tension_strip.toml`, pulled apart with a weak band
+//! across its middle. The unit tests of the damage law (D = εp/ε_f exactly at
+//! constant triaxiality and rate) and of the fragment counter (hand-made
+//! patterns, periodic wrap) are in the solver crate.
+
+use spall_solver::Simulation;
+use spall_tests::run;
+
+const SCENE: &str = "verify/tension_strip.toml";
+
+/// Failed cells (by centroid x) and, for each, that it carries no deviator
+/// and no tension.
+fn failed_cells(sim: &Simulation) -> Vec<f64> {
+    let mut xs = Vec::new();
+    for p in &sim.hierarchy().levels[0].patches {
+        let s = p.cell.strength.as_ref().expect("strength fields");
+        for j in 0..p.ext.ny as isize {
+            for i in 0..p.ext.nx as isize {
+                let c = p.ext.cell(i, j);
+                if s.damage_0[c] >= 1.0 {
+                    assert_eq!(
+                        (s.stress_xx_0[c], s.stress_yy_0[c], s.stress_xy_0[c]),
+                        (0.0, 0.0, 0.0),
+                        "a failed cell carries no deviator"
+                    );
+                    assert!(p.cell.pressure_0[c] >= 0.0, "no tension");
+                    xs.push(p.centroid(i, j)[0]);
+                }
+            }
+        }
+    }
+    xs
+}
+
+fn audit_ok(sim: &mut Simulation, what: &str) {
+    let (m0, m1) = sim.masses();
+    assert!(((m1 - m0) / m0).abs() < 1e-13, "{what}: mass {m0} -> {m1}");
+    let a = sim.audit_energy();
+    assert!(
+        a.relative_error < 1e-10,
+        "{what}: energy {}",
+        a.relative_error
+    );
+}
+
+#[test]
+fn the_weak_band_fails_and_the_strip_parts_in_two() {
+    let mut sim = run(SCENE, &[]);
+    audit_ok(&mut sim, "strip");
+    let xs = failed_cells(&sim);
+    let t = sim.first_failure_time().expect("a failure");
+    println!(
+        "tension strip: {} failed cells at x = {xs:.3?}, first failure at {t:.3} us, {} fragments, max damage {:.4}",
+        xs.len(),
+        sim.fragments(),
+        sim.maxima().damage
+    );
+    // Exactly the weak band (two columns of four cells), nothing else.
+    assert_eq!(xs.len(), 8);
+    assert!(xs.iter().all(|x| (0.95..1.05).contains(x)), "{xs:?}");
+    assert_eq!(sim.failed_cells(), 8);
+    assert_eq!(sim.fragments(), 2);
+    // Measured 29.93 us; the band must not fail at once nor never.
+    assert!((20.0..40.0).contains(&t), "first failure at {t}");
+    // The two halves separate: the band's cells have opened up.
+    let rho_band: Vec<f64> = sim
+        .cell_records()
+        .iter()
+        .filter(|c| c.failed)
+        .map(|c| c.rho)
+        .collect();
+    assert!(rho_band.iter().all(|r| *r < 8.93), "{rho_band:?}");
+}
+
+#[test]
+fn without_the_band_nothing_fails_and_void_fails_the_same_cells() {
+    let mut whole = run(SCENE, &["region=[{material='copper'}]"]);
+    audit_ok(&mut whole, "no band");
+    let d = whole.maxima().damage;
+    println!("strip without the weak band: max damage {d:.4} at 40 us");
+    assert!(d > 0.05 && d < 1.0, "damage grows but stays below 1: {d}");
+    assert_eq!(whole.failed_cells(), 0);
+    assert_eq!(whole.fragments(), 1);
+    assert_eq!(whole.first_failure_time(), None);
+    let mut void = run(SCENE, &["material.1.failure.failed='void'"]);
+    audit_ok(&mut void, "void");
+    let xs = failed_cells(&void);
+    assert_eq!(xs.len(), 8);
+    for c in void.cell_records().iter().filter(|c| c.failed) {
+        assert_eq!(c.p, 0.0, "a void cell carries nothing");
+    }
+    assert_eq!(void.fragments(), 2);
+}
+
+#[test]
+fn damage_is_advected_by_the_remap_and_failure_follows_it() {
+    // Relaxed ALE: the band's interfaces are Lagrangian, the copper either
+    // side is remapped with its damage; the same band fails.
+    let mut sim = run(SCENE, &["ale.enabled=true"]);
+    audit_ok(&mut sim, "strip, ALE");
+    let xs = failed_cells(&sim);
+    println!(
+        "tension strip, relaxed ALE: {} failed cells, first failure at {:?}",
+        xs.len(),
+        sim.first_failure_time()
+    );
+    assert_eq!(xs.len(), 8);
+    assert_eq!(sim.fragments(), 2);
+    assert!(sim.ale().expect("ale").remaps > 100);
+}
