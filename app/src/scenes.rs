@@ -17,6 +17,7 @@ macro_rules! bundled {
 
 /// Every file under inputs/ (a test checks that none is missing).
 pub const SCENES: &[Bundled] = bundled![
+    "paper/expanding_ring.toml",
     "paper/impact_2d.toml",
     "paper/impact_rz.toml",
     "paper/vibrating_plate_2d.toml",

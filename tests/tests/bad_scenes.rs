@@ -204,6 +204,22 @@ const CASES: &[(&[&str], &str, &str)] = &[
         "material[0].failure.eps_dot0",
         "> 0",
     ),
+    (
+        &[
+            "material.0.strength={kind='power_law', g=0.2, a=0.004, b=0.01, c=0.1}",
+            "material.0.failure={kind='johnson_cook', d1=0.5, d2=0, d3=0, d4=0, d5=0, scatter={kind='uniform', seed=3}}",
+        ],
+        "material[0].failure.scatter.width",
+        "(0, 1)",
+    ),
+    (
+        &[
+            "material.0.strength={kind='power_law', g=0.2, a=0.004, b=0.01, c=0.1}",
+            "material.0.failure={kind='johnson_cook', d1=0.5, d2=0, d3=0, d4=0, d5=0, scatter={kind='weibull', modulus=-2, seed=3}}",
+        ],
+        "material[0].failure.scatter.modulus",
+        "> 0",
+    ),
 ];
 
 #[test]
@@ -259,13 +275,6 @@ fn not_yet_built_capabilities_are_refused_not_ignored() {
     let base = scene_text("verify/sod.toml");
     for (o, key) in [
         (&["ale.enabled=true", "amr.max_levels=2"][..], "ale.enabled"),
-        (
-            &[
-                "material.0.strength={kind='power_law', g=0.2, a=0.004, b=0.01, c=0.1}",
-                "material.0.failure={kind='johnson_cook', d1=0.5, d2=0, d3=0, d4=0, d5=0, scatter={kind='uniform', width=0.1, seed=3}}",
-            ][..],
-            "material[0].failure.scatter",
-        ),
         (
             &[
                 "material.0.strength={kind='power_law', g=0.2, a=0.004, b=0.01, c=0.1}",

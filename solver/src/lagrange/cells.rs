@@ -41,6 +41,8 @@ pub struct StressArrays<'a> {
     pub hardening: &'a [f64],
     /// Johnson–Cook damage D.
     pub damage: &'a [f64],
+    /// Failure-strain factor (the scatter).
+    pub failure_scale: &'a [f64],
 }
 
 /// Deviatoric stress and plastic strain arrays being written.
@@ -298,6 +300,7 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
                         st.pressure,
                         s.von_mises(),
                         t_star,
+                        s0.failure_scale[c],
                     );
                     if failed(d1) {
                         s = Deviator::default();
@@ -458,6 +461,7 @@ mod tests {
                 eps_p: &st.eps_p_0,
                 hardening: &st.hardening_0,
                 damage: &st.damage_0,
+                failure_scale: &st.failure_scale,
             }),
         };
         let mut out = CellStageOutput {

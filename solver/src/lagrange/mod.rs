@@ -371,6 +371,7 @@ fn cell_stage<const RZ: bool, const CORRECTOR: bool>(
                 eps_p: &s.eps_p_0,
                 hardening: &s.hardening_0,
                 damage: &s.damage_0,
+                failure_scale: &s.failure_scale,
             }),
             Some(StressArraysMut {
                 xx: &mut s.stress_xx_1,

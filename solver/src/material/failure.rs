@@ -29,6 +29,65 @@ pub enum FailedMode {
     Void,
 }
 
+/// How the failure strain varies from cell to cell.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ScatterLaw {
+    /// ε_f × (1 + w (2u − 1)), u uniform on (0, 1): a relative half-width w.
+    Uniform {
+        /// Relative half-width, in (0, 1).
+        width: f64,
+    },
+    /// ε_f × (−ln(1 − u) / ln 2)^(1/m): Weibull with modulus m, median 1.
+    Weibull {
+        /// Weibull modulus m > 0 (larger: narrower).
+        modulus: f64,
+    },
+}
+
+/// A seeded scatter of the failure strain. Each cell's factor is a hash of
+/// the seed, the material and the cell's level-0 index, so it does not
+/// depend on the thread count, the patch split or regridding (a fine cell
+/// takes its level-0 parent's factor), and a restart recomputes it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Scatter {
+    /// The distribution.
+    pub law: ScatterLaw,
+    /// Seed.
+    pub seed: u64,
+}
+
+/// SplitMix64's finaliser: a well-mixed 64-bit hash.
+#[inline]
+fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl Scatter {
+    /// A number in (0, 1), uniform, for material `material` and level-0 cell
+    /// `cell`.
+    pub fn uniform(&self, material: usize, cell: [i64; 2]) -> f64 {
+        let mut h = mix(self.seed);
+        h = mix(h ^ material as u64);
+        h = mix(h ^ cell[0] as u64);
+        h = mix(h ^ cell[1] as u64);
+        ((h >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+
+    /// The failure-strain factor of a cell.
+    pub fn factor(&self, material: usize, cell: [i64; 2]) -> f64 {
+        let u = self.uniform(material, cell);
+        match self.law {
+            ScatterLaw::Uniform { width } => 1.0 + width * (2.0 * u - 1.0),
+            ScatterLaw::Weibull { modulus } => {
+                (-(1.0 - u).ln() / std::f64::consts::LN_2).powf(1.0 / modulus)
+            }
+        }
+    }
+}
+
 /// Johnson–Cook failure constants.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct JcFailure {
@@ -38,6 +97,8 @@ pub struct JcFailure {
     pub eps_dot0: f64,
     /// What a failed cell carries.
     pub mode: FailedMode,
+    /// Cell-by-cell scatter of ε_f (none: every cell has the same).
+    pub scatter: Option<Scatter>,
 }
 
 /// Smallest failure strain used, so a vanishing ε_f fails the cell at once
@@ -56,7 +117,9 @@ impl JcFailure {
     }
 
     /// Damage after a plastic strain increment `d_eps_p` over `dt` (eq. 9),
-    /// from damage `d0`, at pressure `p` and effective stress `sigma_eff`.
+    /// from damage `d0`, at pressure `p` and effective stress `sigma_eff`;
+    /// `factor` scales the cell's failure strain (the scatter; 1 without).
+    #[allow(clippy::too_many_arguments)]
     #[inline]
     pub fn damage(
         &self,
@@ -66,13 +129,19 @@ impl JcFailure {
         p: f64,
         sigma_eff: f64,
         t_star: f64,
+        factor: f64,
     ) -> f64 {
         if !(d_eps_p > 0.0) {
             return d0;
         }
         let triax = if sigma_eff > 0.0 { -p / sigma_eff } else { 0.0 };
         let rate = if dt > 0.0 { d_eps_p / dt } else { 0.0 };
-        d0 + d_eps_p / self.failure_strain(triax, rate, t_star)
+        d0 + d_eps_p / (factor * self.failure_strain(triax, rate, t_star)).max(MIN_FAILURE_STRAIN)
+    }
+
+    /// The failure-strain factor of level-0 cell `cell` of `material`.
+    pub fn factor(&self, material: usize, cell: [i64; 2]) -> f64 {
+        self.scatter.map_or(1.0, |s| s.factor(material, cell))
     }
 
     /// The pressure a failed cell carries, given the EOS pressure.
@@ -100,6 +169,7 @@ mod tests {
         d: [0.54, 4.89, -3.03, 0.014, 1.12],
         eps_dot0: 1e-6,
         mode: FailedMode::NoTension,
+        scatter: None,
     };
 
     #[test]
@@ -111,7 +181,7 @@ mod tests {
         let mut d = 0.0;
         let mut eps = 0.0;
         for _ in 0..500 {
-            d = COPPER.damage(d, rate * dt, dt, p, sigma, 0.2);
+            d = COPPER.damage(d, rate * dt, dt, p, sigma, 0.2, 1.0);
             eps += rate * dt;
         }
         assert!((d - eps / ef).abs() < 1e-13 * d, "{d} vs {}", eps / ef);
@@ -129,7 +199,11 @@ mod tests {
         // Below the reference rate the rate term is 1, not a reduction.
         assert_eq!(COPPER.failure_strain(0.0, 1e-9, 0.0), e(0.0));
         // No plastic increment, no damage.
-        assert_eq!(COPPER.damage(0.3, 0.0, 1e-3, 0.0, 0.003, 0.0), 0.3);
+        assert_eq!(COPPER.damage(0.3, 0.0, 1e-3, 0.0, 0.003, 0.0, 1.0), 0.3);
+        // A cell with twice the failure strain takes half the damage.
+        let one = COPPER.damage(0.0, 0.01, 1e-3, -0.001, 0.003, 0.0, 1.0);
+        let two = COPPER.damage(0.0, 0.01, 1e-3, -0.001, 0.003, 0.0, 2.0);
+        assert!((one - 2.0 * two).abs() < 1e-15);
     }
 
     #[test]
@@ -142,5 +216,58 @@ mod tests {
         };
         assert_eq!(void.failed_pressure(0.2), 0.0);
         assert!(failed(1.0) && !failed(0.999_999));
+    }
+
+    #[test]
+    fn the_scatter_is_reproducible_and_has_the_stated_distribution() {
+        let u = Scatter {
+            law: ScatterLaw::Uniform { width: 0.2 },
+            seed: 7,
+        };
+        let w = Scatter {
+            law: ScatterLaw::Weibull { modulus: 4.0 },
+            seed: 7,
+        };
+        let cells: Vec<[i64; 2]> = (0..200)
+            .flat_map(|i| (0..100).map(move |j| [i, j]))
+            .collect();
+        let fu: Vec<f64> = cells.iter().map(|&c| u.factor(0, c)).collect();
+        // The same seed, material and cell: the same factor.
+        assert!(cells.iter().zip(&fu).all(|(&c, f)| u.factor(0, c) == *f));
+        // Another seed or material: another field.
+        let other = Scatter { seed: 8, ..u };
+        let differ = cells
+            .iter()
+            .filter(|&&c| other.factor(0, c) != u.factor(0, c))
+            .count();
+        assert!(differ > cells.len() * 99 / 100);
+        assert!(
+            cells
+                .iter()
+                .filter(|&&c| u.factor(1, c) != u.factor(0, c))
+                .count()
+                > 19_000
+        );
+        // Uniform on [0.8, 1.2]: mean 1 (std of the mean 0.2/sqrt(3 n)).
+        let n = fu.len() as f64;
+        let mean = fu.iter().sum::<f64>() / n;
+        assert!(fu.iter().all(|f| (0.8..=1.2).contains(f)));
+        assert!(
+            (mean - 1.0).abs() < 4.0 * 0.2 / (3.0 * n).sqrt(),
+            "mean {mean}"
+        );
+        let var = fu.iter().map(|f| (f - mean) * (f - mean)).sum::<f64>() / n;
+        assert!(
+            (var - 0.04 / 3.0).abs() < 0.05 * 0.04 / 3.0,
+            "variance {var}"
+        );
+        // Weibull: median 1, and P(f < x) = 1 - 2^-(x^m).
+        let mut fw: Vec<f64> = cells.iter().map(|&c| w.factor(0, c)).collect();
+        fw.sort_by(f64::total_cmp);
+        let median = fw[fw.len() / 2];
+        assert!((median - 1.0).abs() < 0.01, "median {median}");
+        let below = fw.iter().filter(|f| **f < 0.8).count() as f64 / n;
+        let want = 1.0 - 2f64.powf(-(0.8f64.powf(4.0)));
+        assert!((below - want).abs() < 0.01, "{below} vs {want}");
     }
 }

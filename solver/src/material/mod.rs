@@ -9,7 +9,7 @@ pub mod failure;
 pub mod strength;
 
 pub use eos::{Eos, EosState, IdealGas, Linear, MieGruneisen};
-pub use failure::{FailedMode, JcFailure};
+pub use failure::{FailedMode, JcFailure, Scatter, ScatterLaw};
 pub use strength::{
     Deviator, Elastic, FlowStress, JohnsonCook, NoStrength, PerfectPlastic, PowerLaw, StrainRate,
     StressUpdate,

@@ -238,6 +238,9 @@ pub struct StrengthFields {
     pub damage_0: Vec<f64>,
     /// D at the predictor / n+1.
     pub damage_1: Vec<f64>,
+    /// Failure-strain factor of each cell (the seeded scatter; 1 without),
+    /// set from the cell's level-0 index when the patch is filled.
+    pub failure_scale: Vec<f64>,
 }
 
 impl StrengthFields {
@@ -256,6 +259,7 @@ impl StrengthFields {
             hardening_1: z(),
             damage_0: z(),
             damage_1: z(),
+            failure_scale: vec![1.0; len],
         }
     }
 

@@ -141,7 +141,7 @@ fn material(m: &MaterialSpec) -> Material {
             d5,
             eps_dot0,
             failed,
-            ..
+            scatter,
         } => JcFailure {
             d: [d1.get(), d2.get(), d3.get(), d4.get(), d5.get()],
             eps_dot0: eps_dot0.get(),
@@ -149,6 +149,17 @@ fn material(m: &MaterialSpec) -> Material {
                 FailedMode::NoTension => crate::material::FailedMode::NoTension,
                 FailedMode::Void => crate::material::FailedMode::Void,
             },
+            scatter: scatter.as_ref().map(|s| crate::material::Scatter {
+                law: match s.kind {
+                    ScatterKind::Uniform => crate::material::ScatterLaw::Uniform {
+                        width: s.width.unwrap_or(0.0),
+                    },
+                    ScatterKind::Weibull => crate::material::ScatterLaw::Weibull {
+                        modulus: s.modulus.unwrap_or(1.0),
+                    },
+                },
+                seed: s.seed,
+            }),
         },
     });
     Material {

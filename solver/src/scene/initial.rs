@@ -148,11 +148,14 @@ impl InitialState<'_> {
                 p.cell.density_0[c] = rho;
                 p.cell.mass[c] = rho * vol;
                 p.cell.energy_0[c] = e;
+                let g = p.global(i, j);
+                let g0 = [g[0].div_euclid(scale), g[1].div_euclid(scale)];
                 if let Some(s) = p.cell.strength.as_mut() {
                     s.stress_xx_0[c] = 0.0;
                     s.stress_yy_0[c] = 0.0;
                     s.stress_xy_0[c] = 0.0;
                     s.eps_p_0[c] = 0.0;
+                    s.failure_scale[c] = m.failure.map_or(1.0, |f| f.factor(mat, g0));
                 }
             }
         }

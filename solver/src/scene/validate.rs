@@ -182,11 +182,39 @@ pub fn validate(s: &Scene) -> R {
                     "damage grows with plastic strain (eq. 9): the material needs a strength model that yields (perfect_plastic, power_law or johnson_cook)",
                 );
             }
-            if scatter.is_some() {
-                return err(
-                    key("failure.scatter"),
-                    "the seeded scatter of the failure strain is not in this build yet (it comes with the next step of the failure issue); remove it",
-                );
+            if let Some(sc) = scatter {
+                match sc.kind {
+                    ScatterKind::Uniform => {
+                        let w = sc.width.unwrap_or(f64::NAN);
+                        if !(w > 0.0 && w < 1.0) {
+                            return err(
+                                key("failure.scatter.width"),
+                                "a uniform scatter needs `width`, the relative half-width of the failure strain, in (0, 1)",
+                            );
+                        }
+                        if sc.modulus.is_some() {
+                            return err(
+                                key("failure.scatter.modulus"),
+                                "`modulus` is for kind = \"weibull\"",
+                            );
+                        }
+                    }
+                    ScatterKind::Weibull => {
+                        let m = sc.modulus.unwrap_or(f64::NAN);
+                        if !(m > 0.0 && m.is_finite()) {
+                            return err(
+                                key("failure.scatter.modulus"),
+                                "a Weibull scatter needs `modulus` > 0 (larger: narrower)",
+                            );
+                        }
+                        if sc.width.is_some() {
+                            return err(
+                                key("failure.scatter.width"),
+                                "`width` is for kind = \"uniform\"",
+                            );
+                        }
+                    }
+                }
             }
             if s.amr.max_levels > 1 {
                 return err(
