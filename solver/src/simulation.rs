@@ -633,11 +633,9 @@ impl Simulation {
     pub fn audit_energy(&mut self) -> EnergyAudit {
         let now = self.energies();
         self.max_energy = self.max_energy.max(now.total().abs());
-        let scale = if self.initial_energy.abs() > 0.0 {
-            self.initial_energy.abs()
-        } else {
-            self.max_energy
-        };
+        // |E − E₀ − W| / max(|E₀|, the largest |E| seen): a driven problem that
+        // starts nearly at rest is measured against the energy it reaches.
+        let scale = self.initial_energy.abs().max(self.max_energy);
         let lost = self.ale.as_ref().map_or(0.0, |a| a.kinetic_lost);
         let inflow = self.ale.as_ref().map_or(0.0, |a| a.inflow_energy);
         let boundary_work = self.boundary_work + inflow;
@@ -676,7 +674,7 @@ impl Simulation {
     /// Connected bodies of unfailed cells (face neighbours, across patches
     /// and periodic boundaries).
     pub fn fragments(&self) -> u64 {
-        diagnostics::fragments(&self.hierarchy.levels)
+        diagnostics::fragments(&self.hierarchy.levels, self.hierarchy.ratio)
     }
 
     /// When the first cell failed (end of that step), if one has.

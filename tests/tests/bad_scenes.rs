@@ -275,14 +275,6 @@ fn not_yet_built_capabilities_are_refused_not_ignored() {
     let base = scene_text("verify/sod.toml");
     for (o, key) in [
         (&["ale.enabled=true", "amr.max_levels=2"][..], "ale.enabled"),
-        (
-            &[
-                "material.0.strength={kind='power_law', g=0.2, a=0.004, b=0.01, c=0.1}",
-                "material.0.failure={kind='johnson_cook', d1=0.5, d2=0, d3=0, d4=0, d5=0}",
-                "amr.max_levels=2",
-            ][..],
-            "material[0].failure",
-        ),
     ] {
         let i = issue(&base, o);
         assert_eq!(i.key, key);

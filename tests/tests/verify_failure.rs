@@ -109,3 +109,45 @@ fn damage_is_advected_by_the_remap_and_failure_follows_it() {
     assert_eq!(sim.fragments(), 2);
     assert!(sim.ale().expect("ale").remaps > 100);
 }
+
+#[test]
+fn on_an_amr_hierarchy_the_band_fails_on_the_fine_level() {
+    // A static level-1 box (ratio 3) over the middle of the strip: the band
+    // is resolved three times finer, damage is refined and coarsened with
+    // the other history variables, and fragments are counted on the
+    // composite mesh.
+    let mut sim = run(
+        SCENE,
+        &[
+            "amr.max_levels=2",
+            "amr.static=[{level=1, box={lo=[0.8,0.0], hi=[1.2,0.2]}}]",
+        ],
+    );
+    let a = sim.audit_energy();
+    println!(
+        "tension strip, static AMR box: {} failed cells, first failure {:?}, {} fragments, energy error {:.2e}, cells per level {:?}",
+        sim.failed_cells(),
+        sim.first_failure_time(),
+        sim.fragments(),
+        a.relative_error,
+        sim.hierarchy().cells_per_level()
+    );
+    assert_eq!(sim.hierarchy().levels.len(), 2);
+    // Coarse-fine interfaces cost about 1e-3 of the energy (README, "AMR").
+    assert!(a.relative_error < 5e-3, "energy {}", a.relative_error);
+    let failed: Vec<_> = sim
+        .cell_records()
+        .into_iter()
+        .filter(|c| c.failed)
+        .collect();
+    assert!(!failed.is_empty());
+    assert!(
+        failed
+            .iter()
+            .all(|c| c.level == 1 && (0.9..1.1).contains(&c.x)),
+        "{failed:?}"
+    );
+    assert!(sim.fragments() >= 2);
+    let t = sim.first_failure_time().expect("failure");
+    assert!((20.0..40.0).contains(&t), "{t}");
+}

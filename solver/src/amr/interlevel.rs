@@ -397,9 +397,27 @@ fn refine_cell(
             let f = (ep / -lowest).clamp(0.0, 1.0);
             sep = [sep[0] * f, sep[1] * f];
         }
+        // Damage the same way (by volume, kept non-negative).
+        let mut sd = slope(&s.damage_0);
+        let dc = s.damage_0[cc];
+        let mut lowest = 0.0f64;
+        for q in 0..n {
+            lowest = lowest.min(sd[0] * (off[q][0] - mv[0]) + sd[1] * (off[q][1] - mv[1]));
+        }
+        if dc + lowest < 0.0 && lowest < 0.0 {
+            let f = (dc / -lowest).clamp(0.0, 1.0);
+            sd = [sd[0] * f, sd[1] * f];
+        }
         (
-            [s.stress_xx_0[cc], s.stress_yy_0[cc], s.stress_xy_0[cc], ep],
-            [sxx, syy, sxy, sep],
+            [
+                s.stress_xx_0[cc],
+                s.stress_yy_0[cc],
+                s.stress_xy_0[cc],
+                ep,
+                dc,
+            ],
+            [sxx, syy, sxy, sep, sd],
+            s.failure_scale[cc],
         )
     });
     let m = &materials[mat as usize];
@@ -412,7 +430,8 @@ fn refine_cell(
         fine.cell.volume_0[c] = vol[q];
         fine.cell.density_0[c] = rho;
         fine.cell.energy_0[c] = e;
-        if let (Some((base, sl)), Some(fs)) = (strength, fine.cell.strength.as_mut()) {
+        let mut failed_here = false;
+        if let (Some((base, sl, scale)), Some(fs)) = (strength, fine.cell.strength.as_mut()) {
             let d = [off[q][0] - mv[0], off[q][1] - mv[1]];
             let v = |k: usize| base[k] + sl[k][0] * d[0] + sl[k][1] * d[1];
             fs.stress_xx_0[c] = v(0);
@@ -420,9 +439,22 @@ fn refine_cell(
             fs.stress_xy_0[c] = v(2);
             fs.eps_p_0[c] = v(3).max(0.0);
             fs.hardening_0[c] = m.strength.hardening(fs.eps_p_0[c]);
+            fs.damage_0[c] = v(4).max(0.0);
+            // The scatter factor is the level-0 ancestor's: inject it.
+            fs.failure_scale[c] = scale;
+            // Failure from the interpolated damage (eq. 11), as the paper does.
+            failed_here = m.failure.is_some() && crate::material::failure::failed(fs.damage_0[c]);
+            if failed_here {
+                fs.stress_xx_0[c] = 0.0;
+                fs.stress_yy_0[c] = 0.0;
+                fs.stress_xy_0[c] = 0.0;
+            }
         }
         let st = m.eos.state(rho, e);
-        fine.cell.pressure_0[c] = st.pressure;
+        fine.cell.pressure_0[c] = match m.failure {
+            Some(f) if failed_here => f.failed_pressure(st.pressure),
+            _ => st.pressure,
+        };
         fine.cell.sound_speed_0[c] = m.longitudinal_c2(rho, e).max(0.0).sqrt();
     }
 }
@@ -469,6 +501,8 @@ pub fn copy_overlap(old: &Level, fine: &mut Patch) -> usize {
                 fs.stress_xy_0[d] = os.stress_xy_0[s];
                 fs.eps_p_0[d] = os.eps_p_0[s];
                 fs.hardening_0[d] = os.hardening_0[s];
+                fs.damage_0[d] = os.damage_0[s];
+                fs.failure_scale[d] = os.failure_scale[s];
             }
             copied += 1;
         }
@@ -590,7 +624,7 @@ fn coarsen_cell(
     cj: isize,
 ) {
     let (mut m, mut me, mut v, mut ke_f) = (0.0, 0.0, 0.0, 0.0);
-    let mut hist = [0.0f64; 4];
+    let mut hist = [0.0f64; 5];
     let mut mat_mass: Vec<(u16, f64)> = Vec::new();
     for b in 0..r {
         for a in 0..r {
@@ -612,6 +646,7 @@ fn coarsen_cell(
                 hist[1] += vf * s.stress_yy_0[c];
                 hist[2] += vf * s.stress_xy_0[c];
                 hist[3] += vf * s.eps_p_0[c];
+                hist[4] += vf * s.damage_0[c];
             }
             let mat = p.cell.material[c];
             match mat_mass.iter_mut().find(|x| x.0 == mat) {
@@ -660,9 +695,24 @@ fn coarsen_cell(
         s.stress_xy_0[c] = hist[2] / v;
         s.eps_p_0[c] = hist[3] / v;
         s.hardening_0[c] = mt.strength.hardening(s.eps_p_0[c]);
+        s.damage_0[c] = hist[4] / v;
+    }
+    let failed_here = mt.failure.is_some()
+        && cp
+            .cell
+            .strength
+            .as_ref()
+            .is_some_and(|s| crate::material::failure::failed(s.damage_0[c]));
+    if failed_here && let Some(s) = cp.cell.strength.as_mut() {
+        s.stress_xx_0[c] = 0.0;
+        s.stress_yy_0[c] = 0.0;
+        s.stress_xy_0[c] = 0.0;
     }
     let st = mt.eos.state(rho, e);
-    cp.cell.pressure_0[c] = st.pressure;
+    cp.cell.pressure_0[c] = match mt.failure {
+        Some(f) if failed_here => f.failed_pressure(st.pressure),
+        _ => st.pressure,
+    };
     cp.cell.sound_speed_0[c] = mt.longitudinal_c2(rho, e).max(0.0).sqrt();
 }
 
@@ -772,6 +822,7 @@ pub fn fill_ghosts_from_coarse(coarse: &Level, theta: f64, p: &mut Patch) {
             fs.stress_yy_0[fc] = cs.stress_yy_0[cc];
             fs.stress_xy_0[fc] = cs.stress_xy_0[cc];
             fs.eps_p_0[fc] = cs.eps_p_0[cc];
+            fs.damage_0[fc] = cs.damage_0[cc];
         }
     }
 }

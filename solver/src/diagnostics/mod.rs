@@ -163,24 +163,28 @@ pub fn count_bodies(nx: usize, ny: usize, periodic: [bool; 2], solid: &[bool]) -
         .count() as u64
 }
 
-/// Fragments: connected bodies of unfailed cells of a one-level mesh (face
-/// neighbours, across patches and periodic boundaries). Hierarchies are
-/// counted on their base level's index space once damage lives on them.
-pub fn fragments(levels: &[Level]) -> u64 {
-    let l0 = &levels[0];
-    let b = l0.domain.cells;
+/// Fragments: connected bodies of unfailed leaf cells (face neighbours,
+/// across patches, levels and periodic boundaries). The composite mesh is
+/// painted onto the finest level's index space, each leaf cell covering
+/// ratio^(levels above it) fine cells, so a coarse cell touches the fine
+/// cells along its faces.
+pub fn fragments(levels: &[Level], r: i64) -> u64 {
+    let top = levels.len() - 1;
+    let b = levels[top].domain.cells;
     let (nx, ny) = (b.len(0) as usize, b.len(1) as usize);
     let mut solid = vec![false; nx * ny];
-    for p in &l0.patches {
-        for j in 0..p.ext.ny as isize {
-            for i in 0..p.ext.nx as isize {
-                let g = p.global(i, j);
-                let k = (g[0] - b.lo[0]) as usize + (g[1] - b.lo[1]) as usize * nx;
-                solid[k] = !crate::material::failure::failed(damage_of(p, p.ext.cell(i, j)));
+    for_each_leaf(levels, r, |l, p, i, j| {
+        let f = r.pow((top - l) as u32);
+        let g = p.global(i, j);
+        let s = !crate::material::failure::failed(damage_of(p, p.ext.cell(i, j)));
+        for bj in 0..f {
+            for ai in 0..f {
+                let (x, y) = (g[0] * f + ai - b.lo[0], g[1] * f + bj - b.lo[1]);
+                solid[x as usize + y as usize * nx] = s;
             }
         }
-    }
-    count_bodies(nx, ny, l0.domain.periodic, &solid)
+    });
+    count_bodies(nx, ny, levels[top].domain.periodic, &solid)
 }
 
 /// One row of `cells.csv`.

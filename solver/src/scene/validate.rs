@@ -216,12 +216,6 @@ pub fn validate(s: &Scene) -> R {
                     }
                 }
             }
-            if s.amr.max_levels > 1 {
-                return err(
-                    key("failure"),
-                    "damage on an AMR hierarchy is not in this build yet (refinement and coarsening of D come with the next step of the failure issue); use amr.max_levels = 1",
-                );
-            }
         }
         if let Some(cv) = m.cv {
             positive(&key("cv"), cv.get())?;
