@@ -273,9 +273,7 @@ fn uncovered_cells_are_refused() {
 #[test]
 fn not_yet_built_capabilities_are_refused_not_ignored() {
     let base = scene_text("verify/sod.toml");
-    for (o, key) in [
-        (&["ale.enabled=true", "amr.max_levels=2"][..], "ale.enabled"),
-    ] {
+    for (o, key) in [(&["ale.enabled=true", "amr.max_levels=2"][..], "ale.enabled")] {
         let i = issue(&base, o);
         assert_eq!(i.key, key);
         assert!(i.reason.contains("not in this build"), "{}", i.reason);
