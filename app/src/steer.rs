@@ -223,6 +223,8 @@ pub struct Snapshot {
     pub grind_ns: f64,
     /// Regrid + interlevel time as a fraction of the stepping time.
     pub amr_overhead: f64,
+    /// Failed cells now; `None` when no material of the scene can fail.
+    pub failed_cells: Option<u64>,
     /// The last points of the history (oldest first).
     pub history: Vec<HistoryPoint>,
     /// The reply to the last command (or a notice from the solver thread).
@@ -257,6 +259,7 @@ impl Snapshot {
             energy: 0.0,
             grind_ns: 0.0,
             amr_overhead: 0.0,
+            failed_cells: None,
             history: Vec::new(),
             message: None,
             error: None,
@@ -483,6 +486,11 @@ impl<'a> Steer<'a> {
                 0.0
             },
             amr_overhead: if busy > 0.0 { overhead / busy } else { 0.0 },
+            failed_cells: sim
+                .materials()
+                .iter()
+                .any(|m| m.failure.is_some())
+                .then(|| sim.failed_cells()),
             history: self.memory.history.iter().copied().collect(),
             message: self.memory.message.clone(),
             error,
@@ -953,6 +961,25 @@ mod tests {
             Ok("advection on".into())
         );
         assert_eq!(srx.borrow().advection, Some(true));
+        assert!(ask(&h, Command::Quit).is_ok());
+        join.join().expect("solver thread");
+    }
+
+    #[test]
+    fn snapshots_count_failed_cells_when_the_scene_can_fail() {
+        const STRIP: &str = include_str!("../../inputs/verify/tension_strip.toml");
+        let (h, mut srx, join) = spawn(STRIP, &["time.t_end=32.0"], false);
+        let end = wait_for(&mut srx, |s| s.failed_cells.is_some_and(|n| n > 0));
+        assert_eq!(
+            end.failed_cells.map(|n| n % 2),
+            Some(0),
+            "the band fails by columns of cells"
+        );
+        let _ = h.request(Command::Quit);
+        join.join().expect("solver thread");
+        let (h, mut srx, join) = spawn(SOD, &[], true);
+        let s = wait_for(&mut srx, |s| s.status == RunStatus::Paused);
+        assert_eq!(s.failed_cells, None);
         assert!(ask(&h, Command::Quit).is_ok());
         join.join().expect("solver thread");
     }

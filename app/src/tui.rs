@@ -269,6 +269,10 @@ fn status_lines(s: &Snapshot) -> Vec<Line<'static>> {
                 None => "n/a (no ALE)",
             }
         )),
+        Line::from(match s.failed_cells {
+            Some(n) => format!("failed cells  {n}"),
+            None => "failed cells  n/a (no failure model)".to_string(),
+        }),
     ]
 }
 
@@ -335,7 +339,7 @@ pub fn draw(f: &mut Frame, app: &App) {
     let [left, right] =
         Layout::horizontal([Constraint::Length(46), Constraint::Min(20)]).areas(body);
     let [status, indicators] =
-        Layout::vertical([Constraint::Length(13), Constraint::Min(3)]).areas(left);
+        Layout::vertical([Constraint::Length(14), Constraint::Min(3)]).areas(left);
     f.render_widget(
         Paragraph::new(status_lines(s))
             .block(Block::default().borders(Borders::ALL).title("status")),
@@ -565,6 +569,7 @@ mod tests {
         s.energy_error = 1.25e-3;
         s.grind_ns = 238.7;
         s.amr_overhead = 0.076;
+        s.failed_cells = Some(42);
         s
     }
 
@@ -602,6 +607,7 @@ mod tests {
             "grind    238.7 ns/cell-cycle",
             "AMR overhead  7.6%",
             "n/a (no ALE)",
+            "failed cells  42",
             "> 0: internal_energy",
             "2.0000e-2",
             "1: eps_p",
