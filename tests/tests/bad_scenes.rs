@@ -273,11 +273,9 @@ fn uncovered_cells_are_refused() {
 #[test]
 fn not_yet_built_capabilities_are_refused_not_ignored() {
     let base = scene_text("verify/sod.toml");
-    for (o, key) in [(&["ale.enabled=true", "amr.max_levels=2"][..], "ale.enabled")] {
-        let i = issue(&base, o);
-        assert_eq!(i.key, key);
-        assert!(i.reason.contains("not in this build"), "{}", i.reason);
-    }
+    let i = issue(&base, &["ale.enabled=true", "amr.max_levels=2"]);
+    assert_eq!(i.key, "ale.enabled");
+    assert!(i.reason.contains("not in this build"), "{}", i.reason);
     for (o, key) in [
         ("output.checkpoint_every=0.0", "output.checkpoint_every"),
         ("output.fields_every=-1.0", "output.fields_every"),
