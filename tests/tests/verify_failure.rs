@@ -151,3 +151,24 @@ fn on_an_amr_hierarchy_the_band_fails_on_the_fine_level() {
     let t = sim.first_failure_time().expect("failure");
     assert!((20.0..40.0).contains(&t), "{t}");
 }
+
+#[test]
+fn fragments_are_counted_across_patch_boundaries() {
+    // The same strip split into 5 x 1 patches of 8 x 4 cells (the band's
+    // cut lies on a patch boundary at x = 1.0): the same cells fail and the
+    // same two bodies are counted; the result does not depend on the split.
+    let one = run(SCENE, &[]);
+    let split = run(SCENE, &["mesh.max_patch=8"]);
+    assert_eq!(split.hierarchy().levels[0].patches.len(), 5);
+    assert_eq!(split.fragments(), 2);
+    let bits = |s: &Simulation| {
+        s.cell_records()
+            .iter()
+            .map(|c| (c.damage.to_bits(), c.failed))
+            .collect::<Vec<_>>()
+    };
+    assert!(
+        bits(&one) == bits(&split),
+        "bit-identical damage and failure"
+    );
+}
