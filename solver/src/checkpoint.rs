@@ -117,26 +117,7 @@ pub struct RunState {
     pub first_failure: Option<f64>,
 }
 
-/// What a run's ALE remaps have done, as a checkpoint keeps it.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AleTally {
-    /// Whether the advection is on.
-    pub on: bool,
-    /// Remaps done.
-    pub remaps: u64,
-    /// Remaps that could not reach their targets.
-    pub unreached: u64,
-    /// Kinetic energy dissipated by the momentum remap.
-    pub kinetic_dissipated: f64,
-    /// The part not returned to internal energy.
-    pub kinetic_lost: f64,
-    /// Cell updates of the remaps.
-    pub cell_updates: u64,
-    /// Mass in through open faces.
-    pub inflow_mass: f64,
-    /// Energy in through open faces.
-    pub inflow_energy: f64,
-}
+pub use crate::simulation::AleTally;
 
 fn capture(p: &Patch) -> PatchData {
     let n = &p.node;
@@ -314,16 +295,7 @@ impl Simulation {
                     patches: l.patches.iter().map(capture).collect(),
                 })
                 .collect(),
-            ale: self.ale.as_ref().map(|a| AleTally {
-                on: a.on,
-                remaps: a.remaps,
-                unreached: a.unreached,
-                kinetic_dissipated: a.kinetic_dissipated,
-                kinetic_lost: a.kinetic_lost,
-                cell_updates: a.cell_updates,
-                inflow_mass: a.inflow_mass,
-                inflow_energy: a.inflow_energy,
-            }),
+            ale: self.ale.as_ref().map(|a| a.tally),
             first_failure: self.first_failure,
         }
     }
@@ -460,14 +432,7 @@ impl Simulation {
         sim.amr.enabled = state.regridding;
         sim.first_failure = state.first_failure;
         if let (Some(a), Some(t)) = (sim.ale.as_mut(), state.ale) {
-            a.on = t.on;
-            a.remaps = t.remaps;
-            a.unreached = t.unreached;
-            a.kinetic_dissipated = t.kinetic_dissipated;
-            a.kinetic_lost = t.kinetic_lost;
-            a.cell_updates = t.cell_updates;
-            a.inflow_mass = t.inflow_mass;
-            a.inflow_energy = t.inflow_energy;
+            a.tally = t;
         }
         Ok(sim)
     }

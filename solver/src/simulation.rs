@@ -208,9 +208,20 @@ pub struct Simulation {
 pub struct AleRun {
     /// Settings from `[ale]`.
     pub params: AleParams,
+    /// Whether the level has open faces (Eulerian mode, free faces): then
+    /// mass and energy cross the boundary in the remap.
+    pub open: bool,
+    /// What the remaps did (and whether advection is on).
+    pub tally: AleTally,
+}
+
+/// What a run's ALE remaps have done: kept by the run, saved in checkpoints
+/// and reported in `summary.json` (`"ale"`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct AleTally {
     /// Whether the advection runs (the workbench switches it).
-    pub on: bool,
-    /// Remaps done.
+    pub advection: bool,
+    /// Remaps done (their parity sets the next remap's sweep order).
     pub remaps: u64,
     /// Remaps whose nodes could not all reach their targets within the
     /// displacement limit (Eulerian mode: the mesh catches up later).
@@ -221,13 +232,45 @@ pub struct AleRun {
     pub kinetic_lost: f64,
     /// Cell updates of the remaps.
     pub cell_updates: u64,
-    /// Whether the level has open faces (Eulerian mode, free faces): then
-    /// mass and energy cross the boundary in the remap.
-    pub open: bool,
     /// Mass that came in through open faces (net).
     pub inflow_mass: f64,
     /// Energy that came in through open faces (net, internal and kinetic).
     pub inflow_energy: f64,
+}
+
+impl AleTally {
+    /// Number of values in [`AleTally::to_values`].
+    pub const LEN: usize = 8;
+
+    /// The tally as numbers, in field order (counts are exact in f64 below
+    /// 2^53), for a checkpoint.
+    pub fn to_values(&self) -> [f64; Self::LEN] {
+        [
+            f64::from(u8::from(self.advection)),
+            self.remaps as f64,
+            self.unreached as f64,
+            self.kinetic_dissipated,
+            self.kinetic_lost,
+            self.cell_updates as f64,
+            self.inflow_mass,
+            self.inflow_energy,
+        ]
+    }
+
+    /// The tally back from [`AleTally::to_values`]; `None` for another length.
+    pub fn from_values(v: &[f64]) -> Option<Self> {
+        let v: &[f64; Self::LEN] = v.try_into().ok()?;
+        Some(Self {
+            advection: v[0] != 0.0,
+            remaps: v[1] as u64,
+            unreached: v[2] as u64,
+            kinetic_dissipated: v[3],
+            kinetic_lost: v[4],
+            cell_updates: v[5] as u64,
+            inflow_mass: v[6],
+            inflow_energy: v[7],
+        })
+    }
 }
 
 impl AleRun {
@@ -235,15 +278,17 @@ impl AleRun {
     pub fn new(params: AleParams) -> Self {
         Self {
             params,
-            on: true,
-            remaps: 0,
-            unreached: 0,
-            kinetic_dissipated: 0.0,
-            kinetic_lost: 0.0,
-            cell_updates: 0,
             open: false,
-            inflow_mass: 0.0,
-            inflow_energy: 0.0,
+            tally: AleTally {
+                advection: true,
+                remaps: 0,
+                unreached: 0,
+                kinetic_dissipated: 0.0,
+                kinetic_lost: 0.0,
+                cell_updates: 0,
+                inflow_mass: 0.0,
+                inflow_energy: 0.0,
+            },
         }
     }
 }
@@ -449,7 +494,7 @@ impl Simulation {
 
     /// Whether the ALE advection (remap) runs; `None` when the scene has no ALE.
     pub fn advection(&self) -> Option<bool> {
-        self.ale.as_ref().map(|a| a.on)
+        self.ale.as_ref().map(|a| a.tally.advection)
     }
 
     /// Switch the ALE advection on or off (between steps; off, the mesh is
@@ -457,7 +502,7 @@ impl Simulation {
     pub fn set_advection(&mut self, on: bool) -> Result<(), SolverError> {
         match self.ale.as_mut() {
             Some(a) => {
-                a.on = on;
+                a.tally.advection = on;
                 Ok(())
             }
             None => Err(SolverError::Steering(
@@ -467,9 +512,14 @@ impl Simulation {
         }
     }
 
-    /// The ALE settings and tallies, when the scene remaps.
-    pub fn ale(&self) -> Option<&AleRun> {
-        self.ale.as_ref()
+    /// What the ALE remaps have done, when the scene remaps.
+    pub fn ale(&self) -> Option<&AleTally> {
+        self.ale.as_ref().map(|a| &a.tally)
+    }
+
+    /// The ALE mode, when the scene remaps.
+    pub fn ale_mode(&self) -> Option<crate::remap::ale::Mode> {
+        self.ale.as_ref().map(|a| a.params.mode)
     }
 
     /// Relax and remap now if the ALE trigger says so (after a step).
@@ -477,7 +527,7 @@ impl Simulation {
         let Some(ale) = self.ale.as_ref() else {
             return Ok(());
         };
-        if !ale.on || self.hierarchy.levels.len() != 1 {
+        if !ale.tally.advection || self.hierarchy.levels.len() != 1 {
             return Ok(());
         }
         let params = ale.params;
@@ -495,7 +545,7 @@ impl Simulation {
             return Err(SolverError::Steering("this run has no ALE".into()));
         };
         let rz = self.geometry == Geometry::Axisymmetric;
-        let parity = self.ale.as_ref().is_some_and(|a| a.remaps % 2 == 1);
+        let parity = self.ale.as_ref().is_some_and(|a| a.tally.remaps % 2 == 1);
         let open = self.ale.as_ref().is_some_and(|a| a.open);
         // Open faces: what crosses them is the remap's change of the totals
         // (inside, the remap conserves both to round-off).
@@ -512,7 +562,7 @@ impl Simulation {
         match result {
             Ok(o) => {
                 let measure = self.measure;
-                if let Some(a) = self.ale.as_mut() {
+                if let Some(a) = self.ale.as_mut().map(|a| &mut a.tally) {
                     a.remaps += 1;
                     a.unreached += u64::from(!o.reached);
                     a.cell_updates += o.cell_updates;
@@ -523,7 +573,7 @@ impl Simulation {
                 }
                 if let Some((m0, e0)) = before {
                     let (m1, e1) = (self.masses().1, self.energies().total());
-                    if let Some(a) = self.ale.as_mut() {
+                    if let Some(a) = self.ale.as_mut().map(|a| &mut a.tally) {
                         a.inflow_mass += m1 - m0;
                         let lost = if params.return_kinetic {
                             0.0
@@ -636,8 +686,8 @@ impl Simulation {
         // |E − E₀ − W| / max(|E₀|, the largest |E| seen): a driven problem that
         // starts nearly at rest is measured against the energy it reaches.
         let scale = self.initial_energy.abs().max(self.max_energy);
-        let lost = self.ale.as_ref().map_or(0.0, |a| a.kinetic_lost);
-        let inflow = self.ale.as_ref().map_or(0.0, |a| a.inflow_energy);
+        let lost = self.ale().map_or(0.0, |a| a.kinetic_lost);
+        let inflow = self.ale().map_or(0.0, |a| a.inflow_energy);
         let boundary_work = self.boundary_work + inflow;
         let err = (now.total() + lost - self.initial_energy - boundary_work).abs();
         EnergyAudit {
@@ -650,7 +700,7 @@ impl Simulation {
 
     /// Mass that came in through open faces (Eulerian mode), 0 otherwise.
     pub fn mass_inflow(&self) -> f64 {
-        self.ale.as_ref().map_or(0.0, |a| a.inflow_mass)
+        self.ale().map_or(0.0, |a| a.inflow_mass)
     }
 
     /// Total mass at t = 0 and now.

@@ -246,10 +246,7 @@ fn the_remap_loss_is_returned_or_reported() {
         "verify/sod.toml",
         &with(&EULERIAN, &[cells, "ale.return_kinetic=false"]),
     );
-    let (a, b) = (
-        kept.ale().expect("ale").clone(),
-        lost.ale().expect("ale").clone(),
-    );
+    let (a, b) = (*kept.ale().expect("ale"), *lost.ale().expect("ale"));
     println!(
         "returned: dissipated {:.4e}; reported: dissipated {:.4e}, lost {:.4e}",
         a.kinetic_dissipated, b.kinetic_dissipated, b.kinetic_lost
@@ -379,11 +376,11 @@ fn an_eulerian_return_from_far_away_takes_several_passes_and_conserves() {
         "the contact region moved {moved}, want several cells"
     );
     sim.set_advection(true).expect("switch");
-    let before = sim.ale().expect("ale").clone();
+    let before = *sim.ale().expect("ale");
     for _ in 0..12 {
         sim.step().expect("step");
     }
-    let after = sim.ale().expect("ale").clone();
+    let after = *sim.ale().expect("ale");
     let passes = after.cell_updates - before.cell_updates;
     println!(
         "return from {moved:.4} cm: {} remaps, {} cell updates of 100 cells, {} unreached",

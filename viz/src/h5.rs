@@ -18,8 +18,8 @@
 use crate::{VizError, atomic};
 use hdf5::types::VarLenUnicode;
 use spall_solver::checkpoint::{
-    CELL_ARRAYS, FORMAT_VERSION, IndicatorState, LevelState, NODE_ARRAYS, PatchData, RunState,
-    STRENGTH_ARRAYS,
+    AleTally, CELL_ARRAYS, FORMAT_VERSION, IndicatorState, LevelState, NODE_ARRAYS, PatchData,
+    RunState, STRENGTH_ARRAYS,
 };
 use spall_solver::diagnostics::CellRecord;
 use spall_solver::mesh::ibox::IBox;
@@ -197,20 +197,7 @@ pub fn write_checkpoint(path: &Path, state: &RunState, scene_toml: &str) -> Resu
         }
         w.data(&f, "drive", &[state.drive.len()], &state.drive)?;
         if let Some(a) = state.ale {
-            // on, remaps, unreached, kinetic_dissipated, kinetic_lost,
-            // cell_updates, inflow_mass, inflow_energy (counts are exact in
-            // f64 below 2^53).
-            let v = [
-                f64::from(u8::from(a.on)),
-                a.remaps as f64,
-                a.unreached as f64,
-                a.kinetic_dissipated,
-                a.kinetic_lost,
-                a.cell_updates as f64,
-                a.inflow_mass,
-                a.inflow_energy,
-            ];
-            w.data(&f, "ale", &[v.len()], &v)?;
+            w.data(&f, "ale", &[AleTally::LEN], &a.to_values())?;
         }
         let ind = f
             .create_group("indicators")
@@ -372,19 +359,12 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, VizError> {
         first_failure: Some(r.attr_f64(&f, "first_failure")?).filter(|t| !t.is_nan()),
         ale: if f.link_exists("ale") {
             let v: Vec<f64> = r.data(&f, "ale")?;
-            if v.len() != 8 {
-                return Err(h5err(path, format!("ale: {} values, expected 8", v.len())));
-            }
-            Some(spall_solver::checkpoint::AleTally {
-                on: v[0] != 0.0,
-                remaps: v[1] as u64,
-                unreached: v[2] as u64,
-                kinetic_dissipated: v[3],
-                kinetic_lost: v[4],
-                cell_updates: v[5] as u64,
-                inflow_mass: v[6],
-                inflow_energy: v[7],
-            })
+            Some(AleTally::from_values(&v).ok_or_else(|| {
+                h5err(
+                    path,
+                    format!("ale: {} values, expected {}", v.len(), AleTally::LEN),
+                )
+            })?)
         } else {
             None
         },
@@ -550,7 +530,7 @@ pub fn describe(path: &Path) -> Result<String, VizError> {
                 let _ = writeln!(
                     s,
                     "ALE: advection {}, {} remaps ({} short of their targets), kinetic energy dissipated {:.4e} (not returned {:.4e}), in through open faces: mass {:.4e}, energy {:.4e}",
-                    if a.on { "on" } else { "off" },
+                    if a.advection { "on" } else { "off" },
                     a.remaps,
                     a.unreached,
                     a.kinetic_dissipated,

@@ -12,6 +12,7 @@ pub mod record;
 
 use serde::Serialize;
 use spall_solver::Simulation;
+use spall_solver::checkpoint::AleTally;
 use spall_solver::diagnostics::{CellRecord, NodeRecord};
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -297,31 +298,16 @@ pub struct Summary {
     pub ale: Option<AleSummary>,
 }
 
-/// ALE tallies: `"mode"`, `"advection"`, `"remaps"`, `"unreached"`,
-/// `"kinetic_dissipated"`, `"kinetic_lost"`, `"cell_updates"`,
-/// `"inflow_mass"`, `"inflow_energy"`.
+/// ALE tallies: `"mode"` and every field of [`AleTally`] (`"advection"`,
+/// `"remaps"`, `"unreached"`, `"kinetic_dissipated"`, `"kinetic_lost"`,
+/// `"cell_updates"`, `"inflow_mass"`, `"inflow_energy"`).
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct AleSummary {
     /// "relax" or "eulerian".
     pub mode: String,
-    /// Whether the advection was on at the end.
-    pub advection: bool,
-    /// Remaps done.
-    pub remaps: u64,
-    /// Remaps whose nodes could not all reach their targets within the
-    /// displacement limit in the passes allowed.
-    pub unreached: u64,
-    /// Kinetic energy the momentum remap dissipated, in total.
-    pub kinetic_dissipated: f64,
-    /// The part not returned to internal energy (`ale.return_kinetic =
-    /// false`): the energy audit counts it as a sink.
-    pub kinetic_lost: f64,
-    /// Cell updates of the remaps.
-    pub cell_updates: u64,
-    /// Mass that came in through open faces (Eulerian mode).
-    pub inflow_mass: f64,
-    /// Energy that came in through open faces (in `energy.boundary_work`).
-    pub inflow_energy: f64,
+    /// What the remaps did.
+    #[serde(flatten)]
+    pub tally: AleTally,
 }
 
 /// Cell counts: `"final"`, `"max"`, `"per_level"`.
@@ -513,19 +499,12 @@ impl Summary {
                 io_s: info.io_s,
             },
             retries: sim.retries(),
-            ale: sim.ale().map(|a| AleSummary {
-                mode: match a.params.mode {
+            ale: sim.ale().zip(sim.ale_mode()).map(|(a, mode)| AleSummary {
+                mode: match mode {
                     spall_solver::remap::ale::Mode::Relax => "relax".into(),
                     spall_solver::remap::ale::Mode::Eulerian => "eulerian".into(),
                 },
-                advection: a.on,
-                remaps: a.remaps,
-                unreached: a.unreached,
-                kinetic_dissipated: a.kinetic_dissipated,
-                kinetic_lost: a.kinetic_lost,
-                cell_updates: a.cell_updates,
-                inflow_mass: a.inflow_mass,
-                inflow_energy: a.inflow_energy,
+                tally: *a,
             }),
         }
     }
