@@ -430,7 +430,6 @@ fn refine_cell(
         fine.cell.volume_0[c] = vol[q];
         fine.cell.density_0[c] = rho;
         fine.cell.energy_0[c] = e;
-        let mut failed_here = false;
         if let (Some((base, sl, scale)), Some(fs)) = (strength, fine.cell.strength.as_mut()) {
             let d = [off[q][0] - mv[0], off[q][1] - mv[1]];
             let v = |k: usize| base[k] + sl[k][0] * d[0] + sl[k][1] * d[1];
@@ -442,19 +441,11 @@ fn refine_cell(
             fs.damage_0[c] = v(4).max(0.0);
             // The scatter factor is the level-0 ancestor's: inject it.
             fs.failure_scale[c] = scale;
-            // Failure from the interpolated damage (eq. 11), as the paper does.
-            failed_here = m.failure.is_some() && crate::material::failure::failed(fs.damage_0[c]);
-            if failed_here {
-                fs.stress_xx_0[c] = 0.0;
-                fs.stress_yy_0[c] = 0.0;
-                fs.stress_xy_0[c] = 0.0;
-            }
         }
+        // Failure from the interpolated damage (eq. 11), as the paper does.
         let st = m.eos.state(rho, e);
-        fine.cell.pressure_0[c] = match m.failure {
-            Some(f) if failed_here => f.failed_pressure(st.pressure),
-            _ => st.pressure,
-        };
+        fine.cell
+            .set_pressure_with_failure(c, m.failure.as_ref(), st.pressure);
         fine.cell.sound_speed_0[c] = m.longitudinal_c2(rho, e).max(0.0).sqrt();
     }
 }
@@ -697,22 +688,9 @@ fn coarsen_cell(
         s.hardening_0[c] = mt.strength.hardening(s.eps_p_0[c]);
         s.damage_0[c] = hist[4] / v;
     }
-    let failed_here = mt.failure.is_some()
-        && cp
-            .cell
-            .strength
-            .as_ref()
-            .is_some_and(|s| crate::material::failure::failed(s.damage_0[c]));
-    if failed_here && let Some(s) = cp.cell.strength.as_mut() {
-        s.stress_xx_0[c] = 0.0;
-        s.stress_yy_0[c] = 0.0;
-        s.stress_xy_0[c] = 0.0;
-    }
     let st = mt.eos.state(rho, e);
-    cp.cell.pressure_0[c] = match mt.failure {
-        Some(f) if failed_here => f.failed_pressure(st.pressure),
-        _ => st.pressure,
-    };
+    cp.cell
+        .set_pressure_with_failure(c, mt.failure.as_ref(), st.pressure);
     cp.cell.sound_speed_0[c] = mt.longitudinal_c2(rho, e).max(0.0).sqrt();
 }
 

@@ -380,6 +380,33 @@ impl CellFields {
         }
     }
 
+    /// Set cell `c`'s pressure at n from the EOS pressure `p`, with failure
+    /// (eq. 11) decided by its damage: a failed cell's deviator is zeroed and
+    /// its pressure limited as the material says. For states set outside the
+    /// Lagrange step (refinement, coarsening, remap). Returns whether the
+    /// cell has failed.
+    pub fn set_pressure_with_failure(
+        &mut self,
+        c: usize,
+        failure: Option<&crate::material::JcFailure>,
+        p: f64,
+    ) -> bool {
+        let failed = match (failure, self.strength.as_mut()) {
+            (Some(f), Some(s)) if crate::material::failure::failed(s.damage_0[c]) => {
+                s.stress_xx_0[c] = 0.0;
+                s.stress_yy_0[c] = 0.0;
+                s.stress_xy_0[c] = 0.0;
+                self.pressure_0[c] = f.failed_pressure(p);
+                true
+            }
+            _ => false,
+        };
+        if !failed {
+            self.pressure_0[c] = p;
+        }
+        failed
+    }
+
     /// Swap time levels: n+1 becomes n.
     pub fn commit(&mut self) {
         std::mem::swap(&mut self.volume_0, &mut self.volume_1);
