@@ -161,8 +161,6 @@ pub struct RemapOutcome {
     /// Kinetic energy the momentum remap dissipated (per unit depth or per
     /// radian, like the fields).
     pub kinetic_dissipated: f64,
-    /// Relax-and-remap passes made.
-    pub passes: usize,
     /// Whether every node reached its target.
     pub reached: bool,
     /// Interior cells remapped (cells × passes).
@@ -222,19 +220,20 @@ fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4], euler
         faces[2 * d + side] == FaceFill::Free
     };
     let mut mobility = vec![Mobility::Lagrangian; ext.node_len()];
+    // Eulerian return: every node without a driven, fixed or curved
+    // constraint and off material interfaces (walls and the axis keep their
+    // normal coordinate, which the initial mesh shares).
+    let mut euler = vec![false; ext.node_len()];
     for j in 0..=ny {
         for i in 0..=nx {
             let n = ext.node(i, j);
             let gl = p.global(i, j);
-            let mut faces = Vec::new();
-            for d in 0..2 {
-                if domain.periodic[d] {
-                    continue;
-                }
-                if gl[d] == domain.cells.lo[d] || gl[d] == domain.cells.hi[d] + 1 {
-                    faces.push(d);
-                }
-            }
+            let faces: Vec<usize> = (0..2)
+                .filter(|&d| {
+                    !domain.periodic[d]
+                        && (gl[d] == domain.cells.lo[d] || gl[d] == domain.cells.hi[d] + 1)
+                })
+                .collect();
             let cells = [(i - 1, j - 1), (i, j - 1), (i, j), (i - 1, j)];
             let mats: Vec<u16> = cells
                 .iter()
@@ -243,17 +242,17 @@ fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4], euler
                 .collect();
             let interface = mats.windows(2).any(|w| w[0] != w[1]);
             let cons: Vec<_> = p.constraints.iter().filter(|c| c.node == n).collect();
+            let wall_like = |c: &&crate::mesh::patch::Constraint| {
+                c.along == Along::Fixed && c.drive == Drive::Zero
+            };
+            euler[n] = !interface && cons.len() <= 1 && cons.iter().all(wall_like);
             mobility[n] = if interface {
                 Mobility::Lagrangian
             } else {
                 match faces.as_slice() {
                     [] if cons.is_empty() => Mobility::Free,
                     [d] => match cons.as_slice() {
-                        [c] if c.along == Along::Fixed
-                            && c.drive == Drive::Zero
-                            && c.n[*d] == 1.0
-                            && c.n[1 - *d] == 0.0 =>
-                        {
+                        [c] if wall_like(c) && c.n[*d] == 1.0 && c.n[1 - *d] == 0.0 => {
                             if *d == 0 {
                                 Mobility::KeepX
                             } else {
@@ -272,28 +271,6 @@ fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4], euler
                     _ => Mobility::Lagrangian,
                 }
             };
-        }
-    }
-    // Eulerian return: every node without a driven, fixed or curved
-    // constraint and off material interfaces (walls and the axis keep their
-    // normal coordinate, which the initial mesh shares).
-    let mut euler = vec![false; ext.node_len()];
-    for j in 0..=ny {
-        for i in 0..=nx {
-            let n = ext.node(i, j);
-            let cells = [(i - 1, j - 1), (i, j - 1), (i, j), (i - 1, j)];
-            let mats: Vec<u16> = cells
-                .iter()
-                .filter(|&&(ci, cj)| real[ext.cell(ci, cj)])
-                .map(|&(ci, cj)| p.cell.material[ext.cell(ci, cj)])
-                .collect();
-            let interface = mats.windows(2).any(|w| w[0] != w[1]);
-            euler[n] = !interface
-                && p.constraints
-                    .iter()
-                    .filter(|c| c.node == n)
-                    .all(|c| c.along == Along::Fixed && c.drive == Drive::Zero)
-                && p.constraints.iter().filter(|c| c.node == n).count() <= 1;
         }
     }
     p.ale.real = real;
@@ -329,23 +306,11 @@ pub fn level_distortion(level: &Level) -> f64 {
 
 fn patch_distortion(p: &Patch) -> f64 {
     let ext = p.ext;
-    let (x, y) = (&p.node.x_0, &p.node.y_0);
     let mut worst: f64 = 0.0;
     for j in 0..ext.ny as isize {
         for i in 0..ext.nx as isize {
-            let q = ext.cell_nodes(i, j);
-            for k in 0..4 {
-                let (c, a, b) = (q[k], q[(k + 1) % 4], q[(k + 3) % 4]);
-                let (ux, uy) = (x[a] - x[c], y[a] - y[c]);
-                let (vx, vy) = (x[b] - x[c], y[b] - y[c]);
-                let l = ux.hypot(uy) * vx.hypot(vy);
-                let s = if l > 0.0 {
-                    (ux * vy - uy * vx) / l
-                } else {
-                    -1.0
-                };
-                worst = worst.max(1.0 - s);
-            }
+            let q = ext.cell_nodes(i, j).map(|n| [p.node.x_0[n], p.node.y_0[n]]);
+            worst = worst.max(super::relax::corner_distortion(&q));
         }
     }
     worst
@@ -370,7 +335,6 @@ pub fn remap_level(
     });
     for pass in 0..params.max_passes.max(1) {
         let reached = targets(level, params);
-        out.passes = pass + 1;
         out.reached = reached;
         fluxes(level, rz);
         let order = if parity ^ (pass % 2 == 1) {
@@ -475,8 +439,8 @@ fn targets(level: &mut Level, params: &AleParams) -> bool {
 }
 
 /// One Jacobi sweep of equipotential smoothing of the patch nodes' `x_1`,
-/// `y_1` (see [`super::relax::winslow_sweep`] for the formula); wall nodes
-/// smooth their tangential coordinate only.
+/// `y_1` ([`super::relax::winslow_point`]); wall nodes smooth their
+/// tangential coordinate only, free-surface nodes slide along the surface.
 #[inline(never)]
 fn winslow(p: &mut Patch) {
     let ext = p.ext;
@@ -502,23 +466,21 @@ fn winslow(p: &mut Patch) {
                         along_surface([x[c - o], y[c - o]], [x[c], y[c]], [x[c + o], y[c + o]]);
                 }
                 Mobility::Free => {
+                    let at = |k: usize| [x[k], y[k]];
                     let (e, w, n, so) = (c + 1, c - 1, c + s, c - s);
-                    let (ne, nw, se, sw) = (n + 1, n - 1, so + 1, so - 1);
-                    let xxi = 0.5 * (x[e] - x[w]);
-                    let yxi = 0.5 * (y[e] - y[w]);
-                    let xeta = 0.5 * (x[n] - x[so]);
-                    let yeta = 0.5 * (y[n] - y[so]);
-                    let alpha = xeta * xeta + yeta * yeta;
-                    let beta = xxi * xeta + yxi * yeta;
-                    let gamma = xxi * xxi + yxi * yxi;
-                    let d = 2.0 * (alpha + gamma);
-                    if d > 0.0 {
-                        let cx = x[ne] - x[nw] - x[se] + x[sw];
-                        let cy = y[ne] - y[nw] - y[se] + y[sw];
-                        tx[c] =
-                            (alpha * (x[e] + x[w]) + gamma * (x[n] + x[so]) - 0.5 * beta * cx) / d;
-                        ty[c] =
-                            (alpha * (y[e] + y[w]) + gamma * (y[n] + y[so]) - 0.5 * beta * cy) / d;
+                    let nb = [
+                        at(e),
+                        at(w),
+                        at(n),
+                        at(so),
+                        at(n + 1),
+                        at(n - 1),
+                        at(so + 1),
+                        at(so - 1),
+                    ];
+                    if let Some([px, py]) = super::relax::winslow_point(&nb) {
+                        tx[c] = px;
+                        ty[c] = py;
                     }
                 }
             }
@@ -900,18 +862,11 @@ fn finish(p: &mut Patch, materials: &[Material], params: &AleParams, rz: bool) -
             let m = &materials[cell.material[c] as usize];
             let rho = cell.density_0[c];
             let e = cell.energy_0[c];
-            let mut failed_now = false;
             if let Some(s) = cell.strength.as_mut() {
                 let eps = s.eps_p_0[c];
                 let h = m.strength.hardening(eps);
                 s.hardening_0[c] = h;
-                // Failure from the advected damage (eq. 11): no deviator.
-                failed_now = m.failure.is_some() && crate::material::failure::failed(s.damage_0[c]);
-                if failed_now {
-                    s.stress_xx_0[c] = 0.0;
-                    s.stress_yy_0[c] = 0.0;
-                    s.stress_xy_0[c] = 0.0;
-                } else if m.strength.has_stress() && h.is_finite() {
+                if m.strength.has_stress() && h.is_finite() {
                     let t_star = m.thermal.map_or(0.0, |t| t.t_star(e));
                     let y = h * factor(m, t_star);
                     let (sxx, syy, sxy) = (s.stress_xx_0[c], s.stress_yy_0[c], s.stress_xy_0[c]);
@@ -938,10 +893,8 @@ fn finish(p: &mut Patch, materials: &[Material], params: &AleParams, rz: bool) -
                 fault.get_or_insert(Fault { i, j, kind });
                 continue;
             }
-            cell.pressure_0[c] = match m.failure {
-                Some(f) if failed_now => f.failed_pressure(st.pressure),
-                _ => st.pressure,
-            };
+            // Failure from the advected damage (eq. 11): no deviator.
+            cell.set_pressure_with_failure(c, m.failure.as_ref(), st.pressure);
             cell.sound_speed_0[c] = cs;
         }
     }
@@ -997,7 +950,7 @@ iterations = 3
     /// volumes, masses and the nodal masses consistent with the new mesh.
     fn distort(sim: &mut Simulation, amp: f64) {
         let level = &mut sim.hierarchy.levels[0];
-        let (nx, ny) = (24, 16);
+        let (nx, ny) = (level.domain.cells.len(0), level.domain.cells.len(1));
         let h = 0.05;
         for p in &mut level.patches {
             let ext = p.ext;
@@ -1140,6 +1093,63 @@ iterations = 3
     }
 
     #[test]
+    fn relaxation_recovers_the_uniform_mesh_across_patches() {
+        // 10 x 8 cells of 0.05 on 3 x 2 patches: interior nodes perturbed,
+        // then relaxed to convergence in one remap with no displacement
+        // limit: the Winslow solution with this boundary is the uniform mesh.
+        let set = ["mesh.cells=[10,8]", "mesh.hi=[0.5,0.4]", "mesh.max_patch=4"].map(String::from);
+        let mut sim = Simulation::from_text(BLOCK, &set).expect("scene");
+        assert_eq!(sim.hierarchy.levels[0].patches.len(), 6);
+        distort(&mut sim, 0.3);
+        let d0 = level_distortion(&sim.hierarchy.levels[0]);
+        if let Some(a) = sim.ale.as_mut() {
+            a.params.iterations = 400;
+            a.params.limit = f64::INFINITY;
+        }
+        sim.remap_now().expect("remap");
+        for n in sim.node_records() {
+            let (x, y) = (n.i as f64 * 0.05, n.j as f64 * 0.05);
+            assert!((n.x - x).abs() < 1e-6 && (n.y - y).abs() < 1e-6, "{n:?}");
+        }
+        let d1 = level_distortion(&sim.hierarchy.levels[0]);
+        assert!(d0 > 0.1 && d1 < 1e-6, "{d0} -> {d1}");
+    }
+
+    #[test]
+    fn no_node_moves_more_than_the_limit() {
+        let mut sim = Simulation::from_text(BLOCK, &[]).expect("scene");
+        distort(&mut sim, 0.45);
+        if let Some(a) = sim.ale.as_mut() {
+            a.params.iterations = 50;
+        }
+        let limit = sim.ale.as_ref().map_or(0.0, |a| a.params.limit);
+        let before: Vec<(Vec<f64>, Vec<f64>)> = sim.hierarchy.levels[0]
+            .patches
+            .iter()
+            .map(|p| (p.node.x_0.clone(), p.node.y_0.clone()))
+            .collect();
+        sim.remap_now().expect("remap");
+        let mut limited = 0;
+        for (p, (x0, y0)) in sim.hierarchy.levels[0].patches.iter().zip(&before) {
+            let ext = p.ext;
+            let s = ext.node_stride();
+            for j in 0..=ext.ny as isize {
+                for i in 0..=ext.nx as isize {
+                    let c = ext.node(i, j);
+                    let h = [c + 1, c - 1, c + s, c - s]
+                        .iter()
+                        .map(|&o| (x0[o] - x0[c]).hypot(y0[o] - y0[c]))
+                        .fold(f64::INFINITY, f64::min);
+                    let d = (p.node.x_0[c] - x0[c]).hypot(p.node.y_0[c] - y0[c]);
+                    assert!(d <= limit * h * (1.0 + 1e-12), "{d} > {limit} x {h}");
+                    limited += usize::from(d > 0.99 * limit * h);
+                }
+            }
+        }
+        assert!(limited > 0, "the limit must have bitten somewhere");
+    }
+
+    #[test]
     fn switched_off_the_mesh_stays_lagrangian_until_switched_on() {
         let mut sim = Simulation::from_text(BLOCK, &["time.t_end=1e3".into()]).expect("scene");
         for _ in 0..3 {
@@ -1192,5 +1202,75 @@ iterations = 3
                 }
             }
         }
+    }
+
+    /// One Eulerian remap of a smooth density on a row of cells whose nodes
+    /// the Lagrange step had moved by 0.3 h sin(πx): L1 error of the
+    /// remapped densities against the exact averages of f over the initial
+    /// cells.
+    fn row_error(n: usize) -> f64 {
+        // f(x) = 2 + sin(2πx) + x/2 and its antiderivative.
+        let tau = 2.0 * std::f64::consts::PI;
+        let big_f = |x: f64| 2.0 * x - (tau * x).cos() / tau + 0.25 * x * x;
+        let avg = |a: f64, c: f64| (big_f(c) - big_f(a)) / (c - a);
+        let text = include_str!("../../../inputs/verify/sod.toml");
+        let set = [
+            format!("mesh.cells=[{n},1]"),
+            "ale.enabled=true".into(),
+            "ale.mode='eulerian'".into(),
+        ];
+        let mut sim = Simulation::from_text(text, &set).expect("scene");
+        let h = 1.0 / n as f64;
+        let level = &mut sim.hierarchy.levels[0];
+        for p in &mut level.patches {
+            let ext = p.ext;
+            for j in 0..=ext.ny as isize {
+                for i in 0..=ext.nx as isize {
+                    let q = ext.node(i, j);
+                    let x = p.node.x_0[q];
+                    p.node.x_0[q] = x + 0.3 * h * (std::f64::consts::PI * x).sin();
+                }
+            }
+        }
+        level.fill_ghosts();
+        for p in &mut level.patches {
+            let ext = p.ext;
+            for i in 0..ext.nx as isize {
+                let c = ext.cell(i, 0);
+                let q = ext.cell_nodes(i, 0);
+                let pts = q.map(|k| [p.node.x_0[k], p.node.y_0[k]]);
+                let v = crate::remap::swept::measure(&pts, false);
+                let rho = avg(pts[0][0], pts[1][0]);
+                p.cell.volume_0[c] = v;
+                p.cell.density_0[c] = rho;
+                p.cell.mass[c] = rho * v;
+                p.cell.energy_0[c] = 1.0;
+            }
+        }
+        level.fill_ghosts();
+        sim.remap_now().expect("remap");
+        sim.cell_records()
+            .iter()
+            .map(|c| {
+                let a = c.i as f64 * h;
+                (c.rho - avg(a, a + h)).abs() * h
+            })
+            .sum()
+    }
+
+    #[test]
+    fn one_remap_of_a_smooth_field_is_second_order() {
+        // With the displacement a fixed fraction of the cell, one remap's
+        // error is O(h δ) = O(h²) for a first-order scheme and O(h² δ) =
+        // O(h³) for a second-order one in smooth regions (the limiter clips
+        // at the two extrema of the sine).
+        let e: Vec<f64> = [50, 100, 200].iter().map(|&n| row_error(n)).collect();
+        let p1 = (e[0] / e[1]).log2();
+        let p2 = (e[1] / e[2]).log2();
+        eprintln!("one-remap L1 errors {e:?}: orders {p1:.2}, {p2:.2}");
+        assert!(
+            p1 > 2.5 && p2 > 2.5,
+            "second order: {e:?} orders {p1:.2} {p2:.2}"
+        );
     }
 }

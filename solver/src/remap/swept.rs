@@ -1,15 +1,15 @@
 //! Edge transport volumes of the advection (paper eq. 13–15): when the mesh
 //! moves from X_old to X_new, the volume an edge sweeps is the signed
 //! quadrilateral of its old and new positions. A cell's new volume is its old
-//! volume plus its four edges' fluxes (eq. 15, see [`EdgeFluxes`] for the
-//! signs), exactly: the identity is algebraic, so it holds to round-off for
-//! any node motion.
+//! volume plus its four edges' fluxes (eq. 15), exactly: the identity is
+//! algebraic, so it holds to round-off for any node motion (tested below;
+//! [`super::ale`] takes the fluxes towards +i as the negated sweep of an
+//! edge from node (i, j) up to (i, j+1), and towards +j as the sweep of an
+//! edge from (i, j) to (i+1, j)).
 //!
 //! Planar volumes are areas (per unit depth); axisymmetric volumes are
 //! ∫ r dA per radian, computed with the exact polygon formula, additive over
 //! signed regions in the same way.
-
-use super::relax::Block;
 
 /// Signed area of the polygon (counter-clockwise positive).
 #[inline]
@@ -48,91 +48,108 @@ pub fn swept(a0: [f64; 2], b0: [f64; 2], a1: [f64; 2], b1: [f64; 2], rz: bool) -
     measure(&[a0, b0, b1, a1], rz)
 }
 
-/// Transport volumes of every edge of a block, signed positive when the edge
-/// moves towards +i (edges of constant i, between nodes (i, j) and (i, j+1);
-/// `fi`, (nx+1) × ny, index `i + j (nx + 1)`) or towards +j (edges of
-/// constant j, between (i, j) and (i+1, j); `fj`, nx × (ny+1), index
-/// `i + j nx`). A cell then changes by ΔV = F_R − F_L + F_T − F_B, and a
-/// conserved density φ by V_new φ_new = V_old φ_old + F_R φ_R − F_L φ_L +
-/// F_T φ_T − F_B φ_B with the edge values φ taken upwind of each edge's
-/// motion: eq. 14–15 with the paper's F_L, F_B counted the other way.
-pub struct EdgeFluxes {
-    /// Volumes swept by the edges of constant i.
-    pub fi: Vec<f64>,
-    /// Volumes swept by the edges of constant j.
-    pub fj: Vec<f64>,
-}
-
-/// The edge transport volumes of the motion (x0, y0) → (x1, y1).
-pub fn edge_fluxes(
-    b: Block,
-    x0: &[f64],
-    y0: &[f64],
-    x1: &[f64],
-    y1: &[f64],
-    rz: bool,
-) -> EdgeFluxes {
-    let p0 = |n: usize| [x0[n], y0[n]];
-    let p1 = |n: usize| [x1[n], y1[n]];
-    let mut fi = Vec::with_capacity((b.nx + 1) * b.ny);
-    for j in 0..b.ny {
-        for i in 0..=b.nx {
-            // Edge from (i, j) up to (i, j+1): sweeping towards +i is positive.
-            let (a, c) = (b.node(i, j), b.node(i, j + 1));
-            fi.push(-swept(p0(a), p0(c), p1(a), p1(c), rz));
-        }
-    }
-    let mut fj = Vec::with_capacity(b.nx * (b.ny + 1));
-    for j in 0..=b.ny {
-        for i in 0..b.nx {
-            // Edge from (i, j) to (i+1, j): sweeping towards +j is positive.
-            let (a, c) = (b.node(i, j), b.node(i + 1, j));
-            fj.push(swept(p0(a), p0(c), p1(a), p1(c), rz));
-        }
-    }
-    EdgeFluxes { fi, fj }
-}
-
-impl EdgeFluxes {
-    /// Flux of the constant-i edge at node column i, cell row j.
-    #[inline]
-    pub fn i_edge(&self, b: Block, i: usize, j: usize) -> f64 {
-        self.fi[i + j * (b.nx + 1)]
-    }
-
-    /// Flux of the constant-j edge at cell column i, node row j.
-    #[inline]
-    pub fn j_edge(&self, b: Block, i: usize, j: usize) -> f64 {
-        self.fj[i + j * b.nx]
-    }
-
-    /// The change of cell (i, j)'s volume by eq. 15: its left and bottom edges
-    /// moving into it (towards +i, +j) shrink it, its right and top edges
-    /// moving away grow it: ΔV = F_R − F_L + F_T − F_B with the edge fluxes
-    /// signed towards +i and +j.
-    #[inline]
-    pub fn cell_volume_change(&self, b: Block, i: usize, j: usize) -> f64 {
-        self.i_edge(b, i + 1, j) - self.i_edge(b, i, j) + self.j_edge(b, i, j + 1)
-            - self.j_edge(b, i, j)
-    }
-}
-
-/// Volume of cell (i, j) of a block.
-pub fn cell_volume(b: Block, x: &[f64], y: &[f64], i: usize, j: usize, rz: bool) -> f64 {
-    let q = [
-        b.node(i, j),
-        b.node(i + 1, j),
-        b.node(i + 1, j + 1),
-        b.node(i, j + 1),
-    ];
-    let p: Vec<[f64; 2]> = q.iter().map(|&n| [x[n], y[n]]).collect();
-    measure(&p, rz)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    /// A logically rectangular block of nodes, node (i, j) at i + j (nx + 1).
+    #[derive(Clone, Copy)]
+    struct Block {
+        nx: usize,
+        ny: usize,
+    }
+
+    impl Block {
+        fn node(&self, i: usize, j: usize) -> usize {
+            i + j * (self.nx + 1)
+        }
+
+        fn nodes(&self) -> usize {
+            (self.nx + 1) * (self.ny + 1)
+        }
+    }
+
+    /// Transport volumes of every edge of a block, signed positive when the edge
+    /// moves towards +i (edges of constant i, between nodes (i, j) and (i, j+1);
+    /// `fi`, (nx+1) × ny, index `i + j (nx + 1)`) or towards +j (edges of
+    /// constant j, between (i, j) and (i+1, j); `fj`, nx × (ny+1), index
+    /// `i + j nx`). A cell then changes by ΔV = F_R − F_L + F_T − F_B, and a
+    /// conserved density φ by V_new φ_new = V_old φ_old + F_R φ_R − F_L φ_L +
+    /// F_T φ_T − F_B φ_B with the edge values φ taken upwind of each edge's
+    /// motion: eq. 14–15 with the paper's F_L, F_B counted the other way.
+    struct EdgeFluxes {
+        /// Volumes swept by the edges of constant i.
+        fi: Vec<f64>,
+        /// Volumes swept by the edges of constant j.
+        fj: Vec<f64>,
+    }
+
+    /// The edge transport volumes of the motion (x0, y0) → (x1, y1).
+    fn edge_fluxes(
+        b: Block,
+        x0: &[f64],
+        y0: &[f64],
+        x1: &[f64],
+        y1: &[f64],
+        rz: bool,
+    ) -> EdgeFluxes {
+        let p0 = |n: usize| [x0[n], y0[n]];
+        let p1 = |n: usize| [x1[n], y1[n]];
+        let mut fi = Vec::with_capacity((b.nx + 1) * b.ny);
+        for j in 0..b.ny {
+            for i in 0..=b.nx {
+                // Edge from (i, j) up to (i, j+1): sweeping towards +i is positive.
+                let (a, c) = (b.node(i, j), b.node(i, j + 1));
+                fi.push(-swept(p0(a), p0(c), p1(a), p1(c), rz));
+            }
+        }
+        let mut fj = Vec::with_capacity(b.nx * (b.ny + 1));
+        for j in 0..=b.ny {
+            for i in 0..b.nx {
+                // Edge from (i, j) to (i+1, j): sweeping towards +j is positive.
+                let (a, c) = (b.node(i, j), b.node(i + 1, j));
+                fj.push(swept(p0(a), p0(c), p1(a), p1(c), rz));
+            }
+        }
+        EdgeFluxes { fi, fj }
+    }
+
+    impl EdgeFluxes {
+        /// Flux of the constant-i edge at node column i, cell row j.
+        #[inline]
+        fn i_edge(&self, b: Block, i: usize, j: usize) -> f64 {
+            self.fi[i + j * (b.nx + 1)]
+        }
+
+        /// Flux of the constant-j edge at cell column i, node row j.
+        #[inline]
+        fn j_edge(&self, b: Block, i: usize, j: usize) -> f64 {
+            self.fj[i + j * b.nx]
+        }
+
+        /// The change of cell (i, j)'s volume by eq. 15: its left and bottom edges
+        /// moving into it (towards +i, +j) shrink it, its right and top edges
+        /// moving away grow it: ΔV = F_R − F_L + F_T − F_B with the edge fluxes
+        /// signed towards +i and +j.
+        #[inline]
+        fn cell_volume_change(&self, b: Block, i: usize, j: usize) -> f64 {
+            self.i_edge(b, i + 1, j) - self.i_edge(b, i, j) + self.j_edge(b, i, j + 1)
+                - self.j_edge(b, i, j)
+        }
+    }
+
+    /// Volume of cell (i, j) of a block.
+    fn cell_volume(b: Block, x: &[f64], y: &[f64], i: usize, j: usize, rz: bool) -> f64 {
+        let q = [
+            b.node(i, j),
+            b.node(i + 1, j),
+            b.node(i + 1, j + 1),
+            b.node(i, j + 1),
+        ];
+        let p: Vec<[f64; 2]> = q.iter().map(|&n| [x[n], y[n]]).collect();
+        measure(&p, rz)
+    }
 
     fn grid(nx: usize, ny: usize, x0: f64) -> (Block, Vec<f64>, Vec<f64>) {
         let b = Block { nx, ny };
