@@ -968,15 +968,14 @@ mod tests {
     #[test]
     fn snapshots_count_failed_cells_when_the_scene_can_fail() {
         const STRIP: &str = include_str!("../../inputs/verify/tension_strip.toml");
-        let (h, mut srx, join) = spawn(STRIP, &["time.t_end=32.0"], false);
-        let end = wait_for(&mut srx, |s| s.failed_cells.is_some_and(|n| n > 0));
-        assert_eq!(
-            end.failed_cells.map(|n| n % 2),
-            Some(0),
-            "the band fails by columns of cells"
-        );
-        let _ = h.request(Command::Quit);
-        join.join().expect("solver thread");
+        // Run to the end: the last snapshot counts the weak band's 8 cells
+        // (tests/tests/verify_failure.rs), none before the first failure.
+        let (_h, mut srx, join) = spawn(STRIP, &[], false);
+        let first = wait_for(&mut srx, |s| s.failed_cells.is_some());
+        assert!(first.t < 29.0 && first.failed_cells == Some(0), "{first:?}");
+        let (end, _, _) = join.join().expect("solver thread");
+        assert_eq!(end, LoopEnd::Completed);
+        assert_eq!(srx.borrow().failed_cells, Some(8));
         let (h, mut srx, join) = spawn(SOD, &[], true);
         let s = wait_for(&mut srx, |s| s.status == RunStatus::Paused);
         assert_eq!(s.failed_cells, None);

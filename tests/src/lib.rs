@@ -50,6 +50,24 @@ pub fn run(rel: &str, overrides: &[&str]) -> Simulation {
     sim
 }
 
+/// Assert a run's audits: its mass against the initial mass plus what came
+/// in through open faces, within `mass_tol` relative, and the energy audit's
+/// relative error below `energy_tol`.
+pub fn assert_audits(sim: &mut Simulation, what: &str, mass_tol: f64, energy_tol: f64) {
+    let (m0, m1) = sim.masses();
+    let inflow = sim.mass_inflow();
+    assert!(
+        ((m1 - m0 - inflow) / m0).abs() < mass_tol,
+        "{what}: mass {m0} -> {m1}, {inflow} in through open faces"
+    );
+    let a = sim.audit_energy();
+    assert!(
+        a.relative_error < energy_tol,
+        "{what}: energy error {}",
+        a.relative_error
+    );
+}
+
 /// Least-squares slope of log(err) against log(h): the observed order.
 pub fn observed_order(h: &[f64], err: &[f64]) -> f64 {
     let n = h.len() as f64;

@@ -17,7 +17,7 @@
 
 use spall_tests::exact::riemann::{Primitive, RiemannSolution};
 use spall_tests::exact::sedov::Sedov;
-use spall_tests::{build, observed_order, run, run_with};
+use spall_tests::{assert_audits, build, observed_order, run, run_with};
 
 const EULERIAN: [&str; 2] = ["ale.enabled=true", "ale.mode=\"eulerian\""];
 
@@ -26,18 +26,7 @@ fn with<'a>(base: &[&'a str], more: &[&'a str]) -> Vec<&'a str> {
 }
 
 fn audit_ok(sim: &mut spall_solver::Simulation, what: &str) {
-    let (m0, m1) = sim.masses();
-    let inflow = sim.mass_inflow();
-    assert!(
-        ((m1 - m0 - inflow) / m0).abs() < 1e-12,
-        "{what}: mass {m0} -> {m1}, {inflow} in through open faces"
-    );
-    let audit = sim.audit_energy();
-    assert!(
-        audit.relative_error < 1e-12,
-        "{what}: energy error {}",
-        audit.relative_error
-    );
+    assert_audits(sim, what, 1e-12, 1e-12);
 }
 
 #[test]

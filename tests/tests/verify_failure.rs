@@ -34,14 +34,7 @@ fn failed_cells(sim: &Simulation) -> Vec<f64> {
 }
 
 fn audit_ok(sim: &mut Simulation, what: &str) {
-    let (m0, m1) = sim.masses();
-    assert!(((m1 - m0) / m0).abs() < 1e-13, "{what}: mass {m0} -> {m1}");
-    let a = sim.audit_energy();
-    assert!(
-        a.relative_error < 1e-10,
-        "{what}: energy {}",
-        a.relative_error
-    );
+    spall_tests::assert_audits(sim, what, 1e-13, 1e-10);
 }
 
 #[test]

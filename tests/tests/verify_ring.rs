@@ -45,12 +45,7 @@ fn ring(overrides: &[&str], nr: i64) -> Ring {
         }
     })
     .expect("the ring runs to the end");
-    let audit = sim.audit_energy();
-    assert!(
-        audit.relative_error < 1e-10,
-        "energy {}",
-        audit.relative_error
-    );
+    spall_tests::assert_audits(&mut sim, "ring", 1e-13, 1e-10);
     let (radius, v, eps_p) = at_failure.expect("the ring fails");
     Ring {
         t_fail: sim.first_failure_time().expect("failure"),
