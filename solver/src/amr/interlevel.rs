@@ -386,28 +386,24 @@ fn refine_cell(
         let sxx = slope(&s.stress_xx_0);
         let syy = slope(&s.stress_yy_0);
         let sxy = slope(&s.stress_xy_0);
-        let mut sep = slope(&s.eps_p_0);
+        // Positivity of εp and damage: shrink the slope until the lowest
+        // sub-cell value is ≥ 0.
+        let positive = |value: f64, sl: [f64; 2]| {
+            let mut lowest = 0.0f64;
+            for q in 0..n {
+                lowest = lowest.min(sl[0] * (off[q][0] - mv[0]) + sl[1] * (off[q][1] - mv[1]));
+            }
+            if value + lowest < 0.0 && lowest < 0.0 {
+                let f = (value / -lowest).clamp(0.0, 1.0);
+                [sl[0] * f, sl[1] * f]
+            } else {
+                sl
+            }
+        };
         let ep = s.eps_p_0[cc];
-        // Positivity of εp: shrink the slope until the lowest sub-cell value is ≥ 0.
-        let mut lowest = 0.0f64;
-        for q in 0..n {
-            lowest = lowest.min(sep[0] * (off[q][0] - mv[0]) + sep[1] * (off[q][1] - mv[1]));
-        }
-        if ep + lowest < 0.0 && lowest < 0.0 {
-            let f = (ep / -lowest).clamp(0.0, 1.0);
-            sep = [sep[0] * f, sep[1] * f];
-        }
-        // Damage the same way (by volume, kept non-negative).
-        let mut sd = slope(&s.damage_0);
+        let sep = positive(ep, slope(&s.eps_p_0));
         let dc = s.damage_0[cc];
-        let mut lowest = 0.0f64;
-        for q in 0..n {
-            lowest = lowest.min(sd[0] * (off[q][0] - mv[0]) + sd[1] * (off[q][1] - mv[1]));
-        }
-        if dc + lowest < 0.0 && lowest < 0.0 {
-            let f = (dc / -lowest).clamp(0.0, 1.0);
-            sd = [sd[0] * f, sd[1] * f];
-        }
+        let sd = positive(dc, slope(&s.damage_0));
         (
             [
                 s.stress_xx_0[cc],

@@ -86,6 +86,16 @@ impl StrengthModel {
         }
     }
 
+    /// Flow stress Y at `eps_p` and homologous temperature `t_star` at the
+    /// reference strain rate (for states set outside the stress update, which
+    /// know no strain rate: the remap's return to the yield surface).
+    pub fn quasi_static_flow_stress(&self, eps_p: f64, t_star: f64) -> f64 {
+        match self {
+            StrengthModel::JohnsonCook(m) => m.flow(eps_p, 0.0, t_star).0,
+            _ => self.hardening(eps_p),
+        }
+    }
+
     /// Whether the model carries deviatoric stress.
     pub fn has_stress(&self) -> bool {
         !matches!(self, StrengthModel::Fluid)

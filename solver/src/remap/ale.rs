@@ -41,7 +41,7 @@ use super::swept::swept;
 use crate::amr::ghost::{FaceFill, Slot, exchange};
 use crate::amr::level::Level;
 use crate::lagrange::cells::{CellFault, Fault};
-use crate::material::Material;
+use crate::material::{Deviator, Material};
 use crate::mesh::ibox::Domain;
 use crate::mesh::patch::{Along, Drive, Patch};
 use rayon::prelude::*;
@@ -868,17 +868,19 @@ fn finish(p: &mut Patch, materials: &[Material], params: &AleParams, rz: bool) -
                 s.hardening_0[c] = h;
                 if m.strength.has_stress() && h.is_finite() {
                     let t_star = m.thermal.map_or(0.0, |t| t.t_star(e));
-                    let y = h * factor(m, t_star);
-                    let (sxx, syy, sxy) = (s.stress_xx_0[c], s.stress_yy_0[c], s.stress_xy_0[c]);
-                    let szz = -(sxx + syy);
-                    let j2x2 = sxx * sxx + syy * syy + szz * szz + 2.0 * sxy * sxy;
-                    let lim = 2.0 / 3.0 * y * y;
-                    if j2x2 > lim && j2x2 > 0.0 {
+                    let y = m.strength.quasi_static_flow_stress(eps, t_star);
+                    let dev = Deviator {
+                        xx: s.stress_xx_0[c],
+                        yy: s.stress_yy_0[c],
+                        xy: s.stress_xy_0[c],
+                    };
+                    let (two_j, lim) = (dev.contract(), 2.0 / 3.0 * y * y);
+                    if two_j > lim && two_j > 0.0 {
                         // Paper step 4 / eq. 8: scale back to the yield surface.
-                        let k = (lim / j2x2).sqrt();
-                        s.stress_xx_0[c] = k * sxx;
-                        s.stress_yy_0[c] = k * syy;
-                        s.stress_xy_0[c] = k * sxy;
+                        let back = dev.scaled((lim / two_j).sqrt());
+                        s.stress_xx_0[c] = back.xx;
+                        s.stress_yy_0[c] = back.yy;
+                        s.stress_xy_0[c] = back.xy;
                     }
                 }
             }
@@ -899,16 +901,6 @@ fn finish(p: &mut Patch, materials: &[Material], params: &AleParams, rz: bool) -
         }
     }
     fault
-}
-
-/// The rate-and-temperature factor of a material's flow stress at the
-/// reference rate (the remap knows no strain rate).
-fn factor(m: &Material, t_star: f64) -> f64 {
-    use crate::material::{FlowStress, StrengthModel};
-    match &m.strength {
-        StrengthModel::JohnsonCook(jc) => jc.factor(0.0, t_star),
-        _ => 1.0,
-    }
 }
 
 #[cfg(test)]
