@@ -716,9 +716,10 @@ impl Simulation {
         diagnostics::maxima(&self.hierarchy.levels, self.hierarchy.ratio)
     }
 
-    /// Failed leaf cells (D ≥ 1, eq. 11).
+    /// Failed leaf cells (D ≥ 1, eq. 11); [`Simulation::maxima`] has the
+    /// same count with the field maxima.
     pub fn failed_cells(&self) -> u64 {
-        diagnostics::failed_cells(&self.hierarchy.levels, self.hierarchy.ratio)
+        self.maxima().failed_cells
     }
 
     /// Connected bodies of unfailed cells (face neighbours, across patches

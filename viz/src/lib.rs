@@ -146,7 +146,7 @@ impl HistoryRow {
             boundary_work: audit.boundary_work,
             max_eps_p: max.eps_p,
             max_damage: max.damage,
-            failed_cells: sim.failed_cells(),
+            failed_cells: max.failed_cells,
             cells: h.num_cells() as u64,
             patches: h.patches_per_level().iter().sum::<usize>() as u64,
             probes: sim.probe_values(),
@@ -487,7 +487,7 @@ impl Summary {
                 density: max.density,
             },
             failure: FailureSummary {
-                failed_cells: sim.failed_cells(),
+                failed_cells: max.failed_cells,
                 first_failure_time: sim.first_failure_time(),
                 fragments: sim.fragments(),
             },

@@ -36,6 +36,8 @@ pub struct Maxima {
     pub pressure: f64,
     /// Density.
     pub density: f64,
+    /// Failed leaf cells (D ≥ 1, eq. 11), counted in the same pass.
+    pub failed_cells: u64,
 }
 
 /// Whether cell `g` of level `l` is a leaf (no finer level covers it).
@@ -93,6 +95,7 @@ pub fn maxima(levels: &[Level], r: i64) -> Maxima {
         damage: 0.0,
         pressure: f64::NEG_INFINITY,
         density: 0.0,
+        failed_cells: 0,
     };
     for_each_leaf(levels, r, |_, p, i, j| {
         let c = p.ext.cell(i, j);
@@ -101,6 +104,7 @@ pub fn maxima(levels: &[Level], r: i64) -> Maxima {
         if let Some(s) = &p.cell.strength {
             m.eps_p = m.eps_p.max(s.eps_p_0[c]);
             m.damage = m.damage.max(s.damage_0[c]);
+            m.failed_cells += u64::from(crate::material::failure::failed(s.damage_0[c]));
         }
     });
     m
@@ -110,18 +114,6 @@ pub fn maxima(levels: &[Level], r: i64) -> Maxima {
 #[inline]
 fn damage_of(p: &Patch, c: usize) -> f64 {
     p.cell.strength.as_ref().map_or(0.0, |s| s.damage_0[c])
-}
-
-/// Number of failed leaf cells (D ≥ 1, eq. 11).
-pub fn failed_cells(levels: &[Level], r: i64) -> u64 {
-    let mut n = 0;
-    for_each_leaf(levels, r, |_, p, i, j| {
-        n += u64::from(crate::material::failure::failed(damage_of(
-            p,
-            p.ext.cell(i, j),
-        )));
-    });
-    n
 }
 
 /// Connected bodies of `solid` cells on an `nx` × `ny` grid (row by row),
