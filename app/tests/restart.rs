@@ -62,6 +62,7 @@ fn check_restart(name: &str, set: &[&str]) {
     assert_eq!(s["cycles"], w["cycles"]);
     assert_eq!(s["zone_cycles"], w["zone_cycles"]);
     assert_eq!(s["energy"], w["energy"]);
+    assert_eq!(s["coarsening"], w["coarsening"]);
     // It really continued: a run from t = 0 would end identical too, but its
     // history would start at cycle 0, not at the checkpoint's cycle.
     let cycle: u64 = cps[0]
@@ -80,6 +81,13 @@ fn check_restart(name: &str, set: &[&str]) {
 #[test]
 fn a_restarted_amr_run_ends_bit_identical() {
     check_restart("amr", &[]);
+}
+
+#[test]
+fn a_restarted_amr_run_with_the_coarsening_remap_ends_bit_identical() {
+    // The remap alternates its sweep order with the cycle and the fine
+    // levels go on from the remapped state (three ghost layers).
+    check_restart("amr-remap", &["amr.coarsen=\"remap\""]);
 }
 
 #[test]

@@ -14,7 +14,7 @@ use crate::scene::Scene;
 use crate::simulation::Simulation;
 
 /// Version of the layout (bumped when a field is added or changes meaning).
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 /// Node arrays of a patch, in [`PatchData::node`] order.
 pub const NODE_ARRAYS: [&str; 6] = ["x", "y", "u", "v", "mass", "inv_mass"];
@@ -115,8 +115,11 @@ pub struct RunState {
     pub ale: Option<AleTally>,
     /// When the first cell failed, if one has.
     pub first_failure: Option<f64>,
+    /// What the coarsening remaps did so far.
+    pub coarsening: crate::amr::integrate::CoarseningTally,
 }
 
+pub use crate::amr::integrate::CoarseningTally;
 pub use crate::simulation::AleTally;
 
 fn capture(p: &Patch) -> PatchData {
@@ -297,6 +300,7 @@ impl Simulation {
                 .collect(),
             ale: self.ale.as_ref().map(|a| a.tally),
             first_failure: self.first_failure,
+            coarsening: self.coarsening,
         }
     }
 
@@ -431,6 +435,7 @@ impl Simulation {
         sim.amr.indicators = indicators;
         sim.amr.enabled = state.regridding;
         sim.first_failure = state.first_failure;
+        sim.coarsening = state.coarsening;
         if let (Some(a), Some(t)) = (sim.ale.as_mut(), state.ale) {
             a.tally = t;
         }

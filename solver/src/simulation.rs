@@ -22,6 +22,7 @@ use crate::mesh::patch::PatchState;
 use crate::parallel::{Comm, Serial};
 use crate::remap::ale::AleParams;
 use crate::scene::build::Boundaries;
+use crate::scene::schema::Coarsening;
 use crate::scene::schema::{After, Geometry};
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -201,6 +202,8 @@ pub struct Simulation {
     pub(crate) ale: Option<AleRun>,
     /// Time of the step at whose end the first cell had failed (eq. 11).
     pub(crate) first_failure: Option<f64>,
+    /// What the coarsening remaps of the synchronisations did.
+    pub(crate) coarsening: crate::amr::integrate::CoarseningTally,
 }
 
 /// The ALE settings of a run and what its remaps did.
@@ -328,6 +331,13 @@ impl Simulation {
                 },
                 ratio: self.hierarchy.ratio,
                 subcycle: self.amr.subcycle,
+                coarsen_remap: self.amr.coarsen == Coarsening::Remap,
+                // A regrid follows this step: the coarse cells it uncovers
+                // must hold exactly the fine solution's content.
+                coarsen_remap_at_end: self.amr.coarsen == Coarsening::BeforeRegrid
+                    && self.amr.enabled
+                    && (self.cycle + 1).is_multiple_of(self.amr.regrid_interval),
+                parity: self.cycle % 2 == 1,
             };
             match advance(
                 &mut self.hierarchy.levels,
@@ -336,6 +346,7 @@ impl Simulation {
                 dt,
                 &ctx,
                 &mut self.drive,
+                true,
             ) {
                 Ok(o) => break o,
                 Err(f) => {
@@ -368,6 +379,7 @@ impl Simulation {
         self.zone_cycles += outcome.zone_cycles;
         self.dt_limit = (outcome.limit.0, outcome.limit.1, outcome.limit.2);
         self.timers.interlevel += outcome.interlevel;
+        self.coarsening.add(&outcome.coarsening);
         let limit = self.comm.min(outcome.stable);
         self.dt_stable = limit;
         self.dt_next = self.next_step(limit, dt);
@@ -510,6 +522,12 @@ impl Simulation {
                     .into(),
             )),
         }
+    }
+
+    /// What the intermediate remaps of the AMR synchronisations (paper
+    /// §4.2) have done.
+    pub fn coarsening(&self) -> &crate::amr::integrate::CoarseningTally {
+        &self.coarsening
     }
 
     /// What the ALE remaps have done, when the scene remaps.

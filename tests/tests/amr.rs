@@ -15,6 +15,7 @@ struct Impact {
     energy_error: f64,
     mass_error: f64,
     zone_cycles: u64,
+    cycles: u64,
 }
 
 fn impact(overrides: &[&str]) -> Impact {
@@ -28,6 +29,7 @@ fn impact(overrides: &[&str]) -> Impact {
         energy_error: sim.audit_energy().relative_error,
         mass_error: ((m - m0) / m0).abs(),
         zone_cycles: sim.zone_cycles(),
+        cycles: sim.cycle(),
     }
 }
 
@@ -116,21 +118,70 @@ fn a_finer_hierarchy_matches_its_uniform_mesh_too() {
 
 #[test]
 fn regridding_every_step_keeps_mass_exact_and_levels_nested() {
-    let mut sim = build(
+    // With the volume defect and with the paper's remap before every
+    // coarsening (the fine level then goes on from the remapped state, so a
+    // regrid finds the same mass in a coarse cell as in its fine cells).
+    for coarsen in ["defect", "remap"] {
+        let mut sim = build(
+            "paper/impact_2d.toml",
+            &[
+                "amr.regrid_interval=1",
+                "time.t_end=12.0",
+                &format!("amr.coarsen=\"{coarsen}\""),
+            ],
+        );
+        let mut worst = 0.0_f64;
+        let mut levels_seen = 0;
+        run_with(&mut sim, |s| {
+            let (m0, m) = s.masses();
+            worst = worst.max(((m - m0) / m0).abs());
+            levels_seen = levels_seen.max(s.hierarchy().levels.len());
+            assert_properly_nested(s.hierarchy());
+        })
+        .expect("impact runs");
+        assert_eq!(levels_seen, 3, "the hierarchy must reach three levels");
+        assert!(
+            worst < 1e-13,
+            "{coarsen}: mass drifted by {worst:e} under regridding"
+        );
+        let remaps = sim.coarsening().remaps;
+        assert_eq!(remaps > 0, coarsen == "remap", "{coarsen}: {remaps} remaps");
+    }
+}
+
+/// The paper's coarsening (§4.2: the fine solution remapped onto the fine
+/// mesh interpolated from the coarse cells before eq. 21) at every
+/// synchronisation and before regrids only, against the uniform finest mesh;
+/// and on the 8x24 base, whose fine levels have several patches (their
+/// shared nodes must agree, or the remap moves mass between them).
+#[test]
+fn the_papers_coarsening_remap_matches_the_uniform_mesh_too() {
+    let uniform = impact(&["mesh.cells=[36,108]", "amr.max_levels=1"]);
+    for coarsen in ["remap", "before_regrid"] {
+        let set = format!("amr.coarsen=\"{coarsen}\"");
+        let amr = impact(&[&set]);
+        println!(
+            "{coarsen}: eps_p {:.4} tip {:.4} energy {:.2e} (uniform {:.4} {:.4})",
+            amr.eps_p, amr.tip, amr.energy_error, uniform.eps_p, uniform.tip
+        );
+        assert!((amr.eps_p - uniform.eps_p).abs() < 0.03 * uniform.eps_p);
+        assert!((amr.tip - uniform.tip).abs() < 0.01 * uniform.tip);
+        assert!(amr.energy_error < 5e-3, "energy error {}", amr.energy_error);
+        assert!(amr.mass_error < 1e-12, "mass error {:e}", amr.mass_error);
+    }
+    let mut sim = run(
         "paper/impact_2d.toml",
-        &["amr.regrid_interval=1", "time.t_end=12.0"],
+        &["mesh.cells=[8,24]", "amr.coarsen=\"remap\""],
     );
-    let mut worst = 0.0_f64;
-    let mut levels_seen = 0;
-    run_with(&mut sim, |s| {
-        let (m0, m) = s.masses();
-        worst = worst.max(((m - m0) / m0).abs());
-        levels_seen = levels_seen.max(s.hierarchy().levels.len());
-        assert_properly_nested(s.hierarchy());
-    })
-    .expect("impact runs");
-    assert_eq!(levels_seen, 3, "the hierarchy must reach three levels");
-    assert!(worst < 1e-13, "mass drifted by {worst:e} under regridding");
+    let (m0, m) = sim.masses();
+    assert!(
+        ((m - m0) / m0).abs() < 1e-12,
+        "8x24: mass error {:e}",
+        (m - m0) / m0
+    );
+    assert!(sim.audit_energy().relative_error < 5e-3);
+    let c = sim.coarsening();
+    assert!(c.remaps > 1000 && c.unreached == 0, "{c:?}");
 }
 
 #[test]
@@ -143,8 +194,14 @@ fn subcycled_and_global_steps_agree() {
     );
     assert!((sub.eps_p - glob.eps_p).abs() < 0.03 * glob.eps_p);
     assert!((sub.tip - glob.tip).abs() < 2e-3 * glob.tip);
-    // Global stepping updates every level at the finest step.
-    assert!(glob.zone_cycles > sub.zone_cycles);
+    // Global stepping takes every level at the finest step: r^2 = 9 times
+    // as many base steps, give or take the hierarchy's evolution.
+    assert!(
+        glob.cycles > 6 * sub.cycles,
+        "{} vs {}",
+        glob.cycles,
+        sub.cycles
+    );
     for r in [&sub, &glob] {
         assert!(r.energy_error < 1e-2 && r.mass_error < 1e-12);
     }

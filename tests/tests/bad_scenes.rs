@@ -22,6 +22,11 @@ const CASES: &[(&[&str], &str, &str)] = &[
     (&["time.dt_growth=0.5"], "time.dt_growth", "[1, 10]"),
     (&["time.t_end=\"1 m/s\""], "time.t_end", "time"),
     (&["time.cfll=0.3"], "time.cfll", "did you mean `cfl`"),
+    (
+        &["amr.coarsen=\"bogus\""],
+        "amr.coarsen",
+        "remap, before_regrid, defect",
+    ),
     (&["material.0.rho0=0"], "material[0].rho0", "> 0"),
     (
         &["material.0.rho0=\"2 GPa\""],

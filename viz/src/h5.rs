@@ -18,8 +18,8 @@
 use crate::{VizError, atomic};
 use hdf5::types::VarLenUnicode;
 use spall_solver::checkpoint::{
-    AleTally, CELL_ARRAYS, FORMAT_VERSION, IndicatorState, LevelState, NODE_ARRAYS, PatchData,
-    RunState, STRENGTH_ARRAYS,
+    AleTally, CELL_ARRAYS, CoarseningTally, FORMAT_VERSION, IndicatorState, LevelState,
+    NODE_ARRAYS, PatchData, RunState, STRENGTH_ARRAYS,
 };
 use spall_solver::diagnostics::CellRecord;
 use spall_solver::mesh::ibox::IBox;
@@ -199,6 +199,12 @@ pub fn write_checkpoint(path: &Path, state: &RunState, scene_toml: &str) -> Resu
         if let Some(a) = state.ale {
             w.data(&f, "ale", &[AleTally::LEN], &a.to_values())?;
         }
+        w.data(
+            &f,
+            "coarsening",
+            &[CoarseningTally::LEN],
+            &state.coarsening.to_values(),
+        )?;
         let ind = f
             .create_group("indicators")
             .map_err(|e| h5err(tmp, format!("group indicators: {e}")))?;
@@ -367,6 +373,19 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, VizError> {
             })?)
         } else {
             None
+        },
+        coarsening: {
+            let v: Vec<f64> = r.data(&f, "coarsening")?;
+            CoarseningTally::from_values(&v).ok_or_else(|| {
+                h5err(
+                    path,
+                    format!(
+                        "coarsening: {} values, expected {}",
+                        v.len(),
+                        CoarseningTally::LEN
+                    ),
+                )
+            })?
         },
     };
     Ok(Checkpoint {

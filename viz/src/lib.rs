@@ -296,6 +296,10 @@ pub struct Summary {
     pub retries: u64,
     /// What the ALE relaxation and remap did (null without ALE).
     pub ale: Option<AleSummary>,
+    /// What the intermediate remaps of the AMR synchronisations did
+    /// (`"remaps"`, `"unreached"`, `"cell_updates"`, `"kinetic_dissipated"`;
+    /// null on a single level).
+    pub coarsening: Option<spall_solver::amr::integrate::CoarseningTally>,
 }
 
 /// ALE tallies: `"mode"` and every field of [`AleTally`] (`"advection"`,
@@ -506,6 +510,7 @@ impl Summary {
                 },
                 tally: *a,
             }),
+            coarsening: sim.adaptive().then(|| *sim.coarsening()),
         }
     }
 

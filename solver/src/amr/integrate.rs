@@ -18,6 +18,7 @@ use super::level::Level;
 use crate::lagrange::timestep::DtLimit;
 use crate::lagrange::{StepFailure, StepParams, advance_level, commit_level};
 use crate::material::Material;
+use crate::remap::ale::remap_for_coarsening;
 use crate::simulation::VelocityTable;
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
@@ -34,6 +35,15 @@ pub struct HierarchyContext<'a> {
     pub ratio: i64,
     /// Subcycle finer levels.
     pub subcycle: bool,
+    /// Remap the fine solution onto the mesh interpolated from the coarse
+    /// cells before coarsening (paper §4.2) at every synchronisation...
+    pub coarsen_remap: bool,
+    /// ... or at those that end the base step; the others coarsen with the
+    /// volume defect.
+    pub coarsen_remap_at_end: bool,
+    /// Which direction the coarsening remaps sweep first (alternates from
+    /// step to step).
+    pub parity: bool,
 }
 
 /// What a hierarchy step produced.
@@ -53,6 +63,58 @@ pub struct HierarchyOutcome {
     pub zone_cycles: u64,
     /// Time spent on interlevel transfers.
     pub interlevel: Duration,
+    /// The intermediate remaps of the synchronisations.
+    pub coarsening: CoarseningTally,
+}
+
+/// What the coarsening remaps of a step (or a run) did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct CoarseningTally {
+    /// Synchronisations that remapped the fine solution.
+    pub remaps: u64,
+    /// Of those, the ones whose nodes did not all reach the interpolated
+    /// mesh within the passes (a volume defect remains where they stopped).
+    pub unreached: u64,
+    /// Fine cells remapped (cells × passes).
+    pub cell_updates: u64,
+    /// Kinetic energy the momentum remaps dissipated (returned to the
+    /// cells' internal energy).
+    pub kinetic_dissipated: f64,
+}
+
+impl CoarseningTally {
+    /// Number of values in [`CoarseningTally::to_values`].
+    pub const LEN: usize = 4;
+
+    /// The tally as numbers (exact in f64 below 2^53), for a checkpoint.
+    pub fn to_values(&self) -> [f64; Self::LEN] {
+        [
+            self.remaps as f64,
+            self.unreached as f64,
+            self.cell_updates as f64,
+            self.kinetic_dissipated,
+        ]
+    }
+
+    /// The tally back from [`CoarseningTally::to_values`]; `None` for
+    /// another length.
+    pub fn from_values(v: &[f64]) -> Option<Self> {
+        let v: &[f64; Self::LEN] = v.try_into().ok()?;
+        Some(Self {
+            remaps: v[0] as u64,
+            unreached: v[1] as u64,
+            cell_updates: v[2] as u64,
+            kinetic_dissipated: v[3],
+        })
+    }
+
+    /// Add another tally.
+    pub fn add(&mut self, o: &Self) {
+        self.remaps += o.remaps;
+        self.unreached += o.unreached;
+        self.cell_updates += o.cell_updates;
+        self.kinetic_dissipated += o.kinetic_dissipated;
+    }
 }
 
 /// A failed hierarchy step: the level, its failure, and the time it reached.
@@ -69,6 +131,7 @@ pub struct HierarchyFailure {
 /// Advance level `l` (and every finer level) from `t` by `dt`. `drive` is
 /// scratch for the velocity-table values. On failure the levels hold a mix of
 /// times: the caller restores its copy.
+/// `at_end`: this advance ends when the base step does.
 pub fn advance(
     levels: &mut [Level],
     l: usize,
@@ -76,6 +139,7 @@ pub fn advance(
     dt: f64,
     ctx: &HierarchyContext<'_>,
     drive: &mut [Option<f64>],
+    at_end: bool,
 ) -> Result<HierarchyOutcome, HierarchyFailure> {
     for (d, tab) in drive.iter_mut().zip(ctx.tables) {
         *d = tab.value(t + dt);
@@ -96,6 +160,7 @@ pub fn advance(
         limit: (o.dt_limit, l, o.dt_patch),
         zone_cycles: levels[l].num_cells() as u64,
         interlevel: Duration::ZERO,
+        coarsening: CoarseningTally::default(),
     };
     if l + 1 >= levels.len() {
         return Ok(out);
@@ -116,11 +181,13 @@ pub fn advance(
             });
         }
         out.interlevel += started.elapsed();
-        let fo = advance(levels, l + 1, t + k as f64 * dtf, dtf, ctx, drive)?;
+        let last = at_end && k + 1 == n;
+        let fo = advance(levels, l + 1, t + k as f64 * dtf, dtf, ctx, drive, last)?;
         out.interface_work += fo.interface_work;
         out.boundary_work += fo.boundary_work;
         out.zone_cycles += fo.zone_cycles;
         out.interlevel += fo.interlevel;
+        out.coarsening.add(&fo.coarsening);
         let scaled = fo.stable * n as f64;
         if scaled < out.stable {
             out.stable = scaled;
@@ -132,13 +199,45 @@ pub fn advance(
     let rz = ctx.base.axisymmetric;
     {
         let (c, f) = levels.split_at_mut(l + 1);
+        let (fine, finer) = f.split_at_mut(1);
+        let fine = &mut fine[0];
         for (d, tab) in drive.iter_mut().zip(ctx.tables) {
             *d = tab.value(t + dt);
         }
-        reflux(&mut f[0], r, dt, drive, &mut c[l]);
-        coarsen_level(&f[0], r, ctx.materials, rz, &mut c[l]);
+        reflux(fine, r, dt, drive, &mut c[l]);
+        // Paper §4.2: the fine solution moves onto the fine mesh interpolated
+        // from the coarse cells, whose volumes it then tiles exactly.
+        if ctx.coarsen_remap || (ctx.coarsen_remap_at_end && at_end) {
+            let under: Vec<_> = finer
+                .first()
+                .map(|lv| lv.boxes().iter().map(|b| b.coarsen(r)).collect())
+                .unwrap_or_default();
+            let tally = &mut out.coarsening;
+            match remap_for_coarsening(fine, &under, r, ctx.materials, rz, ctx.parity) {
+                Ok(Some(o)) => {
+                    tally.remaps += 1;
+                    tally.unreached += u64::from(!o.reached);
+                    tally.cell_updates += o.cell_updates;
+                    tally.kinetic_dissipated += o.kinetic_dissipated;
+                }
+                Ok(None) => {}
+                // A cell would invert: the step is redone with a smaller
+                // Δt, like a failed Lagrange step.
+                Err(e) => {
+                    return Err(HierarchyFailure {
+                        level: l + 1,
+                        failure: StepFailure {
+                            patch: e.patch,
+                            fault: e.fault,
+                        },
+                        t: t + dt,
+                    });
+                }
+            }
+        }
+        coarsen_level(fine, r, ctx.materials, rz, &mut c[l]);
         c[l].fill_step_ghosts();
-        f[0].fill_step_ghosts();
+        fine.fill_step_ghosts();
     }
     out.interlevel += started.elapsed();
     Ok(out)

@@ -932,7 +932,6 @@ mod tests {
     use super::*;
     use crate::amr::ghost::FaceFill;
     use crate::amr::regrid::{RegridContext, build_fine_level};
-    use crate::lagrange::accelerate::nodal_mass;
     use crate::material::{EosModel, IdealGas, Material, PowerLaw, StrengthModel};
     use crate::mesh::ibox::Domain;
     use crate::scene::build::Boundaries;
@@ -965,12 +964,17 @@ mod tests {
     /// A 12x10 coarse level on a smoothly distorted mesh with fields given by
     /// `f(x, y)` = (rho, e, u, v, eps_p, s_xx), split into four patches.
     fn coarse(f: impl Fn(f64, f64) -> [f64; 6]) -> Level {
+        coarse_with_ghosts(f, 2)
+    }
+
+    /// [`coarse`] with `ng` ghost layers (3 for the remap of coarsening).
+    fn coarse_with_ghosts(f: impl Fn(f64, f64) -> [f64; 6], ng: usize) -> Level {
         let domain = Domain {
             cells: IBox::new([0, 0], [11, 9]),
             periodic: [false, false],
         };
         let boxes = domain.cells.chop([6, 5]);
-        let mut l = Level::new(0, domain, [FaceFill::Free; 4], &boxes, 2, true, false);
+        let mut l = Level::new(0, domain, [FaceFill::Free; 4], &boxes, ng, true, false);
         let m = material();
         for p in &mut l.patches {
             let g = p.ext.ng as isize;
@@ -1008,16 +1012,7 @@ mod tests {
             p.rebuild_runs();
         }
         l.fill_ghosts();
-        for p in &mut l.patches {
-            let (ext, act, acts) = (p.ext, p.active, p.acts.clone());
-            nodal_mass(
-                ext,
-                |i, j| act.contains(i, j) && acts[ext.cell(i, j)],
-                &p.cell.mass,
-                &mut p.node.mass,
-                &mut p.node.inv_mass,
-            );
-        }
+        l.patches.iter_mut().for_each(Patch::update_nodal_mass);
         l
     }
 
@@ -1226,6 +1221,191 @@ mod tests {
                         (1.0 - 1e-12..=4.0 + 1e-12).contains(&rho),
                         "new extremum {rho}"
                     );
+                }
+            }
+        }
+    }
+
+    /// Move the fine nodes that neither coincide with coarse nodes nor lie
+    /// on the coarse–fine interface by a smooth function of their global
+    /// index (`amp` fine cells), as a Lagrange step would: masses stay, the
+    /// volumes follow the mesh. With `constant`, the masses are reset so
+    /// the density stays uniform on the new mesh.
+    fn distort_fine(f: &mut Level, amp: f64, constant: bool) {
+        let h = 0.1 / 3.0;
+        for p in &mut f.patches {
+            let ext = p.ext;
+            for j in 0..=ext.ny as isize {
+                for i in 0..=ext.nx as isize {
+                    let g = p.global(i, j);
+                    let n = ext.node(i, j);
+                    if (g[0] % 3 == 0 && g[1] % 3 == 0) || p.interface.contains(&n) {
+                        continue;
+                    }
+                    let (a, b) = (g[0] as f64, g[1] as f64);
+                    p.node.x_0[n] += amp * h * (1.3 * a + 0.7 * b).sin();
+                    p.node.y_0[n] += amp * h * (0.9 * a - 1.1 * b).cos();
+                }
+            }
+        }
+        f.fill_ghosts();
+        for p in &mut f.patches {
+            let ext = p.ext;
+            for j in 0..ext.ny as isize {
+                for i in 0..ext.nx as isize {
+                    let c = ext.cell(i, j);
+                    let q = ext.cell_nodes(i, j);
+                    let v = crate::lagrange::volume::quad_area(
+                        &q.map(|k| p.node.x_0[k]),
+                        &q.map(|k| p.node.y_0[k]),
+                    );
+                    assert!(v > 0.0);
+                    if constant {
+                        p.cell.mass[c] = p.cell.density_0[c] * v;
+                    }
+                    p.cell.volume_0[c] = v;
+                    p.cell.density_0[c] = p.cell.mass[c] / v;
+                }
+            }
+        }
+        f.fill_ghosts();
+        f.patches.iter_mut().for_each(Patch::update_nodal_mass);
+    }
+
+    /// Mass, x and y momentum and total energy of a level's own cells and
+    /// nodes (each node once, by its owner).
+    fn totals(l: &Level) -> [f64; 4] {
+        let mut t = [0.0; 4];
+        for p in &l.patches {
+            let ext = p.ext;
+            for j in 0..ext.ny as isize {
+                for i in 0..ext.nx as isize {
+                    let c = ext.cell(i, j);
+                    t[0] += p.cell.mass[c];
+                    t[3] += p.cell.mass[c] * p.cell.energy_0[c];
+                }
+            }
+            for j in 0..=ext.ny as isize {
+                for i in 0..=ext.nx as isize {
+                    let n = ext.node(i, j);
+                    if p.owned[n] {
+                        let (m, u, v) = (p.node.mass[n], p.node.u_0[n], p.node.v_0[n]);
+                        t[1] += m * u;
+                        t[2] += m * v;
+                        t[3] += 0.5 * m * (u * u + v * v);
+                    }
+                }
+            }
+        }
+        t
+    }
+
+    /// The largest |Σ fine volume − coarse quad volume| / coarse volume over
+    /// the coarse cells of `region`.
+    fn worst_volume_gap(c: &Level, f: &Level, region: IBox<2>) -> f64 {
+        let mut worst: f64 = 0.0;
+        for cg in region.iter() {
+            let (cp, ci, cj) = c.locate_cell(cg).expect("coarse cell");
+            let p = &c.patches[cp];
+            let q = p.ext.cell_nodes(ci, cj);
+            let vc = crate::lagrange::volume::quad_area(
+                &q.map(|k| p.node.x_0[k]),
+                &q.map(|k| p.node.y_0[k]),
+            );
+            let mut vf = 0.0;
+            for b in 0..3 {
+                for a in 0..3 {
+                    let (fp, fi, fj) = f
+                        .locate_cell([cg[0] * 3 + a, cg[1] * 3 + b])
+                        .expect("fine cell");
+                    let fq = &f.patches[fp];
+                    vf += fq.cell.volume_0[fq.ext.cell(fi, fj)];
+                }
+            }
+            worst = worst.max((vf - vc).abs() / vc);
+        }
+        worst
+    }
+
+    #[test]
+    fn the_coarsening_remap_tiles_the_coarse_cells_and_conserves() {
+        let mut c = coarse_with_ghosts(smooth, 3);
+        let region = IBox::new([2, 2], [8, 7]);
+        let mut f = refine(&c, region.refine(3));
+        assert_eq!(f.ng, 3);
+        distort_fine(&mut f, 0.2, false);
+        let before = totals(&f);
+        let gap = worst_volume_gap(&c, &f, region);
+        assert!(gap > 1e-3, "the distortion must open a gap: {gap:e}");
+        let mats = [material()];
+        let out = crate::remap::ale::remap_for_coarsening(&mut f, &[], 3, &mats, false, false)
+            .expect("remap")
+            .expect("nodes move");
+        assert!(out.reached && out.cell_updates > 0);
+        let after = totals(&f);
+        for (k, what) in ["mass", "x momentum", "y momentum", "energy"]
+            .iter()
+            .enumerate()
+        {
+            let scale = if k == 0 || k == 3 {
+                before[k].abs()
+            } else {
+                before[0] * 0.02
+            };
+            assert!(
+                (after[k] - before[k]).abs() < 1e-13 * scale,
+                "{what}: {} -> {}",
+                before[k],
+                after[k]
+            );
+        }
+        let gap = worst_volume_gap(&c, &f, region);
+        assert!(gap < 1e-13, "fine volumes vs coarse quad: {gap:e}");
+        // Eq. 21 on the remapped cells: no volume defect is left.
+        coarsen_level(&f, 3, &mats, false, &mut c);
+        for cg in region.iter() {
+            let (cp, ci, cj) = c.locate_cell(cg).expect("coarse cell");
+            let p = &c.patches[cp];
+            let k = p.ext.cell(ci, cj);
+            let d = p.cell.volume_defect[k] / p.cell.volume_0[k];
+            assert!(d.abs() < 1e-13, "defect {d:e} at {cg:?}");
+        }
+    }
+
+    #[test]
+    fn the_coarsening_remap_keeps_a_constant_state() {
+        let c = coarse_with_ghosts(|_, _| [2.5, 0.7, 0.01, -0.02, 0.3, 0.001], 3);
+        let region = IBox::new([2, 2], [8, 7]);
+        let mut f = refine(&c, region.refine(3));
+        distort_fine(&mut f, 0.25, true);
+        let mats = [material()];
+        crate::remap::ale::remap_for_coarsening(&mut f, &[], 3, &mats, false, true)
+            .expect("remap")
+            .expect("nodes move");
+        for p in &f.patches {
+            let s = p.cell.strength.as_ref().expect("s");
+            for j in 0..p.ext.ny as isize {
+                for i in 0..p.ext.nx as isize {
+                    let k = p.ext.cell(i, j);
+                    assert!(
+                        (p.cell.density_0[k] - 2.5).abs() < 1e-12,
+                        "rho {}",
+                        p.cell.density_0[k]
+                    );
+                    assert!(
+                        (p.cell.energy_0[k] - 0.7).abs() < 1e-12,
+                        "e {}",
+                        p.cell.energy_0[k]
+                    );
+                    assert!((s.eps_p_0[k] - 0.3).abs() < 1e-13);
+                    assert!((s.stress_xx_0[k] - 0.001).abs() < 1e-15);
+                }
+            }
+            for j in 0..=p.ext.ny as isize {
+                for i in 0..=p.ext.nx as isize {
+                    let n = p.ext.node(i, j);
+                    assert!((p.node.u_0[n] - 0.01).abs() < 1e-15);
+                    assert!((p.node.v_0[n] + 0.02).abs() < 1e-15);
                 }
             }
         }

@@ -60,6 +60,20 @@ impl Lookup {
         Self { bbox, owner }
     }
 
+    /// The patch that owns node `g`: the first, in order, that holds one of
+    /// its four cells (`wrap` maps an index into the periodic domain).
+    fn node_owner(&self, g: [i64; 2], wrap: impl Fn([i64; 2]) -> [i64; 2]) -> Option<usize> {
+        [
+            [g[0], g[1]],
+            [g[0] - 1, g[1]],
+            [g[0], g[1] - 1],
+            [g[0] - 1, g[1] - 1],
+        ]
+        .iter()
+        .filter_map(|c| self.get(wrap(*c)))
+        .min()
+    }
+
     fn get(&self, g: [i64; 2]) -> Option<usize> {
         if !self.bbox.contains(g) {
             return None;
@@ -171,16 +185,7 @@ impl Level {
                     if gc != g {
                         continue;
                     }
-                    let first = [
-                        [g[0], g[1]],
-                        [g[0] - 1, g[1]],
-                        [g[0], g[1] - 1],
-                        [g[0] - 1, g[1] - 1],
-                    ]
-                    .iter()
-                    .filter_map(|c| lookup.get(wrap(*c)))
-                    .min();
-                    owned[p.ext.node(i, j)] = first == Some(k);
+                    owned[p.ext.node(i, j)] = lookup.node_owner(g, wrap) == Some(k);
                 }
             }
             p.owned = owned;
@@ -318,6 +323,47 @@ impl Level {
             }
         }
         None
+    }
+
+    /// Give every copy of a node shared by several patches its owner's
+    /// position and velocity. The copies are advanced separately, and at a
+    /// coarse–fine interface they can part by far more than round-off; a
+    /// remap needs them equal, or the two patches sweep different volumes
+    /// through the faces they share.
+    pub fn unify_shared_nodes(&mut self) {
+        let mut updates: Vec<(usize, usize, [f64; 4])> = Vec::new();
+        for (k, p) in self.patches.iter().enumerate() {
+            let (nx, ny) = (p.ext.nx as isize, p.ext.ny as isize);
+            for j in 0..=ny {
+                for i in 0..=nx {
+                    if i != 0 && i != nx && j != 0 && j != ny {
+                        continue;
+                    }
+                    let n = p.ext.node(i, j);
+                    let g = p.global(i, j);
+                    // Periodic images are copies shifted by a period.
+                    if p.owned[n] || self.wrap(g) != g {
+                        continue;
+                    }
+                    let owner = self.lookup.node_owner(g, |c| self.wrap(c));
+                    let Some(o) = owner.filter(|&o| o != k) else {
+                        continue;
+                    };
+                    let q = &self.patches[o];
+                    let (oi, oj) = q.local(g);
+                    let m = q.ext.node(oi, oj);
+                    let nf = &q.node;
+                    updates.push((k, n, [nf.x_0[m], nf.y_0[m], nf.u_0[m], nf.v_0[m]]));
+                }
+            }
+        }
+        for (k, n, [x, y, u, v]) in updates {
+            let nf = &mut self.patches[k].node;
+            nf.x_0[n] = x;
+            nf.y_0[n] = y;
+            nf.u_0[n] = u;
+            nf.v_0[n] = v;
+        }
     }
 
     /// Interior cells of the level.

@@ -11,7 +11,6 @@ use super::interlevel::{
 };
 use super::level::Level;
 use super::tag::{Indicator, tag_level, tag_static};
-use crate::lagrange::accelerate::nodal_mass;
 use crate::material::Material;
 use crate::mesh::ibox::{Domain, IBox};
 use crate::scene::build::{Boundaries, build_constraints};
@@ -47,6 +46,8 @@ pub struct AmrParams {
     /// Finer levels take `ratio` steps per coarser step (else all levels share
     /// the finest step).
     pub subcycle: bool,
+    /// How synchronisation coarsens a fine level.
+    pub coarsen: crate::scene::schema::Coarsening,
     /// Error indicators (eq. 22).
     pub indicators: Vec<Indicator>,
     /// Static refinement boxes.
@@ -300,15 +301,7 @@ pub fn build_fine_level(
         p.interface_impulse = vec![[0.0; 2]; l.interface.len()];
         p.links = l;
         fill_ghosts_from_coarse(coarse, 1.0, p);
-        let ext = p.ext;
-        let (act, acts) = (p.active, p.acts.clone());
-        nodal_mass(
-            ext,
-            |i, j| act.contains(i, j) && acts[ext.cell(i, j)],
-            &p.cell.mass,
-            &mut p.node.mass,
-            &mut p.node.inv_mass,
-        );
+        p.update_nodal_mass();
     }
     // Velocities need every patch's nodal masses (blocks straddle patches).
     let mut velocities = Vec::with_capacity(lv.patches.len());

@@ -641,6 +641,21 @@ impl Patch {
         self.ext.nx * self.ext.ny
     }
 
+    /// Nodal masses (and their inverses) as the quarter sums of the masses
+    /// of the active cells (eq. 2's lumped mass; ghost cells across a
+    /// coarse–fine interface or a physical face do not count).
+    pub fn update_nodal_mass(&mut self) {
+        let (ext, act) = (self.ext, self.active);
+        let acts = &self.acts;
+        crate::lagrange::accelerate::nodal_mass(
+            ext,
+            |i, j| act.contains(i, j) && acts[ext.cell(i, j)],
+            &self.cell.mass,
+            &mut self.node.mass,
+            &mut self.node.inv_mass,
+        );
+    }
+
     /// Rebuild the material runs from the material array.
     pub fn rebuild_runs(&mut self) {
         self.runs.clear();

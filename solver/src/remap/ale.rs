@@ -42,7 +42,7 @@ use crate::amr::ghost::{FaceFill, Slot, exchange};
 use crate::amr::level::Level;
 use crate::lagrange::cells::{CellFault, Fault};
 use crate::material::{Deviator, Material};
-use crate::mesh::ibox::Domain;
+use crate::mesh::ibox::{Domain, IBox};
 use crate::mesh::patch::{Along, Drive, Patch};
 use rayon::prelude::*;
 
@@ -150,7 +150,7 @@ pub struct PatchAle {
     mom: Vec<[f64; 3]>,
     /// Kinetic energy dissipated at each node in this remap.
     pub dissipated: Vec<f64>,
-    /// Relaxation scratch.
+    /// Relaxation scratch (targets of a coarsening remap).
     tx: Vec<f64>,
     ty: Vec<f64>,
 }
@@ -326,6 +326,23 @@ pub fn remap_level(
     rz: bool,
     parity: bool,
 ) -> Result<RemapOutcome, RemapFailure> {
+    remap_onto(level, materials, params, rz, parity, |level| {
+        targets(level, params)
+    })
+}
+
+/// The remap of a level onto the mesh `targets` puts into `x_1`, `y_1`
+/// (returning whether every node got there within the displacement limit):
+/// passes of transport volumes and split sweeps until the targets are
+/// reached (Eulerian) or once (relaxation), then [`finish`].
+fn remap_onto(
+    level: &mut Level,
+    materials: &[Material],
+    params: &AleParams,
+    rz: bool,
+    parity: bool,
+    mut targets: impl FnMut(&mut Level) -> bool,
+) -> Result<RemapOutcome, RemapFailure> {
     let mut out = RemapOutcome::default();
     // After a Lagrange step the positions and velocities on the ghosts are
     // fresh (the step's own fill); the conserved fields are not all.
@@ -334,7 +351,7 @@ pub fn remap_level(
         p.ale.dissipated.iter_mut().for_each(|d| *d = 0.0);
     });
     for pass in 0..params.max_passes.max(1) {
-        let reached = targets(level, params);
+        let reached = targets(level);
         out.reached = reached;
         fluxes(level, rz);
         let order = if parity ^ (pass % 2 == 1) {
@@ -344,7 +361,7 @@ pub fn remap_level(
         };
         for d in order {
             level.patches.par_iter_mut().for_each(|p| {
-                p.step.fault = sweep(p, d);
+                p.step.fault = sweep(p, d, true);
             });
             first_failure(level)?;
             level.fill_remap_ghosts();
@@ -383,6 +400,159 @@ pub fn remap_level(
         .sum();
     level.fill_ghosts();
     Ok(out)
+}
+
+/// The intermediate step of coarsening (paper §4.2): the fine level's
+/// solution is remapped (eq. 13–15, as in [`remap_level`]: mass, internal
+/// energy, momentum on the dual mesh with the kinetic energy it dissipates
+/// returned, stress, εp and damage by volume, then the return to the yield
+/// surface and failure from damage) from its Lagrange mesh onto the fine
+/// mesh interpolated bilinearly from the coarse cells, whose corners are the
+/// fine nodes at multiples of `r`. The iso-lines of a bilinear map are
+/// straight, so the interpolated fine cells tile each coarse quad exactly:
+/// the fine volumes of a coarse cell add up to its volume and eq. 21 is
+/// then constant preserving and conservative, and a later regrid that
+/// uncovers a coarse cell finds in it exactly the fine solution's content.
+/// The fine level goes on from the remapped state.
+///
+/// Nodes that stay: the coarse–fine interface (on the interpolated mesh
+/// already), free surfaces, driven faces and material interfaces (their
+/// coarse cells keep the surface sliver as a volume defect), and nodes of
+/// the region a finer level covers (`finer`: its boxes coarsened to this
+/// level), whose positions that level prescribes. Wall nodes slide along
+/// the wall. Nothing crosses the level's edge, so the level's mass,
+/// momentum and energy are unchanged.
+///
+/// Up to four passes when the displacement limit (half the shortest edge)
+/// bites. Returns `None` when no node moves. On a fault the level is left
+/// part-way, like a failed Lagrange step: the caller restores its copy.
+pub fn remap_for_coarsening(
+    fine: &mut Level,
+    finer: &[IBox<2>],
+    r: i64,
+    materials: &[Material],
+    rz: bool,
+    parity: bool,
+) -> Result<Option<RemapOutcome>, RemapFailure> {
+    let (domain, faces) = (fine.domain, fine.faces);
+    fine.unify_shared_nodes();
+    let moves = fine
+        .patches
+        .par_iter_mut()
+        .map(|p| {
+            if p.ale.mobility.len() != p.ext.node_len() {
+                prepare_patch(p, &domain, &faces, false);
+            }
+            interpolated_targets(p, r, finer)
+        })
+        .reduce(|| false, |a, b| a || b);
+    if !moves {
+        return Ok(None);
+    }
+    let params = AleParams {
+        mode: Mode::Eulerian,
+        every: None,
+        distortion: None,
+        iterations: 0,
+        return_kinetic: true,
+        limit: 0.5,
+        max_passes: 4,
+    };
+    let slots = [Slot::NodeX1, Slot::NodeY1];
+    let out = remap_onto(fine, materials, &params, rz, parity, |level| {
+        let reached = level
+            .patches
+            .par_iter_mut()
+            .map(|p| {
+                p.node.x_1.clone_from(&p.node.x_0);
+                p.node.y_1.clone_from(&p.node.y_0);
+                let ext = p.ext;
+                for j in 0..=ext.ny as isize {
+                    for i in 0..=ext.nx as isize {
+                        let n = ext.node(i, j);
+                        p.node.x_1[n] = p.ale.tx[n];
+                        p.node.y_1[n] = p.ale.ty[n];
+                    }
+                }
+                limit_motion(p, params.limit)
+            })
+            .reduce(|| true, |a, b| a && b);
+        exchange(&mut level.patches, &level.plan, &slots);
+        reached
+    });
+    out.map(Some)
+}
+
+/// The fine mesh interpolated from the coarse cells into `ale.tx`, `ale.ty`
+/// (every node of the patch; those that must stay keep their position).
+/// The patch is a union of whole coarse cells, so the corners of every
+/// node's coarse cell are nodes of the patch. Returns whether a node moves.
+fn interpolated_targets(p: &mut Patch, r: i64, finer: &[IBox<2>]) -> bool {
+    let ext = p.ext;
+    let (nx, ny) = (ext.nx as isize, ext.ny as isize);
+    let ri = r as isize;
+    let mut fixed = vec![false; ext.node_len()];
+    for &n in &p.interface {
+        fixed[n] = true;
+    }
+    // Nodes of the finer level's region, its edge included.
+    for b in finer {
+        let Some(o) = b.intersect(&p.cells.grow(1)) else {
+            continue;
+        };
+        for g in o.nodes().iter() {
+            let (i, j) = p.local(g);
+            if (0..=nx).contains(&i) && (0..=ny).contains(&j) {
+                fixed[ext.node(i, j)] = true;
+            }
+        }
+    }
+    let (x, y) = (&p.node.x_0, &p.node.y_0);
+    let (tx, ty) = (&mut p.ale.tx, &mut p.ale.ty);
+    tx.clone_from(x);
+    ty.clone_from(y);
+    let mut moves = false;
+    // The coarse cell of local node index i along a direction of n cells:
+    // its low corner and the fraction across it.
+    let corner = |i: isize, n: isize| {
+        let k = i.rem_euclid(ri);
+        if k == 0 && i == n {
+            (i - ri, 1.0)
+        } else {
+            (i - k, k as f64 / r as f64)
+        }
+    };
+    for j in 0..=ny {
+        for i in 0..=nx {
+            let n = ext.node(i, j);
+            let mob = p.ale.mobility[n];
+            if fixed[n] || !matches!(mob, Mobility::Free | Mobility::KeepX | Mobility::KeepY) {
+                continue;
+            }
+            let ((i0, s), (j0, t)) = (corner(i, nx), corner(j, ny));
+            if (i - i0) % ri == 0 && (j - j0) % ri == 0 {
+                continue;
+            }
+            let q = [
+                ext.node(i0, j0),
+                ext.node(i0 + ri, j0),
+                ext.node(i0 + ri, j0 + ri),
+                ext.node(i0, j0 + ri),
+            ];
+            let w = [(1.0 - s) * (1.0 - t), s * (1.0 - t), s * t, (1.0 - s) * t];
+            let bx: f64 = (0..4).map(|k| w[k] * x[q[k]]).sum();
+            let by: f64 = (0..4).map(|k| w[k] * y[q[k]]).sum();
+            // Wall nodes keep their normal coordinate exactly.
+            if mob != Mobility::KeepX {
+                tx[n] = bx;
+            }
+            if mob != Mobility::KeepY {
+                ty[n] = by;
+            }
+            moves |= tx[n] != x[n] || ty[n] != y[n];
+        }
+    }
+    moves
 }
 
 fn first_failure(level: &Level) -> Result<(), RemapFailure> {
@@ -643,9 +813,10 @@ impl Upwind {
 }
 
 /// One directional sweep (`d` = 0: through the i-faces, 1: the j-faces) of
-/// the cells and nodes of a patch whose ghosts are current.
+/// the cells (and, with `nodes`, the nodes) of a patch whose ghosts are
+/// current. A cells-only sweep reads two ghost layers, a full one three.
 #[inline(never)]
-fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
+fn sweep(p: &mut Patch, d: usize, nodes: bool) -> Option<Fault> {
     let ext = p.ext;
     let (nx, ny) = (ext.nx as isize, ext.ny as isize);
     let g = ext.ng as isize;
@@ -669,7 +840,11 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
     let vol = &a.vol[d];
     // Face fluxes: mass on the faces the nodes need, the rest on the faces of
     // the patch's own cells.
-    let (ri, rj) = along(-1, 1, -1, 0);
+    let (ri, rj) = if nodes {
+        along(-1, 1, -1, 0)
+    } else {
+        along(0, 0, 0, -1)
+    };
     for j in rj {
         for i in ri.clone() {
             let c = ext.cell(i, j);
@@ -694,6 +869,9 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
                 ];
             }
         }
+    }
+    if !nodes {
+        return update_cells(p, d);
     }
     // Nodal masses (quarter sums over the cells that exchange material)
     // before the sweep.
@@ -732,7 +910,40 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
             a.mom[n] = [gflux * uf, gflux * vf, gflux * 0.5 * (uf * uf + vf * vf)];
         }
     }
-    // Update the patch's cells.
+    let fault = update_cells(p, d);
+    let (a, nodes) = (&mut p.ale, &mut p.node);
+    // Update the patch's nodes.
+    for j in 0..=ny {
+        for i in 0..=nx {
+            let n = ext.node(i, j);
+            let m0 = a.nm[n];
+            let m1 = m0 + a.dual[n] - a.dual[n - na];
+            if m1 <= 0.0 {
+                continue;
+            }
+            let (hi, lo) = (a.mom[n], a.mom[n - na]);
+            let (u0, v0) = (nodes.u_0[n], nodes.v_0[n]);
+            let inv = 1.0 / m1;
+            let u1 = (m0 * u0 + hi[0] - lo[0]) * inv;
+            let v1 = (m0 * v0 + hi[1] - lo[1]) * inv;
+            a.dissipated[n] +=
+                0.5 * m0 * (u0 * u0 + v0 * v0) + hi[2] - lo[2] - 0.5 * m1 * (u1 * u1 + v1 * v1);
+            nodes.u_0[n] = u1;
+            nodes.v_0[n] = v1;
+        }
+    }
+    fault
+}
+
+/// The cell half of a sweep: each cell of the patch takes the face fluxes
+/// of the sweep (volume, mass, energy, stress, εp, damage).
+fn update_cells(p: &mut Patch, d: usize) -> Option<Fault> {
+    let ext = p.ext;
+    let (nx, ny) = (ext.nx as isize, ext.ny as isize);
+    let ca = if d == 0 { 1 } else { ext.cell_stride() };
+    let a = &p.ale;
+    let vol = &a.vol[d];
+    let cell = &mut p.cell;
     let mut fault = None;
     for j in 0..ny {
         for i in 0..nx {
@@ -764,26 +975,6 @@ fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
                 s.eps_p_0[c] = ((v0 * s.eps_p_0[c] + h1[3] - h0[3]) * inv_v).max(0.0);
                 s.damage_0[c] = ((v0 * s.damage_0[c] + h1[4] - h0[4]) * inv_v).max(0.0);
             }
-        }
-    }
-    // Update the patch's nodes.
-    for j in 0..=ny {
-        for i in 0..=nx {
-            let n = ext.node(i, j);
-            let m0 = a.nm[n];
-            let m1 = m0 + a.dual[n] - a.dual[n - na];
-            if m1 <= 0.0 {
-                continue;
-            }
-            let (hi, lo) = (a.mom[n], a.mom[n - na]);
-            let (u0, v0) = (nodes.u_0[n], nodes.v_0[n]);
-            let inv = 1.0 / m1;
-            let u1 = (m0 * u0 + hi[0] - lo[0]) * inv;
-            let v1 = (m0 * v0 + hi[1] - lo[1]) * inv;
-            a.dissipated[n] +=
-                0.5 * m0 * (u0 * u0 + v0 * v0) + hi[2] - lo[2] - 0.5 * m1 * (u1 * u1 + v1 * v1);
-            nodes.u_0[n] = u1;
-            nodes.v_0[n] = v1;
         }
     }
     fault

@@ -301,7 +301,11 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
         faces[0] = FaceFill::Reflect;
     }
     let boxes = domain.cells.chop([max_patch, max_patch]);
-    let ghosts = if scene.ale.enabled {
+    // The remap reads three ghost layers: ALE, and the intermediate remap of
+    // coarsening (paper §4.2) on a hierarchy.
+    let remaps_levels = scene.amr.max_levels > 1
+        && scene.amr.coarsen.unwrap_or_default() != super::schema::Coarsening::Defect;
+    let ghosts = if scene.ale.enabled || remaps_levels {
         crate::remap::ale::ALE_GHOSTS
     } else {
         GHOSTS
@@ -624,6 +628,7 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
         timers: Timers::default(),
         ale,
         first_failure: None,
+        coarsening: Default::default(),
     };
     let e0 = sim.energies().total();
     sim.initial_energy = e0;
@@ -650,6 +655,7 @@ fn amr_params(scene: &Scene, map: &Mapping, domain: &Domain<2>) -> AmrParams {
         },
         max_patch: i64::from(a.max_patch.unwrap_or(128)),
         subcycle: a.subcycle.unwrap_or(true),
+        coarsen: a.coarsen.unwrap_or_default(),
         indicators: a
             .indicator
             .iter()

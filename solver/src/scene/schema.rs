@@ -554,6 +554,26 @@ pub struct AleSpec {
     pub return_kinetic: Option<bool>,
 }
 
+/// How synchronisation coarsens a fine level (`amr.coarsen`).
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Coarsening {
+    /// Paper §4.2 at every synchronisation: the fine solution is first
+    /// remapped onto the fine mesh interpolated from the coarse cells, so
+    /// that the fine volumes add up to the coarse one; eq. 21 then sums it.
+    Remap,
+    /// The remap of [`Coarsening::Remap`] at the synchronisations that end a
+    /// base step followed by a regrid (when coarse cells may become leaves),
+    /// the volume defect of [`Coarsening::Defect`] at the others.
+    BeforeRegrid,
+    /// Eq. 21 on the Lagrange fine cells; the coarse cell carries the
+    /// difference between their volume and its own as a volume defect (the
+    /// default: as exactly conservative, and on the paper's impact study
+    /// closer to the uniform mesh and cheaper; README "AMR" has the figures).
+    #[default]
+    Defect,
+}
+
 /// ALE modes.
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
@@ -586,6 +606,9 @@ pub struct AmrSpec {
     pub max_patch: Option<u32>,
     /// Subcycle finer levels.
     pub subcycle: Option<bool>,
+    /// How a coarse cell takes the fine cells' solution (eq. 21): after the
+    /// paper's intermediate remap (default) or with the volume defect.
+    pub coarsen: Option<Coarsening>,
     /// Build the initial hierarchy from a short trial run (default true when
     /// there are indicators): see `scene::build::build`.
     pub look_ahead: Option<bool>,
@@ -608,6 +631,7 @@ impl Default for AmrSpec {
             min_patch: None,
             max_patch: None,
             subcycle: None,
+            coarsen: None,
             look_ahead: None,
             indicator: Vec::new(),
             static_boxes: Vec::new(),
