@@ -62,6 +62,30 @@ fn three_level_impact_matches_the_uniform_finest_mesh() {
     );
 }
 
+/// Every copy of a node shared by several patches of a level holds the same
+/// position and velocity (a regrid once gave a node next to copied cells the
+/// old fine value in one patch and the coarse interpolation in the other).
+fn assert_shared_nodes_agree(h: &Hierarchy) {
+    for (l, level) in h.levels.iter().enumerate() {
+        let mut seen = std::collections::BTreeMap::new();
+        for (k, p) in level.patches.iter().enumerate() {
+            for j in 0..=p.ext.ny as isize {
+                for i in 0..=p.ext.nx as isize {
+                    let n = p.ext.node(i, j);
+                    let v = [p.node.x_0[n], p.node.y_0[n], p.node.u_0[n], p.node.v_0[n]];
+                    if let Some((q, w)) = seen.insert(p.global(i, j), (k, v)) {
+                        assert!(
+                            w == v,
+                            "level {l} node {:?}: patch {q} {w:?}, patch {k} {v:?}",
+                            p.global(i, j)
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// Berger–Colella proper nesting after every regrid: the boxes of a level are
 /// disjoint, made of whole coarse cells, inside the domain, and, from level
 /// two up, at least one coarse cell inside the union of the next coarser
@@ -169,10 +193,11 @@ fn the_papers_coarsening_remap_matches_the_uniform_mesh_too() {
         assert!(amr.energy_error < 5e-3, "energy error {}", amr.energy_error);
         assert!(amr.mass_error < 1e-12, "mass error {:e}", amr.mass_error);
     }
-    let mut sim = run(
+    let mut sim = build(
         "paper/impact_2d.toml",
         &["mesh.cells=[8,24]", "amr.coarsen=\"remap\""],
     );
+    run_with(&mut sim, |s| assert_shared_nodes_agree(s.hierarchy())).expect("impact runs");
     let (m0, m) = sim.masses();
     assert!(
         ((m - m0) / m0).abs() < 1e-12,

@@ -135,6 +135,7 @@ pub fn refine_cells(
     rz: bool,
     fine: &mut Patch,
     refine: impl Fn([i64; 2]) -> bool,
+    keep_node: impl Fn(usize) -> bool,
 ) -> Vec<[i64; 2]> {
     debug_assert!(r % 2 == 1 && fine.cells.is_coarsenable(r));
     let ext = fine.ext;
@@ -159,6 +160,9 @@ pub fn refine_cells(
                 };
                 let cp = &coarse.patches[cpi].node;
                 let n = ext.node(i, j);
+                if keep_node(n) {
+                    continue;
+                }
                 fine.node.x_0[n] = interp(&s, &cp.x_0, &cp.x_0, 1.0);
                 fine.node.y_0[n] = interp(&s, &cp.y_0, &cp.y_0, 1.0);
             }
@@ -532,12 +536,16 @@ pub fn coarsen_level(
     let under: Vec<IBox<2>> = fine.patches.iter().map(|f| f.cells.coarsen(r)).collect();
     for cp in &mut coarse.patches {
         let ext = cp.ext;
-        let parts: Vec<IBox<2>> = under
+        // (fine patch, the coarse cells of this patch it covers).
+        let parts: Vec<(usize, IBox<2>)> = under
             .iter()
-            .filter_map(|b| b.intersect(&cp.cells))
+            .enumerate()
+            .filter_map(|(f, b)| Some((f, b.intersect(&cp.cells)?)))
             .collect();
         // Nodes first: cells need the new corner positions and velocities.
-        for part in &parts {
+        for &(f, part) in &parts {
+            let fpat = &fine.patches[f];
+            let (fnx, fny) = (fpat.ext.nx as isize, fpat.ext.ny as isize);
             for g in part.nodes().iter() {
                 let (i, j) = cp.local(g);
                 // Cells beyond a physical face do not count: a boundary node of
@@ -559,19 +567,26 @@ pub fn coarsen_level(
                 if !inside {
                     continue;
                 }
+                // The coincident fine node is in the patch's node box; so is
+                // its block unless the block straddles patches (the copies of
+                // a shared node agree: either holder will do).
                 let fg = [g[0] * r, g[1] * r];
-                let Some((fp, fi, fj)) = fine.locate_node(fg) else {
-                    continue;
-                };
-                let fpat = &fine.patches[fp];
+                let (fi, fj) = fpat.local(fg);
                 let fnode = fpat.ext.node(fi, fj);
                 let n = ext.node(i, j);
                 cp.node.x_0[n] = fpat.node.x_0[fnode];
                 cp.node.y_0[n] = fpat.node.y_0[fnode];
+                let h = h as isize;
+                let within = fi >= h && fj >= h && fi + h <= fnx && fj + h <= fny;
                 let (mut mu, mut mv, mut ms) = (0.0, 0.0, 0.0);
                 for b in -h..=h {
                     for a in -h..=h {
-                        let Some((q, qi, qj)) = fine.locate_node([fg[0] + a, fg[1] + b]) else {
+                        let found = if within {
+                            Some((f, fi + a, fj + b))
+                        } else {
+                            fine.locate_node([fg[0] + a as i64, fg[1] + b as i64])
+                        };
+                        let Some((q, qi, qj)) = found else {
                             continue;
                         };
                         let qp = &fine.patches[q];
@@ -588,10 +603,10 @@ pub fn coarsen_level(
                 }
             }
         }
-        for part in &parts {
+        for &(f, part) in &parts {
             for cg in part.iter() {
                 let (i, j) = cp.local(cg);
-                coarsen_cell(fine, r, cg, materials, rz, cp, i, j);
+                coarsen_cell(&fine.patches[f], r, cg, materials, rz, cp, i, j);
                 count += 1;
             }
         }
@@ -601,7 +616,7 @@ pub fn coarsen_level(
 
 #[allow(clippy::too_many_arguments)]
 fn coarsen_cell(
-    fine: &Level,
+    p: &Patch,
     r: i64,
     cg: [i64; 2],
     materials: &[Material],
@@ -613,12 +628,10 @@ fn coarsen_cell(
     let (mut m, mut me, mut v, mut ke_f) = (0.0, 0.0, 0.0, 0.0);
     let mut hist = [0.0f64; 5];
     let mut mat_mass: Vec<(u16, f64)> = Vec::new();
+    // The fine patch holds the whole block (it is a union of coarse cells).
     for b in 0..r {
         for a in 0..r {
-            let Some((fp, fi, fj)) = fine.locate_cell([cg[0] * r + a, cg[1] * r + b]) else {
-                continue;
-            };
-            let p = &fine.patches[fp];
+            let (fi, fj) = p.local([cg[0] * r + a, cg[1] * r + b]);
             let c = p.ext.cell(fi, fj);
             let mf = p.cell.mass[c];
             let vf = p.cell.volume_0[c];

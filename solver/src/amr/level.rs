@@ -303,67 +303,30 @@ impl Level {
         Some((k, i, j))
     }
 
-    /// A patch holding node `g` in its node box (a node shared by several
-    /// patches has the same value in each) and its local index.
+    /// The patch that owns node `g` (the first, in order, holding one of its
+    /// cells; a node shared by several patches has the same value in each)
+    /// and its local index there.
     pub fn locate_node(&self, g: [i64; 2]) -> Option<(usize, isize, isize)> {
         let g = self.wrap(g);
-        // The node is a corner of up to four cells; any patch holding one of
-        // them holds the node.
+        // The node is a corner of up to four cells: the owner holds the
+        // first of them (in patch order); the local index follows from it.
+        let mut best: Option<(usize, [i64; 2])> = None;
         for c in [
             [g[0], g[1]],
             [g[0] - 1, g[1]],
             [g[0], g[1] - 1],
             [g[0] - 1, g[1] - 1],
         ] {
-            if let Some(k) = self.lookup.get(self.wrap(c)) {
-                // The node is corner (g − c) of that cell, in that patch.
-                let p = &self.patches[k];
-                let (ci, cj) = p.local(self.wrap(c));
-                return Some((k, ci + (g[0] - c[0]) as isize, cj + (g[1] - c[1]) as isize));
+            let w = self.wrap(c);
+            if let Some(k) = self.lookup.get(w)
+                && best.is_none_or(|(b, _)| k < b)
+            {
+                best = Some((k, c));
             }
         }
-        None
-    }
-
-    /// Give every copy of a node shared by several patches its owner's
-    /// position and velocity. The copies are advanced separately, and at a
-    /// coarse–fine interface they can part by far more than round-off; a
-    /// remap needs them equal, or the two patches sweep different volumes
-    /// through the faces they share.
-    pub fn unify_shared_nodes(&mut self) {
-        let mut updates: Vec<(usize, usize, [f64; 4])> = Vec::new();
-        for (k, p) in self.patches.iter().enumerate() {
-            let (nx, ny) = (p.ext.nx as isize, p.ext.ny as isize);
-            for j in 0..=ny {
-                for i in 0..=nx {
-                    if i != 0 && i != nx && j != 0 && j != ny {
-                        continue;
-                    }
-                    let n = p.ext.node(i, j);
-                    let g = p.global(i, j);
-                    // Periodic images are copies shifted by a period.
-                    if p.owned[n] || self.wrap(g) != g {
-                        continue;
-                    }
-                    let owner = self.lookup.node_owner(g, |c| self.wrap(c));
-                    let Some(o) = owner.filter(|&o| o != k) else {
-                        continue;
-                    };
-                    let q = &self.patches[o];
-                    let (oi, oj) = q.local(g);
-                    let m = q.ext.node(oi, oj);
-                    let nf = &q.node;
-                    updates.push((k, n, [nf.x_0[m], nf.y_0[m], nf.u_0[m], nf.v_0[m]]));
-                }
-            }
-        }
-        for (k, n, [x, y, u, v]) in updates {
-            let nf = &mut self.patches[k].node;
-            nf.x_0[n] = x;
-            nf.y_0[n] = y;
-            nf.u_0[n] = u;
-            nf.v_0[n] = v;
-        }
+        let (k, c) = best?;
+        let (ci, cj) = self.patches[k].local(self.wrap(c));
+        Some((k, ci + (g[0] - c[0]) as isize, cj + (g[1] - c[1]) as isize))
     }
 
     /// Interior cells of the level.

@@ -253,6 +253,29 @@ fn regrid_levels(
 }
 
 /// Build a fine level over `boxes` (fine index space) from its coarse level
+/// Positions and velocities of the nodes of `p` marked in `keep` from the
+/// old level's owner of each (a node of a copied cell that
+/// [`copy_overlap`] did not reach because another patch holds that cell).
+fn copy_kept_nodes(old: &Level, p: &mut crate::mesh::patch::Patch, keep: &[bool]) {
+    for j in 0..=p.ext.ny as isize {
+        for i in 0..=p.ext.nx as isize {
+            let n = p.ext.node(i, j);
+            if !keep[n] {
+                continue;
+            }
+            let Some((q, qi, qj)) = old.locate_node(p.global(i, j)) else {
+                continue;
+            };
+            let src = &old.patches[q];
+            let m = src.ext.node(qi, qj);
+            p.node.x_0[n] = src.node.x_0[m];
+            p.node.y_0[n] = src.node.y_0[m];
+            p.node.u_0[n] = src.node.u_0[m];
+            p.node.v_0[n] = src.node.v_0[m];
+        }
+    }
+}
+
 /// (whose ghosts must be filled) and, where they overlap, the old fine level.
 pub fn build_fine_level(
     coarse: &Level,
@@ -281,14 +304,49 @@ pub fn build_fine_level(
     );
     let from_old =
         |cg: [i64; 2]| old.is_some_and(|o| o.locate_cell([cg[0] * r, cg[1] * r]).is_some());
+    // A node is copied from the old level when any new cell around it is,
+    // whichever patch holds that cell: every copy of a node shared by two
+    // patches must start equal, and a refined cell next to a copied one
+    // takes its volume from the copied corner.
+    let kept: Vec<Vec<bool>> = lv
+        .patches
+        .iter()
+        .map(|p| {
+            let mut keep = vec![false; p.ext.node_len()];
+            for j in 0..=p.ext.ny as isize {
+                for i in 0..=p.ext.nx as isize {
+                    let g = p.global(i, j);
+                    keep[p.ext.node(i, j)] = [
+                        [g[0] - 1, g[1] - 1],
+                        [g[0], g[1] - 1],
+                        [g[0], g[1]],
+                        [g[0] - 1, g[1]],
+                    ]
+                    .iter()
+                    .any(|c| {
+                        lv.locate_cell(*c).is_some()
+                            && from_old([c[0].div_euclid(r), c[1].div_euclid(r)])
+                    });
+                }
+            }
+            keep
+        })
+        .collect();
     let mut refined: Vec<Vec<[i64; 2]>> = Vec::with_capacity(lv.patches.len());
-    for p in &mut lv.patches {
+    for (p, keep) in lv.patches.iter_mut().zip(&kept) {
         if let Some(o) = old {
             copy_overlap(o, p);
+            copy_kept_nodes(o, p, keep);
         }
-        refined.push(refine_cells(coarse, r, ctx.materials, ctx.rz, p, |cg| {
-            !from_old(cg)
-        }));
+        refined.push(refine_cells(
+            coarse,
+            r,
+            ctx.materials,
+            ctx.rz,
+            p,
+            |cg| !from_old(cg),
+            |n| keep[n],
+        ));
     }
     lv.fill_ghosts();
     // The links need the whole level (same-level coverage).
@@ -306,25 +364,11 @@ pub fn build_fine_level(
     // Velocities need every patch's nodal masses (blocks straddle patches).
     let mut velocities = Vec::with_capacity(lv.patches.len());
     for (k, p) in lv.patches.iter().enumerate() {
-        let (lo, ext) = (p.cells.lo, p.ext);
-        let copied_node = |g: [i64; 2]| {
-            [
-                [g[0] - 1, g[1] - 1],
-                [g[0], g[1] - 1],
-                [g[0], g[1]],
-                [g[0] - 1, g[1]],
-            ]
-            .iter()
-            .any(|c| {
-                let (i, j) = ((c[0] - lo[0]) as isize, (c[1] - lo[1]) as isize);
-                i >= 0
-                    && j >= 0
-                    && i < ext.nx as isize
-                    && j < ext.ny as isize
-                    && from_old([c[0].div_euclid(r), c[1].div_euclid(r)])
-            })
-        };
-        velocities.push(refine_velocities(coarse, r, &lv, k, |g| !copied_node(g)));
+        let keep = &kept[k];
+        velocities.push(refine_velocities(coarse, r, &lv, k, |g| {
+            let (i, j) = p.local(g);
+            !keep[p.ext.node(i, j)]
+        }));
     }
     for ((p, cells), vel) in lv.patches.iter_mut().zip(&refined).zip(velocities) {
         for (n, u, v) in vel {

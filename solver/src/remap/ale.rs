@@ -435,7 +435,6 @@ pub fn remap_for_coarsening(
     parity: bool,
 ) -> Result<Option<RemapOutcome>, RemapFailure> {
     let (domain, faces) = (fine.domain, fine.faces);
-    fine.unify_shared_nodes();
     let moves = fine
         .patches
         .par_iter_mut()
