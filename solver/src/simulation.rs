@@ -545,12 +545,18 @@ impl Simulation {
         let Some(ale) = self.ale.as_ref() else {
             return Ok(());
         };
-        if !ale.tally.advection || self.hierarchy.levels.len() != 1 {
+        if !ale.tally.advection {
             return Ok(());
         }
         let params = ale.params;
-        let level = &self.hierarchy.levels[0];
-        if !params.due(self.cycle, || crate::remap::ale::level_distortion(level)) {
+        let levels = &self.hierarchy.levels;
+        let distortion = || {
+            levels
+                .iter()
+                .map(crate::remap::ale::level_distortion)
+                .fold(0.0, f64::max)
+        };
+        if !params.due(self.cycle, distortion) {
             return Ok(());
         }
         self.remap_now()
@@ -568,15 +574,28 @@ impl Simulation {
         // Open faces: what crosses them is the remap's change of the totals
         // (inside, the remap conserves both to round-off).
         let before = open.then(|| (self.masses().1, self.energies().total()));
-        let level = &mut self.hierarchy.levels[0];
-        self.backup.resize_with(1, Vec::new);
-        let backup = &mut self.backup[0];
-        backup.resize_with(level.patches.len(), PatchState::default);
-        backup
-            .par_iter_mut()
-            .zip(&level.patches)
-            .for_each(|(s, p)| s.capture(p));
-        let result = crate::remap::ale::remap_level(level, &self.materials, &params, rz, parity);
+        let levels = &mut self.hierarchy.levels;
+        self.backup.resize_with(levels.len(), Vec::new);
+        for (backup, level) in self.backup.iter_mut().zip(levels.iter()) {
+            backup.resize_with(level.patches.len(), PatchState::default);
+            backup
+                .par_iter_mut()
+                .zip(&level.patches)
+                .for_each(|(s, p)| s.capture(p));
+        }
+        let result = if levels.len() == 1 {
+            crate::remap::ale::remap_level(&mut levels[0], &self.materials, &params, rz, parity)
+                .map_err(|f| (0, f))
+        } else {
+            crate::remap::ale::remap_hierarchy(
+                levels,
+                self.hierarchy.ratio,
+                &self.materials,
+                &params,
+                rz,
+                parity,
+            )
+        };
         match result {
             Ok(o) => {
                 let measure = self.measure;
@@ -604,15 +623,16 @@ impl Simulation {
                 self.timers.remap += started.elapsed();
                 Ok(())
             }
-            Err(f) => {
-                let level = &mut self.hierarchy.levels[0];
-                for (s, p) in self.backup[0].iter().zip(&mut level.patches) {
-                    s.restore(p);
+            Err((l, f)) => {
+                for (backup, level) in self.backup.iter().zip(&mut self.hierarchy.levels) {
+                    for (s, p) in backup.iter().zip(&mut level.patches) {
+                        s.restore(p);
+                    }
+                    level.fill_ghosts();
                 }
-                level.fill_ghosts();
                 self.timers.remap += started.elapsed();
                 let e = self.fault_error(
-                    0,
+                    l,
                     StepFailure {
                         patch: f.patch,
                         fault: f.fault,

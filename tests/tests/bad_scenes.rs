@@ -278,8 +278,15 @@ fn uncovered_cells_are_refused() {
 #[test]
 fn not_yet_built_capabilities_are_refused_not_ignored() {
     let base = scene_text("verify/sod.toml");
-    let i = issue(&base, &["ale.enabled=true", "amr.max_levels=2"]);
-    assert_eq!(i.key, "ale.enabled");
+    let i = issue(
+        &base,
+        &[
+            "ale.enabled=true",
+            "ale.mode=\"eulerian\"",
+            "amr.max_levels=2",
+        ],
+    );
+    assert_eq!(i.key, "ale.mode");
     assert!(i.reason.contains("not in this build"), "{}", i.reason);
     for (o, key) in [
         ("output.checkpoint_every=0.0", "output.checkpoint_every"),

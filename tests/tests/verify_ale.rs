@@ -306,6 +306,40 @@ fn an_impact_that_tangles_the_lagrangian_mesh_runs_with_relaxation_and_converges
     );
 }
 
+/// Relaxation on an AMR hierarchy (paper §4.3): two levels from 4x12 (the
+/// finest resolution of the uniform 12x36 run) run the splash to the end,
+/// conserve, and end within 3% of the uniform relaxed length.
+#[test]
+fn the_fast_impact_relaxes_on_an_amr_hierarchy_too() {
+    let uniform = run("verify/impact_ale.toml", &[]);
+    let l_uniform = tip_height(&uniform, 12, 36);
+    let mut sim = run(
+        "verify/impact_ale.toml",
+        &[
+            "mesh.cells=[4,12]",
+            "amr.max_levels=2",
+            "amr.indicator=[{field='internal_energy', threshold=0.02}]",
+        ],
+    );
+    assert!(sim.reached_end());
+    assert_eq!(sim.hierarchy().levels.len(), 2);
+    // Mass to round-off; energy to the coarse-fine interface error of the
+    // Lagrangian AMR scheme (the AMR impact study: 1e-3), measured 2.2e-4.
+    assert_audits(&mut sim, "impact on 2 levels", 1e-12, 1e-3);
+    let l = tip_height(&sim, 4, 12);
+    let ale = sim.ale().expect("ale");
+    println!(
+        "relaxed ALE on 2 levels from 4x12: final length {l:.4} cm ({} remaps, {} cycles) against {l_uniform:.4} uniform 12x36",
+        ale.remaps,
+        sim.cycle()
+    );
+    assert!(ale.remaps > 1000);
+    assert!(
+        (l - l_uniform).abs() < 0.03 * l_uniform,
+        "{l} vs {l_uniform}"
+    );
+}
+
 #[test]
 fn the_relaxed_taylor_cylinder_in_rz_agrees_with_the_lagrangian_one() {
     // Axisymmetric remap (volumes per radian): the Taylor cylinder of

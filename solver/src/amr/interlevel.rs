@@ -928,6 +928,13 @@ pub fn reflux(fine: &mut Level, r: i64, dt: f64, drive: &[Option<f64>], coarse: 
             }
         }
     }
+    interface_velocities(coarse, fine);
+    largest
+}
+
+/// The fine level's interface nodes take the coarse level's current
+/// velocities (bilinear in space) and their impulses restart from zero.
+pub fn interface_velocities(coarse: &Level, fine: &mut Level) {
     for p in &mut fine.patches {
         for k in 0..p.links.interface.len() {
             let (n, s) = p.links.interface[k];
@@ -937,7 +944,6 @@ pub fn reflux(fine: &mut Level, r: i64, dt: f64, drive: &[Option<f64>], coarse: 
             p.interface_impulse[k] = [0.0; 2];
         }
     }
-    largest
 }
 
 #[cfg(test)]

@@ -133,6 +133,10 @@ pub struct PatchAle {
     pub euler: Vec<bool>,
     /// How each node may move (ghost nodes: Lagrangian).
     pub mobility: Vec<Mobility>,
+    /// Nodes a relaxation on a hierarchy keeps where they are whatever
+    /// their mobility: coarse–fine interface nodes and the nodes of the
+    /// region a finer level covers (empty on a single level).
+    pub pinned: Vec<bool>,
     /// Initial node x.
     pub x_ref: Vec<f64>,
     /// Initial node y.
@@ -482,6 +486,82 @@ pub fn remap_for_coarsening(
     out.map(Some)
 }
 
+/// The nodes of a patch that the levels around it place: its coarse–fine
+/// interface nodes, and the nodes of the region a finer level covers
+/// (`finer`: its boxes coarsened to this level), edge included.
+fn pinned_nodes(p: &Patch, finer: &[IBox<2>]) -> Vec<bool> {
+    let ext = p.ext;
+    let (nx, ny) = (ext.nx as isize, ext.ny as isize);
+    let mut pinned = vec![false; ext.node_len()];
+    for &n in &p.interface {
+        pinned[n] = true;
+    }
+    for b in finer {
+        let Some(o) = b.intersect(&p.cells.grow(1)) else {
+            continue;
+        };
+        for g in o.nodes().iter() {
+            let (i, j) = p.local(g);
+            if (0..=nx).contains(&i) && (0..=ny).contains(&j) {
+                pinned[ext.node(i, j)] = true;
+            }
+        }
+    }
+    pinned
+}
+
+/// ALE relaxation on an AMR hierarchy (paper §4.3), once every level has
+/// reached the base level's time: each level relaxes (Winslow) and remaps
+/// its own mesh as [`remap_level`] does, keeping its coarse–fine interface
+/// nodes and the nodes of the region the next finer level covers in place,
+/// so no material crosses from one level to another and every level
+/// conserves on its own; then, finest first, each coarser level takes the
+/// remapped solution beneath it again (eq. 21) and the fine interface nodes
+/// its velocities. Relaxation only: an Eulerian return would move the
+/// interface nodes, whose fluxes would then need refluxing between levels.
+/// `r` is the refinement ratio. On failure (level, fault); the levels are
+/// left part-way and the caller restores its copy.
+pub fn remap_hierarchy(
+    levels: &mut [Level],
+    r: i64,
+    materials: &[Material],
+    params: &AleParams,
+    rz: bool,
+    parity: bool,
+) -> Result<RemapOutcome, (usize, RemapFailure)> {
+    debug_assert!(params.mode == Mode::Relax);
+    let mut out = RemapOutcome {
+        reached: true,
+        ..Default::default()
+    };
+    for l in 0..levels.len() {
+        let (lower, upper) = levels.split_at_mut(l + 1);
+        let level = &mut lower[l];
+        let finer: Vec<IBox<2>> = upper
+            .first()
+            .map(|f| f.boxes().iter().map(|b| b.coarsen(r)).collect())
+            .unwrap_or_default();
+        let (domain, faces) = (level.domain, level.faces);
+        level.patches.par_iter_mut().for_each(|p| {
+            if p.ale.mobility.len() != p.ext.node_len() {
+                prepare_patch(p, &domain, &faces, false);
+            }
+            p.ale.pinned = pinned_nodes(p, &finer);
+        });
+        let o = remap_level(level, materials, params, rz, parity).map_err(|e| (l, e))?;
+        out.kinetic_dissipated += o.kinetic_dissipated;
+        out.cell_updates += o.cell_updates;
+        out.reached &= o.reached;
+    }
+    for l in (0..levels.len().saturating_sub(1)).rev() {
+        let (c, f) = levels.split_at_mut(l + 1);
+        crate::amr::interlevel::coarsen_level(&f[0], r, materials, rz, &mut c[l]);
+        c[l].fill_ghosts();
+        crate::amr::interlevel::interface_velocities(&c[l], &mut f[0]);
+    }
+    Ok(out)
+}
+
 /// The fine mesh interpolated from the coarse cells into `ale.tx`, `ale.ty`
 /// (every node of the patch; those that must stay keep their position).
 /// The patch is a union of whole coarse cells, so the corners of every
@@ -490,22 +570,7 @@ fn interpolated_targets(p: &mut Patch, r: i64, finer: &[IBox<2>]) -> bool {
     let ext = p.ext;
     let (nx, ny) = (ext.nx as isize, ext.ny as isize);
     let ri = r as isize;
-    let mut fixed = vec![false; ext.node_len()];
-    for &n in &p.interface {
-        fixed[n] = true;
-    }
-    // Nodes of the finer level's region, its edge included.
-    for b in finer {
-        let Some(o) = b.intersect(&p.cells.grow(1)) else {
-            continue;
-        };
-        for g in o.nodes().iter() {
-            let (i, j) = p.local(g);
-            if (0..=nx).contains(&i) && (0..=ny).contains(&j) {
-                fixed[ext.node(i, j)] = true;
-            }
-        }
-    }
+    let fixed = pinned_nodes(p, finer);
     let (x, y) = (&p.node.x_0, &p.node.y_0);
     let (tx, ty) = (&mut p.ale.tx, &mut p.ale.ty);
     tx.clone_from(x);
@@ -621,6 +686,9 @@ fn winslow(p: &mut Patch) {
             let c = ext.node(i, j);
             tx[c] = x[c];
             ty[c] = y[c];
+            if p.ale.pinned.get(c).copied().unwrap_or(false) {
+                continue;
+            }
             match p.ale.mobility[c] {
                 Mobility::Lagrangian => {}
                 Mobility::KeepX => ty[c] = 0.5 * (y[c - s] + y[c + s]),
@@ -986,18 +1054,11 @@ fn update_cells(p: &mut Patch, d: usize) -> Option<Fault> {
 fn finish(p: &mut Patch, materials: &[Material], params: &AleParams, rz: bool) -> Option<Fault> {
     let ext = p.ext;
     let (nx, ny) = (ext.nx as isize, ext.ny as isize);
+    // Node masses from the remapped cell masses (the active cells: on a
+    // fine level, not the coarse cells beyond its interface).
+    p.update_nodal_mass();
     let nodes = &mut p.node;
     let cell = &mut p.cell;
-    // Node masses from the remapped cell masses.
-    let act = p.active;
-    let real = &p.ale.real;
-    crate::lagrange::accelerate::nodal_mass(
-        ext,
-        |i, j| act.contains(i, j) && real[ext.cell(i, j)],
-        &cell.mass,
-        &mut nodes.mass,
-        &mut nodes.inv_mass,
-    );
     // Velocity constraints (walls, axis) hold after the remap; what
     // projecting them out removes counts as dissipated.
     for c in &p.constraints {
@@ -1131,15 +1192,28 @@ iterations = 3
     /// (the same on every patch that holds a node), then make the cells'
     /// volumes, masses and the nodal masses consistent with the new mesh.
     fn distort(sim: &mut Simulation, amp: f64) {
-        let level = &mut sim.hierarchy.levels[0];
+        distort_level(sim, 0, amp);
+    }
+
+    /// [`distort`] on level `l` (h: its cell size); on a fine level the
+    /// coarse–fine interface nodes and the nodes coinciding with coarse
+    /// ones stay.
+    fn distort_level(sim: &mut Simulation, l: usize, amp: f64) {
+        let level = &mut sim.hierarchy.levels[l];
         let (nx, ny) = (level.domain.cells.len(0), level.domain.cells.len(1));
-        let h = 0.05;
+        let h = 0.05 / 3f64.powi(l as i32);
         for p in &mut level.patches {
             let ext = p.ext;
             for j in 0..=ext.ny as isize {
                 for i in 0..=ext.nx as isize {
                     let g = p.global(i, j);
                     if g[0] <= 0 || g[1] <= 0 || g[0] >= nx || g[1] >= ny {
+                        continue;
+                    }
+                    if l > 0
+                        && (p.interface.contains(&ext.node(i, j))
+                            || (g[0] % 3 == 0 && g[1] % 3 == 0))
+                    {
                         continue;
                     }
                     let (a, b) = (g[0] as f64, g[1] as f64);
@@ -1173,18 +1247,7 @@ iterations = 3
             }
         }
         level.fill_ghosts();
-        for p in &mut level.patches {
-            let ext = p.ext;
-            let act = p.active;
-            let real = p.ale.real.clone();
-            crate::lagrange::accelerate::nodal_mass(
-                ext,
-                |i, j| act.contains(i, j) && real[ext.cell(i, j)],
-                &p.cell.mass,
-                &mut p.node.mass,
-                &mut p.node.inv_mass,
-            );
-        }
+        level.patches.iter_mut().for_each(Patch::update_nodal_mass);
         level.fill_ghosts();
     }
 
@@ -1205,6 +1268,66 @@ iterations = 3
             }
         }
         (m, e, mom)
+    }
+
+    #[test]
+    fn relaxation_on_a_hierarchy_keeps_a_constant_state_and_the_totals() {
+        let mut sim = Simulation::from_text(
+            BLOCK,
+            &[
+                "amr.max_levels=2".into(),
+                "amr.static=[{level=1, box={lo=[0.3, 0.2], hi=[0.9, 0.6]}}]".into(),
+            ],
+        )
+        .expect("scene");
+        assert_eq!(sim.hierarchy.levels.len(), 2);
+        assert_eq!(sim.hierarchy.levels[1].ng, ALE_GHOSTS);
+        // The same deviator and εp on both levels (the fine ghosts beyond
+        // the interface from the coarse level), then a distorted fine mesh.
+        distort_level(&mut sim, 0, 0.0);
+        let (c, f) = sim.hierarchy.levels.split_at_mut(1);
+        for p in &mut f[0].patches {
+            crate::amr::interlevel::fill_ghosts_from_coarse(&c[0], 1.0, p);
+        }
+        distort_level(&mut sim, 1, 0.3);
+        let d0 = level_distortion(&sim.hierarchy.levels[1]);
+        let (m0, e0, _) = totals(&sim);
+        for _ in 0..6 {
+            sim.remap_now().expect("remap");
+        }
+        let d1 = level_distortion(&sim.hierarchy.levels[1]);
+        assert!(d1 < 0.5 * d0, "the fine mesh must straighten: {d0} -> {d1}");
+        let (m1, e1, _) = totals(&sim);
+        assert!(((m1 - m0) / m0).abs() < 1e-13, "mass {m0} -> {m1}");
+        assert!(((e1 - e0) / e0).abs() < 1e-13, "energy {e0} -> {e1}");
+        for c in sim.cell_records() {
+            assert!(
+                (c.rho - 2.7).abs() < 1e-12,
+                "rho {} at {:?}",
+                c.rho,
+                (c.i, c.j)
+            );
+            assert!((c.e - 0.001).abs() < 1e-15, "e {} at {:?}", c.e, (c.i, c.j));
+            assert!((c.eps_p - 0.05).abs() < 1e-14);
+        }
+        for level in &sim.hierarchy.levels {
+            for p in &level.patches {
+                for j in 0..=p.ext.ny as isize {
+                    for i in 0..=p.ext.nx as isize {
+                        let n = p.ext.node(i, j);
+                        assert!(
+                            (p.node.u_0[n] - 0.03).abs() < 1e-15
+                                && (p.node.v_0[n] + 0.02).abs() < 1e-15,
+                            "level {} node {:?}: {} {}",
+                            level.index,
+                            p.global(i, j),
+                            p.node.u_0[n],
+                            p.node.v_0[n]
+                        );
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -472,10 +472,10 @@ pub fn validate(s: &Scene) -> R {
     }
 
     if s.ale.enabled {
-        if s.amr.max_levels > 1 {
+        if s.amr.max_levels > 1 && s.ale.mode == Some(AleMode::Eulerian) {
             return err(
-                "ale.enabled",
-                "ALE on an AMR hierarchy is not in this build yet (composite-mesh relaxation comes with a later step of the ALE issue); use amr.max_levels = 1 with ALE, or ale.enabled = false",
+                "ale.mode",
+                "Eulerian ALE on an AMR hierarchy is not in this build yet (returning the coarse-fine interface nodes moves material between levels, which needs refluxing); use mode = \"relax\" on a hierarchy, or amr.max_levels = 1",
             );
         }
         if let Some(n) = s.ale.every
