@@ -1251,6 +1251,20 @@ iterations = 3
         level.fill_ghosts();
     }
 
+    /// Every leaf cell holds the block's density, energy and εp.
+    fn assert_leaf_cells_constant(sim: &Simulation) {
+        for c in sim.cell_records() {
+            let at = (c.level, c.i, c.j);
+            assert!((c.rho - 2.7).abs() < 1e-12, "rho {} at {at:?}", c.rho);
+            assert!((c.e - 0.001).abs() < 1e-15, "e {} at {at:?}", c.e);
+            assert!(
+                (c.eps_p - 0.05).abs() < 1e-14,
+                "eps_p {} at {at:?}",
+                c.eps_p
+            );
+        }
+    }
+
     fn totals(sim: &Simulation) -> (f64, f64, [f64; 2]) {
         let e = sim.energies().total();
         let (_, m) = sim.masses();
@@ -1300,16 +1314,7 @@ iterations = 3
         let (m1, e1, _) = totals(&sim);
         assert!(((m1 - m0) / m0).abs() < 1e-13, "mass {m0} -> {m1}");
         assert!(((e1 - e0) / e0).abs() < 1e-13, "energy {e0} -> {e1}");
-        for c in sim.cell_records() {
-            assert!(
-                (c.rho - 2.7).abs() < 1e-12,
-                "rho {} at {:?}",
-                c.rho,
-                (c.i, c.j)
-            );
-            assert!((c.e - 0.001).abs() < 1e-15, "e {} at {:?}", c.e, (c.i, c.j));
-            assert!((c.eps_p - 0.05).abs() < 1e-14);
-        }
+        assert_leaf_cells_constant(&sim);
         for level in &sim.hierarchy.levels {
             for p in &level.patches {
                 for j in 0..=p.ext.ny as isize {
@@ -1355,21 +1360,7 @@ iterations = 3
                 "momentum {p0:?} -> {p1:?}"
             );
         }
-        for c in sim.cell_records() {
-            assert!(
-                (c.rho - 2.7).abs() < 1e-12,
-                "rho {} at {:?}",
-                c.rho,
-                (c.i, c.j)
-            );
-            assert!((c.e - 0.001).abs() < 1e-15, "e {} at {:?}", c.e, (c.i, c.j));
-            assert!(
-                (c.eps_p - 0.05).abs() < 1e-14,
-                "eps_p {} at {:?}",
-                c.eps_p,
-                (c.i, c.j)
-            );
-        }
+        assert_leaf_cells_constant(&sim);
         for p in &sim.hierarchy.levels[0].patches {
             let s = p.cell.strength.as_ref().expect("strength");
             let ext = p.ext;
