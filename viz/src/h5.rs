@@ -558,6 +558,14 @@ pub fn describe(path: &Path) -> Result<String, VizError> {
                     a.inflow_energy
                 );
             }
+            let c = st.coarsening;
+            if c.remaps > 0 {
+                let _ = writeln!(
+                    s,
+                    "coarsening: {} remaps onto the interpolated fine mesh ({} short of it), {} cell updates, kinetic energy dissipated {:.4e}",
+                    c.remaps, c.unreached, c.cell_updates, c.kinetic_dissipated
+                );
+            }
             let _ = writeln!(
                 s,
                 "energy: initial {:.6e}, boundary work {:.6e}; cell updates {}",
@@ -647,6 +655,25 @@ mod tests {
         assert_eq!(back.state, state);
         let text = describe(&path).expect("describe");
         assert!(text.contains("ALE: advection on, 7 remaps"), "{text}");
+    }
+
+    #[test]
+    fn a_checkpoint_keeps_the_coarsening_tallies() {
+        let d = dir("coarsening");
+        let set = ["amr.coarsen=\"remap\"".to_string()];
+        let mut sim = Simulation::from_text(IMPACT, &set).expect("scene");
+        for _ in 0..6 {
+            sim.step().expect("step");
+        }
+        let state = sim.run_state();
+        let n = state.coarsening.remaps;
+        assert!(n > 0 && state.coarsening.cell_updates > 0);
+        let path = d.join("checkpoint_6.h5");
+        write_checkpoint(&path, &state, IMPACT).expect("write");
+        let back = read_checkpoint(&path).expect("read");
+        assert_eq!(back.state, state);
+        let text = describe(&path).expect("describe");
+        assert!(text.contains(&format!("coarsening: {n} remaps")), "{text}");
     }
 
     #[test]
