@@ -91,6 +91,13 @@ fn a_restarted_amr_run_with_the_coarsening_remap_ends_bit_identical() {
 }
 
 #[test]
+fn a_restarted_amr_run_with_ale_relaxation_ends_bit_identical() {
+    // Relaxation on the hierarchy every 5 cycles: the remap parity and the
+    // ALE tallies come back from the checkpoint.
+    check_restart("amr-ale", &["ale.enabled=true", "ale.every=5"]);
+}
+
+#[test]
 fn a_restarted_single_level_run_ends_bit_identical() {
     check_restart("uniform", &["amr.max_levels=1", "mesh.cells=[8,24]"]);
 }

@@ -51,6 +51,19 @@ fn one_and_two_threads_are_bit_identical() {
 }
 
 #[test]
+fn ale_on_a_hierarchy_with_the_coarsening_remap_is_bit_identical_on_one_and_two_threads() {
+    let o = [
+        "time.t_end=15.0",
+        "ale.enabled=true",
+        "ale.every=5",
+        "amr.coarsen=\"remap\"",
+    ];
+    let one = run_on(1, "paper/impact_2d.toml", &o);
+    let two = run_on(2, "paper/impact_2d.toml", &o);
+    assert_identical(&one, &two, "3-level ALE impact 1 vs 2 threads");
+}
+
+#[test]
 fn patch_decomposition_does_not_change_results() {
     for (rel, cells, t) in [
         (
