@@ -684,18 +684,65 @@ impl Patch {
         }
     }
 
-    /// Area centroid of local cell `(i, j)` at time level n.
+    /// Area centroid of local cell `(i, j)` at time level n (the mean of
+    /// its corners when the cell has collapsed or inverted).
     pub fn centroid(&self, i: isize, j: isize) -> [f64; 2] {
         let n = self.ext.cell_nodes(i, j);
         let xs = n.map(|k| self.node.x_0[k]);
         let ys = n.map(|k| self.node.y_0[k]);
-        crate::lagrange::volume::quad_centroid(&xs, &ys)
+        let c = crate::lagrange::volume::quad_centroid(&xs, &ys);
+        // A collapsed or inverted cell (the ones error messages name) has
+        // no meaningful area centroid: the mean of its corners instead.
+        let inside = |v: f64, q: &[f64; 4]| {
+            v >= q.iter().copied().fold(f64::INFINITY, f64::min)
+                && v <= q.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+        };
+        if inside(c[0], &xs) && inside(c[1], &ys) {
+            c
+        } else {
+            [xs.iter().sum::<f64>() / 4.0, ys.iter().sum::<f64>() / 4.0]
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_collapsed_cell_is_placed_among_its_corners() {
+        let mut p = Patch::new(IBox::new([0, 0], [1, 0]), 2, false, false);
+        let q = p.ext.cell_nodes(0, 0);
+        // A sliver: corners on a line (zero area) and a bow tie.
+        for (k, [x, y]) in q
+            .iter()
+            .zip([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [2.0, 0.0]])
+        {
+            p.node.x_0[*k] = x;
+            p.node.y_0[*k] = y;
+        }
+        assert_eq!(p.centroid(0, 0), [1.5, 0.0]);
+        for (k, [x, y]) in q
+            .iter()
+            .zip([[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
+        {
+            p.node.x_0[*k] = x;
+            p.node.y_0[*k] = y;
+        }
+        let c = p.centroid(0, 0);
+        assert!(
+            (0.0..=1.0).contains(&c[0]) && (0.0..=1.0).contains(&c[1]),
+            "{c:?}"
+        );
+        for (k, [x, y]) in q
+            .iter()
+            .zip([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
+        {
+            p.node.x_0[*k] = x;
+            p.node.y_0[*k] = y;
+        }
+        assert_eq!(p.centroid(0, 0), [1.0, 0.5]);
+    }
 
     #[test]
     fn extent_indexing_is_consistent() {
