@@ -142,10 +142,11 @@ fn a_finer_hierarchy_matches_its_uniform_mesh_too() {
 
 #[test]
 fn regridding_every_step_keeps_mass_exact_and_levels_nested() {
-    // With the volume defect and with the paper's remap before every
+    // With the volume defect, with the paper's remap before every
     // coarsening (the fine level then goes on from the remapped state, so a
-    // regrid finds the same mass in a coarse cell as in its fine cells).
-    for coarsen in ["defect", "remap"] {
+    // regrid finds the same mass in a coarse cell as in its fine cells), and
+    // with the remap before regrids only.
+    for coarsen in ["defect", "remap", "before_regrid"] {
         let mut sim = build(
             "paper/impact_2d.toml",
             &[
@@ -169,7 +170,11 @@ fn regridding_every_step_keeps_mass_exact_and_levels_nested() {
             "{coarsen}: mass drifted by {worst:e} under regridding"
         );
         let remaps = sim.coarsening().remaps;
-        assert_eq!(remaps > 0, coarsen == "remap", "{coarsen}: {remaps} remaps");
+        assert_eq!(
+            remaps > 0,
+            coarsen != "defect",
+            "{coarsen}: {remaps} remaps"
+        );
     }
 }
 
