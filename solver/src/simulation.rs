@@ -22,7 +22,6 @@ use crate::mesh::patch::PatchState;
 use crate::parallel::{Comm, Serial};
 use crate::remap::ale::AleParams;
 use crate::scene::build::Boundaries;
-use crate::scene::schema::Coarsening;
 use crate::scene::schema::{After, Geometry};
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -331,12 +330,8 @@ impl Simulation {
                 },
                 ratio: self.hierarchy.ratio,
                 subcycle: self.amr.subcycle,
-                coarsen_remap: self.amr.coarsen == Coarsening::Remap,
-                // A regrid follows this step: the coarse cells it uncovers
-                // must hold exactly the fine solution's content.
-                coarsen_remap_at_end: self.amr.coarsen == Coarsening::BeforeRegrid
-                    && self.amr.enabled
-                    && (self.cycle + 1).is_multiple_of(self.amr.regrid_interval),
+                coarsen: self.amr.coarsen,
+                regrid_follows: self.regrid_due(self.cycle + 1),
                 parity: self.cycle % 2 == 1,
             };
             match advance(
@@ -391,14 +386,17 @@ impl Simulation {
         {
             self.first_failure = Some(self.t);
         }
-        if self.amr.enabled
-            && self.amr.max_levels > 1
-            && self.cycle.is_multiple_of(self.amr.regrid_interval)
-            && !self.finished()
-        {
+        if self.regrid_due(self.cycle) && !self.finished() {
             self.regrid();
         }
         Ok(())
+    }
+
+    /// Whether the periodic regrid runs at the end of cycle `cycle`.
+    fn regrid_due(&self, cycle: u64) -> bool {
+        self.amr.enabled
+            && self.amr.max_levels > 1
+            && cycle.is_multiple_of(self.amr.regrid_interval)
     }
 
     /// The step after one of `dt` whose stable limit is `stable`: limited by

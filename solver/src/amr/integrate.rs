@@ -19,6 +19,7 @@ use crate::lagrange::timestep::DtLimit;
 use crate::lagrange::{StepFailure, StepParams, advance_level, commit_level};
 use crate::material::Material;
 use crate::remap::ale::remap_for_coarsening;
+use crate::scene::schema::Coarsening;
 use crate::simulation::VelocityTable;
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
@@ -35,12 +36,11 @@ pub struct HierarchyContext<'a> {
     pub ratio: i64,
     /// Subcycle finer levels.
     pub subcycle: bool,
-    /// Remap the fine solution onto the mesh interpolated from the coarse
-    /// cells before coarsening (paper §4.2) at every synchronisation...
-    pub coarsen_remap: bool,
-    /// ... or at those that end the base step; the others coarsen with the
-    /// volume defect.
-    pub coarsen_remap_at_end: bool,
+    /// How synchronisations coarsen (`amr.coarsen`).
+    pub coarsen: Coarsening,
+    /// Whether a regrid follows this base step (for
+    /// [`Coarsening::BeforeRegrid`]).
+    pub regrid_follows: bool,
     /// Which direction the coarsening remaps sweep first (alternates from
     /// step to step).
     pub parity: bool,
@@ -207,7 +207,12 @@ pub fn advance(
         reflux(fine, r, dt, drive, &mut c[l]);
         // Paper §4.2: the fine solution moves onto the fine mesh interpolated
         // from the coarse cells, whose volumes it then tiles exactly.
-        if ctx.coarsen_remap || (ctx.coarsen_remap_at_end && at_end) {
+        let remap = match ctx.coarsen {
+            Coarsening::Remap => true,
+            Coarsening::BeforeRegrid => at_end && ctx.regrid_follows,
+            Coarsening::Defect => false,
+        };
+        if remap {
             let under: Vec<_> = finer
                 .first()
                 .map(|lv| lv.boxes().iter().map(|b| b.coarsen(r)).collect())

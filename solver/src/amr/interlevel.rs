@@ -450,24 +450,16 @@ fn refine_cell(
     }
 }
 
-/// Copy into `fine` (a new patch) the node and cell data of the old fine level
-/// where their interiors overlap. Returns the number of cells copied.
+/// Copy into `fine` (a new patch) the cell data of the old fine level where
+/// their interiors overlap (the nodes of those cells, and of copied cells of
+/// the other new patches, come from `regrid::copy_kept_nodes`). Returns the
+/// number of cells copied.
 pub fn copy_overlap(old: &Level, fine: &mut Patch) -> usize {
     let mut copied = 0;
     for op in &old.patches {
         let Some(common) = op.cells.intersect(&fine.cells) else {
             continue;
         };
-        // Nodes of the common cells.
-        for g in common.nodes().iter() {
-            let (si, sj) = op.local(g);
-            let (di, dj) = fine.local(g);
-            let (s, d) = (op.ext.node(si, sj), fine.ext.node(di, dj));
-            fine.node.x_0[d] = op.node.x_0[s];
-            fine.node.y_0[d] = op.node.y_0[s];
-            fine.node.u_0[d] = op.node.u_0[s];
-            fine.node.v_0[d] = op.node.v_0[s];
-        }
         for g in common.iter() {
             let (si, sj) = op.local(g);
             let (di, dj) = fine.local(g);

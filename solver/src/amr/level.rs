@@ -60,18 +60,23 @@ impl Lookup {
         Self { bbox, owner }
     }
 
-    /// The patch that owns node `g`: the first, in order, that holds one of
-    /// its four cells (`wrap` maps an index into the periodic domain).
-    fn node_owner(&self, g: [i64; 2], wrap: impl Fn([i64; 2]) -> [i64; 2]) -> Option<usize> {
+    /// The patch that owns node `g`, the first in order that holds one of
+    /// its four cells, and that cell (unwrapped; `wrap` maps an index into
+    /// the periodic domain).
+    fn node_owner(
+        &self,
+        g: [i64; 2],
+        wrap: impl Fn([i64; 2]) -> [i64; 2],
+    ) -> Option<(usize, [i64; 2])> {
         [
             [g[0], g[1]],
             [g[0] - 1, g[1]],
             [g[0], g[1] - 1],
             [g[0] - 1, g[1] - 1],
         ]
-        .iter()
-        .filter_map(|c| self.get(wrap(*c)))
-        .min()
+        .into_iter()
+        .filter_map(|c| Some((self.get(wrap(c))?, c)))
+        .min_by_key(|&(k, _)| k)
     }
 
     fn get(&self, g: [i64; 2]) -> Option<usize> {
@@ -185,7 +190,7 @@ impl Level {
                     if gc != g {
                         continue;
                     }
-                    owned[p.ext.node(i, j)] = lookup.node_owner(g, wrap) == Some(k);
+                    owned[p.ext.node(i, j)] = lookup.node_owner(g, wrap).map(|(o, _)| o) == Some(k);
                 }
             }
             p.owned = owned;
@@ -308,23 +313,8 @@ impl Level {
     /// and its local index there.
     pub fn locate_node(&self, g: [i64; 2]) -> Option<(usize, isize, isize)> {
         let g = self.wrap(g);
-        // The node is a corner of up to four cells: the owner holds the
-        // first of them (in patch order); the local index follows from it.
-        let mut best: Option<(usize, [i64; 2])> = None;
-        for c in [
-            [g[0], g[1]],
-            [g[0] - 1, g[1]],
-            [g[0], g[1] - 1],
-            [g[0] - 1, g[1] - 1],
-        ] {
-            let w = self.wrap(c);
-            if let Some(k) = self.lookup.get(w)
-                && best.is_none_or(|(b, _)| k < b)
-            {
-                best = Some((k, c));
-            }
-        }
-        let (k, c) = best?;
+        // The node is corner (g − c) of the owner's cell c.
+        let (k, c) = self.lookup.node_owner(g, |c| self.wrap(c))?;
         let (ci, cj) = self.patches[k].local(self.wrap(c));
         Some((k, ci + (g[0] - c[0]) as isize, cj + (g[1] - c[1]) as isize))
     }

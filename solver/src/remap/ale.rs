@@ -486,28 +486,31 @@ pub fn remap_for_coarsening(
     out.map(Some)
 }
 
-/// The nodes of a patch that the levels around it place: its coarse–fine
-/// interface nodes, and the nodes of the region a finer level covers
-/// (`finer`: its boxes coarsened to this level), edge included.
-fn pinned_nodes(p: &Patch, finer: &[IBox<2>]) -> Vec<bool> {
+/// Mark in `ale.pinned` the nodes of a patch that the levels around it
+/// place: its coarse–fine interface nodes, and the nodes of the region a
+/// finer level covers (`finer`: its boxes coarsened to this level), edge
+/// included (storage reused from call to call).
+fn pin_nodes(p: &mut Patch, finer: &[IBox<2>]) {
     let ext = p.ext;
     let (nx, ny) = (ext.nx as isize, ext.ny as isize);
-    let mut pinned = vec![false; ext.node_len()];
+    let (lo, grown) = (p.cells.lo, p.cells.grow(1));
+    let pinned = &mut p.ale.pinned;
+    pinned.clear();
+    pinned.resize(ext.node_len(), false);
     for &n in &p.interface {
         pinned[n] = true;
     }
     for b in finer {
-        let Some(o) = b.intersect(&p.cells.grow(1)) else {
+        let Some(o) = b.intersect(&grown) else {
             continue;
         };
         for g in o.nodes().iter() {
-            let (i, j) = p.local(g);
+            let (i, j) = ((g[0] - lo[0]) as isize, (g[1] - lo[1]) as isize);
             if (0..=nx).contains(&i) && (0..=ny).contains(&j) {
                 pinned[ext.node(i, j)] = true;
             }
         }
     }
-    pinned
 }
 
 /// ALE relaxation on an AMR hierarchy (paper §4.3), once every level has
@@ -546,7 +549,7 @@ pub fn remap_hierarchy(
             if p.ale.mobility.len() != p.ext.node_len() {
                 prepare_patch(p, &domain, &faces, false);
             }
-            p.ale.pinned = pinned_nodes(p, &finer);
+            pin_nodes(p, &finer);
         });
         let o = remap_level(level, materials, params, rz, parity).map_err(|e| (l, e))?;
         out.kinetic_dissipated += o.kinetic_dissipated;
@@ -570,7 +573,8 @@ fn interpolated_targets(p: &mut Patch, r: i64, finer: &[IBox<2>]) -> bool {
     let ext = p.ext;
     let (nx, ny) = (ext.nx as isize, ext.ny as isize);
     let ri = r as isize;
-    let fixed = pinned_nodes(p, finer);
+    pin_nodes(p, finer);
+    let fixed = &p.ale.pinned;
     let (x, y) = (&p.node.x_0, &p.node.y_0);
     let (tx, ty) = (&mut p.ale.tx, &mut p.ale.ty);
     tx.clone_from(x);
