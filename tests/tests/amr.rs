@@ -224,8 +224,10 @@ fn subcycled_and_global_steps_agree() {
     );
     assert!((sub.eps_p - glob.eps_p).abs() < 0.03 * glob.eps_p);
     assert!((sub.tip - glob.tip).abs() < 2e-3 * glob.tip);
-    // Global stepping takes every level at the finest step: r^2 = 9 times
-    // as many base steps, give or take the hierarchy's evolution.
+    // Global stepping takes every level at the finest step: more cell
+    // updates, and r^2 = 9 times as many base steps give or take the
+    // hierarchy's evolution.
+    assert!(glob.zone_cycles > sub.zone_cycles);
     assert!(
         glob.cycles > 6 * sub.cycles,
         "{} vs {}",

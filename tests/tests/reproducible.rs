@@ -45,9 +45,14 @@ fn one_and_two_threads_are_bit_identical() {
         "time.t_end=10.0",
         "amr.max_levels=1",
     ];
-    let one = run_on(1, "paper/impact_2d.toml", &o);
-    let two = run_on(2, "paper/impact_2d.toml", &o);
-    assert_identical(&one, &two, "impact 1 vs 2 threads");
+    same_on_one_and_two_threads(&o, "impact 1 vs 2 threads");
+}
+
+/// The impact with `overrides` on 1 and on 2 threads: identical.
+fn same_on_one_and_two_threads(overrides: &[&str], what: &str) {
+    let one = run_on(1, "paper/impact_2d.toml", overrides);
+    let two = run_on(2, "paper/impact_2d.toml", overrides);
+    assert_identical(&one, &two, what);
 }
 
 #[test]
@@ -58,9 +63,7 @@ fn ale_on_a_hierarchy_with_the_coarsening_remap_is_bit_identical_on_one_and_two_
         "ale.every=5",
         "amr.coarsen=\"remap\"",
     ];
-    let one = run_on(1, "paper/impact_2d.toml", &o);
-    let two = run_on(2, "paper/impact_2d.toml", &o);
-    assert_identical(&one, &two, "3-level ALE impact 1 vs 2 threads");
+    same_on_one_and_two_threads(&o, "3-level ALE impact 1 vs 2 threads");
 }
 
 #[test]
