@@ -20,6 +20,7 @@ pub const SCENES: &[Bundled] = bundled![
     "paper/expanding_ring.toml",
     "paper/impact_2d.toml",
     "paper/impact_rz.toml",
+    "paper/tensile_plate.toml",
     "paper/vibrating_plate_2d.toml",
     "paper/vibrating_plate_static_amr.toml",
     "verify/impact_ale.toml",

@@ -107,6 +107,11 @@ const CASES: &[(&[&str], &str, &str)] = &[
     ),
     (&["boundary.0.kind='slippery'"], "boundary[0].kind", "wall"),
     (
+        &["boundary.0.grip=true"],
+        "boundary[0].grip",
+        "only velocity",
+    ),
+    (
         &["boundary.0.table=[[0.0, 1.0]]"],
         "boundary[0].table",
         "only velocity",
@@ -296,4 +301,14 @@ fn not_yet_built_capabilities_are_refused_not_ignored() {
         assert_eq!(i.key, key);
         assert!(i.reason.contains("positive"), "{}", i.reason);
     }
+}
+
+#[test]
+fn a_grip_on_an_annulus_face_is_refused() {
+    let i = issue(
+        &scene_text("paper/expanding_ring.toml"),
+        &["boundary.0.grip=true"],
+    );
+    assert_eq!(i.key, "boundary[0].grip", "{i}");
+    assert!(i.reason.contains("annulus"), "{i}");
 }

@@ -593,6 +593,19 @@ pub fn coarsen_level(
                     cp.node.u_0[n] = mu / ms;
                     cp.node.v_0[n] = mv / ms;
                 }
+                // A constrained node (a wall, a driven face, a grip) keeps its
+                // coincident fine node's velocity along each constrained
+                // direction: that node obeys the same constraint, while the
+                // block average mixes in the free nodes beside the face.
+                let first = cp.constraints.partition_point(|c| c.node < n);
+                for c in cp.constraints[first..].iter().take_while(|c| c.node == n) {
+                    let dir =
+                        crate::lagrange::boundary::direction(c, cp.node.x_0[n], cp.node.y_0[n]);
+                    let (uf, vf) = (fpat.node.u_0[fnode], fpat.node.v_0[fnode]);
+                    let d = (uf - cp.node.u_0[n]) * dir[0] + (vf - cp.node.v_0[n]) * dir[1];
+                    cp.node.u_0[n] += d * dir[0];
+                    cp.node.v_0[n] += d * dir[1];
+                }
             }
         }
         for &(f, part) in &parts {

@@ -400,11 +400,20 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
             let points = b.table.as_ref().map_or(vec![], |t| {
                 t.iter().map(|(t, v)| (t.get(), v.get())).collect()
             });
+            let last = points.last().map_or(0.0, |p| p.0);
             side_table.insert(b.side, tables.len());
             tables.push(VelocityTable {
                 points,
                 after: b.after,
             });
+            if b.grip {
+                // The held component: zero until the table ends, then what
+                // the table does (held, or released with it).
+                tables.push(VelocityTable {
+                    points: vec![(0.0, 0.0), (last.max(0.0), 0.0)],
+                    after: b.after,
+                });
+            }
         }
     }
     let nn = [n[0], n[1]];
@@ -437,7 +446,7 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
     for f in 0..4 {
         if let Some(b) = spec_of(side_of_face[f]) {
             let k = side_table.get(&side_of_face[f]).copied().unwrap_or(0);
-            faces_b[f] = Some((b.kind, b.component, k));
+            faces_b[f] = Some((b.kind, b.component, k, b.grip));
         }
     }
     let boundaries = Boundaries {
@@ -726,8 +735,10 @@ pub struct Boundaries {
     pub annulus: bool,
     /// Axisymmetric with the x− face on the axis r = 0.
     pub axis: bool,
-    /// Per face (x−, x+, y−, y+): kind, driven component, velocity table.
-    pub faces: [Option<(BoundaryKind, Component, usize)>; 4],
+    /// Per face (x−, x+, y−, y+): kind, driven component, velocity table, and
+    /// whether the face is a grip (its other component then follows table
+    /// `k + 1`, zero until released).
+    pub faces: [Option<(BoundaryKind, Component, usize, bool)>; 4],
     /// Loads: level-0 node and the first of its two velocity tables.
     pub loads: Vec<([i64; 2], usize)>,
 }
@@ -773,12 +784,12 @@ pub fn build_constraints(p: &mut Patch, domain: &Domain<2>, b: &Boundaries, scal
                     [0.0, 1.0]
                 };
                 match b.faces[f] {
-                    None | Some((BoundaryKind::Free, _, _)) => {
+                    None | Some((BoundaryKind::Free, ..)) => {
                         if f == 0 && b.axis {
                             push([1.0, 0.0], fixed, Drive::Zero);
                         }
                     }
-                    Some((BoundaryKind::Wall, _, _)) => {
+                    Some((BoundaryKind::Wall, ..)) => {
                         let along = if annulus {
                             Along::Circle(pos[0].hypot(pos[1]))
                         } else {
@@ -786,11 +797,11 @@ pub fn build_constraints(p: &mut Patch, domain: &Domain<2>, b: &Boundaries, scal
                         };
                         push(normal, along, Drive::Zero)
                     }
-                    Some((BoundaryKind::Fixed, _, _)) => {
+                    Some((BoundaryKind::Fixed, ..)) => {
                         push([1.0, 0.0], fixed, Drive::Zero);
                         push([0.0, 1.0], fixed, Drive::Zero);
                     }
-                    Some((BoundaryKind::Velocity, comp, k)) => {
+                    Some((BoundaryKind::Velocity, comp, k, grip)) => {
                         let (n, along) = match comp {
                             Component::Normal => {
                                 (normal, if annulus { Along::Radial } else { fixed })
@@ -799,6 +810,9 @@ pub fn build_constraints(p: &mut Patch, domain: &Domain<2>, b: &Boundaries, scal
                             Component::Y | Component::Z => ([0.0, 1.0], fixed),
                         };
                         push(n, along, Drive::Table(k));
+                        if grip {
+                            push([n[1], n[0]], fixed, Drive::Table(k + 1));
+                        }
                     }
                 }
             }

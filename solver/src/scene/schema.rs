@@ -463,6 +463,12 @@ pub struct BoundarySpec {
     /// For velocity: hold | free after the last point.
     #[serde(default)]
     pub after: After,
+    /// For velocity on a box mesh: also hold the component the table does not
+    /// drive at zero, so the face moves as a grip (a tensile test's clamped
+    /// end, which cannot contract sideways); released with the table when
+    /// `after = "free"`. False (the default) leaves that component free.
+    #[serde(default)]
+    pub grip: bool,
 }
 
 /// `[[load]]`.

@@ -436,10 +436,19 @@ pub fn validate(s: &Scene) -> R {
                         "on an annulus drive the radial (\"normal\") component",
                     );
                 }
+                if annulus && b.grip {
+                    return err(
+                        key("grip"),
+                        "a grip holds the tangential component of a box face; an annulus face has none fixed",
+                    );
+                }
             }
             _ => {
                 if b.table.is_some() {
                     return err(key("table"), "only velocity boundaries take a table");
+                }
+                if b.grip {
+                    return err(key("grip"), "only velocity boundaries take a grip");
                 }
             }
         }
