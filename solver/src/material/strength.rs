@@ -129,7 +129,9 @@ impl FlowStress for PowerLaw {
     fn slope(&self, eps_p: f64, hardening: f64) -> f64 {
         let base = self.b + eps_p.max(0.0);
         if base > 0.0 {
-            self.c * hardening / base
+            // 1/base is shared with `hardening_after` (the same expression,
+            // so the return computes it once, off its critical path).
+            self.c * hardening * (1.0 / base)
         } else {
             0.0
         }
@@ -145,7 +147,8 @@ impl FlowStress for PowerLaw {
     #[inline]
     fn hardening_after(&self, eps_p: f64, hardening: f64, d: f64) -> (f64, f64) {
         let base = self.b + eps_p.max(0.0);
-        let x = d / base;
+        let inv = 1.0 / base;
+        let x = d * inv;
         if !(base > 0.0 && hardening > 0.0 && eps_p >= 0.0 && (0.0..1e-3).contains(&x)) {
             return self.hardening(eps_p + d);
         }
@@ -155,7 +158,10 @@ impl FlowStress for PowerLaw {
         let z = self.c * ln1p;
         let e = 1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z * (1.0 / 24.0 + z / 120.0))));
         let y = hardening * e;
-        (y, self.c * y / (base + d))
+        // 1/(base + d) = (1/base)/(1 + x) by series too (truncation x^6 <
+        // 1e-18): no division on the return's critical path.
+        let over = 1.0 - x * (1.0 - x * (1.0 - x * (1.0 - x * (1.0 - x))));
+        (y, self.c * y * inv * over)
     }
 }
 
@@ -391,11 +397,16 @@ pub fn radial_return<F: FlowStress>(
         };
     }
     let g3 = 3.0 * law.shear_modulus();
+    // The reciprocals that do not depend on σ_tr start before its square
+    // root ends; the only division left on the critical path is the Newton
+    // correction's.
+    let h0 = law.slope(eps_p, hardening);
+    let inv0 = 1.0 / (g3 + (h0 * factor).max(0.0));
+    let inv_sigma = 1.0 / sigma;
     let mut lo = 0.0;
     let mut hi = sigma / g3;
     // First Newton step from Δ = 0 with the slope at εp (from the cached Y_h).
-    let h0 = law.slope(eps_p, hardening);
-    let mut d = ((sigma - y0) / (g3 + (h0 * factor).max(0.0))).min(hi);
+    let mut d = ((sigma - y0) * inv0).min(hi);
     let mut yh = hardening;
     for _ in 0..60 {
         let (h, dh) = law.hardening_after(eps_p, hardening, d);
@@ -429,7 +440,7 @@ pub fn radial_return<F: FlowStress>(
             break;
         }
     }
-    let f = (yh * factor / sigma).clamp(0.0, 1.0);
+    let f = (yh * factor * inv_sigma).clamp(0.0, 1.0);
     StressUpdate {
         s: trial.scaled(f),
         eps_p: eps_p + d,
