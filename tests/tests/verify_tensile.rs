@@ -211,3 +211,37 @@ fn free_sliding_ends_stretch_a_perfect_mesh_without_a_neck() {
     let (_, g) = plate(&gripped, 700.0);
     assert!(g.min_ratio_early < 0.97, "{}", g.min_ratio_early);
 }
+
+#[test]
+fn a_grip_lets_go_with_its_table() {
+    // The pull ends at 14.5 us; with after = "free" the ends are then free in
+    // both directions, so the grip must let go too.
+    let mut sim = build(
+        SCENE,
+        &[
+            "boundary.0.after='free'",
+            "boundary.1.after='free'",
+            "time.t_end=60.0",
+            "amr.max_levels=1",
+            "amr.static=[]",
+        ],
+    );
+    let (mut held, mut after) = (0.0_f64, 0.0_f64);
+    run_with(&mut sim, |s: &mut Simulation| {
+        let slip = s
+            .node_records()
+            .iter()
+            .filter(|q| q.j == 0 || q.j == 40)
+            .map(|q| q.u.abs())
+            .fold(0.0, f64::max);
+        if s.time() <= 14.5 {
+            held = held.max(slip);
+        } else {
+            after = after.max(slip);
+        }
+    })
+    .expect("runs");
+    println!("grip released at 14.5 us: end slip {held:.2e} before, {after:.2e} cm/us after");
+    assert_eq!(held, 0.0);
+    assert!(after > 1e-6, "{after}");
+}

@@ -410,7 +410,7 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
                 // The held component: zero until the table ends, then what
                 // the table does (held, or released with it).
                 tables.push(VelocityTable {
-                    points: vec![(0.0, 0.0), (last.max(0.0), 0.0)],
+                    points: vec![(last, 0.0)],
                     after: b.after,
                 });
             }
