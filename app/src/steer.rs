@@ -225,6 +225,9 @@ pub struct Snapshot {
     pub amr_overhead: f64,
     /// Failed cells now; `None` when no material of the scene can fail.
     pub failed_cells: Option<u64>,
+    /// Connected bodies of unfailed cells now (recounted only when the
+    /// number of failed cells changes); `None` when no material can fail.
+    pub fragments: Option<u64>,
     /// The last points of the history (oldest first).
     pub history: Vec<HistoryPoint>,
     /// The reply to the last command (or a notice from the solver thread).
@@ -260,6 +263,7 @@ impl Snapshot {
             grind_ns: 0.0,
             amr_overhead: 0.0,
             failed_cells: None,
+            fragments: None,
             history: Vec::new(),
             message: None,
             error: None,
@@ -374,6 +378,8 @@ pub struct Memory {
     serial: u64,
     /// Cell updates when the loop started (a restart continues the count).
     zone_cycles_at_start: u64,
+    /// The last fragment count and the failed cells it was counted at.
+    fragments: Option<(u64, u64)>,
 }
 
 impl<'a> Steer<'a> {
@@ -438,6 +444,20 @@ impl<'a> Steer<'a> {
 
     /// Build a snapshot now (also records a history point).
     pub fn snapshot(&mut self, status: RunStatus, error: Option<String>) -> Snapshot {
+        let failed_cells = self
+            .sim
+            .materials()
+            .iter()
+            .any(|m| m.failure.is_some())
+            .then(|| self.sim.failed_cells());
+        let fragments = failed_cells.map(|failed| match self.memory.fragments {
+            Some((at, n)) if at == failed => n,
+            _ => {
+                let n = self.sim.fragments();
+                self.memory.fragments = Some((failed, n));
+                n
+            }
+        });
         let (energy, energy_error) = self.record_point();
         self.memory.serial += 1;
         let sim = &*self.sim;
@@ -486,11 +506,8 @@ impl<'a> Steer<'a> {
                 0.0
             },
             amr_overhead: if busy > 0.0 { overhead / busy } else { 0.0 },
-            failed_cells: sim
-                .materials()
-                .iter()
-                .any(|m| m.failure.is_some())
-                .then(|| sim.failed_cells()),
+            failed_cells,
+            fragments,
             history: self.memory.history.iter().copied().collect(),
             message: self.memory.message.clone(),
             error,
@@ -973,12 +990,15 @@ mod tests {
         let (_h, mut srx, join) = spawn(STRIP, &[], false);
         let first = wait_for(&mut srx, |s| s.failed_cells.is_some());
         assert!(first.t < 29.0 && first.failed_cells == Some(0), "{first:?}");
+        assert_eq!(first.fragments, Some(1), "one body before the failure");
         let (end, _, _) = join.join().expect("solver thread");
         assert_eq!(end, LoopEnd::Completed);
         assert_eq!(srx.borrow().failed_cells, Some(8));
+        assert_eq!(srx.borrow().fragments, Some(2), "the strip parts in two");
         let (h, mut srx, join) = spawn(SOD, &[], true);
         let s = wait_for(&mut srx, |s| s.status == RunStatus::Paused);
         assert_eq!(s.failed_cells, None);
+        assert_eq!(s.fragments, None);
         assert!(ask(&h, Command::Quit).is_ok());
         join.join().expect("solver thread");
     }

@@ -269,9 +269,10 @@ fn status_lines(s: &Snapshot) -> Vec<Line<'static>> {
                 None => "n/a (no ALE)",
             }
         )),
-        Line::from(match s.failed_cells {
-            Some(n) => format!("failed cells  {n}"),
-            None => "failed cells  n/a (no failure model)".to_string(),
+        Line::from(match (s.failed_cells, s.fragments) {
+            (Some(n), Some(f)) => format!("failed cells  {n}   fragments  {f}"),
+            (Some(n), None) => format!("failed cells  {n}"),
+            _ => "failed cells  n/a (no failure model)".to_string(),
         }),
     ]
 }
@@ -570,6 +571,7 @@ mod tests {
         s.grind_ns = 238.7;
         s.amr_overhead = 0.076;
         s.failed_cells = Some(42);
+        s.fragments = Some(3);
         s
     }
 
@@ -607,7 +609,7 @@ mod tests {
             "grind    238.7 ns/cell-cycle",
             "AMR overhead  7.6%",
             "n/a (no ALE)",
-            "failed cells  42",
+            "failed cells  42   fragments  3",
             "> 0: internal_energy",
             "2.0000e-2",
             "1: eps_p",

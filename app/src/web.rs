@@ -119,6 +119,7 @@ pub fn status_json(s: &Snapshot) -> Value {
         "energy": s.energy,
         "amr_overhead": s.amr_overhead,
         "failed_cells": s.failed_cells,
+        "fragments": s.fragments,
         "cells_per_level": s.cells_per_level,
         "patches_per_level": s.patches_per_level,
         "base_cells": s.base_cells,
