@@ -632,7 +632,12 @@ fn coarsen_cell(
 ) {
     let (mut m, mut me, mut v, mut ke_f) = (0.0, 0.0, 0.0, 0.0);
     let mut hist = [0.0f64; 5];
-    let mut mat_mass: Vec<(u16, f64)> = Vec::new();
+    // Mass per material in order of appearance (a block of one material is
+    // the rule; the first of the heaviest wins), without allocating.
+    const CAP: usize = 16;
+    let mut mat_mass = [(0u16, 0.0f64); CAP];
+    let mut mats = 0usize;
+    let mut extra: Vec<(u16, f64)> = Vec::new();
     // The fine patch holds the whole block (it is a union of coarse cells).
     for b in 0..r {
         for a in 0..r {
@@ -654,9 +659,16 @@ fn coarsen_cell(
                 hist[4] += vf * s.damage_0[c];
             }
             let mat = p.cell.material[c];
-            match mat_mass.iter_mut().find(|x| x.0 == mat) {
+            match mat_mass[..mats].iter_mut().find(|x| x.0 == mat) {
                 Some(x) => x.1 += mf,
-                None => mat_mass.push((mat, mf)),
+                None if mats < CAP => {
+                    mat_mass[mats] = (mat, mf);
+                    mats += 1;
+                }
+                None => match extra.iter_mut().find(|x| x.0 == mat) {
+                    Some(x) => x.1 += mf,
+                    None => extra.push((mat, mf)),
+                },
             }
         }
     }
@@ -674,8 +686,9 @@ fn coarsen_cell(
         .iter()
         .map(|&q| 0.125 * m * (cp.node.u_0[q].powi(2) + cp.node.v_0[q].powi(2)))
         .sum();
-    let mat = mat_mass
+    let mat = mat_mass[..mats]
         .iter()
+        .chain(&extra)
         .fold((0u16, -1.0), |best, x| if x.1 > best.1 { *x } else { best })
         .0;
     let e = (me + ke_f - ke_c) / m;
