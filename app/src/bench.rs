@@ -177,25 +177,37 @@ fn study_run(set: &[&str]) -> Result<Study, String> {
 /// The paper's efficiency study (§6): wall time, cell updates, AMR overhead
 /// and accuracy of the 3-level run against the uniform 36x108 mesh.
 fn amr_study(repeat: usize) -> Result<(), String> {
-    let best = |set: &[&str]| -> Result<Study, String> {
-        let mut best: Option<Study> = None;
-        for _ in 0..repeat.max(1) {
-            let s = study_run(set)?;
-            if best.as_ref().is_none_or(|b| s.wall < b.wall) {
-                best = Some(s);
-            }
-        }
-        best.ok_or_else(|| "no measurement".to_string())
+    // The two runs alternate (and swap order every repetition) so that a
+    // drift in the machine's speed reaches both alike; the ratio of each
+    // pair is reported beside the ratio of the fastest runs.
+    let uniform = ["mesh.cells=[36,108]", "amr.max_levels=1"];
+    let mut pairs: Vec<(Study, Study)> = Vec::new();
+    for k in 0..repeat.max(1) {
+        let (amr, uni) = if k % 2 == 0 {
+            let a = study_run(&[])?;
+            (a, study_run(&uniform)?)
+        } else {
+            let u = study_run(&uniform)?;
+            (study_run(&[])?, u)
+        };
+        pairs.push((amr, uni));
+    }
+    let fastest = |pick: fn(&(Study, Study)) -> &Study| {
+        pairs
+            .iter()
+            .map(pick)
+            .min_by(|a, b| a.wall.total_cmp(&b.wall))
+            .ok_or_else(|| "no measurement".to_string())
     };
-    let amr = best(&[])?;
-    let uni = best(&["mesh.cells=[36,108]", "amr.max_levels=1"])?;
+    let amr = fastest(|p| &p.0)?;
+    let uni = fastest(|p| &p.1)?;
     println!();
     println!("AMR efficiency study: paper/impact_2d.toml to 30 us, 1 thread");
     println!(
         "{:28} {:>8} {:>12} {:>10} {:>8} {:>8}",
-        "run", "wall_s", "zone_cycles", "overhead", "eps_p", "length"
+        "run (fastest)", "wall_s", "zone_cycles", "overhead", "eps_p", "length"
     );
-    for (name, s) in [("3 levels from 4x12", &amr), ("uniform 36x108", &uni)] {
+    for (name, s) in [("3 levels from 4x12", amr), ("uniform 36x108", uni)] {
         println!(
             "{:28} {:>8.3} {:>12} {:>9.1}% {:>8.4} {:>8.4}",
             name,
@@ -206,9 +218,15 @@ fn amr_study(repeat: usize) -> Result<(), String> {
             s.tip
         );
     }
+    let mut ratios: Vec<f64> = pairs.iter().map(|(a, u)| a.wall / u.wall).collect();
+    ratios.sort_by(f64::total_cmp);
     println!(
-        "AMR / uniform: wall {:.3}, cell updates {:.3}; max eps_p {:+.2}%, length {:+.2}%",
+        "AMR / uniform: wall {:.3} (fastest runs; pairs {:.3} .. {:.3}, median {:.3}), \
+         cell updates {:.3}; max eps_p {:+.2}%, length {:+.2}%",
         amr.wall / uni.wall,
+        ratios[0],
+        ratios[ratios.len() - 1],
+        ratios[ratios.len() / 2],
         amr.zone_cycles as f64 / uni.zone_cycles as f64,
         100.0 * (amr.eps_p / uni.eps_p - 1.0),
         100.0 * (amr.tip / uni.tip - 1.0)
