@@ -220,13 +220,15 @@ fn amr_study(repeat: usize) -> Result<(), String> {
     }
     let mut ratios: Vec<f64> = pairs.iter().map(|(a, u)| a.wall / u.wall).collect();
     ratios.sort_by(f64::total_cmp);
+    let n = ratios.len();
+    let median = 0.5 * (ratios[(n - 1) / 2] + ratios[n / 2]);
     println!(
         "AMR / uniform: wall {:.3} (fastest runs; pairs {:.3} .. {:.3}, median {:.3}), \
          cell updates {:.3}; max eps_p {:+.2}%, length {:+.2}%",
         amr.wall / uni.wall,
         ratios[0],
-        ratios[ratios.len() - 1],
-        ratios[ratios.len() / 2],
+        ratios[n - 1],
+        median,
         amr.zone_cycles as f64 / uni.zone_cycles as f64,
         100.0 * (amr.eps_p / uni.eps_p - 1.0),
         100.0 * (amr.tip / uni.tip - 1.0)

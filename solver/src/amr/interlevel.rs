@@ -526,6 +526,8 @@ pub fn coarsen_level(
     // Only coarse cells under a fine patch change: visit, per coarse patch,
     // the coarsened boxes of the fine patches it meets.
     let under: Vec<IBox<2>> = fine.patches.iter().map(|f| f.cells.coarsen(r)).collect();
+    // Mass per material of one block, reused from cell to cell.
+    let mut mat_mass: Vec<(u16, f64)> = Vec::new();
     for cp in &mut coarse.patches {
         let ext = cp.ext;
         // (fine patch, the coarse cells of this patch it covers).
@@ -611,7 +613,8 @@ pub fn coarsen_level(
         for &(f, part) in &parts {
             for cg in part.iter() {
                 let (i, j) = cp.local(cg);
-                coarsen_cell(&fine.patches[f], r, cg, materials, rz, cp, i, j);
+                let block = &fine.patches[f];
+                coarsen_cell(block, r, cg, materials, rz, cp, i, j, &mut mat_mass);
                 count += 1;
             }
         }
@@ -629,15 +632,13 @@ fn coarsen_cell(
     cp: &mut Patch,
     ci: isize,
     cj: isize,
+    mat_mass: &mut Vec<(u16, f64)>,
 ) {
     let (mut m, mut me, mut v, mut ke_f) = (0.0, 0.0, 0.0, 0.0);
     let mut hist = [0.0f64; 5];
-    // Mass per material in order of appearance (a block of one material is
-    // the rule; the first of the heaviest wins), without allocating.
-    const CAP: usize = 16;
-    let mut mat_mass = [(0u16, 0.0f64); CAP];
-    let mut mats = 0usize;
-    let mut extra: Vec<(u16, f64)> = Vec::new();
+    // Mass per material in order of appearance (the first of the heaviest
+    // wins); the caller's buffer, so no allocation per coarse cell.
+    mat_mass.clear();
     // The fine patch holds the whole block (it is a union of coarse cells).
     for b in 0..r {
         for a in 0..r {
@@ -659,16 +660,9 @@ fn coarsen_cell(
                 hist[4] += vf * s.damage_0[c];
             }
             let mat = p.cell.material[c];
-            match mat_mass[..mats].iter_mut().find(|x| x.0 == mat) {
+            match mat_mass.iter_mut().find(|x| x.0 == mat) {
                 Some(x) => x.1 += mf,
-                None if mats < CAP => {
-                    mat_mass[mats] = (mat, mf);
-                    mats += 1;
-                }
-                None => match extra.iter_mut().find(|x| x.0 == mat) {
-                    Some(x) => x.1 += mf,
-                    None => extra.push((mat, mf)),
-                },
+                None => mat_mass.push((mat, mf)),
             }
         }
     }
@@ -686,9 +680,8 @@ fn coarsen_cell(
         .iter()
         .map(|&q| 0.125 * m * (cp.node.u_0[q].powi(2) + cp.node.v_0[q].powi(2)))
         .sum();
-    let mat = mat_mass[..mats]
+    let mat = mat_mass
         .iter()
-        .chain(&extra)
         .fold((0u16, -1.0), |best, x| if x.1 > best.1 { *x } else { best })
         .0;
     let e = (me + ke_f - ke_c) / m;
