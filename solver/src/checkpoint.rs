@@ -390,7 +390,7 @@ impl Simulation {
                     build_fine_level(&levels[l - 1], None, &ls.boxes, r, r.pow(l as u32), &ctx);
                 levels.push(fine);
             }
-            mark_leaves(levels, r);
+            mark_leaves(levels, r, sim.amr.skip_covered);
         }
         for (l, (lv, ls)) in sim
             .hierarchy

@@ -342,6 +342,7 @@ impl Simulation {
                 &ctx,
                 &mut self.drive,
                 true,
+                true,
             ) {
                 Ok(o) => break o,
                 Err(f) => {

@@ -348,3 +348,43 @@ fn plate_with_a_static_patch_keeps_the_uniform_period() {
     assert!(p_amr < p_base, "{p_amr} vs base {p_base}");
     assert!(drift < 0.01, "energy drifted by {drift:e} after the drive");
 }
+
+#[test]
+fn leaving_out_the_cells_deep_under_a_finer_level_changes_nothing() {
+    // The 8x24 base with patches of at most 8 cells (several patches per
+    // level, so shared nodes and non-rectangular coverage are exercised) and
+    // the paper's 4x12 base: the composite solution is bit for bit the full
+    // computation's, with fewer cell updates.
+    for base in [
+        &["time.t_end=12.0", "mesh.cells=[8,24]", "mesh.max_patch=8"][..],
+        &["time.t_end=12.0"][..],
+    ] {
+        let with = |skip: &str| {
+            let mut o = base.to_vec();
+            o.push(skip);
+            run("paper/impact_2d.toml", &o)
+        };
+        let (mut skip, mut full) = (
+            with("amr.skip_covered=true"),
+            with("amr.skip_covered=false"),
+        );
+        assert!(skip.hierarchy().levels.len() > 1);
+        assert_eq!(skip.patch_boxes(), full.patch_boxes());
+        assert_eq!(skip.cycle(), full.cycle());
+        assert!(
+            skip.cell_records() == full.cell_records(),
+            "leaf cells differ"
+        );
+        assert!(skip.node_records() == full.node_records(), "nodes differ");
+        assert_eq!(
+            skip.audit_energy().relative_error,
+            full.audit_energy().relative_error
+        );
+        println!(
+            "{base:?}: cell updates {} left out of {}",
+            full.zone_cycles() - skip.zone_cycles(),
+            full.zone_cycles()
+        );
+        assert!(skip.zone_cycles() < full.zone_cycles());
+    }
+}

@@ -267,6 +267,10 @@ fn mirror(
     let dom_lo = (domain.cells.lo[d] - p.cells.lo[d]) as isize;
     let dom_hi = (domain.cells.hi[d] - p.cells.lo[d]) as isize;
     let at = |a: isize, b: isize| if d == 0 { (a, b) } else { (b, a) };
+    // A layer of ghost cells is a row (y-faces, contiguous) or a column
+    // (x-faces, one cell per row) of the storage.
+    let step = if d == 0 { ext.cell_stride() } else { 1 };
+    let len = (o1_cells - o0 + 1) as usize;
     for &f in cell_slots {
         let Some(arr) = p.cell.get_mut(f) else {
             continue;
@@ -274,10 +278,15 @@ fn mirror(
         for k in 0..ng {
             let ghost = bcell - inw * (k + 1);
             let partner = (bcell + inw * k).clamp(dom_lo, dom_hi);
-            for t in o0..=o1_cells {
-                let (gi, gj) = at(ghost, t);
-                let (pi, pj) = at(partner, t);
-                arr[ext.cell(gi, gj)] = arr[ext.cell(pi, pj)];
+            let (gi, gj) = at(ghost, o0);
+            let (pi, pj) = at(partner, o0);
+            let (g0, p0) = (ext.cell(gi, gj), ext.cell(pi, pj));
+            if step == 1 {
+                arr.copy_within(p0..p0 + len, g0);
+            } else {
+                for t in 0..len {
+                    arr[g0 + t * step] = arr[p0 + t * step];
+                }
             }
         }
     }

@@ -13,7 +13,9 @@
 //! overwrites it there. With `subcycle = false` every level takes the same Δt
 //! (the finest level's stable step) — the global-step mode for comparison.
 
-use super::interlevel::{coarsen_level, fill_ghosts_from_coarse, interface_targets, reflux};
+use super::interlevel::{
+    SyncScope, coarsen_level_in, fill_ghosts_from_coarse, interface_targets, reflux,
+};
 use super::level::Level;
 use crate::lagrange::timestep::DtLimit;
 use crate::lagrange::{StepFailure, StepParams, advance_level, commit_level};
@@ -131,7 +133,9 @@ pub struct HierarchyFailure {
 /// Advance level `l` (and every finer level) from `t` by `dt`. `drive` is
 /// scratch for the velocity-table values. On failure the levels hold a mix of
 /// times: the caller restores its copy.
-/// `at_end`: this advance ends when the base step does.
+/// `at_end`: this advance ends when the base step does; `ends_parent`: it ends
+/// when the coarser level's step does (always for the base level).
+#[allow(clippy::too_many_arguments)]
 pub fn advance(
     levels: &mut [Level],
     l: usize,
@@ -140,6 +144,7 @@ pub fn advance(
     ctx: &HierarchyContext<'_>,
     drive: &mut [Option<f64>],
     at_end: bool,
+    ends_parent: bool,
 ) -> Result<HierarchyOutcome, HierarchyFailure> {
     for (d, tab) in drive.iter_mut().zip(ctx.tables) {
         *d = tab.value(t + dt);
@@ -158,7 +163,7 @@ pub fn advance(
         interface_work: o.interface_work,
         stable: o.dt_limit.dt,
         limit: (o.dt_limit, l, o.dt_patch),
-        zone_cycles: levels[l].num_cells() as u64,
+        zone_cycles: levels[l].num_computed_cells() as u64,
         interlevel: Duration::ZERO,
         coarsening: CoarseningTally::default(),
     };
@@ -182,7 +187,16 @@ pub fn advance(
         }
         out.interlevel += started.elapsed();
         let last = at_end && k + 1 == n;
-        let fo = advance(levels, l + 1, t + k as f64 * dtf, dtf, ctx, drive, last)?;
+        let fo = advance(
+            levels,
+            l + 1,
+            t + k as f64 * dtf,
+            dtf,
+            ctx,
+            drive,
+            last,
+            k + 1 == n,
+        )?;
         out.interface_work += fo.interface_work;
         out.boundary_work += fo.boundary_work;
         out.zone_cycles += fo.zone_cycles;
@@ -240,7 +254,15 @@ pub fn advance(
                 }
             }
         }
-        coarsen_level(fine, r, ctx.materials, rz, &mut c[l]);
+        // Level l's deep cells are read next by level l - 1's synchronisation
+        // (and by regrids and outputs after the base step): until the step
+        // that ends level l - 1's, only what level l's next step reads.
+        let scope = if ends_parent {
+            SyncScope::All
+        } else {
+            SyncScope::Computed
+        };
+        coarsen_level_in(fine, r, ctx.materials, rz, &mut c[l], scope);
         c[l].fill_step_ghosts();
         fine.fill_step_ghosts();
     }

@@ -519,6 +519,33 @@ pub fn coarsen_level(
     rz: bool,
     coarse: &mut Level,
 ) -> usize {
+    coarsen_level_in(fine, r, materials, rz, coarse, SyncScope::All)
+}
+
+/// Which covered coarse cells and nodes a synchronisation updates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SyncScope {
+    /// All of them.
+    All,
+    /// Only what the coarse level's next Lagrange step reads: the computed
+    /// covered cells and the nodes their forces read (a synchronisation inside
+    /// the coarser level's step, when the coarse level leaves its deep cells
+    /// out: [`crate::amr::regrid::skip_deep_cells`]). The rest waits for the
+    /// synchronisation that ends the coarser level's step, before anything
+    /// else reads the coarse level.
+    Computed,
+}
+
+/// [`coarsen_level`] over `scope`.
+pub fn coarsen_level_in(
+    fine: &Level,
+    r: i64,
+    materials: &[Material],
+    rz: bool,
+    coarse: &mut Level,
+    scope: SyncScope,
+) -> usize {
+    let partial = scope == SyncScope::Computed;
     let h = (r - 1) / 2;
     let covered = |fine: &Level, cg: [i64; 2]| fine.locate_cell([cg[0] * r, cg[1] * r]).is_some();
     let mut count = 0;
@@ -550,15 +577,22 @@ pub fn coarsen_level(
                         dom.periodic[d] || (c[d] >= dom.cells.lo[d] && c[d] <= dom.cells.hi[d])
                     })
                 };
-                let inside = [
-                    (g[0] - 1, g[1] - 1),
-                    (g[0], g[1] - 1),
-                    (g[0], g[1]),
-                    (g[0] - 1, g[1]),
-                ]
-                .iter()
-                .all(|&(a, b)| !in_domain([a, b]) || covered(fine, [a, b]));
+                // A node strictly inside `part` has its four cells in it.
+                let strictly = (0..2).all(|d| g[d] > part.lo[d] && g[d] <= part.hi[d]);
+                let inside = strictly
+                    || [
+                        (g[0] - 1, g[1] - 1),
+                        (g[0], g[1] - 1),
+                        (g[0], g[1]),
+                        (g[0] - 1, g[1]),
+                    ]
+                    .iter()
+                    .all(|&(a, b)| !in_domain([a, b]) || covered(fine, [a, b]));
                 if !inside {
+                    continue;
+                }
+                let n = ext.node(i, j);
+                if partial && cp.sync_skip_nodes.get(n).copied().unwrap_or(false) {
                     continue;
                 }
                 // The coincident fine node is in the patch's node box; so is
@@ -567,18 +601,29 @@ pub fn coarsen_level(
                 let fg = [g[0] * r, g[1] * r];
                 let (fi, fj) = fpat.local(fg);
                 let fnode = fpat.ext.node(fi, fj);
-                let n = ext.node(i, j);
                 cp.node.x_0[n] = fpat.node.x_0[fnode];
                 cp.node.y_0[n] = fpat.node.y_0[fnode];
                 let h = h as isize;
                 let within = fi >= h && fj >= h && fi + h <= fnx && fj + h <= fny;
                 let (mut mu, mut mv, mut ms) = (0.0, 0.0, 0.0);
+                let fine_domain = &fine.domain;
                 for b in -h..=h {
                     for a in -h..=h {
-                        let found = if within {
-                            Some((f, fi + a, fj + b))
+                        let (qi, qj) = (fi + a, fj + b);
+                        let qg = [fg[0] + a as i64, fg[1] + b as i64];
+                        // The patch's own copy when it holds the node, nothing
+                        // beyond a physical face, else the node's owner.
+                        let found = if within || (0..=fnx).contains(&qi) && (0..=fny).contains(&qj)
+                        {
+                            Some((f, qi, qj))
+                        } else if (0..2).any(|d| {
+                            !fine_domain.periodic[d]
+                                && (qg[d] < fine_domain.cells.lo[d]
+                                    || qg[d] > fine_domain.cells.hi[d] + 1)
+                        }) {
+                            None
                         } else {
-                            fine.locate_node([fg[0] + a as i64, fg[1] + b as i64])
+                            fine.locate_node(qg)
                         };
                         let Some((q, qi, qj)) = found else {
                             continue;
@@ -613,6 +658,15 @@ pub fn coarsen_level(
         for &(f, part) in &parts {
             for cg in part.iter() {
                 let (i, j) = cp.local(cg);
+                if partial
+                    && cp
+                        .sync_skip_cells
+                        .get(ext.cell(i, j))
+                        .copied()
+                        .unwrap_or(false)
+                {
+                    continue;
+                }
                 let block = &fine.patches[f];
                 coarsen_cell(block, r, cg, materials, rz, cp, i, j, &mut mat_mass);
                 count += 1;

@@ -324,6 +324,12 @@ impl Level {
         self.patches.iter().map(Patch::num_cells).sum()
     }
 
+    /// Interior cells the Lagrange step computes: all but those left out deep
+    /// under a finer level ([`crate::amr::regrid::skip_deep_cells`]).
+    pub fn num_computed_cells(&self) -> usize {
+        self.patches.iter().map(Patch::num_computed_cells).sum()
+    }
+
     /// The patch boxes.
     pub fn boxes(&self) -> Vec<IBox<2>> {
         self.patches.iter().map(|p| p.cells).collect()

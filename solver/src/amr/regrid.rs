@@ -13,6 +13,7 @@ use super::level::Level;
 use super::tag::{Indicator, tag_level, tag_static};
 use crate::material::Material;
 use crate::mesh::ibox::{Domain, IBox};
+use crate::mesh::patch::{LocalBox, Patch};
 use crate::scene::build::{Boundaries, build_constraints};
 
 /// A static refinement box: refine to `level` wherever a cell's centroid lies
@@ -46,6 +47,9 @@ pub struct AmrParams {
     /// Finer levels take `ratio` steps per coarser step (else all levels share
     /// the finest step).
     pub subcycle: bool,
+    /// Leave the cells deep under a finer level out of the Lagrange step
+    /// ([`skip_deep_cells`]).
+    pub skip_covered: bool,
     /// How synchronisation coarsens a fine level.
     pub coarsen: crate::scene::schema::Coarsening,
     /// Error indicators (eq. 22).
@@ -94,15 +98,26 @@ fn nested_region(level: &Level, nest: i64) -> Vec<IBox<2>> {
 }
 
 /// Mark on every level the cells that no finer level covers (the leaves of the
-/// composite solution; the finest level's mask stays empty, meaning all).
-pub fn mark_leaves(levels: &mut [Level], r: i64) {
+/// composite solution; the finest level's mask stays empty, meaning all), and
+/// the cells the Lagrange step may leave out ([`skip_deep_cells`]) when `skip`.
+pub fn mark_leaves(levels: &mut [Level], r: i64, skip: bool) {
     for l in 0..levels.len() {
         let (lo, hi) = levels.split_at_mut(l + 1);
         let level = &mut lo[l];
         let finer = hi.first();
+        let domain = level.domain;
         for p in &mut level.patches {
             p.leaf.clear();
+            p.compute = None;
+            p.frozen.clear();
+            p.sync_skip_cells.clear();
+            p.sync_skip_nodes.clear();
             let Some(f) = finer else { continue };
+            if skip {
+                skip_deep_cells(p, &domain, |g| {
+                    f.locate_cell([g[0] * r, g[1] * r]).is_some()
+                });
+            }
             let ext = p.ext;
             let g = ext.ng as isize;
             p.leaf = vec![false; ext.cell_len()];
@@ -114,6 +129,138 @@ pub fn mark_leaves(levels: &mut [Level], r: i64) {
                         && f.locate_cell([gi[0] * r, gi[1] * r]).is_none();
                 }
             }
+        }
+    }
+}
+
+/// How far (in cells) a left-out cell lies inside the finer level's coverage
+/// at least.
+const DEEP: isize = 2;
+
+/// Leave out of the Lagrange step the cells of `p` that lie `DEEP` or more
+/// cells inside the finer level's coverage (`covered`, on level indices): every
+/// cell within `DEEP` of them is covered or beyond a physical face.
+///
+/// Why that is safe (one step of the predictor–corrector, whose information
+/// moves one cell per stage): the finer level reads from this level only the
+/// coarse–fine interface nodes and the uncovered cells beyond them. An
+/// interface node's new velocity needs the corrector forces of the covered
+/// cells touching it (depth 0), hence their predicted state, hence the
+/// predicted velocities of their nodes, hence the forces at time n of the cells
+/// around those nodes (depth ≤ 1). So the cells of depth ≤ 1 are computed, the
+/// rest are not, and the nodes of the left-out cells coast at their velocity
+/// (`frozen`), which keeps the depth-1 cells beside them well shaped; the
+/// synchronisation after the step replaces every covered cell and node. The
+/// result the composite solution sees is bit for bit the full computation's.
+///
+/// The test is on level indices, so two patches sharing a node agree on it.
+pub fn skip_deep_cells(p: &mut Patch, domain: &Domain<2>, covered: impl Fn([i64; 2]) -> bool) {
+    let (nx, ny) = (p.ext.nx as isize, p.ext.ny as isize);
+    // Coverage over the patch grown by DEEP + 2 (the test for DEEP + 1 of the
+    // ghost ring's cells, whose nodes the patch holds, reads that far): beyond a
+    // physical face counts as covered, since no uncovered cell lies there.
+    let m = DEEP + 2;
+    let (wx, wy) = (nx + 2 * m, ny + 2 * m);
+    let in_domain = |g: [i64; 2]| {
+        (0..2).all(|d| {
+            domain.periodic[d] || (g[d] >= domain.cells.lo[d] && g[d] <= domain.cells.hi[d])
+        })
+    };
+    let at = |i: isize, j: isize| ((j + m) * wx + (i + m)) as usize;
+    let mut cov = vec![false; (wx * wy) as usize];
+    let mut inside = vec![false; (wx * wy) as usize];
+    for j in -m..ny + m {
+        for i in -m..nx + m {
+            let g = p.global(i, j);
+            let d = in_domain(g);
+            inside[at(i, j)] = d;
+            cov[at(i, j)] = !d || covered(g);
+        }
+    }
+    // Deep: an in-domain cell whose (2 DEEP + 1)² neighbourhood is covered,
+    // for the interior and the first ghost ring.
+    let deep_by = |i: isize, j: isize, k: isize| {
+        inside[at(i, j)] && (-k..=k).all(|b| (-k..=k).all(|a| cov[at(i + a, j + b)]))
+    };
+    let deep = |i: isize, j: isize| deep_by(i, j, DEEP);
+    let mut deep_cell = vec![false; ((nx + 2) * (ny + 2)) as usize];
+    let dc = |i: isize, j: isize| ((j + 1) * (nx + 2) + (i + 1)) as usize;
+    let mut any = false;
+    for j in -1..=ny {
+        for i in -1..=nx {
+            let d = deep(i, j);
+            deep_cell[dc(i, j)] = d;
+            any |= d && i >= 0 && i < nx && j >= 0 && j < ny;
+        }
+    }
+    if !any {
+        return;
+    }
+    // Computed: the active cells that are not deep interior cells, as boxes of
+    // equal row spans merged upwards.
+    let act = p.active;
+    let mut boxes: Vec<LocalBox> = Vec::new();
+    let mut open: Vec<usize> = Vec::new();
+    for j in act.j0..=act.j1 {
+        let mut spans = Vec::new();
+        let mut i = act.i0;
+        while i <= act.i1 {
+            let skip = |i: isize| i >= 0 && i < nx && j >= 0 && j < ny && deep_cell[dc(i, j)];
+            if skip(i) {
+                i += 1;
+                continue;
+            }
+            let i0 = i;
+            while i <= act.i1 && !skip(i) {
+                i += 1;
+            }
+            spans.push((i0, i - 1));
+        }
+        let mut next_open = Vec::with_capacity(spans.len());
+        for (i0, i1) in spans {
+            match open
+                .iter()
+                .find(|&&k| boxes[k].i0 == i0 && boxes[k].i1 == i1 && boxes[k].j1 == j - 1)
+            {
+                Some(&k) => {
+                    boxes[k].j1 = j;
+                    next_open.push(k);
+                }
+                None => {
+                    boxes.push(LocalBox {
+                        i0,
+                        i1,
+                        j0: j,
+                        j1: j,
+                    });
+                    next_open.push(boxes.len() - 1);
+                }
+            }
+        }
+        open = next_open;
+    }
+    p.compute = Some(boxes);
+    // Frozen: every node of the patch with a deep cell around it. A node
+    // whose in-domain cells all lie DEEP + 1 deep is out of reach of the
+    // computed cells' edge limiters (they read the nodes of the cells beside
+    // them).
+    p.sync_skip_nodes = vec![false; p.ext.node_len()];
+    for j in 0..=ny {
+        for i in 0..=nx {
+            let around = [(i - 1, j - 1), (i, j - 1), (i, j), (i - 1, j)];
+            let n = p.ext.node(i, j);
+            if around.iter().any(|&(a, b)| deep_cell[dc(a, b)]) {
+                p.frozen.push(n);
+            }
+            p.sync_skip_nodes[n] = around
+                .iter()
+                .all(|&(a, b)| !inside[at(a, b)] || deep_by(a, b, DEEP + 1));
+        }
+    }
+    p.sync_skip_cells = vec![false; p.ext.cell_len()];
+    for j in 0..ny {
+        for i in 0..nx {
+            p.sync_skip_cells[p.ext.cell(i, j)] = deep_cell[dc(i, j)];
         }
     }
 }
@@ -148,8 +295,11 @@ pub fn regrid_with(
     hooks: &mut dyn RegridHooks,
 ) -> bool {
     let changed = regrid_levels(levels, p, ctx, hooks);
-    mark_leaves(levels, p.ratio);
-    drop_leaf_defects(levels, ctx.materials);
+    // An unchanged hierarchy keeps its leaves, left-out cells and defects.
+    if changed {
+        mark_leaves(levels, p.ratio, p.skip_covered);
+        drop_leaf_defects(levels, ctx.materials);
+    }
     changed
 }
 
@@ -381,4 +531,87 @@ pub fn build_fine_level(
     }
     lv.fill_ghosts();
     lv
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn patch(n: i64) -> (Patch, Domain<2>) {
+        let cells = IBox::new([0, 0], [n - 1, n - 1]);
+        let domain = Domain {
+            cells,
+            periodic: [false, false],
+        };
+        (Patch::new(cells, 2, false, false), domain)
+    }
+
+    /// Which interior cells the compute boxes hold, each at most once.
+    fn computed(p: &Patch) -> Vec<Vec<bool>> {
+        let n = p.ext.nx as isize;
+        let mut seen = vec![vec![0; n as usize]; n as usize];
+        for b in p.compute.as_ref().expect("boxes") {
+            for j in b.j0..=b.j1 {
+                for i in b.i0..=b.i1 {
+                    seen[j as usize][i as usize] += 1;
+                }
+            }
+        }
+        assert!(seen.iter().flatten().all(|&k| k <= 1), "boxes overlap");
+        seen.iter()
+            .map(|r| r.iter().map(|&k| k == 1).collect())
+            .collect()
+    }
+
+    #[test]
+    fn a_band_under_the_finer_level_is_left_out_two_cells_from_its_edge() {
+        // Columns 0..=5 covered over the whole height: beyond the faces counts
+        // as covered, so columns 0..=3 are deep.
+        let (mut p, dom) = patch(10);
+        skip_deep_cells(&mut p, &dom, |g| g[0] <= 5);
+        assert_eq!(
+            p.compute,
+            Some(vec![LocalBox {
+                i0: 4,
+                i1: 9,
+                j0: 0,
+                j1: 9
+            }])
+        );
+        assert_eq!(p.num_computed_cells(), 60);
+        // Nodes of the deep cells: columns 0..=4 of nodes, all 11 rows.
+        assert_eq!(p.frozen.len(), 5 * 11);
+        assert!(p.frozen.iter().all(|&n| p.ext.node_ij(n).0 <= 4));
+    }
+
+    #[test]
+    fn a_hole_leaves_out_only_cells_two_deep() {
+        // Cells 2..=8 covered in both directions inside 12x12: 4..=6 are deep.
+        let (mut p, dom) = patch(12);
+        skip_deep_cells(&mut p, &dom, |g| {
+            (2..=8).contains(&g[0]) && (2..=8).contains(&g[1])
+        });
+        let seen = computed(&p);
+        for j in 0..12 {
+            for i in 0..12 {
+                let deep = (4..=6).contains(&i) && (4..=6).contains(&j);
+                assert_eq!(seen[j][i], !deep, "cell ({i}, {j})");
+            }
+        }
+        assert_eq!(p.num_computed_cells(), 144 - 9);
+        // The deep cells' 4x4 nodes.
+        assert_eq!(p.frozen.len(), 16);
+    }
+
+    #[test]
+    fn nothing_is_left_out_without_deep_cells() {
+        let (mut p, dom) = patch(8);
+        // Covered two columns wide at most: no cell has a covered 5x5 neighbourhood.
+        skip_deep_cells(&mut p, &dom, |g| {
+            g[0] >= 2 && g[0] <= 5 && g[1] >= 2 && g[1] <= 5
+        });
+        assert_eq!(p.compute, None);
+        assert!(p.frozen.is_empty());
+        assert_eq!(p.num_computed_cells(), 64);
+    }
 }

@@ -177,6 +177,19 @@ fn zero_inactive(inactive: &[usize], cell: &mut crate::mesh::patch::CellFields) 
     }
 }
 
+/// The boxes of cells a step computes on a patch: `compute`, or the whole
+/// active box.
+#[inline]
+fn compute_boxes<'a>(
+    compute: &'a Option<Vec<crate::mesh::patch::LocalBox>>,
+    active: &'a crate::mesh::patch::LocalBox,
+) -> &'a [crate::mesh::patch::LocalBox] {
+    match compute {
+        Some(b) => b,
+        None => std::slice::from_ref(active),
+    }
+}
+
 /// Predictor (steps 1–9) on one patch.
 fn predict<const RZ: bool>(
     patch: &mut Patch,
@@ -207,27 +220,30 @@ fn predict<const RZ: bool>(
             s.stress_xy_0.as_slice(),
         )
     });
-    forces::forces_n::<RZ>(
-        ext,
-        act,
-        &p.viscosity,
-        p.kappa,
-        &forces::ForcesInput {
-            x: &node.x_0,
-            y: &node.y_0,
-            u: &node.u_0,
-            v: &node.v_0,
-            density: &cell.density_0,
-            sound_speed: &cell.sound_speed_0,
-            pressure: &cell.pressure_0,
-            deviator,
-        },
-        &node.force_scale,
-        &mut cell.edge_scratch,
-        &mut cell.visc_corner,
-        &mut cell.viscosity,
-        &mut cell.corner,
-    );
+    let inp = forces::ForcesInput {
+        x: &node.x_0,
+        y: &node.y_0,
+        u: &node.u_0,
+        v: &node.v_0,
+        density: &cell.density_0,
+        sound_speed: &cell.sound_speed_0,
+        pressure: &cell.pressure_0,
+        deviator,
+    };
+    for &b in compute_boxes(&patch.compute, &act) {
+        forces::forces_n::<RZ>(
+            ext,
+            b,
+            &p.viscosity,
+            p.kappa,
+            &inp,
+            &node.force_scale,
+            &mut cell.edge_scratch,
+            &mut cell.visc_corner,
+            &mut cell.viscosity,
+            &mut cell.corner,
+        );
+    }
     zero_inactive(&patch.inactive, cell);
     move_stage(patch, p.dt, drive, false);
     cell_stage::<RZ, false>(patch, materials, p.dt, p.cfl).0
@@ -264,19 +280,22 @@ fn correct<const RZ: bool>(
                 s.stress_xy_1.as_slice(),
             )
         });
-        forces::forces_p::<RZ>(
-            ext,
-            act,
-            &forces::StressInput {
-                x: &node.x_1,
-                y: &node.y_1,
-                pressure: &cell.pressure_1,
-                deviator,
-            },
-            &cell.visc_corner,
-            &node.force_scale,
-            &mut cell.corner,
-        );
+        let inp = forces::StressInput {
+            x: &node.x_1,
+            y: &node.y_1,
+            pressure: &cell.pressure_1,
+            deviator,
+        };
+        for &b in compute_boxes(&patch.compute, &act) {
+            forces::forces_p::<RZ>(
+                ext,
+                b,
+                &inp,
+                &cell.visc_corner,
+                &node.force_scale,
+                &mut cell.corner,
+            );
+        }
         zero_inactive(&patch.inactive, cell);
     }
     move_stage(patch, p.dt, drive, true);
@@ -323,6 +342,13 @@ fn move_stage(patch: &mut Patch, dt: f64, drive: &[Option<f64>], corrector: bool
         n1.v[*n] = v;
         n1.x[*n] = n0.x[*n] + 0.5 * dt * (n0.u[*n] + u);
         n1.y[*n] = n0.y[*n] + 0.5 * dt * (n0.v[*n] + v);
+    }
+    // Nodes of the cells left out under a finer level coast.
+    for &n in &patch.frozen {
+        n1.u[n] = n0.u[n];
+        n1.v[n] = n0.v[n];
+        n1.x[n] = n0.x[n] + dt * n0.u[n];
+        n1.y[n] = n0.y[n] + dt * n0.v[n];
     }
     if corrector && !patch.links.interface.is_empty() {
         patch.step.interface_work = boundary::interface_work(
@@ -413,13 +439,28 @@ fn cell_stage<const RZ: bool, const CORRECTOR: bool>(
     };
     let mut first = None;
     let mut limit = DtLimit::NONE;
-    for run in &patch.runs {
+    let mut go = |run: crate::mesh::patch::MaterialRun| {
         let m = &materials[run.material as usize];
-        let (f, l) = dispatch::<RZ, CORRECTOR>(ext, *run, m, &inp, &mut out);
+        let (f, l) = dispatch::<RZ, CORRECTOR>(ext, run, m, &inp, &mut out);
         if first.is_none() {
             first = f;
         }
         limit = limit.min(l);
+    };
+    match &patch.compute {
+        None => patch.runs.iter().for_each(|&run| go(run)),
+        // Each run's cells inside the computed boxes (disjoint, so no cell
+        // twice), in the order of the runs.
+        Some(boxes) => {
+            for run in &patch.runs {
+                for b in boxes.iter().filter(|b| b.j0 <= run.j && run.j <= b.j1) {
+                    let (i0, i1) = (run.i0.max(b.i0), run.i1.min(b.i1));
+                    if i0 <= i1 {
+                        go(crate::mesh::patch::MaterialRun { i0, i1, ..*run });
+                    }
+                }
+            }
+        }
     }
     (first, limit)
 }

@@ -541,6 +541,26 @@ pub struct Patch {
     /// the composite solution) and it acts on this patch's nodes; empty when
     /// every cell is a leaf (no finer level over this patch).
     pub leaf: Vec<bool>,
+    /// The active cells the Lagrange step computes, as disjoint boxes, when a
+    /// finer level covers cells of this patch more than one cell deep: those
+    /// cells are left out, since the synchronisation after every step replaces
+    /// them and nothing the finer level or the uncovered cells read within the
+    /// step depends on them (see [`crate::amr::regrid::mark_leaves`]). `None`:
+    /// the whole `active` box.
+    pub compute: Option<Vec<LocalBox>>,
+    /// Nodes (storage indices) of the left-out cells: over a step they move
+    /// with their velocity at its start, so the computed cells beside them keep
+    /// sane shapes; the synchronisation then injects their state.
+    pub frozen: Vec<usize>,
+    /// Per cell (storage index): a left-out cell, whose coarsening a
+    /// synchronisation inside the coarser level's step may leave out (nothing
+    /// reads it before the one that ends that step). Empty: none.
+    pub sync_skip_cells: Vec<bool>,
+    /// Per node (storage index): a node every cell around it lies three or
+    /// more cells deep under the finer level, beyond what the computed cells'
+    /// edge limiters read, whose injection such a synchronisation may leave
+    /// out. Empty: none.
+    pub sync_skip_nodes: Vec<bool>,
     /// Nodes on a coarse–fine interface (storage indices): their motion is
     /// prescribed by the coarser level (paper §4.3).
     pub interface: Vec<usize>,
@@ -592,6 +612,10 @@ impl Patch {
             inactive: Vec::new(),
             acts: Vec::new(),
             interface: Vec::new(),
+            compute: None,
+            frozen: Vec::new(),
+            sync_skip_cells: Vec::new(),
+            sync_skip_nodes: Vec::new(),
             leaf: Vec::new(),
             links: Default::default(),
             interface_target: Vec::new(),
@@ -639,6 +663,22 @@ impl Patch {
     /// Number of interior cells.
     pub fn num_cells(&self) -> usize {
         self.ext.nx * self.ext.ny
+    }
+
+    /// Number of interior cells the Lagrange step computes (`compute`).
+    pub fn num_computed_cells(&self) -> usize {
+        let (nx, ny) = (self.ext.nx as isize, self.ext.ny as isize);
+        match &self.compute {
+            None => self.num_cells(),
+            Some(boxes) => boxes
+                .iter()
+                .map(|b| {
+                    let di = b.i1.min(nx - 1) - b.i0.max(0) + 1;
+                    let dj = b.j1.min(ny - 1) - b.j0.max(0) + 1;
+                    (di.max(0) * dj.max(0)) as usize
+                })
+                .sum(),
+        }
     }
 
     /// Nodal masses (and their inverses) as the quarter sums of the masses

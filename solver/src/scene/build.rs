@@ -664,6 +664,7 @@ fn amr_params(scene: &Scene, map: &Mapping, domain: &Domain<2>) -> AmrParams {
         },
         max_patch: i64::from(a.max_patch.unwrap_or(128)),
         subcycle: a.subcycle.unwrap_or(true),
+        skip_covered: a.skip_covered.unwrap_or(true),
         coarsen: a.coarsen.unwrap_or_default(),
         indicators: a
             .indicator

@@ -612,6 +612,10 @@ pub struct AmrSpec {
     pub max_patch: Option<u32>,
     /// Subcycle finer levels.
     pub subcycle: Option<bool>,
+    /// Leave out of the Lagrange step the cells two or more cells deep under a
+    /// finer level (default true; the results are the same bit for bit, so
+    /// `false` only costs time, for comparison).
+    pub skip_covered: Option<bool>,
     /// How a coarse cell takes the fine cells' solution (eq. 21): after the
     /// paper's intermediate remap (default) or with the volume defect.
     pub coarsen: Option<Coarsening>,
@@ -637,6 +641,7 @@ impl Default for AmrSpec {
             min_patch: None,
             max_patch: None,
             subcycle: None,
+            skip_covered: None,
             coarsen: None,
             look_ahead: None,
             indicator: Vec::new(),
