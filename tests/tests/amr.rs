@@ -6,6 +6,7 @@
 
 use spall_solver::amr::cluster::box_union_contains;
 use spall_solver::amr::level::Hierarchy;
+use spall_solver::diagnostics;
 use spall_tests::{build, mean_period, run, run_with};
 
 /// Final bar length (the tip probe's y) and the run's figures.
@@ -387,4 +388,36 @@ fn leaving_out_the_cells_deep_under_a_finer_level_changes_nothing() {
         );
         assert!(skip.zone_cycles() < full.zone_cycles());
     }
+}
+
+#[test]
+fn row_sums_over_leaves_match_the_cell_by_cell_sums() {
+    // Several patches per level, so leaf runs start and stop inside rows.
+    let sim = run(
+        "paper/impact_2d.toml",
+        &["time.t_end=3.0", "mesh.cells=[8,24]", "mesh.max_patch=8"],
+    );
+    let h = sim.hierarchy();
+    assert!(h.levels.len() == 3);
+    let (mut ke, mut ie, mut m, mut eps, mut cells) = (0.0, 0.0, 0.0, 0.0f64, 0);
+    diagnostics::for_each_leaf(&h.levels, h.ratio, |_, p, i, j| {
+        let c = p.ext.cell(i, j);
+        let mc = p.cell.mass[c];
+        ie += mc * p.cell.energy_0[c];
+        for &n in &p.ext.cell_nodes(i, j) {
+            let (u, v) = (p.node.u_0[n], p.node.v_0[n]);
+            ke += 0.125 * mc * (u * u + v * v);
+        }
+        m += mc;
+        eps = eps.max(p.cell.strength.as_ref().expect("solid").eps_p_0[c]);
+        cells += 1;
+    });
+    let mut run_cells = 0;
+    diagnostics::for_each_leaf_run(&h.levels, h.ratio, |_, _, i0, i1| run_cells += i1 - i0);
+    assert_eq!(run_cells, cells);
+    let e = diagnostics::energies(&h.levels, h.ratio, 1.0);
+    assert_eq!((e.kinetic, e.internal), (ke, ie));
+    assert_eq!(diagnostics::mass(&h.levels, h.ratio, 1.0), m);
+    assert_eq!(diagnostics::maxima(&h.levels, h.ratio).eps_p, eps);
+    assert!(eps > 0.0 && ke > 0.0 && ie > 0.0);
 }

@@ -295,14 +295,19 @@ fn mirror(
     let nd_lo = dom_lo;
     let nd_hi = dom_hi + 1;
     let nf = &mut p.node;
+    // Node layers, like the cell layers, are rows or columns of the storage.
+    let nstep = if d == 0 { ext.node_stride() } else { 1 };
+    let nlen = (o1_nodes - o0 + 1) as usize;
     for k in 1..=ng {
         let ghost = bnode - inw * k;
         let partner = (bnode + inw * k).clamp(nd_lo, nd_hi);
-        for t in o0..=o1_nodes {
-            let (gi, gj) = at(ghost, t);
-            let (pi, pj) = at(partner, t);
-            let (bi, bj) = at(bnode, t);
-            let (g, m, b) = (ext.node(gi, gj), ext.node(pi, pj), ext.node(bi, bj));
+        let first = |a: isize| {
+            let (i, j) = at(a, o0);
+            ext.node(i, j)
+        };
+        let (g0, m0, b0) = (first(ghost), first(partner), first(bnode));
+        for t in 0..nlen {
+            let (g, m, b) = (g0 + t * nstep, m0 + t * nstep, b0 + t * nstep);
             let (xb, yb) = (nf.x_0[b], nf.y_0[b]);
             let (xm, ym) = (nf.x_0[m], nf.y_0[m]);
             nf.x_0[g] = 2.0 * xb - xm;

@@ -62,18 +62,66 @@ pub fn for_each_leaf(levels: &[Level], r: i64, mut f: impl FnMut(usize, &Patch, 
     }
 }
 
+/// Call `f(patch, j, i0, i1)` for every run `i0..i1` (half-open) of leaf cells
+/// in row `j` of every patch, in the order of [`for_each_leaf`]: the per-cycle
+/// sums and maxima read whole row slices (the finest level's rows are single
+/// runs).
+pub fn for_each_leaf_run(levels: &[Level], r: i64, mut f: impl FnMut(&Patch, isize, usize, usize)) {
+    for (l, lv) in levels.iter().enumerate() {
+        let finest = l + 1 >= levels.len();
+        for p in &lv.patches {
+            let nx = p.ext.nx;
+            for j in 0..p.ext.ny as isize {
+                if finest {
+                    f(p, j, 0, nx);
+                    continue;
+                }
+                let leaf = |i: usize| is_leaf(levels, l, p.global(i as isize, j), r);
+                let mut i = 0;
+                while i < nx {
+                    if !leaf(i) {
+                        i += 1;
+                        continue;
+                    }
+                    let i0 = i;
+                    while i < nx && leaf(i) {
+                        i += 1;
+                    }
+                    f(p, j, i0, i);
+                }
+            }
+        }
+    }
+}
+
 /// Energies of the composite solution (leaf cells) at time level n, times
 /// `measure`. Kinetic energy is counted by cell corners, ½ (m/4) |u|² at each
-/// corner of each leaf cell: on one level this is Σ ½ m̃ |u|² over the nodes.
+/// corner of each leaf cell (SW, SE, NE, NW): on one level this is
+/// Σ ½ m̃ |u|² over the nodes.
 pub fn energies(levels: &[Level], r: i64, measure: f64) -> Energies {
     let mut e = Energies::default();
-    for_each_leaf(levels, r, |_, p, i, j| {
-        let c = p.ext.cell(i, j);
-        let m = p.cell.mass[c];
-        e.internal += m * p.cell.energy_0[c];
-        for &n in &p.ext.cell_nodes(i, j) {
-            let (u, v) = (p.node.u_0[n], p.node.v_0[n]);
-            e.kinetic += 0.125 * m * (u * u + v * v);
+    for_each_leaf_run(levels, r, |p, j, i0, i1| {
+        let ext = p.ext;
+        let c0 = ext.cell(0, j);
+        let (s, n) = (ext.node(0, j), ext.node_stride());
+        let mass = &p.cell.mass[c0 + i0..c0 + i1];
+        let energy = &p.cell.energy_0[c0 + i0..c0 + i1];
+        let (us, vs) = (&p.node.u_0[s + i0..=s + i1], &p.node.v_0[s + i0..=s + i1]);
+        let (un, vn) = (
+            &p.node.u_0[s + n + i0..=s + n + i1],
+            &p.node.v_0[s + n + i0..=s + n + i1],
+        );
+        for k in 0..i1 - i0 {
+            let m = mass[k];
+            e.internal += m * energy[k];
+            for (u, v) in [
+                (us[k], vs[k]),
+                (us[k + 1], vs[k + 1]),
+                (un[k + 1], vn[k + 1]),
+                (un[k], vn[k]),
+            ] {
+                e.kinetic += 0.125 * m * (u * u + v * v);
+            }
         }
     });
     e.kinetic *= measure;
@@ -84,7 +132,12 @@ pub fn energies(levels: &[Level], r: i64, measure: f64) -> Energies {
 /// Total mass of the leaf cells, times `measure`.
 pub fn mass(levels: &[Level], r: i64, measure: f64) -> f64 {
     let mut m = 0.0;
-    for_each_leaf(levels, r, |_, p, i, j| m += p.cell.mass[p.ext.cell(i, j)]);
+    for_each_leaf_run(levels, r, |p, j, i0, i1| {
+        let c0 = p.ext.cell(0, j);
+        for &mc in &p.cell.mass[c0 + i0..c0 + i1] {
+            m += mc;
+        }
+    });
     m * measure
 }
 
@@ -97,14 +150,23 @@ pub fn maxima(levels: &[Level], r: i64) -> Maxima {
         density: 0.0,
         failed_cells: 0,
     };
-    for_each_leaf(levels, r, |_, p, i, j| {
-        let c = p.ext.cell(i, j);
-        m.pressure = m.pressure.max(p.cell.pressure_0[c]);
-        m.density = m.density.max(p.cell.density_0[c]);
+    for_each_leaf_run(levels, r, |p, j, i0, i1| {
+        let c0 = p.ext.cell(0, j);
+        let cells = c0 + i0..c0 + i1;
+        for &v in &p.cell.pressure_0[cells.clone()] {
+            m.pressure = m.pressure.max(v);
+        }
+        for &v in &p.cell.density_0[cells.clone()] {
+            m.density = m.density.max(v);
+        }
         if let Some(s) = &p.cell.strength {
-            m.eps_p = m.eps_p.max(s.eps_p_0[c]);
-            m.damage = m.damage.max(s.damage_0[c]);
-            m.failed_cells += u64::from(crate::material::failure::failed(s.damage_0[c]));
+            for &v in &s.eps_p_0[cells.clone()] {
+                m.eps_p = m.eps_p.max(v);
+            }
+            for &d in &s.damage_0[cells] {
+                m.damage = m.damage.max(d);
+                m.failed_cells += u64::from(crate::material::failure::failed(d));
+            }
         }
     });
     m
