@@ -571,12 +571,6 @@ pub fn coarsen_level_in(
                 let (i, j) = cp.local(g);
                 // Cells beyond a physical face do not count: a boundary node of
                 // the fine region is injected too.
-                let dom = &coarse_domain;
-                let in_domain = |c: [i64; 2]| {
-                    (0..2).all(|d| {
-                        dom.periodic[d] || (c[d] >= dom.cells.lo[d] && c[d] <= dom.cells.hi[d])
-                    })
-                };
                 // A node strictly inside `part` has its four cells in it.
                 let strictly = (0..2).all(|d| g[d] > part.lo[d] && g[d] <= part.hi[d]);
                 let inside = strictly
@@ -587,7 +581,7 @@ pub fn coarsen_level_in(
                         (g[0] - 1, g[1]),
                     ]
                     .iter()
-                    .all(|&(a, b)| !in_domain([a, b]) || covered(fine, [a, b]));
+                    .all(|&(a, b)| !coarse_domain.holds_cell([a, b]) || covered(fine, [a, b]));
                 if !inside {
                     continue;
                 }
@@ -604,23 +598,16 @@ pub fn coarsen_level_in(
                 cp.node.x_0[n] = fpat.node.x_0[fnode];
                 cp.node.y_0[n] = fpat.node.y_0[fnode];
                 let h = h as isize;
-                let within = fi >= h && fj >= h && fi + h <= fnx && fj + h <= fny;
                 let (mut mu, mut mv, mut ms) = (0.0, 0.0, 0.0);
-                let fine_domain = &fine.domain;
                 for b in -h..=h {
                     for a in -h..=h {
                         let (qi, qj) = (fi + a, fj + b);
                         let qg = [fg[0] + a as i64, fg[1] + b as i64];
                         // The patch's own copy when it holds the node, nothing
                         // beyond a physical face, else the node's owner.
-                        let found = if within || (0..=fnx).contains(&qi) && (0..=fny).contains(&qj)
-                        {
+                        let found = if (0..=fnx).contains(&qi) && (0..=fny).contains(&qj) {
                             Some((f, qi, qj))
-                        } else if (0..2).any(|d| {
-                            !fine_domain.periodic[d]
-                                && (qg[d] < fine_domain.cells.lo[d]
-                                    || qg[d] > fine_domain.cells.hi[d] + 1)
-                        }) {
+                        } else if !fine.domain.holds_node(qg) {
                             None
                         } else {
                             fine.locate_node(qg)
@@ -792,13 +779,8 @@ pub fn coarse_links(coarse: &Level, r: i64, fine: &Level, p: &Patch) -> CoarseLi
     }
     let g = p.ext.ng as isize;
     let (nx, ny) = (p.ext.nx as isize, p.ext.ny as isize);
-    let dom = &fine.domain;
-    let in_domain_cell = |c: [i64; 2]| {
-        (0..2).all(|d| dom.periodic[d] || (c[d] >= dom.cells.lo[d] && c[d] <= dom.cells.hi[d]))
-    };
-    let in_domain_node = |c: [i64; 2]| {
-        (0..2).all(|d| dom.periodic[d] || (c[d] >= dom.cells.lo[d] && c[d] <= dom.cells.hi[d] + 1))
-    };
+    let in_domain_cell = |c: [i64; 2]| fine.domain.holds_cell(c);
+    let in_domain_node = |c: [i64; 2]| fine.domain.holds_node(c);
     for j in -g..=ny + g {
         for i in -g..=nx + g {
             let interior = i >= 0 && i <= nx && j >= 0 && j <= ny;

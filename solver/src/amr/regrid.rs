@@ -161,39 +161,47 @@ pub fn skip_deep_cells(p: &mut Patch, domain: &Domain<2>, covered: impl Fn([i64;
     // physical face counts as covered, since no uncovered cell lies there.
     let m = DEEP + 2;
     let (wx, wy) = (nx + 2 * m, ny + 2 * m);
-    let in_domain = |g: [i64; 2]| {
-        (0..2).all(|d| {
-            domain.periodic[d] || (g[d] >= domain.cells.lo[d] && g[d] <= domain.cells.hi[d])
-        })
-    };
     let at = |i: isize, j: isize| ((j + m) * wx + (i + m)) as usize;
     let mut cov = vec![false; (wx * wy) as usize];
     let mut inside = vec![false; (wx * wy) as usize];
     for j in -m..ny + m {
         for i in -m..nx + m {
             let g = p.global(i, j);
-            let d = in_domain(g);
+            let d = domain.holds_cell(g);
             inside[at(i, j)] = d;
             cov[at(i, j)] = !d || covered(g);
         }
     }
-    // Deep: an in-domain cell whose (2 DEEP + 1)² neighbourhood is covered,
-    // for the interior and the first ghost ring.
-    let deep_by = |i: isize, j: isize, k: isize| {
-        inside[at(i, j)] && (-k..=k).all(|b| (-k..=k).all(|a| cov[at(i + a, j + b)]))
-    };
-    let deep = |i: isize, j: isize| deep_by(i, j, DEEP);
-    let mut deep_cell = vec![false; ((nx + 2) * (ny + 2)) as usize];
-    let dc = |i: isize, j: isize| ((j + 1) * (nx + 2) + (i + 1)) as usize;
-    let mut any = false;
-    for j in -1..=ny {
-        for i in -1..=nx {
-            let d = deep(i, j);
-            deep_cell[dc(i, j)] = d;
-            any |= d && i >= 0 && i < nx && j >= 0 && j < ny;
+    // Deep by k: an in-domain cell whose (2k + 1)² neighbourhood is covered
+    // (the window's coverage eroded by k, one direction after the other;
+    // valid wherever the window reaches, which includes the first ghost ring
+    // for k ≤ DEEP + 1).
+    let deep_by = |k: isize| {
+        let erode = |src: &[bool], step: isize| {
+            let mut out = vec![false; src.len()];
+            for j in -m..ny + m {
+                for i in -m..nx + m {
+                    let (lo, hi) = if step == 1 { (i, nx + m) } else { (j, ny + m) };
+                    if lo - k < -m || lo + k >= hi {
+                        continue;
+                    }
+                    let c = at(i, j) as isize;
+                    out[c as usize] = (-k..=k).all(|o| src[(c + o * step) as usize]);
+                }
+            }
+            out
+        };
+        let mut d = erode(&erode(&cov, 1), wx);
+        for (x, &inn) in d.iter_mut().zip(&inside) {
+            *x &= inn;
         }
-    }
-    if !any {
+        d
+    };
+    let deep = deep_by(DEEP);
+    let deeper = deep_by(DEEP + 1);
+    let deep_cell = |i: isize, j: isize| deep[at(i, j)];
+    let interior = (0..ny).any(|j| (0..nx).any(|i| deep_cell(i, j)));
+    if !interior {
         return;
     }
     // Computed: the active cells that are not deep interior cells, as boxes of
@@ -205,7 +213,7 @@ pub fn skip_deep_cells(p: &mut Patch, domain: &Domain<2>, covered: impl Fn([i64;
         let mut spans = Vec::new();
         let mut i = act.i0;
         while i <= act.i1 {
-            let skip = |i: isize| i >= 0 && i < nx && j >= 0 && j < ny && deep_cell[dc(i, j)];
+            let skip = |i: isize| i >= 0 && i < nx && j >= 0 && j < ny && deep_cell(i, j);
             if skip(i) {
                 i += 1;
                 continue;
@@ -249,18 +257,18 @@ pub fn skip_deep_cells(p: &mut Patch, domain: &Domain<2>, covered: impl Fn([i64;
         for i in 0..=nx {
             let around = [(i - 1, j - 1), (i, j - 1), (i, j), (i - 1, j)];
             let n = p.ext.node(i, j);
-            if around.iter().any(|&(a, b)| deep_cell[dc(a, b)]) {
+            if around.iter().any(|&(a, b)| deep_cell(a, b)) {
                 p.frozen.push(n);
             }
             p.sync_skip_nodes[n] = around
                 .iter()
-                .all(|&(a, b)| !inside[at(a, b)] || deep_by(a, b, DEEP + 1));
+                .all(|&(a, b)| !inside[at(a, b)] || deeper[at(a, b)]);
         }
     }
     p.sync_skip_cells = vec![false; p.ext.cell_len()];
     for j in 0..ny {
         for i in 0..nx {
-            p.sync_skip_cells[p.ext.cell(i, j)] = deep_cell[dc(i, j)];
+            p.sync_skip_cells[p.ext.cell(i, j)] = deep_cell(i, j);
         }
     }
 }

@@ -333,6 +333,18 @@ pub struct Domain<const D: usize> {
 }
 
 impl<const D: usize> Domain<D> {
+    /// Whether cell `g` lies in the domain (any index along a periodic
+    /// direction: its image does).
+    pub fn holds_cell(&self, g: IVec<D>) -> bool {
+        (0..D).all(|d| self.periodic[d] || (g[d] >= self.cells.lo[d] && g[d] <= self.cells.hi[d]))
+    }
+
+    /// Whether node `g` lies in the domain (its faces included).
+    pub fn holds_node(&self, g: IVec<D>) -> bool {
+        (0..D)
+            .all(|d| self.periodic[d] || (g[d] >= self.cells.lo[d] && g[d] <= self.cells.hi[d] + 1))
+    }
+
     /// Period (number of cells) in direction `d`.
     pub fn period(&self, d: usize) -> i64 {
         self.cells.len(d)
@@ -373,6 +385,19 @@ impl<const D: usize> Domain<D> {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn a_domain_holds_its_cells_and_nodes_and_every_periodic_image() {
+        let d = Domain {
+            cells: IBox::new([0, 0], [3, 5]),
+            periodic: [true, false],
+        };
+        assert!(d.holds_cell([0, 0]) && d.holds_cell([3, 5]));
+        assert!(!d.holds_cell([0, 6]) && !d.holds_cell([0, -1]));
+        assert!(d.holds_cell([-7, 2]) && d.holds_cell([40, 2]));
+        assert!(d.holds_node([0, 6]) && !d.holds_node([0, 7]) && !d.holds_node([0, -1]));
+        assert!(d.holds_node([4, 0]) && d.holds_node([-1, 0]));
+    }
 
     fn arb_box() -> impl Strategy<Value = IBox<2>> {
         (-20i64..20, -20i64..20, 0i64..15, 0i64..15)
