@@ -243,6 +243,60 @@ pub fn fill_physical(
     }
 }
 
+/// The mirror image of boundary node b's neighbour m across b: position
+/// point-reflected, velocity by the face's rule.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn ghost_node(
+    face: FaceFill,
+    (xb, yb): (f64, f64),
+    (xm, ym): (f64, f64),
+    (ub, vb): (f64, f64),
+    (um, vm): (f64, f64),
+) -> [f64; 4] {
+    let (ug, vg) = match face {
+        FaceFill::Free | FaceFill::Periodic => (um, vm),
+        FaceFill::Clamp => (2.0 * ub - um, 2.0 * vb - vm),
+        FaceFill::Reflect => {
+            let (nx, ny) = (xb - xm, yb - ym);
+            let l = (nx * nx + ny * ny).sqrt();
+            if l > 0.0 {
+                let (nx, ny) = (nx / l, ny / l);
+                let rel = (um - ub) * nx + (vm - vb) * ny;
+                (um - 2.0 * rel * nx, vm - 2.0 * rel * ny)
+            } else {
+                (um, vm)
+            }
+        }
+    };
+    [2.0 * xb - xm, 2.0 * yb - ym, ug, vg]
+}
+
+/// Row `g` of `arr` (length `len`, mutable) beside rows `a` and `b` (read),
+/// all three disjoint and `g` either before or after both.
+fn rows3(
+    arr: &mut [f64],
+    g: usize,
+    a: usize,
+    b: usize,
+    len: usize,
+) -> (&mut [f64], &[f64], &[f64]) {
+    let base = a.min(b);
+    if g < base {
+        let (lo, hi) = arr.split_at_mut(base);
+        let hi: &[f64] = hi;
+        (
+            &mut lo[g..g + len],
+            &hi[a - base..a - base + len],
+            &hi[b - base..b - base + len],
+        )
+    } else {
+        let (lo, hi) = arr.split_at_mut(g);
+        let lo: &[f64] = lo;
+        (&mut hi[..len], &lo[a..a + len], &lo[b..b + len])
+    }
+}
+
 fn mirror(
     p: &mut Patch,
     d: usize,
@@ -268,9 +322,10 @@ fn mirror(
     let dom_hi = (domain.cells.hi[d] - p.cells.lo[d]) as isize;
     let at = |a: isize, b: isize| if d == 0 { (a, b) } else { (b, a) };
     // A layer of ghost cells is a row (y-faces, contiguous) or a column
-    // (x-faces, one cell per row) of the storage.
-    let step = if d == 0 { ext.cell_stride() } else { 1 };
+    // (x-faces: the same position in every row of the storage, since the
+    // layer spans the ghost rows too).
     let len = (o1_cells - o0 + 1) as usize;
+    let cs = ext.cell_stride();
     for &f in cell_slots {
         let Some(arr) = p.cell.get_mut(f) else {
             continue;
@@ -281,11 +336,11 @@ fn mirror(
             let (gi, gj) = at(ghost, o0);
             let (pi, pj) = at(partner, o0);
             let (g0, p0) = (ext.cell(gi, gj), ext.cell(pi, pj));
-            if step == 1 {
+            if d == 1 {
                 arr.copy_within(p0..p0 + len, g0);
             } else {
-                for t in 0..len {
-                    arr[g0 + t * step] = arr[p0 + t * step];
+                for row in arr.chunks_exact_mut(cs) {
+                    row[g0] = row[p0];
                 }
             }
         }
@@ -295,8 +350,7 @@ fn mirror(
     let nd_lo = dom_lo;
     let nd_hi = dom_hi + 1;
     let nf = &mut p.node;
-    // Node layers, like the cell layers, are rows or columns of the storage.
-    let nstep = if d == 0 { ext.node_stride() } else { 1 };
+    let ns = ext.node_stride();
     let nlen = (o1_nodes - o0 + 1) as usize;
     for k in 1..=ng {
         let ghost = bnode - inw * k;
@@ -306,30 +360,40 @@ fn mirror(
             ext.node(i, j)
         };
         let (g0, m0, b0) = (first(ghost), first(partner), first(bnode));
-        for t in 0..nlen {
-            let (g, m, b) = (g0 + t * nstep, m0 + t * nstep, b0 + t * nstep);
-            let (xb, yb) = (nf.x_0[b], nf.y_0[b]);
-            let (xm, ym) = (nf.x_0[m], nf.y_0[m]);
-            nf.x_0[g] = 2.0 * xb - xm;
-            nf.y_0[g] = 2.0 * yb - ym;
-            let (ub, vb, um, vm) = (nf.u_0[b], nf.v_0[b], nf.u_0[m], nf.v_0[m]);
-            let (ug, vg) = match face {
-                FaceFill::Free | FaceFill::Periodic => (um, vm),
-                FaceFill::Clamp => (2.0 * ub - um, 2.0 * vb - vm),
-                FaceFill::Reflect => {
-                    let (nx, ny) = (xb - xm, yb - ym);
-                    let l = (nx * nx + ny * ny).sqrt();
-                    if l > 0.0 {
-                        let (nx, ny) = (nx / l, ny / l);
-                        let rel = (um - ub) * nx + (vm - vb) * ny;
-                        (um - 2.0 * rel * nx, vm - 2.0 * rel * ny)
-                    } else {
-                        (um, vm)
-                    }
-                }
-            };
-            nf.u_0[g] = ug;
-            nf.v_0[g] = vg;
+        if d == 0 {
+            // Columns: the ghost, partner and boundary nodes of every row.
+            let rows = nf
+                .x_0
+                .chunks_exact_mut(ns)
+                .zip(nf.y_0.chunks_exact_mut(ns))
+                .zip(nf.u_0.chunks_exact_mut(ns))
+                .zip(nf.v_0.chunks_exact_mut(ns));
+            for (((x, y), u), v) in rows {
+                let n = ghost_node(
+                    face,
+                    (x[b0], y[b0]),
+                    (x[m0], y[m0]),
+                    (u[b0], v[b0]),
+                    (u[m0], v[m0]),
+                );
+                (x[g0], y[g0], u[g0], v[g0]) = (n[0], n[1], n[2], n[3]);
+            }
+        } else {
+            // Rows: the ghost row beyond the partner and boundary rows.
+            let (xg, xm, xb) = rows3(&mut nf.x_0, g0, m0, b0, nlen);
+            let (yg, ym, yb) = rows3(&mut nf.y_0, g0, m0, b0, nlen);
+            let (ug, um, ub) = rows3(&mut nf.u_0, g0, m0, b0, nlen);
+            let (vg, vm, vb) = rows3(&mut nf.v_0, g0, m0, b0, nlen);
+            for t in 0..nlen {
+                let n = ghost_node(
+                    face,
+                    (xb[t], yb[t]),
+                    (xm[t], ym[t]),
+                    (ub[t], vb[t]),
+                    (um[t], vm[t]),
+                );
+                (xg[t], yg[t], ug[t], vg[t]) = (n[0], n[1], n[2], n[3]);
+            }
         }
     }
 }

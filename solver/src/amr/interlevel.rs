@@ -680,27 +680,52 @@ fn coarsen_cell(
     // Mass per material in order of appearance (the first of the heaviest
     // wins); the caller's buffer, so no allocation per coarse cell.
     mat_mass.clear();
-    // The fine patch holds the whole block (it is a union of coarse cells).
-    for b in 0..r {
-        for a in 0..r {
-            let (fi, fj) = p.local([cg[0] * r + a, cg[1] * r + b]);
-            let c = p.ext.cell(fi, fj);
-            let mf = p.cell.mass[c];
-            let vf = p.cell.volume_0[c];
+    // The fine patch holds the whole block (it is a union of coarse cells):
+    // row by row, each row's cells (and the node rows beside them) as slices.
+    let ru = r as usize;
+    let (fi0, fj0) = p.local([cg[0] * r, cg[1] * r]);
+    let ns = p.ext.node_stride();
+    let (fc, st) = (&p.cell, p.cell.strength.as_ref());
+    for b in 0..r as isize {
+        let c0 = p.ext.cell(fi0, fj0 + b);
+        let n0 = p.ext.node(fi0, fj0 + b);
+        let cells = c0..c0 + ru;
+        let (mass, vol, energy) = (
+            &fc.mass[cells.clone()],
+            &fc.volume_0[cells.clone()],
+            &fc.energy_0[cells.clone()],
+        );
+        let material = &fc.material[cells.clone()];
+        // Nodes of the row below and above the cells, south-west first.
+        let (us, vs) = (&p.node.u_0[n0..=n0 + ru], &p.node.v_0[n0..=n0 + ru]);
+        let (un, vn) = (
+            &p.node.u_0[n0 + ns..=n0 + ns + ru],
+            &p.node.v_0[n0 + ns..=n0 + ns + ru],
+        );
+        for a in 0..ru {
+            let mf = mass[a];
+            let vf = vol[a];
             m += mf;
-            me += mf * p.cell.energy_0[c];
+            me += mf * energy[a];
             v += vf;
-            for &q in &p.ext.cell_nodes(fi, fj) {
-                ke_f += 0.125 * mf * (p.node.u_0[q].powi(2) + p.node.v_0[q].powi(2));
+            // The cell's nodes in `cell_nodes` order: sw, se, ne, nw.
+            for (u, w) in [
+                (us[a], vs[a]),
+                (us[a + 1], vs[a + 1]),
+                (un[a + 1], vn[a + 1]),
+                (un[a], vn[a]),
+            ] {
+                ke_f += 0.125 * mf * (u.powi(2) + w.powi(2));
             }
-            if let Some(s) = &p.cell.strength {
+            if let Some(s) = st {
+                let c = c0 + a;
                 hist[0] += vf * s.stress_xx_0[c];
                 hist[1] += vf * s.stress_yy_0[c];
                 hist[2] += vf * s.stress_xy_0[c];
                 hist[3] += vf * s.eps_p_0[c];
                 hist[4] += vf * s.damage_0[c];
             }
-            let mat = p.cell.material[c];
+            let mat = material[a];
             match mat_mass.iter_mut().find(|x| x.0 == mat) {
                 Some(x) => x.1 += mf,
                 None => mat_mass.push((mat, mf)),
