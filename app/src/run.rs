@@ -203,10 +203,33 @@ pub fn run(args: &RunArgs) -> ExitCode {
         None
     };
     let stop = Arc::new(AtomicBool::new(false));
+    // Set by the solver thread when it has written its outputs, and by this
+    // thread while the TUI holds the terminal.
+    let solver_done = Arc::new(AtomicBool::new(false));
+    let tui_live = Arc::new(AtomicBool::new(false));
     {
-        let stop = stop.clone();
-        // A second Ctrl-C while the outputs are written falls back to the default.
-        if let Err(e) = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst)) {
+        let (stop, done, tui) = (stop.clone(), solver_done.clone(), tui_live.clone());
+        let handler = move || {
+            // A second Ctrl-C (or SIGTERM) while the outputs are written ends
+            // the process at once.
+            if stop.swap(true, Ordering::SeqCst) {
+                std::process::exit(130);
+            }
+            // A terminal closed under the TUI (SIGHUP) leaves crossterm reading
+            // its end of input for ever: once the solver has written its
+            // outputs, nobody else would end the process.
+            let (done, tui) = (done.clone(), tui.clone());
+            std::thread::spawn(move || {
+                while !done.load(Ordering::SeqCst) {
+                    std::thread::sleep(std::time::Duration::from_millis(50));
+                }
+                std::thread::sleep(std::time::Duration::from_secs(2));
+                if tui.load(Ordering::SeqCst) {
+                    std::process::exit(130);
+                }
+            });
+        };
+        if let Err(e) = ctrlc::set_handler(handler) {
             eprintln!("warning: Ctrl-C will not stop the run cleanly: {e}");
         }
     }
@@ -234,15 +257,18 @@ pub fn run(args: &RunArgs) -> ExitCode {
     let solver = {
         let stop = stop.clone();
         let out = out.clone();
+        let done = solver_done.clone();
         std::thread::Builder::new()
             .name("spall-solver".into())
             .spawn(move || {
-                pool.install(move || {
+                let finished = pool.install(move || {
                     solve(
                         &src, &scene, &out, threads, &stop, &commands, snapshots, cfg, restart,
                         recorder,
                     )
-                })
+                });
+                done.store(true, Ordering::SeqCst);
+                finished
             })
     };
     let solver = match solver {
@@ -261,13 +287,16 @@ pub fn run(args: &RunArgs) -> ExitCode {
         .flatten()
         .collect::<Vec<_>>()
         .join("  ");
-        tui::run(
+        tui_live.store(true, Ordering::SeqCst);
+        let r = tui::run(
             &handle,
             watch,
             &solver,
             (!links.is_empty()).then_some(links),
         )
-        .err()
+        .err();
+        tui_live.store(false, Ordering::SeqCst);
+        r
     } else {
         progress(watch, &solver);
         None

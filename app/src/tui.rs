@@ -483,8 +483,12 @@ fn event_loop(
             last_draw = Instant::now();
             dirty = false;
         }
-        if solver.is_finished() && (quitting || !app.snap.status.ended()) {
-            // Quit done, or the solver thread ended without a final snapshot.
+        // Quit done, the solver thread ended without a final snapshot, or a
+        // signal stopped it (SIGHUP when the terminal closes, SIGTERM, SIGINT
+        // from outside): leave, or a closed terminal's endless end of input
+        // would keep the loop spinning.
+        let stopped = app.snap.status == RunStatus::Stopped;
+        if solver.is_finished() && (quitting || stopped || !app.snap.status.ended()) {
             return Ok(());
         }
         if !event::poll(Duration::from_millis(50))? {
