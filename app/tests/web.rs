@@ -163,7 +163,7 @@ fn every_endpoint_and_command_over_http() {
     assert_eq!(s["advection"], false);
     assert_eq!(s["levels"], 3);
     assert_eq!(s["indicators"][0]["field"], "internal_energy");
-    assert_eq!(s["indicators"][0]["threshold"], 0.02);
+    assert_eq!(s["indicators"][0]["threshold"], 0.045);
     // The impact has no failure model: no failed cells, no fragment count.
     assert!(
         s["failed_cells"].is_null() && s["fragments"].is_null(),

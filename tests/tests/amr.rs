@@ -34,6 +34,12 @@ fn impact(overrides: &[&str]) -> Impact {
     }
 }
 
+/// The indicator threshold of the variant tests below: the accurate end of
+/// the README's sweep, so that a variant's own error is not hidden under the
+/// coarser refinement of the scene's threshold (the study's operating point,
+/// tested as it stands by `three_level_impact_matches_the_uniform_finest_mesh`).
+const ACCURATE: &str = "amr.indicator=[{field=\"internal_energy\",threshold=0.02}]";
+
 #[test]
 fn three_level_impact_matches_the_uniform_finest_mesh() {
     let amr = impact(&[]);
@@ -54,9 +60,11 @@ fn three_level_impact_matches_the_uniform_finest_mesh() {
     assert!(amr.tip < 2.347 * 0.9 && amr.eps_p > 0.5);
     assert!(amr.energy_error < 5e-3, "energy error {}", amr.energy_error);
     assert!(amr.mass_error < 1e-12, "mass error {}", amr.mass_error);
-    // The point of AMR: far fewer cell updates than the uniform mesh.
+    // The point of AMR: far fewer cell updates than the uniform mesh (0.44
+    // of them at the scene's threshold; the wall-time ratio is measured by
+    // `spall bench`, not here).
     assert!(
-        (amr.zone_cycles as f64) < 0.7 * uniform.zone_cycles as f64,
+        (amr.zone_cycles as f64) < 0.5 * uniform.zone_cycles as f64,
         "{} vs {} zone-cycles",
         amr.zone_cycles,
         uniform.zone_cycles
@@ -128,7 +136,7 @@ fn assert_properly_nested(h: &Hierarchy) {
 fn a_finer_hierarchy_matches_its_uniform_mesh_too() {
     // 3 levels from 8x24 (finest 72x216, several patches per level, so the
     // fine levels are not rectangles) against the uniform 72x216 run.
-    let amr = impact(&["mesh.cells=[8,24]"]);
+    let amr = impact(&["mesh.cells=[8,24]", ACCURATE]);
     let uniform = impact(&["mesh.cells=[72,216]", "amr.max_levels=1"]);
     println!(
         "8x24+2 levels: eps_p {:.4} tip {:.4} energy {:.2e}; uniform 72x216: eps_p {:.4} tip {:.4}",
@@ -189,7 +197,7 @@ fn the_papers_coarsening_remap_matches_the_uniform_mesh_too() {
     let uniform = impact(&["mesh.cells=[36,108]", "amr.max_levels=1"]);
     for coarsen in ["remap", "before_regrid"] {
         let set = format!("amr.coarsen=\"{coarsen}\"");
-        let amr = impact(&[&set]);
+        let amr = impact(&[&set, ACCURATE]);
         println!(
             "{coarsen}: eps_p {:.4} tip {:.4} energy {:.2e} (uniform {:.4} {:.4})",
             amr.eps_p, amr.tip, amr.energy_error, uniform.eps_p, uniform.tip
@@ -217,8 +225,8 @@ fn the_papers_coarsening_remap_matches_the_uniform_mesh_too() {
 
 #[test]
 fn subcycled_and_global_steps_agree() {
-    let sub = impact(&["time.t_end=15.0", "amr.subcycle=true"]);
-    let glob = impact(&["time.t_end=15.0", "amr.subcycle=false"]);
+    let sub = impact(&["time.t_end=15.0", "amr.subcycle=true", ACCURATE]);
+    let glob = impact(&["time.t_end=15.0", "amr.subcycle=false", ACCURATE]);
     println!(
         "subcycle eps_p {:.4} tip {:.5}; global eps_p {:.4} tip {:.5}",
         sub.eps_p, sub.tip, glob.eps_p, glob.tip

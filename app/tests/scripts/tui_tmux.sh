@@ -42,7 +42,7 @@ expect "status   paused" 60
 expect "cycle    0"
 expect "levels   3  (AMR regrid on)"
 expect "> 0: internal_energy"
-expect "threshold 2.0000e-2"
+expect "threshold 4.5000e-2"
 key s
 expect "cycle    1"
 key s
@@ -50,9 +50,9 @@ expect "cycle    2"
 sleep 0.5
 screen | grep -qF "cycle    2" || { echo "FAIL: a paused run moved on" >&2; exit 1; }
 key +
-expect "threshold 2.2000e-2"
+expect "threshold 4.9500e-2"
 key -
-expect "threshold 1.9800e-2"
+expect "threshold 4.4550e-2"
 key a
 expect "refused: this run has no ALE"
 key r
