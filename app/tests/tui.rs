@@ -22,15 +22,16 @@ fn have_tmux() -> bool {
     have
 }
 
-#[test]
-fn the_tui_leaves_when_its_terminal_closes() {
+/// Run `tests/scripts/SCRIPT` on the impact scene with a fresh output folder
+/// and require it to succeed and print `done`.
+fn run_script(script: &str, out_prefix: &str, done: &str) {
     if !have_tmux() {
         return;
     }
     let dir = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let out = std::env::temp_dir().join(format!("spall-hup-{}", std::process::id()));
+    let out = std::env::temp_dir().join(format!("{out_prefix}-{}", std::process::id()));
     let o = Command::new("bash")
-        .arg(dir.join("tests/scripts/tui_hangup.sh"))
+        .arg(dir.join("tests/scripts").join(script))
         .arg(env!("CARGO_BIN_EXE_spall"))
         .arg(dir.join("../inputs/paper/impact_2d.toml"))
         .arg(&out)
@@ -42,28 +43,15 @@ fn the_tui_leaves_when_its_terminal_closes() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(o.status.success(), "{log}");
-    assert!(log.contains("ok: ended after the hangup"), "{log}");
+    assert!(log.contains(done), "{log}");
+}
+
+#[test]
+fn the_tui_leaves_when_its_terminal_closes() {
+    run_script("tui_hangup.sh", "spall-hup", "ok: ended after the hangup");
 }
 
 #[test]
 fn the_tui_under_tmux_follows_every_key() {
-    if !have_tmux() {
-        return;
-    }
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let out = std::env::temp_dir().join(format!("spall-tui-{}", std::process::id()));
-    let o = Command::new("bash")
-        .arg(dir.join("tests/scripts/tui_tmux.sh"))
-        .arg(env!("CARGO_BIN_EXE_spall"))
-        .arg(dir.join("../inputs/paper/impact_2d.toml"))
-        .arg(&out)
-        .output()
-        .expect("bash runs");
-    let log = format!(
-        "{}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    assert!(o.status.success(), "{log}");
-    assert!(log.contains("ok: quit wrote"), "{log}");
+    run_script("tui_tmux.sh", "spall-tui", "ok: quit wrote");
 }
