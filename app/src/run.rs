@@ -203,31 +203,14 @@ pub fn run(args: &RunArgs) -> ExitCode {
         None
     };
     let stop = Arc::new(AtomicBool::new(false));
-    // Set by the solver thread when it has written its outputs, and by this
-    // thread while the TUI holds the terminal.
-    let solver_done = Arc::new(AtomicBool::new(false));
-    let tui_live = Arc::new(AtomicBool::new(false));
     {
-        let (stop, done, tui) = (stop.clone(), solver_done.clone(), tui_live.clone());
+        let stop = stop.clone();
+        // The first Ctrl-C (SIGTERM, SIGHUP) stops the run, which writes its
+        // outputs; a second one while they are written ends the process.
         let handler = move || {
-            // A second Ctrl-C (or SIGTERM) while the outputs are written ends
-            // the process at once.
             if stop.swap(true, Ordering::SeqCst) {
                 std::process::exit(130);
             }
-            // A terminal closed under the TUI (SIGHUP) leaves crossterm reading
-            // its end of input for ever: once the solver has written its
-            // outputs, nobody else would end the process.
-            let (done, tui) = (done.clone(), tui.clone());
-            std::thread::spawn(move || {
-                while !done.load(Ordering::SeqCst) {
-                    std::thread::sleep(std::time::Duration::from_millis(50));
-                }
-                std::thread::sleep(std::time::Duration::from_secs(2));
-                if tui.load(Ordering::SeqCst) {
-                    std::process::exit(130);
-                }
-            });
         };
         if let Err(e) = ctrlc::set_handler(handler) {
             eprintln!("warning: Ctrl-C will not stop the run cleanly: {e}");
@@ -257,18 +240,15 @@ pub fn run(args: &RunArgs) -> ExitCode {
     let solver = {
         let stop = stop.clone();
         let out = out.clone();
-        let done = solver_done.clone();
         std::thread::Builder::new()
             .name("spall-solver".into())
             .spawn(move || {
-                let finished = pool.install(move || {
+                pool.install(move || {
                     solve(
                         &src, &scene, &out, threads, &stop, &commands, snapshots, cfg, restart,
                         recorder,
                     )
-                });
-                done.store(true, Ordering::SeqCst);
-                finished
+                })
             })
     };
     let solver = match solver {
@@ -287,16 +267,13 @@ pub fn run(args: &RunArgs) -> ExitCode {
         .flatten()
         .collect::<Vec<_>>()
         .join("  ");
-        tui_live.store(true, Ordering::SeqCst);
-        let r = tui::run(
+        tui::run(
             &handle,
             watch,
             &solver,
             (!links.is_empty()).then_some(links),
         )
-        .err();
-        tui_live.store(false, Ordering::SeqCst);
-        r
+        .err()
     } else {
         progress(watch, &solver);
         None

@@ -461,6 +461,60 @@ pub fn run(
     r
 }
 
+/// Terminal input read on its own thread, so the UI loop never blocks in the
+/// terminal: on a terminal that has closed, crossterm's `poll` reads the end
+/// of input for ever and never returns. The reader stops when this is dropped
+/// (or stays behind, spinning, only until the process ends if the terminal is
+/// gone).
+struct Input {
+    events: std::sync::mpsc::Receiver<std::io::Result<Event>>,
+    reading: Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl Input {
+    fn start() -> std::io::Result<Self> {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let (tx, events) = std::sync::mpsc::channel();
+        let reading = Arc::new(AtomicBool::new(true));
+        let on = reading.clone();
+        std::thread::Builder::new()
+            .name("spall-tui-input".into())
+            .spawn(move || {
+                while on.load(Ordering::SeqCst) {
+                    let next = match event::poll(Duration::from_millis(50)) {
+                        Ok(false) => continue,
+                        Ok(true) => event::read(),
+                        Err(e) => Err(e),
+                    };
+                    let failed = next.is_err();
+                    if tx.send(next).is_err() || failed {
+                        return;
+                    }
+                }
+            })?;
+        Ok(Self { events, reading })
+    }
+
+    /// The next event within `wait`; `None` when there is none yet.
+    fn next(&self, wait: Duration) -> std::io::Result<Option<Event>> {
+        use std::sync::mpsc::RecvTimeoutError;
+        match self.events.recv_timeout(wait) {
+            Ok(e) => e.map(Some),
+            Err(RecvTimeoutError::Timeout) => Ok(None),
+            Err(RecvTimeoutError::Disconnected) => {
+                Err(std::io::Error::other("the terminal input reader ended"))
+            }
+        }
+    }
+}
+
+impl Drop for Input {
+    fn drop(&mut self) {
+        self.reading
+            .store(false, std::sync::atomic::Ordering::SeqCst);
+    }
+}
+
 fn event_loop(
     terminal: &mut ratatui::DefaultTerminal,
     handle: &Handle,
@@ -473,6 +527,7 @@ fn event_loop(
     let mut quitting = false;
     let mut dirty = true;
     let mut last_draw = Instant::now() - Duration::from_secs(1);
+    let input = Input::start()?;
     loop {
         if watch.has_changed().unwrap_or(false) {
             app.snap = watch.borrow_and_update().clone();
@@ -484,17 +539,17 @@ fn event_loop(
             dirty = false;
         }
         // Quit done, the solver thread ended without a final snapshot, or a
-        // signal stopped it (SIGHUP when the terminal closes, SIGTERM, SIGINT
-        // from outside): leave, or a closed terminal's endless end of input
-        // would keep the loop spinning.
+        // signal stopped it (SIGHUP when the terminal closes, SIGTERM or
+        // SIGINT from outside): leave. A run that completed or failed stays
+        // on screen until `q`.
         let stopped = app.snap.status == RunStatus::Stopped;
         if solver.is_finished() && (quitting || stopped || !app.snap.status.ended()) {
             return Ok(());
         }
-        if !event::poll(Duration::from_millis(50))? {
+        let Some(ev) = input.next(Duration::from_millis(50))? else {
             continue;
-        }
-        match event::read()? {
+        };
+        match ev {
             Event::Key(key) => {
                 let Some(action) = action_for(key, app.selected) else {
                     continue;
