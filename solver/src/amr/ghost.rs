@@ -246,7 +246,6 @@ pub fn fill_physical(
 /// The mirror image of boundary node b's neighbour m across b: position
 /// point-reflected, velocity by the face's rule.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn ghost_node(
     face: FaceFill,
     (xb, yb): (f64, f64),

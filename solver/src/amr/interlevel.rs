@@ -684,11 +684,9 @@ fn coarsen_cell(
     // row by row, each row's cells (and the node rows beside them) as slices.
     let ru = r as usize;
     let (fi0, fj0) = p.local([cg[0] * r, cg[1] * r]);
-    let ns = p.ext.node_stride();
     let (fc, st) = (&p.cell, p.cell.strength.as_ref());
     for b in 0..r as isize {
         let c0 = p.ext.cell(fi0, fj0 + b);
-        let n0 = p.ext.node(fi0, fj0 + b);
         let cells = c0..c0 + ru;
         let (mass, vol, energy) = (
             &fc.mass[cells.clone()],
@@ -696,25 +694,14 @@ fn coarsen_cell(
             &fc.energy_0[cells.clone()],
         );
         let material = &fc.material[cells.clone()];
-        // Nodes of the row below and above the cells, south-west first.
-        let (us, vs) = (&p.node.u_0[n0..=n0 + ru], &p.node.v_0[n0..=n0 + ru]);
-        let (un, vn) = (
-            &p.node.u_0[n0 + ns..=n0 + ns + ru],
-            &p.node.v_0[n0 + ns..=n0 + ns + ru],
-        );
+        let corners = p.row_corners(fi0, fj0 + b, ru);
         for a in 0..ru {
             let mf = mass[a];
             let vf = vol[a];
             m += mf;
             me += mf * energy[a];
             v += vf;
-            // The cell's nodes in `cell_nodes` order: sw, se, ne, nw.
-            for (u, w) in [
-                (us[a], vs[a]),
-                (us[a + 1], vs[a + 1]),
-                (un[a + 1], vn[a + 1]),
-                (un[a], vn[a]),
-            ] {
+            for (u, w) in corners.of(a) {
                 ke_f += 0.125 * mf * (u.powi(2) + w.powi(2));
             }
             if let Some(s) = st {

@@ -101,25 +101,14 @@ pub fn for_each_leaf_run(levels: &[Level], r: i64, mut f: impl FnMut(&Patch, isi
 pub fn energies(levels: &[Level], r: i64, measure: f64) -> Energies {
     let mut e = Energies::default();
     for_each_leaf_run(levels, r, |p, j, i0, i1| {
-        let ext = p.ext;
-        let c0 = ext.cell(0, j);
-        let (s, n) = (ext.node(0, j), ext.node_stride());
+        let c0 = p.ext.cell(0, j);
         let mass = &p.cell.mass[c0 + i0..c0 + i1];
         let energy = &p.cell.energy_0[c0 + i0..c0 + i1];
-        let (us, vs) = (&p.node.u_0[s + i0..=s + i1], &p.node.v_0[s + i0..=s + i1]);
-        let (un, vn) = (
-            &p.node.u_0[s + n + i0..=s + n + i1],
-            &p.node.v_0[s + n + i0..=s + n + i1],
-        );
+        let corners = p.row_corners(i0 as isize, j, i1 - i0);
         for k in 0..i1 - i0 {
             let m = mass[k];
             e.internal += m * energy[k];
-            for (u, v) in [
-                (us[k], vs[k]),
-                (us[k + 1], vs[k + 1]),
-                (un[k + 1], vn[k + 1]),
-                (un[k], vn[k]),
-            ] {
+            for (u, v) in corners.of(k) {
                 e.kinetic += 0.125 * m * (u * u + v * v);
             }
         }

@@ -71,6 +71,29 @@ impl Extent {
     }
 }
 
+/// The node velocities (time level n) at the corners of a run of cells of
+/// one row, as the two node rows below and above it ([`Patch::row_corners`]).
+pub struct RowCorners<'a> {
+    us: &'a [f64],
+    vs: &'a [f64],
+    un: &'a [f64],
+    vn: &'a [f64],
+}
+
+impl RowCorners<'_> {
+    /// (u, v) at the corners of cell `k` of the run, in the order of
+    /// [`Extent::cell_nodes`]: SW, SE, NE, NW.
+    #[inline]
+    pub fn of(&self, k: usize) -> [(f64, f64); 4] {
+        [
+            (self.us[k], self.vs[k]),
+            (self.us[k + 1], self.vs[k + 1]),
+            (self.un[k + 1], self.vn[k + 1]),
+            (self.un[k], self.vn[k]),
+        ]
+    }
+}
+
 /// An inclusive range of local indices `i0..=i1`, `j0..=j1` (cells or nodes).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LocalBox {
@@ -663,6 +686,19 @@ impl Patch {
     /// Number of interior cells.
     pub fn num_cells(&self) -> usize {
         self.ext.nx * self.ext.ny
+    }
+
+    /// The corner velocities of the `len` cells of row `j` from column `i0`.
+    #[inline]
+    pub fn row_corners(&self, i0: isize, j: isize, len: usize) -> RowCorners<'_> {
+        let (s, n) = (self.ext.node(i0, j), self.ext.node_stride());
+        let (u, v) = (&self.node.u_0, &self.node.v_0);
+        RowCorners {
+            us: &u[s..=s + len],
+            vs: &v[s..=s + len],
+            un: &u[s + n..=s + n + len],
+            vn: &v[s + n..=s + n + len],
+        }
     }
 
     /// Number of interior cells the Lagrange step computes (`compute`).

@@ -616,8 +616,8 @@ pub struct AmrSpec {
     /// finer level (default true; the results are the same bit for bit, so
     /// `false` only costs time, for comparison).
     pub skip_covered: Option<bool>,
-    /// How a coarse cell takes the fine cells' solution (eq. 21): after the
-    /// paper's intermediate remap (default) or with the volume defect.
+    /// How a coarse cell takes the fine cells' solution (eq. 21): with the
+    /// volume defect (default) or after the paper's intermediate remap.
     pub coarsen: Option<Coarsening>,
     /// Build the initial hierarchy from a short trial run (default true when
     /// there are indicators): see `scene::build::build`.
