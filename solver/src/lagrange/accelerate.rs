@@ -6,7 +6,7 @@
 //! The sum runs in a fixed order (the cells SW, SE, NE, NW of the node), so a
 //! node shared by two patches gets bit-identical values in both.
 
-use crate::mesh::patch::Extent;
+use crate::mesh::patch::{Extent, LocalBox};
 
 /// The assembled force on local node (i, j): the corner forces of the four
 /// cells around it, summed in the fixed order SW, SE, NE, NW cell.
@@ -29,7 +29,7 @@ pub fn gather(ext: Extent, corner: &[[f64; 8]], i: isize, j: isize) -> [f64; 2] 
 /// Constrained nodes are corrected afterwards (boundary.rs).
 ///
 /// Reads `corner` on the interior and first ghost layer of cells. Does not
-/// allocate.
+/// allocate. Runs over node rows as slices (the sums as in [`gather`]).
 pub fn accelerate(
     ext: Extent,
     dt: f64,
@@ -39,17 +39,30 @@ pub fn accelerate(
     n1: NodeStateMut<'_>,
 ) {
     let h = 0.5 * dt;
+    let cs = ext.cell_stride();
+    let len = ext.nx + 1;
     for j in 0..=ext.ny as isize {
-        for i in 0..=ext.nx as isize {
-            let n = ext.node(i, j);
-            let f = gather(ext, corner, i, j);
-            let k = dt * inv_mass[n];
-            let u = n0.u[n] + k * f[0];
-            let v = n0.v[n] + k * f[1];
-            n1.u[n] = u;
-            n1.v[n] = v;
-            n1.x[n] = n0.x[n] + h * (n0.u[n] + u);
-            n1.y[n] = n0.y[n] + h * (n0.v[n] + v);
+        let (n, c) = (ext.node(0, j), ext.cell(0, j));
+        let [sw, se, ne, nw] = [c - cs - 1, c - cs, c, c - 1].map(|c| &corner[c..][..len]);
+        let inv_mass = &inv_mass[n..][..len];
+        let (x0, y0, u0, v0) = (
+            &n0.x[n..][..len],
+            &n0.y[n..][..len],
+            &n0.u[n..][..len],
+            &n0.v[n..][..len],
+        );
+        let (x1, y1) = (&mut n1.x[n..][..len], &mut n1.y[n..][..len]);
+        let (u1, v1) = (&mut n1.u[n..][..len], &mut n1.v[n..][..len]);
+        for k in 0..len {
+            let fx = sw[k][4] + se[k][6] + ne[k][0] + nw[k][2];
+            let fy = sw[k][5] + se[k][7] + ne[k][1] + nw[k][3];
+            let m = dt * inv_mass[k];
+            let u = u0[k] + m * fx;
+            let v = v0[k] + m * fy;
+            u1[k] = u;
+            v1[k] = v;
+            x1[k] = x0[k] + h * (u0[k] + u);
+            y1[k] = y0[k] + h * (v0[k] + v);
         }
     }
 }
@@ -80,25 +93,48 @@ pub struct NodeStateMut<'a> {
 }
 
 /// Nodal mass m̃ = Σ m_z / 4 over the active cells around each patch node, and
-/// its inverse. `active(i, j)` says whether local cell (i, j) acts on this
-/// patch's nodes.
+/// its inverse: the cells of the box `active` that `acts` marks (every cell
+/// of the box when `acts` does not cover the patch). Sums in the order SW,
+/// SE, NE, NW cell, over node rows as slices.
 pub fn nodal_mass(
     ext: Extent,
-    active: impl Fn(isize, isize) -> bool,
+    active: LocalBox,
+    acts: &[bool],
     cell_mass: &[f64],
     mass: &mut [f64],
     inv_mass: &mut [f64],
 ) {
+    let cs = ext.cell_stride();
+    let len = ext.nx + 1;
+    let all = vec![
+        true;
+        if acts.len() >= ext.cell_len() {
+            0
+        } else {
+            ext.cell_len()
+        }
+    ];
+    let acts = if all.is_empty() { acts } else { &all[..] };
     for j in 0..=ext.ny as isize {
-        for i in 0..=ext.nx as isize {
+        let (n, c) = (ext.node(0, j), ext.cell(0, j));
+        // The four cells around node (k, j), their rows and columns − k.
+        let cells = [c - cs - 1, c - cs, c, c - 1];
+        let rows = [j - 1, j - 1, j, j].map(|r| active.j0 <= r && r <= active.j1);
+        let cols = [-1, 0, 0, -1];
+        let m_of = cells.map(|c| &cell_mass[c..][..len]);
+        let on = cells.map(|c| &acts[c..][..len]);
+        let mass = &mut mass[n..][..len];
+        let inv_mass = &mut inv_mass[n..][..len];
+        for k in 0..len {
             let mut m = 0.0;
-            for (ci, cj) in [(i - 1, j - 1), (i, j - 1), (i, j), (i - 1, j)] {
-                if active(ci, cj) {
-                    m += 0.25 * cell_mass[ext.cell(ci, cj)];
+            for q in 0..4 {
+                let i = k as isize + cols[q];
+                if rows[q] && active.i0 <= i && i <= active.i1 && on[q][k] {
+                    m += 0.25 * m_of[q][k];
                 }
             }
-            mass[ext.node(i, j)] = m;
-            inv_mass[ext.node(i, j)] = 1.0 / m;
+            mass[k] = m;
+            inv_mass[k] = 1.0 / m;
         }
     }
 }

@@ -56,7 +56,8 @@ pub struct EdgeJump {
 
 impl EdgeJump {
     /// The limited jump of edge (a, b), given the node `l` before a and `r`
-    /// after b on the same grid line.
+    /// after b on the same grid line. Branch-free (every quantity is computed
+    /// and the result selected), so a row of edges compiles to vector code.
     #[inline(always)]
     pub fn new(a: &NodeValues, b: &NodeValues, l: &NodeValues, r: &NodeValues) -> Self {
         let d = [b[2] - a[2], b[3] - a[3]];
@@ -64,9 +65,7 @@ impl EdgeJump {
         let dd = d[0] * d[0] + d[1] * d[1];
         // Off in expansion; and a jump so small that |Δu|² underflows (the
         // exponentially small front of a wave) carries no viscosity either.
-        if d[0] * dx[0] + d[1] * dx[1] >= 0.0 || !(dd > f64::MIN_POSITIVE) {
-            return Self::default();
-        }
+        let compressing = !(d[0] * dx[0] + d[1] * dx[1] >= 0.0) && dd > f64::MIN_POSITIVE;
         let dx2 = dx[0] * dx[0] + dx[1] * dx[1];
         let dl = [a[2] - l[2], a[3] - l[3]];
         let dr = [r[2] - b[2], r[3] - b[3]];
@@ -77,17 +76,16 @@ impl EdgeJump {
         let rl = (dl[0] * d[0] + dl[1] * d[1]) * inv * (dx2 / dxl2.max(1e-300)).sqrt();
         let rr = (dr[0] * d[0] + dr[1] * d[1]) * inv * (dx2 / dxr2.max(1e-300)).sqrt();
         let psi = limiter(rl, rr);
-        if psi >= 1.0 {
-            return Self::default();
-        }
         let du = dd.sqrt();
         let g = (1.0 - psi) * du;
         let inv = 1.0 / du;
+        // A linear field (ψ = 1) carries none.
+        let on = compressing && !(psi >= 1.0);
         Self {
-            g,
-            gu: g * du,
-            dx: d[0] * inv,
-            dy: d[1] * inv,
+            g: if on { g } else { 0.0 },
+            gu: if on { g * du } else { 0.0 },
+            dx: if on { d[0] * inv } else { 0.0 },
+            dy: if on { d[1] * inv } else { 0.0 },
         }
     }
 }
@@ -108,9 +106,6 @@ pub fn cell_viscosity(
     const NODES: [(usize, usize); 4] = [(0, 1), (3, 2), (0, 3), (1, 2)];
     let mut out = [0.0; 8];
     let mut qmax: f64 = 0.0;
-    if edges.iter().all(|e| e.g == 0.0) {
-        return (out, qmax);
-    }
     // The median segment from the cell centre (the node average) to an edge's
     // midpoint is half the median joining that edge's midpoint to the opposite
     // one's: |S| = ½|m_j| for the bottom and top edges, ½|m_i| for the sides.
@@ -122,13 +117,13 @@ pub fn cell_viscosity(
         0.5 * (mjx * mjx + mjy * mjy).sqrt(),
         0.5 * (mix * mix + miy * miy).sqrt(),
     ];
+    // Edges without viscosity (g = 0) add nothing: selected, not skipped,
+    // so a row of cells compiles to vector code.
     for (m, (e, &(ka, kb))) in edges.iter().zip(&NODES).enumerate() {
-        if e.g == 0.0 {
-            continue;
-        }
+        let on = e.g != 0.0;
         let q = rho * (k.quadratic * e.gu + k.linear * cs * e.g);
-        qmax = qmax.max(q);
-        let f = q * half[m / 2];
+        qmax = qmax.max(if on { q } else { 0.0 });
+        let f = if on { q * half[m / 2] } else { 0.0 };
         out[2 * ka] += f * e.dx;
         out[2 * ka + 1] += f * e.dy;
         out[2 * kb] -= f * e.dx;

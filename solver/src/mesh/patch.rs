@@ -722,10 +722,10 @@ impl Patch {
     /// coarse–fine interface or a physical face do not count).
     pub fn update_nodal_mass(&mut self) {
         let (ext, act) = (self.ext, self.active);
-        let acts = &self.acts;
         crate::lagrange::accelerate::nodal_mass(
             ext,
-            |i, j| act.contains(i, j) && acts[ext.cell(i, j)],
+            act,
+            &self.acts,
             &self.cell.mass,
             &mut self.node.mass,
             &mut self.node.inv_mass,

@@ -41,7 +41,7 @@ use super::swept::swept;
 use crate::amr::ghost::{FaceFill, Slot, exchange};
 use crate::amr::level::Level;
 use crate::lagrange::cells::{CellFault, Fault};
-use crate::material::{Deviator, Material};
+use crate::material::{Deviator, Eos, EosModel, Material};
 use crate::mesh::ibox::{Domain, IBox};
 use crate::mesh::patch::{Along, Drive, Patch};
 use rayon::prelude::*;
@@ -142,18 +142,22 @@ pub struct PatchAle {
     /// Initial node y.
     pub y_ref: Vec<f64>,
     /// Transport volumes through the low i- and j-faces of each cell.
-    vol: [Vec<f64>; 2],
-    /// Mass, energy, stress, εp and damage fluxes of the current sweep.
-    mass: Vec<f64>,
-    energy: Vec<f64>,
-    hist: Vec<[f64; 5]>,
+    pub(super) vol: [Vec<f64>; 2],
+    /// Mass, energy, stress (xx, yy, xy), εp and damage fluxes of the
+    /// current sweep.
+    pub(super) mass: Vec<f64>,
+    pub(super) energy: Vec<f64>,
+    pub(super) hist: [Vec<f64>; 5],
     /// Nodal masses (ghost nodes included) at the start of the sweep.
-    nm: Vec<f64>,
-    /// Dual mass, momentum and kinetic-energy fluxes of the current sweep.
-    dual: Vec<f64>,
-    mom: Vec<[f64; 3]>,
+    pub(super) nm: Vec<f64>,
+    /// Dual mass, momentum (u, v) and kinetic-energy fluxes of the current
+    /// sweep.
+    pub(super) dual: Vec<f64>,
+    pub(super) mom: [Vec<f64>; 3],
     /// Kinetic energy dissipated at each node in this remap.
     pub dissipated: Vec<f64>,
+    /// Each node's share of its dissipated kinetic energy per cell.
+    share: Vec<f64>,
     /// Relaxation scratch (targets of a coarsening remap).
     tx: Vec<f64>,
     ty: Vec<f64>,
@@ -287,11 +291,12 @@ fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4], euler
     p.ale.vol = [vec![0.0; cl], vec![0.0; cl]];
     p.ale.mass = vec![0.0; cl];
     p.ale.energy = vec![0.0; cl];
-    p.ale.hist = vec![[0.0; 5]; cl];
+    p.ale.hist = std::array::from_fn(|_| vec![0.0; cl]);
     p.ale.nm = vec![0.0; nl];
     p.ale.dual = vec![0.0; nl];
-    p.ale.mom = vec![[0.0; 3]; nl];
+    p.ale.mom = std::array::from_fn(|_| vec![0.0; nl]);
     p.ale.dissipated = vec![0.0; nl];
+    p.ale.share = vec![0.0; nl];
     p.ale.tx = vec![0.0; nl];
     p.ale.ty = vec![0.0; nl];
     open
@@ -365,7 +370,7 @@ fn remap_onto(
         };
         for d in order {
             level.patches.par_iter_mut().for_each(|p| {
-                p.step.fault = sweep(p, d, true);
+                p.step.fault = super::sweep::sweep(p, d);
             });
             first_failure(level)?;
             level.fill_remap_ghosts();
@@ -831,233 +836,12 @@ fn patch_fluxes(p: &mut Patch, rz: bool) {
     }
 }
 
-/// van Leer's monotonized central slope of the one-sided differences a and
-/// b: the central difference, limited to twice either one-sided difference,
-/// zero at an extremum (no division).
-#[inline]
-pub fn monotonized_central(a: f64, b: f64) -> f64 {
-    if a * b > 0.0 {
-        let m = (0.5 * (a + b)).abs().min(2.0 * a.abs()).min(2.0 * b.abs());
-        m.copysign(a)
-    } else {
-        0.0
-    }
-}
-
-/// The upwind side of the face between cells (or nodes) `c − s` and `c` for
-/// a flux `flux` (positive: the low side gains, so the donor is `c`): the
-/// donor and the factor of its limited slope at the middle of the swept
-/// region (`basis`: what the flux is a fraction of, at the donor). Shared by
-/// every field with the same basis.
-#[derive(Clone, Copy)]
-struct Upwind {
-    k: usize,
-    s: usize,
-    half: f64,
-}
-
-impl Upwind {
-    #[inline]
-    fn new(basis: &[f64], c: usize, s: usize, flux: f64) -> Self {
-        let (k, sign) = if flux > 0.0 { (c, -0.5) } else { (c - s, 0.5) };
-        let b = basis[k];
-        let frac = if b > 0.0 {
-            (flux.abs() / b).min(1.0)
-        } else {
-            1.0
-        };
-        Self {
-            k,
-            s,
-            half: sign * (1.0 - frac),
-        }
-    }
-
-    /// The face value of `q`: the donor's value plus its limited slope to
-    /// the middle of the swept region (MUSCL; van Leer's monotonized central
-    /// limiter as in Colella's formulation).
-    #[inline]
-    fn value(&self, q: &[f64]) -> f64 {
-        let (k, s) = (self.k, self.s);
-        q[k] + self.half * monotonized_central(q[k] - q[k - s], q[k + s] - q[k])
-    }
-}
-
-/// One directional sweep (`d` = 0: through the i-faces, 1: the j-faces) of
-/// the cells (and, with `nodes`, the nodes) of a patch whose ghosts are
-/// current. A cells-only sweep reads two ghost layers, a full one three.
-#[inline(never)]
-fn sweep(p: &mut Patch, d: usize, nodes: bool) -> Option<Fault> {
-    let ext = p.ext;
-    let (nx, ny) = (ext.nx as isize, ext.ny as isize);
-    let g = ext.ng as isize;
-    let cs = ext.cell_stride();
-    let ns = ext.node_stride();
-    // Strides along and across the sweep, for cells and nodes.
-    let (ca, ct) = if d == 0 { (1, cs) } else { (cs, 1) };
-    let na = if d == 0 { 1 } else { ns };
-    // Index ranges, rows outer and i inner (contiguous) in both directions:
-    // `along(lo, hi, t_lo, t_hi)` widens the patch's range by (lo, hi) along
-    // the sweep and by (t_lo, t_hi) across it.
-    let along = |lo: isize, hi: isize, t_lo: isize, t_hi: isize| {
-        if d == 0 {
-            (lo..=nx + hi, t_lo..=ny + t_hi)
-        } else {
-            (t_lo..=nx + t_hi, lo..=ny + hi)
-        }
-    };
-    let a = &mut p.ale;
-    let cell = &mut p.cell;
-    let vol = &a.vol[d];
-    // Face fluxes: mass on the faces the nodes need, the rest on the faces of
-    // the patch's own cells.
-    let (ri, rj) = if nodes {
-        along(-1, 1, -1, 0)
-    } else {
-        along(0, 0, 0, -1)
-    };
-    for j in rj {
-        for i in ri.clone() {
-            let c = ext.cell(i, j);
-            let f = vol[c];
-            if f == 0.0 {
-                a.mass[c] = 0.0;
-                a.energy[c] = 0.0;
-                a.hist[c] = [0.0; 5];
-                continue;
-            }
-            let by_volume = Upwind::new(&cell.volume_0, c, ca, f);
-            let m = f * by_volume.value(&cell.density_0);
-            a.mass[c] = m;
-            a.energy[c] = m * Upwind::new(&cell.mass, c, ca, m).value(&cell.energy_0);
-            if let Some(s) = cell.strength.as_ref() {
-                a.hist[c] = [
-                    f * by_volume.value(&s.stress_xx_0),
-                    f * by_volume.value(&s.stress_yy_0),
-                    f * by_volume.value(&s.stress_xy_0),
-                    f * by_volume.value(&s.eps_p_0),
-                    f * by_volume.value(&s.damage_0),
-                ];
-            }
-        }
-    }
-    if !nodes {
-        return update_cells(p, d);
-    }
-    // Nodal masses (quarter sums over the cells that exchange material)
-    // before the sweep.
-    for j in 1 - g..ny + g {
-        for i in 1 - g..nx + g {
-            let n = ext.node(i, j);
-            let mut m = 0.0;
-            for c in [
-                ext.cell(i - 1, j - 1),
-                ext.cell(i, j - 1),
-                ext.cell(i, j),
-                ext.cell(i - 1, j),
-            ] {
-                if a.fluxed[c] {
-                    m += 0.25 * cell.mass[c];
-                }
-            }
-            a.nm[n] = m;
-        }
-    }
-    // Dual fluxes between node (a, t) and (a+1, t), and what they carry.
-    let nodes = &mut p.node;
-    let (ri, rj) = along(-1, 0, 0, 0);
-    for j in rj {
-        for i in ri.clone() {
-            let n = ext.node(i, j);
-            let c = ext.cell(i, j);
-            let gflux = 0.25 * (a.mass[c - ct] + a.mass[c] + a.mass[c + ca - ct] + a.mass[c + ca]);
-            a.dual[n] = gflux;
-            if gflux == 0.0 {
-                a.mom[n] = [0.0; 3];
-                continue;
-            }
-            let up = Upwind::new(&a.nm, n + na, na, gflux);
-            let (uf, vf) = (up.value(&nodes.u_0), up.value(&nodes.v_0));
-            a.mom[n] = [gflux * uf, gflux * vf, gflux * 0.5 * (uf * uf + vf * vf)];
-        }
-    }
-    let fault = update_cells(p, d);
-    let (a, nodes) = (&mut p.ale, &mut p.node);
-    // Update the patch's nodes.
-    for j in 0..=ny {
-        for i in 0..=nx {
-            let n = ext.node(i, j);
-            let m0 = a.nm[n];
-            let m1 = m0 + a.dual[n] - a.dual[n - na];
-            if m1 <= 0.0 {
-                continue;
-            }
-            let (hi, lo) = (a.mom[n], a.mom[n - na]);
-            let (u0, v0) = (nodes.u_0[n], nodes.v_0[n]);
-            let inv = 1.0 / m1;
-            let u1 = (m0 * u0 + hi[0] - lo[0]) * inv;
-            let v1 = (m0 * v0 + hi[1] - lo[1]) * inv;
-            a.dissipated[n] +=
-                0.5 * m0 * (u0 * u0 + v0 * v0) + hi[2] - lo[2] - 0.5 * m1 * (u1 * u1 + v1 * v1);
-            nodes.u_0[n] = u1;
-            nodes.v_0[n] = v1;
-        }
-    }
-    fault
-}
-
-/// The cell half of a sweep: each cell of the patch takes the face fluxes
-/// of the sweep (volume, mass, energy, stress, εp, damage).
-fn update_cells(p: &mut Patch, d: usize) -> Option<Fault> {
-    let ext = p.ext;
-    let (nx, ny) = (ext.nx as isize, ext.ny as isize);
-    let ca = if d == 0 { 1 } else { ext.cell_stride() };
-    let a = &p.ale;
-    let vol = &a.vol[d];
-    let cell = &mut p.cell;
-    let mut fault = None;
-    for j in 0..ny {
-        for i in 0..nx {
-            let c = ext.cell(i, j);
-            let v0 = cell.volume_0[c];
-            let m0 = cell.mass[c];
-            let v1 = v0 + vol[c + ca] - vol[c];
-            let m1 = m0 + a.mass[c + ca] - a.mass[c];
-            if !(v1 > 0.0 && m1 > 0.0 && v1.is_finite() && m1.is_finite()) {
-                let kind = if v1 > 0.0 {
-                    CellFault::NonFinite("mass", m1)
-                } else {
-                    CellFault::Volume(v1)
-                };
-                fault.get_or_insert(Fault { i, j, kind });
-                continue;
-            }
-            let e1 = (m0 * cell.energy_0[c] + a.energy[c + ca] - a.energy[c]) / m1;
-            let inv_v = 1.0 / v1;
-            cell.volume_0[c] = v1;
-            cell.mass[c] = m1;
-            cell.density_0[c] = m1 * inv_v;
-            cell.energy_0[c] = e1;
-            if let Some(s) = cell.strength.as_mut() {
-                let (h0, h1) = (a.hist[c], a.hist[c + ca]);
-                s.stress_xx_0[c] = (v0 * s.stress_xx_0[c] + h1[0] - h0[0]) * inv_v;
-                s.stress_yy_0[c] = (v0 * s.stress_yy_0[c] + h1[1] - h0[1]) * inv_v;
-                s.stress_xy_0[c] = (v0 * s.stress_xy_0[c] + h1[2] - h0[2]) * inv_v;
-                s.eps_p_0[c] = ((v0 * s.eps_p_0[c] + h1[3] - h0[3]) * inv_v).max(0.0);
-                s.damage_0[c] = ((v0 * s.damage_0[c] + h1[4] - h0[4]) * inv_v).max(0.0);
-            }
-        }
-    }
-    fault
-}
-
 /// After the sweeps: volumes from the new mesh, the velocity constraints,
 /// the kinetic energy returned, the stress returned to the yield surface,
 /// and the derived fields from the equation of state.
 #[inline(never)]
 fn finish(p: &mut Patch, materials: &[Material], params: &AleParams, rz: bool) -> Option<Fault> {
     let ext = p.ext;
-    let (nx, ny) = (ext.nx as isize, ext.ny as isize);
     // Node masses from the remapped cell masses (the active cells: on a
     // fine level, not the coarse cells beyond its interface).
     p.update_nodal_mass();
@@ -1088,72 +872,227 @@ fn finish(p: &mut Patch, materials: &[Material], params: &AleParams, rz: bool) -
         nodes.u_0[n] = u1;
         nodes.v_0[n] = v1;
     }
-    let mut fault = None;
-    for j in 0..ny {
-        for i in 0..nx {
-            let c = ext.cell(i, j);
-            let q = ext.cell_nodes(i, j);
-            let pts = q.map(|n| [nodes.x_0[n], nodes.y_0[n]]);
-            let v = super::swept::measure(&pts, rz);
-            if !(v > 0.0) {
-                fault.get_or_insert(Fault {
-                    i,
-                    j,
-                    kind: CellFault::Volume(v),
-                });
-                continue;
-            }
-            cell.volume_0[c] = v;
-            cell.density_0[c] = cell.mass[c] / v;
-            if params.return_kinetic {
-                let mut de = 0.0;
-                for n in q {
-                    if nodes.mass[n] > 0.0 {
-                        de += p.ale.dissipated[n] / (4.0 * nodes.mass[n]);
-                    }
-                }
-                cell.energy_0[c] += de;
-            }
-            let m = &materials[cell.material[c] as usize];
-            let rho = cell.density_0[c];
-            let e = cell.energy_0[c];
-            if let Some(s) = cell.strength.as_mut() {
-                let eps = s.eps_p_0[c];
-                let h = m.strength.hardening(eps);
-                s.hardening_0[c] = h;
-                if m.strength.has_stress() && h.is_finite() {
-                    let t_star = m.thermal.map_or(0.0, |t| t.t_star(e));
-                    let y = m.strength.quasi_static_flow_stress(eps, t_star);
-                    let dev = Deviator {
-                        xx: s.stress_xx_0[c],
-                        yy: s.stress_yy_0[c],
-                        xy: s.stress_xy_0[c],
-                    };
-                    let (two_j, lim) = (dev.contract(), 2.0 / 3.0 * y * y);
-                    if two_j > lim && two_j > 0.0 {
-                        // Paper step 4 / eq. 8: scale back to the yield surface.
-                        let back = dev.scaled((lim / two_j).sqrt());
-                        s.stress_xx_0[c] = back.xx;
-                        s.stress_yy_0[c] = back.yy;
-                        s.stress_xy_0[c] = back.xy;
-                    }
-                }
-            }
-            let st = m.eos.state(rho, e);
-            let cs = (st.sound_speed2 + 4.0 * m.strength.shear_modulus() / (3.0 * rho)).sqrt();
-            if !(st.pressure.is_finite() && cs.is_finite()) {
-                let kind = if e.is_finite() {
-                    CellFault::NonFinite("pressure", st.pressure)
-                } else {
-                    CellFault::NonFinite("energy", e)
-                };
-                fault.get_or_insert(Fault { i, j, kind });
-                continue;
-            }
-            // Failure from the advected damage (eq. 11): no deviator.
-            cell.set_pressure_with_failure(c, m.failure.as_ref(), st.pressure);
-            cell.sound_speed_0[c] = cs;
+    // Each node's share of its dissipated kinetic energy for each of its
+    // four cells (none for a node without mass).
+    let share = &mut p.ale.share;
+    if params.return_kinetic {
+        for ((s, d), m) in share.iter_mut().zip(&p.ale.dissipated).zip(&nodes.mass) {
+            *s = if *m > 0.0 { d / (4.0 * m) } else { 0.0 };
         }
+    }
+    let mut fault = None;
+    for run in &p.runs {
+        let m = &materials[run.material as usize];
+        let f = match &m.eos {
+            EosModel::Linear(e) => finish_run(
+                ext,
+                *run,
+                e,
+                m,
+                p.ale.share.as_slice(),
+                params,
+                rz,
+                nodes,
+                cell,
+            ),
+            EosModel::MieGruneisen(e) => finish_run(
+                ext,
+                *run,
+                e,
+                m,
+                p.ale.share.as_slice(),
+                params,
+                rz,
+                nodes,
+                cell,
+            ),
+            EosModel::IdealGas(e) => finish_run(
+                ext,
+                *run,
+                e,
+                m,
+                p.ale.share.as_slice(),
+                params,
+                rz,
+                nodes,
+                cell,
+            ),
+        };
+        if fault.is_none() {
+            fault = f;
+        }
+    }
+    fault
+}
+
+/// [`finish_run`] for a patch without strength fields, over the run as
+/// slices (vector code): the same values, the first fault found afterwards
+/// (the patch is then discarded).
+#[allow(clippy::too_many_arguments)]
+fn finish_fluid_run<E: Eos>(
+    ext: crate::mesh::patch::Extent,
+    run: crate::mesh::patch::MaterialRun,
+    eos: &E,
+    g4: f64,
+    share: &[f64],
+    params: &AleParams,
+    rz: bool,
+    nodes: &crate::mesh::patch::NodeFields,
+    cell: &mut crate::mesh::patch::CellFields,
+) -> Option<Fault> {
+    let j = run.j;
+    let len = (run.i1 - run.i0 + 1) as usize;
+    let (sa, sb) = (ext.node(run.i0, j), ext.node(run.i0, j + 1));
+    fn rows(v: &[f64], sa: usize, sb: usize, len: usize) -> [&[f64]; 2] {
+        [&v[sa..][..len], &v[sb..][..len]]
+    }
+    let (x, y) = (
+        rows(&nodes.x_0, sa, sb, len + 1),
+        rows(&nodes.y_0, sa, sb, len + 1),
+    );
+    let sh = rows(share, sa, sb, len + 1);
+    let c0 = ext.cell(run.i0, j);
+    let mass = &cell.mass[c0..][..len];
+    let volume = &mut cell.volume_0[c0..][..len];
+    let density = &mut cell.density_0[c0..][..len];
+    let energy = &mut cell.energy_0[c0..][..len];
+    let pressure = &mut cell.pressure_0[c0..][..len];
+    let sound_speed = &mut cell.sound_speed_0[c0..][..len];
+    let mut bad = false;
+    for k in 0..len {
+        // SW, SE, NE, NW as `Extent::cell_nodes`.
+        let pts = [
+            [x[0][k], y[0][k]],
+            [x[0][k + 1], y[0][k + 1]],
+            [x[1][k + 1], y[1][k + 1]],
+            [x[1][k], y[1][k]],
+        ];
+        let v = super::swept::measure(&pts, rz);
+        let rho = mass[k] / v;
+        let mut e = energy[k];
+        if params.return_kinetic {
+            let mut de = 0.0;
+            for s in [sh[0][k], sh[0][k + 1], sh[1][k + 1], sh[1][k]] {
+                de += s;
+            }
+            e += de;
+        }
+        let st = eos.state(rho, e);
+        let cs = (st.sound_speed2 + g4 / (3.0 * rho)).sqrt();
+        bad |= !(v > 0.0 && st.pressure.is_finite() && cs.is_finite());
+        volume[k] = v;
+        density[k] = rho;
+        energy[k] = e;
+        pressure[k] = st.pressure;
+        sound_speed[k] = cs;
+    }
+    if !bad {
+        return None;
+    }
+    (0..len).find_map(|k| {
+        let (v, e, p) = (volume[k], energy[k], pressure[k]);
+        let kind = if !(v > 0.0) {
+            CellFault::Volume(v)
+        } else if !(p.is_finite() && sound_speed[k].is_finite()) {
+            if e.is_finite() {
+                CellFault::NonFinite("pressure", p)
+            } else {
+                CellFault::NonFinite("energy", e)
+            }
+        } else {
+            return None;
+        };
+        Some(Fault {
+            i: run.i0 + k as isize,
+            j,
+            kind,
+        })
+    })
+}
+
+/// The cell part of [`finish`] on one material run (the equation of state
+/// monomorphised): volume and density from the new mesh, the kinetic energy
+/// returned from the nodes' `share`, the return to the yield surface, the
+/// pressure (with failure) and sound speed.
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn finish_run<E: Eos>(
+    ext: crate::mesh::patch::Extent,
+    run: crate::mesh::patch::MaterialRun,
+    eos: &E,
+    m: &Material,
+    share: &[f64],
+    params: &AleParams,
+    rz: bool,
+    nodes: &crate::mesh::patch::NodeFields,
+    cell: &mut crate::mesh::patch::CellFields,
+) -> Option<Fault> {
+    let j = run.j;
+    let g4 = 4.0 * m.strength.shear_modulus();
+    if cell.strength.is_none() {
+        return finish_fluid_run(ext, run, eos, g4, share, params, rz, nodes, cell);
+    }
+    let mut fault = None;
+    for i in run.i0..=run.i1 {
+        let c = ext.cell(i, j);
+        let q = ext.cell_nodes(i, j);
+        let pts = q.map(|n| [nodes.x_0[n], nodes.y_0[n]]);
+        let v = super::swept::measure(&pts, rz);
+        if !(v > 0.0) {
+            fault.get_or_insert(Fault {
+                i,
+                j,
+                kind: CellFault::Volume(v),
+            });
+            continue;
+        }
+        cell.volume_0[c] = v;
+        cell.density_0[c] = cell.mass[c] / v;
+        if params.return_kinetic {
+            let mut de = 0.0;
+            for n in q {
+                de += share[n];
+            }
+            cell.energy_0[c] += de;
+        }
+        let rho = cell.density_0[c];
+        let e = cell.energy_0[c];
+        if let Some(s) = cell.strength.as_mut() {
+            let eps = s.eps_p_0[c];
+            let h = m.strength.hardening(eps);
+            s.hardening_0[c] = h;
+            if m.strength.has_stress() && h.is_finite() {
+                let t_star = m.thermal.map_or(0.0, |t| t.t_star(e));
+                let y = m.strength.quasi_static_flow_stress(eps, t_star);
+                let dev = Deviator {
+                    xx: s.stress_xx_0[c],
+                    yy: s.stress_yy_0[c],
+                    xy: s.stress_xy_0[c],
+                };
+                let (two_j, lim) = (dev.contract(), 2.0 / 3.0 * y * y);
+                if two_j > lim && two_j > 0.0 {
+                    // Paper step 4 / eq. 8: scale back to the yield surface.
+                    let back = dev.scaled((lim / two_j).sqrt());
+                    s.stress_xx_0[c] = back.xx;
+                    s.stress_yy_0[c] = back.yy;
+                    s.stress_xy_0[c] = back.xy;
+                }
+            }
+        }
+        let st = eos.state(rho, e);
+        let cs = (st.sound_speed2 + g4 / (3.0 * rho)).sqrt();
+        if !(st.pressure.is_finite() && cs.is_finite()) {
+            let kind = if e.is_finite() {
+                CellFault::NonFinite("pressure", st.pressure)
+            } else {
+                CellFault::NonFinite("energy", e)
+            };
+            fault.get_or_insert(Fault { i, j, kind });
+            continue;
+        }
+        // Failure from the advected damage (eq. 11): no deviator.
+        cell.set_pressure_with_failure(c, m.failure.as_ref(), st.pressure);
+        cell.sound_speed_0[c] = cs;
     }
     fault
 }

@@ -899,10 +899,10 @@ fn synchronise_initial(
         coarse.fill_ghosts();
         for p in &mut coarse.patches {
             let ext = p.ext;
-            let (act, acts) = (p.active, p.acts.clone());
             nodal_mass(
                 ext,
-                |i, j| act.contains(i, j) && acts.get(ext.cell(i, j)).copied().unwrap_or(true),
+                p.active,
+                &p.acts,
                 &p.cell.mass,
                 &mut p.node.mass,
                 &mut p.node.inv_mass,

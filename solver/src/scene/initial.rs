@@ -189,7 +189,8 @@ impl InitialState<'_> {
         };
         nodal_mass(
             ext,
-            active,
+            p.active,
+            &p.acts,
             &p.cell.mass,
             &mut p.node.mass,
             &mut p.node.inv_mass,
