@@ -68,30 +68,66 @@ pub fn for_each_leaf(levels: &[Level], r: i64, mut f: impl FnMut(usize, &Patch, 
 /// runs).
 pub fn for_each_leaf_run(levels: &[Level], r: i64, mut f: impl FnMut(&Patch, isize, usize, usize)) {
     for (l, lv) in levels.iter().enumerate() {
-        let finest = l + 1 >= levels.len();
         for p in &lv.patches {
-            let nx = p.ext.nx;
-            for j in 0..p.ext.ny as isize {
-                if finest {
-                    f(p, j, 0, nx);
-                    continue;
-                }
-                let leaf = |i: usize| is_leaf(levels, l, p.global(i as isize, j), r);
-                let mut i = 0;
-                while i < nx {
-                    if !leaf(i) {
-                        i += 1;
-                        continue;
-                    }
-                    let i0 = i;
-                    while i < nx && leaf(i) {
-                        i += 1;
-                    }
-                    f(p, j, i0, i);
-                }
-            }
+            leaf_runs_of(levels, l, p, r, &mut f);
         }
     }
+}
+
+/// The leaf runs of patch `p` of level `l`, row by row ([`for_each_leaf_run`]).
+fn leaf_runs_of(
+    levels: &[Level],
+    l: usize,
+    p: &Patch,
+    r: i64,
+    mut f: impl FnMut(&Patch, isize, usize, usize),
+) {
+    let finest = l + 1 >= levels.len();
+    let nx = p.ext.nx;
+    for j in 0..p.ext.ny as isize {
+        if finest {
+            f(p, j, 0, nx);
+            continue;
+        }
+        let leaf = |i: usize| is_leaf(levels, l, p.global(i as isize, j), r);
+        let mut i = 0;
+        while i < nx {
+            if !leaf(i) {
+                i += 1;
+                continue;
+            }
+            let i0 = i;
+            while i < nx && leaf(i) {
+                i += 1;
+            }
+            f(p, j, i0, i);
+        }
+    }
+}
+
+/// One value per patch of the hierarchy (level by level, patch by patch),
+/// each from `init()` updated by `f(value, patch, j, i0, i1)` over the
+/// patch's leaf runs, computed in parallel: the per-cycle sums add these in
+/// order, so they do not depend on the number of threads.
+fn per_patch<T: Send>(
+    levels: &[Level],
+    r: i64,
+    init: impl Fn() -> T + Sync,
+    f: impl Fn(&mut T, &Patch, isize, usize, usize) + Sync,
+) -> Vec<T> {
+    use rayon::prelude::*;
+    let all: Vec<(usize, &Patch)> = levels
+        .iter()
+        .enumerate()
+        .flat_map(|(l, lv)| lv.patches.iter().map(move |p| (l, p)))
+        .collect();
+    all.par_iter()
+        .map(|&(l, p)| {
+            let mut v = init();
+            leaf_runs_of(levels, l, p, r, |p, j, i0, i1| f(&mut v, p, j, i0, i1));
+            v
+        })
+        .collect()
 }
 
 /// Energies of the composite solution (leaf cells) at time level n, times
@@ -99,8 +135,7 @@ pub fn for_each_leaf_run(levels: &[Level], r: i64, mut f: impl FnMut(&Patch, isi
 /// corner of each leaf cell (SW, SE, NE, NW): on one level this is
 /// Σ ½ m̃ |u|² over the nodes.
 pub fn energies(levels: &[Level], r: i64, measure: f64) -> Energies {
-    let mut e = Energies::default();
-    for_each_leaf_run(levels, r, |p, j, i0, i1| {
+    let parts = per_patch(levels, r, Energies::default, |e, p, j, i0, i1| {
         let c0 = p.ext.cell(0, j);
         let mass = &p.cell.mass[c0 + i0..c0 + i1];
         let energy = &p.cell.energy_0[c0 + i0..c0 + i1];
@@ -113,6 +148,11 @@ pub fn energies(levels: &[Level], r: i64, measure: f64) -> Energies {
             }
         }
     });
+    let mut e = Energies::default();
+    for part in parts {
+        e.kinetic += part.kinetic;
+        e.internal += part.internal;
+    }
     e.kinetic *= measure;
     e.internal *= measure;
     e
@@ -120,14 +160,18 @@ pub fn energies(levels: &[Level], r: i64, measure: f64) -> Energies {
 
 /// Total mass of the leaf cells, times `measure`.
 pub fn mass(levels: &[Level], r: i64, measure: f64) -> f64 {
-    let mut m = 0.0;
-    for_each_leaf_run(levels, r, |p, j, i0, i1| {
-        let c0 = p.ext.cell(0, j);
-        for &mc in &p.cell.mass[c0 + i0..c0 + i1] {
-            m += mc;
-        }
-    });
-    m * measure
+    let parts = per_patch(
+        levels,
+        r,
+        || 0.0,
+        |m, p, j, i0, i1| {
+            let c0 = p.ext.cell(0, j);
+            for &mc in &p.cell.mass[c0 + i0..c0 + i1] {
+                *m += mc;
+            }
+        },
+    );
+    parts.iter().sum::<f64>() * measure
 }
 
 /// Field maxima over the leaf cells.
