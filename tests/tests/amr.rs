@@ -407,19 +407,32 @@ fn row_sums_over_leaves_match_the_cell_by_cell_sums() {
     );
     let h = sim.hierarchy();
     assert!(h.levels.len() == 3);
-    let (mut ke, mut ie, mut m, mut eps, mut cells) = (0.0, 0.0, 0.0, 0.0f64, 0);
+    // The sums are per patch, then over the patches in order (so that
+    // they can be computed in parallel): cell by cell the same way.
+    let (mut eps, mut cells) = (0.0f64, 0);
+    let mut parts: Vec<(*const spall_solver::mesh::patch::Patch, [f64; 3])> = Vec::new();
     diagnostics::for_each_leaf(&h.levels, h.ratio, |_, p, i, j| {
+        if parts.last().is_none_or(|(q, _)| !std::ptr::eq(*q, p)) {
+            parts.push((p, [0.0; 3]));
+        }
+        let [ke, ie, m] = &mut parts.last_mut().expect("a part").1;
         let c = p.ext.cell(i, j);
         let mc = p.cell.mass[c];
-        ie += mc * p.cell.energy_0[c];
+        *ie += mc * p.cell.energy_0[c];
         for &n in &p.ext.cell_nodes(i, j) {
             let (u, v) = (p.node.u_0[n], p.node.v_0[n]);
-            ke += 0.125 * mc * (u * u + v * v);
+            *ke += 0.125 * mc * (u * u + v * v);
         }
-        m += mc;
+        *m += mc;
         eps = eps.max(p.cell.strength.as_ref().expect("solid").eps_p_0[c]);
         cells += 1;
     });
+    let (mut ke, mut ie) = (0.0, 0.0);
+    for (_, [k, i, _]) in &parts {
+        ke += k;
+        ie += i;
+    }
+    let m: f64 = parts.iter().map(|(_, [_, _, m])| m).sum();
     let mut run_cells = 0;
     diagnostics::for_each_leaf_run(&h.levels, h.ratio, |_, _, i0, i1| run_cells += i1 - i0);
     assert_eq!(run_cells, cells);

@@ -767,27 +767,31 @@ fn limit_motion(p: &mut Patch, limit: f64) -> bool {
     let ext = p.ext;
     let s = ext.node_stride();
     let nf = &mut p.node;
+    let len = ext.nx + 1;
     let mut reached = true;
     for j in 0..=ext.ny as isize {
-        for i in 0..=ext.nx as isize {
-            let c = ext.node(i, j);
-            let (dx, dy) = (nf.x_1[c] - nf.x_0[c], nf.y_1[c] - nf.y_0[c]);
-            if dx == 0.0 && dy == 0.0 {
-                continue;
-            }
-            // Squared lengths: a square root only for a node that is limited.
+        let c = ext.node(0, j);
+        // The node and its four neighbours (E, W, N, S) along the row.
+        let x0 = [c, c + 1, c - 1, c + s, c - s].map(|o| &nf.x_0[o..][..len]);
+        let y0 = [c, c + 1, c - 1, c + s, c - s].map(|o| &nf.y_0[o..][..len]);
+        let x1 = &mut nf.x_1[c..][..len];
+        let y1 = &mut nf.y_1[c..][..len];
+        for k in 0..len {
+            let (dx, dy) = (x1[k] - x0[0][k], y1[k] - y0[0][k]);
+            // Squared lengths; a node that does not move is never limited.
             let mut h2 = f64::INFINITY;
-            for o in [c + 1, c - 1, c + s, c - s] {
-                let (ex, ey) = (nf.x_0[o] - nf.x_0[c], nf.y_0[o] - nf.y_0[c]);
+            for o in 1..5 {
+                let (ex, ey) = (x0[o][k] - x0[0][k], y0[o][k] - y0[0][k]);
                 h2 = h2.min(ex * ex + ey * ey);
             }
             let d2 = dx * dx + dy * dy;
-            if d2 > limit * limit * h2 {
-                let f = limit * (h2 / d2).sqrt();
-                nf.x_1[c] = nf.x_0[c] + f * dx;
-                nf.y_1[c] = nf.y_0[c] + f * dy;
-                reached = false;
+            let limited = d2 > limit * limit * h2;
+            let f = limit * (h2 / d2).sqrt();
+            if limited {
+                x1[k] = x0[0][k] + f * dx;
+                y1[k] = y0[0][k] + f * dy;
             }
+            reached &= !limited;
         }
     }
     reached
@@ -804,34 +808,41 @@ fn fluxes(level: &mut Level, rz: bool) {
 
 #[inline(never)]
 fn patch_fluxes(p: &mut Patch, rz: bool) {
-    {
-        let ext = p.ext;
-        let g = ext.ng as isize;
-        let (nx, ny) = (ext.nx as isize, ext.ny as isize);
-        let nf = &p.node;
-        let p0 = |n: usize| [nf.x_0[n], nf.y_0[n]];
-        let p1 = |n: usize| [nf.x_1[n], nf.y_1[n]];
-        let [fi, fj] = &mut p.ale.vol;
-        fi.iter_mut().for_each(|v| *v = 0.0);
-        fj.iter_mut().for_each(|v| *v = 0.0);
-        let real = &p.ale.fluxed;
-        for j in 1 - g..ny + g - 1 {
-            for i in 1 - g..nx + g - 1 {
-                let c = ext.cell(i, j);
-                if !real[c] {
-                    continue;
-                }
-                if real[ext.cell(i - 1, j)] {
-                    // Edge from node (i, j) up to (i, j+1): positive towards +i.
-                    let (a, b) = (ext.node(i, j), ext.node(i, j + 1));
-                    fi[c] = -swept(p0(a), p0(b), p1(a), p1(b), rz);
-                }
-                if real[ext.cell(i, j - 1)] {
-                    // Edge from node (i, j) to (i+1, j): positive towards +j.
-                    let (a, b) = (ext.node(i, j), ext.node(i + 1, j));
-                    fj[c] = swept(p0(a), p0(b), p1(a), p1(b), rz);
-                }
-            }
+    let ext = p.ext;
+    let g = ext.ng as isize;
+    let (nx, ny) = (ext.nx as isize, ext.ny as isize);
+    let (cs, ns) = (ext.cell_stride(), ext.node_stride());
+    let nf = &p.node;
+    let [fi, fj] = &mut p.ale.vol;
+    fi.fill(0.0);
+    fj.fill(0.0);
+    let real = &p.ale.fluxed;
+    let len = (nx + 2 * g - 2) as usize;
+    for j in 1 - g..ny + g - 1 {
+        let (c, n) = (ext.cell(1 - g, j), ext.node(1 - g, j));
+        let (here, west, south) = (
+            &real[c..][..len],
+            &real[c - 1..][..len],
+            &real[c - cs..][..len],
+        );
+        // Node (i, j), its east neighbour (i+1, j) and north one (i, j+1).
+        fn row(v: &[f64], s: usize, len: usize) -> &[f64] {
+            &v[s..][..len]
+        }
+        let [x0, y0, x1, y1] = [&nf.x_0, &nf.y_0, &nf.x_1, &nf.y_1];
+        let (x0a, x0e, x0n) = (row(x0, n, len), row(x0, n + 1, len), row(x0, n + ns, len));
+        let (y0a, y0e, y0n) = (row(y0, n, len), row(y0, n + 1, len), row(y0, n + ns, len));
+        let (x1a, x1e, x1n) = (row(x1, n, len), row(x1, n + 1, len), row(x1, n + ns, len));
+        let (y1a, y1e, y1n) = (row(y1, n, len), row(y1, n + 1, len), row(y1, n + ns, len));
+        let (fi, fj) = (&mut fi[c..][..len], &mut fj[c..][..len]);
+        for k in 0..len {
+            let (a0, a1) = ([x0a[k], y0a[k]], [x1a[k], y1a[k]]);
+            // Edge from node (i, j) up to (i, j+1): positive towards +i.
+            let vi = -swept(a0, [x0n[k], y0n[k]], a1, [x1n[k], y1n[k]], rz);
+            // Edge from node (i, j) to (i+1, j): positive towards +j.
+            let vj = swept(a0, [x0e[k], y0e[k]], a1, [x1e[k], y1e[k]], rz);
+            fi[k] = if here[k] && west[k] { vi } else { 0.0 };
+            fj[k] = if here[k] && south[k] { vj } else { 0.0 };
         }
     }
 }
