@@ -894,40 +894,16 @@ fn finish(p: &mut Patch, materials: &[Material], params: &AleParams, rz: bool) -
     let mut fault = None;
     for run in &p.runs {
         let m = &materials[run.material as usize];
+        // The run with the model's equation of state monomorphised.
+        macro_rules! with {
+            ($eos:expr) => {
+                finish_run(ext, *run, $eos, m, &p.ale.share, params, rz, nodes, cell)
+            };
+        }
         let f = match &m.eos {
-            EosModel::Linear(e) => finish_run(
-                ext,
-                *run,
-                e,
-                m,
-                p.ale.share.as_slice(),
-                params,
-                rz,
-                nodes,
-                cell,
-            ),
-            EosModel::MieGruneisen(e) => finish_run(
-                ext,
-                *run,
-                e,
-                m,
-                p.ale.share.as_slice(),
-                params,
-                rz,
-                nodes,
-                cell,
-            ),
-            EosModel::IdealGas(e) => finish_run(
-                ext,
-                *run,
-                e,
-                m,
-                p.ale.share.as_slice(),
-                params,
-                rz,
-                nodes,
-                cell,
-            ),
+            EosModel::Linear(e) => with!(e),
+            EosModel::MieGruneisen(e) => with!(e),
+            EosModel::IdealGas(e) => with!(e),
         };
         if fault.is_none() {
             fault = f;
