@@ -106,15 +106,8 @@ pub fn nodal_mass(
 ) {
     let cs = ext.cell_stride();
     let len = ext.nx + 1;
-    let all = vec![
-        true;
-        if acts.len() >= ext.cell_len() {
-            0
-        } else {
-            ext.cell_len()
-        }
-    ];
-    let acts = if all.is_empty() { acts } else { &all[..] };
+    // Without per-cell marks every cell of the box acts (no allocation).
+    let marked = acts.len() >= ext.cell_len();
     for j in 0..=ext.ny as isize {
         let (n, c) = (ext.node(0, j), ext.cell(0, j));
         // The four cells around node (k, j), their rows and columns − k.
@@ -122,14 +115,14 @@ pub fn nodal_mass(
         let rows = [j - 1, j - 1, j, j].map(|r| active.j0 <= r && r <= active.j1);
         let cols = [-1, 0, 0, -1];
         let m_of = cells.map(|c| &cell_mass[c..][..len]);
-        let on = cells.map(|c| &acts[c..][..len]);
+        let on = cells.map(|c| if marked { &acts[c..][..len] } else { &[][..] });
         let mass = &mut mass[n..][..len];
         let inv_mass = &mut inv_mass[n..][..len];
         for k in 0..len {
             let mut m = 0.0;
             for q in 0..4 {
                 let i = k as isize + cols[q];
-                if rows[q] && active.i0 <= i && i <= active.i1 && on[q][k] {
+                if rows[q] && active.i0 <= i && i <= active.i1 && (!marked || on[q][k]) {
                     m += 0.25 * m_of[q][k];
                 }
             }
