@@ -944,8 +944,8 @@ pub fn reflux(fine: &mut Level, r: i64, dt: f64, drive: &[Option<f64>], coarse: 
                 let (mut fin, mut min) = ([0.0; 2], 0.0);
                 for (&(c, slot), &(ci, cj)) in cells.iter().zip(&offsets) {
                     if covered(fine, cp.global(ci, cj)) {
-                        fin[0] += cp.cell.corner[c][slot];
-                        fin[1] += cp.cell.corner[c][slot + 1];
+                        fin[0] += cp.cell.corner.slot(slot)[c];
+                        fin[1] += cp.cell.corner.slot(slot + 1)[c];
                         min += 0.25 * cp.cell.mass[c];
                     }
                 }

@@ -6,20 +6,20 @@
 //! The sum runs in a fixed order (the cells SW, SE, NE, NW of the node), so a
 //! node shared by two patches gets bit-identical values in both.
 
-use crate::mesh::patch::{Extent, LocalBox};
+use crate::mesh::patch::{Corners, Extent, LocalBox};
 
 /// The assembled force on local node (i, j): the corner forces of the four
 /// cells around it, summed in the fixed order SW, SE, NE, NW cell.
 #[inline(always)]
-pub fn gather(ext: Extent, corner: &[[f64; 8]], i: isize, j: isize) -> [f64; 2] {
+pub fn gather(ext: Extent, corner: &Corners, i: isize, j: isize) -> [f64; 2] {
     let ne = ext.cell(i, j); // the cell to the north-east of the node
     let nw = ne - 1;
     let se = ne - ext.cell_stride();
     let sw = se - 1;
     // Corner slots: 0 SW, 1 SE, 2 NE, 3 NW of each cell.
     [
-        corner[sw][4] + corner[se][6] + corner[ne][0] + corner[nw][2],
-        corner[sw][5] + corner[se][7] + corner[ne][1] + corner[nw][3],
+        corner.slot(4)[sw] + corner.slot(6)[se] + corner.slot(0)[ne] + corner.slot(2)[nw],
+        corner.slot(5)[sw] + corner.slot(7)[se] + corner.slot(1)[ne] + corner.slot(3)[nw],
     ]
 }
 
@@ -33,7 +33,7 @@ pub fn gather(ext: Extent, corner: &[[f64; 8]], i: isize, j: isize) -> [f64; 2] 
 pub fn accelerate(
     ext: Extent,
     dt: f64,
-    corner: &[[f64; 8]],
+    corner: &Corners,
     inv_mass: &[f64],
     n0: NodeState<'_>,
     n1: NodeStateMut<'_>,
@@ -41,9 +41,14 @@ pub fn accelerate(
     let h = 0.5 * dt;
     let cs = ext.cell_stride();
     let len = ext.nx + 1;
+    let mut buf = [[0.0; CHUNK]; 4];
     for j in 0..=ext.ny as isize {
         let (n, c) = (ext.node(0, j), ext.cell(0, j));
-        let [sw, se, ne, nw] = [c - cs - 1, c - cs, c, c - 1].map(|c| &corner[c..][..len]);
+        // The slots of the node's corner in each of its four cells.
+        let part = |slot: usize, c: usize| &corner.slot(slot)[c..][..len];
+        let (sw, se, ne, nw) = (c - cs - 1, c - cs, c, c - 1);
+        let fxs = [part(4, sw), part(6, se), part(0, ne), part(2, nw)];
+        let fys = [part(5, sw), part(7, se), part(1, ne), part(3, nw)];
         let inv_mass = &inv_mass[n..][..len];
         let (x0, y0, u0, v0) = (
             &n0.x[n..][..len],
@@ -53,19 +58,42 @@ pub fn accelerate(
         );
         let (x1, y1) = (&mut n1.x[n..][..len], &mut n1.y[n..][..len]);
         let (u1, v1) = (&mut n1.u[n..][..len], &mut n1.v[n..][..len]);
-        for k in 0..len {
-            let fx = sw[k][4] + se[k][6] + ne[k][0] + nw[k][2];
-            let fy = sw[k][5] + se[k][7] + ne[k][1] + nw[k][3];
-            let m = dt * inv_mass[k];
-            let u = u0[k] + m * fx;
-            let v = v0[k] + m * fy;
-            u1[k] = u;
-            v1[k] = v;
-            x1[k] = x0[k] + h * (u0[k] + u);
-            y1[k] = y0[k] + h * (v0[k] + v);
+        // In chunks whose results collect in a local buffer (which cannot
+        // alias the inputs, so the loop needs no run-time overlap checks and
+        // compiles to vector code), then are copied out.
+        for k0 in (0..len).step_by(CHUNK) {
+            let m = CHUNK.min(len - k0);
+            let r = k0..k0 + m;
+            let (fx, fy) = (fxs.map(|f| &f[r.clone()]), fys.map(|f| &f[r.clone()]));
+            let (x0, y0, u0, v0) = (
+                &x0[r.clone()],
+                &y0[r.clone()],
+                &u0[r.clone()],
+                &v0[r.clone()],
+            );
+            let inv_mass = &inv_mass[r.clone()];
+            let [bu, bv, bx, by] = buf.each_mut().map(|b| &mut b[..m]);
+            for k in 0..m {
+                let fx = fx[0][k] + fx[1][k] + fx[2][k] + fx[3][k];
+                let fy = fy[0][k] + fy[1][k] + fy[2][k] + fy[3][k];
+                let w = dt * inv_mass[k];
+                let u = u0[k] + w * fx;
+                let v = v0[k] + w * fy;
+                bu[k] = u;
+                bv[k] = v;
+                bx[k] = x0[k] + h * (u0[k] + u);
+                by[k] = y0[k] + h * (v0[k] + v);
+            }
+            u1[r.clone()].copy_from_slice(bu);
+            v1[r.clone()].copy_from_slice(bv);
+            x1[r.clone()].copy_from_slice(bx);
+            y1[r].copy_from_slice(by);
         }
     }
 }
+
+/// Nodes per chunk of [`accelerate`]'s row loop.
+const CHUNK: usize = 64;
 
 /// Node positions and velocities at one time level.
 #[derive(Clone, Copy)]

@@ -89,7 +89,7 @@ pub fn boundary_work(
     ext: Extent,
     constraints: &[Constraint],
     dt: f64,
-    corner: &[[f64; 8]],
+    corner: &crate::mesh::patch::Corners,
     mass: &[f64],
     pos: [&[f64]; 2],
     u0: [&[f64]; 2],
@@ -120,8 +120,8 @@ pub fn boundary_work(
                     ] {
                         if is_leaf[cell] {
                             m += 0.25 * cell_mass[cell];
-                            f[0] += corner[cell][slot];
-                            f[1] += corner[cell][slot + 1];
+                            f[0] += corner.slot(slot)[cell];
+                            f[1] += corner.slot(slot + 1)[cell];
                         }
                     }
                     (m, f)
@@ -149,7 +149,7 @@ pub fn interface_work(
     interface: &[(usize, crate::amr::interlevel::CoarseSource)],
     owned: &[bool],
     dt: f64,
-    corner: &[[f64; 8]],
+    corner: &crate::mesh::patch::Corners,
     mass: &[f64],
     u0: [&[f64]; 2],
     u1: [&[f64]; 2],
@@ -318,7 +318,7 @@ mod tests {
         };
         let k = ext.node(0, 0);
         let n = ext.node_len();
-        let corner = vec![[0.0; 8]; ext.cell_len()];
+        let corner = crate::mesh::patch::Corners::new(ext.cell_len());
         let mut mass = vec![0.0; n];
         mass[k] = 2.0;
         let zero = vec![0.0; n];

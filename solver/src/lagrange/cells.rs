@@ -82,7 +82,7 @@ pub struct CellStageInput<'a> {
     /// Node v at the stage's end.
     pub v_1: &'a [f64],
     /// Corner forces of the stage (n for the predictor, the average for the corrector).
-    pub corner: &'a [[f64; 8]],
+    pub corner: &'a crate::mesh::patch::Corners,
     /// Cell mass.
     pub mass: &'a [f64],
     /// Volume at n.
@@ -194,7 +194,7 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
     let v1r = Rows::new(inp.v_1, sa, sb, n);
     let c0 = ext.cell(run.i0, j);
     let cells = c0..c0 + n;
-    let corner = &inp.corner[cells.clone()];
+    let corner = inp.corner.rows(cells.clone());
     let mass = &inp.mass[cells.clone()];
     let volume_0 = &inp.volume_0[cells.clone()];
     let energy_0 = &inp.energy_0[cells.clone()];
@@ -250,7 +250,7 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
         };
 
         // Compatible energy: m Δe = −Δt Σ_p F_p · ū_p.
-        let f = &corner[k];
+        let f: [f64; 8] = std::array::from_fn(|s| corner[s][k]);
         let work = f[0] * ub[0]
             + f[1] * vb[0]
             + f[2] * ub[1]

@@ -20,7 +20,7 @@
 use super::hourglass::cell_hourglass;
 use super::viscosity::{EdgeJump, ViscosityCoefficients, cell_viscosity};
 use super::volume::{corner_vectors, quad_area, quad_volume_rz};
-use crate::mesh::patch::{Extent, LocalBox};
+use crate::mesh::patch::{Corners, Extent, LocalBox};
 
 /// The stress of the cells at one stage.
 pub struct StressInput<'a> {
@@ -39,46 +39,129 @@ pub struct StressInput<'a> {
 /// q at n), averaged into `corner`, which holds the forces at n:
 /// corner ← ½ (F(n) + F(p)). `RZ` adds the hoop term and scales each corner by
 /// its node's area weight `force_scale` (see [`area_weights`]). Reads node
-/// positions and cell stress on the active cells. Does not allocate.
+/// positions and cell stress on the active cells. Does not allocate. Runs over
+/// rows of cells as slices.
 pub fn forces_p<const RZ: bool>(
     ext: Extent,
     active: LocalBox,
     inp: &StressInput<'_>,
-    visc_corner: &[[f64; 8]],
+    visc_corner: &Corners,
     force_scale: &[f64],
-    corner: &mut [[f64; 8]],
+    corner: &mut Corners,
 ) {
+    match inp.deviator {
+        Some(_) => forces_p_rows::<RZ, true>(ext, active, inp, visc_corner, force_scale, corner),
+        None => forces_p_rows::<RZ, false>(ext, active, inp, visc_corner, force_scale, corner),
+    }
+}
+
+/// [`forces_p`] with the presence of a deviator (`DEV`) known at compile time,
+/// so the cell loop has no branch.
+#[inline(always)]
+fn forces_p_rows<const RZ: bool, const DEV: bool>(
+    ext: Extent,
+    active: LocalBox,
+    inp: &StressInput<'_>,
+    visc_corner: &Corners,
+    force_scale: &[f64],
+    corner: &mut Corners,
+) {
+    let n = (active.i1 - active.i0 + 1) as usize;
+    let mut buf = [[0.0; CHUNK]; 8];
     for j in active.j0..=active.j1 {
-        for i in active.i0..=active.i1 {
-            let c = ext.cell(i, j);
-            let n = ext.cell_nodes(i, j);
-            let x = n.map(|k| inp.x[k]);
-            let y = n.map(|k| inp.y[k]);
-            let cv = corner_vectors(&x, &y);
-            let p = inp.pressure[c];
-            let (sxx, syy, sxy) = match inp.deviator {
-                Some((a, b, d)) => (a[c], b[c], d[c]),
-                None => (0.0, 0.0, 0.0),
+        let (sa, sb) = (ext.node(active.i0, j), ext.node(active.i0, j + 1));
+        let xr = Quads::new(inp.x, sa, sb, n);
+        let yr = Quads::new(inp.y, sa, sb, n);
+        let fs = if RZ {
+            Quads::new(force_scale, sa, sb, n)
+        } else {
+            Quads::EMPTY
+        };
+        let c0 = ext.cell(active.i0, j);
+        let cells = c0..c0 + n;
+        let pressure = &inp.pressure[cells.clone()];
+        let (sxx, syy, sxy) = match inp.deviator {
+            Some((a, b, d)) if DEV => (&a[cells.clone()], &b[cells.clone()], &d[cells.clone()]),
+            _ => (&[][..], &[][..], &[][..]),
+        };
+        let vc = visc_corner.rows(cells.clone());
+        let out = corner.rows_mut(cells);
+        // In chunks through a local buffer, as in `forces_n_rows`.
+        for k0 in (0..n).step_by(CHUNK) {
+            let len = CHUNK.min(n - k0);
+            let (xr, yr) = (xr.sub(k0, len), yr.sub(k0, len));
+            let fs = if RZ { fs.sub(k0, len) } else { Quads::EMPTY };
+            let pressure = &pressure[k0..k0 + len];
+            let dev = if DEV {
+                (&sxx[k0..k0 + len], &syy[k0..k0 + len], &sxy[k0..k0 + len])
+            } else {
+                (&[][..], &[][..], &[][..])
             };
-            // F_p = −σ·C_p with σ = −P I + s.
-            let (axx, ayy) = (p - sxx, p - syy);
-            let mut hoop = 0.0;
-            if RZ && inp.deviator.is_some() {
-                let a = quad_area(&x, &y);
-                let rbar = quad_volume_rz(&x, &y) / a;
-                // s_rr − s_θθ with s_θθ = −(s_rr + s_zz).
-                hoop = 0.25 * a * (2.0 * sxx + syy) / rbar;
+            let vc = vc.map(|v| &v[k0..k0 + len]);
+            let b = buf.each_mut().map(|b| &mut b[..len]);
+            for k in 0..len {
+                let x = xr.quad(k);
+                let y = yr.quad(k);
+                let cv = corner_vectors(&x, &y);
+                let p = pressure[k];
+                let (sxx, syy, sxy) = if DEV {
+                    (dev.0[k], dev.1[k], dev.2[k])
+                } else {
+                    (0.0, 0.0, 0.0)
+                };
+                // F_p = −σ·C_p with σ = −P I + s.
+                let (axx, ayy) = (p - sxx, p - syy);
+                let mut hoop = 0.0;
+                if RZ && DEV {
+                    let a = quad_area(&x, &y);
+                    let rbar = quad_volume_rz(&x, &y) / a;
+                    // s_rr − s_θθ with s_θθ = −(s_rr + s_zz).
+                    hoop = 0.25 * a * (2.0 * sxx + syy) / rbar;
+                }
+                let scale = if RZ { fs.quad(k) } else { [1.0; 4] };
+                for m in 0..4 {
+                    let s = scale[m];
+                    b[2 * m][k] = s * (axx * cv[m][0] - sxy * cv[m][1] + hoop + vc[2 * m][k]);
+                    b[2 * m + 1][k] = s * (ayy * cv[m][1] - sxy * cv[m][0] + vc[2 * m + 1][k]);
+                }
             }
-            let vc = &visc_corner[c];
-            let out = &mut corner[c];
-            for k in 0..4 {
-                let s = if RZ { force_scale[n[k]] } else { 1.0 };
-                let fx = s * (axx * cv[k][0] - sxy * cv[k][1] + hoop + vc[2 * k]);
-                let fy = s * (ayy * cv[k][1] - sxy * cv[k][0] + vc[2 * k + 1]);
-                out[2 * k] = 0.5 * (out[2 * k] + fx);
-                out[2 * k + 1] = 0.5 * (out[2 * k + 1] + fy);
+            for m in 0..8 {
+                for (o, &f) in out[m][k0..k0 + len].iter_mut().zip(&buf[m]) {
+                    *o = 0.5 * (*o + f);
+                }
             }
         }
+    }
+}
+
+/// Two node rows of a cell row: `a` below, `b` above, each `n + 1` long, so
+/// cell k has the nodes a[k], a[k+1], b[k+1], b[k] (SW, SE, NE, NW).
+struct Quads<'a> {
+    a: &'a [f64],
+    b: &'a [f64],
+}
+
+impl<'a> Quads<'a> {
+    /// No rows (for a field a kernel variant does not read).
+    const EMPTY: Quads<'static> = Quads { a: &[], b: &[] };
+    #[inline(always)]
+    fn new(v: &'a [f64], sa: usize, sb: usize, n: usize) -> Self {
+        Self {
+            a: &v[sa..sa + n + 1],
+            b: &v[sb..sb + n + 1],
+        }
+    }
+    /// The rows of the `len` cells from cell `k0`.
+    #[inline(always)]
+    fn sub(&self, k0: usize, len: usize) -> Self {
+        Self {
+            a: &self.a[k0..k0 + len + 1],
+            b: &self.b[k0..k0 + len + 1],
+        }
+    }
+    #[inline(always)]
+    fn quad(&self, k: usize) -> [f64; 4] {
+        [self.a[k], self.a[k + 1], self.b[k + 1], self.b[k]]
     }
 }
 
@@ -112,9 +195,66 @@ fn node_rows(v: &[f64], ext: Extent, i: isize, j: isize, len: usize) -> [&[f64];
     })
 }
 
-/// Scratch of [`forces_n`]: the limited jumps of three rows of edges.
+/// Scratch of [`forces_n`]: the limited jumps ([`EdgeJump`], four components
+/// each) of three rows of edges, one array per component.
 pub fn forces_n_scratch(ext: Extent) -> usize {
-    3 * (ext.nx + 2 * ext.ng + 1)
+    12 * (ext.nx + 2 * ext.ng + 1)
+}
+
+/// A row of limited edge jumps, one slice per component of [`EdgeJump`].
+struct EdgeRow<'a> {
+    g: &'a mut [f64],
+    gu: &'a mut [f64],
+    dx: &'a mut [f64],
+    dy: &'a mut [f64],
+}
+
+impl<'a> EdgeRow<'a> {
+    /// Split four rows of `len` entries off the front of `s`.
+    fn split(s: &'a mut [f64], len: usize) -> (Self, &'a mut [f64]) {
+        let (g, s) = s.split_at_mut(len);
+        let (gu, s) = s.split_at_mut(len);
+        let (dx, s) = s.split_at_mut(len);
+        let (dy, s) = s.split_at_mut(len);
+        (Self { g, gu, dx, dy }, s)
+    }
+    #[inline(always)]
+    fn set(&mut self, k: usize, e: EdgeJump) {
+        self.g[k] = e.g;
+        self.gu[k] = e.gu;
+        self.dx[k] = e.dx;
+        self.dy[k] = e.dy;
+    }
+}
+
+/// A read view of the first `len` entries of an [`EdgeRow`].
+#[derive(Clone, Copy)]
+struct EdgeView<'a> {
+    g: &'a [f64],
+    gu: &'a [f64],
+    dx: &'a [f64],
+    dy: &'a [f64],
+}
+
+impl<'a> EdgeView<'a> {
+    #[inline(always)]
+    fn of(r: &'a EdgeRow<'_>, len: usize) -> Self {
+        Self {
+            g: &r.g[..len],
+            gu: &r.gu[..len],
+            dx: &r.dx[..len],
+            dy: &r.dy[..len],
+        }
+    }
+    #[inline(always)]
+    fn get(&self, k: usize) -> EdgeJump {
+        EdgeJump {
+            g: self.g[k],
+            gu: self.gu[k],
+            dx: self.dx[k],
+            dy: self.dy[k],
+        }
+    }
 }
 
 /// Paper step 1: every corner force at time level n in one pass over the
@@ -126,7 +266,8 @@ pub fn forces_n_scratch(ext: Extent) -> usize {
 /// Writes `visc_corner` (viscous + hourglass forces, reused by the corrector),
 /// `viscosity` (largest edge q) and `corner` (all forces, scaled by the
 /// axisymmetric area weight when `RZ`). Reads nodes up to two ghost layers.
-/// Does not allocate.
+/// Does not allocate. Runs over rows of cells as slices, with the hourglass
+/// filter and the deviator chosen outside the cell loop.
 #[allow(clippy::too_many_arguments)]
 pub fn forces_n<const RZ: bool>(
     ext: Extent,
@@ -135,17 +276,62 @@ pub fn forces_n<const RZ: bool>(
     kappa: f64,
     inp: &ForcesInput<'_>,
     force_scale: &[f64],
-    scratch: &mut [EdgeJump],
-    visc_corner: &mut [[f64; 8]],
+    scratch: &mut [f64],
+    visc_corner: &mut Corners,
     viscosity: &mut [f64],
-    corner: &mut [[f64; 8]],
+    corner: &mut Corners,
+) {
+    macro_rules! run {
+        ($hg:literal, $dev:literal) => {
+            forces_n_rows::<RZ, $hg, $dev>(
+                ext,
+                active,
+                visc,
+                kappa,
+                inp,
+                force_scale,
+                scratch,
+                visc_corner,
+                viscosity,
+                corner,
+            )
+        };
+    }
+    match (kappa > 0.0, inp.deviator.is_some()) {
+        (true, true) => run!(true, true),
+        (true, false) => run!(true, false),
+        (false, true) => run!(false, true),
+        (false, false) => run!(false, false),
+    }
+}
+
+/// [`forces_n`] with the hourglass filter (`HG`) and the deviator (`DEV`)
+/// known at compile time.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn forces_n_rows<const RZ: bool, const HG: bool, const DEV: bool>(
+    ext: Extent,
+    active: LocalBox,
+    visc: &ViscosityCoefficients,
+    kappa: f64,
+    inp: &ForcesInput<'_>,
+    force_scale: &[f64],
+    scratch: &mut [f64],
+    visc_corner: &mut Corners,
+    viscosity: &mut [f64],
+    corner: &mut Corners,
 ) {
     debug_assert!(ext.ng >= 2);
     let n = (active.i1 - active.i0 + 1) as usize;
-    let (mut bottom, rest) = scratch.split_at_mut(n + 1);
-    let (mut top, rest) = rest.split_at_mut(n + 1);
-    let vert = &mut rest[..n + 1];
-    let ns = ext.node_stride();
+    let w = scratch.len() / 12;
+    let (mut bottom, rest) = EdgeRow::split(scratch, w);
+    let (mut top, rest) = EdgeRow::split(rest, w);
+    let (mut vert, _) = EdgeRow::split(rest, w);
+    let mut buf = ChunkBuffers {
+        visc: [[0.0; CHUNK]; 8],
+        force: [[0.0; CHUNK]; 8],
+        q: [0.0; CHUNK],
+    };
     for j in active.j0..=active.j1 {
         // Node rows j-1 .. j+2 from column i0-1, n + 3 nodes each: the cell
         // k of the row has its SW node at index k + 1 of row 1.
@@ -158,85 +344,121 @@ pub fn forces_n<const RZ: bool>(
         // the previous row's top), and the vertical edges between rows 1 and 2.
         if j == active.j0 {
             for k in 0..n {
-                bottom[k] = EdgeJump::new(&nv(1, k + 1), &nv(1, k + 2), &nv(1, k), &nv(1, k + 3));
+                bottom.set(
+                    k,
+                    EdgeJump::new(&nv(1, k + 1), &nv(1, k + 2), &nv(1, k), &nv(1, k + 3)),
+                );
             }
         } else {
             std::mem::swap(&mut bottom, &mut top);
         }
         for k in 0..n {
-            top[k] = EdgeJump::new(&nv(2, k + 1), &nv(2, k + 2), &nv(2, k), &nv(2, k + 3));
+            top.set(
+                k,
+                EdgeJump::new(&nv(2, k + 1), &nv(2, k + 2), &nv(2, k), &nv(2, k + 3)),
+            );
         }
         for k in 0..=n {
-            vert[k] = EdgeJump::new(&nv(1, k + 1), &nv(2, k + 1), &nv(0, k + 1), &nv(3, k + 1));
+            vert.set(
+                k,
+                EdgeJump::new(&nv(1, k + 1), &nv(2, k + 1), &nv(0, k + 1), &nv(3, k + 1)),
+            );
         }
+        let (eb, et, ev) = (
+            EdgeView::of(&bottom, n),
+            EdgeView::of(&top, n),
+            EdgeView::of(&vert, n + 1),
+        );
         let c0 = ext.cell(active.i0, j);
         let cells = c0..c0 + n;
         let density = &inp.density[cells.clone()];
         let sound_speed = &inp.sound_speed[cells.clone()];
         let pressure = &inp.pressure[cells.clone()];
-        let dev = inp
-            .deviator
-            .map(|(a, b, c)| (&a[cells.clone()], &b[cells.clone()], &c[cells.clone()]));
-        let visc_corner = &mut visc_corner[cells.clone()];
+        let (sxx, syy, sxy) = match inp.deviator {
+            Some((a, b, d)) if DEV => (&a[cells.clone()], &b[cells.clone()], &d[cells.clone()]),
+            _ => (&[][..], &[][..], &[][..]),
+        };
+        let (sa, sb) = (ext.node(active.i0, j), ext.node(active.i0, j + 1));
+        let fs = if RZ {
+            Quads::new(force_scale, sa, sb, n)
+        } else {
+            Quads::EMPTY
+        };
         let viscosity = &mut viscosity[cells.clone()];
-        let corner = &mut corner[cells.clone()];
-        let sn = ext.node(active.i0, j);
-        for k in 0..n {
-            let cn = [nv(1, k + 1), nv(1, k + 2), nv(2, k + 2), nv(2, k + 1)];
-            let x = cn.map(|q| q[0]);
-            let y = cn.map(|q| q[1]);
-            let cv = corner_vectors(&x, &y);
-            let a = quad_area(&x, &y);
-            let (rho, cs) = (density[k], sound_speed[k]);
-            let edges = [bottom[k], top[k], vert[k], vert[k + 1]];
-            let (mut vf, q) = cell_viscosity(&edges, &cn, rho, cs, visc);
-            if kappa > 0.0 {
-                let h = cell_hourglass(
-                    kappa,
-                    &x,
-                    &y,
-                    &cn.map(|q| q[2]),
-                    &cn.map(|q| q[3]),
-                    &cv,
-                    a,
-                    rho,
-                    cs,
-                );
+        let vco = visc_corner.rows_mut(cells.clone());
+        let out = corner.rows_mut(cells);
+        // The cells go in chunks whose results collect in local buffers (which
+        // cannot alias the inputs, so the loop needs no run-time overlap checks
+        // and compiles to vector code), then are copied out.
+        for k0 in (0..n).step_by(CHUNK) {
+            let k1 = (k0 + CHUNK).min(n);
+            for k in k0..k1 {
+                let cn = [nv(1, k + 1), nv(1, k + 2), nv(2, k + 2), nv(2, k + 1)];
+                let x = cn.map(|q| q[0]);
+                let y = cn.map(|q| q[1]);
+                let cv = corner_vectors(&x, &y);
+                let a = quad_area(&x, &y);
+                let (rho, cs) = (density[k], sound_speed[k]);
+                let edges = [eb.get(k), et.get(k), ev.get(k), ev.get(k + 1)];
+                let (mut vf, q) = cell_viscosity(&edges, &cn, rho, cs, visc);
+                if HG {
+                    let h = cell_hourglass(
+                        kappa,
+                        &x,
+                        &y,
+                        &cn.map(|q| q[2]),
+                        &cn.map(|q| q[3]),
+                        &cv,
+                        a,
+                        rho,
+                        cs,
+                    );
+                    for m in 0..8 {
+                        vf[m] += h[m];
+                    }
+                }
                 for m in 0..8 {
-                    vf[m] += h[m];
+                    buf.visc[m][k - k0] = vf[m];
+                }
+                buf.q[k - k0] = q;
+                let p = pressure[k];
+                let (sxx, syy, sxy) = if DEV {
+                    (sxx[k], syy[k], sxy[k])
+                } else {
+                    (0.0, 0.0, 0.0)
+                };
+                let (axx, ayy) = (p - sxx, p - syy);
+                let mut hoop = 0.0;
+                if RZ && DEV {
+                    let rbar = quad_volume_rz(&x, &y) / a;
+                    hoop = 0.25 * a * (2.0 * sxx + syy) / rbar;
+                }
+                let scale = if RZ { fs.quad(k) } else { [1.0; 4] };
+                for m in 0..4 {
+                    buf.force[2 * m][k - k0] =
+                        scale[m] * (axx * cv[m][0] - sxy * cv[m][1] + hoop + vf[2 * m]);
+                    buf.force[2 * m + 1][k - k0] =
+                        scale[m] * (ayy * cv[m][1] - sxy * cv[m][0] + vf[2 * m + 1]);
                 }
             }
-            visc_corner[k] = vf;
-            viscosity[k] = q;
-            let p = pressure[k];
-            let (sxx, syy, sxy) = match dev {
-                Some((sa, sb, sc)) => (sa[k], sb[k], sc[k]),
-                None => (0.0, 0.0, 0.0),
-            };
-            let (axx, ayy) = (p - sxx, p - syy);
-            let mut hoop = 0.0;
-            if RZ && dev.is_some() {
-                let rbar = quad_volume_rz(&x, &y) / a;
-                hoop = 0.25 * a * (2.0 * sxx + syy) / rbar;
+            let len = k1 - k0;
+            for m in 0..8 {
+                vco[m][k0..k1].copy_from_slice(&buf.visc[m][..len]);
+                out[m][k0..k1].copy_from_slice(&buf.force[m][..len]);
             }
-            let scale = if RZ {
-                let sw = sn + k;
-                [
-                    force_scale[sw],
-                    force_scale[sw + 1],
-                    force_scale[sw + 1 + ns],
-                    force_scale[sw + ns],
-                ]
-            } else {
-                [1.0; 4]
-            };
-            let out = &mut corner[k];
-            for m in 0..4 {
-                out[2 * m] = scale[m] * (axx * cv[m][0] - sxy * cv[m][1] + hoop + vf[2 * m]);
-                out[2 * m + 1] = scale[m] * (ayy * cv[m][1] - sxy * cv[m][0] + vf[2 * m + 1]);
-            }
+            viscosity[k0..k1].copy_from_slice(&buf.q[..len]);
         }
     }
+}
+
+/// Cells per chunk of the force kernels' cell loops.
+const CHUNK: usize = 32;
+
+/// Local results of one chunk of cells of [`forces_n`].
+struct ChunkBuffers {
+    visc: [[f64; CHUNK]; 8],
+    force: [[f64; CHUNK]; 8],
+    q: [f64; CHUNK],
 }
 
 /// Axisymmetric area weights: for each patch node the ratio m̃/m̃_A of its true
@@ -304,8 +526,8 @@ mod tests {
         }
         let mut pressure = vec![0.0; ext.cell_len()];
         pressure[ext.cell(0, 0)] = 3.0;
-        let visc = vec![[0.0; 8]; ext.cell_len()];
-        let mut corner = vec![[0.0; 8]; ext.cell_len()];
+        let visc = Corners::new(ext.cell_len());
+        let mut corner = Corners::new(ext.cell_len());
         let active = LocalBox {
             i0: 0,
             i1: 0,
@@ -320,7 +542,7 @@ mod tests {
         };
         forces_p::<false>(ext, active, &inp, &visc, &[], &mut corner);
         // Averaged into zeros: half the force.
-        let f = corner[ext.cell(0, 0)].map(|v| 2.0 * v);
+        let f = corner.get(ext.cell(0, 0)).map(|v| 2.0 * v);
         // Work of the corner forces on a velocity field = P dA/dt.
         let u = [0.3, -0.1, 0.2, 0.05];
         let v = [0.0, 0.4, -0.2, 0.1];

@@ -172,8 +172,8 @@ fn first_failure(patches: &[Patch]) -> Result<(), StepFailure> {
 #[inline]
 fn zero_inactive(inactive: &[usize], cell: &mut crate::mesh::patch::CellFields) {
     for &c in inactive {
-        cell.corner[c] = [0.0; 8];
-        cell.visc_corner[c] = [0.0; 8];
+        cell.corner.set(c, [0.0; 8]);
+        cell.visc_corner.set(c, [0.0; 8]);
     }
 }
 

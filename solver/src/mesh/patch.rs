@@ -296,6 +296,61 @@ impl StrengthFields {
     }
 }
 
+/// The corner forces of every cell of a patch, one array per component and
+/// corner (structure of arrays, so a row of cells is eight contiguous slices
+/// the kernels read and write as vectors): slot 2p holds f_x and slot 2p + 1
+/// holds f_y at corner p = SW, SE, NE, NW.
+#[derive(Clone, Debug, Default)]
+pub struct Corners {
+    slots: [Vec<f64>; 8],
+}
+
+impl Corners {
+    /// Zero forces for `len` cells.
+    pub fn new(len: usize) -> Self {
+        Self {
+            slots: std::array::from_fn(|_| vec![0.0; len]),
+        }
+    }
+    /// Number of cells.
+    #[inline]
+    pub fn len(&self) -> usize {
+        self.slots[0].len()
+    }
+    /// Whether there are no cells.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// The eight components of cell `c`, in slot order.
+    #[inline]
+    pub fn get(&self, c: usize) -> [f64; 8] {
+        std::array::from_fn(|s| self.slots[s][c])
+    }
+    /// Set the eight components of cell `c`.
+    #[inline]
+    pub fn set(&mut self, c: usize, f: [f64; 8]) {
+        for (slot, v) in self.slots.iter_mut().zip(f) {
+            slot[c] = v;
+        }
+    }
+    /// One component for every cell.
+    #[inline]
+    pub fn slot(&self, s: usize) -> &[f64] {
+        &self.slots[s]
+    }
+    /// The eight components over a range of cells (a row run).
+    #[inline]
+    pub fn rows(&self, cells: std::ops::Range<usize>) -> [&[f64]; 8] {
+        self.slots.each_ref().map(|v| &v[cells.clone()])
+    }
+    /// The eight components over a range of cells, writable.
+    #[inline]
+    pub fn rows_mut(&mut self, cells: std::ops::Range<usize>) -> [&mut [f64]; 8] {
+        self.slots.each_mut().map(|v| &mut v[cells.clone()])
+    }
+}
+
 /// Cell fields of a patch.
 #[derive(Clone, Debug, Default)]
 pub struct CellFields {
@@ -334,11 +389,12 @@ pub struct CellFields {
     /// Largest edge viscosity of the cell in the current step (Mbar; scratch).
     pub viscosity: Vec<f64>,
     /// Corner forces of the current stage: (fx, fy) at SW, SE, NE, NW (scratch).
-    pub corner: Vec<[f64; 8]>,
+    pub corner: Corners,
     /// Viscous and hourglass corner forces of the step, evaluated at n (scratch).
-    pub visc_corner: Vec<[f64; 8]>,
-    /// Limited velocity jumps of three rows of edges (scratch of the forces at n).
-    pub edge_scratch: Vec<crate::lagrange::viscosity::EdgeJump>,
+    pub visc_corner: Corners,
+    /// Limited velocity jumps of three rows of edges (scratch of the forces at n,
+    /// see `lagrange::forces::forces_n_scratch`).
+    pub edge_scratch: Vec<f64>,
 }
 
 impl CellFields {
@@ -360,8 +416,8 @@ impl CellFields {
             strength: strength.then(|| StrengthFields::new(len)),
             volume_defect: Vec::new(),
             viscosity: z(),
-            corner: vec![[0.0; 8]; len],
-            visc_corner: vec![[0.0; 8]; len],
+            corner: Corners::new(len),
+            visc_corner: Corners::new(len),
             edge_scratch: Vec::new(),
         }
     }
@@ -646,10 +702,7 @@ impl Patch {
             owned: Vec::new(),
             node: NodeFields::new(ext.node_len(), axisymmetric),
             cell: CellFields {
-                edge_scratch: vec![
-                    Default::default();
-                    crate::lagrange::forces::forces_n_scratch(ext)
-                ],
+                edge_scratch: vec![0.0; crate::lagrange::forces::forces_n_scratch(ext)],
                 ..CellFields::new(ext.cell_len(), strength)
             },
             constraints: Vec::new(),
