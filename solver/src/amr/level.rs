@@ -5,6 +5,7 @@ use super::ghost::{FaceFill, GhostPlan, Slot, exchange, fill_physical};
 use crate::mesh::fields::{CELL_FIELDS, CellField, NODE_FIELDS, NodeField};
 use crate::mesh::ibox::{Domain, IBox};
 use crate::mesh::patch::{LocalBox, Patch};
+use rayon::prelude::*;
 
 /// A level of the hierarchy.
 #[derive(Clone, Debug)]
@@ -255,9 +256,10 @@ impl Level {
     /// anything reads ghost values the step does not keep fresh.
     pub fn fill_ghosts(&mut self) {
         exchange(&mut self.patches, &self.plan, &self.full_slots);
-        for p in &mut self.patches {
-            fill_physical(p, &self.domain, &self.faces, &self.cell_slots);
-        }
+        let (domain, faces, slots) = (&self.domain, &self.faces, &self.cell_slots);
+        self.patches
+            .par_iter_mut()
+            .for_each(|p| fill_physical(p, domain, faces, slots));
     }
 
     /// Fill the ghosts the next Lagrange step reads (node positions and
@@ -266,18 +268,20 @@ impl Level {
     /// refreshes them for whoever needs them.
     pub fn fill_step_ghosts(&mut self) {
         exchange(&mut self.patches, &self.plan, &self.step_slots);
-        for p in &mut self.patches {
-            fill_physical(p, &self.domain, &self.faces, &self.step_cells);
-        }
+        let (domain, faces, slots) = (&self.domain, &self.faces, &self.step_cells);
+        self.patches
+            .par_iter_mut()
+            .for_each(|p| fill_physical(p, domain, faces, slots));
     }
 
     /// Fill the ghosts of what a remap sweep changed (conserved cell fields
     /// and velocities), same-level copies and physical mirrors.
     pub fn fill_remap_ghosts(&mut self) {
         exchange(&mut self.patches, &self.plan, &self.remap_slots);
-        for p in &mut self.patches {
-            fill_physical(p, &self.domain, &self.faces, &self.remap_cells);
-        }
+        let (domain, faces, slots) = (&self.domain, &self.faces, &self.remap_cells);
+        self.patches
+            .par_iter_mut()
+            .for_each(|p| fill_physical(p, domain, faces, slots));
     }
 
     /// Exchange the predicted positions and stresses the corrector's forces need

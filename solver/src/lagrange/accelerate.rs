@@ -132,30 +132,64 @@ pub fn nodal_mass(
     mass: &mut [f64],
     inv_mass: &mut [f64],
 ) {
+    // Without per-cell marks every cell of the box acts (no allocation).
+    if acts.len() >= ext.cell_len() {
+        nodal_mass_rows::<true>(ext, active, acts, cell_mass, mass, inv_mass);
+    } else {
+        nodal_mass_rows::<false>(ext, active, acts, cell_mass, mass, inv_mass);
+    }
+}
+
+/// [`nodal_mass`] with or without the per-cell marks chosen at compile time
+/// (the loop then reads no marks it does not need and compiles to vector
+/// code).
+fn nodal_mass_rows<const MARKED: bool>(
+    ext: Extent,
+    active: LocalBox,
+    acts: &[bool],
+    cell_mass: &[f64],
+    mass: &mut [f64],
+    inv_mass: &mut [f64],
+) {
     let cs = ext.cell_stride();
     let len = ext.nx + 1;
-    // Without per-cell marks every cell of the box acts (no allocation).
-    let marked = acts.len() >= ext.cell_len();
     for j in 0..=ext.ny as isize {
         let (n, c) = (ext.node(0, j), ext.cell(0, j));
         // The four cells around node (k, j), their rows and columns − k.
         let cells = [c - cs - 1, c - cs, c, c - 1];
         let rows = [j - 1, j - 1, j, j].map(|r| active.j0 <= r && r <= active.j1);
         let cols = [-1, 0, 0, -1];
-        let m_of = cells.map(|c| &cell_mass[c..][..len]);
-        let on = cells.map(|c| if marked { &acts[c..][..len] } else { &[][..] });
         let mass = &mut mass[n..][..len];
-        let inv_mass = &mut inv_mass[n..][..len];
-        for k in 0..len {
-            let mut m = 0.0;
-            for q in 0..4 {
-                let i = k as isize + cols[q];
-                if rows[q] && active.i0 <= i && i <= active.i1 && (!marked || on[q][k]) {
-                    m += 0.25 * m_of[q][k];
+        mass.fill(0.0);
+        // One pass per cell of the four, in order: each node's sum takes
+        // its terms in the same order as one node at a time (a cell that
+        // does not act adds +0, which leaves a sum that starts at +0 as it
+        // is), and each pass is a plain vector loop over the nodes whose
+        // cell column lies in the active box.
+        for q in 0..4 {
+            if !rows[q] {
+                continue;
+            }
+            let lo = (active.i0 - cols[q]).max(0) as usize;
+            let hi = (active.i1 - cols[q] + 1).clamp(0, len as isize) as usize;
+            if lo >= hi {
+                continue;
+            }
+            let m_of = &cell_mass[cells[q] + lo..][..hi - lo];
+            let sum = &mut mass[lo..hi];
+            if MARKED {
+                let on = &acts[cells[q] + lo..][..hi - lo];
+                for k in 0..hi - lo {
+                    sum[k] += if on[k] { 0.25 * m_of[k] } else { 0.0 };
+                }
+            } else {
+                for k in 0..hi - lo {
+                    sum[k] += 0.25 * m_of[k];
                 }
             }
-            mass[k] = m;
-            inv_mass[k] = 1.0 / m;
+        }
+        for (inv, m) in inv_mass[n..][..len].iter_mut().zip(&*mass) {
+            *inv = 1.0 / m;
         }
     }
 }

@@ -156,6 +156,8 @@ pub struct PatchAle {
     pub(super) mom: [Vec<f64>; 3],
     /// Kinetic energy dissipated at each node in this remap.
     pub dissipated: Vec<f64>,
+    /// Its sum over the nodes the patch owns (set at the end of a remap).
+    dissipated_owned: f64,
     /// Each node's share of its dissipated kinetic energy per cell.
     share: Vec<f64>,
     /// Relaxation scratch (targets of a coarsening remap).
@@ -390,23 +392,22 @@ fn remap_onto(
         p.step.fault = finish(p, materials, params, rz);
     });
     first_failure(level)?;
-    out.kinetic_dissipated = level
-        .patches
-        .iter()
-        .map(|p| {
-            let ext = p.ext;
-            let mut s = 0.0;
-            for j in 0..=ext.ny as isize {
-                for i in 0..=ext.nx as isize {
-                    let n = ext.node(i, j);
-                    if p.owned.get(n).copied().unwrap_or(true) {
-                        s += p.ale.dissipated[n];
-                    }
+    // Per patch in parallel, then over the patches in order (the same sum
+    // on any number of threads).
+    level.patches.par_iter_mut().for_each(|p| {
+        let ext = p.ext;
+        let mut s = 0.0;
+        for j in 0..=ext.ny as isize {
+            for i in 0..=ext.nx as isize {
+                let n = ext.node(i, j);
+                if p.owned.get(n).copied().unwrap_or(true) {
+                    s += p.ale.dissipated[n];
                 }
             }
-            s
-        })
-        .sum();
+        }
+        p.ale.dissipated_owned = s;
+    });
+    out.kinetic_dissipated = level.patches.iter().map(|p| p.ale.dissipated_owned).sum();
     level.fill_ghosts();
     Ok(out)
 }
@@ -800,14 +801,23 @@ fn limit_motion(p: &mut Patch, limit: f64) -> bool {
 /// Transport volumes through the low i- and j-face of every cell (eq. 13),
 /// zero next to a cell that is not real.
 fn fluxes(level: &mut Level, rz: bool) {
-    level
-        .patches
-        .par_iter_mut()
-        .for_each(|p| patch_fluxes(p, rz));
+    level.patches.par_iter_mut().for_each(|p| {
+        if rz {
+            patch_fluxes::<true>(p)
+        } else {
+            patch_fluxes::<false>(p)
+        }
+    });
 }
 
+/// [`fluxes`] on one patch, the geometry chosen at compile time. A row runs
+/// in chunks whose inputs are sliced to the chunk and whose results go
+/// through a local buffer, so the loop compiles to vector code (with the
+/// twelve node rows and two outputs as slices, the run-time overlap checks
+/// alone exceed what the compiler will emit).
 #[inline(never)]
-fn patch_fluxes(p: &mut Patch, rz: bool) {
+fn patch_fluxes<const RZ: bool>(p: &mut Patch) {
+    const CHUNK: usize = 64;
     let ext = p.ext;
     let g = ext.ng as isize;
     let (nx, ny) = (ext.nx as isize, ext.ny as isize);
@@ -818,31 +828,36 @@ fn patch_fluxes(p: &mut Patch, rz: bool) {
     fj.fill(0.0);
     let real = &p.ale.fluxed;
     let len = (nx + 2 * g - 2) as usize;
+    let [x0, y0, x1, y1] = [&nf.x_0, &nf.y_0, &nf.x_1, &nf.y_1];
+    let (mut out_i, mut out_j) = ([0.0; CHUNK], [0.0; CHUNK]);
+    fn r(v: &[f64], s: usize, m: usize) -> &[f64] {
+        &v[s..][..m]
+    }
     for j in 1 - g..ny + g - 1 {
         let (c, n) = (ext.cell(1 - g, j), ext.node(1 - g, j));
-        let (here, west, south) = (
-            &real[c..][..len],
-            &real[c - 1..][..len],
-            &real[c - cs..][..len],
-        );
-        // Node (i, j), its east neighbour (i+1, j) and north one (i, j+1).
-        fn row(v: &[f64], s: usize, len: usize) -> &[f64] {
-            &v[s..][..len]
-        }
-        let [x0, y0, x1, y1] = [&nf.x_0, &nf.y_0, &nf.x_1, &nf.y_1];
-        let (x0a, x0e, x0n) = (row(x0, n, len), row(x0, n + 1, len), row(x0, n + ns, len));
-        let (y0a, y0e, y0n) = (row(y0, n, len), row(y0, n + 1, len), row(y0, n + ns, len));
-        let (x1a, x1e, x1n) = (row(x1, n, len), row(x1, n + 1, len), row(x1, n + ns, len));
-        let (y1a, y1e, y1n) = (row(y1, n, len), row(y1, n + 1, len), row(y1, n + ns, len));
-        let (fi, fj) = (&mut fi[c..][..len], &mut fj[c..][..len]);
-        for k in 0..len {
-            let (a0, a1) = ([x0a[k], y0a[k]], [x1a[k], y1a[k]]);
-            // Edge from node (i, j) up to (i, j+1): positive towards +i.
-            let vi = -swept(a0, [x0n[k], y0n[k]], a1, [x1n[k], y1n[k]], rz);
-            // Edge from node (i, j) to (i+1, j): positive towards +j.
-            let vj = swept(a0, [x0e[k], y0e[k]], a1, [x1e[k], y1e[k]], rz);
-            fi[k] = if here[k] && west[k] { vi } else { 0.0 };
-            fj[k] = if here[k] && south[k] { vj } else { 0.0 };
+        let mut k0 = 0;
+        while k0 < len {
+            let m = CHUNK.min(len - k0);
+            let (c, n) = (c + k0, n + k0);
+            // Node (i, j), its east neighbour (i+1, j) and north one (i, j+1).
+            let (x0a, x0e, x0n) = (r(x0, n, m), r(x0, n + 1, m), r(x0, n + ns, m));
+            let (y0a, y0e, y0n) = (r(y0, n, m), r(y0, n + 1, m), r(y0, n + ns, m));
+            let (x1a, x1e, x1n) = (r(x1, n, m), r(x1, n + 1, m), r(x1, n + ns, m));
+            let (y1a, y1e, y1n) = (r(y1, n, m), r(y1, n + 1, m), r(y1, n + ns, m));
+            let (here, west, south) = (&real[c..][..m], &real[c - 1..][..m], &real[c - cs..][..m]);
+            let (oi, oj) = (&mut out_i[..m], &mut out_j[..m]);
+            for k in 0..m {
+                let (a0, a1) = ([x0a[k], y0a[k]], [x1a[k], y1a[k]]);
+                // Edge from node (i, j) up to (i, j+1): positive towards +i.
+                let vi = -swept(a0, [x0n[k], y0n[k]], a1, [x1n[k], y1n[k]], RZ);
+                // Edge from node (i, j) to (i+1, j): positive towards +j.
+                let vj = swept(a0, [x0e[k], y0e[k]], a1, [x1e[k], y1e[k]], RZ);
+                oi[k] = if here[k] & west[k] { vi } else { 0.0 };
+                oj[k] = if here[k] & south[k] { vj } else { 0.0 };
+            }
+            fi[c..][..m].copy_from_slice(oi);
+            fj[c..][..m].copy_from_slice(oj);
+            k0 += m;
         }
     }
 }
@@ -916,63 +931,93 @@ fn finish(p: &mut Patch, materials: &[Material], params: &AleParams, rz: bool) -
 /// slices (vector code): the same values, the first fault found afterwards
 /// (the patch is then discarded).
 #[allow(clippy::too_many_arguments)]
-fn finish_fluid_run<E: Eos>(
+fn finish_fluid_run<E: Eos, const RZ: bool>(
     ext: crate::mesh::patch::Extent,
     run: crate::mesh::patch::MaterialRun,
     eos: &E,
     g4: f64,
     share: &[f64],
     params: &AleParams,
-    rz: bool,
     nodes: &crate::mesh::patch::NodeFields,
     cell: &mut crate::mesh::patch::CellFields,
 ) -> Option<Fault> {
     let j = run.j;
     let len = (run.i1 - run.i0 + 1) as usize;
     let (sa, sb) = (ext.node(run.i0, j), ext.node(run.i0, j + 1));
+    let c0 = ext.cell(run.i0, j);
+    // In chunks whose inputs are sliced to the chunk and whose results go
+    // through local buffers: vector code (with the five output slices the
+    // run-time overlap checks exceed what the compiler will emit).
+    const CHUNK: usize = 32;
+    let [
+        mut volume,
+        mut density,
+        mut energy,
+        mut pressure,
+        mut sound_speed,
+    ] = [[0.0; CHUNK]; 5];
     fn rows(v: &[f64], sa: usize, sb: usize, len: usize) -> [&[f64]; 2] {
         [&v[sa..][..len], &v[sb..][..len]]
     }
-    let (x, y) = (
-        rows(&nodes.x_0, sa, sb, len + 1),
-        rows(&nodes.y_0, sa, sb, len + 1),
-    );
-    let sh = rows(share, sa, sb, len + 1);
-    let c0 = ext.cell(run.i0, j);
-    let mass = &cell.mass[c0..][..len];
-    let volume = &mut cell.volume_0[c0..][..len];
-    let density = &mut cell.density_0[c0..][..len];
-    let energy = &mut cell.energy_0[c0..][..len];
-    let pressure = &mut cell.pressure_0[c0..][..len];
-    let sound_speed = &mut cell.sound_speed_0[c0..][..len];
     let mut bad = false;
-    for k in 0..len {
-        // SW, SE, NE, NW as `Extent::cell_nodes`.
-        let pts = [
-            [x[0][k], y[0][k]],
-            [x[0][k + 1], y[0][k + 1]],
-            [x[1][k + 1], y[1][k + 1]],
-            [x[1][k], y[1][k]],
-        ];
-        let v = super::swept::measure(&pts, rz);
-        let rho = mass[k] / v;
-        let mut e = energy[k];
-        if params.return_kinetic {
-            let mut de = 0.0;
-            for s in [sh[0][k], sh[0][k + 1], sh[1][k + 1], sh[1][k]] {
-                de += s;
+    let mut k0 = 0;
+    while k0 < len {
+        let m = CHUNK.min(len - k0);
+        let (sa, sb, c) = (sa + k0, sb + k0, c0 + k0);
+        let (x, y) = (
+            rows(&nodes.x_0, sa, sb, m + 1),
+            rows(&nodes.y_0, sa, sb, m + 1),
+        );
+        let sh = rows(share, sa, sb, m + 1);
+        let mass = &cell.mass[c..][..m];
+        let e0 = &cell.energy_0[c..][..m];
+        let (vo, de, en, pr, so) = (
+            &mut volume[..m],
+            &mut density[..m],
+            &mut energy[..m],
+            &mut pressure[..m],
+            &mut sound_speed[..m],
+        );
+        let mut bad_chunk = false;
+        for k in 0..m {
+            // SW, SE, NE, NW as `Extent::cell_nodes`.
+            let pts = [
+                [x[0][k], y[0][k]],
+                [x[0][k + 1], y[0][k + 1]],
+                [x[1][k + 1], y[1][k + 1]],
+                [x[1][k], y[1][k]],
+            ];
+            let v = super::swept::measure(&pts, RZ);
+            let rho = mass[k] / v;
+            let mut e = e0[k];
+            if params.return_kinetic {
+                let mut d = 0.0;
+                for s in [sh[0][k], sh[0][k + 1], sh[1][k + 1], sh[1][k]] {
+                    d += s;
+                }
+                e += d;
             }
-            e += de;
+            let st = eos.state(rho, e);
+            let cs = (st.sound_speed2 + g4 / (3.0 * rho)).sqrt();
+            bad_chunk |= !(v > 0.0 && st.pressure.is_finite() && cs.is_finite());
+            vo[k] = v;
+            de[k] = rho;
+            en[k] = e;
+            pr[k] = st.pressure;
+            so[k] = cs;
         }
-        let st = eos.state(rho, e);
-        let cs = (st.sound_speed2 + g4 / (3.0 * rho)).sqrt();
-        bad |= !(v > 0.0 && st.pressure.is_finite() && cs.is_finite());
-        volume[k] = v;
-        density[k] = rho;
-        energy[k] = e;
-        pressure[k] = st.pressure;
-        sound_speed[k] = cs;
+        cell.volume_0[c..][..m].copy_from_slice(vo);
+        cell.density_0[c..][..m].copy_from_slice(de);
+        cell.energy_0[c..][..m].copy_from_slice(en);
+        cell.pressure_0[c..][..m].copy_from_slice(pr);
+        cell.sound_speed_0[c..][..m].copy_from_slice(so);
+        bad |= bad_chunk;
+        k0 += m;
     }
+    let volume = &cell.volume_0[c0..][..len];
+    let energy = &cell.energy_0[c0..][..len];
+    let pressure = &cell.pressure_0[c0..][..len];
+    let sound_speed = &cell.sound_speed_0[c0..][..len];
     if !bad {
         return None;
     }
@@ -1017,7 +1062,11 @@ fn finish_run<E: Eos>(
     let j = run.j;
     let g4 = 4.0 * m.strength.shear_modulus();
     if cell.strength.is_none() {
-        return finish_fluid_run(ext, run, eos, g4, share, params, rz, nodes, cell);
+        return if rz {
+            finish_fluid_run::<E, true>(ext, run, eos, g4, share, params, nodes, cell)
+        } else {
+            finish_fluid_run::<E, false>(ext, run, eos, g4, share, params, nodes, cell)
+        };
     }
     let mut fault = None;
     for i in run.i0..=run.i1 {

@@ -183,15 +183,15 @@ fn nodal_masses(ext: Extent, a: &mut PatchAle, cell: &CellFields) {
     for j in 1 - g..ny + g {
         let (n0, c0) = (ext.node(1 - g, j), ext.cell(1 - g, j));
         let nm = &mut a.nm[n0..][..len];
-        let cells = [c0 - cs - 1, c0 - cs, c0, c0 - 1];
-        let mass = cells.map(|c| &cell.mass[c..][..len]);
-        let fluxed = cells.map(|c| &a.fluxed[c..][..len]);
-        for k in 0..len {
-            let mut m = 0.0;
-            for q in 0..4 {
-                m += if fluxed[q][k] { 0.25 * mass[q][k] } else { 0.0 };
+        nm.fill(0.0);
+        // One pass per cell of the four, in order: the same sums as one
+        // node at a time (a cell without flux adds +0, which leaves a sum
+        // that starts at +0 as it is), as plain vector loops.
+        for c in [c0 - cs - 1, c0 - cs, c0, c0 - 1] {
+            let (mass, fluxed) = (&cell.mass[c..][..len], &a.fluxed[c..][..len]);
+            for k in 0..len {
+                nm[k] += if fluxed[k] { 0.25 * mass[k] } else { 0.0 };
             }
-            nm[k] = m;
         }
     }
 }
