@@ -177,6 +177,16 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
     inp: &CellStageInput<'_>,
     out: &mut CellStageOutput<'_>,
 ) -> (Option<Fault>, DtLimit) {
+    if !S::HAS_STRESS {
+        return update_fluid_cells::<E, RZ, CORRECTOR>(
+            ext,
+            run,
+            eos,
+            law.shear_modulus(),
+            inp,
+            out,
+        );
+    }
     let dt = inp.dt;
     let mut limit = DtLimit::NONE;
     let g43 = 4.0 / 3.0 * law.shear_modulus();
@@ -361,6 +371,171 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
                     kind,
                 });
             }
+        }
+    }
+    (fault, limit)
+}
+
+/// Cells per chunk of [`update_fluid_cells`].
+const CHUNK: usize = 64;
+
+/// Local results of one chunk of [`update_fluid_cells`].
+struct FluidChunk {
+    volume: [f64; CHUNK],
+    quad: [f64; CHUNK],
+    density: [f64; CHUNK],
+    energy: [f64; CHUNK],
+    pressure: [f64; CHUNK],
+    sound_speed: [f64; CHUNK],
+    dt: [f64; CHUNK],
+    length: [f64; CHUNK],
+}
+
+/// [`update_cells`] for a material without deviatoric stress: the same
+/// values, computed in chunks whose results collect in local buffers (which
+/// cannot alias the inputs, so the loop needs no run-time overlap checks and
+/// compiles to vector code) and are then copied out; the stable step and the
+/// first fault are found afterwards from the buffers, in cell order, so the
+/// same cell is reported. Does not allocate.
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn update_fluid_cells<E: Eos, const RZ: bool, const CORRECTOR: bool>(
+    ext: Extent,
+    run: MaterialRun,
+    eos: &E,
+    shear_modulus: f64,
+    inp: &CellStageInput<'_>,
+    out: &mut CellStageOutput<'_>,
+) -> (Option<Fault>, DtLimit) {
+    let dt = inp.dt;
+    let mut limit = DtLimit::NONE;
+    let g43 = 4.0 / 3.0 * shear_modulus;
+    let mut fault = None;
+    let j = run.j;
+    let n = (run.i1 - run.i0 + 1) as usize;
+    let (sa, sb) = (ext.node(run.i0, j), ext.node(run.i0, j + 1));
+    let c0 = ext.cell(run.i0, j);
+    let defect = !inp.volume_defect.is_empty();
+    let mut b = FluidChunk {
+        volume: [0.0; CHUNK],
+        quad: [0.0; CHUNK],
+        density: [0.0; CHUNK],
+        energy: [0.0; CHUNK],
+        pressure: [0.0; CHUNK],
+        sound_speed: [0.0; CHUNK],
+        dt: [0.0; CHUNK],
+        length: [0.0; CHUNK],
+    };
+    // Zero defect when none is stored (kept apart from the results: a read
+    // that may come from the same local as the writes needs run-time overlap
+    // checks again).
+    let zero = [0.0; CHUNK];
+    for k0 in (0..n).step_by(CHUNK) {
+        let len = CHUNK.min(n - k0);
+        let (sa, sb) = (sa + k0, sb + k0);
+        let rows = |v| Rows::new(v, sa, sb, len);
+        let (x0r, y0r, x1r, y1r) = (rows(inp.x_0), rows(inp.y_0), rows(inp.x_1), rows(inp.y_1));
+        let (u0r, v0r, u1r, v1r) = (rows(inp.u_0), rows(inp.v_0), rows(inp.u_1), rows(inp.v_1));
+        let cells = c0 + k0..c0 + k0 + len;
+        let corner = inp.corner.rows(cells.clone());
+        let mass = &inp.mass[cells.clone()];
+        let volume_0 = &inp.volume_0[cells.clone()];
+        let energy_0 = &inp.energy_0[cells.clone()];
+        let viscosity = &inp.viscosity[cells.clone()];
+        let volume_defect = if defect {
+            &inp.volume_defect[cells.clone()]
+        } else {
+            &zero[..len]
+        };
+        let (bv, bq, br, be) = (
+            &mut b.volume[..len],
+            &mut b.quad[..len],
+            &mut b.density[..len],
+            &mut b.energy[..len],
+        );
+        let (bp, bc, bd, bl) = (
+            &mut b.pressure[..len],
+            &mut b.sound_speed[..len],
+            &mut b.dt[..len],
+            &mut b.length[..len],
+        );
+        let mut bad = false;
+        for k in 0..len {
+            let x1 = x1r.quad(k);
+            let y1 = y1r.quad(k);
+            let (u0, u1, v0, v1) = (u0r.quad(k), u1r.quad(k), v0r.quad(k), v1r.quad(k));
+            let ub = [0, 1, 2, 3].map(|p| 0.5 * (u0[p] + u1[p]));
+            let vb = [0, 1, 2, 3].map(|p| 0.5 * (v0[p] + v1[p]));
+            let v_quad = quad_volume::<RZ>(&x1, &y1);
+            let defect = volume_defect[k];
+            let v_new = v_quad + defect;
+            // Compatible energy: m Δe = −Δt Σ_p F_p · ū_p.
+            let work = corner[0][k] * ub[0]
+                + corner[1][k] * vb[0]
+                + corner[2][k] * ub[1]
+                + corner[3][k] * vb[1]
+                + corner[4][k] * ub[2]
+                + corner[5][k] * vb[2]
+                + corner[6][k] * ub[3]
+                + corner[7][k] * vb[3];
+            let m = mass[k];
+            let e1 = energy_0[k] - dt * work / m;
+            let rho1 = m / v_new;
+            let st = eos.state(rho1, e1);
+            bv[k] = v_new;
+            bq[k] = v_quad;
+            br[k] = rho1;
+            be[k] = e1;
+            bp[k] = st.pressure;
+            if CORRECTOR {
+                let (x0, y0) = (x0r.quad(k), y0r.quad(k));
+                let xh = [0, 1, 2, 3].map(|p| 0.5 * (x0[p] + x1[p]));
+                let yh = [0, 1, 2, 3].map(|p| 0.5 * (y0[p] + y1[p]));
+                // The volumetric rate feeds the time step only.
+                let vol_rate =
+                    (v_new - volume_0[k]) / (dt * (quad_volume::<RZ>(&xh, &yh) + defect));
+                let cs = (st.sound_speed2 + g43 / rho1).sqrt();
+                let len = quad_length(&x1, &y1);
+                bc[k] = cs;
+                bl[k] = len;
+                bd[k] = cell_dt(inp.cfl, len, cs, viscosity[k], rho1, vol_rate);
+            }
+            bad |= !(v_quad > 0.0 && v_new > 0.0 && e1.is_finite() && st.pressure.is_finite());
+        }
+        let o = &mut *out;
+        o.volume_1[cells.clone()].copy_from_slice(bv);
+        o.density_1[cells.clone()].copy_from_slice(br);
+        o.energy_1[cells.clone()].copy_from_slice(be);
+        o.pressure_1[cells.clone()].copy_from_slice(bp);
+        if CORRECTOR {
+            o.sound_speed_1[cells].copy_from_slice(bc);
+            for k in 0..len {
+                let q = viscosity[k];
+                limit.offer(bd[k], (run.i0 + (k0 + k) as isize, j), bc[k], q, bl[k]);
+            }
+        }
+        if bad && fault.is_none() {
+            fault = (0..len).find_map(|k| {
+                let (v_quad, v_new, e1, p, rho1) = (bq[k], bv[k], be[k], bp[k], br[k]);
+                let kind = if !(v_quad > 0.0 && v_new > 0.0) {
+                    CellFault::Volume(v_quad)
+                } else if !e1.is_finite() {
+                    CellFault::NonFinite("specific internal energy", e1)
+                } else if !p.is_finite() {
+                    if rho1.is_finite() {
+                        CellFault::EosRange(rho1)
+                    } else {
+                        CellFault::NonFinite("density", rho1)
+                    }
+                } else {
+                    return None;
+                };
+                Some(Fault {
+                    i: run.i0 + (k0 + k) as isize,
+                    j,
+                    kind,
+                })
+            });
         }
     }
     (fault, limit)
