@@ -18,6 +18,7 @@
 //! level n. The cell's characteristic length and volumetric rate are left in
 //! scratch arrays for the time-step control.
 
+use super::forces::Quads;
 use super::strain_rate::strain_rate;
 use super::timestep::{DtLimit, cell_dt};
 use super::volume::{quad_length, quad_volume};
@@ -138,27 +139,6 @@ pub struct Fault {
     pub kind: CellFault,
 }
 
-/// Two node rows of a cell row: `a` below, `b` above, each `n + 1` long, so
-/// cell k of the run has nodes a[k], a[k+1], b[k+1], b[k] (SW, SE, NE, NW).
-struct Rows<'a> {
-    a: &'a [f64],
-    b: &'a [f64],
-}
-
-impl<'a> Rows<'a> {
-    #[inline(always)]
-    fn new(v: &'a [f64], sa: usize, sb: usize, n: usize) -> Self {
-        Self {
-            a: &v[sa..sa + n + 1],
-            b: &v[sb..sb + n + 1],
-        }
-    }
-    #[inline(always)]
-    fn quad(&self, k: usize) -> [f64; 4] {
-        [self.a[k], self.a[k + 1], self.b[k + 1], self.b[k]]
-    }
-}
-
 /// Run the cell stage over one material run. `RZ` selects axisymmetric volumes;
 /// `CORRECTOR` also computes the sound speed and the stable step of every cell
 /// (timestep.rs) for the next cycle (the predictor's would be unused).
@@ -194,14 +174,14 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
     let j = run.j;
     let n = (run.i1 - run.i0 + 1) as usize;
     let (sa, sb) = (ext.node(run.i0, j), ext.node(run.i0, j + 1));
-    let x0r = Rows::new(inp.x_0, sa, sb, n);
-    let y0r = Rows::new(inp.y_0, sa, sb, n);
-    let x1r = Rows::new(inp.x_1, sa, sb, n);
-    let y1r = Rows::new(inp.y_1, sa, sb, n);
-    let u0r = Rows::new(inp.u_0, sa, sb, n);
-    let v0r = Rows::new(inp.v_0, sa, sb, n);
-    let u1r = Rows::new(inp.u_1, sa, sb, n);
-    let v1r = Rows::new(inp.v_1, sa, sb, n);
+    let x0r = Quads::new(inp.x_0, sa, sb, n);
+    let y0r = Quads::new(inp.y_0, sa, sb, n);
+    let x1r = Quads::new(inp.x_1, sa, sb, n);
+    let y1r = Quads::new(inp.y_1, sa, sb, n);
+    let u0r = Quads::new(inp.u_0, sa, sb, n);
+    let v0r = Quads::new(inp.v_0, sa, sb, n);
+    let u1r = Quads::new(inp.u_1, sa, sb, n);
+    let v1r = Quads::new(inp.v_1, sa, sb, n);
     let c0 = ext.cell(run.i0, j);
     let cells = c0..c0 + n;
     let corner = inp.corner.rows(cells.clone());
@@ -433,7 +413,7 @@ fn update_fluid_cells<E: Eos, const RZ: bool, const CORRECTOR: bool>(
     for k0 in (0..n).step_by(CHUNK) {
         let len = CHUNK.min(n - k0);
         let (sa, sb) = (sa + k0, sb + k0);
-        let rows = |v| Rows::new(v, sa, sb, len);
+        let rows = |v| Quads::new(v, sa, sb, len);
         let (x0r, y0r, x1r, y1r) = (rows(inp.x_0), rows(inp.y_0), rows(inp.x_1), rows(inp.y_1));
         let (u0r, v0r, u1r, v1r) = (rows(inp.u_0), rows(inp.v_0), rows(inp.u_1), rows(inp.v_1));
         let cells = c0 + k0..c0 + k0 + len;

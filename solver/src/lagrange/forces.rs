@@ -135,8 +135,9 @@ fn forces_p_rows<const RZ: bool, const DEV: bool>(
 }
 
 /// Two node rows of a cell row: `a` below, `b` above, each `n + 1` long, so
-/// cell k has the nodes a[k], a[k+1], b[k+1], b[k] (SW, SE, NE, NW).
-struct Quads<'a> {
+/// cell k has the nodes a[k], a[k+1], b[k+1], b[k] (SW, SE, NE, NW). The
+/// force kernels and the cell stage read node fields through it.
+pub(super) struct Quads<'a> {
     a: &'a [f64],
     b: &'a [f64],
 }
@@ -144,8 +145,9 @@ struct Quads<'a> {
 impl<'a> Quads<'a> {
     /// No rows (for a field a kernel variant does not read).
     const EMPTY: Quads<'static> = Quads { a: &[], b: &[] };
+    /// The rows of the `n` cells whose SW nodes start at `sa` and NW at `sb`.
     #[inline(always)]
-    fn new(v: &'a [f64], sa: usize, sb: usize, n: usize) -> Self {
+    pub(super) fn new(v: &'a [f64], sa: usize, sb: usize, n: usize) -> Self {
         Self {
             a: &v[sa..sa + n + 1],
             b: &v[sb..sb + n + 1],
@@ -159,8 +161,9 @@ impl<'a> Quads<'a> {
             b: &self.b[k0..k0 + len + 1],
         }
     }
+    /// Cell k's four nodes, SW, SE, NE, NW.
     #[inline(always)]
-    fn quad(&self, k: usize) -> [f64; 4] {
+    pub(super) fn quad(&self, k: usize) -> [f64; 4] {
         [self.a[k], self.a[k + 1], self.b[k + 1], self.b[k]]
     }
 }
