@@ -574,15 +574,20 @@ impl Simulation {
         // (inside, the remap conserves both to round-off).
         let before = open.then(|| (self.masses().1, self.energies().total()));
         let levels = &mut self.hierarchy.levels;
-        self.backup.resize_with(levels.len(), Vec::new);
-        for (backup, level) in self.backup.iter_mut().zip(levels.iter()) {
-            backup.resize_with(level.patches.len(), PatchState::default);
-            backup
-                .par_iter_mut()
-                .zip(&level.patches)
-                .for_each(|(s, p)| s.capture(p));
+        // A failed remap of one level puts it back itself; a hierarchy's
+        // levels commit one after the other, so it needs a copy.
+        let multilevel = levels.len() > 1;
+        if multilevel {
+            self.backup.resize_with(levels.len(), Vec::new);
+            for (backup, level) in self.backup.iter_mut().zip(levels.iter()) {
+                backup.resize_with(level.patches.len(), PatchState::default);
+                backup
+                    .par_iter_mut()
+                    .zip(&level.patches)
+                    .for_each(|(s, p)| s.capture(p));
+            }
         }
-        let result = if levels.len() == 1 {
+        let result = if !multilevel {
             crate::remap::ale::remap_level(&mut levels[0], &self.materials, &params, rz, parity)
                 .map_err(|f| (0, f))
         } else {
@@ -623,9 +628,11 @@ impl Simulation {
                 Ok(())
             }
             Err((l, f)) => {
-                for (backup, level) in self.backup.iter().zip(&mut self.hierarchy.levels) {
-                    for (s, p) in backup.iter().zip(&mut level.patches) {
-                        s.restore(p);
+                for (k, level) in self.hierarchy.levels.iter_mut().enumerate() {
+                    if multilevel {
+                        for (s, p) in self.backup[k].iter().zip(&mut level.patches) {
+                            s.restore(p);
+                        }
                     }
                     level.fill_ghosts();
                 }

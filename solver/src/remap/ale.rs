@@ -160,6 +160,14 @@ pub struct PatchAle {
     dissipated_owned: f64,
     /// Each node's share of its dissipated kinetic energy per cell.
     share: Vec<f64>,
+    /// The cell masses of the other time level: scratch, and from the
+    /// remap's first sweep to its commit the masses before the remap (the
+    /// cell fields' `_1` arrays play this part for the other fields, see
+    /// `sweep::swap_levels`).
+    pub(super) spare_mass: Vec<f64>,
+    /// Node positions before a remap of several passes (from its second).
+    x_start: Vec<f64>,
+    y_start: Vec<f64>,
     /// Relaxation scratch (targets of a coarsening remap).
     tx: Vec<f64>,
     ty: Vec<f64>,
@@ -292,6 +300,7 @@ fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4], euler
     let (cl, nl) = (ext.cell_len(), ext.node_len());
     p.ale.vol = [vec![0.0; cl], vec![0.0; cl]];
     p.ale.mass = vec![0.0; cl];
+    p.ale.spare_mass = vec![0.0; cl];
     p.ale.energy = vec![0.0; cl];
     p.ale.hist = std::array::from_fn(|_| vec![0.0; cl]);
     p.ale.nm = vec![0.0; nl];
@@ -328,8 +337,9 @@ fn patch_distortion(p: &Patch) -> f64 {
 }
 
 /// Relax (or return) the level's mesh and remap the solution onto it; the
-/// state at time level n (`_0` arrays) is replaced. On failure the level is
-/// left part-way: the caller restores its copy.
+/// state at time level n (`_0` arrays) is replaced. On failure the level's
+/// state is the one before (its ghosts are to be refilled), so no copy of
+/// it is needed.
 pub fn remap_level(
     level: &mut Level,
     materials: &[Material],
@@ -345,14 +355,86 @@ pub fn remap_level(
 /// The remap of a level onto the mesh `targets` puts into `x_1`, `y_1`
 /// (returning whether every node got there within the displacement limit):
 /// passes of transport volumes and split sweeps until the targets are
-/// reached (Eulerian) or once (relaxation), then [`finish`].
+/// reached (Eulerian) or once (relaxation), then [`finish`]. On failure the
+/// level is put back as it was (the ghosts excepted, which the caller
+/// refills): the first sweep writes into the other time level and keeps the
+/// state before the remap there (see `sweep::swap_levels`), so a remap
+/// copies nothing up front.
 fn remap_onto(
     level: &mut Level,
     materials: &[Material],
     params: &AleParams,
     rz: bool,
     parity: bool,
+    targets: impl FnMut(&mut Level) -> bool,
+) -> Result<RemapOutcome, RemapFailure> {
+    let mut kept = Kept {
+        swapped: false,
+        positions: Positions::Current,
+        finished: false,
+    };
+    let result = remap_passes(level, materials, params, rz, parity, targets, &mut kept);
+    if result.is_err() {
+        level.patches.par_iter_mut().for_each(|p| kept.undo(p));
+    }
+    result
+}
+
+/// Where a remap in progress keeps what it replaces.
+#[derive(Clone, Copy, Debug)]
+struct Kept {
+    /// The state before the remap is in the other time level.
+    swapped: bool,
+    /// Where the node positions before the remap are.
+    positions: Positions,
+    /// Whether [`finish`] ran (it recomputes the nodal masses).
+    finished: bool,
+}
+
+/// Where a remap in progress keeps the node positions before it.
+#[derive(Clone, Copy, Debug)]
+enum Positions {
+    /// In `x_0`, `y_0` (no pass completed yet).
+    Current,
+    /// In `x_1`, `y_1` (after the first pass).
+    Other,
+    /// In `PatchAle::x_start`, `y_start` (from the second pass).
+    Saved,
+}
+
+impl Kept {
+    /// Put a patch back to its state before the remap.
+    fn undo(self, p: &mut Patch) {
+        if self.swapped {
+            super::sweep::swap_levels(p);
+        }
+        match self.positions {
+            Positions::Current => {}
+            Positions::Other => {
+                std::mem::swap(&mut p.node.x_0, &mut p.node.x_1);
+                std::mem::swap(&mut p.node.y_0, &mut p.node.y_1);
+            }
+            Positions::Saved => {
+                p.node.x_0.clone_from(&p.ale.x_start);
+                p.node.y_0.clone_from(&p.ale.y_start);
+            }
+        }
+        if self.finished {
+            p.update_nodal_mass();
+        }
+    }
+}
+
+/// The body of [`remap_onto`], noting in `kept` where the state it
+/// replaces is.
+fn remap_passes(
+    level: &mut Level,
+    materials: &[Material],
+    params: &AleParams,
+    rz: bool,
+    parity: bool,
     mut targets: impl FnMut(&mut Level) -> bool,
+    kept: &mut Kept,
 ) -> Result<RemapOutcome, RemapFailure> {
     let mut out = RemapOutcome::default();
     // After a Lagrange step the positions and velocities on the ghosts are
@@ -362,6 +444,15 @@ fn remap_onto(
         p.ale.dissipated.iter_mut().for_each(|d| *d = 0.0);
     });
     for pass in 0..params.max_passes.max(1) {
+        if pass == 1 {
+            // The next targets go into x_1, where the positions before the
+            // remap are.
+            level.patches.par_iter_mut().for_each(|p| {
+                p.ale.x_start.clone_from(&p.node.x_1);
+                p.ale.y_start.clone_from(&p.node.y_1);
+            });
+            kept.positions = Positions::Saved;
+        }
         let reached = targets(level);
         out.reached = reached;
         fluxes(level, rz);
@@ -371,9 +462,11 @@ fn remap_onto(
             [0, 1]
         };
         for d in order {
+            let first = !kept.swapped;
             level.patches.par_iter_mut().for_each(|p| {
-                p.step.fault = super::sweep::sweep(p, d);
+                p.step.fault = super::sweep::sweep(p, d, first);
             });
+            kept.swapped = true;
             first_failure(level)?;
             level.fill_remap_ghosts();
         }
@@ -382,12 +475,16 @@ fn remap_onto(
             std::mem::swap(&mut p.node.x_0, &mut p.node.x_1);
             std::mem::swap(&mut p.node.y_0, &mut p.node.y_1);
         });
+        if pass == 0 {
+            kept.positions = Positions::Other;
+        }
         out.cell_updates += level.num_cells() as u64;
         if reached || params.mode == Mode::Relax {
             break;
         }
         level.fill_ghosts();
     }
+    kept.finished = true;
     level.patches.par_iter_mut().for_each(|p| {
         p.step.fault = finish(p, materials, params, rz);
     });
@@ -434,8 +531,8 @@ fn remap_onto(
 /// momentum and energy are unchanged.
 ///
 /// Up to four passes when the displacement limit (half the shortest edge)
-/// bites. Returns `None` when no node moves. On a fault the level is left
-/// part-way, like a failed Lagrange step: the caller restores its copy.
+/// bites. Returns `None` when no node moves. On a fault the level's state
+/// is the one before (as [`remap_level`]).
 pub fn remap_for_coarsening(
     fine: &mut Level,
     finer: &[IBox<2>],
@@ -528,8 +625,9 @@ fn pin_nodes(p: &mut Patch, finer: &[IBox<2>]) {
 /// remapped solution beneath it again (eq. 21) and the fine interface nodes
 /// its velocities. Relaxation only: an Eulerian return would move the
 /// interface nodes, whose fluxes would then need refluxing between levels.
-/// `r` is the refinement ratio. On failure (level, fault); the levels are
-/// left part-way and the caller restores its copy.
+/// `r` is the refinement ratio. On failure (level, fault); the failed level
+/// is as before, the coarser ones are remapped already: the caller
+/// restores its copy.
 pub fn remap_hierarchy(
     levels: &mut [Level],
     r: i64,
@@ -1422,6 +1520,70 @@ iterations = 3
             }
         }
         assert!(limited > 0, "the limit must have bitten somewhere");
+    }
+
+    /// Set `field` of interior cell (i, j) of patch 0 to `x` and refresh the
+    /// ghosts, so that the state is one a remap can start from.
+    fn poison(sim: &mut Simulation, field: &str, i: isize, j: isize, x: f64) {
+        let level = &mut sim.hierarchy.levels[0];
+        let p = &mut level.patches[0];
+        let c = p.ext.cell(i, j);
+        match field {
+            "mass" => p.cell.mass[c] = x,
+            "energy" => p.cell.energy_0[c] = x,
+            _ => unreachable!("{field}"),
+        }
+        level.fill_ghosts();
+    }
+
+    #[test]
+    fn a_failed_remap_leaves_the_state_as_it_was() {
+        // A fault in the first sweep (a cell of infinite mass), in the
+        // finish after one pass (infinite energy: no pressure), and in the
+        // finish after several Eulerian passes of a limited displacement;
+        // on an elastic-plastic block (every strength field in play) and
+        // on the same block as a gas (an ideal gas's pressure depends on
+        // the energy).
+        let metal = BLOCK.replace(
+            "eos = { kind = \"linear\", k = 0.76 }",
+            "eos = { kind = \"ideal_gas\", gamma = 1.4 }",
+        );
+        let gas = metal.replace(
+            "strength = { kind = \"power_law\", g = 0.25, a = 0.005, b = 0.01, c = 0.1 }\n",
+            "",
+        );
+        assert!(gas.len() < metal.len() && metal != BLOCK);
+        for (mode, field, fluid) in [
+            ("relax", "mass", false),
+            ("relax", "energy", false),
+            ("eulerian", "energy", false),
+            ("eulerian", "energy", true),
+            ("eulerian", "mass", true),
+        ] {
+            let set = [format!("ale.mode='{mode}'")];
+            let text = if fluid { &gas } else { &metal };
+            let mut sim = Simulation::from_text(text, &set).expect("scene");
+            distort(&mut sim, 0.45);
+            if let Some(a) = sim.ale.as_mut() {
+                a.params.limit = 0.05;
+                a.params.max_passes = 3;
+            }
+            poison(&mut sim, field, 3, 2, f64::INFINITY);
+            let before = sim.run_state();
+            let Err(e) = sim.remap_now() else {
+                panic!("{mode} {field} (gas: {fluid}): the remap must fail");
+            };
+            let text = e.to_string();
+            assert!(
+                text.contains("patch 0") || text.contains("cell"),
+                "{mode} {field}: the error names the place: {text}"
+            );
+            assert!(
+                sim.run_state() == before,
+                "{mode} {field} (gas: {fluid}): the state after a failed remap is the one before"
+            );
+            assert_eq!(sim.ale().map(|a| a.remaps), Some(0));
+        }
     }
 
     #[test]

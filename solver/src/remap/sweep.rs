@@ -104,9 +104,13 @@ impl Ranges {
 
 /// One directional sweep (`d` = 0: through the i-faces, 1: the j-faces) of
 /// the cells and nodes of a patch whose three ghost layers are current.
-/// Returns the first cell (in row order) that would lose all its volume or
-/// mass; the patch is then left part-way.
-pub(super) fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
+/// The remap's first sweep (`first`) writes the swept state into the arrays
+/// of the other time level (see [`swap_levels`]) and then swaps the levels,
+/// so that the state before the remap is kept, untouched, until the remap
+/// commits; later sweeps update in place. Returns the first cell (in row
+/// order) that would lose all its volume or mass; the patch is then left
+/// part-way.
+pub(super) fn sweep(p: &mut Patch, d: usize, first: bool) -> Option<Fault> {
     let ext = p.ext;
     let r = Ranges {
         d,
@@ -118,9 +122,77 @@ pub(super) fn sweep(p: &mut Patch, d: usize) -> Option<Fault> {
     face_fluxes(ext, r, a, cell);
     nodal_masses(ext, a, cell);
     dual_fluxes(ext, r, a, node);
-    let fault = update_cells(ext, d, a, cell);
-    update_nodes(ext, d, a, node);
+    if first {
+        // What the sweep does not write (the ghosts) is the state's own.
+        for_each_level_pair(p, |ext, node, now, other| {
+            let (first, stride, nx, ny) = if node {
+                (ext.node(0, 0), ext.node_stride(), ext.nx + 1, ext.ny + 1)
+            } else {
+                (ext.cell(0, 0), ext.cell_stride(), ext.nx, ext.ny)
+            };
+            copy_ring(first, stride, nx, ny, now, other);
+        });
+    }
+    let (a, cell, node) = (&mut p.ale, &mut p.cell, &mut p.node);
+    let fault = update_cells(ext, d, a, cell, first);
+    update_nodes(ext, d, a, node, first);
+    if first {
+        swap_levels(p);
+    }
     fault
+}
+
+/// Apply `f(ext, is_node, now, other)` to each field of the state a remap
+/// replaces and the array of the other time level it pairs with: cell
+/// volume, density, specific energy, pressure and sound speed with their
+/// `_1` arrays, the cell mass with `PatchAle::spare_mass`, the strength
+/// fields (deviator, εp, hardening, damage) with theirs, and the node
+/// velocities with `u_1`, `v_1`. Between Lagrange steps the `_1` arrays are
+/// scratch.
+fn for_each_level_pair(
+    p: &mut Patch,
+    mut f: impl FnMut(Extent, bool, &mut Vec<f64>, &mut Vec<f64>),
+) {
+    let (ext, c, n) = (p.ext, &mut p.cell, &mut p.node);
+    f(ext, false, &mut c.mass, &mut p.ale.spare_mass);
+    f(ext, false, &mut c.volume_0, &mut c.volume_1);
+    f(ext, false, &mut c.density_0, &mut c.density_1);
+    f(ext, false, &mut c.energy_0, &mut c.energy_1);
+    f(ext, false, &mut c.pressure_0, &mut c.pressure_1);
+    f(ext, false, &mut c.sound_speed_0, &mut c.sound_speed_1);
+    if let Some(s) = c.strength.as_mut() {
+        f(ext, false, &mut s.stress_xx_0, &mut s.stress_xx_1);
+        f(ext, false, &mut s.stress_yy_0, &mut s.stress_yy_1);
+        f(ext, false, &mut s.stress_xy_0, &mut s.stress_xy_1);
+        f(ext, false, &mut s.eps_p_0, &mut s.eps_p_1);
+        f(ext, false, &mut s.hardening_0, &mut s.hardening_1);
+        f(ext, false, &mut s.damage_0, &mut s.damage_1);
+    }
+    f(ext, true, &mut n.u_0, &mut n.u_1);
+    f(ext, true, &mut n.v_0, &mut n.v_1);
+}
+
+/// Swap the state a remap replaces with the arrays of the other time level
+/// (see [`for_each_level_pair`]): after the remap's first sweep the swept
+/// state becomes the current one and the state before the remap is held in
+/// the other level, where a failed remap finds it again by swapping back.
+/// The pressure, sound speed and hardening of the interior cells are those
+/// of the other level until the remap's finish sets them.
+pub(super) fn swap_levels(p: &mut Patch) {
+    for_each_level_pair(p, |_, _, now, other| std::mem::swap(now, other));
+}
+
+/// Copy what lies outside the interior block of a row-major array (`nx` by
+/// `ny` items, rows `stride` apart, the first at `first`) from `src` into
+/// `dst`: the ghost ring, in contiguous runs.
+fn copy_ring(first: usize, stride: usize, nx: usize, ny: usize, src: &[f64], dst: &mut [f64]) {
+    let mut at = 0;
+    for j in 0..ny {
+        let row = first + j * stride;
+        dst[at..row].copy_from_slice(&src[at..row]);
+        at = row + nx;
+    }
+    dst[at..].copy_from_slice(&src[at..]);
 }
 
 /// Mass, energy and history fluxes through the faces of direction `d` of
@@ -240,56 +312,83 @@ fn dual_fluxes(ext: Extent, r: Ranges, a: &mut PatchAle, node: &NodeFields) {
 }
 
 /// The cell half of a sweep: each cell of the patch takes the face fluxes
-/// of the sweep (volume, mass, energy, stress, εp, damage). Returns the
-/// first cell in row order that would be left without volume or mass.
+/// of the sweep (volume, mass, energy, stress, εp, damage), into the
+/// arrays of the other time level on the remap's first sweep (`first`),
+/// in place after it. Returns the first cell in row order that would be
+/// left without volume or mass.
 #[inline(never)]
-fn update_cells(ext: Extent, d: usize, a: &PatchAle, cell: &mut CellFields) -> Option<Fault> {
+fn update_cells(
+    ext: Extent,
+    d: usize,
+    a: &mut PatchAle,
+    cell: &mut CellFields,
+    first: bool,
+) -> Option<Fault> {
     let ny = ext.ny as isize;
     let ca = if d == 0 { 1 } else { ext.cell_stride() };
     let len = ext.nx;
+    let PatchAle {
+        vol,
+        mass: fmass,
+        energy: fenergy,
+        hist,
+        spare_mass,
+        ..
+    } = a;
     let mut fault = None;
     for j in 0..ny {
         let s = ext.cell(0, j);
-        let vol = [&a.vol[d][s..][..len], &a.vol[d][s + ca..][..len]];
-        let volume = &mut cell.volume_0[s..][..len];
+        let vol = [&vol[d][s..][..len], &vol[d][s + ca..][..len]];
         // History by volume first, while the volumes are those before.
         if let Some(st) = cell.strength.as_mut() {
             let fields = [
-                (&mut st.stress_xx_0, false),
-                (&mut st.stress_yy_0, false),
-                (&mut st.stress_xy_0, false),
-                (&mut st.eps_p_0, true),
-                (&mut st.damage_0, true),
+                (&mut st.stress_xx_0, &mut st.stress_xx_1, false),
+                (&mut st.stress_yy_0, &mut st.stress_yy_1, false),
+                (&mut st.stress_xy_0, &mut st.stress_xy_1, false),
+                (&mut st.eps_p_0, &mut st.eps_p_1, true),
+                (&mut st.damage_0, &mut st.damage_1, true),
             ];
-            for ((q, clamp), h) in fields.into_iter().zip(&a.hist) {
-                let q = &mut q[s..][..len];
-                let (h0, h1) = (&h[s..][..len], &h[s + ca..][..len]);
-                for k in 0..len {
-                    let v0 = volume[k];
-                    let inv_v = 1.0 / (v0 + vol[1][k] - vol[0][k]);
-                    let x = (v0 * q[k] + h1[k] - h0[k]) * inv_v;
-                    q[k] = if clamp { x.max(0.0) } else { x };
+            let volume = &cell.volume_0[s..][..len];
+            for ((q0, q1, clamp), h) in fields.into_iter().zip(hist.iter()) {
+                let h = [&h[s..][..len], &h[s + ca..][..len]];
+                if first {
+                    history_row(vol, h, volume, &q0[s..][..len], &mut q1[s..][..len], clamp);
+                } else {
+                    history_row_in_place(vol, h, volume, &mut q0[s..][..len], clamp);
                 }
             }
         }
-        let fm = [&a.mass[s..][..len], &a.mass[s + ca..][..len]];
-        let fe = [&a.energy[s..][..len], &a.energy[s + ca..][..len]];
-        let mass = &mut cell.mass[s..][..len];
-        let density = &mut cell.density_0[s..][..len];
-        let energy = &mut cell.energy_0[s..][..len];
-        let mut bad = false;
-        for k in 0..len {
-            let (v0, m0) = (volume[k], mass[k]);
-            let v1 = v0 + vol[1][k] - vol[0][k];
-            let m1 = m0 + fm[1][k] - fm[0][k];
-            bad |= !(v1 > 0.0 && m1 > 0.0 && v1.is_finite() && m1.is_finite());
-            let e1 = (m0 * energy[k] + fe[1][k] - fe[0][k]) / m1;
-            let inv_v = 1.0 / v1;
-            volume[k] = v1;
-            mass[k] = m1;
-            density[k] = m1 * inv_v;
-            energy[k] = e1;
-        }
+        let fm = [&fmass[s..][..len], &fmass[s + ca..][..len]];
+        let fe = [&fenergy[s..][..len], &fenergy[s + ca..][..len]];
+        let (bad, volume, mass) = if first {
+            let to = CellRow {
+                volume: &mut cell.volume_1[s..][..len],
+                mass: &mut spare_mass[s..][..len],
+                density: &mut cell.density_1[s..][..len],
+                energy: &mut cell.energy_1[s..][..len],
+            };
+            let bad = cell_row(
+                vol,
+                fm,
+                fe,
+                [
+                    &cell.volume_0[s..][..len],
+                    &cell.mass[s..][..len],
+                    &cell.energy_0[s..][..len],
+                ],
+                to,
+            );
+            (bad, &cell.volume_1[s..][..len], &spare_mass[s..][..len])
+        } else {
+            let to = CellRow {
+                volume: &mut cell.volume_0[s..][..len],
+                mass: &mut cell.mass[s..][..len],
+                density: &mut cell.density_0[s..][..len],
+                energy: &mut cell.energy_0[s..][..len],
+            };
+            let bad = cell_row_in_place(vol, fm, fe, to);
+            (bad, &cell.volume_0[s..][..len], &cell.mass[s..][..len])
+        };
         if bad && fault.is_none() {
             // The first cell of the row that failed (the row is discarded).
             fault = (0..len).find_map(|k| {
@@ -311,39 +410,276 @@ fn update_cells(ext: Extent, d: usize, a: &PatchAle, cell: &mut CellFields) -> O
     fault
 }
 
-/// The node half of a sweep: each node of the patch takes the dual mass and
-/// momentum fluxes, and accounts the kinetic energy the remap dissipates
-/// there (½ m u² before, plus the kinetic-energy fluxes, minus ½ m u² after).
+/// Where a row of the cell update goes.
+struct CellRow<'a> {
+    volume: &'a mut [f64],
+    mass: &'a mut [f64],
+    density: &'a mut [f64],
+    energy: &'a mut [f64],
+}
+
+/// A history field by volume (eq. 14) in a cell: from its volume `v0` and
+/// value `q` before, the transport volumes `dv` and history fluxes `h`
+/// through its low and high faces (clamped at zero for εp and damage).
+#[inline(always)]
+fn history_value(v0: f64, q: f64, dv: [f64; 2], h: [f64; 2], clamp: bool) -> f64 {
+    let inv_v = 1.0 / (v0 + dv[1] - dv[0]);
+    let x = (v0 * q + h[1] - h[0]) * inv_v;
+    if clamp { x.max(0.0) } else { x }
+}
+
+/// [`history_value`] on a row of cells, from `q` into `out`. The row
+/// kernels are functions of their own so that the compiler knows the
+/// output overlaps no input (vector code without run-time checks).
 #[inline(never)]
-fn update_nodes(ext: Extent, d: usize, a: &mut PatchAle, node: &mut NodeFields) {
+fn history_row(
+    vol: [&[f64]; 2],
+    h: [&[f64]; 2],
+    volume: &[f64],
+    q: &[f64],
+    out: &mut [f64],
+    clamp: bool,
+) {
+    let len = out.len();
+    let (vol0, vol1, h0, h1) = (&vol[0][..len], &vol[1][..len], &h[0][..len], &h[1][..len]);
+    let (volume, q) = (&volume[..len], &q[..len]);
+    for k in 0..len {
+        out[k] = history_value(volume[k], q[k], [vol0[k], vol1[k]], [h0[k], h1[k]], clamp);
+    }
+}
+
+/// [`history_row`] in place.
+#[inline(never)]
+fn history_row_in_place(
+    vol: [&[f64]; 2],
+    h: [&[f64]; 2],
+    volume: &[f64],
+    q: &mut [f64],
+    clamp: bool,
+) {
+    let len = q.len();
+    let (vol0, vol1, h0, h1) = (&vol[0][..len], &vol[1][..len], &h[0][..len], &h[1][..len]);
+    let volume = &volume[..len];
+    for k in 0..len {
+        q[k] = history_value(volume[k], q[k], [vol0[k], vol1[k]], [h0[k], h1[k]], clamp);
+    }
+}
+
+/// The fluxes through the low and high faces of one cell: volume, mass and
+/// energy.
+#[derive(Clone, Copy)]
+struct CellFlux {
+    dv: [f64; 2],
+    dm: [f64; 2],
+    de: [f64; 2],
+}
+
+/// Volume, mass, density and specific energy of a cell (eq. 14) from its
+/// volume, mass and specific energy before and the fluxes through its faces,
+/// and whether it keeps a positive, finite volume and mass.
+#[inline(always)]
+fn cell_value(v0: f64, m0: f64, e0: f64, f: CellFlux) -> ([f64; 4], bool) {
+    let v1 = v0 + f.dv[1] - f.dv[0];
+    let m1 = m0 + f.dm[1] - f.dm[0];
+    let ok = v1 > 0.0 && m1 > 0.0 && v1.is_finite() && m1.is_finite();
+    let e1 = (m0 * e0 + f.de[1] - f.de[0]) / m1;
+    let inv_v = 1.0 / v1;
+    ([v1, m1, m1 * inv_v, e1], ok)
+}
+
+/// The flux slices of a row of cells, cut to `len`, and the fluxes of cell
+/// `k` of them.
+struct RowFlux<'a> {
+    v: [&'a [f64]; 2],
+    m: [&'a [f64]; 2],
+    e: [&'a [f64]; 2],
+}
+
+impl<'a> RowFlux<'a> {
+    #[inline(always)]
+    fn new(vol: [&'a [f64]; 2], fm: [&'a [f64]; 2], fe: [&'a [f64]; 2], len: usize) -> Self {
+        let cut = |s: [&'a [f64]; 2]| [&s[0][..len], &s[1][..len]];
+        Self {
+            v: cut(vol),
+            m: cut(fm),
+            e: cut(fe),
+        }
+    }
+
+    #[inline(always)]
+    fn at(&self, k: usize) -> CellFlux {
+        CellFlux {
+            dv: [self.v[0][k], self.v[1][k]],
+            dm: [self.m[0][k], self.m[1][k]],
+            de: [self.e[0][k], self.e[1][k]],
+        }
+    }
+}
+
+/// [`cell_value`] on a row of cells, from their values before (`from`:
+/// volume, mass, energy) into `to`. Returns whether a cell is left without
+/// volume or mass (or with a non-finite one).
+#[inline(never)]
+fn cell_row(
+    vol: [&[f64]; 2],
+    fm: [&[f64]; 2],
+    fe: [&[f64]; 2],
+    from: [&[f64]; 3],
+    to: CellRow<'_>,
+) -> bool {
+    let len = to.volume.len();
+    let f = RowFlux::new(vol, fm, fe, len);
+    let (volume, mass, density, energy) = (
+        to.volume,
+        &mut to.mass[..len],
+        &mut to.density[..len],
+        &mut to.energy[..len],
+    );
+    let (v_in, m_in, e_in) = (&from[0][..len], &from[1][..len], &from[2][..len]);
+    let mut bad = false;
+    for k in 0..len {
+        let ([v, m, rho, e], ok) = cell_value(v_in[k], m_in[k], e_in[k], f.at(k));
+        bad |= !ok;
+        (volume[k], mass[k], density[k], energy[k]) = (v, m, rho, e);
+    }
+    bad
+}
+
+/// [`cell_row`] in place.
+#[inline(never)]
+fn cell_row_in_place(vol: [&[f64]; 2], fm: [&[f64]; 2], fe: [&[f64]; 2], to: CellRow<'_>) -> bool {
+    let len = to.volume.len();
+    let f = RowFlux::new(vol, fm, fe, len);
+    let (volume, mass, density, energy) = (
+        to.volume,
+        &mut to.mass[..len],
+        &mut to.density[..len],
+        &mut to.energy[..len],
+    );
+    let mut bad = false;
+    for k in 0..len {
+        let ([v, m, rho, e], ok) = cell_value(volume[k], mass[k], energy[k], f.at(k));
+        bad |= !ok;
+        (volume[k], mass[k], density[k], energy[k]) = (v, m, rho, e);
+    }
+    bad
+}
+
+/// The node half of a sweep: each node of the patch takes the dual mass and
+/// momentum fluxes (into `u_1`, `v_1` on the remap's first sweep, in place
+/// after it), and accounts the kinetic energy the remap dissipates there
+/// (½ m u² before, plus the kinetic-energy fluxes, minus ½ m u² after).
+#[inline(never)]
+fn update_nodes(ext: Extent, d: usize, a: &mut PatchAle, node: &mut NodeFields, first: bool) {
     let na = if d == 0 { 1 } else { ext.node_stride() };
     let len = ext.nx + 1;
+    let PatchAle {
+        nm,
+        dual,
+        mom,
+        dissipated,
+        ..
+    } = a;
     for j in 0..=ext.ny as isize {
         let n = ext.node(0, j);
-        let nm = &a.nm[n..][..len];
-        let dual = [&a.dual[n - na..][..len], &a.dual[n..][..len]];
-        let [mu, mv, mk] = &a.mom;
-        let mu = [&mu[n - na..][..len], &mu[n..][..len]];
-        let mv = [&mv[n - na..][..len], &mv[n..][..len]];
-        let mk = [&mk[n - na..][..len], &mk[n..][..len]];
-        let dissipated = &mut a.dissipated[n..][..len];
-        let u = &mut node.u_0[n..][..len];
-        let v = &mut node.v_0[n..][..len];
-        for k in 0..len {
-            let m0 = nm[k];
-            let m1 = m0 + dual[1][k] - dual[0][k];
-            let (u0, v0) = (u[k], v[k]);
-            let inv = 1.0 / m1;
-            let u1 = (m0 * u0 + mu[1][k] - mu[0][k]) * inv;
-            let v1 = (m0 * v0 + mv[1][k] - mv[0][k]) * inv;
-            let lost = 0.5 * m0 * (u0 * u0 + v0 * v0) + mk[1][k]
-                - mk[0][k]
-                - 0.5 * m1 * (u1 * u1 + v1 * v1);
-            // A node without mass (beyond the material) keeps its velocity.
-            let keep = !(m1 <= 0.0);
-            dissipated[k] += if keep { lost } else { 0.0 };
-            u[k] = if keep { u1 } else { u0 };
-            v[k] = if keep { v1 } else { v0 };
+        let [mu, mv, mk] = &*mom;
+        let fluxes = NodeFluxes {
+            nm: &nm[n..][..len],
+            dual: [&dual[n - na..][..len], &dual[n..][..len]],
+            mu: [&mu[n - na..][..len], &mu[n..][..len]],
+            mv: [&mv[n - na..][..len], &mv[n..][..len]],
+            mk: [&mk[n - na..][..len], &mk[n..][..len]],
+        };
+        let dissipated = &mut dissipated[n..][..len];
+        if first {
+            node_row(
+                &fluxes,
+                [&node.u_0[n..][..len], &node.v_0[n..][..len]],
+                dissipated,
+                &mut node.u_1[n..][..len],
+                &mut node.v_1[n..][..len],
+            );
+        } else {
+            node_row_in_place(
+                &fluxes,
+                dissipated,
+                &mut node.u_0[n..][..len],
+                &mut node.v_0[n..][..len],
+            );
         }
+    }
+}
+
+/// The dual fluxes of a row of nodes: the nodal masses at the start of the
+/// sweep, and the dual mass, momentum and kinetic-energy fluxes through the
+/// low and high dual faces.
+struct NodeFluxes<'a> {
+    nm: &'a [f64],
+    dual: [&'a [f64]; 2],
+    mu: [&'a [f64]; 2],
+    mv: [&'a [f64]; 2],
+    mk: [&'a [f64]; 2],
+}
+
+impl<'a> NodeFluxes<'a> {
+    /// The same slices cut to `len` (so the row loop has no bounds checks).
+    #[inline(always)]
+    fn cut(&self, len: usize) -> NodeFluxes<'a> {
+        let two = |s: [&'a [f64]; 2]| [&s[0][..len], &s[1][..len]];
+        NodeFluxes {
+            nm: &self.nm[..len],
+            dual: two(self.dual),
+            mu: two(self.mu),
+            mv: two(self.mv),
+            mk: two(self.mk),
+        }
+    }
+}
+
+/// The velocity of a node from its velocity before and the dual fluxes of
+/// row position `k`, with the kinetic energy dissipated added to
+/// `dissipated` (a node without mass, beyond the material, keeps its
+/// velocity).
+#[inline(always)]
+fn node_value(f: &NodeFluxes<'_>, k: usize, u0: f64, v0: f64, dissipated: &mut f64) -> (f64, f64) {
+    let m0 = f.nm[k];
+    let m1 = m0 + f.dual[1][k] - f.dual[0][k];
+    let inv = 1.0 / m1;
+    let u1 = (m0 * u0 + f.mu[1][k] - f.mu[0][k]) * inv;
+    let v1 = (m0 * v0 + f.mv[1][k] - f.mv[0][k]) * inv;
+    let lost =
+        0.5 * m0 * (u0 * u0 + v0 * v0) + f.mk[1][k] - f.mk[0][k] - 0.5 * m1 * (u1 * u1 + v1 * v1);
+    let keep = !(m1 <= 0.0);
+    *dissipated += if keep { lost } else { 0.0 };
+    if keep { (u1, v1) } else { (u0, v0) }
+}
+
+/// [`node_value`] on a row of nodes, from the velocities before (`from`)
+/// into `u`, `v`.
+#[inline(never)]
+fn node_row(
+    f: &NodeFluxes<'_>,
+    from: [&[f64]; 2],
+    dissipated: &mut [f64],
+    u: &mut [f64],
+    v: &mut [f64],
+) {
+    let len = u.len();
+    let f = f.cut(len);
+    let (v, dissipated) = (&mut v[..len], &mut dissipated[..len]);
+    let (u_in, v_in) = (&from[0][..len], &from[1][..len]);
+    for k in 0..len {
+        (u[k], v[k]) = node_value(&f, k, u_in[k], v_in[k], &mut dissipated[k]);
+    }
+}
+
+/// [`node_row`] in place.
+#[inline(never)]
+fn node_row_in_place(f: &NodeFluxes<'_>, dissipated: &mut [f64], u: &mut [f64], v: &mut [f64]) {
+    let len = u.len();
+    let f = f.cut(len);
+    let (v, dissipated) = (&mut v[..len], &mut dissipated[..len]);
+    for k in 0..len {
+        (u[k], v[k]) = node_value(&f, k, u[k], v[k], &mut dissipated[k]);
     }
 }
