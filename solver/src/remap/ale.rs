@@ -165,6 +165,9 @@ pub struct PatchAle {
     /// cell fields' `_1` arrays play this part for the other fields, see
     /// `sweep::swap_levels`).
     pub(super) spare_mass: Vec<f64>,
+    /// Limited slopes of the transported fields, row by row (density,
+    /// energy or u, v, then the five history fields).
+    pub(super) slopes: [super::sweep::SlopeRows; 7],
     /// Node positions before a remap of several passes (from its second).
     x_start: Vec<f64>,
     y_start: Vec<f64>,
@@ -242,6 +245,13 @@ fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4], euler
     // constraint and off material interfaces (walls and the axis keep their
     // normal coordinate, which the initial mesh shares).
     let mut euler = vec![false; ext.node_len()];
+    // The constraints of each constrained node (one pass over the list, not
+    // one per node).
+    let mut by_node: std::collections::HashMap<usize, Vec<&crate::mesh::patch::Constraint>> =
+        std::collections::HashMap::new();
+    for c in &p.constraints {
+        by_node.entry(c.node).or_default().push(c);
+    }
     for j in 0..=ny {
         for i in 0..=nx {
             let n = ext.node(i, j);
@@ -259,7 +269,7 @@ fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4], euler
                 .map(|&(ci, cj)| p.cell.material[ext.cell(ci, cj)])
                 .collect();
             let interface = mats.windows(2).any(|w| w[0] != w[1]);
-            let cons: Vec<_> = p.constraints.iter().filter(|c| c.node == n).collect();
+            let cons = by_node.get(&n).map_or(&[][..], Vec::as_slice);
             let wall_like = |c: &&crate::mesh::patch::Constraint| {
                 c.along == Along::Fixed && c.drive == Drive::Zero
             };
@@ -269,7 +279,7 @@ fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4], euler
             } else {
                 match faces.as_slice() {
                     [] if cons.is_empty() => Mobility::Free,
-                    [d] => match cons.as_slice() {
+                    [d] => match cons {
                         [c] if wall_like(c) && c.n[*d] == 1.0 && c.n[1 - *d] == 0.0 => {
                             if *d == 0 {
                                 Mobility::KeepX
@@ -301,6 +311,8 @@ fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4], euler
     p.ale.vol = [vec![0.0; cl], vec![0.0; cl]];
     p.ale.mass = vec![0.0; cl];
     p.ale.spare_mass = vec![0.0; cl];
+    let row = ext.node_stride().max(ext.ny + 1 + 2 * ext.ng);
+    p.ale.slopes = std::array::from_fn(|_| super::sweep::SlopeRows::new(row));
     p.ale.energy = vec![0.0; cl];
     p.ale.hist = std::array::from_fn(|_| vec![0.0; cl]);
     p.ale.nm = vec![0.0; nl];

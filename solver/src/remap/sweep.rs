@@ -31,38 +31,111 @@ fn lesser(x: f64, y: f64) -> f64 {
     if x < y { x } else { y }
 }
 
-/// A field seen from a row of faces (or dual faces) `len` long: the values
-/// two and one strides below the face's high side, at it and one above
-/// (the stencil of the limited face value from either side).
+/// A field seen from a row of faces (or dual faces) `len` long: its values
+/// on the low and high sides of each face.
 #[derive(Clone, Copy)]
-struct Shifted<'a> {
-    m2: &'a [f64],
-    m1: &'a [f64],
-    c: &'a [f64],
-    p1: &'a [f64],
+struct Sides<'a> {
+    lo: &'a [f64],
+    hi: &'a [f64],
 }
 
-impl<'a> Shifted<'a> {
-    /// The views of `q` for the faces whose high sides are `start..start + len`.
+impl<'a> Sides<'a> {
+    /// The views of `q` for the faces whose high sides are `start..start + len`
+    /// and low sides `s` below.
     #[inline(always)]
     fn new(q: &'a [f64], start: usize, len: usize, s: usize) -> Self {
         Self {
-            m2: &q[start - 2 * s..][..len],
-            m1: &q[start - s..][..len],
-            c: &q[start..][..len],
-            p1: &q[start + s..][..len],
+            lo: &q[start - s..][..len],
+            hi: &q[start..][..len],
         }
     }
 
-    /// The face value of face `k`: from the high side (`hi`) or the low one,
-    /// the donor's value plus `half` its limited slope (`half` is ∓½ of the
-    /// unswept fraction of the donor, see [`upwind`]).
+    /// The same views cut to `len` (so a row loop has no bounds checks).
     #[inline(always)]
-    fn face(&self, k: usize, hi: bool, half: f64) -> f64 {
-        let (a, b, c, d) = (self.m2[k], self.m1[k], self.c[k], self.p1[k]);
-        let from_hi = c + half * monotonized_central(c - b, d - c);
-        let from_lo = b + half * monotonized_central(b - a, c - b);
-        if hi { from_hi } else { from_lo }
+    fn cut(self, len: usize) -> Self {
+        Self {
+            lo: &self.lo[..len],
+            hi: &self.hi[..len],
+        }
+    }
+
+    /// The face value of face `k` with the limited slopes `slope` of the
+    /// two sides: from the high side (`hi`) or the low one, the donor's value
+    /// plus `half` its slope (`half` is ∓½ of the unswept fraction of the
+    /// donor, see [`upwind`]).
+    #[inline(always)]
+    fn face(&self, slope: &Sides<'_>, k: usize, hi: bool, half: f64) -> f64 {
+        let from_hi = self.hi[k] + half * slope.hi[k];
+        let from_lo = self.lo[k] + half * slope.lo[k];
+        // A select, not a branch (a branch keeps the row loop scalar).
+        std::hint::select_unpredictable(hi, from_hi, from_lo)
+    }
+}
+
+/// The limited slopes of a field on both sides of a row of faces, kept
+/// from row to row: each cell's (node's) slope is computed once, not once
+/// for each of its two faces (scratch of a patch, [`SlopeRows::new`] long).
+#[derive(Clone, Debug, Default)]
+pub(super) struct SlopeRows {
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+}
+
+impl SlopeRows {
+    /// Storage for rows of up to `n` faces.
+    pub(super) fn new(n: usize) -> Self {
+        Self {
+            lo: vec![0.0; n + 1],
+            hi: vec![0.0; n + 1],
+        }
+    }
+
+    /// The slopes of `q` on the sides of the faces whose high sides are
+    /// `start..start + len`, low sides `s` below. Along a row (`s` = 1) both
+    /// sides come from one pass over `len + 1` cells; across rows the high
+    /// side of the previous row of faces, when it was the one just below
+    /// (`follows`), is this row's low side.
+    #[inline(always)]
+    fn update(
+        &mut self,
+        q: &[f64],
+        start: usize,
+        len: usize,
+        s: usize,
+        follows: bool,
+    ) -> Sides<'_> {
+        if s == 1 {
+            slopes(q, start - 1, 1, &mut self.hi[..len + 1]);
+            return Sides {
+                lo: &self.hi[..len],
+                hi: &self.hi[1..len + 1],
+            };
+        }
+        if follows {
+            std::mem::swap(&mut self.lo, &mut self.hi);
+        } else {
+            slopes(q, start - s, s, &mut self.lo[..len]);
+        }
+        slopes(q, start, s, &mut self.hi[..len]);
+        Sides {
+            lo: &self.lo[..len],
+            hi: &self.hi[..len],
+        }
+    }
+}
+
+/// van Leer's monotonized central slope of `q` at `first + k` along stride
+/// `s`, for each k of `out`.
+#[inline(never)]
+fn slopes(q: &[f64], first: usize, s: usize, out: &mut [f64]) {
+    let len = out.len();
+    let (m, c, p) = (
+        &q[first - s..][..len],
+        &q[first..][..len],
+        &q[first + s..][..len],
+    );
+    for k in 0..len {
+        out[k] = monotonized_central(c[k] - m[k], p[k] - c[k]);
     }
 }
 
@@ -73,7 +146,7 @@ impl<'a> Shifted<'a> {
 #[inline(always)]
 fn upwind(flux: f64, basis_hi: f64, basis_lo: f64) -> (bool, f64) {
     let hi = flux > 0.0;
-    let b = if hi { basis_hi } else { basis_lo };
+    let b = std::hint::select_unpredictable(hi, basis_hi, basis_lo);
     // As `min(1)`, NaN included: a NaN ratio gives 1.
     let ratio = lesser(flux.abs() / b, 1.0);
     let frac = if b > 0.0 { ratio } else { 1.0 };
@@ -202,25 +275,33 @@ fn face_fluxes(ext: Extent, r: Ranges, a: &mut PatchAle, cell: &mut CellFields) 
     let ca = if r.d == 0 { 1 } else { ext.cell_stride() };
     let ([i0, i1], [j0, j1]) = r.rows(-1, 1, -1, 0);
     let len = (i1 - i0 + 1) as usize;
+    let PatchAle {
+        vol,
+        mass: fm,
+        energy: fe,
+        hist,
+        slopes,
+        ..
+    } = a;
+    let [s_rho, s_e, s_hist @ ..] = slopes;
     for j in j0..=j1 {
         let s = ext.cell(i0, j);
-        let vol = &a.vol[r.d][s..][..len];
-        let volume = Shifted::new(&cell.volume_0, s, len, ca);
-        let density = Shifted::new(&cell.density_0, s, len, ca);
-        let mass = Shifted::new(&cell.mass, s, len, ca);
-        let energy = Shifted::new(&cell.energy_0, s, len, ca);
-        let fm = &mut a.mass[s..][..len];
-        let fe = &mut a.energy[s..][..len];
-        for k in 0..len {
-            let f = vol[k];
-            let (hi, half) = upwind(f, volume.c[k], volume.m1[k]);
-            let m = f * density.face(k, hi, half);
-            let (hi_m, half_m) = upwind(m, mass.c[k], mass.m1[k]);
-            let e = m * energy.face(k, hi_m, half_m);
-            let moved = f != 0.0;
-            fm[k] = if moved { m } else { 0.0 };
-            fe[k] = if moved { e } else { 0.0 };
-        }
+        let follows = j > j0;
+        let vol = &vol[r.d][s..][..len];
+        let volume = Sides::new(&cell.volume_0, s, len, ca);
+        let density = Sides::new(&cell.density_0, s, len, ca);
+        let mass = Sides::new(&cell.mass, s, len, ca);
+        let energy = Sides::new(&cell.energy_0, s, len, ca);
+        let slope_rho = s_rho.update(&cell.density_0, s, len, ca, follows);
+        let slope_e = s_e.update(&cell.energy_0, s, len, ca, follows);
+        mass_energy_row(
+            vol,
+            [volume, mass],
+            [density, slope_rho],
+            [energy, slope_e],
+            &mut fm[s..][..len],
+            &mut fe[s..][..len],
+        );
         let Some(st) = cell.strength.as_ref() else {
             continue;
         };
@@ -231,16 +312,59 @@ fn face_fluxes(ext: Extent, r: Ranges, a: &mut PatchAle, cell: &mut CellFields) 
             &st.eps_p_0,
             &st.damage_0,
         ];
-        for (q, out) in fields.into_iter().zip(a.hist.iter_mut()) {
-            let q = Shifted::new(q, s, len, ca);
-            let out = &mut out[s..][..len];
-            for k in 0..len {
-                let f = vol[k];
-                let (hi, half) = upwind(f, volume.c[k], volume.m1[k]);
-                let h = f * q.face(k, hi, half);
-                out[k] = if f != 0.0 { h } else { 0.0 };
-            }
+        for ((q, out), sl) in fields
+            .into_iter()
+            .zip(hist.iter_mut())
+            .zip(s_hist.iter_mut())
+        {
+            let slope = sl.update(q, s, len, ca, follows);
+            let q = Sides::new(q, s, len, ca);
+            history_flux_row(vol, volume, [q, slope], &mut out[s..][..len]);
         }
+    }
+}
+
+/// The mass and energy fluxes of a row of faces from their transport
+/// volumes `vol`, the volumes and masses on their sides (`basis`), and the
+/// density and specific energy with their slopes. The row kernels take
+/// their outputs as arguments of their own, so that the compiler knows
+/// that nothing else writes there (vector code without run-time checks).
+#[inline(never)]
+fn mass_energy_row(
+    vol: &[f64],
+    basis: [Sides<'_>; 2],
+    density: [Sides<'_>; 2],
+    energy: [Sides<'_>; 2],
+    fm: &mut [f64],
+    fe: &mut [f64],
+) {
+    let len = fm.len();
+    let (vol, fe) = (&vol[..len], &mut fe[..len]);
+    let [volume, mass] = basis.map(|b| b.cut(len));
+    let (density, energy) = (density.map(|q| q.cut(len)), energy.map(|q| q.cut(len)));
+    for k in 0..len {
+        let f = vol[k];
+        let (hi, half) = upwind(f, volume.hi[k], volume.lo[k]);
+        let m = f * density[0].face(&density[1], k, hi, half);
+        let (hi_m, half_m) = upwind(m, mass.hi[k], mass.lo[k]);
+        let e = m * energy[0].face(&energy[1], k, hi_m, half_m);
+        let moved = f != 0.0;
+        fm[k] = if moved { m } else { 0.0 };
+        fe[k] = if moved { e } else { 0.0 };
+    }
+}
+
+/// The flux of a history field (by volume) through a row of faces, from
+/// the field and its slopes (`q`).
+#[inline(never)]
+fn history_flux_row(vol: &[f64], volume: Sides<'_>, q: [Sides<'_>; 2], out: &mut [f64]) {
+    let len = out.len();
+    let (vol, volume, q) = (&vol[..len], volume.cut(len), q.map(|q| q.cut(len)));
+    for k in 0..len {
+        let f = vol[k];
+        let (hi, half) = upwind(f, volume.hi[k], volume.lo[k]);
+        let h = f * q[0].face(&q[1], k, hi, half);
+        out[k] = if f != 0.0 { h } else { 0.0 };
     }
 }
 
@@ -279,35 +403,74 @@ fn dual_fluxes(ext: Extent, r: Ranges, a: &mut PatchAle, node: &NodeFields) {
     let na = if r.d == 0 { 1 } else { ext.node_stride() };
     let ([i0, i1], [j0, j1]) = r.rows(-1, 0, 0, 0);
     let len = (i1 - i0 + 1) as usize;
+    let PatchAle {
+        mass: face_mass,
+        nm,
+        dual,
+        mom,
+        slopes,
+        ..
+    } = a;
+    let [s_u, s_v, ..] = slopes;
     for j in j0..=j1 {
         let (n0, c0) = (ext.node(i0, j), ext.cell(i0, j));
-        let fm = [c0 - ct, c0, c0 + ca - ct, c0 + ca].map(|c| &a.mass[c..][..len]);
-        let nm = Shifted::new(&a.nm, n0 + na, len, na);
+        let follows = j > j0;
+        let fm = [c0 - ct, c0, c0 + ca - ct, c0 + ca].map(|c| &face_mass[c..][..len]);
+        let nm = Sides::new(nm, n0 + na, len, na);
         let (u, v) = (
-            Shifted::new(&node.u_0, n0 + na, len, na),
-            Shifted::new(&node.v_0, n0 + na, len, na),
+            Sides::new(&node.u_0, n0 + na, len, na),
+            Sides::new(&node.v_0, n0 + na, len, na),
         );
-        let dual = &mut a.dual[n0..][..len];
-        let [mu, mv, mk] = &mut a.mom;
-        let (mu, mv, mk) = (
+        let slope_u = s_u.update(&node.u_0, n0 + na, len, na, follows);
+        let slope_v = s_v.update(&node.v_0, n0 + na, len, na, follows);
+        let [mu, mv, mk] = mom;
+        dual_row(
+            fm,
+            nm,
+            [u, slope_u],
+            [v, slope_v],
+            &mut dual[n0..][..len],
             &mut mu[n0..][..len],
             &mut mv[n0..][..len],
             &mut mk[n0..][..len],
         );
-        for k in 0..len {
-            let g = 0.25 * (fm[0][k] + fm[1][k] + fm[2][k] + fm[3][k]);
-            dual[k] = g;
-            let (hi, half) = upwind(g, nm.c[k], nm.m1[k]);
-            let (uf, vf) = (u.face(k, hi, half), v.face(k, hi, half));
-            let moved = g != 0.0;
-            mu[k] = if moved { g * uf } else { 0.0 };
-            mv[k] = if moved { g * vf } else { 0.0 };
-            mk[k] = if moved {
-                g * 0.5 * (uf * uf + vf * vf)
-            } else {
-                0.0
-            };
-        }
+    }
+}
+
+/// The dual mass fluxes of a row of dual faces (the mean of the four
+/// cell-face mass fluxes `fm` around each) and the momentum and kinetic
+/// energy they carry, from the nodal masses `nm` on their sides and the
+/// velocities with their slopes (into `dual` and the momentum and kinetic
+/// energy fluxes `mu`, `mv`, `mk`).
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn dual_row(
+    fm: [&[f64]; 4],
+    nm: Sides<'_>,
+    u: [Sides<'_>; 2],
+    v: [Sides<'_>; 2],
+    dual: &mut [f64],
+    mu: &mut [f64],
+    mv: &mut [f64],
+    mk: &mut [f64],
+) {
+    let len = dual.len();
+    let (mu, mv, mk) = (&mut mu[..len], &mut mv[..len], &mut mk[..len]);
+    let fm = fm.map(|f| &f[..len]);
+    let (nm, u, v) = (nm.cut(len), u.map(|q| q.cut(len)), v.map(|q| q.cut(len)));
+    for k in 0..len {
+        let g = 0.25 * (fm[0][k] + fm[1][k] + fm[2][k] + fm[3][k]);
+        dual[k] = g;
+        let (hi, half) = upwind(g, nm.hi[k], nm.lo[k]);
+        let (uf, vf) = (u[0].face(&u[1], k, hi, half), v[0].face(&v[1], k, hi, half));
+        let moved = g != 0.0;
+        mu[k] = if moved { g * uf } else { 0.0 };
+        mv[k] = if moved { g * vf } else { 0.0 };
+        mk[k] = if moved {
+            g * 0.5 * (uf * uf + vf * vf)
+        } else {
+            0.0
+        };
     }
 }
 
