@@ -221,12 +221,47 @@ impl<'a> EdgeRow<'a> {
         let (dy, s) = s.split_at_mut(len);
         (Self { g, gu, dx, dy }, s)
     }
-    #[inline(always)]
-    fn set(&mut self, k: usize, e: EdgeJump) {
-        self.g[k] = e.g;
-        self.gu[k] = e.gu;
-        self.dx[k] = e.dx;
-        self.dy[k] = e.dy;
+    /// Its first `len` entries, to be written.
+    fn first(&mut self, len: usize) -> [&mut [f64]; 4] {
+        [
+            &mut self.g[..len],
+            &mut self.gu[..len],
+            &mut self.dx[..len],
+            &mut self.dy[..len],
+        ]
+    }
+}
+
+/// The limited jumps ([`EdgeJump::new`]) of a row of edges into `out`
+/// (g, gu, dx, dy): edge k from node k of each of `nodes` = [a, b, l, r],
+/// each as (x, y, u, v) slices.
+#[inline(always)]
+fn edge_row(nodes: [[&[f64]; 4]; 4], out: [&mut [f64]; 4]) {
+    let [g, gu, dx, dy] = out;
+    edge_row_into(nodes, g, gu, dx, dy);
+}
+
+/// [`edge_row`] with each output its own argument: a function of its own,
+/// so that the compiler knows the outputs overlap no input (vector code
+/// without run-time checks).
+#[inline(never)]
+fn edge_row_into(
+    nodes: [[&[f64]; 4]; 4],
+    g: &mut [f64],
+    gu: &mut [f64],
+    dx: &mut [f64],
+    dy: &mut [f64],
+) {
+    let len = g.len();
+    let (gu, dx, dy) = (&mut gu[..len], &mut dx[..len], &mut dy[..len]);
+    let [a, b, l, r] = nodes.map(|q| q.map(|f| &f[..len]));
+    let at = |q: &[&[f64]; 4], k: usize| [q[0][k], q[1][k], q[2][k], q[3][k]];
+    for k in 0..len {
+        let e = EdgeJump::new(&at(&a, k), &at(&b, k), &at(&l, k), &at(&r, k));
+        g[k] = e.g;
+        gu[k] = e.gu;
+        dx[k] = e.dx;
+        dy[k] = e.dy;
     }
 }
 
@@ -343,30 +378,26 @@ fn forces_n_rows<const RZ: bool, const HG: bool, const DEV: bool>(
         let us = node_rows(inp.u, ext, active.i0 - 1, j - 1, n + 3);
         let vs = node_rows(inp.v, ext, active.i0 - 1, j - 1, n + 3);
         let nv = |r: usize, k: usize| [xs[r][k], ys[r][k], us[r][k], vs[r][k]];
+        // Node row r from index k on (x, y, u, v).
+        let from = |r: usize, k: usize| [&xs[r][k..], &ys[r][k..], &us[r][k..], &vs[r][k..]];
         // Horizontal edges of node row r + 1 ... (bottom of this cell row from
         // the previous row's top), and the vertical edges between rows 1 and 2.
         if j == active.j0 {
-            for k in 0..n {
-                bottom.set(
-                    k,
-                    EdgeJump::new(&nv(1, k + 1), &nv(1, k + 2), &nv(1, k), &nv(1, k + 3)),
-                );
-            }
+            edge_row(
+                [from(1, 1), from(1, 2), from(1, 0), from(1, 3)],
+                bottom.first(n),
+            );
         } else {
             std::mem::swap(&mut bottom, &mut top);
         }
-        for k in 0..n {
-            top.set(
-                k,
-                EdgeJump::new(&nv(2, k + 1), &nv(2, k + 2), &nv(2, k), &nv(2, k + 3)),
-            );
-        }
-        for k in 0..=n {
-            vert.set(
-                k,
-                EdgeJump::new(&nv(1, k + 1), &nv(2, k + 1), &nv(0, k + 1), &nv(3, k + 1)),
-            );
-        }
+        edge_row(
+            [from(2, 1), from(2, 2), from(2, 0), from(2, 3)],
+            top.first(n),
+        );
+        edge_row(
+            [from(1, 1), from(2, 1), from(0, 1), from(3, 1)],
+            vert.first(n + 1),
+        );
         let (eb, et, ev) = (
             EdgeView::of(&bottom, n),
             EdgeView::of(&top, n),
