@@ -581,6 +581,20 @@ struct CellRow<'a> {
     energy: &'a mut [f64],
 }
 
+impl<'a> CellRow<'a> {
+    /// Volume, mass, density and energy cut to `len` (no bounds checks in
+    /// the row loop).
+    #[inline(always)]
+    fn cut(self, len: usize) -> [&'a mut [f64]; 4] {
+        [
+            &mut self.volume[..len],
+            &mut self.mass[..len],
+            &mut self.density[..len],
+            &mut self.energy[..len],
+        ]
+    }
+}
+
 /// A history field by volume (eq. 14) in a cell: from its volume `v0` and
 /// value `q` before, the transport volumes `dv` and history fluxes `h`
 /// through its low and high faces (clamped at zero for εp and damage).
@@ -692,12 +706,7 @@ fn cell_row(
 ) -> bool {
     let len = to.volume.len();
     let f = RowFlux::new(vol, fm, fe, len);
-    let (volume, mass, density, energy) = (
-        to.volume,
-        &mut to.mass[..len],
-        &mut to.density[..len],
-        &mut to.energy[..len],
-    );
+    let [volume, mass, density, energy] = to.cut(len);
     let (v_in, m_in, e_in) = (&from[0][..len], &from[1][..len], &from[2][..len]);
     let mut bad = false;
     for k in 0..len {
@@ -713,12 +722,7 @@ fn cell_row(
 fn cell_row_in_place(vol: [&[f64]; 2], fm: [&[f64]; 2], fe: [&[f64]; 2], to: CellRow<'_>) -> bool {
     let len = to.volume.len();
     let f = RowFlux::new(vol, fm, fe, len);
-    let (volume, mass, density, energy) = (
-        to.volume,
-        &mut to.mass[..len],
-        &mut to.density[..len],
-        &mut to.energy[..len],
-    );
+    let [volume, mass, density, energy] = to.cut(len);
     let mut bad = false;
     for k in 0..len {
         let ([v, m, rho, e], ok) = cell_value(volume[k], mass[k], energy[k], f.at(k));
