@@ -311,7 +311,8 @@ fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4], euler
     p.ale.vol = [vec![0.0; cl], vec![0.0; cl]];
     p.ale.mass = vec![0.0; cl];
     p.ale.spare_mass = vec![0.0; cl];
-    let row = ext.node_stride().max(ext.ny + 1 + 2 * ext.ng);
+    // Rows of faces and dual faces run along i in both sweeps.
+    let row = ext.node_stride();
     p.ale.slopes = std::array::from_fn(|_| super::sweep::SlopeRows::new(row));
     p.ale.energy = vec![0.0; cl];
     p.ale.hist = std::array::from_fn(|_| vec![0.0; cl]);
@@ -1246,7 +1247,7 @@ fn finish_run<E: Eos>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::Simulation;
+    use crate::{Simulation, SolverError};
 
     /// An elastic-plastic block in uniform motion with a uniform deviator, on
     /// 3 x 2 patches, free faces all round.
@@ -1585,10 +1586,23 @@ iterations = 3
             let Err(e) = sim.remap_now() else {
                 panic!("{mode} {field} (gas: {fluid}): the remap must fail");
             };
-            let text = e.to_string();
+            // The error names the poisoned field and its patch, at or next to
+            // the poisoned cell (what it spilled into moves at most one cell
+            // per sweep and pass).
+            let SolverError::Remap(inner) = &e else {
+                panic!("{mode} {field}: not a remap error: {e}");
+            };
+            let SolverError::NonFinite {
+                loc, field: bad, ..
+            } = inner.as_ref()
+            else {
+                panic!("{mode} {field}: not a non-finite field: {e}");
+            };
+            let g = sim.hierarchy.levels[0].patches[0].global(3, 2);
+            let far = (0..2).map(|d| (loc.cell[d] - g[d]).abs()).max();
             assert!(
-                text.contains("patch 0") || text.contains("cell"),
-                "{mode} {field}: the error names the place: {text}"
+                *bad == field && loc.level == 0 && loc.patch == 0 && far <= Some(3),
+                "{mode} {field}: the error names the place: {e}"
             );
             assert!(
                 sim.run_state() == before,
