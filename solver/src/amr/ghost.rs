@@ -15,6 +15,7 @@
 use crate::mesh::fields::{CellField, NodeField};
 use crate::mesh::ibox::{Domain, IBox};
 use crate::mesh::patch::Patch;
+use rayon::prelude::*;
 
 /// One copy from a source patch to a destination patch.
 #[derive(Clone, Debug, PartialEq)]
@@ -37,6 +38,10 @@ pub struct GhostPlan {
     pub cells: Vec<CopyOp>,
     /// Node copies.
     pub nodes: Vec<CopyOp>,
+    /// For each destination patch, the indices of its cell copies in `cells`.
+    pub cells_into: Vec<Vec<usize>>,
+    /// For each destination patch, the indices of its node copies in `nodes`.
+    pub nodes_into: Vec<Vec<usize>>,
 }
 
 impl GhostPlan {
@@ -44,7 +49,11 @@ impl GhostPlan {
     /// ghost layers.
     pub fn build(boxes: &[IBox<2>], domain: &Domain<2>, ng: i64) -> Self {
         let shifts = domain.periodic_shifts();
-        let mut plan = GhostPlan::default();
+        let mut plan = GhostPlan {
+            cells_into: vec![Vec::new(); boxes.len()],
+            nodes_into: vec![Vec::new(); boxes.len()],
+            ..GhostPlan::default()
+        };
         for (dst, db) in boxes.iter().enumerate() {
             let grown = db.grow(ng);
             let grown_nodes = db.nodes().grow(ng);
@@ -57,6 +66,7 @@ impl GhostPlan {
                     if let Some(common) = grown.intersect(&shifted) {
                         let parts = common.difference(db);
                         if !parts.is_empty() {
+                            plan.cells_into[dst].push(plan.cells.len());
                             plan.cells.push(CopyOp {
                                 src,
                                 dst,
@@ -68,6 +78,7 @@ impl GhostPlan {
                     if let Some(common) = grown_nodes.intersect(&shifted.nodes()) {
                         let parts = common.difference(&db.nodes());
                         if !parts.is_empty() {
+                            plan.nodes_into[dst].push(plan.nodes.len());
                             plan.nodes.push(CopyOp {
                                 src,
                                 dst,
@@ -138,6 +149,162 @@ impl Slot {
     }
 }
 
+/// Message buffers of the same-level exchange: for each copy of the plan, the
+/// values it moves (slot after slot, box after box, row after row), and which
+/// slots its source had. Kept between exchanges so that a step does not
+/// allocate once they have grown.
+#[derive(Clone, Debug, Default)]
+pub struct ExchangeBuffers {
+    cells: Vec<Message>,
+    nodes: Vec<Message>,
+}
+
+/// The packed values of one copy.
+#[derive(Clone, Debug, Default)]
+struct Message {
+    values: Vec<f64>,
+    /// Bit s is set when slot s of the exchange was packed.
+    packed: u64,
+}
+
+/// Copy a run of a row. Ghost strips across a vertical patch edge are one to
+/// three values long per row, where a call to `memcpy` costs more than the
+/// copy: those lengths are copied as fixed-size arrays.
+#[inline(always)]
+fn copy_run(dst: &mut [f64], src: &[f64]) {
+    match src.len() {
+        1 => dst[0] = src[0],
+        2 => dst[..2].copy_from_slice(&src[..2]),
+        3 => dst[..3].copy_from_slice(&src[..3]),
+        4 => dst[..4].copy_from_slice(&src[..4]),
+        _ => dst.copy_from_slice(src),
+    }
+}
+
+/// Storage index of level index (i, j) in a patch with extent `ext` and
+/// interior origin `lo`; rows are contiguous in i.
+#[inline(always)]
+fn storage(ext: crate::mesh::patch::Extent, lo: [i64; 2], node: bool, i: i64, j: i64) -> usize {
+    let (li, lj) = ((i - lo[0]) as isize, (j - lo[1]) as isize);
+    if node {
+        ext.node(li, lj)
+    } else {
+        ext.cell(li, lj)
+    }
+}
+
+/// Values one copy moves per slot.
+fn op_len(op: &CopyOp) -> usize {
+    op.boxes.iter().map(|b| b.num_cells() as usize).sum()
+}
+
+/// Pack the values `op` moves out of its source patch, slot after slot.
+fn pack(patches: &[Patch], op: &CopyOp, node: bool, slots: &[Slot], msg: &mut Message) {
+    let sp = &patches[op.src];
+    let (ext, lo) = (sp.ext, sp.cells.lo);
+    let [sx, sy] = op.shift;
+    let len = op_len(op);
+    msg.packed = 0;
+    let present = slots
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s.is_node() == node && s.get(sp).is_some());
+    let n = present.clone().count();
+    msg.values.resize(n * len, 0.0);
+    let mut at = 0;
+    for (k, slot) in present {
+        let Some(src) = slot.get(sp) else { continue };
+        msg.packed |= 1 << k;
+        for b in &op.boxes {
+            let w = b.len(0) as usize;
+            for j in b.lo[1]..=b.hi[1] {
+                let s = storage(ext, lo, node, b.lo[0] - sx, j - sy);
+                copy_run(&mut msg.values[at..at + w], &src[s..s + w]);
+                at += w;
+            }
+        }
+    }
+}
+
+/// Unpack a message of `op` into its destination patch `dp`.
+fn unpack(dp: &mut Patch, op: &CopyOp, node: bool, slots: &[Slot], msg: &Message) {
+    let (ext, lo) = (dp.ext, dp.cells.lo);
+    let mut at = 0;
+    for (k, slot) in slots.iter().enumerate() {
+        if slot.is_node() != node || msg.packed & (1 << k) == 0 {
+            continue;
+        }
+        let Some(dst) = slot.get_mut(dp) else {
+            at += op_len(op);
+            continue;
+        };
+        for b in &op.boxes {
+            let w = b.len(0) as usize;
+            for j in b.lo[1]..=b.hi[1] {
+                let d = storage(ext, lo, node, b.lo[0], j);
+                copy_run(&mut dst[d..d + w], &msg.values[at..at + w]);
+                at += w;
+            }
+        }
+    }
+}
+
+/// Apply the same-level copies of `plan` to each slot (at most 64 slots).
+///
+/// The shape of a distributed exchange: every copy packs its values into its
+/// message in parallel (sources are only read), then every destination patch
+/// unpacks its messages in parallel, in plan order. Copies read patch
+/// interiors and write ghosts, so the result does not depend on the order of
+/// the copies or on the thread count. On one thread the copies go straight
+/// across instead (the same values). Allocates only while the buffers grow.
+pub fn exchange(
+    patches: &mut [Patch],
+    plan: &GhostPlan,
+    bufs: &mut ExchangeBuffers,
+    slots: &[Slot],
+) {
+    debug_assert!(slots.len() <= 64);
+    if rayon::current_num_threads() == 1 {
+        // One thread gains nothing from messages: copy straight across.
+        direct(patches, plan, slots);
+        return;
+    }
+    let (has_cells, has_nodes) = (
+        slots.iter().any(|s| !s.is_node()),
+        slots.iter().any(|s| s.is_node()),
+    );
+    bufs.cells.resize_with(plan.cells.len(), Message::default);
+    bufs.nodes.resize_with(plan.nodes.len(), Message::default);
+    {
+        let shared: &[Patch] = patches;
+        if has_cells {
+            bufs.cells
+                .par_iter_mut()
+                .zip(&plan.cells)
+                .for_each(|(msg, op)| pack(shared, op, false, slots, msg));
+        }
+        if has_nodes {
+            bufs.nodes
+                .par_iter_mut()
+                .zip(&plan.nodes)
+                .for_each(|(msg, op)| pack(shared, op, true, slots, msg));
+        }
+    }
+    let bufs = &*bufs;
+    patches.par_iter_mut().enumerate().for_each(|(d, dp)| {
+        if has_cells {
+            for &k in &plan.cells_into[d] {
+                unpack(dp, &plan.cells[k], false, slots, &bufs.cells[k]);
+            }
+        }
+        if has_nodes {
+            for &k in &plan.nodes_into[d] {
+                unpack(dp, &plan.nodes[k], true, slots, &bufs.nodes[k]);
+            }
+        }
+    });
+}
+
 /// Two distinct patches, one shared and one mutable.
 fn pair(patches: &mut [Patch], src: usize, dst: usize) -> (&Patch, &mut Patch) {
     debug_assert_ne!(src, dst);
@@ -150,20 +317,12 @@ fn pair(patches: &mut [Patch], src: usize, dst: usize) -> (&Patch, &mut Patch) {
     }
 }
 
-/// Apply the same-level copies of `plan` to each slot. Does not allocate.
-pub fn exchange(patches: &mut [Patch], plan: &GhostPlan, slots: &[Slot]) {
+/// [`exchange`] on one thread: each copy straight from source to destination,
+/// slot after slot, copy after copy in plan order.
+fn direct(patches: &mut [Patch], plan: &GhostPlan, slots: &[Slot]) {
     for &slot in slots {
         let node = slot.is_node();
         let ops = if node { &plan.nodes } else { &plan.cells };
-        // Storage index of level index (i, j) in a patch; rows are contiguous in i.
-        let at = |p_ext: crate::mesh::patch::Extent, lo: [i64; 2], i: i64, j: i64| {
-            let (li, lj) = ((i - lo[0]) as isize, (j - lo[1]) as isize);
-            if node {
-                p_ext.node(li, lj)
-            } else {
-                p_ext.cell(li, lj)
-            }
-        };
         for op in ops {
             let [sx, sy] = op.shift;
             if op.src == op.dst {
@@ -171,11 +330,11 @@ pub fn exchange(patches: &mut [Patch], plan: &GhostPlan, slots: &[Slot]) {
                 let (ext, lo) = (p.ext, p.cells.lo);
                 let Some(arr) = slot.get_mut(p) else { continue };
                 for b in &op.boxes {
-                    let len = b.len(0) as usize;
+                    let w = b.len(0) as usize;
                     for j in b.lo[1]..=b.hi[1] {
-                        let d = at(ext, lo, b.lo[0], j);
-                        let s = at(ext, lo, b.lo[0] - sx, j - sy);
-                        arr.copy_within(s..s + len, d);
+                        let d = storage(ext, lo, node, b.lo[0], j);
+                        let s = storage(ext, lo, node, b.lo[0] - sx, j - sy);
+                        arr.copy_within(s..s + w, d);
                     }
                 }
             } else {
@@ -186,11 +345,11 @@ pub fn exchange(patches: &mut [Patch], plan: &GhostPlan, slots: &[Slot]) {
                     continue;
                 };
                 for b in &op.boxes {
-                    let len = b.len(0) as usize;
+                    let w = b.len(0) as usize;
                     for j in b.lo[1]..=b.hi[1] {
-                        let d = at(dext, dlo, b.lo[0], j);
-                        let s = at(sext, slo, b.lo[0] - sx, j - sy);
-                        dst[d..d + len].copy_from_slice(&src[s..s + len]);
+                        let d = storage(dext, dlo, node, b.lo[0], j);
+                        let s = storage(sext, slo, node, b.lo[0] - sx, j - sy);
+                        copy_run(&mut dst[d..d + w], &src[s..s + w]);
                     }
                 }
             }
@@ -439,9 +598,11 @@ mod tests {
         let boxes = dom.cells.chop([3, 4]);
         let plan = GhostPlan::build(&boxes, &dom, 2);
         let mut patches = patches_with_global_index(&boxes);
+        let mut bufs = ExchangeBuffers::default();
         exchange(
             &mut patches,
             &plan,
+            &mut bufs,
             &[Slot::Cell(CellField::Energy), Slot::Node(NodeField::X)],
         );
         for p in &patches {
@@ -460,6 +621,65 @@ mod tests {
                         p.cells,
                         g
                     );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn exchange_is_the_same_on_any_thread_count_and_skips_absent_slots() {
+        // Uneven patches (ghost strips of one, two and many values per row),
+        // and one patch copying onto itself across the period; periodic in y,
+        // a slot no patch has (strength) among present ones.
+        let dom = domain(11, 7, [false, true]);
+        for boxes in [dom.cells.chop([4, 3]), vec![dom.cells]] {
+            check_exchange(&dom, &boxes);
+        }
+    }
+
+    fn check_exchange(dom: &Domain<2>, boxes: &[IBox<2>]) {
+        let plan = GhostPlan::build(boxes, dom, 2);
+        let slots = [
+            Slot::Cell(CellField::Energy),
+            Slot::StressXx1,
+            Slot::Node(NodeField::X),
+            Slot::Node(NodeField::Y),
+        ];
+        let run = |threads: usize| {
+            let mut patches = patches_with_global_index(boxes);
+            let mut bufs = ExchangeBuffers::default();
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("thread pool")
+                .install(|| {
+                    // Twice through the same buffers: the second exchange
+                    // reuses what the first grew.
+                    exchange(&mut patches, &plan, &mut bufs, &slots);
+                    exchange(&mut patches, &plan, &mut bufs, &slots);
+                });
+            patches
+                .iter()
+                .map(|p| {
+                    (
+                        p.cell.energy_0.clone(),
+                        p.node.x_0.clone(),
+                        p.node.y_0.clone(),
+                    )
+                })
+                .collect::<Vec<_>>()
+        };
+        let one = run(1);
+        assert_eq!(one, run(3));
+        // And it is the copy: every ghost node inside the domain holds its
+        // global index.
+        for (p, (_, x, _)) in patches_with_global_index(boxes).iter().zip(&one) {
+            for j in -2..=p.ext.ny as isize + 2 {
+                for i in -2..=p.ext.nx as isize + 2 {
+                    let g = p.global(i, j);
+                    if (0..=11).contains(&g[0]) {
+                        assert_eq!(x[p.ext.node(i, j)], g[0] as f64, "node {g:?}");
+                    }
                 }
             }
         }

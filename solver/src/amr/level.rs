@@ -1,7 +1,7 @@
 //! One level of the patch hierarchy: its index domain, its patches (a disjoint
 //! cover of the level's region), and the plan that fills their ghosts.
 
-use super::ghost::{FaceFill, GhostPlan, Slot, exchange, fill_physical};
+use super::ghost::{ExchangeBuffers, FaceFill, GhostPlan, Slot, exchange, fill_physical};
 use crate::mesh::fields::{CELL_FIELDS, CellField, NODE_FIELDS, NodeField};
 use crate::mesh::ibox::{Domain, IBox};
 use crate::mesh::patch::{LocalBox, Patch};
@@ -22,6 +22,8 @@ pub struct Level {
     pub patches: Vec<Patch>,
     /// Same-level ghost copies.
     pub plan: GhostPlan,
+    /// Message buffers of the same-level copies.
+    buffers: ExchangeBuffers,
     /// Cell slots of the full ghost fill (the fields the patches carry).
     cell_slots: Vec<CellField>,
     /// Slots of the mid-step exchange.
@@ -240,6 +242,7 @@ impl Level {
             ng,
             patches,
             plan,
+            buffers: ExchangeBuffers::default(),
             cell_slots,
             mid_slots,
             full_slots,
@@ -255,7 +258,12 @@ impl Level {
     /// mirrors at the physical faces. Used when a level is built and before
     /// anything reads ghost values the step does not keep fresh.
     pub fn fill_ghosts(&mut self) {
-        exchange(&mut self.patches, &self.plan, &self.full_slots);
+        exchange(
+            &mut self.patches,
+            &self.plan,
+            &mut self.buffers,
+            &self.full_slots,
+        );
         let (domain, faces, slots) = (&self.domain, &self.faces, &self.cell_slots);
         self.patches
             .par_iter_mut()
@@ -267,7 +275,12 @@ impl Level {
     /// energy, volume and εp are left as they were: [`Level::fill_ghosts`]
     /// refreshes them for whoever needs them.
     pub fn fill_step_ghosts(&mut self) {
-        exchange(&mut self.patches, &self.plan, &self.step_slots);
+        exchange(
+            &mut self.patches,
+            &self.plan,
+            &mut self.buffers,
+            &self.step_slots,
+        );
         let (domain, faces, slots) = (&self.domain, &self.faces, &self.step_cells);
         self.patches
             .par_iter_mut()
@@ -277,7 +290,12 @@ impl Level {
     /// Fill the ghosts of what a remap sweep changed (conserved cell fields
     /// and velocities), same-level copies and physical mirrors.
     pub fn fill_remap_ghosts(&mut self) {
-        exchange(&mut self.patches, &self.plan, &self.remap_slots);
+        exchange(
+            &mut self.patches,
+            &self.plan,
+            &mut self.buffers,
+            &self.remap_slots,
+        );
         let (domain, faces, slots) = (&self.domain, &self.faces, &self.remap_cells);
         self.patches
             .par_iter_mut()
@@ -288,7 +306,17 @@ impl Level {
     /// on the first ghost layer (same-level copies only: ghosts beyond physical
     /// faces exert no force).
     pub fn exchange_predicted(&mut self) {
-        exchange(&mut self.patches, &self.plan, &self.mid_slots);
+        exchange(
+            &mut self.patches,
+            &self.plan,
+            &mut self.buffers,
+            &self.mid_slots,
+        );
+    }
+
+    /// Same-level copies of `slots` only (no mirrors at the physical faces).
+    pub fn exchange(&mut self, slots: &[Slot]) {
+        exchange(&mut self.patches, &self.plan, &mut self.buffers, slots);
     }
 
     /// Wrap an index into the domain along periodic directions (`node`: the

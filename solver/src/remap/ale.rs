@@ -38,7 +38,7 @@
 //! crosses).
 
 use super::swept::swept;
-use crate::amr::ghost::{FaceFill, Slot, exchange};
+use crate::amr::ghost::{FaceFill, Slot};
 use crate::amr::level::Level;
 use crate::lagrange::cells::{CellFault, Fault};
 use crate::material::{Deviator, Eos, EosModel, Material};
@@ -596,7 +596,7 @@ pub fn remap_for_coarsening(
                 limit_motion(p, params.limit)
             })
             .reduce(|| true, |a, b| a && b);
-        exchange(&mut level.patches, &level.plan, &slots);
+        level.exchange(&slots);
         reached
     });
     out.map(Some)
@@ -778,10 +778,10 @@ fn targets(level: &mut Level, params: &AleParams) -> bool {
     });
     let slots = [Slot::NodeX1, Slot::NodeY1];
     if params.mode == Mode::Relax {
-        exchange(&mut level.patches, &level.plan, &slots);
+        level.exchange(&slots);
         for _ in 0..params.iterations.max(1) {
             level.patches.par_iter_mut().for_each(winslow);
-            exchange(&mut level.patches, &level.plan, &slots);
+            level.exchange(&slots);
         }
     }
     let reached = level
@@ -789,7 +789,7 @@ fn targets(level: &mut Level, params: &AleParams) -> bool {
         .par_iter_mut()
         .map(|p| limit_motion(p, params.limit))
         .reduce(|| true, |a, b| a && b);
-    exchange(&mut level.patches, &level.plan, &slots);
+    level.exchange(&slots);
     reached
 }
 
