@@ -174,6 +174,9 @@ pub struct Simulation {
     pub(crate) viscosity: ViscosityCoefficients,
     pub(crate) kappa: f64,
     pub(crate) retry: RetryPolicy,
+    /// Cells per band of the pipelined Lagrange stage (a cache-blocking
+    /// knob; results do not depend on it).
+    pub(crate) band_cells: usize,
     pub(crate) comm: Arc<dyn Comm>,
     /// 2π in axisymmetric geometry (quantities are stored per radian), else 1.
     pub(crate) measure: f64,
@@ -327,6 +330,7 @@ impl Simulation {
                     viscosity: self.viscosity,
                     kappa: self.kappa,
                     cfl: self.control.cfl,
+                    band_cells: self.band_cells,
                 },
                 ratio: self.hierarchy.ratio,
                 subcycle: self.amr.subcycle,
@@ -893,6 +897,15 @@ impl Simulation {
             viscosity: lim.viscosity,
             length: lim.length,
         }
+    }
+
+    /// Cells per band of the pipelined Lagrange stage (default
+    /// [`crate::lagrange::BAND_CELLS`]): each band of rows runs forces, node
+    /// update and cell stage before the next, so what it writes is read back
+    /// from cache. A tuning knob only: results are bit-identical for any
+    /// value (at least one row per band).
+    pub fn set_band_cells(&mut self, cells: usize) {
+        self.band_cells = cells;
     }
 
     /// Replace the communicator (the serial one by default).

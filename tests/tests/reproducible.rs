@@ -90,3 +90,37 @@ fn patch_decomposition_does_not_change_results() {
         assert_identical(&whole, &split, rel);
     }
 }
+
+#[test]
+fn the_band_size_of_the_pipelined_lagrange_stage_does_not_change_results() {
+    // One row per band, the default, and the whole patch as one band: on the
+    // 3-level impact (coarse-fine interfaces, frozen nodes, computed boxes)
+    // and the axisymmetric one (area weights, hoop stress) with strength.
+    for (rel, o) in [
+        (
+            "paper/impact_2d.toml",
+            ["time.t_end=6.0", "mesh.max_patch=24"],
+        ),
+        (
+            "paper/impact_rz.toml",
+            ["time.t_end=6.0", "mesh.max_patch=24"],
+        ),
+    ] {
+        let run = |band: Option<usize>| {
+            let mut sim: Simulation = build(rel, &o);
+            if let Some(b) = band {
+                sim.set_band_cells(b);
+            }
+            run_with(&mut sim, |_| {}).expect("runs");
+            (sim.cell_records(), sim.node_records(), sim.cycle())
+        };
+        let default = run(None);
+        assert!(default.2 > 5, "{rel}: too few cycles to compare");
+        assert_identical(&run(Some(1)), &default, &format!("{rel}: one row per band"));
+        assert_identical(
+            &run(Some(usize::MAX)),
+            &default,
+            &format!("{rel}: one band"),
+        );
+    }
+}

@@ -28,8 +28,9 @@ pub fn gather(ext: Extent, corner: &Corners, i: isize, j: isize) -> [f64; 2] {
 /// with F = ½(F(n) + F(p))), then x¹ = x⁰ + ½Δt (u⁰ + u¹) (steps 3 and 12).
 /// Constrained nodes are corrected afterwards (boundary.rs).
 ///
-/// Reads `corner` on the interior and first ghost layer of cells. Does not
-/// allocate. Runs over node rows as slices (the sums as in [`gather`]).
+/// Runs over the patch node rows `rows` (within `0..=ny`), as slices (the
+/// sums as in [`gather`]); they read `corner` of the cell rows on both sides.
+/// Does not allocate.
 pub fn accelerate(
     ext: Extent,
     dt: f64,
@@ -37,12 +38,14 @@ pub fn accelerate(
     inv_mass: &[f64],
     n0: NodeState<'_>,
     n1: NodeStateMut<'_>,
+    rows: std::ops::RangeInclusive<isize>,
 ) {
+    debug_assert!(*rows.start() >= 0 && *rows.end() <= ext.ny as isize);
     let h = 0.5 * dt;
     let cs = ext.cell_stride();
     let len = ext.nx + 1;
     let mut buf = [[0.0; CHUNK]; 4];
-    for j in 0..=ext.ny as isize {
+    for j in rows {
         let (n, c) = (ext.node(0, j), ext.cell(0, j));
         // The slots of the node's corner in each of its four cells.
         let part = |slot: usize, c: usize| &corner.slot(slot)[c..][..len];

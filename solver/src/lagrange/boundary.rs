@@ -18,16 +18,18 @@ use crate::mesh::patch::{Along, Constraint, Drive, Extent};
 /// Impose the constraints on the new velocities and move the constrained
 /// nodes with their corrected velocities, x¹ = x⁰ + ½Δt (u⁰ + u¹). `drive[k]`
 /// is the value of velocity table k at the end of the step, or `None` once a
-/// table has ended with `after = "free"` (the node is then free). Does not
-/// allocate.
+/// table has ended with `after = "free"` (the node is then free). Only the
+/// constraints on nodes with storage index in `nodes` act (a band of node
+/// rows); each touches its own node alone. Does not allocate.
 pub fn apply_constraints(
     constraints: &[Constraint],
     drive: &[Option<f64>],
     dt: f64,
     n0: NodeState<'_>,
     n1: &mut NodeStateMut<'_>,
+    nodes: std::ops::Range<usize>,
 ) {
-    for c in constraints {
+    for c in constraints.iter().filter(|c| nodes.contains(&c.node)) {
         let Some(value) = constraint_value(c, drive) else {
             continue;
         };
@@ -222,7 +224,7 @@ mod tests {
                 u: &mut self.u1,
                 v: &mut self.v1,
             };
-            apply_constraints(c, drive, 1.0, n0, &mut n1);
+            apply_constraints(c, drive, 1.0, n0, &mut n1, 0..usize::MAX);
         }
     }
 
@@ -274,7 +276,7 @@ mod tests {
             u: &mut u1,
             v: &mut v1,
         };
-        apply_constraints(&c, &[], 0.1, n0, &mut n1);
+        apply_constraints(&c, &[], 0.1, n0, &mut n1, 0..usize::MAX);
         assert!(
             (x1[k].hypot(y1[k]) - 2.0).abs() < 1e-15,
             "off the circle: {} {}",

@@ -115,6 +115,32 @@ pub struct CellStageOutput<'a> {
     pub sound_speed_1: &'a mut [f64],
     /// New stress (solids).
     pub stress_1: Option<StressArraysMut<'a>>,
+    /// Local buffers of the chunked kernels, made once per stage and reused by
+    /// every run (their contents never carry from one chunk to the next).
+    pub scratch: CellScratch,
+}
+
+/// Local buffers of the chunked cell kernels ([`CellStageOutput::scratch`]).
+#[derive(Clone)]
+pub struct CellScratch {
+    fluid: FluidChunk,
+}
+
+impl Default for CellScratch {
+    fn default() -> Self {
+        Self {
+            fluid: FluidChunk {
+                volume: [0.0; CHUNK],
+                quad: [0.0; CHUNK],
+                density: [0.0; CHUNK],
+                energy: [0.0; CHUNK],
+                pressure: [0.0; CHUNK],
+                sound_speed: [0.0; CHUNK],
+                dt: [0.0; CHUNK],
+                length: [0.0; CHUNK],
+            },
+        }
+    }
 }
 
 /// The first bad cell a stage met.
@@ -359,7 +385,13 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
 /// Cells per chunk of [`update_fluid_cells`].
 const CHUNK: usize = 64;
 
+/// Zero volume defect for a chunk when none is stored (a static apart from
+/// the results: a read that may come from the same buffer as the writes
+/// needs run-time overlap checks again).
+static ZERO: [f64; CHUNK] = [0.0; CHUNK];
+
 /// Local results of one chunk of [`update_fluid_cells`].
+#[derive(Clone)]
 struct FluidChunk {
     volume: [f64; CHUNK],
     quad: [f64; CHUNK],
@@ -396,22 +428,11 @@ fn update_fluid_cells<E: Eos, const RZ: bool, const CORRECTOR: bool>(
     let (sa, sb) = (ext.node(run.i0, j), ext.node(run.i0, j + 1));
     let c0 = ext.cell(run.i0, j);
     let defect = !inp.volume_defect.is_empty();
-    let mut b = FluidChunk {
-        volume: [0.0; CHUNK],
-        quad: [0.0; CHUNK],
-        density: [0.0; CHUNK],
-        energy: [0.0; CHUNK],
-        pressure: [0.0; CHUNK],
-        sound_speed: [0.0; CHUNK],
-        dt: [0.0; CHUNK],
-        length: [0.0; CHUNK],
-    };
-    // Zero defect when none is stored (kept apart from the results: a read
-    // that may come from the same local as the writes needs run-time overlap
-    // checks again).
-    let zero = [0.0; CHUNK];
     for k0 in (0..n).step_by(CHUNK) {
         let len = CHUNK.min(n - k0);
+        // The chunk buffers live in `out` (set up once per stage: zeroing
+        // them per run cost as much as a tenth of the stage on short rows).
+        let b = &mut out.scratch.fluid;
         let (sa, sb) = (sa + k0, sb + k0);
         let rows = |v| Quads::new(v, sa, sb, len);
         let (x0r, y0r, x1r, y1r) = (rows(inp.x_0), rows(inp.y_0), rows(inp.x_1), rows(inp.y_1));
@@ -425,7 +446,7 @@ fn update_fluid_cells<E: Eos, const RZ: bool, const CORRECTOR: bool>(
         let volume_defect = if defect {
             &inp.volume_defect[cells.clone()]
         } else {
-            &zero[..len]
+            &ZERO[..len]
         };
         let (bv, bq, br, be) = (
             &mut b.volume[..len],
@@ -483,6 +504,19 @@ fn update_fluid_cells<E: Eos, const RZ: bool, const CORRECTOR: bool>(
             bad |= !(v_quad > 0.0 && v_new > 0.0 && e1.is_finite() && st.pressure.is_finite());
         }
         let o = &mut *out;
+        let b = &o.scratch.fluid;
+        let (bv, bq, br, be) = (
+            &b.volume[..len],
+            &b.quad[..len],
+            &b.density[..len],
+            &b.energy[..len],
+        );
+        let (bp, bc, bd, bl) = (
+            &b.pressure[..len],
+            &b.sound_speed[..len],
+            &b.dt[..len],
+            &b.length[..len],
+        );
         o.volume_1[cells.clone()].copy_from_slice(bv);
         o.density_1[cells.clone()].copy_from_slice(br);
         o.energy_1[cells.clone()].copy_from_slice(be);
@@ -633,6 +667,7 @@ mod tests {
                 hardening: &mut st.hardening_1,
                 damage: &mut st.damage_1,
             }),
+            scratch: CellScratch::default(),
         };
         let (fault, _) =
             update_cells::<_, _, false, true>(ext, run, &eos, &law, None, None, &inp, &mut out);
@@ -714,6 +749,7 @@ mod tests {
             pressure_1: &mut cell.pressure_1,
             sound_speed_1: &mut cell.sound_speed_1,
             stress_1: None,
+            scratch: CellScratch::default(),
         };
         let (fault, _) = update_cells::<_, crate::material::NoStrength, false, true>(
             ext,

@@ -38,7 +38,10 @@ use crate::material::{
 };
 use crate::mesh::patch::Patch;
 use accelerate::{NodeState, NodeStateMut};
-use cells::{CellStageInput, CellStageOutput, Fault, StressArrays, StressArraysMut, update_cells};
+use cells::{
+    CellScratch, CellStageInput, CellStageOutput, Fault, StressArrays, StressArraysMut,
+    update_cells,
+};
 use rayon::prelude::*;
 use timestep::DtLimit;
 use viscosity::ViscosityCoefficients;
@@ -80,6 +83,9 @@ pub struct StepParams {
     pub kappa: f64,
     /// CFL number, for the next step's limit.
     pub cfl: f64,
+    /// Cells per band of rows of the pipelined stages ([`BAND_CELLS`] by
+    /// default; results do not depend on it).
+    pub band_cells: usize,
 }
 
 /// Where a step failed: patch index and fault.
@@ -169,9 +175,14 @@ fn first_failure(patches: &[Patch]) -> Result<(), StepFailure> {
 /// Ghost cells inside the active box that do not act (across a coarse–fine
 /// interface where the level's union of patches is not a rectangle) exert no
 /// force: the pass over the box computed theirs from coarse ghost data.
+/// Only those in the storage range `rows` (a band of rows) are touched.
 #[inline]
-fn zero_inactive(inactive: &[usize], cell: &mut crate::mesh::patch::CellFields) {
-    for &c in inactive {
+fn zero_inactive(
+    inactive: &[usize],
+    rows: std::ops::Range<usize>,
+    cell: &mut crate::mesh::patch::CellFields,
+) {
+    for &c in inactive.iter().filter(|c| rows.contains(c)) {
         cell.corner.set(c, [0.0; 8]);
         cell.visc_corner.set(c, [0.0; 8]);
     }
@@ -190,7 +201,80 @@ fn compute_boxes<'a>(
     }
 }
 
-/// Predictor (steps 1–9) on one patch.
+/// Cells per band of the pipelined stage by default: a band of rows runs
+/// forces, node update and cell stage before the next band starts, so the
+/// corner forces and the new node state a band writes are read back from
+/// cache, not memory (a band of 128-cell rows is then 16 rows, about 0.6 MB of
+/// the arrays a stage touches, within a 2 MB L2).
+pub const BAND_CELLS: usize = 2048;
+
+/// One band of a stage: the cell rows whose forces it computes, the node rows
+/// it then advances (every row whose cells on both sides have forces) and the
+/// cell rows it then updates (every row whose nodes above and below are done).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Band {
+    forces: (isize, isize),
+    nodes: (isize, isize),
+    cells: (isize, isize),
+}
+
+/// The bands of a stage over cell rows `j0..=j1` (the rows forces are computed
+/// on, ghost rows included) of a patch with `ny` interior rows. Node rows
+/// `0..=ny` and interior cell rows `0..ny` are each covered exactly once, in
+/// increasing order; a band's node rows are those whose cells on both sides
+/// have forces by the band's end, its cell rows those whose two node rows are
+/// done. In the corrector the forces read the predicted positions the node
+/// update overwrites: a band advances node row r only after the forces of
+/// every cell row that reads it (r − 1 and r).
+fn bands(j0: isize, j1: isize, ny: isize, rows: usize) -> impl Iterator<Item = Band> {
+    let rows = rows.max(1) as isize;
+    let (mut node_next, mut cell_next) = (0, 0);
+    (j0..=j1).step_by(rows as usize).map(move |a| {
+        let b = (a + rows - 1).min(j1);
+        let node_hi = if b == j1 { ny } else { b.min(ny) };
+        let cell_hi = if b == j1 { ny - 1 } else { node_hi - 1 };
+        let band = Band {
+            forces: (a, b),
+            nodes: (node_next, node_hi),
+            cells: (cell_next, cell_hi),
+        };
+        node_next = node_next.max(node_hi + 1);
+        cell_next = cell_next.max(cell_hi + 1);
+        band
+    })
+}
+
+/// Rows per band of `cells` cells for a patch whose cell rows are `width`
+/// long (at least one).
+fn band_rows(cells: usize, width: usize) -> usize {
+    (cells / width.max(1)).max(1)
+}
+
+/// `b` cut to the cell rows `rows`, if any are left.
+fn rows_of(
+    b: crate::mesh::patch::LocalBox,
+    rows: (isize, isize),
+) -> Option<crate::mesh::patch::LocalBox> {
+    let (j0, j1) = (b.j0.max(rows.0), b.j1.min(rows.1));
+    (j0 <= j1).then_some(crate::mesh::patch::LocalBox { j0, j1, ..b })
+}
+
+/// Storage indices of the cells of rows `rows` (ghost columns included).
+fn cell_range(ext: crate::mesh::patch::Extent, rows: (isize, isize)) -> std::ops::Range<usize> {
+    let g = ext.ng as isize;
+    ext.cell(-g, rows.0)..ext.cell(-g, rows.1) + ext.cell_stride()
+}
+
+/// Storage indices of the nodes of rows `rows` (ghost columns included).
+fn node_range(ext: crate::mesh::patch::Extent, rows: (isize, isize)) -> std::ops::Range<usize> {
+    if rows.0 > rows.1 {
+        return 0..0;
+    }
+    let g = ext.ng as isize;
+    ext.node(-g, rows.0)..ext.node(-g, rows.1) + ext.node_stride()
+}
+
+/// Predictor (steps 1–9) on one patch, band by band of rows.
 fn predict<const RZ: bool>(
     patch: &mut Patch,
     materials: &[Material],
@@ -199,57 +283,83 @@ fn predict<const RZ: bool>(
 ) -> Option<Fault> {
     let ext = patch.ext;
     let act = patch.active;
-    let node = &mut patch.node;
-    let cell = &mut patch.cell;
     if RZ {
+        let node = &mut patch.node;
         forces::area_weights(
             ext,
             act,
             &patch.acts,
             &node.x_0,
             &node.y_0,
-            &cell.mass,
+            &patch.cell.mass,
             &node.mass,
             &mut node.force_scale,
         );
     }
-    let deviator = cell.strength.as_ref().map(|s| {
-        (
-            s.stress_xx_0.as_slice(),
-            s.stress_yy_0.as_slice(),
-            s.stress_xy_0.as_slice(),
+    // Out of the patch for the stage, so the bands can borrow it mutably.
+    let compute = patch.compute.take();
+    let boxes = compute_boxes(&compute, &act);
+    // Bands over the rows of the active box: the computed boxes and the
+    // inactive cells lie inside it.
+    let (j0, j1) = (act.j0, act.j1);
+    let mut fault = None;
+    for band in bands(
+        j0,
+        j1,
+        ext.ny as isize,
+        band_rows(p.band_cells, ext.cell_stride()),
+    ) {
+        let node = &patch.node;
+        let cell = &mut patch.cell;
+        let deviator = cell.strength.as_ref().map(|s| {
+            (
+                s.stress_xx_0.as_slice(),
+                s.stress_yy_0.as_slice(),
+                s.stress_xy_0.as_slice(),
+            )
+        });
+        let inp = forces::ForcesInput {
+            x: &node.x_0,
+            y: &node.y_0,
+            u: &node.u_0,
+            v: &node.v_0,
+            density: &cell.density_0,
+            sound_speed: &cell.sound_speed_0,
+            pressure: &cell.pressure_0,
+            deviator,
+        };
+        for b in boxes.iter().filter_map(|&b| rows_of(b, band.forces)) {
+            forces::forces_n::<RZ>(
+                ext,
+                b,
+                &p.viscosity,
+                p.kappa,
+                &inp,
+                &node.force_scale,
+                &mut cell.edge_scratch,
+                &mut cell.visc_corner,
+                &mut cell.viscosity,
+                &mut cell.corner,
+            );
+        }
+        zero_inactive(&patch.inactive, cell_range(ext, band.forces), cell);
+        move_nodes(patch, p.dt, drive, band.nodes);
+        let f = cell_stage::<RZ, false>(
+            patch,
+            materials,
+            p.dt,
+            p.cfl,
+            band.cells,
+            compute.as_deref(),
         )
-    });
-    let inp = forces::ForcesInput {
-        x: &node.x_0,
-        y: &node.y_0,
-        u: &node.u_0,
-        v: &node.v_0,
-        density: &cell.density_0,
-        sound_speed: &cell.sound_speed_0,
-        pressure: &cell.pressure_0,
-        deviator,
-    };
-    for &b in compute_boxes(&patch.compute, &act) {
-        forces::forces_n::<RZ>(
-            ext,
-            b,
-            &p.viscosity,
-            p.kappa,
-            &inp,
-            &node.force_scale,
-            &mut cell.edge_scratch,
-            &mut cell.visc_corner,
-            &mut cell.viscosity,
-            &mut cell.corner,
-        );
+        .0;
+        fault = fault.or(f);
     }
-    zero_inactive(&patch.inactive, cell);
-    move_stage(patch, p.dt, drive, false);
-    cell_stage::<RZ, false>(patch, materials, p.dt, p.cfl).0
+    patch.compute = compute;
+    fault
 }
 
-/// Corrector (steps 10–18) on one patch.
+/// Corrector (steps 10–18) on one patch, band by band of rows.
 fn correct<const RZ: bool>(
     patch: &mut Patch,
     materials: &[Material],
@@ -258,21 +368,34 @@ fn correct<const RZ: bool>(
 ) -> Option<Fault> {
     let ext = patch.ext;
     let act = patch.active;
-    {
+    if RZ {
         let node = &mut patch.node;
+        forces::area_weights(
+            ext,
+            act,
+            &patch.acts,
+            &node.x_1,
+            &node.y_1,
+            &patch.cell.mass,
+            &node.mass,
+            &mut node.force_scale,
+        );
+    }
+    // Out of the patch for the stage, so the bands can borrow it mutably.
+    let compute = patch.compute.take();
+    let boxes = compute_boxes(&compute, &act);
+    // Bands over the rows of the active box: the computed boxes and the
+    // inactive cells lie inside it.
+    let (j0, j1) = (act.j0, act.j1);
+    let (mut fault, mut limit) = (None, DtLimit::NONE);
+    for band in bands(
+        j0,
+        j1,
+        ext.ny as isize,
+        band_rows(p.band_cells, ext.cell_stride()),
+    ) {
+        let node = &patch.node;
         let cell = &mut patch.cell;
-        if RZ {
-            forces::area_weights(
-                ext,
-                act,
-                &patch.acts,
-                &node.x_1,
-                &node.y_1,
-                &cell.mass,
-                &node.mass,
-                &mut node.force_scale,
-            );
-        }
         let deviator = cell.strength.as_ref().map(|s| {
             (
                 s.stress_xx_1.as_slice(),
@@ -286,7 +409,7 @@ fn correct<const RZ: bool>(
             pressure: &cell.pressure_1,
             deviator,
         };
-        for &b in compute_boxes(&patch.compute, &act) {
+        for b in boxes.iter().filter_map(|&b| rows_of(b, band.forces)) {
             forces::forces_p::<RZ>(
                 ext,
                 b,
@@ -296,17 +419,32 @@ fn correct<const RZ: bool>(
                 &mut cell.corner,
             );
         }
-        zero_inactive(&patch.inactive, cell);
+        zero_inactive(&patch.inactive, cell_range(ext, band.forces), cell);
+        move_nodes(patch, p.dt, drive, band.nodes);
+        let (f, l) = cell_stage::<RZ, true>(
+            patch,
+            materials,
+            p.dt,
+            p.cfl,
+            band.cells,
+            compute.as_deref(),
+        );
+        fault = fault.or(f);
+        limit = limit.min(l);
     }
-    move_stage(patch, p.dt, drive, true);
-    let (fault, limit) = cell_stage::<RZ, true>(patch, materials, p.dt, p.cfl);
+    patch.compute = compute;
+    constraint_work(patch, p.dt);
     patch.step.dt = limit;
     fault
 }
 
-/// Gather forces, advance velocities and positions, impose the constraints; in
-/// the corrector also account the constraints' work.
-fn move_stage(patch: &mut Patch, dt: f64, drive: &[Option<f64>], corrector: bool) {
+/// Gather forces, advance velocities and positions and impose the
+/// constraints on the patch node rows `rows` (inclusive; empty when the first
+/// exceeds the last).
+fn move_nodes(patch: &mut Patch, dt: f64, drive: &[Option<f64>], rows: (isize, isize)) {
+    if rows.0 > rows.1 {
+        return;
+    }
     let ext = patch.ext;
     let node = &mut patch.node;
     let n0 = NodeState {
@@ -333,10 +471,15 @@ fn move_stage(patch: &mut Patch, dt: f64, drive: &[Option<f64>], corrector: bool
             u: n1.u,
             v: n1.v,
         },
+        rows.0..=rows.1,
     );
-    boundary::apply_constraints(&patch.constraints, drive, dt, n0, &mut n1);
+    let band = node_range(ext, rows);
+    boundary::apply_constraints(&patch.constraints, drive, dt, n0, &mut n1, band.clone());
     // Coarse–fine interface nodes move as the coarser level prescribes.
     for (k, (n, _)) in patch.links.interface.iter().enumerate() {
+        if !band.contains(n) {
+            continue;
+        }
         let [u, v] = patch.interface_target[k];
         n1.u[*n] = u;
         n1.v[*n] = v;
@@ -344,13 +487,20 @@ fn move_stage(patch: &mut Patch, dt: f64, drive: &[Option<f64>], corrector: bool
         n1.y[*n] = n0.y[*n] + 0.5 * dt * (n0.v[*n] + v);
     }
     // Nodes of the cells left out under a finer level coast.
-    for &n in &patch.frozen {
+    for &n in patch.frozen.iter().filter(|n| band.contains(n)) {
         n1.u[n] = n0.u[n];
         n1.v[n] = n0.v[n];
         n1.x[n] = n0.x[n] + dt * n0.u[n];
         n1.y[n] = n0.y[n] + dt * n0.v[n];
     }
-    if corrector && !patch.links.interface.is_empty() {
+}
+
+/// The corrector's work of the constraints and of the coarser level through
+/// the interface nodes, once every node has moved.
+fn constraint_work(patch: &mut Patch, dt: f64) {
+    let ext = patch.ext;
+    let node = &patch.node;
+    if !patch.links.interface.is_empty() {
         patch.step.interface_work = boundary::interface_work(
             ext,
             &patch.links.interface,
@@ -359,31 +509,33 @@ fn move_stage(patch: &mut Patch, dt: f64, drive: &[Option<f64>], corrector: bool
             &patch.cell.corner,
             &node.mass,
             [&node.u_0, &node.v_0],
-            [n1.u, n1.v],
+            [&node.u_1, &node.v_1],
             &mut patch.interface_impulse,
         );
     }
-    if corrector {
-        patch.step.boundary_work = boundary::boundary_work(
-            ext,
-            &patch.constraints,
-            dt,
-            &patch.cell.corner,
-            &node.mass,
-            [&node.x_0, &node.y_0],
-            [&node.u_0, &node.v_0],
-            [n1.u, n1.v],
-            (!patch.leaf.is_empty()).then_some((patch.leaf.as_slice(), patch.cell.mass.as_slice())),
-        );
-    }
+    patch.step.boundary_work = boundary::boundary_work(
+        ext,
+        &patch.constraints,
+        dt,
+        &patch.cell.corner,
+        &node.mass,
+        [&node.x_0, &node.y_0],
+        [&node.u_0, &node.v_0],
+        [&node.u_1, &node.v_1],
+        (!patch.leaf.is_empty()).then_some((patch.leaf.as_slice(), patch.cell.mass.as_slice())),
+    );
 }
 
-/// Run the cell stage over every material run of the patch.
+/// Run the cell stage over the material runs of the patch on the interior
+/// cell rows `rows` (inclusive), in the order of the runs, within the computed
+/// boxes `compute` when a finer level leaves some cells out.
 fn cell_stage<const RZ: bool, const CORRECTOR: bool>(
     patch: &mut Patch,
     materials: &[Material],
     dt: f64,
     cfl: f64,
+    rows: (isize, isize),
+    compute: Option<&[crate::mesh::patch::LocalBox]>,
 ) -> (Option<Fault>, DtLimit) {
     let ext = patch.ext;
     let node = &patch.node;
@@ -436,6 +588,7 @@ fn cell_stage<const RZ: bool, const CORRECTOR: bool>(
         pressure_1: &mut cell.pressure_1,
         sound_speed_1: &mut cell.sound_speed_1,
         stress_1,
+        scratch: CellScratch::default(),
     };
     let mut first = None;
     let mut limit = DtLimit::NONE;
@@ -447,12 +600,15 @@ fn cell_stage<const RZ: bool, const CORRECTOR: bool>(
         }
         limit = limit.min(l);
     };
-    match &patch.compute {
-        None => patch.runs.iter().for_each(|&run| go(run)),
+    // The runs go row by row: those of the band are one slice.
+    let first_run = patch.runs.partition_point(|r| r.j < rows.0);
+    let runs = patch.runs[first_run..].iter().take_while(|r| r.j <= rows.1);
+    match compute {
+        None => runs.for_each(|&run| go(run)),
         // Each run's cells inside the computed boxes (disjoint, so no cell
         // twice), in the order of the runs.
         Some(boxes) => {
-            for run in &patch.runs {
+            for run in runs {
                 for b in boxes.iter().filter(|b| b.j0 <= run.j && run.j <= b.j1) {
                     let (i0, i1) = (run.i0.max(b.i0), run.i1.min(b.i1));
                     if i0 <= i1 {
@@ -523,5 +679,49 @@ fn dispatch<const RZ: bool, const CORRECTOR: bool>(
         EosModel::Linear(e) => with_eos::<_, RZ, CORRECTOR>(ext, run, e, m, inp, out),
         EosModel::MieGruneisen(e) => with_eos::<_, RZ, CORRECTOR>(ext, run, e, m, inp, out),
         EosModel::IdealGas(e) => with_eos::<_, RZ, CORRECTOR>(ext, run, e, m, inp, out),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every node row and interior cell row exactly once and in order; node
+    /// row r advanced only once the forces of cell rows r − 1 and r (those
+    /// computed) are done, and before no force row that reads it (the
+    /// corrector's forces read the predicted positions the advance
+    /// overwrites); cell row j updated only once node rows j and j + 1 are.
+    #[test]
+    fn bands_cover_every_row_once_and_respect_the_dependencies() {
+        for ny in [1isize, 2, 5, 17] {
+            for (j0, j1) in [(0, ny - 1), (-1, ny - 1), (0, ny), (-2, ny + 1)] {
+                for rows in [1, 2, 3, 7, 100] {
+                    let what = format!("ny {ny} rows {j0}..={j1} per band {rows}");
+                    let (mut nodes, mut cells) = (Vec::new(), Vec::new());
+                    let mut forces_done = j0 - 1;
+                    for b in bands(j0, j1, ny, rows) {
+                        assert_eq!(b.forces.0, forces_done + 1, "{what}");
+                        assert!(
+                            nodes.last().is_none_or(|&r| r < b.forces.0),
+                            "{what}: forces of {:?} after node row {:?} moved",
+                            b.forces,
+                            nodes.last()
+                        );
+                        forces_done = b.forces.1;
+                        for r in b.nodes.0..=b.nodes.1 {
+                            assert!(r.min(j1) <= forces_done, "{what}: node {r} early");
+                            nodes.push(r);
+                        }
+                        for j in b.cells.0..=b.cells.1 {
+                            assert!(nodes.contains(&j) && nodes.contains(&(j + 1)), "{what}");
+                            cells.push(j);
+                        }
+                    }
+                    assert_eq!(forces_done, j1, "{what}");
+                    assert_eq!(nodes, (0..=ny).collect::<Vec<_>>(), "{what}");
+                    assert_eq!(cells, (0..ny).collect::<Vec<_>>(), "{what}");
+                }
+            }
+        }
     }
 }

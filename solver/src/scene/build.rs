@@ -615,6 +615,7 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
         },
         kappa: scene.hourglass.kappa,
         retry: RetryPolicy::default(),
+        band_cells: crate::lagrange::BAND_CELLS,
         comm: Simulation::serial_comm(),
         measure,
         t: 0.0,
