@@ -935,10 +935,19 @@ fn patch_fluxes<const RZ: bool>(p: &mut Patch) {
     let (cs, ns) = (ext.cell_stride(), ext.node_stride());
     let nf = &p.node;
     let [fi, fj] = &mut p.ale.vol;
-    fi.fill(0.0);
-    fj.fill(0.0);
     let real = &p.ale.fluxed;
     let len = (nx + 2 * g - 2) as usize;
+    // The loop below writes every cell but the outermost ghost ring; the
+    // ring's fluxes are zero (only it, not the whole array, is cleared).
+    for v in [&mut *fi, &mut *fj] {
+        let (first, last) = (ext.cell(-g, -g), ext.cell(-g, ny + g - 1));
+        v[first..first + cs].fill(0.0);
+        v[last..last + cs].fill(0.0);
+        for j in 1 - g..ny + g - 1 {
+            v[ext.cell(-g, j)] = 0.0;
+            v[ext.cell(nx + g - 1, j)] = 0.0;
+        }
+    }
     let [x0, y0, x1, y1] = [&nf.x_0, &nf.y_0, &nf.x_1, &nf.y_1];
     let (mut out_i, mut out_j) = ([0.0; CHUNK], [0.0; CHUNK]);
     fn r(v: &[f64], s: usize, m: usize) -> &[f64] {
