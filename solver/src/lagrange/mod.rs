@@ -274,6 +274,55 @@ fn node_range(ext: crate::mesh::patch::Extent, rows: (isize, isize)) -> std::ops
     ext.node(-g, rows.0)..ext.node(-g, rows.1) + ext.node_stride()
 }
 
+/// The axisymmetric area weights at the start-of-step positions, or at the
+/// predicted ones (`predicted`, for the corrector).
+fn area_weights(patch: &mut Patch, predicted: bool) {
+    let node = &mut patch.node;
+    let (x, y) = if predicted {
+        (&node.x_1, &node.y_1)
+    } else {
+        (&node.x_0, &node.y_0)
+    };
+    forces::area_weights(
+        patch.ext,
+        patch.active,
+        &patch.acts,
+        x,
+        y,
+        &patch.cell.mass,
+        &node.mass,
+        &mut node.force_scale,
+    );
+}
+
+/// The deviatoric stress (s_xx, s_yy, s_xy) at the start of the step, or the
+/// predicted one (`predicted`), when the patch carries strength.
+fn deviator(
+    strength: Option<&crate::mesh::patch::StrengthFields>,
+    predicted: bool,
+) -> Option<(&[f64], &[f64], &[f64])> {
+    strength.map(|s| {
+        if predicted {
+            (&s.stress_xx_1[..], &s.stress_yy_1[..], &s.stress_xy_1[..])
+        } else {
+            (&s.stress_xx_0[..], &s.stress_yy_0[..], &s.stress_xy_0[..])
+        }
+    })
+}
+
+/// The bands of a stage on `patch`, over the rows of its active box (the
+/// computed boxes and the inactive cells lie inside it), of about `cells`
+/// cells each.
+fn stage_bands(patch: &Patch, cells: usize) -> impl Iterator<Item = Band> + use<> {
+    let (act, ext) = (patch.active, patch.ext);
+    bands(
+        act.j0,
+        act.j1,
+        ext.ny as isize,
+        band_rows(cells, ext.cell_stride()),
+    )
+}
+
 /// Predictor (steps 1–9) on one patch, band by band of rows.
 fn predict<const RZ: bool>(
     patch: &mut Patch,
@@ -284,40 +333,16 @@ fn predict<const RZ: bool>(
     let ext = patch.ext;
     let act = patch.active;
     if RZ {
-        let node = &mut patch.node;
-        forces::area_weights(
-            ext,
-            act,
-            &patch.acts,
-            &node.x_0,
-            &node.y_0,
-            &patch.cell.mass,
-            &node.mass,
-            &mut node.force_scale,
-        );
+        area_weights(patch, false);
     }
     // Out of the patch for the stage, so the bands can borrow it mutably.
     let compute = patch.compute.take();
     let boxes = compute_boxes(&compute, &act);
-    // Bands over the rows of the active box: the computed boxes and the
-    // inactive cells lie inside it.
-    let (j0, j1) = (act.j0, act.j1);
     let mut fault = None;
-    for band in bands(
-        j0,
-        j1,
-        ext.ny as isize,
-        band_rows(p.band_cells, ext.cell_stride()),
-    ) {
+    for band in stage_bands(patch, p.band_cells) {
         let node = &patch.node;
         let cell = &mut patch.cell;
-        let deviator = cell.strength.as_ref().map(|s| {
-            (
-                s.stress_xx_0.as_slice(),
-                s.stress_yy_0.as_slice(),
-                s.stress_xy_0.as_slice(),
-            )
-        });
+        let deviator = deviator(cell.strength.as_ref(), false);
         let inp = forces::ForcesInput {
             x: &node.x_0,
             y: &node.y_0,
@@ -369,40 +394,16 @@ fn correct<const RZ: bool>(
     let ext = patch.ext;
     let act = patch.active;
     if RZ {
-        let node = &mut patch.node;
-        forces::area_weights(
-            ext,
-            act,
-            &patch.acts,
-            &node.x_1,
-            &node.y_1,
-            &patch.cell.mass,
-            &node.mass,
-            &mut node.force_scale,
-        );
+        area_weights(patch, true);
     }
     // Out of the patch for the stage, so the bands can borrow it mutably.
     let compute = patch.compute.take();
     let boxes = compute_boxes(&compute, &act);
-    // Bands over the rows of the active box: the computed boxes and the
-    // inactive cells lie inside it.
-    let (j0, j1) = (act.j0, act.j1);
     let (mut fault, mut limit) = (None, DtLimit::NONE);
-    for band in bands(
-        j0,
-        j1,
-        ext.ny as isize,
-        band_rows(p.band_cells, ext.cell_stride()),
-    ) {
+    for band in stage_bands(patch, p.band_cells) {
         let node = &patch.node;
         let cell = &mut patch.cell;
-        let deviator = cell.strength.as_ref().map(|s| {
-            (
-                s.stress_xx_1.as_slice(),
-                s.stress_yy_1.as_slice(),
-                s.stress_xy_1.as_slice(),
-            )
-        });
+        let deviator = deviator(cell.strength.as_ref(), true);
         let inp = forces::StressInput {
             x: &node.x_1,
             y: &node.y_1,
