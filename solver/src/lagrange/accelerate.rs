@@ -23,7 +23,8 @@ pub fn gather(ext: Extent, corner: &Corners, i: isize, j: isize) -> [f64; 2] {
     ]
 }
 
-/// Velocities and positions at the end of a stage, for every patch node:
+/// Velocities and positions at the end of a stage, for the patch nodes of a
+/// band of rows:
 /// u¹ = u⁰ + Δt F / m̃ with the gathered force F (step 2 with F = F(n); step 11
 /// with F = ½(F(n) + F(p))), then x¹ = x⁰ + ½Δt (u⁰ + u¹) (steps 3 and 12).
 /// Constrained nodes are corrected afterwards (boundary.rs).
