@@ -193,6 +193,14 @@ fn storage(ext: crate::mesh::patch::Extent, lo: [i64; 2], node: bool, i: i64, j:
     }
 }
 
+/// The rows a copy fills, box after box: (first i, j, length) in the
+/// destination's index space.
+fn op_rows(op: &CopyOp) -> impl Iterator<Item = (i64, i64, usize)> + '_ {
+    op.boxes
+        .iter()
+        .flat_map(|b| (b.lo[1]..=b.hi[1]).map(move |j| (b.lo[0], j, b.len(0) as usize)))
+}
+
 /// Values one copy moves per slot.
 fn op_len(op: &CopyOp) -> usize {
     op.boxes.iter().map(|b| b.num_cells() as usize).sum()
@@ -208,20 +216,16 @@ fn pack(patches: &[Patch], op: &CopyOp, node: bool, slots: &[Slot], msg: &mut Me
     let present = slots
         .iter()
         .enumerate()
-        .filter(|(_, s)| s.is_node() == node && s.get(sp).is_some());
-    let n = present.clone().count();
-    msg.values.resize(n * len, 0.0);
+        .filter(|(_, s)| s.is_node() == node)
+        .filter_map(|(k, s)| Some((k, s.get(sp)?)));
+    msg.values.resize(present.clone().count() * len, 0.0);
     let mut at = 0;
-    for (k, slot) in present {
-        let Some(src) = slot.get(sp) else { continue };
+    for (k, src) in present {
         msg.packed |= 1 << k;
-        for b in &op.boxes {
-            let w = b.len(0) as usize;
-            for j in b.lo[1]..=b.hi[1] {
-                let s = storage(ext, lo, node, b.lo[0] - sx, j - sy);
-                copy_run(&mut msg.values[at..at + w], &src[s..s + w]);
-                at += w;
-            }
+        for (i, j, w) in op_rows(op) {
+            let s = storage(ext, lo, node, i - sx, j - sy);
+            copy_run(&mut msg.values[at..at + w], &src[s..s + w]);
+            at += w;
         }
     }
 }
@@ -238,13 +242,10 @@ fn unpack(dp: &mut Patch, op: &CopyOp, node: bool, slots: &[Slot], msg: &Message
             at += op_len(op);
             continue;
         };
-        for b in &op.boxes {
-            let w = b.len(0) as usize;
-            for j in b.lo[1]..=b.hi[1] {
-                let d = storage(ext, lo, node, b.lo[0], j);
-                copy_run(&mut dst[d..d + w], &msg.values[at..at + w]);
-                at += w;
-            }
+        for (i, j, w) in op_rows(op) {
+            let d = storage(ext, lo, node, i, j);
+            copy_run(&mut dst[d..d + w], &msg.values[at..at + w]);
+            at += w;
         }
     }
 }
@@ -329,13 +330,10 @@ fn direct(patches: &mut [Patch], plan: &GhostPlan, slots: &[Slot]) {
                 let p = &mut patches[op.dst];
                 let (ext, lo) = (p.ext, p.cells.lo);
                 let Some(arr) = slot.get_mut(p) else { continue };
-                for b in &op.boxes {
-                    let w = b.len(0) as usize;
-                    for j in b.lo[1]..=b.hi[1] {
-                        let d = storage(ext, lo, node, b.lo[0], j);
-                        let s = storage(ext, lo, node, b.lo[0] - sx, j - sy);
-                        arr.copy_within(s..s + w, d);
-                    }
+                for (i, j, w) in op_rows(op) {
+                    let d = storage(ext, lo, node, i, j);
+                    let s = storage(ext, lo, node, i - sx, j - sy);
+                    arr.copy_within(s..s + w, d);
                 }
             } else {
                 let (sp, dp) = pair(patches, op.src, op.dst);
@@ -344,13 +342,10 @@ fn direct(patches: &mut [Patch], plan: &GhostPlan, slots: &[Slot]) {
                 let (Some(src), Some(dst)) = (slot.get(sp), slot.get_mut(dp)) else {
                     continue;
                 };
-                for b in &op.boxes {
-                    let w = b.len(0) as usize;
-                    for j in b.lo[1]..=b.hi[1] {
-                        let d = storage(dext, dlo, node, b.lo[0], j);
-                        let s = storage(sext, slo, node, b.lo[0] - sx, j - sy);
-                        copy_run(&mut dst[d..d + w], &src[s..s + w]);
-                    }
+                for (i, j, w) in op_rows(op) {
+                    let d = storage(dext, dlo, node, i, j);
+                    let s = storage(sext, slo, node, i - sx, j - sy);
+                    copy_run(&mut dst[d..d + w], &src[s..s + w]);
                 }
             }
         }

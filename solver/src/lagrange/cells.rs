@@ -115,8 +115,9 @@ pub struct CellStageOutput<'a> {
     pub sound_speed_1: &'a mut [f64],
     /// New stress (solids).
     pub stress_1: Option<StressArraysMut<'a>>,
-    /// Local buffers of the chunked kernels, made once per stage and reused by
-    /// every run (their contents never carry from one chunk to the next).
+    /// Local buffers of the chunked kernels, made once per band of a stage
+    /// and reused by every run (their contents never carry from one chunk
+    /// to the next).
     pub scratch: CellScratch,
 }
 
@@ -430,7 +431,7 @@ fn update_fluid_cells<E: Eos, const RZ: bool, const CORRECTOR: bool>(
     let defect = !inp.volume_defect.is_empty();
     for k0 in (0..n).step_by(CHUNK) {
         let len = CHUNK.min(n - k0);
-        // The chunk buffers live in `out` (set up once per stage: zeroing
+        // The chunk buffers live in `out` (set up once per band: zeroing
         // them per run cost as much as a tenth of the stage on short rows).
         let b = &mut out.scratch.fluid;
         let (sa, sb) = (sa + k0, sb + k0);

@@ -267,9 +267,6 @@ fn cell_range(ext: crate::mesh::patch::Extent, rows: (isize, isize)) -> std::ops
 
 /// Storage indices of the nodes of rows `rows` (ghost columns included).
 fn node_range(ext: crate::mesh::patch::Extent, rows: (isize, isize)) -> std::ops::Range<usize> {
-    if rows.0 > rows.1 {
-        return 0..0;
-    }
     let g = ext.ng as isize;
     ext.node(-g, rows.0)..ext.node(-g, rows.1) + ext.node_stride()
 }
@@ -323,78 +320,43 @@ fn stage_bands(patch: &Patch, cells: usize) -> impl Iterator<Item = Band> + use<
     )
 }
 
-/// Predictor (steps 1–9) on one patch, band by band of rows.
+/// Predictor (steps 1–9) on one patch.
 fn predict<const RZ: bool>(
     patch: &mut Patch,
     materials: &[Material],
     p: &StepParams,
     drive: &[Option<f64>],
 ) -> Option<Fault> {
-    let ext = patch.ext;
-    let act = patch.active;
-    if RZ {
-        area_weights(patch, false);
-    }
-    // Out of the patch for the stage, so the bands can borrow it mutably.
-    let compute = patch.compute.take();
-    let boxes = compute_boxes(&compute, &act);
-    let mut fault = None;
-    for band in stage_bands(patch, p.band_cells) {
-        let node = &patch.node;
-        let cell = &mut patch.cell;
-        let deviator = deviator(cell.strength.as_ref(), false);
-        let inp = forces::ForcesInput {
-            x: &node.x_0,
-            y: &node.y_0,
-            u: &node.u_0,
-            v: &node.v_0,
-            density: &cell.density_0,
-            sound_speed: &cell.sound_speed_0,
-            pressure: &cell.pressure_0,
-            deviator,
-        };
-        for b in boxes.iter().filter_map(|&b| rows_of(b, band.forces)) {
-            forces::forces_n::<RZ>(
-                ext,
-                b,
-                &p.viscosity,
-                p.kappa,
-                &inp,
-                &node.force_scale,
-                &mut cell.edge_scratch,
-                &mut cell.visc_corner,
-                &mut cell.viscosity,
-                &mut cell.corner,
-            );
-        }
-        zero_inactive(&patch.inactive, cell_range(ext, band.forces), cell);
-        move_nodes(patch, p.dt, drive, band.nodes);
-        let f = cell_stage::<RZ, false>(
-            patch,
-            materials,
-            p.dt,
-            p.cfl,
-            band.cells,
-            compute.as_deref(),
-        )
-        .0;
-        fault = fault.or(f);
-    }
-    patch.compute = compute;
-    fault
+    stage::<RZ, false>(patch, materials, p, drive).0
 }
 
-/// Corrector (steps 10–18) on one patch, band by band of rows.
+/// Corrector (steps 10–18) on one patch.
 fn correct<const RZ: bool>(
     patch: &mut Patch,
     materials: &[Material],
     p: &StepParams,
     drive: &[Option<f64>],
 ) -> Option<Fault> {
+    let (fault, limit) = stage::<RZ, true>(patch, materials, p, drive);
+    constraint_work(patch, p.dt);
+    patch.step.dt = limit;
+    fault
+}
+
+/// One stage on one patch, band by band of rows: forces (the predictor's
+/// F(n) with viscosity and hourglass, or the corrector's F(p) added to the
+/// kept viscous part), node update, cell stage. Returns the first fault and,
+/// in the corrector, the stable step.
+fn stage<const RZ: bool, const CORRECTOR: bool>(
+    patch: &mut Patch,
+    materials: &[Material],
+    p: &StepParams,
+    drive: &[Option<f64>],
+) -> (Option<Fault>, DtLimit) {
     let ext = patch.ext;
     let act = patch.active;
     if RZ {
-        area_weights(patch, true);
+        area_weights(patch, CORRECTOR);
     }
     // Out of the patch for the stage, so the bands can borrow it mutably.
     let compute = patch.compute.take();
@@ -403,26 +365,51 @@ fn correct<const RZ: bool>(
     for band in stage_bands(patch, p.band_cells) {
         let node = &patch.node;
         let cell = &mut patch.cell;
-        let deviator = deviator(cell.strength.as_ref(), true);
-        let inp = forces::StressInput {
-            x: &node.x_1,
-            y: &node.y_1,
-            pressure: &cell.pressure_1,
-            deviator,
-        };
+        let deviator = deviator(cell.strength.as_ref(), CORRECTOR);
         for b in boxes.iter().filter_map(|&b| rows_of(b, band.forces)) {
-            forces::forces_p::<RZ>(
-                ext,
-                b,
-                &inp,
-                &cell.visc_corner,
-                &node.force_scale,
-                &mut cell.corner,
-            );
+            if CORRECTOR {
+                let inp = forces::StressInput {
+                    x: &node.x_1,
+                    y: &node.y_1,
+                    pressure: &cell.pressure_1,
+                    deviator,
+                };
+                forces::forces_p::<RZ>(
+                    ext,
+                    b,
+                    &inp,
+                    &cell.visc_corner,
+                    &node.force_scale,
+                    &mut cell.corner,
+                );
+            } else {
+                let inp = forces::ForcesInput {
+                    x: &node.x_0,
+                    y: &node.y_0,
+                    u: &node.u_0,
+                    v: &node.v_0,
+                    density: &cell.density_0,
+                    sound_speed: &cell.sound_speed_0,
+                    pressure: &cell.pressure_0,
+                    deviator,
+                };
+                forces::forces_n::<RZ>(
+                    ext,
+                    b,
+                    &p.viscosity,
+                    p.kappa,
+                    &inp,
+                    &node.force_scale,
+                    &mut cell.edge_scratch,
+                    &mut cell.visc_corner,
+                    &mut cell.viscosity,
+                    &mut cell.corner,
+                );
+            }
         }
         zero_inactive(&patch.inactive, cell_range(ext, band.forces), cell);
         move_nodes(patch, p.dt, drive, band.nodes);
-        let (f, l) = cell_stage::<RZ, true>(
+        let (f, l) = cell_stage::<RZ, CORRECTOR>(
             patch,
             materials,
             p.dt,
@@ -434,9 +421,7 @@ fn correct<const RZ: bool>(
         limit = limit.min(l);
     }
     patch.compute = compute;
-    constraint_work(patch, p.dt);
-    patch.step.dt = limit;
-    fault
+    (fault, limit)
 }
 
 /// Gather forces, advance velocities and positions and impose the
