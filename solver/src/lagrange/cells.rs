@@ -24,7 +24,8 @@ use super::timestep::{DtLimit, cell_dt};
 use super::volume::{quad_length, quad_volume};
 use crate::material::failure::failed;
 use crate::material::{
-    Deviator, Eos, FlowStress, JcFailure, StrainRate, Thermal, strength::update_stress,
+    Deviator, Eos, FlowStress, JcFailure, StrainRate, Thermal,
+    strength::{return_to_yield, trial_deviator},
 };
 use crate::mesh::patch::{Extent, MaterialRun};
 
@@ -125,6 +126,7 @@ pub struct CellStageOutput<'a> {
 #[derive(Clone)]
 pub struct CellScratch {
     fluid: FluidChunk,
+    solid: SolidChunk,
 }
 
 impl Default for CellScratch {
@@ -139,6 +141,12 @@ impl Default for CellScratch {
                 sound_speed: [0.0; CHUNK],
                 dt: [0.0; CHUNK],
                 length: [0.0; CHUNK],
+            },
+            solid: SolidChunk {
+                trial_xx: [0.0; CHUNK],
+                trial_yy: [0.0; CHUNK],
+                trial_xy: [0.0; CHUNK],
+                equivalent: [0.0; CHUNK],
             },
         }
     }
@@ -172,6 +180,18 @@ pub struct Fault {
 /// Returns the first fault met (the remaining cells are still updated, so the
 /// caller can report, then discard the stage) and the run's stable step.
 /// Does not allocate.
+///
+/// The cells go in chunks. A first loop over a chunk computes, branch-free,
+/// everything but the return to the yield surface — volume, density, the
+/// compatible energy, the EOS state, sound speed and stable step, and for a
+/// material with strength the strain rate (eq. 5) and the elastic trial
+/// deviator (eq. 7) — into local buffers (which cannot alias the inputs, so
+/// the loop needs no run-time overlap checks and compiles to vector code).
+/// A second loop, per cell, returns the trial deviators to the yield surface
+/// (eq. 8, an iteration for hardening laws), accumulates damage and applies
+/// failure (eq. 9–11). Then the buffers are copied out; the stable step and
+/// the first fault are found afterwards from the buffers, in cell order, so
+/// the same cell is reported.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
 pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool>(
@@ -184,256 +204,29 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
     inp: &CellStageInput<'_>,
     out: &mut CellStageOutput<'_>,
 ) -> (Option<Fault>, DtLimit) {
-    if !S::HAS_STRESS {
-        return update_fluid_cells::<E, RZ, CORRECTOR>(
-            ext,
-            run,
-            eos,
-            law.shear_modulus(),
-            inp,
-            out,
-        );
-    }
     let dt = inp.dt;
     let mut limit = DtLimit::NONE;
     let g43 = 4.0 / 3.0 * law.shear_modulus();
-    let mut fault = None;
-    let j = run.j;
-    let n = (run.i1 - run.i0 + 1) as usize;
-    let (sa, sb) = (ext.node(run.i0, j), ext.node(run.i0, j + 1));
-    let x0r = Quads::new(inp.x_0, sa, sb, n);
-    let y0r = Quads::new(inp.y_0, sa, sb, n);
-    let x1r = Quads::new(inp.x_1, sa, sb, n);
-    let y1r = Quads::new(inp.y_1, sa, sb, n);
-    let u0r = Quads::new(inp.u_0, sa, sb, n);
-    let v0r = Quads::new(inp.v_0, sa, sb, n);
-    let u1r = Quads::new(inp.u_1, sa, sb, n);
-    let v1r = Quads::new(inp.v_1, sa, sb, n);
-    let c0 = ext.cell(run.i0, j);
-    let cells = c0..c0 + n;
-    let corner = inp.corner.rows(cells.clone());
-    let mass = &inp.mass[cells.clone()];
-    let volume_0 = &inp.volume_0[cells.clone()];
-    let energy_0 = &inp.energy_0[cells.clone()];
-    let volume_1 = &mut out.volume_1[cells.clone()];
-    let density_1 = &mut out.density_1[cells.clone()];
-    let energy_1 = &mut out.energy_1[cells.clone()];
-    let pressure_1 = &mut out.pressure_1[cells.clone()];
-    let sound_speed_1 = &mut out.sound_speed_1[cells.clone()];
-    let viscosity = &inp.viscosity[cells.clone()];
-    for k in 0..n {
-        let x0 = x0r.quad(k);
-        let y0 = y0r.quad(k);
-        let x1 = x1r.quad(k);
-        let y1 = y1r.quad(k);
-        let (u0, u1, v0, v1) = (u0r.quad(k), u1r.quad(k), v0r.quad(k), v1r.quad(k));
-        let ub = [
-            0.5 * (u0[0] + u1[0]),
-            0.5 * (u0[1] + u1[1]),
-            0.5 * (u0[2] + u1[2]),
-            0.5 * (u0[3] + u1[3]),
-        ];
-        let vb = [
-            0.5 * (v0[0] + v1[0]),
-            0.5 * (v0[1] + v1[1]),
-            0.5 * (v0[2] + v1[2]),
-            0.5 * (v0[3] + v1[3]),
-        ];
-        let xh = [
-            0.5 * (x0[0] + x1[0]),
-            0.5 * (x0[1] + x1[1]),
-            0.5 * (x0[2] + x1[2]),
-            0.5 * (x0[3] + x1[3]),
-        ];
-        let yh = [
-            0.5 * (y0[0] + y1[0]),
-            0.5 * (y0[1] + y1[1]),
-            0.5 * (y0[2] + y1[2]),
-            0.5 * (y0[3] + y1[3]),
-        ];
-
-        let v_quad = quad_volume::<RZ>(&x1, &y1);
-        let defect = if inp.volume_defect.is_empty() {
-            0.0
-        } else {
-            inp.volume_defect[c0 + k]
-        };
-        let v_new = v_quad + defect;
-        // The volumetric rate feeds the stress and the time step only.
-        let vol_rate = if S::HAS_STRESS || CORRECTOR {
-            (v_new - volume_0[k]) / (dt * (quad_volume::<RZ>(&xh, &yh) + defect))
-        } else {
-            0.0
-        };
-
-        // Compatible energy: m Δe = −Δt Σ_p F_p · ū_p.
-        let f: [f64; 8] = std::array::from_fn(|s| corner[s][k]);
-        let work = f[0] * ub[0]
-            + f[1] * vb[0]
-            + f[2] * ub[1]
-            + f[3] * vb[1]
-            + f[4] * ub[2]
-            + f[5] * vb[2]
-            + f[6] * ub[3]
-            + f[7] * vb[3];
-        let m = mass[k];
-        let e1 = energy_0[k] - dt * work / m;
-        let rho1 = m / v_new;
-
-        let st = eos.state(rho1, e1);
-        let mut pressure = st.pressure;
-        if S::HAS_STRESS
-            && let (Some(s0), Some(s1)) = (inp.stress_0.as_ref(), out.stress_1.as_mut())
-        {
-            let c = c0 + k;
-            // Damage is only read and written when the material can fail
-            // (without a failure model both time levels stay zero).
-            let d0 = if failure.is_some() { s0.damage[c] } else { 0.0 };
-            if failure.is_some() && failed(d0) {
-                // A failed cell (eq. 11) carries no deviator; εp stays.
-                s1.xx[c] = 0.0;
-                s1.yy[c] = 0.0;
-                s1.xy[c] = 0.0;
-                s1.eps_p[c] = s0.eps_p[c];
-                s1.hardening[c] = s0.hardening[c];
-                s1.damage[c] = d0;
-            } else {
-                let rate: StrainRate = strain_rate(&xh, &yh, &ub, &vb, vol_rate);
-                let t_star = thermal.map_or(0.0, |t| t.t_star(e1));
-                let old = Deviator {
-                    xx: s0.xx[c],
-                    yy: s0.yy[c],
-                    xy: s0.xy[c],
-                };
-                let upd = update_stress(law, old, s0.eps_p[c], s0.hardening[c], &rate, dt, t_star);
-                let mut s = upd.s;
-                let mut d1 = d0;
-                if let Some(f) = failure {
-                    // Paper steps 8 and 17: damage (eq. 9-10), then failure.
-                    d1 = f.damage(
-                        d0,
-                        upd.eps_p - s0.eps_p[c],
-                        dt,
-                        st.pressure,
-                        s.von_mises(),
-                        t_star,
-                        s0.failure_scale[c],
-                    );
-                    if failed(d1) {
-                        s = Deviator::default();
-                    }
-                }
-                s1.xx[c] = s.xx;
-                s1.yy[c] = s.yy;
-                s1.xy[c] = s.xy;
-                s1.eps_p[c] = upd.eps_p;
-                s1.hardening[c] = upd.hardening;
-                if failure.is_some() {
-                    s1.damage[c] = d1;
-                }
-            }
-            if let Some(f) = failure
-                && failed(s1.damage[c])
-            {
-                pressure = f.failed_pressure(st.pressure);
-            }
-        }
-
-        volume_1[k] = v_new;
-        density_1[k] = rho1;
-        energy_1[k] = e1;
-        pressure_1[k] = pressure;
-        if CORRECTOR {
-            let cs = (st.sound_speed2 + g43 / rho1).sqrt();
-            sound_speed_1[k] = cs;
-            let len = quad_length(&x1, &y1);
-            let q = viscosity[k];
-            limit.offer(
-                cell_dt(inp.cfl, len, cs, q, rho1, vol_rate),
-                (run.i0 + k as isize, j),
-                cs,
-                q,
-                len,
-            );
-        }
-
-        if fault.is_none() {
-            let kind = if !(v_quad > 0.0 && v_new > 0.0) {
-                Some(CellFault::Volume(v_quad))
-            } else if !e1.is_finite() {
-                Some(CellFault::NonFinite("specific internal energy", e1))
-            } else if !st.pressure.is_finite() {
-                Some(if rho1.is_finite() {
-                    CellFault::EosRange(rho1)
-                } else {
-                    CellFault::NonFinite("density", rho1)
-                })
-            } else {
-                None
-            };
-            if let Some(kind) = kind {
-                fault = Some(Fault {
-                    i: run.i0 + k as isize,
-                    j,
-                    kind,
-                });
-            }
-        }
-    }
-    (fault, limit)
-}
-
-/// Cells per chunk of [`update_fluid_cells`].
-const CHUNK: usize = 64;
-
-/// Zero volume defect for a chunk when none is stored (a static apart from
-/// the results: a read that may come from the same buffer as the writes
-/// needs run-time overlap checks again).
-static ZERO: [f64; CHUNK] = [0.0; CHUNK];
-
-/// Local results of one chunk of [`update_fluid_cells`].
-#[derive(Clone)]
-struct FluidChunk {
-    volume: [f64; CHUNK],
-    quad: [f64; CHUNK],
-    density: [f64; CHUNK],
-    energy: [f64; CHUNK],
-    pressure: [f64; CHUNK],
-    sound_speed: [f64; CHUNK],
-    dt: [f64; CHUNK],
-    length: [f64; CHUNK],
-}
-
-/// [`update_cells`] for a material without deviatoric stress: the same
-/// values, computed in chunks whose results collect in local buffers (which
-/// cannot alias the inputs, so the loop needs no run-time overlap checks and
-/// compiles to vector code) and are then copied out; the stable step and the
-/// first fault are found afterwards from the buffers, in cell order, so the
-/// same cell is reported. Does not allocate.
-#[allow(clippy::too_many_arguments)]
-#[inline(never)]
-fn update_fluid_cells<E: Eos, const RZ: bool, const CORRECTOR: bool>(
-    ext: Extent,
-    run: MaterialRun,
-    eos: &E,
-    shear_modulus: f64,
-    inp: &CellStageInput<'_>,
-    out: &mut CellStageOutput<'_>,
-) -> (Option<Fault>, DtLimit) {
-    let dt = inp.dt;
-    let mut limit = DtLimit::NONE;
-    let g43 = 4.0 / 3.0 * shear_modulus;
+    let g2dt = 2.0 * law.shear_modulus() * dt;
     let mut fault = None;
     let j = run.j;
     let n = (run.i1 - run.i0 + 1) as usize;
     let (sa, sb) = (ext.node(run.i0, j), ext.node(run.i0, j + 1));
     let c0 = ext.cell(run.i0, j);
     let defect = !inp.volume_defect.is_empty();
+    // The stress arrays, when the material carries stress (a material
+    // without stress reads and writes none).
+    let stress_0 = if S::HAS_STRESS {
+        inp.stress_0.as_ref()
+    } else {
+        None
+    };
     for k0 in (0..n).step_by(CHUNK) {
         let len = CHUNK.min(n - k0);
         // The chunk buffers live in `out` (set up once per band: zeroing
         // them per run cost as much as a tenth of the stage on short rows).
         let b = &mut out.scratch.fluid;
+        let sb_ = &mut out.scratch.solid;
         let (sa, sb) = (sa + k0, sb + k0);
         let rows = |v| Quads::new(v, sa, sb, len);
         let (x0r, y0r, x1r, y1r) = (rows(inp.x_0), rows(inp.y_0), rows(inp.x_1), rows(inp.y_1));
@@ -449,6 +242,14 @@ fn update_fluid_cells<E: Eos, const RZ: bool, const CORRECTOR: bool>(
         } else {
             &ZERO[..len]
         };
+        let (s0xx, s0yy, s0xy) = match stress_0 {
+            Some(s0) => (
+                &s0.xx[cells.clone()],
+                &s0.yy[cells.clone()],
+                &s0.xy[cells.clone()],
+            ),
+            None => (&ZERO[..len], &ZERO[..len], &ZERO[..len]),
+        };
         let (bv, bq, br, be) = (
             &mut b.volume[..len],
             &mut b.quad[..len],
@@ -460,6 +261,12 @@ fn update_fluid_cells<E: Eos, const RZ: bool, const CORRECTOR: bool>(
             &mut b.sound_speed[..len],
             &mut b.dt[..len],
             &mut b.length[..len],
+        );
+        let (txx, tyy, txy, teq) = (
+            &mut sb_.trial_xx[..len],
+            &mut sb_.trial_yy[..len],
+            &mut sb_.trial_xy[..len],
+            &mut sb_.equivalent[..len],
         );
         let mut bad = false;
         for k in 0..len {
@@ -489,22 +296,62 @@ fn update_fluid_cells<E: Eos, const RZ: bool, const CORRECTOR: bool>(
             br[k] = rho1;
             be[k] = e1;
             bp[k] = st.pressure;
-            if CORRECTOR {
+            if S::HAS_STRESS || CORRECTOR {
                 let (x0, y0) = (x0r.quad(k), y0r.quad(k));
                 let xh = [0, 1, 2, 3].map(|p| 0.5 * (x0[p] + x1[p]));
                 let yh = [0, 1, 2, 3].map(|p| 0.5 * (y0[p] + y1[p]));
-                // The volumetric rate feeds the time step only.
+                // The volumetric rate feeds the stress and the time step only.
                 let vol_rate =
                     (v_new - volume_0[k]) / (dt * (quad_volume::<RZ>(&xh, &yh) + defect));
-                let cs = (st.sound_speed2 + g43 / rho1).sqrt();
-                let len = quad_length(&x1, &y1);
-                bc[k] = cs;
-                bl[k] = len;
-                bd[k] = cell_dt(inp.cfl, len, cs, viscosity[k], rho1, vol_rate);
+                if S::HAS_STRESS {
+                    let rate: StrainRate = strain_rate(&xh, &yh, &ub, &vb, vol_rate);
+                    let old = Deviator {
+                        xx: s0xx[k],
+                        yy: s0yy[k],
+                        xy: s0xy[k],
+                    };
+                    let trial = trial_deviator(old, &rate, g2dt, dt);
+                    txx[k] = trial.xx;
+                    tyy[k] = trial.yy;
+                    txy[k] = trial.xy;
+                    teq[k] = if S::SCALED { rate.equivalent() } else { 0.0 };
+                }
+                if CORRECTOR {
+                    let cs = (st.sound_speed2 + g43 / rho1).sqrt();
+                    let len = quad_length(&x1, &y1);
+                    bc[k] = cs;
+                    bl[k] = len;
+                    bd[k] = cell_dt(inp.cfl, len, cs, viscosity[k], rho1, vol_rate);
+                }
             }
             bad |= !(v_quad > 0.0 && v_new > 0.0 && e1.is_finite() && st.pressure.is_finite());
         }
         let o = &mut *out;
+        if let (Some(s0), Some(s1)) = (stress_0, o.stress_1.as_mut()) {
+            let b = &o.scratch.fluid;
+            let t = &o.scratch.solid;
+            let pressure_1 = &mut o.pressure_1[cells.clone()];
+            for k in 0..len {
+                let trial = Deviator {
+                    xx: t.trial_xx[k],
+                    yy: t.trial_yy[k],
+                    xy: t.trial_xy[k],
+                };
+                pressure_1[k] = return_and_fail(
+                    law,
+                    thermal,
+                    failure,
+                    s0,
+                    s1,
+                    c0 + k0 + k,
+                    trial,
+                    t.equivalent[k],
+                    b.energy[k],
+                    b.pressure[k],
+                    dt,
+                );
+            }
+        }
         let b = &o.scratch.fluid;
         let (bv, bq, br, be) = (
             &b.volume[..len],
@@ -521,7 +368,9 @@ fn update_fluid_cells<E: Eos, const RZ: bool, const CORRECTOR: bool>(
         o.volume_1[cells.clone()].copy_from_slice(bv);
         o.density_1[cells.clone()].copy_from_slice(br);
         o.energy_1[cells.clone()].copy_from_slice(be);
-        o.pressure_1[cells.clone()].copy_from_slice(bp);
+        if stress_0.is_none() || o.stress_1.is_none() {
+            o.pressure_1[cells.clone()].copy_from_slice(bp);
+        }
         if CORRECTOR {
             o.sound_speed_1[cells].copy_from_slice(bc);
             for k in 0..len {
@@ -554,6 +403,104 @@ fn update_fluid_cells<E: Eos, const RZ: bool, const CORRECTOR: bool>(
         }
     }
     (fault, limit)
+}
+
+/// Paper steps 7–9 and 16–18 of one cell `c` of a material with strength,
+/// after the vector pass: the trial deviator returned to the yield surface
+/// (eq. 8) at the cell's temperature (from its new energy `e1`), damage
+/// accumulated (eq. 9–10) and failure applied (eq. 11: a failed cell
+/// carries no deviator, keeps its εp, and takes the failed-material
+/// pressure). Writes the cell's new stress, εp, Y_h and damage; returns its
+/// pressure from the EOS pressure `p_eos`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn return_and_fail<S: FlowStress>(
+    law: &S,
+    thermal: Option<Thermal>,
+    failure: Option<&JcFailure>,
+    s0: &StressArrays<'_>,
+    s1: &mut StressArraysMut<'_>,
+    c: usize,
+    trial: Deviator,
+    equivalent: f64,
+    e1: f64,
+    p_eos: f64,
+    dt: f64,
+) -> f64 {
+    // Damage is only read and written when the material can fail (without
+    // a failure model both time levels stay zero).
+    let d0 = if failure.is_some() { s0.damage[c] } else { 0.0 };
+    if failure.is_some() && failed(d0) {
+        s1.xx[c] = 0.0;
+        s1.yy[c] = 0.0;
+        s1.xy[c] = 0.0;
+        s1.eps_p[c] = s0.eps_p[c];
+        s1.hardening[c] = s0.hardening[c];
+        s1.damage[c] = d0;
+    } else {
+        let t_star = thermal.map_or(0.0, |t| t.t_star(e1));
+        let upd = return_to_yield(law, trial, s0.eps_p[c], s0.hardening[c], equivalent, t_star);
+        let mut s = upd.s;
+        let mut d1 = d0;
+        if let Some(f) = failure {
+            // Paper steps 8 and 17: damage (eq. 9-10), then failure.
+            d1 = f.damage(
+                d0,
+                upd.eps_p - s0.eps_p[c],
+                dt,
+                p_eos,
+                s.von_mises(),
+                t_star,
+                s0.failure_scale[c],
+            );
+            if failed(d1) {
+                s = Deviator::default();
+            }
+        }
+        s1.xx[c] = s.xx;
+        s1.yy[c] = s.yy;
+        s1.xy[c] = s.xy;
+        s1.eps_p[c] = upd.eps_p;
+        s1.hardening[c] = upd.hardening;
+        if failure.is_some() {
+            s1.damage[c] = d1;
+        }
+    }
+    match failure {
+        Some(f) if failed(s1.damage[c]) => f.failed_pressure(p_eos),
+        _ => p_eos,
+    }
+}
+
+/// Cells per chunk of [`update_cells`].
+const CHUNK: usize = 64;
+
+/// Zero volume defect (or stress of a material without) for a chunk when
+/// none is stored (a static apart from the results: a read that may come
+/// from the same buffer as the writes needs run-time overlap checks again).
+static ZERO: [f64; CHUNK] = [0.0; CHUNK];
+
+/// Local results of one chunk of [`update_cells`].
+#[derive(Clone)]
+struct FluidChunk {
+    volume: [f64; CHUNK],
+    quad: [f64; CHUNK],
+    density: [f64; CHUNK],
+    energy: [f64; CHUNK],
+    pressure: [f64; CHUNK],
+    sound_speed: [f64; CHUNK],
+    dt: [f64; CHUNK],
+    length: [f64; CHUNK],
+}
+
+/// Local results of one chunk of [`update_cells`] for a material with
+/// strength: the elastic trial deviator and the equivalent strain rate.
+#[derive(Clone)]
+struct SolidChunk {
+    trial_xx: [f64; CHUNK],
+    trial_yy: [f64; CHUNK],
+    trial_xy: [f64; CHUNK],
+    equivalent: [f64; CHUNK],
 }
 
 #[cfg(test)]

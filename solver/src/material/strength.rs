@@ -281,12 +281,12 @@ impl Deviator {
     /// In 2D it is the rotation by 2 atan(ωΔt/2); no trigonometry is needed.
     #[inline]
     pub fn jaumann(&self, omega_dt: f64) -> Self {
-        if omega_dt == 0.0 {
-            return *self;
-        }
         let t = 0.5 * omega_dt;
         let d = 1.0 / (1.0 + t * t);
-        self.rotated_cs((1.0 - t * t) * d, 2.0 * t * d)
+        let r = self.rotated_cs((1.0 - t * t) * d, 2.0 * t * d);
+        // Without spin the deviator is kept as it is (selected, not
+        // branched on, so a row of cells compiles to vector code).
+        if omega_dt == 0.0 { *self } else { r }
     }
 
     #[inline]
@@ -341,7 +341,8 @@ pub struct StressUpdate {
 
 /// Paper steps 7 and 16: rotate s by the spin, add 2G Δt ė' (eq. 7), and return
 /// radially to the yield surface (eq. 8) with hardening, updating εp.
-/// `hardening` is the cached Y_h(εp_old).
+/// `hardening` is the cached Y_h(εp_old). The composition of
+/// [`trial_deviator`] and [`return_to_yield`].
 #[inline]
 pub fn update_stress<F: FlowStress>(
     law: &F,
@@ -352,14 +353,38 @@ pub fn update_stress<F: FlowStress>(
     dt: f64,
     t_star: f64,
 ) -> StressUpdate {
-    let g2dt = 2.0 * law.shear_modulus() * dt;
+    let trial = trial_deviator(s_old, rate, 2.0 * law.shear_modulus() * dt, dt);
+    let equivalent = if F::SCALED { rate.equivalent() } else { 0.0 };
+    return_to_yield(law, trial, eps_p_old, hardening, equivalent, t_star)
+}
+
+/// The elastic trial deviator of eq. (7): s rotated by the spin over the
+/// step (Jaumann, Hughes–Winget) plus 2G Δt ė', with `g2dt` = 2G Δt.
+/// Branch-free, so a row of cells compiles to vector code.
+#[inline(always)]
+pub fn trial_deviator(s_old: Deviator, rate: &StrainRate, g2dt: f64, dt: f64) -> Deviator {
     let m = rate.vol / 3.0;
     let rot = s_old.jaumann(rate.spin * dt);
-    let trial = Deviator {
+    Deviator {
         xx: rot.xx + g2dt * (rate.xx - m),
         yy: rot.yy + g2dt * (rate.yy - m),
         xy: rot.xy + g2dt * rate.xy,
-    };
+    }
+}
+
+/// The trial deviator returned to the yield surface (eq. 8) when the law
+/// yields, with the flow stress scaled by the law's rate and temperature
+/// factor at the equivalent strain rate `equivalent`
+/// ([`StrainRate::equivalent`], read only by scaled laws) and `t_star`.
+#[inline]
+pub fn return_to_yield<F: FlowStress>(
+    law: &F,
+    trial: Deviator,
+    eps_p_old: f64,
+    hardening: f64,
+    equivalent: f64,
+    t_star: f64,
+) -> StressUpdate {
     if !F::YIELDS {
         return StressUpdate {
             s: trial,
@@ -368,7 +393,7 @@ pub fn update_stress<F: FlowStress>(
         };
     }
     let factor = if F::SCALED {
-        law.factor(rate.equivalent(), t_star)
+        law.factor(equivalent, t_star)
     } else {
         1.0
     };
