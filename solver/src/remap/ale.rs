@@ -133,6 +133,11 @@ pub struct PatchAle {
     pub euler: Vec<bool>,
     /// How each node may move (ghost nodes: Lagrangian).
     pub mobility: Vec<Mobility>,
+    /// Whether an Eulerian remap returns each node's x (`take[0]`) and y
+    /// (`take[1]`) to the initial mesh: the `euler` nodes, but a node on a
+    /// wall keeps its normal coordinate (ghost nodes: neither). 1 where it
+    /// does, 0 where not: as floats, so the selection compiles to vector code.
+    pub take: [Vec<f64>; 2],
     /// Nodes a relaxation on a hierarchy keeps where they are whatever
     /// their mobility: coarse–fine interface nodes and the nodes of the
     /// region a finer level covers (empty on a single level).
@@ -301,6 +306,18 @@ fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4], euler
             };
         }
     }
+    p.ale.take = [Mobility::KeepX, Mobility::KeepY].map(|keep| {
+        let mut t = vec![0.0; ext.node_len()];
+        for j in 0..=ny {
+            for i in 0..=nx {
+                let n = ext.node(i, j);
+                if euler[n] && mobility[n] != keep {
+                    t[n] = 1.0;
+                }
+            }
+        }
+        t
+    });
     p.ale.real = real;
     p.ale.fluxed = fluxed;
     p.ale.euler = euler;
@@ -752,37 +769,24 @@ fn first_failure(level: &Level) -> Result<(), RemapFailure> {
 /// Target positions into `x_1`, `y_1` on every node (ghosts by exchange).
 /// Returns whether every node reached its target within the limit.
 fn targets(level: &mut Level, params: &AleParams) -> bool {
+    let slots = [Slot::NodeX1, Slot::NodeY1];
+    if params.mode == Mode::Eulerian {
+        let reached = level
+            .patches
+            .par_iter_mut()
+            .map(|p| eulerian_targets(p, params.limit))
+            .reduce(|| true, |a, b| a && b);
+        level.exchange(&slots);
+        return reached;
+    }
     level.patches.par_iter_mut().for_each(|p| {
         p.node.x_1.clone_from(&p.node.x_0);
         p.node.y_1.clone_from(&p.node.y_0);
-        if params.mode == Mode::Eulerian {
-            let ext = p.ext;
-            for j in 0..=ext.ny as isize {
-                for i in 0..=ext.nx as isize {
-                    let n = ext.node(i, j);
-                    if !p.ale.euler[n] {
-                        continue;
-                    }
-                    match p.ale.mobility[n] {
-                        Mobility::KeepX => p.node.y_1[n] = p.ale.y_ref[n],
-                        Mobility::KeepY => p.node.x_1[n] = p.ale.x_ref[n],
-                        // Interior, open faces and their corners.
-                        _ => {
-                            p.node.x_1[n] = p.ale.x_ref[n];
-                            p.node.y_1[n] = p.ale.y_ref[n];
-                        }
-                    }
-                }
-            }
-        }
     });
-    let slots = [Slot::NodeX1, Slot::NodeY1];
-    if params.mode == Mode::Relax {
+    level.exchange(&slots);
+    for _ in 0..params.iterations.max(1) {
+        level.patches.par_iter_mut().for_each(winslow);
         level.exchange(&slots);
-        for _ in 0..params.iterations.max(1) {
-            level.patches.par_iter_mut().for_each(winslow);
-            level.exchange(&slots);
-        }
     }
     let reached = level
         .patches
@@ -790,6 +794,65 @@ fn targets(level: &mut Level, params: &AleParams) -> bool {
         .map(|p| limit_motion(p, params.limit))
         .reduce(|| true, |a, b| a && b);
     level.exchange(&slots);
+    reached
+}
+
+/// The Eulerian targets of a patch's nodes into `x_1`, `y_1`, limited as
+/// [`limit_motion`] limits them, in one pass: each coordinate the node
+/// returns (`PatchAle::take`) goes back to the initial mesh, the others
+/// stay; ghost nodes stay (the exchange then fills the same-level ones).
+/// Returns whether all were in reach.
+#[inline(never)]
+fn eulerian_targets(p: &mut Patch, limit: f64) -> bool {
+    let ext = p.ext;
+    let (g, ny) = (ext.ng as isize, ext.ny as isize);
+    let (s, len) = (ext.node_stride(), ext.nx + 1);
+    let nf = &mut p.node;
+    let a = &p.ale;
+    // The ghost rows whole, and the ghost columns of the other rows.
+    for (x0, x1) in [(&nf.x_0, &mut nf.x_1), (&nf.y_0, &mut nf.y_1)] {
+        for j in (-g..0).chain(ny + 1..=ny + g) {
+            let r = ext.node(-g, j)..ext.node(-g, j) + s;
+            x1[r.clone()].copy_from_slice(&x0[r]);
+        }
+        for j in 0..=ny {
+            for r in [
+                ext.node(-g, j)..ext.node(0, j),
+                ext.node(len as isize, j)..ext.node(-g, j) + s,
+            ] {
+                x1[r.clone()].copy_from_slice(&x0[r]);
+            }
+        }
+    }
+    let mut reached = true;
+    for j in 0..=ny {
+        let c = ext.node(0, j);
+        // The node and its four neighbours (E, W, N, S) along the row.
+        let x0 = [c, c + 1, c - 1, c + s, c - s].map(|o| &nf.x_0[o..][..len]);
+        let y0 = [c, c + 1, c - 1, c + s, c - s].map(|o| &nf.y_0[o..][..len]);
+        let (tkx, tky) = (&a.take[0][c..][..len], &a.take[1][c..][..len]);
+        let (rx, ry) = (&a.x_ref[c..][..len], &a.y_ref[c..][..len]);
+        let x1 = &mut nf.x_1[c..][..len];
+        let y1 = &mut nf.y_1[c..][..len];
+        // As in `limit_motion`, from the targets selected (not branched on,
+        // so the row compiles to vector code).
+        for k in 0..len {
+            let tx = std::hint::select_unpredictable(tkx[k] != 0.0, rx[k], x0[0][k]);
+            let ty = std::hint::select_unpredictable(tky[k] != 0.0, ry[k], y0[0][k]);
+            let (dx, dy) = (tx - x0[0][k], ty - y0[0][k]);
+            let mut h2 = f64::INFINITY;
+            for o in 1..5 {
+                let (ex, ey) = (x0[o][k] - x0[0][k], y0[o][k] - y0[0][k]);
+                h2 = h2.min(ex * ex + ey * ey);
+            }
+            let d2 = dx * dx + dy * dy;
+            let limited = d2 > limit * limit * h2;
+            let f = limit * (h2 / d2).sqrt();
+            x1[k] = std::hint::select_unpredictable(limited, x0[0][k] + f * dx, tx);
+            y1[k] = std::hint::select_unpredictable(limited, y0[0][k] + f * dy, ty);
+            reached &= !limited;
+        }
+    }
     reached
 }
 
