@@ -839,15 +839,7 @@ fn eulerian_targets(p: &mut Patch, limit: f64) -> bool {
         for k in 0..len {
             let tx = std::hint::select_unpredictable(tkx[k] != 0.0, rx[k], x0[0][k]);
             let ty = std::hint::select_unpredictable(tky[k] != 0.0, ry[k], y0[0][k]);
-            let (dx, dy) = (tx - x0[0][k], ty - y0[0][k]);
-            let mut h2 = f64::INFINITY;
-            for o in 1..5 {
-                let (ex, ey) = (x0[o][k] - x0[0][k], y0[o][k] - y0[0][k]);
-                h2 = h2.min(ex * ex + ey * ey);
-            }
-            let d2 = dx * dx + dy * dy;
-            let limited = d2 > limit * limit * h2;
-            let f = limit * (h2 / d2).sqrt();
+            let (limited, f, dx, dy) = limit_factor(&x0, &y0, k, tx, ty, limit);
             x1[k] = std::hint::select_unpredictable(limited, x0[0][k] + f * dx, tx);
             y1[k] = std::hint::select_unpredictable(limited, y0[0][k] + f * dy, ty);
             reached &= !limited;
@@ -952,24 +944,38 @@ fn limit_motion(p: &mut Patch, limit: f64) -> bool {
         let x1 = &mut nf.x_1[c..][..len];
         let y1 = &mut nf.y_1[c..][..len];
         for k in 0..len {
-            let (dx, dy) = (x1[k] - x0[0][k], y1[k] - y0[0][k]);
-            // Squared lengths; a node that does not move is never limited.
-            let mut h2 = f64::INFINITY;
-            for o in 1..5 {
-                let (ex, ey) = (x0[o][k] - x0[0][k], y0[o][k] - y0[0][k]);
-                h2 = h2.min(ex * ex + ey * ey);
-            }
-            let d2 = dx * dx + dy * dy;
-            let limited = d2 > limit * limit * h2;
-            let f = limit * (h2 / d2).sqrt();
-            if limited {
-                x1[k] = x0[0][k] + f * dx;
-                y1[k] = y0[0][k] + f * dy;
-            }
+            let (tx, ty) = (x1[k], y1[k]);
+            let (limited, f, dx, dy) = limit_factor(&x0, &y0, k, tx, ty, limit);
+            x1[k] = std::hint::select_unpredictable(limited, x0[0][k] + f * dx, tx);
+            y1[k] = std::hint::select_unpredictable(limited, y0[0][k] + f * dy, ty);
             reached &= !limited;
         }
     }
     reached
+}
+
+/// Whether node `k` of a row, moving to (`tx`, `ty`), goes further than
+/// `limit` times its shortest edge, the fraction `f` of its move (dx, dy)
+/// it may make if so, and that move: `x0`, `y0` are the row's positions
+/// and its east, west, north and south neighbours'.
+#[inline(always)]
+fn limit_factor(
+    x0: &[&[f64]; 5],
+    y0: &[&[f64]; 5],
+    k: usize,
+    tx: f64,
+    ty: f64,
+    limit: f64,
+) -> (bool, f64, f64, f64) {
+    let (dx, dy) = (tx - x0[0][k], ty - y0[0][k]);
+    // Squared lengths; a node that does not move is never limited.
+    let mut h2 = f64::INFINITY;
+    for o in 1..5 {
+        let (ex, ey) = (x0[o][k] - x0[0][k], y0[o][k] - y0[0][k]);
+        h2 = h2.min(ex * ex + ey * ey);
+    }
+    let d2 = dx * dx + dy * dy;
+    (d2 > limit * limit * h2, limit * (h2 / d2).sqrt(), dx, dy)
 }
 
 /// Transport volumes through the low i- and j-face of every cell (eq. 13),
