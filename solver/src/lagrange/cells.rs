@@ -1,5 +1,7 @@
-//! The cell stage of the predictor–corrector (paper §3 steps 4–9 and 13–18),
-//! fused into one pass over a run of cells of one material:
+//! The cell stage of the predictor–corrector (paper §3 steps 4–9 and 13–18)
+//! over a run of cells of one material, in chunks of two passes each (a
+//! vector pass for everything but the return to the yield surface, then that
+//! return, damage and failure cell by cell; see [`update_cells`]):
 //!
 //! 1. strain rate from the time-centred velocities on the time-centred mesh
 //!    (steps 4/13, eq. 5);
@@ -15,8 +17,9 @@
 //!
 //! The predictor calls it with the predicted nodes and the forces at n; the
 //! corrector with the new nodes and the averaged forces. Both start from time
-//! level n. The cell's characteristic length and volumetric rate are left in
-//! scratch arrays for the time-step control.
+//! level n. The corrector also offers each cell's stable step (from its
+//! characteristic length, sound speed, viscosity and volumetric rate) for the
+//! next cycle.
 
 use super::forces::Quads;
 use super::strain_rate::strain_rate;
@@ -125,14 +128,14 @@ pub struct CellStageOutput<'a> {
 /// Local buffers of the chunked cell kernels ([`CellStageOutput::scratch`]).
 #[derive(Clone)]
 pub struct CellScratch {
-    fluid: FluidChunk,
+    cells: CellChunk,
     solid: SolidChunk,
 }
 
 impl Default for CellScratch {
     fn default() -> Self {
         Self {
-            fluid: FluidChunk {
+            cells: CellChunk {
                 volume: [0.0; CHUNK],
                 quad: [0.0; CHUNK],
                 density: [0.0; CHUNK],
@@ -189,9 +192,10 @@ pub struct Fault {
 /// the loop needs no run-time overlap checks and compiles to vector code).
 /// A second loop, per cell, returns the trial deviators to the yield surface
 /// (eq. 8, an iteration for hardening laws), accumulates damage and applies
-/// failure (eq. 9–11). Then the buffers are copied out; the stable step and
-/// the first fault are found afterwards from the buffers, in cell order, so
-/// the same cell is reported.
+/// failure (eq. 9–11), writing the cells' stress, εp, damage and pressure.
+/// Then the other buffers are copied out; the stable step and the first
+/// fault are found afterwards from the buffers, in cell order, so the same
+/// cell is reported.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
 pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool>(
@@ -225,7 +229,7 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
         let len = CHUNK.min(n - k0);
         // The chunk buffers live in `out` (set up once per band: zeroing
         // them per run cost as much as a tenth of the stage on short rows).
-        let b = &mut out.scratch.fluid;
+        let b = &mut out.scratch.cells;
         let sb_ = &mut out.scratch.solid;
         let (sa, sb) = (sa + k0, sb + k0);
         let rows = |v| Quads::new(v, sa, sb, len);
@@ -328,7 +332,7 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
         }
         let o = &mut *out;
         if let (Some(s0), Some(s1)) = (stress_0, o.stress_1.as_mut()) {
-            let b = &o.scratch.fluid;
+            let b = &o.scratch.cells;
             let t = &o.scratch.solid;
             let pressure_1 = &mut o.pressure_1[cells.clone()];
             for k in 0..len {
@@ -352,7 +356,7 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
                 );
             }
         }
-        let b = &o.scratch.fluid;
+        let b = &o.scratch.cells;
         let (bv, bq, br, be) = (
             &b.volume[..len],
             &b.quad[..len],
@@ -405,8 +409,9 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
     (fault, limit)
 }
 
-/// Paper steps 7–9 and 16–18 of one cell `c` of a material with strength,
-/// after the vector pass: the trial deviator returned to the yield surface
+/// Paper steps 7–8 and 16–17 of one cell `c` of a material with strength,
+/// after the vector pass (which computed the EOS state of steps 9/18): the
+/// trial deviator returned to the yield surface
 /// (eq. 8) at the cell's temperature (from its new energy `e1`), damage
 /// accumulated (eq. 9–10) and failure applied (eq. 11: a failed cell
 /// carries no deviator, keeps its εp, and takes the failed-material
@@ -480,9 +485,9 @@ const CHUNK: usize = 64;
 /// from the same buffer as the writes needs run-time overlap checks again).
 static ZERO: [f64; CHUNK] = [0.0; CHUNK];
 
-/// Local results of one chunk of [`update_cells`].
+/// Local results of one chunk of [`update_cells`], for every material.
 #[derive(Clone)]
-struct FluidChunk {
+struct CellChunk {
     volume: [f64; CHUNK],
     quad: [f64; CHUNK],
     density: [f64; CHUNK],
@@ -650,261 +655,274 @@ mod tests {
     fn the_chunked_solid_stage_equals_the_cell_by_cell_composition() {
         use crate::material::failure::FailedMode;
         use crate::material::{JohnsonCook, MieGruneisen, strength::update_stress};
-        let n = 150usize;
-        let mut p = Patch::new(
-            crate::mesh::ibox::IBox::new([0, 0], [n as i64 - 1, 0]),
-            2,
-            true,
-            false,
-        );
-        let ext = p.ext;
-        let dt = 2e-3;
-        let law = JohnsonCook {
-            g: 0.69,
-            a: 0.00185,
-            b: 0.00675,
-            n: 0.3,
-            c: 0.047,
-            m: 0.425,
-            eps_dot0: 1e-6,
-        };
-        let eos = MieGruneisen {
-            rho0: 16.65,
-            c0: 0.341,
-            s: 1.2,
-            gamma0: 1.67,
-        };
-        let thermal = Thermal {
-            cv: 1.5e-6,
-            t_room: 294.0,
-            t_melt: 3290.0,
-        };
-        let fail = JcFailure {
-            d: [0.24, 1.0, -1.5, 0.01, 0.0],
-            eps_dot0: 1e-6,
-            // Void: a failed cell carries no pressure, so any cell whose
-            // failure is missed or wrongly taken shows in the pressure.
-            mode: FailedMode::Void,
-            scatter: None,
-        };
-        // A wavy shearing and stretching row: strain rates from elastic to
-        // well past yield along it.
-        for j in 0..=1isize {
-            for i in 0..=n as isize {
-                let k = ext.node(i, j);
-                let (fi, fj) = (i as f64, j as f64);
-                let (x, y) = (0.01 * fi + 1e-3 * (0.7 * fi).sin() * fj, 0.01 * fj);
-                let u = 0.02 * (0.11 * fi).sin() * (1.0 + fj) + 0.004 * fj;
-                let v = -0.03 * (0.05 * fi).cos() * fj;
-                p.node.x_0[k] = x;
-                p.node.y_0[k] = y;
-                p.node.u_0[k] = u;
-                p.node.v_0[k] = v;
-                p.node.u_1[k] = 1.01 * u;
-                p.node.v_1[k] = 0.99 * v;
-                p.node.x_1[k] = x + dt * 0.5 * (u + 1.01 * u);
-                p.node.y_1[k] = y + dt * 0.5 * (v + 0.99 * v);
-            }
-        }
-        for i in 0..n as isize {
-            let c = ext.cell(i, 0);
-            let f = i as f64;
-            let nodes = ext.cell_nodes(i, 0);
-            let xs = nodes.map(|k| p.node.x_0[k]);
-            let ys = nodes.map(|k| p.node.y_0[k]);
-            let v0 = quad_volume::<false>(&xs, &ys);
-            p.cell.volume_0[c] = v0;
-            p.cell.mass[c] = 16.65 * v0 * (1.0 + 0.01 * (0.3 * f).sin());
-            p.cell.energy_0[c] = 1e-3 * (1.0 + (0.2 * f).cos());
-            p.cell.viscosity[c] = 1e-4 * (0.4 * f).sin().abs();
-            p.cell.corner.set(
-                c,
-                std::array::from_fn(|m| 1e-4 * ((m as f64 + 1.0) * 0.37 * f).sin()),
+        // Both failed modes: void (no pressure, so a wrongly taken failure
+        // shows in any cell) and no tension (the EOS pressure when
+        // compressive, so the pressure it is given shows).
+        for mode in [FailedMode::Void, FailedMode::NoTension] {
+            let n = 150usize;
+            let mut p = Patch::new(
+                crate::mesh::ibox::IBox::new([0, 0], [n as i64 - 1, 0]),
+                2,
+                true,
+                false,
             );
-            let st = p.cell.strength.as_mut().expect("strength");
-            st.stress_xx_0[c] = 1.5e-3 * (0.13 * f).sin();
-            st.stress_yy_0[c] = -1e-3 * (0.17 * f).cos();
-            st.stress_xy_0[c] = 8e-4 * (0.19 * f).sin();
-            st.eps_p_0[c] = 0.3 * (0.07 * f).sin().abs();
-            st.hardening_0[c] = law.hardening(st.eps_p_0[c]).0;
-            // Every 11th cell has failed already; every 5th is a hair from
-            // failing (so the plastic ones fail in this step); the others
-            // carry some damage.
-            st.damage_0[c] = if i % 11 == 0 {
-                1.0
-            } else if i % 5 == 2 {
-                1.0 - 1e-9
-            } else {
-                0.9 * (0.29 * f).sin().abs()
+            let ext = p.ext;
+            let dt = 2e-3;
+            let law = JohnsonCook {
+                g: 0.69,
+                a: 0.00185,
+                b: 0.00675,
+                n: 0.3,
+                c: 0.047,
+                m: 0.425,
+                eps_dot0: 1e-6,
             };
-            st.failure_scale[c] = 1.0;
-        }
-        let run = MaterialRun {
-            j: 0,
-            i0: 0,
-            i1: n as isize - 1,
-            material: 0,
-        };
-        let (node, cell) = (&p.node, &mut p.cell);
-        let st = cell.strength.as_mut().expect("strength");
-        let inp = CellStageInput {
-            dt,
-            x_0: &node.x_0,
-            y_0: &node.y_0,
-            u_0: &node.u_0,
-            v_0: &node.v_0,
-            x_1: &node.x_1,
-            y_1: &node.y_1,
-            u_1: &node.u_1,
-            v_1: &node.v_1,
-            corner: &cell.corner,
-            mass: &cell.mass,
-            volume_0: &cell.volume_0,
-            volume_defect: &[],
-            energy_0: &cell.energy_0,
-            viscosity: &cell.viscosity,
-            cfl: 0.5,
-            stress_0: Some(StressArrays {
-                xx: &st.stress_xx_0,
-                yy: &st.stress_yy_0,
-                xy: &st.stress_xy_0,
-                eps_p: &st.eps_p_0,
-                hardening: &st.hardening_0,
-                damage: &st.damage_0,
-                failure_scale: &st.failure_scale,
-            }),
-        };
-        let mut out = CellStageOutput {
-            volume_1: &mut cell.volume_1,
-            density_1: &mut cell.density_1,
-            energy_1: &mut cell.energy_1,
-            pressure_1: &mut cell.pressure_1,
-            sound_speed_1: &mut cell.sound_speed_1,
-            stress_1: Some(StressArraysMut {
-                xx: &mut st.stress_xx_1,
-                yy: &mut st.stress_yy_1,
-                xy: &mut st.stress_xy_1,
-                eps_p: &mut st.eps_p_1,
-                hardening: &mut st.hardening_1,
-                damage: &mut st.damage_1,
-            }),
-            scratch: CellScratch::default(),
-        };
-        let (fault, limit) = update_cells::<_, _, false, true>(
-            ext,
-            run,
-            &eos,
-            &law,
-            Some(thermal),
-            Some(&fail),
-            &inp,
-            &mut out,
-        );
-        assert!(fault.is_none(), "{fault:?}");
-        let g43 = 4.0 / 3.0 * law.g;
-        let (mut plastic, mut elastic, mut newly_failed) = (0, 0, 0);
-        let mut best = f64::INFINITY;
-        for i in 0..n as isize {
-            let c = ext.cell(i, 0);
-            let nodes = ext.cell_nodes(i, 0);
-            let q = |v: &[f64]| nodes.map(|k| v[k]);
-            let (x0, y0, x1, y1) = (q(inp.x_0), q(inp.y_0), q(inp.x_1), q(inp.y_1));
-            let (u0, v0, u1, v1) = (q(inp.u_0), q(inp.v_0), q(inp.u_1), q(inp.v_1));
-            let h = |a: [f64; 4], b: [f64; 4]| [0, 1, 2, 3].map(|m| 0.5 * (a[m] + b[m]));
-            let (ub, vb, xh, yh) = (h(u0, u1), h(v0, v1), h(x0, x1), h(y0, y1));
-            let v_new = quad_volume::<false>(&x1, &y1);
-            let vol_rate = (v_new - inp.volume_0[c]) / (dt * quad_volume::<false>(&xh, &yh));
-            let f = inp.corner.get(c);
-            let work = f[0] * ub[0]
-                + f[1] * vb[0]
-                + f[2] * ub[1]
-                + f[3] * vb[1]
-                + f[4] * ub[2]
-                + f[5] * vb[2]
-                + f[6] * ub[3]
-                + f[7] * vb[3];
-            let m = inp.mass[c];
-            let e1 = inp.energy_0[c] - dt * work / m;
-            let rho1 = m / v_new;
-            let state = eos.state(rho1, e1);
-            let s0 = inp.stress_0.as_ref().expect("stress");
-            let d0 = s0.damage[c];
-            let (s, eps, hard, d) = if failed(d0) {
-                (Deviator::default(), s0.eps_p[c], s0.hardening[c], d0)
-            } else {
-                let rate = strain_rate(&xh, &yh, &ub, &vb, vol_rate);
-                let t_star = thermal.t_star(e1);
-                let old = Deviator {
-                    xx: s0.xx[c],
-                    yy: s0.yy[c],
-                    xy: s0.xy[c],
-                };
-                let upd = update_stress(&law, old, s0.eps_p[c], s0.hardening[c], &rate, dt, t_star);
-                let d1 = fail.damage(
-                    d0,
-                    upd.eps_p - s0.eps_p[c],
-                    dt,
-                    state.pressure,
-                    upd.s.von_mises(),
-                    t_star,
-                    1.0,
+            let eos = MieGruneisen {
+                rho0: 16.65,
+                c0: 0.341,
+                s: 1.2,
+                gamma0: 1.67,
+            };
+            let thermal = Thermal {
+                cv: 1.5e-6,
+                t_room: 294.0,
+                t_melt: 3290.0,
+            };
+            let fail = JcFailure {
+                d: [0.24, 1.0, -1.5, 0.01, 0.0],
+                eps_dot0: 1e-6,
+                mode,
+                scatter: None,
+            };
+            // A wavy shearing and stretching row: strain rates from elastic to
+            // well past yield along it.
+            for j in 0..=1isize {
+                for i in 0..=n as isize {
+                    let k = ext.node(i, j);
+                    let (fi, fj) = (i as f64, j as f64);
+                    let (x, y) = (0.01 * fi + 1e-3 * (0.7 * fi).sin() * fj, 0.01 * fj);
+                    let u = 0.02 * (0.11 * fi).sin() * (1.0 + fj) + 0.004 * fj;
+                    let v = -0.03 * (0.05 * fi).cos() * fj;
+                    p.node.x_0[k] = x;
+                    p.node.y_0[k] = y;
+                    p.node.u_0[k] = u;
+                    p.node.v_0[k] = v;
+                    p.node.u_1[k] = 1.01 * u;
+                    p.node.v_1[k] = 0.99 * v;
+                    p.node.x_1[k] = x + dt * 0.5 * (u + 1.01 * u);
+                    p.node.y_1[k] = y + dt * 0.5 * (v + 0.99 * v);
+                }
+            }
+            for i in 0..n as isize {
+                let c = ext.cell(i, 0);
+                let f = i as f64;
+                let nodes = ext.cell_nodes(i, 0);
+                let xs = nodes.map(|k| p.node.x_0[k]);
+                let ys = nodes.map(|k| p.node.y_0[k]);
+                let v0 = quad_volume::<false>(&xs, &ys);
+                p.cell.volume_0[c] = v0;
+                p.cell.mass[c] = 16.65 * v0 * (1.0 + 0.01 * (0.3 * f).sin());
+                p.cell.energy_0[c] = 1e-3 * (1.0 + (0.2 * f).cos());
+                p.cell.viscosity[c] = 1e-4 * (0.4 * f).sin().abs();
+                p.cell.corner.set(
+                    c,
+                    std::array::from_fn(|m| 1e-4 * ((m as f64 + 1.0) * 0.37 * f).sin()),
                 );
-                if upd.eps_p > s0.eps_p[c] {
-                    plastic += 1;
+                let st = p.cell.strength.as_mut().expect("strength");
+                st.stress_xx_0[c] = 1.5e-3 * (0.13 * f).sin();
+                st.stress_yy_0[c] = -1e-3 * (0.17 * f).cos();
+                st.stress_xy_0[c] = 8e-4 * (0.19 * f).sin();
+                st.eps_p_0[c] = 0.3 * (0.07 * f).sin().abs();
+                st.hardening_0[c] = law.hardening(st.eps_p_0[c]).0;
+                // Every 11th cell has failed already; every 5th is a hair from
+                // failing (so the plastic ones fail in this step); the others
+                // carry some damage.
+                st.damage_0[c] = if i % 11 == 0 {
+                    1.0
+                } else if i % 5 == 2 {
+                    1.0 - 1e-9
                 } else {
-                    elastic += 1;
-                }
-                if failed(d1) {
-                    newly_failed += 1;
-                }
-                let s = if failed(d1) {
-                    Deviator::default()
-                } else {
-                    upd.s
+                    0.9 * (0.29 * f).sin().abs()
                 };
-                (s, upd.eps_p, upd.hardening, d1)
-            };
-            let pressure = if failed(d) {
-                fail.failed_pressure(state.pressure)
-            } else {
-                state.pressure
-            };
-            let cs = (state.sound_speed2 + g43 / rho1).sqrt();
-            let len = quad_length(&x1, &y1);
-            best = best.min(cell_dt(0.5, len, cs, inp.viscosity[c], rho1, vol_rate));
-            let what = format!("cell {i}");
-            assert_eq!(out.volume_1[c].to_bits(), v_new.to_bits(), "{what} volume");
-            assert_eq!(out.density_1[c].to_bits(), rho1.to_bits(), "{what} density");
-            assert_eq!(out.energy_1[c].to_bits(), e1.to_bits(), "{what} energy");
-            assert_eq!(
-                out.pressure_1[c].to_bits(),
-                pressure.to_bits(),
-                "{what} pressure"
-            );
-            assert_eq!(
-                out.sound_speed_1[c].to_bits(),
-                cs.to_bits(),
-                "{what} sound speed"
-            );
-            let s1 = out.stress_1.as_ref().expect("stress");
-            for (a, b, name) in [
-                (s1.xx[c], s.xx, "s_xx"),
-                (s1.yy[c], s.yy, "s_yy"),
-                (s1.xy[c], s.xy, "s_xy"),
-                (s1.eps_p[c], eps, "eps_p"),
-                (s1.hardening[c], hard, "hardening"),
-                (s1.damage[c], d, "damage"),
-            ] {
-                assert_eq!(a.to_bits(), b.to_bits(), "{what} {name}: {a} vs {b}");
+                st.failure_scale[c] = 1.0;
             }
+            let run = MaterialRun {
+                j: 0,
+                i0: 0,
+                i1: n as isize - 1,
+                material: 0,
+            };
+            let (node, cell) = (&p.node, &mut p.cell);
+            let st = cell.strength.as_mut().expect("strength");
+            let inp = CellStageInput {
+                dt,
+                x_0: &node.x_0,
+                y_0: &node.y_0,
+                u_0: &node.u_0,
+                v_0: &node.v_0,
+                x_1: &node.x_1,
+                y_1: &node.y_1,
+                u_1: &node.u_1,
+                v_1: &node.v_1,
+                corner: &cell.corner,
+                mass: &cell.mass,
+                volume_0: &cell.volume_0,
+                volume_defect: &[],
+                energy_0: &cell.energy_0,
+                viscosity: &cell.viscosity,
+                cfl: 0.5,
+                stress_0: Some(StressArrays {
+                    xx: &st.stress_xx_0,
+                    yy: &st.stress_yy_0,
+                    xy: &st.stress_xy_0,
+                    eps_p: &st.eps_p_0,
+                    hardening: &st.hardening_0,
+                    damage: &st.damage_0,
+                    failure_scale: &st.failure_scale,
+                }),
+            };
+            let mut out = CellStageOutput {
+                volume_1: &mut cell.volume_1,
+                density_1: &mut cell.density_1,
+                energy_1: &mut cell.energy_1,
+                pressure_1: &mut cell.pressure_1,
+                sound_speed_1: &mut cell.sound_speed_1,
+                stress_1: Some(StressArraysMut {
+                    xx: &mut st.stress_xx_1,
+                    yy: &mut st.stress_yy_1,
+                    xy: &mut st.stress_xy_1,
+                    eps_p: &mut st.eps_p_1,
+                    hardening: &mut st.hardening_1,
+                    damage: &mut st.damage_1,
+                }),
+                scratch: CellScratch::default(),
+            };
+            let (fault, limit) = update_cells::<_, _, false, true>(
+                ext,
+                run,
+                &eos,
+                &law,
+                Some(thermal),
+                Some(&fail),
+                &inp,
+                &mut out,
+            );
+            assert!(fault.is_none(), "{fault:?}");
+            let g43 = 4.0 / 3.0 * law.g;
+            let (mut plastic, mut elastic, mut newly_failed) = (0, 0, 0);
+            let mut failed_in_tension = 0;
+            let (mut best, mut best_cell) = (f64::INFINITY, (0, 0));
+            for i in 0..n as isize {
+                let c = ext.cell(i, 0);
+                let nodes = ext.cell_nodes(i, 0);
+                let q = |v: &[f64]| nodes.map(|k| v[k]);
+                let (x0, y0, x1, y1) = (q(inp.x_0), q(inp.y_0), q(inp.x_1), q(inp.y_1));
+                let (u0, v0, u1, v1) = (q(inp.u_0), q(inp.v_0), q(inp.u_1), q(inp.v_1));
+                let h = |a: [f64; 4], b: [f64; 4]| [0, 1, 2, 3].map(|m| 0.5 * (a[m] + b[m]));
+                let (ub, vb, xh, yh) = (h(u0, u1), h(v0, v1), h(x0, x1), h(y0, y1));
+                let v_new = quad_volume::<false>(&x1, &y1);
+                let vol_rate = (v_new - inp.volume_0[c]) / (dt * quad_volume::<false>(&xh, &yh));
+                let f = inp.corner.get(c);
+                let work = f[0] * ub[0]
+                    + f[1] * vb[0]
+                    + f[2] * ub[1]
+                    + f[3] * vb[1]
+                    + f[4] * ub[2]
+                    + f[5] * vb[2]
+                    + f[6] * ub[3]
+                    + f[7] * vb[3];
+                let m = inp.mass[c];
+                let e1 = inp.energy_0[c] - dt * work / m;
+                let rho1 = m / v_new;
+                let state = eos.state(rho1, e1);
+                let s0 = inp.stress_0.as_ref().expect("stress");
+                let d0 = s0.damage[c];
+                let (s, eps, hard, d) = if failed(d0) {
+                    (Deviator::default(), s0.eps_p[c], s0.hardening[c], d0)
+                } else {
+                    let rate = strain_rate(&xh, &yh, &ub, &vb, vol_rate);
+                    let t_star = thermal.t_star(e1);
+                    let old = Deviator {
+                        xx: s0.xx[c],
+                        yy: s0.yy[c],
+                        xy: s0.xy[c],
+                    };
+                    let upd =
+                        update_stress(&law, old, s0.eps_p[c], s0.hardening[c], &rate, dt, t_star);
+                    let d1 = fail.damage(
+                        d0,
+                        upd.eps_p - s0.eps_p[c],
+                        dt,
+                        state.pressure,
+                        upd.s.von_mises(),
+                        t_star,
+                        1.0,
+                    );
+                    if upd.eps_p > s0.eps_p[c] {
+                        plastic += 1;
+                    } else {
+                        elastic += 1;
+                    }
+                    if failed(d1) {
+                        newly_failed += 1;
+                    }
+                    let s = if failed(d1) {
+                        Deviator::default()
+                    } else {
+                        upd.s
+                    };
+                    (s, upd.eps_p, upd.hardening, d1)
+                };
+                let pressure = if failed(d) {
+                    fail.failed_pressure(state.pressure)
+                } else {
+                    state.pressure
+                };
+                let cs = (state.sound_speed2 + g43 / rho1).sqrt();
+                let len = quad_length(&x1, &y1);
+                let dt_cell = cell_dt(0.5, len, cs, inp.viscosity[c], rho1, vol_rate);
+                if dt_cell < best {
+                    (best, best_cell) = (dt_cell, (i, 0));
+                }
+                if failed(d) && state.pressure < 0.0 {
+                    failed_in_tension += 1;
+                }
+                let what = format!("cell {i}");
+                assert_eq!(out.volume_1[c].to_bits(), v_new.to_bits(), "{what} volume");
+                assert_eq!(out.density_1[c].to_bits(), rho1.to_bits(), "{what} density");
+                assert_eq!(out.energy_1[c].to_bits(), e1.to_bits(), "{what} energy");
+                assert_eq!(
+                    out.pressure_1[c].to_bits(),
+                    pressure.to_bits(),
+                    "{what} pressure"
+                );
+                assert_eq!(
+                    out.sound_speed_1[c].to_bits(),
+                    cs.to_bits(),
+                    "{what} sound speed"
+                );
+                let s1 = out.stress_1.as_ref().expect("stress");
+                for (a, b, name) in [
+                    (s1.xx[c], s.xx, "s_xx"),
+                    (s1.yy[c], s.yy, "s_yy"),
+                    (s1.xy[c], s.xy, "s_xy"),
+                    (s1.eps_p[c], eps, "eps_p"),
+                    (s1.hardening[c], hard, "hardening"),
+                    (s1.damage[c], d, "damage"),
+                ] {
+                    assert_eq!(a.to_bits(), b.to_bits(), "{what} {name}: {a} vs {b}");
+                }
+            }
+            assert_eq!(limit.dt.to_bits(), best.to_bits(), "stable step");
+            assert_eq!(limit.cell, best_cell, "the cell that sets the step");
+            // The row exercises every path.
+            assert!(
+                plastic > 10 && elastic > 10,
+                "plastic {plastic}, elastic {elastic}"
+            );
+            assert!(newly_failed > 3, "{newly_failed} cells failed in the step");
+            assert!(failed_in_tension > 0, "no failed cell in tension");
         }
-        assert_eq!(limit.dt.to_bits(), best.to_bits(), "stable step");
-        // The row exercises every path.
-        assert!(
-            plastic > 10 && elastic > 10,
-            "plastic {plastic}, elastic {elastic}"
-        );
-        assert!(newly_failed > 3, "{newly_failed} cells failed in the step");
     }
 
     #[test]
