@@ -30,7 +30,7 @@ use crate::material::{
     Deviator, Eos, FlowStress, JcFailure, StrainRate, Thermal,
     strength::{return_to_yield, trial_deviator},
 };
-use crate::mesh::patch::{Extent, MaterialRun};
+use crate::mesh::patch::{CellFields, Extent, MaterialRun, NodeFields};
 
 /// Deviatoric stress and plastic strain arrays at one time level.
 pub struct StressArrays<'a> {
@@ -123,6 +123,68 @@ pub struct CellStageOutput<'a> {
     /// and reused by every run (their contents never carry from one chunk
     /// to the next).
     pub scratch: CellScratch,
+}
+
+/// The cell stage's views of a patch's node and cell fields for a stage of
+/// step `dt` (the stress arrays when the patch carries strength), with
+/// fresh chunk buffers.
+pub fn stage_views<'a>(
+    node: &'a NodeFields,
+    cell: &'a mut CellFields,
+    dt: f64,
+    cfl: f64,
+) -> (CellStageInput<'a>, CellStageOutput<'a>) {
+    let (stress_0, stress_1) = match cell.strength.as_mut() {
+        Some(s) => (
+            Some(StressArrays {
+                xx: &s.stress_xx_0,
+                yy: &s.stress_yy_0,
+                xy: &s.stress_xy_0,
+                eps_p: &s.eps_p_0,
+                hardening: &s.hardening_0,
+                damage: &s.damage_0,
+                failure_scale: &s.failure_scale,
+            }),
+            Some(StressArraysMut {
+                xx: &mut s.stress_xx_1,
+                yy: &mut s.stress_yy_1,
+                xy: &mut s.stress_xy_1,
+                eps_p: &mut s.eps_p_1,
+                hardening: &mut s.hardening_1,
+                damage: &mut s.damage_1,
+            }),
+        ),
+        None => (None, None),
+    };
+    let inp = CellStageInput {
+        dt,
+        x_0: &node.x_0,
+        y_0: &node.y_0,
+        u_0: &node.u_0,
+        v_0: &node.v_0,
+        x_1: &node.x_1,
+        y_1: &node.y_1,
+        u_1: &node.u_1,
+        v_1: &node.v_1,
+        corner: &cell.corner,
+        mass: &cell.mass,
+        volume_0: &cell.volume_0,
+        volume_defect: &cell.volume_defect,
+        energy_0: &cell.energy_0,
+        viscosity: &cell.viscosity,
+        cfl,
+        stress_0,
+    };
+    let out = CellStageOutput {
+        volume_1: &mut cell.volume_1,
+        density_1: &mut cell.density_1,
+        energy_1: &mut cell.energy_1,
+        pressure_1: &mut cell.pressure_1,
+        sound_speed_1: &mut cell.sound_speed_1,
+        stress_1,
+        scratch: CellScratch::default(),
+    };
+    (inp, out)
 }
 
 /// Local buffers of the chunked cell kernels ([`CellStageOutput::scratch`]).
@@ -577,54 +639,12 @@ mod tests {
             k: 0.76,
             rho0: 2.74,
         };
-        let (node, cell) = (&p.node, &mut p.cell);
-        let st = cell.strength.as_mut().expect("strength");
-        let inp = CellStageInput {
-            dt,
-            x_0: &node.x_0,
-            y_0: &node.y_0,
-            u_0: &node.u_0,
-            v_0: &node.v_0,
-            x_1: &node.x_1,
-            y_1: &node.y_1,
-            u_1: &node.u_1,
-            v_1: &node.v_1,
-            corner: &cell.corner,
-            mass: &cell.mass,
-            volume_0: &cell.volume_0,
-            volume_defect: &[],
-            energy_0: &cell.energy_0,
-            viscosity: &cell.viscosity,
-            cfl: 0.5,
-            stress_0: Some(StressArrays {
-                xx: &st.stress_xx_0,
-                yy: &st.stress_yy_0,
-                xy: &st.stress_xy_0,
-                eps_p: &st.eps_p_0,
-                hardening: &st.hardening_0,
-                damage: &st.damage_0,
-                failure_scale: &st.failure_scale,
-            }),
-        };
-        let mut out = CellStageOutput {
-            volume_1: &mut cell.volume_1,
-            density_1: &mut cell.density_1,
-            energy_1: &mut cell.energy_1,
-            pressure_1: &mut cell.pressure_1,
-            sound_speed_1: &mut cell.sound_speed_1,
-            stress_1: Some(StressArraysMut {
-                xx: &mut st.stress_xx_1,
-                yy: &mut st.stress_yy_1,
-                xy: &mut st.stress_xy_1,
-                eps_p: &mut st.eps_p_1,
-                hardening: &mut st.hardening_1,
-                damage: &mut st.damage_1,
-            }),
-            scratch: CellScratch::default(),
-        };
+        let (inp, mut out) = stage_views(&p.node, &mut p.cell, dt, 0.5);
         let (fault, _) =
             update_cells::<_, _, false, true>(ext, run, &eos, &law, None, None, &inp, &mut out);
         assert!(fault.is_none());
+        let cell = &p.cell;
+        let st = cell.strength.as_ref().expect("strength");
         let s1 = Deviator {
             xx: st.stress_xx_1[c],
             yy: st.stress_yy_1[c],
@@ -752,51 +772,7 @@ mod tests {
                 i1: n as isize - 1,
                 material: 0,
             };
-            let (node, cell) = (&p.node, &mut p.cell);
-            let st = cell.strength.as_mut().expect("strength");
-            let inp = CellStageInput {
-                dt,
-                x_0: &node.x_0,
-                y_0: &node.y_0,
-                u_0: &node.u_0,
-                v_0: &node.v_0,
-                x_1: &node.x_1,
-                y_1: &node.y_1,
-                u_1: &node.u_1,
-                v_1: &node.v_1,
-                corner: &cell.corner,
-                mass: &cell.mass,
-                volume_0: &cell.volume_0,
-                volume_defect: &[],
-                energy_0: &cell.energy_0,
-                viscosity: &cell.viscosity,
-                cfl: 0.5,
-                stress_0: Some(StressArrays {
-                    xx: &st.stress_xx_0,
-                    yy: &st.stress_yy_0,
-                    xy: &st.stress_xy_0,
-                    eps_p: &st.eps_p_0,
-                    hardening: &st.hardening_0,
-                    damage: &st.damage_0,
-                    failure_scale: &st.failure_scale,
-                }),
-            };
-            let mut out = CellStageOutput {
-                volume_1: &mut cell.volume_1,
-                density_1: &mut cell.density_1,
-                energy_1: &mut cell.energy_1,
-                pressure_1: &mut cell.pressure_1,
-                sound_speed_1: &mut cell.sound_speed_1,
-                stress_1: Some(StressArraysMut {
-                    xx: &mut st.stress_xx_1,
-                    yy: &mut st.stress_yy_1,
-                    xy: &mut st.stress_xy_1,
-                    eps_p: &mut st.eps_p_1,
-                    hardening: &mut st.hardening_1,
-                    damage: &mut st.damage_1,
-                }),
-                scratch: CellScratch::default(),
-            };
+            let (inp, mut out) = stage_views(&p.node, &mut p.cell, dt, 0.5);
             let (fault, limit) = update_cells::<_, _, false, true>(
                 ext,
                 run,
@@ -956,35 +932,7 @@ mod tests {
             material: 0,
         };
         let eos = crate::material::IdealGas { gamma: 1.4 };
-        let (node, cell) = (&p.node, &mut p.cell);
-        let inp = CellStageInput {
-            dt: 0.1,
-            x_0: &node.x_0,
-            y_0: &node.y_0,
-            u_0: &node.u_0,
-            v_0: &node.v_0,
-            x_1: &node.x_1,
-            y_1: &node.y_1,
-            u_1: &node.u_1,
-            v_1: &node.v_1,
-            corner: &cell.corner,
-            mass: &cell.mass,
-            volume_0: &cell.volume_0,
-            volume_defect: &[],
-            energy_0: &cell.energy_0,
-            viscosity: &cell.viscosity,
-            cfl: 0.5,
-            stress_0: None,
-        };
-        let mut out = CellStageOutput {
-            volume_1: &mut cell.volume_1,
-            density_1: &mut cell.density_1,
-            energy_1: &mut cell.energy_1,
-            pressure_1: &mut cell.pressure_1,
-            sound_speed_1: &mut cell.sound_speed_1,
-            stress_1: None,
-            scratch: CellScratch::default(),
-        };
+        let (inp, mut out) = stage_views(&p.node, &mut p.cell, 0.1, 0.5);
         let (fault, _) = update_cells::<_, crate::material::NoStrength, false, true>(
             ext,
             run,

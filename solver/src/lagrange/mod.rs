@@ -38,10 +38,7 @@ use crate::material::{
 };
 use crate::mesh::patch::Patch;
 use accelerate::{NodeState, NodeStateMut};
-use cells::{
-    CellScratch, CellStageInput, CellStageOutput, Fault, StressArrays, StressArraysMut,
-    update_cells,
-};
+use cells::{CellStageInput, CellStageOutput, Fault, update_cells};
 use rayon::prelude::*;
 use timestep::DtLimit;
 use viscosity::ViscosityCoefficients;
@@ -524,58 +521,7 @@ fn cell_stage<const RZ: bool, const CORRECTOR: bool>(
     compute: Option<&[crate::mesh::patch::LocalBox]>,
 ) -> (Option<Fault>, DtLimit) {
     let ext = patch.ext;
-    let node = &patch.node;
-    let cell = &mut patch.cell;
-    let (stress_0, stress_1) = match cell.strength.as_mut() {
-        Some(s) => (
-            Some(StressArrays {
-                xx: &s.stress_xx_0,
-                yy: &s.stress_yy_0,
-                xy: &s.stress_xy_0,
-                eps_p: &s.eps_p_0,
-                hardening: &s.hardening_0,
-                damage: &s.damage_0,
-                failure_scale: &s.failure_scale,
-            }),
-            Some(StressArraysMut {
-                xx: &mut s.stress_xx_1,
-                yy: &mut s.stress_yy_1,
-                xy: &mut s.stress_xy_1,
-                eps_p: &mut s.eps_p_1,
-                hardening: &mut s.hardening_1,
-                damage: &mut s.damage_1,
-            }),
-        ),
-        None => (None, None),
-    };
-    let inp = CellStageInput {
-        dt,
-        x_0: &node.x_0,
-        y_0: &node.y_0,
-        u_0: &node.u_0,
-        v_0: &node.v_0,
-        x_1: &node.x_1,
-        y_1: &node.y_1,
-        u_1: &node.u_1,
-        v_1: &node.v_1,
-        corner: &cell.corner,
-        mass: &cell.mass,
-        volume_0: &cell.volume_0,
-        volume_defect: &cell.volume_defect,
-        energy_0: &cell.energy_0,
-        viscosity: &cell.viscosity,
-        cfl,
-        stress_0,
-    };
-    let mut out = CellStageOutput {
-        volume_1: &mut cell.volume_1,
-        density_1: &mut cell.density_1,
-        energy_1: &mut cell.energy_1,
-        pressure_1: &mut cell.pressure_1,
-        sound_speed_1: &mut cell.sound_speed_1,
-        stress_1,
-        scratch: CellScratch::default(),
-    };
+    let (inp, mut out) = cells::stage_views(&patch.node, &mut patch.cell, dt, cfl);
     let mut first = None;
     let mut limit = DtLimit::NONE;
     let mut go = |run: crate::mesh::patch::MaterialRun| {

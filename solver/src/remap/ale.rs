@@ -805,25 +805,14 @@ fn targets(level: &mut Level, params: &AleParams) -> bool {
 #[inline(never)]
 fn eulerian_targets(p: &mut Patch, limit: f64) -> bool {
     let ext = p.ext;
-    let (g, ny) = (ext.ng as isize, ext.ny as isize);
+    let ny = ext.ny as isize;
     let (s, len) = (ext.node_stride(), ext.nx + 1);
     let nf = &mut p.node;
     let a = &p.ale;
-    // The ghost rows whole, and the ghost columns of the other rows.
-    for (x0, x1) in [(&nf.x_0, &mut nf.x_1), (&nf.y_0, &mut nf.y_1)] {
-        for j in (-g..0).chain(ny + 1..=ny + g) {
-            let r = ext.node(-g, j)..ext.node(-g, j) + s;
-            x1[r.clone()].copy_from_slice(&x0[r]);
-        }
-        for j in 0..=ny {
-            for r in [
-                ext.node(-g, j)..ext.node(0, j),
-                ext.node(len as isize, j)..ext.node(-g, j) + s,
-            ] {
-                x1[r.clone()].copy_from_slice(&x0[r]);
-            }
-        }
-    }
+    // Ghost nodes stay where they are.
+    let first = ext.node(0, 0);
+    super::sweep::copy_ring(first, s, len, ext.ny + 1, &nf.x_0, &mut nf.x_1);
+    super::sweep::copy_ring(first, s, len, ext.ny + 1, &nf.y_0, &mut nf.y_1);
     let mut reached = true;
     for j in 0..=ny {
         let c = ext.node(0, j);

@@ -258,7 +258,14 @@ pub(super) fn swap_levels(p: &mut Patch) {
 /// Copy what lies outside the interior block of a row-major array (`nx` by
 /// `ny` items, rows `stride` apart, the first at `first`) from `src` into
 /// `dst`: the ghost ring, in contiguous runs.
-fn copy_ring(first: usize, stride: usize, nx: usize, ny: usize, src: &[f64], dst: &mut [f64]) {
+pub(super) fn copy_ring(
+    first: usize,
+    stride: usize,
+    nx: usize,
+    ny: usize,
+    src: &[f64],
+    dst: &mut [f64],
+) {
     let mut at = 0;
     for j in 0..ny {
         let row = first + j * stride;
