@@ -6,6 +6,7 @@
 //! The sum runs in a fixed order (the cells SW, SE, NE, NW of the node), so a
 //! node shared by two patches gets bit-identical values in both.
 
+use crate::mesh::chunk::store;
 use crate::mesh::patch::{Corners, Extent, LocalBox};
 
 /// The assembled force on local node (i, j): the corner forces of the four
@@ -88,10 +89,11 @@ pub fn accelerate(
                 bx[k] = x0[k] + h * (u0[k] + u);
                 by[k] = y0[k] + h * (v0[k] + v);
             }
-            u1[r.clone()].copy_from_slice(bu);
-            v1[r.clone()].copy_from_slice(bv);
-            x1[r.clone()].copy_from_slice(bx);
-            y1[r].copy_from_slice(by);
+            let [bu, bv, bx, by] = &buf;
+            store(&mut u1[r.clone()], bu);
+            store(&mut v1[r.clone()], bv);
+            store(&mut x1[r.clone()], bx);
+            store(&mut y1[r], by);
         }
     }
 }

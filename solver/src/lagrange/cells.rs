@@ -30,6 +30,7 @@ use crate::material::{
     Deviator, Eos, FlowStress, JcFailure, StrainRate, Thermal,
     strength::{return_to_yield, trial_deviator},
 };
+use crate::mesh::chunk::store;
 use crate::mesh::patch::{CellFields, Extent, MaterialRun, NodeFields};
 
 /// Deviatoric stress and plastic strain arrays at one time level.
@@ -431,14 +432,14 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
             &b.dt[..len],
             &b.length[..len],
         );
-        o.volume_1[cells.clone()].copy_from_slice(bv);
-        o.density_1[cells.clone()].copy_from_slice(br);
-        o.energy_1[cells.clone()].copy_from_slice(be);
+        store(&mut o.volume_1[cells.clone()], &b.volume);
+        store(&mut o.density_1[cells.clone()], &b.density);
+        store(&mut o.energy_1[cells.clone()], &b.energy);
         if stress_0.is_none() || o.stress_1.is_none() {
-            o.pressure_1[cells.clone()].copy_from_slice(bp);
+            store(&mut o.pressure_1[cells.clone()], &b.pressure);
         }
         if CORRECTOR {
-            o.sound_speed_1[cells].copy_from_slice(bc);
+            store(&mut o.sound_speed_1[cells], &b.sound_speed);
             for k in 0..len {
                 let q = viscosity[k];
                 limit.offer(bd[k], (run.i0 + (k0 + k) as isize, j), bc[k], q, bl[k]);

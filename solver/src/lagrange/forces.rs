@@ -20,6 +20,7 @@
 use super::hourglass::cell_hourglass;
 use super::viscosity::{EdgeJump, ViscosityCoefficients, cell_viscosity};
 use super::volume::{corner_vectors, quad_area, quad_volume_rz};
+use crate::mesh::chunk::store;
 use crate::mesh::patch::{Corners, Extent, LocalBox};
 
 /// The stress of the cells at one stage.
@@ -85,7 +86,7 @@ fn forces_p_rows<const RZ: bool, const DEV: bool>(
             _ => (&[][..], &[][..], &[][..]),
         };
         let vc = visc_corner.rows(cells.clone());
-        let out = corner.rows_mut(cells);
+        let mut out = corner.rows_mut(cells);
         // In chunks through a local buffer, as in `forces_n_rows`.
         for k0 in (0..n).step_by(CHUNK) {
             let len = CHUNK.min(n - k0);
@@ -98,6 +99,8 @@ fn forces_p_rows<const RZ: bool, const DEV: bool>(
                 (&[][..], &[][..], &[][..])
             };
             let vc = vc.map(|v| &v[k0..k0 + len]);
+            // The forces at n, which the average replaces.
+            let at_n = out.each_ref().map(|o| &o[k0..k0 + len]);
             let b = buf.each_mut().map(|b| &mut b[..len]);
             for k in 0..len {
                 let x = xr.quad(k);
@@ -121,14 +124,14 @@ fn forces_p_rows<const RZ: bool, const DEV: bool>(
                 let scale = if RZ { fs.quad(k) } else { [1.0; 4] };
                 for m in 0..4 {
                     let s = scale[m];
-                    b[2 * m][k] = s * (axx * cv[m][0] - sxy * cv[m][1] + hoop + vc[2 * m][k]);
-                    b[2 * m + 1][k] = s * (ayy * cv[m][1] - sxy * cv[m][0] + vc[2 * m + 1][k]);
+                    let fx = s * (axx * cv[m][0] - sxy * cv[m][1] + hoop + vc[2 * m][k]);
+                    let fy = s * (ayy * cv[m][1] - sxy * cv[m][0] + vc[2 * m + 1][k]);
+                    b[2 * m][k] = 0.5 * (at_n[2 * m][k] + fx);
+                    b[2 * m + 1][k] = 0.5 * (at_n[2 * m + 1][k] + fy);
                 }
             }
-            for m in 0..8 {
-                for (o, &f) in out[m][k0..k0 + len].iter_mut().zip(&buf[m]) {
-                    *o = 0.5 * (*o + f);
-                }
+            for (o, b) in out.iter_mut().zip(&buf) {
+                store(&mut o[k0..k0 + len], b);
             }
         }
     }
@@ -475,18 +478,17 @@ fn forces_n_rows<const RZ: bool, const HG: bool, const DEV: bool>(
                         scale[m] * (ayy * cv[m][1] - sxy * cv[m][0] + vf[2 * m + 1]);
                 }
             }
-            let len = k1 - k0;
             for m in 0..8 {
-                vco[m][k0..k1].copy_from_slice(&buf.visc[m][..len]);
-                out[m][k0..k1].copy_from_slice(&buf.force[m][..len]);
+                store(&mut vco[m][k0..k1], &buf.visc[m]);
+                store(&mut out[m][k0..k1], &buf.force[m]);
             }
-            viscosity[k0..k1].copy_from_slice(&buf.q[..len]);
+            store(&mut viscosity[k0..k1], &buf.q);
         }
     }
 }
 
 /// Cells per chunk of the force kernels' cell loops.
-const CHUNK: usize = 32;
+const CHUNK: usize = 64;
 
 /// Local results of one chunk of cells of [`forces_n`].
 struct ChunkBuffers {

@@ -1,6 +1,7 @@
 //! Mesh data: index boxes, patches with their fields and scratch, and the
 //! field table.
 
+pub mod chunk;
 pub mod fields;
 pub mod ibox;
 pub mod patch;

@@ -42,6 +42,7 @@ use crate::amr::ghost::{FaceFill, Slot};
 use crate::amr::level::Level;
 use crate::lagrange::cells::{CellFault, Fault};
 use crate::material::{Deviator, Eos, EosModel, Material};
+use crate::mesh::chunk::store;
 use crate::mesh::ibox::{Domain, IBox};
 use crate::mesh::patch::{Along, Drive, Patch};
 use rayon::prelude::*;
@@ -1033,8 +1034,8 @@ fn patch_fluxes<const RZ: bool>(p: &mut Patch) {
                 oi[k] = if here[k] & west[k] { vi } else { 0.0 };
                 oj[k] = if here[k] & south[k] { vj } else { 0.0 };
             }
-            fi[c..][..m].copy_from_slice(oi);
-            fj[c..][..m].copy_from_slice(oj);
+            store(&mut fi[c..][..m], &out_i);
+            store(&mut fj[c..][..m], &out_j);
             k0 += m;
         }
     }
@@ -1184,11 +1185,11 @@ fn finish_fluid_run<E: Eos, const RZ: bool>(
             pr[k] = st.pressure;
             so[k] = cs;
         }
-        cell.volume_0[c..][..m].copy_from_slice(vo);
-        cell.density_0[c..][..m].copy_from_slice(de);
-        cell.energy_0[c..][..m].copy_from_slice(en);
-        cell.pressure_0[c..][..m].copy_from_slice(pr);
-        cell.sound_speed_0[c..][..m].copy_from_slice(so);
+        store(&mut cell.volume_0[c..][..m], &volume);
+        store(&mut cell.density_0[c..][..m], &density);
+        store(&mut cell.energy_0[c..][..m], &energy);
+        store(&mut cell.pressure_0[c..][..m], &pressure);
+        store(&mut cell.sound_speed_0[c..][..m], &sound_speed);
         bad |= bad_chunk;
         k0 += m;
     }
