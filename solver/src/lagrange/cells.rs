@@ -23,8 +23,8 @@
 
 use super::forces::Quads;
 use super::strain_rate::strain_rate;
-use super::timestep::{DtLimit, cell_dt};
-use super::volume::{quad_length, quad_volume};
+use super::timestep::{DtLimit, stable_step};
+use super::volume::{quad_area, quad_median2, quad_volume};
 use crate::material::failure::failed;
 use crate::material::{
     Deviator, Eos, FlowStress, JcFailure, StrainRate, Thermal,
@@ -206,7 +206,8 @@ impl Default for CellScratch {
                 pressure: [0.0; CHUNK],
                 sound_speed: [0.0; CHUNK],
                 dt: [0.0; CHUNK],
-                length: [0.0; CHUNK],
+                area: [0.0; CHUNK],
+                median2: [0.0; CHUNK],
             },
             solid: SolidChunk {
                 trial_xx: [0.0; CHUNK],
@@ -323,11 +324,12 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
             &mut b.density[..len],
             &mut b.energy[..len],
         );
-        let (bp, bc, bd, bl) = (
+        let (bp, bc, bd, ba, bm) = (
             &mut b.pressure[..len],
             &mut b.sound_speed[..len],
             &mut b.dt[..len],
-            &mut b.length[..len],
+            &mut b.area[..len],
+            &mut b.median2[..len],
         );
         let (txx, tyy, txy, teq) = (
             &mut sb_.trial_xx[..len],
@@ -355,7 +357,8 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
                 + corner[6][k] * ub[3]
                 + corner[7][k] * vb[3];
             let m = mass[k];
-            let e1 = energy_0[k] - dt * work / m;
+            let inv_m = 1.0 / m;
+            let e1 = energy_0[k] - dt * work * inv_m;
             let rho1 = m / v_new;
             let st = eos.state(rho1, e1);
             bv[k] = v_new;
@@ -367,10 +370,10 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
                 let (x0, y0) = (x0r.quad(k), y0r.quad(k));
                 let xh = [0, 1, 2, 3].map(|p| 0.5 * (x0[p] + x1[p]));
                 let yh = [0, 1, 2, 3].map(|p| 0.5 * (y0[p] + y1[p]));
-                // The volumetric rate feeds the stress and the time step only.
-                let vol_rate =
-                    (v_new - volume_0[k]) / (dt * (quad_volume::<RZ>(&xh, &yh) + defect));
+                // The volume change feeds the stress and the time step only.
+                let (dv, vh) = (v_new - volume_0[k], quad_volume::<RZ>(&xh, &yh) + defect);
                 if S::HAS_STRESS {
+                    let vol_rate = dv / (dt * vh);
                     let rate: StrainRate = strain_rate(&xh, &yh, &ub, &vb, vol_rate);
                     let old = Deviator {
                         xx: s0xx[k],
@@ -384,11 +387,29 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
                     teq[k] = if S::SCALED { rate.equivalent() } else { 0.0 };
                 }
                 if CORRECTOR {
-                    let cs = (st.sound_speed2 + g43 / rho1).sqrt();
-                    let len = quad_length(&x1, &y1);
-                    bc[k] = cs;
-                    bl[k] = len;
-                    bd[k] = cell_dt(inp.cfl, len, cs, viscosity[k], rho1, vol_rate);
+                    let inv_rho = v_new * inv_m;
+                    // The longitudinal sound speed (no shear term for a fluid).
+                    let c2 = if S::HAS_STRESS {
+                        st.sound_speed2 + g43 * inv_rho
+                    } else {
+                        st.sound_speed2
+                    };
+                    let area = quad_area(&x1, &y1);
+                    let median2 = quad_median2(&x1, &y1);
+                    bc[k] = c2.sqrt();
+                    ba[k] = area;
+                    bm[k] = median2;
+                    bd[k] = stable_step(
+                        inp.cfl,
+                        area,
+                        median2,
+                        c2,
+                        viscosity[k],
+                        inv_rho,
+                        dt,
+                        dv,
+                        vh,
+                    );
                 }
             }
             bad |= !(v_quad > 0.0 && v_new > 0.0 && e1.is_finite() && st.pressure.is_finite());
@@ -426,12 +447,8 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
             &b.density[..len],
             &b.energy[..len],
         );
-        let (bp, bc, bd, bl) = (
-            &b.pressure[..len],
-            &b.sound_speed[..len],
-            &b.dt[..len],
-            &b.length[..len],
-        );
+        let (bp, bc, bd) = (&b.pressure[..len], &b.sound_speed[..len], &b.dt[..len]);
+        let (ba, bm) = (&b.area[..len], &b.median2[..len]);
         store(&mut o.volume_1[cells.clone()], &b.volume);
         store(&mut o.density_1[cells.clone()], &b.density);
         store(&mut o.energy_1[cells.clone()], &b.energy);
@@ -441,8 +458,12 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
         if CORRECTOR {
             store(&mut o.sound_speed_1[cells], &b.sound_speed);
             for k in 0..len {
-                let q = viscosity[k];
-                limit.offer(bd[k], (run.i0 + (k0 + k) as isize, j), bc[k], q, bl[k]);
+                if bd[k] < limit.dt {
+                    // The length of the cell that sets the step, for the report.
+                    let length = ba[k] / bm[k].sqrt();
+                    let cell = (run.i0 + (k0 + k) as isize, j);
+                    limit.offer(bd[k], cell, bc[k], viscosity[k], length);
+                }
             }
         }
         if bad && fault.is_none() {
@@ -558,7 +579,8 @@ struct CellChunk {
     pressure: [f64; CHUNK],
     sound_speed: [f64; CHUNK],
     dt: [f64; CHUNK],
-    length: [f64; CHUNK],
+    area: [f64; CHUNK],
+    median2: [f64; CHUNK],
 }
 
 /// Local results of one chunk of [`update_cells`] for a material with
@@ -788,7 +810,7 @@ mod tests {
             let g43 = 4.0 / 3.0 * law.g;
             let (mut plastic, mut elastic, mut newly_failed) = (0, 0, 0);
             let mut failed_in_tension = 0;
-            let (mut best, mut best_cell) = (f64::INFINITY, (0, 0));
+            let (mut best, mut best_cell, mut best_length) = (f64::INFINITY, (0, 0), 0.0);
             for i in 0..n as isize {
                 let c = ext.cell(i, 0);
                 let nodes = ext.cell_nodes(i, 0);
@@ -798,7 +820,8 @@ mod tests {
                 let h = |a: [f64; 4], b: [f64; 4]| [0, 1, 2, 3].map(|m| 0.5 * (a[m] + b[m]));
                 let (ub, vb, xh, yh) = (h(u0, u1), h(v0, v1), h(x0, x1), h(y0, y1));
                 let v_new = quad_volume::<false>(&x1, &y1);
-                let vol_rate = (v_new - inp.volume_0[c]) / (dt * quad_volume::<false>(&xh, &yh));
+                let (dv, vh) = (v_new - inp.volume_0[c], quad_volume::<false>(&xh, &yh));
+                let vol_rate = dv / (dt * vh);
                 let f = inp.corner.get(c);
                 let work = f[0] * ub[0]
                     + f[1] * vb[0]
@@ -809,7 +832,8 @@ mod tests {
                     + f[6] * ub[3]
                     + f[7] * vb[3];
                 let m = inp.mass[c];
-                let e1 = inp.energy_0[c] - dt * work / m;
+                let inv_m = 1.0 / m;
+                let e1 = inp.energy_0[c] - dt * work * inv_m;
                 let rho1 = m / v_new;
                 let state = eos.state(rho1, e1);
                 let s0 = inp.stress_0.as_ref().expect("stress");
@@ -855,11 +879,15 @@ mod tests {
                 } else {
                     state.pressure
                 };
-                let cs = (state.sound_speed2 + g43 / rho1).sqrt();
-                let len = quad_length(&x1, &y1);
-                let dt_cell = cell_dt(0.5, len, cs, inp.viscosity[c], rho1, vol_rate);
+                let inv_rho = v_new * inv_m;
+                let c2 = state.sound_speed2 + g43 * inv_rho;
+                let cs = c2.sqrt();
+                let (area, median2) = (quad_area(&x1, &y1), quad_median2(&x1, &y1));
+                let q = inp.viscosity[c];
+                let dt_cell = stable_step(0.5, area, median2, c2, q, inv_rho, dt, dv, vh);
                 if dt_cell < best {
                     (best, best_cell) = (dt_cell, (i, 0));
+                    best_length = area / median2.sqrt();
                 }
                 if failed(d) && state.pressure < 0.0 {
                     failed_in_tension += 1;
@@ -892,6 +920,7 @@ mod tests {
             }
             assert_eq!(limit.dt.to_bits(), best.to_bits(), "stable step");
             assert_eq!(limit.cell, best_cell, "the cell that sets the step");
+            assert_eq!(limit.length.to_bits(), best_length.to_bits(), "its length");
             // The row exercises every path.
             assert!(
                 plastic > 10 && elastic > 10,

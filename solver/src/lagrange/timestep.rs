@@ -54,6 +54,37 @@ pub fn cell_dt(
     dt
 }
 
+/// [`cell_dt`] as the cell stage evaluates it for every cell, with one
+/// square root and two divisions (instead of three and five): from the
+/// cell's area `area` and the square `median2` of its longer median (the
+/// length is L = A/M), the squared sound speed `c2`, the viscosity, the
+/// inverse density, and the volume change `dv` over the step `dt` against
+/// the mid-step volume `vh` (so |V̇/V| = |dv| / (dt |vh|)):
+/// min(cfl · A / √(M² (c² + 2q/ρ)), cfl · dt |vh| / (3 |dv|)).
+/// No change of volume (dv = 0) sets no limit, as in [`cell_dt`].
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub fn stable_step(
+    cfl: f64,
+    area: f64,
+    median2: f64,
+    c2: f64,
+    viscosity: f64,
+    inv_density: f64,
+    dt: f64,
+    dv: f64,
+    vh: f64,
+) -> f64 {
+    let cc = c2 + 2.0 * viscosity * inv_density;
+    let sound = if cc > 0.0 {
+        cfl * area / (median2 * cc).sqrt()
+    } else {
+        f64::INFINITY
+    };
+    // f64::min: a NaN volume limit (dv = vh = 0) sets none.
+    sound.min(cfl * dt * vh.abs() / (3.0 * dv.abs()))
+}
+
 impl DtLimit {
     /// Keep the smaller of `self` and the step of a cell (the first one met wins
     /// ties, so the result does not depend on threading).
@@ -100,5 +131,30 @@ mod tests {
         l.offer(1.0, (3, 4), 0.0, 0.0, 1.0);
         l.offer(1.0, (5, 6), 0.0, 0.0, 1.0);
         assert_eq!(l.cell, (3, 4));
+    }
+
+    #[test]
+    fn the_stage_form_of_the_step_is_the_cell_step() {
+        // (area, median², c², q, ρ, dt, dv, vh): sound-limited, viscous,
+        // volume-limited in compression and expansion, no volume change,
+        // no sound speed, and neither limit.
+        let cases: [[f64; 8]; 7] = [
+            [1.0e-2, 1.3e-2, 0.37, 0.0, 2.7, 1e-3, 1e-9, 1e-2],
+            [2.0e-4, 2.5e-4, 1.2e-3, 4.0e-2, 8.9, 3e-4, -2e-8, 2e-4],
+            [1.0e-2, 1.0e-2, 0.1, 0.0, 1.0, 1e-2, -5e-4, 1e-2],
+            [1.0e-2, 1.0e-2, 0.1, 0.0, 1.0, 1e-2, 5e-4, 1e-2],
+            [3.0e-3, 3.1e-3, 2.0, 1e-3, 7.8, 1e-4, 0.0, 3e-3],
+            [3.0e-3, 3.1e-3, 0.0, 0.0, 7.8, 1e-4, 1e-7, 3e-3],
+            [3.0e-3, 3.1e-3, 0.0, 0.0, 7.8, 1e-4, 0.0, 3e-3],
+        ];
+        for [a, m2, c2, q, rho, dt, dv, vh] in cases {
+            let want = cell_dt(0.5, a / m2.sqrt(), c2.sqrt(), q, rho, dv / (dt * vh));
+            let got = stable_step(0.5, a, m2, c2, q, 1.0 / rho, dt, dv, vh);
+            if want.is_infinite() {
+                assert_eq!(got, want);
+            } else {
+                assert!((got - want).abs() <= 1e-14 * want, "{got} vs {want}");
+            }
+        }
     }
 }

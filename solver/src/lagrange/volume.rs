@@ -79,12 +79,19 @@ pub fn quad_centroid(x: &[f64; 4], y: &[f64; 4]) -> [f64; 2] {
 /// flattened cell, and the height of a sheared one.
 #[inline(always)]
 pub fn quad_length(x: &[f64; 4], y: &[f64; 4]) -> f64 {
+    quad_area(x, y) / quad_median2(x, y).sqrt()
+}
+
+/// The square of the longer median of the quadrilateral (the denominator
+/// of [`quad_length`], squared: the cell stage compares steps without
+/// taking its root).
+#[inline(always)]
+pub fn quad_median2(x: &[f64; 4], y: &[f64; 4]) -> f64 {
     let m1x = 0.5 * (x[1] + x[2] - x[0] - x[3]);
     let m1y = 0.5 * (y[1] + y[2] - y[0] - y[3]);
     let m2x = 0.5 * (x[2] + x[3] - x[0] - x[1]);
     let m2y = 0.5 * (y[2] + y[3] - y[0] - y[1]);
-    let m = (m1x * m1x + m1y * m1y).max(m2x * m2x + m2y * m2y).sqrt();
-    quad_area(x, y) / m
+    (m1x * m1x + m1y * m1y).max(m2x * m2x + m2y * m2y)
 }
 
 #[cfg(test)]

@@ -48,7 +48,7 @@ impl Eos for Linear {
     }
 }
 
-/// Ideal gas: P = (γ − 1) ρ e, c² = γ P / ρ.
+/// Ideal gas: P = (γ − 1) ρ e, c² = γ P / ρ = γ (γ − 1) e.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct IdealGas {
     /// Ratio of specific heats γ > 1.
@@ -58,10 +58,11 @@ pub struct IdealGas {
 impl Eos for IdealGas {
     #[inline]
     fn state(&self, rho: f64, e: f64) -> EosState {
-        let p = (self.gamma - 1.0) * rho * e;
+        let g1 = self.gamma - 1.0;
         EosState {
-            pressure: p,
-            sound_speed2: (self.gamma * p / rho).max(0.0),
+            pressure: g1 * rho * e,
+            // γ P / ρ without the division.
+            sound_speed2: (self.gamma * g1 * e).max(0.0),
         }
     }
     fn energy_for_pressure(&self, rho: f64, p: f64) -> Option<f64> {

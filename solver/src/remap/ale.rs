@@ -1106,15 +1106,14 @@ fn finish(p: &mut Patch, materials: &[Material], params: &AleParams, rz: bool) -
     fault
 }
 
-/// [`finish_run`] for a patch without strength fields, over the run as
-/// slices (vector code): the same values, the first fault found afterwards
-/// (the patch is then discarded).
+/// [`finish_run`] for a fluid on a patch without strength fields, over the
+/// run as slices (vector code): the same values, the first fault found
+/// afterwards (the patch is then discarded).
 #[allow(clippy::too_many_arguments)]
 fn finish_fluid_run<E: Eos, const RZ: bool>(
     ext: crate::mesh::patch::Extent,
     run: crate::mesh::patch::MaterialRun,
     eos: &E,
-    g4: f64,
     share: &[f64],
     params: &AleParams,
     nodes: &crate::mesh::patch::NodeFields,
@@ -1177,7 +1176,7 @@ fn finish_fluid_run<E: Eos, const RZ: bool>(
                 e += d;
             }
             let st = eos.state(rho, e);
-            let cs = (st.sound_speed2 + g4 / (3.0 * rho)).sqrt();
+            let cs = st.sound_speed2.sqrt();
             bad_chunk |= !(v > 0.0 && st.pressure.is_finite() && cs.is_finite());
             vo[k] = v;
             de[k] = rho;
@@ -1240,11 +1239,11 @@ fn finish_run<E: Eos>(
 ) -> Option<Fault> {
     let j = run.j;
     let g4 = 4.0 * m.strength.shear_modulus();
-    if cell.strength.is_none() {
+    if cell.strength.is_none() && g4 == 0.0 {
         return if rz {
-            finish_fluid_run::<E, true>(ext, run, eos, g4, share, params, nodes, cell)
+            finish_fluid_run::<E, true>(ext, run, eos, share, params, nodes, cell)
         } else {
-            finish_fluid_run::<E, false>(ext, run, eos, g4, share, params, nodes, cell)
+            finish_fluid_run::<E, false>(ext, run, eos, share, params, nodes, cell)
         };
     }
     let mut fault = None;
