@@ -18,7 +18,7 @@
 //! conserved to round-off in both geometries.
 
 use super::hourglass::cell_hourglass;
-use super::viscosity::{EdgeJump, ViscosityCoefficients, cell_viscosity};
+use super::viscosity::{EdgeJump, ViscosityCoefficients, cell_viscosity, edge_length};
 use super::volume::{corner_vectors, quad_area, quad_volume_rz};
 use crate::mesh::chunk::store;
 use crate::mesh::patch::{Corners, Extent, LocalBox};
@@ -202,15 +202,16 @@ fn node_rows(v: &[f64], ext: Extent, i: isize, j: isize, len: usize) -> [&[f64];
 }
 
 /// Scratch of [`forces_n`]: the limited jumps ([`EdgeJump`], four components
-/// each) of three rows of edges, one array per component.
+/// each) of three rows of edges, one array per component, and the lengths
+/// of a row of horizontal edges and of three rows of vertical ones.
 pub fn forces_n_scratch(ext: Extent) -> usize {
-    12 * (ext.nx + 2 * ext.ng + 1)
+    16 * (ext.nx + 2 * ext.ng + 1)
 }
 
 /// A row of limited edge jumps, one slice per component of [`EdgeJump`].
 struct EdgeRow<'a> {
-    g: &'a mut [f64],
-    gu: &'a mut [f64],
+    w: &'a mut [f64],
+    du: &'a mut [f64],
     dx: &'a mut [f64],
     dy: &'a mut [f64],
 }
@@ -218,30 +219,43 @@ struct EdgeRow<'a> {
 impl<'a> EdgeRow<'a> {
     /// Split four rows of `len` entries off the front of `s`.
     fn split(s: &'a mut [f64], len: usize) -> (Self, &'a mut [f64]) {
-        let (g, s) = s.split_at_mut(len);
-        let (gu, s) = s.split_at_mut(len);
+        let (w, s) = s.split_at_mut(len);
+        let (du, s) = s.split_at_mut(len);
         let (dx, s) = s.split_at_mut(len);
         let (dy, s) = s.split_at_mut(len);
-        (Self { g, gu, dx, dy }, s)
+        (Self { w, du, dx, dy }, s)
     }
     /// Its first `len` entries, to be written.
     fn first(&mut self, len: usize) -> [&mut [f64]; 4] {
         [
-            &mut self.g[..len],
-            &mut self.gu[..len],
+            &mut self.w[..len],
+            &mut self.du[..len],
             &mut self.dx[..len],
             &mut self.dy[..len],
         ]
     }
 }
 
+/// The lengths of a row of edges from the nodes (`ax`, `ay`) to (`bx`,
+/// `by`), into `out` (one square root per edge; each length serves the
+/// edge and its two neighbours on the grid line).
+#[inline(never)]
+fn lengths_into(a: [&[f64]; 2], b: [&[f64]; 2], out: &mut [f64]) {
+    let len = out.len();
+    let (ax, ay, bx, by) = (&a[0][..len], &a[1][..len], &b[0][..len], &b[1][..len]);
+    for k in 0..len {
+        out[k] = edge_length(ax[k], ay[k], bx[k], by[k]);
+    }
+}
+
 /// The limited jumps ([`EdgeJump::new`]) of a row of edges into `out`
-/// (g, gu, dx, dy): edge k from node k of each of `nodes` = [a, b, l, r],
-/// each as (x, y, u, v) slices.
+/// (w, du, dx, dy): edge k from node k of each of `nodes` = [a, b, l, r],
+/// each as (x, y, u, v) slices, with the lengths k of `lengths` = [|ab|,
+/// |la|, |br|].
 #[inline(always)]
-fn edge_row(nodes: [[&[f64]; 4]; 4], out: [&mut [f64]; 4]) {
-    let [g, gu, dx, dy] = out;
-    edge_row_into(nodes, g, gu, dx, dy);
+fn edge_row(nodes: [[&[f64]; 4]; 4], lengths: [&[f64]; 3], out: [&mut [f64]; 4]) {
+    let [w, du, dx, dy] = out;
+    edge_row_into(nodes, lengths, w, du, dx, dy);
 }
 
 /// [`edge_row`] with each output its own argument: a function of its own,
@@ -250,19 +264,22 @@ fn edge_row(nodes: [[&[f64]; 4]; 4], out: [&mut [f64]; 4]) {
 #[inline(never)]
 fn edge_row_into(
     nodes: [[&[f64]; 4]; 4],
-    g: &mut [f64],
-    gu: &mut [f64],
+    lengths: [&[f64]; 3],
+    w: &mut [f64],
+    du: &mut [f64],
     dx: &mut [f64],
     dy: &mut [f64],
 ) {
-    let len = g.len();
-    let (gu, dx, dy) = (&mut gu[..len], &mut dx[..len], &mut dy[..len]);
+    let len = w.len();
+    let (du, dx, dy) = (&mut du[..len], &mut dx[..len], &mut dy[..len]);
     let [a, b, l, r] = nodes.map(|q| q.map(|f| &f[..len]));
+    let [le, ll, lr] = lengths.map(|s| &s[..len]);
     let at = |q: &[&[f64]; 4], k: usize| [q[0][k], q[1][k], q[2][k], q[3][k]];
     for k in 0..len {
-        let e = EdgeJump::new(&at(&a, k), &at(&b, k), &at(&l, k), &at(&r, k));
-        g[k] = e.g;
-        gu[k] = e.gu;
+        let lengths = [le[k], ll[k], lr[k]];
+        let e = EdgeJump::new(&at(&a, k), &at(&b, k), &at(&l, k), &at(&r, k), lengths);
+        w[k] = e.w;
+        du[k] = e.du;
         dx[k] = e.dx;
         dy[k] = e.dy;
     }
@@ -271,8 +288,8 @@ fn edge_row_into(
 /// A read view of the first `len` entries of an [`EdgeRow`].
 #[derive(Clone, Copy)]
 struct EdgeView<'a> {
-    g: &'a [f64],
-    gu: &'a [f64],
+    w: &'a [f64],
+    du: &'a [f64],
     dx: &'a [f64],
     dy: &'a [f64],
 }
@@ -281,8 +298,8 @@ impl<'a> EdgeView<'a> {
     #[inline(always)]
     fn of(r: &'a EdgeRow<'_>, len: usize) -> Self {
         Self {
-            g: &r.g[..len],
-            gu: &r.gu[..len],
+            w: &r.w[..len],
+            du: &r.du[..len],
             dx: &r.dx[..len],
             dy: &r.dy[..len],
         }
@@ -290,8 +307,8 @@ impl<'a> EdgeView<'a> {
     #[inline(always)]
     fn get(&self, k: usize) -> EdgeJump {
         EdgeJump {
-            g: self.g[k],
-            gu: self.gu[k],
+            w: self.w[k],
+            du: self.du[k],
             dx: self.dx[k],
             dy: self.dy[k],
         }
@@ -364,10 +381,17 @@ fn forces_n_rows<const RZ: bool, const HG: bool, const DEV: bool>(
 ) {
     debug_assert!(ext.ng >= 2);
     let n = (active.i1 - active.i0 + 1) as usize;
-    let w = scratch.len() / 12;
+    let w = scratch.len() / 16;
     let (mut bottom, rest) = EdgeRow::split(scratch, w);
     let (mut top, rest) = EdgeRow::split(rest, w);
-    let (mut vert, _) = EdgeRow::split(rest, w);
+    let (mut vert, rest) = EdgeRow::split(rest, w);
+    // Lengths: a row of horizontal edges (n + 2, from node i0 - 1), and the
+    // vertical edges (n + 1, from node i0) between node rows j-1 and j, j
+    // and j+1, j+1 and j+2 (rolled from row to row).
+    let (horizontal, rest) = rest.split_at_mut(w);
+    let (mut v01, rest) = rest.split_at_mut(w);
+    let (mut v12, rest) = rest.split_at_mut(w);
+    let (mut v23, _) = rest.split_at_mut(w);
     let mut buf = ChunkBuffers {
         visc: [[0.0; CHUNK]; 8],
         force: [[0.0; CHUNK]; 8],
@@ -385,20 +409,51 @@ fn forces_n_rows<const RZ: bool, const HG: bool, const DEV: bool>(
         let from = |r: usize, k: usize| [&xs[r][k..], &ys[r][k..], &us[r][k..], &vs[r][k..]];
         // Horizontal edges of node row r + 1 ... (bottom of this cell row from
         // the previous row's top), and the vertical edges between rows 1 and 2.
+        // Horizontal edge k of node row r joins its nodes k and k + 1; the
+        // vertical edge k between rows r and r + 1 joins their nodes k + 1.
+        let horizontal_lengths = |r: usize, out: &mut [f64]| {
+            lengths_into(
+                [xs[r], ys[r]],
+                [&xs[r][1..], &ys[r][1..]],
+                &mut out[..n + 2],
+            );
+        };
+        let vertical_lengths = |r: usize, out: &mut [f64]| {
+            let (a, b) = (
+                [&xs[r][1..], &ys[r][1..]],
+                [&xs[r + 1][1..], &ys[r + 1][1..]],
+            );
+            lengths_into(a, b, &mut out[..n + 1]);
+        };
+        // An edge, its left and its right neighbour on a horizontal row.
+        fn sides(l: &[f64]) -> [&[f64]; 3] {
+            [&l[1..], l, &l[2..]]
+        }
         if j == active.j0 {
+            horizontal_lengths(1, horizontal);
             edge_row(
                 [from(1, 1), from(1, 2), from(1, 0), from(1, 3)],
+                sides(horizontal),
                 bottom.first(n),
             );
+            vertical_lengths(0, v01);
+            vertical_lengths(1, v12);
         } else {
             std::mem::swap(&mut bottom, &mut top);
+            // The rows of vertical edges move up one.
+            std::mem::swap(&mut v01, &mut v12);
+            std::mem::swap(&mut v12, &mut v23);
         }
+        vertical_lengths(2, v23);
+        horizontal_lengths(2, horizontal);
         edge_row(
             [from(2, 1), from(2, 2), from(2, 0), from(2, 3)],
+            sides(horizontal),
             top.first(n),
         );
         edge_row(
             [from(1, 1), from(2, 1), from(0, 1), from(3, 1)],
+            [&v12[..], &v01[..], &v23[..]],
             vert.first(n + 1),
         );
         let (eb, et, ev) = (
@@ -544,6 +599,112 @@ pub fn area_weights(
 mod tests {
     use super::*;
     use crate::lagrange::volume::quad_area;
+
+    #[test]
+    fn the_edge_rows_give_each_cell_the_viscosity_of_its_own_edges() {
+        // A distorted 9 x 5 mesh with random velocities; the force kernel
+        // computes each edge's length once per row and rolls the rows of
+        // vertical edges. Its viscous corners and q must equal, bit for
+        // bit, the cell-by-cell composition from each cell's four edges
+        // with their neighbours (EdgeJump::of_nodes, cell_viscosity), on
+        // every active cell of a box that starts and ends inside the patch.
+        let ext = Extent {
+            nx: 9,
+            ny: 5,
+            ng: 2,
+        };
+        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let nl = ext.node_len();
+        let (mut x, mut y, mut u, mut v) =
+            (vec![0.0; nl], vec![0.0; nl], vec![0.0; nl], vec![0.0; nl]);
+        for j in -2..=ext.ny as isize + 2 {
+            for i in -2..=ext.nx as isize + 2 {
+                let n = ext.node(i, j);
+                x[n] = 0.1 * i as f64 + 0.03 * next();
+                y[n] = 0.1 * j as f64 + 0.03 * next() + 0.01 * i as f64;
+                // Compression towards the middle with noise: limited and
+                // unlimited edges.
+                u[n] = -0.5 * (x[n] - 0.45) + 0.2 * (next() - 0.5);
+                v[n] = -0.3 * (y[n] - 0.25) + 0.2 * (next() - 0.5);
+            }
+        }
+        let cl = ext.cell_len();
+        let density: Vec<f64> = (0..cl).map(|_| 1.0 + next()).collect();
+        let sound_speed: Vec<f64> = (0..cl).map(|_| 0.5 + next()).collect();
+        let pressure = vec![0.0; cl];
+        let inp = ForcesInput {
+            x: &x,
+            y: &y,
+            u: &u,
+            v: &v,
+            density: &density,
+            sound_speed: &sound_speed,
+            pressure: &pressure,
+            deviator: None,
+        };
+        let visc = ViscosityCoefficients {
+            linear: 0.3,
+            quadratic: 1.5,
+        };
+        let active = LocalBox {
+            i0: 1,
+            i1: 7,
+            j0: 1,
+            j1: 4,
+        };
+        let mut scratch = vec![f64::NAN; forces_n_scratch(ext)];
+        let (mut vc, mut corner) = (Corners::new(cl), Corners::new(cl));
+        let mut q = vec![0.0; cl];
+        forces_n::<false>(
+            ext,
+            active,
+            &visc,
+            0.0,
+            &inp,
+            &[],
+            &mut scratch,
+            &mut vc,
+            &mut q,
+            &mut corner,
+        );
+        let node = |i: isize, j: isize| {
+            let n = ext.node(i, j);
+            [x[n], y[n], u[n], v[n]]
+        };
+        let mut on = 0;
+        for j in active.j0..=active.j1 {
+            for i in active.i0..=active.i1 {
+                let c = [
+                    node(i, j),
+                    node(i + 1, j),
+                    node(i + 1, j + 1),
+                    node(i, j + 1),
+                ];
+                let edges = [
+                    EdgeJump::of_nodes(&c[0], &c[1], &node(i - 1, j), &node(i + 2, j)),
+                    EdgeJump::of_nodes(&c[3], &c[2], &node(i - 1, j + 1), &node(i + 2, j + 1)),
+                    EdgeJump::of_nodes(&c[0], &c[3], &node(i, j - 1), &node(i, j + 2)),
+                    EdgeJump::of_nodes(&c[1], &c[2], &node(i + 1, j - 1), &node(i + 1, j + 2)),
+                ];
+                let k = ext.cell(i, j);
+                let (f, qmax) = cell_viscosity(&edges, &c, density[k], sound_speed[k], &visc);
+                assert_eq!(
+                    vc.get(k).map(f64::to_bits),
+                    f.map(f64::to_bits),
+                    "cell ({i}, {j})"
+                );
+                assert_eq!(q[k].to_bits(), qmax.to_bits(), "q of cell ({i}, {j})");
+                on += usize::from(qmax > 0.0);
+            }
+        }
+        assert!(on > 10, "only {on} cells with viscosity");
+    }
 
     #[test]
     fn uniform_pressure_forces_are_pressure_times_area_gradient() {
