@@ -613,13 +613,7 @@ mod tests {
             ny: 5,
             ng: 2,
         };
-        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = crate::lagrange::viscosity::tests::uniform(0x9e37_79b9_7f4a_7c15);
         let nl = ext.node_len();
         let (mut x, mut y, mut u, mut v) =
             (vec![0.0; nl], vec![0.0; nl], vec![0.0; nl], vec![0.0; nl]);

@@ -167,8 +167,19 @@ pub fn cell_viscosity(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
+
+    /// Uniform numbers in [0, 1) from a xorshift generator seeded with
+    /// `seed` (reproducible test data).
+    pub(crate) fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
 
     const K: ViscosityCoefficients = ViscosityCoefficients {
         linear: 0.5,
@@ -246,13 +257,7 @@ mod tests {
     fn the_scaled_limiter_is_the_limiter_of_the_ratios() {
         // Pseudo-random edges on a distorted grid line with random
         // velocities: compressing and expanding, smooth and jumping.
-        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = uniform(0x2545_f491_4f6c_dd1d);
         let (mut on, mut limited) = (0, 0);
         for _ in 0..20_000 {
             // A linear velocity field (slope of either sign) plus noise of
