@@ -24,7 +24,7 @@
 use super::forces::Quads;
 use super::strain_rate::strain_rate;
 use super::timestep::{DtLimit, stable_step};
-use super::volume::{quad_area, quad_median2, quad_volume};
+use super::volume::{length_of, quad_area, quad_median2, quad_volume};
 use crate::material::failure::failed;
 use crate::material::{
     Deviator, Eos, FlowStress, JcFailure, StrainRate, Thermal,
@@ -394,7 +394,8 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
                     } else {
                         st.sound_speed2
                     };
-                    let area = quad_area(&x1, &y1);
+                    // In planar geometry the area is the volume.
+                    let area = if RZ { quad_area(&x1, &y1) } else { v_quad };
                     let median2 = quad_median2(&x1, &y1);
                     bc[k] = c2.sqrt();
                     ba[k] = area;
@@ -460,7 +461,7 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
             for k in 0..len {
                 if bd[k] < limit.dt {
                     // The length of the cell that sets the step, for the report.
-                    let length = ba[k] / bm[k].sqrt();
+                    let length = length_of(ba[k], bm[k]);
                     let cell = (run.i0 + (k0 + k) as isize, j);
                     limit.offer(bd[k], cell, bc[k], viscosity[k], length);
                 }
@@ -887,7 +888,7 @@ mod tests {
                 let dt_cell = stable_step(0.5, area, median2, c2, q, inv_rho, dt, dv, vh);
                 if dt_cell < best {
                     (best, best_cell) = (dt_cell, (i, 0));
-                    best_length = area / median2.sqrt();
+                    best_length = length_of(area, median2);
                 }
                 if failed(d) && state.pressure < 0.0 {
                     failed_in_tension += 1;

@@ -248,6 +248,13 @@ fn lengths_into(a: [&[f64]; 2], b: [&[f64]; 2], out: &mut [f64]) {
     }
 }
 
+/// The lengths of a cell row's top (or bottom) edges, of their left and of
+/// their right neighbours, from the lengths of the node row's horizontal
+/// edges (which start one node before the cells').
+fn sides(l: &[f64]) -> [&[f64]; 3] {
+    [&l[1..], l, &l[2..]]
+}
+
 /// The limited jumps ([`EdgeJump::new`]) of a row of edges into `out`
 /// (w, du, dx, dy): edge k from node k of each of `nodes` = [a, b, l, r],
 /// each as (x, y, u, v) slices, with the lengths k of `lengths` = [|ab|,
@@ -407,10 +414,11 @@ fn forces_n_rows<const RZ: bool, const HG: bool, const DEV: bool>(
         let nv = |r: usize, k: usize| [xs[r][k], ys[r][k], us[r][k], vs[r][k]];
         // Node row r from index k on (x, y, u, v).
         let from = |r: usize, k: usize| [&xs[r][k..], &ys[r][k..], &us[r][k..], &vs[r][k..]];
-        // Horizontal edges of node row r + 1 ... (bottom of this cell row from
-        // the previous row's top), and the vertical edges between rows 1 and 2.
-        // Horizontal edge k of node row r joins its nodes k and k + 1; the
-        // vertical edge k between rows r and r + 1 joins their nodes k + 1.
+        // The horizontal edges of node row 2 (the bottom ones of this cell
+        // row are the previous row's top), the vertical edges between rows 1
+        // and 2, and their lengths: horizontal edge k of node row r joins
+        // its nodes k and k + 1, vertical edge k between rows r and r + 1
+        // their nodes k + 1.
         let horizontal_lengths = |r: usize, out: &mut [f64]| {
             lengths_into(
                 [xs[r], ys[r]],
@@ -425,10 +433,6 @@ fn forces_n_rows<const RZ: bool, const HG: bool, const DEV: bool>(
             );
             lengths_into(a, b, &mut out[..n + 1]);
         };
-        // An edge, its left and its right neighbour on a horizontal row.
-        fn sides(l: &[f64]) -> [&[f64]; 3] {
-            [&l[1..], l, &l[2..]]
-        }
         if j == active.j0 {
             horizontal_lengths(1, horizontal);
             edge_row(

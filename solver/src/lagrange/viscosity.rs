@@ -108,9 +108,11 @@ impl EdgeJump {
         }
     }
 
-    /// [`EdgeJump::new`] with the three lengths computed here (for single
-    /// edges; the force kernel computes each length once for a row).
-    pub fn of_nodes(a: &NodeValues, b: &NodeValues, l: &NodeValues, r: &NodeValues) -> Self {
+    /// [`EdgeJump::new`] with the three lengths computed here: the
+    /// cell-by-cell reference the tests compare the force kernel's rows
+    /// with (the kernel computes each length once per row).
+    #[cfg(test)]
+    pub(crate) fn of_nodes(a: &NodeValues, b: &NodeValues, l: &NodeValues, r: &NodeValues) -> Self {
         let len = |p: &NodeValues, q: &NodeValues| edge_length(p[0], p[1], q[0], q[1]);
         Self::new(a, b, l, r, [len(a, b), len(l, a), len(b, r)])
     }

@@ -79,7 +79,13 @@ pub fn quad_centroid(x: &[f64; 4], y: &[f64; 4]) -> [f64; 2] {
 /// flattened cell, and the height of a sheared one.
 #[inline(always)]
 pub fn quad_length(x: &[f64; 4], y: &[f64; 4]) -> f64 {
-    quad_area(x, y) / quad_median2(x, y).sqrt()
+    length_of(quad_area(x, y), quad_median2(x, y))
+}
+
+/// [`quad_length`] from the area and the squared longer median.
+#[inline(always)]
+pub fn length_of(area: f64, median2: f64) -> f64 {
+    area / median2.sqrt()
 }
 
 /// The square of the longer median of the quadrilateral (the denominator

@@ -4,8 +4,9 @@
 //! out into the field rows with [`store`].
 
 /// Copy the first `dst.len()` (at most `N`) values of a chunk buffer into
-/// `dst` (`N` a multiple of 32). A full chunk is copied as fixed-size pieces of 32 values, which
-/// the compiler turns into inline vector moves; a copy of run-time length
+/// `dst` (`N` a multiple of 32). A full chunk is copied as fixed-size
+/// pieces of 32 values, which the compiler turns into inline vector moves;
+/// a copy of run-time length
 /// (the last, short chunk of a row) is a call to `memcpy`, whose fixed
 /// cost at these sizes is about that of the copy itself (the force kernel
 /// alone made 17 such calls per chunk).
@@ -15,10 +16,9 @@ pub fn store<const N: usize>(dst: &mut [f64], src: &[f64; N]) {
     const { assert!(N.is_multiple_of(PIECE), "chunk buffers hold whole pieces") };
     let n = dst.len();
     if n == N {
-        for (d, s) in dst.chunks_exact_mut(PIECE).zip(src.chunks_exact(PIECE)) {
-            if let (Some(d), Some(s)) = (d.first_chunk_mut::<PIECE>(), s.first_chunk::<PIECE>()) {
-                *d = *s;
-            }
+        let (d, s) = (dst.as_chunks_mut::<PIECE>().0, src.as_chunks::<PIECE>().0);
+        for (d, s) in d.iter_mut().zip(s) {
+            *d = *s;
         }
     } else {
         dst.copy_from_slice(&src[..n]);
