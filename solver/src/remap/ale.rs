@@ -129,6 +129,11 @@ pub struct PatchAle {
     /// Eulerian mode the ghosts beyond open (free) faces, whose mirrored
     /// states flow in or out.
     pub fluxed: Vec<bool>,
+    /// Each cell's share in the nodal masses of its four corners at the
+    /// start of a sweep: a quarter where the cell is fluxed, zero elsewhere
+    /// (a weight, not a flag, so the nodal-mass rows are plain
+    /// multiply-adds).
+    pub(super) nodal_weight: Vec<f64>,
     /// Nodes an Eulerian remap returns to the initial mesh (all but those
     /// on driven or fixed faces and material interfaces).
     pub euler: Vec<bool>,
@@ -320,6 +325,7 @@ fn prepare_patch(p: &mut Patch, domain: &Domain<2>, faces: &[FaceFill; 4], euler
         t
     });
     p.ale.real = real;
+    p.ale.nodal_weight = fluxed.iter().map(|&f| if f { 0.25 } else { 0.0 }).collect();
     p.ale.fluxed = fluxed;
     p.ale.euler = euler;
     p.ale.mobility = mobility;

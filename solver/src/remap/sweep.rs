@@ -376,7 +376,8 @@ fn history_flux_row(vol: &[f64], volume: Sides<'_>, q: [Sides<'_>; 2], out: &mut
 }
 
 /// Nodal masses at the start of the sweep: quarter sums over the cells that
-/// exchange material (every node but the outermost ghost ring).
+/// exchange material (every node but the outermost ghost ring), weighted by
+/// `nodal_weight`.
 #[inline(never)]
 fn nodal_masses(ext: Extent, a: &mut PatchAle, cell: &CellFields) {
     let g = ext.ng as isize;
@@ -388,12 +389,13 @@ fn nodal_masses(ext: Extent, a: &mut PatchAle, cell: &CellFields) {
         let nm = &mut a.nm[n0..][..len];
         nm.fill(0.0);
         // One pass per cell of the four, in order: the same sums as one
-        // node at a time (a cell without flux adds +0, which leaves a sum
-        // that starts at +0 as it is), as plain vector loops.
+        // node at a time (a cell without flux adds 0 × its finite,
+        // non-negative mass, +0, which leaves a sum that starts at +0 as
+        // it is), as plain vector loops.
         for c in [c0 - cs - 1, c0 - cs, c0, c0 - 1] {
-            let (mass, fluxed) = (&cell.mass[c..][..len], &a.fluxed[c..][..len]);
+            let (mass, weight) = (&cell.mass[c..][..len], &a.nodal_weight[c..][..len]);
             for k in 0..len {
-                nm[k] += if fluxed[k] { 0.25 * mass[k] } else { 0.0 };
+                nm[k] += weight[k] * mass[k];
             }
         }
     }
