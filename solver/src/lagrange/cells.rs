@@ -30,7 +30,7 @@ use crate::material::{
     Deviator, Eos, FlowStress, JcFailure, StrainRate, Thermal,
     strength::{return_to_yield, trial_deviator},
 };
-use crate::mesh::chunk::store;
+use crate::mesh::chunk::{finite, store};
 use crate::mesh::patch::{CellFields, Extent, MaterialRun, NodeFields};
 
 /// Deviatoric stress and plastic strain arrays at one time level.
@@ -413,7 +413,7 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
                     );
                 }
             }
-            bad |= !(v_quad > 0.0 && v_new > 0.0 && e1.is_finite() && st.pressure.is_finite());
+            bad |= !(v_quad > 0.0 && v_new > 0.0 && finite(e1) && finite(st.pressure));
         }
         let o = &mut *out;
         if let (Some(s0), Some(s1)) = (stress_0, o.stress_1.as_mut()) {

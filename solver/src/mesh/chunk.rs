@@ -25,9 +25,52 @@ pub fn store<const N: usize>(dst: &mut [f64], src: &[f64; N]) {
     }
 }
 
+/// Whether `x` is finite (neither infinite nor NaN), as `x × 0 = 0` (∞ × 0
+/// and NaN × 0 are NaN): a multiply and a compare, which stay
+/// floating-point vector instructions in a row loop (the compiler lowers
+/// `f64::is_finite`, and `|x| < ∞`, which it rewrites to it, as a test of
+/// the exponent bits: some twenty integer instructions per vector).
+#[inline(always)]
+pub fn finite(x: f64) -> bool {
+    x * 0.0 == 0.0
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn finite_is_is_finite() {
+        let specials = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            f64::MIN_POSITIVE / 2.0,
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            -f64::NAN,
+            f64::from_bits(0x7ff0_0000_0000_0001),
+            f64::from_bits(0xfff8_0000_dead_beef),
+            f64::from_bits(0x7fef_ffff_ffff_ffff),
+        ];
+        // And a sweep over exponents and signs with random mantissas.
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let sweep = (0..20_000).map(|_| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            f64::from_bits(state)
+        });
+        for x in specials.into_iter().chain(sweep) {
+            assert_eq!(finite(x), x.is_finite(), "{x:e} ({:#x})", x.to_bits());
+        }
+    }
 
     #[test]
     fn full_and_partial_chunks_copy_exactly_their_values() {

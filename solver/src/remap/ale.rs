@@ -42,7 +42,7 @@ use crate::amr::ghost::{FaceFill, Slot};
 use crate::amr::level::Level;
 use crate::lagrange::cells::{CellFault, Fault};
 use crate::material::{Deviator, Eos, EosModel, Material};
-use crate::mesh::chunk::store;
+use crate::mesh::chunk::{finite, store};
 use crate::mesh::ibox::{Domain, IBox};
 use crate::mesh::patch::{Along, Drive, Patch};
 use rayon::prelude::*;
@@ -1183,7 +1183,7 @@ fn finish_fluid_run<E: Eos, const RZ: bool>(
             }
             let st = eos.state(rho, e);
             let cs = st.sound_speed2.sqrt();
-            bad_chunk |= !(v > 0.0 && st.pressure.is_finite() && cs.is_finite());
+            bad_chunk |= !(v > 0.0 && finite(st.pressure) && finite(cs));
             vo[k] = v;
             de[k] = rho;
             en[k] = e;
