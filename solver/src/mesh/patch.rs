@@ -775,10 +775,17 @@ impl Patch {
     /// coarse–fine interface or a physical face do not count).
     pub fn update_nodal_mass(&mut self) {
         let (ext, act) = (self.ext, self.active);
+        // Every cell of the active box acts unless some are listed inactive:
+        // then the marks need not be read.
+        let marks: &[bool] = if self.inactive.is_empty() {
+            &[]
+        } else {
+            &self.acts
+        };
         crate::lagrange::accelerate::nodal_mass(
             ext,
             act,
-            &self.acts,
+            marks,
             &self.cell.mass,
             &mut self.node.mass,
             &mut self.node.inv_mass,
