@@ -30,7 +30,7 @@ use crate::material::{
     Deviator, Eos, FlowStress, JcFailure, StrainRate, Thermal,
     strength::{return_to_yield, trial_deviator},
 };
-use crate::mesh::chunk::{finite, store};
+use crate::mesh::chunk::{cut, finite, store};
 use crate::mesh::patch::{CellFields, Extent, MaterialRun, NodeFields};
 
 /// Deviatoric stress and plastic strain arrays at one time level.
@@ -300,21 +300,25 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
         let (x0r, y0r, x1r, y1r) = (rows(inp.x_0), rows(inp.y_0), rows(inp.x_1), rows(inp.y_1));
         let (u0r, v0r, u1r, v1r) = (rows(inp.u_0), rows(inp.v_0), rows(inp.u_1), rows(inp.v_1));
         let cells = c0 + k0..c0 + k0 + len;
-        let corner = inp.corner.rows(cells.clone());
-        let mass = &inp.mass[cells.clone()];
-        let volume_0 = &inp.volume_0[cells.clone()];
-        let energy_0 = &inp.energy_0[cells.clone()];
-        let viscosity = &inp.viscosity[cells.clone()];
+        // Every row the loop reads is exactly `len` long (see `cut`), the
+        // corner-force rows each a slice of its own (read through an array,
+        // they keep a bounds check in the loop).
+        let [f0, f1, f2, f3, f4, f5, f6, f7] = inp.corner.rows(cells.clone()).map(|c| &c[..len]);
+        let at = cells.start;
+        let mass = cut(inp.mass, at, len);
+        let volume_0 = cut(inp.volume_0, at, len);
+        let energy_0 = cut(inp.energy_0, at, len);
+        let viscosity = cut(inp.viscosity, at, len);
         let volume_defect = if defect {
-            &inp.volume_defect[cells.clone()]
+            cut(inp.volume_defect, at, len)
         } else {
             &ZERO[..len]
         };
         let (s0xx, s0yy, s0xy) = match stress_0 {
             Some(s0) => (
-                &s0.xx[cells.clone()],
-                &s0.yy[cells.clone()],
-                &s0.xy[cells.clone()],
+                cut(s0.xx, at, len),
+                cut(s0.yy, at, len),
+                cut(s0.xy, at, len),
             ),
             None => (&ZERO[..len], &ZERO[..len], &ZERO[..len]),
         };
@@ -348,14 +352,14 @@ pub fn update_cells<E: Eos, S: FlowStress, const RZ: bool, const CORRECTOR: bool
             let defect = volume_defect[k];
             let v_new = v_quad + defect;
             // Compatible energy: m Δe = −Δt Σ_p F_p · ū_p.
-            let work = corner[0][k] * ub[0]
-                + corner[1][k] * vb[0]
-                + corner[2][k] * ub[1]
-                + corner[3][k] * vb[1]
-                + corner[4][k] * ub[2]
-                + corner[5][k] * vb[2]
-                + corner[6][k] * ub[3]
-                + corner[7][k] * vb[3];
+            let work = f0[k] * ub[0]
+                + f1[k] * vb[0]
+                + f2[k] * ub[1]
+                + f3[k] * vb[1]
+                + f4[k] * ub[2]
+                + f5[k] * vb[2]
+                + f6[k] * ub[3]
+                + f7[k] * vb[3];
             let m = mass[k];
             let inv_m = 1.0 / m;
             let e1 = energy_0[k] - dt * work * inv_m;

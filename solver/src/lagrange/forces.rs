@@ -20,7 +20,7 @@
 use super::hourglass::cell_hourglass;
 use super::viscosity::{EdgeJump, ViscosityCoefficients, cell_viscosity, edge_length};
 use super::volume::{corner_vectors, quad_area, quad_volume_rz};
-use crate::mesh::chunk::store;
+use crate::mesh::chunk::{cut, store};
 use crate::mesh::patch::{Corners, Extent, LocalBox};
 
 /// The stress of the cells at one stage.
@@ -92,17 +92,21 @@ fn forces_p_rows<const RZ: bool, const DEV: bool>(
             let len = CHUNK.min(n - k0);
             let (xr, yr) = (xr.sub(k0, len), yr.sub(k0, len));
             let fs = if RZ { fs.sub(k0, len) } else { Quads::EMPTY };
-            let pressure = &pressure[k0..k0 + len];
+            // Every row the loop reads is exactly `len` long (see `cut`),
+            // each a slice of its own (read through an array, a row keeps a
+            // bounds check in the loop); the buffer is indexed below CHUNK.
+            let pressure = cut(pressure, k0, len);
             let dev = if DEV {
-                (&sxx[k0..k0 + len], &syy[k0..k0 + len], &sxy[k0..k0 + len])
+                (cut(sxx, k0, len), cut(syy, k0, len), cut(sxy, k0, len))
             } else {
                 (&[][..], &[][..], &[][..])
             };
-            let vc = vc.map(|v| &v[k0..k0 + len]);
+            let [v0, v1, v2, v3, v4, v5, v6, v7] = vc.map(|v| cut(v, k0, len));
             // The forces at n, which the average replaces.
-            let at_n = out.each_ref().map(|o| &o[k0..k0 + len]);
-            let b = buf.each_mut().map(|b| &mut b[..len]);
+            let [n0, n1, n2, n3, n4, n5, n6, n7] = out.each_ref().map(|o| cut(o, k0, len));
             for k in 0..len {
+                let vc = [v0[k], v1[k], v2[k], v3[k], v4[k], v5[k], v6[k], v7[k]];
+                let at_n = [n0[k], n1[k], n2[k], n3[k], n4[k], n5[k], n6[k], n7[k]];
                 let x = xr.quad(k);
                 let y = yr.quad(k);
                 let cv = corner_vectors(&x, &y);
@@ -124,10 +128,10 @@ fn forces_p_rows<const RZ: bool, const DEV: bool>(
                 let scale = if RZ { fs.quad(k) } else { [1.0; 4] };
                 for m in 0..4 {
                     let s = scale[m];
-                    let fx = s * (axx * cv[m][0] - sxy * cv[m][1] + hoop + vc[2 * m][k]);
-                    let fy = s * (ayy * cv[m][1] - sxy * cv[m][0] + vc[2 * m + 1][k]);
-                    b[2 * m][k] = 0.5 * (at_n[2 * m][k] + fx);
-                    b[2 * m + 1][k] = 0.5 * (at_n[2 * m + 1][k] + fy);
+                    let fx = s * (axx * cv[m][0] - sxy * cv[m][1] + hoop + vc[2 * m]);
+                    let fy = s * (ayy * cv[m][1] - sxy * cv[m][0] + vc[2 * m + 1]);
+                    buf[2 * m][k] = 0.5 * (at_n[2 * m] + fx);
+                    buf[2 * m + 1][k] = 0.5 * (at_n[2 * m + 1] + fy);
                 }
             }
             for (o, b) in out.iter_mut().zip(&buf) {
@@ -137,37 +141,53 @@ fn forces_p_rows<const RZ: bool, const DEV: bool>(
     }
 }
 
-/// Two node rows of a cell row: `a` below, `b` above, each `n + 1` long, so
-/// cell k has the nodes a[k], a[k+1], b[k+1], b[k] (SW, SE, NE, NW). The
-/// force kernels and the cell stage read node fields through it.
+/// Two node rows of a cell row, as the four corners of its `n` cells: cell k
+/// has the nodes sw[k], se[k], ne[k], nw[k], i.e. nodes k and k + 1 of the
+/// row below and of the row above. The force kernels and the cell stage read
+/// node fields through it. Four slices of exactly `n` values (see
+/// [`cut`]), so that a loop over the cells needs no bounds check (a loop
+/// that keeps one ends its vector code with a vector's worth of scalar
+/// iterations).
 pub(super) struct Quads<'a> {
-    a: &'a [f64],
-    b: &'a [f64],
+    sw: &'a [f64],
+    se: &'a [f64],
+    ne: &'a [f64],
+    nw: &'a [f64],
 }
 
 impl<'a> Quads<'a> {
     /// No rows (for a field a kernel variant does not read).
-    const EMPTY: Quads<'static> = Quads { a: &[], b: &[] };
-    /// The rows of the `n` cells whose SW nodes start at `sa` and NW at `sb`.
+    const EMPTY: Quads<'static> = Quads {
+        sw: &[],
+        se: &[],
+        ne: &[],
+        nw: &[],
+    };
+    /// The corners of the `n` cells whose SW nodes start at `sa` and NW at
+    /// `sb`.
     #[inline(always)]
     pub(super) fn new(v: &'a [f64], sa: usize, sb: usize, n: usize) -> Self {
         Self {
-            a: &v[sa..sa + n + 1],
-            b: &v[sb..sb + n + 1],
+            sw: cut(v, sa, n),
+            se: cut(v, sa + 1, n),
+            ne: cut(v, sb + 1, n),
+            nw: cut(v, sb, n),
         }
     }
-    /// The rows of the `len` cells from cell `k0`.
+    /// The corners of the `len` cells from cell `k0`.
     #[inline(always)]
     fn sub(&self, k0: usize, len: usize) -> Self {
         Self {
-            a: &self.a[k0..k0 + len + 1],
-            b: &self.b[k0..k0 + len + 1],
+            sw: cut(self.sw, k0, len),
+            se: cut(self.se, k0, len),
+            ne: cut(self.ne, k0, len),
+            nw: cut(self.nw, k0, len),
         }
     }
     /// Cell k's four nodes, SW, SE, NE, NW.
     #[inline(always)]
     pub(super) fn quad(&self, k: usize) -> [f64; 4] {
-        [self.a[k], self.a[k + 1], self.b[k + 1], self.b[k]]
+        [self.sw[k], self.se[k], self.ne[k], self.nw[k]]
     }
 }
 
@@ -311,6 +331,21 @@ impl<'a> EdgeView<'a> {
             dy: &r.dy[..len],
         }
     }
+    /// Its entries `k0 .. k0 + len`, each exactly `len` long (see `cut`).
+    #[inline(always)]
+    fn sub(&self, k0: usize, len: usize) -> Self {
+        Self {
+            w: cut(self.w, k0, len),
+            du: cut(self.du, k0, len),
+            dx: cut(self.dx, k0, len),
+            dy: cut(self.dy, k0, len),
+        }
+    }
+    /// Whether each component holds `len` entries.
+    #[inline(always)]
+    fn holds(&self, len: usize) -> bool {
+        self.w.len() == len && self.du.len() == len && self.dx.len() == len && self.dy.len() == len
+    }
     #[inline(always)]
     fn get(&self, k: usize) -> EdgeJump {
         EdgeJump {
@@ -320,6 +355,20 @@ impl<'a> EdgeView<'a> {
             dy: self.dy[k],
         }
     }
+}
+
+/// The corners (SW, SE, NE, NW) of the `len` cells from cell `k0` of a row,
+/// in its node rows `rows` (from j − 1, one node before the cells; see
+/// [`node_rows`]): nodes k + 1 and k + 2 of rows 1 and 2, each corner its
+/// own slice of exactly `len` values (see [`Quads`]).
+#[inline(always)]
+fn corner_slices(rows: [&[f64]; 4], k0: usize, len: usize) -> [&[f64]; 4] {
+    [
+        cut(rows[1], k0 + 1, len),
+        cut(rows[1], k0 + 2, len),
+        cut(rows[2], k0 + 2, len),
+        cut(rows[2], k0 + 1, len),
+    ]
 }
 
 /// Paper step 1: every corner force at time level n in one pass over the
@@ -411,7 +460,6 @@ fn forces_n_rows<const RZ: bool, const HG: bool, const DEV: bool>(
         let ys = node_rows(inp.y, ext, active.i0 - 1, j - 1, n + 3);
         let us = node_rows(inp.u, ext, active.i0 - 1, j - 1, n + 3);
         let vs = node_rows(inp.v, ext, active.i0 - 1, j - 1, n + 3);
-        let nv = |r: usize, k: usize| [xs[r][k], ys[r][k], us[r][k], vs[r][k]];
         // Node row r from index k on (x, y, u, v).
         let from = |r: usize, k: usize| [&xs[r][k..], &ys[r][k..], &us[r][k..], &vs[r][k..]];
         // The horizontal edges of node row 2 (the bottom ones of this cell
@@ -487,15 +535,41 @@ fn forces_n_rows<const RZ: bool, const HG: bool, const DEV: bool>(
         // cannot alias the inputs, so the loop needs no run-time overlap checks
         // and compiles to vector code), then are copied out.
         for k0 in (0..n).step_by(CHUNK) {
-            let k1 = (k0 + CHUNK).min(n);
-            for k in k0..k1 {
-                let cn = [nv(1, k + 1), nv(1, k + 2), nv(2, k + 2), nv(2, k + 1)];
+            let len = CHUNK.min(n - k0);
+            let k1 = k0 + len;
+            // Every row the loop reads, cut to exactly `len` (see `cut`;
+            // for the rows held in arrays and views the compiler needs
+            // telling), and the buffers indexed below CHUNK: no bounds
+            // check in the loop.
+            let row = |v| cut(v, k0, len);
+            let corner = |r| corner_slices(r, k0, len);
+            let (cx, cy, cu, cvel) = (corner(xs), corner(ys), corner(us), corner(vs));
+            let (density, sound_speed, pressure) = (row(density), row(sound_speed), row(pressure));
+            let (sxx, syy, sxy) = if DEV {
+                (row(sxx), row(syy), row(sxy))
+            } else {
+                (&[][..], &[][..], &[][..])
+            };
+            let (eb, et, ew, ee) = (
+                eb.sub(k0, len),
+                et.sub(k0, len),
+                ev.sub(k0, len),
+                ev.sub(k0 + 1, len),
+            );
+            let fs = if RZ { fs.sub(k0, len) } else { Quads::EMPTY };
+            assert!(
+                [cx, cy, cu, cvel].iter().flatten().all(|r| r.len() == len)
+                    && [eb, et, ew, ee].iter().all(|e| e.holds(len))
+            );
+            for k in 0..len {
+                let cn: [[f64; 4]; 4] =
+                    std::array::from_fn(|m| [cx[m][k], cy[m][k], cu[m][k], cvel[m][k]]);
                 let x = cn.map(|q| q[0]);
                 let y = cn.map(|q| q[1]);
                 let cv = corner_vectors(&x, &y);
                 let a = quad_area(&x, &y);
                 let (rho, cs) = (density[k], sound_speed[k]);
-                let edges = [eb.get(k), et.get(k), ev.get(k), ev.get(k + 1)];
+                let edges = [eb.get(k), et.get(k), ew.get(k), ee.get(k)];
                 let (mut vf, q) = cell_viscosity(&edges, &cn, rho, cs, visc);
                 if HG {
                     let h = cell_hourglass(
@@ -514,9 +588,9 @@ fn forces_n_rows<const RZ: bool, const HG: bool, const DEV: bool>(
                     }
                 }
                 for m in 0..8 {
-                    buf.visc[m][k - k0] = vf[m];
+                    buf.visc[m][k] = vf[m];
                 }
-                buf.q[k - k0] = q;
+                buf.q[k] = q;
                 let p = pressure[k];
                 let (sxx, syy, sxy) = if DEV {
                     (sxx[k], syy[k], sxy[k])
@@ -531,9 +605,9 @@ fn forces_n_rows<const RZ: bool, const HG: bool, const DEV: bool>(
                 }
                 let scale = if RZ { fs.quad(k) } else { [1.0; 4] };
                 for m in 0..4 {
-                    buf.force[2 * m][k - k0] =
+                    buf.force[2 * m][k] =
                         scale[m] * (axx * cv[m][0] - sxy * cv[m][1] + hoop + vf[2 * m]);
-                    buf.force[2 * m + 1][k - k0] =
+                    buf.force[2 * m + 1][k] =
                         scale[m] * (ayy * cv[m][1] - sxy * cv[m][0] + vf[2 * m + 1]);
                 }
             }

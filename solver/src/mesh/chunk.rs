@@ -35,6 +35,16 @@ pub fn finite(x: f64) -> bool {
     x * 0.0 == 0.0
 }
 
+/// `v[start..start + len]`, cut so that the compiler sees its length is
+/// `len`: a row loop over `0..len` then needs no bounds check (a range
+/// `start..start + len` does not tell it so, as the addition may wrap, and
+/// a loop that keeps a bounds check ends its vector code with a vector's
+/// worth of scalar iterations, several times the cost of the vector ones).
+#[inline(always)]
+pub fn cut(v: &[f64], start: usize, len: usize) -> &[f64] {
+    &v[start..][..len]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
