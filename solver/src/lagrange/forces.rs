@@ -537,10 +537,11 @@ fn forces_n_rows<const RZ: bool, const HG: bool, const DEV: bool>(
         for k0 in (0..n).step_by(CHUNK) {
             let len = CHUNK.min(n - k0);
             let k1 = k0 + len;
-            // Every row the loop reads, cut to exactly `len` (see `cut`;
-            // for the rows held in arrays and views the compiler needs
-            // telling), and the buffers indexed below CHUNK: no bounds
-            // check in the loop.
+            // Every row the loop reads, cut to exactly `len` (see `cut`),
+            // and the buffers indexed below CHUNK: no bounds check in the
+            // loop. The assert cannot fail; it tells the compiler the
+            // lengths of the rows held in arrays and views (without it the
+            // step takes 4.5 more instructions per cell-step).
             let row = |v| cut(v, k0, len);
             let corner = |r| corner_slices(r, k0, len);
             let (cx, cy, cu, cvel) = (corner(xs), corner(ys), corner(us), corner(vs));

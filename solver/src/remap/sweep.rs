@@ -566,7 +566,7 @@ fn update_cells(
             // The first cell of the row that failed (the row is discarded).
             fault = (0..len).find_map(|k| {
                 let (v1, m1) = (volume[k], mass[k]);
-                let ok = v1 > 0.0 && m1 > 0.0 && finite(v1) && finite(m1);
+                let ok = keeps_volume_and_mass(v1, m1);
                 let kind = if v1 > 0.0 {
                     CellFault::NonFinite("mass", m1)
                 } else {
@@ -668,10 +668,17 @@ struct CellFlux {
 fn cell_value(v0: f64, m0: f64, e0: f64, f: CellFlux) -> ([f64; 4], bool) {
     let v1 = v0 + f.dv[1] - f.dv[0];
     let m1 = m0 + f.dm[1] - f.dm[0];
-    let ok = v1 > 0.0 && m1 > 0.0 && finite(v1) && finite(m1);
+    let ok = keeps_volume_and_mass(v1, m1);
     let e1 = (m0 * e0 + f.de[1] - f.de[0]) / m1;
     let inv_v = 1.0 / v1;
     ([v1, m1, m1 * inv_v, e1], ok)
+}
+
+/// Whether a remapped cell keeps a positive, finite volume `v1` and mass
+/// `m1`.
+#[inline(always)]
+fn keeps_volume_and_mass(v1: f64, m1: f64) -> bool {
+    v1 > 0.0 && m1 > 0.0 && finite(v1) && finite(m1)
 }
 
 /// The flux slices of a row of cells, cut to `len`, and the fluxes of cell
