@@ -1,15 +1,27 @@
-//! spall-solver: the numerics of spall, a staggered-grid Lagrangian (and, as it
-//! grows, ALE and adaptive) solid-dynamics solver for metals under impact.
+//! spall-solver: the numerics of spall, a staggered-grid Lagrangian and ALE
+//! solid-dynamics solver with patch-based adaptive mesh refinement on the
+//! moving mesh, for metals under impact.
 //!
-//! Module map (the folders are the architecture, see DESIGN.md §3):
-//! * [`scene`] — scene schema, units, `--set` overrides, validation, build;
-//! * [`mesh`] — index boxes ([`mesh::ibox::IBox`]), patches and their fields;
-//! * [`material`] — equations of state and strength models;
-//! * [`lagrange`] — the predictor–corrector step, one kernel per file;
-//! * [`amr`] — levels, the hierarchy, ghost fill;
-//! * [`parallel`] — the [`parallel::Comm`] trait behind patch ownership;
-//! * [`diagnostics`] — energy and mass audits, maxima, output tables;
-//! * [`simulation`] — [`Simulation`]: `step()`, audits, observations.
+//! The modules are layers; each imports only from the ones listed before it
+//! list (`tests/layers.rs` checks it, `docs/architecture.md` draws it):
+//! * [`error`] — the crate's one error type (usable from every layer);
+//! * [`boxes`] — index boxes and domains, the metadata every process holds;
+//! * [`mesh`] — the data of one patch: fields, structure of arrays, ghosts;
+//! * [`bc`] — boundary conditions: constraints, drives, velocity tables,
+//!   the coarse–fine interface, mirror fills;
+//! * [`material`] — equations of state, strength and failure;
+//! * [`kernels`] — per-patch arithmetic, one folder per cell shape
+//!   ([`kernels::quad`]): Lagrange stages, remap sweeps, interlevel cell
+//!   operators; they see one patch and its ghosts, nothing above;
+//! * [`comm`] — the [`comm::Comm`] trait between processes;
+//! * [`distribution`] — copy plans between patches (ghost exchange);
+//! * [`amr`] — levels, the hierarchy and their drivers: the level step,
+//!   subcycling and synchronisation, regrid, reflux, remap on a hierarchy;
+//! * [`diagnostics`] — audits, maxima, probes, fragments, output tables;
+//! * [`checkpoint`] — a run's state as plain data;
+//! * [`simulation`] — [`Simulation`]: `step()`, audits, observations;
+//! * [`scene`] — scene schema, units, `--set` overrides, validation, and
+//!   the build of a [`Simulation`] from a scene (imported by nothing below).
 //!
 //! The solver does no I/O beyond reading scene text and never touches a
 //! terminal or the network.
@@ -38,14 +50,16 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod amr;
+pub mod bc;
+pub mod boxes;
 pub mod checkpoint;
+pub mod comm;
 pub mod diagnostics;
+pub mod distribution;
 pub mod error;
-pub mod lagrange;
+pub mod kernels;
 pub mod material;
 pub mod mesh;
-pub mod parallel;
-pub mod remap;
 pub mod scene;
 pub mod simulation;
 
@@ -57,6 +71,14 @@ impl Simulation {
     /// Build a simulation from a validated scene.
     pub fn from_scene(scene: &Scene) -> Result<Simulation> {
         scene::build::build(scene)
+    }
+
+    /// Continue a run: build `scene` (which must be the scene that wrote the
+    /// state, up to its end time and outputs) and put `state` into it.
+    pub fn restore(scene: &Scene, state: &checkpoint::RunState) -> Result<Simulation> {
+        let mut plain = scene.clone();
+        plain.amr.look_ahead = Some(false);
+        Self::from_scene(&plain)?.restore_state(state)
     }
 
     /// Read, override, validate and build in one call.

@@ -420,7 +420,7 @@ fn an_eulerian_return_from_far_away_takes_several_passes_and_conserves() {
 
 #[test]
 fn the_distortion_trigger_remaps_only_when_the_mesh_needs_it() {
-    use spall_solver::remap::ale::level_distortion;
+    use spall_solver::amr::remap::level_distortion;
     let set = |v: u32, ale: bool| {
         vec![
             "mesh.cells=[8,24]".to_string(),

@@ -25,7 +25,9 @@ fn failed_cells(sim: &Simulation) -> Vec<f64> {
                         "a failed cell carries no deviator"
                     );
                     assert!(p.cell.pressure_0[c] >= 0.0, "no tension");
-                    xs.push(p.centroid(i, j)[0]);
+                    xs.push(
+                        spall_solver::kernels::quad::lagrange::volume::cell_centroid(p, i, j)[0],
+                    );
                 }
             }
         }

@@ -17,12 +17,12 @@
 
 use crate::{VizError, atomic};
 use hdf5::types::VarLenUnicode;
+use spall_solver::boxes::IBox;
 use spall_solver::checkpoint::{
     AleTally, CELL_ARRAYS, CoarseningTally, FORMAT_VERSION, IndicatorState, LevelState,
     NODE_ARRAYS, PatchData, RunState, STRENGTH_ARRAYS,
 };
 use spall_solver::diagnostics::CellRecord;
-use spall_solver::mesh::ibox::IBox;
 use std::fmt::Write as _;
 use std::path::Path;
 

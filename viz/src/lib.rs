@@ -505,8 +505,8 @@ impl Summary {
             retries: sim.retries(),
             ale: sim.ale().zip(sim.ale_mode()).map(|(a, mode)| AleSummary {
                 mode: match mode {
-                    spall_solver::remap::ale::Mode::Relax => "relax".into(),
-                    spall_solver::remap::ale::Mode::Eulerian => "eulerian".into(),
+                    spall_solver::amr::remap::Mode::Relax => "relax".into(),
+                    spall_solver::amr::remap::Mode::Eulerian => "eulerian".into(),
                 },
                 tally: *a,
             }),

@@ -22,7 +22,7 @@
 use std::cmp::Ordering;
 use std::fmt;
 
-use crate::mesh::ibox::{IBox, IVec};
+use crate::boxes::{IBox, IVec};
 
 // ---------------------------------------------------------------------------
 // Tag map

@@ -17,14 +17,35 @@ use super::interlevel::{
     SyncScope, coarsen_level_in, fill_ghosts_from_coarse, interface_targets, reflux,
 };
 use super::level::Level;
-use crate::lagrange::timestep::DtLimit;
-use crate::lagrange::{StepFailure, StepParams, advance_level, commit_level};
+use super::remap::remap_for_coarsening;
+use super::step::{StepFailure, advance_level, commit_level};
+use crate::bc::VelocityTable;
+use crate::kernels::quad::lagrange::StepParams;
+use crate::kernels::quad::lagrange::timestep::DtLimit;
 use crate::material::Material;
-use crate::remap::ale::remap_for_coarsening;
-use crate::scene::schema::Coarsening;
-use crate::simulation::VelocityTable;
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
+
+/// How synchronisation coarsens a fine level (`amr.coarsen`).
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Coarsening {
+    /// Paper §4.2 at every synchronisation: the fine solution is first
+    /// remapped onto the fine mesh interpolated from the coarse cells, so
+    /// that the fine volumes add up to the coarse one; eq. 21 then sums it.
+    Remap,
+    /// The remap of [`Coarsening::Remap`] at the synchronisations that end a
+    /// base step followed by a regrid (when coarse cells may become leaves),
+    /// the volume defect of [`Coarsening::Defect`] at the others.
+    BeforeRegrid,
+    /// Eq. 21 on the Lagrange fine cells; the coarse cell carries the
+    /// difference between their volume and its own as a volume defect (the
+    /// default: as exactly conservative, and on the paper's impact study
+    /// closer to the uniform mesh and cheaper; README "AMR" has the figures).
+    #[default]
+    Defect,
+}
 
 /// What a hierarchy step needs besides the levels.
 pub struct HierarchyContext<'a> {
@@ -146,6 +167,7 @@ pub fn advance(
     at_end: bool,
     ends_parent: bool,
 ) -> Result<HierarchyOutcome, HierarchyFailure> {
+    // Paper §3: the level's own predictor–corrector, then commit.
     for (d, tab) in drive.iter_mut().zip(ctx.tables) {
         *d = tab.value(t + dt);
     }
@@ -170,102 +192,133 @@ pub fn advance(
     if l + 1 >= levels.len() {
         return Ok(out);
     }
-    let r = ctx.ratio;
-    let n = if ctx.subcycle { r } else { 1 };
+    // Paper §4.1: the finer level's steps over this one, each driven at its
+    // coarse–fine interface by this level in space and time (§4.3).
+    let n = if ctx.subcycle { ctx.ratio } else { 1 };
     let dtf = dt / n as f64;
     for k in 0..n {
         let started = Instant::now();
-        {
-            let (c, f) = levels.split_at_mut(l + 1);
-            let coarse = &c[l];
-            let theta0 = k as f64 / n as f64;
-            let theta1 = (k + 1) as f64 / n as f64;
-            f[0].patches.par_iter_mut().for_each(|p| {
-                fill_ghosts_from_coarse(coarse, theta0, p);
-                interface_targets(coarse, theta1, p);
-            });
-        }
+        drive_fine_boundary(levels, l, k, n);
         out.interlevel += started.elapsed();
         let last = at_end && k + 1 == n;
-        let fo = advance(
-            levels,
-            l + 1,
-            t + k as f64 * dtf,
-            dtf,
-            ctx,
-            drive,
-            last,
-            k + 1 == n,
-        )?;
-        out.interface_work += fo.interface_work;
-        out.boundary_work += fo.boundary_work;
-        out.zone_cycles += fo.zone_cycles;
-        out.interlevel += fo.interlevel;
-        out.coarsening.add(&fo.coarsening);
-        let scaled = fo.stable * n as f64;
-        if scaled < out.stable {
-            out.stable = scaled;
-            out.limit = fo.limit;
-        }
+        let t_k = t + k as f64 * dtf;
+        let fo = advance(levels, l + 1, t_k, dtf, ctx, drive, last, k + 1 == n)?;
+        out.add_finer(&fo, n);
     }
-    // Synchronise: the fine solution replaces the coarse one beneath it.
+    // Paper §4.2: the fine solution replaces the coarse one beneath it.
     let started = Instant::now();
-    let rz = ctx.base.axisymmetric;
-    {
-        let (c, f) = levels.split_at_mut(l + 1);
-        let (fine, finer) = f.split_at_mut(1);
-        let fine = &mut fine[0];
-        for (d, tab) in drive.iter_mut().zip(ctx.tables) {
-            *d = tab.value(t + dt);
-        }
-        reflux(fine, r, dt, drive, &mut c[l]);
-        // Paper §4.2: the fine solution moves onto the fine mesh interpolated
-        // from the coarse cells, whose volumes it then tiles exactly.
-        let remap = match ctx.coarsen {
-            Coarsening::Remap => true,
-            Coarsening::BeforeRegrid => at_end && ctx.regrid_follows,
-            Coarsening::Defect => false,
-        };
-        if remap {
-            let under: Vec<_> = finer
-                .first()
-                .map(|lv| lv.boxes().iter().map(|b| b.coarsen(r)).collect())
-                .unwrap_or_default();
-            let tally = &mut out.coarsening;
-            match remap_for_coarsening(fine, &under, r, ctx.materials, rz, ctx.parity) {
-                Ok(Some(o)) => {
-                    tally.remaps += 1;
-                    tally.unreached += u64::from(!o.reached);
-                    tally.cell_updates += o.cell_updates;
-                    tally.kinetic_dissipated += o.kinetic_dissipated;
-                }
-                Ok(None) => {}
-                // A cell would invert: the step is redone with a smaller
-                // Δt, like a failed Lagrange step.
-                Err(e) => {
-                    return Err(HierarchyFailure {
-                        level: l + 1,
-                        failure: StepFailure {
-                            patch: e.patch,
-                            fault: e.fault,
-                        },
-                        t: t + dt,
-                    });
-                }
-            }
-        }
-        // Level l's deep cells are read next by level l - 1's synchronisation
-        // (and by regrids and outputs after the base step): until the step
-        // that ends level l - 1's, only what level l's next step reads.
-        let scope = if ends_parent {
-            SyncScope::All
-        } else {
-            SyncScope::Computed
-        };
-        coarsen_level_in(fine, r, ctx.materials, rz, &mut c[l], scope);
-        c[l].fill_step_ghosts();
-        fine.fill_step_ghosts();
-    }
+    synchronise(levels, l, t, dt, ctx, drive, at_end, ends_parent, &mut out)?;
     out.interlevel += started.elapsed();
     Ok(out)
+}
+
+impl HierarchyOutcome {
+    /// Add what a step of the next finer level produced; its stable step,
+    /// scaled by the `n` steps it takes per step of this level, limits this
+    /// level's.
+    fn add_finer(&mut self, fo: &HierarchyOutcome, n: i64) {
+        self.interface_work += fo.interface_work;
+        self.boundary_work += fo.boundary_work;
+        self.zone_cycles += fo.zone_cycles;
+        self.interlevel += fo.interlevel;
+        self.coarsening.add(&fo.coarsening);
+        let scaled = fo.stable * n as f64;
+        if scaled < self.stable {
+            self.stable = scaled;
+            self.limit = fo.limit;
+        }
+    }
+}
+
+/// Before step `k` of the `n` the level above `l` takes over one step of
+/// level `l`: its ghosts beyond the coarse–fine interface from level `l` at
+/// θ = k/n of that step, and its interface nodes' velocities at θ = (k+1)/n
+/// (paper §4.3: linear in time, bilinear in space).
+fn drive_fine_boundary(levels: &mut [Level], l: usize, k: i64, n: i64) {
+    let (c, f) = levels.split_at_mut(l + 1);
+    let coarse = &c[l];
+    let theta0 = k as f64 / n as f64;
+    let theta1 = (k + 1) as f64 / n as f64;
+    let fine = &mut f[0];
+    fine.patches
+        .par_iter_mut()
+        .zip(&mut fine.work)
+        .for_each(|(p, w)| {
+            fill_ghosts_from_coarse(coarse, theta0, &w.links, p);
+            interface_targets(coarse, theta1, &w.links, &mut w.bc.interface.target);
+        });
+}
+
+/// Synchronise level `l` with the level above it at the end of its step
+/// from `t` by `dt` (paper §4.2): momentum reflux at the interface, the
+/// intermediate remap of the fine solution when `amr.coarsen` asks for it,
+/// then eq. 21 over the covered cells, and the ghosts of both levels.
+#[allow(clippy::too_many_arguments)]
+fn synchronise(
+    levels: &mut [Level],
+    l: usize,
+    t: f64,
+    dt: f64,
+    ctx: &HierarchyContext<'_>,
+    drive: &mut [Option<f64>],
+    at_end: bool,
+    ends_parent: bool,
+    out: &mut HierarchyOutcome,
+) -> Result<(), HierarchyFailure> {
+    let r = ctx.ratio;
+    let rz = ctx.base.axisymmetric;
+    let (c, f) = levels.split_at_mut(l + 1);
+    let (fine, finer) = f.split_at_mut(1);
+    let fine = &mut fine[0];
+    for (d, tab) in drive.iter_mut().zip(ctx.tables) {
+        *d = tab.value(t + dt);
+    }
+    reflux(fine, r, dt, drive, &mut c[l]);
+    // Paper §4.2: the fine solution moves onto the fine mesh interpolated
+    // from the coarse cells, whose volumes it then tiles exactly.
+    let remap = match ctx.coarsen {
+        Coarsening::Remap => true,
+        Coarsening::BeforeRegrid => at_end && ctx.regrid_follows,
+        Coarsening::Defect => false,
+    };
+    if remap {
+        let under: Vec<_> = finer
+            .first()
+            .map(|lv| lv.boxes().iter().map(|b| b.coarsen(r)).collect())
+            .unwrap_or_default();
+        let tally = &mut out.coarsening;
+        match remap_for_coarsening(fine, &under, r, ctx.materials, rz, ctx.parity) {
+            Ok(Some(o)) => {
+                tally.remaps += 1;
+                tally.unreached += u64::from(!o.reached);
+                tally.cell_updates += o.cell_updates;
+                tally.kinetic_dissipated += o.kinetic_dissipated;
+            }
+            Ok(None) => {}
+            // A cell would invert: the step is redone with a smaller
+            // Δt, like a failed Lagrange step.
+            Err(e) => {
+                return Err(HierarchyFailure {
+                    level: l + 1,
+                    failure: StepFailure {
+                        patch: e.patch,
+                        fault: e.fault,
+                    },
+                    t: t + dt,
+                });
+            }
+        }
+    }
+    // Level l's deep cells are read next by level l - 1's synchronisation
+    // (and by regrids and outputs after the base step): until the step
+    // that ends level l - 1's, only what level l's next step reads.
+    let scope = if ends_parent {
+        SyncScope::All
+    } else {
+        SyncScope::Computed
+    };
+    coarsen_level_in(fine, r, ctx.materials, rz, &mut c[l], scope);
+    c[l].fill_step_ghosts();
+    fine.fill_step_ghosts();
+    Ok(())
 }

@@ -33,32 +33,12 @@
 //!   are filled from the coarse level likewise (they feed stencils only).
 
 use super::level::Level;
-use crate::lagrange::volume::quad_volume;
+pub use super::links::{CoarseLinks, CoarseSource};
+use crate::bc::{Interface, constraint_value, direction};
+use crate::boxes::IBox;
+use crate::kernels::quad::interlevel::{bilinear_weights, coarsen_cell, refine_cell, van_leer};
 use crate::material::Material;
-use crate::mesh::ibox::IBox;
 use crate::mesh::patch::Patch;
-
-/// A value interpolated from a coarse cell's four nodes.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CoarseSource {
-    /// Coarse patch.
-    pub patch: usize,
-    /// Storage indices of the coarse cell's nodes (SW, SE, NE, NW).
-    pub nodes: [usize; 4],
-    /// Bilinear weights.
-    pub w: [f64; 4],
-}
-
-/// Bilinear weights at (ξ, η) ∈ [0, 1]² for the corners SW, SE, NE, NW.
-#[inline]
-pub fn bilinear_weights(xi: f64, eta: f64) -> [f64; 4] {
-    [
-        (1.0 - xi) * (1.0 - eta),
-        xi * (1.0 - eta),
-        xi * eta,
-        (1.0 - xi) * eta,
-    ]
-}
 
 /// The coarse cell holding fine node `g` and the node's bilinear coordinates in
 /// it. A node on a coarse edge is given to the cell above/right of it unless
@@ -100,25 +80,6 @@ fn interp(s: &CoarseSource, old: &[f64], new: &[f64], theta: f64) -> f64 {
         v += s.w[k] * ((1.0 - theta) * old[n] + theta * new[n]);
     }
     v
-}
-
-/// Van Leer's harmonic limited slope of three values (zero at an extremum).
-#[inline]
-pub fn van_leer(minus: f64, centre: f64, plus: f64) -> f64 {
-    let a = centre - minus;
-    let b = plus - centre;
-    if a * b <= 0.0 {
-        0.0
-    } else {
-        2.0 * a * b / (a + b)
-    }
-}
-
-/// Sub-cell offsets of an r×r refinement in coarse-cell units, from −(r−1)/2r to
-/// (r−1)/2r.
-#[inline]
-fn offset(a: i64, r: i64) -> f64 {
-    (a as f64 + 0.5) / r as f64 - 0.5
 }
 
 /// Refinement, first phase (eq. 16–20): the fine node positions (bilinear in
@@ -295,161 +256,6 @@ pub fn refine_kinetic_energy(
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn refine_cell(
-    cp: &Patch,
-    ci: isize,
-    cj: isize,
-    r: i64,
-    cg: [i64; 2],
-    materials: &[Material],
-    rz: bool,
-    fine: &mut Patch,
-) {
-    let ce = cp.ext;
-    let cc = ce.cell(ci, cj);
-    let mat = cp.cell.material[cc];
-    let m_c = cp.cell.mass[cc];
-    // Limited slope of a coarse field in each logical direction, zero across a
-    // material boundary.
-    let slope = |f: &[f64]| -> [f64; 2] {
-        let same = |i: isize, j: isize| cp.cell.material[ce.cell(i, j)] == mat;
-        let mut s = [0.0; 2];
-        for (d, (di, dj)) in [(1isize, 0isize), (0, 1)].into_iter().enumerate() {
-            if same(ci - di, cj - dj) && same(ci + di, cj + dj) {
-                s[d] = van_leer(
-                    f[ce.cell(ci - di, cj - dj)],
-                    f[cc],
-                    f[ce.cell(ci + di, cj + dj)],
-                );
-            }
-        }
-        s
-    };
-    let fe = fine.ext;
-    let n = (r * r) as usize;
-    let mut vol = [0.0f64; 81];
-    let mut off = [[0.0f64; 2]; 81];
-    let mut idx = [0usize; 81];
-    debug_assert!(n <= 81, "ratio up to 9");
-    let mut k = 0;
-    for b in 0..r {
-        for a in 0..r {
-            let g = [cg[0] * r + a, cg[1] * r + b];
-            let (i, j) = fine.local(g);
-            let c = fe.cell(i, j);
-            let nd = fe.cell_nodes(i, j);
-            let xs = nd.map(|q| fine.node.x_0[q]);
-            let ys = nd.map(|q| fine.node.y_0[q]);
-            vol[k] = if rz {
-                quad_volume::<true>(&xs, &ys)
-            } else {
-                quad_volume::<false>(&xs, &ys)
-            };
-            off[k] = [offset(a, r), offset(b, r)];
-            idx[k] = c;
-            k += 1;
-        }
-    }
-    let vsum: f64 = vol[..n].iter().sum();
-    // Basis-weighted mean offsets (volume, then mass).
-    let mean = |w: &[f64]| -> [f64; 2] {
-        let ws: f64 = w[..n].iter().sum();
-        let mut m = [0.0; 2];
-        for q in 0..n {
-            m[0] += w[q] * off[q][0] / ws;
-            m[1] += w[q] * off[q][1] / ws;
-        }
-        m
-    };
-    let mv = mean(&vol);
-    // Density by volume, then masses rescaled to the coarse mass exactly.
-    let sr = slope(&cp.cell.density_0);
-    let rho_c = cp.cell.density_0[cc];
-    let mut mass = [0.0f64; 81];
-    for q in 0..n {
-        let rho = rho_c + sr[0] * (off[q][0] - mv[0]) + sr[1] * (off[q][1] - mv[1]);
-        mass[q] = rho.max(0.0) * vol[q];
-    }
-    let msum: f64 = mass[..n].iter().sum();
-    for q in 0..n {
-        mass[q] = if msum > 0.0 {
-            mass[q] * m_c / msum
-        } else {
-            m_c * vol[q] / vsum
-        };
-    }
-    // Energy by mass.
-    let mm = mean(&mass);
-    let se = slope(&cp.cell.energy_0);
-    let e_c = cp.cell.energy_0[cc];
-    // Kinetic energy the bilinear velocities lose, per coarse cell, with the
-    // corner-mass definition of kinetic energy (m/4 per corner).
-    // History variables by volume.
-    let strength = cp.cell.strength.as_ref().map(|s| {
-        let sxx = slope(&s.stress_xx_0);
-        let syy = slope(&s.stress_yy_0);
-        let sxy = slope(&s.stress_xy_0);
-        // Positivity of εp and damage: shrink the slope until the lowest
-        // sub-cell value is ≥ 0.
-        let positive = |value: f64, sl: [f64; 2]| {
-            let mut lowest = 0.0f64;
-            for q in 0..n {
-                lowest = lowest.min(sl[0] * (off[q][0] - mv[0]) + sl[1] * (off[q][1] - mv[1]));
-            }
-            if value + lowest < 0.0 && lowest < 0.0 {
-                let f = (value / -lowest).clamp(0.0, 1.0);
-                [sl[0] * f, sl[1] * f]
-            } else {
-                sl
-            }
-        };
-        let ep = s.eps_p_0[cc];
-        let sep = positive(ep, slope(&s.eps_p_0));
-        let dc = s.damage_0[cc];
-        let sd = positive(dc, slope(&s.damage_0));
-        (
-            [
-                s.stress_xx_0[cc],
-                s.stress_yy_0[cc],
-                s.stress_xy_0[cc],
-                ep,
-                dc,
-            ],
-            [sxx, syy, sxy, sep, sd],
-            s.failure_scale[cc],
-        )
-    });
-    let m = &materials[mat as usize];
-    for q in 0..n {
-        let c = idx[q];
-        let rho = mass[q] / vol[q];
-        let e = e_c + se[0] * (off[q][0] - mm[0]) + se[1] * (off[q][1] - mm[1]);
-        fine.cell.material[c] = mat;
-        fine.cell.mass[c] = mass[q];
-        fine.cell.volume_0[c] = vol[q];
-        fine.cell.density_0[c] = rho;
-        fine.cell.energy_0[c] = e;
-        if let (Some((base, sl, scale)), Some(fs)) = (strength, fine.cell.strength.as_mut()) {
-            let d = [off[q][0] - mv[0], off[q][1] - mv[1]];
-            let v = |k: usize| base[k] + sl[k][0] * d[0] + sl[k][1] * d[1];
-            fs.stress_xx_0[c] = v(0);
-            fs.stress_yy_0[c] = v(1);
-            fs.stress_xy_0[c] = v(2);
-            fs.eps_p_0[c] = v(3).max(0.0);
-            fs.hardening_0[c] = m.strength.hardening(fs.eps_p_0[c]);
-            fs.damage_0[c] = v(4).max(0.0);
-            // The scatter factor is the level-0 ancestor's: inject it.
-            fs.failure_scale[c] = scale;
-        }
-        // Failure from the interpolated damage (eq. 11), as the paper does.
-        let st = m.eos.state(rho, e);
-        fine.cell
-            .set_pressure_with_failure(c, m.failure.as_ref(), st.pressure);
-        fine.cell.sound_speed_0[c] = m.longitudinal_c2(rho, e).max(0.0).sqrt();
-    }
-}
-
 /// Copy into `fine` (a new patch) the cell data of the old fine level where
 /// their interiors overlap (the nodes of those cells, and of copied cells of
 /// the other new patches, come from `regrid::copy_kept_nodes`). Returns the
@@ -555,7 +361,8 @@ pub fn coarsen_level_in(
     let under: Vec<IBox<2>> = fine.patches.iter().map(|f| f.cells.coarsen(r)).collect();
     // Mass per material of one block, reused from cell to cell.
     let mut mat_mass: Vec<(u16, f64)> = Vec::new();
-    for cp in &mut coarse.patches {
+    for (cp, cw) in coarse.patches.iter_mut().zip(&coarse.work) {
+        let constraints = &cw.bc.constraints;
         let ext = cp.ext;
         // (fine patch, the coarse cells of this patch it covers).
         let parts: Vec<(usize, IBox<2>)> = under
@@ -631,10 +438,9 @@ pub fn coarsen_level_in(
                 // coincident fine node's velocity along each constrained
                 // direction: that node obeys the same constraint, while the
                 // block average mixes in the free nodes beside the face.
-                let first = cp.constraints.partition_point(|c| c.node < n);
-                for c in cp.constraints[first..].iter().take_while(|c| c.node == n) {
-                    let dir =
-                        crate::lagrange::boundary::direction(c, cp.node.x_0[n], cp.node.y_0[n]);
+                let first = constraints.partition_point(|c| c.node < n);
+                for c in constraints[first..].iter().take_while(|c| c.node == n) {
+                    let dir = direction(c, cp.node.x_0[n], cp.node.y_0[n]);
                     let (uf, vf) = (fpat.node.u_0[fnode], fpat.node.v_0[fnode]);
                     let d = (uf - cp.node.u_0[n]) * dir[0] + (vf - cp.node.v_0[n]) * dir[1];
                     cp.node.u_0[n] += d * dir[0];
@@ -663,132 +469,19 @@ pub fn coarsen_level_in(
     count
 }
 
-#[allow(clippy::too_many_arguments)]
-fn coarsen_cell(
-    p: &Patch,
-    r: i64,
-    cg: [i64; 2],
-    materials: &[Material],
-    rz: bool,
-    cp: &mut Patch,
-    ci: isize,
-    cj: isize,
-    mat_mass: &mut Vec<(u16, f64)>,
-) {
-    let (mut m, mut me, mut v, mut ke_f) = (0.0, 0.0, 0.0, 0.0);
-    let mut hist = [0.0f64; 5];
-    // Mass per material in order of appearance (the first of the heaviest
-    // wins); the caller's buffer, so no allocation per coarse cell.
-    mat_mass.clear();
-    // The fine patch holds the whole block (it is a union of coarse cells):
-    // row by row, each row's cells (and the node rows beside them) as slices.
-    let ru = r as usize;
-    let (fi0, fj0) = p.local([cg[0] * r, cg[1] * r]);
-    let (fc, st) = (&p.cell, p.cell.strength.as_ref());
-    for b in 0..r as isize {
-        let c0 = p.ext.cell(fi0, fj0 + b);
-        let cells = c0..c0 + ru;
-        let (mass, vol, energy) = (
-            &fc.mass[cells.clone()],
-            &fc.volume_0[cells.clone()],
-            &fc.energy_0[cells.clone()],
-        );
-        let material = &fc.material[cells.clone()];
-        let corners = p.row_corners(fi0, fj0 + b, ru);
-        for a in 0..ru {
-            let mf = mass[a];
-            let vf = vol[a];
-            m += mf;
-            me += mf * energy[a];
-            v += vf;
-            for (u, w) in corners.of(a) {
-                ke_f += 0.125 * mf * (u.powi(2) + w.powi(2));
-            }
-            if let Some(s) = st {
-                let c = c0 + a;
-                hist[0] += vf * s.stress_xx_0[c];
-                hist[1] += vf * s.stress_yy_0[c];
-                hist[2] += vf * s.stress_xy_0[c];
-                hist[3] += vf * s.eps_p_0[c];
-                hist[4] += vf * s.damage_0[c];
-            }
-            let mat = material[a];
-            match mat_mass.iter_mut().find(|x| x.0 == mat) {
-                Some(x) => x.1 += mf,
-                None => mat_mass.push((mat, mf)),
-            }
-        }
-    }
-    let ext = cp.ext;
-    let c = ext.cell(ci, cj);
-    let nodes = ext.cell_nodes(ci, cj);
-    let xs = nodes.map(|q| cp.node.x_0[q]);
-    let ys = nodes.map(|q| cp.node.y_0[q]);
-    let vol = if rz {
-        quad_volume::<true>(&xs, &ys)
-    } else {
-        quad_volume::<false>(&xs, &ys)
-    };
-    let ke_c: f64 = nodes
-        .iter()
-        .map(|&q| 0.125 * m * (cp.node.u_0[q].powi(2) + cp.node.v_0[q].powi(2)))
-        .sum();
-    let mat = mat_mass
-        .iter()
-        .fold((0u16, -1.0), |best, x| if x.1 > best.1 { *x } else { best })
-        .0;
-    let e = (me + ke_f - ke_c) / m;
-    // Volume consistency: the coarse cell stands for its fine cells, whose
-    // edges bend where the quad's are straight, so it carries their total
-    // volume, the difference held as its volume defect until the next
-    // synchronisation; its density is then the fine cells' mean density.
-    if cp.cell.volume_defect.is_empty() {
-        cp.cell.volume_defect = vec![0.0; cp.cell.mass.len()];
-    }
-    cp.cell.volume_defect[c] = v - vol;
-    let rho = m / v;
-    cp.cell.material[c] = mat;
-    cp.cell.mass[c] = m;
-    cp.cell.volume_0[c] = v;
-    cp.cell.density_0[c] = rho;
-    cp.cell.energy_0[c] = e;
-    let mt = &materials[mat as usize];
-    if let Some(s) = cp.cell.strength.as_mut() {
-        s.stress_xx_0[c] = hist[0] / v;
-        s.stress_yy_0[c] = hist[1] / v;
-        s.stress_xy_0[c] = hist[2] / v;
-        s.eps_p_0[c] = hist[3] / v;
-        s.hardening_0[c] = mt.strength.hardening(s.eps_p_0[c]);
-        s.damage_0[c] = hist[4] / v;
-    }
-    let st = mt.eos.state(rho, e);
-    cp.cell
-        .set_pressure_with_failure(c, mt.failure.as_ref(), st.pressure);
-    cp.cell.sound_speed_0[c] = mt.longitudinal_c2(rho, e).max(0.0).sqrt();
-}
-
-/// The coarse sources of a fine patch: of its interface nodes (whose motion
-/// the coarse level prescribes), and of its ghost nodes and ghost cells that no
-/// patch of the fine level covers but that lie in the domain.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct CoarseLinks {
-    /// Interface node storage index and its source.
-    pub interface: Vec<(usize, CoarseSource)>,
-    /// Ghost node storage index and its source.
-    pub ghost_nodes: Vec<(usize, CoarseSource)>,
-    /// Ghost cell storage index, coarse patch and coarse cell storage index.
-    pub ghost_cells: Vec<(usize, usize, usize)>,
-}
-
-/// Build the coarse links of fine patch `p` of `fine`.
-pub fn coarse_links(coarse: &Level, r: i64, fine: &Level, p: &Patch) -> CoarseLinks {
+/// Build the coarse links of fine patch `p` of `fine`, and the patch's
+/// interface (the interface nodes with a coarse source, no impulse yet).
+pub fn coarse_links(coarse: &Level, r: i64, fine: &Level, p: &Patch) -> (CoarseLinks, Interface) {
     let mut links = CoarseLinks::default();
+    let mut interface = Interface::default();
     for &n in &p.interface {
         let (i, j) = p.ext.node_ij(n);
         if let Some(s) = node_source(p.global(i, j), r, coarse) {
-            links.interface.push((n, s));
+            interface.nodes.push(n);
+            links.interface.push(s);
         }
     }
+    interface.impulse = vec![[0.0; 2]; interface.nodes.len()];
     let g = p.ext.ng as isize;
     let (nx, ny) = (p.ext.nx as isize, p.ext.ny as isize);
     let in_domain_cell = |c: [i64; 2]| fine.domain.holds_cell(c);
@@ -826,15 +519,15 @@ pub fn coarse_links(coarse: &Level, r: i64, fine: &Level, p: &Patch) -> CoarseLi
             }
         }
     }
-    links
+    (links, interface)
 }
 
-/// Velocities the coarse level prescribes for the interface nodes at fraction
-/// `theta` of its last step (0: its previous state, 1: its current one).
-pub fn interface_targets(coarse: &Level, theta: f64, p: &mut Patch) {
-    let (links, out) = (&p.links, &mut p.interface_target);
+/// Velocities the coarse level prescribes for the interface nodes of a fine
+/// patch with `links` at fraction `theta` of its last step (0: its previous
+/// state, 1: its current one), into `out`.
+pub fn interface_targets(coarse: &Level, theta: f64, links: &CoarseLinks, out: &mut Vec<[f64; 2]>) {
     out.clear();
-    for (_, s) in &links.interface {
+    for s in &links.interface {
         let n = &coarse.patches[s.patch].node;
         out.push([
             interp(s, &n.u_1, &n.u_0, theta),
@@ -846,8 +539,7 @@ pub fn interface_targets(coarse: &Level, theta: f64, p: &mut Patch) {
 /// Fill the ghosts of a fine patch that the coarse level owns, at fraction
 /// `theta` of the coarse level's last step: node positions and velocities
 /// (bilinear in space, linear in time) and cell fields (the coarse cell's).
-pub fn fill_ghosts_from_coarse(coarse: &Level, theta: f64, p: &mut Patch) {
-    let links = &p.links;
+pub fn fill_ghosts_from_coarse(coarse: &Level, theta: f64, links: &CoarseLinks, p: &mut Patch) {
     for (n, s) in &links.ghost_nodes {
         let c = &coarse.patches[s.patch].node;
         p.node.x_0[*n] = interp(s, &c.x_1, &c.x_0, theta);
@@ -901,12 +593,13 @@ pub fn reflux(fine: &mut Level, r: i64, dt: f64, drive: &[Option<f64>], coarse: 
     use std::collections::BTreeMap;
     // Per coarse interface node: fine impulse (2) and fine mass.
     let mut g: BTreeMap<[i64; 2], [f64; 3]> = BTreeMap::new();
-    for p in &fine.patches {
-        for (k, (n, s)) in p.links.interface.iter().enumerate() {
+    for (p, w) in fine.patches.iter().zip(&fine.work) {
+        let interface = &w.bc.interface;
+        for (k, (n, s)) in interface.nodes.iter().zip(&w.links.interface).enumerate() {
             if !p.owned[*n] {
                 continue;
             }
-            let imp = p.interface_impulse[k];
+            let imp = interface.impulse[k];
             let m = p.node.mass[*n];
             let cp = &coarse.patches[s.patch];
             for (q, &cn) in s.nodes.iter().enumerate() {
@@ -923,7 +616,8 @@ pub fn reflux(fine: &mut Level, r: i64, dt: f64, drive: &[Option<f64>], coarse: 
     }
     let mut largest: f64 = 0.0;
     let covered = |fine: &Level, c: [i64; 2]| fine.locate_cell([c[0] * r, c[1] * r]).is_some();
-    for cp in &mut coarse.patches {
+    for (cp, cw) in coarse.patches.iter_mut().zip(&coarse.work) {
+        let corner = &cw.lagrange.corner;
         let ext = cp.ext;
         let mut touched = false;
         for j in 0..=ext.ny as isize {
@@ -944,8 +638,8 @@ pub fn reflux(fine: &mut Level, r: i64, dt: f64, drive: &[Option<f64>], coarse: 
                 let (mut fin, mut min) = ([0.0; 2], 0.0);
                 for (&(c, slot), &(ci, cj)) in cells.iter().zip(&offsets) {
                     if covered(fine, cp.global(ci, cj)) {
-                        fin[0] += cp.cell.corner.slot(slot)[c];
-                        fin[1] += cp.cell.corner.slot(slot + 1)[c];
+                        fin[0] += corner.slot(slot)[c];
+                        fin[1] += corner.slot(slot + 1)[c];
                         min += 0.25 * cp.cell.mass[c];
                     }
                 }
@@ -971,8 +665,8 @@ pub fn reflux(fine: &mut Level, r: i64, dt: f64, drive: &[Option<f64>], coarse: 
         }
         if touched {
             // Re-impose the node's boundary constraints on the corrected velocity.
-            for c in &cp.constraints {
-                let Some(value) = crate::lagrange::boundary::constraint_value(c, drive) else {
+            for c in &cw.bc.constraints {
+                let Some(value) = constraint_value(c, drive) else {
                     continue;
                 };
                 let n = c.node;
@@ -980,7 +674,7 @@ pub fn reflux(fine: &mut Level, r: i64, dt: f64, drive: &[Option<f64>], coarse: 
                 if !g.contains_key(&cp.global(i, j)) {
                     continue;
                 }
-                let dir = crate::lagrange::boundary::direction(c, cp.node.x_1[n], cp.node.y_1[n]);
+                let dir = direction(c, cp.node.x_1[n], cp.node.y_1[n]);
                 let un = cp.node.u_0[n] * dir[0] + cp.node.v_0[n] * dir[1];
                 cp.node.u_0[n] += (value - un) * dir[0];
                 cp.node.v_0[n] += (value - un) * dir[1];
@@ -994,13 +688,14 @@ pub fn reflux(fine: &mut Level, r: i64, dt: f64, drive: &[Option<f64>], coarse: 
 /// The fine level's interface nodes take the coarse level's current
 /// velocities (bilinear in space) and their impulses restart from zero.
 pub fn interface_velocities(coarse: &Level, fine: &mut Level) {
-    for p in &mut fine.patches {
-        for k in 0..p.links.interface.len() {
-            let (n, s) = p.links.interface[k];
+    for (p, w) in fine.patches.iter_mut().zip(&mut fine.work) {
+        let interface = &mut w.bc.interface;
+        for (k, s) in w.links.interface.iter().enumerate() {
+            let n = interface.nodes[k];
             let c = &coarse.patches[s.patch].node;
-            p.node.u_0[n] = interp(&s, &c.u_0, &c.u_0, 1.0);
-            p.node.v_0[n] = interp(&s, &c.v_0, &c.v_0, 1.0);
-            p.interface_impulse[k] = [0.0; 2];
+            p.node.u_0[n] = interp(s, &c.u_0, &c.u_0, 1.0);
+            p.node.v_0[n] = interp(s, &c.v_0, &c.v_0, 1.0);
+            interface.impulse[k] = [0.0; 2];
         }
     }
 }
@@ -1008,11 +703,11 @@ pub fn interface_velocities(coarse: &Level, fine: &mut Level) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::amr::ghost::FaceFill;
     use crate::amr::regrid::{RegridContext, build_fine_level};
+    use crate::bc::{Boundaries, FaceFill};
+    use crate::boxes::Domain;
+    use crate::kernels::quad::lagrange::accelerate::update_nodal_mass;
     use crate::material::{EosModel, IdealGas, Material, PowerLaw, StrengthModel};
-    use crate::mesh::ibox::Domain;
-    use crate::scene::build::Boundaries;
 
     fn material() -> Material {
         Material {
@@ -1070,10 +765,10 @@ mod tests {
             for j in 0..p.ext.ny as isize {
                 for i in 0..p.ext.nx as isize {
                     let c = p.ext.cell(i, j);
-                    let [x, y] = p.centroid(i, j);
+                    let [x, y] = crate::kernels::quad::lagrange::volume::cell_centroid(p, i, j);
                     let v = f(x, y);
                     let nd = p.ext.cell_nodes(i, j);
-                    let vol = crate::lagrange::volume::quad_area(
+                    let vol = crate::kernels::quad::lagrange::volume::quad_area(
                         &nd.map(|k| p.node.x_0[k]),
                         &nd.map(|k| p.node.y_0[k]),
                     );
@@ -1090,7 +785,7 @@ mod tests {
             p.rebuild_runs();
         }
         l.fill_ghosts();
-        l.patches.iter_mut().for_each(Patch::update_nodal_mass);
+        l.patches.iter_mut().for_each(update_nodal_mass);
         l
     }
 
@@ -1333,7 +1028,7 @@ mod tests {
                 for i in 0..ext.nx as isize {
                     let c = ext.cell(i, j);
                     let q = ext.cell_nodes(i, j);
-                    let v = crate::lagrange::volume::quad_area(
+                    let v = crate::kernels::quad::lagrange::volume::quad_area(
                         &q.map(|k| p.node.x_0[k]),
                         &q.map(|k| p.node.y_0[k]),
                     );
@@ -1347,7 +1042,7 @@ mod tests {
             }
         }
         f.fill_ghosts();
-        f.patches.iter_mut().for_each(Patch::update_nodal_mass);
+        f.patches.iter_mut().for_each(update_nodal_mass);
     }
 
     /// Mass, x and y momentum and total energy of a level's own cells and
@@ -1386,7 +1081,7 @@ mod tests {
             let (cp, ci, cj) = c.locate_cell(cg).expect("coarse cell");
             let p = &c.patches[cp];
             let q = p.ext.cell_nodes(ci, cj);
-            let vc = crate::lagrange::volume::quad_area(
+            let vc = crate::kernels::quad::lagrange::volume::quad_area(
                 &q.map(|k| p.node.x_0[k]),
                 &q.map(|k| p.node.y_0[k]),
             );
@@ -1416,7 +1111,7 @@ mod tests {
         let gap = worst_volume_gap(&c, &f, region);
         assert!(gap > 1e-3, "the distortion must open a gap: {gap:e}");
         let mats = [material()];
-        let out = crate::remap::ale::remap_for_coarsening(&mut f, &[], 3, &mats, false, false)
+        let out = crate::amr::remap::remap_for_coarsening(&mut f, &[], 3, &mats, false, false)
             .expect("remap")
             .expect("nodes move");
         assert!(out.reached && out.cell_updates > 0);
@@ -1457,7 +1152,7 @@ mod tests {
         let mut f = refine(&c, region.refine(3));
         distort_fine(&mut f, 0.25, true);
         let mats = [material()];
-        crate::remap::ale::remap_for_coarsening(&mut f, &[], 3, &mats, false, true)
+        crate::amr::remap::remap_for_coarsening(&mut f, &[], 3, &mats, false, true)
             .expect("remap")
             .expect("nodes move");
         for p in &f.patches {

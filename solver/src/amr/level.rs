@@ -1,11 +1,34 @@
 //! One level of the patch hierarchy: its index domain, its patches (a disjoint
-//! cover of the level's region), and the plan that fills their ghosts.
+//! cover of the level's region) with what each keeps beside its fields, and
+//! the plan that fills their ghosts.
 
-use super::ghost::{ExchangeBuffers, FaceFill, GhostPlan, Slot, exchange, fill_physical};
+use super::links::CoarseLinks;
+use crate::bc::mirror::fill_physical;
+use crate::bc::{FaceFill, PatchBc};
+use crate::boxes::{Domain, IBox};
+use crate::distribution::ghost::{ExchangeBuffers, GhostPlan, Slot, exchange};
+use crate::kernels::quad::lagrange;
+use crate::kernels::quad::remap::state::PatchAle;
 use crate::mesh::fields::{CELL_FIELDS, CellField, NODE_FIELDS, NodeField};
-use crate::mesh::ibox::{Domain, IBox};
-use crate::mesh::patch::{LocalBox, Patch};
+use crate::mesh::patch::{LocalBox, Patch, PatchState};
 use rayon::prelude::*;
+
+/// What a level keeps beside the fields of each patch, each part owned by
+/// the layer that uses it: the patch's boundary conditions, where it takes
+/// its values on the coarser level, and the scratch of the kernels that run
+/// on it (made with the patch, so a step allocates nothing).
+#[derive(Clone, Debug, Default)]
+pub struct PatchWork {
+    /// Constraints and the coarse–fine interface.
+    pub bc: PatchBc,
+    /// Sources on the coarser level of the interface nodes and of the ghosts
+    /// no patch of the level covers.
+    pub links: CoarseLinks,
+    /// The Lagrange step's corner forces, viscosities and results.
+    pub lagrange: lagrange::Scratch,
+    /// ALE data (empty unless the run remaps).
+    pub ale: PatchAle,
+}
 
 /// A level of the hierarchy.
 #[derive(Clone, Debug)]
@@ -18,8 +41,10 @@ pub struct Level {
     pub faces: [FaceFill; 4],
     /// Ghost layers per patch.
     pub ng: usize,
-    /// The patches.
+    /// The patches' fields.
     pub patches: Vec<Patch>,
+    /// What the level keeps beside each patch's fields, in patch order.
+    pub work: Vec<PatchWork>,
     /// Same-level ghost copies.
     pub plan: GhostPlan,
     /// Message buffers of the same-level copies.
@@ -103,9 +128,13 @@ impl Level {
         strength: bool,
         axisymmetric: bool,
     ) -> Self {
-        let mut patches: Vec<Patch> = boxes
+        let mut patches: Vec<Patch> = boxes.iter().map(|b| Patch::new(*b, ng, strength)).collect();
+        let work = patches
             .iter()
-            .map(|b| Patch::new(*b, ng, strength, axisymmetric))
+            .map(|p| PatchWork {
+                lagrange: lagrange::Scratch::new(p.ext, axisymmetric),
+                ..PatchWork::default()
+            })
             .collect();
         let shifts = domain.periodic_shifts();
         let in_domain = |g: [i64; 2]| {
@@ -241,6 +270,7 @@ impl Level {
             faces,
             ng,
             patches,
+            work,
             plan,
             buffers: ExchangeBuffers::default(),
             cell_slots,
@@ -349,6 +379,19 @@ impl Level {
         let (k, c) = self.lookup.node_owner(g, |c| self.wrap(c))?;
         let (ci, cj) = self.patches[k].local(self.wrap(c));
         Some((k, ci + (g[0] - c[0]) as isize, cj + (g[1] - c[1]) as isize))
+    }
+
+    /// Put back the state of every patch from `backup` (as
+    /// [`PatchState::capture`] took it, in patch order); the impulses on the
+    /// coarse–fine interface restart from zero, as after a synchronisation.
+    pub fn restore(&mut self, backup: &[PatchState]) {
+        for ((s, p), w) in backup.iter().zip(&mut self.patches).zip(&mut self.work) {
+            s.restore(p);
+            w.bc.interface
+                .impulse
+                .iter_mut()
+                .for_each(|q| *q = [0.0; 2]);
+        }
     }
 
     /// Interior cells of the level.

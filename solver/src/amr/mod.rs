@@ -1,12 +1,23 @@
-//! The patch hierarchy of block-structured AMR (paper §4; Berger & Colella 1989):
-//! levels of patches and the ghost fill between them. In this build the
-//! hierarchy has one level; clustering, regridding and the interlevel
-//! operators of eq. 16–21 come with the AMR issue.
+//! The patch hierarchy of block-structured AMR on the moving mesh (paper §4;
+//! Berger & Colella 1989), and the drivers that run the per-patch kernels
+//! over it:
+//!
+//! * [`level`] — a level's patches, their boundary conditions and scratch,
+//!   its ghost fills; the [`level::Hierarchy`];
+//! * [`step`] — the Lagrange step of one level (predict, exchange, correct);
+//! * [`integrate`] — the subcycled step of the hierarchy and its
+//!   synchronisation;
+//! * [`interlevel`] — refinement, coarsening, coarse–fine links, reflux;
+//! * [`remap`] — the ALE remap of a level and of a hierarchy;
+//! * [`tag`], [`cluster`], [`regrid`] — eq. 22 indicators, Berger–Rigoutsos
+//!   clustering, and building the finer levels.
 
 pub mod cluster;
-pub mod ghost;
 pub mod integrate;
 pub mod interlevel;
 pub mod level;
+pub mod links;
 pub mod regrid;
+pub mod remap;
+pub mod step;
 pub mod tag;

@@ -11,10 +11,11 @@ use super::interlevel::{
 };
 use super::level::Level;
 use super::tag::{Indicator, tag_level, tag_static};
+use crate::bc::{Boundaries, build_constraints};
+use crate::boxes::{Domain, IBox};
+use crate::kernels::quad::lagrange::accelerate::update_nodal_mass;
 use crate::material::Material;
-use crate::mesh::ibox::{Domain, IBox};
 use crate::mesh::patch::{LocalBox, Patch};
-use crate::scene::build::{Boundaries, build_constraints};
 
 /// A static refinement box: refine to `level` wherever a cell's centroid lies
 /// in [lo, hi] (physical coordinates).
@@ -28,7 +29,7 @@ pub struct StaticBox {
     pub hi: [f64; 2],
 }
 
-/// The AMR settings of a run (CONTRACT §3 `[amr]`); indicators and thresholds
+/// The AMR settings of a run (the scene's `[amr]`); indicators and thresholds
 /// may change between steps.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AmrParams {
@@ -51,7 +52,7 @@ pub struct AmrParams {
     /// ([`skip_deep_cells`]).
     pub skip_covered: bool,
     /// How synchronisation coarsens a fine level.
-    pub coarsen: crate::scene::schema::Coarsening,
+    pub coarsen: super::integrate::Coarsening,
     /// Error indicators (eq. 22).
     pub indicators: Vec<Indicator>,
     /// Static refinement boxes.
@@ -513,11 +514,11 @@ pub fn build_fine_level(
         .iter()
         .map(|p| coarse_links(coarse, r, &lv, p))
         .collect();
-    for (p, l) in lv.patches.iter_mut().zip(links) {
-        p.interface_impulse = vec![[0.0; 2]; l.interface.len()];
-        p.links = l;
-        fill_ghosts_from_coarse(coarse, 1.0, p);
-        p.update_nodal_mass();
+    for ((p, w), (links, interface)) in lv.patches.iter_mut().zip(&mut lv.work).zip(links) {
+        w.links = links;
+        w.bc.interface = interface;
+        fill_ghosts_from_coarse(coarse, 1.0, &w.links, p);
+        update_nodal_mass(p);
     }
     // Velocities need every patch's nodal masses (blocks straddle patches).
     let mut velocities = Vec::with_capacity(lv.patches.len());
@@ -528,14 +529,15 @@ pub fn build_fine_level(
             !keep[p.ext.node(i, j)]
         }));
     }
-    for ((p, cells), vel) in lv.patches.iter_mut().zip(&refined).zip(velocities) {
+    let work = lv.patches.iter_mut().zip(&mut lv.work);
+    for (((p, w), cells), vel) in work.zip(&refined).zip(velocities) {
         for (n, u, v) in vel {
             p.node.u_0[n] = u;
             p.node.v_0[n] = v;
         }
         refine_kinetic_energy(coarse, r, ctx.materials, p, cells);
-        build_constraints(p, &lv.domain, ctx.boundaries, scale);
-        interface_targets(coarse, 1.0, p);
+        w.bc.constraints = build_constraints(p, &lv.domain, ctx.boundaries, scale);
+        interface_targets(coarse, 1.0, &w.links, &mut w.bc.interface.target);
     }
     lv.fill_ghosts();
     lv
@@ -551,7 +553,7 @@ mod tests {
             cells,
             periodic: [false, false],
         };
-        (Patch::new(cells, 2, false, false), domain)
+        (Patch::new(cells, 2, false), domain)
     }
 
     /// Which interior cells the compute boxes hold, each at most once.

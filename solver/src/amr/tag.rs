@@ -12,7 +12,8 @@
 
 use super::cluster::TagMap;
 use super::level::Level;
-use crate::mesh::ibox::IBox;
+use crate::boxes::IBox;
+use crate::kernels::quad::lagrange::volume::cell_centroid;
 use crate::mesh::patch::Patch;
 
 /// The field an indicator watches.
@@ -140,7 +141,7 @@ pub fn tag_static(level: &Level, boxes: &[([f64; 2], [f64; 2])], tags: &mut TagM
     for p in &level.patches {
         for j in 0..p.ext.ny as isize {
             for i in 0..p.ext.nx as isize {
-                let c = p.centroid(i, j);
+                let c = cell_centroid(p, i, j);
                 if boxes.iter().any(|(lo, hi)| {
                     c[0] >= lo[0] && c[0] <= hi[0] && c[1] >= lo[1] && c[1] <= hi[1]
                 }) {
@@ -159,8 +160,8 @@ pub fn level_region(level: &Level) -> IBox<2> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::amr::ghost::FaceFill;
-    use crate::mesh::ibox::Domain;
+    use crate::bc::FaceFill;
+    use crate::boxes::Domain;
 
     fn level_with(f: impl Fn(i64, i64) -> f64) -> Level {
         let domain = Domain {

@@ -6,6 +6,7 @@
 //! patch, row by row), so they do not depend on the thread count.
 
 use crate::amr::level::Level;
+use crate::kernels::quad::lagrange::volume::cell_centroid;
 use crate::mesh::patch::Patch;
 
 /// Energies of the whole problem (physical units: in axisymmetric geometry the
@@ -331,7 +332,7 @@ pub fn cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRecord> {
     for_each_leaf(levels, r, |l, p, i, j| {
         let c = p.ext.cell(i, j);
         let g = p.global(i, j);
-        let [x, y] = p.centroid(i, j);
+        let [x, y] = cell_centroid(p, i, j);
         let corner = |a: isize, b: isize| {
             let n = p.ext.node(i + a, j + b);
             [p.node.x_0[n], p.node.y_0[n]]

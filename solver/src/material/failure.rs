@@ -19,6 +19,8 @@
 //! term never lowers ε_f below its quasi-static value), and T* the
 //! homologous temperature (0 without a temperature model).
 
+use crate::mesh::patch::CellFields;
+
 /// What a failed cell carries (`failed` in the scene).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FailedMode {
@@ -158,6 +160,33 @@ impl JcFailure {
 #[inline]
 pub fn failed(d: f64) -> bool {
     d >= 1.0
+}
+
+/// Set cell `c`'s pressure at n from the EOS pressure `p`, with failure
+/// (eq. 11) decided by its damage: a failed cell's deviator is zeroed and
+/// its pressure limited as the material says. For states set outside the
+/// Lagrange step (refinement, coarsening, remap). Returns whether the
+/// cell has failed.
+pub fn set_pressure_with_failure(
+    cell: &mut CellFields,
+    c: usize,
+    failure: Option<&JcFailure>,
+    p: f64,
+) -> bool {
+    let failed = match (failure, cell.strength.as_mut()) {
+        (Some(f), Some(s)) if failed(s.damage_0[c]) => {
+            s.stress_xx_0[c] = 0.0;
+            s.stress_yy_0[c] = 0.0;
+            s.stress_xy_0[c] = 0.0;
+            cell.pressure_0[c] = f.failed_pressure(p);
+            true
+        }
+        _ => false,
+    };
+    if !failed {
+        cell.pressure_0[c] = p;
+    }
+    failed
 }
 
 #[cfg(test)]

@@ -3,5 +3,4 @@
 
 pub mod chunk;
 pub mod fields;
-pub mod ibox;
 pub mod patch;

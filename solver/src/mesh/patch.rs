@@ -8,7 +8,7 @@
 //! `(i, j)`).
 
 use super::fields::{CellField, NodeField};
-use super::ibox::IBox;
+use crate::boxes::IBox;
 
 /// Storage extent of a 2D patch: `nx × ny` interior cells and `ng` ghost layers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -115,46 +115,6 @@ impl LocalBox {
     }
 }
 
-/// Which velocity a constrained node is given.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Drive {
-    /// Zero (walls, fixed nodes, the symmetry axis).
-    Zero,
-    /// Value of velocity table `k` of the simulation at the end of the step.
-    Table(usize),
-}
-
-/// How a constraint finds its direction.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Along {
-    /// The fixed direction `n`.
-    Fixed,
-    /// The radial direction from the origin at the node's position at the
-    /// start of the step (a driven annulus surface).
-    Radial,
-    /// A frictionless curved wall: the node slides on the circle of this radius
-    /// about the origin and ends every step exactly on it. (Sliding along the
-    /// tangent instead would let a pressurised node drift outwards and gain
-    /// volume, which feeds an instability.)
-    Circle(f64),
-}
-
-/// A constraint on one component of one node's velocity: `u · n = value`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Constraint {
-    /// Storage index of the node.
-    pub node: usize,
-    /// Unit direction of the constrained component.
-    pub n: [f64; 2],
-    /// How the constrained direction is found.
-    pub along: Along,
-    /// The value.
-    pub drive: Drive,
-
-    /// Whether this patch owns the node (counts its boundary work).
-    pub owned: bool,
-}
-
 /// Node fields of a patch.
 #[derive(Clone, Debug, Default)]
 pub struct NodeFields {
@@ -178,13 +138,10 @@ pub struct NodeFields {
     pub mass: Vec<f64>,
     /// 1 / m̃ on the patch nodes (0 on ghost nodes), for the velocity update.
     pub inv_mass: Vec<f64>,
-    /// Axisymmetric force scale m̃ / m̃_A (true over area-weighted nodal mass) of
-    /// the current stage; empty in planar geometry (scratch).
-    pub force_scale: Vec<f64>,
 }
 
 impl NodeFields {
-    fn new(len: usize, axisymmetric: bool) -> Self {
+    fn new(len: usize) -> Self {
         let z = || vec![0.0; len];
         Self {
             x_0: z(),
@@ -197,7 +154,6 @@ impl NodeFields {
             v_1: z(),
             mass: z(),
             inv_mass: z(),
-            force_scale: if axisymmetric { z() } else { Vec::new() },
         }
     }
 
@@ -296,61 +252,6 @@ impl StrengthFields {
     }
 }
 
-/// The corner forces of every cell of a patch, one array per component and
-/// corner (structure of arrays, so a row of cells is eight contiguous slices
-/// the kernels read and write as vectors): slot 2p holds f_x and slot 2p + 1
-/// holds f_y at corner p = SW, SE, NE, NW.
-#[derive(Clone, Debug, Default)]
-pub struct Corners {
-    slots: [Vec<f64>; 8],
-}
-
-impl Corners {
-    /// Zero forces for `len` cells.
-    pub fn new(len: usize) -> Self {
-        Self {
-            slots: std::array::from_fn(|_| vec![0.0; len]),
-        }
-    }
-    /// Number of cells.
-    #[inline]
-    pub fn len(&self) -> usize {
-        self.slots[0].len()
-    }
-    /// Whether there are no cells.
-    #[inline]
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-    /// The eight components of cell `c`, in slot order.
-    #[inline]
-    pub fn get(&self, c: usize) -> [f64; 8] {
-        std::array::from_fn(|s| self.slots[s][c])
-    }
-    /// Set the eight components of cell `c`.
-    #[inline]
-    pub fn set(&mut self, c: usize, f: [f64; 8]) {
-        for (slot, v) in self.slots.iter_mut().zip(f) {
-            slot[c] = v;
-        }
-    }
-    /// One component for every cell.
-    #[inline]
-    pub fn slot(&self, s: usize) -> &[f64] {
-        &self.slots[s]
-    }
-    /// The eight components over a range of cells (a row run).
-    #[inline]
-    pub fn rows(&self, cells: std::ops::Range<usize>) -> [&[f64]; 8] {
-        self.slots.each_ref().map(|v| &v[cells.clone()])
-    }
-    /// The eight components over a range of cells, writable.
-    #[inline]
-    pub fn rows_mut(&mut self, cells: std::ops::Range<usize>) -> [&mut [f64]; 8] {
-        self.slots.each_mut().map(|v| &mut v[cells.clone()])
-    }
-}
-
 /// Cell fields of a patch.
 #[derive(Clone, Debug, Default)]
 pub struct CellFields {
@@ -386,15 +287,6 @@ pub struct CellFields {
     /// Constant between synchronisations; empty on a level no finer level
     /// covers, zero on leaf cells.
     pub volume_defect: Vec<f64>,
-    /// Largest edge viscosity of the cell in the current step (Mbar; scratch).
-    pub viscosity: Vec<f64>,
-    /// Corner forces of the current stage: (fx, fy) at SW, SE, NE, NW (scratch).
-    pub corner: Corners,
-    /// Viscous and hourglass corner forces of the step, evaluated at n (scratch).
-    pub visc_corner: Corners,
-    /// Limited velocity jumps of three rows of edges (scratch of the forces at n,
-    /// see `lagrange::forces::forces_n_scratch`).
-    pub edge_scratch: Vec<f64>,
 }
 
 impl CellFields {
@@ -415,10 +307,6 @@ impl CellFields {
             sound_speed_1: z(),
             strength: strength.then(|| StrengthFields::new(len)),
             volume_defect: Vec::new(),
-            viscosity: z(),
-            corner: Corners::new(len),
-            visc_corner: Corners::new(len),
-            edge_scratch: Vec::new(),
         }
     }
 
@@ -457,33 +345,6 @@ impl CellFields {
             CellField::EpsP => s.map(|s| &mut s.eps_p_0),
             CellField::Damage => s.map(|s| &mut s.damage_0),
         }
-    }
-
-    /// Set cell `c`'s pressure at n from the EOS pressure `p`, with failure
-    /// (eq. 11) decided by its damage: a failed cell's deviator is zeroed and
-    /// its pressure limited as the material says. For states set outside the
-    /// Lagrange step (refinement, coarsening, remap). Returns whether the
-    /// cell has failed.
-    pub fn set_pressure_with_failure(
-        &mut self,
-        c: usize,
-        failure: Option<&crate::material::JcFailure>,
-        p: f64,
-    ) -> bool {
-        let failed = match (failure, self.strength.as_mut()) {
-            (Some(f), Some(s)) if crate::material::failure::failed(s.damage_0[c]) => {
-                s.stress_xx_0[c] = 0.0;
-                s.stress_yy_0[c] = 0.0;
-                s.stress_xy_0[c] = 0.0;
-                self.pressure_0[c] = f.failed_pressure(p);
-                true
-            }
-            _ => false,
-        };
-        if !failed {
-            self.pressure_0[c] = p;
-        }
-        failed
     }
 
     /// Swap time levels: n+1 becomes n.
@@ -580,9 +441,6 @@ impl PatchState {
         }
         c.material.clone_from(&self.material);
         c.volume_defect.clone_from(&self.defect);
-        for q in &mut p.interface_impulse {
-            *q = [0.0; 2];
-        }
     }
 }
 
@@ -643,15 +501,6 @@ pub struct Patch {
     /// Nodes on a coarse–fine interface (storage indices): their motion is
     /// prescribed by the coarser level (paper §4.3).
     pub interface: Vec<usize>,
-    /// Where this patch's interface nodes, and its ghosts that no patch of the
-    /// level covers, take their values on the coarser level.
-    pub links: crate::amr::interlevel::CoarseLinks,
-    /// Velocity the coarser level prescribes for each interface node (in the
-    /// order of `links.interface`) at the end of the current step.
-    pub interface_target: Vec<[f64; 2]>,
-    /// Impulse Δt F̄ the fine cells exerted on each interface node since the
-    /// last synchronisation (in the order of `links.interface`).
-    pub interface_impulse: Vec<[f64; 2]>,
     /// Per node (storage index): whether this patch owns it for sums over nodes
     /// (each node of the level is owned by exactly one patch: the first that
     /// holds it; periodic images are not owned).
@@ -660,19 +509,13 @@ pub struct Patch {
     pub node: NodeFields,
     /// Cell fields.
     pub cell: CellFields,
-    /// Velocity constraints on this patch's nodes (boundaries, loads, the axis).
-    pub constraints: Vec<Constraint>,
     /// Material runs over the interior cells, row by row.
     pub runs: Vec<MaterialRun>,
-    /// Results of the current step (faults, boundary work, stable step).
-    pub step: crate::lagrange::StepScratch,
-    /// ALE data (empty unless the run remaps).
-    pub ale: crate::remap::ale::PatchAle,
 }
 
 impl Patch {
     /// A patch over `cells` with `ng` ghost layers and zeroed fields.
-    pub fn new(cells: IBox<2>, ng: usize, strength: bool, axisymmetric: bool) -> Self {
+    pub fn new(cells: IBox<2>, ng: usize, strength: bool) -> Self {
         let ext = Extent {
             nx: cells.len(0) as usize,
             ny: cells.len(1) as usize,
@@ -696,19 +539,10 @@ impl Patch {
             sync_skip_cells: Vec::new(),
             sync_skip_nodes: Vec::new(),
             leaf: Vec::new(),
-            links: Default::default(),
-            interface_target: Vec::new(),
-            interface_impulse: Vec::new(),
             owned: Vec::new(),
-            node: NodeFields::new(ext.node_len(), axisymmetric),
-            cell: CellFields {
-                edge_scratch: vec![0.0; crate::lagrange::forces::forces_n_scratch(ext)],
-                ..CellFields::new(ext.cell_len(), strength)
-            },
-            constraints: Vec::new(),
+            node: NodeFields::new(ext.node_len()),
+            cell: CellFields::new(ext.cell_len(), strength),
             runs: Vec::new(),
-            step: crate::lagrange::StepScratch::default(),
-            ale: Default::default(),
         }
     }
 
@@ -770,28 +604,6 @@ impl Patch {
         }
     }
 
-    /// Nodal masses (and their inverses) as the quarter sums of the masses
-    /// of the active cells (eq. 2's lumped mass; ghost cells across a
-    /// coarse–fine interface or a physical face do not count).
-    pub fn update_nodal_mass(&mut self) {
-        let (ext, act) = (self.ext, self.active);
-        // Every cell of the active box acts unless some are listed inactive:
-        // then the marks need not be read.
-        let marks: &[bool] = if self.inactive.is_empty() {
-            &[]
-        } else {
-            &self.acts
-        };
-        crate::lagrange::accelerate::nodal_mass(
-            ext,
-            act,
-            marks,
-            &self.cell.mass,
-            &mut self.node.mass,
-            &mut self.node.inv_mass,
-        );
-    }
-
     /// Rebuild the material runs from the material array.
     pub fn rebuild_runs(&mut self) {
         self.runs.clear();
@@ -819,66 +631,11 @@ impl Patch {
             });
         }
     }
-
-    /// Area centroid of local cell `(i, j)` at time level n (the mean of
-    /// its corners when the cell has collapsed or inverted).
-    pub fn centroid(&self, i: isize, j: isize) -> [f64; 2] {
-        let n = self.ext.cell_nodes(i, j);
-        let xs = n.map(|k| self.node.x_0[k]);
-        let ys = n.map(|k| self.node.y_0[k]);
-        let c = crate::lagrange::volume::quad_centroid(&xs, &ys);
-        // A collapsed or inverted cell (the ones error messages name) has
-        // no meaningful area centroid: the mean of its corners instead.
-        let inside = |v: f64, q: &[f64; 4]| {
-            v >= q.iter().copied().fold(f64::INFINITY, f64::min)
-                && v <= q.iter().copied().fold(f64::NEG_INFINITY, f64::max)
-        };
-        if inside(c[0], &xs) && inside(c[1], &ys) {
-            c
-        } else {
-            [xs.iter().sum::<f64>() / 4.0, ys.iter().sum::<f64>() / 4.0]
-        }
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn a_collapsed_cell_is_placed_among_its_corners() {
-        let mut p = Patch::new(IBox::new([0, 0], [1, 0]), 2, false, false);
-        let q = p.ext.cell_nodes(0, 0);
-        // A sliver: corners on a line (zero area) and a bow tie.
-        for (k, [x, y]) in q
-            .iter()
-            .zip([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [2.0, 0.0]])
-        {
-            p.node.x_0[*k] = x;
-            p.node.y_0[*k] = y;
-        }
-        assert_eq!(p.centroid(0, 0), [1.5, 0.0]);
-        for (k, [x, y]) in q
-            .iter()
-            .zip([[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
-        {
-            p.node.x_0[*k] = x;
-            p.node.y_0[*k] = y;
-        }
-        let c = p.centroid(0, 0);
-        assert!(
-            (0.0..=1.0).contains(&c[0]) && (0.0..=1.0).contains(&c[1]),
-            "{c:?}"
-        );
-        for (k, [x, y]) in q
-            .iter()
-            .zip([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
-        {
-            p.node.x_0[*k] = x;
-            p.node.y_0[*k] = y;
-        }
-        assert_eq!(p.centroid(0, 0), [1.0, 0.5]);
-    }
 
     #[test]
     fn extent_indexing_is_consistent() {
@@ -902,7 +659,7 @@ mod tests {
 
     #[test]
     fn runs_split_rows_by_material() {
-        let mut p = Patch::new(IBox::new([0, 0], [3, 1]), 2, false, false);
+        let mut p = Patch::new(IBox::new([0, 0], [3, 1]), 2, false);
         for i in [2, 3] {
             let c = p.ext.cell(i, 1);
             p.cell.material[c] = 1;

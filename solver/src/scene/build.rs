@@ -7,27 +7,27 @@ use super::schema::AleMode;
 use super::schema::*;
 use crate::amr::cluster::ClusterParams;
 use crate::amr::cluster::TagMap;
-use crate::amr::ghost::FaceFill;
 use crate::amr::interlevel::{coarsen_level, fill_ghosts_from_coarse};
 use crate::amr::level::{Hierarchy, Level};
 use crate::amr::regrid::{AmrParams, RegridContext, RegridHooks, StaticBox, regrid_with};
+use crate::amr::remap::{AleParams, Mode};
 use crate::amr::tag::{Indicator, TagField};
+use crate::bc::{Boundaries, FaceFill, VelocityTable, build_constraints};
+use crate::boxes::{Domain, IBox};
 use crate::error::SolverError;
-use crate::lagrange::accelerate::nodal_mass;
-use crate::lagrange::timestep::{DtLimit, cell_dt};
-use crate::lagrange::viscosity::ViscosityCoefficients;
-use crate::lagrange::volume::{corner_vectors, quad_area, quad_centroid, quad_length, quad_volume};
+use crate::kernels::quad::lagrange::accelerate::nodal_mass;
+use crate::kernels::quad::lagrange::timestep::{DtLimit, cell_dt};
+use crate::kernels::quad::lagrange::viscosity::ViscosityCoefficients;
+use crate::kernels::quad::lagrange::volume::{
+    corner_vectors, quad_area, quad_centroid, quad_length, quad_volume,
+};
 use crate::material::{
     Elastic, EosModel, IdealGas, JcFailure, JohnsonCook, Linear, Material, MieGruneisen,
     PerfectPlastic, PowerLaw, StrengthModel, Thermal,
 };
-use crate::mesh::ibox::{Domain, IBox};
-use crate::mesh::patch::{Along, Constraint, Drive, Patch};
-use crate::remap::ale::{AleParams, Mode};
+use crate::mesh::patch::Patch;
 use crate::simulation::AleRun;
-use crate::simulation::{
-    Probe, ProbeTarget, RetryPolicy, Simulation, TimeControl, Timers, VelocityTable,
-};
+use crate::simulation::{Probe, ProbeTarget, RetryPolicy, Simulation, TimeControl, Timers};
 use std::f64::consts::PI;
 
 /// Ghost layers of every patch.
@@ -306,7 +306,7 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
     let remaps_levels = scene.amr.max_levels > 1
         && scene.amr.coarsen.unwrap_or_default() != super::schema::Coarsening::Defect;
     let ghosts = if scene.ale.enabled || remaps_levels {
-        crate::remap::ale::ALE_GHOSTS
+        crate::kernels::quad::remap::ale::ALE_GHOSTS
     } else {
         GHOSTS
     };
@@ -455,12 +455,12 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
         faces: faces_b,
         loads: load_nodes,
     };
-    for p in &mut level.patches {
-        build_constraints(p, &domain, &boundaries, 1);
+    for (p, w) in level.patches.iter().zip(&mut level.work) {
+        w.bc.constraints = build_constraints(p, &domain, &boundaries, 1);
     }
     let drive0: Vec<Option<f64>> = tables.iter().map(|t| t.value(0.0)).collect();
-    for p in &mut level.patches {
-        apply_initial_constraints(p, &drive0);
+    for (p, w) in level.patches.iter_mut().zip(&level.work) {
+        apply_initial_constraints(p, &w.bc.constraints, &drive0);
     }
     level.fill_ghosts();
 
@@ -491,7 +491,7 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
             } else {
                 for j in 0..p.ext.ny as isize {
                     for i in 0..p.ext.nx as isize {
-                        let c = p.centroid(i, j);
+                        let c = crate::kernels::quad::lagrange::volume::cell_centroid(p, i, j);
                         let d = (c[0] - target[0]).powi(2) + (c[1] - target[1]).powi(2);
                         if d < best.0 {
                             best = (
@@ -578,7 +578,7 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
         } else {
             Mode::Relax
         };
-        let open = crate::remap::ale::prepare_level(&mut levels[0], mode);
+        let open = crate::amr::remap::prepare_level(&mut levels[0], mode);
         let mut run = AleRun::new(AleParams {
             mode: if eulerian {
                 Mode::Eulerian
@@ -615,7 +615,7 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
         },
         kappa: scene.hourglass.kappa,
         retry: RetryPolicy::default(),
-        band_cells: crate::lagrange::BAND_CELLS,
+        band_cells: crate::kernels::quad::lagrange::BAND_CELLS,
         comm: Simulation::serial_comm(),
         measure,
         t: 0.0,
@@ -729,113 +729,6 @@ fn initial_limit(p: &Patch, rz: bool, cfl: f64) -> DtLimit {
     limit
 }
 
-/// What a level needs to put boundary constraints on its nodes: the kind of
-/// each face, the velocity table of driven faces, the axis, and the loads.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Boundaries {
-    /// Annulus mesh (faces x± are r±; y is periodic).
-    pub annulus: bool,
-    /// Axisymmetric with the x− face on the axis r = 0.
-    pub axis: bool,
-    /// Per face (x−, x+, y−, y+): kind, driven component, velocity table, and
-    /// whether the face is a grip (its other component then follows table
-    /// `k + 1`, zero until released).
-    pub faces: [Option<(BoundaryKind, Component, usize, bool)>; 4],
-    /// Loads: level-0 node and the first of its two velocity tables.
-    pub loads: Vec<([i64; 2], usize)>,
-}
-
-/// Put the boundary constraints on the nodes of patch `p` of a level whose
-/// index space is the base level's refined by `scale` (1 on level 0).
-pub fn build_constraints(p: &mut Patch, domain: &Domain<2>, b: &Boundaries, scale: i64) {
-    let annulus = b.annulus;
-    let ext = p.ext;
-    let mut out: Vec<Constraint> = Vec::new();
-    for j in 0..=ext.ny as isize {
-        for i in 0..=ext.nx as isize {
-            let g = p.global(i, j);
-            let s = ext.node(i, j);
-            let owned = p.owns(i, j);
-            let pos = [p.node.x_0[s], p.node.y_0[s]];
-            let mut push = |n: [f64; 2], along: Along, drive: Drive| {
-                out.push(Constraint {
-                    node: s,
-                    n,
-                    along,
-                    drive,
-                    owned,
-                })
-            };
-            let fixed = Along::Fixed;
-            let on_face = [
-                g[0] == domain.cells.lo[0],
-                g[0] == domain.cells.hi[0] + 1,
-                !annulus && g[1] == domain.cells.lo[1],
-                !annulus && g[1] == domain.cells.hi[1] + 1,
-            ];
-            for f in 0..4 {
-                if !on_face[f] {
-                    continue;
-                }
-                let normal = if annulus {
-                    let l = (pos[0] * pos[0] + pos[1] * pos[1]).sqrt();
-                    [pos[0] / l, pos[1] / l]
-                } else if f < 2 {
-                    [1.0, 0.0]
-                } else {
-                    [0.0, 1.0]
-                };
-                match b.faces[f] {
-                    None | Some((BoundaryKind::Free, ..)) => {
-                        if f == 0 && b.axis {
-                            push([1.0, 0.0], fixed, Drive::Zero);
-                        }
-                    }
-                    Some((BoundaryKind::Wall, ..)) => {
-                        let along = if annulus {
-                            Along::Circle(pos[0].hypot(pos[1]))
-                        } else {
-                            fixed
-                        };
-                        push(normal, along, Drive::Zero)
-                    }
-                    Some((BoundaryKind::Fixed, ..)) => {
-                        push([1.0, 0.0], fixed, Drive::Zero);
-                        push([0.0, 1.0], fixed, Drive::Zero);
-                    }
-                    Some((BoundaryKind::Velocity, comp, k, grip)) => {
-                        let (n, along) = match comp {
-                            Component::Normal => {
-                                (normal, if annulus { Along::Radial } else { fixed })
-                            }
-                            Component::X => ([1.0, 0.0], fixed),
-                            Component::Y | Component::Z => ([0.0, 1.0], fixed),
-                        };
-                        push(n, along, Drive::Table(k));
-                        if grip {
-                            push([n[1], n[0]], fixed, Drive::Table(k + 1));
-                        }
-                    }
-                }
-            }
-            for &(node, k) in &b.loads {
-                let node = [node[0] * scale, node[1] * scale];
-                let same = if annulus {
-                    node[0] == g[0] && (node[1] - g[1]).rem_euclid(domain.cells.len(1)) == 0
-                } else {
-                    node == g
-                };
-                if same {
-                    push([1.0, 0.0], fixed, Drive::Table(k));
-                    push([0.0, 1.0], fixed, Drive::Table(k + 1));
-                }
-            }
-        }
-    }
-    out.sort_by_key(|c| c.node);
-    p.constraints = out;
-}
-
 /// The initial regrid's hooks: the look-ahead boxes as tags, and every new
 /// level initialised from the scene (cells, then velocities of all but the
 /// interface nodes, which the coarse level prescribes, then constraints).
@@ -865,14 +758,14 @@ impl RegridHooks for InitialHooks<'_> {
             }
         }
         fine.fill_ghosts();
-        for p in &mut fine.patches {
-            fill_ghosts_from_coarse(coarse, 1.0, p);
+        for (p, w) in fine.patches.iter_mut().zip(&fine.work) {
+            fill_ghosts_from_coarse(coarse, 1.0, &w.links, p);
             let mut keep = vec![false; p.node.u_0.len()];
             for &n in &p.interface {
                 keep[n] = true;
             }
             self.init.fill_velocities(p, scale, |n| keep[n]);
-            apply_initial_constraints(p, self.drive0);
+            apply_initial_constraints(p, &w.bc.constraints, self.drive0);
             if let Err(e) = self.init.fill_state(p) {
                 self.error.get_or_insert(e);
                 return;
@@ -898,7 +791,7 @@ fn synchronise_initial(
         let coarse = &mut c[l - 1];
         coarsen_level(&f[0], r, materials, rz, coarse);
         coarse.fill_ghosts();
-        for p in &mut coarse.patches {
+        for (p, w) in coarse.patches.iter_mut().zip(&coarse.work) {
             let ext = p.ext;
             nodal_mass(
                 ext,
@@ -908,14 +801,15 @@ fn synchronise_initial(
                 &mut p.node.mass,
                 &mut p.node.inv_mass,
             );
-            apply_initial_constraints(p, drive0);
+            apply_initial_constraints(p, &w.bc.constraints, drive0);
         }
         coarse.fill_ghosts();
     }
     for l in 1..levels.len() {
         let (c, f) = levels.split_at_mut(l);
-        for p in &mut f[0].patches {
-            fill_ghosts_from_coarse(&c[l - 1], 1.0, p);
+        let fine = &mut f[0];
+        for (p, w) in fine.patches.iter_mut().zip(&fine.work) {
+            fill_ghosts_from_coarse(&c[l - 1], 1.0, &w.links, p);
         }
         f[0].fill_ghosts();
     }

@@ -7,12 +7,13 @@
 //! first fine row) rather than from an interpolation of the coarse level.
 
 use super::schema::{RegionSpec, WhereSpec};
+use crate::bc::{Constraint, constraint_value, direction};
+use crate::boxes::div_floor;
 use crate::error::SolverError;
-use crate::lagrange::accelerate::nodal_mass;
-use crate::lagrange::boundary::{constraint_value, direction};
-use crate::lagrange::volume::quad_volume;
+use crate::kernels::quad::lagrange::accelerate::nodal_mass;
+use crate::kernels::quad::lagrange::volume::cell_centroid;
+use crate::kernels::quad::lagrange::volume::quad_volume;
 use crate::material::{EosModel, Material};
-use crate::mesh::ibox::div_floor;
 use crate::mesh::patch::Patch;
 
 fn v2(v: &[super::quantity::Q<super::quantity::Length>]) -> [f64; 2] {
@@ -82,7 +83,7 @@ impl InitialState<'_> {
     fn region_at(&self, p: &Patch, i: isize, j: isize, scale: i64) -> Option<usize> {
         let g = p.global(i, j);
         let g0 = [div_floor(g[0], scale), div_floor(g[1], scale)];
-        self.region_of(g0, p.centroid(i, j))
+        self.region_of(g0, cell_centroid(p, i, j))
     }
 
     /// Material, volume, density, mass and specific energy of every interior
@@ -93,7 +94,7 @@ impl InitialState<'_> {
         for j in 0..ext.ny as isize {
             for i in 0..ext.nx as isize {
                 let Some(k) = self.region_at(p, i, j, scale) else {
-                    let (g, cen) = (p.global(i, j), p.centroid(i, j));
+                    let (g, cen) = (p.global(i, j), cell_centroid(p, i, j));
                     return Err(SolverError::scene(
                         "region",
                         format!(
@@ -253,8 +254,12 @@ impl InitialState<'_> {
 
 /// Make the initial velocities obey the constraints (a wall node starts at
 /// rest, a driven node at its table's value at t = 0).
-pub fn apply_initial_constraints(p: &mut Patch, drive0: &[Option<f64>]) {
-    for c in &p.constraints {
+pub fn apply_initial_constraints(
+    p: &mut Patch,
+    constraints: &[Constraint],
+    drive0: &[Option<f64>],
+) {
+    for c in constraints {
         if let Some(value) = constraint_value(c, drive0) {
             let dir = direction(c, p.node.x_0[c.node], p.node.y_0[c.node]);
             let (u, v) = (&mut p.node.u_0[c.node], &mut p.node.v_0[c.node]);

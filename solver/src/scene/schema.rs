@@ -47,30 +47,7 @@ pub struct Scene {
     pub output: OutputSpec,
 }
 
-/// Problem geometry.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum Geometry {
-    /// 2D plane strain (x, y).
-    #[default]
-    Planar,
-    /// 2D axisymmetric: x is the radius r ≥ 0, y the axis z.
-    Axisymmetric,
-    /// 3D.
-    #[serde(rename = "3d")]
-    ThreeD,
-}
-
-impl Geometry {
-    /// Name as written in scene files.
-    pub fn name(self) -> &'static str {
-        match self {
-            Geometry::Planar => "planar",
-            Geometry::Axisymmetric => "axisymmetric",
-            Geometry::ThreeD => "3d",
-        }
-    }
-}
+pub use crate::kernels::Geometry;
 
 /// `[scene]`.
 #[derive(Clone, Debug, Deserialize, Serialize, Default)]
@@ -406,46 +383,7 @@ impl Side {
     }
 }
 
-/// Boundary condition kinds.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum BoundaryKind {
-    /// Traction free.
-    Free,
-    /// Clamped: zero velocity.
-    Fixed,
-    /// Zero normal velocity, free slip.
-    Wall,
-    /// Prescribed velocity from a table.
-    Velocity,
-}
-
-/// Which component a velocity boundary drives.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum Component {
-    /// Along the side's coordinate direction (x for x±, r for r±), positive
-    /// towards increasing coordinate.
-    #[default]
-    Normal,
-    /// x.
-    X,
-    /// y.
-    Y,
-    /// z.
-    Z,
-}
-
-/// What a velocity table does after its last point.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum After {
-    /// Keep the last value.
-    #[default]
-    Hold,
-    /// Release the constraint.
-    Free,
-}
+pub use crate::bc::{After, BoundaryKind, Component};
 
 /// `[[boundary]]`.
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -560,25 +498,7 @@ pub struct AleSpec {
     pub return_kinetic: Option<bool>,
 }
 
-/// How synchronisation coarsens a fine level (`amr.coarsen`).
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum Coarsening {
-    /// Paper §4.2 at every synchronisation: the fine solution is first
-    /// remapped onto the fine mesh interpolated from the coarse cells, so
-    /// that the fine volumes add up to the coarse one; eq. 21 then sums it.
-    Remap,
-    /// The remap of [`Coarsening::Remap`] at the synchronisations that end a
-    /// base step followed by a regrid (when coarse cells may become leaves),
-    /// the volume defect of [`Coarsening::Defect`] at the others.
-    BeforeRegrid,
-    /// Eq. 21 on the Lagrange fine cells; the coarse cell carries the
-    /// difference between their volume and its own as a volume defect (the
-    /// default: as exactly conservative, and on the paper's impact study
-    /// closer to the uniform mesh and cheaper; README "AMR" has the figures).
-    #[default]
-    Defect,
-}
+pub use crate::amr::integrate::Coarsening;
 
 /// ALE modes.
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]

@@ -1,6 +1,6 @@
-//! Mesh relaxation (paper §3, DESIGN §3.3): the equipotential (Winslow)
+//! Mesh relaxation (paper §3): the equipotential (Winslow)
 //! stencil of one node and the cell distortion measure that triggers
-//! relaxation. [`super::ale`] applies them to the nodes of a level.
+//! relaxation. [`super::ale`] applies them to the nodes of a patch.
 //!
 //! Reference: A. M. Winslow, "Numerical solution of the quasilinear Poisson
 //! equation in a nonuniform triangle mesh", J. Comput. Phys. 1 (1966) 149–172;

@@ -31,19 +31,59 @@ pub mod timestep;
 pub mod viscosity;
 pub mod volume;
 
-use crate::amr::level::Level;
+use crate::bc::PatchBc;
 use crate::material::{
     EosModel, FlowStress, JohnsonCook, Material, NoStrength, PerfectPlastic, PowerLaw,
     StrengthModel, strength::Elastic,
 };
-use crate::mesh::patch::Patch;
+use crate::mesh::patch::{Extent, Patch};
 use accelerate::{NodeState, NodeStateMut};
 use cells::{CellStageInput, CellStageOutput, Fault, update_cells};
-use rayon::prelude::*;
+use forces::Corners;
 use timestep::DtLimit;
 use viscosity::ViscosityCoefficients;
 
-/// Per-patch results of a step, kept in the patch so the step never allocates.
+/// What the Lagrange step of one patch keeps beside the patch's fields: the
+/// corner forces, viscosities and axisymmetric force scales of the current
+/// step, and its results. Made with the patch, so the step never allocates.
+#[derive(Clone, Debug, Default)]
+pub struct Scratch {
+    /// Corner forces of the current stage: (fx, fy) at SW, SE, NE, NW.
+    pub corner: Corners,
+    /// Viscous and hourglass corner forces of the step, evaluated at n.
+    pub visc_corner: Corners,
+    /// Limited velocity jumps of three rows of edges (the forces at n, see
+    /// [`forces::forces_n_scratch`]).
+    pub edge: Vec<f64>,
+    /// Largest edge viscosity of each cell in the current step (Mbar).
+    pub viscosity: Vec<f64>,
+    /// Axisymmetric force scale m̃ / m̃_A (true over area-weighted nodal
+    /// mass) of each node in the current stage; empty in planar geometry.
+    pub force_scale: Vec<f64>,
+    /// Results of the current step.
+    pub step: StepScratch,
+}
+
+impl Scratch {
+    /// Zeroed scratch for a patch of extent `ext`.
+    pub fn new(ext: Extent, axisymmetric: bool) -> Self {
+        let len = ext.cell_len();
+        Self {
+            corner: Corners::new(len),
+            visc_corner: Corners::new(len),
+            edge: vec![0.0; forces::forces_n_scratch(ext)],
+            viscosity: vec![0.0; len],
+            force_scale: if axisymmetric {
+                vec![0.0; ext.node_len()]
+            } else {
+                Vec::new()
+            },
+            step: StepScratch::default(),
+        }
+    }
+}
+
+/// Per-patch results of a step, kept in the patch's [`Scratch`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepScratch {
     /// First fault of the step on this patch.
@@ -85,103 +125,15 @@ pub struct StepParams {
     pub band_cells: usize,
 }
 
-/// Where a step failed: patch index and fault.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StepFailure {
-    /// Patch.
-    pub patch: usize,
-    /// Fault.
-    pub fault: Fault,
-}
-
-/// What a successful level step produced.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LevelOutcome {
-    /// Work of the boundary constraints over the step.
-    pub boundary_work: f64,
-    /// Work of the coarser level on this level's interface nodes.
-    pub interface_work: f64,
-    /// The stable step for the next cycle and the patch that sets it.
-    pub dt_limit: DtLimit,
-    /// Patch that sets `dt_limit`.
-    pub dt_patch: usize,
-}
-
-/// Advance one level by `p.dt` into its `_1` arrays (no commit). `drive` holds
-/// the velocity-table values at the end of the step.
-pub fn advance_level(
-    level: &mut Level,
-    materials: &[Material],
-    p: &StepParams,
-    drive: &[Option<f64>],
-) -> Result<LevelOutcome, StepFailure> {
-    let rz = p.axisymmetric;
-    level.patches.par_iter_mut().for_each(|patch| {
-        patch.step = StepScratch::default();
-        patch.step.fault = if rz {
-            predict::<true>(patch, materials, p, drive)
-        } else {
-            predict::<false>(patch, materials, p, drive)
-        };
-    });
-    first_failure(&level.patches)?;
-    level.exchange_predicted();
-    level.patches.par_iter_mut().for_each(|patch| {
-        patch.step.fault = if rz {
-            correct::<true>(patch, materials, p, drive)
-        } else {
-            correct::<false>(patch, materials, p, drive)
-        };
-    });
-    first_failure(&level.patches)?;
-    let mut out = LevelOutcome {
-        boundary_work: 0.0,
-        interface_work: 0.0,
-        dt_limit: DtLimit::NONE,
-        dt_patch: 0,
-    };
-    for (k, patch) in level.patches.iter().enumerate() {
-        out.boundary_work += patch.step.boundary_work;
-        out.interface_work += patch.step.interface_work;
-        if patch.step.dt.dt < out.dt_limit.dt {
-            out.dt_limit = patch.step.dt;
-            out.dt_patch = k;
-        }
-    }
-    Ok(out)
-}
-
-/// Swap time levels on every patch and refill the ghosts: level n+1 becomes n.
-pub fn commit_level(level: &mut Level) {
-    level.patches.par_iter_mut().for_each(|p| {
-        p.node.commit();
-        p.cell.commit();
-    });
-    level.fill_step_ghosts();
-}
-
-fn first_failure(patches: &[Patch]) -> Result<(), StepFailure> {
-    for (k, p) in patches.iter().enumerate() {
-        if let Some(fault) = p.step.fault {
-            return Err(StepFailure { patch: k, fault });
-        }
-    }
-    Ok(())
-}
-
 /// Ghost cells inside the active box that do not act (across a coarse–fine
 /// interface where the level's union of patches is not a rectangle) exert no
 /// force: the pass over the box computed theirs from coarse ghost data.
 /// Only those in the storage range `rows` (a band of rows) are touched.
 #[inline]
-fn zero_inactive(
-    inactive: &[usize],
-    rows: std::ops::Range<usize>,
-    cell: &mut crate::mesh::patch::CellFields,
-) {
+fn zero_inactive(inactive: &[usize], rows: std::ops::Range<usize>, s: &mut Scratch) {
     for &c in inactive.iter().filter(|c| rows.contains(c)) {
-        cell.corner.set(c, [0.0; 8]);
-        cell.visc_corner.set(c, [0.0; 8]);
+        s.corner.set(c, [0.0; 8]);
+        s.visc_corner.set(c, [0.0; 8]);
     }
 }
 
@@ -270,8 +222,8 @@ fn node_range(ext: crate::mesh::patch::Extent, rows: (isize, isize)) -> std::ops
 
 /// The axisymmetric area weights at the start-of-step positions, or at the
 /// predicted ones (`predicted`, for the corrector).
-fn area_weights(patch: &mut Patch, predicted: bool) {
-    let node = &mut patch.node;
+fn area_weights(patch: &Patch, s: &mut Scratch, predicted: bool) {
+    let node = &patch.node;
     let (x, y) = if predicted {
         (&node.x_1, &node.y_1)
     } else {
@@ -285,7 +237,7 @@ fn area_weights(patch: &mut Patch, predicted: bool) {
         y,
         &patch.cell.mass,
         &node.mass,
-        &mut node.force_scale,
+        &mut s.force_scale,
     );
 }
 
@@ -317,26 +269,32 @@ fn stage_bands(patch: &Patch, cells: usize) -> impl Iterator<Item = Band> + use<
     )
 }
 
-/// Predictor (steps 1–9) on one patch.
-fn predict<const RZ: bool>(
+/// Predictor (steps 1–9) on one patch, its boundary conditions `bc` and
+/// its scratch `s`.
+pub fn predict<const RZ: bool>(
     patch: &mut Patch,
+    bc: &mut PatchBc,
+    s: &mut Scratch,
     materials: &[Material],
     p: &StepParams,
     drive: &[Option<f64>],
 ) -> Option<Fault> {
-    stage::<RZ, false>(patch, materials, p, drive).0
+    stage::<RZ, false>(patch, bc, s, materials, p, drive).0
 }
 
-/// Corrector (steps 10–18) on one patch.
-fn correct<const RZ: bool>(
+/// Corrector (steps 10–18) on one patch: also the work of its constraints
+/// and interface and the stable step, into `s.step`.
+pub fn correct<const RZ: bool>(
     patch: &mut Patch,
+    bc: &mut PatchBc,
+    s: &mut Scratch,
     materials: &[Material],
     p: &StepParams,
     drive: &[Option<f64>],
 ) -> Option<Fault> {
-    let (fault, limit) = stage::<RZ, true>(patch, materials, p, drive);
-    constraint_work(patch, p.dt);
-    patch.step.dt = limit;
+    let (fault, limit) = stage::<RZ, true>(patch, bc, s, materials, p, drive);
+    constraint_work(patch, bc, s, p.dt);
+    s.step.dt = limit;
     fault
 }
 
@@ -346,6 +304,8 @@ fn correct<const RZ: bool>(
 /// in the corrector, the stable step.
 fn stage<const RZ: bool, const CORRECTOR: bool>(
     patch: &mut Patch,
+    bc: &PatchBc,
+    s: &mut Scratch,
     materials: &[Material],
     p: &StepParams,
     drive: &[Option<f64>],
@@ -353,7 +313,7 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
     let ext = patch.ext;
     let act = patch.active;
     if RZ {
-        area_weights(patch, CORRECTOR);
+        area_weights(patch, s, CORRECTOR);
     }
     // Out of the patch for the stage, so the bands can borrow it mutably.
     let compute = patch.compute.take();
@@ -361,7 +321,7 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
     let (mut fault, mut limit) = (None, DtLimit::NONE);
     for band in stage_bands(patch, p.band_cells) {
         let node = &patch.node;
-        let cell = &mut patch.cell;
+        let cell = &patch.cell;
         let deviator = deviator(cell.strength.as_ref(), CORRECTOR);
         for b in boxes.iter().filter_map(|&b| rows_of(b, band.forces)) {
             if CORRECTOR {
@@ -371,14 +331,7 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
                     pressure: &cell.pressure_1,
                     deviator,
                 };
-                forces::forces_p::<RZ>(
-                    ext,
-                    b,
-                    &inp,
-                    &cell.visc_corner,
-                    &node.force_scale,
-                    &mut cell.corner,
-                );
+                forces::forces_p::<RZ>(ext, b, &inp, &s.visc_corner, &s.force_scale, &mut s.corner);
             } else {
                 let inp = forces::ForcesInput {
                     x: &node.x_0,
@@ -396,18 +349,19 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
                     &p.viscosity,
                     p.kappa,
                     &inp,
-                    &node.force_scale,
-                    &mut cell.edge_scratch,
-                    &mut cell.visc_corner,
-                    &mut cell.viscosity,
-                    &mut cell.corner,
+                    &s.force_scale,
+                    &mut s.edge,
+                    &mut s.visc_corner,
+                    &mut s.viscosity,
+                    &mut s.corner,
                 );
             }
         }
-        zero_inactive(&patch.inactive, cell_range(ext, band.forces), cell);
-        move_nodes(patch, p.dt, drive, band.nodes);
+        zero_inactive(&patch.inactive, cell_range(ext, band.forces), s);
+        move_nodes(patch, bc, s, p.dt, drive, band.nodes);
         let (f, l) = cell_stage::<RZ, CORRECTOR>(
             patch,
+            s,
             materials,
             p.dt,
             p.cfl,
@@ -424,7 +378,14 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
 /// Gather forces, advance velocities and positions and impose the
 /// constraints on the patch node rows `rows` (inclusive; empty when the first
 /// exceeds the last).
-fn move_nodes(patch: &mut Patch, dt: f64, drive: &[Option<f64>], rows: (isize, isize)) {
+fn move_nodes(
+    patch: &mut Patch,
+    bc: &PatchBc,
+    s: &Scratch,
+    dt: f64,
+    drive: &[Option<f64>],
+    rows: (isize, isize),
+) {
     if rows.0 > rows.1 {
         return;
     }
@@ -445,7 +406,7 @@ fn move_nodes(patch: &mut Patch, dt: f64, drive: &[Option<f64>], rows: (isize, i
     accelerate::accelerate(
         ext,
         dt,
-        &patch.cell.corner,
+        &s.corner,
         &node.inv_mass,
         n0,
         NodeStateMut {
@@ -457,13 +418,13 @@ fn move_nodes(patch: &mut Patch, dt: f64, drive: &[Option<f64>], rows: (isize, i
         rows.0..=rows.1,
     );
     let band = node_range(ext, rows);
-    boundary::apply_constraints(&patch.constraints, drive, dt, n0, &mut n1, band.clone());
+    boundary::apply_constraints(&bc.constraints, drive, dt, n0, &mut n1, band.clone());
     // Coarse–fine interface nodes move as the coarser level prescribes.
-    for (k, (n, _)) in patch.links.interface.iter().enumerate() {
+    for (k, n) in bc.interface.nodes.iter().enumerate() {
         if !band.contains(n) {
             continue;
         }
-        let [u, v] = patch.interface_target[k];
+        let [u, v] = bc.interface.target[k];
         n1.u[*n] = u;
         n1.v[*n] = v;
         n1.x[*n] = n0.x[*n] + 0.5 * dt * (n0.u[*n] + u);
@@ -480,27 +441,28 @@ fn move_nodes(patch: &mut Patch, dt: f64, drive: &[Option<f64>], rows: (isize, i
 
 /// The corrector's work of the constraints and of the coarser level through
 /// the interface nodes, once every node has moved.
-fn constraint_work(patch: &mut Patch, dt: f64) {
+fn constraint_work(patch: &Patch, bc: &mut PatchBc, s: &mut Scratch, dt: f64) {
     let ext = patch.ext;
     let node = &patch.node;
-    if !patch.links.interface.is_empty() {
-        patch.step.interface_work = boundary::interface_work(
+    let interface = &mut bc.interface;
+    if !interface.nodes.is_empty() {
+        s.step.interface_work = boundary::interface_work(
             ext,
-            &patch.links.interface,
+            &interface.nodes,
             &patch.owned,
             dt,
-            &patch.cell.corner,
+            &s.corner,
             &node.mass,
             [&node.u_0, &node.v_0],
             [&node.u_1, &node.v_1],
-            &mut patch.interface_impulse,
+            &mut interface.impulse,
         );
     }
-    patch.step.boundary_work = boundary::boundary_work(
+    s.step.boundary_work = boundary::boundary_work(
         ext,
-        &patch.constraints,
+        &bc.constraints,
         dt,
-        &patch.cell.corner,
+        &s.corner,
         &node.mass,
         [&node.x_0, &node.y_0],
         [&node.u_0, &node.v_0],
@@ -514,6 +476,7 @@ fn constraint_work(patch: &mut Patch, dt: f64) {
 /// boxes `compute` when a finer level leaves some cells out.
 fn cell_stage<const RZ: bool, const CORRECTOR: bool>(
     patch: &mut Patch,
+    s: &Scratch,
     materials: &[Material],
     dt: f64,
     cfl: f64,
@@ -521,7 +484,7 @@ fn cell_stage<const RZ: bool, const CORRECTOR: bool>(
     compute: Option<&[crate::mesh::patch::LocalBox]>,
 ) -> (Option<Fault>, DtLimit) {
     let ext = patch.ext;
-    let (inp, mut out) = cells::stage_views(&patch.node, &mut patch.cell, dt, cfl);
+    let (inp, mut out) = cells::stage_views(&patch.node, &mut patch.cell, s, dt, cfl);
     let mut first = None;
     let mut limit = DtLimit::NONE;
     let mut go = |run: crate::mesh::patch::MaterialRun| {

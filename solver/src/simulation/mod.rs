@@ -6,57 +6,30 @@
 //! the [`RetryPolicy`] (the step is redone with a smaller Δt, as Laghos does);
 //! if that does not help, the error names the cell, level, time and values.
 
-use crate::amr::integrate::{HierarchyContext, advance};
+use crate::amr::integrate::{HierarchyContext, HierarchyOutcome, advance};
 use crate::amr::level::Hierarchy;
 use crate::amr::regrid::{AmrParams, RegridContext, regrid};
+use crate::amr::remap::{AleParams, AleTally};
+use crate::amr::step::StepFailure;
 use crate::amr::tag::{Indicator, TagField};
+use crate::bc::{Boundaries, VelocityTable};
+use crate::boxes::IBox;
+use crate::comm::{Comm, Serial};
 use crate::diagnostics::{self, CellRecord, Energies, Maxima, NodeRecord};
 use crate::error::{CellLoc, SolverError};
-use crate::lagrange::cells::CellFault;
-use crate::lagrange::timestep::DtLimit;
-use crate::lagrange::viscosity::ViscosityCoefficients;
-use crate::lagrange::{StepFailure, StepParams};
+use crate::kernels::Geometry;
+use crate::kernels::quad::lagrange::StepParams;
+use crate::kernels::quad::lagrange::cells::CellFault;
+use crate::kernels::quad::lagrange::timestep::DtLimit;
+use crate::kernels::quad::lagrange::viscosity::ViscosityCoefficients;
+use crate::kernels::quad::lagrange::volume::cell_centroid;
 use crate::material::Material;
-use crate::mesh::ibox::IBox;
 use crate::mesh::patch::PatchState;
-use crate::parallel::{Comm, Serial};
-use crate::remap::ale::AleParams;
-use crate::scene::build::Boundaries;
-use crate::scene::schema::{After, Geometry};
 use rayon::prelude::*;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// A piecewise-linear velocity history for a driven boundary or a load.
-#[derive(Clone, Debug, PartialEq)]
-pub struct VelocityTable {
-    /// (t, v) points, t strictly increasing.
-    pub points: Vec<(f64, f64)>,
-    /// What happens after the last point.
-    pub after: After,
-}
-
-impl VelocityTable {
-    /// The prescribed value at time `t`, or `None` when the table has ended with
-    /// `after = "free"`. Before the first point the first value holds.
-    pub fn value(&self, t: f64) -> Option<f64> {
-        let pts = &self.points;
-        let (t_last, v_last) = *pts.last()?;
-        if t > t_last {
-            return match self.after {
-                After::Hold => Some(v_last),
-                After::Free => None,
-            };
-        }
-        if t <= pts[0].0 {
-            return Some(pts[0].1);
-        }
-        let k = pts.partition_point(|p| p.0 < t);
-        let (t0, v0) = pts[k - 1];
-        let (t1, v1) = pts[k];
-        Some(v0 + (v1 - v0) * (t - t0) / (t1 - t0))
-    }
-}
+mod restart;
 
 /// Policy for a step that fails: retry with a smaller time step.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -220,64 +193,6 @@ pub struct AleRun {
     pub tally: AleTally,
 }
 
-/// What a run's ALE remaps have done: kept by the run, saved in checkpoints
-/// and reported in `summary.json` (`"ale"`).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
-pub struct AleTally {
-    /// Whether the advection runs (the workbench switches it).
-    pub advection: bool,
-    /// Remaps done (their parity sets the next remap's sweep order).
-    pub remaps: u64,
-    /// Remaps whose nodes could not all reach their targets within the
-    /// displacement limit (Eulerian mode: the mesh catches up later).
-    pub unreached: u64,
-    /// Kinetic energy the momentum remap dissipated, in total.
-    pub kinetic_dissipated: f64,
-    /// The part of it not returned to internal energy (the audit's sink).
-    pub kinetic_lost: f64,
-    /// Cell updates of the remaps.
-    pub cell_updates: u64,
-    /// Mass that came in through open faces (net).
-    pub inflow_mass: f64,
-    /// Energy that came in through open faces (net, internal and kinetic).
-    pub inflow_energy: f64,
-}
-
-impl AleTally {
-    /// Number of values in [`AleTally::to_values`].
-    pub const LEN: usize = 8;
-
-    /// The tally as numbers, in field order (counts are exact in f64 below
-    /// 2^53), for a checkpoint.
-    pub fn to_values(&self) -> [f64; Self::LEN] {
-        [
-            f64::from(u8::from(self.advection)),
-            self.remaps as f64,
-            self.unreached as f64,
-            self.kinetic_dissipated,
-            self.kinetic_lost,
-            self.cell_updates as f64,
-            self.inflow_mass,
-            self.inflow_energy,
-        ]
-    }
-
-    /// The tally back from [`AleTally::to_values`]; `None` for another length.
-    pub fn from_values(v: &[f64]) -> Option<Self> {
-        let v: &[f64; Self::LEN] = v.try_into().ok()?;
-        Some(Self {
-            advection: v[0] != 0.0,
-            remaps: v[1] as u64,
-            unreached: v[2] as u64,
-            kinetic_dissipated: v[3],
-            kinetic_lost: v[4],
-            cell_updates: v[5] as u64,
-            inflow_mass: v[6],
-            inflow_energy: v[7],
-        })
-    }
-}
-
 impl AleRun {
     /// A run with these settings, advection on, nothing done yet.
     pub fn new(params: AleParams) -> Self {
@@ -302,10 +217,34 @@ impl Simulation {
     /// Advance one cycle. On error the state is the last good one.
     pub fn step(&mut self) -> Result<(), SolverError> {
         let started = Instant::now();
-        let mut dt = self.dt_next;
+        let dt = self.dt_next;
         if dt < self.control.dt_min && !self.finished() {
             return Err(self.collapse(dt));
         }
+        // Paper §3 steps 1–18 on every level, finer levels subcycled and
+        // synchronised (§4.1–4.3); redone with a smaller Δt if a cell faults.
+        let (dt, outcome) = self.lagrange_step(dt, started)?;
+        self.advance_clock(dt, &outcome, started);
+        // ALE: relax and remap when due (paper §3, eq. 12–15).
+        self.maybe_remap()?;
+        // Failure (eq. 11): when the first cell failed.
+        self.note_first_failure();
+        // AMR: tag, cluster and rebuild the finer levels when due (paper §4).
+        if self.regrid_due(self.cycle) && !self.finished() {
+            self.regrid();
+        }
+        Ok(())
+    }
+
+    /// The Lagrange step of the hierarchy by `dt`, retried with a smaller
+    /// step (as the [`RetryPolicy`] says) from the state it started from when
+    /// a cell faults. Returns the step taken and what it produced; on an
+    /// error the state is the one before.
+    fn lagrange_step(
+        &mut self,
+        mut dt: f64,
+        started: Instant,
+    ) -> Result<(f64, HierarchyOutcome), SolverError> {
         // A step of a hierarchy commits level by level: keep a copy of the
         // state to restore (storage reused from step to step).
         let multilevel = self.hierarchy.levels.len() > 1;
@@ -320,7 +259,7 @@ impl Simulation {
             }
         }
         let mut attempt = 0;
-        let outcome = loop {
+        loop {
             let ctx = HierarchyContext {
                 materials: &self.materials,
                 tables: &self.tables,
@@ -338,23 +277,13 @@ impl Simulation {
                 regrid_follows: self.regrid_due(self.cycle + 1),
                 parity: self.cycle % 2 == 1,
             };
-            match advance(
-                &mut self.hierarchy.levels,
-                0,
-                self.t,
-                dt,
-                &ctx,
-                &mut self.drive,
-                true,
-                true,
-            ) {
-                Ok(o) => break o,
+            let levels = &mut self.hierarchy.levels;
+            match advance(levels, 0, self.t, dt, &ctx, &mut self.drive, true, true) {
+                Ok(o) => return Ok((dt, o)),
                 Err(f) => {
                     if multilevel {
                         for (b, l) in self.backup.iter().zip(&mut self.hierarchy.levels) {
-                            for (s, p) in b.iter().zip(&mut l.patches) {
-                                s.restore(p);
-                            }
+                            l.restore(b);
                         }
                     }
                     match self.retry.retry(dt, attempt, self.control.dt_min) {
@@ -370,7 +299,12 @@ impl Simulation {
                     }
                 }
             }
-        };
+        }
+    }
+
+    /// After a Lagrange step of `dt`: the clock, the audits' accumulators,
+    /// the cost counters, and the next step from the stable limit.
+    fn advance_clock(&mut self, dt: f64, outcome: &HierarchyOutcome, started: Instant) {
         self.t += dt;
         self.cycle += 1;
         self.dt_last = dt;
@@ -384,17 +318,16 @@ impl Simulation {
         self.dt_stable = limit;
         self.dt_next = self.next_step(limit, dt);
         self.timers.lagrange += started.elapsed() - outcome.interlevel;
-        self.maybe_remap()?;
+    }
+
+    /// Record the end of the first step after which a cell had failed.
+    fn note_first_failure(&mut self) {
         if self.first_failure.is_none()
             && self.materials.iter().any(|m| m.failure.is_some())
             && self.failed_cells() > 0
         {
             self.first_failure = Some(self.t);
         }
-        if self.regrid_due(self.cycle) && !self.finished() {
-            self.regrid();
-        }
-        Ok(())
     }
 
     /// Whether the periodic regrid runs at the end of cycle `cycle`.
@@ -539,7 +472,7 @@ impl Simulation {
     }
 
     /// The ALE mode, when the scene remaps.
-    pub fn ale_mode(&self) -> Option<crate::remap::ale::Mode> {
+    pub fn ale_mode(&self) -> Option<crate::amr::remap::Mode> {
         self.ale.as_ref().map(|a| a.params.mode)
     }
 
@@ -556,7 +489,7 @@ impl Simulation {
         let distortion = || {
             levels
                 .iter()
-                .map(crate::remap::ale::level_distortion)
+                .map(crate::amr::remap::level_distortion)
                 .fold(0.0, f64::max)
         };
         if !params.due(self.cycle, distortion) {
@@ -592,10 +525,10 @@ impl Simulation {
             }
         }
         let result = if !multilevel {
-            crate::remap::ale::remap_level(&mut levels[0], &self.materials, &params, rz, parity)
+            crate::amr::remap::remap_level(&mut levels[0], &self.materials, &params, rz, parity)
                 .map_err(|f| (0, f))
         } else {
-            crate::remap::ale::remap_hierarchy(
+            crate::amr::remap::remap_hierarchy(
                 levels,
                 self.hierarchy.ratio,
                 &self.materials,
@@ -634,9 +567,7 @@ impl Simulation {
             Err((l, f)) => {
                 for (k, level) in self.hierarchy.levels.iter_mut().enumerate() {
                     if multilevel {
-                        for (s, p) in self.backup[k].iter().zip(&mut level.patches) {
-                            s.restore(p);
-                        }
+                        level.restore(&self.backup[k]);
                     }
                     level.fill_ghosts();
                 }
@@ -863,7 +794,7 @@ impl Simulation {
             level,
             patch,
             cell: p.global(i, j),
-            centroid: p.centroid(i, j),
+            centroid: cell_centroid(p, i, j),
         }
     }
 
@@ -900,7 +831,7 @@ impl Simulation {
     }
 
     /// Cells per band of the pipelined Lagrange stage (default
-    /// [`crate::lagrange::BAND_CELLS`]): each band of rows runs forces, node
+    /// [`crate::kernels::quad::lagrange::BAND_CELLS`]): each band of rows runs forces, node
     /// update and cell stage before the next, so what it writes is read back
     /// from cache. A tuning knob only: results are bit-identical for any
     /// value (at least one row per band).
@@ -921,23 +852,6 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn velocity_table_interpolates_holds_and_frees() {
-        let t = VelocityTable {
-            points: vec![(0.0, 0.0), (12.0, 0.03)],
-            after: After::Free,
-        };
-        assert_eq!(t.value(-1.0), Some(0.0));
-        assert!((t.value(6.0).expect("in range") - 0.015).abs() < 1e-15);
-        assert_eq!(t.value(12.0), Some(0.03));
-        assert_eq!(t.value(12.5), None);
-        let h = VelocityTable {
-            after: After::Hold,
-            ..t
-        };
-        assert_eq!(h.value(100.0), Some(0.03));
-    }
 
     #[test]
     fn retry_policy_shrinks_then_gives_up() {

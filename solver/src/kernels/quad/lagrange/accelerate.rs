@@ -6,8 +6,9 @@
 //! The sum runs in a fixed order (the cells SW, SE, NE, NW of the node), so a
 //! node shared by two patches gets bit-identical values in both.
 
+use super::forces::Corners;
 use crate::mesh::chunk::store;
-use crate::mesh::patch::{Corners, Extent, LocalBox};
+use crate::mesh::patch::{Extent, LocalBox, Patch};
 
 /// The assembled force on local node (i, j): the corner forces of the four
 /// cells around it, summed in the fixed order SW, SE, NE, NW cell.
@@ -198,4 +199,21 @@ fn nodal_mass_rows<const MARKED: bool>(
             *inv = 1.0 / m;
         }
     }
+}
+/// Nodal masses (and their inverses) as the quarter sums of the masses
+/// of the active cells (eq. 2's lumped mass; ghost cells across a
+/// coarse–fine interface or a physical face do not count).
+pub fn update_nodal_mass(p: &mut Patch) {
+    let (ext, act) = (p.ext, p.active);
+    // Every cell of the active box acts unless some are listed inactive:
+    // then the marks need not be read.
+    let marks: &[bool] = if p.inactive.is_empty() { &[] } else { &p.acts };
+    nodal_mass(
+        ext,
+        act,
+        marks,
+        &p.cell.mass,
+        &mut p.node.mass,
+        &mut p.node.inv_mass,
+    );
 }

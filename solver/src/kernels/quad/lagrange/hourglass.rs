@@ -49,7 +49,7 @@ pub fn cell_hourglass(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::lagrange::volume::{corner_vectors, quad_area};
+    use crate::kernels::quad::lagrange::volume::{corner_vectors, quad_area};
 
     fn hg(x: &[f64; 4], y: &[f64; 4], u: &[f64; 4], v: &[f64; 4]) -> [f64; 8] {
         cell_hourglass(

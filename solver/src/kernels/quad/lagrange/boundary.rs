@@ -13,7 +13,8 @@
 //! their shear stiffness; for gases clamp that surface instead.
 
 use super::accelerate::{NodeState, NodeStateMut, gather};
-use crate::mesh::patch::{Along, Constraint, Drive, Extent};
+use crate::bc::{Along, Constraint, constraint_value, direction};
+use crate::mesh::patch::Extent;
 
 /// Impose the constraints on the new velocities and move the constrained
 /// nodes with their corrected velocities, x¹ = x⁰ + ½Δt (u⁰ + u¹). `drive[k]`
@@ -57,27 +58,6 @@ pub fn apply_constraints(
     }
 }
 
-/// The constrained direction of `c` for a node at (x, y).
-#[inline]
-pub fn direction(c: &Constraint, x: f64, y: f64) -> [f64; 2] {
-    if matches!(c.along, Along::Radial | Along::Circle(_)) {
-        let l = x.hypot(y);
-        if l > 0.0 {
-            return [x / l, y / l];
-        }
-    }
-    c.n
-}
-
-/// The imposed value of a constraint, `None` when its table has ended freely.
-#[inline]
-pub fn constraint_value(c: &Constraint, drive: &[Option<f64>]) -> Option<f64> {
-    match c.drive {
-        Drive::Zero => Some(0.0),
-        Drive::Table(k) => drive[k],
-    }
-}
-
 /// Work done over the step by the constraint forces on the owned constrained
 /// nodes. The reaction R = m̃ (u¹ − u⁰) − Δt F (F the assembled force that
 /// moved the node) acts only along the constrained directions, so each
@@ -91,7 +71,7 @@ pub fn boundary_work(
     ext: Extent,
     constraints: &[Constraint],
     dt: f64,
-    corner: &crate::mesh::patch::Corners,
+    corner: &super::forces::Corners,
     mass: &[f64],
     pos: [&[f64]; 2],
     u0: [&[f64]; 2],
@@ -148,18 +128,17 @@ pub fn boundary_work(
 #[allow(clippy::too_many_arguments)]
 pub fn interface_work(
     ext: Extent,
-    interface: &[(usize, crate::amr::interlevel::CoarseSource)],
+    interface: &[usize],
     owned: &[bool],
     dt: f64,
-    corner: &crate::mesh::patch::Corners,
+    corner: &super::forces::Corners,
     mass: &[f64],
     u0: [&[f64]; 2],
     u1: [&[f64]; 2],
     impulse: &mut [[f64; 2]],
 ) -> f64 {
     let mut w = 0.0;
-    for (k, (n, _)) in interface.iter().enumerate() {
-        let n = *n;
+    for (k, &n) in interface.iter().enumerate() {
         let (i, j) = ext.node_ij(n);
         let f = gather(ext, corner, i, j);
         impulse[k][0] += dt * f[0];
@@ -177,6 +156,7 @@ pub fn interface_work(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::bc::Drive;
 
     /// One node (local (0, 0) of a 1x1 patch) with old state zero.
     struct One {
@@ -320,7 +300,7 @@ mod tests {
         };
         let k = ext.node(0, 0);
         let n = ext.node_len();
-        let corner = crate::mesh::patch::Corners::new(ext.cell_len());
+        let corner = crate::kernels::quad::lagrange::forces::Corners::new(ext.cell_len());
         let mut mass = vec![0.0; n];
         mass[k] = 2.0;
         let zero = vec![0.0; n];

@@ -1,4 +1,4 @@
-//! One directional sweep of the split remap (paper eq. 14; DESIGN §3.3):
+//! One directional sweep of the split remap (paper eq. 14):
 //! through the faces of one direction, the transport volumes carry mass,
 //! internal energy (by mass), deviatoric stress, εp and damage (by volume)
 //! between cells, and the dual mass fluxes carry momentum and kinetic energy
@@ -10,8 +10,8 @@
 //! indexing by it, so a row compiles to vector code; the arithmetic of each
 //! value is the same as one face at a time.
 
-use super::ale::PatchAle;
-use crate::lagrange::cells::{CellFault, Fault};
+use super::state::{PatchAle, SlopeRows};
+use crate::kernels::quad::lagrange::cells::{CellFault, Fault};
 use crate::mesh::chunk::finite;
 use crate::mesh::patch::{CellFields, Extent, NodeFields, Patch};
 
@@ -73,24 +73,7 @@ impl<'a> Sides<'a> {
     }
 }
 
-/// The limited slopes of a field on both sides of a row of faces, kept
-/// from row to row: each cell's (node's) slope is computed once, not once
-/// for each of its two faces (scratch of a patch, [`SlopeRows::new`] long).
-#[derive(Clone, Debug, Default)]
-pub(super) struct SlopeRows {
-    lo: Vec<f64>,
-    hi: Vec<f64>,
-}
-
 impl SlopeRows {
-    /// Storage for rows of up to `n` faces.
-    pub(super) fn new(n: usize) -> Self {
-        Self {
-            lo: vec![0.0; n + 1],
-            hi: vec![0.0; n + 1],
-        }
-    }
-
     /// The slopes of `q` on the sides of the faces whose high sides are
     /// `start..start + len`, low sides `s` below. Along a row (`s` = 1) both
     /// sides come from one pass over `len + 1` cells; across rows the high
@@ -184,21 +167,21 @@ impl Ranges {
 /// commits; later sweeps update in place. Returns the first cell (in row
 /// order) that would lose all its volume or mass; the patch is then left
 /// part-way.
-pub(super) fn sweep(p: &mut Patch, d: usize, first: bool) -> Option<Fault> {
+pub fn sweep(p: &mut Patch, a: &mut PatchAle, d: usize, first: bool) -> Option<Fault> {
     let ext = p.ext;
     let r = Ranges {
         d,
         nx: ext.nx as isize,
         ny: ext.ny as isize,
     };
-    let (a, cell, node) = (&mut p.ale, &mut p.cell, &mut p.node);
+    let (cell, node) = (&mut p.cell, &mut p.node);
     // Mass on the faces the nodes need, the rest on the same faces.
     face_fluxes(ext, r, a, cell);
     nodal_masses(ext, a, cell);
     dual_fluxes(ext, r, a, node);
     if first {
         // What the sweep does not write (the ghosts) is the state's own.
-        for_each_level_pair(p, |ext, node, now, other| {
+        for_each_level_pair(p, a, |ext, node, now, other| {
             let (first, stride, nx, ny) = if node {
                 (ext.node(0, 0), ext.node_stride(), ext.nx + 1, ext.ny + 1)
             } else {
@@ -207,11 +190,11 @@ pub(super) fn sweep(p: &mut Patch, d: usize, first: bool) -> Option<Fault> {
             copy_ring(first, stride, nx, ny, now, other);
         });
     }
-    let (a, cell, node) = (&mut p.ale, &mut p.cell, &mut p.node);
+    let (cell, node) = (&mut p.cell, &mut p.node);
     let fault = update_cells(ext, d, a, cell, first);
     update_nodes(ext, d, a, node, first);
     if first {
-        swap_levels(p);
+        swap_levels(p, a);
     }
     fault
 }
@@ -225,10 +208,11 @@ pub(super) fn sweep(p: &mut Patch, d: usize, first: bool) -> Option<Fault> {
 /// scratch.
 fn for_each_level_pair(
     p: &mut Patch,
+    a: &mut PatchAle,
     mut f: impl FnMut(Extent, bool, &mut Vec<f64>, &mut Vec<f64>),
 ) {
     let (ext, c, n) = (p.ext, &mut p.cell, &mut p.node);
-    f(ext, false, &mut c.mass, &mut p.ale.spare_mass);
+    f(ext, false, &mut c.mass, &mut a.spare_mass);
     f(ext, false, &mut c.volume_0, &mut c.volume_1);
     f(ext, false, &mut c.density_0, &mut c.density_1);
     f(ext, false, &mut c.energy_0, &mut c.energy_1);
@@ -252,8 +236,8 @@ fn for_each_level_pair(
 /// the other level, where a failed remap finds it again by swapping back.
 /// The pressure, sound speed and hardening of the interior cells are those
 /// of the other level until the remap's finish sets them.
-pub(super) fn swap_levels(p: &mut Patch) {
-    for_each_level_pair(p, |_, _, now, other| std::mem::swap(now, other));
+pub fn swap_levels(p: &mut Patch, a: &mut PatchAle) {
+    for_each_level_pair(p, a, |_, _, now, other| std::mem::swap(now, other));
 }
 
 /// Copy what lies outside the interior block of a row-major array (`nx` by

@@ -7,6 +7,8 @@
 //! axisymmetric geometry x is the radius r and the volume is ∫ r dA (per radian;
 //! reports multiply by 2π), exact for the straight-edged quadrilateral.
 
+use crate::mesh::patch::Patch;
+
 /// Corner vectors C_p = ∂A/∂x_p of a quadrilateral,
 /// C_p = ½ (y_{p+1} − y_{p−1}, x_{p−1} − x_{p+1}).
 ///
@@ -100,9 +102,64 @@ pub fn quad_median2(x: &[f64; 4], y: &[f64; 4]) -> f64 {
     (m1x * m1x + m1y * m1y).max(m2x * m2x + m2y * m2y)
 }
 
+/// Area centroid of local cell `(i, j)` at time level n (the mean of
+/// its corners when the cell has collapsed or inverted).
+pub fn cell_centroid(p: &Patch, i: isize, j: isize) -> [f64; 2] {
+    let n = p.ext.cell_nodes(i, j);
+    let xs = n.map(|k| p.node.x_0[k]);
+    let ys = n.map(|k| p.node.y_0[k]);
+    let c = quad_centroid(&xs, &ys);
+    // A collapsed or inverted cell (the ones error messages name) has
+    // no meaningful area centroid: the mean of its corners instead.
+    let inside = |v: f64, q: &[f64; 4]| {
+        v >= q.iter().copied().fold(f64::INFINITY, f64::min)
+            && v <= q.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+    };
+    if inside(c[0], &xs) && inside(c[1], &ys) {
+        c
+    } else {
+        [xs.iter().sum::<f64>() / 4.0, ys.iter().sum::<f64>() / 4.0]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_collapsed_cell_is_placed_among_its_corners() {
+        let mut p = Patch::new(crate::boxes::IBox::new([0, 0], [1, 0]), 2, false);
+        let q = p.ext.cell_nodes(0, 0);
+        // A sliver: corners on a line (zero area) and a bow tie.
+        for (k, [x, y]) in q
+            .iter()
+            .zip([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [2.0, 0.0]])
+        {
+            p.node.x_0[*k] = x;
+            p.node.y_0[*k] = y;
+        }
+        assert_eq!(cell_centroid(&p, 0, 0), [1.5, 0.0]);
+        for (k, [x, y]) in q
+            .iter()
+            .zip([[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
+        {
+            p.node.x_0[*k] = x;
+            p.node.y_0[*k] = y;
+        }
+        let c = cell_centroid(&p, 0, 0);
+        assert!(
+            (0.0..=1.0).contains(&c[0]) && (0.0..=1.0).contains(&c[1]),
+            "{c:?}"
+        );
+        for (k, [x, y]) in q
+            .iter()
+            .zip([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
+        {
+            p.node.x_0[*k] = x;
+            p.node.y_0[*k] = y;
+        }
+        assert_eq!(cell_centroid(&p, 0, 0), [1.0, 0.5]);
+    }
 
     fn sample() -> ([f64; 4], [f64; 4]) {
         ([0.1, 1.3, 1.1, 0.2], [0.2, 0.1, 0.9, 1.2])

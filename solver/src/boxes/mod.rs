@@ -11,6 +11,9 @@
 
 use std::fmt;
 
+pub mod array;
+pub use array::BoxArray;
+
 /// An integer index vector in `D` dimensions.
 pub type IVec<const D: usize> = [i64; D];
 

@@ -21,7 +21,7 @@ use super::hourglass::cell_hourglass;
 use super::viscosity::{EdgeJump, ViscosityCoefficients, cell_viscosity, edge_length};
 use super::volume::{corner_vectors, quad_area, quad_volume_rz};
 use crate::mesh::chunk::{cut, store};
-use crate::mesh::patch::{Corners, Extent, LocalBox};
+use crate::mesh::patch::{Extent, LocalBox};
 
 /// The stress of the cells at one stage.
 pub struct StressInput<'a> {
@@ -674,10 +674,65 @@ pub fn area_weights(
     }
 }
 
+/// The corner forces of every cell of a patch, one array per component and
+/// corner (structure of arrays, so a row of cells is eight contiguous slices
+/// the kernels read and write as vectors): slot 2p holds f_x and slot 2p + 1
+/// holds f_y at corner p = SW, SE, NE, NW.
+#[derive(Clone, Debug, Default)]
+pub struct Corners {
+    slots: [Vec<f64>; 8],
+}
+
+impl Corners {
+    /// Zero forces for `len` cells.
+    pub fn new(len: usize) -> Self {
+        Self {
+            slots: std::array::from_fn(|_| vec![0.0; len]),
+        }
+    }
+    /// Number of cells.
+    #[inline]
+    pub fn len(&self) -> usize {
+        self.slots[0].len()
+    }
+    /// Whether there are no cells.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// The eight components of cell `c`, in slot order.
+    #[inline]
+    pub fn get(&self, c: usize) -> [f64; 8] {
+        std::array::from_fn(|s| self.slots[s][c])
+    }
+    /// Set the eight components of cell `c`.
+    #[inline]
+    pub fn set(&mut self, c: usize, f: [f64; 8]) {
+        for (slot, v) in self.slots.iter_mut().zip(f) {
+            slot[c] = v;
+        }
+    }
+    /// One component for every cell.
+    #[inline]
+    pub fn slot(&self, s: usize) -> &[f64] {
+        &self.slots[s]
+    }
+    /// The eight components over a range of cells (a row run).
+    #[inline]
+    pub fn rows(&self, cells: std::ops::Range<usize>) -> [&[f64]; 8] {
+        self.slots.each_ref().map(|v| &v[cells.clone()])
+    }
+    /// The eight components over a range of cells, writable.
+    #[inline]
+    pub fn rows_mut(&mut self, cells: std::ops::Range<usize>) -> [&mut [f64]; 8] {
+        self.slots.each_mut().map(|v| &mut v[cells.clone()])
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::lagrange::volume::quad_area;
+    use crate::kernels::quad::lagrange::volume::quad_area;
 
     #[test]
     fn the_edge_rows_give_each_cell_the_viscosity_of_its_own_edges() {
@@ -692,7 +747,8 @@ mod tests {
             ny: 5,
             ng: 2,
         };
-        let mut next = crate::lagrange::viscosity::tests::uniform(0x9e37_79b9_7f4a_7c15);
+        let mut next =
+            crate::kernels::quad::lagrange::viscosity::tests::uniform(0x9e37_79b9_7f4a_7c15);
         let nl = ext.node_len();
         let (mut x, mut y, mut u, mut v) =
             (vec![0.0; nl], vec![0.0; nl], vec![0.0; nl], vec![0.0; nl]);

@@ -88,7 +88,7 @@ pub struct CellStageInput<'a> {
     /// Node v at the stage's end.
     pub v_1: &'a [f64],
     /// Corner forces of the stage (n for the predictor, the average for the corrector).
-    pub corner: &'a crate::mesh::patch::Corners,
+    pub corner: &'a super::forces::Corners,
     /// Cell mass.
     pub mass: &'a [f64],
     /// Volume at n.
@@ -132,6 +132,7 @@ pub struct CellStageOutput<'a> {
 pub fn stage_views<'a>(
     node: &'a NodeFields,
     cell: &'a mut CellFields,
+    s: &'a super::Scratch,
     dt: f64,
     cfl: f64,
 ) -> (CellStageInput<'a>, CellStageOutput<'a>) {
@@ -167,12 +168,12 @@ pub fn stage_views<'a>(
         y_1: &node.y_1,
         u_1: &node.u_1,
         v_1: &node.v_1,
-        corner: &cell.corner,
+        corner: &s.corner,
         mass: &cell.mass,
         volume_0: &cell.volume_0,
         volume_defect: &cell.volume_defect,
         energy_0: &cell.energy_0,
-        viscosity: &cell.viscosity,
+        viscosity: &s.viscosity,
         cfl,
         stress_0,
     };
@@ -611,8 +612,9 @@ mod tests {
     /// spin correction turns the stress by exactly `theta`.
     #[test]
     fn a_rigidly_rotating_stressed_cell_keeps_its_invariants() {
-        let mut p = Patch::new(crate::mesh::ibox::IBox::new([0, 0], [0, 0]), 2, true, false);
+        let mut p = Patch::new(crate::boxes::IBox::new([0, 0], [0, 0]), 2, true);
         let ext = p.ext;
+        let s = super::super::Scratch::new(ext, false);
         let dt = 0.01;
         let theta: f64 = 0.3;
         let (sn, cs) = theta.sin_cos();
@@ -667,7 +669,7 @@ mod tests {
             k: 0.76,
             rho0: 2.74,
         };
-        let (inp, mut out) = stage_views(&p.node, &mut p.cell, dt, 0.5);
+        let (inp, mut out) = stage_views(&p.node, &mut p.cell, &s, dt, 0.5);
         let (fault, _) =
             update_cells::<_, _, false, true>(ext, run, &eos, &law, None, None, &inp, &mut out);
         assert!(fault.is_none());
@@ -708,13 +710,9 @@ mod tests {
         // compressive, so the pressure it is given shows).
         for mode in [FailedMode::Void, FailedMode::NoTension] {
             let n = 150usize;
-            let mut p = Patch::new(
-                crate::mesh::ibox::IBox::new([0, 0], [n as i64 - 1, 0]),
-                2,
-                true,
-                false,
-            );
+            let mut p = Patch::new(crate::boxes::IBox::new([0, 0], [n as i64 - 1, 0]), 2, true);
             let ext = p.ext;
+            let mut s = super::super::Scratch::new(ext, false);
             let dt = 2e-3;
             let law = JohnsonCook {
                 g: 0.69,
@@ -771,8 +769,8 @@ mod tests {
                 p.cell.volume_0[c] = v0;
                 p.cell.mass[c] = 16.65 * v0 * (1.0 + 0.01 * (0.3 * f).sin());
                 p.cell.energy_0[c] = 1e-3 * (1.0 + (0.2 * f).cos());
-                p.cell.viscosity[c] = 1e-4 * (0.4 * f).sin().abs();
-                p.cell.corner.set(
+                s.viscosity[c] = 1e-4 * (0.4 * f).sin().abs();
+                s.corner.set(
                     c,
                     std::array::from_fn(|m| 1e-4 * ((m as f64 + 1.0) * 0.37 * f).sin()),
                 );
@@ -800,7 +798,7 @@ mod tests {
                 i1: n as isize - 1,
                 material: 0,
             };
-            let (inp, mut out) = stage_views(&p.node, &mut p.cell, dt, 0.5);
+            let (inp, mut out) = stage_views(&p.node, &mut p.cell, &s, dt, 0.5);
             let (fault, limit) = update_cells::<_, _, false, true>(
                 ext,
                 run,
@@ -938,13 +936,9 @@ mod tests {
 
     #[test]
     fn an_inverted_cell_is_a_volume_fault() {
-        let mut p = Patch::new(
-            crate::mesh::ibox::IBox::new([0, 0], [0, 0]),
-            2,
-            false,
-            false,
-        );
+        let mut p = Patch::new(crate::boxes::IBox::new([0, 0], [0, 0]), 2, false);
         let ext = p.ext;
+        let s = super::super::Scratch::new(ext, false);
         let xs = [0.0, 1.0, 1.0, 0.0];
         let ys = [0.0, 0.0, 1.0, 1.0];
         // The NE node pushed through the cell to beyond its SW corner.
@@ -967,7 +961,7 @@ mod tests {
             material: 0,
         };
         let eos = crate::material::IdealGas { gamma: 1.4 };
-        let (inp, mut out) = stage_views(&p.node, &mut p.cell, 0.1, 0.5);
+        let (inp, mut out) = stage_views(&p.node, &mut p.cell, &s, 0.1, 0.5);
         let (fault, _) = update_cells::<_, crate::material::NoStrength, false, true>(
             ext,
             run,

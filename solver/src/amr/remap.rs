@@ -1,0 +1,1039 @@
+//! ALE on a level and on a hierarchy (paper §3, eq. 12–15, and §4.2–4.3):
+//! the passes of targets, transport volumes and split sweeps over the
+//! patches of a level, with the ghost exchanges between them, the finish,
+//! and the ordered sums of what the patches did; relaxation on a hierarchy;
+//! and the intermediate remap of coarsening (paper §4.2). What one patch
+//! computes is `kernels::quad::remap`.
+
+use super::level::Level;
+use crate::boxes::IBox;
+use crate::distribution::ghost::Slot;
+use crate::kernels::quad::lagrange::accelerate::update_nodal_mass;
+use crate::kernels::quad::lagrange::cells::Fault;
+use crate::kernels::quad::remap::ale::{
+    eulerian_targets, finish, interpolated_targets, limit_motion, patch_distortion, patch_fluxes,
+    pin_nodes, prepare_patch, winslow,
+};
+use crate::kernels::quad::remap::state::PatchAle;
+use crate::kernels::quad::remap::sweep::{swap_levels, sweep};
+use crate::material::Material;
+use crate::mesh::patch::Patch;
+use rayon::prelude::*;
+
+/// Where the nodes go.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// Equipotential (Winslow) relaxation of the current mesh.
+    Relax,
+    /// Back to the initial mesh.
+    Eulerian,
+}
+
+/// ALE parameters of a run (`[ale]`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AleParams {
+    /// Relaxation or Eulerian return.
+    pub mode: Mode,
+    /// Remap every this many cycles.
+    pub every: Option<u64>,
+    /// Remap when the largest cell distortion (1 − smallest corner sine)
+    /// exceeds this.
+    pub distortion: Option<f64>,
+    /// Jacobi sweeps of the relaxation.
+    pub iterations: usize,
+    /// Return the kinetic energy the momentum remap dissipates to internal
+    /// energy (total energy conserved) instead of only reporting it.
+    pub return_kinetic: bool,
+    /// Largest node displacement of one remap, as a fraction of the node's
+    /// shortest edge (keeps every transport volume inside its donor cell).
+    pub limit: f64,
+    /// Largest number of relax-and-remap passes per cycle, when the nodes
+    /// cannot reach their targets within the displacement limit in one.
+    pub max_passes: usize,
+}
+
+impl AleParams {
+    /// Whether a remap is due after `cycle`, given the level's distortion
+    /// (evaluated only when needed).
+    pub fn due(&self, cycle: u64, distortion: impl FnOnce() -> f64) -> bool {
+        if let Some(n) = self.every
+            && n > 0
+            && cycle.is_multiple_of(n)
+        {
+            return true;
+        }
+        match self.distortion {
+            Some(limit) => distortion() > limit,
+            None => false,
+        }
+    }
+}
+
+/// What one remap of a level did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RemapOutcome {
+    /// Kinetic energy the momentum remap dissipated (per unit depth or per
+    /// radian, like the fields).
+    pub kinetic_dissipated: f64,
+    /// Whether every node reached its target.
+    pub reached: bool,
+    /// Interior cells remapped (cells × passes).
+    pub cell_updates: u64,
+}
+
+/// Where a remap failed: patch and fault.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RemapFailure {
+    /// Patch index.
+    pub patch: usize,
+    /// The fault.
+    pub fault: Fault,
+}
+
+/// Set up a level for ALE: real cells, node mobilities (from the boundary
+/// constraints and materials) and the initial mesh. Call after the level's
+/// fields, constraints and ghosts are in place. Returns whether the level
+/// has open faces (Eulerian mode: free faces let material in and out).
+pub fn prepare_level(level: &mut Level, mode: Mode) -> bool {
+    let (domain, faces) = (level.domain, level.faces);
+    let mut open = false;
+    for (p, w) in level.patches.iter().zip(&mut level.work) {
+        open |= prepare_patch(
+            p,
+            &w.bc.constraints,
+            &mut w.ale,
+            &domain,
+            &faces,
+            mode == Mode::Eulerian,
+        );
+    }
+    open
+}
+
+/// The largest cell distortion of the level: 1 − the smallest sine of a
+/// corner angle over its interior cells (0 for rectangles, ≥ 1 for a
+/// degenerate or inverted corner).
+pub fn level_distortion(level: &Level) -> f64 {
+    level
+        .patches
+        .iter()
+        .map(patch_distortion)
+        .fold(0.0, f64::max)
+}
+
+/// Relax (or return) the level's mesh and remap the solution onto it; the
+/// state at time level n (`_0` arrays) is replaced. On failure the level's
+/// state is the one before (its ghosts are to be refilled), so no copy of
+/// it is needed.
+pub fn remap_level(
+    level: &mut Level,
+    materials: &[Material],
+    params: &AleParams,
+    rz: bool,
+    parity: bool,
+) -> Result<RemapOutcome, RemapFailure> {
+    remap_onto(level, materials, params, rz, parity, |level| {
+        targets(level, params)
+    })
+}
+
+/// The remap of a level onto the mesh `targets` puts into `x_1`, `y_1`
+/// (returning whether every node got there within the displacement limit):
+/// passes of transport volumes and split sweeps until the targets are
+/// reached (Eulerian) or once (relaxation), then [`finish`]. On failure the
+/// level is put back as it was (the ghosts excepted, which the caller
+/// refills): the first sweep writes into the other time level and keeps the
+/// state before the remap there (see `sweep::swap_levels`), so a remap
+/// copies nothing up front.
+fn remap_onto(
+    level: &mut Level,
+    materials: &[Material],
+    params: &AleParams,
+    rz: bool,
+    parity: bool,
+    targets: impl FnMut(&mut Level) -> bool,
+) -> Result<RemapOutcome, RemapFailure> {
+    let mut kept = Kept {
+        swapped: false,
+        positions: Positions::Current,
+        finished: false,
+    };
+    let result = remap_passes(level, materials, params, rz, parity, targets, &mut kept);
+    if result.is_err() {
+        level
+            .patches
+            .par_iter_mut()
+            .zip(&mut level.work)
+            .for_each(|(p, w)| kept.undo(p, &mut w.ale));
+    }
+    result
+}
+
+/// Where a remap in progress keeps what it replaces.
+#[derive(Clone, Copy, Debug)]
+struct Kept {
+    /// The state before the remap is in the other time level.
+    swapped: bool,
+    /// Where the node positions before the remap are.
+    positions: Positions,
+    /// Whether [`finish`] ran (it recomputes the nodal masses).
+    finished: bool,
+}
+
+/// Where a remap in progress keeps the node positions before it.
+#[derive(Clone, Copy, Debug)]
+enum Positions {
+    /// In `x_0`, `y_0` (no pass completed yet).
+    Current,
+    /// In `x_1`, `y_1` (after the first pass).
+    Other,
+    /// In `PatchAle::x_start`, `y_start` (from the second pass).
+    Saved,
+}
+
+impl Kept {
+    /// Put a patch back to its state before the remap.
+    fn undo(self, p: &mut Patch, a: &mut PatchAle) {
+        if self.swapped {
+            swap_levels(p, a);
+        }
+        match self.positions {
+            Positions::Current => {}
+            Positions::Other => {
+                std::mem::swap(&mut p.node.x_0, &mut p.node.x_1);
+                std::mem::swap(&mut p.node.y_0, &mut p.node.y_1);
+            }
+            Positions::Saved => a.restore_start(p),
+        }
+        if self.finished {
+            update_nodal_mass(p);
+        }
+    }
+}
+
+/// The body of [`remap_onto`], noting in `kept` where the state it
+/// replaces is.
+fn remap_passes(
+    level: &mut Level,
+    materials: &[Material],
+    params: &AleParams,
+    rz: bool,
+    parity: bool,
+    mut targets: impl FnMut(&mut Level) -> bool,
+    kept: &mut Kept,
+) -> Result<RemapOutcome, RemapFailure> {
+    let mut out = RemapOutcome::default();
+    // After a Lagrange step the positions and velocities on the ghosts are
+    // fresh (the step's own fill); the conserved fields are not all.
+    level.fill_remap_ghosts();
+    level.work.par_iter_mut().for_each(|w| w.ale.begin());
+    for pass in 0..params.max_passes.max(1) {
+        if pass == 1 {
+            // The next targets go into x_1, where the positions before the
+            // remap are.
+            level
+                .patches
+                .par_iter()
+                .zip(&mut level.work)
+                .for_each(|(p, w)| w.ale.save_start(p));
+            kept.positions = Positions::Saved;
+        }
+        let reached = targets(level);
+        out.reached = reached;
+        fluxes(level, rz);
+        let order = if parity ^ (pass % 2 == 1) {
+            [1, 0]
+        } else {
+            [0, 1]
+        };
+        for d in order {
+            let first = !kept.swapped;
+            level
+                .patches
+                .par_iter_mut()
+                .zip(&mut level.work)
+                .for_each(|(p, w)| w.ale.fault = sweep(p, &mut w.ale, d, first));
+            kept.swapped = true;
+            first_failure(level)?;
+            level.fill_remap_ghosts();
+        }
+        // The nodes are at their new positions (x_1 is scratch again).
+        level.patches.par_iter_mut().for_each(|p| {
+            std::mem::swap(&mut p.node.x_0, &mut p.node.x_1);
+            std::mem::swap(&mut p.node.y_0, &mut p.node.y_1);
+        });
+        if pass == 0 {
+            kept.positions = Positions::Other;
+        }
+        out.cell_updates += level.num_cells() as u64;
+        if reached || params.mode == Mode::Relax {
+            break;
+        }
+        level.fill_ghosts();
+    }
+    kept.finished = true;
+    level
+        .patches
+        .par_iter_mut()
+        .zip(&mut level.work)
+        .for_each(|(p, w)| {
+            let c = &w.bc.constraints;
+            w.ale.fault = finish(p, c, &mut w.ale, materials, params.return_kinetic, rz);
+        });
+    first_failure(level)?;
+    // Per patch in parallel, then over the patches in order (the same sum
+    // on any number of threads).
+    level
+        .patches
+        .par_iter()
+        .zip(&mut level.work)
+        .for_each(|(p, w)| w.ale.sum_dissipated(p));
+    out.kinetic_dissipated = level.work.iter().map(|w| w.ale.dissipated_owned()).sum();
+    level.fill_ghosts();
+    Ok(out)
+}
+
+/// The intermediate step of coarsening (paper §4.2): the fine level's
+/// solution is remapped (eq. 13–15, as in [`remap_level`]: mass, internal
+/// energy, momentum on the dual mesh with the kinetic energy it dissipates
+/// returned, stress, εp and damage by volume, then the return to the yield
+/// surface and failure from damage) from its Lagrange mesh onto the fine
+/// mesh interpolated bilinearly from the coarse cells, whose corners are the
+/// fine nodes at multiples of `r`. The iso-lines of a bilinear map are
+/// straight, so the interpolated fine cells tile each coarse quad exactly:
+/// the fine volumes of a coarse cell add up to its volume and eq. 21 is
+/// then constant preserving and conservative, and a later regrid that
+/// uncovers a coarse cell finds in it exactly the fine solution's content.
+/// The fine level goes on from the remapped state.
+///
+/// Nodes that stay: the coarse–fine interface (on the interpolated mesh
+/// already), free surfaces, driven faces and material interfaces (their
+/// coarse cells keep the surface sliver as a volume defect), and nodes of
+/// the region a finer level covers (`finer`: its boxes coarsened to this
+/// level), whose positions that level prescribes. Wall nodes slide along
+/// the wall. Nothing crosses the level's edge, so the level's mass,
+/// momentum and energy are unchanged.
+///
+/// Up to four passes when the displacement limit (half the shortest edge)
+/// bites. Returns `None` when no node moves. On a fault the level's state
+/// is the one before (as [`remap_level`]).
+pub fn remap_for_coarsening(
+    fine: &mut Level,
+    finer: &[IBox<2>],
+    r: i64,
+    materials: &[Material],
+    rz: bool,
+    parity: bool,
+) -> Result<Option<RemapOutcome>, RemapFailure> {
+    let (domain, faces) = (fine.domain, fine.faces);
+    let moves = fine
+        .patches
+        .par_iter()
+        .zip(&mut fine.work)
+        .map(|(p, w)| {
+            if !w.ale.is_prepared(p.ext) {
+                prepare_patch(p, &w.bc.constraints, &mut w.ale, &domain, &faces, false);
+            }
+            interpolated_targets(p, &mut w.ale, r, finer)
+        })
+        .reduce(|| false, |a, b| a || b);
+    if !moves {
+        return Ok(None);
+    }
+    let params = AleParams {
+        mode: Mode::Eulerian,
+        every: None,
+        distortion: None,
+        iterations: 0,
+        return_kinetic: true,
+        limit: 0.5,
+        max_passes: 4,
+    };
+    let slots = [Slot::NodeX1, Slot::NodeY1];
+    let out = remap_onto(fine, materials, &params, rz, parity, |level| {
+        let reached = level
+            .patches
+            .par_iter_mut()
+            .zip(&level.work)
+            .map(|(p, w)| {
+                w.ale.take_targets(p);
+                limit_motion(p, params.limit)
+            })
+            .reduce(|| true, |a, b| a && b);
+        level.exchange(&slots);
+        reached
+    });
+    out.map(Some)
+}
+
+/// ALE relaxation on an AMR hierarchy (paper §4.3), once every level has
+/// reached the base level's time: each level relaxes (Winslow) and remaps
+/// its own mesh as [`remap_level`] does, keeping its coarse–fine interface
+/// nodes and the nodes of the region the next finer level covers in place,
+/// so no material crosses from one level to another and every level
+/// conserves on its own; then, finest first, each coarser level takes the
+/// remapped solution beneath it again (eq. 21) and the fine interface nodes
+/// its velocities. Relaxation only: an Eulerian return would move the
+/// interface nodes, whose fluxes would then need refluxing between levels.
+/// `r` is the refinement ratio. On failure (level, fault); the failed level
+/// is as before, the coarser ones are remapped already: the caller
+/// restores its copy.
+pub fn remap_hierarchy(
+    levels: &mut [Level],
+    r: i64,
+    materials: &[Material],
+    params: &AleParams,
+    rz: bool,
+    parity: bool,
+) -> Result<RemapOutcome, (usize, RemapFailure)> {
+    debug_assert!(params.mode == Mode::Relax);
+    let mut out = RemapOutcome {
+        reached: true,
+        ..Default::default()
+    };
+    for l in 0..levels.len() {
+        let (lower, upper) = levels.split_at_mut(l + 1);
+        let level = &mut lower[l];
+        let finer: Vec<IBox<2>> = upper
+            .first()
+            .map(|f| f.boxes().iter().map(|b| b.coarsen(r)).collect())
+            .unwrap_or_default();
+        let (domain, faces) = (level.domain, level.faces);
+        level
+            .patches
+            .par_iter()
+            .zip(&mut level.work)
+            .for_each(|(p, w)| {
+                if !w.ale.is_prepared(p.ext) {
+                    prepare_patch(p, &w.bc.constraints, &mut w.ale, &domain, &faces, false);
+                }
+                pin_nodes(p, &mut w.ale, &finer);
+            });
+        let o = remap_level(level, materials, params, rz, parity).map_err(|e| (l, e))?;
+        out.kinetic_dissipated += o.kinetic_dissipated;
+        out.cell_updates += o.cell_updates;
+        out.reached &= o.reached;
+    }
+    for l in (0..levels.len().saturating_sub(1)).rev() {
+        let (c, f) = levels.split_at_mut(l + 1);
+        super::interlevel::coarsen_level(&f[0], r, materials, rz, &mut c[l]);
+        c[l].fill_ghosts();
+        super::interlevel::interface_velocities(&c[l], &mut f[0]);
+    }
+    Ok(out)
+}
+
+fn first_failure(level: &Level) -> Result<(), RemapFailure> {
+    for (k, w) in level.work.iter().enumerate() {
+        if let Some(fault) = w.ale.fault {
+            return Err(RemapFailure { patch: k, fault });
+        }
+    }
+    Ok(())
+}
+
+/// Target positions into `x_1`, `y_1` on every node (ghosts by exchange).
+/// Returns whether every node reached its target within the limit.
+fn targets(level: &mut Level, params: &AleParams) -> bool {
+    let slots = [Slot::NodeX1, Slot::NodeY1];
+    if params.mode == Mode::Eulerian {
+        let reached = level
+            .patches
+            .par_iter_mut()
+            .zip(&level.work)
+            .map(|(p, w)| eulerian_targets(p, &w.ale, params.limit))
+            .reduce(|| true, |a, b| a && b);
+        level.exchange(&slots);
+        return reached;
+    }
+    level.patches.par_iter_mut().for_each(|p| {
+        p.node.x_1.clone_from(&p.node.x_0);
+        p.node.y_1.clone_from(&p.node.y_0);
+    });
+    level.exchange(&slots);
+    for _ in 0..params.iterations.max(1) {
+        level
+            .patches
+            .par_iter_mut()
+            .zip(&mut level.work)
+            .for_each(|(p, w)| winslow(p, &mut w.ale));
+        level.exchange(&slots);
+    }
+    let reached = level
+        .patches
+        .par_iter_mut()
+        .map(|p| limit_motion(p, params.limit))
+        .reduce(|| true, |a, b| a && b);
+    level.exchange(&slots);
+    reached
+}
+
+/// Transport volumes through the low i- and j-face of every cell (eq. 13),
+/// zero next to a cell that is not real.
+fn fluxes(level: &mut Level, rz: bool) {
+    level
+        .patches
+        .par_iter()
+        .zip(&mut level.work)
+        .for_each(|(p, w)| {
+            if rz {
+                patch_fluxes::<true>(p, &mut w.ale)
+            } else {
+                patch_fluxes::<false>(p, &mut w.ale)
+            }
+        });
+}
+
+/// What a run's ALE remaps have done: kept by the run, saved in checkpoints
+/// and reported in `summary.json` (`"ale"`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct AleTally {
+    /// Whether the advection runs (the workbench switches it).
+    pub advection: bool,
+    /// Remaps done (their parity sets the next remap's sweep order).
+    pub remaps: u64,
+    /// Remaps whose nodes could not all reach their targets within the
+    /// displacement limit (Eulerian mode: the mesh catches up later).
+    pub unreached: u64,
+    /// Kinetic energy the momentum remap dissipated, in total.
+    pub kinetic_dissipated: f64,
+    /// The part of it not returned to internal energy (the audit's sink).
+    pub kinetic_lost: f64,
+    /// Cell updates of the remaps.
+    pub cell_updates: u64,
+    /// Mass that came in through open faces (net).
+    pub inflow_mass: f64,
+    /// Energy that came in through open faces (net, internal and kinetic).
+    pub inflow_energy: f64,
+}
+
+impl AleTally {
+    /// Number of values in [`AleTally::to_values`].
+    pub const LEN: usize = 8;
+
+    /// The tally as numbers, in field order (counts are exact in f64 below
+    /// 2^53), for a checkpoint.
+    pub fn to_values(&self) -> [f64; Self::LEN] {
+        [
+            f64::from(u8::from(self.advection)),
+            self.remaps as f64,
+            self.unreached as f64,
+            self.kinetic_dissipated,
+            self.kinetic_lost,
+            self.cell_updates as f64,
+            self.inflow_mass,
+            self.inflow_energy,
+        ]
+    }
+
+    /// The tally back from [`AleTally::to_values`]; `None` for another length.
+    pub fn from_values(v: &[f64]) -> Option<Self> {
+        let v: &[f64; Self::LEN] = v.try_into().ok()?;
+        Some(Self {
+            advection: v[0] != 0.0,
+            remaps: v[1] as u64,
+            unreached: v[2] as u64,
+            kinetic_dissipated: v[3],
+            kinetic_lost: v[4],
+            cell_updates: v[5] as u64,
+            inflow_mass: v[6],
+            inflow_energy: v[7],
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernels::quad::remap::ale::ALE_GHOSTS;
+    use crate::{Simulation, SolverError};
+
+    /// An elastic-plastic block in uniform motion with a uniform deviator, on
+    /// 3 x 2 patches, free faces all round.
+    const BLOCK: &str = r#"
+[scene]
+title = "constant state"
+geometry = "planar"
+[time]
+t_end = 1.0
+[[material]]
+name = "metal"
+rho0 = 2.7
+eos = { kind = "linear", k = 0.76 }
+strength = { kind = "power_law", g = 0.25, a = 0.005, b = 0.01, c = 0.1 }
+[mesh]
+kind = "box"
+lo = [0.0, 0.0]
+hi = [1.2, 0.8]
+cells = [24, 16]
+max_patch = 8
+[[region]]
+material = "metal"
+velocity = [0.03, -0.02]
+energy = 0.001
+[ale]
+enabled = true
+mode = "relax"
+iterations = 3
+"#;
+
+    /// Displace the interior nodes by a smooth function of their global index
+    /// (the same on every patch that holds a node), then make the cells'
+    /// volumes, masses and the nodal masses consistent with the new mesh.
+    fn distort(sim: &mut Simulation, amp: f64) {
+        distort_level(sim, 0, amp);
+    }
+
+    /// [`distort`] on level `l` (h: its cell size); on a fine level the
+    /// coarse–fine interface nodes and the nodes coinciding with coarse
+    /// ones stay.
+    fn distort_level(sim: &mut Simulation, l: usize, amp: f64) {
+        let level = &mut sim.hierarchy.levels[l];
+        let (nx, ny) = (level.domain.cells.len(0), level.domain.cells.len(1));
+        let h = 0.05 / 3f64.powi(l as i32);
+        for p in &mut level.patches {
+            let ext = p.ext;
+            for j in 0..=ext.ny as isize {
+                for i in 0..=ext.nx as isize {
+                    let g = p.global(i, j);
+                    if g[0] <= 0 || g[1] <= 0 || g[0] >= nx || g[1] >= ny {
+                        continue;
+                    }
+                    if l > 0
+                        && (p.interface.contains(&ext.node(i, j))
+                            || (g[0] % 3 == 0 && g[1] % 3 == 0))
+                    {
+                        continue;
+                    }
+                    let (a, b) = (g[0] as f64, g[1] as f64);
+                    let n = ext.node(i, j);
+                    p.node.x_0[n] += amp * h * (1.7 * a + 2.3 * b).sin();
+                    p.node.y_0[n] += amp * h * (0.9 * a - 1.3 * b).cos();
+                }
+            }
+        }
+        level.fill_ghosts();
+        for p in &mut level.patches {
+            let ext = p.ext;
+            for j in 0..ext.ny as isize {
+                for i in 0..ext.nx as isize {
+                    let c = ext.cell(i, j);
+                    let q = ext.cell_nodes(i, j);
+                    let v = crate::kernels::quad::remap::swept::measure(
+                        &q.map(|n| [p.node.x_0[n], p.node.y_0[n]]),
+                        false,
+                    );
+                    assert!(v > 0.0);
+                    p.cell.volume_0[c] = v;
+                    p.cell.mass[c] = p.cell.density_0[c] * v;
+                    if let Some(s) = p.cell.strength.as_mut() {
+                        s.stress_xx_0[c] = 1.0e-3;
+                        s.stress_yy_0[c] = -4.0e-4;
+                        s.stress_xy_0[c] = 7.0e-4;
+                        s.eps_p_0[c] = 0.05;
+                    }
+                }
+            }
+        }
+        level.fill_ghosts();
+        level.patches.iter_mut().for_each(update_nodal_mass);
+        level.fill_ghosts();
+    }
+
+    /// Every leaf cell holds the block's density, energy and εp.
+    fn assert_leaf_cells_constant(sim: &Simulation) {
+        for c in sim.cell_records() {
+            let at = (c.level, c.i, c.j);
+            assert!((c.rho - 2.7).abs() < 1e-12, "rho {} at {at:?}", c.rho);
+            assert!((c.e - 0.001).abs() < 1e-15, "e {} at {at:?}", c.e);
+            assert!(
+                (c.eps_p - 0.05).abs() < 1e-14,
+                "eps_p {} at {at:?}",
+                c.eps_p
+            );
+        }
+    }
+
+    fn totals(sim: &Simulation) -> (f64, f64, [f64; 2]) {
+        let e = sim.energies().total();
+        let (_, m) = sim.masses();
+        let mut mom = [0.0; 2];
+        for p in &sim.hierarchy.levels[0].patches {
+            let ext = p.ext;
+            for j in 0..=ext.ny as isize {
+                for i in 0..=ext.nx as isize {
+                    let n = ext.node(i, j);
+                    if p.owned[n] {
+                        mom[0] += p.node.mass[n] * p.node.u_0[n];
+                        mom[1] += p.node.mass[n] * p.node.v_0[n];
+                    }
+                }
+            }
+        }
+        (m, e, mom)
+    }
+
+    #[test]
+    fn relaxation_on_a_hierarchy_keeps_a_constant_state_and_the_totals() {
+        let mut sim = Simulation::from_text(
+            BLOCK,
+            &[
+                "amr.max_levels=2".into(),
+                "amr.static=[{level=1, box={lo=[0.3, 0.2], hi=[0.9, 0.6]}}]".into(),
+            ],
+        )
+        .expect("scene");
+        assert_eq!(sim.hierarchy.levels.len(), 2);
+        assert_eq!(sim.hierarchy.levels[1].ng, ALE_GHOSTS);
+        // The same deviator and εp on both levels (the fine ghosts beyond
+        // the interface from the coarse level), then a distorted fine mesh.
+        distort_level(&mut sim, 0, 0.0);
+        let (c, f) = sim.hierarchy.levels.split_at_mut(1);
+        let fine = &mut f[0];
+        for (p, w) in fine.patches.iter_mut().zip(&fine.work) {
+            crate::amr::interlevel::fill_ghosts_from_coarse(&c[0], 1.0, &w.links, p);
+        }
+        distort_level(&mut sim, 1, 0.3);
+        let d0 = level_distortion(&sim.hierarchy.levels[1]);
+        let (m0, e0, _) = totals(&sim);
+        for _ in 0..6 {
+            sim.remap_now().expect("remap");
+        }
+        let d1 = level_distortion(&sim.hierarchy.levels[1]);
+        assert!(d1 < 0.5 * d0, "the fine mesh must straighten: {d0} -> {d1}");
+        let (m1, e1, _) = totals(&sim);
+        assert!(((m1 - m0) / m0).abs() < 1e-13, "mass {m0} -> {m1}");
+        assert!(((e1 - e0) / e0).abs() < 1e-13, "energy {e0} -> {e1}");
+        assert_leaf_cells_constant(&sim);
+        for level in &sim.hierarchy.levels {
+            for p in &level.patches {
+                for j in 0..=p.ext.ny as isize {
+                    for i in 0..=p.ext.nx as isize {
+                        let n = p.ext.node(i, j);
+                        assert!(
+                            (p.node.u_0[n] - 0.03).abs() < 1e-15
+                                && (p.node.v_0[n] + 0.02).abs() < 1e-15,
+                            "level {} node {:?}: {} {}",
+                            level.index,
+                            p.global(i, j),
+                            p.node.u_0[n],
+                            p.node.v_0[n]
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_constant_state_stays_constant_under_relaxation_and_totals_are_kept() {
+        let mut sim = Simulation::from_text(BLOCK, &[]).expect("scene");
+        assert_eq!(sim.hierarchy.levels[0].patches.len(), 6);
+        assert_eq!(sim.hierarchy.levels[0].ng, ALE_GHOSTS);
+        distort(&mut sim, 0.3);
+        let d0 = level_distortion(&sim.hierarchy.levels[0]);
+        let (m0, e0, p0) = totals(&sim);
+        for _ in 0..6 {
+            sim.remap_now().expect("remap");
+        }
+        let d1 = level_distortion(&sim.hierarchy.levels[0]);
+        assert!(
+            d1 < 0.5 * d0,
+            "relaxation must straighten the mesh: {d0} -> {d1}"
+        );
+        let (m1, e1, p1) = totals(&sim);
+        assert!(((m1 - m0) / m0).abs() < 1e-13, "mass {m0} -> {m1}");
+        assert!(((e1 - e0) / e0).abs() < 1e-13, "energy {e0} -> {e1}");
+        for k in 0..2 {
+            assert!(
+                (p1[k] - p0[k]).abs() < 1e-13 * m0,
+                "momentum {p0:?} -> {p1:?}"
+            );
+        }
+        assert_leaf_cells_constant(&sim);
+        for p in &sim.hierarchy.levels[0].patches {
+            let s = p.cell.strength.as_ref().expect("strength");
+            let ext = p.ext;
+            for j in 0..ext.ny as isize {
+                for i in 0..ext.nx as isize {
+                    let c = ext.cell(i, j);
+                    assert!((s.stress_xx_0[c] - 1.0e-3).abs() < 1e-16);
+                    assert!((s.stress_yy_0[c] + 4.0e-4).abs() < 1e-16);
+                    assert!((s.stress_xy_0[c] - 7.0e-4).abs() < 1e-16);
+                }
+            }
+        }
+        for n in sim.node_records() {
+            assert!(
+                (n.u - 0.03).abs() < 1e-15 && (n.v + 0.02).abs() < 1e-15,
+                "{n:?}"
+            );
+        }
+        let a = sim.ale().expect("ale");
+        assert_eq!(a.remaps, 6);
+        assert!(
+            a.kinetic_dissipated.abs() < 1e-18,
+            "{}",
+            a.kinetic_dissipated
+        );
+    }
+
+    #[test]
+    fn relaxation_recovers_the_uniform_mesh_across_patches() {
+        // 10 x 8 cells of 0.05 on 3 x 2 patches: interior nodes perturbed,
+        // then relaxed to convergence in one remap with no displacement
+        // limit: the Winslow solution with this boundary is the uniform mesh.
+        let set = ["mesh.cells=[10,8]", "mesh.hi=[0.5,0.4]", "mesh.max_patch=4"].map(String::from);
+        let mut sim = Simulation::from_text(BLOCK, &set).expect("scene");
+        assert_eq!(sim.hierarchy.levels[0].patches.len(), 6);
+        distort(&mut sim, 0.3);
+        let d0 = level_distortion(&sim.hierarchy.levels[0]);
+        if let Some(a) = sim.ale.as_mut() {
+            a.params.iterations = 400;
+            a.params.limit = f64::INFINITY;
+        }
+        sim.remap_now().expect("remap");
+        for n in sim.node_records() {
+            let (x, y) = (n.i as f64 * 0.05, n.j as f64 * 0.05);
+            assert!((n.x - x).abs() < 1e-6 && (n.y - y).abs() < 1e-6, "{n:?}");
+        }
+        let d1 = level_distortion(&sim.hierarchy.levels[0]);
+        assert!(d0 > 0.1 && d1 < 1e-6, "{d0} -> {d1}");
+    }
+
+    #[test]
+    fn no_node_moves_more_than_the_limit() {
+        let mut sim = Simulation::from_text(BLOCK, &[]).expect("scene");
+        distort(&mut sim, 0.45);
+        if let Some(a) = sim.ale.as_mut() {
+            a.params.iterations = 50;
+        }
+        let limit = sim.ale.as_ref().map_or(0.0, |a| a.params.limit);
+        let before: Vec<(Vec<f64>, Vec<f64>)> = sim.hierarchy.levels[0]
+            .patches
+            .iter()
+            .map(|p| (p.node.x_0.clone(), p.node.y_0.clone()))
+            .collect();
+        sim.remap_now().expect("remap");
+        let mut limited = 0;
+        for (p, (x0, y0)) in sim.hierarchy.levels[0].patches.iter().zip(&before) {
+            let ext = p.ext;
+            let s = ext.node_stride();
+            for j in 0..=ext.ny as isize {
+                for i in 0..=ext.nx as isize {
+                    let c = ext.node(i, j);
+                    let h = [c + 1, c - 1, c + s, c - s]
+                        .iter()
+                        .map(|&o| (x0[o] - x0[c]).hypot(y0[o] - y0[c]))
+                        .fold(f64::INFINITY, f64::min);
+                    let d = (p.node.x_0[c] - x0[c]).hypot(p.node.y_0[c] - y0[c]);
+                    assert!(d <= limit * h * (1.0 + 1e-12), "{d} > {limit} x {h}");
+                    limited += usize::from(d > 0.99 * limit * h);
+                }
+            }
+        }
+        assert!(limited > 0, "the limit must have bitten somewhere");
+    }
+
+    /// Set `field` of interior cell (i, j) of patch 0 to `x` and refresh the
+    /// ghosts, so that the state is one a remap can start from.
+    fn poison(sim: &mut Simulation, field: &str, i: isize, j: isize, x: f64) {
+        let level = &mut sim.hierarchy.levels[0];
+        let p = &mut level.patches[0];
+        let c = p.ext.cell(i, j);
+        match field {
+            "mass" => p.cell.mass[c] = x,
+            "energy" => p.cell.energy_0[c] = x,
+            _ => unreachable!("{field}"),
+        }
+        level.fill_ghosts();
+    }
+
+    #[test]
+    fn a_failed_remap_leaves_the_state_as_it_was() {
+        // A fault in the first sweep (a cell of infinite mass), in the
+        // finish after one pass (infinite energy: no pressure), and in the
+        // finish after several Eulerian passes of a limited displacement;
+        // on an elastic-plastic block (every strength field in play) and
+        // on the same block as a gas (an ideal gas's pressure depends on
+        // the energy).
+        let metal = BLOCK.replace(
+            "eos = { kind = \"linear\", k = 0.76 }",
+            "eos = { kind = \"ideal_gas\", gamma = 1.4 }",
+        );
+        let gas = metal.replace(
+            "strength = { kind = \"power_law\", g = 0.25, a = 0.005, b = 0.01, c = 0.1 }\n",
+            "",
+        );
+        assert!(gas.len() < metal.len() && metal != BLOCK);
+        for (mode, field, fluid) in [
+            ("relax", "mass", false),
+            ("relax", "energy", false),
+            ("eulerian", "energy", false),
+            ("eulerian", "energy", true),
+            ("eulerian", "mass", true),
+        ] {
+            let set = [format!("ale.mode='{mode}'")];
+            let text = if fluid { &gas } else { &metal };
+            let mut sim = Simulation::from_text(text, &set).expect("scene");
+            distort(&mut sim, 0.45);
+            if let Some(a) = sim.ale.as_mut() {
+                a.params.limit = 0.05;
+                a.params.max_passes = 3;
+            }
+            poison(&mut sim, field, 3, 2, f64::INFINITY);
+            let before = sim.run_state();
+            let Err(e) = sim.remap_now() else {
+                panic!("{mode} {field} (gas: {fluid}): the remap must fail");
+            };
+            // The error names the poisoned field and its patch, at or next to
+            // the poisoned cell (what it spilled into moves at most one cell
+            // per sweep and pass).
+            let SolverError::Remap(inner) = &e else {
+                panic!("{mode} {field}: not a remap error: {e}");
+            };
+            let SolverError::NonFinite {
+                loc, field: bad, ..
+            } = inner.as_ref()
+            else {
+                panic!("{mode} {field}: not a non-finite field: {e}");
+            };
+            let g = sim.hierarchy.levels[0].patches[0].global(3, 2);
+            let far = (0..2).map(|d| (loc.cell[d] - g[d]).abs()).max();
+            assert!(
+                *bad == field && loc.level == 0 && loc.patch == 0 && far <= Some(3),
+                "{mode} {field}: the error names the place: {e}"
+            );
+            assert!(
+                sim.run_state() == before,
+                "{mode} {field} (gas: {fluid}): the state after a failed remap is the one before"
+            );
+            assert_eq!(sim.ale().map(|a| a.remaps), Some(0));
+        }
+    }
+
+    #[test]
+    fn switched_off_the_mesh_stays_lagrangian_until_switched_on() {
+        let mut sim = Simulation::from_text(BLOCK, &["time.t_end=1e3".into()]).expect("scene");
+        for _ in 0..3 {
+            sim.step().expect("step");
+        }
+        assert_eq!(sim.ale().map(|a| a.remaps), Some(3));
+        sim.set_advection(false).expect("switch");
+        assert_eq!(sim.advection(), Some(false));
+        for _ in 0..4 {
+            sim.step().expect("step");
+        }
+        assert_eq!(sim.ale().map(|a| a.remaps), Some(3), "no remap while off");
+        sim.set_advection(true).expect("switch");
+        sim.step().expect("step");
+        assert_eq!(sim.ale().map(|a| a.remaps), Some(4));
+        let mut plain = Simulation::from_text(BLOCK, &["ale.enabled=false".into()]).expect("scene");
+        assert_eq!(plain.advection(), None);
+        let e = plain.set_advection(true).expect_err("no ALE");
+        assert!(e.to_string().contains("no ALE"), "{e}");
+    }
+
+    #[test]
+    fn a_stress_outside_the_yield_surface_after_a_remap_is_scaled_back() {
+        let mut sim = Simulation::from_text(BLOCK, &[]).expect("scene");
+        distort(&mut sim, 0.2);
+        for p in &mut sim.hierarchy.levels[0].patches {
+            let s = p.cell.strength.as_mut().expect("strength");
+            s.stress_xx_0.iter_mut().for_each(|v| *v = 0.05);
+            s.stress_yy_0.iter_mut().for_each(|v| *v = -0.05);
+        }
+        sim.hierarchy.levels[0].fill_ghosts();
+        sim.remap_now().expect("remap");
+        let m = &sim.materials[0];
+        for p in &sim.hierarchy.levels[0].patches {
+            let s = p.cell.strength.as_ref().expect("strength");
+            let ext = p.ext;
+            for j in 0..ext.ny as isize {
+                for i in 0..ext.nx as isize {
+                    let c = ext.cell(i, j);
+                    let (xx, yy, xy) = (s.stress_xx_0[c], s.stress_yy_0[c], s.stress_xy_0[c]);
+                    let zz = -(xx + yy);
+                    let j2x2 = xx * xx + yy * yy + zz * zz + 2.0 * xy * xy;
+                    let y = m.strength.hardening(s.eps_p_0[c]);
+                    assert!(
+                        (j2x2 - 2.0 / 3.0 * y * y).abs() < 1e-12 * y * y,
+                        "on the yield surface: {j2x2} vs {}",
+                        2.0 / 3.0 * y * y
+                    );
+                    assert_eq!(s.hardening_0[c], y);
+                }
+            }
+        }
+    }
+
+    /// One Eulerian remap of a smooth density on a row of cells whose nodes
+    /// the Lagrange step had moved by 0.3 h sin(πx): L1 error of the
+    /// remapped densities against the exact averages of f over the initial
+    /// cells.
+    fn row_error(n: usize) -> f64 {
+        // f(x) = 2 + sin(2πx) + x/2 and its antiderivative.
+        let tau = 2.0 * std::f64::consts::PI;
+        let big_f = |x: f64| 2.0 * x - (tau * x).cos() / tau + 0.25 * x * x;
+        let avg = |a: f64, c: f64| (big_f(c) - big_f(a)) / (c - a);
+        let text = include_str!("../../../inputs/verify/sod.toml");
+        let set = [
+            format!("mesh.cells=[{n},1]"),
+            "ale.enabled=true".into(),
+            "ale.mode='eulerian'".into(),
+        ];
+        let mut sim = Simulation::from_text(text, &set).expect("scene");
+        let h = 1.0 / n as f64;
+        let level = &mut sim.hierarchy.levels[0];
+        for p in &mut level.patches {
+            let ext = p.ext;
+            for j in 0..=ext.ny as isize {
+                for i in 0..=ext.nx as isize {
+                    let q = ext.node(i, j);
+                    let x = p.node.x_0[q];
+                    p.node.x_0[q] = x + 0.3 * h * (std::f64::consts::PI * x).sin();
+                }
+            }
+        }
+        level.fill_ghosts();
+        for p in &mut level.patches {
+            let ext = p.ext;
+            for i in 0..ext.nx as isize {
+                let c = ext.cell(i, 0);
+                let q = ext.cell_nodes(i, 0);
+                let pts = q.map(|k| [p.node.x_0[k], p.node.y_0[k]]);
+                let v = crate::kernels::quad::remap::swept::measure(&pts, false);
+                let rho = avg(pts[0][0], pts[1][0]);
+                p.cell.volume_0[c] = v;
+                p.cell.density_0[c] = rho;
+                p.cell.mass[c] = rho * v;
+                p.cell.energy_0[c] = 1.0;
+            }
+        }
+        level.fill_ghosts();
+        sim.remap_now().expect("remap");
+        sim.cell_records()
+            .iter()
+            .map(|c| {
+                let a = c.i as f64 * h;
+                (c.rho - avg(a, a + h)).abs() * h
+            })
+            .sum()
+    }
+
+    #[test]
+    fn one_remap_of_a_smooth_field_is_second_order() {
+        // With the displacement a fixed fraction of the cell, one remap's
+        // error is O(h δ) = O(h²) for a first-order scheme and O(h² δ) =
+        // O(h³) for a second-order one in smooth regions (the limiter clips
+        // at the two extrema of the sine).
+        let e: Vec<f64> = [50, 100, 200].iter().map(|&n| row_error(n)).collect();
+        let p1 = (e[0] / e[1]).log2();
+        let p2 = (e[1] / e[2]).log2();
+        eprintln!("one-remap L1 errors {e:?}: orders {p1:.2}, {p2:.2}");
+        assert!(
+            p1 > 2.5 && p2 > 2.5,
+            "second order: {e:?} orders {p1:.2} {p2:.2}"
+        );
+    }
+}

@@ -1,0 +1,176 @@
+//! What the remap keeps per patch between remaps: which cells are real and
+//! fluxed, how each node may move, the initial mesh, and the scratch of the
+//! sweeps ([`PatchAle`]).
+
+use crate::kernels::quad::lagrange::cells::Fault;
+use crate::mesh::patch::{Extent, Patch};
+
+/// How a node may move in a remap.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Mobility {
+    /// Stays where the Lagrange step put it (free and driven faces, corners,
+    /// material interfaces, ghosts).
+    #[default]
+    Lagrangian,
+    /// Moves freely (interior nodes and periodic faces).
+    Free,
+    /// Slides along a wall of constant x.
+    KeepX,
+    /// Slides along a wall of constant y.
+    KeepY,
+    /// On a free surface that runs along j (a face of constant i): slides
+    /// along the surface (relaxation mode only).
+    SurfaceJ,
+    /// On a free surface that runs along i (a face of constant j).
+    SurfaceI,
+}
+
+/// Per-patch ALE data: which cells are real, how each node may move, the
+/// initial mesh (Eulerian targets), and scratch reused from remap to remap.
+#[derive(Clone, Debug, Default)]
+pub struct PatchAle {
+    /// Whether each cell (ghosts included) is part of the domain.
+    pub real: Vec<bool>,
+    /// Whether material may cross the faces of each cell: real cells, and in
+    /// Eulerian mode the ghosts beyond open (free) faces, whose mirrored
+    /// states flow in or out.
+    pub fluxed: Vec<bool>,
+    /// Each cell's share in the nodal masses of its four corners at the
+    /// start of a sweep: a quarter where the cell is fluxed, zero elsewhere
+    /// (a weight, not a flag, so the nodal-mass rows are plain
+    /// multiply-adds).
+    pub(super) nodal_weight: Vec<f64>,
+    /// Nodes an Eulerian remap returns to the initial mesh (all but those
+    /// on driven or fixed faces and material interfaces).
+    pub euler: Vec<bool>,
+    /// How each node may move (ghost nodes: Lagrangian).
+    pub mobility: Vec<Mobility>,
+    /// Whether an Eulerian remap returns each node's x (`take[0]`) and y
+    /// (`take[1]`) to the initial mesh: the `euler` nodes, but a node on a
+    /// wall keeps its normal coordinate (ghost nodes: neither). 1 where it
+    /// does, 0 where not: as floats, so the selection compiles to vector code.
+    pub take: [Vec<f64>; 2],
+    /// Nodes a relaxation on a hierarchy keeps where they are whatever
+    /// their mobility: coarse–fine interface nodes and the nodes of the
+    /// region a finer level covers (empty on a single level).
+    pub pinned: Vec<bool>,
+    /// Initial node x.
+    pub x_ref: Vec<f64>,
+    /// Initial node y.
+    pub y_ref: Vec<f64>,
+    /// Transport volumes through the low i- and j-faces of each cell.
+    pub(super) vol: [Vec<f64>; 2],
+    /// Mass, energy, stress (xx, yy, xy), εp and damage fluxes of the
+    /// current sweep.
+    pub(super) mass: Vec<f64>,
+    pub(super) energy: Vec<f64>,
+    pub(super) hist: [Vec<f64>; 5],
+    /// Nodal masses (ghost nodes included) at the start of the sweep.
+    pub(super) nm: Vec<f64>,
+    /// Dual mass, momentum (u, v) and kinetic-energy fluxes of the current
+    /// sweep.
+    pub(super) dual: Vec<f64>,
+    pub(super) mom: [Vec<f64>; 3],
+    /// Kinetic energy dissipated at each node in this remap.
+    pub dissipated: Vec<f64>,
+    /// Its sum over the nodes the patch owns (set at the end of a remap).
+    pub(super) dissipated_owned: f64,
+    /// Each node's share of its dissipated kinetic energy per cell.
+    pub(super) share: Vec<f64>,
+    /// The cell masses of the other time level: scratch, and from the
+    /// remap's first sweep to its commit the masses before the remap (the
+    /// cell fields' `_1` arrays play this part for the other fields, see
+    /// `sweep::swap_levels`).
+    pub(super) spare_mass: Vec<f64>,
+    /// Limited slopes of the transported fields, row by row (density,
+    /// energy or u, v, then the five history fields).
+    pub(super) slopes: [SlopeRows; 7],
+    /// Node positions before a remap of several passes (from its second).
+    pub(super) x_start: Vec<f64>,
+    pub(super) y_start: Vec<f64>,
+    /// Relaxation scratch (targets of a coarsening remap).
+    pub(super) tx: Vec<f64>,
+    pub(super) ty: Vec<f64>,
+    /// First fault of the current remap stage on this patch.
+    pub fault: Option<Fault>,
+}
+
+impl PatchAle {
+    /// Whether [`prepare_patch`] has set this up for a patch of extent `ext`.
+    pub fn is_prepared(&self, ext: Extent) -> bool {
+        self.mobility.len() == ext.node_len()
+    }
+
+    /// Start a remap: nothing dissipated yet.
+    pub fn begin(&mut self) {
+        self.dissipated.iter_mut().for_each(|d| *d = 0.0);
+    }
+
+    /// Keep the node positions before a remap of several passes (from the
+    /// other time level, where the first pass left them).
+    pub fn save_start(&mut self, p: &Patch) {
+        self.x_start.clone_from(&p.node.x_1);
+        self.y_start.clone_from(&p.node.y_1);
+    }
+
+    /// Put back the node positions [`PatchAle::save_start`] kept.
+    pub fn restore_start(&self, p: &mut Patch) {
+        p.node.x_0.clone_from(&self.x_start);
+        p.node.y_0.clone_from(&self.y_start);
+    }
+
+    /// Sum the kinetic energy dissipated at the nodes the patch owns (at
+    /// the end of a remap); [`PatchAle::dissipated_owned`] has it.
+    pub fn sum_dissipated(&mut self, p: &Patch) {
+        let ext = p.ext;
+        let mut s = 0.0;
+        for j in 0..=ext.ny as isize {
+            for i in 0..=ext.nx as isize {
+                let n = ext.node(i, j);
+                if p.owned.get(n).copied().unwrap_or(true) {
+                    s += self.dissipated[n];
+                }
+            }
+        }
+        self.dissipated_owned = s;
+    }
+
+    /// The kinetic energy the last remap dissipated at the owned nodes.
+    pub fn dissipated_owned(&self) -> f64 {
+        self.dissipated_owned
+    }
+
+    /// The targets [`interpolated_targets`] found, into `x_1`, `y_1` (ghost
+    /// nodes stay where they are).
+    pub fn take_targets(&self, p: &mut Patch) {
+        p.node.x_1.clone_from(&p.node.x_0);
+        p.node.y_1.clone_from(&p.node.y_0);
+        let ext = p.ext;
+        for j in 0..=ext.ny as isize {
+            for i in 0..=ext.nx as isize {
+                let n = ext.node(i, j);
+                p.node.x_1[n] = self.tx[n];
+                p.node.y_1[n] = self.ty[n];
+            }
+        }
+    }
+}
+
+/// The limited slopes of a field on both sides of a row of faces, kept
+/// from row to row: each cell's (node's) slope is computed once, not once
+/// for each of its two faces (scratch of a patch, [`SlopeRows::new`] long).
+#[derive(Clone, Debug, Default)]
+pub struct SlopeRows {
+    pub(super) lo: Vec<f64>,
+    pub(super) hi: Vec<f64>,
+}
+
+impl SlopeRows {
+    /// Storage for rows of up to `n` faces.
+    pub fn new(n: usize) -> Self {
+        Self {
+            lo: vec![0.0; n + 1],
+            hi: vec![0.0; n + 1],
+        }
+    }
+}

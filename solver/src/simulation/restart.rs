@@ -1,0 +1,369 @@
+//! A run's state for a checkpoint and back: [`Simulation::run_state`]
+//! captures every persistent array and accumulator
+//! ([`crate::checkpoint::RunState`]); [`Simulation::restore_state`] puts one
+//! into a simulation freshly built from the scene, rebuilding the finer
+//! levels over the saved boxes exactly as a regrid builds them.
+
+use super::Simulation;
+use crate::SolverError;
+use crate::amr::regrid::{RegridContext, build_fine_level, mark_leaves};
+use crate::amr::tag::{Indicator, TagField};
+use crate::checkpoint::{IndicatorState, LevelState, RunState, capture, mismatch, restore_patch};
+
+impl Simulation {
+    /// The state that continues this run (taken between steps).
+    pub fn run_state(&self) -> RunState {
+        RunState {
+            t: self.t,
+            cycle: self.cycle,
+            dt_last: self.dt_last,
+            dt_next: self.dt_next,
+            dt_stable: self.dt_stable,
+            t_end: self.control.t_end,
+            initial_energy: self.initial_energy,
+            max_energy: self.max_energy,
+            initial_mass: self.initial_mass,
+            boundary_work: self.boundary_work,
+            interface_work: self.interface_work,
+            zone_cycles: self.zone_cycles,
+            retries: self.retries,
+            drive: self.drive.iter().map(|d| d.unwrap_or(f64::NAN)).collect(),
+            indicators: self
+                .amr
+                .indicators
+                .iter()
+                .map(|i| IndicatorState {
+                    field: i.field.name().to_string(),
+                    threshold: i.threshold,
+                    epsilon: i.epsilon,
+                })
+                .collect(),
+            regridding: self.amr.enabled,
+            ratio: self.hierarchy.ratio,
+            levels: self
+                .hierarchy
+                .levels
+                .iter()
+                .map(|l| LevelState {
+                    boxes: l.boxes(),
+                    patches: l.patches.iter().map(capture).collect(),
+                })
+                .collect(),
+            ale: self.ale.as_ref().map(|a| a.tally),
+            first_failure: self.first_failure,
+            coarsening: self.coarsening,
+        }
+    }
+
+    /// Continue a run: put `state` into `self`, freshly built (without the
+    /// look-ahead hierarchy) from the scene that wrote the state, up to its
+    /// end time and outputs.
+    pub fn restore_state(self, state: &RunState) -> Result<Simulation, SolverError> {
+        let mut sim = self;
+        if state.ratio != sim.hierarchy.ratio {
+            return Err(mismatch(format!(
+                "refinement ratio {} in the checkpoint, {} in the scene",
+                state.ratio, sim.hierarchy.ratio
+            )));
+        }
+        if state.levels.is_empty() || state.levels.len() > sim.amr.max_levels.max(1) {
+            return Err(mismatch(format!(
+                "{} levels in the checkpoint, the scene allows {}",
+                state.levels.len(),
+                sim.amr.max_levels
+            )));
+        }
+        match (sim.ale.is_some(), state.ale.is_some()) {
+            (false, true) => {
+                return Err(mismatch(
+                    "the checkpoint was written by an ALE run and the scene has ale.enabled = false"
+                        .into(),
+                ));
+            }
+            (true, false) => {
+                return Err(mismatch(
+                    "the checkpoint was written without ALE and the scene has ale.enabled = true (the patches' ghost layers differ)"
+                        .into(),
+                ));
+            }
+            _ => {}
+        }
+        if state.levels[0].boxes != sim.hierarchy.levels[0].boxes() {
+            return Err(mismatch(
+                "the base level's patches differ (mesh.cells or mesh.max_patch changed)".into(),
+            ));
+        }
+        if state.drive.len() != sim.drive.len() {
+            return Err(mismatch(format!(
+                "{} boundary drives in the checkpoint, {} in the scene",
+                state.drive.len(),
+                sim.drive.len()
+            )));
+        }
+        if state.indicators.len() != sim.amr.indicators.len() {
+            return Err(mismatch(format!(
+                "{} AMR indicators in the checkpoint, {} in the scene",
+                state.indicators.len(),
+                sim.amr.indicators.len()
+            )));
+        }
+        let mut indicators = Vec::with_capacity(state.indicators.len());
+        for (k, i) in state.indicators.iter().enumerate() {
+            let field = TagField::from_name(&i.field)
+                .ok_or_else(|| mismatch(format!("indicator {k}: unknown field {:?}", i.field)))?;
+            indicators.push(Indicator {
+                field,
+                threshold: i.threshold,
+                epsilon: i.epsilon,
+            });
+        }
+        // The structure: finer levels built over the saved boxes exactly as a
+        // regrid builds them (their data is overwritten below).
+        let r = sim.hierarchy.ratio;
+        {
+            let ctx = RegridContext {
+                materials: &sim.materials,
+                rz: sim.geometry == crate::kernels::Geometry::Axisymmetric,
+                strength: sim.strength,
+                boundaries: &sim.boundaries,
+            };
+            let levels = &mut sim.hierarchy.levels;
+            levels.truncate(1);
+            for (l, ls) in state.levels.iter().enumerate().skip(1) {
+                if ls.boxes.iter().any(|b| !b.is_coarsenable(r)) {
+                    return Err(mismatch(format!(
+                        "level {l}: a patch is not a union of whole coarse cells"
+                    )));
+                }
+                levels[l - 1].fill_ghosts();
+                let fine =
+                    build_fine_level(&levels[l - 1], None, &ls.boxes, r, r.pow(l as u32), &ctx);
+                levels.push(fine);
+            }
+            mark_leaves(levels, r, sim.amr.skip_covered);
+        }
+        for (l, (lv, ls)) in sim
+            .hierarchy
+            .levels
+            .iter_mut()
+            .zip(&state.levels)
+            .enumerate()
+        {
+            if lv.patches.len() != ls.patches.len() {
+                return Err(mismatch(format!(
+                    "level {l}: {} patch boxes but {} patch data",
+                    ls.boxes.len(),
+                    ls.patches.len()
+                )));
+            }
+            for (k, ((p, w), d)) in lv
+                .patches
+                .iter_mut()
+                .zip(&mut lv.work)
+                .zip(&ls.patches)
+                .enumerate()
+            {
+                restore_patch(p, d, &format!("level {l}, patch {k}"))?;
+                w.bc.interface
+                    .impulse
+                    .iter_mut()
+                    .for_each(|q| *q = [0.0; 2]);
+            }
+        }
+        sim.t = state.t;
+        sim.cycle = state.cycle;
+        sim.dt_last = state.dt_last;
+        sim.dt_stable = state.dt_stable;
+        sim.dt_next = if state.t_end == sim.control.t_end {
+            state.dt_next
+        } else {
+            // A continuation to another end time: the next step is fitted to it.
+            sim.next_step(state.dt_stable, state.dt_last)
+        };
+        sim.initial_energy = state.initial_energy;
+        sim.max_energy = state.max_energy;
+        sim.initial_mass = state.initial_mass;
+        sim.boundary_work = state.boundary_work;
+        sim.interface_work = state.interface_work;
+        sim.zone_cycles = state.zone_cycles;
+        sim.retries = state.retries;
+        sim.drive = state
+            .drive
+            .iter()
+            .map(|&d| if d.is_nan() { None } else { Some(d) })
+            .collect();
+        sim.amr.indicators = indicators;
+        sim.amr.enabled = state.regridding;
+        sim.first_failure = state.first_failure;
+        sim.coarsening = state.coarsening;
+        if let (Some(a), Some(t)) = (sim.ale.as_mut(), state.ale) {
+            a.tally = t;
+        }
+        Ok(sim)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const IMPACT: &str = include_str!("../../../inputs/paper/impact_2d.toml");
+
+    fn run_to(sim: &mut Simulation, cycle: u64) {
+        while sim.cycle() < cycle && !sim.finished() {
+            sim.step().expect("step");
+        }
+    }
+
+    fn leaves(sim: &Simulation) -> Vec<[u64; 4]> {
+        sim.cell_records()
+            .iter()
+            .map(|c| {
+                [
+                    c.x.to_bits(),
+                    c.y.to_bits(),
+                    c.rho.to_bits(),
+                    c.eps_p.to_bits(),
+                ]
+            })
+            .collect()
+    }
+
+    fn check_restart(set: &[&str], at: u64, end: u64) {
+        let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+        let scene = crate::scene::load(IMPACT, &set).expect("scene");
+        let mut whole = Simulation::from_scene(&scene).expect("build");
+        run_to(&mut whole, at);
+        let state = whole.run_state();
+        let mut resumed = Simulation::restore(&scene, &state).expect("restore");
+        assert_eq!(resumed.run_state(), state, "restore reproduces the state");
+        run_to(&mut whole, end);
+        run_to(&mut resumed, end);
+        assert_eq!(whole.cycle(), resumed.cycle());
+        assert_eq!(whole.time().to_bits(), resumed.time().to_bits());
+        assert_eq!(
+            whole.hierarchy().cells_per_level(),
+            resumed.hierarchy().cells_per_level()
+        );
+        assert!(leaves(&whole) == leaves(&resumed), "bit-identical leaves");
+        assert_eq!(whole.run_state(), resumed.run_state());
+    }
+
+    #[test]
+    fn an_amr_run_restored_mid_way_ends_bit_identical() {
+        // Restored between regrids (cycle 6) and right after one (cycle 8).
+        check_restart(&["time.t_end=8.0"], 6, 200);
+        check_restart(&["time.t_end=8.0"], 8, 200);
+    }
+
+    #[test]
+    fn a_single_level_run_restored_mid_way_ends_bit_identical() {
+        check_restart(
+            &["amr.max_levels=1", "mesh.cells=[8,24]", "time.t_end=8.0"],
+            17,
+            400,
+        );
+    }
+
+    #[test]
+    fn an_ale_run_restored_mid_way_ends_bit_identical() {
+        // Restored after an odd number of remaps: the sweep order must follow.
+        check_restart(
+            &[
+                "amr.max_levels=1",
+                "mesh.cells=[8,24]",
+                "time.t_end=8.0",
+                "mesh.max_patch=6",
+                "region[0].velocity=['0 m/s', '-1300 m/s']",
+                "ale.enabled=true",
+                "ale.every=1",
+            ],
+            17,
+            400,
+        );
+    }
+
+    #[test]
+    fn a_run_restored_before_its_first_failure_fails_the_same_cells() {
+        let text = include_str!("../../../inputs/verify/tension_strip.toml");
+        let scene = crate::scene::load(text, &[]).expect("scene");
+        let mut whole = Simulation::from_scene(&scene).expect("build");
+        run_to(&mut whole, 600);
+        assert_eq!(whole.failed_cells(), 0);
+        let state = whole.run_state();
+        let mut resumed = Simulation::restore(&scene, &state).expect("restore");
+        run_to(&mut whole, u64::MAX);
+        run_to(&mut resumed, u64::MAX);
+        assert_eq!(whole.failed_cells(), 8);
+        assert_eq!(
+            whole.first_failure_time().map(f64::to_bits),
+            resumed.first_failure_time().map(f64::to_bits)
+        );
+        let damage = |s: &Simulation| {
+            s.cell_records()
+                .iter()
+                .map(|c| c.damage.to_bits())
+                .collect::<Vec<_>>()
+        };
+        assert!(damage(&whole) == damage(&resumed), "bit-identical damage");
+        assert!(leaves(&whole) == leaves(&resumed), "bit-identical leaves");
+    }
+
+    #[test]
+    fn an_ale_checkpoint_needs_an_ale_scene() {
+        let set = |ale: bool| {
+            vec![
+                "amr.max_levels=1".to_string(),
+                "mesh.cells=[8,24]".to_string(),
+                format!("ale.enabled={ale}"),
+            ]
+        };
+        let with = crate::scene::load(IMPACT, &set(true)).expect("scene");
+        let without = crate::scene::load(IMPACT, &set(false)).expect("scene");
+        let mut sim = Simulation::from_scene(&with).expect("build");
+        run_to(&mut sim, 3);
+        let e = Simulation::restore(&without, &sim.run_state()).expect_err("mismatch");
+        assert!(e.to_string().contains("ALE"), "{e}");
+        let mut sim = Simulation::from_scene(&without).expect("build");
+        run_to(&mut sim, 3);
+        let e = Simulation::restore(&with, &sim.run_state()).expect_err("mismatch");
+        assert!(e.to_string().contains("ALE"), "{e}");
+    }
+
+    #[test]
+    fn a_restart_with_a_later_end_time_continues() {
+        let short = crate::scene::load(IMPACT, &["time.t_end=3.0".to_string()]).expect("scene");
+        let mut sim = Simulation::from_scene(&short).expect("build");
+        run_to(&mut sim, u64::MAX);
+        assert!(sim.reached_end());
+        let state = sim.run_state();
+        let long = crate::scene::load(IMPACT, &["time.t_end=6.0".to_string()]).expect("scene");
+        let mut more = Simulation::restore(&long, &state).expect("restore");
+        assert!(
+            more.dt_next() > 0.1 * state.dt_last,
+            "{} vs {}",
+            more.dt_next(),
+            state.dt_last
+        );
+        run_to(&mut more, u64::MAX);
+        assert!(more.reached_end() && (more.time() - 6.0).abs() < 1e-12);
+        // Close to a run straight to 6 us: the step sequence near 3 us, and so
+        // the regrid times, differ; measured 0.145% in max eps_p, bound 2x that.
+        let mut whole = Simulation::from_scene(&long).expect("build");
+        run_to(&mut whole, u64::MAX);
+        let (a, b) = (more.maxima().eps_p, whole.maxima().eps_p);
+        assert!((a - b).abs() < 3e-3 * b, "{a} vs {b}");
+    }
+
+    #[test]
+    fn a_state_from_another_scene_is_refused() {
+        let scene = crate::scene::load(IMPACT, &[]).expect("scene");
+        let state = Simulation::from_scene(&scene).expect("build").run_state();
+        let other = crate::scene::load(IMPACT, &["mesh.cells=[6,18]".to_string()]).expect("scene");
+        let e = Simulation::restore(&other, &state).expect_err("refused");
+        assert!(e.to_string().contains("base level"), "{e}");
+        let elastic = crate::scene::load(IMPACT, &["amr.max_levels=1".to_string()]).expect("scene");
+        let e = Simulation::restore(&elastic, &state).expect_err("refused");
+        assert!(e.to_string().contains("levels"), "{e}");
+    }
+}
