@@ -121,11 +121,11 @@ fn assert_properly_nested(h: &Hierarchy) {
         }
         let coarse = &h.levels[l - 1];
         let parents = coarse.boxes();
-        for x in &boxes {
+        for x in boxes {
             let grown = x.coarsen(r).grow(1);
             let need = grown.intersect(&coarse.domain.cells).unwrap_or(grown);
             assert!(
-                box_union_contains(&parents, &need),
+                box_union_contains(parents, &need),
                 "level {l}: {x:?} not nested in {parents:?}"
             );
         }

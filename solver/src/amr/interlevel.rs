@@ -35,7 +35,7 @@
 use super::level::Level;
 pub use super::links::{CoarseLinks, CoarseSource};
 use crate::bc::{Interface, constraint_value, direction};
-use crate::boxes::IBox;
+use crate::boxes::BoxArray;
 use crate::kernels::quad::interlevel::{bilinear_weights, coarsen_cell, refine_cell, van_leer};
 use crate::material::Material;
 use crate::mesh::patch::Patch;
@@ -262,10 +262,8 @@ pub fn refine_kinetic_energy(
 /// number of cells copied.
 pub fn copy_overlap(old: &Level, fine: &mut Patch) -> usize {
     let mut copied = 0;
-    for op in &old.patches {
-        let Some(common) = op.cells.intersect(&fine.cells) else {
-            continue;
-        };
+    for (k, common) in old.box_array().intersecting(&fine.cells) {
+        let op = &old.patches[k];
         for g in common.iter() {
             let (si, sj) = op.local(g);
             let (di, dj) = fine.local(g);
@@ -358,18 +356,14 @@ pub fn coarsen_level_in(
     let coarse_domain = coarse.domain;
     // Only coarse cells under a fine patch change: visit, per coarse patch,
     // the coarsened boxes of the fine patches it meets.
-    let under: Vec<IBox<2>> = fine.patches.iter().map(|f| f.cells.coarsen(r)).collect();
+    let under = BoxArray::new(fine.boxes().iter().map(|b| b.coarsen(r)).collect());
     // Mass per material of one block, reused from cell to cell.
     let mut mat_mass: Vec<(u16, f64)> = Vec::new();
     for (cp, cw) in coarse.patches.iter_mut().zip(&coarse.work) {
         let constraints = &cw.bc.constraints;
         let ext = cp.ext;
         // (fine patch, the coarse cells of this patch it covers).
-        let parts: Vec<(usize, IBox<2>)> = under
-            .iter()
-            .enumerate()
-            .filter_map(|(f, b)| Some((f, b.intersect(&cp.cells)?)))
-            .collect();
+        let parts = under.intersecting(&cp.cells);
         // Nodes first: cells need the new corner positions and velocities.
         for &(f, part) in &parts {
             let fpat = &fine.patches[f];
@@ -565,12 +559,6 @@ pub fn fill_ghosts_from_coarse(coarse: &Level, theta: f64, links: &CoarseLinks, 
     }
 }
 
-/// The coarse boxes of a fine level's patches (each fine box is a union of
-/// whole coarse cells).
-pub fn coarse_boxes(fine: &Level, r: i64) -> Vec<IBox<2>> {
-    fine.patches.iter().map(|p| p.cells.coarsen(r)).collect()
-}
-
 /// Momentum reflux at synchronisation (the staggered-mesh analogue of
 /// Berger–Colella refluxing). Over a coarse step, the coarse level moved each
 /// coarse–fine interface node with the forces and the nodal mass of the coarse
@@ -705,7 +693,7 @@ mod tests {
     use super::*;
     use crate::amr::regrid::{RegridContext, build_fine_level};
     use crate::bc::{Boundaries, FaceFill};
-    use crate::boxes::Domain;
+    use crate::boxes::{Domain, IBox};
     use crate::kernels::quad::lagrange::accelerate::update_nodal_mass;
     use crate::material::{EosModel, IdealGas, Material, PowerLaw, StrengthModel};
 

@@ -5,13 +5,16 @@
 use super::links::CoarseLinks;
 use crate::bc::mirror::fill_physical;
 use crate::bc::{FaceFill, PatchBc};
-use crate::boxes::{Domain, IBox};
+use crate::boxes::{BoxArray, Domain, IBox};
+use crate::comm::{Comm, Serial};
+use crate::distribution::DistributionMap;
 use crate::distribution::ghost::{ExchangeBuffers, GhostPlan, Slot, exchange};
 use crate::kernels::quad::lagrange;
 use crate::kernels::quad::remap::state::PatchAle;
 use crate::mesh::fields::{CELL_FIELDS, CellField, NODE_FIELDS, NodeField};
 use crate::mesh::patch::{LocalBox, Patch, PatchState};
 use rayon::prelude::*;
+use std::sync::Arc;
 
 /// What a level keeps beside the fields of each patch, each part owned by
 /// the layer that uses it: the patch's boundary conditions, where it takes
@@ -46,7 +49,7 @@ pub struct Level {
     /// What the level keeps beside each patch's fields, in patch order.
     pub work: Vec<PatchWork>,
     /// Same-level ghost copies.
-    pub plan: GhostPlan,
+    pub plan: GhostPlan<2>,
     /// Message buffers of the same-level copies.
     buffers: ExchangeBuffers,
     /// Cell slots of the full ghost fill (the fields the patches carry).
@@ -63,58 +66,40 @@ pub struct Level {
     remap_cells: Vec<CellField>,
     /// Slots a remap sweep changes.
     remap_slots: Vec<Slot>,
-    /// Which patch holds each cell.
-    lookup: Lookup,
+    /// The patch boxes, indexed for intersection queries.
+    boxes: BoxArray<2>,
+    /// Who owns which patch.
+    dist: DistributionMap,
+    /// The ranks the level is spread over.
+    comm: Arc<dyn Comm>,
 }
 
-/// A dense map from cell index to patch over the bounding box of a level's
-/// patches.
-#[derive(Clone, Debug, Default)]
-struct Lookup {
-    bbox: IBox<2>,
-    owner: Vec<u32>,
+/// Which of a level's ghost fills.
+#[derive(Clone, Copy)]
+enum Fill {
+    Full,
+    Step,
+    Remap,
+    Predicted,
 }
 
-impl Lookup {
-    fn new(boxes: &[IBox<2>]) -> Self {
-        let bbox = boxes.iter().fold(IBox::empty(), |a, b| a.bounding(b));
-        let mut owner = vec![u32::MAX; bbox.num_cells().max(0) as usize];
-        let w = bbox.len(0);
-        for (k, b) in boxes.iter().enumerate() {
-            for g in b.iter() {
-                owner[((g[0] - bbox.lo[0]) + (g[1] - bbox.lo[1]) * w) as usize] = k as u32;
-            }
-        }
-        Self { bbox, owner }
-    }
-
-    /// The patch that owns node `g`, the first in order that holds one of
-    /// its four cells, and that cell (unwrapped; `wrap` maps an index into
-    /// the periodic domain).
-    fn node_owner(
-        &self,
-        g: [i64; 2],
-        wrap: impl Fn([i64; 2]) -> [i64; 2],
-    ) -> Option<(usize, [i64; 2])> {
-        [
-            [g[0], g[1]],
-            [g[0] - 1, g[1]],
-            [g[0], g[1] - 1],
-            [g[0] - 1, g[1] - 1],
-        ]
-        .into_iter()
-        .filter_map(|c| Some((self.get(wrap(c))?, c)))
-        .min_by_key(|&(k, _)| k)
-    }
-
-    fn get(&self, g: [i64; 2]) -> Option<usize> {
-        if !self.bbox.contains(g) {
-            return None;
-        }
-        let w = self.bbox.len(0);
-        let k = self.owner[((g[0] - self.bbox.lo[0]) + (g[1] - self.bbox.lo[1]) * w) as usize];
-        (k != u32::MAX).then_some(k as usize)
-    }
+/// The patch that owns node `g`, the first in order that holds one of its
+/// four cells, and that cell (unwrapped; `wrap` maps an index into the
+/// periodic domain).
+fn node_owner(
+    boxes: &BoxArray<2>,
+    g: [i64; 2],
+    wrap: impl Fn([i64; 2]) -> [i64; 2],
+) -> Option<(usize, [i64; 2])> {
+    [
+        [g[0], g[1]],
+        [g[0] - 1, g[1]],
+        [g[0], g[1] - 1],
+        [g[0] - 1, g[1] - 1],
+    ]
+    .into_iter()
+    .filter_map(|c| Some((boxes.find(wrap(c))?, c)))
+    .min_by_key(|&(k, _)| k)
 }
 
 impl Level {
@@ -142,10 +127,11 @@ impl Level {
                 domain.periodic[d] || (g[d] >= domain.cells.lo[d] && g[d] <= domain.cells.hi[d])
             })
         };
+        let array = BoxArray::new(boxes.to_vec());
         let covered = |g: [i64; 2]| {
             shifts
                 .iter()
-                .any(|s| boxes.iter().any(|b| b.shift(*s).contains(g)))
+                .any(|s| array.find([g[0] - s[0], g[1] - s[1]]).is_some())
         };
         for p in &mut patches {
             let (nx, ny) = (p.ext.nx as isize, p.ext.ny as isize);
@@ -202,7 +188,6 @@ impl Level {
         }
         // Node ownership: each node of the level belongs to the first patch (in
         // order) that holds it; a periodic image is a copy, not the node.
-        let lookup = Lookup::new(boxes);
         let wrap = |mut g: [i64; 2]| {
             for d in 0..2 {
                 if domain.periodic[d] {
@@ -222,12 +207,13 @@ impl Level {
                     if gc != g {
                         continue;
                     }
-                    owned[p.ext.node(i, j)] = lookup.node_owner(g, wrap).map(|(o, _)| o) == Some(k);
+                    owned[p.ext.node(i, j)] =
+                        node_owner(&array, g, wrap).map(|(o, _)| o) == Some(k);
                 }
             }
             p.owned = owned;
         }
-        let plan = GhostPlan::build(boxes, &domain, ng as i64);
+        let plan = GhostPlan::build(&array, &domain, ng as i64);
         let cell_slots: Vec<CellField> = CELL_FIELDS
             .iter()
             .filter(|f| strength || !f.strength_only)
@@ -280,7 +266,9 @@ impl Level {
             step_slots,
             remap_cells,
             remap_slots,
-            lookup,
+            dist: DistributionMap::single(boxes.len()),
+            comm: Arc::new(Serial),
+            boxes: array,
         }
     }
 
@@ -288,16 +276,7 @@ impl Level {
     /// mirrors at the physical faces. Used when a level is built and before
     /// anything reads ghost values the step does not keep fresh.
     pub fn fill_ghosts(&mut self) {
-        exchange(
-            &mut self.patches,
-            &self.plan,
-            &mut self.buffers,
-            &self.full_slots,
-        );
-        let (domain, faces, slots) = (&self.domain, &self.faces, &self.cell_slots);
-        self.patches
-            .par_iter_mut()
-            .for_each(|p| fill_physical(p, domain, faces, slots));
+        self.fill(Fill::Full);
     }
 
     /// Fill the ghosts the next Lagrange step reads (node positions and
@@ -305,48 +284,95 @@ impl Level {
     /// energy, volume and εp are left as they were: [`Level::fill_ghosts`]
     /// refreshes them for whoever needs them.
     pub fn fill_step_ghosts(&mut self) {
-        exchange(
-            &mut self.patches,
-            &self.plan,
-            &mut self.buffers,
-            &self.step_slots,
-        );
-        let (domain, faces, slots) = (&self.domain, &self.faces, &self.step_cells);
-        self.patches
-            .par_iter_mut()
-            .for_each(|p| fill_physical(p, domain, faces, slots));
+        self.fill(Fill::Step);
     }
 
     /// Fill the ghosts of what a remap sweep changed (conserved cell fields
     /// and velocities), same-level copies and physical mirrors.
     pub fn fill_remap_ghosts(&mut self) {
-        exchange(
-            &mut self.patches,
-            &self.plan,
-            &mut self.buffers,
-            &self.remap_slots,
-        );
-        let (domain, faces, slots) = (&self.domain, &self.faces, &self.remap_cells);
-        self.patches
-            .par_iter_mut()
-            .for_each(|p| fill_physical(p, domain, faces, slots));
+        self.fill(Fill::Remap);
     }
 
     /// Exchange the predicted positions and stresses the corrector's forces need
     /// on the first ghost layer (same-level copies only: ghosts beyond physical
     /// faces exert no force).
     pub fn exchange_predicted(&mut self) {
-        exchange(
-            &mut self.patches,
-            &self.plan,
-            &mut self.buffers,
-            &self.mid_slots,
-        );
+        self.fill(Fill::Predicted);
     }
 
     /// Same-level copies of `slots` only (no mirrors at the physical faces).
     pub fn exchange(&mut self, slots: &[Slot]) {
-        exchange(&mut self.patches, &self.plan, &mut self.buffers, slots);
+        exchange(
+            &mut self.patches,
+            &self.plan,
+            &self.dist,
+            &*self.comm,
+            &mut self.buffers,
+            slots,
+        );
+    }
+
+    /// One of the level's ghost fills: the same-level copies of its slots,
+    /// then (but for the predicted state) the mirrors beyond the physical
+    /// faces on the patches this rank owns.
+    fn fill(&mut self, which: Fill) {
+        let (slots, cells): (&[Slot], Option<&[CellField]>) = match which {
+            Fill::Full => (&self.full_slots, Some(&self.cell_slots)),
+            Fill::Step => (&self.step_slots, Some(&self.step_cells)),
+            Fill::Remap => (&self.remap_slots, Some(&self.remap_cells)),
+            Fill::Predicted => (&self.mid_slots, None),
+        };
+        exchange(
+            &mut self.patches,
+            &self.plan,
+            &self.dist,
+            &*self.comm,
+            &mut self.buffers,
+            slots,
+        );
+        let Some(cells) = cells else {
+            return;
+        };
+        let (domain, faces, dist, me) = (&self.domain, &self.faces, &self.dist, self.comm.rank());
+        self.patches
+            .par_iter_mut()
+            .enumerate()
+            .filter(|(k, _)| dist.owns(me, *k))
+            .for_each(|(_, p)| fill_physical(p, domain, faces, cells));
+    }
+
+    /// Spread the patches over the ranks of `comm` (balanced by cell count);
+    /// one rank owns them all.
+    pub fn distribute(&mut self, comm: Arc<dyn Comm>) {
+        self.dist = if comm.size() == 1 {
+            DistributionMap::single(self.patches.len())
+        } else {
+            let cells: Vec<u64> = self.patches.iter().map(|p| p.num_cells() as u64).collect();
+            DistributionMap::by_cells(&cells, comm.size())
+        };
+        self.comm = comm;
+    }
+
+    /// Who owns which patch.
+    pub fn distribution(&self) -> &DistributionMap {
+        &self.dist
+    }
+
+    /// The communicator of the ranks the level is spread over.
+    pub fn comm(&self) -> &dyn Comm {
+        &*self.comm
+    }
+
+    /// The patches' fields, what the level keeps beside them, who owns them
+    /// and the ranks: the parts of the level a driver borrows at once.
+    pub fn parts_mut(&mut self) -> (&mut [Patch], &mut [PatchWork], &DistributionMap, &dyn Comm) {
+        (&mut self.patches, &mut self.work, &self.dist, &*self.comm)
+    }
+
+    /// Whether this rank owns patch `k`.
+    #[inline]
+    pub fn owns(&self, k: usize) -> bool {
+        self.dist.owns(self.comm.rank(), k)
     }
 
     /// Wrap an index into the domain along periodic directions (`node`: the
@@ -364,7 +390,7 @@ impl Level {
     /// The patch holding interior cell `g` and its local index.
     pub fn locate_cell(&self, g: [i64; 2]) -> Option<(usize, isize, isize)> {
         let g = self.wrap(g);
-        let k = self.lookup.get(g)?;
+        let k = self.boxes.find(g)?;
         let p = &self.patches[k];
         let (i, j) = p.local(g);
         Some((k, i, j))
@@ -376,7 +402,7 @@ impl Level {
     pub fn locate_node(&self, g: [i64; 2]) -> Option<(usize, isize, isize)> {
         let g = self.wrap(g);
         // The node is corner (g − c) of the owner's cell c.
-        let (k, c) = self.lookup.node_owner(g, |c| self.wrap(c))?;
+        let (k, c) = node_owner(&self.boxes, g, |c| self.wrap(c))?;
         let (ci, cj) = self.patches[k].local(self.wrap(c));
         Some((k, ci + (g[0] - c[0]) as isize, cj + (g[1] - c[1]) as isize))
     }
@@ -406,8 +432,14 @@ impl Level {
     }
 
     /// The patch boxes.
-    pub fn boxes(&self) -> Vec<IBox<2>> {
-        self.patches.iter().map(|p| p.cells).collect()
+    pub fn boxes(&self) -> &[IBox<2>] {
+        self.boxes.boxes()
+    }
+
+    /// The patch boxes with their intersection index (every process holds
+    /// them).
+    pub fn box_array(&self) -> &BoxArray<2> {
+        &self.boxes
     }
 
     /// Whether local cell `(i, j)` of patch `p` acts on that patch's nodes.

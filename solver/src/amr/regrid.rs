@@ -4,7 +4,7 @@
 //! copying the old fine data where the new patches overlap it and refining
 //! the coarse data (eq. 16–20) elsewhere.
 
-use super::cluster::{ClusterParams, TagMap, box_union_contains, clip_to, cluster};
+use super::cluster::{ClusterParams, TagMap, clip_to, cluster};
 use super::interlevel::{
     coarse_links, copy_overlap, fill_ghosts_from_coarse, interface_targets, refine_cells,
     refine_kinetic_energy, refine_velocities,
@@ -77,13 +77,12 @@ pub struct RegridContext<'a> {
 
 /// Cells of `level` at least `nest` cells inside the union of its patches.
 fn nested_region(level: &Level, nest: i64) -> Vec<IBox<2>> {
-    let boxes = level.boxes();
     let mut allowed = TagMap::new(level.domain.cells);
-    for b in &boxes {
+    for b in level.boxes() {
         for g in b.iter() {
             let near = IBox::new(g, g).grow(nest);
             let near = near.intersect(&level.domain.cells).unwrap_or(near);
-            if box_union_contains(&boxes, &near) {
+            if level.box_array().covers(&near) {
                 allowed.set(g);
             }
         }

@@ -4,7 +4,8 @@
 //! patch order. The per-patch arithmetic is `kernels::quad::lagrange`.
 
 use super::level::Level;
-use crate::kernels::quad::lagrange::cells::Fault;
+use crate::comm::{Wire, all_gather, ordered_sum};
+use crate::kernels::quad::lagrange::cells::{CellFault, Fault};
 use crate::kernels::quad::lagrange::timestep::DtLimit;
 use crate::kernels::quad::lagrange::{StepParams, StepScratch, correct, predict};
 use crate::material::Material;
@@ -33,8 +34,10 @@ pub struct LevelOutcome {
 }
 
 /// Advance one level by `p.dt` into its `_1` arrays (no commit): predict,
-/// exchange the predicted state, correct. `drive` holds the velocity-table
-/// values at the end of the step.
+/// exchange the predicted state, correct, on the patches this rank owns;
+/// then the results reduced over the ranks in patch order (the same bits on
+/// any number of ranks). `drive` holds the velocity-table values at the end
+/// of the step.
 pub fn advance_level(
     level: &mut Level,
     materials: &[Material],
@@ -42,11 +45,14 @@ pub fn advance_level(
     drive: &[Option<f64>],
 ) -> Result<LevelOutcome, StepFailure> {
     let rz = p.axisymmetric;
-    level
-        .patches
+    let (patches, work, dist, comm) = level.parts_mut();
+    let me = comm.rank();
+    patches
         .par_iter_mut()
-        .zip(&mut level.work)
-        .for_each(|(patch, w)| {
+        .zip(&mut *work)
+        .enumerate()
+        .filter(|(k, _)| dist.owns(me, *k))
+        .for_each(|(_, (patch, w))| {
             let s = &mut w.lagrange;
             s.step = StepScratch::default();
             s.step.fault = if rz {
@@ -57,11 +63,13 @@ pub fn advance_level(
         });
     first_failure(level)?;
     level.exchange_predicted();
-    level
-        .patches
+    let (patches, work, dist, _) = level.parts_mut();
+    patches
         .par_iter_mut()
-        .zip(&mut level.work)
-        .for_each(|(patch, w)| {
+        .zip(&mut *work)
+        .enumerate()
+        .filter(|(k, _)| dist.owns(me, *k))
+        .for_each(|(_, (patch, w))| {
             let s = &mut w.lagrange;
             s.step.fault = if rz {
                 correct::<true>(patch, &mut w.bc, s, materials, p, drive)
@@ -70,39 +78,146 @@ pub fn advance_level(
             };
         });
     first_failure(level)?;
+    let (work, dist, comm) = (&level.work, level.distribution(), level.comm());
     let mut out = LevelOutcome {
         boundary_work: 0.0,
         interface_work: 0.0,
         dt_limit: DtLimit::NONE,
         dt_patch: 0,
     };
-    for (k, w) in level.work.iter().enumerate() {
-        let step = &w.lagrange.step;
-        out.boundary_work += step.boundary_work;
-        out.interface_work += step.interface_work;
+    let owned = || (0..work.len()).filter(|&k| dist.owns(me, k));
+    for k in owned() {
+        let step = &work[k].lagrange.step;
         if step.dt.dt < out.dt_limit.dt {
             out.dt_limit = step.dt;
             out.dt_patch = k;
         }
     }
+    if comm.size() == 1 {
+        for w in work.iter() {
+            out.boundary_work += w.lagrange.step.boundary_work;
+            out.interface_work += w.lagrange.step.interface_work;
+        }
+        return Ok(out);
+    }
+    let works: Vec<(u64, [f64; 2])> = owned()
+        .map(|k| {
+            let st = &work[k].lagrange.step;
+            (k as u64, [st.boundary_work, st.interface_work])
+        })
+        .collect();
+    [out.boundary_work, out.interface_work] = ordered_sum(comm, &works);
+    // The least stable step of all, the lower patch on a tie (as one process
+    // finds it going through its patches in order).
+    let mine = (out.dt_limit.dt < f64::INFINITY).then_some((out.dt_patch as u64, out.dt_limit));
+    let best = all_gather(comm, &mine.into_iter().collect::<Vec<_>>())
+        .into_iter()
+        .reduce(|a, b| {
+            if b.1.dt < a.1.dt || (b.1.dt == a.1.dt && b.0 < a.0) {
+                b
+            } else {
+                a
+            }
+        });
+    (out.dt_patch, out.dt_limit) = best.map_or((0, DtLimit::NONE), |(k, l)| (k as usize, l));
     Ok(out)
 }
 
-/// Swap time levels on every patch and refill the ghosts: level n+1 becomes n.
+/// Swap time levels on every patch this rank owns and refill the ghosts:
+/// level n+1 becomes n.
 pub fn commit_level(level: &mut Level) {
-    level.patches.par_iter_mut().for_each(|p| {
-        p.node.commit();
-        p.cell.commit();
-    });
+    let (patches, _, dist, comm) = level.parts_mut();
+    let me = comm.rank();
+    patches
+        .par_iter_mut()
+        .enumerate()
+        .filter(|(k, _)| dist.owns(me, *k))
+        .for_each(|(_, p)| {
+            p.node.commit();
+            p.cell.commit();
+        });
     level.fill_step_ghosts();
 }
 
-/// The first patch, in order, whose step failed.
+/// The first patch, in order over all ranks, whose step failed.
 fn first_failure(level: &Level) -> Result<(), StepFailure> {
-    for (k, w) in level.work.iter().enumerate() {
-        if let Some(fault) = w.lagrange.step.fault {
-            return Err(StepFailure { patch: k, fault });
+    let mine = level
+        .work
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| level.owns(*k))
+        .find_map(|(k, w)| Some((k as u64, w.lagrange.step.fault?)));
+    let first = if level.comm().size() == 1 {
+        mine
+    } else {
+        all_gather(level.comm(), &mine.into_iter().collect::<Vec<_>>())
+            .into_iter()
+            .min_by_key(|(k, _)| *k)
+    };
+    match first {
+        Some((k, fault)) => Err(StepFailure {
+            patch: k as usize,
+            fault,
+        }),
+        None => Ok(()),
+    }
+}
+
+/// The names of the fields a [`CellFault::NonFinite`] can name, so a fault
+/// travels between ranks as numbers.
+const FAULT_FIELDS: [&str; 5] = [
+    "density",
+    "energy",
+    "mass",
+    "pressure",
+    "specific internal energy",
+];
+
+impl Wire for Fault {
+    fn encode(&self, out: &mut Vec<u8>) {
+        (self.i as i64, self.j as i64).encode(out);
+        let (tag, field, value) = match self.kind {
+            CellFault::Volume(v) => (0u64, 0u64, v),
+            CellFault::NonFinite(name, v) => {
+                let f = FAULT_FIELDS.iter().position(|n| *n == name);
+                debug_assert!(f.is_some(), "fault field {name} missing from FAULT_FIELDS");
+                (1, f.unwrap_or(0) as u64, v)
+            }
+            CellFault::EosRange(rho) => (2, 0, rho),
+        };
+        (tag, field, value).encode(out);
+    }
+    fn decode(input: &mut &[u8]) -> Self {
+        let (i, j) = <(i64, i64)>::decode(input);
+        let (tag, field, value) = <(u64, u64, f64)>::decode(input);
+        let kind = match tag {
+            0 => CellFault::Volume(value),
+            1 => CellFault::NonFinite(FAULT_FIELDS[field as usize], value),
+            _ => CellFault::EosRange(value),
+        };
+        Fault {
+            i: i as isize,
+            j: j as isize,
+            kind,
         }
     }
-    Ok(())
+}
+
+impl Wire for DtLimit {
+    fn encode(&self, out: &mut Vec<u8>) {
+        let (i, j) = self.cell;
+        (self.dt, i as i64, j as i64).encode(out);
+        (self.sound_speed, self.viscosity, self.length).encode(out);
+    }
+    fn decode(input: &mut &[u8]) -> Self {
+        let (dt, i, j) = <(f64, i64, i64)>::decode(input);
+        let (sound_speed, viscosity, length) = <(f64, f64, f64)>::decode(input);
+        DtLimit {
+            dt,
+            cell: (i as isize, j as isize),
+            sound_speed,
+            viscosity,
+            length,
+        }
+    }
 }

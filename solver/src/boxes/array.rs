@@ -11,12 +11,13 @@
 //! bins its box meets and tests the boxes listed there.
 
 use super::{IBox, IVec};
+use std::sync::atomic::{AtomicU32, Ordering};
 
 /// Most bins the index keeps per box (plus a few).
 pub const BINS_PER_BOX: usize = 4;
 
 /// A level's disjoint boxes, in order, with a bin index.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Debug)]
 pub struct BoxArray<const D: usize> {
     boxes: Vec<IBox<D>>,
     /// Lower corner of bin 0 (the boxes' bounding box's).
@@ -29,6 +30,31 @@ pub struct BoxArray<const D: usize> {
     /// (ascending box numbers).
     start: Vec<u32>,
     entries: Vec<u32>,
+    /// The box the last [`BoxArray::find`] found: queries come in runs
+    /// over neighbouring cells, so it is tried first (a hint only; the boxes
+    /// are disjoint, so the answer is the same either way).
+    last: AtomicU32,
+}
+
+impl<const D: usize> Clone for BoxArray<D> {
+    fn clone(&self) -> Self {
+        Self {
+            boxes: self.boxes.clone(),
+            origin: self.origin,
+            shift: self.shift,
+            nbins: self.nbins,
+            start: self.start.clone(),
+            entries: self.entries.clone(),
+            last: AtomicU32::new(self.last.load(Ordering::Relaxed)),
+        }
+    }
+}
+
+impl<const D: usize> PartialEq for BoxArray<D> {
+    /// The same boxes (the index follows from them).
+    fn eq(&self, other: &Self) -> bool {
+        self.boxes == other.boxes
+    }
 }
 
 impl<const D: usize> Default for BoxArray<D> {
@@ -49,6 +75,7 @@ impl<const D: usize> BoxArray<D> {
             nbins: [0; D],
             start: vec![0],
             entries: Vec::new(),
+            last: AtomicU32::new(0),
         };
         if out.boxes.is_empty() {
             return out;
@@ -127,7 +154,8 @@ impl<const D: usize> BoxArray<D> {
         let mut lo = [0usize; D];
         let mut hi = [0usize; D];
         for d in 0..D {
-            let clip = |p: i64| (p - self.origin[d]).clamp(0, (self.nbins[d] << self.shift) as i64 - 1);
+            let clip =
+                |p: i64| (p - self.origin[d]).clamp(0, (self.nbins[d] << self.shift) as i64 - 1);
             if b.hi[d] < self.origin[d]
                 || b.lo[d] - self.origin[d] >= (self.nbins[d] << self.shift) as i64
             {
@@ -161,15 +189,21 @@ impl<const D: usize> BoxArray<D> {
     /// The box holding index `p`, if any.
     #[inline]
     pub fn find(&self, p: IVec<D>) -> Option<usize> {
+        let last = self.last.load(Ordering::Relaxed) as usize;
+        if self.boxes.get(last).is_some_and(|b| b.contains(p)) {
+            return Some(last);
+        }
         let mut k = 0;
         for d in (0..D).rev() {
-            k = k * self.nbins.get(d).copied().unwrap_or(0) + self.bin_of(p[d], d)?;
+            k = k * self.nbins[d] + self.bin_of(p[d], d)?;
         }
         let (a, b) = (self.start[k] as usize, self.start[k + 1] as usize);
-        self.entries[a..b]
+        let n = self.entries[a..b]
             .iter()
             .map(|&n| n as usize)
-            .find(|&n| self.boxes[n].contains(p))
+            .find(|&n| self.boxes[n].contains(p))?;
+        self.last.store(n as u32, Ordering::Relaxed);
+        Some(n)
     }
 
     /// The boxes that meet `b`, in ascending order, each with the common
@@ -268,7 +302,9 @@ mod tests {
             assert_eq!(a.find(p), boxes.iter().position(|b| b.contains(p)), "{p:?}");
         }
         let q = IBox::new([2, 0, 6], [7, 2, 8]);
-        let want: Vec<usize> = (0..boxes.len()).filter(|&n| boxes[n].intersects(&q)).collect();
+        let want: Vec<usize> = (0..boxes.len())
+            .filter(|&n| boxes[n].intersects(&q))
+            .collect();
         let got: Vec<usize> = a.intersecting(&q).into_iter().map(|(n, _)| n).collect();
         assert_eq!(got, want);
     }

@@ -1,9 +1,18 @@
-//! Ownership of patches across processes, behind a small trait so that the
-//! distributed build (rsmpi, the `mpi` feature) plugs in without touching the
-//! numerics. The serial implementation owns everything and reduces trivially.
+//! Communication between the processes that share a hierarchy, behind a
+//! small trait so that the distributed build (rsmpi) plugs in without
+//! touching the numerics: [`Serial`] (one process), [`threads::ThreadComm`]
+//! (ranks as threads of one process, which the tests use to run the
+//! distributed code paths), and MPI.
 //!
-//! Reductions must be deterministic: implementations combine per-rank partial
-//! results in rank order, so results do not depend on timing.
+//! The trait has four primitives on bytes: an all-gather, a broadcast, a
+//! sparse point-to-point exchange, and a barrier. Everything the solver
+//! reduces is built on them here ([`ordered_sum`], [`min_loc`],
+//! [`all_gather`]) so that results do not depend on the number of ranks:
+//! each partial result carries the global position it belongs to (its
+//! level and patch), and the partials are combined in that order on every
+//! rank, exactly as one process would combine them.
+
+pub mod threads;
 
 /// Communication between the processes that share a hierarchy.
 pub trait Comm: Send + Sync + std::fmt::Debug {
@@ -11,15 +20,25 @@ pub trait Comm: Send + Sync + std::fmt::Debug {
     fn rank(&self) -> usize;
     /// Number of processes.
     fn size(&self) -> usize;
-    /// Which rank owns patch `patch` of level `level` (load balance by cells).
-    fn owner(&self, level: usize, patch: usize) -> usize;
-    /// Global minimum.
-    fn min(&self, x: f64) -> f64;
-    /// Element-wise global sums, in place, combined in rank order.
-    fn sum(&self, xs: &mut [f64]);
-    /// Whether this process owns the patch.
-    fn owns(&self, level: usize, patch: usize) -> bool {
-        self.owner(level, patch) == self.rank()
+    /// Every rank's `local`, indexed by rank (on every rank).
+    fn all_gather(&self, local: &[u8]) -> Vec<Vec<u8>>;
+    /// Rank `root`'s `data`, on every rank.
+    fn broadcast(&self, root: usize, data: &mut Vec<u8>);
+    /// Send each `(destination, message)` and receive what the others sent
+    /// here: `(source, message)`, sorted by source, then in the order each
+    /// source sent them. Every rank calls it (with nothing to send, too).
+    fn exchange(&self, outgoing: Vec<(usize, Vec<u8>)>) -> Vec<(usize, Vec<u8>)>;
+    /// Wait until every rank has called it.
+    fn barrier(&self);
+    /// Global minimum (exact in any order).
+    fn min(&self, x: f64) -> f64 {
+        if self.size() == 1 {
+            return x;
+        }
+        self.all_gather(&x.to_le_bytes())
+            .iter()
+            .map(|b| f64::decode(&mut b.as_slice()))
+            .fold(f64::INFINITY, f64::min)
     }
 }
 
@@ -34,27 +53,332 @@ impl Comm for Serial {
     fn size(&self) -> usize {
         1
     }
-    fn owner(&self, _level: usize, _patch: usize) -> usize {
-        0
+    fn all_gather(&self, local: &[u8]) -> Vec<Vec<u8>> {
+        vec![local.to_vec()]
     }
-    fn min(&self, x: f64) -> f64 {
-        x
+    fn broadcast(&self, _root: usize, _data: &mut Vec<u8>) {}
+    fn exchange(&self, outgoing: Vec<(usize, Vec<u8>)>) -> Vec<(usize, Vec<u8>)> {
+        debug_assert!(outgoing.iter().all(|(d, _)| *d == 0));
+        outgoing
     }
-    fn sum(&self, _xs: &mut [f64]) {}
+    fn barrier(&self) {}
+}
+
+/// Values that travel in messages: a fixed little-endian encoding.
+pub trait Wire: Sized {
+    /// Append the encoding of `self`.
+    fn encode(&self, out: &mut Vec<u8>);
+    /// Read one value from the front of `input`, advancing it.
+    fn decode(input: &mut &[u8]) -> Self;
+}
+
+fn take<const N: usize>(input: &mut &[u8]) -> [u8; N] {
+    let (head, rest) = input.split_at(N);
+    *input = rest;
+    head.try_into().expect("length checked by split_at")
+}
+
+macro_rules! wire_number {
+    ($($t:ty),*) => {$(
+        impl Wire for $t {
+            fn encode(&self, out: &mut Vec<u8>) {
+                out.extend_from_slice(&self.to_le_bytes());
+            }
+            fn decode(input: &mut &[u8]) -> Self {
+                <$t>::from_le_bytes(take(input))
+            }
+        }
+    )*};
+}
+wire_number!(f64, u64, i64, u32, u16);
+
+impl Wire for usize {
+    fn encode(&self, out: &mut Vec<u8>) {
+        (*self as u64).encode(out)
+    }
+    fn decode(input: &mut &[u8]) -> Self {
+        u64::decode(input) as usize
+    }
+}
+
+impl Wire for bool {
+    fn encode(&self, out: &mut Vec<u8>) {
+        out.push(u8::from(*self));
+    }
+    fn decode(input: &mut &[u8]) -> Self {
+        take::<1>(input)[0] != 0
+    }
+}
+
+impl<T: Wire, const N: usize> Wire for [T; N] {
+    fn encode(&self, out: &mut Vec<u8>) {
+        self.iter().for_each(|v| v.encode(out));
+    }
+    fn decode(input: &mut &[u8]) -> Self {
+        std::array::from_fn(|_| T::decode(input))
+    }
+}
+
+impl<A: Wire, B: Wire> Wire for (A, B) {
+    fn encode(&self, out: &mut Vec<u8>) {
+        self.0.encode(out);
+        self.1.encode(out);
+    }
+    fn decode(input: &mut &[u8]) -> Self {
+        let a = A::decode(input);
+        (a, B::decode(input))
+    }
+}
+
+impl<A: Wire, B: Wire, C: Wire> Wire for (A, B, C) {
+    fn encode(&self, out: &mut Vec<u8>) {
+        self.0.encode(out);
+        self.1.encode(out);
+        self.2.encode(out);
+    }
+    fn decode(input: &mut &[u8]) -> Self {
+        let a = A::decode(input);
+        let b = B::decode(input);
+        (a, b, C::decode(input))
+    }
+}
+
+impl<A: Wire, B: Wire, C: Wire, D: Wire> Wire for (A, B, C, D) {
+    fn encode(&self, out: &mut Vec<u8>) {
+        self.0.encode(out);
+        self.1.encode(out);
+        self.2.encode(out);
+        self.3.encode(out);
+    }
+    fn decode(input: &mut &[u8]) -> Self {
+        let a = A::decode(input);
+        let b = B::decode(input);
+        let c = C::decode(input);
+        (a, b, c, D::decode(input))
+    }
+}
+
+/// Encode a slice of values.
+pub fn encode_all<T: Wire>(values: &[T]) -> Vec<u8> {
+    let mut out = Vec::new();
+    values.iter().for_each(|v| v.encode(&mut out));
+    out
+}
+
+/// Decode a whole message of values.
+pub fn decode_all<T: Wire>(mut input: &[u8]) -> Vec<T> {
+    let mut out = Vec::new();
+    while !input.is_empty() {
+        out.push(T::decode(&mut input));
+    }
+    out
+}
+
+/// Every rank's items, concatenated in rank order (on every rank).
+pub fn all_gather<T: Wire>(comm: &dyn Comm, local: &[T]) -> Vec<T> {
+    if comm.size() == 1 {
+        return decode_all(&encode_all(local));
+    }
+    comm.all_gather(&encode_all(local))
+        .iter()
+        .flat_map(|b| decode_all::<T>(b))
+        .collect()
+}
+
+/// The sum of partial results that each belong to a global position `key`
+/// (a level and patch number, say; each key once over all ranks), added in
+/// the order of the keys on every rank: the same bits as one process adding
+/// its patches in order, for any number of ranks.
+pub fn ordered_sum<const N: usize>(comm: &dyn Comm, partials: &[(u64, [f64; N])]) -> [f64; N] {
+    let mut all = all_gather(comm, partials);
+    all.sort_by_key(|(k, _)| *k);
+    debug_assert!(all.windows(2).all(|w| w[0].0 < w[1].0), "keys repeat");
+    let mut sum = [0.0; N];
+    for (_, v) in &all {
+        for (s, x) in sum.iter_mut().zip(v) {
+            *s += x;
+        }
+    }
+    sum
+}
+
+/// The smallest value over all ranks and where it is, ties broken by the
+/// smaller key (a level, patch and cell, say), so every rank agrees and the
+/// answer does not depend on the rank count. `None` when no rank has one.
+pub fn min_loc<K: Wire + Ord + Copy>(comm: &dyn Comm, local: Option<(f64, K)>) -> Option<(f64, K)> {
+    let mine: Vec<(f64, K)> = local.into_iter().collect();
+    let all = if comm.size() == 1 {
+        mine
+    } else {
+        all_gather(comm, &mine)
+    };
+    all.into_iter().reduce(|a, b| {
+        if b.0 < a.0 || (b.0 == a.0 && b.1 < a.1) {
+            b
+        } else {
+            a
+        }
+    })
+}
+
+/// Whether `x` holds on every rank.
+pub fn all(comm: &dyn Comm, x: bool) -> bool {
+    if comm.size() == 1 {
+        return x;
+    }
+    all_gather(comm, &[x]).into_iter().all(|v| v)
+}
+
+/// Whether `x` holds on some rank.
+pub fn any(comm: &dyn Comm, x: bool) -> bool {
+    if comm.size() == 1 {
+        return x;
+    }
+    all_gather(comm, &[x]).into_iter().any(|v| v)
+}
+
+/// Rank `root`'s values, on every rank.
+pub fn broadcast<T: Wire>(comm: &dyn Comm, root: usize, values: &mut Vec<T>) {
+    if comm.size() == 1 {
+        return;
+    }
+    let mut bytes = encode_all(values);
+    comm.broadcast(root, &mut bytes);
+    *values = decode_all(&bytes);
 }
 
 #[cfg(test)]
 mod tests {
+    use super::threads::ThreadComm;
     use super::*;
 
     #[test]
     fn serial_owns_everything_and_reduces_to_itself() {
         let c = Serial;
-        assert!(c.owns(3, 17));
         assert_eq!(c.min(2.5), 2.5);
-        let mut v = [1.0, 2.0];
-        c.sum(&mut v);
-        assert_eq!(v, [1.0, 2.0]);
         assert_eq!((c.rank(), c.size()), (0, 1));
+        assert_eq!(ordered_sum(&c, &[(3, [1.0]), (1, [2.0])]), [3.0]);
+        assert_eq!(min_loc(&c, Some((2.0, 7u64))), Some((2.0, 7)));
+        assert_eq!(min_loc::<u64>(&c, None), None);
+        let got = c.exchange(vec![(0, vec![1, 2]), (0, vec![3])]);
+        assert_eq!(got, vec![(0, vec![1, 2]), (0, vec![3])]);
+    }
+
+    #[test]
+    fn values_survive_the_wire() {
+        let v: Vec<(u64, [f64; 2])> =
+            vec![(7, [1.5, -0.0]), (u64::MAX, [f64::MIN_POSITIVE, 3e300])];
+        let back: Vec<(u64, [f64; 2])> = decode_all(&encode_all(&v));
+        assert_eq!(back.len(), 2);
+        for (a, b) in v.iter().zip(&back) {
+            assert_eq!(a.0, b.0);
+            assert_eq!(a.1.map(f64::to_bits), b.1.map(f64::to_bits));
+        }
+        let t: Vec<(usize, i64, bool)> = vec![(3, -9, true), (0, i64::MIN, false)];
+        assert_eq!(decode_all::<(usize, i64, bool)>(&encode_all(&t)), t);
+    }
+
+    /// Partial sums of values whose order matters in floating point (a
+    /// large value and many small ones), spread over 1 to 5 ranks in
+    /// different ways: always the bits of the sum in key order.
+    #[test]
+    fn an_ordered_sum_is_the_same_for_any_rank_count_and_spread() {
+        let n = 40u64;
+        // A large first value: each later one is rounded away in key order,
+        // not in reverse order.
+        let value = |k: u64| {
+            if k == 0 {
+                1e16
+            } else {
+                0.9 + (k as f64).sin() * 1e-3
+            }
+        };
+        let serial = ordered_sum(
+            &Serial,
+            &(0..n).map(|k| (k, [value(k)])).collect::<Vec<_>>(),
+        );
+        for ranks in 1..=5 {
+            for spread in [0u64, 1, 2] {
+                let owner = move |k: u64| match spread {
+                    0 => (k % ranks as u64) as usize,
+                    1 => ((k * ranks as u64) / n) as usize,
+                    _ => ((k * 7 + 3) % ranks as u64) as usize,
+                };
+                let results = ThreadComm::run(ranks, move |c| {
+                    let mine: Vec<(u64, [f64; 1])> = (0..n)
+                        .filter(|&k| owner(k) == c.rank())
+                        .map(|k| (k, [value(k)]))
+                        .collect();
+                    ordered_sum(c, &mine)
+                });
+                for r in results {
+                    assert_eq!(
+                        r[0].to_bits(),
+                        serial[0].to_bits(),
+                        "{ranks} ranks, spread {spread}"
+                    );
+                }
+            }
+        }
+        // Not the same as adding in another order (so the test can fail).
+        let mut reversed = 0.0;
+        for k in (0..n).rev() {
+            reversed += value(k);
+        }
+        assert_ne!(reversed.to_bits(), serial[0].to_bits());
+    }
+
+    #[test]
+    fn min_loc_breaks_ties_by_the_smaller_key_on_every_rank() {
+        let results = ThreadComm::run(4, |c| {
+            let r = c.rank() as u64;
+            // Ranks 1 and 3 tie on the value; rank 2 has none.
+            let local = match r {
+                0 => Some((2.0, (0u64, 9u64))),
+                1 => Some((1.0, (2, 5))),
+                2 => None,
+                _ => Some((1.0, (1, 7))),
+            };
+            min_loc(c, local)
+        });
+        assert!(
+            results.iter().all(|r| *r == Some((1.0, (1, 7)))),
+            "{results:?}"
+        );
+        let none = ThreadComm::run(3, |c| min_loc::<u64>(c, None));
+        assert!(none.iter().all(Option::is_none));
+    }
+
+    #[test]
+    fn all_gather_broadcast_and_the_sparse_exchange_deliver_in_order() {
+        let results = ThreadComm::run(3, |c| {
+            let r = c.rank();
+            // Variable lengths: rank r sends r + 1 values.
+            let gathered = all_gather(c, &vec![r as u64; r + 1]);
+            let mut b = if r == 2 { vec![4.5, 6.5] } else { Vec::new() };
+            broadcast(c, 2, &mut b);
+            // Each rank sends two messages to the next one and one to itself.
+            let next = (r + 1) % 3;
+            let got = c.exchange(vec![
+                (next, vec![r as u8, 0]),
+                (r, vec![r as u8, 9]),
+                (next, vec![r as u8, 1]),
+            ]);
+            let flags = (all(c, r != 1), any(c, r == 1), c.min(r as f64 - 0.5));
+            (gathered, b, got, flags)
+        });
+        for (r, (gathered, b, got, flags)) in results.into_iter().enumerate() {
+            assert_eq!(gathered, vec![0, 1, 1, 2, 2, 2]);
+            assert_eq!(b, vec![4.5, 6.5]);
+            let prev = (r + 2) % 3;
+            let mut want = vec![
+                (prev, vec![prev as u8, 0]),
+                (prev, vec![prev as u8, 1]),
+                (r, vec![r as u8, 9]),
+            ];
+            want.sort_by_key(|(s, _)| *s);
+            assert_eq!(got, want, "rank {r}");
+            assert_eq!(flags, (false, true, -0.5));
+        }
     }
 }

@@ -10,57 +10,68 @@
 //! into a message from its source and unpacks it into its destination, the
 //! shape of a distributed exchange.
 
-use crate::boxes::{Domain, IBox};
+use super::DistributionMap;
+use crate::boxes::{BoxArray, Domain, IBox, IVec};
+use crate::comm::{Comm, Wire};
 use crate::mesh::fields::{CellField, NodeField};
 use crate::mesh::patch::Patch;
 use rayon::prelude::*;
 
 /// One copy from a source patch to a destination patch.
 #[derive(Clone, Debug, PartialEq)]
-pub struct CopyOp {
+pub struct CopyOp<const D: usize> {
     /// Source patch.
     pub src: usize,
     /// Destination patch.
     pub dst: usize,
     /// Index shift: destination index = source index + shift.
-    pub shift: [i64; 2],
+    pub shift: IVec<D>,
     /// Regions to fill, in the destination's index space.
-    pub boxes: Vec<IBox<2>>,
+    pub boxes: Vec<IBox<D>>,
 }
 
 /// The copies that fill every patch's ghost cells and ghost nodes from the
 /// other patches of its level.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct GhostPlan {
+#[derive(Clone, Debug, PartialEq)]
+pub struct GhostPlan<const D: usize> {
     /// Cell copies.
-    pub cells: Vec<CopyOp>,
+    pub cells: Vec<CopyOp<D>>,
     /// Node copies.
-    pub nodes: Vec<CopyOp>,
+    pub nodes: Vec<CopyOp<D>>,
     /// For each destination patch, the indices of its cell copies in `cells`.
     pub cells_into: Vec<Vec<usize>>,
     /// For each destination patch, the indices of its node copies in `nodes`.
     pub nodes_into: Vec<Vec<usize>>,
 }
 
-impl GhostPlan {
+impl<const D: usize> GhostPlan<D> {
     /// Plan the same-level copies for patches with interiors `boxes` and `ng`
-    /// ghost layers.
-    pub fn build(boxes: &[IBox<2>], domain: &Domain<2>, ng: i64) -> Self {
+    /// ghost layers: for each destination patch, for each periodic image
+    /// (the unshifted one first), the source patches in order whose cells
+    /// or nodes meet its ghost region, found through the box array's index.
+    pub fn build(boxes: &BoxArray<D>, domain: &Domain<D>, ng: i64) -> Self {
         let shifts = domain.periodic_shifts();
+        let n = boxes.len();
         let mut plan = GhostPlan {
-            cells_into: vec![Vec::new(); boxes.len()],
-            nodes_into: vec![Vec::new(); boxes.len()],
-            ..GhostPlan::default()
+            cells: Vec::new(),
+            nodes: Vec::new(),
+            cells_into: vec![Vec::new(); n],
+            nodes_into: vec![Vec::new(); n],
         };
-        for (dst, db) in boxes.iter().enumerate() {
+        let all = boxes.boxes();
+        for (dst, db) in all.iter().enumerate() {
             let grown = db.grow(ng);
             let grown_nodes = db.nodes().grow(ng);
+            // A source's node box meets `grown_nodes` exactly when its cell
+            // box meets the cells one layer further out.
+            let reach = db.grow(ng + 1);
             for &shift in &shifts {
-                for (src, sb) in boxes.iter().enumerate() {
-                    if src == dst && shift == [0, 0] {
+                let back = std::array::from_fn(|d| -shift[d]);
+                for (src, _) in boxes.intersecting(&reach.shift(back)) {
+                    if src == dst && shift == [0; D] {
                         continue;
                     }
-                    let shifted = sb.shift(shift);
+                    let shifted = all[src].shift(shift);
                     if let Some(common) = grown.intersect(&shifted) {
                         let parts = common.difference(db);
                         if !parts.is_empty() {
@@ -193,19 +204,19 @@ fn storage(ext: crate::mesh::patch::Extent, lo: [i64; 2], node: bool, i: i64, j:
 
 /// The rows a copy fills, box after box: (first i, j, length) in the
 /// destination's index space.
-fn op_rows(op: &CopyOp) -> impl Iterator<Item = (i64, i64, usize)> + '_ {
+fn op_rows(op: &CopyOp<2>) -> impl Iterator<Item = (i64, i64, usize)> + '_ {
     op.boxes
         .iter()
         .flat_map(|b| (b.lo[1]..=b.hi[1]).map(move |j| (b.lo[0], j, b.len(0) as usize)))
 }
 
 /// Values one copy moves per slot.
-fn op_len(op: &CopyOp) -> usize {
+fn op_len(op: &CopyOp<2>) -> usize {
     op.boxes.iter().map(|b| b.num_cells() as usize).sum()
 }
 
 /// Pack the values `op` moves out of its source patch, slot after slot.
-fn pack(patches: &[Patch], op: &CopyOp, node: bool, slots: &[Slot], msg: &mut Message) {
+fn pack(patches: &[Patch], op: &CopyOp<2>, node: bool, slots: &[Slot], msg: &mut Message) {
     let sp = &patches[op.src];
     let (ext, lo) = (sp.ext, sp.cells.lo);
     let [sx, sy] = op.shift;
@@ -229,7 +240,7 @@ fn pack(patches: &[Patch], op: &CopyOp, node: bool, slots: &[Slot], msg: &mut Me
 }
 
 /// Unpack a message of `op` into its destination patch `dp`.
-fn unpack(dp: &mut Patch, op: &CopyOp, node: bool, slots: &[Slot], msg: &Message) {
+fn unpack(dp: &mut Patch, op: &CopyOp<2>, node: bool, slots: &[Slot], msg: &Message) {
     let (ext, lo) = (dp.ext, dp.cells.lo);
     let mut at = 0;
     for (k, slot) in slots.iter().enumerate() {
@@ -248,26 +259,35 @@ fn unpack(dp: &mut Patch, op: &CopyOp, node: bool, slots: &[Slot], msg: &Message
     }
 }
 
-/// Apply the same-level copies of `plan` to each slot (at most 64 slots).
+/// Apply the same-level copies of `plan` to each slot (at most 64 slots),
+/// for the patches this rank owns (`dist`, `comm`).
 ///
-/// The shape of a distributed exchange: every copy packs its values into its
-/// message in parallel (sources are only read), then every destination patch
-/// unpacks its messages in parallel, in plan order. Copies read patch
-/// interiors and write ghosts, so the result does not depend on the order of
-/// the copies or on the thread count. On one thread the copies go straight
-/// across instead (the same values). Allocates only while the buffers grow.
+/// Every copy whose source this rank owns packs its values into its message
+/// (in parallel: sources are only read); the messages whose destination
+/// another rank owns go to it through `comm` (one message per rank); then
+/// every destination patch this rank owns unpacks its messages in parallel,
+/// in plan order. Copies read patch interiors and write ghosts, so the
+/// result depends neither on the order of the copies nor on the thread or
+/// rank count. On one thread of one process the copies go straight across
+/// instead (the same values). Allocates only while the buffers grow (and for
+/// the messages between ranks).
 pub fn exchange(
     patches: &mut [Patch],
-    plan: &GhostPlan,
+    plan: &GhostPlan<2>,
+    dist: &DistributionMap,
+    comm: &dyn Comm,
     bufs: &mut ExchangeBuffers,
     slots: &[Slot],
 ) {
     debug_assert!(slots.len() <= 64);
-    if rayon::current_num_threads() == 1 {
+    let distributed = comm.size() > 1;
+    if !distributed && rayon::current_num_threads() == 1 {
         // One thread gains nothing from messages: copy straight across.
         direct(patches, plan, slots);
         return;
     }
+    let me = comm.rank();
+    let mine = |k: usize| !distributed || dist.owns(me, k);
     let (has_cells, has_nodes) = (
         slots.iter().any(|s| !s.is_node()),
         slots.iter().any(|s| s.is_node()),
@@ -280,28 +300,88 @@ pub fn exchange(
             bufs.cells
                 .par_iter_mut()
                 .zip(&plan.cells)
+                .filter(|(_, op)| mine(op.src))
                 .for_each(|(msg, op)| pack(shared, op, false, slots, msg));
         }
         if has_nodes {
             bufs.nodes
                 .par_iter_mut()
                 .zip(&plan.nodes)
+                .filter(|(_, op)| mine(op.src))
                 .for_each(|(msg, op)| pack(shared, op, true, slots, msg));
         }
     }
+    if distributed {
+        send_remote(plan, dist, comm, bufs, has_cells, has_nodes);
+    }
     let bufs = &*bufs;
-    patches.par_iter_mut().enumerate().for_each(|(d, dp)| {
-        if has_cells {
-            for &k in &plan.cells_into[d] {
-                unpack(dp, &plan.cells[k], false, slots, &bufs.cells[k]);
+    patches
+        .par_iter_mut()
+        .enumerate()
+        .filter(|(d, _)| mine(*d))
+        .for_each(|(d, dp)| {
+            if has_cells {
+                for &k in &plan.cells_into[d] {
+                    unpack(dp, &plan.cells[k], false, slots, &bufs.cells[k]);
+                }
+            }
+            if has_nodes {
+                for &k in &plan.nodes_into[d] {
+                    unpack(dp, &plan.nodes[k], true, slots, &bufs.nodes[k]);
+                }
+            }
+        });
+}
+
+/// Send the packed messages of the copies from this rank's patches into
+/// other ranks' patches, and receive theirs into the buffers: per copy, its
+/// kind (cells 0, nodes 1), number, packed slots and values.
+fn send_remote(
+    plan: &GhostPlan<2>,
+    dist: &DistributionMap,
+    comm: &dyn Comm,
+    bufs: &mut ExchangeBuffers,
+    has_cells: bool,
+    has_nodes: bool,
+) {
+    let me = comm.rank();
+    let mut out: Vec<Vec<u8>> = vec![Vec::new(); comm.size()];
+    let kinds = [
+        (has_cells, &plan.cells, &bufs.cells),
+        (has_nodes, &plan.nodes, &bufs.nodes),
+    ];
+    for (kind, (on, ops, msgs)) in kinds.into_iter().enumerate() {
+        if !on {
+            continue;
+        }
+        for (k, op) in ops.iter().enumerate() {
+            let to = dist.owner(op.dst);
+            if dist.owns(me, op.src) && to != me {
+                let msg = &msgs[k];
+                (kind as u64, k as u64, msg.packed, msg.values.len() as u64).encode(&mut out[to]);
+                msg.values.iter().for_each(|v| v.encode(&mut out[to]));
             }
         }
-        if has_nodes {
-            for &k in &plan.nodes_into[d] {
-                unpack(dp, &plan.nodes[k], true, slots, &bufs.nodes[k]);
-            }
+    }
+    let outgoing = out
+        .into_iter()
+        .enumerate()
+        .filter(|(_, m)| !m.is_empty())
+        .collect();
+    for (_, bytes) in comm.exchange(outgoing) {
+        let mut rest = bytes.as_slice();
+        while !rest.is_empty() {
+            let (kind, k, packed, len) = <(u64, u64, u64, u64)>::decode(&mut rest);
+            let msg = if kind == 0 {
+                &mut bufs.cells[k as usize]
+            } else {
+                &mut bufs.nodes[k as usize]
+            };
+            msg.packed = packed;
+            msg.values.clear();
+            msg.values.extend((0..len).map(|_| f64::decode(&mut rest)));
         }
-    });
+    }
 }
 
 /// Two distinct patches, one shared and one mutable.
@@ -318,7 +398,7 @@ fn pair(patches: &mut [Patch], src: usize, dst: usize) -> (&Patch, &mut Patch) {
 
 /// [`exchange`] on one thread: each copy straight from source to destination,
 /// slot after slot, copy after copy in plan order.
-fn direct(patches: &mut [Patch], plan: &GhostPlan, slots: &[Slot]) {
+fn direct(patches: &mut [Patch], plan: &GhostPlan<2>, slots: &[Slot]) {
     for &slot in slots {
         let node = slot.is_node();
         let ops = if node { &plan.nodes } else { &plan.cells };
@@ -353,6 +433,7 @@ fn direct(patches: &mut [Patch], plan: &GhostPlan, slots: &[Slot]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::comm::Serial;
 
     fn domain(nx: i64, ny: i64, periodic: [bool; 2]) -> Domain<2> {
         Domain {
@@ -386,16 +467,90 @@ mod tests {
             .collect()
     }
 
+    /// The plan as the definition reads: every destination, every periodic
+    /// image, every source in order (no index).
+    fn brute_force_plan(boxes: &[IBox<2>], domain: &Domain<2>, ng: i64) -> GhostPlan<2> {
+        let mut plan = GhostPlan {
+            cells: Vec::new(),
+            nodes: Vec::new(),
+            cells_into: vec![Vec::new(); boxes.len()],
+            nodes_into: vec![Vec::new(); boxes.len()],
+        };
+        for (dst, db) in boxes.iter().enumerate() {
+            for &shift in &domain.periodic_shifts() {
+                for (src, sb) in boxes.iter().enumerate() {
+                    if src == dst && shift == [0, 0] {
+                        continue;
+                    }
+                    let shifted = sb.shift(shift);
+                    if let Some(c) = db.grow(ng).intersect(&shifted) {
+                        let parts = c.difference(db);
+                        if !parts.is_empty() {
+                            plan.cells_into[dst].push(plan.cells.len());
+                            plan.cells.push(CopyOp {
+                                src,
+                                dst,
+                                shift,
+                                boxes: parts,
+                            });
+                        }
+                    }
+                    if let Some(c) = db.nodes().grow(ng).intersect(&shifted.nodes()) {
+                        let parts = c.difference(&db.nodes());
+                        if !parts.is_empty() {
+                            plan.nodes_into[dst].push(plan.nodes.len());
+                            plan.nodes.push(CopyOp {
+                                src,
+                                dst,
+                                shift,
+                                boxes: parts,
+                            });
+                        }
+                    }
+                }
+            }
+        }
+        plan
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_indexed_plan_is_the_brute_force_plan(
+            nx in 1i64..40,
+            ny in 1i64..40,
+            mx in 1i64..12,
+            my in 1i64..12,
+            periodic in proptest::prelude::any::<[bool; 2]>(),
+            ng in 1i64..4,
+            keep in proptest::collection::vec(proptest::prelude::any::<bool>(), 0..60),
+        ) {
+            let dom = domain(nx, ny, periodic);
+            let boxes: Vec<IBox<2>> = dom
+                .cells
+                .chop([mx, my])
+                .into_iter()
+                .enumerate()
+                .filter(|(k, _)| keep.get(*k).copied().unwrap_or(true))
+                .map(|(_, b)| b)
+                .collect();
+            let plan = GhostPlan::build(&BoxArray::new(boxes.clone()), &dom, ng);
+            proptest::prop_assert_eq!(plan, brute_force_plan(&boxes, &dom, ng));
+        }
+    }
+
     #[test]
     fn copies_fill_ghosts_from_neighbours_and_periodic_images() {
         let dom = domain(8, 6, [false, true]);
         let boxes = dom.cells.chop([3, 4]);
-        let plan = GhostPlan::build(&boxes, &dom, 2);
+        let plan = GhostPlan::build(&BoxArray::new(boxes.clone()), &dom, 2);
         let mut patches = patches_with_global_index(&boxes);
         let mut bufs = ExchangeBuffers::default();
+        let one = DistributionMap::single(boxes.len());
         exchange(
             &mut patches,
             &plan,
+            &one,
+            &Serial,
             &mut bufs,
             &[Slot::Cell(CellField::Energy), Slot::Node(NodeField::X)],
         );
@@ -420,6 +575,68 @@ mod tests {
         }
     }
 
+    /// Over 1 to 4 ranks (threads of one process), round robin: every
+    /// patch a rank owns gets the same ghosts as in one process, although
+    /// the patches it does not own hold NaN (so a copy read from them
+    /// directly, not through a message, would show).
+    #[test]
+    fn a_distributed_exchange_fills_the_owned_patches_as_one_process_does() {
+        use crate::comm::threads::ThreadComm;
+        let dom = domain(11, 7, [false, true]);
+        let boxes = dom.cells.chop([4, 3]);
+        let plan = GhostPlan::build(&BoxArray::new(boxes.clone()), &dom, 2);
+        let slots = [
+            Slot::Cell(CellField::Energy),
+            Slot::Node(NodeField::X),
+            Slot::Node(NodeField::Y),
+        ];
+        let serial = {
+            let mut patches = patches_with_global_index(&boxes);
+            let one = DistributionMap::single(boxes.len());
+            let mut bufs = ExchangeBuffers::default();
+            exchange(&mut patches, &plan, &one, &Serial, &mut bufs, &slots);
+            patches
+        };
+        for ranks in 1..=4 {
+            let dist = DistributionMap::round_robin(boxes.len(), ranks);
+            let per_rank = ThreadComm::run(ranks, |c| {
+                let mut patches = patches_with_global_index(&boxes);
+                for (k, p) in patches.iter_mut().enumerate() {
+                    if !dist.owns(c.rank(), k) {
+                        p.cell.energy_0.fill(f64::NAN);
+                        p.node.x_0.fill(f64::NAN);
+                        p.node.y_0.fill(f64::NAN);
+                    }
+                }
+                let mut bufs = ExchangeBuffers::default();
+                exchange(&mut patches, &plan, &dist, c, &mut bufs, &slots);
+                exchange(&mut patches, &plan, &dist, c, &mut bufs, &slots);
+                patches
+            });
+            for (r, patches) in per_rank.iter().enumerate() {
+                for k in dist.owned(r) {
+                    let (a, b) = (&patches[k], &serial[k]);
+                    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(
+                        bits(&a.cell.energy_0),
+                        bits(&b.cell.energy_0),
+                        "{ranks} ranks, patch {k}"
+                    );
+                    assert_eq!(
+                        bits(&a.node.x_0),
+                        bits(&b.node.x_0),
+                        "{ranks} ranks, patch {k}"
+                    );
+                    assert_eq!(
+                        bits(&a.node.y_0),
+                        bits(&b.node.y_0),
+                        "{ranks} ranks, patch {k}"
+                    );
+                }
+            }
+        }
+    }
+
     #[test]
     fn exchange_is_the_same_on_any_thread_count_and_skips_absent_slots() {
         // Uneven patches (ghost strips of one, two and many values per row),
@@ -432,7 +649,7 @@ mod tests {
     }
 
     fn check_exchange(dom: &Domain<2>, boxes: &[IBox<2>]) {
-        let plan = GhostPlan::build(boxes, dom, 2);
+        let plan = GhostPlan::build(&BoxArray::new(boxes.to_vec()), dom, 2);
         let slots = [
             Slot::Cell(CellField::Energy),
             Slot::StressXx1,
@@ -449,8 +666,9 @@ mod tests {
                 .install(|| {
                     // Twice through the same buffers: the second exchange
                     // reuses what the first grew.
-                    exchange(&mut patches, &plan, &mut bufs, &slots);
-                    exchange(&mut patches, &plan, &mut bufs, &slots);
+                    let one = DistributionMap::single(boxes.len());
+                    exchange(&mut patches, &plan, &one, &Serial, &mut bufs, &slots);
+                    exchange(&mut patches, &plan, &one, &Serial, &mut bufs, &slots);
                 });
             patches
                 .iter()

@@ -1,6 +1,9 @@
-//! Who holds which patch, and the plans that move data between patches: the
-//! same-level ghost copies ([`ghost`]), packed into messages from the patches
-//! that own the sources and unpacked into the patches that own the
-//! destinations, so that one code path serves one process and many.
+//! Who holds which patch ([`map`]), and the plans that move data between
+//! patches: the same-level ghost copies ([`ghost`]), packed into messages
+//! from the patches that own the sources and unpacked into the patches that
+//! own the destinations, so that one code path serves one process and many.
 
 pub mod ghost;
+pub mod map;
+
+pub use map::DistributionMap;

@@ -785,7 +785,11 @@ impl Simulation {
 
     /// Patch boxes per level (cheap, for the workbench and recorder).
     pub fn patch_boxes(&self) -> Vec<Vec<IBox<2>>> {
-        self.hierarchy.levels.iter().map(|l| l.boxes()).collect()
+        self.hierarchy
+            .levels
+            .iter()
+            .map(|l| l.boxes().to_vec())
+            .collect()
     }
 
     fn loc(&self, level: usize, patch: usize, i: isize, j: isize) -> CellLoc {
@@ -839,9 +843,25 @@ impl Simulation {
         self.band_cells = cells;
     }
 
-    /// Replace the communicator (the serial one by default).
-    pub fn set_comm(&mut self, comm: Arc<dyn Comm>) {
+    /// Run on the ranks of `comm` (one process by default): the patches of
+    /// every level are spread over them, balanced by cell count, and each
+    /// rank steps the patches it owns. Distributed so far: the Lagrange step
+    /// of a single level (ghost exchanges through messages, reductions in
+    /// patch order, so every rank's owned patches hold the same bits as one
+    /// process's); a hierarchy of levels or ALE is refused.
+    pub fn set_comm(&mut self, comm: Arc<dyn Comm>) -> Result<(), SolverError> {
+        if comm.size() > 1 && (self.amr.max_levels > 1 || self.ale.is_some()) {
+            return Err(SolverError::Steering(format!(
+                "a run over {} ranks needs a single level without ALE (amr.max_levels = 1, \
+                 ale.enabled = false) in this build",
+                comm.size()
+            )));
+        }
+        for level in &mut self.hierarchy.levels {
+            level.distribute(comm.clone());
+        }
         self.comm = comm;
+        Ok(())
     }
 
     pub(crate) fn serial_comm() -> Arc<dyn Comm> {
@@ -852,6 +872,139 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The patches a rank does not own hold NaN, so a value read from
+    /// them directly rather than through a message would show.
+    fn poison_unowned(sim: &mut Simulation) {
+        for level in &mut sim.hierarchy.levels {
+            let owned: Vec<bool> = (0..level.patches.len()).map(|k| level.owns(k)).collect();
+            for (p, mine) in level.patches.iter_mut().zip(owned) {
+                if mine {
+                    continue;
+                }
+                let n = &mut p.node;
+                for v in [&mut n.x_0, &mut n.y_0, &mut n.u_0, &mut n.v_0, &mut n.mass] {
+                    v.fill(f64::NAN);
+                }
+                let c = &mut p.cell;
+                for v in [
+                    &mut c.mass,
+                    &mut c.volume_0,
+                    &mut c.density_0,
+                    &mut c.energy_0,
+                    &mut c.pressure_0,
+                    &mut c.sound_speed_0,
+                ] {
+                    v.fill(f64::NAN);
+                }
+                if let Some(s) = c.strength.as_mut() {
+                    for v in [
+                        &mut s.stress_xx_0,
+                        &mut s.stress_yy_0,
+                        &mut s.stress_xy_0,
+                        &mut s.eps_p_0,
+                    ] {
+                        v.fill(f64::NAN);
+                    }
+                }
+            }
+        }
+    }
+
+    /// The bits of a patch's state at time level n.
+    fn patch_bits(p: &crate::mesh::patch::Patch) -> Vec<u64> {
+        let n = &p.node;
+        let c = &p.cell;
+        let s = c.strength.as_ref().expect("strength");
+        [
+            &n.x_0,
+            &n.y_0,
+            &n.u_0,
+            &n.v_0,
+            &c.density_0,
+            &c.energy_0,
+            &c.pressure_0,
+            &c.sound_speed_0,
+            &s.stress_xx_0,
+            &s.stress_xy_0,
+            &s.eps_p_0,
+        ]
+        .iter()
+        .flat_map(|v| v.iter().map(|x| x.to_bits()))
+        .collect()
+    }
+
+    /// The elastic-plastic impact on one level of 12 patches, stepped over
+    /// 2, 3 and 5 ranks (threads of one process, the patches they do not own
+    /// poisoned with NaN): every rank takes the steps one process takes, and
+    /// every patch it owns holds the same bits.
+    #[test]
+    fn a_level_stepped_over_ranks_holds_the_bits_of_one_process() {
+        use crate::comm::threads::ThreadComm;
+        let text = include_str!("../../../inputs/paper/impact_2d.toml");
+        let set: Vec<String> = ["amr.max_levels=1", "mesh.cells=[12,36]", "mesh.max_patch=6"]
+            .map(String::from)
+            .to_vec();
+        let steps = 60;
+        let mut one = Simulation::from_text(text, &set).expect("scene");
+        assert_eq!(one.hierarchy.levels[0].patches.len(), 12);
+        let mut dts = Vec::new();
+        for _ in 0..steps {
+            one.step().expect("step");
+            dts.push(one.dt().to_bits());
+        }
+        let want: Vec<Vec<u64>> = one.hierarchy.levels[0]
+            .patches
+            .iter()
+            .map(patch_bits)
+            .collect();
+        for ranks in [2, 3, 5] {
+            let got = ThreadComm::run(ranks, |c| {
+                let mut sim = Simulation::from_text(text, &set).expect("scene");
+                sim.set_comm(Arc::new(c.clone())).expect("a single level");
+                poison_unowned(&mut sim);
+                let mut dts = Vec::new();
+                for _ in 0..steps {
+                    sim.step().expect("step");
+                    dts.push(sim.dt().to_bits());
+                }
+                let level = &sim.hierarchy.levels[0];
+                let owned: Vec<(usize, Vec<u64>)> = (0..level.patches.len())
+                    .filter(|&k| level.owns(k))
+                    .map(|k| (k, patch_bits(&level.patches[k])))
+                    .collect();
+                (dts, owned)
+            });
+            let mut seen = vec![false; want.len()];
+            for (r, (d, owned)) in got.iter().enumerate() {
+                assert!(*d == dts, "{ranks} ranks: rank {r} took other steps");
+                for (k, bits) in owned {
+                    assert!(
+                        *bits == want[*k],
+                        "{ranks} ranks: patch {k} on rank {r} differs"
+                    );
+                    seen[*k] = true;
+                }
+            }
+            assert!(
+                seen.iter().all(|s| *s),
+                "{ranks} ranks: every patch owned once"
+            );
+        }
+    }
+
+    #[test]
+    fn a_hierarchy_is_not_yet_stepped_over_ranks() {
+        use crate::comm::threads::ThreadComm;
+        let text = include_str!("../../../inputs/paper/impact_2d.toml");
+        let comms = ThreadComm::group(2);
+        let mut sim = Simulation::from_text(text, &[]).expect("scene");
+        let e = sim
+            .set_comm(Arc::new(comms[0].clone()))
+            .expect_err("refused");
+        assert!(e.to_string().contains("single level"), "{e}");
+        sim.set_comm(Arc::new(Serial)).expect("one process");
+    }
 
     #[test]
     fn retry_policy_shrinks_then_gives_up() {

@@ -45,7 +45,7 @@ impl Simulation {
                 .levels
                 .iter()
                 .map(|l| LevelState {
-                    boxes: l.boxes(),
+                    boxes: l.boxes().to_vec(),
                     patches: l.patches.iter().map(capture).collect(),
                 })
                 .collect(),
