@@ -236,16 +236,20 @@ impl HierarchyOutcome {
 /// (paper §4.3: linear in time, bilinear in space).
 fn drive_fine_boundary(levels: &mut [Level], l: usize, k: i64, n: i64) {
     let (c, f) = levels.split_at_mut(l + 1);
-    let coarse = &c[l];
     let theta0 = k as f64 / n as f64;
     let theta1 = (k + 1) as f64 / n as f64;
     let fine = &mut f[0];
-    fine.patches
+    super::interlevel::refresh(&c[l], fine);
+    let (patches, work, dist, comm) = fine.parts_mut();
+    let me = comm.rank();
+    patches
         .par_iter_mut()
-        .zip(&mut fine.work)
-        .for_each(|(p, w)| {
-            fill_ghosts_from_coarse(coarse, theta0, &w.links, p);
-            interface_targets(coarse, theta1, &w.links, &mut w.bc.interface.target);
+        .zip(work)
+        .enumerate()
+        .filter(|(k, _)| dist.owns(me, *k))
+        .for_each(|(_, (p, w))| {
+            fill_ghosts_from_coarse(theta0, &w.links, &w.halo, p);
+            interface_targets(theta1, &w.links, &w.halo, &mut w.bc.interface.target);
         });
 }
 

@@ -33,9 +33,11 @@
 //!   are filled from the coarse level likewise (they feed stencils only).
 
 use super::level::Level;
-pub use super::links::{CoarseLinks, CoarseSource};
+use super::links::{CELL_VALUES, NODE_VALUES, U, V, X, Y, cell_values, node_values};
+pub use super::links::{CoarseHalo, CoarseLinks, CoarseSource};
 use crate::bc::{Interface, constraint_value, direction};
 use crate::boxes::BoxArray;
+use crate::comm::Wire;
 use crate::kernels::quad::interlevel::{bilinear_weights, coarsen_cell, refine_cell, van_leer};
 use crate::material::Material;
 use crate::mesh::patch::Patch;
@@ -57,27 +59,27 @@ pub fn node_in_coarse(g: [i64; 2], r: i64, coarse: &Level) -> ([i64; 2], [f64; 2
     (c, xi)
 }
 
-/// The source of fine node `g` in the coarse level.
-pub fn node_source(g: [i64; 2], r: i64, coarse: &Level) -> Option<CoarseSource> {
+/// The source of fine node `g` in the coarse level: the coarse patch, the
+/// storage indices of its cell's four nodes, and the bilinear weights.
+fn node_source(g: [i64; 2], r: i64, coarse: &Level) -> Option<(usize, [usize; 4], [f64; 4])> {
     let (c, xi) = node_in_coarse(g, r, coarse);
     let (patch, i, j) = coarse.locate_cell(c)?;
     let p = &coarse.patches[patch];
-    Some(CoarseSource {
+    Some((
         patch,
-        nodes: p.ext.cell_nodes(i, j),
-        w: bilinear_weights(xi[0], xi[1]),
-    })
+        p.ext.cell_nodes(i, j),
+        bilinear_weights(xi[0], xi[1]),
+    ))
 }
 
-/// Interpolate node data: (1 − θ)·old + θ·new at the source's corners, where
-/// `old` is the coarse level's previous time level (its `_1` arrays after a
-/// commit) and `new` its current one.
+/// Interpolate node data of one patch: (1 − θ)·old + θ·new at the corners
+/// `nodes` with weights `w` (the arithmetic of [`CoarseHalo::interp`]).
 #[inline]
-fn interp(s: &CoarseSource, old: &[f64], new: &[f64], theta: f64) -> f64 {
+fn interp(nodes: &[usize; 4], w: &[f64; 4], old: &[f64], new: &[f64], theta: f64) -> f64 {
     let mut v = 0.0;
     for k in 0..4 {
-        let n = s.nodes[k];
-        v += s.w[k] * ((1.0 - theta) * old[n] + theta * new[n]);
+        let n = nodes[k];
+        v += w[k] * ((1.0 - theta) * old[n] + theta * new[n]);
     }
     v
 }
@@ -114,18 +116,15 @@ pub fn refine_cells(
             for a in 0..=r {
                 let g = [cg[0] * r + a, cg[1] * r + b];
                 let (i, j) = fine.local(g);
-                let s = CoarseSource {
-                    patch: cpi,
-                    nodes: coarse.patches[cpi].ext.cell_nodes(ci, cj),
-                    w: bilinear_weights(a as f64 / r as f64, b as f64 / r as f64),
-                };
+                let nodes = coarse.patches[cpi].ext.cell_nodes(ci, cj);
+                let w = bilinear_weights(a as f64 / r as f64, b as f64 / r as f64);
                 let cp = &coarse.patches[cpi].node;
                 let n = ext.node(i, j);
                 if keep_node(n) {
                     continue;
                 }
-                fine.node.x_0[n] = interp(&s, &cp.x_0, &cp.x_0, 1.0);
-                fine.node.y_0[n] = interp(&s, &cp.y_0, &cp.y_0, 1.0);
+                fine.node.x_0[n] = interp(&nodes, &w, &cp.x_0, &cp.x_0, 1.0);
+                fine.node.y_0[n] = interp(&nodes, &w, &cp.y_0, &cp.y_0, 1.0);
             }
         }
         refine_cell(&coarse.patches[cpi], ci, cj, r, cg, materials, rz, fine);
@@ -465,14 +464,16 @@ pub fn coarsen_level_in(
 
 /// Build the coarse links of fine patch `p` of `fine`, and the patch's
 /// interface (the interface nodes with a coarse source, no impulse yet).
+/// Reads only the levels' boxes and extents, so any rank can build the links
+/// of any patch.
 pub fn coarse_links(coarse: &Level, r: i64, fine: &Level, p: &Patch) -> (CoarseLinks, Interface) {
-    let mut links = CoarseLinks::default();
     let mut interface = Interface::default();
+    let mut raw_interface = Vec::new();
     for &n in &p.interface {
         let (i, j) = p.ext.node_ij(n);
         if let Some(s) = node_source(p.global(i, j), r, coarse) {
             interface.nodes.push(n);
-            links.interface.push(s);
+            raw_interface.push(s);
         }
     }
     interface.impulse = vec![[0.0; 2]; interface.nodes.len()];
@@ -480,6 +481,7 @@ pub fn coarse_links(coarse: &Level, r: i64, fine: &Level, p: &Patch) -> (CoarseL
     let (nx, ny) = (p.ext.nx as isize, p.ext.ny as isize);
     let in_domain_cell = |c: [i64; 2]| fine.domain.holds_cell(c);
     let in_domain_node = |c: [i64; 2]| fine.domain.holds_node(c);
+    let mut raw_ghost_nodes = Vec::new();
     for j in -g..=ny + g {
         for i in -g..=nx + g {
             let interior = i >= 0 && i <= nx && j >= 0 && j <= ny;
@@ -491,10 +493,11 @@ pub fn coarse_links(coarse: &Level, r: i64, fine: &Level, p: &Patch) -> (CoarseL
                 continue;
             }
             if let Some(s) = node_source(gn, r, coarse) {
-                links.ghost_nodes.push((p.ext.node(i, j), s));
+                raw_ghost_nodes.push((p.ext.node(i, j), s));
             }
         }
     }
+    let mut raw_ghost_cells = Vec::new();
     for j in -g..ny + g {
         for i in -g..nx + g {
             let interior = i >= 0 && i < nx && j >= 0 && j < ny;
@@ -507,54 +510,151 @@ pub fn coarse_links(coarse: &Level, r: i64, fine: &Level, p: &Patch) -> (CoarseL
             }
             let cg = [gc[0].div_euclid(r), gc[1].div_euclid(r)];
             if let Some((cp, ci, cj)) = coarse.locate_cell(cg) {
-                links
-                    .ghost_cells
-                    .push((p.ext.cell(i, j), cp, coarse.patches[cp].ext.cell(ci, cj)));
+                let c = coarse.patches[cp].ext.cell(ci, cj);
+                raw_ghost_cells.push((p.ext.cell(i, j), (cp as u32, c as u32)));
             }
         }
     }
+    // The coarse nodes and cells read, each once, and the sources as
+    // entries of those lists.
+    let mut nodes: Vec<(u32, u32)> = raw_interface
+        .iter()
+        .chain(raw_ghost_nodes.iter().map(|(_, s)| s))
+        .flat_map(|(cp, ns, _)| ns.map(|n| (*cp as u32, n as u32)))
+        .collect();
+    nodes.sort_unstable();
+    nodes.dedup();
+    let mut cells: Vec<(u32, u32)> = raw_ghost_cells.iter().map(|(_, c)| *c).collect();
+    cells.sort_unstable();
+    cells.dedup();
+    let entry = |list: &[(u32, u32)], key: (u32, u32)| list.partition_point(|e| *e < key) as u32;
+    let source = |(cp, ns, w): &(usize, [usize; 4], [f64; 4])| CoarseSource {
+        nodes: ns.map(|n| entry(&nodes, (*cp as u32, n as u32))),
+        w: *w,
+    };
+    let links = CoarseLinks {
+        interface: raw_interface.iter().map(source).collect(),
+        ghost_nodes: raw_ghost_nodes
+            .iter()
+            .map(|(n, s)| (*n, source(s)))
+            .collect(),
+        ghost_cells: raw_ghost_cells
+            .iter()
+            .map(|(c, key)| (*c, entry(&cells, *key)))
+            .collect(),
+        nodes,
+        cells,
+    };
     (links, interface)
 }
 
 /// Velocities the coarse level prescribes for the interface nodes of a fine
 /// patch with `links` at fraction `theta` of its last step (0: its previous
-/// state, 1: its current one), into `out`.
-pub fn interface_targets(coarse: &Level, theta: f64, links: &CoarseLinks, out: &mut Vec<[f64; 2]>) {
+/// state, 1: its current one), into `out`, from the patch's `halo`.
+pub fn interface_targets(
+    theta: f64,
+    links: &CoarseLinks,
+    halo: &CoarseHalo,
+    out: &mut Vec<[f64; 2]>,
+) {
     out.clear();
     for s in &links.interface {
-        let n = &coarse.patches[s.patch].node;
-        out.push([
-            interp(s, &n.u_1, &n.u_0, theta),
-            interp(s, &n.v_1, &n.v_0, theta),
-        ]);
+        out.push([halo.interp(s, U, theta), halo.interp(s, V, theta)]);
     }
 }
 
 /// Fill the ghosts of a fine patch that the coarse level owns, at fraction
 /// `theta` of the coarse level's last step: node positions and velocities
 /// (bilinear in space, linear in time) and cell fields (the coarse cell's).
-pub fn fill_ghosts_from_coarse(coarse: &Level, theta: f64, links: &CoarseLinks, p: &mut Patch) {
+pub fn fill_ghosts_from_coarse(theta: f64, links: &CoarseLinks, halo: &CoarseHalo, p: &mut Patch) {
     for (n, s) in &links.ghost_nodes {
-        let c = &coarse.patches[s.patch].node;
-        p.node.x_0[*n] = interp(s, &c.x_1, &c.x_0, theta);
-        p.node.y_0[*n] = interp(s, &c.y_1, &c.y_0, theta);
-        p.node.u_0[*n] = interp(s, &c.u_1, &c.u_0, theta);
-        p.node.v_0[*n] = interp(s, &c.v_1, &c.v_0, theta);
+        p.node.x_0[*n] = halo.interp(s, X, theta);
+        p.node.y_0[*n] = halo.interp(s, Y, theta);
+        p.node.u_0[*n] = halo.interp(s, U, theta);
+        p.node.v_0[*n] = halo.interp(s, V, theta);
     }
-    for &(fc, cpi, cc) in &links.ghost_cells {
-        let c = &coarse.patches[cpi].cell;
+    for &(fc, e) in &links.ghost_cells {
+        let c = &halo.cells[e as usize];
         let f = &mut p.cell;
-        f.density_0[fc] = c.density_0[cc];
-        f.pressure_0[fc] = c.pressure_0[cc];
-        f.sound_speed_0[fc] = c.sound_speed_0[cc];
-        f.energy_0[fc] = c.energy_0[cc];
-        f.material[fc] = c.material[cc];
-        if let (Some(cs), Some(fs)) = (c.strength.as_ref(), f.strength.as_mut()) {
-            fs.stress_xx_0[fc] = cs.stress_xx_0[cc];
-            fs.stress_yy_0[fc] = cs.stress_yy_0[cc];
-            fs.stress_xy_0[fc] = cs.stress_xy_0[cc];
-            fs.eps_p_0[fc] = cs.eps_p_0[cc];
-            fs.damage_0[fc] = cs.damage_0[cc];
+        f.density_0[fc] = c[0];
+        f.pressure_0[fc] = c[1];
+        f.sound_speed_0[fc] = c[2];
+        f.energy_0[fc] = c[3];
+        f.material[fc] = c[4] as u16;
+        if let Some(fs) = f.strength.as_mut() {
+            fs.stress_xx_0[fc] = c[5];
+            fs.stress_yy_0[fc] = c[6];
+            fs.stress_xy_0[fc] = c[7];
+            fs.eps_p_0[fc] = c[8];
+            fs.damage_0[fc] = c[9];
+        }
+    }
+}
+
+/// Copy into the halo of every fine patch this rank owns the coarse values
+/// its links read: from the coarse patches this rank owns directly, from the
+/// others through one message per rank (each entry sent by the coarse
+/// patch's owner, in the order of the links).
+pub fn refresh(coarse: &Level, fine: &mut Level) {
+    let (_, work, fine_dist, comm) = fine.parts_mut();
+    let me = comm.rank();
+    for (k, w) in work.iter_mut().enumerate() {
+        if !fine_dist.owns(me, k) {
+            continue;
+        }
+        let (links, halo) = (&w.links, &mut w.halo);
+        halo.nodes.resize(links.nodes.len(), [0.0; NODE_VALUES]);
+        halo.cells.resize(links.cells.len(), [0.0; CELL_VALUES]);
+        for (e, &(cp, n)) in links.nodes.iter().enumerate() {
+            if coarse.owns(cp as usize) {
+                halo.nodes[e] = node_values(&coarse.patches[cp as usize], n as usize);
+            }
+        }
+        for (e, &(cp, c)) in links.cells.iter().enumerate() {
+            if coarse.owns(cp as usize) {
+                halo.cells[e] = cell_values(&coarse.patches[cp as usize], c as usize);
+            }
+        }
+    }
+    if comm.size() == 1 {
+        return;
+    }
+    // The entries this rank's coarse patches hold for fine patches other
+    // ranks own: (fine patch, kind (0 node, 1 cell), entry), then the values.
+    let mut out: Vec<Vec<u8>> = vec![Vec::new(); comm.size()];
+    for (k, w) in work.iter().enumerate() {
+        let to = fine_dist.owner(k);
+        if to == me {
+            continue;
+        }
+        for (e, &(cp, n)) in w.links.nodes.iter().enumerate() {
+            if coarse.owns(cp as usize) {
+                (k as u64, 0u64, e as u64).encode(&mut out[to]);
+                node_values(&coarse.patches[cp as usize], n as usize).encode(&mut out[to]);
+            }
+        }
+        for (e, &(cp, c)) in w.links.cells.iter().enumerate() {
+            if coarse.owns(cp as usize) {
+                (k as u64, 1u64, e as u64).encode(&mut out[to]);
+                cell_values(&coarse.patches[cp as usize], c as usize).encode(&mut out[to]);
+            }
+        }
+    }
+    let outgoing = out
+        .into_iter()
+        .enumerate()
+        .filter(|(_, m)| !m.is_empty())
+        .collect();
+    for (_, bytes) in comm.exchange(outgoing) {
+        let mut rest = bytes.as_slice();
+        while !rest.is_empty() {
+            let (k, kind, e) = <(u64, u64, u64)>::decode(&mut rest);
+            let halo = &mut work[k as usize].halo;
+            if kind == 0 {
+                halo.nodes[e as usize] = Wire::decode(&mut rest);
+            } else {
+                halo.cells[e as usize] = Wire::decode(&mut rest);
+            }
         }
     }
 }
@@ -589,12 +689,13 @@ pub fn reflux(fine: &mut Level, r: i64, dt: f64, drive: &[Option<f64>], coarse: 
             }
             let imp = interface.impulse[k];
             let m = p.node.mass[*n];
-            let cp = &coarse.patches[s.patch];
-            for (q, &cn) in s.nodes.iter().enumerate() {
+            for (q, &e) in s.nodes.iter().enumerate() {
                 if s.w[q] == 0.0 {
                     continue;
                 }
-                let (ci, cj) = cp.ext.node_ij(cn);
+                let (patch, cn) = w.links.nodes[e as usize];
+                let cp = &coarse.patches[patch as usize];
+                let (ci, cj) = cp.ext.node_ij(cn as usize);
                 let e = g.entry(cp.global(ci, cj)).or_insert([0.0; 3]);
                 e[0] += s.w[q] * imp[0];
                 e[1] += s.w[q] * imp[1];
@@ -669,20 +770,21 @@ pub fn reflux(fine: &mut Level, r: i64, dt: f64, drive: &[Option<f64>], coarse: 
             }
         }
     }
-    interface_velocities(coarse, fine);
+    refresh(coarse, fine);
+    interface_velocities(fine);
     largest
 }
 
 /// The fine level's interface nodes take the coarse level's current
-/// velocities (bilinear in space) and their impulses restart from zero.
-pub fn interface_velocities(coarse: &Level, fine: &mut Level) {
+/// velocities (bilinear in space, from the halos: refresh them first) and
+/// their impulses restart from zero.
+pub fn interface_velocities(fine: &mut Level) {
     for (p, w) in fine.patches.iter_mut().zip(&mut fine.work) {
         let interface = &mut w.bc.interface;
         for (k, s) in w.links.interface.iter().enumerate() {
             let n = interface.nodes[k];
-            let c = &coarse.patches[s.patch].node;
-            p.node.u_0[n] = interp(s, &c.u_0, &c.u_0, 1.0);
-            p.node.v_0[n] = interp(s, &c.v_0, &c.v_0, 1.0);
+            p.node.u_0[n] = w.halo.interp_current(s, U);
+            p.node.v_0[n] = w.halo.interp_current(s, V);
             interface.impulse[k] = [0.0; 2];
         }
     }

@@ -2,7 +2,7 @@
 //! cover of the level's region) with what each keeps beside its fields, and
 //! the plan that fills their ghosts.
 
-use super::links::CoarseLinks;
+use super::links::{CoarseHalo, CoarseLinks};
 use crate::bc::mirror::fill_physical;
 use crate::bc::{FaceFill, PatchBc};
 use crate::boxes::{BoxArray, Domain, IBox};
@@ -27,6 +27,8 @@ pub struct PatchWork {
     /// Sources on the coarser level of the interface nodes and of the ghosts
     /// no patch of the level covers.
     pub links: CoarseLinks,
+    /// The coarse values the links read, copied from the coarser level.
+    pub halo: CoarseHalo,
     /// The Lagrange step's corner forces, viscosities and results.
     pub lagrange: lagrange::Scratch,
     /// ALE data (empty unless the run remaps).

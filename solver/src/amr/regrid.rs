@@ -513,10 +513,13 @@ pub fn build_fine_level(
         .iter()
         .map(|p| coarse_links(coarse, r, &lv, p))
         .collect();
-    for ((p, w), (links, interface)) in lv.patches.iter_mut().zip(&mut lv.work).zip(links) {
+    for (w, (links, interface)) in lv.work.iter_mut().zip(links) {
         w.links = links;
         w.bc.interface = interface;
-        fill_ghosts_from_coarse(coarse, 1.0, &w.links, p);
+    }
+    super::interlevel::refresh(coarse, &mut lv);
+    for (p, w) in lv.patches.iter_mut().zip(&lv.work) {
+        fill_ghosts_from_coarse(1.0, &w.links, &w.halo, p);
         update_nodal_mass(p);
     }
     // Velocities need every patch's nodal masses (blocks straddle patches).
@@ -536,7 +539,7 @@ pub fn build_fine_level(
         }
         refine_kinetic_energy(coarse, r, ctx.materials, p, cells);
         w.bc.constraints = build_constraints(p, &lv.domain, ctx.boundaries, scale);
-        interface_targets(coarse, 1.0, &w.links, &mut w.bc.interface.target);
+        interface_targets(1.0, &w.links, &w.halo, &mut w.bc.interface.target);
     }
     lv.fill_ghosts();
     lv

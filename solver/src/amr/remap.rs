@@ -418,7 +418,8 @@ pub fn remap_hierarchy(
         let (c, f) = levels.split_at_mut(l + 1);
         super::interlevel::coarsen_level(&f[0], r, materials, rz, &mut c[l]);
         c[l].fill_ghosts();
-        super::interlevel::interface_velocities(&c[l], &mut f[0]);
+        super::interlevel::refresh(&c[l], &mut f[0]);
+        super::interlevel::interface_velocities(&mut f[0]);
     }
     Ok(out)
 }
@@ -690,8 +691,9 @@ iterations = 3
         distort_level(&mut sim, 0, 0.0);
         let (c, f) = sim.hierarchy.levels.split_at_mut(1);
         let fine = &mut f[0];
+        crate::amr::interlevel::refresh(&c[0], fine);
         for (p, w) in fine.patches.iter_mut().zip(&fine.work) {
-            crate::amr::interlevel::fill_ghosts_from_coarse(&c[0], 1.0, &w.links, p);
+            crate::amr::interlevel::fill_ghosts_from_coarse(1.0, &w.links, &w.halo, p);
         }
         distort_level(&mut sim, 1, 0.3);
         let d0 = level_distortion(&sim.hierarchy.levels[1]);

@@ -7,6 +7,7 @@ use super::schema::AleMode;
 use super::schema::*;
 use crate::amr::cluster::ClusterParams;
 use crate::amr::cluster::TagMap;
+use crate::amr::interlevel::refresh;
 use crate::amr::interlevel::{coarsen_level, fill_ghosts_from_coarse};
 use crate::amr::level::{Hierarchy, Level};
 use crate::amr::regrid::{AmrParams, RegridContext, RegridHooks, StaticBox, regrid_with};
@@ -758,8 +759,9 @@ impl RegridHooks for InitialHooks<'_> {
             }
         }
         fine.fill_ghosts();
+        refresh(coarse, fine);
         for (p, w) in fine.patches.iter_mut().zip(&fine.work) {
-            fill_ghosts_from_coarse(coarse, 1.0, &w.links, p);
+            fill_ghosts_from_coarse(1.0, &w.links, &w.halo, p);
             let mut keep = vec![false; p.node.u_0.len()];
             for &n in &p.interface {
                 keep[n] = true;
@@ -808,8 +810,9 @@ fn synchronise_initial(
     for l in 1..levels.len() {
         let (c, f) = levels.split_at_mut(l);
         let fine = &mut f[0];
+        refresh(&c[l - 1], fine);
         for (p, w) in fine.patches.iter_mut().zip(&fine.work) {
-            fill_ghosts_from_coarse(&c[l - 1], 1.0, &w.links, p);
+            fill_ghosts_from_coarse(1.0, &w.links, &w.halo, p);
         }
         f[0].fill_ghosts();
     }
