@@ -36,7 +36,7 @@ use super::level::Level;
 use super::links::{CELL_VALUES, NODE_VALUES, U, V, X, Y, cell_values, node_values};
 pub use super::links::{CoarseHalo, CoarseLinks, CoarseSource};
 use crate::bc::{Interface, constraint_value, direction};
-use crate::boxes::BoxArray;
+use crate::boxes::{BoxArray, IBox};
 use crate::comm::Wire;
 use crate::kernels::quad::interlevel::{bilinear_weights, coarsen_cell, refine_cell, van_leer};
 use crate::material::Material;
@@ -679,33 +679,23 @@ pub fn refresh(coarse: &Level, fine: &mut Level) {
 /// them, and the impulses restart from zero. Returns the largest change.
 pub fn reflux(fine: &mut Level, r: i64, dt: f64, drive: &[Option<f64>], coarse: &mut Level) -> f64 {
     use std::collections::BTreeMap;
-    // Per coarse interface node: fine impulse (2) and fine mass.
+    // Per coarse interface node: fine impulse (2) and fine mass, added in
+    // the order of (fine patch, interface node, corner) over all ranks.
     let mut g: BTreeMap<[i64; 2], [f64; 3]> = BTreeMap::new();
-    for (p, w) in fine.patches.iter().zip(&fine.work) {
-        let interface = &w.bc.interface;
-        for (k, (n, s)) in interface.nodes.iter().zip(&w.links.interface).enumerate() {
-            if !p.owned[*n] {
-                continue;
-            }
-            let imp = interface.impulse[k];
-            let m = p.node.mass[*n];
-            for (q, &e) in s.nodes.iter().enumerate() {
-                if s.w[q] == 0.0 {
-                    continue;
-                }
-                let (patch, cn) = w.links.nodes[e as usize];
-                let cp = &coarse.patches[patch as usize];
-                let (ci, cj) = cp.ext.node_ij(cn as usize);
-                let e = g.entry(cp.global(ci, cj)).or_insert([0.0; 3]);
-                e[0] += s.w[q] * imp[0];
-                e[1] += s.w[q] * imp[1];
-                e[2] += s.w[q] * m;
-            }
-        }
+    for (_, key, v) in reflux_contributions(fine, coarse) {
+        let e = g.entry(key).or_insert([0.0; 3]);
+        e[0] += v[0];
+        e[1] += v[1];
+        e[2] += v[2];
     }
     let mut largest: f64 = 0.0;
     let covered = |fine: &Level, c: [i64; 2]| fine.locate_cell([c[0] * r, c[1] * r]).is_some();
-    for (cp, cw) in coarse.patches.iter_mut().zip(&coarse.work) {
+    let (patches, work, dist, comm) = coarse.parts_mut();
+    let me = comm.rank();
+    for (k, (cp, cw)) in patches.iter_mut().zip(&*work).enumerate() {
+        if !dist.owns(me, k) {
+            continue;
+        }
         let corner = &cw.lagrange.corner;
         let ext = cp.ext;
         let mut touched = false;
@@ -773,6 +763,84 @@ pub fn reflux(fine: &mut Level, r: i64, dt: f64, drive: &[Option<f64>], coarse: 
     refresh(coarse, fine);
     interface_velocities(fine);
     largest
+}
+
+/// One contribution to [`reflux`]: its order (fine patch, interface node,
+/// corner), the coarse node, and the weighted impulse and mass.
+type RefluxEntry = ((u64, u64, u64), [i64; 2], [f64; 3]);
+
+/// The fine side of [`reflux`]: for each owned interface node of each fine
+/// patch and each corner of its coarse source with a weight, the coarse
+/// node (level index, as the coarse patch holding the source numbers it)
+/// and the weighted impulse and mass, in the order (fine patch, interface
+/// node, corner); the entries for coarse nodes this rank's coarse patches
+/// hold, from every rank (each rank sends its entries to the owners of the
+/// coarse patches whose nodes they are).
+fn reflux_contributions(fine: &Level, coarse: &Level) -> Vec<RefluxEntry> {
+    let comm = fine.comm();
+    let me = comm.rank();
+    let distributed = comm.size() > 1;
+    let mut mine = Vec::new();
+    let mut out: Vec<Vec<u8>> = vec![Vec::new(); comm.size()];
+    for (f, (p, w)) in fine.patches.iter().zip(&fine.work).enumerate() {
+        if !fine.owns(f) {
+            continue;
+        }
+        let interface = &w.bc.interface;
+        for (k, (n, s)) in interface.nodes.iter().zip(&w.links.interface).enumerate() {
+            if !p.owned[*n] {
+                continue;
+            }
+            let imp = interface.impulse[k];
+            let m = p.node.mass[*n];
+            for (q, &e) in s.nodes.iter().enumerate() {
+                if s.w[q] == 0.0 {
+                    continue;
+                }
+                let (patch, cn) = w.links.nodes[e as usize];
+                let cp = &coarse.patches[patch as usize];
+                let (ci, cj) = cp.ext.node_ij(cn as usize);
+                let key = cp.global(ci, cj);
+                let order = (f as u64, k as u64, q as u64);
+                let v = [s.w[q] * imp[0], s.w[q] * imp[1], s.w[q] * m];
+                if !distributed {
+                    mine.push((order, key, v));
+                    continue;
+                }
+                // The coarse patches that hold this node: those holding one
+                // of the four cells around it.
+                let around = IBox::new([key[0] - 1, key[1] - 1], key);
+                let mut to: Vec<usize> = coarse
+                    .box_array()
+                    .intersecting(&around)
+                    .into_iter()
+                    .map(|(c, _)| coarse.distribution().owner(c))
+                    .collect();
+                to.sort_unstable();
+                to.dedup();
+                for rank in to {
+                    if rank == me {
+                        mine.push((order, key, v));
+                    } else {
+                        (order, key, v).encode(&mut out[rank]);
+                    }
+                }
+            }
+        }
+    }
+    if distributed {
+        let outgoing = out
+            .into_iter()
+            .enumerate()
+            .filter(|(_, m)| !m.is_empty())
+            .collect();
+        for (_, bytes) in comm.exchange(outgoing) {
+            let got = crate::comm::decode_all::<RefluxEntry>(&bytes);
+            mine.extend(got);
+        }
+        mine.sort_by_key(|(o, _, _)| *o);
+    }
+    mine
 }
 
 /// The fine level's interface nodes take the coarse level's current

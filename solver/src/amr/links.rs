@@ -132,12 +132,15 @@ mod tests {
     use crate::comm::threads::ThreadComm;
     use std::sync::Arc;
 
-    /// The fine ghosts and interface targets of a two-level impact, from the
-    /// halos refreshed over 1 to 4 ranks (each level spread by cell count,
-    /// the coarse patches a rank does not own NaN): on every fine patch a
-    /// rank owns, the bits of one process.
-    #[test]
-    fn the_halo_brings_the_coarse_values_across_ranks() {
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// A two-level impact of several patches per level after a few steps;
+    /// with `c`, both levels spread over its ranks by cell count and the
+    /// patches a rank does not own NaN (so a value read from one directly,
+    /// not through a message, shows).
+    fn two_levels(c: Option<&ThreadComm>) -> Simulation {
         let text = include_str!("../../../inputs/paper/impact_2d.toml");
         let set: Vec<String> = [
             "amr.max_levels=2",
@@ -147,34 +150,43 @@ mod tests {
         ]
         .map(String::from)
         .to_vec();
-        let run = |c: Option<&ThreadComm>| {
-            let mut sim = Simulation::from_text(text, &set).expect("scene");
-            for _ in 0..5 {
-                sim.step().expect("step");
-            }
-            let levels = &mut sim.hierarchy.levels;
-            assert_eq!(levels.len(), 2);
-            assert!(levels[0].patches.len() > 4 && levels[1].patches.len() > 2);
-            if let Some(c) = c {
-                for l in levels.iter_mut() {
-                    l.distribute(Arc::new(c.clone()));
-                }
-                for k in 0..levels[0].patches.len() {
-                    if !levels[0].owns(k) {
-                        let p = &mut levels[0].patches[k];
-                        for v in [
-                            &mut p.node.x_0,
-                            &mut p.node.x_1,
-                            &mut p.node.u_0,
-                            &mut p.node.u_1,
-                        ] {
+        let mut sim = Simulation::from_text(text, &set).expect("scene");
+        for _ in 0..5 {
+            sim.step().expect("step");
+        }
+        let levels = &mut sim.hierarchy.levels;
+        assert_eq!(levels.len(), 2);
+        assert!(levels[0].patches.len() > 4 && levels[1].patches.len() > 2);
+        if let Some(c) = c {
+            for l in levels.iter_mut() {
+                l.distribute(Arc::new(c.clone()));
+                for k in 0..l.patches.len() {
+                    if !l.owns(k) {
+                        let p = &mut l.patches[k];
+                        let n = &mut p.node;
+                        for v in [&mut n.x_0, &mut n.x_1, &mut n.y_0, &mut n.y_1] {
+                            v.fill(f64::NAN);
+                        }
+                        for v in [&mut n.u_0, &mut n.u_1, &mut n.v_0, &mut n.v_1, &mut n.mass] {
                             v.fill(f64::NAN);
                         }
                         p.cell.density_0.fill(f64::NAN);
+                        p.cell.mass.fill(f64::NAN);
                     }
                 }
             }
-            let (c, f) = levels.split_at_mut(1);
+        }
+        sim
+    }
+
+    /// The fine ghosts and interface targets of a two-level impact, from the
+    /// halos emptied and refreshed over 1 to 4 ranks: on every fine patch a
+    /// rank owns, the bits of one process.
+    #[test]
+    fn the_halo_brings_the_coarse_values_across_ranks() {
+        let run = |c: Option<&ThreadComm>| {
+            let mut sim = two_levels(c);
+            let (c, f) = sim.hierarchy.levels.split_at_mut(1);
             let fine = &mut f[0];
             // What the steps left in the halos goes: all must come anew.
             for w in &mut fine.work {
@@ -193,7 +205,6 @@ mod tests {
                 crate::amr::interlevel::fill_ghosts_from_coarse(0.4, &w.links, &w.halo, p);
                 let mut targets = Vec::new();
                 crate::amr::interlevel::interface_targets(0.7, &w.links, &w.halo, &mut targets);
-                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
                 let t: Vec<f64> = targets.iter().flatten().copied().collect();
                 out.push((
                     k,
@@ -217,6 +228,48 @@ mod tests {
                 for got in patches {
                     let want = &one[got.0];
                     assert!(got == want, "{ranks} ranks: fine patch {} differs", got.0);
+                    seen += 1;
+                }
+            }
+            assert_eq!(seen, one.len(), "{ranks} ranks");
+        }
+    }
+
+    /// Momentum reflux over 1 to 4 ranks, with impulses on every fine
+    /// interface node: every owned coarse patch's and fine patch's
+    /// velocities get the bits of one process.
+    #[test]
+    fn reflux_over_ranks_is_the_reflux_of_one_process() {
+        let run = |c: Option<&ThreadComm>| {
+            let mut sim = two_levels(c);
+            let (c, f) = sim.hierarchy.levels.split_at_mut(1);
+            let (coarse, fine) = (&mut c[0], &mut f[0]);
+            for (k, w) in fine.work.iter_mut().enumerate() {
+                for (q, imp) in w.bc.interface.impulse.iter_mut().enumerate() {
+                    let a = (k * 31 + q) as f64;
+                    *imp = [1e-6 * a.sin(), 1e-6 * a.cos()];
+                }
+            }
+            crate::amr::interlevel::reflux(fine, 3, 0.01, &[], coarse);
+            let mut out = Vec::new();
+            for (l, level) in [&*coarse, &*fine].into_iter().enumerate() {
+                for k in 0..level.patches.len() {
+                    if level.owns(k) {
+                        let n = &level.patches[k].node;
+                        out.push(((l, k), bits(&n.u_0), bits(&n.v_0)));
+                    }
+                }
+            }
+            out
+        };
+        let one = run(None);
+        for ranks in 1..=4 {
+            let per_rank = ThreadComm::run(ranks, |c| run(Some(c)));
+            let mut seen = 0;
+            for patches in &per_rank {
+                for got in patches {
+                    let want = one.iter().find(|w| w.0 == got.0).expect("patch");
+                    assert!(got == want, "{ranks} ranks: patch {:?} differs", got.0);
                     seen += 1;
                 }
             }
