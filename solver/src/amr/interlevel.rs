@@ -38,7 +38,10 @@ pub use super::links::{CoarseHalo, CoarseLinks, CoarseSource};
 use crate::bc::{Interface, constraint_value, direction};
 use crate::boxes::{BoxArray, IBox};
 use crate::comm::Wire;
-use crate::kernels::quad::interlevel::{bilinear_weights, coarsen_cell, refine_cell, van_leer};
+use crate::kernels::quad::interlevel::{
+    BlockSums, NodeSums, bilinear_weights, block_sums, finish_coarse_cell, node_sums, refine_cell,
+    van_leer,
+};
 use crate::material::Material;
 use crate::mesh::patch::Patch;
 
@@ -339,7 +342,12 @@ pub enum SyncScope {
     Computed,
 }
 
-/// [`coarsen_level`] over `scope`.
+/// [`coarsen_level`] over `scope`: the fine side of eq. 21 where the fine
+/// data is (the sums of each coarse node's block and of each coarse cell's
+/// r×r cells, on the fine patches this rank owns; a block's nodes beyond
+/// the patch from their owners, through messages when another rank owns
+/// them), sent to the owners of the coarse patches, which apply them in the
+/// order one process goes through its coarse patches and their parts.
 pub fn coarsen_level_in(
     fine: &Level,
     r: i64,
@@ -348,30 +356,162 @@ pub fn coarsen_level_in(
     coarse: &mut Level,
     scope: SyncScope,
 ) -> usize {
-    let partial = scope == SyncScope::Computed;
     let h = (r - 1) / 2;
-    let covered = |fine: &Level, cg: [i64; 2]| fine.locate_cell([cg[0] * r, cg[1] * r]).is_some();
+    let (nodes_todo, cells_todo) = coarsening_work(fine, r, coarse, scope == SyncScope::Computed);
+    let comm = fine.comm();
+    let (me, distributed) = (comm.rank(), comm.size() > 1);
+    // A block node beyond its fine patch: the owner's mass and velocity
+    // (nothing beyond a physical face or where no fine patch holds it).
+    let owner_of = |g: [i64; 2]| {
+        if !fine.domain.holds_node(g) {
+            return None;
+        }
+        let (q, qi, qj) = fine.locate_node(g)?;
+        Some((q, fine.patches[q].ext.node(qi, qj)))
+    };
+    let remote = if distributed {
+        block_nodes_from_owners(fine, r, h, &nodes_todo, owner_of)
+    } else {
+        Default::default()
+    };
+    let outside = |g: [i64; 2]| {
+        let (q, n) = owner_of(g)?;
+        if fine.owns(q) {
+            let p = &fine.patches[q];
+            Some([p.node.mass[n], p.node.u_0[n], p.node.v_0[n]])
+        } else {
+            remote.get(&(q, n)).copied()
+        }
+    };
+    // Per coarse patch: its node and cell entries, each with its order
+    // (part, position in the part).
+    let mut nodes: Vec<Vec<CoarseNodeEntry>> = vec![Vec::new(); coarse.patches.len()];
+    let mut cells: Vec<Vec<CoarseCellEntry>> = vec![Vec::new(); coarse.patches.len()];
+    let mut out: Vec<Vec<u8>> = vec![Vec::new(); comm.size()];
+    for &(k, order, n, f, g) in &nodes_todo {
+        let sums = node_sums(&fine.patches[f], [g[0] * r, g[1] * r], h, outside);
+        let to = coarse.distribution().owner(k);
+        if !distributed || to == me {
+            nodes[k].push((order, n as u64, sums));
+        } else {
+            (0u64, k as u64, order, n as u64).encode(&mut out[to]);
+            (sums.x, sums.u, sums.sums).encode(&mut out[to]);
+        }
+    }
+    // Mass per material of one block, reused from cell to cell.
+    let mut mat_mass: Vec<(u16, f64)> = Vec::new();
+    for &(k, order, ij, f, cg) in &cells_todo {
+        let sums = block_sums(&fine.patches[f], r, cg, &mut mat_mass);
+        let to = coarse.distribution().owner(k);
+        if !distributed || to == me {
+            cells[k].push((order, ij, sums));
+        } else {
+            (1u64, k as u64, order, ij).encode(&mut out[to]);
+            encode_block(&sums, &mut out[to]);
+        }
+    }
+    if distributed {
+        let outgoing = out
+            .into_iter()
+            .enumerate()
+            .filter(|(_, m)| !m.is_empty())
+            .collect();
+        for (_, bytes) in comm.exchange(outgoing) {
+            let mut rest = bytes.as_slice();
+            while !rest.is_empty() {
+                let kind = u64::decode(&mut rest);
+                let k = u64::decode(&mut rest) as usize;
+                let order = <(u64, u64)>::decode(&mut rest);
+                if kind == 0 {
+                    let n = u64::decode(&mut rest);
+                    let (x, u, sums) = <([f64; 2], [f64; 2], [f64; 3])>::decode(&mut rest);
+                    nodes[k].push((order, n, NodeSums { x, u, sums }));
+                } else {
+                    let at = <(i64, i64)>::decode(&mut rest);
+                    cells[k].push((order, at, decode_block(&mut rest)));
+                }
+            }
+        }
+        for v in &mut nodes {
+            v.sort_by_key(|e| e.0);
+        }
+        for v in &mut cells {
+            v.sort_by_key(|e| e.0);
+        }
+    }
+    // The coarse side: nodes first (cells need the new corner positions
+    // and velocities), in the order of the parts.
     let mut count = 0;
+    let (patches, work, dist, comm) = coarse.parts_mut();
+    let me = comm.rank();
+    for (k, (cp, cw)) in patches.iter_mut().zip(&*work).enumerate() {
+        if !dist.owns(me, k) {
+            continue;
+        }
+        let constraints = &cw.bc.constraints;
+        for &(_, n, sums) in &nodes[k] {
+            let n = n as usize;
+            [cp.node.x_0[n], cp.node.y_0[n]] = sums.x;
+            let [mu, mv, ms] = sums.sums;
+            if ms > 0.0 {
+                cp.node.u_0[n] = mu / ms;
+                cp.node.v_0[n] = mv / ms;
+            }
+            // A constrained node (a wall, a driven face, a grip) keeps its
+            // coincident fine node's velocity along each constrained
+            // direction: that node obeys the same constraint, while the
+            // block average mixes in the free nodes beside the face.
+            let first = constraints.partition_point(|c| c.node < n);
+            for c in constraints[first..].iter().take_while(|c| c.node == n) {
+                let dir = direction(c, cp.node.x_0[n], cp.node.y_0[n]);
+                let [uf, vf] = sums.u;
+                let d = (uf - cp.node.u_0[n]) * dir[0] + (vf - cp.node.v_0[n]) * dir[1];
+                cp.node.u_0[n] += d * dir[0];
+                cp.node.v_0[n] += d * dir[1];
+            }
+        }
+        for (_, (i, j), sums) in &cells[k] {
+            finish_coarse_cell(sums, materials, rz, cp, *i as isize, *j as isize);
+            count += 1;
+        }
+    }
+    count
+}
+
+/// A coarse node the synchronisation injects: (coarse patch, order (part,
+/// position in the part), storage index, fine patch, coarse level index).
+type NodeWork = (usize, (u64, u64), usize, usize, [i64; 2]);
+/// A coarse cell it coarsens: (coarse patch, order, local cell, fine patch,
+/// coarse level index).
+type CellWork = (usize, (u64, u64), (i64, i64), usize, [i64; 2]);
+
+/// What a synchronisation does on the fine patches this rank owns, from the
+/// boxes and masks alone: per coarse patch (all of them, in order) and each
+/// part a fine patch covers, the coarse nodes whose four cells the fine level
+/// covers (or that lie beyond a physical face) and the covered coarse cells,
+/// leaving out (`partial`) those the coarse level's next step does not read.
+fn coarsening_work(
+    fine: &Level,
+    r: i64,
+    coarse: &Level,
+    partial: bool,
+) -> (Vec<NodeWork>, Vec<CellWork>) {
+    let covered = |cg: [i64; 2]| fine.locate_cell([cg[0] * r, cg[1] * r]).is_some();
     let coarse_domain = coarse.domain;
     // Only coarse cells under a fine patch change: visit, per coarse patch,
     // the coarsened boxes of the fine patches it meets.
     let under = BoxArray::new(fine.boxes().iter().map(|b| b.coarsen(r)).collect());
-    // Mass per material of one block, reused from cell to cell.
-    let mut mat_mass: Vec<(u16, f64)> = Vec::new();
-    for (cp, cw) in coarse.patches.iter_mut().zip(&coarse.work) {
-        let constraints = &cw.bc.constraints;
+    let (mut nodes, mut cells) = (Vec::new(), Vec::new());
+    for (k, cp) in coarse.patches.iter().enumerate() {
         let ext = cp.ext;
-        // (fine patch, the coarse cells of this patch it covers).
-        let parts = under.intersecting(&cp.cells);
-        // Nodes first: cells need the new corner positions and velocities.
-        for &(f, part) in &parts {
-            let fpat = &fine.patches[f];
-            let (fnx, fny) = (fpat.ext.nx as isize, fpat.ext.ny as isize);
-            for g in part.nodes().iter() {
-                let (i, j) = cp.local(g);
-                // Cells beyond a physical face do not count: a boundary node of
-                // the fine region is injected too.
-                // A node strictly inside `part` has its four cells in it.
+        for (part_no, (f, part)) in under.intersecting(&cp.cells).into_iter().enumerate() {
+            if !fine.owns(f) {
+                continue;
+            }
+            for (at, g) in part.nodes().iter().enumerate() {
+                // Cells beyond a physical face do not count: a boundary node
+                // of the fine region is injected too. A node strictly inside
+                // `part` has its four cells in it.
                 let strictly = (0..2).all(|d| g[d] > part.lo[d] && g[d] <= part.hi[d]);
                 let inside = strictly
                     || [
@@ -381,68 +521,18 @@ pub fn coarsen_level_in(
                         (g[0] - 1, g[1]),
                     ]
                     .iter()
-                    .all(|&(a, b)| !coarse_domain.holds_cell([a, b]) || covered(fine, [a, b]));
+                    .all(|&(a, b)| !coarse_domain.holds_cell([a, b]) || covered([a, b]));
                 if !inside {
                     continue;
                 }
+                let (i, j) = cp.local(g);
                 let n = ext.node(i, j);
                 if partial && cp.sync_skip_nodes.get(n).copied().unwrap_or(false) {
                     continue;
                 }
-                // The coincident fine node is in the patch's node box; so is
-                // its block unless the block straddles patches (the copies of
-                // a shared node agree: either holder will do).
-                let fg = [g[0] * r, g[1] * r];
-                let (fi, fj) = fpat.local(fg);
-                let fnode = fpat.ext.node(fi, fj);
-                cp.node.x_0[n] = fpat.node.x_0[fnode];
-                cp.node.y_0[n] = fpat.node.y_0[fnode];
-                let h = h as isize;
-                let (mut mu, mut mv, mut ms) = (0.0, 0.0, 0.0);
-                for b in -h..=h {
-                    for a in -h..=h {
-                        let (qi, qj) = (fi + a, fj + b);
-                        let qg = [fg[0] + a as i64, fg[1] + b as i64];
-                        // The patch's own copy when it holds the node, nothing
-                        // beyond a physical face, else the node's owner.
-                        let found = if (0..=fnx).contains(&qi) && (0..=fny).contains(&qj) {
-                            Some((f, qi, qj))
-                        } else if !fine.domain.holds_node(qg) {
-                            None
-                        } else {
-                            fine.locate_node(qg)
-                        };
-                        let Some((q, qi, qj)) = found else {
-                            continue;
-                        };
-                        let qp = &fine.patches[q];
-                        let qn = qp.ext.node(qi, qj);
-                        let m = qp.node.mass[qn];
-                        mu += m * qp.node.u_0[qn];
-                        mv += m * qp.node.v_0[qn];
-                        ms += m;
-                    }
-                }
-                if ms > 0.0 {
-                    cp.node.u_0[n] = mu / ms;
-                    cp.node.v_0[n] = mv / ms;
-                }
-                // A constrained node (a wall, a driven face, a grip) keeps its
-                // coincident fine node's velocity along each constrained
-                // direction: that node obeys the same constraint, while the
-                // block average mixes in the free nodes beside the face.
-                let first = constraints.partition_point(|c| c.node < n);
-                for c in constraints[first..].iter().take_while(|c| c.node == n) {
-                    let dir = direction(c, cp.node.x_0[n], cp.node.y_0[n]);
-                    let (uf, vf) = (fpat.node.u_0[fnode], fpat.node.v_0[fnode]);
-                    let d = (uf - cp.node.u_0[n]) * dir[0] + (vf - cp.node.v_0[n]) * dir[1];
-                    cp.node.u_0[n] += d * dir[0];
-                    cp.node.v_0[n] += d * dir[1];
-                }
+                nodes.push((k, (part_no as u64, at as u64), n, f, g));
             }
-        }
-        for &(f, part) in &parts {
-            for cg in part.iter() {
+            for (at, cg) in part.iter().enumerate() {
                 let (i, j) = cp.local(cg);
                 if partial
                     && cp
@@ -453,13 +543,100 @@ pub fn coarsen_level_in(
                 {
                     continue;
                 }
-                let block = &fine.patches[f];
-                coarsen_cell(block, r, cg, materials, rz, cp, i, j, &mut mat_mass);
-                count += 1;
+                cells.push((k, (part_no as u64, at as u64), (i as i64, j as i64), f, cg));
             }
         }
     }
-    count
+    (nodes, cells)
+}
+
+/// The owners' nodal mass and velocity of the block nodes beyond their
+/// fine patches that other ranks own: asked of those ranks by (patch,
+/// storage index), answered in the order asked.
+fn block_nodes_from_owners(
+    fine: &Level,
+    r: i64,
+    h: i64,
+    todo: &[NodeWork],
+    owner_of: impl Fn([i64; 2]) -> Option<(usize, usize)>,
+) -> std::collections::BTreeMap<(usize, usize), [f64; 3]> {
+    let comm = fine.comm();
+    let mut ask: Vec<Vec<(usize, usize)>> = vec![Vec::new(); comm.size()];
+    for &(_, _, _, f, g) in todo {
+        let p = &fine.patches[f];
+        let fg = [g[0] * r, g[1] * r];
+        let (fi, fj) = p.local(fg);
+        let (nx, ny) = (p.ext.nx as isize, p.ext.ny as isize);
+        for b in -h..=h {
+            for a in -h..=h {
+                let (qi, qj) = (fi + a as isize, fj + b as isize);
+                if (0..=nx).contains(&qi) && (0..=ny).contains(&qj) {
+                    continue;
+                }
+                if let Some((q, n)) = owner_of([fg[0] + a, fg[1] + b])
+                    && !fine.owns(q)
+                {
+                    ask[fine.distribution().owner(q)].push((q, n));
+                }
+            }
+        }
+    }
+    for a in &mut ask {
+        a.sort_unstable();
+        a.dedup();
+    }
+    let asked: Vec<(usize, Vec<u8>)> = ask
+        .iter()
+        .enumerate()
+        .filter(|(_, a)| !a.is_empty())
+        .map(|(to, a)| (to, crate::comm::encode_all(a)))
+        .collect();
+    let requests = comm.exchange(asked);
+    let answers = requests
+        .iter()
+        .map(|(from, bytes)| {
+            let wanted: Vec<(usize, usize)> = crate::comm::decode_all(bytes);
+            let values: Vec<[f64; 3]> = wanted
+                .iter()
+                .map(|&(q, n)| {
+                    let p = &fine.patches[q];
+                    [p.node.mass[n], p.node.u_0[n], p.node.v_0[n]]
+                })
+                .collect();
+            (*from, crate::comm::encode_all(&values))
+        })
+        .collect();
+    let mut got = std::collections::BTreeMap::new();
+    for (from, bytes) in comm.exchange(answers) {
+        let values: Vec<[f64; 3]> = crate::comm::decode_all(&bytes);
+        for (key, v) in ask[from].iter().zip(values) {
+            got.insert(*key, v);
+        }
+    }
+    got
+}
+
+/// A coarse node's entry of [`coarsen_level_in`]: order, storage index, sums.
+type CoarseNodeEntry = ((u64, u64), u64, NodeSums);
+/// A coarse cell's entry of [`coarsen_level_in`]: order, local cell, sums.
+type CoarseCellEntry = ((u64, u64), (i64, i64), BlockSums);
+
+fn encode_block(s: &BlockSums, out: &mut Vec<u8>) {
+    (s.mass, s.mass_energy, s.volume).encode(out);
+    (s.kinetic, s.hist, s.material).encode(out);
+}
+
+fn decode_block(input: &mut &[u8]) -> BlockSums {
+    let (mass, mass_energy, volume) = <(f64, f64, f64)>::decode(input);
+    let (kinetic, hist, material) = <(f64, [f64; 5], u16)>::decode(input);
+    BlockSums {
+        mass,
+        mass_energy,
+        volume,
+        kinetic,
+        hist,
+        material,
+    }
 }
 
 /// Build the coarse links of fine patch `p` of `fine`, and the patch's

@@ -276,4 +276,52 @@ mod tests {
             assert_eq!(seen, one.len(), "{ranks} ranks");
         }
     }
+
+    /// Eq. 21 over 1 to 4 ranks: every owned coarse patch's nodes and cells
+    /// get the bits of one process, the block nodes beyond a fine patch and
+    /// the sums of fine patches on other ranks coming through messages.
+    #[test]
+    fn coarsening_over_ranks_is_the_coarsening_of_one_process() {
+        let run = |c: Option<&ThreadComm>| {
+            let mut sim = two_levels(c);
+            let mats = sim.materials.clone();
+            let (c, f) = sim.hierarchy.levels.split_at_mut(1);
+            let (coarse, fine) = (&mut c[0], &f[0]);
+            let updated = crate::amr::interlevel::coarsen_level(fine, 3, &mats, false, coarse);
+            let mut out = Vec::new();
+            for k in 0..coarse.patches.len() {
+                if coarse.owns(k) {
+                    let p = &coarse.patches[k];
+                    let (n, q) = (&p.node, &p.cell);
+                    out.push((
+                        k,
+                        [bits(&n.x_0), bits(&n.u_0), bits(&n.v_0)],
+                        [
+                            bits(&q.mass),
+                            bits(&q.energy_0),
+                            bits(&q.pressure_0),
+                            bits(&q.volume_defect),
+                        ],
+                    ));
+                }
+            }
+            (updated, out)
+        };
+        let (updated, one) = run(None);
+        assert!(updated > 10, "{updated} coarse cells");
+        for ranks in 1..=4 {
+            let per_rank = ThreadComm::run(ranks, |c| run(Some(c)));
+            let mut seen = 0;
+            let mut total = 0;
+            for (n, patches) in &per_rank {
+                total += n;
+                for got in patches {
+                    let want = one.iter().find(|w| w.0 == got.0).expect("patch");
+                    assert!(got == want, "{ranks} ranks: coarse patch {} differs", got.0);
+                    seen += 1;
+                }
+            }
+            assert_eq!((seen, total), (one.len(), updated), "{ranks} ranks");
+        }
+    }
 }

@@ -204,31 +204,36 @@ pub fn refine_cell(
     }
 }
 
-/// Coarsen the r×r block of fine cells of `p` under coarse cell `cg` into
-/// cell (`ci`, `cj`) of the coarse patch `cp`, whose nodes are synchronised
-/// already (eq. 21): sums of mass and internal energy plus the kinetic energy
-/// the averaged velocities lose, volume-weighted history, the heaviest
-/// material, and the fine cells' total volume (the difference from the
-/// coarse quad kept as its volume defect). `mat_mass` is the caller's buffer.
-#[allow(clippy::too_many_arguments)]
-pub fn coarsen_cell(
-    p: &Patch,
-    r: i64,
-    cg: [i64; 2],
-    materials: &[Material],
-    rz: bool,
-    cp: &mut Patch,
-    ci: isize,
-    cj: isize,
-    mat_mass: &mut Vec<(u16, f64)>,
-) {
+/// What eq. 21 sums over the r×r block of fine cells under one coarse cell:
+/// mass, mass times specific energy, volume, the corner kinetic energy, the
+/// volume-weighted history (s_xx, s_yy, s_xy, εp, damage), and the
+/// heaviest material (the first of the heaviest, in order of appearance).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BlockSums {
+    /// Σ m.
+    pub mass: f64,
+    /// Σ m e.
+    pub mass_energy: f64,
+    /// Σ V.
+    pub volume: f64,
+    /// Σ over corners of m |u|² / 8.
+    pub kinetic: f64,
+    /// Σ V s_xx, V s_yy, V s_xy, V εp, V D (zero without strength).
+    pub hist: [f64; 5],
+    /// The heaviest material.
+    pub material: u16,
+}
+
+/// The sums of eq. 21 over the r×r block of fine cells of `p` under coarse
+/// cell `cg` (the fine patch holds the whole block: it is a union of coarse
+/// cells). `mat_mass` is the caller's buffer.
+pub fn block_sums(p: &Patch, r: i64, cg: [i64; 2], mat_mass: &mut Vec<(u16, f64)>) -> BlockSums {
     let (mut m, mut me, mut v, mut ke_f) = (0.0, 0.0, 0.0, 0.0);
     let mut hist = [0.0f64; 5];
     // Mass per material in order of appearance (the first of the heaviest
     // wins); the caller's buffer, so no allocation per coarse cell.
     mat_mass.clear();
-    // The fine patch holds the whole block (it is a union of coarse cells):
-    // row by row, each row's cells (and the node rows beside them) as slices.
+    // Row by row, each row's cells (and the node rows beside them) as slices.
     let ru = r as usize;
     let (fi0, fj0) = p.local([cg[0] * r, cg[1] * r]);
     let (fc, st) = (&p.cell, p.cell.strength.as_ref());
@@ -266,6 +271,34 @@ pub fn coarsen_cell(
             }
         }
     }
+    let material = mat_mass
+        .iter()
+        .fold((0u16, -1.0), |best, x| if x.1 > best.1 { *x } else { best })
+        .0;
+    BlockSums {
+        mass: m,
+        mass_energy: me,
+        volume: v,
+        kinetic: ke_f,
+        hist,
+        material,
+    }
+}
+
+/// Cell (`ci`, `cj`) of the coarse patch `cp`, whose nodes are synchronised
+/// already, from the sums `s` of its fine cells (eq. 21): their mass and
+/// internal energy plus the kinetic energy the averaged velocities lose,
+/// their volume-weighted history, the heaviest material, and their total
+/// volume (the difference from the coarse quad kept as its volume defect).
+pub fn finish_coarse_cell(
+    s: &BlockSums,
+    materials: &[Material],
+    rz: bool,
+    cp: &mut Patch,
+    ci: isize,
+    cj: isize,
+) {
+    let (m, me, v, ke_f, hist) = (s.mass, s.mass_energy, s.volume, s.kinetic, s.hist);
     let ext = cp.ext;
     let c = ext.cell(ci, cj);
     let nodes = ext.cell_nodes(ci, cj);
@@ -280,10 +313,7 @@ pub fn coarsen_cell(
         .iter()
         .map(|&q| 0.125 * m * (cp.node.u_0[q].powi(2) + cp.node.v_0[q].powi(2)))
         .sum();
-    let mat = mat_mass
-        .iter()
-        .fold((0u16, -1.0), |best, x| if x.1 > best.1 { *x } else { best })
-        .0;
+    let mat = s.material;
     let e = (me + ke_f - ke_c) / m;
     // Volume consistency: the coarse cell stands for its fine cells, whose
     // edges bend where the quad's are straight, so it carries their total
@@ -316,4 +346,57 @@ pub fn coarsen_cell(
         st.pressure,
     );
     cp.cell.sound_speed_0[c] = mt.longitudinal_c2(rho, e).max(0.0).sqrt();
+}
+
+/// What eq. 21 takes from the fine level for one coarse node: the position
+/// and velocity of the coincident fine node, and the nodal-mass sums of the
+/// velocities of its (2h + 1)² block.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NodeSums {
+    /// Coincident fine node's x, y.
+    pub x: [f64; 2],
+    /// Coincident fine node's u, v.
+    pub u: [f64; 2],
+    /// Σ m u, Σ m v, Σ m over the block.
+    pub sums: [f64; 3],
+}
+
+/// The sums of eq. 21 for the coarse node at fine node `fg` (level index)
+/// of fine patch `p`, over the block of fine nodes within `h` of it: those
+/// in `p`'s node box from its own arrays, the others as `outside` gives them
+/// (the nodal mass, u and v of the node's owner, `None` where no fine patch
+/// holds the node).
+pub fn node_sums(
+    p: &Patch,
+    fg: [i64; 2],
+    h: i64,
+    mut outside: impl FnMut([i64; 2]) -> Option<[f64; 3]>,
+) -> NodeSums {
+    let (fi, fj) = p.local(fg);
+    let fnode = p.ext.node(fi, fj);
+    let (fnx, fny) = (p.ext.nx as isize, p.ext.ny as isize);
+    let h = h as isize;
+    let (mut mu, mut mv, mut ms) = (0.0, 0.0, 0.0);
+    for b in -h..=h {
+        for a in -h..=h {
+            let (qi, qj) = (fi + a, fj + b);
+            let [m, u, v] = if (0..=fnx).contains(&qi) && (0..=fny).contains(&qj) {
+                let qn = p.ext.node(qi, qj);
+                [p.node.mass[qn], p.node.u_0[qn], p.node.v_0[qn]]
+            } else {
+                match outside([fg[0] + a as i64, fg[1] + b as i64]) {
+                    Some(q) => q,
+                    None => continue,
+                }
+            };
+            mu += m * u;
+            mv += m * v;
+            ms += m;
+        }
+    }
+    NodeSums {
+        x: [p.node.x_0[fnode], p.node.y_0[fnode]],
+        u: [p.node.u_0[fnode], p.node.v_0[fnode]],
+        sums: [mu, mv, ms],
+    }
 }
