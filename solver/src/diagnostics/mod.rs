@@ -6,6 +6,7 @@
 //! patch, row by row), so they do not depend on the thread count.
 
 use crate::amr::level::Level;
+use crate::comm::{all_gather, ordered_sum};
 use crate::kernels::quad::lagrange::volume::cell_centroid;
 use crate::mesh::patch::Patch;
 
@@ -106,27 +107,34 @@ fn leaf_runs_of(
     }
 }
 
-/// One value per patch of the hierarchy (level by level, patch by patch),
+/// One value per patch this rank owns (level by level, patch by patch),
 /// each from `init()` updated by `f(value, patch, j, i0, i1)` over the
-/// patch's leaf runs, computed in parallel: the per-cycle sums add these in
-/// order, so they do not depend on the number of threads.
+/// patch's leaf runs, computed in parallel, with its position in that order
+/// over all patches of all ranks: the per-cycle sums add these in order
+/// ([`crate::comm::ordered_sum`]), so they depend neither on the number of
+/// threads nor on the number of ranks.
 fn per_patch<T: Send>(
     levels: &[Level],
     r: i64,
     init: impl Fn() -> T + Sync,
     f: impl Fn(&mut T, &Patch, isize, usize, usize) + Sync,
-) -> Vec<T> {
+) -> Vec<(u64, T)> {
     use rayon::prelude::*;
-    let all: Vec<(usize, &Patch)> = levels
-        .iter()
-        .enumerate()
-        .flat_map(|(l, lv)| lv.patches.iter().map(move |p| (l, p)))
-        .collect();
+    let mut first = 0u64;
+    let mut all: Vec<(u64, usize, &Patch)> = Vec::new();
+    for (l, lv) in levels.iter().enumerate() {
+        for (k, p) in lv.patches.iter().enumerate() {
+            if lv.owns(k) {
+                all.push((first + k as u64, l, p));
+            }
+        }
+        first += lv.patches.len() as u64;
+    }
     all.par_iter()
-        .map(|&(l, p)| {
+        .map(|&(key, l, p)| {
             let mut v = init();
             leaf_runs_of(levels, l, p, r, |p, j, i0, i1| f(&mut v, p, j, i0, i1));
-            v
+            (key, v)
         })
         .collect()
 }
@@ -149,14 +157,15 @@ pub fn energies(levels: &[Level], r: i64, measure: f64) -> Energies {
             }
         }
     });
-    let mut e = Energies::default();
-    for part in parts {
-        e.kinetic += part.kinetic;
-        e.internal += part.internal;
+    let parts: Vec<(u64, [f64; 2])> = parts
+        .into_iter()
+        .map(|(k, e)| (k, [e.kinetic, e.internal]))
+        .collect();
+    let [kinetic, internal] = ordered_sum(levels[0].comm(), &parts);
+    Energies {
+        kinetic: kinetic * measure,
+        internal: internal * measure,
     }
-    e.kinetic *= measure;
-    e.internal *= measure;
-    e
 }
 
 /// Total mass of the leaf cells, times `measure`.
@@ -172,10 +181,11 @@ pub fn mass(levels: &[Level], r: i64, measure: f64) -> f64 {
             }
         },
     );
-    parts.iter().sum::<f64>() * measure
+    let parts: Vec<(u64, [f64; 1])> = parts.into_iter().map(|(k, m)| (k, [m])).collect();
+    ordered_sum(levels[0].comm(), &parts)[0] * measure
 }
 
-/// Field maxima over the leaf cells.
+/// Field maxima over the leaf cells (over the patches of every rank).
 pub fn maxima(levels: &[Level], r: i64) -> Maxima {
     let mut m = Maxima {
         eps_p: 0.0,
@@ -184,7 +194,7 @@ pub fn maxima(levels: &[Level], r: i64) -> Maxima {
         density: 0.0,
         failed_cells: 0,
     };
-    for_each_leaf_run(levels, r, |p, j, i0, i1| {
+    for_each_owned_leaf_run(levels, r, |p, j, i0, i1| {
         let c0 = p.ext.cell(0, j);
         let cells = c0 + i0..c0 + i1;
         for &v in &p.cell.pressure_0[cells.clone()] {
@@ -203,7 +213,43 @@ pub fn maxima(levels: &[Level], r: i64) -> Maxima {
             }
         }
     });
-    m
+    let comm = levels[0].comm();
+    if comm.size() == 1 {
+        return m;
+    }
+    // Maxima and a count: any order gives the same bits.
+    let all = all_gather(
+        comm,
+        &[([m.eps_p, m.damage, m.pressure, m.density], m.failed_cells)],
+    );
+    all.into_iter().fold(
+        Maxima {
+            failed_cells: 0,
+            ..m
+        },
+        |a, ([e, d, p, rho], n)| Maxima {
+            eps_p: a.eps_p.max(e),
+            damage: a.damage.max(d),
+            pressure: a.pressure.max(p),
+            density: a.density.max(rho),
+            failed_cells: a.failed_cells + n,
+        },
+    )
+}
+
+/// [`for_each_leaf_run`] over the patches this rank owns.
+fn for_each_owned_leaf_run(
+    levels: &[Level],
+    r: i64,
+    mut f: impl FnMut(&Patch, isize, usize, usize),
+) {
+    for (l, lv) in levels.iter().enumerate() {
+        for (k, p) in lv.patches.iter().enumerate() {
+            if lv.owns(k) {
+                leaf_runs_of(levels, l, p, r, &mut f);
+            }
+        }
+    }
 }
 
 /// Damage of leaf cell `c` of `p` (0 without strength fields).

@@ -936,8 +936,9 @@ mod tests {
 
     /// The elastic-plastic impact on one level of 12 patches, stepped over
     /// 2, 3 and 5 ranks (threads of one process, the patches they do not own
-    /// poisoned with NaN): every rank takes the steps one process takes, and
-    /// every patch it owns holds the same bits.
+    /// poisoned with NaN): every rank takes the steps one process takes and
+    /// finds its energies, mass and maxima, and every patch it owns holds the
+    /// same bits.
     #[test]
     fn a_level_stepped_over_ranks_holds_the_bits_of_one_process() {
         use crate::comm::threads::ThreadComm;
@@ -948,10 +949,24 @@ mod tests {
         let steps = 60;
         let mut one = Simulation::from_text(text, &set).expect("scene");
         assert_eq!(one.hierarchy.levels[0].patches.len(), 12);
+        // Per step: the step, the energies and the maxima (reduced over
+        // the ranks in patch order).
+        let observe = |s: &Simulation| {
+            let (e, m) = (s.energies(), s.maxima());
+            [
+                s.dt(),
+                e.kinetic,
+                e.internal,
+                s.masses().1,
+                m.eps_p,
+                m.pressure,
+            ]
+            .map(f64::to_bits)
+        };
         let mut dts = Vec::new();
         for _ in 0..steps {
             one.step().expect("step");
-            dts.push(one.dt().to_bits());
+            dts.push(observe(&one));
         }
         let want: Vec<Vec<u64>> = one.hierarchy.levels[0]
             .patches
@@ -966,7 +981,7 @@ mod tests {
                 let mut dts = Vec::new();
                 for _ in 0..steps {
                     sim.step().expect("step");
-                    dts.push(sim.dt().to_bits());
+                    dts.push(observe(&sim));
                 }
                 let level = &sim.hierarchy.levels[0];
                 let owned: Vec<(usize, Vec<u64>)> = (0..level.patches.len())
