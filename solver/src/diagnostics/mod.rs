@@ -298,11 +298,98 @@ pub fn count_bodies(nx: usize, ny: usize, periodic: [bool; 2], solid: &[bool]) -
 }
 
 /// Fragments: connected bodies of unfailed leaf cells (face neighbours,
-/// across patches, levels and periodic boundaries). The composite mesh is
-/// painted onto the finest level's index space, each leaf cell covering
-/// ratio^(levels above it) fine cells, so a coarse cell touches the fine
-/// cells along its faces.
+/// across patches, levels and periodic boundaries), counted by union-find
+/// over the leaf cells themselves (nothing dense over a level's index
+/// space). Two leaf cells touch when their regions share a face: cells of
+/// one level across a face, and a leaf cell and the coarser leaf cell that
+/// holds the level's cell across its face (proper nesting puts it one level
+/// down; a cell across a face that a finer level covers connects from the
+/// finer cells' side). The same bodies as painting the composite mesh onto
+/// the finest level's index space.
 pub fn fragments(levels: &[Level], r: i64) -> u64 {
+    // Each leaf cell's number, per level and patch, by storage index.
+    let mut index: Vec<Vec<Vec<u32>>> = Vec::with_capacity(levels.len());
+    let mut solid: Vec<bool> = Vec::new();
+    for (l, lv) in levels.iter().enumerate() {
+        let mut per_patch = Vec::with_capacity(lv.patches.len());
+        for p in &lv.patches {
+            let mut at = vec![u32::MAX; p.ext.cell_len()];
+            for j in 0..p.ext.ny as isize {
+                for i in 0..p.ext.nx as isize {
+                    if is_leaf(levels, l, p.global(i, j), r) {
+                        let c = p.ext.cell(i, j);
+                        at[c] = solid.len() as u32;
+                        solid.push(!crate::material::failure::failed(damage_of(p, c)));
+                    }
+                }
+            }
+            per_patch.push(at);
+        }
+        index.push(per_patch);
+    }
+    let mut parent: Vec<u32> = (0..solid.len() as u32).collect();
+    fn find(parent: &mut [u32], mut a: u32) -> u32 {
+        while parent[a as usize] != a {
+            parent[a as usize] = parent[parent[a as usize] as usize];
+            a = parent[a as usize];
+        }
+        a
+    }
+    // The leaf cell holding level `l`'s cell `g` (in the domain), if it is a
+    // leaf there or on a coarser level.
+    let leaf_at = |mut l: usize, mut g: [i64; 2]| -> Option<u32> {
+        loop {
+            let lv = &levels[l];
+            if !lv.domain.holds_cell(g) {
+                return None;
+            }
+            if let Some((k, i, j)) = lv.locate_cell(g) {
+                let n = index[l][k][lv.patches[k].ext.cell(i, j)];
+                return (n != u32::MAX).then_some(n);
+            }
+            if l == 0 {
+                return None;
+            }
+            l -= 1;
+            g = [g[0].div_euclid(r), g[1].div_euclid(r)];
+        }
+    };
+    for (l, lv) in levels.iter().enumerate() {
+        for (k, p) in lv.patches.iter().enumerate() {
+            for j in 0..p.ext.ny as isize {
+                for i in 0..p.ext.nx as isize {
+                    let a = index[l][k][p.ext.cell(i, j)];
+                    if a == u32::MAX || !solid[a as usize] {
+                        continue;
+                    }
+                    let g = p.global(i, j);
+                    for step in [[1, 0], [-1, 0], [0, 1], [0, -1]] {
+                        let Some(b) = leaf_at(l, [g[0] + step[0], g[1] + step[1]]) else {
+                            continue;
+                        };
+                        if b == a || !solid[b as usize] {
+                            continue;
+                        }
+                        let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+                        if ra != rb {
+                            parent[ra.max(rb) as usize] = ra.min(rb);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    (0..solid.len() as u32)
+        .filter(|&c| solid[c as usize] && find(&mut parent, c) == c)
+        .count() as u64
+}
+
+/// [`fragments`] as the composite mesh painted onto the finest level's
+/// index space (each leaf cell covering ratio^(levels above it) fine cells)
+/// and counted there: the definition the union-find over leaf cells is
+/// tested against.
+#[cfg(test)]
+pub fn fragments_painted(levels: &[Level], r: i64) -> u64 {
     let top = levels.len() - 1;
     let b = levels[top].domain.cells;
     let (nx, ny) = (b.len(0) as usize, b.len(1) as usize);
@@ -433,6 +520,49 @@ pub fn node_records(level: &Level) -> Vec<NodeRecord> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The union-find over leaf cells counts the bodies of the painted
+    /// composite mesh: on the 3-level impact (levels of 1, several and many
+    /// patches) and the expanding ring (periodic), with failed cells strewn
+    /// at random densities, from one body to many.
+    #[test]
+    fn fragments_of_leaf_cells_are_the_bodies_of_the_painted_mesh() {
+        let scenes = [
+            (include_str!("../../../inputs/paper/impact_2d.toml"), 30),
+            (include_str!("../../../inputs/paper/expanding_ring.toml"), 0),
+        ];
+        let mut counts = std::collections::BTreeSet::new();
+        for (text, steps) in scenes {
+            let mut sim = crate::Simulation::from_text(text, &[]).expect("scene");
+            for _ in 0..steps {
+                sim.step().expect("step");
+            }
+            let r = sim.hierarchy.ratio;
+            let mut seed = 0x9e3779b97f4a7c15u64;
+            for density in [0.0, 0.05, 0.2, 0.35, 0.5, 0.65] {
+                for lv in &mut sim.hierarchy.levels {
+                    for p in &mut lv.patches {
+                        let s = p.cell.strength.as_mut().expect("strength");
+                        for d in &mut s.damage_0 {
+                            seed ^= seed << 13;
+                            seed ^= seed >> 7;
+                            seed ^= seed << 17;
+                            let u = (seed >> 11) as f64 / (1u64 << 53) as f64;
+                            *d = if u < density { 1.0 } else { 0.0 };
+                        }
+                    }
+                }
+                let levels = &sim.hierarchy.levels;
+                let (got, want) = (fragments(levels, r), fragments_painted(levels, r));
+                assert_eq!(got, want, "{} levels, density {density}", levels.len());
+                counts.insert(got);
+            }
+        }
+        assert!(
+            counts.len() >= 5 && counts.iter().any(|&c| c > 20),
+            "{counts:?}"
+        );
+    }
 
     fn grid(rows: &[&str]) -> (usize, usize, Vec<bool>) {
         // Rows top to bottom as drawn; '#' solid, '.' failed.
