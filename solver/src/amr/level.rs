@@ -371,6 +371,18 @@ impl Level {
         (&mut self.patches, &mut self.work, &self.dist, &*self.comm)
     }
 
+    /// The patches this rank owns with what the level keeps beside each, in
+    /// parallel (in patch order where the order matters to the caller).
+    pub fn owned_mut(&mut self) -> impl ParallelIterator<Item = (&mut Patch, &mut PatchWork)> + '_ {
+        let (dist, me) = (&self.dist, self.comm.rank());
+        self.patches
+            .par_iter_mut()
+            .zip(&mut self.work)
+            .enumerate()
+            .filter(move |(k, _)| dist.owns(me, *k))
+            .map(|(_, pw)| pw)
+    }
+
     /// Whether this rank owns patch `k`.
     #[inline]
     pub fn owns(&self, k: usize) -> bool {

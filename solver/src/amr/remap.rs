@@ -7,6 +7,7 @@
 
 use super::level::Level;
 use crate::boxes::IBox;
+use crate::comm;
 use crate::distribution::ghost::Slot;
 use crate::kernels::quad::lagrange::accelerate::update_nodal_mass;
 use crate::kernels::quad::lagrange::cells::Fault;
@@ -114,11 +115,12 @@ pub fn prepare_level(level: &mut Level, mode: Mode) -> bool {
 /// corner angle over its interior cells (0 for rectangles, ≥ 1 for a
 /// degenerate or inverted corner).
 pub fn level_distortion(level: &Level) -> f64 {
-    level
-        .patches
-        .iter()
-        .map(patch_distortion)
-        .fold(0.0, f64::max)
+    let mine = (0..level.patches.len())
+        .filter(|&k| level.owns(k))
+        .map(|k| patch_distortion(&level.patches[k]))
+        .fold(0.0, f64::max);
+    // -(the least of the negated): the largest, on every rank.
+    -level.comm().min(-mine)
 }
 
 /// Relax (or return) the level's mesh and remap the solution onto it; the
@@ -161,9 +163,7 @@ fn remap_onto(
     let result = remap_passes(level, materials, params, rz, parity, targets, &mut kept);
     if result.is_err() {
         level
-            .patches
-            .par_iter_mut()
-            .zip(&mut level.work)
+            .owned_mut()
             .for_each(|(p, w)| kept.undo(p, &mut w.ale));
     }
     result
@@ -226,16 +226,12 @@ fn remap_passes(
     // After a Lagrange step the positions and velocities on the ghosts are
     // fresh (the step's own fill); the conserved fields are not all.
     level.fill_remap_ghosts();
-    level.work.par_iter_mut().for_each(|w| w.ale.begin());
+    level.owned_mut().for_each(|(_, w)| w.ale.begin());
     for pass in 0..params.max_passes.max(1) {
         if pass == 1 {
             // The next targets go into x_1, where the positions before the
             // remap are.
-            level
-                .patches
-                .par_iter()
-                .zip(&mut level.work)
-                .for_each(|(p, w)| w.ale.save_start(p));
+            level.owned_mut().for_each(|(p, w)| w.ale.save_start(p));
             kept.positions = Positions::Saved;
         }
         let reached = targets(level);
@@ -249,16 +245,14 @@ fn remap_passes(
         for d in order {
             let first = !kept.swapped;
             level
-                .patches
-                .par_iter_mut()
-                .zip(&mut level.work)
+                .owned_mut()
                 .for_each(|(p, w)| w.ale.fault = sweep(p, &mut w.ale, d, first));
             kept.swapped = true;
             first_failure(level)?;
             level.fill_remap_ghosts();
         }
         // The nodes are at their new positions (x_1 is scratch again).
-        level.patches.par_iter_mut().for_each(|p| {
+        level.owned_mut().for_each(|(p, _)| {
             std::mem::swap(&mut p.node.x_0, &mut p.node.x_1);
             std::mem::swap(&mut p.node.y_0, &mut p.node.y_1);
         });
@@ -272,23 +266,19 @@ fn remap_passes(
         level.fill_ghosts();
     }
     kept.finished = true;
-    level
-        .patches
-        .par_iter_mut()
-        .zip(&mut level.work)
-        .for_each(|(p, w)| {
-            let c = &w.bc.constraints;
-            w.ale.fault = finish(p, c, &mut w.ale, materials, params.return_kinetic, rz);
-        });
+    level.owned_mut().for_each(|(p, w)| {
+        let c = &w.bc.constraints;
+        w.ale.fault = finish(p, c, &mut w.ale, materials, params.return_kinetic, rz);
+    });
     first_failure(level)?;
     // Per patch in parallel, then over the patches in order (the same sum
     // on any number of threads).
-    level
-        .patches
-        .par_iter()
-        .zip(&mut level.work)
-        .for_each(|(p, w)| w.ale.sum_dissipated(p));
-    out.kinetic_dissipated = level.work.iter().map(|w| w.ale.dissipated_owned()).sum();
+    level.owned_mut().for_each(|(p, w)| w.ale.sum_dissipated(p));
+    let parts: Vec<(u64, [f64; 1])> = (0..level.work.len())
+        .filter(|&k| level.owns(k))
+        .map(|k| (k as u64, [level.work[k].ale.dissipated_owned()]))
+        .collect();
+    out.kinetic_dissipated = comm::ordered_sum(level.comm(), &parts)[0];
     level.fill_ghosts();
     Ok(out)
 }
@@ -327,9 +317,7 @@ pub fn remap_for_coarsening(
 ) -> Result<Option<RemapOutcome>, RemapFailure> {
     let (domain, faces) = (fine.domain, fine.faces);
     let moves = fine
-        .patches
-        .par_iter()
-        .zip(&mut fine.work)
+        .owned_mut()
         .map(|(p, w)| {
             if !w.ale.is_prepared(p.ext) {
                 prepare_patch(p, &w.bc.constraints, &mut w.ale, &domain, &faces, false);
@@ -337,6 +325,7 @@ pub fn remap_for_coarsening(
             interpolated_targets(p, &mut w.ale, r, finer)
         })
         .reduce(|| false, |a, b| a || b);
+    let moves = comm::any(fine.comm(), moves);
     if !moves {
         return Ok(None);
     }
@@ -352,16 +341,14 @@ pub fn remap_for_coarsening(
     let slots = [Slot::NodeX1, Slot::NodeY1];
     let out = remap_onto(fine, materials, &params, rz, parity, |level| {
         let reached = level
-            .patches
-            .par_iter_mut()
-            .zip(&level.work)
+            .owned_mut()
             .map(|(p, w)| {
                 w.ale.take_targets(p);
                 limit_motion(p, params.limit)
             })
             .reduce(|| true, |a, b| a && b);
         level.exchange(&slots);
-        reached
+        comm::all(level.comm(), reached)
     });
     out.map(Some)
 }
@@ -399,16 +386,12 @@ pub fn remap_hierarchy(
             .map(|f| f.boxes().iter().map(|b| b.coarsen(r)).collect())
             .unwrap_or_default();
         let (domain, faces) = (level.domain, level.faces);
-        level
-            .patches
-            .par_iter()
-            .zip(&mut level.work)
-            .for_each(|(p, w)| {
-                if !w.ale.is_prepared(p.ext) {
-                    prepare_patch(p, &w.bc.constraints, &mut w.ale, &domain, &faces, false);
-                }
-                pin_nodes(p, &mut w.ale, &finer);
-            });
+        level.owned_mut().for_each(|(p, w)| {
+            if !w.ale.is_prepared(p.ext) {
+                prepare_patch(p, &w.bc.constraints, &mut w.ale, &domain, &faces, false);
+            }
+            pin_nodes(p, &mut w.ale, &finer);
+        });
         let o = remap_level(level, materials, params, rz, parity).map_err(|e| (l, e))?;
         out.kinetic_dissipated += o.kinetic_dissipated;
         out.cell_updates += o.cell_updates;
@@ -424,13 +407,25 @@ pub fn remap_hierarchy(
     Ok(out)
 }
 
+/// The first patch, in order over all ranks, whose remap stage failed.
 fn first_failure(level: &Level) -> Result<(), RemapFailure> {
-    for (k, w) in level.work.iter().enumerate() {
-        if let Some(fault) = w.ale.fault {
-            return Err(RemapFailure { patch: k, fault });
-        }
+    let mine = (0..level.work.len())
+        .filter(|&k| level.owns(k))
+        .find_map(|k| Some((k as u64, level.work[k].ale.fault?)));
+    let first = if level.comm().size() == 1 {
+        mine
+    } else {
+        comm::all_gather(level.comm(), &mine.into_iter().collect::<Vec<_>>())
+            .into_iter()
+            .min_by_key(|(k, _)| *k)
+    };
+    match first {
+        Some((k, fault)) => Err(RemapFailure {
+            patch: k as usize,
+            fault,
+        }),
+        None => Ok(()),
     }
-    Ok(())
 }
 
 /// Target positions into `x_1`, `y_1` on every node (ghosts by exchange).
@@ -439,50 +434,39 @@ fn targets(level: &mut Level, params: &AleParams) -> bool {
     let slots = [Slot::NodeX1, Slot::NodeY1];
     if params.mode == Mode::Eulerian {
         let reached = level
-            .patches
-            .par_iter_mut()
-            .zip(&level.work)
+            .owned_mut()
             .map(|(p, w)| eulerian_targets(p, &w.ale, params.limit))
             .reduce(|| true, |a, b| a && b);
         level.exchange(&slots);
-        return reached;
+        return comm::all(level.comm(), reached);
     }
-    level.patches.par_iter_mut().for_each(|p| {
+    level.owned_mut().for_each(|(p, _)| {
         p.node.x_1.clone_from(&p.node.x_0);
         p.node.y_1.clone_from(&p.node.y_0);
     });
     level.exchange(&slots);
     for _ in 0..params.iterations.max(1) {
-        level
-            .patches
-            .par_iter_mut()
-            .zip(&mut level.work)
-            .for_each(|(p, w)| winslow(p, &mut w.ale));
+        level.owned_mut().for_each(|(p, w)| winslow(p, &mut w.ale));
         level.exchange(&slots);
     }
     let reached = level
-        .patches
-        .par_iter_mut()
-        .map(|p| limit_motion(p, params.limit))
+        .owned_mut()
+        .map(|(p, _)| limit_motion(p, params.limit))
         .reduce(|| true, |a, b| a && b);
     level.exchange(&slots);
-    reached
+    comm::all(level.comm(), reached)
 }
 
 /// Transport volumes through the low i- and j-face of every cell (eq. 13),
 /// zero next to a cell that is not real.
 fn fluxes(level: &mut Level, rz: bool) {
-    level
-        .patches
-        .par_iter()
-        .zip(&mut level.work)
-        .for_each(|(p, w)| {
-            if rz {
-                patch_fluxes::<true>(p, &mut w.ale)
-            } else {
-                patch_fluxes::<false>(p, &mut w.ale)
-            }
-        });
+    level.owned_mut().for_each(|(p, w)| {
+        if rz {
+            patch_fluxes::<true>(p, &mut w.ale)
+        } else {
+            patch_fluxes::<false>(p, &mut w.ale)
+        }
+    });
 }
 
 /// What a run's ALE remaps have done: kept by the run, saved in checkpoints

@@ -846,14 +846,15 @@ impl Simulation {
     /// Run on the ranks of `comm` (one process by default): the patches of
     /// every level are spread over them, balanced by cell count, and each
     /// rank steps the patches it owns. Distributed so far: the Lagrange step
-    /// of a single level (ghost exchanges through messages, reductions in
-    /// patch order, so every rank's owned patches hold the same bits as one
-    /// process's); a hierarchy of levels or ALE is refused.
+    /// and the ALE remap of a single level, the energies, mass and maxima
+    /// (ghost exchanges through messages, reductions in patch order, so
+    /// every rank's owned patches hold the same bits as one process's); a
+    /// hierarchy of levels is refused (its regrid still reads other patches
+    /// directly).
     pub fn set_comm(&mut self, comm: Arc<dyn Comm>) -> Result<(), SolverError> {
-        if comm.size() > 1 && (self.amr.max_levels > 1 || self.ale.is_some()) {
+        if comm.size() > 1 && self.amr.max_levels > 1 {
             return Err(SolverError::Steering(format!(
-                "a run over {} ranks needs a single level without ALE (amr.max_levels = 1, \
-                 ale.enabled = false) in this build",
+                "a run over {} ranks needs a single level (amr.max_levels = 1) in this build",
                 comm.size()
             )));
         }
@@ -915,44 +916,41 @@ mod tests {
     fn patch_bits(p: &crate::mesh::patch::Patch) -> Vec<u64> {
         let n = &p.node;
         let c = &p.cell;
-        let s = c.strength.as_ref().expect("strength");
-        [
+        let mut fields = vec![
             &n.x_0,
             &n.y_0,
             &n.u_0,
             &n.v_0,
+            &c.mass,
             &c.density_0,
             &c.energy_0,
             &c.pressure_0,
             &c.sound_speed_0,
-            &s.stress_xx_0,
-            &s.stress_xy_0,
-            &s.eps_p_0,
-        ]
-        .iter()
-        .flat_map(|v| v.iter().map(|x| x.to_bits()))
-        .collect()
+        ];
+        if let Some(s) = c.strength.as_ref() {
+            fields.extend([&s.stress_xx_0, &s.stress_xy_0, &s.eps_p_0]);
+        }
+        fields
+            .iter()
+            .flat_map(|v| v.iter().map(|x| x.to_bits()))
+            .collect()
     }
 
-    /// The elastic-plastic impact on one level of 12 patches, stepped over
-    /// 2, 3 and 5 ranks (threads of one process, the patches they do not own
-    /// poisoned with NaN): every rank takes the steps one process takes and
-    /// finds its energies, mass and maxima, and every patch it owns holds the
-    /// same bits.
-    #[test]
-    fn a_level_stepped_over_ranks_holds_the_bits_of_one_process() {
+    /// `scene` with `set` on one level of `patches` patches, stepped
+    /// `steps` times over 2, 3 and 5 ranks (threads of one process, the
+    /// patches they do not own poisoned with NaN): every rank takes the steps
+    /// one process takes and finds its energies, mass and maxima, and every
+    /// patch it owns holds the same bits.
+    fn check_over_ranks(text: &str, set: &[&str], patches: usize, steps: usize) {
         use crate::comm::threads::ThreadComm;
-        let text = include_str!("../../../inputs/paper/impact_2d.toml");
-        let set: Vec<String> = ["amr.max_levels=1", "mesh.cells=[12,36]", "mesh.max_patch=6"]
-            .map(String::from)
-            .to_vec();
-        let steps = 60;
+        let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
         let mut one = Simulation::from_text(text, &set).expect("scene");
-        assert_eq!(one.hierarchy.levels[0].patches.len(), 12);
-        // Per step: the step, the energies and the maxima (reduced over
-        // the ranks in patch order).
+        assert_eq!(one.hierarchy.levels[0].patches.len(), patches);
+        // Per step: the step, the energies, the maxima and the kinetic
+        // energy the remaps dissipated (reduced over the ranks).
         let observe = |s: &Simulation| {
             let (e, m) = (s.energies(), s.maxima());
+            let dissipated = s.ale().map_or(0.0, |a| a.kinetic_dissipated);
             [
                 s.dt(),
                 e.kinetic,
@@ -960,6 +958,7 @@ mod tests {
                 s.masses().1,
                 m.eps_p,
                 m.pressure,
+                dissipated,
             ]
             .map(f64::to_bits)
         };
@@ -1006,6 +1005,30 @@ mod tests {
                 "{ranks} ranks: every patch owned once"
             );
         }
+    }
+
+    #[test]
+    fn a_level_stepped_over_ranks_holds_the_bits_of_one_process() {
+        let text = include_str!("../../../inputs/paper/impact_2d.toml");
+        let set = ["amr.max_levels=1", "mesh.cells=[12,36]", "mesh.max_patch=6"];
+        check_over_ranks(text, &set, 12, 60);
+    }
+
+    /// The same with the ALE remap after every step: relaxation with
+    /// strength (the splash of the ALE impact) and the Eulerian return of a
+    /// gas (Sedov's blast), each remap's exchanges and sums over the ranks.
+    #[test]
+    fn a_remapped_level_over_ranks_holds_the_bits_of_one_process() {
+        let text = include_str!("../../../inputs/verify/impact_ale.toml");
+        check_over_ranks(text, &["mesh.max_patch=6"], 12, 40);
+        let text = include_str!("../../../inputs/verify/sedov.toml");
+        let set = [
+            "ale.enabled=true",
+            "ale.mode='eulerian'",
+            "mesh.cells=[24,24]",
+            "mesh.max_patch=8",
+        ];
+        check_over_ranks(text, &set, 9, 30);
     }
 
     #[test]
