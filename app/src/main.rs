@@ -1,6 +1,6 @@
-//! `spall`: the command-line workbench (CONTRACT §2).
+//! `spall`: the command-line workbench.
 //!
-//! `run` advances a scene and writes the files of CONTRACT §4, `check` validates
+//! `run` advances a scene and writes its output files, `check` validates
 //! and prints the resolved scene, `scenes` lists the bundled scenes, `bench`
 //! measures the grind time. Exit status: 0 the run reached t_end, 2 invalid
 //! command line or scene (nothing is run), 3 a numerical failure (the summary

@@ -1,4 +1,4 @@
-//! The files a run writes while it steps (CONTRACT §4): `history.csv` rows
+//! The files a run writes while it steps: `history.csv` rows
 //! every `history_every` cycles, `checkpoint_<cycle>.h5` every
 //! `checkpoint_every` µs (and on the `checkpoint` command), `fields_<n>.h5`
 //! every `fields_every` µs with `fields.xdmf` rewritten after each dump.

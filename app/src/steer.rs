@@ -1,4 +1,4 @@
-//! The control loop (DESIGN.md §4): one solver thread owns the [`Simulation`];
+//! The control loop: one solver thread owns the [`Simulation`];
 //! commands arrive over a channel and apply between whole steps; cheap
 //! [`Snapshot`]s go out through a watch channel to the TUI, the web server and
 //! the progress bar. Headless mode is the same loop with no UI attached.
@@ -13,7 +13,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 use tokio::sync::{oneshot, watch};
 
-/// A steering command (CONTRACT §5). Applied between two whole steps.
+/// A steering command (a TUI key or a web command). Applied between two whole steps.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Command {
     /// Hold the run after the current step.

@@ -1,6 +1,6 @@
 //! The terminal UI (ratatui + crossterm): a status panel, the AMR indicators,
 //! charts of energy and Δt, a map of the patch hierarchy, a help overlay, and
-//! the key bindings of CONTRACT §5. Draws from the solver's snapshots at most
+//! the key bindings of the help overlay. Draws from the solver's snapshots at most
 //! 20 times a second; the terminal is restored on quit, on error and on panic
 //! (ratatui's panic hook).
 
@@ -20,7 +20,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::sync::watch;
 
-/// The key bindings, as the help overlay lists them (CONTRACT §5).
+/// The key bindings, as the help overlay lists them.
 pub const KEYS: [(&str, &str); 12] = [
     ("space", "pause / resume"),
     ("s", "advance one step while paused"),
@@ -54,7 +54,7 @@ pub enum Action {
     Quit,
 }
 
-/// The key → action map of CONTRACT §5 (`selected` is the selected indicator).
+/// The key → action map (`selected` is the selected indicator).
 pub fn action_for(key: KeyEvent, selected: usize) -> Option<Action> {
     if key.kind != KeyEventKind::Press && key.kind != KeyEventKind::Repeat {
         return None;

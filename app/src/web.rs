@@ -1,4 +1,4 @@
-//! The web server (axum, CONTRACT §5): JSON status and patch boxes, the
+//! The web server (axum): JSON status and patch boxes, the
 //! command endpoint, and a live page at `/` that uses only this API. It runs on
 //! its own thread with a single-threaded tokio runtime, so it takes no core
 //! from the solver; it reads the solver's snapshots and sends the same
@@ -95,7 +95,7 @@ async fn page() -> Html<&'static str> {
     Html(PAGE)
 }
 
-/// The status object of CONTRACT §5 (plus a few extra fields).
+/// The status object of `GET /api/status` (plus a few extra fields).
 pub fn status_json(s: &Snapshot) -> Value {
     json!({
         "t": s.t,
@@ -148,7 +148,7 @@ fn bad(msg: impl Into<String>) -> Response {
     json_response(StatusCode::BAD_REQUEST, json!({ "error": msg.into() }))
 }
 
-/// Parse a command body of CONTRACT §5 (plus `set_field`).
+/// Parse a command body of `POST /api/command` (plus `set_field`).
 pub fn parse_command(body: &[u8]) -> Result<Command, String> {
     let v: Value = serde_json::from_slice(body).map_err(|e| format!("invalid JSON: {e}"))?;
     let obj = v

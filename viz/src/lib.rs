@@ -1,4 +1,4 @@
-//! spall-viz: the files a run leaves behind (CONTRACT §4): `summary.json`,
+//! spall-viz: the files a run leaves behind: `summary.json`,
 //! `history.csv`, `cells.csv` and `nodes.csv` here; HDF5 checkpoints, field
 //! dumps and their XDMF in [`h5`]; PNG plots in [`plots`]; Rerun recordings in
 //! [`record`].
@@ -86,7 +86,7 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> VizError + '_ {
     }
 }
 
-/// The fixed history columns of CONTRACT §4, before the probe columns.
+/// The fixed history columns of `history.csv`, before the probe columns.
 pub const HISTORY_COLUMNS: [&str; 12] = [
     "cycle",
     "t",
@@ -251,7 +251,7 @@ pub fn write_nodes(path: &Path, nodes: &[NodeRecord]) -> Result<(), VizError> {
     out.flush().map_err(io(path))
 }
 
-/// `summary.json` (CONTRACT §4).
+/// `summary.json`.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Summary {
     /// Scene file name.

@@ -1,4 +1,4 @@
-//! Scene files (CONTRACT §3): reading the TOML, applying `--set` overrides,
+//! Scene files: reading the TOML, applying `--set` overrides,
 //! typed deserialisation, validation, and building a [`crate::Simulation`].
 //!
 //! Every problem is reported as [`SolverError::Scene`] naming the dotted key, the

@@ -1,6 +1,6 @@
 //! Scene numbers with dimensions: a key typed `Q<Pressure>` accepts a plain
 //! number (internal units: cm, g, µs, K) or a string with a unit of the right
-//! dimension, such as `"76 GPa"` (CONTRACT §1).
+//! dimension, such as `"76 GPa"`.
 
 use super::units::{Dim, parse_with_dim};
 use serde::de::{self, Deserializer, Visitor};

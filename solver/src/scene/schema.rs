@@ -1,4 +1,4 @@
-//! The scene file schema (CONTRACT §3): serde types, one per table. Unknown keys
+//! The scene file schema: serde types, one per table. Unknown keys
 //! are errors; every dimensioned number accepts a unit string.
 
 use super::quantity::{
