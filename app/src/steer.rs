@@ -425,7 +425,8 @@ impl<'a> Steer<'a> {
     }
 
     fn record_point(&mut self) -> (f64, f64) {
-        let audit = self.sim.audit_energy();
+        // A display's sample: it must not change the run's audit.
+        let audit = self.sim.energy_audit();
         let point = HistoryPoint {
             cycle: self.sim.cycle(),
             t: self.sim.time(),

@@ -274,11 +274,16 @@ fn remap_passes(
     // Per patch in parallel, then over the patches in order (the same sum
     // on any number of threads).
     level.owned_mut().for_each(|(p, w)| w.ale.sum_dissipated(p));
-    let parts: Vec<(u64, [f64; 1])> = (0..level.work.len())
-        .filter(|&k| level.owns(k))
-        .map(|k| (k as u64, [level.work[k].ale.dissipated_owned()]))
-        .collect();
-    out.kinetic_dissipated = comm::ordered_sum(level.comm(), &parts)[0];
+    out.kinetic_dissipated = if level.comm().size() == 1 {
+        // One process: the same sum in patch order, without a list.
+        level.work.iter().map(|w| w.ale.dissipated_owned()).sum()
+    } else {
+        let parts: Vec<(u64, [f64; 1])> = (0..level.work.len())
+            .filter(|&k| level.owns(k))
+            .map(|k| (k as u64, [level.work[k].ale.dissipated_owned()]))
+            .collect();
+        comm::ordered_sum(level.comm(), &parts)[0]
+    };
     level.fill_ghosts();
     Ok(out)
 }

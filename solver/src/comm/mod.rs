@@ -187,19 +187,28 @@ pub fn all_gather<T: Wire>(comm: &dyn Comm, local: &[T]) -> Vec<T> {
 
 /// The sum of partial results that each belong to a global position `key`
 /// (a level and patch number, say; each key once over all ranks), added in
-/// the order of the keys on every rank: the same bits as one process adding
-/// its patches in order, for any number of ranks.
+/// the order of the keys on every rank, from −0 (the identity of floating
+/// point addition, as `Iterator::sum`): the same bits as one process adding
+/// its patches in order, for any number of ranks. One process with its
+/// partials in key order (as the solver makes them) allocates nothing.
 pub fn ordered_sum<const N: usize>(comm: &dyn Comm, partials: &[(u64, [f64; N])]) -> [f64; N] {
+    let add = |parts: &[(u64, [f64; N])]| {
+        let mut sum = [-0.0; N];
+        for (_, v) in parts {
+            for (s, x) in sum.iter_mut().zip(v) {
+                *s += x;
+            }
+        }
+        sum
+    };
+    let sorted = |p: &[(u64, [f64; N])]| p.windows(2).all(|w| w[0].0 < w[1].0);
+    if comm.size() == 1 && sorted(partials) {
+        return add(partials);
+    }
     let mut all = all_gather(comm, partials);
     all.sort_by_key(|(k, _)| *k);
-    debug_assert!(all.windows(2).all(|w| w[0].0 < w[1].0), "keys repeat");
-    let mut sum = [0.0; N];
-    for (_, v) in &all {
-        for (s, x) in sum.iter_mut().zip(v) {
-            *s += x;
-        }
-    }
-    sum
+    debug_assert!(sorted(&all), "keys repeat");
+    add(&all)
 }
 
 /// The smallest value over all ranks and where it is, ties broken by the

@@ -658,13 +658,24 @@ impl Simulation {
         diagnostics::energies(&self.hierarchy.levels, self.hierarchy.ratio, self.measure)
     }
 
-    /// The energy audit now; also records the largest total seen.
+    /// The energy audit now; also records the largest total seen, which
+    /// scales the audits after it. Call it at points that do not depend on
+    /// the wall clock (the history rows, the end of a run) so the audit is
+    /// reproducible; [`Simulation::energy_audit`] looks without recording.
     pub fn audit_energy(&mut self) -> EnergyAudit {
+        let audit = self.energy_audit();
+        self.max_energy = self.max_energy.max(audit.now.total().abs());
+        audit
+    }
+
+    /// The energy audit now, without recording the total (for displays
+    /// that sample the run at wall-clock times).
+    pub fn energy_audit(&self) -> EnergyAudit {
         let now = self.energies();
-        self.max_energy = self.max_energy.max(now.total().abs());
         // |E − E₀ − W| / max(|E₀|, the largest |E| seen): a driven problem that
         // starts nearly at rest is measured against the energy it reaches.
-        let scale = self.initial_energy.abs().max(self.max_energy);
+        let largest = self.max_energy.max(now.total().abs());
+        let scale = self.initial_energy.abs().max(largest);
         let lost = self.ale().map_or(0.0, |a| a.kinetic_lost);
         let inflow = self.ale().map_or(0.0, |a| a.inflow_energy);
         let boundary_work = self.boundary_work + inflow;
