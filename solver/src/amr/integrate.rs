@@ -240,17 +240,10 @@ fn drive_fine_boundary(levels: &mut [Level], l: usize, k: i64, n: i64) {
     let theta1 = (k + 1) as f64 / n as f64;
     let fine = &mut f[0];
     super::interlevel::refresh(&c[l], fine);
-    let (patches, work, dist, comm) = fine.parts_mut();
-    let me = comm.rank();
-    patches
-        .par_iter_mut()
-        .zip(work)
-        .enumerate()
-        .filter(|(k, _)| dist.owns(me, *k))
-        .for_each(|(_, (p, w))| {
-            fill_ghosts_from_coarse(theta0, &w.links, &w.halo, p);
-            interface_targets(theta1, &w.links, &w.halo, &mut w.bc.interface.target);
-        });
+    fine.owned_mut().for_each(|(p, w)| {
+        fill_ghosts_from_coarse(theta0, &w.links, &w.halo, p);
+        interface_targets(theta1, &w.links, &w.halo, &mut w.bc.interface.target);
+    });
 }
 
 /// Synchronise level `l` with the level above it at the end of its step

@@ -411,12 +411,7 @@ pub fn coarsen_level_in(
         }
     }
     if distributed {
-        let outgoing = out
-            .into_iter()
-            .enumerate()
-            .filter(|(_, m)| !m.is_empty())
-            .collect();
-        for (_, bytes) in comm.exchange(outgoing) {
+        for (_, bytes) in crate::comm::exchange_per_rank(comm, out) {
             let mut rest = bytes.as_slice();
             while !rest.is_empty() {
                 let kind = u64::decode(&mut rest);
@@ -817,12 +812,7 @@ pub fn refresh(coarse: &Level, fine: &mut Level) {
             }
         }
     }
-    let outgoing = out
-        .into_iter()
-        .enumerate()
-        .filter(|(_, m)| !m.is_empty())
-        .collect();
-    for (_, bytes) in comm.exchange(outgoing) {
+    for (_, bytes) in crate::comm::exchange_per_rank(comm, out) {
         let mut rest = bytes.as_slice();
         while !rest.is_empty() {
             let (k, kind, e) = <(u64, u64, u64)>::decode(&mut rest);
@@ -1006,12 +996,7 @@ fn reflux_contributions(fine: &Level, coarse: &Level) -> Vec<RefluxEntry> {
         }
     }
     if distributed {
-        let outgoing = out
-            .into_iter()
-            .enumerate()
-            .filter(|(_, m)| !m.is_empty())
-            .collect();
-        for (_, bytes) in comm.exchange(outgoing) {
+        for (_, bytes) in crate::comm::exchange_per_rank(comm, out) {
             let got = crate::comm::decode_all::<RefluxEntry>(&bytes);
             mine.extend(got);
         }

@@ -45,40 +45,28 @@ pub fn advance_level(
     drive: &[Option<f64>],
 ) -> Result<LevelOutcome, StepFailure> {
     let rz = p.axisymmetric;
-    let (patches, work, dist, comm) = level.parts_mut();
-    let me = comm.rank();
-    patches
-        .par_iter_mut()
-        .zip(&mut *work)
-        .enumerate()
-        .filter(|(k, _)| dist.owns(me, *k))
-        .for_each(|(_, (patch, w))| {
-            let s = &mut w.lagrange;
-            s.step = StepScratch::default();
-            s.step.fault = if rz {
-                predict::<true>(patch, &mut w.bc, s, materials, p, drive)
-            } else {
-                predict::<false>(patch, &mut w.bc, s, materials, p, drive)
-            };
-        });
+    level.owned_mut().for_each(|(patch, w)| {
+        let s = &mut w.lagrange;
+        s.step = StepScratch::default();
+        s.step.fault = if rz {
+            predict::<true>(patch, &mut w.bc, s, materials, p, drive)
+        } else {
+            predict::<false>(patch, &mut w.bc, s, materials, p, drive)
+        };
+    });
     first_failure(level)?;
     level.exchange_predicted();
-    let (patches, work, dist, _) = level.parts_mut();
-    patches
-        .par_iter_mut()
-        .zip(&mut *work)
-        .enumerate()
-        .filter(|(k, _)| dist.owns(me, *k))
-        .for_each(|(_, (patch, w))| {
-            let s = &mut w.lagrange;
-            s.step.fault = if rz {
-                correct::<true>(patch, &mut w.bc, s, materials, p, drive)
-            } else {
-                correct::<false>(patch, &mut w.bc, s, materials, p, drive)
-            };
-        });
+    level.owned_mut().for_each(|(patch, w)| {
+        let s = &mut w.lagrange;
+        s.step.fault = if rz {
+            correct::<true>(patch, &mut w.bc, s, materials, p, drive)
+        } else {
+            correct::<false>(patch, &mut w.bc, s, materials, p, drive)
+        };
+    });
     first_failure(level)?;
     let (work, dist, comm) = (&level.work, level.distribution(), level.comm());
+    let me = comm.rank();
     let mut out = LevelOutcome {
         boundary_work: 0.0,
         interface_work: 0.0,
@@ -126,16 +114,10 @@ pub fn advance_level(
 /// Swap time levels on every patch this rank owns and refill the ghosts:
 /// level n+1 becomes n.
 pub fn commit_level(level: &mut Level) {
-    let (patches, _, dist, comm) = level.parts_mut();
-    let me = comm.rank();
-    patches
-        .par_iter_mut()
-        .enumerate()
-        .filter(|(k, _)| dist.owns(me, *k))
-        .for_each(|(_, p)| {
-            p.node.commit();
-            p.cell.commit();
-        });
+    level.owned_mut().for_each(|(p, _)| {
+        p.node.commit();
+        p.cell.commit();
+    });
     level.fill_step_ghosts();
 }
 

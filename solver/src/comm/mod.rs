@@ -174,6 +174,18 @@ pub fn decode_all<T: Wire>(mut input: &[u8]) -> Vec<T> {
     out
 }
 
+/// Send `out[r]` to each rank `r` it holds something for (one message per
+/// rank, built by the caller) and receive what the others sent here (by
+/// source, as [`Comm::exchange`]).
+pub fn exchange_per_rank(comm: &dyn Comm, out: Vec<Vec<u8>>) -> Vec<(usize, Vec<u8>)> {
+    comm.exchange(
+        out.into_iter()
+            .enumerate()
+            .filter(|(_, m)| !m.is_empty())
+            .collect(),
+    )
+}
+
 /// Every rank's items, concatenated in rank order (on every rank).
 pub fn all_gather<T: Wire>(comm: &dyn Comm, local: &[T]) -> Vec<T> {
     if comm.size() == 1 {

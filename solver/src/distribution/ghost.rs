@@ -363,12 +363,7 @@ fn send_remote(
             }
         }
     }
-    let outgoing = out
-        .into_iter()
-        .enumerate()
-        .filter(|(_, m)| !m.is_empty())
-        .collect();
-    for (_, bytes) in comm.exchange(outgoing) {
+    for (_, bytes) in crate::comm::exchange_per_rank(comm, out) {
         let mut rest = bytes.as_slice();
         while !rest.is_empty() {
             let (kind, k, packed, len) = <(u64, u64, u64, u64)>::decode(&mut rest);
