@@ -39,8 +39,8 @@ use crate::bc::{Interface, constraint_value, direction};
 use crate::boxes::{BoxArray, IBox};
 use crate::comm::Wire;
 use crate::kernels::quad::interlevel::{
-    BlockSums, NodeSums, bilinear_weights, block_sums, finish_coarse_cell, node_sums, refine_cell,
-    van_leer,
+    BlockSums, NodeSums, bilinear_weights, block_sums, finish_coarse_cell, for_each_block_node,
+    node_sums, refine_cell, van_leer,
 };
 use crate::material::Material;
 use crate::mesh::patch::Patch;
@@ -558,23 +558,14 @@ fn block_nodes_from_owners(
     let comm = fine.comm();
     let mut ask: Vec<Vec<(usize, usize)>> = vec![Vec::new(); comm.size()];
     for &(_, _, _, f, g) in todo {
-        let p = &fine.patches[f];
-        let fg = [g[0] * r, g[1] * r];
-        let (fi, fj) = p.local(fg);
-        let (nx, ny) = (p.ext.nx as isize, p.ext.ny as isize);
-        for b in -h..=h {
-            for a in -h..=h {
-                let (qi, qj) = (fi + a as isize, fj + b as isize);
-                if (0..=nx).contains(&qi) && (0..=ny).contains(&qj) {
-                    continue;
-                }
-                if let Some((q, n)) = owner_of([fg[0] + a, fg[1] + b])
-                    && !fine.owns(q)
-                {
-                    ask[fine.distribution().owner(q)].push((q, n));
-                }
+        for_each_block_node(&fine.patches[f], [g[0] * r, g[1] * r], h, |inside, q| {
+            if inside.is_none()
+                && let Some((q, n)) = owner_of(q)
+                && !fine.owns(q)
+            {
+                ask[fine.distribution().owner(q)].push((q, n));
             }
-        }
+        });
     }
     for a in &mut ask {
         a.sort_unstable();

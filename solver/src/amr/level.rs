@@ -6,10 +6,11 @@ use super::links::{CoarseHalo, CoarseLinks};
 use crate::bc::mirror::fill_physical;
 use crate::bc::{FaceFill, PatchBc};
 use crate::boxes::{BoxArray, Domain, IBox};
-use crate::comm::{Comm, Serial};
+use crate::comm::{Comm, Serial, all_gather};
 use crate::distribution::DistributionMap;
 use crate::distribution::ghost::{ExchangeBuffers, GhostPlan, Slot, exchange};
 use crate::kernels::quad::lagrange;
+use crate::kernels::quad::lagrange::cells::Fault;
 use crate::kernels::quad::remap::state::PatchAle;
 use crate::mesh::fields::{CELL_FIELDS, CellField, NODE_FIELDS, NodeField};
 use crate::mesh::patch::{LocalBox, Patch, PatchState};
@@ -381,6 +382,25 @@ impl Level {
             .enumerate()
             .filter(move |(k, _)| dist.owns(me, *k))
             .map(|(_, pw)| pw)
+    }
+
+    /// The first patch, in order over all ranks, whose `fault` (read from
+    /// what the level keeps beside it) is set, and that fault.
+    pub fn first_fault(
+        &self,
+        fault: impl Fn(&PatchWork) -> Option<Fault>,
+    ) -> Option<(usize, Fault)> {
+        let mine = (0..self.work.len())
+            .filter(|&k| self.owns(k))
+            .find_map(|k| Some((k as u64, fault(&self.work[k])?)));
+        let first = if self.comm.size() == 1 {
+            mine
+        } else {
+            all_gather(self.comm(), &mine.into_iter().collect::<Vec<_>>())
+                .into_iter()
+                .min_by_key(|(k, _)| *k)
+        };
+        first.map(|(k, f)| (k as usize, f))
     }
 
     /// Whether this rank owns patch `k`.

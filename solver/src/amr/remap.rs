@@ -414,21 +414,8 @@ pub fn remap_hierarchy(
 
 /// The first patch, in order over all ranks, whose remap stage failed.
 fn first_failure(level: &Level) -> Result<(), RemapFailure> {
-    let mine = (0..level.work.len())
-        .filter(|&k| level.owns(k))
-        .find_map(|k| Some((k as u64, level.work[k].ale.fault?)));
-    let first = if level.comm().size() == 1 {
-        mine
-    } else {
-        comm::all_gather(level.comm(), &mine.into_iter().collect::<Vec<_>>())
-            .into_iter()
-            .min_by_key(|(k, _)| *k)
-    };
-    match first {
-        Some((k, fault)) => Err(RemapFailure {
-            patch: k as usize,
-            fault,
-        }),
+    match level.first_fault(|w| w.ale.fault) {
+        Some((patch, fault)) => Err(RemapFailure { patch, fault }),
         None => Ok(()),
     }
 }

@@ -123,24 +123,8 @@ pub fn commit_level(level: &mut Level) {
 
 /// The first patch, in order over all ranks, whose step failed.
 fn first_failure(level: &Level) -> Result<(), StepFailure> {
-    let mine = level
-        .work
-        .iter()
-        .enumerate()
-        .filter(|(k, _)| level.owns(*k))
-        .find_map(|(k, w)| Some((k as u64, w.lagrange.step.fault?)));
-    let first = if level.comm().size() == 1 {
-        mine
-    } else {
-        all_gather(level.comm(), &mine.into_iter().collect::<Vec<_>>())
-            .into_iter()
-            .min_by_key(|(k, _)| *k)
-    };
-    match first {
-        Some((k, fault)) => Err(StepFailure {
-            patch: k as usize,
-            fault,
-        }),
+    match level.first_fault(|w| w.lagrange.step.fault) {
+        Some((patch, fault)) => Err(StepFailure { patch, fault }),
         None => Ok(()),
     }
 }

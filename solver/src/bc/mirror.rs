@@ -204,22 +204,7 @@ mod tests {
             cells: IBox::new([0, 0], [3, 2]),
             periodic: [false, false],
         };
-        let mut p = Patch::new(dom.cells, 2, false);
-        for j in 0..p.ext.ny as isize {
-            for i in 0..p.ext.nx as isize {
-                let g = p.global(i, j);
-                let c = p.ext.cell(i, j);
-                p.cell.energy_0[c] = (g[0] * 1000 + g[1]) as f64;
-            }
-        }
-        for j in 0..=p.ext.ny as isize {
-            for i in 0..=p.ext.nx as isize {
-                let g = p.global(i, j);
-                let n = p.ext.node(i, j);
-                p.node.x_0[n] = g[0] as f64;
-                p.node.y_0[n] = g[1] as f64;
-            }
-        }
+        let mut p = crate::mesh::patch::with_global_index(dom.cells);
         fill_physical(&mut p, &dom, &[FaceFill::Free; 4], &[CellField::Energy]);
         // x_g(−k) = −k, x_g(4 + k) = 4 + k: a straight mesh continues straight.
         assert_eq!(p.node.x_0[p.ext.node(-2, 1)], -2.0);

@@ -440,25 +440,7 @@ mod tests {
     fn patches_with_global_index(boxes: &[IBox<2>]) -> Vec<Patch> {
         boxes
             .iter()
-            .map(|b| {
-                let mut p = Patch::new(*b, 2, false);
-                for j in 0..p.ext.ny as isize {
-                    for i in 0..p.ext.nx as isize {
-                        let g = p.global(i, j);
-                        let c = p.ext.cell(i, j);
-                        p.cell.energy_0[c] = (g[0] * 1000 + g[1]) as f64;
-                    }
-                }
-                for j in 0..=p.ext.ny as isize {
-                    for i in 0..=p.ext.nx as isize {
-                        let g = p.global(i, j);
-                        let n = p.ext.node(i, j);
-                        p.node.x_0[n] = g[0] as f64;
-                        p.node.y_0[n] = g[1] as f64;
-                    }
-                }
-                p
-            })
+            .map(|b| crate::mesh::patch::with_global_index(*b))
             .collect()
     }
 

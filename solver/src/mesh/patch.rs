@@ -633,6 +633,30 @@ impl Patch {
     }
 }
 
+/// A patch over `cells` with two ghost layers whose interior cells hold
+/// energy 1000 i + j and whose nodes sit at x = i, y = j (level indices), so
+/// a test can see where a copied or mirrored value came from.
+#[cfg(test)]
+pub fn with_global_index(cells: IBox<2>) -> Patch {
+    let mut p = Patch::new(cells, 2, false);
+    for j in 0..p.ext.ny as isize {
+        for i in 0..p.ext.nx as isize {
+            let g = p.global(i, j);
+            let c = p.ext.cell(i, j);
+            p.cell.energy_0[c] = (g[0] * 1000 + g[1]) as f64;
+        }
+    }
+    for j in 0..=p.ext.ny as isize {
+        for i in 0..=p.ext.nx as isize {
+            let g = p.global(i, j);
+            let n = p.ext.node(i, j);
+            p.node.x_0[n] = g[0] as f64;
+            p.node.y_0[n] = g[1] as f64;
+        }
+    }
+    p
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -348,6 +348,28 @@ pub fn finish_coarse_cell(
     cp.cell.sound_speed_0[c] = mt.longitudinal_c2(rho, e).max(0.0).sqrt();
 }
 
+/// Visit the (2h + 1)² block of fine nodes around fine node `fg` (level
+/// index) of patch `p`, row by row: each with its storage index when it lies
+/// in `p`'s node box, and its level index.
+pub fn for_each_block_node(
+    p: &Patch,
+    fg: [i64; 2],
+    h: i64,
+    mut f: impl FnMut(Option<usize>, [i64; 2]),
+) {
+    let (fi, fj) = p.local(fg);
+    let (fnx, fny) = (p.ext.nx as isize, p.ext.ny as isize);
+    let h = h as isize;
+    for b in -h..=h {
+        for a in -h..=h {
+            let (qi, qj) = (fi + a, fj + b);
+            let inside = (0..=fnx).contains(&qi) && (0..=fny).contains(&qj);
+            let g = [fg[0] + a as i64, fg[1] + b as i64];
+            f(inside.then(|| p.ext.node(qi, qj)), g);
+        }
+    }
+}
+
 /// What eq. 21 takes from the fine level for one coarse node: the position
 /// and velocity of the coincident fine node, and the nodal-mass sums of the
 /// velocities of its (2h + 1)² block.
@@ -374,26 +396,19 @@ pub fn node_sums(
 ) -> NodeSums {
     let (fi, fj) = p.local(fg);
     let fnode = p.ext.node(fi, fj);
-    let (fnx, fny) = (p.ext.nx as isize, p.ext.ny as isize);
-    let h = h as isize;
     let (mut mu, mut mv, mut ms) = (0.0, 0.0, 0.0);
-    for b in -h..=h {
-        for a in -h..=h {
-            let (qi, qj) = (fi + a, fj + b);
-            let [m, u, v] = if (0..=fnx).contains(&qi) && (0..=fny).contains(&qj) {
-                let qn = p.ext.node(qi, qj);
-                [p.node.mass[qn], p.node.u_0[qn], p.node.v_0[qn]]
-            } else {
-                match outside([fg[0] + a as i64, fg[1] + b as i64]) {
-                    Some(q) => q,
-                    None => continue,
-                }
-            };
-            mu += m * u;
-            mv += m * v;
-            ms += m;
-        }
-    }
+    for_each_block_node(p, fg, h, |inside, g| {
+        let [m, u, v] = match inside {
+            Some(qn) => [p.node.mass[qn], p.node.u_0[qn], p.node.v_0[qn]],
+            None => match outside(g) {
+                Some(q) => q,
+                None => return,
+            },
+        };
+        mu += m * u;
+        mv += m * v;
+        ms += m;
+    });
     NodeSums {
         x: [p.node.x_0[fnode], p.node.y_0[fnode]],
         u: [p.node.u_0[fnode], p.node.v_0[fnode]],
