@@ -35,6 +35,7 @@
 use super::level::Level;
 use super::links::{CELL_VALUES, NODE_VALUES, U, V, X, Y, cell_values, node_values};
 pub use super::links::{CoarseHalo, CoarseLinks, CoarseSource};
+use super::view::LevelView;
 use crate::bc::{Interface, constraint_value, direction};
 use crate::boxes::{BoxArray, IBox};
 use crate::comm::Wire;
@@ -95,7 +96,7 @@ fn interp(nodes: &[usize; 4], w: &[f64; 4], old: &[f64], new: &[f64], theta: f64
 /// `fine.cells` must be a union of whole coarse cells. Returns the coarse cells
 /// refined.
 pub fn refine_cells(
-    coarse: &Level,
+    coarse: &LevelView<'_>,
     r: i64,
     materials: &[Material],
     rz: bool,
@@ -111,26 +112,25 @@ pub fn refine_cells(
         if !refine(cg) {
             continue;
         }
-        let Some((cpi, ci, cj)) = coarse.locate_cell(cg) else {
+        let Some((cp, ci, cj)) = coarse.cell(cg) else {
             continue;
         };
         // The fine nodes of this coarse cell.
+        let nodes = cp.ext.cell_nodes(ci, cj);
         for b in 0..=r {
             for a in 0..=r {
                 let g = [cg[0] * r + a, cg[1] * r + b];
                 let (i, j) = fine.local(g);
-                let nodes = coarse.patches[cpi].ext.cell_nodes(ci, cj);
                 let w = bilinear_weights(a as f64 / r as f64, b as f64 / r as f64);
-                let cp = &coarse.patches[cpi].node;
                 let n = ext.node(i, j);
                 if keep_node(n) {
                     continue;
                 }
-                fine.node.x_0[n] = interp(&nodes, &w, &cp.x_0, &cp.x_0, 1.0);
-                fine.node.y_0[n] = interp(&nodes, &w, &cp.y_0, &cp.y_0, 1.0);
+                fine.node.x_0[n] = interp(&nodes, &w, &cp.node.x_0, &cp.node.x_0, 1.0);
+                fine.node.y_0[n] = interp(&nodes, &w, &cp.node.y_0, &cp.node.y_0, 1.0);
             }
         }
-        refine_cell(&coarse.patches[cpi], ci, cj, r, cg, materials, rz, fine);
+        refine_cell(cp, ci, cj, r, cg, materials, rz, fine);
         done.push(cg);
     }
     fine.rebuild_runs();
@@ -146,14 +146,14 @@ pub fn refine_cells(
 /// Needs the fine level's nodal masses (blocks may straddle its patches).
 /// Returns (node, u, v) for the caller to write.
 pub fn refine_velocities(
-    coarse: &Level,
+    coarse: &LevelView<'_>,
     r: i64,
-    fine: &Level,
+    fine: &LevelView<'_>,
     k: usize,
     refine_node: impl Fn([i64; 2]) -> bool,
 ) -> Vec<(usize, f64, f64)> {
     let h = (r - 1) / 2;
-    let p = &fine.patches[k];
+    let p = fine.patch(k);
     let ext = p.ext;
     let mut out = Vec::new();
     for j in 0..=ext.ny as isize {
@@ -164,19 +164,17 @@ pub fn refine_velocities(
             }
             // The coarse node owning this fine node, and the offset within its block.
             let cn = [(g[0] + h).div_euclid(r), (g[1] + h).div_euclid(r)];
-            let Some((cpi, ci, cj)) = coarse.locate_node(cn) else {
+            let Some((cp, ci, cj)) = coarse.node(cn) else {
                 continue;
             };
-            let cp = &coarse.patches[cpi];
             let ce = cp.ext;
             // Block mass-weighted mean offset.
             let (mut sm, mut sa, mut sb) = (0.0, 0.0, 0.0);
             for b in -h..=h {
                 for a in -h..=h {
-                    let Some((q, qi, qj)) = fine.locate_node([cn[0] * r + a, cn[1] * r + b]) else {
+                    let Some((qp, qi, qj)) = fine.node([cn[0] * r + a, cn[1] * r + b]) else {
                         continue;
                     };
-                    let qp = &fine.patches[q];
                     let m = qp.node.mass[qp.ext.node(qi, qj)];
                     sm += m;
                     sa += m * a as f64 / r as f64;
@@ -212,7 +210,7 @@ pub fn refine_velocities(
 /// the fine velocities do not carry goes into the fine cells' internal energy
 /// (total energy conserved cell by cell), and pressure and sound speed follow.
 pub fn refine_kinetic_energy(
-    coarse: &Level,
+    coarse: &LevelView<'_>,
     r: i64,
     materials: &[Material],
     fine: &mut Patch,
@@ -220,10 +218,9 @@ pub fn refine_kinetic_energy(
 ) {
     let fe = fine.ext;
     for &cg in cells {
-        let Some((cpi, ci, cj)) = coarse.locate_cell(cg) else {
+        let Some((cp, ci, cj)) = coarse.cell(cg) else {
             continue;
         };
-        let cp = &coarse.patches[cpi];
         let ce = cp.ext;
         let cc = ce.cell(ci, cj);
         let m_c = cp.cell.mass[cc];
@@ -262,10 +259,10 @@ pub fn refine_kinetic_energy(
 /// their interiors overlap (the nodes of those cells, and of copied cells of
 /// the other new patches, come from `regrid::copy_kept_nodes`). Returns the
 /// number of cells copied.
-pub fn copy_overlap(old: &Level, fine: &mut Patch) -> usize {
+pub fn copy_overlap(old: &LevelView<'_>, fine: &mut Patch) -> usize {
     let mut copied = 0;
-    for (k, common) in old.box_array().intersecting(&fine.cells) {
-        let op = &old.patches[k];
+    for (k, common) in old.level().box_array().intersecting(&fine.cells) {
+        let op = old.patch(k);
         for g in common.iter() {
             let (si, sj) = op.local(g);
             let (di, dj) = fine.local(g);
@@ -998,9 +995,12 @@ fn reflux_contributions(fine: &Level, coarse: &Level) -> Vec<RefluxEntry> {
 
 /// The fine level's interface nodes take the coarse level's current
 /// velocities (bilinear in space, from the halos: refresh them first) and
-/// their impulses restart from zero.
+/// their impulses restart from zero, on the patches this rank owns.
 pub fn interface_velocities(fine: &mut Level) {
-    for (p, w) in fine.patches.iter_mut().zip(&mut fine.work) {
+    let (patches, work, dist, comm) = fine.parts_mut();
+    let me = comm.rank();
+    let owned = patches.iter_mut().zip(work).enumerate();
+    for (_, (p, w)) in owned.filter(|(k, _)| dist.owns(me, *k)) {
         let interface = &mut w.bc.interface;
         for (k, s) in w.links.interface.iter().enumerate() {
             let n = interface.nodes[k];

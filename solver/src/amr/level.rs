@@ -366,6 +366,12 @@ impl Level {
         &*self.comm
     }
 
+    /// A handle on the communicator, to spread another level over the same
+    /// ranks.
+    pub fn shared_comm(&self) -> Arc<dyn Comm> {
+        self.comm.clone()
+    }
+
     /// The patches' fields, what the level keeps beside them, who owns them
     /// and the ranks: the parts of the level a driver borrows at once.
     pub fn parts_mut(&mut self) -> (&mut [Patch], &mut [PatchWork], &DistributionMap, &dyn Comm) {

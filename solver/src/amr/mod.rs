@@ -10,7 +10,9 @@
 //! * [`interlevel`] — refinement, coarsening, coarse–fine links, reflux;
 //! * [`remap`] — the ALE remap of a level and of a hierarchy;
 //! * [`tag`], [`cluster`], [`regrid`] — eq. 22 indicators, Berger–Rigoutsos
-//!   clustering, and building the finer levels.
+//!   clustering, and building the finer levels;
+//! * [`view`] — what a rank reads of a level's patches while it builds
+//!   another over it (its own, and windows of the others').
 
 pub mod cluster;
 pub mod integrate;
@@ -21,3 +23,4 @@ pub mod regrid;
 pub mod remap;
 pub mod step;
 pub mod tag;
+pub mod view;

@@ -10,12 +10,14 @@ use super::interlevel::{
     refine_kinetic_energy, refine_velocities,
 };
 use super::level::Level;
-use super::tag::{Indicator, tag_level, tag_static};
+use super::tag::{Indicator, share_tags, tag_level, tag_static};
+use super::view::{LevelView, Reads};
 use crate::bc::{Boundaries, build_constraints};
 use crate::boxes::{Domain, IBox};
 use crate::kernels::quad::lagrange::accelerate::update_nodal_mass;
 use crate::material::Material;
 use crate::mesh::patch::{LocalBox, Patch};
+use rayon::prelude::*;
 
 /// A static refinement box: refine to `level` wherever a cell's centroid lies
 /// in [lo, hi] (physical coordinates).
@@ -316,7 +318,13 @@ pub fn regrid_with(
 /// specific energy unchanged, so the composite mass and energy are too).
 pub fn drop_leaf_defects(levels: &mut [Level], materials: &[Material]) {
     for level in levels.iter_mut() {
-        for p in &mut level.patches {
+        let (patches, _, dist, comm) = level.parts_mut();
+        let me = comm.rank();
+        for (_, p) in patches
+            .iter_mut()
+            .enumerate()
+            .filter(|(k, _)| dist.owns(me, *k))
+        {
             if p.cell.volume_defect.is_empty() {
                 continue;
             }
@@ -370,6 +378,7 @@ fn regrid_levels(
             .map(|s| (s.lo, s.hi))
             .collect();
         tag_static(coarse, &statics, &mut tags);
+        share_tags(coarse, &mut tags);
         let mut tags = tags.buffered(p.buffer);
         hooks.extra_tags(l, &mut tags);
         let mut boxes = cluster(&tags, &p.cluster);
@@ -410,21 +419,19 @@ fn regrid_levels(
     changed
 }
 
-/// Build a fine level over `boxes` (fine index space) from its coarse level
 /// Positions and velocities of the nodes of `p` marked in `keep` from the
 /// old level's owner of each (a node of a copied cell that
 /// [`copy_overlap`] did not reach because another patch holds that cell).
-fn copy_kept_nodes(old: &Level, p: &mut crate::mesh::patch::Patch, keep: &[bool]) {
+fn copy_kept_nodes(old: &LevelView<'_>, p: &mut Patch, keep: &[bool]) {
     for j in 0..=p.ext.ny as isize {
         for i in 0..=p.ext.nx as isize {
             let n = p.ext.node(i, j);
             if !keep[n] {
                 continue;
             }
-            let Some((q, qi, qj)) = old.locate_node(p.global(i, j)) else {
+            let Some((src, qi, qj)) = old.node(p.global(i, j)) else {
                 continue;
             };
-            let src = &old.patches[q];
             let m = src.ext.node(qi, qj);
             p.node.x_0[n] = src.node.x_0[m];
             p.node.y_0[n] = src.node.y_0[m];
@@ -434,7 +441,66 @@ fn copy_kept_nodes(old: &Level, p: &mut crate::mesh::patch::Patch, keep: &[bool]
     }
 }
 
+/// What refining the fine patch over `cells` reads of the coarse level: the
+/// cells around each coarse cell under it (the slopes of eq. 16) and the
+/// nodes around each of their nodes (the velocity slopes).
+fn coarse_reads(coarse: &Level, r: i64, cells: &IBox<2>, reads: &mut Reads) {
+    let cbox = cells.coarsen(r);
+    for cg in cbox.iter() {
+        if let Some(at) = coarse.locate_cell(cg) {
+            reads.around_cell(coarse, at, 1);
+        }
+    }
+    for cn in cbox.nodes().iter() {
+        if let Some(at) = coarse.locate_node(cn) {
+            reads.around_node(coarse, at, 1);
+        }
+    }
+}
+
+/// What the new patch `p` keeps of the old fine level: the cells it overlaps
+/// and the owners of the nodes marked in `keep`.
+fn old_reads(old: &Level, p: &Patch, keep: &[bool], reads: &mut Reads) {
+    for (q, common) in old.box_array().intersecting(&p.cells) {
+        let lo = old.boxes()[q].lo;
+        let local = |g: [i64; 2]| [(g[0] - lo[0]) as isize, (g[1] - lo[1]) as isize];
+        reads.cells(old, q, local(common.lo), local(common.hi));
+    }
+    for j in 0..=p.ext.ny as isize {
+        for i in 0..=p.ext.nx as isize {
+            if keep[p.ext.node(i, j)]
+                && let Some(at) = old.locate_node(p.global(i, j))
+            {
+                reads.around_node(old, at, 0);
+            }
+        }
+    }
+}
+
+/// What the velocities of new patch `k` read of the other new patches: the
+/// nodal masses of the blocks of its nodes' coarse nodes, which reach `h` =
+/// (r − 1)/2 fine nodes beyond the patch (its nodes strictly inside are
+/// its own).
+fn block_reads(fine: &Level, k: usize, r: i64, reads: &mut Reads) {
+    let nodes = fine.boxes()[k].nodes();
+    let inner = nodes.grow(-1);
+    for g in nodes.grow((r - 1) / 2).iter() {
+        if inner.contains(g) {
+            continue;
+        }
+        if let Some(at) = fine.locate_node(g)
+            && at.0 != k
+        {
+            reads.around_node(fine, at, 0);
+        }
+    }
+}
+
+/// Build a fine level over `boxes` (fine index space) from its coarse level
 /// (whose ghosts must be filled) and, where they overlap, the old fine level.
+/// The new level is spread over the coarse level's ranks (balanced by cell
+/// count); each rank builds the patches it owns, reading the coarse and old
+/// fine data it does not own through windows ([`LevelView`]).
 pub fn build_fine_level(
     coarse: &Level,
     old: Option<&Level>,
@@ -460,6 +526,8 @@ pub fn build_fine_level(
         ctx.strength,
         ctx.rz,
     );
+    lv.distribute(coarse.shared_comm());
+    let owned: Vec<bool> = (0..lv.patches.len()).map(|k| lv.owns(k)).collect();
     let from_old =
         |cg: [i64; 2]| old.is_some_and(|o| o.locate_cell([cg[0] * r, cg[1] * r]).is_some());
     // A node is copied from the old level when any new cell around it is,
@@ -469,7 +537,11 @@ pub fn build_fine_level(
     let kept: Vec<Vec<bool>> = lv
         .patches
         .iter()
-        .map(|p| {
+        .zip(&owned)
+        .map(|(p, &mine)| {
+            if !mine {
+                return Vec::new();
+            }
             let mut keep = vec![false; p.ext.node_len()];
             for j in 0..=p.ext.ny as isize {
                 for i in 0..=p.ext.nx as isize {
@@ -490,24 +562,38 @@ pub fn build_fine_level(
             keep
         })
         .collect();
-    let mut refined: Vec<Vec<[i64; 2]>> = Vec::with_capacity(lv.patches.len());
-    for (p, keep) in lv.patches.iter_mut().zip(&kept) {
+    // The coarse data under this rank's new patches and the old fine data
+    // they keep.
+    let mut reads = (Reads::new(), Reads::new());
+    for (k, p) in lv.patches.iter().enumerate().filter(|(k, _)| owned[*k]) {
+        coarse_reads(coarse, r, &p.cells, &mut reads.0);
         if let Some(o) = old {
+            old_reads(o, p, &kept[k], &mut reads.1);
+        }
+    }
+    let coarse_view = LevelView::fetch(coarse, &reads.0);
+    let old_view = old.map(|o| LevelView::fetch(o, &reads.1));
+    let mut refined: Vec<Vec<[i64; 2]>> = vec![Vec::new(); lv.patches.len()];
+    for (k, p) in lv.patches.iter_mut().enumerate().filter(|(k, _)| owned[*k]) {
+        let keep = &kept[k];
+        if let Some(o) = &old_view {
             copy_overlap(o, p);
             copy_kept_nodes(o, p, keep);
         }
-        refined.push(refine_cells(
-            coarse,
+        refined[k] = refine_cells(
+            &coarse_view,
             r,
             ctx.materials,
             ctx.rz,
             p,
             |cg| !from_old(cg),
             |n| keep[n],
-        ));
+        );
     }
+    drop(old_view);
     lv.fill_ghosts();
-    // The links need the whole level (same-level coverage).
+    // The links of every patch (read from the boxes alone: each rank needs
+    // the others' to know what to send them).
     let links: Vec<_> = lv
         .patches
         .iter()
@@ -518,26 +604,35 @@ pub fn build_fine_level(
         w.bc.interface = interface;
     }
     super::interlevel::refresh(coarse, &mut lv);
-    for (p, w) in lv.patches.iter_mut().zip(&lv.work) {
+    lv.owned_mut().for_each(|(p, w)| {
         fill_ghosts_from_coarse(1.0, &w.links, &w.halo, p);
         update_nodal_mass(p);
+    });
+    // Velocities need the nodal masses of the blocks, which straddle patches.
+    let mut reads = Reads::new();
+    for k in (0..lv.patches.len()).filter(|k| owned[*k]) {
+        block_reads(&lv, k, r, &mut reads);
     }
-    // Velocities need every patch's nodal masses (blocks straddle patches).
-    let mut velocities = Vec::with_capacity(lv.patches.len());
-    for (k, p) in lv.patches.iter().enumerate() {
+    let fine_view = LevelView::fetch(&lv, &reads);
+    let mut velocities = vec![Vec::new(); lv.patches.len()];
+    for (k, p) in lv.patches.iter().enumerate().filter(|(k, _)| owned[*k]) {
         let keep = &kept[k];
-        velocities.push(refine_velocities(coarse, r, &lv, k, |g| {
+        velocities[k] = refine_velocities(&coarse_view, r, &fine_view, k, |g| {
             let (i, j) = p.local(g);
             !keep[p.ext.node(i, j)]
-        }));
+        });
     }
+    drop(fine_view);
     let work = lv.patches.iter_mut().zip(&mut lv.work);
-    for (((p, w), cells), vel) in work.zip(&refined).zip(velocities) {
+    for (k, ((p, w), vel)) in work.zip(velocities).enumerate() {
+        if !owned[k] {
+            continue;
+        }
         for (n, u, v) in vel {
             p.node.u_0[n] = u;
             p.node.v_0[n] = v;
         }
-        refine_kinetic_energy(coarse, r, ctx.materials, p, cells);
+        refine_kinetic_energy(&coarse_view, r, ctx.materials, p, &refined[k]);
         w.bc.constraints = build_constraints(p, &lv.domain, ctx.boundaries, scale);
         interface_targets(1.0, &w.links, &w.halo, &mut w.bc.interface.target);
     }

@@ -95,17 +95,21 @@ fn value(p: &Patch, field: TagField, i: isize, j: isize) -> f64 {
     }
 }
 
-/// Largest |φ| over the level's interior cells.
+/// Largest |φ| over the level's interior cells (over every rank: a maximum
+/// is exact in any order).
 pub fn normalisation(level: &Level, field: TagField) -> f64 {
     let mut m: f64 = 0.0;
-    for p in &level.patches {
+    for (k, p) in level.patches.iter().enumerate() {
+        if !level.owns(k) {
+            continue;
+        }
         for j in 0..p.ext.ny as isize {
             for i in 0..p.ext.nx as isize {
                 m = m.max(value(p, field, i, j).abs());
             }
         }
     }
-    m
+    -level.comm().min(-m)
 }
 
 /// The indicator C of eq. 22 in local cell (i, j), given φ₀. Reads the first
@@ -118,12 +122,33 @@ pub fn detector(p: &Patch, field: TagField, i: isize, j: isize, phi0: f64, epsil
     dx.hypot(dy) / phi0.max(epsilon)
 }
 
+/// The patches of `level` this rank owns.
+fn owned(level: &Level) -> impl Iterator<Item = &Patch> {
+    (0..level.patches.len())
+        .filter(|&k| level.owns(k))
+        .map(|k| &level.patches[k])
+}
+
+/// Every rank's tags on every rank: each rank tagged the cells of the
+/// patches it owns; the tagged cells travel as a list (a regrid tags a
+/// small part of a level), so that every rank clusters the same map.
+pub fn share_tags(level: &Level, tags: &mut TagMap<2>) {
+    if level.comm().size() == 1 {
+        return;
+    }
+    let mine: Vec<[i64; 2]> = tags.tagged().collect();
+    for g in crate::comm::all_gather(level.comm(), &mine) {
+        tags.set(g);
+    }
+}
+
 /// Tag the cells of `level` where any indicator fires, into `tags` (a map over
-/// the level's index space). The level's ghosts must be filled.
+/// the level's index space): the cells of the patches this rank owns
+/// ([`share_tags`] brings the others'). The level's ghosts must be filled.
 pub fn tag_level(level: &Level, indicators: &[Indicator], tags: &mut TagMap<2>) {
     for ind in indicators {
         let phi0 = normalisation(level, ind.field);
-        for p in &level.patches {
+        for p in owned(level) {
             for j in 0..p.ext.ny as isize {
                 for i in 0..p.ext.nx as isize {
                     if detector(p, ind.field, i, j, phi0, ind.epsilon) > ind.threshold {
@@ -138,7 +163,7 @@ pub fn tag_level(level: &Level, indicators: &[Indicator], tags: &mut TagMap<2>) 
 /// Tag the cells of `level` whose centroid lies in one of the physical boxes
 /// `boxes` (lo, hi corners).
 pub fn tag_static(level: &Level, boxes: &[([f64; 2], [f64; 2])], tags: &mut TagMap<2>) {
-    for p in &level.patches {
+    for p in owned(level) {
         for j in 0..p.ext.ny as isize {
             for i in 0..p.ext.nx as isize {
                 let c = cell_centroid(p, i, j);

@@ -856,24 +856,18 @@ impl Simulation {
 
     /// Run on the ranks of `comm` (one process by default): the patches of
     /// every level are spread over them, balanced by cell count, and each
-    /// rank steps the patches it owns. Distributed so far: the Lagrange step
-    /// and the ALE remap of a single level, the energies, mass and maxima
-    /// (ghost exchanges through messages, reductions in patch order, so
-    /// every rank's owned patches hold the same bits as one process's); a
-    /// hierarchy of levels is refused (its regrid still reads other patches
-    /// directly).
-    pub fn set_comm(&mut self, comm: Arc<dyn Comm>) -> Result<(), SolverError> {
-        if comm.size() > 1 && self.amr.max_levels > 1 {
-            return Err(SolverError::Steering(format!(
-                "a run over {} ranks needs a single level (amr.max_levels = 1) in this build",
-                comm.size()
-            )));
-        }
+    /// rank steps the patches it owns. Distributed: the Lagrange step of
+    /// the hierarchy with its coarse–fine fills, reflux and coarsening, the
+    /// ALE remap, the regrid (tags gathered, every level rebuilt from
+    /// windows of the patches other ranks own, and spread again), the
+    /// energies, mass and maxima — ghost exchanges through messages,
+    /// reductions in patch order, so every rank's owned patches hold the
+    /// same bits as one process's.
+    pub fn set_comm(&mut self, comm: Arc<dyn Comm>) {
         for level in &mut self.hierarchy.levels {
             level.distribute(comm.clone());
         }
         self.comm = comm;
-        Ok(())
     }
 
     pub(crate) fn serial_comm() -> Arc<dyn Comm> {
@@ -947,22 +941,29 @@ mod tests {
             .collect()
     }
 
-    /// `scene` with `set` on one level of `patches` patches, stepped
-    /// `steps` times over 2, 3 and 5 ranks (threads of one process, the
-    /// patches they do not own poisoned with NaN): every rank takes the steps
-    /// one process takes and finds its energies, mass and maxima, and every
-    /// patch it owns holds the same bits.
-    fn check_over_ranks(text: &str, set: &[&str], patches: usize, steps: usize) {
+    /// `scene` with `set` (base level of `patches` patches), stepped `steps`
+    /// times over 2, 3 and 5 ranks (threads of one process, the patches
+    /// they do not own poisoned with NaN after every step, so that the
+    /// patches a regrid makes are too): every rank takes the steps one
+    /// process takes, builds the same hierarchy and finds its energies, mass
+    /// and maxima, and every patch it owns on every level holds the same
+    /// bits. Returns the patch boxes of every level after each step.
+    fn check_over_ranks(
+        text: &str,
+        set: &[&str],
+        patches: usize,
+        steps: usize,
+    ) -> Vec<Vec<Vec<IBox<2>>>> {
         use crate::comm::threads::ThreadComm;
         let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
         let mut one = Simulation::from_text(text, &set).expect("scene");
         assert_eq!(one.hierarchy.levels[0].patches.len(), patches);
-        // Per step: the step, the energies, the maxima and the kinetic
-        // energy the remaps dissipated (reduced over the ranks).
+        // Per step: the step, the energies, the maxima, the kinetic energy
+        // the remaps dissipated (reduced over the ranks) and the patch boxes.
         let observe = |s: &Simulation| {
             let (e, m) = (s.energies(), s.maxima());
             let dissipated = s.ale().map_or(0.0, |a| a.kinetic_dissipated);
-            [
+            let values = [
                 s.dt(),
                 e.kinetic,
                 e.internal,
@@ -971,51 +972,58 @@ mod tests {
                 m.pressure,
                 dissipated,
             ]
-            .map(f64::to_bits)
+            .map(f64::to_bits);
+            (values, s.patch_boxes())
         };
         let mut dts = Vec::new();
         for _ in 0..steps {
             one.step().expect("step");
             dts.push(observe(&one));
         }
-        let want: Vec<Vec<u64>> = one.hierarchy.levels[0]
-            .patches
+        let want: Vec<Vec<Vec<u64>>> = one
+            .hierarchy
+            .levels
             .iter()
-            .map(patch_bits)
+            .map(|l| l.patches.iter().map(patch_bits).collect())
             .collect();
         for ranks in [2, 3, 5] {
             let got = ThreadComm::run(ranks, |c| {
                 let mut sim = Simulation::from_text(text, &set).expect("scene");
-                sim.set_comm(Arc::new(c.clone())).expect("a single level");
+                sim.set_comm(Arc::new(c.clone()));
                 poison_unowned(&mut sim);
                 let mut dts = Vec::new();
                 for _ in 0..steps {
                     sim.step().expect("step");
                     dts.push(observe(&sim));
+                    poison_unowned(&mut sim);
                 }
-                let level = &sim.hierarchy.levels[0];
-                let owned: Vec<(usize, Vec<u64>)> = (0..level.patches.len())
-                    .filter(|&k| level.owns(k))
-                    .map(|k| (k, patch_bits(&level.patches[k])))
-                    .collect();
+                let mut owned = Vec::new();
+                for (l, level) in sim.hierarchy.levels.iter().enumerate() {
+                    for k in (0..level.patches.len()).filter(|&k| level.owns(k)) {
+                        owned.push(((l, k), patch_bits(&level.patches[k])));
+                    }
+                }
                 (dts, owned)
             });
-            let mut seen = vec![false; want.len()];
+            let mut seen: Vec<Vec<bool>> = want.iter().map(|l| vec![false; l.len()]).collect();
             for (r, (d, owned)) in got.iter().enumerate() {
-                assert!(*d == dts, "{ranks} ranks: rank {r} took other steps");
-                for (k, bits) in owned {
+                for (step, (a, b)) in d.iter().zip(&dts).enumerate() {
+                    assert!(a == b, "{ranks} ranks: rank {r} differs at step {step}");
+                }
+                for ((l, k), bits) in owned {
                     assert!(
-                        *bits == want[*k],
-                        "{ranks} ranks: patch {k} on rank {r} differs"
+                        *bits == want[*l][*k],
+                        "{ranks} ranks: patch {k} of level {l} on rank {r} differs"
                     );
-                    seen[*k] = true;
+                    seen[*l][*k] = true;
                 }
             }
             assert!(
-                seen.iter().all(|s| *s),
+                seen.iter().flatten().all(|s| *s),
                 "{ranks} ranks: every patch owned once"
             );
         }
+        dts.into_iter().map(|(_, boxes)| boxes).collect()
     }
 
     #[test]
@@ -1042,17 +1050,41 @@ mod tests {
         check_over_ranks(text, &set, 9, 30);
     }
 
+    /// The paper's three-level impact regridded after every step over
+    /// ranks: tags gathered, levels rebuilt from windows and spread again,
+    /// subcycled fine levels with their fills, reflux and coarsening.
     #[test]
-    fn a_hierarchy_is_not_yet_stepped_over_ranks() {
-        use crate::comm::threads::ThreadComm;
+    fn a_hierarchy_regridded_every_step_over_ranks_holds_the_bits_of_one_process() {
         let text = include_str!("../../../inputs/paper/impact_2d.toml");
-        let comms = ThreadComm::group(2);
-        let mut sim = Simulation::from_text(text, &[]).expect("scene");
-        let e = sim
-            .set_comm(Arc::new(comms[0].clone()))
-            .expect_err("refused");
-        assert!(e.to_string().contains("single level"), "{e}");
-        sim.set_comm(Arc::new(Serial)).expect("one process");
+        let set = [
+            "mesh.cells=[8,24]",
+            "mesh.max_patch=4",
+            "amr.max_patch=9",
+            "amr.regrid_interval=1",
+        ];
+        let boxes = check_over_ranks(text, &set, 12, 30);
+        // Three levels of several patches, rebuilt many times.
+        let last = boxes.last().expect("steps");
+        assert!(last.len() == 3 && last[1].len() > 3 && last[2].len() > 3);
+        let rebuilt = boxes.windows(2).filter(|w| w[0] != w[1]).count();
+        assert!(rebuilt > 10, "{rebuilt} regrids changed the hierarchy");
+    }
+
+    /// The ALE impact on two levels over ranks: the relaxation of a
+    /// hierarchy (fine nodes on the coarse–fine interface pinned, each
+    /// level remapped, the coarse level synchronised from the fine one)
+    /// and regrids on the plastic strain.
+    #[test]
+    fn a_remapped_hierarchy_over_ranks_holds_the_bits_of_one_process() {
+        let text = include_str!("../../../inputs/verify/impact_ale.toml");
+        let set = [
+            "mesh.max_patch=6",
+            "amr.max_levels=2",
+            "amr.indicator=[{field='eps_p', threshold=0.05}]",
+            "amr.regrid_interval=2",
+        ];
+        let boxes = check_over_ranks(text, &set, 12, 40);
+        assert_eq!(boxes.last().map(Vec::len), Some(2));
     }
 
     #[test]
