@@ -7,6 +7,7 @@
 
 use crate::SolverError;
 use crate::boxes::IBox;
+use crate::comm::Wire;
 use crate::mesh::patch::Patch;
 
 /// Version of the layout (bumped when a field is added or changes meaning).
@@ -153,6 +154,45 @@ pub fn capture(p: &Patch) -> PatchData {
             .collect()
         }),
         material: c.material.clone(),
+    }
+}
+
+/// Arrays in a message: their count, then each as its length and values.
+fn encode_arrays<T: Wire>(arrays: &[Vec<T>], out: &mut Vec<u8>) {
+    arrays.len().encode(out);
+    for a in arrays {
+        a.len().encode(out);
+        a.iter().for_each(|v| v.encode(out));
+    }
+}
+
+/// See [`encode_arrays`].
+fn decode_arrays<T: Wire>(input: &mut &[u8]) -> Vec<Vec<T>> {
+    let n = usize::decode(input);
+    (0..n)
+        .map(|_| {
+            let len = usize::decode(input);
+            (0..len).map(|_| T::decode(input)).collect()
+        })
+        .collect()
+}
+
+/// A patch's data travels from its owner to the rank that writes the
+/// checkpoint.
+impl Wire for PatchData {
+    fn encode(&self, out: &mut Vec<u8>) {
+        encode_arrays(&self.node, out);
+        encode_arrays(&self.cell, out);
+        encode_arrays(&self.strength, out);
+        encode_arrays(std::slice::from_ref(&self.material), out);
+    }
+    fn decode(input: &mut &[u8]) -> Self {
+        Self {
+            node: decode_arrays(input),
+            cell: decode_arrays(input),
+            strength: decode_arrays(input),
+            material: decode_arrays(input).pop().unwrap_or_default(),
+        }
     }
 }
 

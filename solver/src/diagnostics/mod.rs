@@ -2,11 +2,13 @@
 //! field maxima, probes, and the per-cell and per-node tables written at the
 //! end of a run.
 //!
-//! Sums run over owned nodes and interior cells in a fixed order (patch by
-//! patch, row by row), so they do not depend on the thread count.
+//! Each rank reads the patches it owns. Sums run over owned nodes and
+//! interior cells in a fixed order (patch by patch, row by row) and combine
+//! in patch order over the ranks, so they depend neither on the thread count
+//! nor on the rank count; the tables and the fragment count are gathered.
 
 use crate::amr::level::Level;
-use crate::comm::{all_gather, ordered_sum};
+use crate::comm::{Wire, all_gather, decode_all, exchange_per_rank, ordered_sum};
 use crate::kernels::quad::lagrange::volume::cell_centroid;
 use crate::mesh::patch::Patch;
 
@@ -48,11 +50,11 @@ pub fn is_leaf(levels: &[Level], l: usize, g: [i64; 2], r: i64) -> bool {
     l + 1 >= levels.len() || levels[l + 1].locate_cell([g[0] * r, g[1] * r]).is_none()
 }
 
-/// Call `f(level, patch, i, j)` for every leaf cell of the hierarchy, level by
-/// level, patch by patch, row by row (a fixed order).
+/// Call `f(level, patch, i, j)` for every leaf cell of the patches this
+/// rank owns, level by level, patch by patch, row by row (a fixed order).
 pub fn for_each_leaf(levels: &[Level], r: i64, mut f: impl FnMut(usize, &Patch, isize, isize)) {
     for (l, lv) in levels.iter().enumerate() {
-        for p in &lv.patches {
+        for p in owned(lv) {
             for j in 0..p.ext.ny as isize {
                 for i in 0..p.ext.nx as isize {
                     if is_leaf(levels, l, p.global(i, j), r) {
@@ -65,15 +67,22 @@ pub fn for_each_leaf(levels: &[Level], r: i64, mut f: impl FnMut(usize, &Patch, 
 }
 
 /// Call `f(patch, j, i0, i1)` for every run `i0..i1` (half-open) of leaf cells
-/// in row `j` of every patch, in the order of [`for_each_leaf`]: the per-cycle
-/// sums and maxima read whole row slices (the finest level's rows are single
-/// runs).
+/// in row `j` of every patch this rank owns, in the order of
+/// [`for_each_leaf`]: the maxima read whole row slices (the finest level's
+/// rows are single runs).
 pub fn for_each_leaf_run(levels: &[Level], r: i64, mut f: impl FnMut(&Patch, isize, usize, usize)) {
     for (l, lv) in levels.iter().enumerate() {
-        for p in &lv.patches {
+        for p in owned(lv) {
             leaf_runs_of(levels, l, p, r, &mut f);
         }
     }
+}
+
+/// The patches of `level` this rank owns, in order.
+fn owned(level: &Level) -> impl Iterator<Item = &Patch> {
+    (0..level.patches.len())
+        .filter(|&k| level.owns(k))
+        .map(|k| &level.patches[k])
 }
 
 /// The leaf runs of patch `p` of level `l`, row by row ([`for_each_leaf_run`]).
@@ -194,7 +203,7 @@ pub fn maxima(levels: &[Level], r: i64) -> Maxima {
         density: 0.0,
         failed_cells: 0,
     };
-    for_each_owned_leaf_run(levels, r, |p, j, i0, i1| {
+    for_each_leaf_run(levels, r, |p, j, i0, i1| {
         let c0 = p.ext.cell(0, j);
         let cells = c0 + i0..c0 + i1;
         for &v in &p.cell.pressure_0[cells.clone()] {
@@ -235,21 +244,6 @@ pub fn maxima(levels: &[Level], r: i64) -> Maxima {
             failed_cells: a.failed_cells + n,
         },
     )
-}
-
-/// [`for_each_leaf_run`] over the patches this rank owns.
-fn for_each_owned_leaf_run(
-    levels: &[Level],
-    r: i64,
-    mut f: impl FnMut(&Patch, isize, usize, usize),
-) {
-    for (l, lv) in levels.iter().enumerate() {
-        for (k, p) in lv.patches.iter().enumerate() {
-            if lv.owns(k) {
-                leaf_runs_of(levels, l, p, r, &mut f);
-            }
-        }
-    }
 }
 
 /// Damage of leaf cell `c` of `p` (0 without strength fields).
@@ -306,13 +300,26 @@ pub fn count_bodies(nx: usize, ny: usize, periodic: [bool; 2], solid: &[bool]) -
 /// down; a cell across a face that a finer level covers connects from the
 /// finer cells' side). The same bodies as painting the composite mesh onto
 /// the finest level's index space.
+///
+/// Over ranks: each rank joins the leaf cells of the patches it owns; for
+/// each face to a cell another rank owns it asks that rank (one message per
+/// rank each way) whether the cell is solid and which of its bodies holds
+/// it (named by the body's root cell), and every rank joins the bodies so
+/// paired, all-gathered, in the same order: each join that unites two
+/// bodies takes one from the sum of the ranks' counts.
 pub fn fragments(levels: &[Level], r: i64) -> u64 {
-    // Each leaf cell's number, per level and patch, by storage index.
+    // Each of this rank's leaf cells' number, per level and owned patch, by
+    // storage index, and who it is over all ranks.
     let mut index: Vec<Vec<Vec<u32>>> = Vec::with_capacity(levels.len());
     let mut solid: Vec<bool> = Vec::new();
+    let mut who: Vec<CellId> = Vec::new();
     for (l, lv) in levels.iter().enumerate() {
         let mut per_patch = Vec::with_capacity(lv.patches.len());
-        for p in &lv.patches {
+        for (k, p) in lv.patches.iter().enumerate() {
+            if !lv.owns(k) {
+                per_patch.push(Vec::new());
+                continue;
+            }
             let mut at = vec![u32::MAX; p.ext.cell_len()];
             for j in 0..p.ext.ny as isize {
                 for i in 0..p.ext.nx as isize {
@@ -320,6 +327,7 @@ pub fn fragments(levels: &[Level], r: i64) -> u64 {
                         let c = p.ext.cell(i, j);
                         at[c] = solid.len() as u32;
                         solid.push(!crate::material::failure::failed(damage_of(p, c)));
+                        who.push((l, k, c));
                     }
                 }
             }
@@ -336,16 +344,22 @@ pub fn fragments(levels: &[Level], r: i64) -> u64 {
         a
     }
     // The leaf cell holding level `l`'s cell `g` (in the domain), if it is a
-    // leaf there or on a coarser level.
-    let leaf_at = |mut l: usize, mut g: [i64; 2]| -> Option<u32> {
+    // leaf there or on a coarser level: this rank's number for it, or who
+    // it is on the rank that owns it.
+    let leaf_at = |mut l: usize, mut g: [i64; 2]| -> Option<Result<u32, CellId>> {
         loop {
             let lv = &levels[l];
             if !lv.domain.holds_cell(g) {
                 return None;
             }
             if let Some((k, i, j)) = lv.locate_cell(g) {
-                let n = index[l][k][lv.patches[k].ext.cell(i, j)];
-                return (n != u32::MAX).then_some(n);
+                let c = lv.patches[k].ext.cell(i, j);
+                if !lv.owns(k) {
+                    let leaf = is_leaf(levels, l, lv.patches[k].global(i, j), r);
+                    return leaf.then_some(Err((l, k, c)));
+                }
+                let n = index[l][k][c];
+                return (n != u32::MAX).then_some(Ok(n));
             }
             if l == 0 {
                 return None;
@@ -354,8 +368,13 @@ pub fn fragments(levels: &[Level], r: i64) -> u64 {
             g = [g[0].div_euclid(r), g[1].div_euclid(r)];
         }
     };
+    // Faces between this rank's solid cells and the others' leaf cells.
+    let mut across: Vec<(u32, CellId)> = Vec::new();
     for (l, lv) in levels.iter().enumerate() {
         for (k, p) in lv.patches.iter().enumerate() {
+            if !lv.owns(k) {
+                continue;
+            }
             for j in 0..p.ext.ny as isize {
                 for i in 0..p.ext.nx as isize {
                     let a = index[l][k][p.ext.cell(i, j)];
@@ -364,8 +383,13 @@ pub fn fragments(levels: &[Level], r: i64) -> u64 {
                     }
                     let g = p.global(i, j);
                     for step in [[1, 0], [-1, 0], [0, 1], [0, -1]] {
-                        let Some(b) = leaf_at(l, [g[0] + step[0], g[1] + step[1]]) else {
-                            continue;
+                        let b = match leaf_at(l, [g[0] + step[0], g[1] + step[1]]) {
+                            None => continue,
+                            Some(Err(other)) => {
+                                across.push((a, other));
+                                continue;
+                            }
+                            Some(Ok(b)) => b,
                         };
                         if b == a || !solid[b as usize] {
                             continue;
@@ -379,10 +403,68 @@ pub fn fragments(levels: &[Level], r: i64) -> u64 {
             }
         }
     }
-    (0..solid.len() as u32)
+    let bodies = (0..solid.len() as u32)
         .filter(|&c| solid[c as usize] && find(&mut parent, c) == c)
-        .count() as u64
+        .count() as u64;
+    let comm = levels[0].comm();
+    if comm.size() == 1 {
+        return bodies;
+    }
+    // Ask the owners of the cells across whether they are solid and which
+    // body of theirs (named by its root cell) holds them.
+    let owner = |(l, k, _): CellId| levels[l].distribution().owner(k);
+    let mut asks: Vec<Vec<u8>> = vec![Vec::new(); comm.size()];
+    for &(_, b) in &across {
+        b.encode(&mut asks[owner(b)]);
+    }
+    let mut answers: Vec<Vec<u8>> = vec![Vec::new(); comm.size()];
+    for (from, bytes) in exchange_per_rank(comm, asks) {
+        let mut rest = bytes.as_slice();
+        while !rest.is_empty() {
+            let (l, k, c) = CellId::decode(&mut rest);
+            let n = index[l][k][c];
+            let body = solid[n as usize].then(|| who[find(&mut parent, n) as usize]);
+            (body.is_some(), body.unwrap_or_default()).encode(&mut answers[from]);
+        }
+    }
+    // Answers come back per owner in the order asked.
+    let mut replies: Vec<std::vec::IntoIter<(bool, CellId)>> =
+        (0..comm.size()).map(|_| Vec::new().into_iter()).collect();
+    for (from, bytes) in exchange_per_rank(comm, answers) {
+        replies[from] = decode_all::<(bool, CellId)>(&bytes).into_iter();
+    }
+    let mut joins: Vec<(CellId, CellId)> = Vec::new();
+    for &(a, b) in &across {
+        if let Some((true, body)) = replies[owner(b)].next() {
+            joins.push((who[find(&mut parent, a) as usize], body));
+        }
+    }
+    // Every rank joins the same bodies across ranks: each join that unites
+    // two takes one away.
+    let total: u64 = all_gather(comm, &[bodies]).iter().sum();
+    let mut roots: std::collections::BTreeMap<CellId, CellId> = Default::default();
+    fn root(roots: &std::collections::BTreeMap<CellId, CellId>, mut a: CellId) -> CellId {
+        while let Some(&p) = roots.get(&a) {
+            if p == a {
+                break;
+            }
+            a = p;
+        }
+        a
+    }
+    let mut united = 0u64;
+    for (a, b) in all_gather(comm, &joins) {
+        let (ra, rb) = (root(&roots, a), root(&roots, b));
+        if ra != rb {
+            roots.insert(ra.max(rb), ra.min(rb));
+            united += 1;
+        }
+    }
+    total - united
 }
+
+/// A leaf cell over all ranks: (level, patch, storage index).
+type CellId = (usize, usize, usize);
 
 /// [`fragments`] as the composite mesh painted onto the finest level's
 /// index space (each leaf cell covering ratio^(levels above it) fine cells)
@@ -487,6 +569,7 @@ pub fn cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRecord> {
             failed: crate::material::failure::failed(damage_of(p, c)),
         });
     });
+    let mut out = gathered(levels[0].comm(), out);
     out.sort_by_key(|r| (r.level, r.j, r.i));
     out
 }
@@ -494,7 +577,7 @@ pub fn cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRecord> {
 /// Every node of a level once (the owned nodes), sorted by (j, i).
 pub fn node_records(level: &Level) -> Vec<NodeRecord> {
     let mut out = Vec::new();
-    for p in &level.patches {
+    for p in owned(level) {
         for j in 0..=p.ext.ny as isize {
             for i in 0..=p.ext.nx as isize {
                 if !p.owns(i, j) {
@@ -513,8 +596,66 @@ pub fn node_records(level: &Level) -> Vec<NodeRecord> {
             }
         }
     }
+    let mut out = gathered(level.comm(), out);
     out.sort_by_key(|r| (r.j, r.i));
     out
+}
+
+/// Every rank's `mine`, on every rank (in rank order; the caller sorts).
+fn gathered<T: Wire>(comm: &dyn crate::comm::Comm, mine: Vec<T>) -> Vec<T> {
+    if comm.size() == 1 {
+        return mine;
+    }
+    all_gather(comm, &mine)
+}
+
+impl Wire for CellRecord {
+    fn encode(&self, out: &mut Vec<u8>) {
+        (self.level, self.corners, self.i, self.j).encode(out);
+        [
+            self.x,
+            self.y,
+            self.volume,
+            self.mass,
+            self.rho,
+            self.p,
+            self.e,
+            self.eps_p,
+            self.damage,
+        ]
+        .encode(out);
+        self.failed.encode(out);
+    }
+    fn decode(input: &mut &[u8]) -> Self {
+        let (level, corners, i, j) = Wire::decode(input);
+        let [x, y, volume, mass, rho, p, e, eps_p, damage] = <[f64; 9]>::decode(input);
+        Self {
+            level,
+            corners,
+            i,
+            j,
+            x,
+            y,
+            volume,
+            mass,
+            rho,
+            p,
+            e,
+            eps_p,
+            damage,
+            failed: bool::decode(input),
+        }
+    }
+}
+
+impl Wire for NodeRecord {
+    fn encode(&self, out: &mut Vec<u8>) {
+        (self.i, self.j, [self.x, self.y, self.u, self.v]).encode(out);
+    }
+    fn decode(input: &mut &[u8]) -> Self {
+        let (i, j, [x, y, u, v]) = Wire::decode(input);
+        Self { i, j, x, y, u, v }
+    }
 }
 
 #[cfg(test)]
@@ -524,9 +665,12 @@ mod tests {
     /// The union-find over leaf cells counts the bodies of the painted
     /// composite mesh: on the 3-level impact (levels of 1, several and many
     /// patches) and the expanding ring (periodic), with failed cells strewn
-    /// at random densities, from one body to many.
+    /// at random densities, from one body to many; and over 2, 3 and 5
+    /// ranks it counts the same.
     #[test]
     fn fragments_of_leaf_cells_are_the_bodies_of_the_painted_mesh() {
+        use crate::comm::threads::ThreadComm;
+        use std::sync::Arc;
         let scenes = [
             (include_str!("../../../inputs/paper/impact_2d.toml"), 30),
             (include_str!("../../../inputs/paper/expanding_ring.toml"), 0),
@@ -556,6 +700,27 @@ mod tests {
                 let (got, want) = (fragments(levels, r), fragments_painted(levels, r));
                 assert_eq!(got, want, "{} levels, density {density}", levels.len());
                 counts.insert(got);
+                // Over ranks, the patches a rank does not own holding the
+                // opposite damage (a read of one would show).
+                for ranks in [2, 3, 5] {
+                    let per_rank = ThreadComm::run(ranks, |c| {
+                        let mut levels = levels.clone();
+                        for lv in &mut levels {
+                            lv.distribute(Arc::new(c.clone()));
+                            let theirs: Vec<usize> =
+                                (0..lv.patches.len()).filter(|&k| !lv.owns(k)).collect();
+                            for k in theirs {
+                                let s = lv.patches[k].cell.strength.as_mut().expect("strength");
+                                s.damage_0.iter_mut().for_each(|d| *d = 1.0 - *d);
+                            }
+                        }
+                        fragments(&levels, r)
+                    });
+                    assert!(
+                        per_rank.iter().all(|&n| n == got),
+                        "{ranks} ranks: {per_rank:?}, one process {got}"
+                    );
+                }
             }
         }
         assert!(

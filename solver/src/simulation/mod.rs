@@ -14,7 +14,7 @@ use crate::amr::step::StepFailure;
 use crate::amr::tag::{Indicator, TagField};
 use crate::bc::{Boundaries, VelocityTable};
 use crate::boxes::IBox;
-use crate::comm::{Comm, Serial};
+use crate::comm::{Comm, Serial, all_gather};
 use crate::diagnostics::{self, CellRecord, Energies, Maxima, NodeRecord};
 use crate::error::{CellLoc, SolverError};
 use crate::kernels::Geometry;
@@ -746,50 +746,61 @@ impl Simulation {
         cols
     }
 
-    /// Probe values now, in the order of [`Simulation::probe_columns`].
+    /// Probe values now, in the order of [`Simulation::probe_columns`]: each
+    /// read on the rank that owns its patch and gathered (every rank calls
+    /// it).
     pub fn probe_values(&self) -> Vec<f64> {
         let l = &self.hierarchy.levels[0];
-        let mut out = Vec::with_capacity(4 * self.probes.len());
-        for p in &self.probes {
+        let mut mine: Vec<(usize, [f64; 4])> = Vec::with_capacity(self.probes.len());
+        for (q, p) in self.probes.iter().enumerate() {
             match p.target {
-                ProbeTarget::Node { patch, node } => {
+                ProbeTarget::Node { patch, node } if l.owns(patch) => {
                     let n = &l.patches[patch].node;
-                    out.extend([n.x_0[node], n.y_0[node], n.u_0[node], n.v_0[node]]);
+                    mine.push((q, [n.x_0[node], n.y_0[node], n.u_0[node], n.v_0[node]]));
                 }
-                ProbeTarget::Cell { patch, cell } => {
+                ProbeTarget::Cell { patch, cell } if l.owns(patch) => {
                     let c = &l.patches[patch].cell;
                     let eps = c.strength.as_ref().map_or(0.0, |s| s.eps_p_0[cell]);
-                    out.extend([c.pressure_0[cell], c.density_0[cell], eps, 0.0]);
+                    mine.push((q, [c.pressure_0[cell], c.density_0[cell], eps, 0.0]));
                 }
+                _ => {}
             }
         }
-        out
+        if self.comm.size() > 1 {
+            mine = all_gather(&*self.comm, &mine);
+            mine.sort_by_key(|(q, _)| *q);
+        }
+        mine.into_iter().flat_map(|(_, v)| v).collect()
     }
 
     /// Each patch's extent in physical coordinates per level: the bounding
     /// box (lo, hi) of its nodes (the mesh moves, so index boxes do not say
-    /// where a patch is).
-    pub fn patch_extents(&self) -> Vec<Vec<([f64; 2], [f64; 2])>> {
+    /// where a patch is), measured by the patch's owner and gathered (every
+    /// rank calls it).
+    pub fn patch_extents(&self) -> Vec<Vec<PatchExtent>> {
         self.hierarchy
             .levels
             .iter()
             .map(|l| {
-                l.patches
-                    .iter()
-                    .map(|p| {
-                        let mut lo = [f64::INFINITY; 2];
-                        let mut hi = [f64::NEG_INFINITY; 2];
-                        for j in 0..=p.ext.ny as isize {
-                            for i in 0..=p.ext.nx as isize {
-                                let n = p.ext.node(i, j);
-                                let (x, y) = (p.node.x_0[n], p.node.y_0[n]);
-                                lo = [lo[0].min(x), lo[1].min(y)];
-                                hi = [hi[0].max(x), hi[1].max(y)];
-                            }
+                let mut mine: Vec<(usize, PatchExtent)> = Vec::new();
+                for (k, p) in l.patches.iter().enumerate().filter(|(k, _)| l.owns(*k)) {
+                    let mut lo = [f64::INFINITY; 2];
+                    let mut hi = [f64::NEG_INFINITY; 2];
+                    for j in 0..=p.ext.ny as isize {
+                        for i in 0..=p.ext.nx as isize {
+                            let n = p.ext.node(i, j);
+                            let (x, y) = (p.node.x_0[n], p.node.y_0[n]);
+                            lo = [lo[0].min(x), lo[1].min(y)];
+                            hi = [hi[0].max(x), hi[1].max(y)];
                         }
-                        (lo, hi)
-                    })
-                    .collect()
+                    }
+                    mine.push((k, (lo, hi)));
+                }
+                if self.comm.size() > 1 {
+                    mine = all_gather(&*self.comm, &mine);
+                    mine.sort_by_key(|(k, _)| *k);
+                }
+                mine.into_iter().map(|(_, e)| e).collect()
             })
             .collect()
     }
@@ -803,13 +814,22 @@ impl Simulation {
             .collect()
     }
 
+    /// Where cell `(i, j)` of a patch is: its centroid from the patch's
+    /// owner (every rank calls it: a fault is found over all ranks).
     fn loc(&self, level: usize, patch: usize, i: isize, j: isize) -> CellLoc {
-        let p = &self.hierarchy.levels[level].patches[patch];
+        let l = &self.hierarchy.levels[level];
+        let p = &l.patches[patch];
+        let mut centroid = Vec::new();
+        if l.owns(patch) {
+            centroid.push(cell_centroid(p, i, j));
+        }
+        let owner = l.distribution().owner(patch);
+        crate::comm::broadcast(&*self.comm, owner, &mut centroid);
         CellLoc {
             level,
             patch,
             cell: p.global(i, j),
-            centroid: cell_centroid(p, i, j),
+            centroid: centroid.first().copied().unwrap_or([f64::NAN; 2]),
         }
     }
 
@@ -874,6 +894,10 @@ impl Simulation {
         Arc::new(Serial)
     }
 }
+
+/// A patch's extent in physical coordinates: the (lo, hi) corners of the
+/// bounding box of its nodes.
+pub type PatchExtent = ([f64; 2], [f64; 2]);
 
 #[cfg(test)]
 mod tests {
@@ -945,9 +969,10 @@ mod tests {
     /// times over 2, 3 and 5 ranks (threads of one process, the patches
     /// they do not own poisoned with NaN after every step, so that the
     /// patches a regrid makes are too): every rank takes the steps one
-    /// process takes, builds the same hierarchy and finds its energies, mass
-    /// and maxima, and every patch it owns on every level holds the same
-    /// bits. Returns the patch boxes of every level after each step.
+    /// process takes, builds the same hierarchy, finds its energies, mass,
+    /// maxima, probes, failed cells and fragments and writes its cell and
+    /// node tables and checkpoint, and every patch it owns on every level
+    /// holds the same bits. Returns the patch boxes of every level after each step.
     fn check_over_ranks(
         text: &str,
         set: &[&str],
@@ -973,7 +998,26 @@ mod tests {
                 dissipated,
             ]
             .map(f64::to_bits);
-            (values, s.patch_boxes())
+            let probes: Vec<u64> = s.probe_values().iter().map(|v| v.to_bits()).collect();
+            let counts = [s.failed_cells(), s.fragments()];
+            (values, probes, counts, s.patch_boxes())
+        };
+        // At the end: the tables of the output files, the patch extents and
+        // the checkpoint's state, gathered from the ranks.
+        let tables = |s: &Simulation| {
+            let extents: Vec<u64> = s
+                .patch_extents()
+                .iter()
+                .flatten()
+                .flat_map(|(lo, hi)| [lo[0], lo[1], hi[0], hi[1]])
+                .map(f64::to_bits)
+                .collect();
+            (
+                format!("{:?}", s.cell_records()),
+                format!("{:?}", s.node_records()),
+                extents,
+                format!("{:?}", s.run_state()),
+            )
         };
         let mut dts = Vec::new();
         for _ in 0..steps {
@@ -986,6 +1030,7 @@ mod tests {
             .iter()
             .map(|l| l.patches.iter().map(patch_bits).collect())
             .collect();
+        let want_tables = tables(&one);
         for ranks in [2, 3, 5] {
             let got = ThreadComm::run(ranks, |c| {
                 let mut sim = Simulation::from_text(text, &set).expect("scene");
@@ -1003,10 +1048,14 @@ mod tests {
                         owned.push(((l, k), patch_bits(&level.patches[k])));
                     }
                 }
-                (dts, owned)
+                (dts, owned, tables(&sim))
             });
             let mut seen: Vec<Vec<bool>> = want.iter().map(|l| vec![false; l.len()]).collect();
-            for (r, (d, owned)) in got.iter().enumerate() {
+            for (r, (d, owned, t)) in got.iter().enumerate() {
+                assert!(
+                    *t == want_tables,
+                    "{ranks} ranks: rank {r} wrote other tables"
+                );
                 for (step, (a, b)) in d.iter().zip(&dts).enumerate() {
                     assert!(a == b, "{ranks} ranks: rank {r} differs at step {step}");
                 }
@@ -1023,7 +1072,7 @@ mod tests {
                 "{ranks} ranks: every patch owned once"
             );
         }
-        dts.into_iter().map(|(_, boxes)| boxes).collect()
+        dts.into_iter().map(|(_, _, _, boxes)| boxes).collect()
     }
 
     #[test]
@@ -1085,6 +1134,44 @@ mod tests {
         ];
         let boxes = check_over_ranks(text, &set, 12, 40);
         assert_eq!(boxes.last().map(Vec::len), Some(2));
+    }
+
+    /// A Lagrangian impact that tangles, over ranks: every rank stops at
+    /// the step one process stops at with the same error, the cell and its
+    /// place (from the rank that owns it) included.
+    #[test]
+    fn a_failure_over_ranks_names_the_cell_one_process_names() {
+        use crate::comm::threads::ThreadComm;
+        let text = include_str!("../../../inputs/verify/impact_ale.toml");
+        let set: Vec<String> = ["ale.enabled=false", "mesh.cells=[6,18]", "mesh.max_patch=4"]
+            .map(String::from)
+            .to_vec();
+        let run = |comm: Option<&ThreadComm>| {
+            let mut sim = Simulation::from_text(text, &set).expect("scene");
+            if let Some(c) = comm {
+                sim.set_comm(Arc::new(c.clone()));
+                poison_unowned(&mut sim);
+            }
+            for _ in 0..20_000 {
+                if let Err(e) = sim.step() {
+                    return (sim.cycle(), e.to_string());
+                }
+                if comm.is_some() {
+                    poison_unowned(&mut sim);
+                }
+            }
+            panic!("the Lagrangian mesh must fail");
+        };
+        let one = run(None);
+        assert!(one.1.contains("near ("), "{}", one.1);
+        for ranks in [2, 3, 5] {
+            for (r, got) in ThreadComm::run(ranks, |c| run(Some(c))).iter().enumerate() {
+                assert!(
+                    *got == one,
+                    "{ranks} ranks, rank {r}: {got:?}, one process {one:?}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -10,8 +10,21 @@ use crate::amr::regrid::{RegridContext, build_fine_level, mark_leaves};
 use crate::amr::tag::{Indicator, TagField};
 use crate::checkpoint::{IndicatorState, LevelState, RunState, capture, mismatch, restore_patch};
 
+/// Every patch's data of `level`, each captured by its owner and gathered.
+fn patch_data(level: &crate::amr::level::Level) -> Vec<crate::checkpoint::PatchData> {
+    let owned = (0..level.patches.len()).filter(|&k| level.owns(k));
+    let mut mine: Vec<(usize, crate::checkpoint::PatchData)> =
+        owned.map(|k| (k, capture(&level.patches[k]))).collect();
+    if level.comm().size() > 1 {
+        mine = crate::comm::all_gather(level.comm(), &mine);
+        mine.sort_by_key(|(k, _)| *k);
+    }
+    mine.into_iter().map(|(_, d)| d).collect()
+}
+
 impl Simulation {
-    /// The state that continues this run (taken between steps).
+    /// The state that continues this run (taken between steps; every rank
+    /// calls it and gets the whole state, each patch from its owner).
     pub fn run_state(&self) -> RunState {
         RunState {
             t: self.t,
@@ -46,7 +59,7 @@ impl Simulation {
                 .iter()
                 .map(|l| LevelState {
                     boxes: l.boxes().to_vec(),
-                    patches: l.patches.iter().map(capture).collect(),
+                    patches: patch_data(l),
                 })
                 .collect(),
             ale: self.ale.as_ref().map(|a| a.tally),
