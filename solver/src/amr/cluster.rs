@@ -20,6 +20,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use std::cmp::Ordering;
+use std::collections::BTreeSet;
 use std::fmt;
 
 use crate::boxes::{IBox, IVec};
@@ -28,33 +29,37 @@ use crate::boxes::{IBox, IVec};
 // Tag map
 // ---------------------------------------------------------------------------
 
-/// One boolean tag per cell of a box (the `region`, usually a level's domain
-/// or the bounding box of its patches). Cells outside the region are never
-/// tagged.
+/// The tagged cells of a box (the `region`, usually a level's domain or the
+/// bounding box of its patches), kept sparse: a regrid tags a small part of
+/// a level, and a map dense over the level's index space would be 27 times
+/// larger per refinement in 3D. Cells outside the region are never tagged.
 #[derive(Clone, PartialEq, Eq)]
 pub struct TagMap<const D: usize> {
     /// The cells that can carry a tag.
     region: IBox<D>,
-    /// Tags in the storage order of [`IBox::iter`] (direction 0 fastest).
-    tags: Vec<bool>,
-    /// Number of `true` entries of `tags`.
-    count: i64,
+    /// The tagged cells by [`key`]: in the order of [`IBox::iter`]
+    /// (direction 0 fastest).
+    tags: BTreeSet<IVec<D>>,
+}
+
+/// The ordering key of cell `p`: its indices, direction `D − 1` first, so
+/// keys sort in the order of [`IBox::iter`].
+fn key<const D: usize>(p: IVec<D>) -> IVec<D> {
+    std::array::from_fn(|d| p[D - 1 - d])
 }
 
 impl<const D: usize> fmt::Debug for TagMap<D> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "TagMap({:?}, {} tagged)", self.region, self.count)
+        write!(f, "TagMap({:?}, {} tagged)", self.region, self.tags.len())
     }
 }
 
 impl<const D: usize> TagMap<D> {
     /// A map over `region` with no cell tagged.
     pub fn new(region: IBox<D>) -> Self {
-        let n = usize::try_from(region.num_cells()).unwrap_or(0);
         Self {
             region,
-            tags: vec![false; n],
-            count: 0,
+            tags: BTreeSet::new(),
         }
     }
 
@@ -63,39 +68,11 @@ impl<const D: usize> TagMap<D> {
         self.region
     }
 
-    /// Storage strides of the region (direction 0 fastest).
-    fn strides(&self) -> [usize; D] {
-        let mut s = [0usize; D];
-        let mut acc = 1usize;
-        for d in 0..D {
-            s[d] = acc;
-            acc *= self.region.len(d) as usize;
-        }
-        s
-    }
-
-    /// Storage index of cell `p`, `None` outside the region.
-    fn index(&self, p: IVec<D>) -> Option<usize> {
-        if !self.region.contains(p) {
-            return None;
-        }
-        let mut idx = 0usize;
-        let mut stride = 1usize;
-        for d in 0..D {
-            idx += (p[d] - self.region.lo[d]) as usize * stride;
-            stride *= self.region.len(d) as usize;
-        }
-        Some(idx)
-    }
-
     /// Tag cell `p`. A cell outside the region is ignored (it cannot be refined
     /// on this level anyway).
     pub fn set(&mut self, p: IVec<D>) {
-        if let Some(i) = self.index(p)
-            && !self.tags[i]
-        {
-            self.tags[i] = true;
-            self.count += 1;
+        if self.region.contains(p) {
+            self.tags.insert(key(p));
         }
     }
 
@@ -103,39 +80,43 @@ impl<const D: usize> TagMap<D> {
     pub fn set_box(&mut self, b: &IBox<D>) {
         if let Some(c) = b.intersect(&self.region) {
             for p in c.iter() {
-                self.set(p);
+                self.tags.insert(key(p));
             }
         }
     }
 
     /// Whether cell `p` is tagged (`false` outside the region).
     pub fn get(&self, p: IVec<D>) -> bool {
-        self.index(p).is_some_and(|i| self.tags[i])
+        self.tags.contains(&key(p))
     }
 
     /// Number of tagged cells.
     pub fn count(&self) -> i64 {
-        self.count
+        self.tags.len() as i64
     }
 
     /// Number of tagged cells in `b` (cells of `b` outside the region count as
-    /// untagged).
+    /// untagged): the tags between `b`'s first and last cell in order, those
+    /// inside `b`.
     pub fn count_in(&self, b: &IBox<D>) -> i64 {
-        b.intersect(&self.region)
-            .map_or(0, |c| c.iter().filter(|p| self.get(*p)).count() as i64)
+        let Some(c) = b.intersect(&self.region) else {
+            return 0;
+        };
+        self.tags
+            .range(key(c.lo)..=key(c.hi))
+            .filter(|k| c.contains(key(**k)))
+            .count() as i64
     }
 
     /// Whether no cell is tagged.
     pub fn is_empty(&self) -> bool {
-        self.count == 0
+        self.tags.is_empty()
     }
 
     /// The tagged cells, direction 0 fastest.
     pub fn tagged(&self) -> impl Iterator<Item = IVec<D>> + '_ {
-        self.region
-            .iter()
-            .zip(self.tags.iter())
-            .filter_map(|(p, &t)| t.then_some(p))
+        // The key reversed is the cell.
+        self.tags.iter().map(|k| key(*k))
     }
 
     /// The tags dilated by `n` cells in every direction (diagonals included:
@@ -143,55 +124,15 @@ impl<const D: usize> TagMap<D> {
     /// the region. This is the buffer zone of AMR regridding. `n ≤ 0` returns a
     /// copy.
     pub fn buffered(&self, n: i64) -> TagMap<D> {
-        if n <= 0 || self.count == 0 {
-            return self.clone();
+        let mut out = self.clone();
+        if n <= 0 {
+            return out;
         }
-        let reach = n as u64;
-        let strides = self.strides();
-        let mut cur = self.tags.clone();
-        // The max-norm ball is a box, so the dilation separates into 1D
-        // dilations, one direction after the other, each along every grid line.
-        for d in 0..D {
-            let len = self.region.len(d) as usize;
-            let s = strides[d];
-            let mut next = vec![false; cur.len()];
-            let mut starts = self.region;
-            starts.hi[d] = starts.lo[d];
-            for p in starts.iter() {
-                let Some(start) = self.index(p) else {
-                    continue;
-                };
-                // Forward sweep: distance to the last tag at or below i.
-                let mut last: Option<usize> = None;
-                for i in 0..len {
-                    let k = start + i * s;
-                    if cur[k] {
-                        last = Some(i);
-                    }
-                    if last.is_some_and(|l| ((i - l) as u64) <= reach) {
-                        next[k] = true;
-                    }
-                }
-                // Backward sweep: distance to the next tag at or above i.
-                let mut first: Option<usize> = None;
-                for i in (0..len).rev() {
-                    let k = start + i * s;
-                    if cur[k] {
-                        first = Some(i);
-                    }
-                    if first.is_some_and(|f| ((f - i) as u64) <= reach) {
-                        next[k] = true;
-                    }
-                }
-            }
-            cur = next;
+        // The max-norm ball is a box: each tag's, clipped.
+        for p in self.tagged() {
+            out.set_box(&IBox::new(p, p).grow(n));
         }
-        let count = cur.iter().filter(|&&t| t).count() as i64;
-        TagMap {
-            region: self.region,
-            tags: cur,
-            count,
-        }
+        out
     }
 }
 
@@ -234,111 +175,35 @@ impl Default for ClusterParams {
 // Clustering
 // ---------------------------------------------------------------------------
 
-/// Summed-area table of the tags: any box count in `2^D` look-ups, so that the
-/// signatures of a box cost `O(2^D · Σ sides)` rather than a scan of its cells.
-struct Prefix<const D: usize> {
-    region: IBox<D>,
-    /// Strides of the table, whose extent is `len(d) + 1` per direction.
-    stride: [usize; D],
-    /// `sum[i]` = tags in `region.lo .. region.lo + i` (exclusive upper corner).
-    /// Wrapping `u32` arithmetic: inclusion–exclusion is exact modulo 2³², so
-    /// counts are exact for boxes of fewer than 2³² cells.
-    sum: Vec<u32>,
-}
-
-impl<const D: usize> Prefix<D> {
-    fn new(tags: &TagMap<D>) -> Self {
-        let region = tags.region;
-        let mut ext = [0usize; D];
-        let mut stride = [0usize; D];
-        let mut total = 1usize;
+/// The tags inside `b` of `cells` (tagged cells), bounded: the smallest box
+/// holding them, its signatures (the tag count of each plane across each
+/// direction, as [BR91] defines them) and those cells. `None` when `b`
+/// holds no tag. The cost is linear in `cells`, so the recursion costs the
+/// tags times its depth, whatever the size of the region.
+fn bound<const D: usize>(b: &IBox<D>, cells: &[IVec<D>]) -> Option<Node<D>> {
+    let inside: Vec<IVec<D>> = cells.iter().copied().filter(|p| b.contains(*p)).collect();
+    if inside.is_empty() {
+        return None;
+    }
+    let mut bx = IBox::new(inside[0], inside[0]);
+    for p in &inside {
         for d in 0..D {
-            ext[d] = region.len(d) as usize + 1;
-            stride[d] = total;
-            total *= ext[d];
-        }
-        let mut sum = vec![0u32; total];
-        for p in tags.tagged() {
-            let mut k = 0usize;
-            for d in 0..D {
-                k += (p[d] - region.lo[d] + 1) as usize * stride[d];
-            }
-            sum[k] = 1;
-        }
-        for d in 0..D {
-            let s = stride[d];
-            for k in 0..total {
-                if (k / s) % ext[d] > 0 {
-                    sum[k] = sum[k].wrapping_add(sum[k - s]);
-                }
-            }
-        }
-        Self {
-            region,
-            stride,
-            sum,
+            bx.lo[d] = bx.lo[d].min(p[d]);
+            bx.hi[d] = bx.hi[d].max(p[d]);
         }
     }
-
-    /// Tagged cells in `b`.
-    fn count(&self, b: &IBox<D>) -> i64 {
-        let Some(c) = b.intersect(&self.region) else {
-            return 0;
-        };
-        let mut acc = 0u32;
-        for corner in 0..(1usize << D) {
-            let mut k = 0usize;
-            let mut lower = 0;
-            for d in 0..D {
-                let i = if (corner >> d) & 1 == 1 {
-                    c.hi[d] - self.region.lo[d] + 1
-                } else {
-                    lower += 1;
-                    c.lo[d] - self.region.lo[d]
-                };
-                k += i as usize * self.stride[d];
-            }
-            acc = if lower % 2 == 0 {
-                acc.wrapping_add(self.sum[k])
-            } else {
-                acc.wrapping_sub(self.sum[k])
-            };
-        }
-        i64::from(acc)
-    }
-
-    /// The box `b` shrunk to the bounding box of its tags, with its signatures;
-    /// `None` when `b` holds no tag.
-    fn bound(&self, b: &IBox<D>) -> Option<Node<D>> {
-        let b = b.intersect(&self.region)?;
-        let tags = self.count(&b);
-        if tags == 0 {
-            return None;
-        }
-        // Signature along d: the number of tags in each plane `x_d = k` of `b`.
-        let mut sig: [Vec<i64>; D] = std::array::from_fn(|d| {
-            (b.lo[d]..=b.hi[d])
-                .map(|k| {
-                    let mut plane = b;
-                    plane.lo[d] = k;
-                    plane.hi[d] = k;
-                    self.count(&plane)
-                })
-                .collect()
-        });
-        // Trimming the empty end planes of one direction does not change the
-        // signatures along the others, so the bounded box's signatures are
-        // slices of these.
-        let mut bx = b;
+    let mut sig: [Vec<i64>; D] = std::array::from_fn(|d| vec![0; bx.len(d) as usize]);
+    for p in &inside {
         for d in 0..D {
-            let first = sig[d].iter().position(|&v| v > 0)?;
-            let last = sig[d].iter().rposition(|&v| v > 0)?;
-            bx.lo[d] = b.lo[d] + first as i64;
-            bx.hi[d] = b.lo[d] + last as i64;
-            sig[d] = sig[d][first..=last].to_vec();
+            sig[d][(p[d] - bx.lo[d]) as usize] += 1;
         }
-        Some(Node { bx, sig, tags })
     }
+    Some(Node {
+        bx,
+        sig,
+        tags: inside.len() as i64,
+        cells: inside,
+    })
 }
 
 /// A candidate box, bounded to its tags, with its signatures and tag count.
@@ -346,6 +211,8 @@ struct Node<const D: usize> {
     bx: IBox<D>,
     sig: [Vec<i64>; D],
     tags: i64,
+    /// The tagged cells in `bx`.
+    cells: Vec<IVec<D>>,
 }
 
 /// A cut of a box in direction `dir`: the upper part starts at the plane
@@ -503,12 +370,12 @@ pub fn cluster<const D: usize>(tags: &TagMap<D>, p: &ClusterParams) -> Vec<IBox<
     };
     let min_patch = p.min_patch.max(1);
     let max_patch = p.max_patch.max(1);
-    let prefix = Prefix::new(tags);
+    let all: Vec<IVec<D>> = tags.tagged().collect();
 
     let mut out = Vec::new();
     // Work list instead of recursion: hole cuts can peel thin slices one at a
     // time, and the depth must not be limited by the call stack.
-    let mut work: Vec<Node<D>> = prefix.bound(&tags.region).into_iter().collect();
+    let mut work: Vec<Node<D>> = bound(&tags.region, &all).into_iter().collect();
     while let Some(node) = work.pop() {
         let fits = (0..D).all(|d| node.bx.len(d) <= max_patch);
         let efficient = node.tags as f64 / node.bx.num_cells() as f64 >= threshold;
@@ -528,11 +395,11 @@ pub fn cluster<const D: usize>(tags: &TagMap<D>, p: &ClusterParams) -> Vec<IBox<
             lower.hi[dir] = node.bx.lo[dir] + at - 1;
             let mut upper = node.bx;
             upper.lo[dir] = node.bx.lo[dir] + at;
-            work.extend(prefix.bound(&lower));
-            work.extend(prefix.bound(&upper));
+            work.extend(bound(&lower, &node.cells));
+            work.extend(bound(&upper, &node.cells));
         } else if !fits {
             for piece in node.bx.chop([max_patch; D]) {
-                work.extend(prefix.bound(&piece));
+                work.extend(bound(&piece, &node.cells));
             }
         } else {
             out.push(node.bx);
@@ -785,6 +652,7 @@ mod tests {
             bx: IBox::new([0, 0], [sig.len() as i64 - 1, 0]),
             sig: [sig.to_vec(), vec![tags]],
             tags,
+            cells: Vec::new(),
         }
     }
 
@@ -1063,6 +931,20 @@ mod tests {
                 prop_assert_eq!(b.get(q), expect, "cell {:?}", q);
             }
             prop_assert_eq!(b.count(), b.tagged().count() as i64);
+        }
+
+        /// The sparse map answers as a dense one would: tagged cells in
+        /// storage order (direction 0 fastest), counts in any box.
+        #[test]
+        fn sparse_tags_count_and_order_as_dense_ones(
+            tags in arb_tags_2d(),
+            (x, y, w, h) in (-20i64..40, -20i64..40, 1i64..30, 1i64..30),
+        ) {
+            let dense: Vec<_> = tags.region().iter().filter(|q| tags.get(*q)).collect();
+            prop_assert_eq!(tags.tagged().collect::<Vec<_>>(), dense);
+            let b = IBox::new([x, y], [x + w - 1, y + h - 1]);
+            let brute = b.iter().filter(|q| tags.get(*q)).count() as i64;
+            prop_assert_eq!(tags.count_in(&b), brute);
         }
 
         #[test]

@@ -156,6 +156,38 @@ pub fn refine_velocities(
     let p = fine.patch(k);
     let ext = p.ext;
     let mut out = Vec::new();
+    // The coarse nodes owning this patch's fine nodes, and each one's block
+    // mass-weighted mean offset once (its r×r fine nodes share it).
+    let blocks = IBox::new(
+        [
+            (p.cells.lo[0] + h).div_euclid(r),
+            (p.cells.lo[1] + h).div_euclid(r),
+        ],
+        [
+            (p.cells.hi[0] + 1 + h).div_euclid(r),
+            (p.cells.hi[1] + 1 + h).div_euclid(r),
+        ],
+    );
+    let mut means: Vec<Option<(f64, f64)>> = vec![None; blocks.num_cells() as usize];
+    let mean_offset = |cn: [i64; 2]| {
+        let (mut sm, mut sa, mut sb) = (0.0, 0.0, 0.0);
+        for b in -h..=h {
+            for a in -h..=h {
+                let Some((qp, qi, qj)) = fine.node([cn[0] * r + a, cn[1] * r + b]) else {
+                    continue;
+                };
+                let m = qp.node.mass[qp.ext.node(qi, qj)];
+                sm += m;
+                sa += m * a as f64 / r as f64;
+                sb += m * b as f64 / r as f64;
+            }
+        }
+        if sm > 0.0 {
+            (sa / sm, sb / sm)
+        } else {
+            (0.0, 0.0)
+        }
+    };
     for j in 0..=ext.ny as isize {
         for i in 0..=ext.nx as isize {
             let g = p.global(i, j);
@@ -168,24 +200,8 @@ pub fn refine_velocities(
                 continue;
             };
             let ce = cp.ext;
-            // Block mass-weighted mean offset.
-            let (mut sm, mut sa, mut sb) = (0.0, 0.0, 0.0);
-            for b in -h..=h {
-                for a in -h..=h {
-                    let Some((qp, qi, qj)) = fine.node([cn[0] * r + a, cn[1] * r + b]) else {
-                        continue;
-                    };
-                    let m = qp.node.mass[qp.ext.node(qi, qj)];
-                    sm += m;
-                    sa += m * a as f64 / r as f64;
-                    sb += m * b as f64 / r as f64;
-                }
-            }
-            let (ma, mb) = if sm > 0.0 {
-                (sa / sm, sb / sm)
-            } else {
-                (0.0, 0.0)
-            };
+            let at = ((cn[1] - blocks.lo[1]) * blocks.len(0) + cn[0] - blocks.lo[0]) as usize;
+            let (ma, mb) = *means[at].get_or_insert_with(|| mean_offset(cn));
             let off = [
                 (g[0] - cn[0] * r) as f64 / r as f64 - ma,
                 (g[1] - cn[1] * r) as f64 / r as f64 - mb,

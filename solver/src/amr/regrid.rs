@@ -563,9 +563,11 @@ pub fn build_fine_level(
         })
         .collect();
     // The coarse data under this rank's new patches and the old fine data
-    // they keep.
+    // they keep (one process owns it all and reads it in place).
+    let distributed = lv.comm().size() > 1;
     let mut reads = (Reads::new(), Reads::new());
-    for (k, p) in lv.patches.iter().enumerate().filter(|(k, _)| owned[*k]) {
+    let reading = |k: &usize| distributed && owned[*k];
+    for (k, p) in lv.patches.iter().enumerate().filter(|(k, _)| reading(k)) {
         coarse_reads(coarse, r, &p.cells, &mut reads.0);
         if let Some(o) = old {
             old_reads(o, p, &kept[k], &mut reads.1);
@@ -610,7 +612,7 @@ pub fn build_fine_level(
     });
     // Velocities need the nodal masses of the blocks, which straddle patches.
     let mut reads = Reads::new();
-    for k in (0..lv.patches.len()).filter(|k| owned[*k]) {
+    for k in (0..lv.patches.len()).filter(|k| distributed && owned[*k]) {
         block_reads(&lv, k, r, &mut reads);
     }
     let fine_view = LevelView::fetch(&lv, &reads);
