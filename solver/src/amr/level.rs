@@ -77,6 +77,25 @@ pub struct Level {
     comm: Arc<dyn Comm>,
 }
 
+/// What a level is besides its boxes: its number, index domain, physical
+/// face fills, ghost layers, and whether its patches carry strength fields
+/// and axisymmetric scratch.
+#[derive(Clone, Copy, Debug)]
+pub struct LevelShape {
+    /// Level number (0 = coarsest).
+    pub index: usize,
+    /// The level's index domain and periodicity.
+    pub domain: Domain<2>,
+    /// Ghost fill at the physical faces x−, x+, y−, y+.
+    pub faces: [FaceFill; 4],
+    /// Ghost layers per patch.
+    pub ng: usize,
+    /// Whether the patches carry strength fields.
+    pub strength: bool,
+    /// Axisymmetric geometry.
+    pub axisymmetric: bool,
+}
+
 /// Which of a level's ghost fills.
 #[derive(Clone, Copy)]
 enum Fill {
@@ -106,7 +125,8 @@ fn node_owner(
 }
 
 impl Level {
-    /// A level over `boxes` (disjoint, inside `domain`) with zeroed fields.
+    /// A level over `boxes` (disjoint, inside `domain`) with zeroed fields,
+    /// on one process.
     pub fn new(
         index: usize,
         domain: Domain<2>,
@@ -116,11 +136,55 @@ impl Level {
         strength: bool,
         axisymmetric: bool,
     ) -> Self {
-        let mut patches: Vec<Patch> = boxes.iter().map(|b| Patch::new(*b, ng, strength)).collect();
+        let shape = LevelShape {
+            index,
+            domain,
+            faces,
+            ng,
+            strength,
+            axisymmetric,
+        };
+        Self::spread(shape, boxes, Arc::new(Serial))
+    }
+
+    /// A level over `boxes` spread over the ranks of `comm` (balanced by
+    /// cell count): this rank makes the fields and scratch of the patches
+    /// it owns only, and every patch's box, masks and links.
+    pub fn spread(shape: LevelShape, boxes: &[IBox<2>], comm: Arc<dyn Comm>) -> Self {
+        let LevelShape {
+            index,
+            domain,
+            faces,
+            ng,
+            strength,
+            axisymmetric,
+        } = shape;
+        let dist = if comm.size() == 1 {
+            DistributionMap::single(boxes.len())
+        } else {
+            let cells: Vec<u64> = boxes.iter().map(|b| b.num_cells() as u64).collect();
+            DistributionMap::by_cells(&cells, comm.size())
+        };
+        let me = comm.rank();
+        let mut patches: Vec<Patch> = boxes
+            .iter()
+            .enumerate()
+            .map(|(k, b)| {
+                if dist.owns(me, k) {
+                    Patch::new(*b, ng, strength)
+                } else {
+                    Patch::shell(*b, ng, strength)
+                }
+            })
+            .collect();
         let work = patches
             .iter()
             .map(|p| PatchWork {
-                lagrange: lagrange::Scratch::new(p.ext, axisymmetric),
+                lagrange: if p.holds_fields() {
+                    lagrange::Scratch::new(p.ext, axisymmetric)
+                } else {
+                    lagrange::Scratch::default()
+                },
                 ..PatchWork::default()
             })
             .collect();
@@ -269,8 +333,8 @@ impl Level {
             step_slots,
             remap_cells,
             remap_slots,
-            dist: DistributionMap::single(boxes.len()),
-            comm: Arc::new(Serial),
+            dist,
+            comm,
             boxes: array,
         }
     }
@@ -344,15 +408,29 @@ impl Level {
             .for_each(|(_, p)| fill_physical(p, domain, faces, cells));
     }
 
-    /// Spread the patches over the ranks of `comm` (balanced by cell count);
-    /// one rank owns them all.
+    /// Spread the patches over the ranks of `comm` (balanced by cell count;
+    /// one rank owns them all). The level must hold every patch's fields
+    /// (a level one process built): this rank keeps the fields, scratch and
+    /// halos of the patches it owns and drops the others'.
     pub fn distribute(&mut self, comm: Arc<dyn Comm>) {
+        debug_assert!(self.patches.iter().all(Patch::holds_fields) || self.patches.is_empty());
         self.dist = if comm.size() == 1 {
             DistributionMap::single(self.patches.len())
         } else {
             let cells: Vec<u64> = self.patches.iter().map(|p| p.num_cells() as u64).collect();
             DistributionMap::by_cells(&cells, comm.size())
         };
+        let me = comm.rank();
+        for (k, (p, w)) in self.patches.iter_mut().zip(&mut self.work).enumerate() {
+            if !self.dist.owns(me, k) {
+                // The links and the interface stay: they are metadata, and
+                // the owners of the sources read them to know what to send.
+                p.release();
+                w.lagrange = lagrange::Scratch::default();
+                w.halo = CoarseHalo::default();
+                w.ale = PatchAle::default();
+            }
+        }
         self.comm = comm;
     }
 

@@ -137,9 +137,9 @@ mod tests {
     }
 
     /// A two-level impact of several patches per level after a few steps;
-    /// with `c`, both levels spread over its ranks by cell count and the
-    /// patches a rank does not own NaN (so a value read from one directly,
-    /// not through a message, shows).
+    /// with `c`, both levels spread over its ranks by cell count, each rank
+    /// keeping the fields of the patches it owns only (so a value read from
+    /// another directly, not through a message, is out of bounds).
     fn two_levels(c: Option<&ThreadComm>) -> Simulation {
         let text = include_str!("../../../inputs/paper/impact_2d.toml");
         let set: Vec<String> = [
@@ -160,19 +160,8 @@ mod tests {
         if let Some(c) = c {
             for l in levels.iter_mut() {
                 l.distribute(Arc::new(c.clone()));
-                for k in 0..l.patches.len() {
-                    if !l.owns(k) {
-                        let p = &mut l.patches[k];
-                        let n = &mut p.node;
-                        for v in [&mut n.x_0, &mut n.x_1, &mut n.y_0, &mut n.y_1] {
-                            v.fill(f64::NAN);
-                        }
-                        for v in [&mut n.u_0, &mut n.u_1, &mut n.v_0, &mut n.v_1, &mut n.mass] {
-                            v.fill(f64::NAN);
-                        }
-                        p.cell.density_0.fill(f64::NAN);
-                        p.cell.mass.fill(f64::NAN);
-                    }
+                for (k, p) in l.patches.iter().enumerate() {
+                    assert_eq!(p.holds_fields(), l.owns(k));
                 }
             }
         }

@@ -9,7 +9,7 @@ use super::interlevel::{
     coarse_links, copy_overlap, fill_ghosts_from_coarse, interface_targets, refine_cells,
     refine_kinetic_energy, refine_velocities,
 };
-use super::level::Level;
+use super::level::{Level, LevelShape};
 use super::tag::{Indicator, share_tags, tag_level, tag_static};
 use super::view::{LevelView, Reads};
 use crate::bc::{Boundaries, build_constraints};
@@ -517,16 +517,15 @@ pub fn build_fine_level(
         cells: coarse.domain.cells.refine(r),
         periodic: coarse.domain.periodic,
     };
-    let mut lv = Level::new(
-        coarse.index + 1,
+    let shape = LevelShape {
+        index: coarse.index + 1,
         domain,
-        coarse.faces,
-        boxes,
-        coarse.ng,
-        ctx.strength,
-        ctx.rz,
-    );
-    lv.distribute(coarse.shared_comm());
+        faces: coarse.faces,
+        ng: coarse.ng,
+        strength: ctx.strength,
+        axisymmetric: ctx.rz,
+    };
+    let mut lv = Level::spread(shape, boxes, coarse.shared_comm());
     let owned: Vec<bool> = (0..lv.patches.len()).map(|k| lv.owns(k)).collect();
     let from_old =
         |cg: [i64; 2]| old.is_some_and(|o| o.locate_cell([cg[0] * r, cg[1] * r]).is_some());

@@ -700,19 +700,13 @@ mod tests {
                 let (got, want) = (fragments(levels, r), fragments_painted(levels, r));
                 assert_eq!(got, want, "{} levels, density {density}", levels.len());
                 counts.insert(got);
-                // Over ranks, the patches a rank does not own holding the
-                // opposite damage (a read of one would show).
+                // Over ranks, each holding the fields of its own patches
+                // only (a read of another's is out of bounds).
                 for ranks in [2, 3, 5] {
                     let per_rank = ThreadComm::run(ranks, |c| {
                         let mut levels = levels.clone();
                         for lv in &mut levels {
                             lv.distribute(Arc::new(c.clone()));
-                            let theirs: Vec<usize> =
-                                (0..lv.patches.len()).filter(|&k| !lv.owns(k)).collect();
-                            for k in theirs {
-                                let s = lv.patches[k].cell.strength.as_mut().expect("strength");
-                                s.damage_0.iter_mut().for_each(|d| *d = 1.0 - *d);
-                            }
                         }
                         fragments(&levels, r)
                     });

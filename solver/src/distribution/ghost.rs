@@ -554,8 +554,8 @@ mod tests {
 
     /// Over 1 to 4 ranks (threads of one process), round robin: every
     /// patch a rank owns gets the same ghosts as in one process, although
-    /// the patches it does not own hold NaN (so a copy read from them
-    /// directly, not through a message, would show).
+    /// the patches it does not own hold no fields (so a copy read from them
+    /// directly, not through a message, is out of bounds).
     #[test]
     fn a_distributed_exchange_fills_the_owned_patches_as_one_process_does() {
         use crate::comm::threads::ThreadComm;
@@ -580,9 +580,7 @@ mod tests {
                 let mut patches = patches_with_global_index(&boxes);
                 for (k, p) in patches.iter_mut().enumerate() {
                     if !dist.owns(c.rank(), k) {
-                        p.cell.energy_0.fill(f64::NAN);
-                        p.node.x_0.fill(f64::NAN);
-                        p.node.y_0.fill(f64::NAN);
+                        p.release();
                     }
                 }
                 let mut bufs = ExchangeBuffers::default();

@@ -516,6 +516,16 @@ pub struct Patch {
 impl Patch {
     /// A patch over `cells` with `ng` ghost layers and zeroed fields.
     pub fn new(cells: IBox<2>, ng: usize, strength: bool) -> Self {
+        Self::with_fields(cells, ng, strength, true)
+    }
+
+    /// A patch over `cells` without field storage (one another process
+    /// owns: see [`Patch::release`]).
+    pub fn shell(cells: IBox<2>, ng: usize, strength: bool) -> Self {
+        Self::with_fields(cells, ng, strength, false)
+    }
+
+    fn with_fields(cells: IBox<2>, ng: usize, strength: bool, fields: bool) -> Self {
         let ext = Extent {
             nx: cells.len(0) as usize,
             ny: cells.len(1) as usize,
@@ -540,10 +550,25 @@ impl Patch {
             sync_skip_nodes: Vec::new(),
             leaf: Vec::new(),
             owned: Vec::new(),
-            node: NodeFields::new(ext.node_len()),
-            cell: CellFields::new(ext.cell_len(), strength),
+            node: NodeFields::new(if fields { ext.node_len() } else { 0 }),
+            cell: CellFields::new(if fields { ext.cell_len() } else { 0 }, strength),
             runs: Vec::new(),
         }
+    }
+
+    /// Drop the field storage (this process does not own the patch: its
+    /// box, extent and masks stay, as every process holds them; a read of
+    /// a field is then out of bounds, never a stale value).
+    pub fn release(&mut self) {
+        let strength = self.cell.strength.is_some();
+        self.node = NodeFields::new(0);
+        self.cell = CellFields::new(0, strength);
+        self.runs = Vec::new();
+    }
+
+    /// Whether the patch holds its fields (see [`Patch::release`]).
+    pub fn holds_fields(&self) -> bool {
+        !self.node.x_0.is_empty()
     }
 
     /// Level index of local cell `(i, j)`.

@@ -903,40 +903,18 @@ pub type PatchExtent = ([f64; 2], [f64; 2]);
 mod tests {
     use super::*;
 
-    /// The patches a rank does not own hold NaN, so a value read from
-    /// them directly rather than through a message would show.
-    fn poison_unowned(sim: &mut Simulation) {
-        for level in &mut sim.hierarchy.levels {
-            let owned: Vec<bool> = (0..level.patches.len()).map(|k| level.owns(k)).collect();
-            for (p, mine) in level.patches.iter_mut().zip(owned) {
-                if mine {
-                    continue;
-                }
-                let n = &mut p.node;
-                for v in [&mut n.x_0, &mut n.y_0, &mut n.u_0, &mut n.v_0, &mut n.mass] {
-                    v.fill(f64::NAN);
-                }
-                let c = &mut p.cell;
-                for v in [
-                    &mut c.mass,
-                    &mut c.volume_0,
-                    &mut c.density_0,
-                    &mut c.energy_0,
-                    &mut c.pressure_0,
-                    &mut c.sound_speed_0,
-                ] {
-                    v.fill(f64::NAN);
-                }
-                if let Some(s) = c.strength.as_mut() {
-                    for v in [
-                        &mut s.stress_xx_0,
-                        &mut s.stress_yy_0,
-                        &mut s.stress_xy_0,
-                        &mut s.eps_p_0,
-                    ] {
-                        v.fill(f64::NAN);
-                    }
-                }
+    /// The patches a rank does not own hold no fields (a value read from
+    /// one directly rather than through a message is out of bounds), the
+    /// ones it owns hold theirs.
+    fn hold_only_owned(sim: &Simulation) {
+        for (l, level) in sim.hierarchy.levels.iter().enumerate() {
+            for (k, p) in level.patches.iter().enumerate() {
+                assert_eq!(
+                    p.holds_fields(),
+                    level.owns(k),
+                    "patch {k} of level {l} on rank {}",
+                    level.comm().rank()
+                );
             }
         }
     }
@@ -966,9 +944,9 @@ mod tests {
     }
 
     /// `scene` with `set` (base level of `patches` patches), stepped `steps`
-    /// times over 2, 3 and 5 ranks (threads of one process, the patches
-    /// they do not own poisoned with NaN after every step, so that the
-    /// patches a regrid makes are too): every rank takes the steps one
+    /// times over 2, 3 and 5 ranks (threads of one process, each holding
+    /// the fields of the patches it owns only, checked after every step, so
+    /// for the patches a regrid makes too): every rank takes the steps one
     /// process takes, builds the same hierarchy, finds its energies, mass,
     /// maxima, probes, failed cells and fragments and writes its cell and
     /// node tables and checkpoint, and every patch it owns on every level
@@ -1035,12 +1013,12 @@ mod tests {
             let got = ThreadComm::run(ranks, |c| {
                 let mut sim = Simulation::from_text(text, &set).expect("scene");
                 sim.set_comm(Arc::new(c.clone()));
-                poison_unowned(&mut sim);
+                hold_only_owned(&sim);
                 let mut dts = Vec::new();
                 for _ in 0..steps {
                     sim.step().expect("step");
                     dts.push(observe(&sim));
-                    poison_unowned(&mut sim);
+                    hold_only_owned(&sim);
                 }
                 let mut owned = Vec::new();
                 for (l, level) in sim.hierarchy.levels.iter().enumerate() {
@@ -1150,14 +1128,14 @@ mod tests {
             let mut sim = Simulation::from_text(text, &set).expect("scene");
             if let Some(c) = comm {
                 sim.set_comm(Arc::new(c.clone()));
-                poison_unowned(&mut sim);
+                hold_only_owned(&sim);
             }
             for _ in 0..20_000 {
                 if let Err(e) = sim.step() {
                     return (sim.cycle(), e.to_string());
                 }
                 if comm.is_some() {
-                    poison_unowned(&mut sim);
+                    hold_only_owned(&sim);
                 }
             }
             panic!("the Lagrangian mesh must fail");
