@@ -73,6 +73,16 @@ impl Simulation {
         scene::build::build(scene)
     }
 
+    /// Build a simulation from a validated scene over the ranks of `comm`
+    /// (every rank calls it): each level is spread over them as it is made,
+    /// and each rank sets up and steps the patches it owns.
+    pub fn from_scene_on(
+        scene: &Scene,
+        comm: std::sync::Arc<dyn comm::Comm>,
+    ) -> Result<Simulation> {
+        scene::build::build_on(scene, comm)
+    }
+
     /// Continue a run: build `scene` (which must be the scene that wrote the
     /// state, up to its end time and outputs) and put `state` into it.
     pub fn restore(scene: &Scene, state: &checkpoint::RunState) -> Result<Simulation> {

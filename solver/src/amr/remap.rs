@@ -93,12 +93,16 @@ pub struct RemapFailure {
 
 /// Set up a level for ALE: real cells, node mobilities (from the boundary
 /// constraints and materials) and the initial mesh. Call after the level's
-/// fields, constraints and ghosts are in place. Returns whether the level
-/// has open faces (Eulerian mode: free faces let material in and out).
+/// fields, constraints and ghosts are in place (on the patches this rank
+/// owns). Returns whether the level has open faces (Eulerian mode: free
+/// faces let material in and out), on any rank.
 pub fn prepare_level(level: &mut Level, mode: Mode) -> bool {
     let (domain, faces) = (level.domain, level.faces);
     let mut open = false;
-    for (p, w) in level.patches.iter().zip(&mut level.work) {
+    let (patches, work, dist, comm) = level.parts_mut();
+    let me = comm.rank();
+    let owned = patches.iter().zip(work.iter_mut()).enumerate();
+    for (_, (p, w)) in owned.filter(|(k, _)| dist.owns(me, *k)) {
         open |= prepare_patch(
             p,
             &w.bc.constraints,
@@ -108,7 +112,7 @@ pub fn prepare_level(level: &mut Level, mode: Mode) -> bool {
             mode == Mode::Eulerian,
         );
     }
-    open
+    comm::any(comm, open)
 }
 
 /// The largest cell distortion of the level: 1 − the smallest sine of a

@@ -9,12 +9,13 @@ use crate::amr::cluster::ClusterParams;
 use crate::amr::cluster::TagMap;
 use crate::amr::interlevel::refresh;
 use crate::amr::interlevel::{coarsen_level, fill_ghosts_from_coarse};
-use crate::amr::level::{Hierarchy, Level};
+use crate::amr::level::{Hierarchy, Level, LevelShape};
 use crate::amr::regrid::{AmrParams, RegridContext, RegridHooks, StaticBox, regrid_with};
 use crate::amr::remap::{AleParams, Mode};
 use crate::amr::tag::{Indicator, TagField};
 use crate::bc::{Boundaries, FaceFill, VelocityTable, build_constraints};
 use crate::boxes::{Domain, IBox};
+use crate::comm::{Comm, all_gather, broadcast, min_loc, ordered_sum};
 use crate::error::SolverError;
 use crate::kernels::quad::lagrange::accelerate::nodal_mass;
 use crate::kernels::quad::lagrange::timestep::{DtLimit, cell_dt};
@@ -30,6 +31,7 @@ use crate::mesh::patch::Patch;
 use crate::simulation::AleRun;
 use crate::simulation::{Probe, ProbeTarget, RetryPolicy, Simulation, TimeControl, Timers};
 use std::f64::consts::PI;
+use std::sync::Arc;
 
 /// Ghost layers of every patch.
 pub const GHOSTS: usize = 2;
@@ -196,12 +198,19 @@ fn cell_centroid(map: &Mapping, g: [i64; 2]) -> [f64; 2] {
 /// run is built again from t = 0 with its finer levels covering them, each
 /// initialised from the scene at its own resolution.
 pub fn build(scene: &Scene) -> Result<Simulation, SolverError> {
+    build_on(scene, Simulation::serial_comm())
+}
+
+/// [`build`] spread over the ranks of `comm` (every rank calls it): each
+/// level's patches are spread by cell count as they are made, and each rank
+/// sets up the patches it owns, so no rank ever holds another's fields.
+pub fn build_on(scene: &Scene, comm: Arc<dyn Comm>) -> Result<Simulation, SolverError> {
     let a = &scene.amr;
     let dynamic = a.max_levels > 1 && !a.indicator.is_empty();
     if !(dynamic && a.look_ahead.unwrap_or(true)) {
-        return build_ahead(scene, &[]);
+        return build_ahead(scene, &[], &comm);
     }
-    let mut trial = build_ahead(scene, &[])?;
+    let mut trial = build_ahead(scene, &[], &comm)?;
     let cycles = u64::from(a.max_levels - 1) * trial.amr.regrid_interval;
     let mut seen: Vec<Vec<IBox<2>>> = Vec::new();
     while trial.cycle() < cycles && !trial.finished() {
@@ -221,12 +230,39 @@ pub fn build(scene: &Scene) -> Result<Simulation, SolverError> {
             }
         }
     }
-    build_ahead(scene, &seen)
+    build_ahead(scene, &seen, &comm)
+}
+
+/// The same outcome on every rank of `comm`: an error on any rank is an
+/// error on all (the failing ranks' own; the others' names the first
+/// failing rank), so that no rank goes on to a collective step alone.
+fn agree<T>(comm: &dyn Comm, r: Result<T, SolverError>) -> Result<T, SolverError> {
+    if comm.size() == 1 {
+        return r;
+    }
+    let failed = all_gather(comm, &[r.is_err()]);
+    match (r, failed.iter().position(|f| *f)) {
+        (Err(e), _) => Err(e),
+        (Ok(_), Some(rank)) => Err(SolverError::scene(
+            "region",
+            format!("the initial state failed on rank {rank}"),
+        )),
+        (Ok(v), None) => Ok(v),
+    }
+}
+
+/// The patches of `level` this rank owns (holds the fields of).
+fn owned_patches(level: &mut Level) -> impl Iterator<Item = &mut Patch> {
+    level.patches.iter_mut().filter(|p| p.holds_fields())
 }
 
 /// Build with the initial hierarchy also covering `ahead[l]` on level `l`
-/// (boxes in that level's index space).
-fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, SolverError> {
+/// (boxes in that level's index space), over the ranks of `comm`.
+fn build_ahead(
+    scene: &Scene,
+    ahead: &[Vec<IBox<2>>],
+    comm: &Arc<dyn Comm>,
+) -> Result<Simulation, SolverError> {
     let geometry = scene.scene.geometry;
     let rz = geometry == Geometry::Axisymmetric;
     let measure = if rz { 2.0 * PI } else { 1.0 };
@@ -311,7 +347,15 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
     } else {
         GHOSTS
     };
-    let mut level = Level::new(0, domain, faces, &boxes, ghosts, strength, rz);
+    let shape = LevelShape {
+        index: 0,
+        domain,
+        faces,
+        ng: ghosts,
+        strength,
+        axisymmetric: rz,
+    };
+    let mut level = Level::spread(shape, &boxes, comm.clone());
 
     // Point regions pick the cell whose centroid is nearest.
     let mut points = vec![None; scene.region.len()];
@@ -348,32 +392,38 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
         rz,
     };
 
-    // Geometry and the initial cell state.
-    for p in &mut level.patches {
-        let ext = p.ext;
-        let g = ext.ng as isize;
-        for j in -g..=ext.ny as isize + g {
-            for i in -g..=ext.nx as isize + g {
-                let gi = p.global(i, j);
-                let [x, y] = map.node(gi[0], gi[1]);
-                let s = ext.node(i, j);
-                p.node.x_0[s] = x;
-                p.node.y_0[s] = y;
+    // Geometry and the initial cell state, on the patches this rank owns.
+    let filled = level
+        .patches
+        .iter_mut()
+        .filter(|p| p.holds_fields())
+        .try_for_each(|p| {
+            let ext = p.ext;
+            let g = ext.ng as isize;
+            for j in -g..=ext.ny as isize + g {
+                for i in -g..=ext.nx as isize + g {
+                    let gi = p.global(i, j);
+                    let [x, y] = map.node(gi[0], gi[1]);
+                    let s = ext.node(i, j);
+                    p.node.x_0[s] = x;
+                    p.node.y_0[s] = y;
+                }
             }
-        }
-        init.fill_cells(p, 1)?;
-    }
+            init.fill_cells(p, 1)
+        });
+    agree(&**comm, filled)?;
     // Energy deposits: shared by mass over the region's level-0 cells; finer
     // levels of the initial hierarchy take the same specific energy.
     for (k, r) in scene.region.iter().enumerate() {
         let Some(total) = r.energy_deposit else {
             continue;
         };
-        let mass: f64 = level
-            .patches
-            .iter()
-            .map(|p| init.region_mass(p, k, 1))
-            .sum();
+        // Added in patch order over the ranks.
+        let parts: Vec<(u64, [f64; 1])> = (0..level.patches.len())
+            .filter(|&q| level.owns(q))
+            .map(|q| (q as u64, [init.region_mass(&level.patches[q], k, 1)]))
+            .collect();
+        let [mass] = ordered_sum(&**comm, &parts);
         if mass <= 0.0 {
             return Err(SolverError::scene(
                 format!("region[{k}].where"),
@@ -383,15 +433,15 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
         init.deposit[k] = Some(total.get() / (measure * mass));
     }
     if init.deposit.iter().any(Option::is_some) {
-        for p in &mut level.patches {
-            init.fill_cells(p, 1)?;
-        }
+        let filled = owned_patches(&mut level).try_for_each(|p| init.fill_cells(p, 1));
+        agree(&**comm, filled)?;
     }
     level.fill_ghosts();
-    for p in &mut level.patches {
+    let filled = owned_patches(&mut level).try_for_each(|p| {
         init.fill_velocities(p, 1, |_| false);
-        init.fill_state(p)?;
-    }
+        init.fill_state(p)
+    });
+    agree(&**comm, filled)?;
 
     // Velocity tables and constraints.
     let mut tables: Vec<VelocityTable> = Vec::new();
@@ -456,12 +506,12 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
         faces: faces_b,
         loads: load_nodes,
     };
-    for (p, w) in level.patches.iter().zip(&mut level.work) {
-        w.bc.constraints = build_constraints(p, &domain, &boundaries, 1);
-    }
     let drive0: Vec<Option<f64>> = tables.iter().map(|t| t.value(0.0)).collect();
-    for (p, w) in level.patches.iter_mut().zip(&level.work) {
-        apply_initial_constraints(p, &w.bc.constraints, &drive0);
+    for (p, w) in level.patches.iter_mut().zip(&mut level.work) {
+        if p.holds_fields() {
+            w.bc.constraints = build_constraints(p, &domain, &boundaries, 1);
+            apply_initial_constraints(p, &w.bc.constraints, &drive0);
+        }
     }
     level.fill_ghosts();
 
@@ -473,8 +523,13 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
             (None, Some(x)) => (v2(x), false),
             _ => continue,
         };
+        // The nearest over every rank's patches, the first in patch and
+        // storage order on a tie (as one process finds it).
         let mut best = (f64::INFINITY, ProbeTarget::Node { patch: 0, node: 0 });
         for (k, p) in level.patches.iter().enumerate() {
+            if !p.holds_fields() {
+                continue;
+            }
             if want_node {
                 for j in 0..=p.ext.ny as isize {
                     for i in 0..=p.ext.nx as isize {
@@ -507,9 +562,19 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
                 }
             }
         }
+        let at = |t: &ProbeTarget| match *t {
+            ProbeTarget::Node { patch, node } => (patch, node),
+            ProbeTarget::Cell { patch, cell } => (patch, cell),
+        };
+        let mine = best.0.is_finite().then(|| (best.0, at(&best.1)));
+        let target = match min_loc(&**comm, mine) {
+            Some((_, (patch, node))) if want_node => ProbeTarget::Node { patch, node },
+            Some((_, (patch, cell))) => ProbeTarget::Cell { patch, cell },
+            None => best.1,
+        };
         probes.push(Probe {
             name: pr.name.clone(),
-            target: best.1,
+            target,
         });
     }
 
@@ -542,9 +607,7 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
             error: None,
         };
         regrid_with(&mut levels, &amr, &ctx, &mut hooks);
-        if let Some(e) = hooks.error {
-            return Err(e);
-        }
+        agree(&**comm, hooks.error.map_or(Ok(()), Err))?;
         synchronise_initial(&mut levels, ratio, &materials, rz, &drive0);
     }
     // The first step: the stable step of every level, scaled by the subcycling.
@@ -557,11 +620,39 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
             1.0
         };
         for (k, p) in lv.patches.iter().enumerate() {
+            if !p.holds_fields() {
+                continue;
+            }
             let lim = initial_limit(p, rz, control.cfl);
             if lim.dt * factor < stable {
                 stable = lim.dt * factor;
                 limit = (lim, l, k);
             }
+        }
+    }
+    if comm.size() > 1 {
+        // The first limit in (level, patch) order over the ranks, with the
+        // limiting cell's figures from its owner.
+        let mine = stable.is_finite().then_some((stable, (limit.1, limit.2)));
+        if let Some((s, (l, k))) = min_loc(&**comm, mine) {
+            let lim = limit.0;
+            let mut figures = Vec::new();
+            if levels[l].owns(k) {
+                figures.push((
+                    [lim.dt, lim.sound_speed, lim.viscosity, lim.length],
+                    [lim.cell.0 as i64, lim.cell.1 as i64],
+                ));
+            }
+            broadcast(&**comm, levels[l].distribution().owner(k), &mut figures);
+            let ([dt, sound_speed, viscosity, length], [i, j]) = figures[0];
+            let lim = DtLimit {
+                dt,
+                cell: (i as isize, j as isize),
+                sound_speed,
+                viscosity,
+                length,
+            };
+            (stable, limit) = (s, (lim, l, k));
         }
     }
     let mut dt0 = match t.dt_initial {
@@ -617,7 +708,7 @@ fn build_ahead(scene: &Scene, ahead: &[Vec<IBox<2>>]) -> Result<Simulation, Solv
         kappa: scene.hourglass.kappa,
         retry: RetryPolicy::default(),
         band_cells: crate::kernels::quad::lagrange::BAND_CELLS,
-        comm: Simulation::serial_comm(),
+        comm: comm.clone(),
         measure,
         t: 0.0,
         cycle: 0,
@@ -751,16 +842,21 @@ impl RegridHooks for InitialHooks<'_> {
     }
 
     fn new_level(&mut self, coarse: &Level, fine: &mut Level) {
+        // A failure is kept and the level finished (its steps are
+        // collective over the ranks); the build reports it after the regrid.
         let scale = self.ratio.pow(fine.index as u32);
-        for p in &mut fine.patches {
+        for p in fine.patches.iter_mut().filter(|p| p.holds_fields()) {
             if let Err(e) = self.init.fill_cells(p, scale) {
                 self.error.get_or_insert(e);
-                return;
+                break;
             }
         }
         fine.fill_ghosts();
         refresh(coarse, fine);
         for (p, w) in fine.patches.iter_mut().zip(&fine.work) {
+            if !p.holds_fields() || self.error.is_some() {
+                continue;
+            }
             fill_ghosts_from_coarse(1.0, &w.links, &w.halo, p);
             let mut keep = vec![false; p.node.u_0.len()];
             for &n in &p.interface {
@@ -770,7 +866,6 @@ impl RegridHooks for InitialHooks<'_> {
             apply_initial_constraints(p, &w.bc.constraints, self.drive0);
             if let Err(e) = self.init.fill_state(p) {
                 self.error.get_or_insert(e);
-                return;
             }
         }
         fine.fill_ghosts();
@@ -794,6 +889,9 @@ fn synchronise_initial(
         coarsen_level(&f[0], r, materials, rz, coarse);
         coarse.fill_ghosts();
         for (p, w) in coarse.patches.iter_mut().zip(&coarse.work) {
+            if !p.holds_fields() {
+                continue;
+            }
             let ext = p.ext;
             nodal_mass(
                 ext,
@@ -812,7 +910,9 @@ fn synchronise_initial(
         let fine = &mut f[0];
         refresh(&c[l - 1], fine);
         for (p, w) in fine.patches.iter_mut().zip(&fine.work) {
-            fill_ghosts_from_coarse(1.0, &w.links, &w.halo, p);
+            if p.holds_fields() {
+                fill_ghosts_from_coarse(1.0, &w.links, &w.halo, p);
+            }
         }
         f[0].fill_ghosts();
     }

@@ -943,14 +943,15 @@ mod tests {
             .collect()
     }
 
-    /// `scene` with `set` (base level of `patches` patches), stepped `steps`
-    /// times over 2, 3 and 5 ranks (threads of one process, each holding
-    /// the fields of the patches it owns only, checked after every step, so
-    /// for the patches a regrid makes too): every rank takes the steps one
-    /// process takes, builds the same hierarchy, finds its energies, mass,
-    /// maxima, probes, failed cells and fragments and writes its cell and
-    /// node tables and checkpoint, and every patch it owns on every level
-    /// holds the same bits. Returns the patch boxes of every level after each step.
+    /// `scene` with `set` (base level of `patches` patches), built and
+    /// stepped `steps` times over 2, 3 and 5 ranks (threads of one process,
+    /// each building and holding the fields of the patches it owns only,
+    /// checked after every step, so for the patches a regrid makes too):
+    /// every rank takes the steps one process takes, builds the same
+    /// hierarchy, finds its energies, mass, maxima, probes, failed cells and
+    /// fragments and writes its cell and node tables and checkpoint, and
+    /// every patch it owns on every level holds the same bits. Returns the
+    /// patch boxes of every level after each step.
     fn check_over_ranks(
         text: &str,
         set: &[&str],
@@ -1011,8 +1012,9 @@ mod tests {
         let want_tables = tables(&one);
         for ranks in [2, 3, 5] {
             let got = ThreadComm::run(ranks, |c| {
-                let mut sim = Simulation::from_text(text, &set).expect("scene");
-                sim.set_comm(Arc::new(c.clone()));
+                let scene = crate::scene::load(text, &set).expect("scene");
+                let mut sim =
+                    Simulation::from_scene_on(&scene, Arc::new(c.clone())).expect("build");
                 hold_only_owned(&sim);
                 let mut dts = Vec::new();
                 for _ in 0..steps {
