@@ -17,12 +17,16 @@ pub struct CellLoc {
     pub patch: usize,
     /// Cell index in the level's index space.
     pub cell: [i64; 2],
-    /// Cell centroid at the last good state (cm).
+    /// Cell centroid at the last good state (cm); NaN when the hierarchy
+    /// no longer has the cell (a regrid removed it).
     pub centroid: [f64; 2],
 }
 
 impl fmt::Display for CellLoc {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.centroid.iter().any(|c| c.is_nan()) {
+            return write!(f, "a cell a regrid has since removed");
+        }
         write!(
             f,
             "level {}, patch {}, cell ({}, {}) near ({:.6e}, {:.6e})",
@@ -73,6 +77,18 @@ pub enum SolverError {
     /// A steering command the current run cannot honour (workbench).
     #[error("{0}")]
     Steering(String),
+
+    /// What another rank of a distributed run failed with (every rank
+    /// reports the same failure: the first in patch order).
+    #[error("{message}")]
+    OnRank {
+        /// The rank that failed.
+        rank: usize,
+        /// Its error, as it reads.
+        message: String,
+        /// Whether it is a numerical failure ([`SolverError::is_numerical`]).
+        numerical: bool,
+    },
 
     /// The ALE relaxation and remap failed (the state before it is kept).
     #[error("in the ALE remap: {0}")]
@@ -151,10 +167,13 @@ impl SolverError {
     /// Whether the error is a numerical failure of a run (exit status 3) rather
     /// than a bad scene (exit status 2).
     pub fn is_numerical(&self) -> bool {
-        !matches!(
-            self,
-            SolverError::Scene(_) | SolverError::Steering(_) | SolverError::Restart(_)
-        )
+        match self {
+            SolverError::OnRank { numerical, .. } => *numerical,
+            _ => !matches!(
+                self,
+                SolverError::Scene(_) | SolverError::Steering(_) | SolverError::Restart(_)
+            ),
+        }
     }
 }
 

@@ -351,8 +351,9 @@ fn box_order<const D: usize>(a: &IBox<D>, b: &IBox<D>) -> Ordering {
 ///   **accepted** as it is.
 ///
 /// Every half or piece is shrunk to the bounding box of its tags (dropped if it
-/// has none) and treated the same way. Signatures come from a summed-area
-/// table, so each box costs `O(2^D · Σ sides)` after an `O(cells)` set-up.
+/// has none) and treated the same way. Signatures are histograms of the
+/// box's tags, so each box costs its tags plus its sides, whatever the size
+/// of the region.
 ///
 /// The result covers every tag, is pairwise disjoint, lies in `tags.region()`,
 /// has a tag in every box and no side longer than `max_patch`; a box below the

@@ -413,7 +413,11 @@ impl Level {
     /// (a level one process built): this rank keeps the fields, scratch and
     /// halos of the patches it owns and drops the others'.
     pub fn distribute(&mut self, comm: Arc<dyn Comm>) {
-        debug_assert!(self.patches.iter().all(Patch::holds_fields) || self.patches.is_empty());
+        assert!(
+            self.patches.iter().all(Patch::holds_fields),
+            "level {}: a level already spread over ranks is not spread again",
+            self.index
+        );
         self.dist = if comm.size() == 1 {
             DistributionMap::single(self.patches.len())
         } else {

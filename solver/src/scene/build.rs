@@ -15,7 +15,7 @@ use crate::amr::remap::{AleParams, Mode};
 use crate::amr::tag::{Indicator, TagField};
 use crate::bc::{Boundaries, FaceFill, VelocityTable, build_constraints};
 use crate::boxes::{Domain, IBox};
-use crate::comm::{Comm, all_gather, broadcast, min_loc, ordered_sum};
+use crate::comm::{Comm, Wire, broadcast, min_loc, ordered_sum};
 use crate::error::SolverError;
 use crate::kernels::quad::lagrange::accelerate::nodal_mass;
 use crate::kernels::quad::lagrange::timestep::{DtLimit, cell_dt};
@@ -233,27 +233,55 @@ pub fn build_on(scene: &Scene, comm: Arc<dyn Comm>) -> Result<Simulation, Solver
     build_ahead(scene, &seen, &comm)
 }
 
-/// The same outcome on every rank of `comm`: an error on any rank is an
-/// error on all (the failing ranks' own; the others' names the first
-/// failing rank), so that no rank goes on to a collective step alone.
-fn agree<T>(comm: &dyn Comm, r: Result<T, SolverError>) -> Result<T, SolverError> {
+/// The same outcome on every rank of `comm`: the failure first in patch
+/// order (the key each failure carries) over all ranks is every rank's
+/// error, as one process would report it, so that no rank goes on to a
+/// collective step alone. The rank that failed returns its own error, the
+/// others [`SolverError::OnRank`] with its text.
+fn agree<T>(comm: &dyn Comm, r: Result<T, (u64, SolverError)>) -> Result<T, SolverError> {
     if comm.size() == 1 {
-        return r;
+        return r.map_err(|(_, e)| e);
     }
-    let failed = all_gather(comm, &[r.is_err()]);
-    match (r, failed.iter().position(|f| *f)) {
-        (Err(e), _) => Err(e),
-        (Ok(_), Some(rank)) => Err(SolverError::scene(
-            "region",
-            format!("the initial state failed on rank {rank}"),
-        )),
+    let mut mine = Vec::new();
+    if let Err((key, e)) = &r {
+        (*key, e.is_numerical()).encode(&mut mine);
+        mine.extend_from_slice(e.to_string().as_bytes());
+    }
+    let first = comm
+        .all_gather(&mine)
+        .into_iter()
+        .enumerate()
+        .filter(|(_, b)| !b.is_empty())
+        .map(|(rank, b)| {
+            let mut rest = b.as_slice();
+            let (key, numerical) = <(u64, bool)>::decode(&mut rest);
+            (
+                key,
+                rank,
+                numerical,
+                String::from_utf8_lossy(rest).into_owned(),
+            )
+        })
+        .min_by_key(|(key, rank, ..)| (*key, *rank));
+    match (r, first) {
         (Ok(v), None) => Ok(v),
+        (Err((_, e)), Some((_, rank, ..))) if rank == comm.rank() => Err(e),
+        (_, Some((_, rank, numerical, message))) => Err(SolverError::OnRank {
+            rank,
+            message,
+            numerical,
+        }),
+        (Err((_, e)), None) => Err(e),
     }
 }
 
 /// The patches of `level` this rank owns (holds the fields of).
-fn owned_patches(level: &mut Level) -> impl Iterator<Item = &mut Patch> {
-    level.patches.iter_mut().filter(|p| p.holds_fields())
+fn owned_patches(level: &mut Level) -> impl Iterator<Item = (usize, &mut Patch)> {
+    level
+        .patches
+        .iter_mut()
+        .enumerate()
+        .filter(|(_, p)| p.holds_fields())
 }
 
 /// Build with the initial hierarchy also covering `ahead[l]` on level `l`
@@ -393,24 +421,20 @@ fn build_ahead(
     };
 
     // Geometry and the initial cell state, on the patches this rank owns.
-    let filled = level
-        .patches
-        .iter_mut()
-        .filter(|p| p.holds_fields())
-        .try_for_each(|p| {
-            let ext = p.ext;
-            let g = ext.ng as isize;
-            for j in -g..=ext.ny as isize + g {
-                for i in -g..=ext.nx as isize + g {
-                    let gi = p.global(i, j);
-                    let [x, y] = map.node(gi[0], gi[1]);
-                    let s = ext.node(i, j);
-                    p.node.x_0[s] = x;
-                    p.node.y_0[s] = y;
-                }
+    let filled = owned_patches(&mut level).try_for_each(|(k, p)| {
+        let ext = p.ext;
+        let g = ext.ng as isize;
+        for j in -g..=ext.ny as isize + g {
+            for i in -g..=ext.nx as isize + g {
+                let gi = p.global(i, j);
+                let [x, y] = map.node(gi[0], gi[1]);
+                let s = ext.node(i, j);
+                p.node.x_0[s] = x;
+                p.node.y_0[s] = y;
             }
-            init.fill_cells(p, 1)
-        });
+        }
+        init.fill_cells(p, 1).map_err(|e| (k as u64, e))
+    });
     agree(&**comm, filled)?;
     // Energy deposits: shared by mass over the region's level-0 cells; finer
     // levels of the initial hierarchy take the same specific energy.
@@ -433,13 +457,14 @@ fn build_ahead(
         init.deposit[k] = Some(total.get() / (measure * mass));
     }
     if init.deposit.iter().any(Option::is_some) {
-        let filled = owned_patches(&mut level).try_for_each(|p| init.fill_cells(p, 1));
+        let filled = owned_patches(&mut level)
+            .try_for_each(|(k, p)| init.fill_cells(p, 1).map_err(|e| (k as u64, e)));
         agree(&**comm, filled)?;
     }
     level.fill_ghosts();
-    let filled = owned_patches(&mut level).try_for_each(|p| {
+    let filled = owned_patches(&mut level).try_for_each(|(k, p)| {
         init.fill_velocities(p, 1, |_| false);
-        init.fill_state(p)
+        init.fill_state(p).map_err(|e| (k as u64, e))
     });
     agree(&**comm, filled)?;
 
@@ -829,7 +854,9 @@ struct InitialHooks<'a> {
     ahead: &'a [Vec<IBox<2>>],
     ratio: i64,
     drive0: &'a [Option<f64>],
-    error: Option<SolverError>,
+    /// The first failure: its key (level and patch, in patch order) and
+    /// the error.
+    error: Option<(u64, SolverError)>,
 }
 
 impl RegridHooks for InitialHooks<'_> {
@@ -845,15 +872,20 @@ impl RegridHooks for InitialHooks<'_> {
         // A failure is kept and the level finished (its steps are
         // collective over the ranks); the build reports it after the regrid.
         let scale = self.ratio.pow(fine.index as u32);
-        for p in fine.patches.iter_mut().filter(|p| p.holds_fields()) {
+        let index = fine.index as u64;
+        let key = move |k: usize| (index << 32) | k as u64;
+        for (k, p) in fine.patches.iter_mut().enumerate() {
+            if !p.holds_fields() {
+                continue;
+            }
             if let Err(e) = self.init.fill_cells(p, scale) {
-                self.error.get_or_insert(e);
+                self.error.get_or_insert((key(k), e));
                 break;
             }
         }
         fine.fill_ghosts();
         refresh(coarse, fine);
-        for (p, w) in fine.patches.iter_mut().zip(&fine.work) {
+        for (k, (p, w)) in fine.patches.iter_mut().zip(&fine.work).enumerate() {
             if !p.holds_fields() || self.error.is_some() {
                 continue;
             }
@@ -865,7 +897,7 @@ impl RegridHooks for InitialHooks<'_> {
             self.init.fill_velocities(p, scale, |n| keep[n]);
             apply_initial_constraints(p, &w.bc.constraints, self.drive0);
             if let Err(e) = self.init.fill_state(p) {
-                self.error.get_or_insert(e);
+                self.error.get_or_insert((key(k), e));
             }
         }
         fine.fill_ghosts();

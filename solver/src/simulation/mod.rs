@@ -363,7 +363,32 @@ impl Simulation {
             strength: self.strength,
             boundaries: &self.boundaries,
         };
+        // The cell that limits the step, by level index: the regrid renumbers
+        // the patches.
+        let (lim, l, k) = self.dt_limit;
+        let at = self
+            .hierarchy
+            .levels
+            .get(l)
+            .and_then(|lv| lv.boxes().get(k))
+            .map(|b| [b.lo[0] + lim.cell.0 as i64, b.lo[1] + lim.cell.1 as i64]);
         let changed = regrid(&mut self.hierarchy.levels, &self.amr, &ctx);
+        if changed {
+            let moved = at.and_then(|g| self.hierarchy.levels.get(l)?.locate_cell(g));
+            self.dt_limit = match moved {
+                Some((k, i, j)) => (
+                    DtLimit {
+                        cell: (i, j),
+                        ..lim
+                    },
+                    l,
+                    k,
+                ),
+                // The level or the cell went: the place is unknown until the
+                // next step finds it.
+                None => (lim, usize::MAX, 0),
+            };
+        }
         self.timers.regrid += started.elapsed();
         changed
     }
@@ -816,19 +841,36 @@ impl Simulation {
 
     /// Where cell `(i, j)` of a patch is: its centroid from the patch's
     /// owner (every rank calls it: a fault is found over all ranks).
+    /// (A place the hierarchy no longer has, decided from the boxes alone
+    /// and so the same on every rank, has no centroid.)
     fn loc(&self, level: usize, patch: usize, i: isize, j: isize) -> CellLoc {
+        let Some(b) = self
+            .hierarchy
+            .levels
+            .get(level)
+            .and_then(|l| l.boxes().get(patch))
+        else {
+            return CellLoc {
+                level,
+                patch,
+                cell: [i as i64, j as i64],
+                centroid: [f64::NAN; 2],
+            };
+        };
         let l = &self.hierarchy.levels[level];
-        let p = &l.patches[patch];
+        let cell = [b.lo[0] + i as i64, b.lo[1] + j as i64];
         let mut centroid = Vec::new();
-        if l.owns(patch) {
-            centroid.push(cell_centroid(p, i, j));
+        if b.contains(cell) {
+            if l.owns(patch) {
+                centroid.push(cell_centroid(&l.patches[patch], i, j));
+            }
+            let owner = l.distribution().owner(patch);
+            crate::comm::broadcast(&*self.comm, owner, &mut centroid);
         }
-        let owner = l.distribution().owner(patch);
-        crate::comm::broadcast(&*self.comm, owner, &mut centroid);
         CellLoc {
             level,
             patch,
-            cell: p.global(i, j),
+            cell,
             centroid: centroid.first().copied().unwrap_or([f64::NAN; 2]),
         }
     }
@@ -883,11 +925,20 @@ impl Simulation {
     /// energies, mass and maxima — ghost exchanges through messages,
     /// reductions in patch order, so every rank's owned patches hold the
     /// same bits as one process's.
-    pub fn set_comm(&mut self, comm: Arc<dyn Comm>) {
+    /// A run built over ranks ([`Simulation::from_scene_on`]) or spread
+    /// already is refused: its patches' fields are on their owners only.
+    pub fn set_comm(&mut self, comm: Arc<dyn Comm>) -> Result<(), SolverError> {
+        if self.comm.size() > 1 {
+            return Err(SolverError::Steering(format!(
+                "the run is spread over {} ranks already",
+                self.comm.size()
+            )));
+        }
         for level in &mut self.hierarchy.levels {
             level.distribute(comm.clone());
         }
         self.comm = comm;
+        Ok(())
     }
 
     pub(crate) fn serial_comm() -> Arc<dyn Comm> {
@@ -1129,7 +1180,8 @@ mod tests {
         let run = |comm: Option<&ThreadComm>| {
             let mut sim = Simulation::from_text(text, &set).expect("scene");
             if let Some(c) = comm {
-                sim.set_comm(Arc::new(c.clone()));
+                sim.set_comm(Arc::new(c.clone()))
+                    .expect("one process's run");
                 hold_only_owned(&sim);
             }
             for _ in 0..20_000 {
@@ -1152,6 +1204,76 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// A scene whose initial state fails on some patches (cells in no
+    /// region) fails on every rank with the error one process reports (the
+    /// first failing patch in order), none of them left waiting.
+    #[test]
+    fn an_initial_state_failing_on_some_ranks_fails_on_all_alike() {
+        use crate::comm::threads::ThreadComm;
+        let text = include_str!("../../../inputs/verify/sod.toml");
+        let set: Vec<String> = [
+            "mesh.cells=[40,4]",
+            "mesh.max_patch=4",
+            "region=[{material='gas', density=1.0, pressure=1.0, where={box={lo=[0.0, 0.0], hi=[0.5, 0.01]}}}]",
+        ]
+        .map(String::from)
+        .to_vec();
+        let scene = crate::scene::load(text, &set).expect("scene");
+        let one = Simulation::from_scene(&scene)
+            .err()
+            .expect("cells in no region");
+        let one = one.to_string();
+        assert!(one.contains("lies in no region"), "{one}");
+        for ranks in [2, 3, 5] {
+            let got = ThreadComm::run(ranks, |c| {
+                Simulation::from_scene_on(&scene, Arc::new(c.clone()))
+                    .err()
+                    .map(|e| (e.to_string(), e.is_numerical()))
+            });
+            for (r, e) in got.iter().enumerate() {
+                assert_eq!(
+                    e.as_ref(),
+                    Some(&(one.clone(), false)),
+                    "{ranks} ranks, rank {r}"
+                );
+            }
+        }
+    }
+
+    /// The cell that limits the step keeps its place through a regrid that
+    /// renumbers the patches (a collapse on the next step names it).
+    #[test]
+    fn the_limiting_cell_follows_a_regrid() {
+        let text = include_str!("../../../inputs/paper/impact_2d.toml");
+        let set: Vec<String> = ["mesh.cells=[8,24]", "mesh.max_patch=4", "amr.max_patch=9"]
+            .map(String::from)
+            .to_vec();
+        let mut sim = Simulation::from_text(text, &set).expect("scene");
+        sim.set_regridding(false).expect("levels");
+        let mut moved = 0;
+        for _ in 0..12 {
+            sim.step().expect("step");
+            let place = |s: &Simulation| {
+                let (lim, l, k) = s.dt_limit;
+                let b = s.hierarchy.levels.get(l)?.boxes().get(k).copied()?;
+                let g = [b.lo[0] + lim.cell.0 as i64, b.lo[1] + lim.cell.1 as i64];
+                b.contains(g).then_some((l, g, k))
+            };
+            let before = place(&sim).expect("the step's limiting cell");
+            if sim.regrid() {
+                let after = place(&sim);
+                match after {
+                    Some((l, g, k)) => {
+                        assert_eq!((l, g), (before.0, before.1), "the same cell");
+                        moved += usize::from(k != before.2);
+                    }
+                    None => assert_eq!(sim.dt_limit.1, usize::MAX, "marked unknown"),
+                }
+            }
+        }
+        assert!(moved > 0, "some regrid renumbered the limiting patch");
     }
 
     #[test]

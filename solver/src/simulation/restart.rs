@@ -70,9 +70,17 @@ impl Simulation {
 
     /// Continue a run: put `state` into `self`, freshly built (without the
     /// look-ahead hierarchy) from the scene that wrote the state, up to its
-    /// end time and outputs.
+    /// end time and outputs. One process restores (then
+    /// [`Simulation::set_comm`] spreads the run): a run already spread over
+    /// ranks is refused.
     pub fn restore_state(self, state: &RunState) -> Result<Simulation, SolverError> {
         let mut sim = self;
+        if sim.comm.size() > 1 {
+            return Err(SolverError::Steering(
+                "a checkpoint is restored on one process, then spread over the ranks (set_comm)"
+                    .into(),
+            ));
+        }
         if state.ratio != sim.hierarchy.ratio {
             return Err(mismatch(format!(
                 "refinement ratio {} in the checkpoint, {} in the scene",
