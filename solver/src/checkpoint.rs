@@ -121,38 +121,16 @@ pub use crate::amr::remap::AleTally;
 
 /// The persistent arrays of a patch.
 pub fn capture(p: &Patch) -> PatchData {
-    let n = &p.node;
-    let c = &p.cell;
+    let (n, c) = (&p.node, &p.cell);
+    let node = n.state().into_iter().chain([&n.mass, &n.inv_mass]);
+    let cell = c.state().into_iter().chain([&c.volume_defect]);
     PatchData {
-        node: [&n.x_0, &n.y_0, &n.u_0, &n.v_0, &n.mass, &n.inv_mass]
-            .into_iter()
-            .cloned()
-            .collect(),
-        cell: [
-            &c.mass,
-            &c.volume_0,
-            &c.density_0,
-            &c.energy_0,
-            &c.pressure_0,
-            &c.sound_speed_0,
-            &c.volume_defect,
-        ]
-        .into_iter()
-        .cloned()
-        .collect(),
-        strength: c.strength.as_ref().map_or_else(Vec::new, |s| {
-            [
-                &s.stress_xx_0,
-                &s.stress_yy_0,
-                &s.stress_xy_0,
-                &s.eps_p_0,
-                &s.hardening_0,
-                &s.damage_0,
-            ]
-            .into_iter()
-            .cloned()
-            .collect()
-        }),
+        node: node.cloned().collect(),
+        cell: cell.cloned().collect(),
+        strength: c
+            .strength
+            .as_ref()
+            .map_or_else(Vec::new, |s| s.state().into_iter().cloned().collect()),
         material: c.material.clone(),
     }
 }
@@ -220,33 +198,15 @@ pub fn restore_patch(p: &mut Patch, d: &PatchData, at: &str) -> Result<(), Solve
         return Err(mismatch(format!("{at}: incomplete patch data")));
     }
     let n = &mut p.node;
-    for ((dst, src), name) in [
-        &mut n.x_0,
-        &mut n.y_0,
-        &mut n.u_0,
-        &mut n.v_0,
-        &mut n.mass,
-        &mut n.inv_mass,
-    ]
-    .into_iter()
-    .zip(&d.node)
-    .zip(NODE_ARRAYS)
-    {
+    let mut sources = d.node.iter().zip(NODE_ARRAYS);
+    for (dst, (src, name)) in n.state_mut().into_iter().zip(sources.by_ref()) {
+        put(dst, src, name, at)?;
+    }
+    for (dst, (src, name)) in [&mut n.mass, &mut n.inv_mass].into_iter().zip(sources) {
         put(dst, src, name, at)?;
     }
     let c = &mut p.cell;
-    for ((dst, src), name) in [
-        &mut c.mass,
-        &mut c.volume_0,
-        &mut c.density_0,
-        &mut c.energy_0,
-        &mut c.pressure_0,
-        &mut c.sound_speed_0,
-    ]
-    .into_iter()
-    .zip(&d.cell)
-    .zip(CELL_ARRAYS)
-    {
+    for ((dst, src), name) in c.state_mut().into_iter().zip(&d.cell).zip(CELL_ARRAYS) {
         put(dst, src, name, at)?;
     }
     // The volume defect is allocated only where a finer level covers cells.
@@ -261,18 +221,8 @@ pub fn restore_patch(p: &mut Patch, d: &PatchData, at: &str) -> Result<(), Solve
     c.volume_defect.clone_from(defect);
     match (c.strength.as_mut(), d.strength.len()) {
         (Some(s), 6) => {
-            for ((dst, src), name) in [
-                &mut s.stress_xx_0,
-                &mut s.stress_yy_0,
-                &mut s.stress_xy_0,
-                &mut s.eps_p_0,
-                &mut s.hardening_0,
-                &mut s.damage_0,
-            ]
-            .into_iter()
-            .zip(&d.strength)
-            .zip(STRENGTH_ARRAYS)
-            {
+            let arrays = s.state_mut().into_iter().zip(&d.strength);
+            for ((dst, src), name) in arrays.zip(STRENGTH_ARRAYS) {
                 put(dst, src, name, at)?;
             }
         }

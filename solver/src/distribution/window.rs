@@ -21,36 +21,10 @@ pub fn storage(p: &Patch) -> IBox<2> {
     p.cells.grow(p.ext.ng as i64)
 }
 
-/// The node arrays a window carries, in order.
+/// The node arrays a window carries, in order: the state, then the mass.
 fn node_arrays(p: &Patch) -> [&Vec<f64>; 5] {
-    let n = &p.node;
-    [&n.x_0, &n.y_0, &n.u_0, &n.v_0, &n.mass]
-}
-
-/// The cell arrays a window carries without strength, in order.
-fn cell_arrays(p: &Patch) -> [&Vec<f64>; 6] {
-    let c = &p.cell;
-    [
-        &c.mass,
-        &c.volume_0,
-        &c.density_0,
-        &c.energy_0,
-        &c.pressure_0,
-        &c.sound_speed_0,
-    ]
-}
-
-/// The strength arrays a window carries, in order.
-fn strength_arrays(s: &crate::mesh::patch::StrengthFields) -> [&Vec<f64>; 7] {
-    [
-        &s.stress_xx_0,
-        &s.stress_yy_0,
-        &s.stress_xy_0,
-        &s.eps_p_0,
-        &s.hardening_0,
-        &s.damage_0,
-        &s.failure_scale,
-    ]
+    let [x, y, u, v] = p.node.state();
+    [x, y, u, v, &p.node.mass]
 }
 
 /// Storage indices of the cells (`node` false) or nodes of box `b` (level
@@ -80,7 +54,7 @@ pub fn encode(p: &Patch, b: &IBox<2>, out: &mut Vec<u8>) {
     for a in node_arrays(p) {
         indices(p, *b, true).for_each(|n| a[n].encode(out));
     }
-    for a in cell_arrays(p) {
+    for a in p.cell.state() {
         indices(p, *b, false).for_each(|c| a[c].encode(out));
     }
     indices(p, *b, false).for_each(|c| p.cell.material[c].encode(out));
@@ -88,7 +62,7 @@ pub fn encode(p: &Patch, b: &IBox<2>, out: &mut Vec<u8>) {
         indices(p, *b, false).for_each(|c| p.cell.volume_defect[c].encode(out));
     }
     if let Some(s) = strength {
-        for a in strength_arrays(s) {
+        for a in s.state().into_iter().chain([&s.failure_scale]) {
             indices(p, *b, false).for_each(|c| a[c].encode(out));
         }
     }
@@ -104,19 +78,13 @@ pub fn decode(input: &mut &[u8]) -> Patch {
     let nodes: Vec<usize> = indices(&w, b, true).collect();
     {
         let n = &mut w.node;
-        for a in [&mut n.x_0, &mut n.y_0, &mut n.u_0, &mut n.v_0, &mut n.mass] {
+        for a in n.state_mut() {
             nodes.iter().for_each(|&k| a[k] = f64::decode(input));
         }
+        nodes.iter().for_each(|&k| n.mass[k] = f64::decode(input));
     }
     let c = &mut w.cell;
-    for a in [
-        &mut c.mass,
-        &mut c.volume_0,
-        &mut c.density_0,
-        &mut c.energy_0,
-        &mut c.pressure_0,
-        &mut c.sound_speed_0,
-    ] {
+    for a in c.state_mut() {
         cells.iter().for_each(|&k| a[k] = f64::decode(input));
     }
     cells
@@ -129,17 +97,12 @@ pub fn decode(input: &mut &[u8]) -> Patch {
             .for_each(|&k| c.volume_defect[k] = f64::decode(input));
     }
     if let Some(s) = c.strength.as_mut() {
-        for a in [
-            &mut s.stress_xx_0,
-            &mut s.stress_yy_0,
-            &mut s.stress_xy_0,
-            &mut s.eps_p_0,
-            &mut s.hardening_0,
-            &mut s.damage_0,
-            &mut s.failure_scale,
-        ] {
+        for a in s.state_mut() {
             cells.iter().for_each(|&k| a[k] = f64::decode(input));
         }
+        cells
+            .iter()
+            .for_each(|&k| s.failure_scale[k] = f64::decode(input));
     }
     w
 }

@@ -177,6 +177,16 @@ impl NodeFields {
         }
     }
 
+    /// Positions and velocities at time level n: x, y, u, v.
+    pub fn state(&self) -> [&Vec<f64>; 4] {
+        [&self.x_0, &self.y_0, &self.u_0, &self.v_0]
+    }
+
+    /// [`NodeFields::state`], mutably.
+    pub fn state_mut(&mut self) -> [&mut Vec<f64>; 4] {
+        [&mut self.x_0, &mut self.y_0, &mut self.u_0, &mut self.v_0]
+    }
+
     /// Swap time levels: n+1 becomes n.
     pub fn commit(&mut self) {
         std::mem::swap(&mut self.x_0, &mut self.x_1);
@@ -223,6 +233,31 @@ pub struct StrengthFields {
 }
 
 impl StrengthFields {
+    /// The strength state at time level n: s_xx, s_yy, s_xy, εp, hardening,
+    /// damage.
+    pub fn state(&self) -> [&Vec<f64>; 6] {
+        [
+            &self.stress_xx_0,
+            &self.stress_yy_0,
+            &self.stress_xy_0,
+            &self.eps_p_0,
+            &self.hardening_0,
+            &self.damage_0,
+        ]
+    }
+
+    /// [`StrengthFields::state`], mutably.
+    pub fn state_mut(&mut self) -> [&mut Vec<f64>; 6] {
+        [
+            &mut self.stress_xx_0,
+            &mut self.stress_yy_0,
+            &mut self.stress_xy_0,
+            &mut self.eps_p_0,
+            &mut self.hardening_0,
+            &mut self.damage_0,
+        ]
+    }
+
     fn new(len: usize) -> Self {
         let z = || vec![0.0; len];
         Self {
@@ -347,6 +382,31 @@ impl CellFields {
         }
     }
 
+    /// The cell state at time level n: mass, volume, density, energy,
+    /// pressure, sound speed.
+    pub fn state(&self) -> [&Vec<f64>; 6] {
+        [
+            &self.mass,
+            &self.volume_0,
+            &self.density_0,
+            &self.energy_0,
+            &self.pressure_0,
+            &self.sound_speed_0,
+        ]
+    }
+
+    /// [`CellFields::state`], mutably.
+    pub fn state_mut(&mut self) -> [&mut Vec<f64>; 6] {
+        [
+            &mut self.mass,
+            &mut self.volume_0,
+            &mut self.density_0,
+            &mut self.energy_0,
+            &mut self.pressure_0,
+            &mut self.sound_speed_0,
+        ]
+    }
+
     /// Swap time levels: n+1 becomes n.
     pub fn commit(&mut self) {
         std::mem::swap(&mut self.volume_0, &mut self.volume_1);
@@ -375,30 +435,15 @@ pub struct PatchState {
 impl PatchState {
     /// Copy the state of `p` into `self`.
     pub fn capture(&mut self, p: &Patch) {
-        let n = &p.node;
-        for (d, s) in self.node.iter_mut().zip([&n.x_0, &n.y_0, &n.u_0, &n.v_0]) {
+        for (d, s) in self.node.iter_mut().zip(p.node.state()) {
             d.clone_from(s);
         }
         let c = &p.cell;
-        for (d, s) in self.cell.iter_mut().zip([
-            &c.mass,
-            &c.volume_0,
-            &c.density_0,
-            &c.energy_0,
-            &c.pressure_0,
-            &c.sound_speed_0,
-        ]) {
+        for (d, s) in self.cell.iter_mut().zip(c.state()) {
             d.clone_from(s);
         }
         if let Some(st) = &c.strength {
-            for (d, s) in self.strength.iter_mut().zip([
-                &st.stress_xx_0,
-                &st.stress_yy_0,
-                &st.stress_xy_0,
-                &st.eps_p_0,
-                &st.hardening_0,
-                &st.damage_0,
-            ]) {
+            for (d, s) in self.strength.iter_mut().zip(st.state()) {
                 d.clone_from(s);
             }
         }
@@ -408,34 +453,15 @@ impl PatchState {
 
     /// Put the captured state back into `p` (the same patch layout).
     pub fn restore(&self, p: &mut Patch) {
-        let n = &mut p.node;
-        for (s, d) in self
-            .node
-            .iter()
-            .zip([&mut n.x_0, &mut n.y_0, &mut n.u_0, &mut n.v_0])
-        {
+        for (s, d) in self.node.iter().zip(p.node.state_mut()) {
             d.clone_from(s);
         }
         let c = &mut p.cell;
-        for (s, d) in self.cell.iter().zip([
-            &mut c.mass,
-            &mut c.volume_0,
-            &mut c.density_0,
-            &mut c.energy_0,
-            &mut c.pressure_0,
-            &mut c.sound_speed_0,
-        ]) {
+        for (s, d) in self.cell.iter().zip(c.state_mut()) {
             d.clone_from(s);
         }
         if let Some(st) = c.strength.as_mut() {
-            for (s, d) in self.strength.iter().zip([
-                &mut st.stress_xx_0,
-                &mut st.stress_yy_0,
-                &mut st.stress_xy_0,
-                &mut st.eps_p_0,
-                &mut st.hardening_0,
-                &mut st.damage_0,
-            ]) {
+            for (s, d) in self.strength.iter().zip(st.state_mut()) {
                 d.clone_from(s);
             }
         }
