@@ -45,6 +45,7 @@ use crate::kernels::quad::interlevel::{
 };
 use crate::material::Material;
 use crate::mesh::patch::Patch;
+use rayon::prelude::*;
 
 /// The coarse cell holding fine node `g` and the node's bilinear coordinates in
 /// it. A node on a coarse edge is given to the cell above/right of it unless
@@ -1013,10 +1014,7 @@ fn reflux_contributions(fine: &Level, coarse: &Level) -> Vec<RefluxEntry> {
 /// velocities (bilinear in space, from the halos: refresh them first) and
 /// their impulses restart from zero, on the patches this rank owns.
 pub fn interface_velocities(fine: &mut Level) {
-    let (patches, work, dist, comm) = fine.parts_mut();
-    let me = comm.rank();
-    let owned = patches.iter_mut().zip(work).enumerate();
-    for (_, (p, w)) in owned.filter(|(k, _)| dist.owns(me, *k)) {
+    fine.owned_mut().for_each(|(p, w)| {
         let interface = &mut w.bc.interface;
         for (k, s) in w.links.interface.iter().enumerate() {
             let n = interface.nodes[k];
@@ -1024,7 +1022,7 @@ pub fn interface_velocities(fine: &mut Level) {
             p.node.v_0[n] = w.halo.interp_current(s, V);
             interface.impulse[k] = [0.0; 2];
         }
-    }
+    });
 }
 
 #[cfg(test)]

@@ -159,12 +159,8 @@ impl Level {
             strength,
             axisymmetric,
         } = shape;
-        let dist = if comm.size() == 1 {
-            DistributionMap::single(boxes.len())
-        } else {
-            let cells: Vec<u64> = boxes.iter().map(|b| b.num_cells() as u64).collect();
-            DistributionMap::by_cells(&cells, comm.size())
-        };
+        let cells: Vec<u64> = boxes.iter().map(|b| b.num_cells() as u64).collect();
+        let dist = DistributionMap::by_cells(&cells, comm.size());
         let me = comm.rank();
         let mut patches: Vec<Patch> = boxes
             .iter()
@@ -418,12 +414,8 @@ impl Level {
             "level {}: a level already spread over ranks is not spread again",
             self.index
         );
-        self.dist = if comm.size() == 1 {
-            DistributionMap::single(self.patches.len())
-        } else {
-            let cells: Vec<u64> = self.patches.iter().map(|p| p.num_cells() as u64).collect();
-            DistributionMap::by_cells(&cells, comm.size())
-        };
+        let cells: Vec<u64> = self.patches.iter().map(|p| p.num_cells() as u64).collect();
+        self.dist = DistributionMap::by_cells(&cells, comm.size());
         let me = comm.rank();
         for (k, (p, w)) in self.patches.iter_mut().zip(&mut self.work).enumerate() {
             if !self.dist.owns(me, k) {
@@ -489,6 +481,15 @@ impl Level {
                 .min_by_key(|(k, _)| *k)
         };
         first.map(|(k, f)| (k as usize, f))
+    }
+
+    /// The patches this rank owns, with their numbers, in order.
+    pub fn owned(&self) -> impl Iterator<Item = (usize, &Patch)> + '_ {
+        let me = self.comm.rank();
+        self.patches
+            .iter()
+            .enumerate()
+            .filter(move |(k, _)| self.dist.owns(me, *k))
     }
 
     /// Whether this rank owns patch `k`.

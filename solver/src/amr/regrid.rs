@@ -318,15 +318,9 @@ pub fn regrid_with(
 /// specific energy unchanged, so the composite mass and energy are too).
 pub fn drop_leaf_defects(levels: &mut [Level], materials: &[Material]) {
     for level in levels.iter_mut() {
-        let (patches, _, dist, comm) = level.parts_mut();
-        let me = comm.rank();
-        for (_, p) in patches
-            .iter_mut()
-            .enumerate()
-            .filter(|(k, _)| dist.owns(me, *k))
-        {
+        level.owned_mut().for_each(|(p, _)| {
             if p.cell.volume_defect.is_empty() {
-                continue;
+                return;
             }
             let ext = p.ext;
             let all_leaves = p.leaf.is_empty();
@@ -351,7 +345,7 @@ pub fn drop_leaf_defects(levels: &mut [Level], materials: &[Material]) {
             if all_leaves {
                 p.cell.volume_defect = Vec::new();
             }
-        }
+        });
     }
 }
 

@@ -98,21 +98,12 @@ pub struct RemapFailure {
 /// faces let material in and out), on any rank.
 pub fn prepare_level(level: &mut Level, mode: Mode) -> bool {
     let (domain, faces) = (level.domain, level.faces);
-    let mut open = false;
-    let (patches, work, dist, comm) = level.parts_mut();
-    let me = comm.rank();
-    let owned = patches.iter().zip(work.iter_mut()).enumerate();
-    for (_, (p, w)) in owned.filter(|(k, _)| dist.owns(me, *k)) {
-        open |= prepare_patch(
-            p,
-            &w.bc.constraints,
-            &mut w.ale,
-            &domain,
-            &faces,
-            mode == Mode::Eulerian,
-        );
-    }
-    comm::any(comm, open)
+    let eulerian = mode == Mode::Eulerian;
+    let open = level
+        .owned_mut()
+        .map(|(p, w)| prepare_patch(p, &w.bc.constraints, &mut w.ale, &domain, &faces, eulerian))
+        .reduce(|| false, |a, b| a || b);
+    comm::any(level.comm(), open)
 }
 
 /// The largest cell distortion of the level: 1 − the smallest sine of a

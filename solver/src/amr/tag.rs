@@ -99,10 +99,7 @@ fn value(p: &Patch, field: TagField, i: isize, j: isize) -> f64 {
 /// is exact in any order).
 pub fn normalisation(level: &Level, field: TagField) -> f64 {
     let mut m: f64 = 0.0;
-    for (k, p) in level.patches.iter().enumerate() {
-        if !level.owns(k) {
-            continue;
-        }
+    for (_, p) in level.owned() {
         for j in 0..p.ext.ny as isize {
             for i in 0..p.ext.nx as isize {
                 m = m.max(value(p, field, i, j).abs());
@@ -120,13 +117,6 @@ pub fn detector(p: &Patch, field: TagField, i: isize, j: isize, phi0: f64, epsil
     let dx = value(p, field, i + 1, j) - 2.0 * c + value(p, field, i - 1, j);
     let dy = value(p, field, i, j + 1) - 2.0 * c + value(p, field, i, j - 1);
     dx.hypot(dy) / phi0.max(epsilon)
-}
-
-/// The patches of `level` this rank owns.
-fn owned(level: &Level) -> impl Iterator<Item = &Patch> {
-    (0..level.patches.len())
-        .filter(|&k| level.owns(k))
-        .map(|k| &level.patches[k])
 }
 
 /// Every rank's tags on every rank: each rank tagged the cells of the
@@ -148,7 +138,7 @@ pub fn share_tags(level: &Level, tags: &mut TagMap<2>) {
 pub fn tag_level(level: &Level, indicators: &[Indicator], tags: &mut TagMap<2>) {
     for ind in indicators {
         let phi0 = normalisation(level, ind.field);
-        for p in owned(level) {
+        for (_, p) in level.owned() {
             for j in 0..p.ext.ny as isize {
                 for i in 0..p.ext.nx as isize {
                     if detector(p, ind.field, i, j, phi0, ind.epsilon) > ind.threshold {
@@ -163,7 +153,7 @@ pub fn tag_level(level: &Level, indicators: &[Indicator], tags: &mut TagMap<2>) 
 /// Tag the cells of `level` whose centroid lies in one of the physical boxes
 /// `boxes` (lo, hi corners).
 pub fn tag_static(level: &Level, boxes: &[([f64; 2], [f64; 2])], tags: &mut TagMap<2>) {
-    for p in owned(level) {
+    for (_, p) in level.owned() {
         for j in 0..p.ext.ny as isize {
             for i in 0..p.ext.nx as isize {
                 let c = cell_centroid(p, i, j);

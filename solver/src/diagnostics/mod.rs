@@ -54,7 +54,7 @@ pub fn is_leaf(levels: &[Level], l: usize, g: [i64; 2], r: i64) -> bool {
 /// rank owns, level by level, patch by patch, row by row (a fixed order).
 pub fn for_each_leaf(levels: &[Level], r: i64, mut f: impl FnMut(usize, &Patch, isize, isize)) {
     for (l, lv) in levels.iter().enumerate() {
-        for p in owned(lv) {
+        for (_, p) in lv.owned() {
             for j in 0..p.ext.ny as isize {
                 for i in 0..p.ext.nx as isize {
                     if is_leaf(levels, l, p.global(i, j), r) {
@@ -72,17 +72,10 @@ pub fn for_each_leaf(levels: &[Level], r: i64, mut f: impl FnMut(usize, &Patch, 
 /// rows are single runs).
 pub fn for_each_leaf_run(levels: &[Level], r: i64, mut f: impl FnMut(&Patch, isize, usize, usize)) {
     for (l, lv) in levels.iter().enumerate() {
-        for p in owned(lv) {
+        for (_, p) in lv.owned() {
             leaf_runs_of(levels, l, p, r, &mut f);
         }
     }
-}
-
-/// The patches of `level` this rank owns, in order.
-fn owned(level: &Level) -> impl Iterator<Item = &Patch> {
-    (0..level.patches.len())
-        .filter(|&k| level.owns(k))
-        .map(|k| &level.patches[k])
 }
 
 /// The leaf runs of patch `p` of level `l`, row by row ([`for_each_leaf_run`]).
@@ -577,7 +570,7 @@ pub fn cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRecord> {
 /// Every node of a level once (the owned nodes), sorted by (j, i).
 pub fn node_records(level: &Level) -> Vec<NodeRecord> {
     let mut out = Vec::new();
-    for p in owned(level) {
+    for (_, p) in level.owned() {
         for j in 0..=p.ext.ny as isize {
             for i in 0..=p.ext.nx as isize {
                 if !p.owns(i, j) {

@@ -808,7 +808,7 @@ impl Simulation {
             .iter()
             .map(|l| {
                 let mut mine: Vec<(usize, PatchExtent)> = Vec::new();
-                for (k, p) in l.patches.iter().enumerate().filter(|(k, _)| l.owns(*k)) {
+                for (k, p) in l.owned() {
                     let mut lo = [f64::INFINITY; 2];
                     let mut hi = [f64::NEG_INFINITY; 2];
                     for j in 0..=p.ext.ny as isize {

@@ -12,9 +12,8 @@ use crate::checkpoint::{IndicatorState, LevelState, RunState, capture, mismatch,
 
 /// Every patch's data of `level`, each captured by its owner and gathered.
 fn patch_data(level: &crate::amr::level::Level) -> Vec<crate::checkpoint::PatchData> {
-    let owned = (0..level.patches.len()).filter(|&k| level.owns(k));
     let mut mine: Vec<(usize, crate::checkpoint::PatchData)> =
-        owned.map(|k| (k, capture(&level.patches[k]))).collect();
+        level.owned().map(|(k, p)| (k, capture(p))).collect();
     if level.comm().size() > 1 {
         mine = crate::comm::all_gather(level.comm(), &mine);
         mine.sort_by_key(|(k, _)| *k);
