@@ -11,6 +11,7 @@
 mod alloc_count;
 mod bench;
 mod outputs;
+pub mod ranks;
 mod report;
 mod run;
 mod scenes;
@@ -117,7 +118,13 @@ fn inspect(file: &std::path::Path) -> ExitCode {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run(args) => run::run(&args),
+        Command::Run(args) => match ranks::Ranks::start() {
+            Ok(ranks) => run::run(&args, &ranks),
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(run::EXIT_INVALID)
+            }
+        },
         Command::Check { scene, set } => run::check(&scene, &set),
         Command::Scenes => {
             scenes::print_list();

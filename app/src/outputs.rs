@@ -2,14 +2,21 @@
 //! every `history_every` cycles, `checkpoint_<cycle>.h5` every
 //! `checkpoint_every` µs (and on the `checkpoint` command), `fields_<n>.h5`
 //! every `fields_every` µs with `fields.xdmf` rewritten after each dump.
+//!
+//! On a distributed run every rank keeps the same schedules and takes part
+//! in gathering what a file holds (the history row's sums, the cell records,
+//! the checkpoint's state); rank 0 writes. Whether a write failed is rank 0's
+//! to say, and every rank hears it, so all stop at the same step.
 
 use crate::steer::Observer;
+use spall_solver::comm::Comm;
 use spall_solver::{Scene, Simulation};
 use spall_viz::h5::{DumpEntry, write_checkpoint, write_fields, write_xdmf};
 use spall_viz::plots::{PlotSeries, write_plots};
 use spall_viz::record::Recorder;
 use spall_viz::{HistoryRow, HistoryWriter};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// A periodic schedule in simulated time.
@@ -42,7 +49,9 @@ impl Every {
 /// The run's output files.
 pub struct Outputs {
     out: PathBuf,
-    history: HistoryWriter,
+    comm: Arc<dyn Comm>,
+    /// `history.csv` (rank 0's; the other ranks write nothing).
+    history: Option<HistoryWriter>,
     history_every: u64,
     scene_toml: String,
     checkpoints: Option<Every>,
@@ -56,25 +65,38 @@ pub struct Outputs {
     pub written: Vec<PathBuf>,
     /// What the end-of-run plots draw.
     series: PlotSeries,
-    /// The Rerun recording and its frame schedule.
-    recorder: Option<(Recorder, Every)>,
+    /// The Rerun recording (rank 0's) and its frame schedule (every rank's).
+    recorder: Option<Recorder>,
+    frames: Option<Every>,
+    /// When the last frame was logged.
+    last_frame_t: Option<f64>,
 }
 
 impl Outputs {
     /// Create `history.csv` and the schedules; write the first history row and,
-    /// when field dumps are asked for, the first dump.
+    /// when field dumps are asked for, the first dump. `recording` says that
+    /// the run is recorded (rank 0 holds the `recorder`).
     pub fn start(
         out: &Path,
         scene: &Scene,
         sim: &mut Simulation,
         recorder: Option<Recorder>,
+        recording: bool,
     ) -> Result<Outputs, String> {
         let started = Instant::now();
-        let history = HistoryWriter::create(&out.join("history.csv"), &sim.probe_columns())
-            .map_err(|e| e.to_string())?;
+        let comm = sim.comm();
+        let history = if comm.rank() == 0 {
+            HistoryWriter::create(&out.join("history.csv"), &sim.probe_columns())
+                .map(Some)
+                .map_err(|e| e.to_string())
+        } else {
+            Ok(None)
+        };
+        let history = agreed(&*comm, history)?;
         let t = sim.time();
         let mut o = Outputs {
             out: out.to_path_buf(),
+            comm,
             history,
             history_every: scene.output.history_every.max(1),
             scene_toml: spall_solver::scene::to_toml(scene),
@@ -88,13 +110,15 @@ impl Outputs {
             max_cells: sim.hierarchy().num_cells() as u64,
             written: Vec::new(),
             series: PlotSeries::default(),
-            recorder: recorder.map(|r| {
+            frames: (recording || recorder.is_some()).then(|| {
                 let every = scene
                     .output
                     .rerun_every
                     .map_or(sim.t_end() / 100.0, |q| q.get());
-                (r, Every::after(every, t))
+                Every::after(every, t)
             }),
+            recorder,
+            last_frame_t: None,
         };
         o.frame(sim)?;
         o.record(sim)?;
@@ -103,6 +127,11 @@ impl Outputs {
         }
         o.io_time += started.elapsed();
         Ok(o)
+    }
+
+    /// Whether this process writes the files.
+    fn writes(&self) -> bool {
+        self.comm.rank() == 0
     }
 
     /// Write a history row now.
@@ -120,42 +149,59 @@ impl Outputs {
                 sim.hierarchy().cells_per_level(),
             );
         }
-        let r = self.history.write(&row).map_err(|e| e.to_string());
-        if let Some((rec, _)) = self.recorder.as_mut() {
-            rec.scalars(&row).map_err(|e| e.to_string())?;
+        let mut r = match self.history.as_mut() {
+            Some(h) => h.write(&row).map_err(|e| e.to_string()),
+            None => Ok(()),
+        };
+        if let Some(rec) = self.recorder.as_mut()
+            && r.is_ok()
+        {
+            r = rec.scalars(&row).map_err(|e| e.to_string());
         }
         self.io_time += t.elapsed();
-        r
+        agreed(&*self.comm, r)
     }
 
     /// Log a Rerun frame (patches, mesh, fields) now, when recording.
     pub fn frame(&mut self, sim: &Simulation) -> Result<(), String> {
+        if self.frames.is_none() {
+            return Ok(());
+        }
         let t = Instant::now();
+        let (cells, extents) = (sim.cell_records(), sim.patch_extents());
         let r = match self.recorder.as_mut() {
-            Some((rec, _)) => rec.frame(sim).map_err(|e| e.to_string()),
+            Some(rec) => rec
+                .frame_of(sim.time(), sim.cycle(), cells, extents)
+                .map_err(|e| e.to_string()),
             None => Ok(()),
         };
         self.io_time += t.elapsed();
-        r
+        self.last_frame_t = Some(sim.time());
+        agreed(&*self.comm, r)
     }
 
     /// Flush `history.csv`.
     pub fn flush(&mut self) -> Result<(), String> {
-        self.history.flush().map_err(|e| e.to_string())
+        match self.history.as_mut() {
+            Some(h) => h.flush().map_err(|e| e.to_string()),
+            None => Ok(()),
+        }
     }
 
     /// Write `checkpoint_<cycle>.h5` now.
     pub fn write_checkpoint(&mut self, sim: &Simulation) -> Result<PathBuf, String> {
         let t = Instant::now();
         let path = self.out.join(format!("checkpoint_{}.h5", sim.cycle()));
-        let r = write_checkpoint(&path, &sim.run_state(), &self.scene_toml)
-            .map(|()| path.clone())
-            .map_err(|e| e.to_string());
+        let state = sim.run_state();
+        let r = if self.writes() {
+            write_checkpoint(&path, &state, &self.scene_toml).map_err(|e| e.to_string())
+        } else {
+            Ok(())
+        };
         self.io_time += t.elapsed();
-        if r.is_ok() {
-            self.written.push(path);
-        }
-        r
+        agreed(&*self.comm, r)?;
+        self.written.push(path.clone());
+        Ok(path)
     }
 
     /// Write the next `fields_<n>.h5` and rewrite `fields.xdmf`.
@@ -163,31 +209,42 @@ impl Outputs {
         let t = Instant::now();
         let cells = sim.cell_records();
         let file = format!("fields_{}.h5", self.dumps.len());
-        write_fields(&self.out.join(&file), sim.time(), sim.cycle(), &cells)
-            .map_err(|e| e.to_string())?;
         self.dumps.push(DumpEntry {
             t: sim.time(),
             file,
             cells: cells.len(),
         });
-        write_xdmf(&self.out.join("fields.xdmf"), &self.dumps).map_err(|e| e.to_string())?;
+        let r = if self.writes() {
+            let last = &self.dumps[self.dumps.len() - 1];
+            write_fields(&self.out.join(&last.file), sim.time(), sim.cycle(), &cells)
+                .and_then(|()| write_xdmf(&self.out.join("fields.xdmf"), &self.dumps))
+                .map_err(|e| e.to_string())
+        } else {
+            Ok(())
+        };
         self.io_time += t.elapsed();
-        Ok(())
+        agreed(&*self.comm, r)
     }
 
-    /// At the end of a run: a last field dump unless one was just written.
+    /// At the end of a run: a last field dump unless one was just written,
+    /// and the last Rerun frame.
     pub fn finish(&mut self, sim: &Simulation) -> Result<(), String> {
         if self.fields.is_some() && self.dumps.last().is_none_or(|d| d.t < sim.time()) {
             self.dump(sim)?;
         }
-        if let Some((rec, _)) = self.recorder.as_mut() {
-            let t = Instant::now();
-            // The last frame, unless the schedule just wrote it.
-            if rec.last_frame_t != Some(sim.time()) {
-                rec.frame(sim).map_err(|e| e.to_string())?;
+        if self.frames.is_some() {
+            // The last frame, unless the schedule just wrote it (every rank
+            // knows: the frame times are the same on all).
+            if self.last_frame_t != Some(sim.time()) {
+                self.frame(sim)?;
             }
-            rec.flush().map_err(|e| e.to_string())?;
+            let t = Instant::now();
+            let r = match self.recorder.as_ref() {
+                Some(rec) => rec.flush().map_err(|e| e.to_string()),
+                None => Ok(()),
+            };
             self.io_time += t.elapsed();
+            agreed(&*self.comm, r)?;
         }
         Ok(())
     }
@@ -195,13 +252,13 @@ impl Outputs {
     /// Hand over the recorder (its servers must outlive the run when the
     /// web viewer is served).
     pub fn take_recorder(&mut self) -> Option<Recorder> {
-        self.recorder.take().map(|(r, _)| r)
+        self.recorder.take()
     }
 
     /// The PNG plots of the history (`history_*.png`), when there are at least
     /// two points to draw.
     pub fn plots(&mut self) -> Result<Vec<PathBuf>, String> {
-        if self.series.len() < 2 {
+        if self.series.len() < 2 || !self.writes() {
             return Ok(Vec::new());
         }
         let t = Instant::now();
@@ -225,7 +282,7 @@ impl Observer for Outputs {
         if self.fields.as_mut().is_some_and(|f| f.due(t)) {
             self.dump(sim)?;
         }
-        if self.recorder.as_mut().is_some_and(|(_, e)| e.due(t)) {
+        if self.frames.as_mut().is_some_and(|e| e.due(t)) {
             self.frame(sim)?;
         }
         Ok(())
@@ -234,6 +291,24 @@ impl Observer for Outputs {
     fn checkpoint(&mut self, sim: &mut Simulation) -> Result<String, String> {
         self.write_checkpoint(sim)
             .map(|p| format!("checkpoint written: {}", p.display()))
+    }
+}
+
+/// Rank 0's outcome of an output step, on every rank (one process: `r`).
+fn agreed<T>(comm: &dyn Comm, r: Result<T, String>) -> Result<T, String> {
+    if comm.size() == 1 {
+        return r;
+    }
+    let mut error: Vec<u8> = match (&r, comm.rank()) {
+        (Err(e), 0) => e.as_bytes().to_vec(),
+        _ => Vec::new(),
+    };
+    comm.broadcast(0, &mut error);
+    match (r, error.is_empty()) {
+        (Err(e), _) if comm.rank() == 0 => Err(e),
+        (r, true) => r,
+        // Only rank 0 writes, so only its outcome can be an error.
+        (_, false) => Err(String::from_utf8_lossy(&error).into_owned()),
     }
 }
 

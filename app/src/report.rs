@@ -38,7 +38,7 @@ impl Diagnostic for SceneDiagnostic {
 
 /// Print a scene issue for `file` (whose text is `text`) to stderr.
 pub fn scene_error(file: &str, text: &str, issue: &SceneIssue) {
-    eprintln!("{}", scene_error_text(file, text, issue));
+    crate::say!("{}", scene_error_text(file, text, issue));
 }
 
 /// A scene issue for `file` rendered as a diagnostic pointing at the TOML.

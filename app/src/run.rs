@@ -3,11 +3,13 @@
 
 use crate::RunArgs;
 use crate::outputs::Outputs;
+use crate::ranks::Ranks;
 use crate::report::{scene_error, scene_error_text};
 use crate::scenes;
 use crate::steer::{self, LoopConfig, LoopEnd, Request, Snapshot, Steer};
 use crate::{tui, web};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use spall_solver::comm::Comm;
 use spall_solver::{Scene, Simulation, SolverError};
 use spall_viz::h5::Checkpoint;
 use spall_viz::record::{Recorder, RecorderConfig, ServeConfig};
@@ -63,7 +65,7 @@ pub fn read_scene(arg: &str) -> Result<SceneText, String> {
 
 fn load(arg: &str, set: &[String]) -> Result<(SceneText, Scene), ExitCode> {
     let src = read_scene(arg).map_err(|m| {
-        eprintln!("error: {m}");
+        crate::say!("error: {m}");
         ExitCode::from(EXIT_INVALID)
     })?;
     match spall_solver::scene::load(&src.text, set) {
@@ -73,7 +75,7 @@ fn load(arg: &str, set: &[String]) -> Result<(SceneText, Scene), ExitCode> {
             Err(ExitCode::from(EXIT_INVALID))
         }
         Err(e) => {
-            eprintln!("error: {}: {e}", src.name);
+            crate::say!("error: {}: {e}", src.name);
             Err(ExitCode::from(EXIT_INVALID))
         }
     }
@@ -90,13 +92,13 @@ pub fn check(arg: &str, set: &[String]) -> ExitCode {
         return ExitCode::from(EXIT_INVALID);
     }
     print!("{}", spall_solver::scene::to_toml(&scene));
-    eprintln!("{}: valid", src.name);
+    crate::say!("{}: valid", src.name);
     ExitCode::SUCCESS
 }
 
 fn report_build_error(src: &SceneText, e: SolverError) {
     for line in build_error_lines(src, e) {
-        eprintln!("{line}");
+        crate::say!("{line}");
     }
 }
 
@@ -120,59 +122,49 @@ fn build_error_lines(src: &SceneText, e: SolverError) -> Vec<String> {
     }
 }
 
-/// `spall run`.
-pub fn run(args: &RunArgs) -> ExitCode {
+/// `spall run`, on this process's rank of the job (one process, or an
+/// `mpirun` job: every rank runs this, rank 0 prints, serves and writes).
+pub fn run(args: &RunArgs, ranks: &Ranks) -> ExitCode {
     if args.threads == Some(0) {
-        eprintln!("error: --threads must be at least 1");
+        crate::say!("error: --threads must be at least 1");
         return ExitCode::from(EXIT_INVALID);
     }
     let (src, scene) = match load(&args.scene, &args.set) {
         Ok(x) => x,
         Err(code) => return code,
     };
+    let comm = ranks.comm.clone();
+    let root = ranks.root();
+    // What each rank sets up for itself; a failure on any rank stops all
+    // of them before the first collective of the solver.
     let restart = match &args.restart {
-        Some(file) => match read_restart(file, &scene) {
-            Ok(cp) => Some(cp),
-            Err(e) => {
-                eprintln!("error: --restart {}: {e}", file.display());
-                return ExitCode::from(EXIT_INVALID);
-            }
-        },
-        None => None,
+        Some(file) => read_restart(file, &scene)
+            .map(Some)
+            .map_err(|e| format!("--restart {}: {e}", file.display())),
+        None => Ok(None),
     };
     let out = args
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&src.stem));
-    if let Err(e) = std::fs::create_dir_all(&out) {
-        eprintln!(
-            "error: cannot create the output directory {}: {e}",
-            out.display()
-        );
-        return ExitCode::from(EXIT_INVALID);
-    }
+    let made = std::fs::create_dir_all(&out)
+        .map_err(|e| format!("cannot create the output directory {}: {e}", out.display()));
     let threads = args
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let pool = match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("error: cannot start {threads} worker threads: {e}");
-            return ExitCode::from(EXIT_INVALID);
-        }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| format!("cannot start {threads} worker threads: {e}"));
+    // The web server and the recording are rank 0's.
+    let listener = match (&args.web, root) {
+        (Some(addr), true) => web::bind(addr)
+            .map(Some)
+            .map_err(|e| format!("--web {addr}: {e}")),
+        _ => Ok(None),
     };
-    let listener = match &args.web {
-        Some(addr) => match web::bind(addr) {
-            Ok(l) => Some(l),
-            Err(e) => {
-                eprintln!("error: --web {addr}: {e}");
-                return ExitCode::from(EXIT_INVALID);
-            }
-        },
-        None => None,
-    };
-    let interactive = !args.headless && std::io::stdout().is_terminal();
-    let recorder = if args.rerun.is_some() || args.rerun_serve || args.rerun_connect.is_some() {
+    let recording = args.rerun.is_some() || args.rerun_serve || args.rerun_connect.is_some();
+    let recorder = if recording && root {
         let cfg = RecorderConfig {
             file: args.rerun.as_ref().map(|f| {
                 if f.is_absolute() || f.parent().is_some_and(|p| !p.as_os_str().is_empty()) {
@@ -187,21 +179,31 @@ pub fn run(args: &RunArgs) -> ExitCode {
             }),
             connect: args.rerun_connect.clone(),
         };
-        match Recorder::new(&cfg, "spall") {
-            Ok(r) => {
-                if let Some(url) = &r.viewer_url {
-                    eprintln!("rerun: serving the web viewer on {url}");
-                }
-                Some(r)
-            }
-            Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::from(EXIT_INVALID);
-            }
-        }
+        Recorder::new(&cfg, "spall")
+            .map(Some)
+            .map_err(|e| e.to_string())
     } else {
-        None
+        Ok(None)
     };
+    let (handle, commands, snapshots, watch) = steer::channels(&scene.scene.title);
+    let web_url = listener.and_then(|l| match l {
+        Some(l) => web::serve(l, handle.clone(), watch.clone())
+            .map(Some)
+            .map_err(|e| format!("--web: {e}")),
+        None => Ok(None),
+    });
+    let setup = (|| Ok((restart?, made?, pool?, web_url?, recorder?)))();
+    let (restart, (), pool, web_url, recorder) = match agree_setup(&*comm, setup) {
+        Ok(x) => x,
+        Err(e) => {
+            crate::say!("error: {e}");
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
+    if let Some(url) = recorder.as_ref().and_then(|r| r.viewer_url.as_ref()) {
+        crate::say!("rerun: serving the web viewer on {url}");
+    }
+    let interactive = root && !args.headless && std::io::stdout().is_terminal();
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
@@ -213,25 +215,14 @@ pub fn run(args: &RunArgs) -> ExitCode {
             }
         };
         if let Err(e) = ctrlc::set_handler(handler) {
-            eprintln!("warning: Ctrl-C will not stop the run cleanly: {e}");
+            crate::say!("warning: Ctrl-C will not stop the run cleanly: {e}");
         }
     }
-    let (handle, commands, snapshots, watch) = steer::channels(&scene.scene.title);
-    let mut web_url = None;
     let viewer_url = recorder.as_ref().and_then(|r| r.viewer_url.clone());
-    if let Some(listener) = listener {
-        match web::serve(listener, handle.clone(), watch.clone()) {
-            Ok(url) => {
-                if !interactive {
-                    eprintln!("web: serving the workbench on {url}");
-                }
-                web_url = Some(url);
-            }
-            Err(e) => {
-                eprintln!("error: --web: {e}");
-                return ExitCode::from(EXIT_INVALID);
-            }
-        }
+    if let Some(url) = &web_url
+        && !interactive
+    {
+        crate::say!("web: serving the workbench on {url}");
     }
     let cfg = LoopConfig {
         start_paused: args.paused,
@@ -245,8 +236,17 @@ pub fn run(args: &RunArgs) -> ExitCode {
             .spawn(move || {
                 pool.install(move || {
                     solve(
-                        &src, &scene, &out, threads, &stop, &commands, snapshots, cfg, restart,
-                        recorder,
+                        &src,
+                        &scene,
+                        &out,
+                        threads,
+                        &stop,
+                        &commands,
+                        snapshots,
+                        cfg,
+                        restart,
+                        (recorder, recording),
+                        comm,
                     )
                 })
             })
@@ -254,7 +254,7 @@ pub fn run(args: &RunArgs) -> ExitCode {
     let solver = match solver {
         Ok(j) => j,
         Err(e) => {
-            eprintln!("error: cannot start the solver thread: {e}");
+            crate::say!("error: cannot start the solver thread: {e}");
             return ExitCode::from(1);
         }
     };
@@ -275,22 +275,24 @@ pub fn run(args: &RunArgs) -> ExitCode {
         )
         .err()
     } else {
-        progress(watch, &solver);
+        if root {
+            progress(watch, &solver);
+        }
         None
     };
     drop(handle);
     let finished = match solver.join() {
         Ok(f) => f,
         Err(_) => {
-            eprintln!("error: the solver thread panicked; see the message above");
+            crate::say!("error: the solver thread panicked; see the message above");
             return ExitCode::from(1);
         }
     };
     if let Some(e) = ui_error {
-        eprintln!("error: the terminal UI failed: {e}");
+        crate::say!("error: the terminal UI failed: {e}");
     }
     for line in &finished.lines {
-        eprintln!("{line}");
+        crate::say!("{line}");
     }
     if let Some(url) = finished
         .recorder
@@ -299,12 +301,30 @@ pub fn run(args: &RunArgs) -> ExitCode {
         && !stop.load(Ordering::SeqCst)
     {
         // The recording stays viewable until the user is done with it.
-        eprintln!("rerun: the run has ended; the web viewer stays up on {url} until Ctrl-C");
+        crate::say!("rerun: the run has ended; the web viewer stays up on {url} until Ctrl-C");
         while !stop.load(Ordering::SeqCst) {
             std::thread::sleep(Duration::from_millis(100));
         }
     }
     ExitCode::from(finished.code)
+}
+
+/// Every rank's setup, or the first failure (rank 0's if it failed, else
+/// the lowest failing rank's, named), on every rank.
+fn agree_setup<T>(comm: &dyn Comm, local: Result<T, String>) -> Result<T, String> {
+    if comm.size() == 1 {
+        return local;
+    }
+    let mine = match &local {
+        Ok(_) => Vec::new(),
+        Err(e) => e.as_bytes().to_vec(),
+    };
+    let all = comm.all_gather(&mine);
+    match all.iter().position(|m| !m.is_empty()) {
+        None => local,
+        Some(0) => Err(String::from_utf8_lossy(&all[0]).into_owned()),
+        Some(r) => Err(format!("rank {r}: {}", String::from_utf8_lossy(&all[r]))),
+    }
 }
 
 /// Read a checkpoint and check that `scene` is the scene that wrote it (only
@@ -390,7 +410,8 @@ fn solve(
     snapshots: watch::Sender<Arc<Snapshot>>,
     cfg: LoopConfig,
     restart: Option<Checkpoint>,
-    recorder: Option<Recorder>,
+    (recorder, recording): (Option<Recorder>, bool),
+    comm: Arc<dyn Comm>,
 ) -> Finished {
     let wall = Instant::now();
     let mut lines = Vec::new();
@@ -406,8 +427,12 @@ fn solve(
         }
     };
     let built = match &restart {
-        Some(cp) => Simulation::restore(scene, &cp.state),
-        None => Simulation::from_scene(scene),
+        // Every rank reads the whole checkpoint, then keeps its own patches.
+        Some(cp) => Simulation::restore(scene, &cp.state).and_then(|mut s| {
+            s.set_comm(comm)?;
+            Ok(s)
+        }),
+        None => Simulation::from_scene_on(scene, comm),
     };
     let mut sim = match built {
         Ok(s) => s,
@@ -415,7 +440,7 @@ fn solve(
             return fail(&snapshots, build_error_lines(src, e), EXIT_INVALID);
         }
     };
-    let mut obs = match Outputs::start(out, scene, &mut sim, recorder) {
+    let mut obs = match Outputs::start(out, scene, &mut sim, recorder, recording) {
         Ok(o) => o,
         Err(e) => return fail(&snapshots, vec![format!("error: {e}")], EXIT_INVALID),
     };
@@ -470,10 +495,13 @@ fn solve(
     if let Err(e) = obs.plots() {
         lines.push(format!("warning: no history plots: {e}"));
     }
-    if let Err(e) = spall_viz::write_cells(&out.join("cells.csv"), &sim.cell_records()) {
+    // Every rank gathers the records; rank 0 writes them.
+    let (cells, nodes) = (sim.cell_records(), sim.node_records());
+    let root = sim.comm().rank() == 0;
+    if root && let Err(e) = spall_viz::write_cells(&out.join("cells.csv"), &cells) {
         write_errors.push(e.to_string());
     }
-    if let Err(e) = spall_viz::write_nodes(&out.join("nodes.csv"), &sim.node_records()) {
+    if root && let Err(e) = spall_viz::write_nodes(&out.join("nodes.csv"), &nodes) {
         write_errors.push(e.to_string());
     }
     obs.io_time += t.elapsed();
@@ -491,7 +519,7 @@ fn solve(
         zone_cycles_at_start: restart.as_ref().map_or(0, |c| c.state.zone_cycles),
     };
     let summary = Summary::new(&mut sim, &info);
-    if let Err(e) = summary.write(&out.join("summary.json")) {
+    if root && let Err(e) = summary.write(&out.join("summary.json")) {
         write_errors.push(e.to_string());
     }
     for e in &write_errors {

@@ -6,6 +6,7 @@
 use serde::Serialize;
 use spall_solver::Simulation;
 use spall_solver::amr::tag::TagField;
+use spall_solver::comm::{Comm, Wire};
 use std::collections::VecDeque;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -653,55 +654,87 @@ impl<'a> Steer<'a> {
     /// Run to the end, applying commands between steps. `stop` is the Ctrl-C
     /// flag. The last snapshot is published by the caller (after the outputs
     /// are written), see [`Steer::publish`].
+    ///
+    /// On a distributed run every rank runs this loop and the ranks must
+    /// meet in every collective, so rank 0 (which has the commands, the
+    /// clock and the Ctrl-C flag) decides what happens between two steps and
+    /// sends that [`Plan`] to the others, which follow it: the same commands,
+    /// steps and snapshots on every rank. One process sends nothing.
     pub fn run(
         &mut self,
         commands: &mpsc::Receiver<Request>,
         stop: &AtomicBool,
         obs: &mut dyn Observer,
     ) -> LoopEnd {
+        let comm = self.sim.comm();
+        let root = comm.rank() == 0;
         let mut last_publish = Instant::now();
         self.publish(self.status(), None);
         let mut connected = true;
+        // Whether the last pass asks for a snapshot (rank 0's clock decides).
+        let mut due = false;
         loop {
-            if stop.load(Ordering::SeqCst) {
+            // Rank 0 takes the commands that are waiting (while held, waits
+            // for one a while); a quit ends the list.
+            let mut requests = Vec::new();
+            let mut plan = Plan::default();
+            if root {
+                plan.stop = stop.load(Ordering::SeqCst);
+                while !plan.stop {
+                    let wait = self.paused && requests.is_empty() && connected;
+                    let req = if wait {
+                        match commands.recv_timeout(Duration::from_millis(100)) {
+                            Ok(r) => Some(r),
+                            Err(mpsc::RecvTimeoutError::Timeout) => None,
+                            Err(mpsc::RecvTimeoutError::Disconnected) => {
+                                connected = false;
+                                None
+                            }
+                        }
+                    } else {
+                        match commands.try_recv() {
+                            Ok(r) => Some(r),
+                            Err(mpsc::TryRecvError::Empty) => None,
+                            Err(mpsc::TryRecvError::Disconnected) => {
+                                connected = false;
+                                None
+                            }
+                        }
+                    };
+                    let Some(req) = req else { break };
+                    let quit = req.cmd == Command::Quit;
+                    plan.commands.push(req.cmd.clone());
+                    requests.push(req);
+                    if quit {
+                        break;
+                    }
+                }
+                plan.publish = due;
+                plan.disconnected = !connected;
+            }
+            plan.share(&*comm);
+            if plan.publish {
+                self.publish(self.status(), None);
+                last_publish = Instant::now();
+            }
+            if plan.stop {
                 return LoopEnd::Interrupted;
             }
-            // Drain the commands; while held, wait for one.
             let mut steps = 0usize;
-            let mut changed = false;
-            loop {
-                let req = if self.paused && steps == 0 && !changed && connected {
-                    match commands.recv_timeout(Duration::from_millis(100)) {
-                        Ok(r) => Some(r),
-                        Err(mpsc::RecvTimeoutError::Timeout) => break,
-                        Err(mpsc::RecvTimeoutError::Disconnected) => {
-                            connected = false;
-                            None
-                        }
-                    }
-                } else {
-                    match commands.try_recv() {
-                        Ok(r) => Some(r),
-                        Err(mpsc::TryRecvError::Empty) => None,
-                        Err(mpsc::TryRecvError::Disconnected) => {
-                            connected = false;
-                            None
-                        }
-                    }
-                };
-                let Some(req) = req else { break };
-                changed = true;
-                let quit = req.cmd == Command::Quit;
-                let reply = self.apply(&req.cmd, obs);
-                if req.cmd == Command::Step && reply.is_ok() {
+            let changed = !plan.commands.is_empty();
+            let mut replies = requests.into_iter().map(|r| r.reply);
+            for cmd in &plan.commands {
+                let reply_to = replies.next().flatten();
+                let reply = self.apply(cmd, obs);
+                if *cmd == Command::Step && reply.is_ok() {
                     steps += 1;
                 }
                 self.memory.message = Some(match &reply {
                     Ok(m) => m.clone(),
                     Err(e) => format!("refused: {e}"),
                 });
-                if quit {
-                    if let Some(tx) = req.reply {
+                if *cmd == Command::Quit {
+                    if let Some(tx) = reply_to {
                         let _ = tx.send(reply);
                     }
                     return LoopEnd::Quit;
@@ -710,12 +743,12 @@ impl<'a> Steer<'a> {
                 // reply and then reads the status sees the command's effect.
                 self.publish(self.status(), None);
                 last_publish = Instant::now();
-                if let Some(tx) = req.reply {
+                if let Some(tx) = reply_to {
                     // The requester may have given up waiting; that is fine.
                     let _ = tx.send(reply);
                 }
             }
-            if !connected && self.paused && steps == 0 {
+            if plan.disconnected && self.paused && steps == 0 {
                 // Nobody can resume a held run any more.
                 return LoopEnd::Quit;
             }
@@ -731,10 +764,115 @@ impl<'a> Steer<'a> {
                     return LoopEnd::Completed;
                 }
             }
-            if changed || todo > 0 && last_publish.elapsed() >= self.cfg.publish_every {
-                self.publish(self.status(), None);
-                last_publish = Instant::now();
-            }
+            due = changed || todo > 0 && last_publish.elapsed() >= self.cfg.publish_every;
+        }
+    }
+}
+
+/// What happens between two steps, as rank 0 decided it: every rank follows
+/// the same plan.
+#[derive(Debug, Default, PartialEq)]
+struct Plan {
+    /// Ctrl-C: stop now.
+    stop: bool,
+    /// Publish a snapshot first (the last pass changed something, or it is
+    /// time for one).
+    publish: bool,
+    /// The commands to apply, in order (a quit, if any, last).
+    commands: Vec<Command>,
+    /// Nobody can send commands any more.
+    disconnected: bool,
+}
+
+impl Plan {
+    /// Rank 0's plan, on every rank.
+    fn share(&mut self, comm: &dyn Comm) {
+        if comm.size() == 1 {
+            return;
+        }
+        let mut bytes = Vec::new();
+        if comm.rank() == 0 {
+            self.encode(&mut bytes);
+        }
+        comm.broadcast(0, &mut bytes);
+        *self = Plan::decode(&mut bytes.as_slice());
+    }
+}
+
+impl Wire for Plan {
+    fn encode(&self, out: &mut Vec<u8>) {
+        (self.stop, self.publish, self.disconnected).encode(out);
+        self.commands.len().encode(out);
+        self.commands.iter().for_each(|c| c.encode(out));
+    }
+    fn decode(input: &mut &[u8]) -> Self {
+        let (stop, publish, disconnected) = Wire::decode(input);
+        let n = usize::decode(input);
+        Plan {
+            stop,
+            publish,
+            disconnected,
+            commands: (0..n).map(|_| Command::decode(input)).collect(),
+        }
+    }
+}
+
+/// A command in a plan: its number, then its values (a field name as its
+/// length and UTF-8 bytes).
+impl Wire for Command {
+    fn encode(&self, out: &mut Vec<u8>) {
+        let (tag, index, value): (u16, usize, f64) = match self {
+            Command::Pause => (0, 0, 0.0),
+            Command::Resume => (1, 0, 0.0),
+            Command::TogglePause => (2, 0, 0.0),
+            Command::Step => (3, 0, 0.0),
+            Command::SetThreshold { index, value } => (4, *index, *value),
+            Command::ScaleThreshold { index, factor } => (5, *index, *factor),
+            Command::SetField { index, .. } => (6, *index, 0.0),
+            Command::NextField { index } => (7, *index, 0.0),
+            Command::SetAdvection(on) => (8, usize::from(*on), 0.0),
+            Command::ToggleAdvection => (9, 0, 0.0),
+            Command::SetAmr(on) => (10, usize::from(*on), 0.0),
+            Command::ToggleAmr => (11, 0, 0.0),
+            Command::Regrid => (12, 0, 0.0),
+            Command::Checkpoint => (13, 0, 0.0),
+            Command::Quit => (14, 0, 0.0),
+        };
+        (tag, index, value).encode(out);
+        let name = match self {
+            Command::SetField { field, .. } => field.as_bytes(),
+            _ => &[],
+        };
+        name.len().encode(out);
+        out.extend_from_slice(name);
+    }
+    fn decode(input: &mut &[u8]) -> Self {
+        let (tag, index, value): (u16, usize, f64) = Wire::decode(input);
+        let len = usize::decode(input);
+        let (name, rest) = input.split_at(len);
+        *input = rest;
+        match tag {
+            0 => Command::Pause,
+            1 => Command::Resume,
+            2 => Command::TogglePause,
+            3 => Command::Step,
+            4 => Command::SetThreshold { index, value },
+            5 => Command::ScaleThreshold {
+                index,
+                factor: value,
+            },
+            6 => Command::SetField {
+                index,
+                field: String::from_utf8_lossy(name).into_owned(),
+            },
+            7 => Command::NextField { index },
+            8 => Command::SetAdvection(index != 0),
+            9 => Command::ToggleAdvection,
+            10 => Command::SetAmr(index != 0),
+            11 => Command::ToggleAmr,
+            12 => Command::Regrid,
+            13 => Command::Checkpoint,
+            _ => Command::Quit,
         }
     }
 }
@@ -801,6 +939,70 @@ mod tests {
             }
             assert!(Instant::now() < until, "timed out waiting; last {s:?}");
             std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    #[test]
+    fn every_command_crosses_to_the_other_ranks_unchanged() {
+        let plan = Plan {
+            stop: false,
+            publish: true,
+            disconnected: true,
+            commands: vec![
+                Command::Pause,
+                Command::Resume,
+                Command::TogglePause,
+                Command::Step,
+                Command::SetThreshold {
+                    index: 2,
+                    value: f64::NAN,
+                },
+                Command::ScaleThreshold {
+                    index: 1,
+                    factor: 1.25,
+                },
+                Command::SetField {
+                    index: 3,
+                    field: "eps_p".into(),
+                },
+                Command::NextField { index: 4 },
+                Command::SetAdvection(true),
+                Command::SetAdvection(false),
+                Command::ToggleAdvection,
+                Command::SetAmr(true),
+                Command::ToggleAmr,
+                Command::Regrid,
+                Command::Checkpoint,
+                Command::Quit,
+            ],
+        };
+        let mut bytes = Vec::new();
+        plan.encode(&mut bytes);
+        let back = Plan::decode(&mut bytes.as_slice());
+        // NaN is not equal to itself: compare its bits, the rest as values.
+        let nan = |p: &Plan| match p.commands[4] {
+            Command::SetThreshold { value, .. } => value.to_bits(),
+            _ => 0,
+        };
+        assert_eq!(nan(&back), nan(&plan));
+        let strip = |mut p: Plan| {
+            p.commands.remove(4);
+            p
+        };
+        assert_eq!(strip(back), strip(plan));
+        // Three ranks as threads: each follows rank 0's plan.
+        let got = spall_solver::comm::threads::ThreadComm::run(3, |c| {
+            let mut p = Plan::default();
+            if c.rank() == 0 {
+                p.publish = true;
+                p.commands = vec![Command::Step, Command::SetAmr(false)];
+            }
+            p.share(c);
+            p
+        });
+        for p in got {
+            assert!(p.publish && !p.stop);
+            assert_eq!(p.commands, vec![Command::Step, Command::SetAmr(false)]);
         }
     }
 

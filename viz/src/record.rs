@@ -18,6 +18,7 @@ use rerun::components::Scalar;
 use rerun::{AnyValues, Boxes2D, Color, LineStrips2D, Mesh3D, RecordingStream, Scalars};
 use spall_solver::Simulation;
 use spall_solver::diagnostics::CellRecord;
+use spall_solver::simulation::PatchExtent;
 use std::path::PathBuf;
 
 /// One colour per level (RGB), shared with the TUI's and the page's palettes in spirit.
@@ -340,14 +341,32 @@ impl Recorder {
 
     /// Log a whole frame: patches, the mesh and the cell fields.
     pub fn frame(&mut self, sim: &Simulation) -> Result<(), VizError> {
+        self.frame_of(
+            sim.time(),
+            sim.cycle(),
+            sim.cell_records(),
+            sim.patch_extents(),
+        )
+    }
+
+    /// Log a whole frame from what [`Simulation::cell_records`] and
+    /// [`Simulation::patch_extents`] gave at time `t`, cycle `cycle` (on a
+    /// distributed run every rank takes part in those, one rank records).
+    pub fn frame_of(
+        &mut self,
+        t: f64,
+        cycle: u64,
+        cells: Vec<CellRecord>,
+        extents: Vec<Vec<PatchExtent>>,
+    ) -> Result<(), VizError> {
         self.send(Job::Frame {
-            t: sim.time(),
-            cycle: sim.cycle(),
-            cells: sim.cell_records(),
-            extents: sim.patch_extents(),
+            t,
+            cycle,
+            cells,
+            extents,
         })?;
         self.frames += 1;
-        self.last_frame_t = Some(sim.time());
+        self.last_frame_t = Some(t);
         Ok(())
     }
 

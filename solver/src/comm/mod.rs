@@ -12,6 +12,8 @@
 //! level and patch), and the partials are combined in that order on every
 //! rank, exactly as one process would combine them.
 
+#[cfg(feature = "mpi")]
+pub mod mpi;
 pub mod threads;
 
 /// Communication between the processes that share a hierarchy.

@@ -678,6 +678,11 @@ impl Simulation {
         self.comm.size()
     }
 
+    /// The communicator the run is spread over (one process: [`Serial`]).
+    pub fn comm(&self) -> Arc<dyn Comm> {
+        self.comm.clone()
+    }
+
     /// Kinetic and internal energy now.
     pub fn energies(&self) -> Energies {
         diagnostics::energies(&self.hierarchy.levels, self.hierarchy.ratio, self.measure)
@@ -1222,8 +1227,8 @@ mod tests {
         .to_vec();
         let scene = crate::scene::load(text, &set).expect("scene");
         let one = Simulation::from_scene(&scene)
-            .err()
-            .expect("cells in no region");
+            .map(|_| ())
+            .expect_err("cells in no region");
         let one = one.to_string();
         assert!(one.contains("lies in no region"), "{one}");
         for ranks in [2, 3, 5] {
