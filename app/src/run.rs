@@ -284,10 +284,14 @@ pub fn run(args: &RunArgs, ranks: &Ranks) -> ExitCode {
     let finished = match solver.join() {
         Ok(f) => f,
         Err(_) => {
-            crate::say!("error: the solver thread panicked; see the message above");
+            // Every rank says so: the others are stopped by the launcher.
+            eprintln!("error: the solver thread panicked; see the message above");
             return ExitCode::from(1);
         }
     };
+    // No rank ends before rank 0 has written the outputs: a launcher stops
+    // the whole job when the first rank exits with a failure status.
+    ranks.comm.barrier();
     if let Some(e) = ui_error {
         crate::say!("error: the terminal UI failed: {e}");
     }

@@ -4,138 +4,25 @@
 
 mod common;
 
+use common::http::{Server, agent, get, ok, refused, status, wait_status};
 use common::{impact_args, summary, tmp};
-use serde_json::Value;
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::mpsc;
+use std::process::Command;
 use std::time::{Duration, Instant};
 
-/// A `spall run --headless --web 127.0.0.1:0` process and its URL.
-struct Server {
-    child: Child,
-    url: String,
-    stderr: mpsc::Receiver<String>,
-}
-
-impl Server {
-    fn start(out: &Path, extra: &[&str]) -> Server {
-        let mut args = vec!["--web", "127.0.0.1:0"];
-        args.extend_from_slice(extra);
-        let mut cmd = Command::new(env!("CARGO_BIN_EXE_spall"));
-        cmd.args(impact_args(out, &args))
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped());
-        let mut child = cmd.spawn().expect("spall starts");
-        let err = child.stderr.take().expect("stderr");
-        let (tx, rx) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(err).lines().map_while(Result::ok) {
-                if tx.send(line).is_err() {
-                    break;
-                }
-            }
-        });
-        let until = Instant::now() + Duration::from_secs(60);
-        let url = loop {
-            let line = rx
-                .recv_timeout(until.saturating_duration_since(Instant::now()))
-                .expect("spall prints the web address");
-            if let Some(u) = line.strip_prefix("web: serving the workbench on ") {
-                break u.trim_end_matches('/').to_string();
-            }
-        };
-        assert!(url.starts_with("http://127.0.0.1:"), "{url}");
-        Server {
-            child,
-            url,
-            stderr: rx,
-        }
-    }
-
-    fn wait(mut self) -> (Option<i32>, Vec<String>) {
-        let until = Instant::now() + Duration::from_secs(60);
-        loop {
-            if let Some(st) = self.child.try_wait().expect("wait") {
-                let lines: Vec<String> = self.stderr.try_iter().collect();
-                return (st.code(), lines);
-            }
-            assert!(Instant::now() < until, "spall did not exit after quit");
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn agent() -> ureq::Agent {
-    ureq::Agent::config_builder()
-        .http_status_as_error(false)
-        .timeout_global(Some(Duration::from_secs(70)))
-        .build()
-        .into()
-}
-
-fn get(a: &ureq::Agent, url: &str) -> (u16, Value) {
-    let mut r = a.get(url).call().expect("GET");
-    let code = r.status().as_u16();
-    (code, r.body_mut().read_json().expect("JSON body"))
-}
-
-fn post(a: &ureq::Agent, url: &str, body: &str) -> (u16, Value) {
-    let mut r = a
-        .post(&format!("{url}/api/command"))
-        .header("Content-Type", "application/json")
-        .send(body)
-        .expect("POST");
-    let code = r.status().as_u16();
-    (code, r.body_mut().read_json().expect("JSON body"))
-}
-
-fn status(a: &ureq::Agent, url: &str) -> Value {
-    let (code, v) = get(a, &format!("{url}/api/status"));
-    assert_eq!(code, 200);
-    v
-}
-
-fn ok(a: &ureq::Agent, url: &str, body: &str) -> Value {
-    let (code, v) = post(a, url, body);
-    assert_eq!(code, 200, "{body} -> {v}");
-    assert_eq!(v["ok"], true, "{body} -> {v}");
-    v
-}
-
-fn refused(a: &ureq::Agent, url: &str, body: &str, why: &str) {
-    let (code, v) = post(a, url, body);
-    assert_eq!(code, 400, "{body} -> {v}");
-    let e = v["error"]
-        .as_str()
-        .unwrap_or_else(|| panic!("no error in {v}"));
-    assert!(e.contains(why), "{body}: {e:?} lacks {why:?}");
-}
-
-fn wait_status(a: &ureq::Agent, url: &str, f: impl Fn(&Value) -> bool) -> Value {
-    let until = Instant::now() + Duration::from_secs(60);
-    loop {
-        let s = status(a, url);
-        if f(&s) {
-            return s;
-        }
-        assert!(Instant::now() < until, "timed out; last status {s}");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+/// `spall run --headless --web 127.0.0.1:0` on the impact, and its URL.
+fn start(out: &Path, extra: &[&str]) -> Server {
+    let mut args = vec!["--web", "127.0.0.1:0"];
+    args.extend_from_slice(extra);
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_spall"));
+    cmd.args(impact_args(out, &args));
+    Server::spawn(cmd)
 }
 
 #[test]
 fn every_endpoint_and_command_over_http() {
     let out = tmp("api");
-    let srv = Server::start(&out, &["--paused"]);
+    let srv = start(&out, &["--paused"]);
     let (a, url) = (agent(), srv.url.clone());
 
     // GET /api/status: every contract field, held at cycle 0.
@@ -346,7 +233,7 @@ fn the_live_page_shows_a_status_that_updates_in_headless_chromium() {
     };
     let out = tmp("page");
     // A run long enough to watch: the impact on a finer base, to 1 ms.
-    let srv = Server::start(
+    let srv = start(
         &out,
         &["--set", "mesh.cells=[8,24]", "--set", "time.t_end=1000.0"],
     );

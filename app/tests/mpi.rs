@@ -1,0 +1,387 @@
+//! Distributed runs under `mpirun` (OpenMPI): 1, 2 and 3 ranks give the
+//! serial run's history.csv, cells.csv and nodes.csv byte for byte on the
+//! scenes that exercise each distributed path (ghost exchange, coarse-fine
+//! transfers, regrid, the ALE remap on a hierarchy, failure and fragments);
+//! a checkpoint written on 2 ranks continues on 3 bit-identically; a
+//! numerical failure in a patch of the last rank stops every rank with exit
+//! 3 and the place; a bad scene exits 2 on every rank without a hang; the
+//! web API steers a 2-rank run as it steers one process.
+//!
+//! Every case splits its levels into several patches (`mesh.max_patch`,
+//! `amr.max_patch`), so every rank owns some. Each `mpirun` is bounded by
+//! `timeout`, so a rank left waiting fails the test instead of hanging it.
+
+#![cfg(feature = "mpi")]
+
+mod common;
+
+use common::http::{Server, agent, ok, status, wait_status};
+use common::{assert_ok, inputs, spall, summary, tmp};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// `timeout 300 mpirun -n N --oversubscribe PROGRAM ARGS`, as root if need be.
+fn mpirun_program(n: usize, program: &str, args: &[String]) -> Command {
+    let mut cmd = Command::new("timeout");
+    cmd.args([
+        "300",
+        "mpirun",
+        "-n",
+        &n.to_string(),
+        "--oversubscribe",
+        program,
+    ])
+    .args(args)
+    .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+    .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1");
+    cmd
+}
+
+/// `spall ARGS` on `n` ranks.
+fn mpirun(n: usize, args: &[String]) -> Command {
+    mpirun_program(n, env!("CARGO_BIN_EXE_spall"), args)
+}
+
+fn output(mut cmd: Command) -> Output {
+    cmd.output().expect("mpirun runs (OpenMPI's openmpi-bin)")
+}
+
+/// `spall run SCENE --headless --threads 1 --out OUT ARGS...`.
+fn run_args(scene: &str, out: &Path, set: &[&str]) -> Vec<String> {
+    let mut a = vec![
+        "run".to_string(),
+        scene.to_string(),
+        "--headless".into(),
+        "--threads".into(),
+        "1".into(),
+        "--out".into(),
+        out.to_string_lossy().into_owned(),
+    ];
+    for s in set {
+        a.extend(["--set".to_string(), s.to_string()]);
+    }
+    a
+}
+
+fn refs(a: &[String]) -> Vec<&str> {
+    a.iter().map(String::as_str).collect()
+}
+
+fn same(a: &Path, b: &Path, what: &str) {
+    for f in ["history.csv", "cells.csv", "nodes.csv"] {
+        let (x, y) = (
+            std::fs::read(a.join(f)).unwrap_or_else(|e| panic!("{what}: {f} of one process: {e}")),
+            std::fs::read(b.join(f)).unwrap_or_else(|e| panic!("{what}: {f} of the ranks: {e}")),
+        );
+        assert!(x == y, "{what}: {f} differs from the serial run's");
+    }
+}
+
+/// The serial run of a case, then 1, 2 and 3 ranks: the same three files.
+/// The serial run's summary.
+fn check_over_ranks(name: &str, scene: &str, set: &[&str]) -> serde_json::Value {
+    let serial = tmp(&format!("{name}-serial"));
+    let o = spall(&refs(&run_args(scene, &serial, set)));
+    assert_ok(&o);
+    let s = summary(&serial);
+    assert_eq!(s["ranks"], 1);
+    let patches: u64 = s["patches"]["per_level"]
+        .as_array()
+        .expect("patches per level")
+        .iter()
+        .filter_map(|p| p.as_u64())
+        .min()
+        .expect("a level");
+    assert!(patches >= 3, "{name}: a level of {patches} patches");
+    for n in 1..=3 {
+        let out = tmp(&format!("{name}-{n}"));
+        let o = output(mpirun(n, &run_args(scene, &out, set)));
+        assert_ok(&o);
+        let err = String::from_utf8_lossy(&o.stderr);
+        // Rank 0 alone reports.
+        assert_eq!(err.matches("completed at t =").count(), 1, "{err}");
+        same(&serial, &out, &format!("{name} on {n} ranks"));
+        let r = summary(&out);
+        assert_eq!(r["ranks"], n as u64);
+        assert_eq!(r["status"], "completed");
+        assert_eq!(r["failure"], s["failure"], "{name} on {n} ranks");
+    }
+    s
+}
+
+#[test]
+fn sod_is_the_same_on_1_2_and_3_ranks() {
+    check_over_ranks("sod", &inputs("verify/sod.toml"), &["mesh.max_patch=25"]);
+}
+
+#[test]
+fn the_three_level_impact_regridded_every_step_is_the_same_on_1_2_and_3_ranks() {
+    check_over_ranks(
+        "impact",
+        &inputs("paper/impact_2d.toml"),
+        &[
+            "mesh.max_patch=4",
+            "amr.max_patch=8",
+            "amr.regrid_interval=1",
+            "time.t_end=6.0",
+        ],
+    );
+}
+
+#[test]
+fn the_expanding_ring_fails_and_fragments_alike_on_1_2_and_3_ranks() {
+    let s = check_over_ranks(
+        "ring",
+        &inputs("paper/expanding_ring.toml"),
+        &["mesh.max_patch=60"],
+    );
+    // It did fail and break up (else the comparison proves less).
+    assert!(s["failure"]["fragments"].as_u64().unwrap_or(0) > 1, "{s}");
+    assert!(
+        s["failure"]["failed_cells"].as_u64().unwrap_or(0) > 0,
+        "{s}"
+    );
+}
+
+#[test]
+fn the_relaxed_impact_on_two_levels_is_the_same_on_1_2_and_3_ranks() {
+    check_over_ranks(
+        "ale",
+        &inputs("verify/impact_ale.toml"),
+        &[
+            "mesh.max_patch=8",
+            "amr.max_patch=12",
+            "amr.max_levels=2",
+            "amr.indicator=[{field='eps_p', threshold=0.05}]",
+            "time.t_end=5.0",
+        ],
+    );
+}
+
+#[test]
+fn eulerian_sedov_is_the_same_on_1_2_and_3_ranks() {
+    check_over_ranks(
+        "sedov",
+        &inputs("verify/sedov.toml"),
+        &[
+            "ale.enabled=true",
+            "ale.mode='eulerian'",
+            "mesh.max_patch=20",
+            "time.max_cycles=100",
+        ],
+    );
+}
+
+fn checkpoints(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<(u64, PathBuf)> = std::fs::read_dir(dir)
+        .expect("out dir")
+        .filter_map(Result::ok)
+        .filter_map(|e| {
+            let p = e.path();
+            let c = p
+                .file_name()?
+                .to_str()?
+                .strip_prefix("checkpoint_")?
+                .strip_suffix(".h5")?
+                .parse()
+                .ok()?;
+            Some((c, p))
+        })
+        .collect();
+    v.sort();
+    v.into_iter().map(|(_, p)| p).collect()
+}
+
+#[test]
+fn a_checkpoint_written_on_2_ranks_continues_on_3_bit_identically() {
+    let set = [
+        "mesh.max_patch=4",
+        "amr.max_patch=8",
+        "time.t_end=12.0",
+        "output.checkpoint_every=5.0",
+    ];
+    let scene = inputs("paper/impact_2d.toml");
+    let serial = tmp("restart-serial");
+    assert_ok(&spall(&refs(&run_args(&scene, &serial, &set))));
+    let two = tmp("restart-2");
+    assert_ok(&output(mpirun(2, &run_args(&scene, &two, &set))));
+    same(&serial, &two, "the run on 2 ranks");
+    let cps = checkpoints(&two);
+    assert!(cps.len() >= 2, "{cps:?}");
+    let three = tmp("restart-3");
+    let mut args = run_args(&scene, &three, &set);
+    args.extend(["--restart".into(), cps[0].to_string_lossy().into_owned()]);
+    let o = output(mpirun(3, &args));
+    assert_ok(&o);
+    let (a, b) = (
+        std::fs::read(serial.join("cells.csv")).expect("cells"),
+        std::fs::read(three.join("cells.csv")).expect("cells"),
+    );
+    assert!(a == b, "the restart on 3 ranks ends elsewhere");
+    assert!(
+        std::fs::read(serial.join("nodes.csv")).ok() == std::fs::read(three.join("nodes.csv")).ok()
+    );
+    let (s, r) = (summary(&serial), summary(&three));
+    assert_eq!(r["ranks"], 3);
+    assert_eq!((&r["cycles"], &r["energy"]), (&s["cycles"], &s["energy"]));
+    // It continued from the checkpoint: its history starts at that cycle.
+    let cycle = cps[0]
+        .file_stem()
+        .and_then(|n| n.to_str()?.strip_prefix("checkpoint_"))
+        .expect("a checkpoint cycle")
+        .to_string();
+    let history = std::fs::read_to_string(three.join("history.csv")).expect("history");
+    let first = history.lines().nth(1).expect("a row");
+    assert!(first.starts_with(&format!("{cycle},")), "{first:.40}");
+    assert_ne!(cycle, "0");
+}
+
+/// `spall ARGS` on `n` ranks, each rank's exit status recorded in `dir`:
+/// the statuses by rank (−1 for a rank that recorded none), and mpirun's
+/// output.
+fn codes_per_rank(n: usize, args: &[String], dir: &Path) -> (Vec<i32>, Output) {
+    std::fs::create_dir_all(dir).expect("codes dir");
+    let mut all = vec![
+        "-c".to_string(),
+        format!(
+            "\"$0\" \"$@\"; c=$?; echo $c > '{}'/$OMPI_COMM_WORLD_RANK; exit $c",
+            dir.display()
+        ),
+        env!("CARGO_BIN_EXE_spall").to_string(),
+    ];
+    all.extend(args.iter().cloned());
+    let mut cmd = mpirun_program(n, "sh", &all);
+    // Let every rank end by itself (by default the first failure status
+    // makes mpirun stop the others, before they record theirs).
+    cmd.env("OMPI_MCA_orte_abort_on_non_zero_status", "0");
+    let o = output(cmd);
+    let codes = (0..n)
+        .map(|r| {
+            std::fs::read_to_string(dir.join(r.to_string()))
+                .ok()
+                .and_then(|t| t.trim().parse().ok())
+                .unwrap_or(-1)
+        })
+        .collect();
+    (codes, o)
+}
+
+#[test]
+fn a_failure_in_another_ranks_patch_stops_every_rank_with_exit_3_and_the_place() {
+    // Sod turned around (the dense, hot gas on the right) with a time-step
+    // floor above its stable step: the step collapses in the right-hand
+    // half; its first hot cell is in patch 4 of 8, which the greedy map
+    // (equal patches dealt in turn) gives to rank 1 of 3.
+    let out = tmp("fault");
+    let set = [
+        "mesh.max_patch=25",
+        "region[0].density=0.125",
+        "region[0].pressure=0.1",
+        "region[1].density=1.0",
+        "region[1].pressure=1.0",
+        "time.dt_min=0.01",
+    ];
+    let serial = tmp("fault-serial");
+    let o = spall(&refs(&run_args(&inputs("verify/sod.toml"), &serial, &set)));
+    assert_eq!(o.status.code(), Some(3));
+    let want = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(want.contains("limited by level 0, patch 4,"), "{want}");
+    let (codes, o) = codes_per_rank(
+        3,
+        &run_args(&inputs("verify/sod.toml"), &out, &set),
+        &tmp("fault-codes"),
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(codes, vec![3, 3, 3], "{err}");
+    // Rank 0 names the place, once, as the serial run does.
+    let place = |t: &str| {
+        t.lines()
+            .find(|l| l.contains("time step collapsed"))
+            .map(str::to_string)
+    };
+    assert_eq!(place(&err), place(&want), "{err}");
+    assert_eq!(err.matches("time step collapsed").count(), 1, "{err}");
+    let s = summary(&out);
+    assert_eq!(
+        (s["status"].as_str(), s["ranks"].as_u64()),
+        (Some("failed"), Some(3))
+    );
+    assert!(out.join("cells.csv").exists() && out.join("history.csv").exists());
+}
+
+#[test]
+fn a_bad_scene_exits_2_on_every_rank_reported_once() {
+    for (what, needle, extra) in [
+        (
+            "a bad value",
+            "time.cfl",
+            vec!["--set".to_string(), "time.cfl=-1".to_string()],
+        ),
+        (
+            "a missing restart file",
+            "--restart",
+            vec![
+                "--restart".to_string(),
+                "/nonexistent/checkpoint_1.h5".to_string(),
+            ],
+        ),
+    ] {
+        let out = tmp("bad");
+        let mut args = run_args(&inputs("verify/sod.toml"), &out, &[]);
+        args.extend(extra);
+        let serial = spall(&refs(&args));
+        assert_eq!(serial.status.code(), Some(2), "{what}");
+        let want = String::from_utf8_lossy(&serial.stderr).into_owned();
+        assert!(want.contains(needle), "{what}: {want}");
+        let (codes, o) = codes_per_rank(2, &args, &tmp("bad-codes"));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(codes, vec![2, 2], "{what}: {err}");
+        // Rank 0's report, once (mpirun adds its own lines after it).
+        assert_eq!(err.matches(want.as_str()).count(), 1, "{what}: {err}");
+    }
+}
+
+#[test]
+fn the_web_api_steers_a_two_rank_run_as_it_steers_one_process() {
+    // Held at the start; two steps, a threshold, a regrid, then to the end:
+    // the same commands between the same steps give the same run.
+    let set = ["mesh.max_patch=4", "amr.max_patch=8", "time.t_end=4.0"];
+    let steer = |srv: &Server| {
+        let (a, url) = (agent(), srv.url.clone());
+        wait_status(&a, &url, |s| s["status"] == "paused");
+        ok(&a, &url, r#"{"cmd":"step"}"#);
+        ok(&a, &url, r#"{"cmd":"step"}"#);
+        wait_status(&a, &url, |s| s["cycle"] == 2);
+        ok(
+            &a,
+            &url,
+            r#"{"cmd":"set_threshold","index":0,"value":0.02}"#,
+        );
+        ok(&a, &url, r#"{"cmd":"regrid"}"#);
+        let s = status(&a, &url);
+        assert_eq!(s["indicators"][0]["threshold"], 0.02);
+        assert_eq!(s["cycle"], 2);
+        let cells = s["cells"].clone();
+        ok(&a, &url, r#"{"cmd":"resume"}"#);
+        cells
+    };
+    let scene = inputs("paper/impact_2d.toml");
+    let (serial, two) = (tmp("web-serial"), tmp("web-2"));
+    let mut args = run_args(&scene, &serial, &set);
+    args.extend(["--paused".into(), "--web".into(), "127.0.0.1:0".into()]);
+    let mut one = Command::new(env!("CARGO_BIN_EXE_spall"));
+    one.args(&args);
+    let srv = Server::spawn(one);
+    let cells_one = steer(&srv);
+    let (code, _) = srv.wait();
+    assert_eq!(code, Some(0));
+
+    let mut args = run_args(&scene, &two, &set);
+    args.extend(["--paused".into(), "--web".into(), "127.0.0.1:0".into()]);
+    let srv = Server::spawn(mpirun(2, &args));
+    let cells_two = steer(&srv);
+    let (code, lines) = srv.wait();
+    assert_eq!(code, Some(0), "{lines:?}");
+    assert_eq!(cells_one, cells_two);
+    same(&serial, &two, "the steered run on 2 ranks");
+}
