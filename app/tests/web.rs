@@ -7,8 +7,8 @@ mod common;
 use common::http::{Server, agent, get, ok, refused, status, wait_status};
 use common::{impact_args, summary, tmp};
 use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::time::{Duration, Instant};
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 /// `spall run --headless --web 127.0.0.1:0` on the impact, and its URL.
 fn start(out: &Path, extra: &[&str]) -> Server {
