@@ -79,13 +79,16 @@ impl Ranks {
             // main thread: at least `Serialized` is needed.
             let (universe, provided) = mpi::initialize_with_threading(Threading::Multiple)
                 .ok_or("MPI was initialised twice")?;
-            if provided < Threading::Serialized {
+            if !matches!(provided, Threading::Serialized | Threading::Multiple) {
                 return Err(format!(
                     "this MPI library offers only {provided:?} threading; spall needs Serialized \
                      (its solver thread calls MPI)"
                 ));
             }
-            let comm = spall_solver::comm::mpi::MpiComm::world(&universe);
+            // Counted, for the summary's communication figures.
+            let comm = spall_solver::comm::Metered::new(spall_solver::comm::mpi::MpiComm::world(
+                &universe,
+            ));
             ROOT.store(comm.rank() == 0, Ordering::Relaxed);
             Ok(Ranks {
                 comm: Arc::new(comm),

@@ -521,6 +521,7 @@ fn solve(
         io_s: obs.io_time.as_secs_f64(),
         max_cells: obs.max_cells,
         zone_cycles_at_start: restart.as_ref().map_or(0, |c| c.state.zone_cycles),
+        cycles_at_start: restart.as_ref().map_or(0, |c| c.state.cycle),
     };
     let summary = Summary::new(&mut sim, &info);
     if root && let Err(e) = summary.write(&out.join("summary.json")) {

@@ -19,9 +19,18 @@ use common::http::{Server, agent, ok, status, wait_status};
 use common::{assert_ok, inputs, spall, summary, tmp};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// `timeout 300 mpirun -n N --oversubscribe PROGRAM ARGS`, as root if need be.
 fn mpirun_program(n: usize, program: &str, args: &[String]) -> Command {
+    // Each launch its own session folder: mpiruns started at the same time
+    // (the tests run in parallel) race to create a shared one.
+    static LAUNCH: AtomicUsize = AtomicUsize::new(0);
+    let session = tmp(&format!(
+        "ompi-session-{}",
+        LAUNCH.fetch_add(1, Ordering::Relaxed)
+    ));
+    std::fs::create_dir_all(&session).expect("a session folder");
     let mut cmd = Command::new("timeout");
     cmd.args([
         "300",
@@ -33,7 +42,8 @@ fn mpirun_program(n: usize, program: &str, args: &[String]) -> Command {
     ])
     .args(args)
     .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
-    .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1");
+    .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+    .env("OMPI_MCA_orte_tmpdir_base", &session);
     cmd
 }
 

@@ -300,6 +300,43 @@ pub struct Summary {
     /// (`"remaps"`, `"unreached"`, `"cell_updates"`, `"kinetic_dissipated"`;
     /// null on a single level).
     pub coarsening: Option<spall_solver::amr::integrate::CoarseningTally>,
+    /// How a distributed run was spread and what it communicated (absent on
+    /// one process).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub distribution: Option<DistributionSummary>,
+}
+
+/// A distributed run's spread and communication.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct DistributionSummary {
+    /// Cells each rank owns at the end, per level (`[level][rank]`).
+    pub cells_per_rank: Vec<Vec<u64>>,
+    /// Load imbalance per level at the end: the most cells on a rank over
+    /// the mean (1 is perfect balance).
+    pub imbalance: Vec<f64>,
+    /// Steps this process ran (the divisor of the per-step figures).
+    pub steps: u64,
+    /// Per rank: what it communicated in this process's run.
+    pub comm: Vec<RankComm>,
+}
+
+/// What one rank communicated.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct RankComm {
+    /// Rank.
+    pub rank: usize,
+    /// Collective calls (all-gathers, broadcasts, exchanges, barriers).
+    pub collectives: u64,
+    /// Messages sent to other ranks.
+    pub messages: u64,
+    /// Bytes sent to other ranks.
+    pub bytes: u64,
+    /// Messages per step.
+    pub messages_per_step: f64,
+    /// Bytes per step.
+    pub bytes_per_step: f64,
+    /// Wall time inside the communicator (transfers and waiting), s.
+    pub comm_s: f64,
 }
 
 /// ALE tallies: `"mode"` and every field of [`AleTally`] (`"advection"`,
@@ -419,6 +456,8 @@ pub struct RunInfo {
     pub max_cells: u64,
     /// Cell updates already done when this process started (a restart).
     pub zone_cycles_at_start: u64,
+    /// The cycle this process started at (a restart's checkpoint cycle).
+    pub cycles_at_start: u64,
 }
 
 impl Summary {
@@ -511,6 +550,47 @@ impl Summary {
                 tally: *a,
             }),
             coarsening: sim.adaptive().then(|| *sim.coarsening()),
+            distribution: (sim.ranks() > 1).then(|| {
+                let steps = sim.cycle().saturating_sub(info.cycles_at_start);
+                let per = |x: u64| {
+                    if steps > 0 {
+                        x as f64 / steps as f64
+                    } else {
+                        0.0
+                    }
+                };
+                let cells_per_rank = sim.cells_per_rank();
+                DistributionSummary {
+                    imbalance: cells_per_rank
+                        .iter()
+                        .map(|c| {
+                            let total: u64 = c.iter().sum();
+                            let most = c.iter().copied().max().unwrap_or(0);
+                            if total > 0 {
+                                most as f64 * c.len() as f64 / total as f64
+                            } else {
+                                1.0
+                            }
+                        })
+                        .collect(),
+                    cells_per_rank,
+                    steps,
+                    comm: sim
+                        .comm_stats()
+                        .iter()
+                        .enumerate()
+                        .map(|(rank, c)| RankComm {
+                            rank,
+                            collectives: c.collectives,
+                            messages: c.messages,
+                            bytes: c.bytes,
+                            messages_per_step: per(c.messages),
+                            bytes_per_step: per(c.bytes),
+                            comm_s: c.seconds,
+                        })
+                        .collect(),
+                }
+            }),
         }
     }
 

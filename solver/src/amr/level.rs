@@ -147,8 +147,8 @@ impl Level {
         Self::spread(shape, boxes, Arc::new(Serial))
     }
 
-    /// A level over `boxes` spread over the ranks of `comm` (balanced by
-    /// cell count): this rank makes the fields and scratch of the patches
+    /// A level over `boxes` spread over the ranks of `comm` (along a
+    /// space-filling curve, balanced by cell count): this rank makes the fields and scratch of the patches
     /// it owns only, and every patch's box, masks and links.
     pub fn spread(shape: LevelShape, boxes: &[IBox<2>], comm: Arc<dyn Comm>) -> Self {
         let LevelShape {
@@ -159,8 +159,7 @@ impl Level {
             strength,
             axisymmetric,
         } = shape;
-        let cells: Vec<u64> = boxes.iter().map(|b| b.num_cells() as u64).collect();
-        let dist = DistributionMap::by_cells(&cells, comm.size());
+        let dist = DistributionMap::by_curve(boxes, comm.size());
         let me = comm.rank();
         let mut patches: Vec<Patch> = boxes
             .iter()
@@ -404,8 +403,8 @@ impl Level {
             .for_each(|(_, p)| fill_physical(p, domain, faces, cells));
     }
 
-    /// Spread the patches over the ranks of `comm` (balanced by cell count;
-    /// one rank owns them all). The level must hold every patch's fields
+    /// Spread the patches over the ranks of `comm` (along a space-filling
+    /// curve, balanced by cell count; one rank owns them all). The level must hold every patch's fields
     /// (a level one process built): this rank keeps the fields, scratch and
     /// halos of the patches it owns and drops the others'.
     pub fn distribute(&mut self, comm: Arc<dyn Comm>) {
@@ -414,8 +413,7 @@ impl Level {
             "level {}: a level already spread over ranks is not spread again",
             self.index
         );
-        let cells: Vec<u64> = self.patches.iter().map(|p| p.num_cells() as u64).collect();
-        self.dist = DistributionMap::by_cells(&cells, comm.size());
+        self.dist = DistributionMap::by_curve(self.boxes.boxes(), comm.size());
         let me = comm.rank();
         for (k, (p, w)) in self.patches.iter_mut().zip(&mut self.work).enumerate() {
             if !self.dist.owns(me, k) {

@@ -32,6 +32,11 @@ pub trait Comm: Send + Sync + std::fmt::Debug {
     fn exchange(&self, outgoing: Vec<(usize, Vec<u8>)>) -> Vec<(usize, Vec<u8>)>;
     /// Wait until every rank has called it.
     fn barrier(&self);
+    /// What this rank has communicated so far, when the communicator counts
+    /// it ([`Metered`]).
+    fn stats(&self) -> Option<CommStats> {
+        None
+    }
     /// Global minimum (exact in any order).
     fn min(&self, x: f64) -> f64 {
         if self.size() == 1 {
@@ -64,6 +69,113 @@ impl Comm for Serial {
         outgoing
     }
     fn barrier(&self) {}
+}
+
+/// What one rank has communicated: the counts a performance model needs.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CommStats {
+    /// Collective calls (each all-gather, broadcast, exchange and barrier).
+    pub collectives: u64,
+    /// Messages sent to other ranks: one per rank with data in an exchange,
+    /// one per other rank in an all-gather, one per other rank in a
+    /// broadcast from here.
+    pub messages: u64,
+    /// Bytes sent to other ranks, as counted for `messages`.
+    pub bytes: u64,
+    /// Wall time inside the communicator (transfers and waiting for the
+    /// other ranks), seconds.
+    pub seconds: f64,
+}
+
+impl Wire for CommStats {
+    fn encode(&self, out: &mut Vec<u8>) {
+        (self.collectives, self.messages, self.bytes, self.seconds).encode(out);
+    }
+    fn decode(input: &mut &[u8]) -> Self {
+        let (collectives, messages, bytes, seconds) = Wire::decode(input);
+        CommStats {
+            collectives,
+            messages,
+            bytes,
+            seconds,
+        }
+    }
+}
+
+/// A communicator that counts what passes through another one
+/// ([`CommStats`]); the results are the other one's.
+#[derive(Debug)]
+pub struct Metered<C: Comm> {
+    inner: C,
+    stats: std::sync::Mutex<CommStats>,
+}
+
+impl<C: Comm> Metered<C> {
+    /// Count what `inner` communicates.
+    pub fn new(inner: C) -> Self {
+        Metered {
+            inner,
+            stats: std::sync::Mutex::new(CommStats::default()),
+        }
+    }
+
+    fn count<R>(&self, messages: u64, bytes: u64, f: impl FnOnce(&C) -> R) -> R {
+        let t = std::time::Instant::now();
+        let r = f(&self.inner);
+        let dt = t.elapsed().as_secs_f64();
+        // A poisoned lock only loses counts, never results.
+        if let Ok(mut s) = self.stats.lock() {
+            s.collectives += 1;
+            s.messages += messages;
+            s.bytes += bytes;
+            s.seconds += dt;
+        }
+        r
+    }
+}
+
+impl<C: Comm> Comm for Metered<C> {
+    fn rank(&self) -> usize {
+        self.inner.rank()
+    }
+    fn size(&self) -> usize {
+        self.inner.size()
+    }
+    fn all_gather(&self, local: &[u8]) -> Vec<Vec<u8>> {
+        let others = self.size() as u64 - 1;
+        self.count(others, others * local.len() as u64, |c| c.all_gather(local))
+    }
+    fn broadcast(&self, root: usize, data: &mut Vec<u8>) {
+        let (m, b) = if root == self.rank() {
+            let others = self.size() as u64 - 1;
+            (others, others * data.len() as u64)
+        } else {
+            (0, 0)
+        };
+        self.count(m, b, |c| c.broadcast(root, data))
+    }
+    fn exchange(&self, outgoing: Vec<(usize, Vec<u8>)>) -> Vec<(usize, Vec<u8>)> {
+        let me = self.rank();
+        let mut to: Vec<usize> = outgoing
+            .iter()
+            .filter(|(d, _)| *d != me)
+            .map(|(d, _)| *d)
+            .collect();
+        to.sort_unstable();
+        to.dedup();
+        let bytes: usize = outgoing
+            .iter()
+            .filter(|(d, _)| *d != me)
+            .map(|(_, m)| m.len())
+            .sum();
+        self.count(to.len() as u64, bytes as u64, |c| c.exchange(outgoing))
+    }
+    fn barrier(&self) {
+        self.count(0, 0, |c| c.barrier())
+    }
+    fn stats(&self) -> Option<CommStats> {
+        self.stats.lock().ok().map(|s| *s)
+    }
 }
 
 /// Values that travel in messages: a fixed little-endian encoding.
@@ -349,6 +461,37 @@ mod tests {
             reversed += value(k);
         }
         assert_ne!(reversed.to_bits(), serial[0].to_bits());
+    }
+
+    #[test]
+    fn a_metered_communicator_counts_messages_and_bytes_and_passes_results_on() {
+        let results = ThreadComm::run(3, |c| {
+            let m = Metered::new(c.clone());
+            let r = m.rank();
+            let gathered = all_gather(&m, &[r as u64]);
+            let mut b = if r == 0 { vec![7u8; 10] } else { Vec::new() };
+            m.broadcast(0, &mut b);
+            // Rank r sends 4 bytes to each other rank and 2 to itself.
+            let out: Vec<(usize, Vec<u8>)> = (0..3)
+                .map(|d| (d, vec![0u8; if d == r { 2 } else { 4 }]))
+                .collect();
+            let got = m.exchange(out);
+            m.barrier();
+            (gathered, b, got.len(), m.stats().expect("counted"))
+        });
+        for (r, (gathered, b, got, st)) in results.into_iter().enumerate() {
+            assert_eq!(gathered, vec![0, 1, 2]);
+            assert_eq!(b, vec![7u8; 10]);
+            assert_eq!(got, 3);
+            assert_eq!(st.collectives, 4);
+            // All-gather: 8 bytes to each of 2 others; broadcast from rank 0:
+            // 10 bytes to each of 2 others; exchange: 4 bytes to 2 others.
+            let bcast = if r == 0 { (2, 20) } else { (0, 0) };
+            assert_eq!(st.messages, 2 + bcast.0 + 2, "rank {r}");
+            assert_eq!(st.bytes, 16 + bcast.1 + 8, "rank {r}");
+            assert!(st.seconds >= 0.0);
+        }
+        assert_eq!(Serial.stats(), None);
     }
 
     #[test]

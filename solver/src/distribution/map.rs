@@ -1,8 +1,14 @@
 //! Who owns which patch of a level: a [`DistributionMap`] gives every patch
 //! (box) of a level one rank. Every rank holds the same map (like the box
 //! array), so every rank knows where to send what. The default balance is
-//! the greedy knapsack of SAMRAI and AMReX: boxes by decreasing cell count,
-//! each to the least loaded rank.
+//! a space-filling curve ([`DistributionMap::by_curve`], as AMReX's default):
+//! the boxes in Morton order, cut into runs of equal cell counts, so that
+//! neighbouring patches share a rank and most ghost copies stay local. The
+//! greedy knapsack of SAMRAI and AMReX ([`DistributionMap::by_cells`]: boxes
+//! by decreasing cell count, each to the least loaded rank) balances at
+//! least as well and ignores where the boxes are.
+
+use crate::boxes::IBox;
 
 /// The owning rank of each patch of a level.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -47,6 +53,44 @@ impl DistributionMap {
         Self { owner, ranks }
     }
 
+    /// Balance along a space-filling curve: the boxes ordered by the Morton
+    /// (Z-order) key of their lower corners (relative to the lowest corner;
+    /// ties: the lower patch), then cut into `ranks` consecutive runs, each
+    /// box to the rank its middle cell falls in when the total cell count
+    /// is split evenly. A rank's load is then within one box of the mean,
+    /// and the boxes of a rank lie together in space.
+    pub fn by_curve<const D: usize>(boxes: &[IBox<D>], ranks: usize) -> Self {
+        let ranks = ranks.max(1);
+        let mut origin = [i64::MAX; D];
+        for b in boxes {
+            for d in 0..D {
+                origin[d] = origin[d].min(b.lo[d]);
+            }
+        }
+        let key = |b: &IBox<D>| {
+            let c: [u64; D] = std::array::from_fn(|d| (b.lo[d] - origin[d]) as u64);
+            morton(&c)
+        };
+        let mut order: Vec<usize> = (0..boxes.len()).collect();
+        order.sort_by_key(|&k| (key(&boxes[k]), k));
+        let cells: Vec<u128> = boxes.iter().map(|b| b.num_cells() as u128).collect();
+        let total: u128 = cells.iter().sum();
+        let mut owner = vec![0u32; boxes.len()];
+        let mut before = 0u128;
+        for k in order {
+            // The rank whose share holds this box's middle cell.
+            let mid = 2 * before + cells[k];
+            let r = if total > 0 {
+                (mid * ranks as u128 / (2 * total)).min(ranks as u128 - 1)
+            } else {
+                0
+            };
+            owner[k] = r as u32;
+            before += cells[k];
+        }
+        Self { owner, ranks }
+    }
+
     /// Number of patches.
     pub fn len(&self) -> usize {
         self.owner.len()
@@ -80,6 +124,19 @@ impl DistributionMap {
     }
 }
 
+/// The Morton key of a point: the bits of its coordinates interleaved, the
+/// highest first (21 bits per coordinate in 3D, 32 in 2D).
+fn morton<const D: usize>(c: &[u64; D]) -> u64 {
+    let bits = (64 / D.max(1)).min(32);
+    let mut key = 0u64;
+    for bit in (0..bits).rev() {
+        for x in c {
+            key = (key << 1) | ((x >> bit) & 1);
+        }
+    }
+    key
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -109,6 +166,57 @@ mod tests {
             prop_assert!(most * ranks as u64 <= total + largest * ranks as u64);
             prop_assert_eq!(DistributionMap::by_cells(&cells, ranks), m);
         }
+    }
+
+    proptest! {
+        #[test]
+        fn by_curve_assigns_every_patch_once_within_a_box_of_the_mean(
+            sizes in proptest::collection::vec((0i64..40, 0i64..40, 1i64..9, 1i64..9), 0..60),
+            ranks in 1usize..9,
+        ) {
+            let boxes: Vec<IBox<2>> = sizes
+                .iter()
+                .map(|&(x, y, w, h)| IBox::new([x * 8, y * 8], [x * 8 + w - 1, y * 8 + h - 1]))
+                .collect();
+            let m = DistributionMap::by_curve(&boxes, ranks);
+            prop_assert_eq!(m.len(), boxes.len());
+            let mut load = vec![0i64; ranks];
+            for r in 0..ranks {
+                for k in m.owned(r) {
+                    load[r] += boxes[k].num_cells();
+                }
+            }
+            prop_assert_eq!(load.iter().sum::<i64>(), boxes.iter().map(IBox::num_cells).sum::<i64>());
+            let total: i64 = load.iter().sum();
+            let largest = boxes.iter().map(IBox::num_cells).max().unwrap_or(0);
+            for l in &load {
+                // |load − mean| ≤ the largest box.
+                prop_assert!((l * ranks as i64 - total).abs() <= largest * ranks as i64);
+            }
+            prop_assert_eq!(DistributionMap::by_curve(&boxes, ranks), m);
+        }
+    }
+
+    #[test]
+    fn the_curve_keeps_neighbours_together() {
+        // A 4x4 grid of equal boxes on 4 ranks: each rank gets one 2x2
+        // quadrant (the Z-order's first level), not a scattered set.
+        let boxes: Vec<IBox<2>> = (0..16)
+            .map(|k| {
+                let (i, j) = (k % 4, k / 4);
+                IBox::new([i * 8, j * 8], [i * 8 + 7, j * 8 + 7])
+            })
+            .collect();
+        let m = DistributionMap::by_curve(&boxes, 4);
+        for r in 0..4 {
+            let mine: Vec<(i64, i64)> = m
+                .owned(r)
+                .map(|k| (k as i64 % 4 / 2, k as i64 / 8))
+                .collect();
+            assert_eq!(mine.len(), 4, "rank {r}");
+            assert!(mine.iter().all(|q| *q == mine[0]), "rank {r}: {mine:?}");
+        }
+        assert_eq!(morton(&[0b11u64, 0b01]), 0b1011);
     }
 
     #[test]

@@ -683,6 +683,34 @@ impl Simulation {
         self.comm.clone()
     }
 
+    /// What every rank has communicated so far, by rank (on every rank; a
+    /// collective). Empty when the communicator does not count
+    /// ([`crate::comm::Metered`] does).
+    pub fn comm_stats(&self) -> Vec<crate::comm::CommStats> {
+        let mine = self.comm.stats();
+        if !crate::comm::all(&*self.comm, mine.is_some()) {
+            return Vec::new();
+        }
+        all_gather(&*self.comm, &mine.into_iter().collect::<Vec<_>>())
+    }
+
+    /// Cells each rank owns, per level (`[level][rank]`), from the
+    /// distribution maps every rank holds.
+    pub fn cells_per_rank(&self) -> Vec<Vec<u64>> {
+        self.hierarchy
+            .levels
+            .iter()
+            .map(|l| {
+                let map = l.distribution();
+                let mut per = vec![0u64; self.comm.size()];
+                for (k, b) in l.boxes().iter().enumerate() {
+                    per[map.owner(k)] += b.num_cells() as u64;
+                }
+                per
+            })
+            .collect()
+    }
+
     /// Kinetic and internal energy now.
     pub fn energies(&self) -> Energies {
         diagnostics::energies(&self.hierarchy.levels, self.hierarchy.ratio, self.measure)
