@@ -26,6 +26,12 @@ pub trait Comm: Send + Sync + std::fmt::Debug {
     fn all_gather(&self, local: &[u8]) -> Vec<Vec<u8>>;
     /// Rank `root`'s `data`, on every rank.
     fn broadcast(&self, root: usize, data: &mut Vec<u8>);
+    /// Every rank's `local`, indexed by rank, on rank `root`; nothing on
+    /// the others (so only `root` ever holds the whole).
+    fn gather(&self, root: usize, local: &[u8]) -> Vec<Vec<u8>> {
+        let all = self.all_gather(local);
+        if self.rank() == root { all } else { Vec::new() }
+    }
     /// Send each `(destination, message)` and receive what the others sent
     /// here: `(source, message)`, sorted by source, then in the order each
     /// source sent them. Every rank calls it (with nothing to send, too).
@@ -144,6 +150,14 @@ impl<C: Comm> Comm for Metered<C> {
     fn all_gather(&self, local: &[u8]) -> Vec<Vec<u8>> {
         let others = self.size() as u64 - 1;
         self.count(others, others * local.len() as u64, |c| c.all_gather(local))
+    }
+    fn gather(&self, root: usize, local: &[u8]) -> Vec<Vec<u8>> {
+        let (m, b) = if root == self.rank() {
+            (0, 0)
+        } else {
+            (1, local.len() as u64)
+        };
+        self.count(m, b, |c| c.gather(root, local))
     }
     fn broadcast(&self, root: usize, data: &mut Vec<u8>) {
         let (m, b) = if root == self.rank() {
@@ -306,6 +320,18 @@ pub fn all_gather<T: Wire>(comm: &dyn Comm, local: &[T]) -> Vec<T> {
         return decode_all(&encode_all(local));
     }
     comm.all_gather(&encode_all(local))
+        .iter()
+        .flat_map(|b| decode_all::<T>(b))
+        .collect()
+}
+
+/// Every rank's items, concatenated in rank order, on rank `root`; empty on
+/// the others.
+pub fn gather<T: Wire>(comm: &dyn Comm, root: usize, local: &[T]) -> Vec<T> {
+    if comm.size() == 1 {
+        return decode_all(&encode_all(local));
+    }
+    comm.gather(root, &encode_all(local))
         .iter()
         .flat_map(|b| decode_all::<T>(b))
         .collect()
@@ -521,6 +547,11 @@ mod tests {
             let r = c.rank();
             // Variable lengths: rank r sends r + 1 values.
             let gathered = all_gather(c, &vec![r as u64; r + 1]);
+            let at_one = gather(c, 1, &vec![r as u64; r + 1]);
+            assert_eq!(at_one.is_empty(), r != 1, "rank {r}");
+            if r == 1 {
+                assert_eq!(at_one, gathered);
+            }
             let mut b = if r == 2 { vec![4.5, 6.5] } else { Vec::new() };
             broadcast(c, 2, &mut b);
             // Each rank sends two messages to the next one and one to itself.

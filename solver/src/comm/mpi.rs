@@ -89,6 +89,32 @@ impl Comm for MpiComm {
             .collect()
     }
 
+    fn gather(&self, root: usize, local: &[u8]) -> Vec<Vec<u8>> {
+        let w = self.comm();
+        let r = w.process_at_rank(root as i32);
+        let pad = [0u8; 1];
+        let send = if local.is_empty() { &pad[..0] } else { local };
+        if self.rank != root {
+            r.gather_into(&count(local.len()));
+            r.gather_varcount_into(send);
+            return Vec::new();
+        }
+        let mut counts: Vec<Count> = vec![0; self.size];
+        r.gather_into_root(&count(local.len()), &mut counts[..]);
+        let displs = displacements(&counts);
+        let total: usize = counts.iter().map(|&c| c as usize).sum();
+        let mut all = vec![0u8; total.max(1)];
+        {
+            let mut part = PartitionMut::new(&mut all[..total], &counts[..], &displs[..]);
+            r.gather_varcount_into_root(send, &mut part);
+        }
+        counts
+            .iter()
+            .zip(&displs)
+            .map(|(&c, &d)| all[d as usize..(d + c) as usize].to_vec())
+            .collect()
+    }
+
     fn broadcast(&self, root: usize, data: &mut Vec<u8>) {
         let w = self.comm();
         let r = w.process_at_rank(root as i32);

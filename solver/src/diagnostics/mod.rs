@@ -534,7 +534,8 @@ pub struct NodeRecord {
     pub v: f64,
 }
 
-/// The leaf cells of the hierarchy, sorted by level, then row, then column.
+/// The leaf cells of the hierarchy, sorted by level, then row, then column,
+/// on rank 0 (each read by its owner; the other ranks get none).
 pub fn cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRecord> {
     let mut out = Vec::new();
     for_each_leaf(levels, r, |l, p, i, j| {
@@ -567,7 +568,8 @@ pub fn cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRecord> {
     out
 }
 
-/// Every node of a level once (the owned nodes), sorted by (j, i).
+/// Every node of a level once (the owned nodes), sorted by (j, i), on rank
+/// 0 (the other ranks get none).
 pub fn node_records(level: &Level) -> Vec<NodeRecord> {
     let mut out = Vec::new();
     for (_, p) in level.owned() {
@@ -594,12 +596,13 @@ pub fn node_records(level: &Level) -> Vec<NodeRecord> {
     out
 }
 
-/// Every rank's `mine`, on every rank (in rank order; the caller sorts).
+/// Every rank's `mine`, on rank 0 (in rank order; the caller sorts); the
+/// other ranks keep nothing.
 fn gathered<T: Wire>(comm: &dyn crate::comm::Comm, mine: Vec<T>) -> Vec<T> {
     if comm.size() == 1 {
         return mine;
     }
-    all_gather(comm, &mine)
+    crate::comm::gather(comm, 0, &mine)
 }
 
 impl Wire for CellRecord {

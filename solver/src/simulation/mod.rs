@@ -781,12 +781,14 @@ impl Simulation {
         self.first_failure
     }
 
-    /// The leaf cells (for `cells.csv`).
+    /// The leaf cells (for `cells.csv`), on rank 0 (every rank calls it;
+    /// the others get none).
     pub fn cell_records(&self) -> Vec<CellRecord> {
         diagnostics::cell_records(&self.hierarchy.levels, self.hierarchy.ratio, self.measure)
     }
 
-    /// The level-0 nodes (for `nodes.csv`).
+    /// The level-0 nodes (for `nodes.csv`), on rank 0 (every rank calls
+    /// it; the others get none).
     pub fn node_records(&self) -> Vec<NodeRecord> {
         diagnostics::node_records(&self.hierarchy.levels[0])
     }
@@ -1066,7 +1068,7 @@ mod tests {
             (values, probes, counts, s.patch_boxes())
         };
         // At the end: the tables of the output files, the patch extents and
-        // the checkpoint's state, gathered from the ranks.
+        // the checkpoint's state, gathered from the ranks (on rank 0).
         let tables = |s: &Simulation| {
             let extents: Vec<u64> = s
                 .patch_extents()
@@ -1116,10 +1118,18 @@ mod tests {
             });
             let mut seen: Vec<Vec<bool>> = want.iter().map(|l| vec![false; l.len()]).collect();
             for (r, (d, owned, t)) in got.iter().enumerate() {
-                assert!(
-                    *t == want_tables,
-                    "{ranks} ranks: rank {r} wrote other tables"
-                );
+                if r == 0 {
+                    assert!(
+                        *t == want_tables,
+                        "{ranks} ranks: rank 0 wrote other tables"
+                    );
+                } else {
+                    // Only rank 0 holds the tables: the others none of
+                    // them, and every rank the patch extents.
+                    assert_eq!((t.0.as_str(), t.1.as_str()), ("[]", "[]"), "rank {r}");
+                    assert!(t.2 == want_tables.2, "{ranks} ranks: rank {r}'s extents");
+                    assert!(t.3 != want_tables.3, "rank {r} holds the whole state");
+                }
                 for (step, (a, b)) in d.iter().zip(&dts).enumerate() {
                     assert!(a == b, "{ranks} ranks: rank {r} differs at step {step}");
                 }

@@ -10,12 +10,13 @@ use crate::amr::regrid::{RegridContext, build_fine_level, mark_leaves};
 use crate::amr::tag::{Indicator, TagField};
 use crate::checkpoint::{IndicatorState, LevelState, RunState, capture, mismatch, restore_patch};
 
-/// Every patch's data of `level`, each captured by its owner and gathered.
+/// Every patch's data of `level`, each captured by its owner and gathered
+/// on rank 0 (the other ranks get none).
 fn patch_data(level: &crate::amr::level::Level) -> Vec<crate::checkpoint::PatchData> {
     let mut mine: Vec<(usize, crate::checkpoint::PatchData)> =
         level.owned().map(|(k, p)| (k, capture(p))).collect();
     if level.comm().size() > 1 {
-        mine = crate::comm::all_gather(level.comm(), &mine);
+        mine = crate::comm::gather(level.comm(), 0, &mine);
         mine.sort_by_key(|(k, _)| *k);
     }
     mine.into_iter().map(|(_, d)| d).collect()
@@ -23,7 +24,8 @@ fn patch_data(level: &crate::amr::level::Level) -> Vec<crate::checkpoint::PatchD
 
 impl Simulation {
     /// The state that continues this run (taken between steps; every rank
-    /// calls it and gets the whole state, each patch from its owner).
+    /// calls it; rank 0 gets the whole state, each patch from its owner,
+    /// the other ranks the state without the patches' data).
     pub fn run_state(&self) -> RunState {
         RunState {
             t: self.t,
