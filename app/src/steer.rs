@@ -163,6 +163,8 @@ pub struct PatchBox {
     pub lo: [i64; 2],
     /// Upper cell index (inclusive).
     pub hi: [i64; 2],
+    /// The rank that owns it (0 on one process).
+    pub rank: usize,
 }
 
 /// A point of the short histories the UIs plot.
@@ -214,6 +216,8 @@ pub struct Snapshot {
     pub boxes: Vec<PatchBox>,
     /// The base level's cells (nx, ny).
     pub base_cells: [i64; 2],
+    /// Processes the run is spread over.
+    pub ranks: usize,
     /// Refinement ratio.
     pub ratio: i64,
     /// Energy audit's relative error now.
@@ -258,6 +262,7 @@ impl Snapshot {
             patches_per_level: Vec::new(),
             boxes: Vec::new(),
             base_cells: [0, 0],
+            ranks: 1,
             ratio: 1,
             energy_error: 0.0,
             energy: 0.0,
@@ -466,10 +471,12 @@ impl<'a> Steer<'a> {
         let h = sim.hierarchy();
         let mut boxes = Vec::new();
         for (level, bs) in sim.patch_boxes().iter().enumerate() {
-            boxes.extend(bs.iter().map(|b| PatchBox {
+            let map = h.levels[level].distribution();
+            boxes.extend(bs.iter().enumerate().map(|(k, b)| PatchBox {
                 level,
                 lo: b.lo,
                 hi: b.hi,
+                rank: map.owner(k),
             }));
         }
         let base = h.levels[0].domain.cells;
@@ -499,6 +506,7 @@ impl<'a> Steer<'a> {
             patches_per_level: h.patches_per_level(),
             boxes,
             base_cells: [base.len(0), base.len(1)],
+            ranks: sim.ranks(),
             ratio: h.ratio,
             energy_error,
             energy,

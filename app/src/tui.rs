@@ -260,7 +260,14 @@ fn status_lines(s: &Snapshot) -> Vec<Line<'static>> {
             fmt_levels(&s.cells_per_level)
         )),
         Line::from(format!("energy error  {:.3e}", s.energy_error)),
-        Line::from(format!("grind    {:.1} ns/cell-cycle", s.grind_ns)),
+        Line::from(if s.ranks > 1 {
+            format!(
+                "grind    {:.1} ns/cell-cycle on {} ranks",
+                s.grind_ns, s.ranks
+            )
+        } else {
+            format!("grind    {:.1} ns/cell-cycle", s.grind_ns)
+        }),
         Line::from(format!("AMR overhead  {:.1}%", 100.0 * s.amr_overhead)),
         Line::from(format!(
             "advection  {}",
@@ -614,16 +621,19 @@ mod tests {
                 level: 0,
                 lo: [0, 0],
                 hi: [3, 11],
+                rank: 0,
             },
             PatchBox {
                 level: 1,
                 lo: [0, 0],
                 hi: [11, 17],
+                rank: 0,
             },
             PatchBox {
                 level: 2,
                 lo: [0, 0],
                 hi: [35, 17],
+                rank: 0,
             },
         ];
         s.energy_error = 1.25e-3;

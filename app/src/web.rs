@@ -124,6 +124,7 @@ pub fn status_json(s: &Snapshot) -> Value {
         "patches_per_level": s.patches_per_level,
         "base_cells": s.base_cells,
         "ratio": s.ratio,
+        "ranks": s.ranks,
         "message": s.message,
         "error": s.error,
         "serial": s.serial,

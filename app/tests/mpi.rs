@@ -15,7 +15,7 @@
 
 mod common;
 
-use common::http::{Server, agent, ok, status, wait_status};
+use common::http::{Server, agent, get, ok, status, wait_status};
 use common::{assert_ok, inputs, spall, summary, tmp};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -371,6 +371,20 @@ fn the_web_api_steers_a_two_rank_run_as_it_steers_one_process() {
         let s = status(&a, &url);
         assert_eq!(s["indicators"][0]["threshold"], 0.02);
         assert_eq!(s["cycle"], 2);
+        // Every rank's patches, each with its owner.
+        let (code, p) = get(&a, &format!("{url}/api/patches"));
+        assert_eq!(code, 200);
+        let mut owners: Vec<u64> = p
+            .as_array()
+            .expect("boxes")
+            .iter()
+            .map(|b| b["rank"].as_u64().expect("an owner"))
+            .collect();
+        assert_eq!(owners.len() as u64, s["patches"].as_u64().expect("patches"));
+        owners.sort_unstable();
+        owners.dedup();
+        let ranks = s["ranks"].as_u64().expect("ranks");
+        assert_eq!(owners, (0..ranks).collect::<Vec<_>>());
         let cells = s["cells"].clone();
         ok(&a, &url, r#"{"cmd":"resume"}"#);
         cells
