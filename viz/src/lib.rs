@@ -325,8 +325,14 @@ pub struct DistributionSummary {
 pub struct RankComm {
     /// Rank.
     pub rank: usize,
-    /// Collective calls (all-gathers, broadcasts, exchanges, barriers).
+    /// Collective calls (all-gathers, gathers, broadcasts, exchanges,
+    /// barriers).
     pub collectives: u64,
+    /// All-gathers among them (reductions, minima, tag lists).
+    pub all_gathers: u64,
+    /// Sparse exchanges among them (ghosts, coarse-fine transfers, regrid
+    /// windows).
+    pub exchanges: u64,
     /// Messages sent to other ranks.
     pub messages: u64,
     /// Bytes sent to other ranks.
@@ -335,6 +341,10 @@ pub struct RankComm {
     pub messages_per_step: f64,
     /// Bytes per step.
     pub bytes_per_step: f64,
+    /// The exchanges' messages per step (point to point, to neighbours).
+    pub exchange_messages_per_step: f64,
+    /// The exchanges' bytes per step.
+    pub exchange_bytes_per_step: f64,
     /// Wall time inside the communicator (transfers and waiting), s.
     pub comm_s: f64,
 }
@@ -582,10 +592,14 @@ impl Summary {
                         .map(|(rank, c)| RankComm {
                             rank,
                             collectives: c.collectives,
+                            all_gathers: c.all_gathers,
+                            exchanges: c.exchanges,
                             messages: c.messages,
                             bytes: c.bytes,
                             messages_per_step: per(c.messages),
                             bytes_per_step: per(c.bytes),
+                            exchange_messages_per_step: per(c.exchange_messages),
+                            exchange_bytes_per_step: per(c.exchange_bytes),
                             comm_s: c.seconds,
                         })
                         .collect(),

@@ -80,14 +80,25 @@ impl Comm for Serial {
 /// What one rank has communicated: the counts a performance model needs.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct CommStats {
-    /// Collective calls (each all-gather, broadcast, exchange and barrier).
+    /// Collective calls (each all-gather, gather, broadcast, exchange and
+    /// barrier).
     pub collectives: u64,
+    /// All-gathers among them (the ordered reductions, minima with
+    /// location, tag lists).
+    pub all_gathers: u64,
+    /// Sparse exchanges among them (ghost copies, coarse-fine transfers,
+    /// regrid windows).
+    pub exchanges: u64,
     /// Messages sent to other ranks: one per rank with data in an exchange,
     /// one per other rank in an all-gather, one per other rank in a
-    /// broadcast from here.
+    /// broadcast from here, one in a gather to another rank.
     pub messages: u64,
     /// Bytes sent to other ranks, as counted for `messages`.
     pub bytes: u64,
+    /// The exchanges' share of `messages`.
+    pub exchange_messages: u64,
+    /// The exchanges' share of `bytes`.
+    pub exchange_bytes: u64,
     /// Wall time inside the communicator (transfers and waiting for the
     /// other ranks), seconds.
     pub seconds: f64,
@@ -95,17 +106,43 @@ pub struct CommStats {
 
 impl Wire for CommStats {
     fn encode(&self, out: &mut Vec<u8>) {
-        (self.collectives, self.messages, self.bytes, self.seconds).encode(out);
+        (
+            self.collectives,
+            self.all_gathers,
+            self.exchanges,
+            self.messages,
+        )
+            .encode(out);
+        (
+            self.bytes,
+            self.exchange_messages,
+            self.exchange_bytes,
+            self.seconds,
+        )
+            .encode(out);
     }
     fn decode(input: &mut &[u8]) -> Self {
-        let (collectives, messages, bytes, seconds) = Wire::decode(input);
+        let (collectives, all_gathers, exchanges, messages) = Wire::decode(input);
+        let (bytes, exchange_messages, exchange_bytes, seconds) = Wire::decode(input);
         CommStats {
             collectives,
+            all_gathers,
+            exchanges,
             messages,
             bytes,
+            exchange_messages,
+            exchange_bytes,
             seconds,
         }
     }
+}
+
+/// The kinds of collective [`Metered`] tells apart.
+#[derive(Clone, Copy, PartialEq)]
+enum Kind {
+    AllGather,
+    Exchange,
+    Other,
 }
 
 /// A communicator that counts what passes through another one
@@ -125,7 +162,7 @@ impl<C: Comm> Metered<C> {
         }
     }
 
-    fn count<R>(&self, messages: u64, bytes: u64, f: impl FnOnce(&C) -> R) -> R {
+    fn count<R>(&self, kind: Kind, messages: u64, bytes: u64, f: impl FnOnce(&C) -> R) -> R {
         let t = std::time::Instant::now();
         let r = f(&self.inner);
         let dt = t.elapsed().as_secs_f64();
@@ -135,6 +172,15 @@ impl<C: Comm> Metered<C> {
             s.messages += messages;
             s.bytes += bytes;
             s.seconds += dt;
+            match kind {
+                Kind::AllGather => s.all_gathers += 1,
+                Kind::Exchange => {
+                    s.exchanges += 1;
+                    s.exchange_messages += messages;
+                    s.exchange_bytes += bytes;
+                }
+                Kind::Other => {}
+            }
         }
         r
     }
@@ -149,7 +195,9 @@ impl<C: Comm> Comm for Metered<C> {
     }
     fn all_gather(&self, local: &[u8]) -> Vec<Vec<u8>> {
         let others = self.size() as u64 - 1;
-        self.count(others, others * local.len() as u64, |c| c.all_gather(local))
+        self.count(Kind::AllGather, others, others * local.len() as u64, |c| {
+            c.all_gather(local)
+        })
     }
     fn gather(&self, root: usize, local: &[u8]) -> Vec<Vec<u8>> {
         let (m, b) = if root == self.rank() {
@@ -157,7 +205,7 @@ impl<C: Comm> Comm for Metered<C> {
         } else {
             (1, local.len() as u64)
         };
-        self.count(m, b, |c| c.gather(root, local))
+        self.count(Kind::Other, m, b, |c| c.gather(root, local))
     }
     fn broadcast(&self, root: usize, data: &mut Vec<u8>) {
         let (m, b) = if root == self.rank() {
@@ -166,7 +214,7 @@ impl<C: Comm> Comm for Metered<C> {
         } else {
             (0, 0)
         };
-        self.count(m, b, |c| c.broadcast(root, data))
+        self.count(Kind::Other, m, b, |c| c.broadcast(root, data))
     }
     fn exchange(&self, outgoing: Vec<(usize, Vec<u8>)>) -> Vec<(usize, Vec<u8>)> {
         let me = self.rank();
@@ -182,10 +230,12 @@ impl<C: Comm> Comm for Metered<C> {
             .filter(|(d, _)| *d != me)
             .map(|(_, m)| m.len())
             .sum();
-        self.count(to.len() as u64, bytes as u64, |c| c.exchange(outgoing))
+        self.count(Kind::Exchange, to.len() as u64, bytes as u64, |c| {
+            c.exchange(outgoing)
+        })
     }
     fn barrier(&self) {
-        self.count(0, 0, |c| c.barrier())
+        self.count(Kind::Other, 0, 0, |c| c.barrier())
     }
     fn stats(&self) -> Option<CommStats> {
         self.stats.lock().ok().map(|s| *s)
@@ -510,6 +560,8 @@ mod tests {
             assert_eq!(b, vec![7u8; 10]);
             assert_eq!(got, 3);
             assert_eq!(st.collectives, 4);
+            assert_eq!((st.all_gathers, st.exchanges), (1, 1));
+            assert_eq!((st.exchange_messages, st.exchange_bytes), (2, 8));
             // All-gather: 8 bytes to each of 2 others; broadcast from rank 0:
             // 10 bytes to each of 2 others; exchange: 4 bytes to 2 others.
             let bcast = if r == 0 { (2, 20) } else { (0, 0) };
