@@ -11,7 +11,7 @@
 use crate::steer::Observer;
 use spall_solver::comm::Comm;
 use spall_solver::{Scene, Simulation};
-use spall_viz::h5::{DumpEntry, write_checkpoint, write_fields, write_xdmf};
+use spall_viz::h5::{DumpEntry, write_checkpoint, write_checkpoint_part, write_fields, write_xdmf};
 use spall_viz::plots::{PlotSeries, write_plots};
 use spall_viz::record::Recorder;
 use spall_viz::{HistoryRow, HistoryWriter};
@@ -188,15 +188,48 @@ impl Outputs {
         }
     }
 
-    /// Write `checkpoint_<cycle>.h5` now.
+    /// Write `checkpoint_<cycle>.h5` now. On a distributed run every rank
+    /// writes the patches it owns in parallel, ranks other than 0 to their
+    /// part files (`checkpoint_<cycle>.part<rank>.h5`), then rank 0 the
+    /// checkpoint proper (metadata, the index of the parts, its patches).
     pub fn write_checkpoint(&mut self, sim: &Simulation) -> Result<PathBuf, String> {
         let t = Instant::now();
         let path = self.out.join(format!("checkpoint_{}.h5", sim.cycle()));
-        let state = sim.run_state();
-        let r = if self.writes() {
-            write_checkpoint(&path, &state, &self.scene_toml).map_err(|e| e.to_string())
-        } else {
+        if self.comm.size() == 1 {
+            let r = write_checkpoint(&path, &sim.run_state(), &self.scene_toml)
+                .map_err(|e| e.to_string());
+            self.io_time += t.elapsed();
+            r?;
+            self.written.push(path.clone());
+            return Ok(path);
+        }
+        let state = sim.local_run_state();
+        let owners: Vec<Vec<usize>> = sim
+            .hierarchy()
+            .levels
+            .iter()
+            .map(|l| {
+                (0..l.boxes().len())
+                    .map(|k| l.distribution().owner(k))
+                    .collect()
+            })
+            .collect();
+        let (rank, ranks) = (self.comm.rank(), self.comm.size());
+        let parts = if rank == 0 {
             Ok(())
+        } else {
+            write_checkpoint_part(&path, (rank, ranks), &state, &self.scene_toml, &owners)
+                .map_err(|e| e.to_string())
+        };
+        // Every part is on disk (or some rank says why not) before rank 0
+        // writes the file that makes the checkpoint.
+        let parts = any_error(&*self.comm, parts);
+        let r = match parts {
+            Ok(()) if rank == 0 => {
+                write_checkpoint_part(&path, (0, ranks), &state, &self.scene_toml, &owners)
+                    .map_err(|e| e.to_string())
+            }
+            other => other,
         };
         self.io_time += t.elapsed();
         agreed(&*self.comm, r)?;
@@ -291,6 +324,20 @@ impl Observer for Outputs {
     fn checkpoint(&mut self, sim: &mut Simulation) -> Result<String, String> {
         self.write_checkpoint(sim)
             .map(|p| format!("checkpoint written: {}", p.display()))
+    }
+}
+
+/// Every rank's outcome, on every rank: the first failure (by rank), named
+/// by its rank, or success.
+fn any_error(comm: &dyn Comm, r: Result<(), String>) -> Result<(), String> {
+    let mine = match &r {
+        Ok(()) => Vec::new(),
+        Err(e) => e.as_bytes().to_vec(),
+    };
+    let all = comm.all_gather(&mine);
+    match all.iter().position(|m| !m.is_empty()) {
+        None => Ok(()),
+        Some(k) => Err(format!("rank {k}: {}", String::from_utf8_lossy(&all[k]))),
     }
 }
 

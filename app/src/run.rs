@@ -138,7 +138,7 @@ pub fn run(args: &RunArgs, ranks: &Ranks) -> ExitCode {
     // What each rank sets up for itself; a failure on any rank stops all
     // of them before the first collective of the solver.
     let restart = match &args.restart {
-        Some(file) => read_restart(file, &scene)
+        Some(file) => read_restart(file, &scene, &*comm)
             .map(Some)
             .map_err(|e| format!("--restart {}: {e}", file.display())),
         None => Ok(None),
@@ -332,9 +332,15 @@ fn agree_setup<T>(comm: &dyn Comm, local: Result<T, String>) -> Result<T, String
 }
 
 /// Read a checkpoint and check that `scene` is the scene that wrote it (only
-/// `time.t_end`, `time.max_cycles` and `[output]` may differ).
-fn read_restart(file: &Path, scene: &Scene) -> Result<Checkpoint, String> {
-    let cp = spall_viz::h5::read_checkpoint(file).map_err(|e| e.to_string())?;
+/// `time.t_end`, `time.max_cycles` and `[output]` may differ). On a
+/// distributed run each rank reads the patches it will own only.
+fn read_restart(file: &Path, scene: &Scene, comm: &dyn Comm) -> Result<Checkpoint, String> {
+    let (rank, ranks) = (comm.rank(), comm.size());
+    let mine = |_level: usize, boxes: &[spall_solver::boxes::IBox<2>]| {
+        let map = spall_solver::distribution::DistributionMap::for_level(boxes, ranks);
+        (0..boxes.len()).map(|k| map.owns(rank, k)).collect()
+    };
+    let cp = spall_viz::h5::read_checkpoint_selected(file, &mine).map_err(|e| e.to_string())?;
     let parse = |text: &str| -> Result<toml::Table, String> {
         let mut t: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
         if let Some(toml::Value::Table(time)) = t.get_mut("time") {
@@ -431,11 +437,8 @@ fn solve(
         }
     };
     let built = match &restart {
-        // Every rank reads the whole checkpoint, then keeps its own patches.
-        Some(cp) => Simulation::restore(scene, &cp.state).and_then(|mut s| {
-            s.set_comm(comm)?;
-            Ok(s)
-        }),
+        // Every rank has read the data of the patches it owns.
+        Some(cp) => Simulation::restore_on(scene, &cp.state, comm),
         None => Simulation::from_scene_on(scene, comm),
     };
     let mut sim = match built {

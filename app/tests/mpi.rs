@@ -2,8 +2,9 @@
 //! serial run's history.csv, cells.csv and nodes.csv byte for byte on the
 //! scenes that exercise each distributed path (ghost exchange, coarse-fine
 //! transfers, regrid, the ALE remap on a hierarchy, failure and fragments);
-//! a checkpoint written on 2 ranks continues on 3 bit-identically; a
-//! numerical failure in a patch of the last rank stops every rank with exit
+//! a checkpoint every rank of a 2-rank run writes its part of continues on
+//! 3 ranks and on one process bit-identically; a
+//! numerical failure in a patch of rank 1 stops every rank with exit
 //! 3 and the place; a bad scene exits 2 on every rank without a hang; the
 //! web API steers a 2-rank run as it steers one process.
 //!
@@ -203,7 +204,7 @@ fn checkpoints(dir: &Path) -> Vec<PathBuf> {
 }
 
 #[test]
-fn a_checkpoint_written_on_2_ranks_continues_on_3_bit_identically() {
+fn a_checkpoint_written_in_parallel_on_2_ranks_continues_on_1_and_3_bit_identically() {
     let set = [
         "mesh.max_patch=4",
         "amr.max_patch=8",
@@ -218,32 +219,57 @@ fn a_checkpoint_written_on_2_ranks_continues_on_3_bit_identically() {
     same(&serial, &two, "the run on 2 ranks");
     let cps = checkpoints(&two);
     assert!(cps.len() >= 2, "{cps:?}");
-    let three = tmp("restart-3");
-    let mut args = run_args(&scene, &three, &set);
-    args.extend(["--restart".into(), cps[0].to_string_lossy().into_owned()]);
-    let o = output(mpirun(3, &args));
+    // Each rank wrote its patches: rank 1 to a part file beside each one.
+    for cp in &cps {
+        let stem = cp.file_stem().and_then(|s| s.to_str()).expect("a name");
+        assert!(two.join(format!("{stem}.part1.h5")).exists(), "{stem}");
+        assert!(!two.join(format!("{stem}.part2.h5")).exists(), "{stem}");
+    }
+    let o = spall(&["inspect", cps[0].to_str().expect("a path")]);
     assert_ok(&o);
-    let (a, b) = (
-        std::fs::read(serial.join("cells.csv")).expect("cells"),
-        std::fs::read(three.join("cells.csv")).expect("cells"),
-    );
-    assert!(a == b, "the restart on 3 ranks ends elsewhere");
-    assert!(
-        std::fs::read(serial.join("nodes.csv")).ok() == std::fs::read(three.join("nodes.csv")).ok()
-    );
-    let (s, r) = (summary(&serial), summary(&three));
-    assert_eq!(r["ranks"], 3);
-    assert_eq!((&r["cycles"], &r["energy"]), (&s["cycles"], &s["energy"]));
-    // It continued from the checkpoint: its history starts at that cycle.
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("written by 2 ranks"), "{text}");
     let cycle = cps[0]
         .file_stem()
         .and_then(|n| n.to_str()?.strip_prefix("checkpoint_"))
         .expect("a checkpoint cycle")
         .to_string();
-    let history = std::fs::read_to_string(three.join("history.csv")).expect("history");
-    let first = history.lines().nth(1).expect("a row");
-    assert!(first.starts_with(&format!("{cycle},")), "{first:.40}");
     assert_ne!(cycle, "0");
+    // Continued on 3 ranks (each reading the patches it will own, from
+    // whichever file holds them) and on one process: the serial run's end.
+    for n in [3, 1] {
+        let out = tmp(&format!("restart-on-{n}"));
+        let mut args = run_args(&scene, &out, &set);
+        args.extend(["--restart".into(), cps[0].to_string_lossy().into_owned()]);
+        let o = if n == 1 {
+            spall(&refs(&args))
+        } else {
+            output(mpirun(n, &args))
+        };
+        assert_ok(&o);
+        for f in ["cells.csv", "nodes.csv"] {
+            assert!(
+                std::fs::read(serial.join(f)).ok() == std::fs::read(out.join(f)).ok(),
+                "the restart on {n} ranks ends elsewhere ({f})"
+            );
+        }
+        let (s, r) = (summary(&serial), summary(&out));
+        assert_eq!(r["ranks"], n as u64);
+        assert_eq!((&r["cycles"], &r["energy"]), (&s["cycles"], &s["energy"]));
+        // It continued from the checkpoint: its history starts at that cycle.
+        let history = std::fs::read_to_string(out.join("history.csv")).expect("history");
+        let first = history.lines().nth(1).expect("a row");
+        assert!(first.starts_with(&format!("{cycle},")), "{first:.40}");
+    }
+    // Without its part the checkpoint is refused, naming the missing file.
+    std::fs::remove_file(two.join(format!("checkpoint_{cycle}.part1.h5"))).expect("remove");
+    let out = tmp("restart-no-part");
+    let mut args = run_args(&scene, &out, &set);
+    args.extend(["--restart".into(), cps[0].to_string_lossy().into_owned()]);
+    let o = spall(&refs(&args));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("part1.h5"), "{err}");
 }
 
 /// `spall ARGS` on `n` ranks, each rank's exit status recorded in `dir`:

@@ -36,7 +36,9 @@ pub const STRENGTH_ARRAYS: [&str; 6] = [
 ];
 
 /// One patch's persistent arrays (time level n, ghost layers included).
-#[derive(Clone, Debug, PartialEq)]
+/// Empty (the default) for a patch whose data this process does not hold
+/// (another rank's, in a distributed run's state).
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct PatchData {
     /// [`NODE_ARRAYS`].
     pub node: Vec<Vec<f64>>,
@@ -46,6 +48,14 @@ pub struct PatchData {
     pub strength: Vec<Vec<f64>>,
     /// Material index per cell.
     pub material: Vec<u16>,
+}
+
+impl PatchData {
+    /// Whether this holds a patch's data (not the empty stand-in for a
+    /// patch another rank holds).
+    pub fn is_held(&self) -> bool {
+        !self.node.is_empty()
+    }
 }
 
 /// One level: its patch boxes (level index space) and their data, in order.

@@ -91,6 +91,29 @@ impl Simulation {
         Self::from_scene(&plain)?.restore_state(state)
     }
 
+    /// [`Simulation::restore`] over the ranks of `comm`: every rank builds
+    /// its patches and puts in their data from `state`, which needs to hold
+    /// only those (a failure on one rank is a failure on all).
+    pub fn restore_on(
+        scene: &Scene,
+        state: &checkpoint::RunState,
+        comm: std::sync::Arc<dyn comm::Comm>,
+    ) -> Result<Simulation> {
+        let mut plain = scene.clone();
+        plain.amr.look_ahead = Some(false);
+        let sim = Self::from_scene_on(&plain, comm.clone())?;
+        let restored = sim.restore_state(state);
+        // Every rank learns whether every rank could restore.
+        let ok = comm::all(&*comm, restored.is_ok());
+        match restored {
+            Err(e) => Err(e),
+            Ok(_) if !ok => Err(SolverError::Steering(
+                "another rank could not restore its patches from the checkpoint".into(),
+            )),
+            Ok(s) => Ok(s),
+        }
+    }
+
     /// Read, override, validate and build in one call.
     pub fn from_text(text: &str, overrides: &[String]) -> Result<Simulation> {
         let scene = scene::load(text, overrides)?;

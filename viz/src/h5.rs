@@ -9,7 +9,12 @@
 //! `drive` the boundary drives; `indicators/{threshold,epsilon}` with the
 //! fields in the `fields` attribute; `level_<l>/boxes` (`[n, 4]`: lo x, lo y,
 //! hi x, hi y) and `level_<l>/patch_<k>/{node_*, cell_*, strength_*,
-//! material}` (whole arrays, ghost layers included).
+//! material}` (whole arrays, ghost layers included). A distributed run's
+//! checkpoint is written by every rank at once: the file itself holds rank
+//! 0's patches, a `parts` attribute and per level an `owner` dataset (the
+//! rank of each patch), and rank r's patches are in
+//! `checkpoint_<cycle>.part<r>.h5` (format `spall-checkpoint-part`, with the
+//! cycle and time to tell a stale part), under the same group names.
 //!
 //! Field dump layout: `xy` (`[4n, 2]`, the corners of every leaf cell),
 //! `quads` (`[n, 4]`, indices into `xy`), and one `[n]` dataset per cell field
@@ -162,6 +167,94 @@ fn format_of(path: &Path, f: &hdf5::File) -> Result<String, VizError> {
 /// Write a checkpoint atomically (a temporary file beside `path`, then a
 /// rename), so a crash never leaves a half-written checkpoint under the name.
 pub fn write_checkpoint(path: &Path, state: &RunState, scene_toml: &str) -> Result<(), VizError> {
+    write_main(path, state, scene_toml, None)
+}
+
+/// The file that holds rank `rank`'s patches of the distributed checkpoint
+/// `path` (`checkpoint_<cycle>.h5` → `checkpoint_<cycle>.part<rank>.h5`).
+pub fn part_path(path: &Path, rank: usize) -> std::path::PathBuf {
+    let stem = path
+        .file_stem()
+        .map_or_else(|| "checkpoint".into(), |s| s.to_string_lossy().into_owned());
+    path.with_file_name(format!("{stem}.part{rank}.h5"))
+}
+
+/// Rank `rank`'s share of a checkpoint written by every one of the `ranks`
+/// ranks of a distributed run. Ranks other than 0 write the patches they own
+/// (`owners[level][patch]`; `state` holds their data) to
+/// [`part_path`]`(path, rank)`; then, once every part is written, rank 0
+/// writes `path` itself: the whole state's metadata, an `owner` dataset per
+/// level saying which part holds each patch (0: this file) and its own
+/// patches. `path` is written last, so a checkpoint under its name is
+/// complete; each file is written atomically.
+pub fn write_checkpoint_part(
+    path: &Path,
+    (rank, ranks): (usize, usize),
+    state: &RunState,
+    scene_toml: &str,
+    owners: &[Vec<usize>],
+) -> Result<(), VizError> {
+    if rank == 0 {
+        return write_main(path, state, scene_toml, Some((owners, ranks)));
+    }
+    let part = part_path(path, rank);
+    atomic(&part, |tmp| {
+        let w = W { path: tmp };
+        let f = hdf5::File::create(tmp).map_err(|e| h5err(tmp, format!("cannot create: {e}")))?;
+        w.attr_str(&f, "format", PART_FORMAT)?;
+        w.attr_u64(&f, "version", u64::from(FORMAT_VERSION))?;
+        w.attr_u64(&f, "cycle", state.cycle)?;
+        w.attr_f64(&f, "t", state.t)?;
+        w.attr_u64(&f, "rank", rank as u64)?;
+        for (l, lv) in state.levels.iter().enumerate() {
+            let g = f
+                .create_group(&format!("level_{l}"))
+                .map_err(|e| h5err(tmp, format!("group level_{l}: {e}")))?;
+            for (k, p) in lv.patches.iter().enumerate() {
+                if owners.get(l).and_then(|o| o.get(k)) == Some(&rank) {
+                    write_patch(&w, &g, k, p)?;
+                }
+            }
+        }
+        f.flush()
+            .map_err(|e| h5err(tmp, format!("cannot flush: {e}")))
+    })
+}
+
+/// The `format` attribute of a part file of a distributed checkpoint.
+pub const PART_FORMAT: &str = "spall-checkpoint-part";
+
+fn write_patch(w: &W, g: &hdf5::Group, k: usize, p: &PatchData) -> Result<(), VizError> {
+    if !p.is_held() {
+        return Err(h5err(
+            w.path,
+            format!("patch {k}: its data is not on this process"),
+        ));
+    }
+    let pg = g
+        .create_group(&format!("patch_{k}"))
+        .map_err(|e| h5err(w.path, format!("group patch_{k}: {e}")))?;
+    for (name, v) in NODE_ARRAYS.iter().zip(&p.node) {
+        w.data(&pg, &format!("node_{name}"), &[v.len()], v)?;
+    }
+    for (name, v) in CELL_ARRAYS.iter().zip(&p.cell) {
+        w.data(&pg, &format!("cell_{name}"), &[v.len()], v)?;
+    }
+    for (name, v) in STRENGTH_ARRAYS.iter().zip(&p.strength) {
+        w.data(&pg, &format!("strength_{name}"), &[v.len()], v)?;
+    }
+    w.data(&pg, "material", &[p.material.len()], &p.material)
+}
+
+/// The checkpoint file proper: with `owners`, the patches of part 0 only
+/// and the index of the parts.
+fn write_main(
+    path: &Path,
+    state: &RunState,
+    scene_toml: &str,
+    owners: Option<(&[Vec<usize>], usize)>,
+) -> Result<(), VizError> {
+    let (owners, ranks) = (owners.map(|o| o.0), owners.map_or(1, |o| o.1));
     atomic(path, |tmp| {
         let w = W { path: tmp };
         let f = hdf5::File::create(tmp).map_err(|e| h5err(tmp, format!("cannot create: {e}")))?;
@@ -224,21 +317,19 @@ pub fn write_checkpoint(path: &Path, state: &RunState, scene_toml: &str) -> Resu
                 .flat_map(|b| [b.lo[0], b.lo[1], b.hi[0], b.hi[1]])
                 .collect();
             w.data(&g, "boxes", &[lv.boxes.len(), 4], &boxes)?;
-            for (k, p) in lv.patches.iter().enumerate() {
-                let pg = g
-                    .create_group(&format!("patch_{k}"))
-                    .map_err(|e| h5err(tmp, format!("group patch_{k}: {e}")))?;
-                for (name, v) in NODE_ARRAYS.iter().zip(&p.node) {
-                    w.data(&pg, &format!("node_{name}"), &[v.len()], v)?;
-                }
-                for (name, v) in CELL_ARRAYS.iter().zip(&p.cell) {
-                    w.data(&pg, &format!("cell_{name}"), &[v.len()], v)?;
-                }
-                for (name, v) in STRENGTH_ARRAYS.iter().zip(&p.strength) {
-                    w.data(&pg, &format!("strength_{name}"), &[v.len()], v)?;
-                }
-                w.data(&pg, "material", &[p.material.len()], &p.material)?;
+            let owner = owners.map(|o| o.get(l).cloned().unwrap_or_default());
+            if let Some(o) = &owner {
+                let o: Vec<u64> = o.iter().map(|&r| r as u64).collect();
+                w.data(&g, "owner", &[o.len()], &o)?;
             }
+            for (k, p) in lv.patches.iter().enumerate() {
+                if owner.as_ref().is_none_or(|o| o.get(k) == Some(&0)) {
+                    write_patch(&w, &g, k, p)?;
+                }
+            }
+        }
+        if owners.is_some() {
+            w.attr_u64(&f, "parts", ranks as u64)?;
         }
         f.flush()
             .map_err(|e| h5err(tmp, format!("cannot flush: {e}")))
@@ -257,8 +348,20 @@ pub struct Checkpoint {
 }
 
 /// Read a checkpoint; truncated, foreign or inconsistent files are refused
-/// with the reason.
+/// with the reason. A distributed run's checkpoint is read whole, its part
+/// files included.
 pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, VizError> {
+    read_checkpoint_selected(path, &|_, boxes| vec![true; boxes.len()])
+}
+
+/// Read a checkpoint, the data of the patches `select(level, boxes)` picks
+/// only (the others' left empty): what one rank of a distributed restart
+/// needs. Patches in part files are read from there; a missing or stale
+/// part file (another cycle) is refused with its name.
+pub fn read_checkpoint_selected(
+    path: &Path,
+    select: &dyn Fn(usize, &[IBox<2>]) -> Vec<bool>,
+) -> Result<Checkpoint, VizError> {
     let f = open(path)?;
     let format = format_of(path, &f)?;
     if format != CHECKPOINT_FORMAT {
@@ -303,6 +406,9 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, VizError> {
         .collect();
     let nlev = r.attr_u64(&f, "levels")? as usize;
     let mut levels = Vec::with_capacity(nlev);
+    // The part files opened so far, by rank.
+    let mut parts: std::collections::BTreeMap<u64, (std::path::PathBuf, hdf5::File)> =
+        Default::default();
     for l in 0..nlev {
         let g = r.group(&f, &format!("level_{l}"))?;
         let flat: Vec<i64> = r.data(&g, "boxes")?;
@@ -316,29 +422,35 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, VizError> {
                 hi: [b[2], b[3]],
             })
             .collect();
+        let wanted = select(l, &boxes);
+        let owner: Vec<u64> = if g.link_exists("owner") {
+            r.data(&g, "owner")?
+        } else {
+            vec![0; boxes.len()]
+        };
+        if owner.len() != boxes.len() {
+            return Err(h5err(path, format!("level_{l}/owner: not one per patch")));
+        }
         let mut patches = Vec::with_capacity(boxes.len());
-        for k in 0..boxes.len() {
-            let pg = r.group(&g, &format!("patch_{k}"))?;
-            let mut node = Vec::new();
-            for name in NODE_ARRAYS {
-                node.push(r.data::<f64>(&pg, &format!("node_{name}"))?);
+        for (k, &o) in owner.iter().enumerate() {
+            if !wanted.get(k).copied().unwrap_or(false) {
+                patches.push(PatchData::default());
+                continue;
             }
-            let mut cell = Vec::new();
-            for name in CELL_ARRAYS {
-                cell.push(r.data::<f64>(&pg, &format!("cell_{name}"))?);
-            }
-            let mut strength = Vec::new();
-            if pg.link_exists("strength_eps_p") {
-                for name in STRENGTH_ARRAYS {
-                    strength.push(r.data::<f64>(&pg, &format!("strength_{name}"))?);
-                }
-            }
-            let material = r.data::<u16>(&pg, "material")?;
-            patches.push(PatchData {
-                node,
-                cell,
-                strength,
-                material,
+            patches.push(if o == 0 {
+                read_patch(&r, &r.group(&g, &format!("patch_{k}"))?)?
+            } else {
+                let (pp, pf) = match parts.entry(o) {
+                    std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+                    std::collections::btree_map::Entry::Vacant(e) => {
+                        let pp = part_path(path, o as usize);
+                        let pf = open_part(&pp, &f, path)?;
+                        e.insert((pp, pf))
+                    }
+                };
+                let pr = R { path: pp };
+                let lg = pr.group(pf, &format!("level_{l}"))?;
+                read_patch(&pr, &pr.group(&lg, &format!("patch_{k}"))?)?
             });
         }
         levels.push(LevelState { boxes, patches });
@@ -393,6 +505,62 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, VizError> {
         scene: r.attr_str(&f, "scene")?,
         spall_version: r.attr_str(&f, "spall_version")?,
     })
+}
+
+/// One patch group's arrays.
+fn read_patch(r: &R, pg: &hdf5::Group) -> Result<PatchData, VizError> {
+    let mut node = Vec::new();
+    for name in NODE_ARRAYS {
+        node.push(r.data::<f64>(pg, &format!("node_{name}"))?);
+    }
+    let mut cell = Vec::new();
+    for name in CELL_ARRAYS {
+        cell.push(r.data::<f64>(pg, &format!("cell_{name}"))?);
+    }
+    let mut strength = Vec::new();
+    if pg.link_exists("strength_eps_p") {
+        for name in STRENGTH_ARRAYS {
+            strength.push(r.data::<f64>(pg, &format!("strength_{name}"))?);
+        }
+    }
+    let material = r.data::<u16>(pg, "material")?;
+    Ok(PatchData {
+        node,
+        cell,
+        strength,
+        material,
+    })
+}
+
+/// Open the part file `pp` of checkpoint `main` (its file `f`), checking it
+/// belongs to it (same cycle and time).
+fn open_part(pp: &Path, f: &hdf5::File, main: &Path) -> Result<hdf5::File, VizError> {
+    if !pp.exists() {
+        return Err(h5err(
+            pp,
+            format!(
+                "no such file: a part of the distributed checkpoint {} (every rank wrote one)",
+                main.display()
+            ),
+        ));
+    }
+    let part = open(pp)?;
+    let (r, m) = (R { path: pp }, R { path: main });
+    if format_of(pp, &part)? != PART_FORMAT {
+        return Err(h5err(pp, "not a part of a spall checkpoint"));
+    }
+    let (c, t) = (r.attr_u64(&part, "cycle")?, r.attr_f64(&part, "t")?);
+    let (mc, mt) = (m.attr_u64(f, "cycle")?, m.attr_f64(f, "t")?);
+    if c != mc || t.to_bits() != mt.to_bits() {
+        return Err(h5err(
+            pp,
+            format!(
+                "a part written at cycle {c}, t = {t:e}, but {} is of cycle {mc}, t = {mt:e} (a stale part?)",
+                main.display()
+            ),
+        ));
+    }
+    Ok(part)
 }
 
 /// Write a field dump of the leaf cells (see the module doc for the layout).
@@ -518,6 +686,16 @@ pub fn describe(path: &Path) -> Result<String, VizError> {
                 st.t, st.cycle, st.dt_next
             );
             let _ = writeln!(s, "levels: {} (ratio {})", st.levels.len(), st.ratio);
+            if let Ok(parts) = r.attr_u64(&f, "parts") {
+                let _ = writeln!(
+                    s,
+                    "written by {parts} ranks: this file and {}",
+                    (1..parts)
+                        .map(|k| part_path(path, k as usize).display().to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+            }
             for (l, lv) in st.levels.iter().enumerate() {
                 let cells: i64 = lv.boxes.iter().map(|b| b.len(0) * b.len(1)).sum();
                 let _ = writeln!(s, "  level {l}: {} patches, {cells} cells", lv.boxes.len());
@@ -634,6 +812,85 @@ mod tests {
         assert!(text.contains("cycle 10"), "{text}");
         assert!(text.contains("levels: 3"), "{text}");
         assert!(text.contains("cell_density"), "{text}");
+    }
+
+    /// A state as rank `rank` of `ranks` holds it: the data of its patches
+    /// only (patches dealt in turn), and the owners.
+    fn share(state: &RunState, rank: usize, ranks: usize) -> (RunState, Vec<Vec<usize>>) {
+        let owners: Vec<Vec<usize>> = state
+            .levels
+            .iter()
+            .map(|l| (0..l.boxes.len()).map(|k| (k + 1) % ranks).collect())
+            .collect();
+        let mut mine = state.clone();
+        for (l, lv) in mine.levels.iter_mut().enumerate() {
+            for (k, p) in lv.patches.iter_mut().enumerate() {
+                if owners[l][k] != rank {
+                    *p = PatchData::default();
+                }
+            }
+        }
+        (mine, owners)
+    }
+
+    #[test]
+    fn a_checkpoint_in_parts_reads_back_whole_or_by_rank_and_refuses_a_bad_part() {
+        let d = dir("parts");
+        let set = [
+            "mesh.max_patch=2".to_string(),
+            "amr.max_patch=4".to_string(),
+        ];
+        let run = |cycles: u64| {
+            let mut sim = Simulation::from_text(IMPACT, &set).expect("scene");
+            while sim.cycle() < cycles {
+                sim.step().expect("step");
+            }
+            sim.run_state()
+        };
+        let state = run(6);
+        assert!(
+            state.levels.iter().all(|l| l.boxes.len() >= 3),
+            "several patches a level"
+        );
+        let path = d.join("checkpoint_6.h5");
+        // Three ranks: the parts first, the checkpoint proper last.
+        for rank in [1, 2, 0] {
+            let (mine, owners) = share(&state, rank, 3);
+            write_checkpoint_part(&path, (rank, 3), &mine, "title = \"x\"\n", &owners)
+                .expect("part");
+        }
+        for rank in [1, 2] {
+            assert!(part_path(&path, rank).exists(), "part {rank}");
+        }
+        // Whole: the very state.
+        assert_eq!(read_checkpoint(&path).expect("read").state, state);
+        // By rank (here rank 2 of 3): its patches only, the others empty.
+        let pick = |_l: usize, b: &[IBox<2>]| (0..b.len()).map(|k| (k + 1) % 3 == 2).collect();
+        let got = read_checkpoint_selected(&path, &pick).expect("read");
+        assert_eq!(got.state, share(&state, 2, 3).0);
+        let text = describe(&path).expect("describe");
+        assert!(text.contains("written by 3 ranks"), "{text}");
+        // A part from another cycle is refused, named.
+        let other = run(7);
+        let (mine, owners) = share(&other, 1, 3);
+        write_checkpoint_part(&path, (1, 3), &mine, "", &owners).expect("stale part");
+        let e = read_checkpoint(&path).expect_err("stale").to_string();
+        assert!(e.contains("part1.h5") && e.contains("stale"), "{e}");
+        // A missing part is refused, named.
+        std::fs::remove_file(part_path(&path, 1)).expect("remove");
+        let e = read_checkpoint(&path).expect_err("missing").to_string();
+        assert!(e.contains("part1.h5") && e.contains("no such file"), "{e}");
+        // ... unless this rank needs nothing from it.
+        let none_from_1 =
+            |_l: usize, b: &[IBox<2>]| (0..b.len()).map(|k| (k + 1) % 3 != 1).collect();
+        assert!(read_checkpoint_selected(&path, &none_from_1).is_ok());
+        // A rank cannot write a patch it does not hold.
+        let (mine, owners) = share(&state, 1, 3);
+        let wrong: Vec<Vec<usize>> = owners
+            .iter()
+            .map(|o| o.iter().map(|_| 1).collect())
+            .collect();
+        assert!(write_checkpoint_part(&path, (1, 3), &mine, "", &wrong).is_err());
     }
 
     #[test]

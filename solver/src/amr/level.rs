@@ -159,7 +159,7 @@ impl Level {
             strength,
             axisymmetric,
         } = shape;
-        let dist = DistributionMap::by_curve(boxes, comm.size());
+        let dist = DistributionMap::for_level(boxes, comm.size());
         let me = comm.rank();
         let mut patches: Vec<Patch> = boxes
             .iter()
@@ -413,7 +413,7 @@ impl Level {
             "level {}: a level already spread over ranks is not spread again",
             self.index
         );
-        self.dist = DistributionMap::by_curve(self.boxes.boxes(), comm.size());
+        self.dist = DistributionMap::for_level(self.boxes.boxes(), comm.size());
         let me = comm.rank();
         for (k, (p, w)) in self.patches.iter_mut().zip(&mut self.work).enumerate() {
             if !self.dist.owns(me, k) {

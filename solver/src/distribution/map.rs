@@ -53,6 +53,14 @@ impl DistributionMap {
         Self { owner, ranks }
     }
 
+    /// The map of a level over `boxes` spread over `ranks` ranks: the one
+    /// rule every level uses ([`DistributionMap::by_curve`]), so a process
+    /// can tell which patches it will own from the boxes alone (a restart
+    /// reads only those).
+    pub fn for_level<const D: usize>(boxes: &[IBox<D>], ranks: usize) -> Self {
+        Self::by_curve(boxes, ranks)
+    }
+
     /// Balance along a space-filling curve: the boxes ordered by the Morton
     /// (Z-order) key of their lower corners (relative to the lowest corner;
     /// ties: the lower patch), then cut into `ranks` consecutive runs, each

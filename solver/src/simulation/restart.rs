@@ -8,13 +8,22 @@ use super::Simulation;
 use crate::SolverError;
 use crate::amr::regrid::{RegridContext, build_fine_level, mark_leaves};
 use crate::amr::tag::{Indicator, TagField};
-use crate::checkpoint::{IndicatorState, LevelState, RunState, capture, mismatch, restore_patch};
+use crate::checkpoint::{
+    IndicatorState, LevelState, PatchData, RunState, capture, mismatch, restore_patch,
+};
 
 /// Every patch's data of `level`, each captured by its owner and gathered
-/// on rank 0 (the other ranks get none).
-fn patch_data(level: &crate::amr::level::Level) -> Vec<crate::checkpoint::PatchData> {
-    let mut mine: Vec<(usize, crate::checkpoint::PatchData)> =
-        level.owned().map(|(k, p)| (k, capture(p))).collect();
+/// on rank 0 (the other ranks get none); or, `local`, this rank's patches'
+/// data in place and the others' empty (nothing communicated).
+fn patch_data(level: &crate::amr::level::Level, local: bool) -> Vec<PatchData> {
+    if local {
+        let mut all = vec![PatchData::default(); level.patches.len()];
+        for (k, p) in level.owned() {
+            all[k] = capture(p);
+        }
+        return all;
+    }
+    let mut mine: Vec<(usize, PatchData)> = level.owned().map(|(k, p)| (k, capture(p))).collect();
     if level.comm().size() > 1 {
         mine = crate::comm::gather(level.comm(), 0, &mine);
         mine.sort_by_key(|(k, _)| *k);
@@ -27,6 +36,17 @@ impl Simulation {
     /// calls it; rank 0 gets the whole state, each patch from its owner,
     /// the other ranks the state without the patches' data).
     pub fn run_state(&self) -> RunState {
+        self.state(false)
+    }
+
+    /// The state with this rank's patches' data only (the others' empty):
+    /// what this rank writes of a checkpoint that every rank writes its part
+    /// of. No communication; on one process, [`Simulation::run_state`].
+    pub fn local_run_state(&self) -> RunState {
+        self.state(true)
+    }
+
+    fn state(&self, local: bool) -> RunState {
         RunState {
             t: self.t,
             cycle: self.cycle,
@@ -60,7 +80,7 @@ impl Simulation {
                 .iter()
                 .map(|l| LevelState {
                     boxes: l.boxes().to_vec(),
-                    patches: patch_data(l),
+                    patches: patch_data(l, local),
                 })
                 .collect(),
             ale: self.ale.as_ref().map(|a| a.tally),
@@ -71,17 +91,13 @@ impl Simulation {
 
     /// Continue a run: put `state` into `self`, freshly built (without the
     /// look-ahead hierarchy) from the scene that wrote the state, up to its
-    /// end time and outputs. One process restores (then
-    /// [`Simulation::set_comm`] spreads the run): a run already spread over
-    /// ranks is refused.
+    /// end time and outputs. On a run spread over ranks every rank calls it
+    /// (the finer levels are rebuilt over the ranks as a regrid builds
+    /// them) and `state` needs the data of this rank's patches only (as
+    /// [`crate::distribution::DistributionMap::for_level`] assigns them);
+    /// the others' may be empty.
     pub fn restore_state(self, state: &RunState) -> Result<Simulation, SolverError> {
         let mut sim = self;
-        if sim.comm.size() > 1 {
-            return Err(SolverError::Steering(
-                "a checkpoint is restored on one process, then spread over the ranks (set_comm)"
-                    .into(),
-            ));
-        }
         if state.ratio != sim.hierarchy.ratio {
             return Err(mismatch(format!(
                 "refinement ratio {} in the checkpoint, {} in the scene",
@@ -178,12 +194,15 @@ impl Simulation {
                     ls.patches.len()
                 )));
             }
+            let me = lv.comm().rank();
+            let dist = lv.distribution().clone();
             for (k, ((p, w), d)) in lv
                 .patches
                 .iter_mut()
                 .zip(&mut lv.work)
                 .zip(&ls.patches)
                 .enumerate()
+                .filter(|(k, _)| dist.owns(me, *k))
             {
                 restore_patch(p, d, &format!("level {l}, patch {k}"))?;
                 w.bc.interface
@@ -228,6 +247,7 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::sync::Arc;
 
     const IMPACT: &str = include_str!("../../../inputs/paper/impact_2d.toml");
 
@@ -269,6 +289,54 @@ mod tests {
         );
         assert!(leaves(&whole) == leaves(&resumed), "bit-identical leaves");
         assert_eq!(whole.run_state(), resumed.run_state());
+    }
+
+    /// A state restored over 2 and 3 ranks, each rank given the data of
+    /// the patches it will own only: the serial run's end, bit for bit.
+    #[test]
+    fn a_state_restored_over_ranks_from_their_own_patches_ends_bit_identical() {
+        use crate::comm::Comm;
+        use crate::comm::threads::ThreadComm;
+        use crate::distribution::DistributionMap;
+        let set: Vec<String> = ["mesh.max_patch=4", "amr.max_patch=8", "time.t_end=8.0"]
+            .map(String::from)
+            .to_vec();
+        let scene = crate::scene::load(IMPACT, &set).expect("scene");
+        let mut whole = Simulation::from_scene(&scene).expect("build");
+        run_to(&mut whole, 6);
+        let state = whole.run_state();
+        assert!(state.levels.len() > 1 && state.levels[1].boxes.len() > 1);
+        run_to(&mut whole, 200);
+        let want = whole.run_state();
+        for ranks in [2, 3] {
+            let got = ThreadComm::run(ranks, |c| {
+                let mut mine = state.clone();
+                for lv in &mut mine.levels {
+                    let map = DistributionMap::for_level(&lv.boxes, ranks);
+                    for (k, p) in lv.patches.iter_mut().enumerate() {
+                        if !map.owns(c.rank(), k) {
+                            *p = PatchData::default();
+                        }
+                    }
+                }
+                let mut sim =
+                    Simulation::restore_on(&scene, &mine, Arc::new(c.clone())).expect("restore");
+                run_to(&mut sim, 200);
+                sim.run_state()
+            });
+            assert!(got[0] == want, "{ranks} ranks end elsewhere");
+        }
+        // A rank without the data of a patch it owns: every rank fails.
+        let got = ThreadComm::run(2, |c| {
+            let mut mine = state.clone();
+            if c.rank() == 1 {
+                for p in &mut mine.levels[0].patches {
+                    *p = PatchData::default();
+                }
+            }
+            Simulation::restore_on(&scene, &mine, Arc::new(c.clone())).map(|_| ())
+        });
+        assert!(got.iter().all(Result::is_err), "{got:?}");
     }
 
     #[test]
