@@ -6,7 +6,8 @@
 //! 3 ranks and on one process bit-identically; a
 //! numerical failure in a patch of rank 1 stops every rank with exit
 //! 3 and the place; a bad scene exits 2 on every rank without a hang; the
-//! web API steers a 2-rank run as it steers one process.
+//! web API steers a 2-rank run as it steers one process; rank 0's Rerun
+//! recording holds every rank's patches.
 //!
 //! Every case splits its levels into several patches (`mesh.max_patch`,
 //! `amr.max_patch`), so every rank owns some. Each `mpirun` is bounded by
@@ -434,4 +435,35 @@ fn the_web_api_steers_a_two_rank_run_as_it_steers_one_process() {
     assert_eq!(code, Some(0), "{lines:?}");
     assert_eq!(cells_one, cells_two);
     same(&serial, &two, "the steered run on 2 ranks");
+}
+
+#[test]
+fn a_rerun_recording_of_a_two_rank_run_holds_every_ranks_patches() {
+    // Rank 0 records what every rank gathers to it: the same frames,
+    // levels, fields and entities as the recording of one process.
+    let set = ["mesh.max_patch=4", "time.t_end=5.0"];
+    let scene = inputs("paper/impact_2d.toml");
+    let (serial, two) = (tmp("rrd-serial"), tmp("rrd-2"));
+    let mut a = run_args(&scene, &serial, &set);
+    a.extend(["--rerun".into(), "run.rrd".into()]);
+    assert_ok(&spall(&refs(&a)));
+    let mut b = run_args(&scene, &two, &set);
+    b.extend(["--rerun".into(), "run.rrd".into()]);
+    assert_ok(&output(mpirun(2, &b)));
+    let inspect = |d: &Path| {
+        let o = spall(&["inspect", d.join("run.rrd").to_str().expect("a path")]);
+        assert_ok(&o);
+        // Without the first line (the file's path).
+        String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .skip(1)
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    let (x, y) = (inspect(&serial), inspect(&two));
+    assert!(
+        x.contains("levels recorded: 3") && x.contains("/mesh/level_2"),
+        "{x}"
+    );
+    assert_eq!(x, y);
 }
