@@ -7,7 +7,8 @@
 //! numerical failure in a patch of rank 1 stops every rank with exit
 //! 3 and the place; a bad scene exits 2 on every rank without a hang; the
 //! web API steers a 2-rank run as it steers one process; rank 0's Rerun
-//! recording holds every rank's patches.
+//! recording holds every rank's patches; a rank killed mid-run ends the job
+//! within seconds.
 //!
 //! Every case splits its levels into several patches (`mesh.max_patch`,
 //! `amr.max_patch`), so every rank owns some. Each `mpirun` is bounded by
@@ -466,4 +467,61 @@ fn a_rerun_recording_of_a_two_rank_run_holds_every_ranks_patches() {
         "{x}"
     );
     assert_eq!(x, y);
+}
+
+/// The processes whose parent is `pid`.
+fn children(pid: u32) -> Vec<u32> {
+    let o = Command::new("pgrep")
+        .args(["-P", &pid.to_string()])
+        .output()
+        .expect("pgrep runs");
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .filter_map(|l| l.trim().parse().ok())
+        .collect()
+}
+
+#[test]
+fn a_rank_killed_mid_run_ends_the_job_within_seconds() {
+    let out = tmp("killed");
+    let args = run_args(
+        &inputs("paper/impact_2d.toml"),
+        &out,
+        &["mesh.max_patch=4", "time.t_end=500.0"],
+    );
+    let mut job = mpirun(2, &args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("mpirun starts");
+    // Wait until the run is stepping (its history has rows).
+    let started = std::time::Instant::now();
+    while std::fs::read_to_string(out.join("history.csv")).map_or(0, |h| h.lines().count()) < 3 {
+        assert!(started.elapsed().as_secs() < 120, "the run did not start");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    // timeout -> mpirun -> the ranks: kill the last rank outright.
+    let mpirun_pid = *children(job.id()).first().expect("mpirun");
+    let ranks = children(mpirun_pid);
+    assert_eq!(ranks.len(), 2, "{ranks:?}");
+    let killed = Command::new("kill")
+        .args(["-9", &ranks[1].to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(killed.success());
+    let at = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = job.try_wait().expect("wait") {
+            break s;
+        }
+        assert!(
+            at.elapsed().as_secs() < 30,
+            "the job still runs 30 s after a rank died"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    assert!(!status.success(), "{status:?}");
+    assert!(at.elapsed().as_secs() < 30);
+    // And no rank is left behind.
+    assert!(children(mpirun_pid).is_empty());
 }
