@@ -8,7 +8,7 @@
 //! 3 and the place; a bad scene exits 2 on every rank without a hang; the
 //! web API steers a 2-rank run as it steers one process; rank 0's Rerun
 //! recording holds every rank's patches; a rank killed mid-run ends the job
-//! within seconds.
+//! within seconds; ranks and threads combine.
 //!
 //! Every case splits its levels into several patches (`mesh.max_patch`,
 //! `amr.max_patch`), so every rank owns some. Each `mpirun` is bounded by
@@ -524,4 +524,32 @@ fn a_rank_killed_mid_run_ends_the_job_within_seconds() {
     assert!(at.elapsed().as_secs() < 30);
     // And no rank is left behind.
     assert!(children(mpirun_pid).is_empty());
+}
+
+#[test]
+fn ranks_and_threads_combine_to_the_same_files() {
+    // Two ranks of two worker threads each (rayon inside a rank).
+    let set = [
+        "mesh.max_patch=4",
+        "amr.max_patch=8",
+        "amr.regrid_interval=1",
+        "time.t_end=4.0",
+    ];
+    let scene = inputs("paper/impact_2d.toml");
+    let (serial, both) = (tmp("threads-serial"), tmp("threads-2x2"));
+    assert_ok(&spall(&refs(&run_args(&scene, &serial, &set))));
+    let mut args = run_args(&scene, &both, &set);
+    let at = args
+        .iter()
+        .position(|a| a == "--threads")
+        .expect("--threads")
+        + 1;
+    args[at] = "2".into();
+    assert_ok(&output(mpirun(2, &args)));
+    same(&serial, &both, "2 ranks of 2 threads");
+    let s = summary(&both);
+    assert_eq!(
+        (s["ranks"].as_u64(), s["threads"].as_u64()),
+        (Some(2), Some(2))
+    );
 }
