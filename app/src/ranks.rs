@@ -31,19 +31,24 @@ macro_rules! say {
 }
 
 /// The environment variables by which MPI launchers tell a process its
-/// world size (OpenMPI, PMIx, MPICH/Hydra and Slurm's PMI).
-const LAUNCHER_SIZE: [&str; 4] = [
-    "OMPI_COMM_WORLD_SIZE",
-    "PMIX_SIZE",
-    "PMI_SIZE",
-    "MPI_LOCALNRANKS",
-];
+/// world size: OpenMPI's mpirun, MPICH's Hydra and Slurm's PMI-2.
+const LAUNCHER_SIZE: [&str; 2] = ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE"];
 
-/// The world size a launcher announced, if this process was started by one.
-fn launched_size() -> Option<usize> {
-    LAUNCHER_SIZE
+/// Variables a launcher sets without a world size (PMIx under Slurm's
+/// `srun --mpi=pmix`, PMI-1).
+const LAUNCHER_RANK: [&str; 3] = ["PMIX_RANK", "PMI_RANK", "OMPI_COMM_WORLD_RANK"];
+
+/// Whether an MPI launcher started this process, and the world size if it
+/// said (`Some(None)`: launched, size not announced).
+fn launched() -> Option<Option<usize>> {
+    let size = LAUNCHER_SIZE
         .iter()
-        .find_map(|k| std::env::var(k).ok()?.trim().parse().ok())
+        .find_map(|k| std::env::var(k).ok()?.trim().parse().ok());
+    if size.is_some() || LAUNCHER_RANK.iter().any(|k| std::env::var_os(k).is_some()) {
+        Some(size)
+    } else {
+        None
+    }
 }
 
 /// The processes of this run, and the MPI environment while it lasts.
@@ -68,13 +73,12 @@ impl Ranks {
     /// else one process. Fails when a launcher asked for several ranks and
     /// this build has no MPI, or MPI cannot start as the solver needs it.
     pub fn start() -> Result<Self, String> {
-        let Some(size) = launched_size() else {
+        let Some(size) = launched() else {
             return Ok(Self::serial());
         };
         #[cfg(feature = "mpi")]
         {
             use mpi::Threading;
-            let _ = size;
             // The solver calls MPI from its driver thread, which is not the
             // main thread: at least `Serialized` is needed.
             let (universe, provided) = mpi::initialize_with_threading(Threading::Multiple)
@@ -89,6 +93,15 @@ impl Ranks {
             let comm = spall_solver::comm::Metered::new(spall_solver::comm::mpi::MpiComm::world(
                 &universe,
             ));
+            if let Some(n) = size
+                && n != comm.size()
+            {
+                return Err(format!(
+                    "the launcher announced {n} ranks but MPI's world has {} (is this spall \
+                     built against the launcher's MPI library?)",
+                    comm.size()
+                ));
+            }
             ROOT.store(comm.rank() == 0, Ordering::Relaxed);
             Ok(Ranks {
                 comm: Arc::new(comm),
@@ -97,9 +110,10 @@ impl Ranks {
         }
         #[cfg(not(feature = "mpi"))]
         {
-            if size > 1 {
+            if size != Some(1) {
+                let ranks = size.map_or("several".to_string(), |n| n.to_string());
                 return Err(format!(
-                    "started by an MPI launcher with {size} ranks, but this spall was built \
+                    "started by an MPI launcher with {ranks} ranks, but this spall was built \
                      without MPI (--no-default-features): rebuild with the default features"
                 ));
             }
