@@ -7,8 +7,9 @@ Each DIR is the --out folder of the same scene run on 1, 2, 3, ... ranks
 (`mpirun -n P spall run SCENE --threads 1 --out DIR`); the README's
 "Scaling" section lists the runs it was fitted to. From the one-rank run it
 takes the work (Lagrange and interlevel time, split over the levels by their
-cell updates) and the replicated part (the regrid's clustering, which every
-rank repeats; counted whole, an upper bound; output is left out); from the multi-rank runs the
+cell updates) and the replicated part (the regrid, most of which every rank
+repeats: the new level's metadata for every patch and the clustering;
+counted whole, an upper bound; output is left out); from the multi-rank runs the
 communication counts per coarse step that summary.json's "distribution"
 block reports (all-gathers, exchanges, their messages and bytes per rank).
 It checks the fitted count model against every measured rank count, then
@@ -137,13 +138,14 @@ def main(argv):
             exc = n_ex * (rounds * ALPHA + (p - 1) * ALPHA_POST) + nb * ALPHA + ex_total(p, k) / p / BETA
         rep = (0.0 if parallel_clustering else replicated) / steps * k
         if parallel_clustering:
-            # Clustering spread like the rest of the work (Gunney et al. 2006).
+            # The regrid spread like the rest of the work (metadata for own
+            # patches only, a parallel clustering as in Gunney et al. 2006).
             comp += replicated / steps * k / p
         return comp + rep + ag + exc
 
     print()
     print(f"prediction (latency {ALPHA * 1e6:.1f} us, bandwidth {BETA / 1e9:.0f} GB/s per rank):")
-    print("| problem | cells | ranks | ms per step | efficiency | with neighbour (NBX) exchanges | and parallel clustering |")
+    print("| problem | cells | ranks | ms per step | efficiency | with neighbour (NBX) exchanges | and the regrid spread |")
     print("|---|---|---|---|---|---|---|")
     cells = sum(one["cells"]["per_level"])
     for k in [1, 16, 256]:
