@@ -8,7 +8,8 @@
 //! 3 and the place; a bad scene exits 2 on every rank without a hang; the
 //! web API steers a 2-rank run as it steers one process; rank 0's Rerun
 //! recording holds every rank's patches; a rank killed mid-run ends the job
-//! within seconds; ranks and threads combine.
+//! within seconds; Ctrl-C stops every rank with the files written; ranks and
+//! threads combine.
 //!
 //! Every case splits its levels into several patches (`mesh.max_patch`,
 //! `amr.max_patch`), so every rank owns some. Each `mpirun` is bounded by
@@ -551,5 +552,58 @@ fn ranks_and_threads_combine_to_the_same_files() {
     assert_eq!(
         (s["ranks"].as_u64(), s["threads"].as_u64()),
         (Some(2), Some(2))
+    );
+}
+
+#[test]
+fn ctrl_c_stops_every_rank_with_the_outputs_written() {
+    let out = tmp("interrupted");
+    let args = run_args(
+        &inputs("paper/impact_2d.toml"),
+        &out,
+        &["mesh.max_patch=4", "time.t_end=500.0"],
+    );
+    let mut job = mpirun(2, &args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("mpirun starts");
+    let started = std::time::Instant::now();
+    while std::fs::read_to_string(out.join("history.csv")).map_or(0, |h| h.lines().count()) < 3 {
+        assert!(started.elapsed().as_secs() < 120, "the run did not start");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    // Ctrl-C to mpirun, which passes it to the ranks; rank 0 tells them all
+    // to stop between the same two steps.
+    let mpirun_pid = *children(job.id()).first().expect("mpirun");
+    let sent = Command::new("kill")
+        .args(["-INT", &mpirun_pid.to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(sent.success());
+    let at = std::time::Instant::now();
+    while job.try_wait().expect("wait").is_none() {
+        assert!(
+            at.elapsed().as_secs() < 60,
+            "the job still runs after Ctrl-C"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let s = summary(&out);
+    assert_eq!(s["status"], "failed");
+    assert_eq!(s["ranks"], 2);
+    let why = s["error"].as_str().unwrap_or("");
+    assert!(why.contains("interrupted by the user"), "{s}");
+    for f in ["cells.csv", "nodes.csv", "history.csv"] {
+        let text = std::fs::read_to_string(out.join(f)).unwrap_or_default();
+        assert!(text.lines().count() > 1, "{f} is empty");
+    }
+    // The history ends at the cycle it stopped at.
+    let history = std::fs::read_to_string(out.join("history.csv")).expect("history");
+    let last = history.lines().last().expect("a row");
+    let cycle = s["cycles"].as_u64().expect("cycles");
+    assert!(
+        last.starts_with(&format!("{cycle},")),
+        "{last:.40} / {cycle}"
     );
 }
