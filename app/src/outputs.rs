@@ -5,11 +5,12 @@
 //!
 //! On a distributed run every rank keeps the same schedules and takes part
 //! in gathering what a file holds (the history row's sums, the cell records,
-//! the checkpoint's state); rank 0 writes. Whether a write failed is rank 0's
-//! to say, and every rank hears it, so all stop at the same step.
+//! the checkpoint's state); rank 0 writes (checkpoints: every rank its
+//! part). Whether a write failed reaches every rank
+//! ([`spall_solver::comm::first_error`]), so all stop at the same step.
 
 use crate::steer::Observer;
-use spall_solver::comm::Comm;
+use spall_solver::comm::{Comm, first_error};
 use spall_solver::{Scene, Simulation};
 use spall_viz::h5::{DumpEntry, write_checkpoint, write_checkpoint_part, write_fields, write_xdmf};
 use spall_viz::plots::{PlotSeries, write_plots};
@@ -92,7 +93,7 @@ impl Outputs {
         } else {
             Ok(None)
         };
-        let history = agreed(&*comm, history)?;
+        let history = first_error(&*comm, history)?;
         let t = sim.time();
         let mut o = Outputs {
             out: out.to_path_buf(),
@@ -159,7 +160,7 @@ impl Outputs {
             r = rec.scalars(&row).map_err(|e| e.to_string());
         }
         self.io_time += t.elapsed();
-        agreed(&*self.comm, r)
+        first_error(&*self.comm, r)
     }
 
     /// Log a Rerun frame (patches, mesh, fields) now, when recording.
@@ -177,7 +178,7 @@ impl Outputs {
         };
         self.io_time += t.elapsed();
         self.last_frame_t = Some(sim.time());
-        agreed(&*self.comm, r)
+        first_error(&*self.comm, r)
     }
 
     /// Flush `history.csv`.
@@ -223,7 +224,7 @@ impl Outputs {
         };
         // Every part is on disk (or some rank says why not) before rank 0
         // writes the file that makes the checkpoint.
-        let parts = any_error(&*self.comm, parts);
+        let parts = first_error(&*self.comm, parts);
         let r = match parts {
             Ok(()) if rank == 0 => {
                 write_checkpoint_part(&path, (0, ranks), &state, &self.scene_toml, &owners)
@@ -232,7 +233,7 @@ impl Outputs {
             other => other,
         };
         self.io_time += t.elapsed();
-        agreed(&*self.comm, r)?;
+        first_error(&*self.comm, r)?;
         self.written.push(path.clone());
         Ok(path)
     }
@@ -256,7 +257,7 @@ impl Outputs {
             Ok(())
         };
         self.io_time += t.elapsed();
-        agreed(&*self.comm, r)
+        first_error(&*self.comm, r)
     }
 
     /// At the end of a run: a last field dump unless one was just written,
@@ -277,7 +278,7 @@ impl Outputs {
                 None => Ok(()),
             };
             self.io_time += t.elapsed();
-            agreed(&*self.comm, r)?;
+            first_error(&*self.comm, r)?;
         }
         Ok(())
     }
@@ -324,38 +325,6 @@ impl Observer for Outputs {
     fn checkpoint(&mut self, sim: &mut Simulation) -> Result<String, String> {
         self.write_checkpoint(sim)
             .map(|p| format!("checkpoint written: {}", p.display()))
-    }
-}
-
-/// Every rank's outcome, on every rank: the first failure (by rank), named
-/// by its rank, or success.
-fn any_error(comm: &dyn Comm, r: Result<(), String>) -> Result<(), String> {
-    let mine = match &r {
-        Ok(()) => Vec::new(),
-        Err(e) => e.as_bytes().to_vec(),
-    };
-    let all = comm.all_gather(&mine);
-    match all.iter().position(|m| !m.is_empty()) {
-        None => Ok(()),
-        Some(k) => Err(format!("rank {k}: {}", String::from_utf8_lossy(&all[k]))),
-    }
-}
-
-/// Rank 0's outcome of an output step, on every rank (one process: `r`).
-fn agreed<T>(comm: &dyn Comm, r: Result<T, String>) -> Result<T, String> {
-    if comm.size() == 1 {
-        return r;
-    }
-    let mut error: Vec<u8> = match (&r, comm.rank()) {
-        (Err(e), 0) => e.as_bytes().to_vec(),
-        _ => Vec::new(),
-    };
-    comm.broadcast(0, &mut error);
-    match (r, error.is_empty()) {
-        (Err(e), _) if comm.rank() == 0 => Err(e),
-        (r, true) => r,
-        // Only rank 0 writes, so only its outcome can be an error.
-        (_, false) => Err(String::from_utf8_lossy(&error).into_owned()),
     }
 }
 

@@ -193,13 +193,14 @@ pub fn run(args: &RunArgs, ranks: &Ranks) -> ExitCode {
         None => Ok(None),
     });
     let setup = (|| Ok((restart?, made?, pool?, web_url?, recorder?)))();
-    let (restart, (), pool, web_url, recorder) = match agree_setup(&*comm, setup) {
-        Ok(x) => x,
-        Err(e) => {
-            crate::say!("error: {e}");
-            return ExitCode::from(EXIT_INVALID);
-        }
-    };
+    let (restart, (), pool, web_url, recorder) =
+        match spall_solver::comm::first_error(&*comm, setup) {
+            Ok(x) => x,
+            Err(e) => {
+                crate::say!("error: {e}");
+                return ExitCode::from(EXIT_INVALID);
+            }
+        };
     if let Some(url) = recorder.as_ref().and_then(|r| r.viewer_url.as_ref()) {
         crate::say!("rerun: serving the web viewer on {url}");
     }
@@ -311,24 +312,6 @@ pub fn run(args: &RunArgs, ranks: &Ranks) -> ExitCode {
         }
     }
     ExitCode::from(finished.code)
-}
-
-/// Every rank's setup, or the first failure (rank 0's if it failed, else
-/// the lowest failing rank's, named), on every rank.
-fn agree_setup<T>(comm: &dyn Comm, local: Result<T, String>) -> Result<T, String> {
-    if comm.size() == 1 {
-        return local;
-    }
-    let mine = match &local {
-        Ok(_) => Vec::new(),
-        Err(e) => e.as_bytes().to_vec(),
-    };
-    let all = comm.all_gather(&mine);
-    match all.iter().position(|m| !m.is_empty()) {
-        None => local,
-        Some(0) => Err(String::from_utf8_lossy(&all[0]).into_owned()),
-        Some(r) => Err(format!("rank {r}: {}", String::from_utf8_lossy(&all[r]))),
-    }
 }
 
 /// Read a checkpoint and check that `scene` is the scene that wrote it (only

@@ -20,8 +20,8 @@
 mod common;
 
 use common::http::{Server, agent, get, ok, status, wait_status};
-use common::{assert_ok, inputs, spall, summary, tmp};
-use std::path::{Path, PathBuf};
+use common::{assert_ok, checkpoints, inputs, spall, summary, tmp};
+use std::path::Path;
 use std::process::{Command, Output};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -184,26 +184,6 @@ fn eulerian_sedov_is_the_same_on_1_2_and_3_ranks() {
             "time.max_cycles=100",
         ],
     );
-}
-
-fn checkpoints(dir: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<(u64, PathBuf)> = std::fs::read_dir(dir)
-        .expect("out dir")
-        .filter_map(Result::ok)
-        .filter_map(|e| {
-            let p = e.path();
-            let c = p
-                .file_name()?
-                .to_str()?
-                .strip_prefix("checkpoint_")?
-                .strip_suffix(".h5")?
-                .parse()
-                .ok()?;
-            Some((c, p))
-        })
-        .collect();
-    v.sort();
-    v.into_iter().map(|(_, p)| p).collect()
 }
 
 #[test]
@@ -482,47 +462,62 @@ fn children(pid: u32) -> Vec<u32> {
         .collect()
 }
 
-#[test]
-fn a_rank_killed_mid_run_ends_the_job_within_seconds() {
-    let out = tmp("killed");
+/// A long 2-rank run of the impact into `out`, once it is stepping (its
+/// history has rows): the job (`timeout`) and the pid of its `mpirun`.
+fn stepping_job(out: &Path) -> (std::process::Child, u32) {
     let args = run_args(
         &inputs("paper/impact_2d.toml"),
-        &out,
+        out,
         &["mesh.max_patch=4", "time.t_end=500.0"],
     );
-    let mut job = mpirun(2, &args)
+    let job = mpirun(2, &args)
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()
         .expect("mpirun starts");
-    // Wait until the run is stepping (its history has rows).
     let started = std::time::Instant::now();
     while std::fs::read_to_string(out.join("history.csv")).map_or(0, |h| h.lines().count()) < 3 {
         assert!(started.elapsed().as_secs() < 120, "the run did not start");
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
-    // timeout -> mpirun -> the ranks: kill the last rank outright.
+    // timeout -> mpirun -> the ranks.
     let mpirun_pid = *children(job.id()).first().expect("mpirun");
-    let ranks = children(mpirun_pid);
-    assert_eq!(ranks.len(), 2, "{ranks:?}");
-    let killed = Command::new("kill")
-        .args(["-9", &ranks[1].to_string()])
-        .status()
-        .expect("kill runs");
-    assert!(killed.success());
+    (job, mpirun_pid)
+}
+
+/// Wait for `job` to end, `secs` seconds at most ("after `what`").
+fn ends_within(job: &mut std::process::Child, secs: u64, what: &str) -> std::process::ExitStatus {
     let at = std::time::Instant::now();
-    let status = loop {
+    loop {
         if let Some(s) = job.try_wait().expect("wait") {
-            break s;
+            return s;
         }
         assert!(
-            at.elapsed().as_secs() < 30,
-            "the job still runs 30 s after a rank died"
+            at.elapsed().as_secs() < secs,
+            "the job still runs {secs} s after {what}"
         );
         std::thread::sleep(std::time::Duration::from_millis(50));
-    };
+    }
+}
+
+/// `kill -SIGNAL pid`.
+fn signal(name: &str, pid: u32) {
+    let sent = Command::new("kill")
+        .args([&format!("-{name}"), &pid.to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(sent.success());
+}
+
+#[test]
+fn a_rank_killed_mid_run_ends_the_job_within_seconds() {
+    let (mut job, mpirun_pid) = stepping_job(&tmp("killed"));
+    let ranks = children(mpirun_pid);
+    assert_eq!(ranks.len(), 2, "{ranks:?}");
+    // Kill the last rank outright.
+    signal("KILL", ranks[1]);
+    let status = ends_within(&mut job, 30, "a rank died");
     assert!(!status.success(), "{status:?}");
-    assert!(at.elapsed().as_secs() < 30);
     // And no rank is left behind.
     assert!(children(mpirun_pid).is_empty());
 }
@@ -558,37 +553,11 @@ fn ranks_and_threads_combine_to_the_same_files() {
 #[test]
 fn ctrl_c_stops_every_rank_with_the_outputs_written() {
     let out = tmp("interrupted");
-    let args = run_args(
-        &inputs("paper/impact_2d.toml"),
-        &out,
-        &["mesh.max_patch=4", "time.t_end=500.0"],
-    );
-    let mut job = mpirun(2, &args)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .expect("mpirun starts");
-    let started = std::time::Instant::now();
-    while std::fs::read_to_string(out.join("history.csv")).map_or(0, |h| h.lines().count()) < 3 {
-        assert!(started.elapsed().as_secs() < 120, "the run did not start");
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
+    let (mut job, mpirun_pid) = stepping_job(&out);
     // Ctrl-C to mpirun, which passes it to the ranks; rank 0 tells them all
     // to stop between the same two steps.
-    let mpirun_pid = *children(job.id()).first().expect("mpirun");
-    let sent = Command::new("kill")
-        .args(["-INT", &mpirun_pid.to_string()])
-        .status()
-        .expect("kill runs");
-    assert!(sent.success());
-    let at = std::time::Instant::now();
-    while job.try_wait().expect("wait").is_none() {
-        assert!(
-            at.elapsed().as_secs() < 60,
-            "the job still runs after Ctrl-C"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
+    signal("INT", mpirun_pid);
+    ends_within(&mut job, 60, "Ctrl-C");
     let s = summary(&out);
     assert_eq!(s["status"], "failed");
     assert_eq!(s["ranks"], 2);

@@ -5,27 +5,8 @@
 
 mod common;
 
-use common::{assert_ok, run_impact as run, spall, summary, tmp};
-use std::path::{Path, PathBuf};
-
-fn checkpoints(dir: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<(u64, PathBuf)> = std::fs::read_dir(dir)
-        .expect("out dir")
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .filter_map(|p| {
-            let n = p.file_name()?.to_str()?;
-            let c = n
-                .strip_prefix("checkpoint_")?
-                .strip_suffix(".h5")?
-                .parse()
-                .ok()?;
-            Some((c, p))
-        })
-        .collect();
-    v.sort();
-    v.into_iter().map(|(_, p)| p).collect()
-}
+use common::{assert_ok, checkpoints, run_impact as run, spall, summary, tmp};
+use std::path::Path;
 
 fn same_file(a: &Path, b: &Path) {
     let (x, y) = (

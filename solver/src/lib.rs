@@ -86,9 +86,7 @@ impl Simulation {
     /// Continue a run: build `scene` (which must be the scene that wrote the
     /// state, up to its end time and outputs) and put `state` into it.
     pub fn restore(scene: &Scene, state: &checkpoint::RunState) -> Result<Simulation> {
-        let mut plain = scene.clone();
-        plain.amr.look_ahead = Some(false);
-        Self::from_scene(&plain)?.restore_state(state)
+        Self::restore_on(scene, state, Simulation::serial_comm())
     }
 
     /// [`Simulation::restore`] over the ranks of `comm`: every rank builds

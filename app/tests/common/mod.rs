@@ -84,3 +84,24 @@ pub fn summary(dir: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");
     serde_json::from_str(&text).expect("valid JSON")
 }
+
+/// The `checkpoint_<cycle>.h5` files of an output directory, by cycle (not
+/// the part files of a distributed checkpoint).
+pub fn checkpoints(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<(u64, PathBuf)> = std::fs::read_dir(dir)
+        .expect("out dir")
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter_map(|p| {
+            let n = p.file_name()?.to_str()?;
+            let c = n
+                .strip_prefix("checkpoint_")?
+                .strip_suffix(".h5")?
+                .parse()
+                .ok()?;
+            Some((c, p))
+        })
+        .collect();
+    v.sort();
+    v.into_iter().map(|(_, p)| p).collect()
+}

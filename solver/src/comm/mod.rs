@@ -448,6 +448,25 @@ pub fn any(comm: &dyn Comm, x: bool) -> bool {
     all_gather(comm, &[x]).into_iter().any(|v| v)
 }
 
+/// Every rank's outcome, on every rank: `local` where every rank succeeded,
+/// else the first failure by rank (rank 0's as it is, another's named by
+/// its rank), so all ranks go on or stop together. One process: `local`.
+pub fn first_error<T>(comm: &dyn Comm, local: Result<T, String>) -> Result<T, String> {
+    if comm.size() == 1 {
+        return local;
+    }
+    let mine = match &local {
+        Ok(_) => Vec::new(),
+        Err(e) => e.as_bytes().to_vec(),
+    };
+    let all = comm.all_gather(&mine);
+    match all.iter().position(|m| !m.is_empty()) {
+        None => local,
+        Some(0) => Err(String::from_utf8_lossy(&all[0]).into_owned()),
+        Some(r) => Err(format!("rank {r}: {}", String::from_utf8_lossy(&all[r]))),
+    }
+}
+
 /// Rank `root`'s values, on every rank.
 pub fn broadcast<T: Wire>(comm: &dyn Comm, root: usize, values: &mut Vec<T>) {
     if comm.size() == 1 {
@@ -570,6 +589,35 @@ mod tests {
             assert!(st.seconds >= 0.0);
         }
         assert_eq!(Serial.stats(), None);
+    }
+
+    #[test]
+    fn the_first_error_by_rank_reaches_every_rank() {
+        let got = ThreadComm::run(3, |c| {
+            let r = c.rank();
+            let mine: Result<usize, String> = if r == 0 { Ok(r) } else { Err(format!("e{r}")) };
+            let all_ok = first_error(c, Ok::<usize, String>(r));
+            (first_error(c, mine), all_ok)
+        });
+        for (r, (e, ok)) in got.into_iter().enumerate() {
+            assert_eq!(e, Err("rank 1: e1".to_string()), "rank {r}");
+            assert_eq!(ok, Ok(r));
+        }
+        let root = ThreadComm::run(2, |c| {
+            first_error(
+                c,
+                if c.rank() == 0 {
+                    Err("disk full".to_string())
+                } else {
+                    Ok(())
+                },
+            )
+        });
+        assert!(root.iter().all(|e| *e == Err("disk full".to_string())));
+        assert_eq!(
+            first_error(&Serial, Err::<(), _>("x".into())),
+            Err("x".into())
+        );
     }
 
     #[test]

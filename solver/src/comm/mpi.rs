@@ -46,6 +46,42 @@ fn count(n: usize) -> Count {
     Count::try_from(n).expect("an MPI message under 2 GiB")
 }
 
+/// Real memory of no length, for an empty buffer.
+static NOTHING: [u8; 1] = [0];
+
+/// `bytes`, or, when empty, an empty slice of real memory: an empty
+/// `&[u8]`'s dangling address is 1, which MPI reads as MPI_IN_PLACE.
+fn addressed(bytes: &[u8]) -> &[u8] {
+    if bytes.is_empty() {
+        &NOTHING[..0]
+    } else {
+        bytes
+    }
+}
+
+/// Receive one part per rank of the given byte counts, one after the other
+/// in a buffer that `fill` (the MPI call) writes through its partition;
+/// the parts, by rank.
+fn receive_parts(
+    counts: &[Count],
+    fill: impl FnOnce(&mut PartitionMut<'_, [u8], &[Count], &[Count]>),
+) -> Vec<Vec<u8>> {
+    let displs = displacements(counts);
+    let total: usize = counts.iter().map(|&c| c as usize).sum();
+    // Never an empty buffer's dangling address (see `addressed`).
+    let mut all = vec![0u8; total.max(1)];
+    fill(&mut PartitionMut::new(
+        &mut all[..total],
+        counts,
+        &displs[..],
+    ));
+    counts
+        .iter()
+        .zip(&displs)
+        .map(|(&c, &d)| all[d as usize..(d + c) as usize].to_vec())
+        .collect()
+}
+
 /// Displacements of consecutive parts of the given lengths.
 fn displacements(counts: &[Count]) -> Vec<Count> {
     counts
@@ -71,48 +107,24 @@ impl Comm for MpiComm {
         let w = self.comm();
         let mut counts: Vec<Count> = vec![0; self.size];
         w.all_gather_into(&count(local.len()), &mut counts[..]);
-        let displs = displacements(&counts);
-        let total: usize = counts.iter().map(|&c| c as usize).sum();
-        // Empty slices must point at memory: an empty `&[u8]`'s dangling
-        // address is 1, which MPI reads as MPI_IN_PLACE.
-        let pad = [0u8; 1];
-        let send = if local.is_empty() { &pad[..0] } else { local };
-        let mut all = vec![0u8; total.max(1)];
-        {
-            let mut part = PartitionMut::new(&mut all[..total], &counts[..], &displs[..]);
-            w.all_gather_varcount_into(send, &mut part);
-        }
-        counts
-            .iter()
-            .zip(&displs)
-            .map(|(&c, &d)| all[d as usize..(d + c) as usize].to_vec())
-            .collect()
+        receive_parts(&counts, |part| {
+            w.all_gather_varcount_into(addressed(local), part)
+        })
     }
 
     fn gather(&self, root: usize, local: &[u8]) -> Vec<Vec<u8>> {
         let w = self.comm();
         let r = w.process_at_rank(root as i32);
-        let pad = [0u8; 1];
-        let send = if local.is_empty() { &pad[..0] } else { local };
         if self.rank != root {
             r.gather_into(&count(local.len()));
-            r.gather_varcount_into(send);
+            r.gather_varcount_into(addressed(local));
             return Vec::new();
         }
         let mut counts: Vec<Count> = vec![0; self.size];
         r.gather_into_root(&count(local.len()), &mut counts[..]);
-        let displs = displacements(&counts);
-        let total: usize = counts.iter().map(|&c| c as usize).sum();
-        let mut all = vec![0u8; total.max(1)];
-        {
-            let mut part = PartitionMut::new(&mut all[..total], &counts[..], &displs[..]);
-            r.gather_varcount_into_root(send, &mut part);
-        }
-        counts
-            .iter()
-            .zip(&displs)
-            .map(|(&c, &d)| all[d as usize..(d + c) as usize].to_vec())
-            .collect()
+        receive_parts(&counts, |part| {
+            r.gather_varcount_into_root(addressed(local), part)
+        })
     }
 
     fn broadcast(&self, root: usize, data: &mut Vec<u8>) {
@@ -139,23 +151,15 @@ impl Comm for MpiComm {
         let send_counts: Vec<Count> = per.iter().map(|m| count(m.len())).collect();
         let mut recv_counts: Vec<Count> = vec![0; self.size];
         w.all_to_all_into(&send_counts[..], &mut recv_counts[..]);
-        let mut send: Vec<u8> = per.concat();
-        // Never an empty buffer's dangling address (see `all_gather`).
-        let sent = send.len();
-        send.push(0);
+        let send: Vec<u8> = per.concat();
         let send_displs = displacements(&send_counts);
-        let recv_displs = displacements(&recv_counts);
-        let total: usize = recv_counts.iter().map(|&c| c as usize).sum();
-        let mut recv = vec![0u8; total.max(1)];
-        {
-            let part_out = Partition::new(&send[..sent], &send_counts[..], &send_displs[..]);
-            let mut part_in =
-                PartitionMut::new(&mut recv[..total], &recv_counts[..], &recv_displs[..]);
-            w.all_to_all_varcount_into(&part_out, &mut part_in);
-        }
+        let parts = receive_parts(&recv_counts, |part_in| {
+            let part_out = Partition::new(addressed(&send), &send_counts[..], &send_displs[..]);
+            w.all_to_all_varcount_into(&part_out, part_in)
+        });
         let mut got = Vec::new();
-        for (source, (&c, &d)) in recv_counts.iter().zip(&recv_displs).enumerate() {
-            let mut part = &recv[d as usize..(d + c) as usize];
+        for (source, part) in parts.iter().enumerate() {
+            let mut part = part.as_slice();
             while !part.is_empty() {
                 let (len, rest) = part.split_at(8);
                 let len = u64::from_le_bytes(len.try_into().expect("8 bytes")) as usize;
