@@ -4,7 +4,8 @@
 //! the fastest of `--repeat` runs: on a shared machine the slower runs measure
 //! the neighbours. Then the paper's AMR efficiency study: the 3-level impact
 //! against the uniform mesh of its finest resolution, wall time, cell updates,
-//! AMR overhead and the accuracy of max eps_p and the final length.
+//! AMR overhead and the accuracy of max eps_p and the final length. With
+//! `--ranks`, the distributed study instead ([`crate::bench_ranks`]).
 
 use crate::alloc_count;
 use crate::scenes;
@@ -40,6 +41,13 @@ pub struct BenchArgs {
     /// loop with a TUI and a web client drawing at 20 Hz).
     #[arg(long)]
     pub skip_workbench: bool,
+    /// Rank counts of the distributed study, comma separated (e.g. `1,2`):
+    /// each case a whole run on every count (more than one under
+    /// `mpirun --oversubscribe`), reporting speedup, grind time, AMR
+    /// overhead, messages, bytes and time in MPI per rank and load
+    /// imbalance per level. With it, only the distributed study runs.
+    #[arg(long, value_delimiter = ',')]
+    pub ranks: Vec<usize>,
 }
 
 struct Case {
@@ -328,6 +336,19 @@ fn workbench_study(repeat: usize) -> Result<(), String> {
 
 /// Run the benchmark and print the table.
 pub fn bench(args: &BenchArgs) -> ExitCode {
+    if !args.ranks.is_empty() {
+        let scratch =
+            std::env::temp_dir().join(format!("spall-bench-ranks-{}", std::process::id()));
+        let r = crate::bench_ranks::ranks_study(&args.ranks, args.repeat, &args.set, &scratch);
+        let _ = std::fs::remove_dir_all(&scratch);
+        return match r {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: distributed study: {e}");
+                ExitCode::from(3)
+            }
+        };
+    }
     println!(
         "{:36} {:>8} {:>7} {:>6} {:>8} {:>10} {:>8} {:>12}",
         "case", "cells", "threads", "cycles", "wall_s", "grind_ns", "speedup", "allocs/step"

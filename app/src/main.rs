@@ -10,6 +10,7 @@
 
 mod alloc_count;
 mod bench;
+mod bench_ranks;
 mod outputs;
 pub mod ranks;
 mod report;

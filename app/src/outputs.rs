@@ -4,15 +4,18 @@
 //! every `fields_every` µs with `fields.xdmf` rewritten after each dump.
 //!
 //! On a distributed run every rank keeps the same schedules and takes part
-//! in gathering what a file holds (the history row's sums, the cell records,
-//! the checkpoint's state); rank 0 writes (checkpoints: every rank its
-//! part). Whether a write failed reaches every rank
+//! in gathering what a file holds (the history row's sums, the Rerun frame's
+//! cells); rank 0 writes, except checkpoints and field dumps, of which every
+//! rank writes its part in parallel. Whether a write failed reaches every rank
 //! ([`spall_solver::comm::first_error`]), so all stop at the same step.
 
 use crate::steer::Observer;
-use spall_solver::comm::{Comm, first_error};
+use spall_solver::comm::{Comm, all_gather, first_error};
 use spall_solver::{Scene, Simulation};
-use spall_viz::h5::{DumpEntry, write_checkpoint, write_checkpoint_part, write_fields, write_xdmf};
+use spall_viz::h5::{
+    DumpEntry, DumpPart, fields_part_name, write_checkpoint, write_checkpoint_part,
+    write_fields_part, write_xdmf,
+};
 use spall_viz::plots::{PlotSeries, write_plots};
 use spall_viz::record::Recorder;
 use spall_viz::{HistoryRow, HistoryWriter};
@@ -238,23 +241,41 @@ impl Outputs {
         Ok(path)
     }
 
-    /// Write the next `fields_<n>.h5` and rewrite `fields.xdmf`.
+    /// Write the next `fields_<n>.h5` and rewrite `fields.xdmf`. On a
+    /// distributed run every rank writes the leaf cells it owns to its part
+    /// (`fields_<n>.part<rank>.h5` beside rank 0's `fields_<n>.h5`) at the
+    /// same time; once all are on disk rank 0 rewrites the XDMF, which ties
+    /// the parts of each time into one mesh.
     pub fn dump(&mut self, sim: &Simulation) -> Result<(), String> {
         let t = Instant::now();
-        let cells = sim.cell_records();
-        let file = format!("fields_{}.h5", self.dumps.len());
+        let cells = sim.local_cell_records();
+        let (rank, ranks, n) = (self.comm.rank(), self.comm.size(), self.dumps.len());
+        let r = write_fields_part(
+            &self.out.join(fields_part_name(n, rank)),
+            sim.time(),
+            sim.cycle(),
+            (rank, ranks),
+            &cells,
+        )
+        .map_err(|e| e.to_string());
+        let r = first_error(&*self.comm, r);
+        let counts = all_gather(&*self.comm, &[cells.len() as u64]);
         self.dumps.push(DumpEntry {
             t: sim.time(),
-            file,
-            cells: cells.len(),
+            parts: counts
+                .iter()
+                .enumerate()
+                .map(|(k, &c)| DumpPart {
+                    file: fields_part_name(n, k),
+                    cells: c as usize,
+                })
+                .collect(),
         });
-        let r = if self.writes() {
-            let last = &self.dumps[self.dumps.len() - 1];
-            write_fields(&self.out.join(&last.file), sim.time(), sim.cycle(), &cells)
-                .and_then(|()| write_xdmf(&self.out.join("fields.xdmf"), &self.dumps))
-                .map_err(|e| e.to_string())
-        } else {
-            Ok(())
+        let r = match r {
+            Ok(()) if self.writes() => {
+                write_xdmf(&self.out.join("fields.xdmf"), &self.dumps).map_err(|e| e.to_string())
+            }
+            other => other,
         };
         self.io_time += t.elapsed();
         first_error(&*self.comm, r)

@@ -485,15 +485,8 @@ fn solve(
     if let Err(e) = obs.plots() {
         lines.push(format!("warning: no history plots: {e}"));
     }
-    // Every rank gathers the records; rank 0 writes them.
-    let (cells, nodes) = (sim.cell_records(), sim.node_records());
+    write_errors.extend(write_tables(&sim, out));
     let root = sim.comm().rank() == 0;
-    if root && let Err(e) = spall_viz::write_cells(&out.join("cells.csv"), &cells) {
-        write_errors.push(e.to_string());
-    }
-    if root && let Err(e) = spall_viz::write_nodes(&out.join("nodes.csv"), &nodes) {
-        write_errors.push(e.to_string());
-    }
     obs.io_time += t.elapsed();
     if let Some(e) = io_error.take() {
         write_errors.push(e);
@@ -580,4 +573,40 @@ fn summary_lines(s: &Summary, out: &Path) -> Vec<String> {
         ));
     }
     lines
+}
+
+/// Write `cells.csv` and `nodes.csv`: every rank streams its records, band
+/// by band, to rank 0, which writes them in the order of a serial run and
+/// never holds more than one band. Every rank takes part to the end even
+/// when rank 0 cannot write (it says why, once per file).
+fn write_tables(sim: &Simulation, out: &Path) -> Vec<String> {
+    use spall_solver::diagnostics::STREAM_BATCH;
+    use spall_viz::Table;
+    let root = sim.comm().rank() == 0;
+    let mut errors = Vec::new();
+    let open = |name: &str, make: fn(&Path) -> Result<Table, spall_viz::VizError>| {
+        root.then(|| make(&out.join(name)).map_err(|e| e.to_string()))
+    };
+    let mut cells = open("cells.csv", Table::cells);
+    sim.stream_cell_records(STREAM_BATCH, &mut |piece| {
+        if let Some(Ok(t)) = cells.as_mut()
+            && let Err(e) = t.cell_rows(piece)
+        {
+            cells = Some(Err(e.to_string()));
+        }
+    });
+    let mut nodes = open("nodes.csv", Table::nodes);
+    sim.stream_node_records(STREAM_BATCH, &mut |piece| {
+        if let Some(Ok(t)) = nodes.as_mut()
+            && let Err(e) = t.node_rows(piece)
+        {
+            nodes = Some(Err(e.to_string()));
+        }
+    });
+    for table in [cells, nodes].into_iter().flatten() {
+        if let Err(e) = table.and_then(|t| t.finish().map_err(|e| e.to_string())) {
+            errors.push(e);
+        }
+    }
+    errors
 }

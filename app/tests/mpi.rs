@@ -3,7 +3,8 @@
 //! scenes that exercise each distributed path (ghost exchange, coarse-fine
 //! transfers, regrid, the ALE remap on a hierarchy, failure and fragments);
 //! a checkpoint every rank of a 2-rank run writes its part of continues on
-//! 3 ranks and on one process bit-identically; a
+//! 3 ranks and on one process bit-identically; field dumps written by every
+//! rank hold the serial dump's cells; a
 //! numerical failure in a patch of rank 1 stops every rank with exit
 //! 3 and the place; a bad scene exits 2 on every rank without a hang; the
 //! web API steers a 2-rank run as it steers one process; rank 0's Rerun
@@ -184,6 +185,71 @@ fn eulerian_sedov_is_the_same_on_1_2_and_3_ranks() {
             "time.max_cycles=100",
         ],
     );
+}
+
+/// One field dump's cells as sortable rows of bits: level, corners and
+/// every column.
+fn dump_rows(fields: &[spall_viz::h5::Fields]) -> Vec<Vec<u64>> {
+    let mut rows: Vec<Vec<u64>> = fields
+        .iter()
+        .flat_map(|f| {
+            (0..f.corners.len()).map(move |k| {
+                let mut row: Vec<u64> = f.columns.iter().map(|c| c[k].to_bits()).collect();
+                row.extend(f.corners[k].iter().flatten().map(|x| x.to_bits()));
+                row
+            })
+        })
+        .collect();
+    rows.sort();
+    rows
+}
+
+#[test]
+fn field_dumps_are_written_by_every_rank_and_hold_the_serial_dumps_cells() {
+    use spall_viz::h5::{fields_part_name, read_fields};
+    let scene = inputs("paper/impact_2d.toml");
+    let set = [
+        "mesh.max_patch=4",
+        "amr.max_patch=8",
+        "time.t_end=6.0",
+        "output.fields_every=2.0",
+    ];
+    let serial = tmp("dumps-serial");
+    assert_ok(&spall(&refs(&run_args(&scene, &serial, &set))));
+    let out = tmp("dumps-3");
+    assert_ok(&output(mpirun(3, &run_args(&scene, &out, &set))));
+    same(&serial, &out, "dumps on 3 ranks");
+    let xdmf = std::fs::read_to_string(out.join("fields.xdmf")).expect("fields.xdmf");
+    for k in 0..4 {
+        let whole = read_fields(&serial.join(fields_part_name(k, 0))).expect("serial dump");
+        assert_eq!(whole.part, (0, 1));
+        let parts: Vec<_> = (0..3)
+            .map(|r| read_fields(&out.join(fields_part_name(k, r))).expect("a part"))
+            .collect();
+        for (r, p) in parts.iter().enumerate() {
+            assert_eq!((p.part, p.t, p.cycle), ((r, 3), whole.t, whole.cycle));
+            // The XDMF names this part with its count of cells.
+            let name = format!(">{}:/quads<", fields_part_name(k, r));
+            let at = xdmf
+                .find(&name)
+                .unwrap_or_else(|| panic!("{name} in the XDMF"));
+            let count = format!("NumberOfElements=\"{}\"", p.corners.len());
+            assert!(
+                xdmf[..at].rfind(&count).is_some_and(|c| at - c < 200),
+                "{count}"
+            );
+        }
+        assert!(
+            parts.iter().all(|p| !p.corners.is_empty()),
+            "dump {k}: a rank owns no leaf"
+        );
+        assert!(
+            dump_rows(&parts) == dump_rows(&[whole]),
+            "dump {k}: the parts' cells differ"
+        );
+    }
+    assert!(!out.join(fields_part_name(4, 0)).exists());
+    assert_eq!(xdmf.matches("CollectionType=\"Spatial\"").count(), 4);
 }
 
 #[test]

@@ -565,12 +565,30 @@ fn open_part(pp: &Path, f: &hdf5::File, main: &Path) -> Result<hdf5::File, VizEr
 
 /// Write a field dump of the leaf cells (see the module doc for the layout).
 pub fn write_fields(path: &Path, t: f64, cycle: u64, cells: &[CellRecord]) -> Result<(), VizError> {
+    write_fields_part(path, t, cycle, (0, 1), cells)
+}
+
+/// Write one rank's part of a field dump: the leaf cells it owns, with the
+/// attributes `part` and `parts` (rank and rank count) when there are
+/// several. Each rank writes its own file at the same time as the others;
+/// `fields.xdmf` ties the parts of one time together ([`xdmf_text`]).
+pub fn write_fields_part(
+    path: &Path,
+    t: f64,
+    cycle: u64,
+    (rank, ranks): (usize, usize),
+    cells: &[CellRecord],
+) -> Result<(), VizError> {
     atomic(path, |tmp| {
         let w = W { path: tmp };
         let f = hdf5::File::create(tmp).map_err(|e| h5err(tmp, format!("cannot create: {e}")))?;
         w.attr_str(&f, "format", FIELDS_FORMAT)?;
         w.attr_f64(&f, "t", t)?;
         w.attr_u64(&f, "cycle", cycle)?;
+        if ranks > 1 {
+            w.attr_u64(&f, "part", rank as u64)?;
+            w.attr_u64(&f, "parts", ranks as u64)?;
+        }
         let n = cells.len();
         let xy: Vec<f64> = cells
             .iter()
@@ -597,54 +615,138 @@ pub fn write_fields(path: &Path, t: f64, cycle: u64, cells: &[CellRecord]) -> Re
     })
 }
 
-/// One dump of a series: its time, file name (relative to the XDMF) and cell count.
+/// The name of rank `rank`'s part of dump `n`: `fields_<n>.h5` for rank 0
+/// (the whole dump on one rank), `fields_<n>.part<rank>.h5` for the others.
+pub fn fields_part_name(n: usize, rank: usize) -> String {
+    if rank == 0 {
+        format!("fields_{n}.h5")
+    } else {
+        format!("fields_{n}.part{rank}.h5")
+    }
+}
+
+/// A field dump (or one rank's part of it) read back.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Fields {
+    /// Time (µs).
+    pub t: f64,
+    /// Cycle.
+    pub cycle: u64,
+    /// Rank and rank count of a part (`(0, 1)` for a whole dump).
+    pub part: (usize, usize),
+    /// Each cell's four corners, counter-clockwise.
+    pub corners: Vec<[[f64; 2]; 4]>,
+    /// The columns of [`DUMP_FIELDS`], in that order, one value per cell.
+    pub columns: Vec<Vec<f64>>,
+}
+
+/// Read a field dump written by [`write_fields`] or [`write_fields_part`].
+pub fn read_fields(path: &Path) -> Result<Fields, VizError> {
+    let f = open(path)?;
+    let format = format_of(path, &f)?;
+    if format != FIELDS_FORMAT {
+        return Err(h5err(path, format!("a {format} file, not a field dump")));
+    }
+    let r = R { path };
+    let part = match (r.attr_u64(&f, "part"), r.attr_u64(&f, "parts")) {
+        (Ok(p), Ok(n)) => (p as usize, n as usize),
+        _ => (0, 1),
+    };
+    let xy: Vec<f64> = r.data(&f, "xy")?;
+    let columns = DUMP_FIELDS
+        .iter()
+        .map(|name| r.data::<f64>(&f, name))
+        .collect::<Result<Vec<_>, _>>()?;
+    let n = columns.first().map_or(0, Vec::len);
+    if xy.len() != 8 * n || columns.iter().any(|c| c.len() != n) {
+        return Err(h5err(
+            path,
+            format!("{n} cells but {} corner coordinates", xy.len()),
+        ));
+    }
+    let corners = xy
+        .chunks_exact(8)
+        .map(|q| [[q[0], q[1]], [q[2], q[3]], [q[4], q[5]], [q[6], q[7]]])
+        .collect();
+    Ok(Fields {
+        t: r.attr_f64(&f, "t")?,
+        cycle: r.attr_u64(&f, "cycle")?,
+        part,
+        corners,
+        columns,
+    })
+}
+
+/// One file of a dump: its name (relative to the XDMF) and leaf cells.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DumpPart {
+    /// File name beside the XDMF.
+    pub file: String,
+    /// Leaf cells in the file.
+    pub cells: usize,
+}
+
+/// One dump of a series: its time and its files (one per rank).
 #[derive(Clone, Debug, PartialEq)]
 pub struct DumpEntry {
     /// Time (µs).
     pub t: f64,
-    /// File name beside the XDMF.
-    pub file: String,
-    /// Leaf cells in the dump.
-    pub cells: usize,
+    /// The files, in rank order.
+    pub parts: Vec<DumpPart>,
 }
 
 /// The XDMF (version 3) text describing every dump as a temporal collection
-/// of quadrilateral grids with cell data.
+/// of quadrilateral grids with cell data; a dump in several parts is a
+/// spatial collection of one grid per part (ParaView reads both).
 pub fn xdmf_text(entries: &[DumpEntry]) -> String {
     let mut s = String::new();
     s.push_str("<?xml version=\"1.0\" ?>\n<!DOCTYPE Xdmf SYSTEM \"Xdmf.dtd\" []>\n");
     s.push_str("<Xdmf Version=\"3.0\">\n  <Domain>\n");
     s.push_str("    <Grid Name=\"spall\" GridType=\"Collection\" CollectionType=\"Temporal\">\n");
     for e in entries {
-        let n = e.cells;
-        let _ = writeln!(
-            s,
-            "      <Grid Name=\"t={:.6e}\" GridType=\"Uniform\">",
-            e.t
-        );
-        let _ = writeln!(s, "        <Time Value=\"{:.17e}\"/>", e.t);
-        let _ = writeln!(
-            s,
-            "        <Topology TopologyType=\"Quadrilateral\" NumberOfElements=\"{n}\">\n          <DataItem Dimensions=\"{n} 4\" NumberType=\"Int\" Precision=\"8\" Format=\"HDF\">{}:/quads</DataItem>\n        </Topology>",
-            e.file
-        );
-        let _ = writeln!(
-            s,
-            "        <Geometry GeometryType=\"XY\">\n          <DataItem Dimensions=\"{} 2\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">{}:/xy</DataItem>\n        </Geometry>",
-            4 * n,
-            e.file
-        );
-        for f in DUMP_FIELDS {
+        let name = format!("t={:.6e}", e.t);
+        let time = format!("<Time Value=\"{:.17e}\"/>", e.t);
+        if let [part] = &e.parts[..] {
+            let _ = writeln!(s, "      <Grid Name=\"{name}\" GridType=\"Uniform\">");
+            let _ = writeln!(s, "        {time}");
+            xdmf_grid_body(&mut s, part, "        ");
+            s.push_str("      </Grid>\n");
+        } else {
             let _ = writeln!(
                 s,
-                "        <Attribute Name=\"{f}\" AttributeType=\"Scalar\" Center=\"Cell\">\n          <DataItem Dimensions=\"{n}\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">{}:/{f}</DataItem>\n        </Attribute>",
-                e.file
+                "      <Grid Name=\"{name}\" GridType=\"Collection\" CollectionType=\"Spatial\">"
             );
+            let _ = writeln!(s, "        {time}");
+            for (r, part) in e.parts.iter().enumerate() {
+                let _ = writeln!(s, "        <Grid Name=\"rank {r}\" GridType=\"Uniform\">");
+                xdmf_grid_body(&mut s, part, "          ");
+                s.push_str("        </Grid>\n");
+            }
+            s.push_str("      </Grid>\n");
         }
-        s.push_str("      </Grid>\n");
     }
     s.push_str("    </Grid>\n  </Domain>\n</Xdmf>\n");
     s
+}
+
+/// The topology, geometry and attributes of one part's grid, indented.
+fn xdmf_grid_body(s: &mut String, part: &DumpPart, ind: &str) {
+    let (n, file) = (part.cells, &part.file);
+    let _ = writeln!(
+        s,
+        "{ind}<Topology TopologyType=\"Quadrilateral\" NumberOfElements=\"{n}\">\n{ind}  <DataItem Dimensions=\"{n} 4\" NumberType=\"Int\" Precision=\"8\" Format=\"HDF\">{file}:/quads</DataItem>\n{ind}</Topology>"
+    );
+    let _ = writeln!(
+        s,
+        "{ind}<Geometry GeometryType=\"XY\">\n{ind}  <DataItem Dimensions=\"{} 2\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">{file}:/xy</DataItem>\n{ind}</Geometry>",
+        4 * n
+    );
+    for f in DUMP_FIELDS {
+        let _ = writeln!(
+            s,
+            "{ind}<Attribute Name=\"{f}\" AttributeType=\"Scalar\" Center=\"Cell\">\n{ind}  <DataItem Dimensions=\"{n}\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">{file}:/{f}</DataItem>\n{ind}</Attribute>"
+        );
+    }
 }
 
 /// Write `fields.xdmf` (atomically) for the dumps so far.
@@ -760,6 +862,12 @@ pub fn describe(path: &Path) -> Result<String, VizError> {
                 per[*l as usize] += 1;
             }
             let _ = writeln!(s, "{}: spall field dump", path.display());
+            if let (Ok(part), Ok(parts)) = (r.attr_u64(&f, "part"), r.attr_u64(&f, "parts")) {
+                let _ = writeln!(
+                    s,
+                    "part {part} of {parts} (the leaf cells rank {part} owns)"
+                );
+            }
             let _ = writeln!(s, "t = {t:.6e} us, cycle {cycle}");
             let _ = writeln!(s, "leaf cells: {} (per level {:?})", levels.len(), per);
             let _ = writeln!(s, "fields: xy, quads, {}", DUMP_FIELDS.join(", "));
@@ -979,8 +1087,10 @@ mod tests {
             write_fields(&d.join(&file), sim.time(), sim.cycle(), &cells).expect("dump");
             entries.push(DumpEntry {
                 t: sim.time(),
-                file,
-                cells: cells.len(),
+                parts: vec![DumpPart {
+                    file,
+                    cells: cells.len(),
+                }],
             });
             for _ in 0..5 {
                 sim.step().expect("step");
@@ -1041,5 +1151,87 @@ mod tests {
         }
         let text = describe(&d.join("fields_2.h5")).expect("describe");
         assert!(text.contains("cycle 10"), "{text}");
+    }
+    /// A dump in parts (one per rank) is a spatial collection per time whose
+    /// grids name each part's file and shapes; the parts hold the cells of
+    /// the whole dump, once each.
+    #[test]
+    fn a_dump_in_parts_is_a_spatial_collection_of_its_files() {
+        let d = dir("xdmf-parts");
+        let sim = amr_run(5);
+        let cells = sim.cell_records();
+        // Three parts of uneven sizes, one empty (a rank may own no leaf).
+        let cuts = [0, cells.len() / 3, cells.len() / 3, cells.len()];
+        let mut parts = Vec::new();
+        for r in 0..3 {
+            let file = fields_part_name(0, r);
+            let mine = &cells[cuts[r]..cuts[r + 1]];
+            write_fields_part(&d.join(&file), sim.time(), sim.cycle(), (r, 3), mine).expect("part");
+            parts.push(DumpPart {
+                file,
+                cells: mine.len(),
+            });
+        }
+        assert_eq!(parts[1].file, "fields_0.part1.h5");
+        let entries = [DumpEntry {
+            t: sim.time(),
+            parts,
+        }];
+        let text = xdmf_text(&entries);
+        let opts = roxmltree::ParsingOptions {
+            allow_dtd: true,
+            ..Default::default()
+        };
+        let doc = roxmltree::Document::parse_with_options(&text, opts).expect("well-formed XML");
+        let spatial: Vec<_> = doc
+            .descendants()
+            .filter(|n| n.attribute("CollectionType") == Some("Spatial"))
+            .collect();
+        assert_eq!(spatial.len(), 1);
+        let grids: Vec<_> = spatial[0]
+            .children()
+            .filter(|n| n.has_tag_name("Grid"))
+            .collect();
+        assert_eq!(grids.len(), 3);
+        assert!(spatial[0].children().any(|n| n.has_tag_name("Time")));
+        let mut total = 0;
+        for (r, g) in grids.iter().enumerate() {
+            let topo = g
+                .children()
+                .find(|n| n.has_tag_name("Topology"))
+                .expect("topology");
+            let n: usize = topo
+                .attribute("NumberOfElements")
+                .and_then(|x| x.parse().ok())
+                .expect("count");
+            total += n;
+            for item in g.descendants().filter(|n| n.has_tag_name("DataItem")) {
+                let (file, data) = item
+                    .text()
+                    .expect("path")
+                    .trim()
+                    .split_once(":/")
+                    .expect("file:/dataset");
+                assert_eq!(file, fields_part_name(0, r));
+                let f = hdf5::File::open(d.join(file)).expect("the file exists");
+                let ds = f.dataset(data).expect("the dataset exists");
+                assert_eq!(ds.shape()[0], if data == "xy" { 4 * n } else { n });
+            }
+        }
+        assert_eq!(total, cells.len());
+        // Each part reads back as the cells it was given.
+        for r in 0..3 {
+            let back = read_fields(&d.join(fields_part_name(0, r))).expect("read");
+            let mine = &cells[cuts[r]..cuts[r + 1]];
+            assert_eq!(back.part, (r, 3));
+            assert_eq!(back.cycle, sim.cycle());
+            assert!(back.corners.iter().eq(mine.iter().map(|c| &c.corners)));
+            assert!(back.columns[1].iter().eq(mine.iter().map(|c| &c.rho)));
+            assert!(back.columns[7].iter().eq(mine.iter().map(|c| &c.mass)));
+        }
+        let text = describe(&d.join("fields_0.part2.h5")).expect("describe");
+        assert!(text.contains("part 2 of 3"), "{text}");
+        let want = cells.len() - cells.len() / 3;
+        assert!(text.contains(&format!("leaf cells: {want} ")), "{text}");
     }
 }

@@ -212,43 +212,89 @@ impl HistoryWriter {
     }
 }
 
-/// Write `cells.csv`: `level,i,j,x,y,volume,mass,rho,p,e,eps_p,damage,failed`.
-pub fn write_cells(path: &Path, cells: &[CellRecord]) -> Result<(), VizError> {
-    let f = File::create(path).map_err(io(path))?;
-    let mut out = BufWriter::new(f);
-    writeln!(out, "level,i,j,x,y,volume,mass,rho,p,e,eps_p,damage,failed").map_err(io(path))?;
-    for c in cells {
-        writeln!(
-            out,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            c.level,
-            c.i,
-            c.j,
-            c.x,
-            c.y,
-            c.volume,
-            c.mass,
-            c.rho,
-            c.p,
-            c.e,
-            c.eps_p,
-            c.damage,
-            u8::from(c.failed)
-        )
-        .map_err(io(path))?;
-    }
-    out.flush().map_err(io(path))
+/// A CSV table written piece by piece (`cells.csv`, `nodes.csv`): the
+/// header when created, rows as they come, flushed by [`Table::finish`].
+pub struct Table {
+    path: PathBuf,
+    out: BufWriter<File>,
 }
 
-/// Write `nodes.csv`: `i,j,x,y,u,v`.
-pub fn write_nodes(path: &Path, nodes: &[NodeRecord]) -> Result<(), VizError> {
-    let f = File::create(path).map_err(io(path))?;
-    let mut out = BufWriter::new(f);
-    writeln!(out, "i,j,x,y,u,v").map_err(io(path))?;
-    for n in nodes {
-        writeln!(out, "{},{},{},{},{},{}", n.i, n.j, n.x, n.y, n.u, n.v).map_err(io(path))?;
+impl Table {
+    fn create(path: &Path, header: &str) -> Result<Self, VizError> {
+        let f = File::create(path).map_err(io(path))?;
+        let mut out = BufWriter::new(f);
+        writeln!(out, "{header}").map_err(io(path))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            out,
+        })
     }
-    out.flush().map_err(io(path))
+
+    /// Start `cells.csv`: `level,i,j,x,y,volume,mass,rho,p,e,eps_p,damage,failed`.
+    pub fn cells(path: &Path) -> Result<Self, VizError> {
+        Self::create(
+            path,
+            "level,i,j,x,y,volume,mass,rho,p,e,eps_p,damage,failed",
+        )
+    }
+
+    /// Start `nodes.csv`: `i,j,x,y,u,v`.
+    pub fn nodes(path: &Path) -> Result<Self, VizError> {
+        Self::create(path, "i,j,x,y,u,v")
+    }
+
+    /// Append rows of `cells.csv`.
+    pub fn cell_rows(&mut self, cells: &[CellRecord]) -> Result<(), VizError> {
+        for c in cells {
+            writeln!(
+                self.out,
+                "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                c.level,
+                c.i,
+                c.j,
+                c.x,
+                c.y,
+                c.volume,
+                c.mass,
+                c.rho,
+                c.p,
+                c.e,
+                c.eps_p,
+                c.damage,
+                u8::from(c.failed)
+            )
+            .map_err(io(&self.path))?;
+        }
+        Ok(())
+    }
+
+    /// Append rows of `nodes.csv`.
+    pub fn node_rows(&mut self, nodes: &[NodeRecord]) -> Result<(), VizError> {
+        for n in nodes {
+            writeln!(self.out, "{},{},{},{},{},{}", n.i, n.j, n.x, n.y, n.u, n.v)
+                .map_err(io(&self.path))?;
+        }
+        Ok(())
+    }
+
+    /// Flush the table to disk.
+    pub fn finish(mut self) -> Result<(), VizError> {
+        self.out.flush().map_err(io(&self.path))
+    }
+}
+
+/// Write `cells.csv` from records in hand ([`Table::cells`]).
+pub fn write_cells(path: &Path, cells: &[CellRecord]) -> Result<(), VizError> {
+    let mut t = Table::cells(path)?;
+    t.cell_rows(cells)?;
+    t.finish()
+}
+
+/// Write `nodes.csv` from records in hand ([`Table::nodes`]).
+pub fn write_nodes(path: &Path, nodes: &[NodeRecord]) -> Result<(), VizError> {
+    let mut t = Table::nodes(path)?;
+    t.node_rows(nodes)?;
+    t.finish()
 }
 
 /// `summary.json`.

@@ -534,9 +534,9 @@ pub struct NodeRecord {
     pub v: f64,
 }
 
-/// The leaf cells of the hierarchy, sorted by level, then row, then column,
-/// on rank 0 (each read by its owner; the other ranks get none).
-pub fn cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRecord> {
+/// The leaf cells this rank owns, sorted by level, then row, then column
+/// (nothing is exchanged).
+pub fn local_cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRecord> {
     let mut out = Vec::new();
     for_each_leaf(levels, r, |l, p, i, j| {
         let c = p.ext.cell(i, j);
@@ -563,14 +563,20 @@ pub fn cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRecord> {
             failed: crate::material::failure::failed(damage_of(p, c)),
         });
     });
-    let mut out = gathered(levels[0].comm(), out);
     out.sort_by_key(|r| (r.level, r.j, r.i));
     out
 }
 
-/// Every node of a level once (the owned nodes), sorted by (j, i), on rank
-/// 0 (the other ranks get none).
-pub fn node_records(level: &Level) -> Vec<NodeRecord> {
+/// The leaf cells of the hierarchy, sorted by level, then row, then column,
+/// on rank 0 (each read by its owner; the other ranks get none).
+pub fn cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRecord> {
+    let mut out = gathered(levels[0].comm(), local_cell_records(levels, r, measure));
+    out.sort_by_key(|r| (r.level, r.j, r.i));
+    out
+}
+
+/// The level-0 nodes this rank owns, sorted by row then column.
+fn local_node_records(level: &Level) -> Vec<NodeRecord> {
     let mut out = Vec::new();
     for (_, p) in level.owned() {
         for j in 0..=p.ext.ny as isize {
@@ -591,9 +597,139 @@ pub fn node_records(level: &Level) -> Vec<NodeRecord> {
             }
         }
     }
-    let mut out = gathered(level.comm(), out);
     out.sort_by_key(|r| (r.j, r.i));
     out
+}
+
+/// The level-0 nodes sorted by row then column, on rank 0 (each read by its
+/// owner; the other ranks get none).
+pub fn node_records(level: &Level) -> Vec<NodeRecord> {
+    let mut out = gathered(level.comm(), local_node_records(level));
+    out.sort_by_key(|r| (r.j, r.i));
+    out
+}
+
+/// Records that rank 0 holds at most at once (and a little more: a band
+/// is never cut inside a row) when the tables are streamed.
+pub const STREAM_BATCH: usize = 1 << 16;
+
+/// Runs of consecutive rows `(level, first row, last row)` of about `batch`
+/// records each, from the boxes every rank holds (`rows(l)` lists each box's
+/// rows and the records a row of it can hold): the same bands on every rank,
+/// agreed without a message.
+fn bands(
+    levels: usize,
+    rows: impl Fn(usize) -> Vec<(i64, i64, usize)>,
+    batch: usize,
+) -> Vec<(usize, i64, i64)> {
+    let mut out = Vec::new();
+    for l in 0..levels {
+        let mut per_row = std::collections::BTreeMap::<i64, usize>::new();
+        for (j0, j1, n) in rows(l) {
+            for j in j0..=j1 {
+                *per_row.entry(j).or_default() += n;
+            }
+        }
+        let mut band: Option<(i64, i64, usize)> = None;
+        for (&j, &n) in &per_row {
+            band = match band {
+                Some((a, _, m)) if m + n <= batch => Some((a, j, m + n)),
+                Some((a, b, _)) => {
+                    out.push((l, a, b));
+                    Some((j, j, n))
+                }
+                None => Some((j, j, n)),
+            };
+        }
+        if let Some((a, b, _)) = band {
+            out.push((l, a, b));
+        }
+    }
+    out
+}
+
+/// Hand rank 0's `sink` the records of every rank, band by band, in the
+/// order of `key`: each rank's `local` is sorted by `key`, whose first two
+/// members are the band's level and row. Rank 0 holds one band at a time;
+/// the other ranks' sinks are never called.
+fn stream<T: Wire + Clone, K: Ord>(
+    comm: &dyn crate::comm::Comm,
+    local: &[T],
+    bands: &[(usize, i64, i64)],
+    key: impl Fn(&T) -> K,
+    band_of: impl Fn(&T) -> (usize, i64),
+    sink: &mut dyn FnMut(&[T]),
+) {
+    let mut at = 0;
+    for &(l, _, j1) in bands {
+        let from = at;
+        while at < local.len() && band_of(&local[at]) <= (l, j1) {
+            at += 1;
+        }
+        let mine = &local[from..at];
+        if comm.size() == 1 {
+            if !mine.is_empty() {
+                sink(mine);
+            }
+            continue;
+        }
+        let mut piece = crate::comm::gather(comm, 0, mine);
+        if comm.rank() == 0 && !piece.is_empty() {
+            piece.sort_by_key(&key);
+            sink(&piece);
+        }
+    }
+    debug_assert_eq!(at, local.len(), "a record outside every band");
+}
+
+/// The leaf cells of [`cell_records`], streamed: rank 0's `sink` gets them
+/// in pieces of about `batch` records, in the same order, each rank sending
+/// its own; no rank holds more than its own records and one piece.
+pub fn stream_cell_records(
+    levels: &[Level],
+    r: i64,
+    measure: f64,
+    batch: usize,
+    sink: &mut dyn FnMut(&[CellRecord]),
+) {
+    let local = local_cell_records(levels, r, measure);
+    let rows = |l: usize| {
+        let bs = levels[l].boxes();
+        bs.iter()
+            .map(|b| (b.lo[1], b.hi[1], b.len(0) as usize))
+            .collect()
+    };
+    let bands = bands(levels.len(), rows, batch);
+    stream(
+        levels[0].comm(),
+        &local,
+        &bands,
+        |c| (c.level, c.j, c.i),
+        |c| (c.level, c.j),
+        sink,
+    );
+}
+
+/// The level-0 nodes of [`node_records`], streamed as
+/// [`stream_cell_records`] streams the cells.
+pub fn stream_node_records(level: &Level, batch: usize, sink: &mut dyn FnMut(&[NodeRecord])) {
+    let local = local_node_records(level);
+    let rows = |_: usize| {
+        level
+            .boxes()
+            .iter()
+            .map(|b| (b.lo[1], b.hi[1] + 1, b.len(0) as usize + 1))
+            .collect()
+    };
+    let bands = bands(1, rows, batch);
+    stream(
+        level.comm(),
+        &local,
+        &bands,
+        |n| (n.j, n.i),
+        |n| (0, n.j),
+        sink,
+    );
 }
 
 /// Every rank's `mine`, on rank 0 (in rank order; the caller sorts); the
@@ -717,6 +853,76 @@ mod tests {
             counts.len() >= 5 && counts.iter().any(|&c| c > 20),
             "{counts:?}"
         );
+    }
+
+    /// The streamed tables are the gathered ones, in the same order, for
+    /// bands of one row up to the whole level and over 1, 2 and 3 ranks
+    /// (the 3-level impact after its first regrids: levels of one, several
+    /// and many patches); rank 0 never holds more than a band, and the
+    /// other ranks' sinks stay silent.
+    #[test]
+    fn streamed_tables_are_the_gathered_tables_band_by_band() {
+        use crate::comm::threads::ThreadComm;
+        use std::sync::Arc;
+        let text = include_str!("../../../inputs/paper/impact_2d.toml");
+        let mut sim = crate::Simulation::from_text(text, &[]).expect("scene");
+        for _ in 0..12 {
+            sim.step().expect("step");
+        }
+        assert_eq!(sim.hierarchy.levels.len(), 3);
+        let (r, measure) = (sim.hierarchy.ratio, sim.measure);
+        let levels = &sim.hierarchy.levels;
+        let (cells, nodes) = (cell_records(levels, r, measure), node_records(&levels[0]));
+        // The most records one row of a level can hold (nodes: one more
+        // per box), the piece a band of one row may reach.
+        let row_most = levels
+            .iter()
+            .flat_map(|l| {
+                let bs = l.boxes();
+                bs.iter().flat_map(move |b| {
+                    (b.lo[1]..=b.hi[1] + 1).map(move |j| {
+                        bs.iter()
+                            .filter(|c| c.lo[1] <= j && j <= c.hi[1] + 1)
+                            .map(|c| c.len(0) as usize + 1)
+                            .sum::<usize>()
+                    })
+                })
+            })
+            .max()
+            .expect("boxes");
+        for batch in [1, 97, 5000, usize::MAX] {
+            for ranks in [1, 2, 3] {
+                let per_rank = ThreadComm::run(ranks, |c| {
+                    let mut levels = levels.clone();
+                    for lv in &mut levels {
+                        lv.distribute(Arc::new(c.clone()));
+                    }
+                    let (mut got_c, mut got_n, mut most) = (Vec::new(), Vec::new(), 0);
+                    stream_cell_records(&levels, r, measure, batch, &mut |piece| {
+                        most = most.max(piece.len());
+                        got_c.extend_from_slice(piece);
+                    });
+                    stream_node_records(&levels[0], batch, &mut |piece| {
+                        most = most.max(piece.len());
+                        got_n.extend_from_slice(piece);
+                    });
+                    (got_c, got_n, most)
+                });
+                for (k, (got_c, got_n, most)) in per_rank.iter().enumerate() {
+                    if k > 0 {
+                        assert!(got_c.is_empty() && got_n.is_empty(), "rank {k} got records");
+                        continue;
+                    }
+                    assert!(*got_c == cells, "cells: batch {batch}, {ranks} ranks");
+                    assert!(*got_n == nodes, "nodes: batch {batch}, {ranks} ranks");
+                    // A band is whole rows: at most the batch, or one row.
+                    assert!(
+                        *most <= batch.max(row_most),
+                        "batch {batch}: a piece of {most} (a row holds {row_most})"
+                    );
+                }
+            }
+        }
     }
 
     fn grid(rows: &[&str]) -> (usize, usize, Vec<bool>) {

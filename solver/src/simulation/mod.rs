@@ -787,6 +787,32 @@ impl Simulation {
         diagnostics::cell_records(&self.hierarchy.levels, self.hierarchy.ratio, self.measure)
     }
 
+    /// The leaf cells of [`Simulation::cell_records`] this rank owns, in the
+    /// same order (no message: for files every rank writes its part of).
+    pub fn local_cell_records(&self) -> Vec<CellRecord> {
+        diagnostics::local_cell_records(&self.hierarchy.levels, self.hierarchy.ratio, self.measure)
+    }
+
+    /// The leaf cells of [`Simulation::cell_records`] handed to rank 0's
+    /// `sink` in order, in pieces of about `batch` records streamed from
+    /// the ranks that own them (every rank calls it; only rank 0's sink is
+    /// called).
+    pub fn stream_cell_records(&self, batch: usize, sink: &mut dyn FnMut(&[CellRecord])) {
+        diagnostics::stream_cell_records(
+            &self.hierarchy.levels,
+            self.hierarchy.ratio,
+            self.measure,
+            batch,
+            sink,
+        );
+    }
+
+    /// The level-0 nodes of [`Simulation::node_records`], streamed as
+    /// [`Simulation::stream_cell_records`] streams the cells.
+    pub fn stream_node_records(&self, batch: usize, sink: &mut dyn FnMut(&[NodeRecord])) {
+        diagnostics::stream_node_records(&self.hierarchy.levels[0], batch, sink);
+    }
+
     /// The level-0 nodes (for `nodes.csv`), on rank 0 (every rank calls
     /// it; the others get none).
     pub fn node_records(&self) -> Vec<NodeRecord> {
