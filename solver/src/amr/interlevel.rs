@@ -954,6 +954,7 @@ fn reflux_contributions(fine: &Level, coarse: &Level) -> Vec<RefluxEntry> {
     let distributed = comm.size() > 1;
     let mut mine = Vec::new();
     let mut out: Vec<Vec<u8>> = vec![Vec::new(); comm.size()];
+    let mut to: Vec<usize> = Vec::new();
     for (f, (p, w)) in fine.patches.iter().zip(&fine.work).enumerate() {
         if !fine.owns(f) {
             continue;
@@ -980,17 +981,24 @@ fn reflux_contributions(fine: &Level, coarse: &Level) -> Vec<RefluxEntry> {
                     continue;
                 }
                 // The coarse patches that hold this node: those holding one
-                // of the four cells around it.
+                // of the four cells around it; only the linked patch when
+                // it holds all four (the boxes are disjoint).
                 let around = IBox::new([key[0] - 1, key[1] - 1], key);
-                let mut to: Vec<usize> = coarse
-                    .box_array()
-                    .intersecting(&around)
-                    .into_iter()
-                    .map(|(c, _)| coarse.distribution().owner(c))
-                    .collect();
-                to.sort_unstable();
-                to.dedup();
-                for rank in to {
+                to.clear();
+                if cp.cells.contains_box(&around) {
+                    to.push(coarse.distribution().owner(patch as usize));
+                } else {
+                    to.extend(
+                        coarse
+                            .box_array()
+                            .intersecting(&around)
+                            .into_iter()
+                            .map(|(c, _)| coarse.distribution().owner(c)),
+                    );
+                    to.sort_unstable();
+                    to.dedup();
+                }
+                for &rank in &to {
                     if rank == me {
                         mine.push((order, key, v));
                     } else {

@@ -292,6 +292,10 @@ pub fn exchange(
         slots.iter().any(|s| !s.is_node()),
         slots.iter().any(|s| s.is_node()),
     );
+    // One thread of a distributed run packs only what goes to other ranks
+    // and copies the rest straight across ([`local_and_remote`]).
+    let one_thread = rayon::current_num_threads() == 1;
+    let packs = |op: &CopyOp<2>| mine(op.src) && (!one_thread || !mine(op.dst));
     bufs.cells.resize_with(plan.cells.len(), Message::default);
     bufs.nodes.resize_with(plan.nodes.len(), Message::default);
     {
@@ -300,19 +304,23 @@ pub fn exchange(
             bufs.cells
                 .par_iter_mut()
                 .zip(&plan.cells)
-                .filter(|(_, op)| mine(op.src))
+                .filter(|(_, op)| packs(op))
                 .for_each(|(msg, op)| pack(shared, op, false, slots, msg));
         }
         if has_nodes {
             bufs.nodes
                 .par_iter_mut()
                 .zip(&plan.nodes)
-                .filter(|(_, op)| mine(op.src))
+                .filter(|(_, op)| packs(op))
                 .for_each(|(msg, op)| pack(shared, op, true, slots, msg));
         }
     }
     if distributed {
         send_remote(plan, dist, comm, bufs, has_cells, has_nodes);
+    }
+    if one_thread {
+        local_and_remote(patches, plan, &mine, bufs, slots, has_cells, has_nodes);
+        return;
     }
     let bufs = &*bufs;
     patches
@@ -358,8 +366,12 @@ fn send_remote(
             let to = dist.owner(op.dst);
             if dist.owns(me, op.src) && to != me {
                 let msg = &msgs[k];
-                (kind as u64, k as u64, msg.packed, msg.values.len() as u64).encode(&mut out[to]);
-                msg.values.iter().for_each(|v| v.encode(&mut out[to]));
+                let o = &mut out[to];
+                (kind as u64, k as u64, msg.packed, msg.values.len() as u64).encode(o);
+                o.reserve(8 * msg.values.len());
+                msg.values
+                    .iter()
+                    .for_each(|v| o.extend_from_slice(&v.to_le_bytes()));
             }
         }
     }
@@ -374,7 +386,79 @@ fn send_remote(
             };
             msg.packed = packed;
             msg.values.clear();
-            msg.values.extend((0..len).map(|_| f64::decode(&mut rest)));
+            let (values, after) = rest.split_at(8 * len as usize);
+            msg.values.extend(
+                values
+                    .chunks_exact(8)
+                    .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))),
+            );
+            rest = after;
+        }
+    }
+}
+
+/// The destination side of [`exchange`] on one thread of a distributed run:
+/// each destination patch this rank owns takes its copies in plan order,
+/// straight from the source patch when this rank owns it, else from the
+/// message received (the order of the copies into one patch is the plan's,
+/// as on any rank count, so a ghost node two sources share ends with the
+/// same source's bits).
+fn local_and_remote(
+    patches: &mut [Patch],
+    plan: &GhostPlan<2>,
+    mine: &dyn Fn(usize) -> bool,
+    bufs: &ExchangeBuffers,
+    slots: &[Slot],
+    has_cells: bool,
+    has_nodes: bool,
+) {
+    let kinds = [
+        (has_cells, false, &plan.cells, &plan.cells_into, &bufs.cells),
+        (has_nodes, true, &plan.nodes, &plan.nodes_into, &bufs.nodes),
+    ];
+    for d in (0..patches.len()).filter(|&d| mine(d)) {
+        for &(on, node, ops, into, msgs) in &kinds {
+            if !on {
+                continue;
+            }
+            for &k in &into[d] {
+                let op = &ops[k];
+                if !mine(op.src) {
+                    unpack(&mut patches[d], op, node, slots, &msgs[k]);
+                    continue;
+                }
+                for &slot in slots.iter().filter(|s| s.is_node() == node) {
+                    copy_op(patches, op, slot);
+                }
+            }
+        }
+    }
+}
+
+/// One copy of one slot, straight from the source patch to the destination.
+fn copy_op(patches: &mut [Patch], op: &CopyOp<2>, slot: Slot) {
+    let node = slot.is_node();
+    let [sx, sy] = op.shift;
+    if op.src == op.dst {
+        let p = &mut patches[op.dst];
+        let (ext, lo) = (p.ext, p.cells.lo);
+        let Some(arr) = slot.get_mut(p) else { return };
+        for (i, j, w) in op_rows(op) {
+            let d = storage(ext, lo, node, i, j);
+            let s = storage(ext, lo, node, i - sx, j - sy);
+            arr.copy_within(s..s + w, d);
+        }
+    } else {
+        let (sp, dp) = pair(patches, op.src, op.dst);
+        let (sext, slo) = (sp.ext, sp.cells.lo);
+        let (dext, dlo) = (dp.ext, dp.cells.lo);
+        let (Some(src), Some(dst)) = (slot.get(sp), slot.get_mut(dp)) else {
+            return;
+        };
+        for (i, j, w) in op_rows(op) {
+            let d = storage(dext, dlo, node, i, j);
+            let s = storage(sext, slo, node, i - sx, j - sy);
+            copy_run(&mut dst[d..d + w], &src[s..s + w]);
         }
     }
 }
@@ -395,32 +479,13 @@ fn pair(patches: &mut [Patch], src: usize, dst: usize) -> (&Patch, &mut Patch) {
 /// slot after slot, copy after copy in plan order.
 fn direct(patches: &mut [Patch], plan: &GhostPlan<2>, slots: &[Slot]) {
     for &slot in slots {
-        let node = slot.is_node();
-        let ops = if node { &plan.nodes } else { &plan.cells };
+        let ops = if slot.is_node() {
+            &plan.nodes
+        } else {
+            &plan.cells
+        };
         for op in ops {
-            let [sx, sy] = op.shift;
-            if op.src == op.dst {
-                let p = &mut patches[op.dst];
-                let (ext, lo) = (p.ext, p.cells.lo);
-                let Some(arr) = slot.get_mut(p) else { continue };
-                for (i, j, w) in op_rows(op) {
-                    let d = storage(ext, lo, node, i, j);
-                    let s = storage(ext, lo, node, i - sx, j - sy);
-                    arr.copy_within(s..s + w, d);
-                }
-            } else {
-                let (sp, dp) = pair(patches, op.src, op.dst);
-                let (sext, slo) = (sp.ext, sp.cells.lo);
-                let (dext, dlo) = (dp.ext, dp.cells.lo);
-                let (Some(src), Some(dst)) = (slot.get(sp), slot.get_mut(dp)) else {
-                    continue;
-                };
-                for (i, j, w) in op_rows(op) {
-                    let d = storage(dext, dlo, node, i, j);
-                    let s = storage(sext, slo, node, i - sx, j - sy);
-                    copy_run(&mut dst[d..d + w], &src[s..s + w]);
-                }
-            }
+            copy_op(patches, op, slot);
         }
     }
 }
