@@ -871,12 +871,13 @@ pub fn reflux(fine: &mut Level, r: i64, dt: f64, drive: &[Option<f64>], coarse: 
         let corner = &cw.lagrange.corner;
         let ext = cp.ext;
         let mut touched = false;
-        for j in 0..=ext.ny as isize {
-            for i in 0..=ext.nx as isize {
-                let gn = cp.global(i, j);
-                let Some(&[gx, gy, mf]) = g.get(&gn) else {
-                    continue;
-                };
+        // The patch's nodes with a fine contribution, column by column (each
+        // node's update reads only its own values, so the order is free):
+        // a range of the map per column instead of a lookup per node.
+        let (lo, hi) = (cp.global(0, 0), cp.global(ext.nx as isize, ext.ny as isize));
+        for gi in lo[0]..=hi[0] {
+            for (&gn, &[gx, gy, mf]) in g.range([gi, lo[1]]..=[gi, hi[1]]) {
+                let (i, j) = ((gn[0] - lo[0]) as isize, (gn[1] - lo[1]) as isize);
                 // Impulse and mass of the covered coarse cells at this node.
                 let ne = ext.cell(i, j);
                 let cells = [
