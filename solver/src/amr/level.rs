@@ -148,8 +148,9 @@ impl Level {
     }
 
     /// A level over `boxes` spread over the ranks of `comm` (along a
-    /// space-filling curve, balanced by cell count): this rank makes the fields and scratch of the patches
-    /// it owns only, and every patch's box, masks and links.
+    /// space-filling curve, balanced by cell count): this rank makes the
+    /// fields, scratch and masks of the patches it owns only, and every
+    /// patch's box and interface nodes.
     pub fn spread(shape: LevelShape, boxes: &[IBox<2>], comm: Arc<dyn Comm>) -> Self {
         let LevelShape {
             index,
@@ -197,6 +198,28 @@ impl Level {
         };
         for p in &mut patches {
             let (nx, ny) = (p.ext.nx as isize, p.ext.ny as isize);
+            // Coarse–fine interface nodes: a surrounding cell lies in the domain
+            // but on no patch of this level. Every patch's (the coarse links of
+            // another rank's patch tell this rank what to send it).
+            p.interface.clear();
+            for j in 0..=ny {
+                for i in 0..=nx {
+                    let open =
+                        [(i - 1, j - 1), (i, j - 1), (i, j), (i - 1, j)]
+                            .iter()
+                            .any(|&(ci, cj)| {
+                                let g = p.global(ci, cj);
+                                in_domain(g) && !covered(g)
+                            });
+                    if open {
+                        p.interface.push(p.ext.node(i, j));
+                    }
+                }
+            }
+            // The masks below serve the kernels: the patches this rank owns.
+            if !p.holds_fields() {
+                continue;
+            }
             // Active cells: the interior and the first ghost layer where another
             // patch of the level (or a periodic image) covers it. Ghosts beyond a
             // physical face or across a coarse–fine interface exert no force.
@@ -230,23 +253,6 @@ impl Level {
                 }
             }
             p.acts = acts;
-            // Coarse–fine interface nodes: a surrounding cell lies in the domain
-            // but on no patch of this level.
-            p.interface.clear();
-            for j in 0..=ny {
-                for i in 0..=nx {
-                    let open =
-                        [(i - 1, j - 1), (i, j - 1), (i, j), (i - 1, j)]
-                            .iter()
-                            .any(|&(ci, cj)| {
-                                let g = p.global(ci, cj);
-                                in_domain(g) && !covered(g)
-                            });
-                    if open {
-                        p.interface.push(p.ext.node(i, j));
-                    }
-                }
-            }
         }
         // Node ownership: each node of the level belongs to the first patch (in
         // order) that holds it; a periodic image is a copy, not the node.
@@ -260,6 +266,9 @@ impl Level {
             g
         };
         for (k, p) in patches.iter_mut().enumerate() {
+            if !p.holds_fields() {
+                continue;
+            }
             let (nx, ny) = (p.ext.nx as isize, p.ext.ny as isize);
             let mut owned = vec![false; p.ext.node_len()];
             for j in 0..=ny {
