@@ -10,7 +10,7 @@
 //! web API steers a 2-rank run as it steers one process; rank 0's Rerun
 //! recording holds every rank's patches; a rank killed mid-run ends the job
 //! within seconds; Ctrl-C stops every rank with the files written; ranks and
-//! threads combine.
+//! threads combine; `spall bench --ranks 1,2` runs and reports.
 //!
 //! Every case splits its levels into several patches (`mesh.max_patch`,
 //! `amr.max_patch`), so every rank owns some. Each `mpirun` is bounded by
@@ -185,6 +185,65 @@ fn eulerian_sedov_is_the_same_on_1_2_and_3_ranks() {
             "time.max_cycles=100",
         ],
     );
+}
+
+/// `spall bench --ranks 1,2` runs each case on one process and under
+/// `mpirun` on 2 ranks and reports, per rank count, the figures it promises
+/// (on meshes small enough for a test: the figures are not checked, the
+/// runs and their table are).
+#[test]
+fn bench_ranks_runs_each_case_on_every_rank_count_and_prints_its_figures() {
+    let session = tmp("ompi-session-bench");
+    std::fs::create_dir_all(&session).expect("a session folder");
+    let o = Command::new("timeout")
+        .args([
+            "300",
+            env!("CARGO_BIN_EXE_spall"),
+            "bench",
+            "--ranks",
+            "1,2",
+            "--repeat",
+            "2",
+        ])
+        .args(["--set", "mesh.cells=[8,24]", "--set", "time.max_cycles=6"])
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .env("OMPI_MCA_orte_tmpdir_base", &session)
+        .output()
+        .expect("spall bench runs");
+    assert_ok(&o);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("elastic-plastic impact") && text.contains("3-level impact"),
+        "{text}"
+    );
+    let header = "ranks   wall_s   step_s  grind_ns   step_ns  speedup";
+    assert_eq!(text.matches(header).count(), 2, "{text}");
+    // Per case a row for 1 rank and one for 2: the 2-rank row has message
+    // and byte counts and an imbalance per level.
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .map(|l| l.split_whitespace().collect::<Vec<_>>())
+        .filter(|w| w.first().is_some_and(|x| *x == "1" || *x == "2"))
+        .collect();
+    assert_eq!(rows.len(), 4, "{text}");
+    for w in &rows {
+        let speedup: f64 = w[5].parse().expect("a speedup");
+        assert!(speedup > 0.0 && speedup.is_finite(), "{w:?}");
+        if w[0] == "1" {
+            assert_eq!(speedup, 1.0, "{w:?}");
+            assert_eq!(w[8], "0", "one rank sends no message: {w:?}");
+        } else {
+            let messages: f64 = w[8].parse().expect("messages per step");
+            assert!(messages > 0.0, "{w:?}");
+            assert!(
+                w[11..]
+                    .iter()
+                    .all(|x| x.parse::<f64>().is_ok_and(|v| v >= 1.0)),
+                "{w:?}"
+            );
+        }
+    }
 }
 
 /// One field dump's cells as sortable rows of bits: level, corners and
