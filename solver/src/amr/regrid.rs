@@ -587,12 +587,34 @@ pub fn build_fine_level(
     }
     drop(old_view);
     lv.fill_ghosts();
-    // The links of every patch (read from the boxes alone: each rank needs
-    // the others' to know what to send them).
+    // The links of this rank's patches and of the others' patches that read
+    // a coarse patch this rank owns (read from the boxes alone: a rank learns
+    // from them what to send). A patch's links read coarse cells and nodes
+    // under its grown box and one coarse cell beyond, periodic images
+    // included; a patch whose region meets none of this rank's coarse
+    // patches gets no links here (its owner builds them).
+    let mine_coarse: Vec<IBox<2>> = (0..coarse.patches.len())
+        .filter(|&k| coarse.owns(k))
+        .map(|k| coarse.patches[k].cells)
+        .collect();
+    let shifts = coarse.domain.periodic_shifts();
+    let partner = |p: &Patch| {
+        let region = p.cells.grow(p.ext.ng as i64 + 1).coarsen(r).grow(1);
+        shifts
+            .iter()
+            .any(|&s| mine_coarse.iter().any(|b| b.intersects(&region.shift(s))))
+    };
     let links: Vec<_> = lv
         .patches
         .iter()
-        .map(|p| coarse_links(coarse, r, &lv, p))
+        .enumerate()
+        .map(|(k, p)| {
+            if !distributed || owned[k] || partner(p) {
+                coarse_links(coarse, r, &lv, p)
+            } else {
+                Default::default()
+            }
+        })
         .collect();
     for (w, (links, interface)) in lv.work.iter_mut().zip(links) {
         w.links = links;
