@@ -268,9 +268,10 @@ fn unpack(dp: &mut Patch, op: &CopyOp<2>, node: bool, slots: &[Slot], msg: &Mess
 /// every destination patch this rank owns unpacks its messages in parallel,
 /// in plan order. Copies read patch interiors and write ghosts, so the
 /// result depends neither on the order of the copies nor on the thread or
-/// rank count. On one thread of one process the copies go straight across
-/// instead (the same values). Allocates only while the buffers grow (and for
-/// the messages between ranks).
+/// rank count. On one thread the copies between this rank's own patches go
+/// straight across instead (the same values), and only what goes to other
+/// ranks is packed. Allocates only while the buffers grow (and for the
+/// messages between ranks).
 pub fn exchange(
     patches: &mut [Patch],
     plan: &GhostPlan<2>,
@@ -281,24 +282,20 @@ pub fn exchange(
 ) {
     debug_assert!(slots.len() <= 64);
     let distributed = comm.size() > 1;
-    if !distributed && rayon::current_num_threads() == 1 {
-        // One thread gains nothing from messages: copy straight across.
-        direct(patches, plan, slots);
-        return;
-    }
     let me = comm.rank();
     let mine = |k: usize| !distributed || dist.owns(me, k);
     let (has_cells, has_nodes) = (
         slots.iter().any(|s| !s.is_node()),
         slots.iter().any(|s| s.is_node()),
     );
-    // One thread of a distributed run packs only what goes to other ranks
-    // and copies the rest straight across ([`local_and_remote`]).
+    // One thread gains nothing from packing its own copies: it packs only
+    // what goes to other ranks and copies the rest straight across
+    // ([`local_and_remote`]).
     let one_thread = rayon::current_num_threads() == 1;
     let packs = |op: &CopyOp<2>| mine(op.src) && (!one_thread || !mine(op.dst));
-    bufs.cells.resize_with(plan.cells.len(), Message::default);
-    bufs.nodes.resize_with(plan.nodes.len(), Message::default);
-    {
+    if distributed || !one_thread {
+        bufs.cells.resize_with(plan.cells.len(), Message::default);
+        bufs.nodes.resize_with(plan.nodes.len(), Message::default);
         let shared: &[Patch] = patches;
         if has_cells {
             bufs.cells
@@ -397,8 +394,8 @@ fn send_remote(
     }
 }
 
-/// The destination side of [`exchange`] on one thread of a distributed run:
-/// each destination patch this rank owns takes its copies in plan order,
+/// The destination side of [`exchange`] on one thread: each destination
+/// patch this rank owns takes its copies in plan order,
 /// straight from the source patch when this rank owns it, else from the
 /// message received (the order of the copies into one patch is the plan's,
 /// as on any rank count, so a ghost node two sources share ends with the
@@ -472,21 +469,6 @@ fn pair(patches: &mut [Patch], src: usize, dst: usize) -> (&Patch, &mut Patch) {
     } else {
         let (a, b) = patches.split_at_mut(src);
         (&b[0], &mut a[dst])
-    }
-}
-
-/// [`exchange`] on one thread: each copy straight from source to destination,
-/// slot after slot, copy after copy in plan order.
-fn direct(patches: &mut [Patch], plan: &GhostPlan<2>, slots: &[Slot]) {
-    for &slot in slots {
-        let ops = if slot.is_node() {
-            &plan.nodes
-        } else {
-            &plan.cells
-        };
-        for op in ops {
-            copy_op(patches, op, slot);
-        }
     }
 }
 
@@ -617,10 +599,12 @@ mod tests {
         }
     }
 
-    /// Over 1 to 4 ranks (threads of one process), round robin: every
-    /// patch a rank owns gets the same ghosts as in one process, although
-    /// the patches it does not own hold no fields (so a copy read from them
-    /// directly, not through a message, is out of bounds).
+    /// Over 1 to 4 ranks (threads of one process), round robin, each rank
+    /// on one worker thread (its own copies straight across) and on two
+    /// (every copy packed): every patch a rank owns gets the same ghosts as
+    /// in one process, although the patches it does not own hold no fields
+    /// (so a copy read from them directly, not through a message, is out
+    /// of bounds).
     #[test]
     fn a_distributed_exchange_fills_the_owned_patches_as_one_process_does() {
         use crate::comm::threads::ThreadComm;
@@ -639,7 +623,7 @@ mod tests {
             exchange(&mut patches, &plan, &one, &Serial, &mut bufs, &slots);
             patches
         };
-        for ranks in 1..=4 {
+        for (ranks, threads) in (1..=4).flat_map(|r| [(r, 1), (r, 2)]) {
             let dist = DistributionMap::round_robin(boxes.len(), ranks);
             let per_rank = ThreadComm::run(ranks, |c| {
                 let mut patches = patches_with_global_index(&boxes);
@@ -649,8 +633,14 @@ mod tests {
                     }
                 }
                 let mut bufs = ExchangeBuffers::default();
-                exchange(&mut patches, &plan, &dist, c, &mut bufs, &slots);
-                exchange(&mut patches, &plan, &dist, c, &mut bufs, &slots);
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .expect("thread pool")
+                    .install(|| {
+                        exchange(&mut patches, &plan, &dist, c, &mut bufs, &slots);
+                        exchange(&mut patches, &plan, &dist, c, &mut bufs, &slots);
+                    });
                 patches
             });
             for (r, patches) in per_rank.iter().enumerate() {
@@ -660,17 +650,17 @@ mod tests {
                     assert_eq!(
                         bits(&a.cell.energy_0),
                         bits(&b.cell.energy_0),
-                        "{ranks} ranks, patch {k}"
+                        "{ranks} ranks of {threads} threads, patch {k}"
                     );
                     assert_eq!(
                         bits(&a.node.x_0),
                         bits(&b.node.x_0),
-                        "{ranks} ranks, patch {k}"
+                        "{ranks} ranks of {threads} threads, patch {k}"
                     );
                     assert_eq!(
                         bits(&a.node.y_0),
                         bits(&b.node.y_0),
-                        "{ranks} ranks, patch {k}"
+                        "{ranks} ranks of {threads} threads, patch {k}"
                     );
                 }
             }
