@@ -170,8 +170,9 @@ pub fn write_checkpoint(path: &Path, state: &RunState, scene_toml: &str) -> Resu
     write_main(path, state, scene_toml, None)
 }
 
-/// The file that holds rank `rank`'s patches of the distributed checkpoint
-/// `path` (`checkpoint_<cycle>.h5` → `checkpoint_<cycle>.part<rank>.h5`).
+/// The file that holds rank `rank`'s share of a file every rank writes its
+/// part of (`checkpoint_<cycle>.h5` → `checkpoint_<cycle>.part<rank>.h5`,
+/// likewise a field dump's).
 pub fn part_path(path: &Path, rank: usize) -> std::path::PathBuf {
     let stem = path
         .file_stem()
@@ -618,11 +619,13 @@ pub fn write_fields_part(
 /// The name of rank `rank`'s part of dump `n`: `fields_<n>.h5` for rank 0
 /// (the whole dump on one rank), `fields_<n>.part<rank>.h5` for the others.
 pub fn fields_part_name(n: usize, rank: usize) -> String {
+    let whole = format!("fields_{n}.h5");
     if rank == 0 {
-        format!("fields_{n}.h5")
-    } else {
-        format!("fields_{n}.part{rank}.h5")
+        return whole;
     }
+    part_path(Path::new(&whole), rank)
+        .to_string_lossy()
+        .into_owned()
 }
 
 /// A field dump (or one rank's part of it) read back.
@@ -853,22 +856,22 @@ pub fn describe(path: &Path) -> Result<String, VizError> {
             );
         }
         FIELDS_FORMAT => {
-            let t = r.attr_f64(&f, "t")?;
-            let cycle = r.attr_u64(&f, "cycle")?;
-            let levels: Vec<f64> = r.data(&f, "level")?;
+            let dump = read_fields(path)?;
+            // The first column is the level.
+            let levels = &dump.columns[0];
             let nlev = levels.iter().fold(0.0f64, |a, &b| a.max(b)) as usize + 1;
             let mut per = vec![0usize; if levels.is_empty() { 0 } else { nlev }];
-            for l in &levels {
+            for l in levels {
                 per[*l as usize] += 1;
             }
             let _ = writeln!(s, "{}: spall field dump", path.display());
-            if let (Ok(part), Ok(parts)) = (r.attr_u64(&f, "part"), r.attr_u64(&f, "parts")) {
+            if let (part, parts @ 2..) = dump.part {
                 let _ = writeln!(
                     s,
                     "part {part} of {parts} (the leaf cells rank {part} owns)"
                 );
             }
-            let _ = writeln!(s, "t = {t:.6e} us, cycle {cycle}");
+            let _ = writeln!(s, "t = {:.6e} us, cycle {}", dump.t, dump.cycle);
             let _ = writeln!(s, "leaf cells: {} (per level {:?})", levels.len(), per);
             let _ = writeln!(s, "fields: xy, quads, {}", DUMP_FIELDS.join(", "));
         }
@@ -1076,6 +1079,41 @@ mod tests {
         assert!(e.contains("no such file"), "{e}");
     }
 
+    /// An XDMF text parsed (it declares its DTD).
+    fn parse_xdmf(text: &str) -> roxmltree::Document<'_> {
+        let opts = roxmltree::ParsingOptions {
+            allow_dtd: true,
+            ..Default::default()
+        };
+        roxmltree::Document::parse_with_options(text, opts).expect("well-formed XML")
+    }
+
+    /// Every `DataItem` under `node` as (file, dataset, dimensions), each
+    /// checked to name a dataset of those dimensions in a file in `dir`.
+    fn data_items(node: roxmltree::Node<'_, '_>, dir: &Path) -> Vec<(String, String, Vec<usize>)> {
+        node.descendants()
+            .filter(|n| n.has_tag_name("DataItem"))
+            .map(|item| {
+                let dims: Vec<usize> = item
+                    .attribute("Dimensions")
+                    .expect("Dimensions")
+                    .split_whitespace()
+                    .map(|x| x.parse().expect("a number"))
+                    .collect();
+                let (file, data) = item
+                    .text()
+                    .expect("path")
+                    .trim()
+                    .split_once(":/")
+                    .expect("file:/dataset");
+                let f = hdf5::File::open(dir.join(file)).expect("the file exists");
+                let ds = f.dataset(data).expect("the dataset exists");
+                assert_eq!(ds.shape(), dims, "{file}:/{data}");
+                (file.to_string(), data.to_string(), dims)
+            })
+            .collect()
+    }
+
     #[test]
     fn the_xdmf_names_datasets_that_exist_with_its_shapes() {
         let d = dir("xdmf");
@@ -1099,35 +1137,13 @@ mod tests {
         let xdmf = d.join("fields.xdmf");
         write_xdmf(&xdmf, &entries).expect("xdmf");
         let text = std::fs::read_to_string(&xdmf).expect("read");
-        let opts = roxmltree::ParsingOptions {
-            allow_dtd: true,
-            ..Default::default()
-        };
-        let doc = roxmltree::Document::parse_with_options(&text, opts).expect("well-formed XML");
+        let doc = parse_xdmf(&text);
         let grids: Vec<_> = doc
             .descendants()
             .filter(|n| n.has_tag_name("Grid") && n.attribute("GridType") == Some("Uniform"))
             .collect();
         assert_eq!(grids.len(), 3);
-        let mut checked = 0;
-        for item in doc.descendants().filter(|n| n.has_tag_name("DataItem")) {
-            let dims: Vec<usize> = item
-                .attribute("Dimensions")
-                .expect("Dimensions")
-                .split_whitespace()
-                .map(|x| x.parse().expect("a number"))
-                .collect();
-            let (file, data) = item
-                .text()
-                .expect("path")
-                .trim()
-                .split_once(":/")
-                .expect("file:/dataset");
-            let f = hdf5::File::open(d.join(file)).expect("the file exists");
-            let ds = f.dataset(data).expect("the dataset exists");
-            assert_eq!(ds.shape(), dims, "{file}:/{data}");
-            checked += 1;
-        }
+        let checked = data_items(doc.root(), &d).len();
         assert_eq!(checked, 3 * (2 + DUMP_FIELDS.len()));
         // The quadrilaterals are the leaf cells: their corners enclose each
         // cell's volume (planar: area per unit depth).
@@ -1152,6 +1168,7 @@ mod tests {
         let text = describe(&d.join("fields_2.h5")).expect("describe");
         assert!(text.contains("cycle 10"), "{text}");
     }
+
     /// A dump in parts (one per rank) is a spatial collection per time whose
     /// grids name each part's file and shapes; the parts hold the cells of
     /// the whole dump, once each.
@@ -1178,11 +1195,7 @@ mod tests {
             parts,
         }];
         let text = xdmf_text(&entries);
-        let opts = roxmltree::ParsingOptions {
-            allow_dtd: true,
-            ..Default::default()
-        };
-        let doc = roxmltree::Document::parse_with_options(&text, opts).expect("well-formed XML");
+        let doc = parse_xdmf(&text);
         let spatial: Vec<_> = doc
             .descendants()
             .filter(|n| n.attribute("CollectionType") == Some("Spatial"))
@@ -1205,17 +1218,9 @@ mod tests {
                 .and_then(|x| x.parse().ok())
                 .expect("count");
             total += n;
-            for item in g.descendants().filter(|n| n.has_tag_name("DataItem")) {
-                let (file, data) = item
-                    .text()
-                    .expect("path")
-                    .trim()
-                    .split_once(":/")
-                    .expect("file:/dataset");
+            for (file, data, dims) in data_items(*g, &d) {
                 assert_eq!(file, fields_part_name(0, r));
-                let f = hdf5::File::open(d.join(file)).expect("the file exists");
-                let ds = f.dataset(data).expect("the dataset exists");
-                assert_eq!(ds.shape()[0], if data == "xy" { 4 * n } else { n });
+                assert_eq!(dims[0], if data == "xy" { 4 * n } else { n });
             }
         }
         assert_eq!(total, cells.len());

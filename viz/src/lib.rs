@@ -283,20 +283,6 @@ impl Table {
     }
 }
 
-/// Write `cells.csv` from records in hand ([`Table::cells`]).
-pub fn write_cells(path: &Path, cells: &[CellRecord]) -> Result<(), VizError> {
-    let mut t = Table::cells(path)?;
-    t.cell_rows(cells)?;
-    t.finish()
-}
-
-/// Write `nodes.csv` from records in hand ([`Table::nodes`]).
-pub fn write_nodes(path: &Path, nodes: &[NodeRecord]) -> Result<(), VizError> {
-    let mut t = Table::nodes(path)?;
-    t.node_rows(nodes)?;
-    t.finish()
-}
-
 /// `summary.json`.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Summary {
