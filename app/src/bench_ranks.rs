@@ -7,9 +7,9 @@
 //! cell update, the speedup over one rank (of the fastest runs, and the
 //! range over the repetitions), the AMR overhead, and from its
 //! `distribution` block the messages, bytes and time in MPI per rank and the
-//! load imbalance per level. Every run of a case must write the same
-//! `cells.csv` as the one-rank run (the study checks it), so a speedup is
-//! never bought with a different answer.
+//! load imbalance per level. Every run of a case must take the same cycles
+//! and write the same `cells.csv` as the first (the study checks it), so a
+//! speedup is never bought with a different answer.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -48,10 +48,15 @@ struct RankRun {
     step: f64,
     amr: f64,
     zone_cycles: f64,
-    cycles: f64,
     /// Per rank: (messages, bytes) per step and seconds in MPI.
     comm: Vec<(f64, f64, f64)>,
     imbalance: Vec<f64>,
+}
+
+/// What every run of a case must give alike: its cycles and `cells.csv`.
+#[derive(PartialEq)]
+struct Answer {
+    cycles: u64,
     cells: Vec<u8>,
 }
 
@@ -65,7 +70,12 @@ fn launcher(n: usize, exe: &Path) -> Command {
     c
 }
 
-fn one_run(case: &RankCase, n: usize, extra: &[String], out: &Path) -> Result<RankRun, String> {
+fn one_run(
+    case: &RankCase,
+    n: usize,
+    extra: &[String],
+    out: &Path,
+) -> Result<(RankRun, Answer), String> {
     let exe = std::env::current_exe().map_err(|e| format!("where is spall: {e}"))?;
     let _ = std::fs::remove_dir_all(out);
     let scene = crate::scenes::find(case.scene).ok_or("bundled scene missing")?;
@@ -123,16 +133,19 @@ fn one_run(case: &RankCase, n: usize, extra: &[String], out: &Path) -> Result<Ra
     let imbalance = d["imbalance"]
         .as_array()
         .map_or_else(Vec::new, |v| v.iter().map(f).collect());
-    Ok(RankRun {
+    let run = RankRun {
         wall: f(&s["wall_s"]),
         step: f(&t["lagrange_s"]) + f(&t["remap_s"]) + amr,
         amr,
         zone_cycles: f(&s["zone_cycles"]),
-        cycles: f(&s["cycles"]),
         comm,
         imbalance,
+    };
+    let answer = Answer {
+        cycles: s["cycles"].as_u64().unwrap_or(0),
         cells: read("cells.csv")?,
-    })
+    };
+    Ok((run, answer))
 }
 
 /// The fastest run by wall time.
@@ -140,8 +153,8 @@ fn fastest(runs: &[RankRun]) -> Option<&RankRun> {
     runs.iter().min_by(|a, b| a.wall.total_cmp(&b.wall))
 }
 
-/// Run the distributed study on `ranks` (the first is the base of the
-/// speedups; 1 is added when missing), `repeat` times each, with the extra
+/// Run the distributed study on one rank (the base of the speedups) and
+/// the other counts of `ranks`, `repeat` times each, with the extra
 /// overrides `extra` on every case. Runs go to `scratch/<case>/<ranks>`.
 pub fn ranks_study(
     ranks: &[usize],
@@ -150,8 +163,11 @@ pub fn ranks_study(
     scratch: &Path,
 ) -> Result<(), String> {
     let mut counts = vec![1usize];
-    counts.extend(ranks.iter().copied().filter(|&n| n > 1));
-    counts.dedup();
+    for &n in ranks {
+        if n > 1 && !counts.contains(&n) {
+            counts.push(n);
+        }
+    }
     if counts.iter().any(|&n| n > 1) && !cfg!(feature = "mpi") {
         return Err(
             "this spall was built without MPI (--no-default-features): only --ranks 1".into(),
@@ -163,6 +179,8 @@ pub fn ranks_study(
     );
     for (c, case) in RANK_CASES.iter().enumerate() {
         let mut runs: Vec<Vec<RankRun>> = counts.iter().map(|_| Vec::new()).collect();
+        // The first run's answer, which every other run must give.
+        let mut answer: Option<Answer> = None;
         for k in 0..repeat.max(1) {
             let order: Vec<usize> = if k % 2 == 0 {
                 (0..counts.len()).collect()
@@ -173,15 +191,18 @@ pub fn ranks_study(
                 let out: PathBuf = scratch
                     .join(format!("case{c}"))
                     .join(format!("p{}", counts[i]));
-                let r = one_run(case, counts[i], extra, &out)
+                let (r, got) = one_run(case, counts[i], extra, &out)
                     .map_err(|e| format!("{}: {e}", case.name))?;
-                if let Some(base) = runs.iter().flatten().next()
-                    && base.cells != r.cells
-                {
-                    return Err(format!(
-                        "{}: cells.csv on {} ranks differs from the other runs'",
-                        case.name, counts[i]
-                    ));
+                match &answer {
+                    Some(a) if *a != got => {
+                        return Err(format!(
+                            "{}: the run on {} ranks ({} cycles) differs from the others' \
+                             (cycles or cells.csv)",
+                            case.name, counts[i], got.cycles
+                        ));
+                    }
+                    Some(_) => {}
+                    None => answer = Some(got),
                 }
                 runs[i].push(r);
             }
@@ -243,13 +264,6 @@ fn print_case(case: &RankCase, counts: &[usize], runs: &[Vec<RankRun>]) -> Resul
                 imbalance.join(" ")
             }
         );
-    }
-    let base_cycles = base.cycles;
-    if runs.iter().flatten().any(|r| r.cycles != base_cycles) {
-        return Err(format!(
-            "{}: the runs took different numbers of cycles",
-            case.name
-        ));
     }
     Ok(())
 }

@@ -581,32 +581,31 @@ fn summary_lines(s: &Summary, out: &Path) -> Vec<String> {
 /// when rank 0 cannot write (it says why, once per file).
 fn write_tables(sim: &Simulation, out: &Path) -> Vec<String> {
     use spall_solver::diagnostics::STREAM_BATCH;
-    use spall_viz::Table;
+    use spall_viz::{Table, VizError};
     let root = sim.comm().rank() == 0;
-    let mut errors = Vec::new();
-    let open = |name: &str, make: fn(&Path) -> Result<Table, spall_viz::VizError>| {
+    // Rank 0's table, or the first reason it could not write; None elsewhere.
+    type Sink = Option<Result<Table, String>>;
+    let open = |name: &str, make: fn(&Path) -> Result<Table, VizError>| -> Sink {
         root.then(|| make(&out.join(name)).map_err(|e| e.to_string()))
+    };
+    let feed = |sink: &mut Sink, rows: &mut dyn FnMut(&mut Table) -> Result<(), VizError>| {
+        if let Some(Ok(t)) = sink.as_mut()
+            && let Err(e) = rows(t)
+        {
+            *sink = Some(Err(e.to_string()));
+        }
     };
     let mut cells = open("cells.csv", Table::cells);
     sim.stream_cell_records(STREAM_BATCH, &mut |piece| {
-        if let Some(Ok(t)) = cells.as_mut()
-            && let Err(e) = t.cell_rows(piece)
-        {
-            cells = Some(Err(e.to_string()));
-        }
+        feed(&mut cells, &mut |t| t.cell_rows(piece));
     });
     let mut nodes = open("nodes.csv", Table::nodes);
     sim.stream_node_records(STREAM_BATCH, &mut |piece| {
-        if let Some(Ok(t)) = nodes.as_mut()
-            && let Err(e) = t.node_rows(piece)
-        {
-            nodes = Some(Err(e.to_string()));
-        }
+        feed(&mut nodes, &mut |t| t.node_rows(piece));
     });
-    for table in [cells, nodes].into_iter().flatten() {
-        if let Err(e) = table.and_then(|t| t.finish().map_err(|e| e.to_string())) {
-            errors.push(e);
-        }
-    }
-    errors
+    [cells, nodes]
+        .into_iter()
+        .flatten()
+        .filter_map(|t| t.and_then(|t| t.finish().map_err(|e| e.to_string())).err())
+        .collect()
 }
