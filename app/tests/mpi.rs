@@ -26,10 +26,11 @@ use std::path::Path;
 use std::process::{Command, Output};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-/// `timeout 300 mpirun -n N --oversubscribe PROGRAM ARGS`, as root if need be.
-fn mpirun_program(n: usize, program: &str, args: &[String]) -> Command {
-    // Each launch its own session folder: mpiruns started at the same time
-    // (the tests run in parallel) race to create a shared one.
+/// `timeout 300 PROGRAM ARGS` with the environment `mpirun` needs here:
+/// allowed as root, and each launch its own session folder (mpiruns started
+/// at the same time, as the tests run in parallel, race to create a shared
+/// one).
+fn bounded_with_mpi_env(program: &str, args: &[&str]) -> Command {
     static LAUNCH: AtomicUsize = AtomicUsize::new(0);
     let session = tmp(&format!(
         "ompi-session-{}",
@@ -37,18 +38,20 @@ fn mpirun_program(n: usize, program: &str, args: &[String]) -> Command {
     ));
     std::fs::create_dir_all(&session).expect("a session folder");
     let mut cmd = Command::new("timeout");
-    cmd.args([
-        "300",
-        "mpirun",
-        "-n",
-        &n.to_string(),
-        "--oversubscribe",
-        program,
-    ])
-    .args(args)
-    .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
-    .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-    .env("OMPI_MCA_orte_tmpdir_base", &session);
+    cmd.arg("300")
+        .arg(program)
+        .args(args)
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .env("OMPI_MCA_orte_tmpdir_base", &session);
+    cmd
+}
+
+/// `timeout 300 mpirun -n N --oversubscribe PROGRAM ARGS`, as root if need be.
+fn mpirun_program(n: usize, program: &str, args: &[String]) -> Command {
+    let n = n.to_string();
+    let mut cmd = bounded_with_mpi_env("mpirun", &["-n", &n, "--oversubscribe", program]);
+    cmd.args(args);
     cmd
 }
 
@@ -193,22 +196,9 @@ fn eulerian_sedov_is_the_same_on_1_2_and_3_ranks() {
 /// runs and their table are).
 #[test]
 fn bench_ranks_runs_each_case_on_every_rank_count_and_prints_its_figures() {
-    let session = tmp("ompi-session-bench");
-    std::fs::create_dir_all(&session).expect("a session folder");
-    let o = Command::new("timeout")
-        .args([
-            "300",
-            env!("CARGO_BIN_EXE_spall"),
-            "bench",
-            "--ranks",
-            "1,2",
-            "--repeat",
-            "2",
-        ])
+    let args = ["bench", "--ranks", "1,2", "--repeat", "2"];
+    let o = bounded_with_mpi_env(env!("CARGO_BIN_EXE_spall"), &args)
         .args(["--set", "mesh.cells=[8,24]", "--set", "time.max_cycles=6"])
-        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
-        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-        .env("OMPI_MCA_orte_tmpdir_base", &session)
         .output()
         .expect("spall bench runs");
     assert_ok(&o);
@@ -287,16 +277,18 @@ fn field_dumps_are_written_by_every_rank_and_hold_the_serial_dumps_cells() {
             .collect();
         for (r, p) in parts.iter().enumerate() {
             assert_eq!((p.part, p.t, p.cycle), ((r, 3), whole.t, whole.cycle));
-            // The XDMF names this part with its count of cells.
+            // The XDMF names this part with its count of cells: the
+            // topology right before its quads' file is this part's.
             let name = format!(">{}:/quads<", fields_part_name(k, r));
             let at = xdmf
                 .find(&name)
                 .unwrap_or_else(|| panic!("{name} in the XDMF"));
-            let count = format!("NumberOfElements=\"{}\"", p.corners.len());
-            assert!(
-                xdmf[..at].rfind(&count).is_some_and(|c| at - c < 200),
-                "{count}"
-            );
+            let key = "NumberOfElements=\"";
+            let count = xdmf[..at]
+                .rfind(key)
+                .map(|c| &xdmf[c + key.len()..at])
+                .and_then(|t| t.split('"').next()?.parse::<usize>().ok());
+            assert_eq!(count, Some(p.corners.len()), "{name}");
         }
         assert!(
             parts.iter().all(|p| !p.corners.is_empty()),
