@@ -5,7 +5,8 @@
 //! Each rank reads the patches it owns. Sums run over owned nodes and
 //! interior cells in a fixed order (patch by patch, row by row) and combine
 //! in patch order over the ranks, so they depend neither on the thread count
-//! nor on the rank count; the tables and the fragment count are gathered.
+//! nor on the rank count; the tables are streamed to rank 0 band by band and
+//! the fragment count is joined across ranks.
 
 use crate::amr::level::Level;
 use crate::comm::{Wire, all_gather, decode_all, exchange_per_rank, ordered_sum};
@@ -570,8 +571,10 @@ pub fn local_cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRec
 /// The leaf cells of the hierarchy, sorted by level, then row, then column,
 /// on rank 0 (each read by its owner; the other ranks get none).
 pub fn cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRecord> {
-    let mut out = gathered(levels[0].comm(), local_cell_records(levels, r, measure));
-    out.sort_by_key(|r| (r.level, r.j, r.i));
+    let mut out = Vec::new();
+    stream_cell_records(levels, r, measure, usize::MAX, &mut |piece| {
+        out.extend_from_slice(piece);
+    });
     out
 }
 
@@ -604,8 +607,8 @@ fn local_node_records(level: &Level) -> Vec<NodeRecord> {
 /// The level-0 nodes sorted by row then column, on rank 0 (each read by its
 /// owner; the other ranks get none).
 pub fn node_records(level: &Level) -> Vec<NodeRecord> {
-    let mut out = gathered(level.comm(), local_node_records(level));
-    out.sort_by_key(|r| (r.j, r.i));
+    let mut out = Vec::new();
+    stream_node_records(level, usize::MAX, &mut |piece| out.extend_from_slice(piece));
     out
 }
 
@@ -732,15 +735,6 @@ pub fn stream_node_records(level: &Level, batch: usize, sink: &mut dyn FnMut(&[N
     );
 }
 
-/// Every rank's `mine`, on rank 0 (in rank order; the caller sorts); the
-/// other ranks keep nothing.
-fn gathered<T: Wire>(comm: &dyn crate::comm::Comm, mine: Vec<T>) -> Vec<T> {
-    if comm.size() == 1 {
-        return mine;
-    }
-    crate::comm::gather(comm, 0, &mine)
-}
-
 impl Wire for CellRecord {
     fn encode(&self, out: &mut Vec<u8>) {
         (self.level, self.corners, self.i, self.j).encode(out);
@@ -855,13 +849,13 @@ mod tests {
         );
     }
 
-    /// The streamed tables are the gathered ones, in the same order, for
+    /// The streamed tables are one process's tables, in the same order, for
     /// bands of one row up to the whole level and over 1, 2 and 3 ranks
     /// (the 3-level impact after its first regrids: levels of one, several
     /// and many patches); rank 0 never holds more than a band, and the
     /// other ranks' sinks stay silent.
     #[test]
-    fn streamed_tables_are_the_gathered_tables_band_by_band() {
+    fn streamed_tables_are_one_process_tables_band_by_band() {
         use crate::comm::threads::ThreadComm;
         use std::sync::Arc;
         let text = include_str!("../../../inputs/paper/impact_2d.toml");
@@ -872,7 +866,12 @@ mod tests {
         assert_eq!(sim.hierarchy.levels.len(), 3);
         let (r, measure) = (sim.hierarchy.ratio, sim.measure);
         let levels = &sim.hierarchy.levels;
-        let (cells, nodes) = (cell_records(levels, r, measure), node_records(&levels[0]));
+        // The reference: every leaf cell and level-0 node of the whole
+        // hierarchy (one process holds them all), in order.
+        let (cells, nodes) = (
+            local_cell_records(levels, r, measure),
+            local_node_records(&levels[0]),
+        );
         // The most records one row of a level can hold (nodes: one more
         // per box), the piece a band of one row may reach.
         let row_most = levels
