@@ -170,14 +170,22 @@ pub fn refine_velocities(
         ],
     );
     let mut means: Vec<Option<(f64, f64)>> = vec![None; blocks.num_cells() as usize];
+    // A node strictly inside this patch is its own (no search needed).
+    let inner = p.cells.nodes().grow(-1);
     let mean_offset = |cn: [i64; 2]| {
         let (mut sm, mut sa, mut sb) = (0.0, 0.0, 0.0);
         for b in -h..=h {
             for a in -h..=h {
-                let Some((qp, qi, qj)) = fine.node([cn[0] * r + a, cn[1] * r + b]) else {
-                    continue;
+                let g = [cn[0] * r + a, cn[1] * r + b];
+                let m = if inner.contains(g) {
+                    let (qi, qj) = p.local(g);
+                    p.node.mass[ext.node(qi, qj)]
+                } else {
+                    let Some((qp, qi, qj)) = fine.node(g) else {
+                        continue;
+                    };
+                    qp.node.mass[qp.ext.node(qi, qj)]
                 };
-                let m = qp.node.mass[qp.ext.node(qi, qj)];
                 sm += m;
                 sa += m * a as f64 / r as f64;
                 sb += m * b as f64 / r as f64;

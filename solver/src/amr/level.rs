@@ -113,6 +113,17 @@ fn node_owner(
     g: [i64; 2],
     wrap: impl Fn([i64; 2]) -> [i64; 2],
 ) -> Option<(usize, [i64; 2])> {
+    // A node strictly inside the node box of the patch holding cell `g` has
+    // its four cells on that patch alone: one search instead of four.
+    let w = wrap(g);
+    if w == g
+        && let Some(k) = boxes.find(w)
+    {
+        let lo = boxes.boxes()[k].lo;
+        if g[0] > lo[0] && g[1] > lo[1] {
+            return Some((k, g));
+        }
+    }
     [
         [g[0], g[1]],
         [g[0] - 1, g[1]],
@@ -201,9 +212,16 @@ impl Level {
             // Coarse–fine interface nodes: a surrounding cell lies in the domain
             // but on no patch of this level. Every patch's (the coarse links of
             // another rank's patch tell this rank what to send it).
+            // A node strictly inside the patch has its four cells on it, so
+            // only the boundary ring is tested (in the same order).
             p.interface.clear();
             for j in 0..=ny {
-                for i in 0..=nx {
+                let step = if j == 0 || j == ny {
+                    1
+                } else {
+                    nx.max(1) as usize
+                };
+                for i in (0..=nx).step_by(step) {
                     let open =
                         [(i - 1, j - 1), (i, j - 1), (i, j), (i - 1, j)]
                             .iter()
@@ -273,6 +291,12 @@ impl Level {
             let mut owned = vec![false; p.ext.node_len()];
             for j in 0..=ny {
                 for i in 0..=nx {
+                    // A node strictly inside holds only this patch's cells (and
+                    // lies in the domain, so it is no periodic image).
+                    if i > 0 && i < nx && j > 0 && j < ny {
+                        owned[p.ext.node(i, j)] = true;
+                        continue;
+                    }
                     let g = p.global(i, j);
                     let gc = wrap(g);
                     if gc != g {
@@ -643,5 +667,65 @@ mod tests {
             .map(|p| p.owned.iter().filter(|o| **o).count())
             .sum();
         assert_eq!(owned, 9 * 6);
+    }
+
+    /// A node's owner is the first patch in order holding one of its four
+    /// cells (indices wrapped into a periodic domain), for every node of an
+    /// uneven layout with holes, inside, on and beyond the domain's edges;
+    /// the patches' own node masks say the same.
+    #[test]
+    fn located_nodes_are_owned_by_the_first_patch_holding_one_of_their_cells() {
+        let boxes = [
+            IBox::new([3, 0], [8, 2]),
+            IBox::new([0, 0], [2, 4]),
+            IBox::new([3, 3], [5, 7]),
+            IBox::new([9, 1], [11, 7]),
+            IBox::new([0, 6], [2, 7]),
+        ];
+        for periodic in [[false, false], [true, false], [true, true]] {
+            let domain = Domain {
+                cells: IBox::new([0, 0], [11, 7]),
+                periodic,
+            };
+            let l = Level::new(0, domain, [FaceFill::Free; 4], &boxes, 2, false, false);
+            let wrap = |mut c: [i64; 2]| {
+                for d in 0..2 {
+                    if periodic[d] {
+                        c[d] = c[d].rem_euclid(domain.period(d));
+                    }
+                }
+                c
+            };
+            for j in -3..=11 {
+                for i in -3..=15 {
+                    let g = wrap([i, j]);
+                    let owner = [[0, 0], [-1, 0], [0, -1], [-1, -1]]
+                        .iter()
+                        .filter_map(|o| {
+                            let c = wrap([g[0] + o[0], g[1] + o[1]]);
+                            boxes.iter().position(|b| b.contains(c))
+                        })
+                        .min();
+                    let found = l.locate_node([i, j]);
+                    assert_eq!(
+                        found.map(|f| f.0),
+                        owner,
+                        "node {:?}, periodic {periodic:?}",
+                        [i, j]
+                    );
+                    if let Some((k, li, lj)) = found {
+                        let p = &l.patches[k];
+                        let back = p.global(li, lj);
+                        assert_eq!(wrap(back), g, "node {:?} maps back", [i, j]);
+                        if back == g
+                            && (0..=p.ext.nx as isize).contains(&li)
+                            && (0..=p.ext.ny as isize).contains(&lj)
+                        {
+                            assert!(p.owned[p.ext.node(li, lj)], "node {g:?} owned by {k}");
+                        }
+                    }
+                }
+            }
+        }
     }
 }

@@ -115,24 +115,57 @@ pub fn mark_leaves(levels: &mut [Level], r: i64, skip: bool) {
             p.sync_skip_cells.clear();
             p.sync_skip_nodes.clear();
             let Some(f) = finer else { continue };
-            if skip {
-                skip_deep_cells(p, &domain, |g| {
-                    f.locate_cell([g[0] * r, g[1] * r]).is_some()
-                });
-            }
             let ext = p.ext;
             let g = ext.ng as isize;
+            let window = p.cells.grow((DEEP + 2).max(g) as i64);
+            let cov = finer_coverage(f, r, &domain, &window);
+            let covered = |c: [i64; 2]| {
+                let w = window.len(0);
+                cov[((c[1] - window.lo[1]) * w + c[0] - window.lo[0]) as usize]
+            };
+            // Every rank counts every patch's computed cells (the cell updates
+            // of the step), so shells are left out too; their leaves are
+            // their owners' business.
+            if skip {
+                skip_deep_cells(p, &domain, covered);
+            }
+            if !p.holds_fields() {
+                continue;
+            }
             p.leaf = vec![false; ext.cell_len()];
             for j in -g..ext.ny as isize + g {
                 for i in -g..ext.nx as isize + g {
                     let c = ext.cell(i, j);
-                    let gi = p.global(i, j);
-                    p.leaf[c] = p.acts.get(c).copied().unwrap_or(false)
-                        && f.locate_cell([gi[0] * r, gi[1] * r]).is_none();
+                    p.leaf[c] = p.acts.get(c).copied().unwrap_or(false) && !covered(p.global(i, j));
                 }
             }
         }
     }
+}
+
+/// Which cells of `window` (indices of the level `finer` refines by `r`,
+/// over `domain`) the finer level covers, as `finer.locate_cell` finds the
+/// fine cell at `r` times the index, direction 0 fastest: the cells in the
+/// domain from the finer boxes meeting the window, the others (periodic
+/// images, beyond a face) by search.
+fn finer_coverage(finer: &Level, r: i64, domain: &Domain<2>, window: &IBox<2>) -> Vec<bool> {
+    let w = window.len(0);
+    let at = |c: [i64; 2]| ((c[1] - window.lo[1]) * w + c[0] - window.lo[0]) as usize;
+    let mut cov = vec![false; window.num_cells() as usize];
+    for (_, b) in finer.box_array().intersecting(&window.refine(r)) {
+        // The cells whose fine cell (r·i, r·j) lies in b.
+        let lo = b.lo.map(|x| -(-x).div_euclid(r));
+        let hi = b.hi.map(|x| x.div_euclid(r));
+        for j in lo[1]..=hi[1] {
+            for i in lo[0]..=hi[0] {
+                cov[at([i, j])] = true;
+            }
+        }
+    }
+    for c in window.iter().filter(|c| !domain.cells.contains(*c)) {
+        cov[at(c)] = finer.locate_cell([c[0] * r, c[1] * r]).is_some();
+    }
+    cov
 }
 
 /// How far (in cells) a left-out cell lies inside the finer level's coverage
@@ -417,10 +450,38 @@ fn regrid_levels(
 /// old level's owner of each (a node of a copied cell that
 /// [`copy_overlap`] did not reach because another patch holds that cell).
 fn copy_kept_nodes(old: &LevelView<'_>, p: &mut Patch, keep: &[bool]) {
+    // A node strictly inside an old patch's node box is that patch's: copied
+    // from it without a search; the rest are located one by one.
+    let mut done = vec![false; keep.len()];
+    let level = old.level();
+    for (q, _) in level.box_array().intersecting(&p.cells) {
+        let Some(inner) = level.boxes()[q]
+            .nodes()
+            .grow(-1)
+            .intersect(&p.cells.nodes())
+        else {
+            continue;
+        };
+        let src = old.patch(q);
+        for g in inner.iter() {
+            let (i, j) = p.local(g);
+            let n = p.ext.node(i, j);
+            if !keep[n] {
+                continue;
+            }
+            let (qi, qj) = src.local(g);
+            let m = src.ext.node(qi, qj);
+            p.node.x_0[n] = src.node.x_0[m];
+            p.node.y_0[n] = src.node.y_0[m];
+            p.node.u_0[n] = src.node.u_0[m];
+            p.node.v_0[n] = src.node.v_0[m];
+            done[n] = true;
+        }
+    }
     for j in 0..=p.ext.ny as isize {
         for i in 0..=p.ext.nx as isize {
             let n = p.ext.node(i, j);
-            if !keep[n] {
+            if !keep[n] || done[n] {
                 continue;
             }
             let Some((src, qi, qj)) = old.node(p.global(i, j)) else {
@@ -536,6 +597,17 @@ pub fn build_fine_level(
                 return Vec::new();
             }
             let mut keep = vec![false; p.ext.node_len()];
+            if old.is_none() {
+                return keep;
+            }
+            // Whether each coarse cell under the patch and its ring was
+            // fine before, looked up once.
+            let cb = p.cells.grow(1).coarsen(r);
+            let was: Vec<bool> = cb.iter().map(from_old).collect();
+            let was_fine = |c: [i64; 2]| {
+                let cg = [c[0].div_euclid(r) - cb.lo[0], c[1].div_euclid(r) - cb.lo[1]];
+                was[(cg[1] * cb.len(0) + cg[0]) as usize]
+            };
             for j in 0..=p.ext.ny as isize {
                 for i in 0..=p.ext.nx as isize {
                     let g = p.global(i, j);
@@ -547,8 +619,7 @@ pub fn build_fine_level(
                     ]
                     .iter()
                     .any(|c| {
-                        lv.locate_cell(*c).is_some()
-                            && from_old([c[0].div_euclid(r), c[1].div_euclid(r)])
+                        was_fine(*c) && (p.cells.contains(*c) || lv.locate_cell(*c).is_some())
                     });
                 }
             }
@@ -660,6 +731,50 @@ pub fn build_fine_level(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The coverage mask of a window reaching beyond the domain is the
+    /// search's answer cell by cell, across periodic images and faces.
+    #[test]
+    fn finer_coverage_is_the_search_cell_by_cell() {
+        use crate::bc::FaceFill;
+        let r = 3;
+        for periodic in [[false, false], [true, false], [false, true], [true, true]] {
+            let domain = Domain {
+                cells: IBox::new([0, 0], [9, 7]),
+                periodic,
+            };
+            let fine_domain = Domain {
+                cells: domain.cells.refine(r),
+                periodic,
+            };
+            let fine_boxes = [
+                IBox::new([0, 0], [5, 8]),
+                IBox::new([6, 3], [14, 8]),
+                IBox::new([24, 18], [29, 23]),
+                IBox::new([27, 0], [29, 2]),
+            ];
+            let finer = Level::new(
+                1,
+                fine_domain,
+                [FaceFill::Free; 4],
+                &fine_boxes,
+                2,
+                false,
+                false,
+            );
+            for window in [
+                IBox::new([-4, -4], [5, 5]),
+                IBox::new([6, 3], [13, 11]),
+                IBox::new([2, 2], [4, 3]),
+            ] {
+                let cov = finer_coverage(&finer, r, &domain, &window);
+                for (n, c) in window.iter().enumerate() {
+                    let want = finer.locate_cell([c[0] * r, c[1] * r]).is_some();
+                    assert_eq!(cov[n], want, "cell {c:?}, periodic {periodic:?}");
+                }
+            }
+        }
+    }
 
     fn patch(n: i64) -> (Patch, Domain<2>) {
         let cells = IBox::new([0, 0], [n - 1, n - 1]);
