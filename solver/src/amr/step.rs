@@ -4,7 +4,7 @@
 //! patch order. The per-patch arithmetic is `kernels::quad::lagrange`.
 
 use super::level::Level;
-use crate::comm::{Wire, all_gather, ordered_sum};
+use crate::comm::{Wire, all_gather, sum_in_key_order};
 use crate::kernels::quad::lagrange::cells::{CellFault, Fault};
 use crate::kernels::quad::lagrange::timestep::DtLimit;
 use crate::kernels::quad::lagrange::{StepParams, StepScratch, correct, predict};
@@ -64,7 +64,9 @@ pub fn advance_level(
             correct::<false>(patch, &mut w.bc, s, materials, p, drive)
         };
     });
-    first_failure(level)?;
+    if level.comm().size() == 1 {
+        first_failure(level)?;
+    }
     let (work, dist, comm) = (&level.work, level.distribution(), level.comm());
     let me = comm.rank();
     let mut out = LevelOutcome {
@@ -88,27 +90,87 @@ pub fn advance_level(
         }
         return Ok(out);
     }
-    let works: Vec<(u64, [f64; 2])> = owned()
-        .map(|k| {
-            let st = &work[k].lagrange.step;
-            (k as u64, [st.boundary_work, st.interface_work])
-        })
-        .collect();
-    [out.boundary_work, out.interface_work] = ordered_sum(comm, &works);
-    // The least stable step of all, the lower patch on a tie (as one process
-    // finds it going through its patches in order).
-    let mine = (out.dt_limit.dt < f64::INFINITY).then_some((out.dt_patch as u64, out.dt_limit));
-    let best = all_gather(comm, &mine.into_iter().collect::<Vec<_>>())
+    // One message from every rank after the corrector: its first faulted
+    // patch, its patches' works and its least stable step.
+    let mut items: Vec<Report> = owned()
+        .find_map(|k| Some(Report::Fault(k as u64, work[k].lagrange.step.fault?)))
         .into_iter()
-        .reduce(|a, b| {
-            if b.1.dt < a.1.dt || (b.1.dt == a.1.dt && b.0 < a.0) {
-                b
-            } else {
-                a
+        .collect();
+    items.extend(owned().map(|k| {
+        let st = &work[k].lagrange.step;
+        Report::Work(k as u64, [st.boundary_work, st.interface_work])
+    }));
+    if out.dt_limit.dt < f64::INFINITY {
+        items.push(Report::Dt(out.dt_patch as u64, out.dt_limit));
+    }
+    let (mut fault, mut works, mut best) = (None, Vec::new(), None);
+    for item in all_gather(comm, &items) {
+        match item {
+            // The first patch in order whose step failed.
+            Report::Fault(k, f) => {
+                if fault.is_none_or(|(first, _)| k < first) {
+                    fault = Some((k, f));
+                }
             }
+            Report::Work(k, w) => works.push((k, w)),
+            // The least stable step of all, the lower patch on a tie (as one
+            // process finds it going through its patches in order).
+            Report::Dt(k, l) => {
+                if best.is_none_or(|(bk, bl): (u64, DtLimit)| {
+                    l.dt < bl.dt || (l.dt == bl.dt && k < bk)
+                }) {
+                    best = Some((k, l));
+                }
+            }
+        }
+    }
+    if let Some((k, fault)) = fault {
+        return Err(StepFailure {
+            patch: k as usize,
+            fault,
         });
+    }
+    [out.boundary_work, out.interface_work] = sum_in_key_order(works);
     (out.dt_patch, out.dt_limit) = best.map_or((0, DtLimit::NONE), |(k, l)| (k as usize, l));
     Ok(out)
+}
+
+/// What a rank reports of its patches after the corrector of a distributed
+/// level step.
+enum Report {
+    /// Its first patch whose step failed, and the fault.
+    Fault(u64, Fault),
+    /// A patch's boundary and interface work.
+    Work(u64, [f64; 2]),
+    /// Its least stable step and the patch that sets it.
+    Dt(u64, DtLimit),
+}
+
+impl Wire for Report {
+    fn encode(&self, out: &mut Vec<u8>) {
+        match self {
+            Report::Fault(k, f) => {
+                (0u64, *k).encode(out);
+                f.encode(out);
+            }
+            Report::Work(k, w) => {
+                (1u64, *k).encode(out);
+                w.encode(out);
+            }
+            Report::Dt(k, l) => {
+                (2u64, *k).encode(out);
+                l.encode(out);
+            }
+        }
+    }
+    fn decode(input: &mut &[u8]) -> Self {
+        let (tag, k) = <(u64, u64)>::decode(input);
+        match tag {
+            0 => Report::Fault(k, Fault::decode(input)),
+            1 => Report::Work(k, <[f64; 2]>::decode(input)),
+            _ => Report::Dt(k, DtLimit::decode(input)),
+        }
+    }
 }
 
 /// Swap time levels on every patch this rank owns and refill the ghosts:

@@ -394,23 +394,29 @@ pub fn gather<T: Wire>(comm: &dyn Comm, root: usize, local: &[T]) -> Vec<T> {
 /// its patches in order, for any number of ranks. One process with its
 /// partials in key order (as the solver makes them) allocates nothing.
 pub fn ordered_sum<const N: usize>(comm: &dyn Comm, partials: &[(u64, [f64; N])]) -> [f64; N] {
-    let add = |parts: &[(u64, [f64; N])]| {
-        let mut sum = [-0.0; N];
-        for (_, v) in parts {
-            for (s, x) in sum.iter_mut().zip(v) {
-                *s += x;
-            }
-        }
-        sum
-    };
-    let sorted = |p: &[(u64, [f64; N])]| p.windows(2).all(|w| w[0].0 < w[1].0);
-    if comm.size() == 1 && sorted(partials) {
-        return add(partials);
+    if comm.size() == 1 && partials.windows(2).all(|w| w[0].0 < w[1].0) {
+        return add_in_order(partials);
     }
-    let mut all = all_gather(comm, partials);
+    sum_in_key_order(all_gather(comm, partials))
+}
+
+/// The sum of every rank's partials, gathered by the caller (each key once),
+/// as [`ordered_sum`] adds them: sorted by key, added from −0.
+pub fn sum_in_key_order<const N: usize>(mut all: Vec<(u64, [f64; N])>) -> [f64; N] {
     all.sort_by_key(|(k, _)| *k);
-    debug_assert!(sorted(&all), "keys repeat");
-    add(&all)
+    debug_assert!(all.windows(2).all(|w| w[0].0 < w[1].0), "keys repeat");
+    add_in_order(&all)
+}
+
+/// Partials added in the order given, from −0.
+fn add_in_order<const N: usize>(parts: &[(u64, [f64; N])]) -> [f64; N] {
+    let mut sum = [-0.0; N];
+    for (_, v) in parts {
+        for (s, x) in sum.iter_mut().zip(v) {
+            *s += x;
+        }
+    }
+    sum
 }
 
 /// The smallest value over all ranks and where it is, ties broken by the
