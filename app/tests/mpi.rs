@@ -123,6 +123,9 @@ fn check_over_ranks(name: &str, scene: &str, set: &[&str]) -> serde_json::Value 
         assert_eq!(r["ranks"], n as u64);
         assert_eq!(r["status"], "completed");
         assert_eq!(r["failure"], s["failure"], "{name} on {n} ranks");
+        // The cell updates count every rank's patches, the left-out cells
+        // under finer levels as their owners marked them.
+        assert_eq!(r["zone_cycles"], s["zone_cycles"], "{name} on {n} ranks");
     }
     s
 }

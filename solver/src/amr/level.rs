@@ -71,6 +71,9 @@ pub struct Level {
     remap_slots: Vec<Slot>,
     /// The patch boxes, indexed for intersection queries.
     boxes: BoxArray<2>,
+    /// Interior cells the Lagrange step computes on each patch, every rank's
+    /// (what [`Patch::num_computed_cells`] says on the owner).
+    computed: Vec<usize>,
     /// Who owns which patch.
     dist: DistributionMap,
     /// The ranks the level is spread over.
@@ -363,6 +366,7 @@ impl Level {
             remap_slots,
             dist,
             comm,
+            computed: boxes.iter().map(|b| b.num_cells() as usize).collect(),
             boxes: array,
         }
     }
@@ -582,7 +586,25 @@ impl Level {
     /// Interior cells the Lagrange step computes: all but those left out deep
     /// under a finer level ([`crate::amr::regrid::skip_deep_cells`]).
     pub fn num_computed_cells(&self) -> usize {
-        self.patches.iter().map(Patch::num_computed_cells).sum()
+        self.computed.iter().sum()
+    }
+
+    /// Record how many cells each patch computes, after the owners have
+    /// marked the cells left out ([`crate::amr::regrid::mark_leaves`]): every
+    /// rank learns the others' counts in one all-gather.
+    pub fn share_computed_cells(&mut self) {
+        let mine: Vec<(u64, u64)> = self
+            .owned()
+            .map(|(k, p)| (k as u64, p.num_computed_cells() as u64))
+            .collect();
+        let all = if self.comm.size() == 1 {
+            mine
+        } else {
+            all_gather(self.comm(), &mine)
+        };
+        for (k, n) in all {
+            self.computed[k as usize] = n as usize;
+        }
     }
 
     /// The patch boxes.

@@ -114,7 +114,10 @@ pub fn mark_leaves(levels: &mut [Level], r: i64, skip: bool) {
             p.frozen.clear();
             p.sync_skip_cells.clear();
             p.sync_skip_nodes.clear();
-            let Some(f) = finer else { continue };
+            // Another rank's patch (a shell) is marked by its owner.
+            let Some(f) = finer.filter(|_| p.holds_fields()) else {
+                continue;
+            };
             let ext = p.ext;
             let g = ext.ng as isize;
             let window = p.cells.grow((DEEP + 2).max(g) as i64);
@@ -123,14 +126,8 @@ pub fn mark_leaves(levels: &mut [Level], r: i64, skip: bool) {
                 let w = window.len(0);
                 cov[((c[1] - window.lo[1]) * w + c[0] - window.lo[0]) as usize]
             };
-            // Every rank counts every patch's computed cells (the cell updates
-            // of the step), so shells are left out too; their leaves are
-            // their owners' business.
             if skip {
                 skip_deep_cells(p, &domain, covered);
-            }
-            if !p.holds_fields() {
-                continue;
             }
             p.leaf = vec![false; ext.cell_len()];
             for j in -g..ext.ny as isize + g {
@@ -140,6 +137,7 @@ pub fn mark_leaves(levels: &mut [Level], r: i64, skip: bool) {
                 }
             }
         }
+        level.share_computed_cells();
     }
 }
 
