@@ -114,10 +114,20 @@ pub fn mark_leaves(levels: &mut [Level], r: i64, skip: bool) {
             p.frozen.clear();
             p.sync_skip_cells.clear();
             p.sync_skip_nodes.clear();
-            // Another rank's patch (a shell) is marked by its owner.
-            let Some(f) = finer.filter(|_| p.holds_fields()) else {
-                continue;
+            let Some(f) = finer else { continue };
+            // Another rank's patch (a shell) is marked by its owner, but for
+            // the cells a synchronisation from this rank's fine patches may
+            // leave out on it.
+            let mine = p.holds_fields();
+            let under_mine = || {
+                f.box_array()
+                    .intersecting(&p.cells.refine(r))
+                    .iter()
+                    .any(|&(k, _)| f.owns(k))
             };
+            if !(mine || skip && under_mine()) {
+                continue;
+            }
             let ext = p.ext;
             let g = ext.ng as isize;
             let window = p.cells.grow((DEEP + 2).max(g) as i64);
@@ -128,6 +138,9 @@ pub fn mark_leaves(levels: &mut [Level], r: i64, skip: bool) {
             };
             if skip {
                 skip_deep_cells(p, &domain, covered);
+            }
+            if !mine {
+                continue;
             }
             p.leaf = vec![false; ext.cell_len()];
             for j in -g..ext.ny as isize + g {
