@@ -7,7 +7,7 @@ Each DIR is the --out folder of the same scene run on 1, 2, 3, ... ranks
 (`mpirun -n P spall run SCENE --threads 1 --out DIR`); the README's
 "Scaling" section lists the runs it was fitted to. From the one-rank run it
 takes the work (Lagrange and interlevel time, split over the levels by their
-cell updates) and the replicated part (the regrid, most of which every rank
+cell updates) and the replicated part (the regrid, much of which every rank
 repeats: the new level's metadata for every patch and the clustering;
 counted whole, an upper bound; output is left out); from the multi-rank runs the
 communication counts per coarse step that summary.json's "distribution"
