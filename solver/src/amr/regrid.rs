@@ -78,13 +78,46 @@ pub struct RegridContext<'a> {
 }
 
 /// Cells of `level` at least `nest` cells inside the union of its patches.
+///
+/// A cell is in when the box of cells within `nest` of it, clipped to the
+/// domain, lies in the union: per patch, the union's coverage of the patch
+/// grown by `nest` (from the boxes meeting it) eroded by `nest` one
+/// direction after the other (the clipped box is a product of intervals).
 fn nested_region(level: &Level, nest: i64) -> Vec<IBox<2>> {
-    let mut allowed = TagMap::new(level.domain.cells);
+    let domain = level.domain.cells;
+    let mut allowed = TagMap::new(domain);
     for b in level.boxes() {
+        let Some(w) = b.grow(nest.max(0)).intersect(&domain) else {
+            continue;
+        };
+        let (nx, ny) = (w.len(0), w.len(1));
+        let at = |i: i64, j: i64| ((j - w.lo[1]) * nx + i - w.lo[0]) as usize;
+        let mut cov = vec![false; (nx * ny) as usize];
+        for (_, c) in level.box_array().intersecting(&w) {
+            for g in c.iter() {
+                cov[at(g[0], g[1])] = true;
+            }
+        }
+        // Erode along x, then along y, within the window (the window is the
+        // domain's part of the neighbourhoods of b's cells).
+        let erode = |src: &[bool], d: usize| {
+            let mut out = vec![false; src.len()];
+            for j in w.lo[1]..=w.hi[1] {
+                for i in w.lo[0]..=w.hi[0] {
+                    let g = [i, j];
+                    let (lo, hi) = ((g[d] - nest).max(w.lo[d]), (g[d] + nest).min(w.hi[d]));
+                    out[at(i, j)] = (lo..=hi).all(|x| {
+                        let mut h = g;
+                        h[d] = x;
+                        src[at(h[0], h[1])]
+                    });
+                }
+            }
+            out
+        };
+        let inner = erode(&erode(&cov, 0), 1);
         for g in b.iter() {
-            let near = IBox::new(g, g).grow(nest);
-            let near = near.intersect(&level.domain.cells).unwrap_or(near);
-            if level.box_array().covers(&near) {
+            if inner[at(g[0], g[1])] {
                 allowed.set(g);
             }
         }
@@ -742,6 +775,37 @@ pub fn build_fine_level(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The nested region is, cell by cell, the cells whose clipped
+    /// neighbourhood of `nest` the union of the patches covers.
+    #[test]
+    fn the_nested_region_is_the_cells_whose_neighbourhood_is_covered() {
+        use crate::bc::FaceFill;
+        let domain = Domain {
+            cells: IBox::new([0, 0], [13, 10]),
+            periodic: [false, false],
+        };
+        let boxes = [
+            IBox::new([0, 0], [4, 3]),
+            IBox::new([5, 0], [9, 5]),
+            IBox::new([0, 4], [2, 10]),
+            IBox::new([6, 7], [13, 10]),
+            IBox::new([11, 2], [12, 4]),
+        ];
+        let level = Level::new(0, domain, [FaceFill::Free; 4], &boxes, 2, false, false);
+        for nest in 0..=3 {
+            let region = nested_region(&level, nest);
+            let inside = |g: [i64; 2]| region.iter().filter(|b| b.contains(g)).count();
+            for g in domain.cells.iter() {
+                let near = IBox::new(g, g)
+                    .grow(nest)
+                    .intersect(&domain.cells)
+                    .expect("in");
+                let want = level.box_array().find(g).is_some() && level.box_array().covers(&near);
+                assert_eq!(inside(g), usize::from(want), "cell {g:?}, nest {nest}");
+            }
+        }
+    }
 
     /// The coverage mask of a window reaching beyond the domain is the
     /// search's answer cell by cell, across periodic images and faces.
