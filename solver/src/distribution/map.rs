@@ -1,9 +1,11 @@
 //! Who owns which patch of a level: a [`DistributionMap`] gives every patch
 //! (box) of a level one rank. Every rank holds the same map (like the box
 //! array), so every rank knows where to send what. The default balance is
-//! a space-filling curve ([`DistributionMap::by_curve`], as AMReX's default):
-//! the boxes in Morton order, cut into runs of equal cell counts, so that
-//! neighbouring patches share a rank and most ghost copies stay local. The
+//! a space-filling curve (as AMReX's default): the boxes in Morton order,
+//! cut into consecutive runs with the least largest cell count
+//! ([`DistributionMap::by_curve_balanced`]; [`DistributionMap::by_curve`]
+//! cuts at the middle cells), so that neighbouring patches share a rank and
+//! most ghost copies stay local. The
 //! greedy knapsack of SAMRAI and AMReX ([`DistributionMap::by_cells`]: boxes
 //! by decreasing cell count, each to the least loaded rank) balances at
 //! least as well and ignores where the boxes are.
@@ -54,11 +56,66 @@ impl DistributionMap {
     }
 
     /// The map of a level over `boxes` spread over `ranks` ranks: the one
-    /// rule every level uses ([`DistributionMap::by_curve`]), so a process
+    /// rule every level uses ([`DistributionMap::by_curve_balanced`]), so a process
     /// can tell which patches it will own from the boxes alone (a restart
     /// reads only those).
     pub fn for_level<const D: usize>(boxes: &[IBox<D>], ranks: usize) -> Self {
-        Self::by_curve(boxes, ranks)
+        Self::by_curve_balanced(boxes, ranks)
+    }
+
+    /// Balance along the space-filling curve with the least largest load:
+    /// the boxes in the Morton order of [`DistributionMap::by_curve`], cut
+    /// into `ranks` consecutive runs so that the most cells a rank gets is
+    /// the least any such cut gives (the capacity found by bisection, each
+    /// run filled up to it in turn, a rank left for every box when boxes
+    /// run short). A level of a few unequal patches then spreads as well as
+    /// consecutive runs allow, where the middle-cell rule of `by_curve` can
+    /// give one rank all but the first.
+    pub fn by_curve_balanced<const D: usize>(boxes: &[IBox<D>], ranks: usize) -> Self {
+        let ranks = ranks.max(1);
+        let order = curve_order(boxes);
+        let cells: Vec<u128> = order
+            .iter()
+            .map(|&k| boxes[k].num_cells() as u128)
+            .collect();
+        // Consecutive runs of at most `cap` cells each, in order: the number
+        // of runs needed.
+        let runs = |cap: u128| {
+            let (mut n, mut load) = (1usize, 0u128);
+            for &c in &cells {
+                if load + c > cap {
+                    n += 1;
+                    load = 0;
+                }
+                load += c;
+            }
+            n
+        };
+        let (mut lo, mut hi) = (
+            cells.iter().copied().max().unwrap_or(0),
+            cells.iter().sum::<u128>(),
+        );
+        while lo < hi {
+            let mid = lo + (hi - lo) / 2;
+            if runs(mid) <= ranks {
+                hi = mid;
+            } else {
+                lo = mid + 1;
+            }
+        }
+        let mut owner = vec![0u32; boxes.len()];
+        let (mut r, mut load) = (0usize, 0u128);
+        for (n, (&k, &c)) in order.iter().zip(&cells).enumerate() {
+            let left = order.len() - n;
+            let started = load > 0;
+            if started && r + 1 < ranks && (load + c > lo || left < ranks - r) {
+                r += 1;
+                load = 0;
+            }
+            owner[k] = r as u32;
+            load += c;
+        }
+        Self { owner, ranks }
     }
 
     /// Balance along a space-filling curve: the boxes ordered by the Morton
@@ -69,18 +126,7 @@ impl DistributionMap {
     /// and the boxes of a rank lie together in space.
     pub fn by_curve<const D: usize>(boxes: &[IBox<D>], ranks: usize) -> Self {
         let ranks = ranks.max(1);
-        let mut origin = [i64::MAX; D];
-        for b in boxes {
-            for d in 0..D {
-                origin[d] = origin[d].min(b.lo[d]);
-            }
-        }
-        let key = |b: &IBox<D>| {
-            let c: [u64; D] = std::array::from_fn(|d| (b.lo[d] - origin[d]) as u64);
-            morton(&c)
-        };
-        let mut order: Vec<usize> = (0..boxes.len()).collect();
-        order.sort_by_key(|&k| (key(&boxes[k]), k));
+        let order = curve_order(boxes);
         let cells: Vec<u128> = boxes.iter().map(|b| b.num_cells() as u128).collect();
         let total: u128 = cells.iter().sum();
         let mut owner = vec![0u32; boxes.len()];
@@ -130,6 +176,24 @@ impl DistributionMap {
     pub fn owned(&self, rank: usize) -> impl Iterator<Item = usize> + '_ {
         (0..self.owner.len()).filter(move |&k| self.owns(rank, k))
     }
+}
+
+/// The boxes in the Morton (Z-order) order of their lower corners, relative
+/// to the lowest corner (ties: the lower box).
+fn curve_order<const D: usize>(boxes: &[IBox<D>]) -> Vec<usize> {
+    let mut origin = [i64::MAX; D];
+    for b in boxes {
+        for d in 0..D {
+            origin[d] = origin[d].min(b.lo[d]);
+        }
+    }
+    let key = |b: &IBox<D>| {
+        let c: [u64; D] = std::array::from_fn(|d| (b.lo[d] - origin[d]) as u64);
+        morton(&c)
+    };
+    let mut order: Vec<usize> = (0..boxes.len()).collect();
+    order.sort_by_key(|&k| (key(&boxes[k]), k));
+    order
 }
 
 /// The Morton key of a point: the bits of its coordinates interleaved, the
@@ -202,6 +266,44 @@ mod tests {
                 prop_assert!((l * ranks as i64 - total).abs() <= largest * ranks as i64);
             }
             prop_assert_eq!(DistributionMap::by_curve(&boxes, ranks), m);
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn the_balanced_curve_is_consecutive_and_no_worse_than_the_middle_cell_rule(
+            sizes in proptest::collection::vec((0i64..40, 0i64..40, 1i64..30, 1i64..30), 0..40),
+            ranks in 1usize..9,
+        ) {
+            let boxes: Vec<IBox<2>> = sizes
+                .iter()
+                .map(|&(x, y, w, h)| IBox::new([x * 32, y * 32], [x * 32 + w - 1, y * 32 + h - 1]))
+                .collect();
+            let m = DistributionMap::by_curve_balanced(&boxes, ranks);
+            prop_assert_eq!(m.len(), boxes.len());
+            let load = |m: &DistributionMap| -> Vec<i64> {
+                (0..ranks).map(|r| m.owned(r).map(|k| boxes[k].num_cells()).sum()).collect()
+            };
+            let (mine, middle) = (load(&m), load(&DistributionMap::by_curve(&boxes, ranks)));
+            prop_assert_eq!(mine.iter().sum::<i64>(), boxes.iter().map(IBox::num_cells).sum::<i64>());
+            let most = |l: &[i64]| l.iter().copied().max().unwrap_or(0);
+            prop_assert!(most(&mine) <= most(&middle), "{:?} against {:?}", mine, middle);
+            // Consecutive runs along the curve, every rank used when boxes suffice.
+            let owners: Vec<usize> = curve_order(&boxes).iter().map(|&k| m.owner(k)).collect();
+            prop_assert!(owners.windows(2).all(|w| w[1] == w[0] || w[1] == w[0] + 1), "{:?}", owners);
+            if boxes.len() >= ranks {
+                prop_assert!((0..ranks).all(|r| m.owned(r).next().is_some()), "{:?}", owners);
+            }
+            // The least largest load of any consecutive cut (brute force on two ranks).
+            if ranks == 2 && !boxes.is_empty() {
+                let c: Vec<i64> = curve_order(&boxes).iter().map(|&k| boxes[k].num_cells()).collect();
+                let best = (0..=c.len())
+                    .map(|cut| c[..cut].iter().sum::<i64>().max(c[cut..].iter().sum::<i64>()))
+                    .min()
+                    .unwrap_or(0);
+                prop_assert_eq!(most(&mine), best);
+            }
+            prop_assert_eq!(DistributionMap::by_curve_balanced(&boxes, ranks), m);
         }
     }
 
