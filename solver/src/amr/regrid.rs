@@ -77,12 +77,62 @@ pub struct RegridContext<'a> {
     pub boundaries: &'a Boundaries,
 }
 
+/// A flag per cell of a box of level indices (direction 0 fastest).
+struct BoxMask {
+    window: IBox<2>,
+    bits: Vec<bool>,
+}
+
+impl BoxMask {
+    /// Every cell of `window` unset.
+    fn new(window: IBox<2>) -> Self {
+        Self {
+            window,
+            bits: vec![false; window.num_cells() as usize],
+        }
+    }
+
+    fn at(&self, c: [i64; 2]) -> usize {
+        let w = &self.window;
+        ((c[1] - w.lo[1]) * w.len(0) + c[0] - w.lo[0]) as usize
+    }
+
+    /// The flag of cell `c` (in the window).
+    fn get(&self, c: [i64; 2]) -> bool {
+        self.bits[self.at(c)]
+    }
+
+    /// Set the flag of cell `c` (in the window).
+    fn set(&mut self, c: [i64; 2], on: bool) {
+        let k = self.at(c);
+        self.bits[k] = on;
+    }
+
+    /// The cells whose neighbours within `n` along direction `d` (clipped
+    /// to the window) are all set.
+    fn eroded(&self, n: i64, d: usize) -> Self {
+        let w = self.window;
+        let mut out = Self::new(w);
+        for g in w.iter() {
+            let (lo, hi) = ((g[d] - n).max(w.lo[d]), (g[d] + n).min(w.hi[d]));
+            let all = (lo..=hi).all(|x| {
+                let mut h = g;
+                h[d] = x;
+                self.get(h)
+            });
+            out.set(g, all);
+        }
+        out
+    }
+}
+
 /// Cells of `level` at least `nest` cells inside the union of its patches.
 ///
 /// A cell is in when the box of cells within `nest` of it, clipped to the
 /// domain, lies in the union: per patch, the union's coverage of the patch
 /// grown by `nest` (from the boxes meeting it) eroded by `nest` one
-/// direction after the other (the clipped box is a product of intervals).
+/// direction after the other (the clipped box is a product of intervals,
+/// and the window is the domain's part of the neighbourhoods of b's cells).
 fn nested_region(level: &Level, nest: i64) -> Vec<IBox<2>> {
     let domain = level.domain.cells;
     let mut allowed = TagMap::new(domain);
@@ -90,36 +140,13 @@ fn nested_region(level: &Level, nest: i64) -> Vec<IBox<2>> {
         let Some(w) = b.grow(nest.max(0)).intersect(&domain) else {
             continue;
         };
-        let (nx, ny) = (w.len(0), w.len(1));
-        let at = |i: i64, j: i64| ((j - w.lo[1]) * nx + i - w.lo[0]) as usize;
-        let mut cov = vec![false; (nx * ny) as usize];
+        let mut cov = BoxMask::new(w);
         for (_, c) in level.box_array().intersecting(&w) {
-            for g in c.iter() {
-                cov[at(g[0], g[1])] = true;
-            }
+            c.iter().for_each(|g| cov.set(g, true));
         }
-        // Erode along x, then along y, within the window (the window is the
-        // domain's part of the neighbourhoods of b's cells).
-        let erode = |src: &[bool], d: usize| {
-            let mut out = vec![false; src.len()];
-            for j in w.lo[1]..=w.hi[1] {
-                for i in w.lo[0]..=w.hi[0] {
-                    let g = [i, j];
-                    let (lo, hi) = ((g[d] - nest).max(w.lo[d]), (g[d] + nest).min(w.hi[d]));
-                    out[at(i, j)] = (lo..=hi).all(|x| {
-                        let mut h = g;
-                        h[d] = x;
-                        src[at(h[0], h[1])]
-                    });
-                }
-            }
-            out
-        };
-        let inner = erode(&erode(&cov, 0), 1);
-        for g in b.iter() {
-            if inner[at(g[0], g[1])] {
-                allowed.set(g);
-            }
+        let inner = cov.eroded(nest, 0).eroded(nest, 1);
+        for g in b.iter().filter(|g| inner.get(*g)) {
+            allowed.set(g);
         }
     }
     cluster(
@@ -165,10 +192,7 @@ pub fn mark_leaves(levels: &mut [Level], r: i64, skip: bool) {
             let g = ext.ng as isize;
             let window = p.cells.grow((DEEP + 2).max(g) as i64);
             let cov = finer_coverage(f, r, &domain, &window);
-            let covered = |c: [i64; 2]| {
-                let w = window.len(0);
-                cov[((c[1] - window.lo[1]) * w + c[0] - window.lo[0]) as usize]
-            };
+            let covered = |c: [i64; 2]| cov.get(c);
             if skip {
                 skip_deep_cells(p, &domain, covered);
             }
@@ -192,22 +216,16 @@ pub fn mark_leaves(levels: &mut [Level], r: i64, skip: bool) {
 /// fine cell at `r` times the index, direction 0 fastest: the cells in the
 /// domain from the finer boxes meeting the window, the others (periodic
 /// images, beyond a face) by search.
-fn finer_coverage(finer: &Level, r: i64, domain: &Domain<2>, window: &IBox<2>) -> Vec<bool> {
-    let w = window.len(0);
-    let at = |c: [i64; 2]| ((c[1] - window.lo[1]) * w + c[0] - window.lo[0]) as usize;
-    let mut cov = vec![false; window.num_cells() as usize];
+fn finer_coverage(finer: &Level, r: i64, domain: &Domain<2>, window: &IBox<2>) -> BoxMask {
+    let mut cov = BoxMask::new(*window);
     for (_, b) in finer.box_array().intersecting(&window.refine(r)) {
         // The cells whose fine cell (r·i, r·j) lies in b.
         let lo = b.lo.map(|x| -(-x).div_euclid(r));
         let hi = b.hi.map(|x| x.div_euclid(r));
-        for j in lo[1]..=hi[1] {
-            for i in lo[0]..=hi[0] {
-                cov[at([i, j])] = true;
-            }
-        }
+        IBox::new(lo, hi).iter().for_each(|c| cov.set(c, true));
     }
     for c in window.iter().filter(|c| !domain.cells.contains(*c)) {
-        cov[at(c)] = finer.locate_cell([c[0] * r, c[1] * r]).is_some();
+        cov.set(c, finer.locate_cell([c[0] * r, c[1] * r]).is_some());
     }
     cov
 }
@@ -843,9 +861,9 @@ mod tests {
                 IBox::new([2, 2], [4, 3]),
             ] {
                 let cov = finer_coverage(&finer, r, &domain, &window);
-                for (n, c) in window.iter().enumerate() {
+                for c in window.iter() {
                     let want = finer.locate_cell([c[0] * r, c[1] * r]).is_some();
-                    assert_eq!(cov[n], want, "cell {c:?}, periodic {periodic:?}");
+                    assert_eq!(cov.get(c), want, "cell {c:?}, periodic {periodic:?}");
                 }
             }
         }

@@ -64,9 +64,6 @@ pub fn advance_level(
             correct::<false>(patch, &mut w.bc, s, materials, p, drive)
         };
     });
-    if level.comm().size() == 1 {
-        first_failure(level)?;
-    }
     let (work, dist, comm) = (&level.work, level.distribution(), level.comm());
     let me = comm.rank();
     let mut out = LevelOutcome {
@@ -84,6 +81,7 @@ pub fn advance_level(
         }
     }
     if comm.size() == 1 {
+        first_failure(level)?;
         for w in work.iter() {
             out.boundary_work += w.lagrange.step.boundary_work;
             out.interface_work += w.lagrange.step.interface_work;

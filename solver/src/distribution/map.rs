@@ -214,6 +214,24 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
+    /// Boxes of `(x, y, w, h)` with lower corners on a grid of spacing
+    /// `step` (so they do not overlap while `w, h ≤ step`).
+    fn grid_boxes(sizes: &[(i64, i64, i64, i64)], step: i64) -> Vec<IBox<2>> {
+        sizes
+            .iter()
+            .map(|&(x, y, w, h)| {
+                IBox::new([x * step, y * step], [x * step + w - 1, y * step + h - 1])
+            })
+            .collect()
+    }
+
+    /// The cells each rank owns.
+    fn loads(m: &DistributionMap, boxes: &[IBox<2>]) -> Vec<i64> {
+        (0..m.ranks())
+            .map(|r| m.owned(r).map(|k| boxes[k].num_cells()).sum())
+            .collect()
+    }
+
     proptest! {
         #[test]
         fn by_cells_assigns_every_patch_once_and_balances(
@@ -246,18 +264,10 @@ mod tests {
             sizes in proptest::collection::vec((0i64..40, 0i64..40, 1i64..9, 1i64..9), 0..60),
             ranks in 1usize..9,
         ) {
-            let boxes: Vec<IBox<2>> = sizes
-                .iter()
-                .map(|&(x, y, w, h)| IBox::new([x * 8, y * 8], [x * 8 + w - 1, y * 8 + h - 1]))
-                .collect();
+            let boxes = grid_boxes(&sizes, 8);
             let m = DistributionMap::by_curve(&boxes, ranks);
             prop_assert_eq!(m.len(), boxes.len());
-            let mut load = vec![0i64; ranks];
-            for r in 0..ranks {
-                for k in m.owned(r) {
-                    load[r] += boxes[k].num_cells();
-                }
-            }
+            let load = loads(&m, &boxes);
             prop_assert_eq!(load.iter().sum::<i64>(), boxes.iter().map(IBox::num_cells).sum::<i64>());
             let total: i64 = load.iter().sum();
             let largest = boxes.iter().map(IBox::num_cells).max().unwrap_or(0);
@@ -275,16 +285,10 @@ mod tests {
             sizes in proptest::collection::vec((0i64..40, 0i64..40, 1i64..30, 1i64..30), 0..40),
             ranks in 1usize..9,
         ) {
-            let boxes: Vec<IBox<2>> = sizes
-                .iter()
-                .map(|&(x, y, w, h)| IBox::new([x * 32, y * 32], [x * 32 + w - 1, y * 32 + h - 1]))
-                .collect();
+            let boxes = grid_boxes(&sizes, 32);
             let m = DistributionMap::by_curve_balanced(&boxes, ranks);
             prop_assert_eq!(m.len(), boxes.len());
-            let load = |m: &DistributionMap| -> Vec<i64> {
-                (0..ranks).map(|r| m.owned(r).map(|k| boxes[k].num_cells()).sum()).collect()
-            };
-            let (mine, middle) = (load(&m), load(&DistributionMap::by_curve(&boxes, ranks)));
+            let (mine, middle) = (loads(&m, &boxes), loads(&DistributionMap::by_curve(&boxes, ranks), &boxes));
             prop_assert_eq!(mine.iter().sum::<i64>(), boxes.iter().map(IBox::num_cells).sum::<i64>());
             let most = |l: &[i64]| l.iter().copied().max().unwrap_or(0);
             prop_assert!(most(&mine) <= most(&middle), "{:?} against {:?}", mine, middle);
