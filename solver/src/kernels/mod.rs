@@ -1,8 +1,10 @@
 //! Per-patch arithmetic: what one patch and its ghost layers compute, and
 //! nothing above them (no level, no hierarchy, no other patch unless it is
 //! handed in as data). One folder per cell shape: [`quad`] for the
-//! quadrilaterals of 2D planar and axisymmetric meshes.
+//! quadrilaterals of 2D planar and axisymmetric meshes, [`hex`] for the
+//! hexahedra of 3D meshes.
 
+pub mod hex;
 pub mod quad;
 
 use serde::{Deserialize, Serialize};

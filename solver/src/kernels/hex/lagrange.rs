@@ -1,0 +1,701 @@
+//! The Lagrange step of one 3D block of hexahedra: the paper's time-centred
+//! predictor–corrector (§3, steps 1–18) for a fluid (pressure and artificial
+//! viscosity; the deviatoric stress of solids is the next layer of this
+//! module).
+//!
+//! ```text
+//! predictor:  q, hourglass at n (edge viscosity, FB filter)
+//!             F(n) = P B(xⁿ) + F_q + F_hg          corner forces
+//!             uᵖ = uⁿ + Δt ΣF(n)/m̃, walls           accelerate
+//!             xᵖ = xⁿ + ½Δt(uⁿ + uᵖ)
+//!             Vᵖ, ρᵖ, eᵖ (compatible), Pᵖ           cells (steps 4–9)
+//! corrector:  F̄ = ½(F(n) + F(p)), q kept at n      (step 10)
+//!             uⁿ⁺¹, xⁿ⁺¹, Vⁿ⁺¹, ρ, e, P, c           (steps 11–18)
+//!             stable Δt per cell
+//! ```
+//!
+//! Energy is compatible as in 2D: a cell's m Δe is minus the work of its own
+//! corner forces on the time-centred velocities of its corners, the very
+//! forces that moved the nodes, so kinetic plus internal energy is conserved
+//! to round-off in a closed block (walls and free faces do no work). Both
+//! stages start from time level n and write only level n+1 arrays, so a
+//! failed step leaves the last good state untouched.
+//!
+//! Boundaries: every face is a wall (zero normal velocity, slip; also a
+//! symmetry plane) or free (no traction). Ghost nodes beyond the faces are
+//! mirror images (paper §3) and feed only the viscosity limiter.
+
+use super::extent::Extent3;
+use super::geometry::{Hex, corner_vectors, hex_volume, largest_section2, mid_sections};
+use super::hourglass::cell_hourglass;
+use super::viscosity::{EDGES, EdgeJump3, NodeValues3, cell_viscosity};
+use crate::kernels::quad::lagrange::timestep::stable_step;
+use crate::kernels::quad::lagrange::viscosity::ViscosityCoefficients;
+use crate::material::EosModel;
+
+/// What bounds a face of the block.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Face {
+    /// Zero normal velocity, free slip (a symmetry plane).
+    Wall,
+    /// No traction.
+    Free,
+}
+
+/// Numerical parameters of a step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Params {
+    /// Artificial viscosity.
+    pub viscosity: ViscosityCoefficients,
+    /// Hourglass coefficient κ.
+    pub kappa: f64,
+    /// CFL number of the next step's limit.
+    pub cfl: f64,
+}
+
+/// Why a step failed: the first bad cell in storage order and its value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Fault {
+    /// The cell's volume became zero or negative (the mesh tangled).
+    NegativeVolume {
+        /// Local cell.
+        cell: [isize; 3],
+        /// The volume reached.
+        volume: f64,
+    },
+    /// The cell's energy or pressure became non-finite.
+    NonFinite {
+        /// Local cell.
+        cell: [isize; 3],
+        /// Its specific internal energy.
+        energy: f64,
+        /// Its pressure.
+        pressure: f64,
+    },
+}
+
+/// The stable step after the corrector and the cell that sets it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DtLimit3 {
+    /// Largest stable step.
+    pub dt: f64,
+    /// Local cell that sets it.
+    pub cell: [isize; 3],
+}
+
+/// Node fields at one time level: positions and velocities per direction.
+#[derive(Clone, Debug, Default)]
+pub struct Nodes {
+    /// x, y, z.
+    pub x: [Vec<f64>; 3],
+    /// u, v, w.
+    pub u: [Vec<f64>; 3],
+}
+
+impl Nodes {
+    fn new(len: usize) -> Self {
+        Self {
+            x: std::array::from_fn(|_| vec![0.0; len]),
+            u: std::array::from_fn(|_| vec![0.0; len]),
+        }
+    }
+
+    #[inline(always)]
+    fn hex(&self, n: &[usize; 8]) -> Hex {
+        n.map(|k| [self.x[0][k], self.x[1][k], self.x[2][k]])
+    }
+
+    #[inline(always)]
+    fn vel(&self, n: &[usize; 8]) -> [[f64; 3]; 8] {
+        n.map(|k| [self.u[0][k], self.u[1][k], self.u[2][k]])
+    }
+
+    #[inline(always)]
+    fn values(&self, k: usize) -> NodeValues3 {
+        [
+            self.x[0][k],
+            self.x[1][k],
+            self.x[2][k],
+            self.u[0][k],
+            self.u[1][k],
+            self.u[2][k],
+        ]
+    }
+}
+
+/// Cell fields at one time level.
+#[derive(Clone, Debug, Default)]
+pub struct Cells {
+    /// Volume.
+    pub volume: Vec<f64>,
+    /// Density.
+    pub density: Vec<f64>,
+    /// Specific internal energy.
+    pub energy: Vec<f64>,
+    /// Pressure.
+    pub pressure: Vec<f64>,
+    /// Sound speed.
+    pub sound_speed: Vec<f64>,
+}
+
+impl Cells {
+    fn new(len: usize) -> Self {
+        Self {
+            volume: vec![0.0; len],
+            density: vec![0.0; len],
+            energy: vec![0.0; len],
+            pressure: vec![0.0; len],
+            sound_speed: vec![0.0; len],
+        }
+    }
+}
+
+/// One block of hexahedra of one material, with its step's scratch (so the
+/// step never allocates).
+#[derive(Clone, Debug)]
+pub struct Block {
+    /// Storage extent.
+    pub ext: Extent3,
+    /// Faces x−, x+, y−, y+, z−, z+.
+    pub faces: [Face; 6],
+    /// The material's equation of state.
+    pub eos: EosModel,
+    /// Nodes at time level n.
+    pub node: Nodes,
+    /// Nodes at the stage's end (predicted, then n+1).
+    pub node_1: Nodes,
+    /// Nodal mass m̃ = Σ m_z / 8 over the adjacent cells (constant).
+    pub node_mass: Vec<f64>,
+    /// Cell mass (constant).
+    pub mass: Vec<f64>,
+    /// Cells at time level n.
+    pub cell: Cells,
+    /// Cells at the stage's end.
+    pub cell_1: Cells,
+    corner_n: Vec<[[f64; 3]; 8]>,
+    visc: Vec<[[f64; 3]; 8]>,
+    corner: Vec<[[f64; 3]; 8]>,
+    qmax: Vec<f64>,
+}
+
+impl Block {
+    /// A block of `ext` on a uniform box mesh from `lo` to `hi`, filled by
+    /// `init(centre) -> (density, specific internal energy, velocity)` at
+    /// each cell centre (velocities: the mean of the adjacent cells' values
+    /// at each node).
+    pub fn uniform_box(
+        ext: Extent3,
+        lo: [f64; 3],
+        hi: [f64; 3],
+        faces: [Face; 6],
+        eos: EosModel,
+        init: impl Fn([f64; 3]) -> (f64, f64, [f64; 3]),
+    ) -> Self {
+        let (nl, cl) = (ext.node_len(), ext.cell_len());
+        let mut b = Block {
+            ext,
+            faces,
+            eos,
+            node: Nodes::new(nl),
+            node_1: Nodes::new(nl),
+            node_mass: vec![0.0; nl],
+            mass: vec![0.0; cl],
+            cell: Cells::new(cl),
+            cell_1: Cells::new(cl),
+            corner_n: vec![[[0.0; 3]; 8]; cl],
+            visc: vec![[[0.0; 3]; 8]; cl],
+            corner: vec![[[0.0; 3]; 8]; cl],
+            qmax: vec![0.0; cl],
+        };
+        let n = [ext.nx, ext.ny, ext.nz];
+        let h: [f64; 3] = std::array::from_fn(|d| (hi[d] - lo[d]) / n[d] as f64);
+        let g = ext.ng as isize;
+        for k in -g..=ext.nz as isize + g {
+            for j in -g..=ext.ny as isize + g {
+                for i in -g..=ext.nx as isize + g {
+                    let m = ext.node(i, j, k);
+                    let ijk = [i, j, k];
+                    for d in 0..3 {
+                        b.node.x[d][m] = lo[d] + ijk[d] as f64 * h[d];
+                    }
+                }
+            }
+        }
+        let mut vel_sum = [vec![0.0; nl], vec![0.0; nl], vec![0.0; nl]];
+        let mut count = vec![0u32; nl];
+        for (i, j, k) in b.interior() {
+            let c = ext.cell(i, j, k);
+            let nodes = ext.cell_nodes(i, j, k);
+            let p = b.node.hex(&nodes);
+            let centre: [f64; 3] =
+                std::array::from_fn(|d| p.iter().map(|q| q[d]).sum::<f64>() / 8.0);
+            let (rho, e, u) = init(centre);
+            let v = hex_volume(&p);
+            b.cell.volume[c] = v;
+            b.cell.density[c] = rho;
+            b.cell.energy[c] = e;
+            b.mass[c] = rho * v;
+            for &m in &nodes {
+                b.node_mass[m] += rho * v / 8.0;
+                for d in 0..3 {
+                    vel_sum[d][m] += u[d];
+                }
+                count[m] += 1;
+            }
+        }
+        for m in 0..nl {
+            if count[m] > 0 {
+                for d in 0..3 {
+                    b.node.u[d][m] = vel_sum[d][m] / count[m] as f64;
+                }
+            }
+        }
+        for (i, j, k) in b.interior() {
+            let c = ext.cell(i, j, k);
+            let st = b.eos.state(b.cell.density[c], b.cell.energy[c]);
+            b.cell.pressure[c] = st.pressure;
+            b.cell.sound_speed[c] = st.sound_speed2.sqrt();
+        }
+        b.constrain(0);
+        b
+    }
+
+    /// Interior cells `(i, j, k)`, x fastest.
+    pub fn interior(&self) -> impl Iterator<Item = (isize, isize, isize)> + use<> {
+        let e = self.ext;
+        (0..e.nz as isize).flat_map(move |k| {
+            (0..e.ny as isize).flat_map(move |j| (0..e.nx as isize).map(move |i| (i, j, k)))
+        })
+    }
+
+    /// Owned nodes `(i, j, k)` (interior and boundary), x fastest.
+    fn owned_nodes(&self) -> impl Iterator<Item = (isize, isize, isize)> + use<> {
+        let e = self.ext;
+        (0..=e.nz as isize).flat_map(move |k| {
+            (0..=e.ny as isize).flat_map(move |j| (0..=e.nx as isize).map(move |i| (i, j, k)))
+        })
+    }
+
+    /// Zero the normal velocity on wall faces, in node field set `which`
+    /// (0: level n, 1: the stage's end).
+    fn constrain(&mut self, which: usize) {
+        let e = self.ext;
+        let n = [e.nx as isize, e.ny as isize, e.nz as isize];
+        let faces = self.faces;
+        let nodes = if which == 0 {
+            &mut self.node
+        } else {
+            &mut self.node_1
+        };
+        for (i, j, k) in (0..=n[2])
+            .flat_map(move |k| (0..=n[1]).flat_map(move |j| (0..=n[0]).map(move |i| (i, j, k))))
+        {
+            let ijk = [i, j, k];
+            let m = e.node(i, j, k);
+            for d in 0..3 {
+                let on_wall = (ijk[d] == 0 && faces[2 * d] == Face::Wall)
+                    || (ijk[d] == n[d] && faces[2 * d + 1] == Face::Wall);
+                if on_wall {
+                    nodes.u[d][m] = 0.0;
+                }
+            }
+        }
+    }
+
+    /// Mirror the first ghost layer of nodes at level n beyond every face:
+    /// positions point-reflected through the boundary node, velocities
+    /// copied (free) or with the normal part of the velocity relative to
+    /// the boundary node reversed (wall). Directions in turn, over the
+    /// whole width of the others, so edges and corners reflect twice.
+    fn fill_ghost_nodes(&mut self) {
+        let e = self.ext;
+        let g = e.ng as isize;
+        let n = [e.nx as isize, e.ny as isize, e.nz as isize];
+        for d in 0..3 {
+            let (a, b) = ((d + 1) % 3, (d + 2) % 3);
+            for side in 0..2 {
+                let wall = self.faces[2 * d + side] == Face::Wall;
+                let (bnd, step) = if side == 0 { (0, -1) } else { (n[d], 1) };
+                for s in -g..=n[b] + g {
+                    for r in -g..=n[a] + g {
+                        let at = |t: isize| {
+                            let mut ijk = [0; 3];
+                            ijk[d] = t;
+                            ijk[a] = r;
+                            ijk[b] = s;
+                            e.node(ijk[0], ijk[1], ijk[2])
+                        };
+                        let (kb, km, kg) = (at(bnd), at(bnd - step), at(bnd + step));
+                        let xb = [0, 1, 2].map(|c| self.node.x[c][kb]);
+                        let xm = [0, 1, 2].map(|c| self.node.x[c][km]);
+                        let ub = [0, 1, 2].map(|c| self.node.u[c][kb]);
+                        let um = [0, 1, 2].map(|c| self.node.u[c][km]);
+                        let mut ug = um;
+                        if wall {
+                            let nv = [0, 1, 2].map(|c| xb[c] - xm[c]);
+                            let l = (nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]).sqrt();
+                            if l > 0.0 {
+                                let nv = nv.map(|c| c / l);
+                                let rel = (0..3).map(|c| (um[c] - ub[c]) * nv[c]).sum::<f64>();
+                                ug = [0, 1, 2].map(|c| um[c] - 2.0 * rel * nv[c]);
+                            }
+                        }
+                        for c in 0..3 {
+                            self.node.x[c][kg] = 2.0 * xb[c] - xm[c];
+                            self.node.u[c][kg] = ug[c];
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Total kinetic and internal energy of the block.
+    pub fn energies(&self) -> (f64, f64) {
+        let mut ke = 0.0;
+        for (i, j, k) in self.owned_nodes() {
+            let m = self.ext.node(i, j, k);
+            let u2: f64 = (0..3).map(|d| self.node.u[d][m] * self.node.u[d][m]).sum();
+            ke += 0.5 * self.node_mass[m] * u2;
+        }
+        let mut ie = 0.0;
+        for (i, j, k) in self.interior() {
+            let c = self.ext.cell(i, j, k);
+            ie += self.mass[c] * self.cell.energy[c];
+        }
+        (ke, ie)
+    }
+
+    /// Total mass of the cells.
+    pub fn total_mass(&self) -> f64 {
+        self.interior()
+            .map(|(i, j, k)| self.mass[self.ext.cell(i, j, k)])
+            .sum()
+    }
+
+    /// The stable step of the current state (no viscosity yet): the
+    /// sound-speed limit, for the first step.
+    pub fn initial_dt(&self, cfl: f64) -> f64 {
+        let mut dt = f64::INFINITY;
+        for (i, j, k) in self.interior() {
+            let c = self.ext.cell(i, j, k);
+            let p = self.node.hex(&self.ext.cell_nodes(i, j, k));
+            let cs = self.cell.sound_speed[c];
+            if cs > 0.0 {
+                dt = dt.min(cfl * hex_volume(&p) / (largest_section2(&p).sqrt() * cs));
+            }
+        }
+        dt
+    }
+
+    /// One step of `dt`: on success the block holds time level n+1 and the
+    /// stable step for the next cycle is returned; on failure the block
+    /// still holds level n.
+    pub fn step(&mut self, dt: f64, prm: &Params) -> Result<DtLimit3, Fault> {
+        self.fill_ghost_nodes();
+        self.forces_n(prm);
+        self.corner.clone_from_slice(&self.corner_n);
+        self.accelerate(dt);
+        self.cells::<false>(dt, prm.cfl)?;
+        self.forces_p();
+        self.accelerate(dt);
+        let limit = self.cells::<true>(dt, prm.cfl)?;
+        std::mem::swap(&mut self.node, &mut self.node_1);
+        std::mem::swap(&mut self.cell, &mut self.cell_1);
+        Ok(limit)
+    }
+
+    /// Step 1: corner forces at n, F(n) = P B + viscous + hourglass; the
+    /// viscous and hourglass parts kept for the corrector.
+    fn forces_n(&mut self, prm: &Params) {
+        let e = self.ext;
+        for (i, j, k) in self.interior() {
+            let c = e.cell(i, j, k);
+            let nodes = e.cell_nodes(i, j, k);
+            let p = self.node.hex(&nodes);
+            let u = self.node.vel(&nodes);
+            let (b, v) = corner_vectors(&p);
+            let rho = self.cell.density[c];
+            let cs = self.cell.sound_speed[c];
+            // The twelve edges with the nodes before and after on their lines.
+            let jumps: [EdgeJump3; 12] = std::array::from_fn(|m| {
+                let (a, bb) = EDGES[m];
+                let d = m / 4;
+                let off = |corner: usize, s: isize| {
+                    let mut ijk = [
+                        i + (corner & 1) as isize,
+                        j + ((corner >> 1) & 1) as isize,
+                        k + (corner >> 2) as isize,
+                    ];
+                    ijk[d] += s;
+                    e.node(ijk[0], ijk[1], ijk[2])
+                };
+                EdgeJump3::new(
+                    &self.node.values(nodes[a]),
+                    &self.node.values(nodes[bb]),
+                    &self.node.values(off(a, -1)),
+                    &self.node.values(off(bb, 1)),
+                )
+            });
+            let sec = mid_sections(&p).map(|s| (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt());
+            let (fq, q) = cell_viscosity(&jumps, sec, rho, cs, &prm.viscosity);
+            let fh = cell_hourglass(prm.kappa, &p, &b, v, &u, rho, cs);
+            let pr = self.cell.pressure[c];
+            let mut visc = [[0.0; 3]; 8];
+            let mut f = [[0.0; 3]; 8];
+            for a in 0..8 {
+                for d in 0..3 {
+                    visc[a][d] = fq[a][d] + fh[a][d];
+                    // F_a = −σ·B_a with σ = −P I.
+                    f[a][d] = pr * b[a][d] + visc[a][d];
+                }
+            }
+            self.visc[c] = visc;
+            self.corner_n[c] = f;
+            self.qmax[c] = q;
+        }
+    }
+
+    /// Step 10: F̄ = ½(F(n) + F(p)) from the predicted pressure and mesh and
+    /// the viscous forces of n.
+    fn forces_p(&mut self) {
+        let e = self.ext;
+        for (i, j, k) in self.interior() {
+            let c = e.cell(i, j, k);
+            let p = self.node_1.hex(&e.cell_nodes(i, j, k));
+            let (b, _) = corner_vectors(&p);
+            let pr = self.cell_1.pressure[c];
+            for a in 0..8 {
+                for d in 0..3 {
+                    let fp = pr * b[a][d] + self.visc[c][a][d];
+                    self.corner[c][a][d] = 0.5 * (self.corner_n[c][a][d] + fp);
+                }
+            }
+        }
+    }
+
+    /// u¹ = uⁿ + Δt ΣF/m̃ on every owned node (forces gathered from the
+    /// adjacent interior cells in a fixed order), walls, then
+    /// x¹ = xⁿ + ½Δt(uⁿ + u¹).
+    fn accelerate(&mut self, dt: f64) {
+        let e = self.ext;
+        let n = [e.nx as isize, e.ny as isize, e.nz as isize];
+        for (i, j, k) in self.owned_nodes() {
+            let m = e.node(i, j, k);
+            let mut f = [0.0; 3];
+            for a in 0..8 {
+                let (ci, cj, ck) = (
+                    i - (a & 1) as isize,
+                    j - ((a >> 1) & 1) as isize,
+                    k - (a >> 2) as isize,
+                );
+                if ci < 0 || cj < 0 || ck < 0 || ci >= n[0] || cj >= n[1] || ck >= n[2] {
+                    continue;
+                }
+                let fc = &self.corner[e.cell(ci, cj, ck)][a];
+                for d in 0..3 {
+                    f[d] += fc[d];
+                }
+            }
+            let inv = dt / self.node_mass[m];
+            for d in 0..3 {
+                self.node_1.u[d][m] = self.node.u[d][m] + f[d] * inv;
+            }
+        }
+        self.constrain(1);
+        for (i, j, k) in self.owned_nodes() {
+            let m = e.node(i, j, k);
+            for d in 0..3 {
+                self.node_1.x[d][m] =
+                    self.node.x[d][m] + 0.5 * dt * (self.node.u[d][m] + self.node_1.u[d][m]);
+            }
+        }
+    }
+
+    /// Steps 5–9 (predictor) and 14–18 (corrector): new volume, density,
+    /// compatible energy, pressure and sound speed of every interior cell,
+    /// and in the corrector the stable step of the next cycle.
+    fn cells<const CORRECTOR: bool>(&mut self, dt: f64, cfl: f64) -> Result<DtLimit3, Fault> {
+        let e = self.ext;
+        let mut limit = DtLimit3 {
+            dt: f64::INFINITY,
+            cell: [0; 3],
+        };
+        for (i, j, k) in self.interior() {
+            let c = e.cell(i, j, k);
+            let nodes = e.cell_nodes(i, j, k);
+            let p1 = self.node_1.hex(&nodes);
+            let u0 = self.node.vel(&nodes);
+            let u1 = self.node_1.vel(&nodes);
+            let v1 = hex_volume(&p1);
+            if !(v1 > 0.0) {
+                return Err(Fault::NegativeVolume {
+                    cell: [i, j, k],
+                    volume: v1,
+                });
+            }
+            // Compatible energy: m Δe = −Δt Σ_a F_a · ū_a.
+            let f = &self.corner[c];
+            let mut work = 0.0;
+            for a in 0..8 {
+                for d in 0..3 {
+                    work += f[a][d] * 0.5 * (u0[a][d] + u1[a][d]);
+                }
+            }
+            let m = self.mass[c];
+            let e1 = self.cell.energy[c] - dt * work / m;
+            let rho1 = m / v1;
+            let st = self.eos.state(rho1, e1);
+            if !(e1.is_finite() && st.pressure.is_finite()) {
+                return Err(Fault::NonFinite {
+                    cell: [i, j, k],
+                    energy: e1,
+                    pressure: st.pressure,
+                });
+            }
+            self.cell_1.volume[c] = v1;
+            self.cell_1.density[c] = rho1;
+            self.cell_1.energy[c] = e1;
+            self.cell_1.pressure[c] = st.pressure;
+            let c2 = st.sound_speed2;
+            self.cell_1.sound_speed[c] = c2.sqrt();
+            if CORRECTOR {
+                let p0 = self.node.hex(&nodes);
+                let ph: Hex =
+                    std::array::from_fn(|a| std::array::from_fn(|d| 0.5 * (p0[a][d] + p1[a][d])));
+                let (dv, vh) = (v1 - self.cell.volume[c], hex_volume(&ph));
+                let dtc = stable_step(
+                    cfl,
+                    v1,
+                    largest_section2(&p1),
+                    c2,
+                    self.qmax[c],
+                    v1 / m,
+                    dt,
+                    dv,
+                    vh,
+                );
+                if dtc < limit.dt {
+                    limit = DtLimit3 {
+                        dt: dtc,
+                        cell: [i, j, k],
+                    };
+                }
+            }
+        }
+        Ok(limit)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::material::eos::IdealGas;
+
+    const PRM: Params = Params {
+        viscosity: ViscosityCoefficients {
+            linear: 0.5,
+            quadratic: 1.0,
+        },
+        kappa: 0.1,
+        cfl: 0.5,
+    };
+
+    fn gas() -> EosModel {
+        EosModel::IdealGas(IdealGas { gamma: 1.4 })
+    }
+
+    fn ext(nx: usize, ny: usize, nz: usize) -> Extent3 {
+        Extent3 { nx, ny, nz, ng: 2 }
+    }
+
+    #[test]
+    fn a_uniform_state_in_translation_stays_uniform() {
+        // Free faces everywhere: a block of gas at rest pressure-free
+        // would fly apart, so use a uniform velocity in zero pressure.
+        let mut b = Block::uniform_box(
+            ext(3, 4, 2),
+            [0.0; 3],
+            [1.0, 1.2, 0.7],
+            [Face::Free; 6],
+            gas(),
+            |_| (1.0, 0.0, [0.3, -0.2, 0.1]),
+        );
+        let mut t = 0.0;
+        for _ in 0..10 {
+            b.step(0.05, &PRM).unwrap();
+            t += 0.05;
+        }
+        for (i, j, k) in b.owned_nodes() {
+            let m = b.ext.node(i, j, k);
+            let ijk = [i, j, k];
+            let h = [1.0 / 3.0, 0.3, 0.35];
+            let u = [0.3, -0.2, 0.1];
+            for d in 0..3 {
+                assert!((b.node.u[d][m] - u[d]).abs() < 1e-15);
+                let x = ijk[d] as f64 * h[d] + u[d] * t;
+                assert!((b.node.x[d][m] - x).abs() < 1e-14);
+            }
+        }
+    }
+
+    #[test]
+    fn a_closed_box_conserves_energy_to_round_off() {
+        // A hot cube in a cold box of walls, off-centre so every direction
+        // moves: a 3D blast.
+        let mut b = Block::uniform_box(
+            ext(6, 5, 4),
+            [0.0; 3],
+            [1.0, 0.9, 0.8],
+            [Face::Wall; 6],
+            gas(),
+            |x| {
+                let hot = x[0] < 0.4 && x[1] < 0.3 && x[2] < 0.5;
+                (1.0, if hot { 2.5 } else { 0.25 }, [0.0; 3])
+            },
+        );
+        let m0 = b.total_mass();
+        let (k0, i0) = b.energies();
+        let mut dt = 0.1 * b.initial_dt(0.5);
+        for _ in 0..200 {
+            let lim = b.step(dt, &PRM).unwrap();
+            dt = lim.dt.min(1.1 * dt);
+        }
+        let (k1, i1) = b.energies();
+        assert!(k1 > 1e-3 * i1, "the gas moved: {k1}");
+        let rel = ((k1 + i1) - (k0 + i0)).abs() / (k0 + i0);
+        assert!(rel < 1e-13, "energy error {rel}");
+        assert_eq!(b.total_mass(), m0);
+        // Volume is conserved too: the walls do not move.
+        let v: f64 = b
+            .interior()
+            .map(|(i, j, k)| b.cell.volume[b.ext.cell(i, j, k)])
+            .sum();
+        assert!((v - 0.72).abs() < 1e-13, "{v}");
+    }
+
+    #[test]
+    fn a_failed_step_keeps_the_last_good_state() {
+        let mut b = Block::uniform_box(
+            ext(2, 2, 2),
+            [0.0; 3],
+            [1.0; 3],
+            [Face::Free; 6],
+            gas(),
+            |x| (1.0, 1.0, [if x[0] < 0.5 { 50.0 } else { -50.0 }, 0.0, 0.0]),
+        );
+        let before = b.node.x.clone();
+        // Without viscosity nothing stops the two halves passing through.
+        let inviscid = Params {
+            viscosity: ViscosityCoefficients {
+                linear: 0.0,
+                quadratic: 0.0,
+            },
+            kappa: 0.0,
+            ..PRM
+        };
+        let err = b.step(0.1, &inviscid).unwrap_err();
+        assert!(matches!(err, Fault::NegativeVolume { .. }), "{err:?}");
+        assert_eq!(b.node.x, before);
+    }
+}
