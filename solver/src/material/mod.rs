@@ -4,6 +4,7 @@
 //! on the model per cell: the driver matches once per row run and calls a kernel
 //! monomorphised for the pair (EOS, strength).
 
+pub mod deviator3;
 pub mod eos;
 pub mod failure;
 pub mod strength;

@@ -225,6 +225,26 @@ impl FlowStress for JohnsonCook {
     }
 }
 
+/// What the radial return needs of a deviatoric stress, in 2D or 3D: its
+/// von Mises equivalent and a uniform scaling.
+pub trait DeviatorTensor: Copy {
+    /// von Mises equivalent stress √(3/2 s:s).
+    fn equivalent_stress(&self) -> f64;
+    /// Every component times `f`.
+    fn times(&self, f: f64) -> Self;
+}
+
+impl DeviatorTensor for Deviator {
+    #[inline(always)]
+    fn equivalent_stress(&self) -> f64 {
+        self.von_mises()
+    }
+    #[inline(always)]
+    fn times(&self, f: f64) -> Self {
+        self.scaled(f)
+    }
+}
+
 /// Deviatoric stress in the plane: (s_xx, s_yy, s_xy); s_zz = −(s_xx + s_yy).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Deviator {
@@ -328,11 +348,12 @@ impl StrainRate {
     }
 }
 
-/// Result of one stress update.
+/// Result of one stress update (`S` the 2D [`Deviator`] or the 3D
+/// [`super::deviator3::Deviator3`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StressUpdate {
+pub struct StressUpdate<S = Deviator> {
     /// New deviator.
-    pub s: Deviator,
+    pub s: S,
     /// New equivalent plastic strain.
     pub eps_p: f64,
     /// Strain-hardening part of the flow stress at the new εp, Y_h(εp).
@@ -377,14 +398,14 @@ pub fn trial_deviator(s_old: Deviator, rate: &StrainRate, g2dt: f64, dt: f64) ->
 /// factor at the equivalent strain rate `equivalent`
 /// ([`StrainRate::equivalent`], read only by scaled laws) and `t_star`.
 #[inline]
-pub fn return_to_yield<F: FlowStress>(
+pub fn return_to_yield<F: FlowStress, S: DeviatorTensor>(
     law: &F,
-    trial: Deviator,
+    trial: S,
     eps_p_old: f64,
     hardening: f64,
     equivalent: f64,
     t_star: f64,
-) -> StressUpdate {
+) -> StressUpdate<S> {
     if !F::YIELDS {
         return StressUpdate {
             s: trial,
@@ -405,14 +426,14 @@ pub fn return_to_yield<F: FlowStress>(
 /// linearised step, safeguarded by bisection on the bracket [0, σ_tr/3G]) and
 /// scale the trial deviator to Y(εp + Δ). `hardening` is Y_h(εp).
 #[inline]
-pub fn radial_return<F: FlowStress>(
+pub fn radial_return<F: FlowStress, S: DeviatorTensor>(
     law: &F,
-    trial: Deviator,
+    trial: S,
     eps_p: f64,
     hardening: f64,
     factor: f64,
-) -> StressUpdate {
-    let sigma = trial.von_mises();
+) -> StressUpdate<S> {
+    let sigma = trial.equivalent_stress();
     let y0 = hardening * factor;
     if sigma <= y0 {
         return StressUpdate {
@@ -467,7 +488,7 @@ pub fn radial_return<F: FlowStress>(
     }
     let f = (yh * factor * inv_sigma).clamp(0.0, 1.0);
     StressUpdate {
-        s: trial.scaled(f),
+        s: trial.times(f),
         eps_p: eps_p + d,
         hardening: yh,
     }

@@ -1,45 +1,65 @@
-//! The Lagrange step of one 3D block of hexahedra: the paper's time-centred
-//! predictor–corrector (§3, steps 1–18) for a fluid (pressure and artificial
-//! viscosity; the deviatoric stress of solids is the next layer of this
-//! module).
+//! The Lagrange step of one 3D block of hexahedra of one material: the
+//! paper's time-centred predictor–corrector (§3, steps 1–18) with pressure,
+//! artificial viscosity, hourglass filter and, for solids, the deviatoric
+//! stress (Hooke's law with the Jaumann rotation and the radial return, eq.
+//! 7–8, all six components).
 //!
 //! ```text
 //! predictor:  q, hourglass at n (edge viscosity, FB filter)
-//!             F(n) = P B(xⁿ) + F_q + F_hg          corner forces
+//!             F(n) = −σⁿ·B(xⁿ) + F_q + F_hg        corner forces
 //!             uᵖ = uⁿ + Δt ΣF(n)/m̃, walls           accelerate
 //!             xᵖ = xⁿ + ½Δt(uⁿ + uᵖ)
-//!             Vᵖ, ρᵖ, eᵖ (compatible), Pᵖ           cells (steps 4–9)
+//!             Vᵖ, ρᵖ, eᵖ (compatible), sᵖ, εpᵖ, Pᵖ   cells (steps 4–9)
 //! corrector:  F̄ = ½(F(n) + F(p)), q kept at n      (step 10)
-//!             uⁿ⁺¹, xⁿ⁺¹, Vⁿ⁺¹, ρ, e, P, c           (steps 11–18)
+//!             uⁿ⁺¹, xⁿ⁺¹, Vⁿ⁺¹, ρ, e, s, εp, P, c     (steps 11–18)
 //!             stable Δt per cell
 //! ```
 //!
 //! Energy is compatible as in 2D: a cell's m Δe is minus the work of its own
 //! corner forces on the time-centred velocities of its corners, the very
 //! forces that moved the nodes, so kinetic plus internal energy is conserved
-//! to round-off in a closed block (walls and free faces do no work). Both
+//! to round-off in a closed block (walls and free faces do no work; a
+//! moving face's work is tallied). Both
 //! stages start from time level n and write only level n+1 arrays, so a
 //! failed step leaves the last good state untouched.
 //!
 //! Boundaries: every face is a wall (zero normal velocity, slip; also a
-//! symmetry plane) or free (no traction). Ghost nodes beyond the faces are
-//! mirror images (paper §3) and feed only the viscosity limiter.
+//! symmetry plane), a piston (a prescribed normal velocity, slip) or free
+//! (no traction). Ghost nodes beyond the faces are mirror images (paper §3)
+//! and feed only the viscosity limiter.
+//!
+//! Not yet here (the 3D issue's next steps): damage and failure, the
+//! thermal softening of Johnson–Cook (T* = 0), velocity tables, and the
+//! row-vectorised form of the 2D kernels (this one runs cell by cell).
 
 use super::extent::Extent3;
-use super::geometry::{Hex, corner_vectors, hex_volume, largest_section2, mid_sections};
+use super::geometry::{
+    Hex, corner_vectors, hex_volume, largest_section2, mid_sections, velocity_gradient,
+};
 use super::hourglass::cell_hourglass;
 use super::viscosity::{EDGES, EdgeJump3, NodeValues3, cell_viscosity};
 use crate::kernels::quad::lagrange::timestep::stable_step;
 use crate::kernels::quad::lagrange::viscosity::ViscosityCoefficients;
-use crate::material::EosModel;
+use crate::material::deviator3::{Deviator3, Rate3, trial_deviator3};
+use crate::material::strength::{FlowStress, StressUpdate, return_to_yield};
+use crate::material::{EosModel, StrengthModel};
 
 /// What bounds a face of the block.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Face {
     /// Zero normal velocity, free slip (a symmetry plane).
     Wall,
     /// No traction.
     Free,
+    /// Normal velocity prescribed (into the block when positive), free slip.
+    Piston(f64),
+}
+
+impl Face {
+    /// Whether the face prescribes the normal velocity.
+    fn constrains(self) -> bool {
+        !matches!(self, Face::Free)
+    }
 }
 
 /// Numerical parameters of a step.
@@ -150,6 +170,56 @@ impl Cells {
     }
 }
 
+/// Deviatoric stress, plastic strain and the cached hardening of every cell
+/// at one time level.
+#[derive(Clone, Debug, Default)]
+pub struct Stress {
+    /// s_xx, s_yy, s_xy, s_yz, s_zx.
+    pub s: [Vec<f64>; 5],
+    /// Equivalent plastic strain εp.
+    pub eps_p: Vec<f64>,
+    /// Y_h(εp), cached.
+    pub hardening: Vec<f64>,
+}
+
+impl Stress {
+    fn new(len: usize, hardening: f64) -> Self {
+        Self {
+            s: std::array::from_fn(|_| vec![0.0; len]),
+            eps_p: vec![0.0; len],
+            hardening: vec![hardening; len],
+        }
+    }
+
+    #[inline(always)]
+    fn get(&self, c: usize) -> Deviator3 {
+        Deviator3 {
+            xx: self.s[0][c],
+            yy: self.s[1][c],
+            xy: self.s[2][c],
+            yz: self.s[3][c],
+            zx: self.s[4][c],
+        }
+    }
+
+    #[inline(always)]
+    fn set(&mut self, c: usize, u: &StressUpdate<Deviator3>) {
+        let d = u.s;
+        for (a, v) in self.s.iter_mut().zip([d.xx, d.yy, d.xy, d.yz, d.zx]) {
+            a[c] = v;
+        }
+        self.eps_p[c] = u.eps_p;
+        self.hardening[c] = u.hardening;
+    }
+}
+
+/// F_a = −σ·B_a with σ = −P I + s.
+#[inline(always)]
+fn stress_force(p: f64, s: &Deviator3, b: &[f64; 3]) -> [f64; 3] {
+    let m = s.matrix();
+    std::array::from_fn(|i| p * b[i] - (m[i][0] * b[0] + m[i][1] * b[1] + m[i][2] * b[2]))
+}
+
 /// One block of hexahedra of one material, with its step's scratch (so the
 /// step never allocates).
 #[derive(Clone, Debug)]
@@ -160,6 +230,8 @@ pub struct Block {
     pub faces: [Face; 6],
     /// The material's equation of state.
     pub eos: EosModel,
+    /// The material's strength.
+    pub strength: StrengthModel,
     /// Nodes at time level n.
     pub node: Nodes,
     /// Nodes at the stage's end (predicted, then n+1).
@@ -172,6 +244,12 @@ pub struct Block {
     pub cell: Cells,
     /// Cells at the stage's end.
     pub cell_1: Cells,
+    /// Stress at time level n (solids only).
+    pub stress: Option<Stress>,
+    /// Stress at the stage's end.
+    pub stress_1: Option<Stress>,
+    /// Work done on the block by its pistons so far.
+    pub boundary_work: f64,
     corner_n: Vec<[[f64; 3]; 8]>,
     visc: Vec<[[f64; 3]; 8]>,
     corner: Vec<[[f64; 3]; 8]>,
@@ -189,13 +267,21 @@ impl Block {
         hi: [f64; 3],
         faces: [Face; 6],
         eos: EosModel,
+        strength: StrengthModel,
         init: impl Fn([f64; 3]) -> (f64, f64, [f64; 3]),
     ) -> Self {
         let (nl, cl) = (ext.node_len(), ext.cell_len());
+        let stress = strength
+            .has_stress()
+            .then(|| Stress::new(cl, strength.hardening(0.0)));
         let mut b = Block {
             ext,
             faces,
             eos,
+            strength,
+            stress_1: stress.clone(),
+            stress,
+            boundary_work: 0.0,
             node: Nodes::new(nl),
             node_1: Nodes::new(nl),
             node_mass: vec![0.0; nl],
@@ -252,11 +338,20 @@ impl Block {
         }
         for (i, j, k) in b.interior() {
             let c = ext.cell(i, j, k);
-            let st = b.eos.state(b.cell.density[c], b.cell.energy[c]);
+            let rho = b.cell.density[c];
+            let st = b.eos.state(rho, b.cell.energy[c]);
             b.cell.pressure[c] = st.pressure;
-            b.cell.sound_speed[c] = st.sound_speed2.sqrt();
+            let shear = 4.0 * b.strength.shear_modulus() / (3.0 * rho);
+            b.cell.sound_speed[c] = (st.sound_speed2 + shear).sqrt();
         }
-        b.constrain(0);
+        for (i, j, k) in b.owned_nodes() {
+            let m = ext.node(i, j, k);
+            for (d, v) in b.prescribed([i, j, k]).into_iter().enumerate() {
+                if let Some(v) = v {
+                    b.node.u[d][m] = v;
+                }
+            }
+        }
         b
     }
 
@@ -276,32 +371,6 @@ impl Block {
         })
     }
 
-    /// Zero the normal velocity on wall faces, in node field set `which`
-    /// (0: level n, 1: the stage's end).
-    fn constrain(&mut self, which: usize) {
-        let e = self.ext;
-        let n = [e.nx as isize, e.ny as isize, e.nz as isize];
-        let faces = self.faces;
-        let nodes = if which == 0 {
-            &mut self.node
-        } else {
-            &mut self.node_1
-        };
-        for (i, j, k) in (0..=n[2])
-            .flat_map(move |k| (0..=n[1]).flat_map(move |j| (0..=n[0]).map(move |i| (i, j, k))))
-        {
-            let ijk = [i, j, k];
-            let m = e.node(i, j, k);
-            for d in 0..3 {
-                let on_wall = (ijk[d] == 0 && faces[2 * d] == Face::Wall)
-                    || (ijk[d] == n[d] && faces[2 * d + 1] == Face::Wall);
-                if on_wall {
-                    nodes.u[d][m] = 0.0;
-                }
-            }
-        }
-    }
-
     /// Mirror the first ghost layer of nodes at level n beyond every face:
     /// positions point-reflected through the boundary node, velocities
     /// copied (free) or with the normal part of the velocity relative to
@@ -314,7 +383,7 @@ impl Block {
         for d in 0..3 {
             let (a, b) = ((d + 1) % 3, (d + 2) % 3);
             for side in 0..2 {
-                let wall = self.faces[2 * d + side] == Face::Wall;
+                let wall = self.faces[2 * d + side].constrains();
                 let (bnd, step) = if side == 0 { (0, -1) } else { (n[d], 1) };
                 for s in -g..=n[b] + g {
                     for r in -g..=n[a] + g {
@@ -398,10 +467,12 @@ impl Block {
         self.accelerate(dt);
         self.cells::<false>(dt, prm.cfl)?;
         self.forces_p();
-        self.accelerate(dt);
+        let work = self.accelerate(dt);
         let limit = self.cells::<true>(dt, prm.cfl)?;
         std::mem::swap(&mut self.node, &mut self.node_1);
         std::mem::swap(&mut self.cell, &mut self.cell_1);
+        std::mem::swap(&mut self.stress, &mut self.stress_1);
+        self.boundary_work += work;
         Ok(limit)
     }
 
@@ -441,13 +512,17 @@ impl Block {
             let (fq, q) = cell_viscosity(&jumps, sec, rho, cs, &prm.viscosity);
             let fh = cell_hourglass(prm.kappa, &p, &b, v, &u, rho, cs);
             let pr = self.cell.pressure[c];
+            let sd = self
+                .stress
+                .as_ref()
+                .map_or(Deviator3::default(), |s| s.get(c));
             let mut visc = [[0.0; 3]; 8];
             let mut f = [[0.0; 3]; 8];
             for a in 0..8 {
+                let fs = stress_force(pr, &sd, &b[a]);
                 for d in 0..3 {
                     visc[a][d] = fq[a][d] + fh[a][d];
-                    // F_a = −σ·B_a with σ = −P I.
-                    f[a][d] = pr * b[a][d] + visc[a][d];
+                    f[a][d] = fs[d] + visc[a][d];
                 }
             }
             self.visc[c] = visc;
@@ -465,21 +540,54 @@ impl Block {
             let p = self.node_1.hex(&e.cell_nodes(i, j, k));
             let (b, _) = corner_vectors(&p);
             let pr = self.cell_1.pressure[c];
+            let sd = self
+                .stress_1
+                .as_ref()
+                .map_or(Deviator3::default(), |s| s.get(c));
             for a in 0..8 {
+                let fs = stress_force(pr, &sd, &b[a]);
                 for d in 0..3 {
-                    let fp = pr * b[a][d] + self.visc[c][a][d];
+                    let fp = fs[d] + self.visc[c][a][d];
                     self.corner[c][a][d] = 0.5 * (self.corner_n[c][a][d] + fp);
                 }
             }
         }
     }
 
+    /// The normal velocity a wall (zero) or piston prescribes at owned node
+    /// `(i, j, k)` along each direction, if any.
+    #[inline(always)]
+    fn prescribed(&self, ijk: [isize; 3]) -> [Option<f64>; 3] {
+        let n = [
+            self.ext.nx as isize,
+            self.ext.ny as isize,
+            self.ext.nz as isize,
+        ];
+        std::array::from_fn(|d| {
+            let side = if ijk[d] == 0 {
+                0
+            } else if ijk[d] == n[d] {
+                1
+            } else {
+                return None;
+            };
+            match self.faces[2 * d + side] {
+                Face::Wall => Some(0.0),
+                Face::Piston(v) => Some(if side == 0 { v } else { -v }),
+                Face::Free => None,
+            }
+        })
+    }
+
     /// u¹ = uⁿ + Δt ΣF/m̃ on every owned node (forces gathered from the
-    /// adjacent interior cells in a fixed order), walls, then
-    /// x¹ = xⁿ + ½Δt(uⁿ + u¹).
-    fn accelerate(&mut self, dt: f64) {
+    /// adjacent interior cells in a fixed order), the walls' and pistons'
+    /// normal velocities imposed, then x¹ = xⁿ + ½Δt(uⁿ + u¹). Returns the
+    /// work of the constraint forces over the step,
+    /// Σ m̃ (u_prescribed − u_free) ū.
+    fn accelerate(&mut self, dt: f64) -> f64 {
         let e = self.ext;
         let n = [e.nx as isize, e.ny as isize, e.nz as isize];
+        let mut work = 0.0;
         for (i, j, k) in self.owned_nodes() {
             let m = e.node(i, j, k);
             let mut f = [0.0; 3];
@@ -497,12 +605,21 @@ impl Block {
                     f[d] += fc[d];
                 }
             }
-            let inv = dt / self.node_mass[m];
+            let mass = self.node_mass[m];
+            let inv = dt / mass;
+            let fixed = self.prescribed([i, j, k]);
             for d in 0..3 {
-                self.node_1.u[d][m] = self.node.u[d][m] + f[d] * inv;
+                let u0 = self.node.u[d][m];
+                let free = u0 + f[d] * inv;
+                self.node_1.u[d][m] = match fixed[d] {
+                    Some(v) => {
+                        work += mass * (v - free) * 0.5 * (u0 + v);
+                        v
+                    }
+                    None => free,
+                };
             }
         }
-        self.constrain(1);
         for (i, j, k) in self.owned_nodes() {
             let m = e.node(i, j, k);
             for d in 0..3 {
@@ -510,6 +627,7 @@ impl Block {
                     self.node.x[d][m] + 0.5 * dt * (self.node.u[d][m] + self.node_1.u[d][m]);
             }
         }
+        work
     }
 
     /// Steps 5–9 (predictor) and 14–18 (corrector): new volume, density,
@@ -557,12 +675,32 @@ impl Block {
             self.cell_1.density[c] = rho1;
             self.cell_1.energy[c] = e1;
             self.cell_1.pressure[c] = st.pressure;
-            let c2 = st.sound_speed2;
+            let g43 = 4.0 * self.strength.shear_modulus() / 3.0;
+            let c2 = st.sound_speed2 + g43 / rho1;
             self.cell_1.sound_speed[c] = c2.sqrt();
+            let p0 = self.node.hex(&nodes);
+            let ph: Hex =
+                std::array::from_fn(|a| std::array::from_fn(|d| 0.5 * (p0[a][d] + p1[a][d])));
+            if let (Some(s0), Some(s1)) = (&self.stress, &mut self.stress_1) {
+                // Steps 7/16: the rate from the time-centred velocities on
+                // the time-centred mesh, Hooke's law with the Jaumann
+                // rotation, the return to the yield surface.
+                let ub: [[f64; 3]; 8] =
+                    std::array::from_fn(|a| std::array::from_fn(|d| 0.5 * (u0[a][d] + u1[a][d])));
+                let (bh, vh) = corner_vectors(&ph);
+                let rate = Rate3::from_gradient(&velocity_gradient(&bh, vh, &ub));
+                let g2dt = 2.0 * self.strength.shear_modulus() * dt;
+                let trial = trial_deviator3(s0.get(c), &rate, g2dt, dt);
+                let upd = update3(
+                    &self.strength,
+                    trial,
+                    s0.eps_p[c],
+                    s0.hardening[c],
+                    rate.equivalent(),
+                );
+                s1.set(c, &upd);
+            }
             if CORRECTOR {
-                let p0 = self.node.hex(&nodes);
-                let ph: Hex =
-                    std::array::from_fn(|a| std::array::from_fn(|d| 0.5 * (p0[a][d] + p1[a][d])));
                 let (dv, vh) = (v1 - self.cell.volume[c], hex_volume(&ph));
                 let dtc = stable_step(
                     cfl,
@@ -584,6 +722,38 @@ impl Block {
             }
         }
         Ok(limit)
+    }
+}
+
+/// The return to the yield surface of the block's strength law (no thermal
+/// softening yet: T* = 0).
+#[inline]
+fn update3(
+    model: &StrengthModel,
+    trial: Deviator3,
+    eps_p: f64,
+    hardening: f64,
+    equivalent: f64,
+) -> StressUpdate<Deviator3> {
+    fn run<F: FlowStress>(
+        law: &F,
+        trial: Deviator3,
+        eps_p: f64,
+        hardening: f64,
+        equivalent: f64,
+    ) -> StressUpdate<Deviator3> {
+        return_to_yield(law, trial, eps_p, hardening, equivalent, 0.0)
+    }
+    match model {
+        StrengthModel::Fluid => StressUpdate {
+            s: Deviator3::default(),
+            eps_p,
+            hardening,
+        },
+        StrengthModel::Elastic(m) => run(m, trial, eps_p, hardening, equivalent),
+        StrengthModel::PerfectPlastic(m) => run(m, trial, eps_p, hardening, equivalent),
+        StrengthModel::PowerLaw(m) => run(m, trial, eps_p, hardening, equivalent),
+        StrengthModel::JohnsonCook(m) => run(m, trial, eps_p, hardening, equivalent),
     }
 }
 
@@ -619,6 +789,7 @@ mod tests {
             [1.0, 1.2, 0.7],
             [Face::Free; 6],
             gas(),
+            StrengthModel::Fluid,
             |_| (1.0, 0.0, [0.3, -0.2, 0.1]),
         );
         let mut t = 0.0;
@@ -649,6 +820,7 @@ mod tests {
             [1.0, 0.9, 0.8],
             [Face::Wall; 6],
             gas(),
+            StrengthModel::Fluid,
             |x| {
                 let hot = x[0] < 0.4 && x[1] < 0.3 && x[2] < 0.5;
                 (1.0, if hot { 2.5 } else { 0.25 }, [0.0; 3])
@@ -675,6 +847,87 @@ mod tests {
     }
 
     #[test]
+    fn a_spinning_shearing_elastic_plastic_block_conserves_energy_and_momentum() {
+        use crate::material::strength::PowerLaw;
+        // Aluminium (paper §6) with free faces, set spinning about an
+        // oblique axis and shearing, hard enough to yield.
+        let eos = EosModel::Linear(crate::material::eos::Linear {
+            k: 0.752,
+            rho0: 2.7,
+        });
+        let law = StrengthModel::PowerLaw(PowerLaw {
+            g: 0.248,
+            a: 0.0046,
+            b: 0.008,
+            c: 0.1,
+        });
+        let mut b = Block::uniform_box(
+            ext(4, 5, 3),
+            [0.0; 3],
+            [1.0, 1.2, 0.8],
+            [Face::Free; 6],
+            eos,
+            law,
+            |x| {
+                let r = [x[0] - 0.5, x[1] - 0.6, x[2] - 0.4];
+                let w = [0.01, -0.02, 0.015];
+                let spin = [
+                    w[1] * r[2] - w[2] * r[1],
+                    w[2] * r[0] - w[0] * r[2],
+                    w[0] * r[1] - w[1] * r[0],
+                ];
+                (
+                    2.7,
+                    0.0,
+                    [
+                        spin[0] + 0.03 * r[1] * r[2],
+                        spin[1] - 0.02 * r[0],
+                        spin[2] + 0.01 * r[0] * r[1],
+                    ],
+                )
+            },
+        );
+        let momentum = |b: &Block| -> [f64; 3] {
+            let mut p = [0.0; 3];
+            for (i, j, k) in b.owned_nodes() {
+                let m = b.ext.node(i, j, k);
+                for d in 0..3 {
+                    p[d] += b.node_mass[m] * b.node.u[d][m];
+                }
+            }
+            p
+        };
+        let (k0, i0) = b.energies();
+        let p0 = momentum(&b);
+        let mut dt = 0.1 * b.initial_dt(0.5);
+        for _ in 0..300 {
+            let lim = b.step(dt, &PRM).unwrap();
+            dt = lim.dt.min(1.1 * dt);
+        }
+        let (k1, i1) = b.energies();
+        let eps_max = b
+            .stress
+            .as_ref()
+            .unwrap()
+            .eps_p
+            .iter()
+            .fold(0.0f64, |a, &e| a.max(e));
+        assert!(eps_max > 1e-4, "it yields: {eps_max}");
+        assert!(i1 > 0.1 * k0, "work went into the solid: {i1} of {k0}");
+        let rel = ((k1 + i1) - (k0 + i0)).abs() / (k0 + i0);
+        assert!(rel < 1e-13, "energy error {rel:e}");
+        let p1 = momentum(&b);
+        for d in 0..3 {
+            assert!(
+                (p1[d] - p0[d]).abs() < 1e-15,
+                "momentum {d}: {} vs {}",
+                p1[d],
+                p0[d]
+            );
+        }
+    }
+
+    #[test]
     fn a_failed_step_keeps_the_last_good_state() {
         let mut b = Block::uniform_box(
             ext(2, 2, 2),
@@ -682,6 +935,7 @@ mod tests {
             [1.0; 3],
             [Face::Free; 6],
             gas(),
+            StrengthModel::Fluid,
             |x| (1.0, 1.0, [if x[0] < 0.5 { 50.0 } else { -50.0 }, 0.0, 0.0]),
         );
         let before = b.node.x.clone();
