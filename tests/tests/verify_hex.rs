@@ -11,7 +11,7 @@ use spall_solver::material::eos::IdealGas;
 use spall_solver::material::strength::PerfectPlastic;
 use spall_solver::material::{EosModel, StrengthModel};
 use spall_tests::exact::riemann::{Primitive, RiemannSolution};
-use spall_tests::{build, run_with};
+use spall_tests::{build, observed_order, run_with};
 
 const T_END: f64 = 0.25;
 const WIDTH: f64 = 0.01;
@@ -231,4 +231,223 @@ fn the_elastic_plastic_piston_along_each_axis_is_the_2d_answer() {
         let rel = (k1 + i1 - e0.0 - e0.1 - b.boundary_work).abs() / b.boundary_work;
         assert!(rel < 1e-12, "axis {axis}: energy audit {rel:e}");
     }
+}
+
+/// Cell centre (corner mean) and its distance from the origin.
+fn centre(b: &Block, i: isize, j: isize, k: isize) -> [f64; 3] {
+    let nodes = b.ext.cell_nodes(i, j, k);
+    std::array::from_fn(|d| nodes.iter().map(|&m| b.node.x[d][m]).sum::<f64>() / 8.0)
+}
+
+/// Spherical Sedov in an octant of `n`³ cells over [0, 1.2]³ with walls
+/// (symmetry planes at the origin), to t = 1: returns the block, the
+/// wall-clock seconds and the cycles.
+fn sedov_octant(n: usize) -> (Block, f64, u64) {
+    let ext = Extent3 {
+        nx: n,
+        ny: n,
+        nz: n,
+        ng: 2,
+    };
+    let gas = EosModel::IdealGas(IdealGas { gamma: 1.4 });
+    let h = 1.2 / n as f64;
+    // E = α on the full sphere gives r = 1 at t = 1; an eighth of it in
+    // the corner cell.
+    let e_cell = 0.851072 / 8.0 / (h * h * h);
+    let mut b = Block::uniform_box(
+        ext,
+        [0.0; 3],
+        [1.2; 3],
+        [Face::Wall; 6],
+        gas,
+        StrengthModel::Fluid,
+        |x| {
+            let hot = x.iter().all(|&c| c < h);
+            (1.0, if hot { e_cell } else { 1e-12 }, [0.0; 3])
+        },
+    );
+    let (k0, i0) = b.energies();
+    let started = std::time::Instant::now();
+    let mut dt: f64 = 1e-5;
+    let (mut t, mut cycles) = (0.0, 0);
+    while t < 1.0 * (1.0 - 1e-12) {
+        let stable = b
+            .step(dt, &PRM)
+            .unwrap_or_else(|f| panic!("n = {n}, t = {t}: {f:?}"))
+            .dt;
+        t += dt;
+        cycles += 1;
+        let remaining = 1.0 - t;
+        let mut next = stable.min(1.1 * dt);
+        if next > remaining {
+            next = remaining;
+        } else if remaining < 1.3 * next {
+            next = 0.5 * remaining;
+        }
+        dt = next;
+    }
+    let secs = started.elapsed().as_secs_f64();
+    let (k1, i1) = b.energies();
+    let rel = ((k1 + i1) - (k0 + i0)).abs() / (k0 + i0);
+    assert!(rel < 1e-12, "n = {n}: energy error {rel:e}");
+    (b, secs, cycles)
+}
+
+/// Shock radius from the radial density profile of a block: where the
+/// shell-averaged density falls through halfway between the profile's top
+/// and the ambient density (shells one cell width `h` thick); and the
+/// largest cell density with its cell.
+fn radial_shock(b: &Block, h: f64, r_max: f64) -> (f64, f64, [isize; 3]) {
+    let nb = (r_max / h) as usize;
+    let (mut sum, mut cnt) = (vec![0.0; nb], vec![0.0; nb]);
+    let mut peak = (0.0, [0; 3]);
+    for (i, j, k) in b.interior() {
+        let rho = b.cell.density[b.ext.cell(i, j, k)];
+        if rho > peak.0 {
+            peak = (rho, [i, j, k]);
+        }
+        let x = centre(b, i, j, k);
+        let bin = ((x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt() / h) as usize;
+        if bin < nb {
+            sum[bin] += rho;
+            cnt[bin] += 1.0;
+        }
+    }
+    let prof: Vec<f64> = (0..nb)
+        .map(|b| if cnt[b] > 0.0 { sum[b] / cnt[b] } else { 1.0 })
+        .collect();
+    let top = prof.iter().cloned().fold(0.0, f64::max);
+    let half = 0.5 * (top + 1.0);
+    let k = (1..nb)
+        .rev()
+        .find(|&k| prof[k - 1] >= half && prof[k] < half)
+        .expect("a shock");
+    let (r0, r1) = ((k as f64 - 0.5) * h, (k as f64 + 0.5) * h);
+    let f = (prof[k - 1] - half) / (prof[k - 1] - prof[k]);
+    (r0 + f * (r1 - r0), peak.0, peak.1)
+}
+
+#[test]
+fn spherical_sedov_in_an_octant_converges_to_radius_one_at_t_one() {
+    use spall_tests::exact::sedov::Sedov;
+    let want = Sedov::new(3, 1.4, 1.0, 0.851072).shock_radius(1.0);
+    let ns = [12, 18, 24];
+    let mut errs = Vec::new();
+    for n in ns {
+        let (b, secs, cycles) = sedov_octant(n);
+        let (r, peak, at) = radial_shock(&b, 1.2 / n as f64, 1.2);
+        let cell_steps = (n * n * n) as f64 * cycles as f64;
+        println!(
+            "3D Sedov n = {n}: shock radius {r:.4} (exact {want:.4}), peak density {peak:.3} at {at:?}, {cycles} cycles, {secs:.2} s, {:.0} ns per cell-step",
+            secs * 1e9 / cell_steps
+        );
+        errs.push((r - want).abs());
+    }
+    let h = ns.map(|n| 1.2 / n as f64);
+    let order = observed_order(&h, &errs);
+    println!("3D Sedov observed order of the shock radius {order:.2}");
+    // Measured: 1.047 and 1.031 at n = 12 and 24. The peak density
+    // overshoots the exact 6 (9.6 at n = 24; the 2D quarter-plane
+    // Lagrangian run peaks at 6.9): printed, not held.
+    assert!(errs[0] > errs[1] && errs[1] > errs[2], "{errs:?}");
+    assert!((0.4..1.2).contains(&order), "order {order}");
+    assert!(errs[2] < 0.032 * want, "n = 24: {errs:?}");
+}
+
+/// Spherical Noh in an octant of `n`³ cells over [0, 1]³: symmetry walls
+/// through the origin, free outer faces, cold gas (γ = 5/3) converging at
+/// unit speed, to t = 0.6.
+fn noh_octant(n: usize) -> Block {
+    let ext = Extent3 {
+        nx: n,
+        ny: n,
+        nz: n,
+        ng: 2,
+    };
+    let gas = EosModel::IdealGas(IdealGas { gamma: 5.0 / 3.0 });
+    let mut faces = [Face::Free; 6];
+    for d in 0..3 {
+        faces[2 * d] = Face::Wall;
+    }
+    let mut b = Block::uniform_box(
+        ext,
+        [0.0; 3],
+        [1.0; 3],
+        faces,
+        gas,
+        StrengthModel::Fluid,
+        |_| (1.0, 1e-12, [0.0; 3]),
+    );
+    b.set_node_velocities(|x| {
+        let r = (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
+        if r > 0.0 { x.map(|c| -c / r) } else { [0.0; 3] }
+    });
+    let (k0, i0) = b.energies();
+    let mut dt = 0.1 * b.initial_dt(PRM.cfl).min(0.5 / n as f64);
+    let mut t = 0.0;
+    while t < 0.6 * (1.0 - 1e-12) {
+        let stable = b
+            .step(dt, &PRM)
+            .unwrap_or_else(|f| panic!("n = {n}, t = {t}: {f:?}"))
+            .dt;
+        t += dt;
+        let remaining = 0.6 - t;
+        let mut next = stable.min(1.1 * dt);
+        if next > remaining {
+            next = remaining;
+        } else if remaining < 1.3 * next {
+            next = 0.5 * remaining;
+        }
+        dt = next;
+    }
+    // Free faces on a cold gas do no work: the audit closes.
+    let (k1, i1) = b.energies();
+    let rel = ((k1 + i1) - (k0 + i0)).abs() / (k0 + i0);
+    assert!(rel < 1e-12, "n = {n}: energy error {rel:e}");
+    b
+}
+
+#[test]
+fn spherical_noh_in_an_octant_converges_to_the_plateau_and_the_shock() {
+    let mut err_r = Vec::new();
+    let mut err_rho = Vec::new();
+    for n in [10, 20, 30] {
+        let b = noh_octant(n);
+        let (r, peak, at) = radial_shock(&b, 1.0 / n as f64 / 4.0, 0.5);
+        // The plateau: cells with centres at 0.05 < r < 0.15.
+        let mut rho = Vec::new();
+        for (i, j, k) in b.interior() {
+            let x = centre(&b, i, j, k);
+            let rr = (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
+            if rr > 0.05 && rr < 0.15 {
+                rho.push(b.cell.density[b.ext.cell(i, j, k)]);
+            }
+        }
+        let mean = rho.iter().sum::<f64>() / rho.len() as f64;
+        println!(
+            "3D Noh n = {n}: shock radius {r:.4} (exact 0.2), plateau density {mean:.2} over {} cells (exact 64), peak {peak:.2} at {at:?}",
+            rho.len()
+        );
+        err_r.push((r - 0.2).abs());
+        err_rho.push((mean - 64.0).abs());
+    }
+    let h = [1.0 / 10.0, 1.0 / 20.0, 1.0 / 30.0];
+    let (o_r, o_rho) = (observed_order(&h, &err_r), observed_order(&h, &err_rho));
+    println!("3D Noh observed orders: shock radius {o_r:.2}, plateau density {o_rho:.2}");
+    // Measured (release, this machine): shock radius 0.2289 / 0.2197 and
+    // plateau 46.9 / 52.1 at n = 20 / 30; observed orders 1.03 (radius) and
+    // 0.73 (plateau; n = 10 is not yet asymptotic).
+    assert!(err_r[0] > err_r[1] && err_r[1] > err_r[2], "{err_r:?}");
+    assert!(
+        err_rho[0] > err_rho[1] && err_rho[1] > err_rho[2],
+        "{err_rho:?}"
+    );
+    assert!(
+        (0.8..1.3).contains(&o_r) && (0.8..1.3).contains(&o_rho),
+        "orders {o_r}, {o_rho}"
+    );
+    assert!(
+        err_r[2] < 0.021 && err_rho[2] < 12.5,
+        "n = 30: {err_r:?} {err_rho:?}"
+    );
 }

@@ -69,17 +69,18 @@ fn mix(mut z: u64) -> u64 {
 
 impl Scatter {
     /// A number in (0, 1), uniform, for material `material` and level-0 cell
-    /// `cell`.
-    pub fn uniform(&self, material: usize, cell: [i64; 2]) -> f64 {
+    /// `cell` (2D or 3D: the indices are hashed in turn).
+    pub fn uniform<const D: usize>(&self, material: usize, cell: [i64; D]) -> f64 {
         let mut h = mix(self.seed);
         h = mix(h ^ material as u64);
-        h = mix(h ^ cell[0] as u64);
-        h = mix(h ^ cell[1] as u64);
+        for c in cell {
+            h = mix(h ^ c as u64);
+        }
         ((h >> 11) as f64 + 0.5) / (1u64 << 53) as f64
     }
 
     /// The failure-strain factor of a cell.
-    pub fn factor(&self, material: usize, cell: [i64; 2]) -> f64 {
+    pub fn factor<const D: usize>(&self, material: usize, cell: [i64; D]) -> f64 {
         let u = self.uniform(material, cell);
         match self.law {
             ScatterLaw::Uniform { width } => 1.0 + width * (2.0 * u - 1.0),
@@ -142,7 +143,7 @@ impl JcFailure {
     }
 
     /// The failure-strain factor of level-0 cell `cell` of `material`.
-    pub fn factor(&self, material: usize, cell: [i64; 2]) -> f64 {
+    pub fn factor<const D: usize>(&self, material: usize, cell: [i64; D]) -> f64 {
         self.scatter.map_or(1.0, |s| s.factor(material, cell))
     }
 

@@ -28,8 +28,11 @@
 //! (no traction). Ghost nodes beyond the faces are mirror images (paper §3)
 //! and feed only the viscosity limiter.
 //!
-//! Not yet here (the 3D issue's next steps): damage and failure, the
-//! thermal softening of Johnson–Cook (T* = 0), velocity tables, and the
+//! Johnson–Cook damage (eq. 9–10, with the seeded scatter of the failure
+//! strain hashed from the 3D cell index) and failure (eq. 11) follow each
+//! stress update as in 2D, and Johnson–Cook's thermal softening reads the
+//! temperature from the new energy when the material has a thermal model.
+//! Not yet here (the 3D issue's next steps): velocity tables, and the
 //! row-vectorised form of the 2D kernels (this one runs cell by cell).
 
 use super::extent::Extent3;
@@ -41,8 +44,9 @@ use super::viscosity::{EDGES, EdgeJump3, NodeValues3, cell_viscosity};
 use crate::kernels::quad::lagrange::timestep::stable_step;
 use crate::kernels::quad::lagrange::viscosity::ViscosityCoefficients;
 use crate::material::deviator3::{Deviator3, Rate3, trial_deviator3};
+use crate::material::failure::failed;
 use crate::material::strength::{FlowStress, StressUpdate, return_to_yield};
-use crate::material::{EosModel, StrengthModel};
+use crate::material::{EosModel, JcFailure, StrengthModel, Thermal};
 
 /// What bounds a face of the block.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -180,6 +184,8 @@ pub struct Stress {
     pub eps_p: Vec<f64>,
     /// Y_h(εp), cached.
     pub hardening: Vec<f64>,
+    /// Johnson–Cook damage D (zero without a failure model).
+    pub damage: Vec<f64>,
 }
 
 impl Stress {
@@ -188,6 +194,7 @@ impl Stress {
             s: std::array::from_fn(|_| vec![0.0; len]),
             eps_p: vec![0.0; len],
             hardening: vec![hardening; len],
+            damage: vec![0.0; len],
         }
     }
 
@@ -232,6 +239,12 @@ pub struct Block {
     pub eos: EosModel,
     /// The material's strength.
     pub strength: StrengthModel,
+    /// Temperature model (Johnson–Cook's T*), if any.
+    pub thermal: Option<Thermal>,
+    /// Johnson–Cook damage and failure, if the material fails.
+    pub failure: Option<JcFailure>,
+    /// Failure-strain factor of each cell (the scatter; 1 without).
+    pub failure_scale: Vec<f64>,
     /// Nodes at time level n.
     pub node: Nodes,
     /// Nodes at the stage's end (predicted, then n+1).
@@ -279,6 +292,9 @@ impl Block {
             faces,
             eos,
             strength,
+            thermal: None,
+            failure: None,
+            failure_scale: vec![1.0; cl],
             stress_1: stress.clone(),
             stress,
             boundary_work: 0.0,
@@ -353,6 +369,38 @@ impl Block {
             }
         }
         b
+    }
+
+    /// The block with a temperature model and Johnson–Cook damage and
+    /// failure; each cell's failure strain scaled by the scatter's factor for
+    /// material `material` and the cell's index.
+    pub fn with_failure(
+        mut self,
+        thermal: Option<Thermal>,
+        failure: Option<JcFailure>,
+        material: usize,
+    ) -> Self {
+        self.thermal = thermal;
+        self.failure = failure;
+        if let Some(f) = failure {
+            for (i, j, k) in self.interior() {
+                let c = self.ext.cell(i, j, k);
+                self.failure_scale[c] = f.factor(material, [i as i64, j as i64, k as i64]);
+            }
+        }
+        self
+    }
+
+    /// Set every owned node's velocity from its position, `u = f(x)`, then
+    /// the walls' and pistons' normal velocities.
+    pub fn set_node_velocities(&mut self, f: impl Fn([f64; 3]) -> [f64; 3]) {
+        for (i, j, k) in self.owned_nodes() {
+            let m = self.ext.node(i, j, k);
+            let u = f([0, 1, 2].map(|d| self.node.x[d][m]));
+            for (d, v) in self.prescribed([i, j, k]).into_iter().enumerate() {
+                self.node.u[d][m] = v.unwrap_or(u[d]);
+            }
+        }
     }
 
     /// Interior cells `(i, j, k)`, x fastest.
@@ -682,23 +730,62 @@ impl Block {
             let ph: Hex =
                 std::array::from_fn(|a| std::array::from_fn(|d| 0.5 * (p0[a][d] + p1[a][d])));
             if let (Some(s0), Some(s1)) = (&self.stress, &mut self.stress_1) {
-                // Steps 7/16: the rate from the time-centred velocities on
-                // the time-centred mesh, Hooke's law with the Jaumann
-                // rotation, the return to the yield surface.
-                let ub: [[f64; 3]; 8] =
-                    std::array::from_fn(|a| std::array::from_fn(|d| 0.5 * (u0[a][d] + u1[a][d])));
-                let (bh, vh) = corner_vectors(&ph);
-                let rate = Rate3::from_gradient(&velocity_gradient(&bh, vh, &ub));
-                let g2dt = 2.0 * self.strength.shear_modulus() * dt;
-                let trial = trial_deviator3(s0.get(c), &rate, g2dt, dt);
-                let upd = update3(
-                    &self.strength,
-                    trial,
-                    s0.eps_p[c],
-                    s0.hardening[c],
-                    rate.equivalent(),
-                );
-                s1.set(c, &upd);
+                // Steps 7–8 / 16–17: the rate from the time-centred
+                // velocities on the time-centred mesh, Hooke's law with the
+                // Jaumann rotation, the return to the yield surface, then
+                // damage and failure. A failed cell carries no deviator and
+                // keeps its εp and damage.
+                let d0 = s0.damage[c];
+                if self.failure.is_some() && failed(d0) {
+                    s1.set(
+                        c,
+                        &StressUpdate {
+                            s: Deviator3::default(),
+                            eps_p: s0.eps_p[c],
+                            hardening: s0.hardening[c],
+                        },
+                    );
+                    s1.damage[c] = d0;
+                } else {
+                    let ub: [[f64; 3]; 8] = std::array::from_fn(|a| {
+                        std::array::from_fn(|d| 0.5 * (u0[a][d] + u1[a][d]))
+                    });
+                    let (bh, vh) = corner_vectors(&ph);
+                    let rate = Rate3::from_gradient(&velocity_gradient(&bh, vh, &ub));
+                    let g2dt = 2.0 * self.strength.shear_modulus() * dt;
+                    let trial = trial_deviator3(s0.get(c), &rate, g2dt, dt);
+                    let t_star = self.thermal.map_or(0.0, |t| t.t_star(e1));
+                    let mut upd = update3(
+                        &self.strength,
+                        trial,
+                        s0.eps_p[c],
+                        s0.hardening[c],
+                        rate.equivalent(),
+                        t_star,
+                    );
+                    let mut d1 = d0;
+                    if let Some(f) = &self.failure {
+                        d1 = f.damage(
+                            d0,
+                            upd.eps_p - s0.eps_p[c],
+                            dt,
+                            st.pressure,
+                            upd.s.von_mises(),
+                            t_star,
+                            self.failure_scale[c],
+                        );
+                        if failed(d1) {
+                            upd.s = Deviator3::default();
+                        }
+                    }
+                    s1.set(c, &upd);
+                    s1.damage[c] = d1;
+                }
+                if let Some(f) = &self.failure
+                    && failed(s1.damage[c])
+                {
+                    self.cell_1.pressure[c] = f.failed_pressure(st.pressure);
+                }
             }
             if CORRECTOR {
                 let (dv, vh) = (v1 - self.cell.volume[c], hex_volume(&ph));
@@ -725,8 +812,8 @@ impl Block {
     }
 }
 
-/// The return to the yield surface of the block's strength law (no thermal
-/// softening yet: T* = 0).
+/// The return to the yield surface of the block's strength law at
+/// homologous temperature `t_star`.
 #[inline]
 fn update3(
     model: &StrengthModel,
@@ -734,6 +821,7 @@ fn update3(
     eps_p: f64,
     hardening: f64,
     equivalent: f64,
+    t_star: f64,
 ) -> StressUpdate<Deviator3> {
     fn run<F: FlowStress>(
         law: &F,
@@ -741,8 +829,9 @@ fn update3(
         eps_p: f64,
         hardening: f64,
         equivalent: f64,
+        t_star: f64,
     ) -> StressUpdate<Deviator3> {
-        return_to_yield(law, trial, eps_p, hardening, equivalent, 0.0)
+        return_to_yield(law, trial, eps_p, hardening, equivalent, t_star)
     }
     match model {
         StrengthModel::Fluid => StressUpdate {
@@ -750,10 +839,10 @@ fn update3(
             eps_p,
             hardening,
         },
-        StrengthModel::Elastic(m) => run(m, trial, eps_p, hardening, equivalent),
-        StrengthModel::PerfectPlastic(m) => run(m, trial, eps_p, hardening, equivalent),
-        StrengthModel::PowerLaw(m) => run(m, trial, eps_p, hardening, equivalent),
-        StrengthModel::JohnsonCook(m) => run(m, trial, eps_p, hardening, equivalent),
+        StrengthModel::Elastic(m) => run(m, trial, eps_p, hardening, equivalent, t_star),
+        StrengthModel::PerfectPlastic(m) => run(m, trial, eps_p, hardening, equivalent, t_star),
+        StrengthModel::PowerLaw(m) => run(m, trial, eps_p, hardening, equivalent, t_star),
+        StrengthModel::JohnsonCook(m) => run(m, trial, eps_p, hardening, equivalent, t_star),
     }
 }
 
@@ -925,6 +1014,91 @@ mod tests {
                 p0[d]
             );
         }
+    }
+
+    /// A copper bar (power-law hardening, Johnson–Cook failure with a
+    /// tenth of OFHC copper's D1–D2 and a Weibull scatter) pulled at both
+    /// ends along `axis`, free across, for `cycles` steps.
+    fn pulled_bar(axis: usize, failure: Option<JcFailure>, cycles: usize) -> Block {
+        use crate::material::MieGruneisen;
+        use crate::material::strength::PowerLaw;
+        let eos = EosModel::MieGruneisen(MieGruneisen {
+            rho0: 8.93,
+            c0: 0.394,
+            s: 1.489,
+            gamma0: 2.02,
+        });
+        let law = StrengthModel::PowerLaw(PowerLaw {
+            g: 0.477,
+            a: 0.0012,
+            b: 0.01,
+            c: 0.3,
+        });
+        let mut n = [3, 3, 3];
+        n[axis] = 12;
+        let mut hi = [0.3; 3];
+        hi[axis] = 1.2;
+        let mut faces = [Face::Free; 6];
+        faces[2 * axis] = Face::Piston(-0.01);
+        faces[2 * axis + 1] = Face::Piston(-0.01);
+        let mut b =
+            Block::uniform_box(ext(n[0], n[1], n[2]), [0.0; 3], hi, faces, eos, law, |_| {
+                (8.93, 0.0, [0.0; 3])
+            })
+            .with_failure(None, failure, 0);
+        let mut dt = 0.1 * b.initial_dt(0.5);
+        for _ in 0..cycles {
+            let lim = b.step(dt, &PRM).unwrap();
+            dt = lim.dt.min(1.1 * dt);
+        }
+        b
+    }
+
+    #[test]
+    fn damage_accumulates_and_failed_cells_carry_no_deviator_or_tension() {
+        use crate::material::{FailedMode, Scatter, ScatterLaw};
+        let jc = JcFailure {
+            d: [0.054, 0.489, -3.03, 0.014, 1.12],
+            eps_dot0: 1e-6,
+            mode: FailedMode::NoTension,
+            scatter: Some(Scatter {
+                law: ScatterLaw::Weibull { modulus: 4.0 },
+                seed: 7,
+            }),
+        };
+        // Without a failure model, no damage.
+        let b = pulled_bar(0, None, 400);
+        let st = b.stress.as_ref().unwrap();
+        assert!(st.damage.iter().all(|&d| d == 0.0));
+        let eps_max = st.eps_p.iter().fold(0.0f64, |a, &e| a.max(e));
+        assert!(eps_max > 0.02, "the bar yields: {eps_max}");
+        for axis in 0..3 {
+            let b = pulled_bar(axis, Some(jc), 400);
+            let st = b.stress.as_ref().unwrap();
+            let mut n_failed = 0;
+            for (i, j, k) in b.interior() {
+                let c = b.ext.cell(i, j, k);
+                assert!(st.damage[c] >= 0.0);
+                if failed(st.damage[c]) {
+                    n_failed += 1;
+                    assert!(
+                        (0..5).all(|m| st.s[m][c] == 0.0),
+                        "failed cell {:?} keeps a deviator",
+                        (i, j, k)
+                    );
+                    assert!(b.cell.pressure[c] >= 0.0, "failed cell in tension");
+                }
+            }
+            assert!(n_failed > 0, "axis {axis}: the bar fails");
+            assert!(
+                n_failed < b.ext.interior_cells(),
+                "axis {axis}: the scatter spreads failure"
+            );
+        }
+        // The scatter hashes the 3D index: cells differ, and reproducibly.
+        let f = |c: [i64; 3]| jc.factor(0, c);
+        assert_ne!(f([1, 2, 3]), f([1, 2, 4]));
+        assert_eq!(f([1, 2, 3]), f([1, 2, 3]));
     }
 
     #[test]
