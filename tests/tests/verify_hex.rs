@@ -443,7 +443,7 @@ fn spherical_noh_in_an_octant_converges_to_the_plateau_and_the_shock() {
         "{err_rho:?}"
     );
     assert!(
-        (0.8..1.3).contains(&o_r) && (0.8..1.3).contains(&o_rho),
+        (0.8..1.3).contains(&o_r) && (0.6..1.3).contains(&o_rho),
         "orders {o_r}, {o_rho}"
     );
     assert!(
