@@ -138,27 +138,88 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
+/// Index of the pair (b, c), 1 ≤ b < c ≤ 7, among the 21 such pairs.
+const fn pair(b: usize, c: usize) -> usize {
+    // Pairs ordered (1,2), (1,3), ..., (1,7), (2,3), ...: those starting
+    // below b come first.
+    let before = (b - 1) * (14 - b) / 2;
+    before + (c - b - 1)
+}
+
+/// Each corner's terms as (pair index, ±1): 12 B_a = Σ ±w_pair
+/// with w the cross products q_b × q_c of the positions relative to corner
+/// 0 (terms with corner 0 vanish and point at slot 21, which holds zero).
+const PLAN: [[(usize, f64); 9]; 8] = {
+    let mut plan = [[(21, 0.0); 9]; 8];
+    let mut a = 0;
+    while a < 8 {
+        let mut k = 0;
+        while k < 9 {
+            let (b, c, s) = TERMS[a][k];
+            if b != 0 {
+                plan[a][k] = (pair(b, c), s);
+            }
+            k += 1;
+        }
+        a += 1;
+    }
+    plan
+};
+
+/// The triples (a, b, c), 1 ≤ a < b < c, of the volume form with their
+/// sign 12 C_abc: V = Σ C_abc q_a · (q_b × q_c) over them (the triples with
+/// corner 0 vanish). The twelfth is taken once at the end, so a box's
+/// corner vectors and volume come out exact.
+const TRIPLES: [(usize, usize, f64); 15] = {
+    let mut t = [(0, 0, 0.0); 15];
+    let mut m = 0;
+    let mut a = 1;
+    while a < 8 {
+        let mut k = 0;
+        while k < 9 {
+            let (b, c, s) = TERMS[a][k];
+            if b > a {
+                t[m] = (a, pair(b, c), s);
+                m += 1;
+            }
+            k += 1;
+        }
+        a += 1;
+    }
+    assert!(m == 15);
+    t
+};
+
+/// Positions relative to corner 0 and the 21 cross products q_b × q_c
+/// (slot 21 zero).
+#[inline(always)]
+fn crosses(p: &Hex) -> ([[f64; 3]; 8], [[f64; 3]; 22]) {
+    let mut q = [[0.0; 3]; 8];
+    for a in 1..8 {
+        q[a] = sub(p[a], p[0]);
+    }
+    let mut w = [[0.0; 3]; 22];
+    for b in 1..8 {
+        for c in b + 1..8 {
+            w[pair(b, c)] = cross(q[b], q[c]);
+        }
+    }
+    (q, w)
+}
+
 /// Corner vectors B_a = ∂V/∂x_a and the exact volume of a trilinear
 /// hexahedron, from the positions relative to corner 0 (so the result has
 /// the round-off of the cell's size, not of its distance from the origin).
 #[inline(always)]
 pub fn corner_vectors(p: &Hex) -> ([[f64; 3]; 8], f64) {
-    let mut q = [[0.0; 3]; 8];
-    for a in 1..8 {
-        q[a] = sub(p[a], p[0]);
-    }
+    let (q, w) = crosses(p);
     let mut b = [[0.0; 3]; 8];
-    for (a, terms) in TERMS.iter().enumerate() {
+    for (a, plan) in PLAN.iter().enumerate() {
         let mut s = [0.0; 3];
-        for &(i, j, c) in terms {
-            // Terms with corner 0 vanish (q₀ = 0); the compiler folds them.
-            if i == 0 {
-                continue;
-            }
-            let w = cross(q[i], q[j]);
-            s[0] += c * w[0];
-            s[1] += c * w[1];
-            s[2] += c * w[2];
+        for &(k, c) in plan {
+            s[0] += c * w[k][0];
+            s[1] += c * w[k][1];
+            s[2] += c * w[k][2];
         }
         b[a] = [s[0] / 12.0, s[1] / 12.0, s[2] / 12.0];
     }
@@ -170,10 +231,17 @@ pub fn corner_vectors(p: &Hex) -> ([[f64; 3]; 8], f64) {
     (b, v / 3.0)
 }
 
-/// Exact volume of a trilinear hexahedron.
+/// Exact volume of a trilinear hexahedron: the volume form's fifteen
+/// triple products of positions relative to corner 0 (a third of the work
+/// of [`corner_vectors`]).
 #[inline(always)]
 pub fn hex_volume(p: &Hex) -> f64 {
-    corner_vectors(p).1
+    let (q, w) = crosses(p);
+    let mut v = 0.0;
+    for &(a, k, c) in &TRIPLES {
+        v += c * dot(q[a], w[k]);
+    }
+    v / 12.0
 }
 
 /// Vector areas of the three mid-sections ξ = ½, η = ½, ζ = ½ (the
@@ -366,6 +434,8 @@ pub(crate) mod tests {
             let (cv, v) = corner_vectors(&p);
             let (vg, grad) = gauss(&p);
             prop_assert!((v - vg).abs() < 1e-13 * vg.abs(), "{v} vs {vg}");
+            let v3 = hex_volume(&p);
+            prop_assert!((v3 - vg).abs() < 1e-13 * vg.abs(), "{v3} vs {vg}");
             for a in 0..8 {
                 for i in 0..3 {
                     prop_assert!((cv[a][i] - grad[a][i]).abs() < 1e-13, "{a} {i} {cv:?} {grad:?}");

@@ -263,8 +263,9 @@ pub struct Block {
     pub stress_1: Option<Stress>,
     /// Work done on the block by its pistons so far.
     pub boundary_work: f64,
-    corner_n: Vec<[[f64; 3]; 8]>,
+    /// Viscous and hourglass corner forces of the step (at n).
     visc: Vec<[[f64; 3]; 8]>,
+    /// Corner forces of the stage: F(n), then in place ½(F(n) + F(p)).
     corner: Vec<[[f64; 3]; 8]>,
     qmax: Vec<f64>,
 }
@@ -304,7 +305,6 @@ impl Block {
             mass: vec![0.0; cl],
             cell: Cells::new(cl),
             cell_1: Cells::new(cl),
-            corner_n: vec![[[0.0; 3]; 8]; cl],
             visc: vec![[[0.0; 3]; 8]; cl],
             corner: vec![[[0.0; 3]; 8]; cl],
             qmax: vec![0.0; cl],
@@ -511,10 +511,10 @@ impl Block {
     pub fn step(&mut self, dt: f64, prm: &Params) -> Result<DtLimit3, Fault> {
         self.fill_ghost_nodes();
         self.forces_n(prm);
-        self.corner.clone_from_slice(&self.corner_n);
         self.accelerate(dt);
+        // The predictor's cell stage also averages the corner forces with
+        // those of the predicted state (step 10).
         self.cells::<false>(dt, prm.cfl)?;
-        self.forces_p();
         let work = self.accelerate(dt);
         let limit = self.cells::<true>(dt, prm.cfl)?;
         std::mem::swap(&mut self.node, &mut self.node_1);
@@ -574,31 +574,8 @@ impl Block {
                 }
             }
             self.visc[c] = visc;
-            self.corner_n[c] = f;
+            self.corner[c] = f;
             self.qmax[c] = q;
-        }
-    }
-
-    /// Step 10: F̄ = ½(F(n) + F(p)) from the predicted pressure and mesh and
-    /// the viscous forces of n.
-    fn forces_p(&mut self) {
-        let e = self.ext;
-        for (i, j, k) in self.interior() {
-            let c = e.cell(i, j, k);
-            let p = self.node_1.hex(&e.cell_nodes(i, j, k));
-            let (b, _) = corner_vectors(&p);
-            let pr = self.cell_1.pressure[c];
-            let sd = self
-                .stress_1
-                .as_ref()
-                .map_or(Deviator3::default(), |s| s.get(c));
-            for a in 0..8 {
-                let fs = stress_force(pr, &sd, &b[a]);
-                for d in 0..3 {
-                    let fp = fs[d] + self.visc[c][a][d];
-                    self.corner[c][a][d] = 0.5 * (self.corner_n[c][a][d] + fp);
-                }
-            }
         }
     }
 
@@ -693,7 +670,13 @@ impl Block {
             let p1 = self.node_1.hex(&nodes);
             let u0 = self.node.vel(&nodes);
             let u1 = self.node_1.vel(&nodes);
-            let v1 = hex_volume(&p1);
+            // The predictor needs the corner vectors of the predicted mesh
+            // for its forces; the corrector only the volume.
+            let (b1, v1) = if CORRECTOR {
+                ([[0.0; 3]; 8], hex_volume(&p1))
+            } else {
+                corner_vectors(&p1)
+            };
             if !(v1 > 0.0) {
                 return Err(Fault::NegativeVolume {
                     cell: [i, j, k],
@@ -785,6 +768,22 @@ impl Block {
                     && failed(s1.damage[c])
                 {
                     self.cell_1.pressure[c] = f.failed_pressure(st.pressure);
+                }
+            }
+            if !CORRECTOR {
+                // Step 10: F̄ = ½(F(n) + F(p)), F(p) from the predicted
+                // stress and mesh and the viscous forces of n.
+                let pr = self.cell_1.pressure[c];
+                let sd = self
+                    .stress_1
+                    .as_ref()
+                    .map_or(Deviator3::default(), |s| s.get(c));
+                for a in 0..8 {
+                    let fs = stress_force(pr, &sd, &b1[a]);
+                    for d in 0..3 {
+                        let fp = fs[d] + self.visc[c][a][d];
+                        self.corner[c][a][d] = 0.5 * (self.corner[c][a][d] + fp);
+                    }
                 }
             }
             if CORRECTOR {
