@@ -1,7 +1,10 @@
-//! The 3D hexahedral Lagrange step against the 2D solver and exact
-//! solutions: Sod's tube and the elastic–plastic piston along each axis of
-//! a 3D block give the 2D answer to round-off with no transverse motion and
-//! close their energy audits; Sod converges to the exact Riemann solution.
+//! The 3D hexahedral Lagrange step against the 2D solver, exact solutions
+//! and the paper's plate: Sod's tube and the elastic–plastic piston along
+//! each axis of a 3D block give the 2D answer to round-off with no
+//! transverse motion and close their energy audits; Sod converges to the
+//! exact Riemann solution; spherical Noh and Sedov in an octant converge
+//! over three meshes; the clamped 1 × 5.25 × 2 plate's period falls towards
+//! the 3D continuum value over three meshes.
 
 use spall_solver::kernels::hex::extent::Extent3;
 use spall_solver::kernels::hex::lagrange::{Block, Face, Params};
@@ -11,7 +14,7 @@ use spall_solver::material::eos::IdealGas;
 use spall_solver::material::strength::PerfectPlastic;
 use spall_solver::material::{EosModel, StrengthModel};
 use spall_tests::exact::riemann::{Primitive, RiemannSolution};
-use spall_tests::{build, observed_order, run_with};
+use spall_tests::{build, mean_period, observed_order, run_with};
 
 const T_END: f64 = 0.25;
 const WIDTH: f64 = 0.01;
@@ -454,4 +457,93 @@ fn spherical_noh_in_an_octant_converges_to_the_plateau_and_the_shock() {
         err_r[2] < 0.021 && err_rho[2] < 12.5,
         "n = 30: {err_r:?} {err_rho:?}"
     );
+}
+
+/// The paper's clamped plate in 3D (REFERENCE.md §1.1: the 1 × 5.25 × 2
+/// box, ≈ 60.8 µs): steel (linear EOS, elastic), both y-ends fixed, the
+/// line of nodes x = 0, y = 2.625 across the width driven at 1e-3 in x for
+/// 50 µs; the period of that line's mean x after the drive, over
+/// `nx × ny × nz` cells to 420 µs.
+fn plate_period_3d(nx: usize, ny: usize, nz: usize) -> (f64, usize) {
+    use spall_solver::kernels::hex::lagrange::NodeLoad;
+    use spall_solver::material::Linear;
+    use spall_solver::material::strength::Elastic;
+    let ext = Extent3 { nx, ny, nz, ng: 2 };
+    let eos = EosModel::Linear(Linear {
+        k: 1.88,
+        rho0: 7.72,
+    });
+    let strength = StrengthModel::Elastic(Elastic { g: 0.814 });
+    let mut faces = [Face::Free; 6];
+    faces[2] = Face::Fixed;
+    faces[3] = Face::Fixed;
+    let mut b = Block::uniform_box(
+        ext,
+        [0.0; 3],
+        [1.0, 5.25, 2.0],
+        faces,
+        eos,
+        strength,
+        |_| (7.72, 0.0, [0.0; 3]),
+    );
+    assert_eq!(ny % 2, 0);
+    let jm = (ny / 2) as isize;
+    b.loads = (0..=nz as isize)
+        .map(|k| NodeLoad {
+            node: [0, jm, k],
+            velocity: [1e-3, 0.0, 0.0],
+            until: 50.0,
+        })
+        .collect();
+    let line: Vec<usize> = (0..=nz as isize).map(|k| b.ext.node(0, jm, k)).collect();
+    let mean_x = |b: &Block| line.iter().map(|&m| b.node.x[0][m]).sum::<f64>() / line.len() as f64;
+    let (mut t, mut x) = (vec![0.0], vec![mean_x(&b)]);
+    let e0 = b.energies();
+    let mut dt = 0.1 * b.initial_dt(PRM.cfl);
+    while b.t < 420.0 * (1.0 - 1e-12) {
+        let stable = b.step(dt, &PRM).unwrap_or_else(|f| panic!("{f:?}")).dt;
+        t.push(b.t);
+        x.push(mean_x(&b));
+        let remaining = 420.0 - b.t;
+        let mut next = stable.min(1.1 * dt);
+        if next > remaining {
+            next = remaining;
+        } else if remaining < 1.3 * next {
+            next = 0.5 * remaining;
+        }
+        dt = next;
+    }
+    let (k1, i1) = b.energies();
+    let rel = (k1 + i1 - e0.0 - e0.1 - b.boundary_work).abs() / b.boundary_work.abs();
+    assert!(rel < 1e-9, "{nx}x{ny}x{nz}: energy audit {rel:e}");
+    mean_period(&t, &x, 60.0)
+}
+
+#[test]
+fn the_3d_plate_period_falls_towards_the_continuum_value() {
+    let meshes = [(2, 8, 4), (4, 16, 8), (8, 32, 16)];
+    let mut periods = Vec::new();
+    for (nx, ny, nz) in meshes {
+        let started = std::time::Instant::now();
+        let (p, n) = plate_period_3d(nx, ny, nz);
+        println!(
+            "3D plate {nx}x{ny}x{nz}: period {p:.3} us over {n} periods ({:.1} s)",
+            started.elapsed().as_secs_f64()
+        );
+        // The coarsest plate (two cells through the thickness) loses its
+        // oscillation to the hourglass filter within three periods.
+        assert!(
+            n >= if nx == 2 { 2 } else { 4 },
+            "{nx}x{ny}x{nz}: only {n} periods"
+        );
+        periods.push(p);
+    }
+    // Measured: 61.64, 61.35, 61.08 us; the 3D continuum value of the box
+    // is about 60.8 us (REFERENCE.md §1.1: the plane-strain plate's is
+    // 59.6, the thin beam's 51).
+    assert!(
+        periods[0] > periods[1] && periods[1] > periods[2],
+        "{periods:?}"
+    );
+    assert!((periods[2] - 60.8).abs() < 0.35, "8x32x16: {}", periods[2]);
 }

@@ -57,6 +57,19 @@ pub enum Face {
     Free,
     /// Normal velocity prescribed (into the block when positive), free slip.
     Piston(f64),
+    /// Clamped: every velocity component zero.
+    Fixed,
+}
+
+/// A node whose velocity is prescribed for a while (a point drive).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NodeLoad {
+    /// Local node.
+    pub node: [isize; 3],
+    /// Its velocity.
+    pub velocity: [f64; 3],
+    /// Time until which it holds (steps that start before it).
+    pub until: f64,
 }
 
 impl Face {
@@ -261,8 +274,12 @@ pub struct Block {
     pub stress: Option<Stress>,
     /// Stress at the stage's end.
     pub stress_1: Option<Stress>,
-    /// Work done on the block by its pistons so far.
+    /// Work done on the block by its pistons and loads so far.
     pub boundary_work: f64,
+    /// Node loads.
+    pub loads: Vec<NodeLoad>,
+    /// Time of level n.
+    pub t: f64,
     /// Viscous and hourglass corner forces of the step (at n).
     visc: Vec<[[f64; 3]; 8]>,
     /// Corner forces of the stage: F(n), then in place ½(F(n) + F(p)).
@@ -299,6 +316,8 @@ impl Block {
             stress_1: stress.clone(),
             stress,
             boundary_work: 0.0,
+            loads: Vec::new(),
+            t: 0.0,
             node: Nodes::new(nl),
             node_1: Nodes::new(nl),
             node_mass: vec![0.0; nl],
@@ -431,7 +450,9 @@ impl Block {
         for d in 0..3 {
             let (a, b) = ((d + 1) % 3, (d + 2) % 3);
             for side in 0..2 {
-                let wall = self.faces[2 * d + side].constrains();
+                let face = self.faces[2 * d + side];
+                let wall = face.constrains();
+                let clamp = face == Face::Fixed;
                 let (bnd, step) = if side == 0 { (0, -1) } else { (n[d], 1) };
                 for s in -g..=n[b] + g {
                     for r in -g..=n[a] + g {
@@ -448,7 +469,9 @@ impl Block {
                         let ub = [0, 1, 2].map(|c| self.node.u[c][kb]);
                         let um = [0, 1, 2].map(|c| self.node.u[c][km]);
                         let mut ug = um;
-                        if wall {
+                        if clamp {
+                            ug = [0, 1, 2].map(|c| 2.0 * ub[c] - um[c]);
+                        } else if wall {
                             let nv = [0, 1, 2].map(|c| xb[c] - xm[c]);
                             let l = (nv[0] * nv[0] + nv[1] * nv[1] + nv[2] * nv[2]).sqrt();
                             if l > 0.0 {
@@ -521,6 +544,7 @@ impl Block {
         std::mem::swap(&mut self.cell, &mut self.cell_1);
         std::mem::swap(&mut self.stress, &mut self.stress_1);
         self.boundary_work += work;
+        self.t += dt;
         Ok(limit)
     }
 
@@ -579,8 +603,9 @@ impl Block {
         }
     }
 
-    /// The normal velocity a wall (zero) or piston prescribes at owned node
-    /// `(i, j, k)` along each direction, if any.
+    /// The velocity components the faces prescribe at owned node
+    /// `(i, j, k)`: the normal one on walls (zero) and pistons, all three
+    /// on fixed faces.
     #[inline(always)]
     fn prescribed(&self, ijk: [isize; 3]) -> [Option<f64>; 3] {
         let n = [
@@ -588,20 +613,46 @@ impl Block {
             self.ext.ny as isize,
             self.ext.nz as isize,
         ];
-        std::array::from_fn(|d| {
-            let side = if ijk[d] == 0 {
-                0
-            } else if ijk[d] == n[d] {
-                1
-            } else {
-                return None;
-            };
-            match self.faces[2 * d + side] {
-                Face::Wall => Some(0.0),
-                Face::Piston(v) => Some(if side == 0 { v } else { -v }),
-                Face::Free => None,
+        let mut out = [None; 3];
+        let mut fixed = false;
+        for d in 0..3 {
+            for (side, at) in [(0, 0), (1, n[d])] {
+                if ijk[d] != at {
+                    continue;
+                }
+                match self.faces[2 * d + side] {
+                    Face::Wall => out[d] = Some(0.0),
+                    Face::Piston(v) => out[d] = Some(if side == 0 { v } else { -v }),
+                    Face::Fixed => fixed = true,
+                    Face::Free => {}
+                }
             }
-        })
+        }
+        if fixed { [Some(0.0); 3] } else { out }
+    }
+
+    /// The sum of the corner forces of the stage at owned node `(i, j, k)`,
+    /// gathered from the adjacent interior cells in a fixed order.
+    #[inline(always)]
+    fn node_force(&self, i: isize, j: isize, k: isize) -> [f64; 3] {
+        let e = self.ext;
+        let n = [e.nx as isize, e.ny as isize, e.nz as isize];
+        let mut f = [0.0; 3];
+        for a in 0..8 {
+            let (ci, cj, ck) = (
+                i - (a & 1) as isize,
+                j - ((a >> 1) & 1) as isize,
+                k - (a >> 2) as isize,
+            );
+            if ci < 0 || cj < 0 || ck < 0 || ci >= n[0] || cj >= n[1] || ck >= n[2] {
+                continue;
+            }
+            let fc = &self.corner[e.cell(ci, cj, ck)][a];
+            for d in 0..3 {
+                f[d] += fc[d];
+            }
+        }
+        f
     }
 
     /// u¹ = uⁿ + Δt ΣF/m̃ on every owned node (forces gathered from the
@@ -611,25 +662,10 @@ impl Block {
     /// Σ m̃ (u_prescribed − u_free) ū.
     fn accelerate(&mut self, dt: f64) -> f64 {
         let e = self.ext;
-        let n = [e.nx as isize, e.ny as isize, e.nz as isize];
         let mut work = 0.0;
         for (i, j, k) in self.owned_nodes() {
             let m = e.node(i, j, k);
-            let mut f = [0.0; 3];
-            for a in 0..8 {
-                let (ci, cj, ck) = (
-                    i - (a & 1) as isize,
-                    j - ((a >> 1) & 1) as isize,
-                    k - (a >> 2) as isize,
-                );
-                if ci < 0 || cj < 0 || ck < 0 || ci >= n[0] || cj >= n[1] || ck >= n[2] {
-                    continue;
-                }
-                let fc = &self.corner[e.cell(ci, cj, ck)][a];
-                for d in 0..3 {
-                    f[d] += fc[d];
-                }
-            }
+            let f = self.node_force(i, j, k);
             let mass = self.node_mass[m];
             let inv = dt / mass;
             let fixed = self.prescribed([i, j, k]);
@@ -643,6 +679,29 @@ impl Block {
                     }
                     None => free,
                 };
+            }
+        }
+        // Node loads override the faces; their work counts from the
+        // unconstrained update, the faces' share of it taken back.
+        for l in 0..self.loads.len() {
+            let load = self.loads[l];
+            if !(self.t < load.until) {
+                continue;
+            }
+            let [i, j, k] = load.node;
+            let m = e.node(i, j, k);
+            let f = self.node_force(i, j, k);
+            let mass = self.node_mass[m];
+            let fixed = self.prescribed([i, j, k]);
+            for d in 0..3 {
+                let u0 = self.node.u[d][m];
+                let free = u0 + f[d] * dt / mass;
+                if let Some(v) = fixed[d] {
+                    work -= mass * (v - free) * 0.5 * (u0 + v);
+                }
+                let v = load.velocity[d];
+                work += mass * (v - free) * 0.5 * (u0 + v);
+                self.node_1.u[d][m] = v;
             }
         }
         for (i, j, k) in self.owned_nodes() {
