@@ -139,12 +139,22 @@ impl Nodes {
 
     #[inline(always)]
     fn hex(&self, n: &[usize; 8]) -> Hex {
-        n.map(|k| [self.x[0][k], self.x[1][k], self.x[2][k]])
+        let mut p = [[0.0; 3]; 8];
+        for a in 0..8 {
+            let k = n[a];
+            p[a] = [self.x[0][k], self.x[1][k], self.x[2][k]];
+        }
+        p
     }
 
     #[inline(always)]
     fn vel(&self, n: &[usize; 8]) -> [[f64; 3]; 8] {
-        n.map(|k| [self.u[0][k], self.u[1][k], self.u[2][k]])
+        let mut u = [[0.0; 3]; 8];
+        for a in 0..8 {
+            let k = n[a];
+            u[a] = [self.u[0][k], self.u[1][k], self.u[2][k]];
+        }
+        u
     }
 
     #[inline(always)]
@@ -552,54 +562,59 @@ impl Block {
     /// viscous and hourglass parts kept for the corrector.
     fn forces_n(&mut self, prm: &Params) {
         let e = self.ext;
-        for (i, j, k) in self.interior() {
-            let c = e.cell(i, j, k);
-            let nodes = e.cell_nodes(i, j, k);
-            let p = self.node.hex(&nodes);
-            let u = self.node.vel(&nodes);
-            let (b, v) = corner_vectors(&p);
-            let rho = self.cell.density[c];
-            let cs = self.cell.sound_speed[c];
-            // The twelve edges with the nodes before and after on their lines.
-            let jumps: [EdgeJump3; 12] = std::array::from_fn(|m| {
-                let (a, bb) = EDGES[m];
-                let d = m / 4;
-                let off = |corner: usize, s: isize| {
-                    let mut ijk = [
-                        i + (corner & 1) as isize,
-                        j + ((corner >> 1) & 1) as isize,
-                        k + (corner >> 2) as isize,
-                    ];
-                    ijk[d] += s;
-                    e.node(ijk[0], ijk[1], ijk[2])
-                };
-                EdgeJump3::new(
-                    &self.node.values(nodes[a]),
-                    &self.node.values(nodes[bb]),
-                    &self.node.values(off(a, -1)),
-                    &self.node.values(off(bb, 1)),
-                )
-            });
-            let sec = mid_sections(&p).map(|s| (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt());
-            let (fq, q) = cell_viscosity(&jumps, sec, rho, cs, &prm.viscosity);
-            let fh = cell_hourglass(prm.kappa, &p, &b, v, &u, rho, cs);
-            let pr = self.cell.pressure[c];
-            let sd = self
-                .stress
-                .as_ref()
-                .map_or(Deviator3::default(), |s| s.get(c));
-            let mut visc = [[0.0; 3]; 8];
-            let mut f = [[0.0; 3]; 8];
-            for a in 0..8 {
-                let fs = stress_force(pr, &sd, &b[a]);
-                for d in 0..3 {
-                    visc[a][d] = fq[a][d] + fh[a][d];
-                    f[a][d] = fs[d] + visc[a][d];
+        for k in 0..self.ext.nz as isize {
+            for j in 0..self.ext.ny as isize {
+                for i in 0..self.ext.nx as isize {
+                    let c = e.cell(i, j, k);
+                    let nodes = e.cell_nodes(i, j, k);
+                    let p = self.node.hex(&nodes);
+                    let u = self.node.vel(&nodes);
+                    let (b, v) = corner_vectors(&p);
+                    let rho = self.cell.density[c];
+                    let cs = self.cell.sound_speed[c];
+                    // The twelve edges with the nodes before and after on their lines.
+                    let jumps: [EdgeJump3; 12] = std::array::from_fn(|m| {
+                        let (a, bb) = EDGES[m];
+                        let d = m / 4;
+                        let off = |corner: usize, s: isize| {
+                            let mut ijk = [
+                                i + (corner & 1) as isize,
+                                j + ((corner >> 1) & 1) as isize,
+                                k + (corner >> 2) as isize,
+                            ];
+                            ijk[d] += s;
+                            e.node(ijk[0], ijk[1], ijk[2])
+                        };
+                        EdgeJump3::new(
+                            &self.node.values(nodes[a]),
+                            &self.node.values(nodes[bb]),
+                            &self.node.values(off(a, -1)),
+                            &self.node.values(off(bb, 1)),
+                        )
+                    });
+                    let sec =
+                        mid_sections(&p).map(|s| (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt());
+                    let (fq, q) = cell_viscosity(&jumps, sec, rho, cs, &prm.viscosity);
+                    let fh = cell_hourglass(prm.kappa, &p, &b, v, &u, rho, cs);
+                    let pr = self.cell.pressure[c];
+                    let sd = self
+                        .stress
+                        .as_ref()
+                        .map_or(Deviator3::default(), |s| s.get(c));
+                    let mut visc = [[0.0; 3]; 8];
+                    let mut f = [[0.0; 3]; 8];
+                    for a in 0..8 {
+                        let fs = stress_force(pr, &sd, &b[a]);
+                        for d in 0..3 {
+                            visc[a][d] = fq[a][d] + fh[a][d];
+                            f[a][d] = fs[d] + visc[a][d];
+                        }
+                    }
+                    self.visc[c] = visc;
+                    self.corner[c] = f;
+                    self.qmax[c] = q;
                 }
             }
-            self.visc[c] = visc;
-            self.corner[c] = f;
-            self.qmax[c] = q;
         }
     }
 
@@ -663,22 +678,26 @@ impl Block {
     fn accelerate(&mut self, dt: f64) -> f64 {
         let e = self.ext;
         let mut work = 0.0;
-        for (i, j, k) in self.owned_nodes() {
-            let m = e.node(i, j, k);
-            let f = self.node_force(i, j, k);
-            let mass = self.node_mass[m];
-            let inv = dt / mass;
-            let fixed = self.prescribed([i, j, k]);
-            for d in 0..3 {
-                let u0 = self.node.u[d][m];
-                let free = u0 + f[d] * inv;
-                self.node_1.u[d][m] = match fixed[d] {
-                    Some(v) => {
-                        work += mass * (v - free) * 0.5 * (u0 + v);
-                        v
+        for k in 0..=self.ext.nz as isize {
+            for j in 0..=self.ext.ny as isize {
+                for i in 0..=self.ext.nx as isize {
+                    let m = e.node(i, j, k);
+                    let f = self.node_force(i, j, k);
+                    let mass = self.node_mass[m];
+                    let inv = dt / mass;
+                    let fixed = self.prescribed([i, j, k]);
+                    for d in 0..3 {
+                        let u0 = self.node.u[d][m];
+                        let free = u0 + f[d] * inv;
+                        self.node_1.u[d][m] = match fixed[d] {
+                            Some(v) => {
+                                work += mass * (v - free) * 0.5 * (u0 + v);
+                                v
+                            }
+                            None => free,
+                        };
                     }
-                    None => free,
-                };
+                }
             }
         }
         // Node loads override the faces; their work counts from the
@@ -704,11 +723,15 @@ impl Block {
                 self.node_1.u[d][m] = v;
             }
         }
-        for (i, j, k) in self.owned_nodes() {
-            let m = e.node(i, j, k);
-            for d in 0..3 {
-                self.node_1.x[d][m] =
-                    self.node.x[d][m] + 0.5 * dt * (self.node.u[d][m] + self.node_1.u[d][m]);
+        for k in 0..=self.ext.nz as isize {
+            for j in 0..=self.ext.ny as isize {
+                for i in 0..=self.ext.nx as isize {
+                    let m = e.node(i, j, k);
+                    for d in 0..3 {
+                        self.node_1.x[d][m] = self.node.x[d][m]
+                            + 0.5 * dt * (self.node.u[d][m] + self.node_1.u[d][m]);
+                    }
+                }
             }
         }
         work
@@ -723,146 +746,151 @@ impl Block {
             dt: f64::INFINITY,
             cell: [0; 3],
         };
-        for (i, j, k) in self.interior() {
-            let c = e.cell(i, j, k);
-            let nodes = e.cell_nodes(i, j, k);
-            let p1 = self.node_1.hex(&nodes);
-            let u0 = self.node.vel(&nodes);
-            let u1 = self.node_1.vel(&nodes);
-            // The predictor needs the corner vectors of the predicted mesh
-            // for its forces; the corrector only the volume.
-            let (b1, v1) = if CORRECTOR {
-                ([[0.0; 3]; 8], hex_volume(&p1))
-            } else {
-                corner_vectors(&p1)
-            };
-            if !(v1 > 0.0) {
-                return Err(Fault::NegativeVolume {
-                    cell: [i, j, k],
-                    volume: v1,
-                });
-            }
-            // Compatible energy: m Δe = −Δt Σ_a F_a · ū_a.
-            let f = &self.corner[c];
-            let mut work = 0.0;
-            for a in 0..8 {
-                for d in 0..3 {
-                    work += f[a][d] * 0.5 * (u0[a][d] + u1[a][d]);
-                }
-            }
-            let m = self.mass[c];
-            let e1 = self.cell.energy[c] - dt * work / m;
-            let rho1 = m / v1;
-            let st = self.eos.state(rho1, e1);
-            if !(e1.is_finite() && st.pressure.is_finite()) {
-                return Err(Fault::NonFinite {
-                    cell: [i, j, k],
-                    energy: e1,
-                    pressure: st.pressure,
-                });
-            }
-            self.cell_1.volume[c] = v1;
-            self.cell_1.density[c] = rho1;
-            self.cell_1.energy[c] = e1;
-            self.cell_1.pressure[c] = st.pressure;
-            let g43 = 4.0 * self.strength.shear_modulus() / 3.0;
-            let c2 = st.sound_speed2 + g43 / rho1;
-            self.cell_1.sound_speed[c] = c2.sqrt();
-            let p0 = self.node.hex(&nodes);
-            let ph: Hex =
-                std::array::from_fn(|a| std::array::from_fn(|d| 0.5 * (p0[a][d] + p1[a][d])));
-            if let (Some(s0), Some(s1)) = (&self.stress, &mut self.stress_1) {
-                // Steps 7–8 / 16–17: the rate from the time-centred
-                // velocities on the time-centred mesh, Hooke's law with the
-                // Jaumann rotation, the return to the yield surface, then
-                // damage and failure. A failed cell carries no deviator and
-                // keeps its εp and damage.
-                let d0 = s0.damage[c];
-                if self.failure.is_some() && failed(d0) {
-                    s1.set(
-                        c,
-                        &StressUpdate {
-                            s: Deviator3::default(),
-                            eps_p: s0.eps_p[c],
-                            hardening: s0.hardening[c],
-                        },
-                    );
-                    s1.damage[c] = d0;
-                } else {
-                    let ub: [[f64; 3]; 8] = std::array::from_fn(|a| {
-                        std::array::from_fn(|d| 0.5 * (u0[a][d] + u1[a][d]))
-                    });
-                    let (bh, vh) = corner_vectors(&ph);
-                    let rate = Rate3::from_gradient(&velocity_gradient(&bh, vh, &ub));
-                    let g2dt = 2.0 * self.strength.shear_modulus() * dt;
-                    let trial = trial_deviator3(s0.get(c), &rate, g2dt, dt);
-                    let t_star = self.thermal.map_or(0.0, |t| t.t_star(e1));
-                    let mut upd = update3(
-                        &self.strength,
-                        trial,
-                        s0.eps_p[c],
-                        s0.hardening[c],
-                        rate.equivalent(),
-                        t_star,
-                    );
-                    let mut d1 = d0;
-                    if let Some(f) = &self.failure {
-                        d1 = f.damage(
-                            d0,
-                            upd.eps_p - s0.eps_p[c],
-                            dt,
-                            st.pressure,
-                            upd.s.von_mises(),
-                            t_star,
-                            self.failure_scale[c],
-                        );
-                        if failed(d1) {
-                            upd.s = Deviator3::default();
+        for k in 0..self.ext.nz as isize {
+            for j in 0..self.ext.ny as isize {
+                for i in 0..self.ext.nx as isize {
+                    let c = e.cell(i, j, k);
+                    let nodes = e.cell_nodes(i, j, k);
+                    let p1 = self.node_1.hex(&nodes);
+                    let u0 = self.node.vel(&nodes);
+                    let u1 = self.node_1.vel(&nodes);
+                    // The predictor needs the corner vectors of the predicted mesh
+                    // for its forces; the corrector only the volume.
+                    let (b1, v1) = if CORRECTOR {
+                        ([[0.0; 3]; 8], hex_volume(&p1))
+                    } else {
+                        corner_vectors(&p1)
+                    };
+                    if !(v1 > 0.0) {
+                        return Err(Fault::NegativeVolume {
+                            cell: [i, j, k],
+                            volume: v1,
+                        });
+                    }
+                    // Compatible energy: m Δe = −Δt Σ_a F_a · ū_a.
+                    let f = &self.corner[c];
+                    let mut work = 0.0;
+                    for a in 0..8 {
+                        for d in 0..3 {
+                            work += f[a][d] * 0.5 * (u0[a][d] + u1[a][d]);
                         }
                     }
-                    s1.set(c, &upd);
-                    s1.damage[c] = d1;
-                }
-                if let Some(f) = &self.failure
-                    && failed(s1.damage[c])
-                {
-                    self.cell_1.pressure[c] = f.failed_pressure(st.pressure);
-                }
-            }
-            if !CORRECTOR {
-                // Step 10: F̄ = ½(F(n) + F(p)), F(p) from the predicted
-                // stress and mesh and the viscous forces of n.
-                let pr = self.cell_1.pressure[c];
-                let sd = self
-                    .stress_1
-                    .as_ref()
-                    .map_or(Deviator3::default(), |s| s.get(c));
-                for a in 0..8 {
-                    let fs = stress_force(pr, &sd, &b1[a]);
-                    for d in 0..3 {
-                        let fp = fs[d] + self.visc[c][a][d];
-                        self.corner[c][a][d] = 0.5 * (self.corner[c][a][d] + fp);
+                    let m = self.mass[c];
+                    let e1 = self.cell.energy[c] - dt * work / m;
+                    let rho1 = m / v1;
+                    let st = self.eos.state(rho1, e1);
+                    if !(e1.is_finite() && st.pressure.is_finite()) {
+                        return Err(Fault::NonFinite {
+                            cell: [i, j, k],
+                            energy: e1,
+                            pressure: st.pressure,
+                        });
                     }
-                }
-            }
-            if CORRECTOR {
-                let (dv, vh) = (v1 - self.cell.volume[c], hex_volume(&ph));
-                let dtc = stable_step(
-                    cfl,
-                    v1,
-                    largest_section2(&p1),
-                    c2,
-                    self.qmax[c],
-                    v1 / m,
-                    dt,
-                    dv,
-                    vh,
-                );
-                if dtc < limit.dt {
-                    limit = DtLimit3 {
-                        dt: dtc,
-                        cell: [i, j, k],
-                    };
+                    self.cell_1.volume[c] = v1;
+                    self.cell_1.density[c] = rho1;
+                    self.cell_1.energy[c] = e1;
+                    self.cell_1.pressure[c] = st.pressure;
+                    let g43 = 4.0 * self.strength.shear_modulus() / 3.0;
+                    let c2 = st.sound_speed2 + g43 / rho1;
+                    self.cell_1.sound_speed[c] = c2.sqrt();
+                    let p0 = self.node.hex(&nodes);
+                    let ph: Hex = std::array::from_fn(|a| {
+                        std::array::from_fn(|d| 0.5 * (p0[a][d] + p1[a][d]))
+                    });
+                    if let (Some(s0), Some(s1)) = (&self.stress, &mut self.stress_1) {
+                        // Steps 7–8 / 16–17: the rate from the time-centred
+                        // velocities on the time-centred mesh, Hooke's law with the
+                        // Jaumann rotation, the return to the yield surface, then
+                        // damage and failure. A failed cell carries no deviator and
+                        // keeps its εp and damage.
+                        let d0 = s0.damage[c];
+                        if self.failure.is_some() && failed(d0) {
+                            s1.set(
+                                c,
+                                &StressUpdate {
+                                    s: Deviator3::default(),
+                                    eps_p: s0.eps_p[c],
+                                    hardening: s0.hardening[c],
+                                },
+                            );
+                            s1.damage[c] = d0;
+                        } else {
+                            let ub: [[f64; 3]; 8] = std::array::from_fn(|a| {
+                                std::array::from_fn(|d| 0.5 * (u0[a][d] + u1[a][d]))
+                            });
+                            let (bh, vh) = corner_vectors(&ph);
+                            let rate = Rate3::from_gradient(&velocity_gradient(&bh, vh, &ub));
+                            let g2dt = 2.0 * self.strength.shear_modulus() * dt;
+                            let trial = trial_deviator3(s0.get(c), &rate, g2dt, dt);
+                            let t_star = self.thermal.map_or(0.0, |t| t.t_star(e1));
+                            let mut upd = update3(
+                                &self.strength,
+                                trial,
+                                s0.eps_p[c],
+                                s0.hardening[c],
+                                rate.equivalent(),
+                                t_star,
+                            );
+                            let mut d1 = d0;
+                            if let Some(f) = &self.failure {
+                                d1 = f.damage(
+                                    d0,
+                                    upd.eps_p - s0.eps_p[c],
+                                    dt,
+                                    st.pressure,
+                                    upd.s.von_mises(),
+                                    t_star,
+                                    self.failure_scale[c],
+                                );
+                                if failed(d1) {
+                                    upd.s = Deviator3::default();
+                                }
+                            }
+                            s1.set(c, &upd);
+                            s1.damage[c] = d1;
+                        }
+                        if let Some(f) = &self.failure
+                            && failed(s1.damage[c])
+                        {
+                            self.cell_1.pressure[c] = f.failed_pressure(st.pressure);
+                        }
+                    }
+                    if !CORRECTOR {
+                        // Step 10: F̄ = ½(F(n) + F(p)), F(p) from the predicted
+                        // stress and mesh and the viscous forces of n.
+                        let pr = self.cell_1.pressure[c];
+                        let sd = self
+                            .stress_1
+                            .as_ref()
+                            .map_or(Deviator3::default(), |s| s.get(c));
+                        for a in 0..8 {
+                            let fs = stress_force(pr, &sd, &b1[a]);
+                            for d in 0..3 {
+                                let fp = fs[d] + self.visc[c][a][d];
+                                self.corner[c][a][d] = 0.5 * (self.corner[c][a][d] + fp);
+                            }
+                        }
+                    }
+                    if CORRECTOR {
+                        let (dv, vh) = (v1 - self.cell.volume[c], hex_volume(&ph));
+                        let dtc = stable_step(
+                            cfl,
+                            v1,
+                            largest_section2(&p1),
+                            c2,
+                            self.qmax[c],
+                            v1 / m,
+                            dt,
+                            dv,
+                            vh,
+                        );
+                        if dtc < limit.dt {
+                            limit = DtLimit3 {
+                                dt: dtc,
+                                cell: [i, j, k],
+                            };
+                        }
+                    }
                 }
             }
         }
