@@ -37,7 +37,8 @@
 
 use super::extent::Extent3;
 use super::geometry::{
-    Hex, corner_vectors, hex_volume, largest_section2, mid_sections, velocity_gradient,
+    Hex, corner_jacobians, corner_vectors, hex_volume, largest_section2, mid_sections,
+    velocity_gradient,
 };
 use super::hourglass::cell_hourglass;
 use super::viscosity::{EDGES, EdgeJump3, NodeValues3, cell_viscosity};
@@ -99,6 +100,16 @@ pub enum Fault {
         cell: [isize; 3],
         /// The volume reached.
         volume: f64,
+    },
+    /// A corner of the cell is inverted (a non-positive corner Jacobian,
+    /// [`super::geometry::corner_jacobians`]): the mesh given is tangled.
+    InvertedCorner {
+        /// Local cell.
+        cell: [isize; 3],
+        /// Its corner.
+        corner: usize,
+        /// The Jacobian there.
+        jacobian: f64,
     },
     /// The cell's energy or pressure became non-finite.
     NonFinite {
@@ -418,6 +429,23 @@ impl Block {
             }
         }
         self
+    }
+
+    /// Check the mesh at level n: every corner Jacobian of every interior
+    /// cell positive; else the first inverted corner in storage order.
+    pub fn check_mesh(&self) -> Result<(), Fault> {
+        for (i, j, k) in self.interior() {
+            let p = self.node.hex(&self.ext.cell_nodes(i, j, k));
+            let jac = corner_jacobians(&p);
+            if let Some(corner) = (0..8).find(|&a| !(jac[a] > 0.0)) {
+                return Err(Fault::InvertedCorner {
+                    cell: [i, j, k],
+                    corner,
+                    jacobian: jac[corner],
+                });
+            }
+        }
+        Ok(())
     }
 
     /// Set every owned node's velocity from its position, `u = f(x)`, then
@@ -1185,6 +1213,31 @@ mod tests {
         let f = |c: [i64; 3]| jc.factor(0, c);
         assert_ne!(f([1, 2, 3]), f([1, 2, 4]));
         assert_eq!(f([1, 2, 3]), f([1, 2, 3]));
+    }
+
+    #[test]
+    fn a_tangled_mesh_is_reported_with_its_cell_and_corner() {
+        let mut b = Block::uniform_box(
+            ext(3, 3, 3),
+            [0.0; 3],
+            [1.0; 3],
+            [Face::Free; 6],
+            gas(),
+            StrengthModel::Fluid,
+            |_| (1.0, 1.0, [0.0; 3]),
+        );
+        assert_eq!(b.check_mesh(), Ok(()));
+        // Push node (2, 1, 1) back past node (1, 1, 1): it is corner 7 of
+        // cell (1, 0, 0), the first cell in storage order that has it.
+        let m = b.ext.node(2, 1, 1);
+        b.node.x[0][m] = 0.2;
+        match b.check_mesh() {
+            Err(Fault::InvertedCorner { cell, jacobian, .. }) => {
+                assert!(jacobian <= 0.0);
+                assert_eq!(cell, [1, 0, 0]);
+            }
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]
