@@ -3,6 +3,7 @@
 //! CloverLeaf3D measured side by side; this prints spall's side).
 //!
 //! `cargo bench -p spall-solver --bench hex [-- CELLS_PER_SIDE STEPS]`
+//! (threads: `RAYON_NUM_THREADS`, default all cores).
 
 use spall_solver::kernels::hex::extent::Extent3;
 use spall_solver::kernels::hex::lagrange::{Block, Face, Params};
@@ -81,8 +82,9 @@ fn main() {
         let secs = t0.elapsed().as_secs_f64();
         let cells = ext.interior_cells() as f64;
         println!(
-            "hex block {n}^3 = {cells:.0} cells, {name}: {:.1} ns per cell-step over {steps} steps (1 thread)",
-            secs * 1e9 / (cells * steps as f64)
+            "hex block {n}^3 = {cells:.0} cells, {name}: {:.1} ns per cell-step over {steps} steps ({} threads)",
+            secs * 1e9 / (cells * steps as f64),
+            rayon::current_num_threads()
         );
     }
 }

@@ -242,16 +242,6 @@ impl Stress {
             zx: self.s[4][c],
         }
     }
-
-    #[inline(always)]
-    fn set(&mut self, c: usize, u: &StressUpdate<Deviator3>) {
-        let d = u.s;
-        for (a, v) in self.s.iter_mut().zip([d.xx, d.yy, d.xy, d.yz, d.zx]) {
-            a[c] = v;
-        }
-        self.eps_p[c] = u.eps_p;
-        self.hardening[c] = u.hardening;
-    }
 }
 
 /// F_a = −σ·B_a with σ = −P I + s.
@@ -402,7 +392,10 @@ impl Block {
         }
         for (i, j, k) in b.owned_nodes() {
             let m = ext.node(i, j, k);
-            for (d, v) in b.prescribed([i, j, k]).into_iter().enumerate() {
+            for (d, v) in prescribed(b.ext, &b.faces, [i, j, k])
+                .into_iter()
+                .enumerate()
+            {
                 if let Some(v) = v {
                     b.node.u[d][m] = v;
                 }
@@ -454,7 +447,10 @@ impl Block {
         for (i, j, k) in self.owned_nodes() {
             let m = self.ext.node(i, j, k);
             let u = f([0, 1, 2].map(|d| self.node.x[d][m]));
-            for (d, v) in self.prescribed([i, j, k]).into_iter().enumerate() {
+            for (d, v) in prescribed(self.ext, &self.faces, [i, j, k])
+                .into_iter()
+                .enumerate()
+            {
                 self.node.u[d][m] = v.unwrap_or(u[d]);
             }
         }
@@ -587,147 +583,63 @@ impl Block {
     }
 
     /// Step 1: corner forces at n, F(n) = P B + viscous + hourglass; the
-    /// viscous and hourglass parts kept for the corrector.
+    /// viscous and hourglass parts kept for the corrector. Planes of cells
+    /// in parallel.
     fn forces_n(&mut self, prm: &Params) {
-        let e = self.ext;
-        for k in 0..self.ext.nz as isize {
-            for j in 0..self.ext.ny as isize {
-                for i in 0..self.ext.nx as isize {
-                    let c = e.cell(i, j, k);
-                    let nodes = e.cell_nodes(i, j, k);
-                    let p = self.node.hex(&nodes);
-                    let u = self.node.vel(&nodes);
-                    let (b, v) = corner_vectors(&p);
-                    let rho = self.cell.density[c];
-                    let cs = self.cell.sound_speed[c];
-                    // The twelve edges with the nodes before and after on their lines.
-                    let jumps: [EdgeJump3; 12] = std::array::from_fn(|m| {
-                        let (a, bb) = EDGES[m];
-                        let d = m / 4;
-                        let off = |corner: usize, s: isize| {
-                            let mut ijk = [
-                                i + (corner & 1) as isize,
-                                j + ((corner >> 1) & 1) as isize,
-                                k + (corner >> 2) as isize,
-                            ];
-                            ijk[d] += s;
-                            e.node(ijk[0], ijk[1], ijk[2])
-                        };
-                        EdgeJump3::new(
-                            &self.node.values(nodes[a]),
-                            &self.node.values(nodes[bb]),
-                            &self.node.values(off(a, -1)),
-                            &self.node.values(off(bb, 1)),
-                        )
-                    });
-                    let sec =
-                        mid_sections(&p).map(|s| (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt());
-                    let (fq, q) = cell_viscosity(&jumps, sec, rho, cs, &prm.viscosity);
-                    let fh = cell_hourglass(prm.kappa, &p, &b, v, &u, rho, cs);
-                    let pr = self.cell.pressure[c];
-                    let sd = self
-                        .stress
-                        .as_ref()
-                        .map_or(Deviator3::default(), |s| s.get(c));
-                    let mut visc = [[0.0; 3]; 8];
-                    let mut f = [[0.0; 3]; 8];
-                    for a in 0..8 {
-                        let fs = stress_force(pr, &sd, &b[a]);
-                        for d in 0..3 {
-                            visc[a][d] = fq[a][d] + fh[a][d];
-                            f[a][d] = fs[d] + visc[a][d];
-                        }
-                    }
-                    self.visc[c] = visc;
-                    self.corner[c] = f;
-                    self.qmax[c] = q;
-                }
-            }
-        }
-    }
-
-    /// The velocity components the faces prescribe at owned node
-    /// `(i, j, k)`: the normal one on walls (zero) and pistons, all three
-    /// on fixed faces.
-    #[inline(always)]
-    fn prescribed(&self, ijk: [isize; 3]) -> [Option<f64>; 3] {
-        let n = [
-            self.ext.nx as isize,
-            self.ext.ny as isize,
-            self.ext.nz as isize,
-        ];
-        let mut out = [None; 3];
-        let mut fixed = false;
-        for d in 0..3 {
-            for (side, at) in [(0, 0), (1, n[d])] {
-                if ijk[d] != at {
-                    continue;
-                }
-                match self.faces[2 * d + side] {
-                    Face::Wall => out[d] = Some(0.0),
-                    Face::Piston(v) => out[d] = Some(if side == 0 { v } else { -v }),
-                    Face::Fixed => fixed = true,
-                    Face::Free => {}
-                }
-            }
-        }
-        if fixed { [Some(0.0); 3] } else { out }
-    }
-
-    /// The sum of the corner forces of the stage at owned node `(i, j, k)`,
-    /// gathered from the adjacent interior cells in a fixed order.
-    #[inline(always)]
-    fn node_force(&self, i: isize, j: isize, k: isize) -> [f64; 3] {
-        let e = self.ext;
-        let n = [e.nx as isize, e.ny as isize, e.nz as isize];
-        let mut f = [0.0; 3];
-        for a in 0..8 {
-            let (ci, cj, ck) = (
-                i - (a & 1) as isize,
-                j - ((a >> 1) & 1) as isize,
-                k - (a >> 2) as isize,
-            );
-            if ci < 0 || cj < 0 || ck < 0 || ci >= n[0] || cj >= n[1] || ck >= n[2] {
-                continue;
-            }
-            let fc = &self.corner[e.cell(ci, cj, ck)][a];
-            for d in 0..3 {
-                f[d] += fc[d];
-            }
-        }
-        f
+        let ext = self.ext;
+        let (lo, hi) = interior_planes(ext.cell_plane(), ext.ng, ext.nz);
+        let out = ForceOut {
+            k0: 0,
+            corner: &mut self.corner[lo..hi],
+            visc: &mut self.visc[lo..hi],
+            qmax: &mut self.qmax[lo..hi],
+        };
+        let ctx = ForceCtx {
+            ext,
+            node: &self.node,
+            cell: &self.cell,
+            stress: self.stress.as_ref(),
+            prm,
+        };
+        split_planes(
+            out,
+            ext.nz,
+            ext.cell_plane(),
+            &|o| force_planes(&ctx, o),
+            &|(), ()| (),
+        );
     }
 
     /// u¹ = uⁿ + Δt ΣF/m̃ on every owned node (forces gathered from the
     /// adjacent interior cells in a fixed order), the walls' and pistons'
-    /// normal velocities imposed, then x¹ = xⁿ + ½Δt(uⁿ + u¹). Returns the
-    /// work of the constraint forces over the step,
-    /// Σ m̃ (u_prescribed − u_free) ū.
+    /// normal velocities imposed, the node loads, then
+    /// x¹ = xⁿ + ½Δt(uⁿ + u¹). Planes of nodes in parallel. Returns the work
+    /// of the constraint forces over the step, Σ m̃ (u_prescribed − u_free) ū
+    /// (summed plane by plane in a fixed tree, so for any thread count the
+    /// same).
     fn accelerate(&mut self, dt: f64) -> f64 {
-        let e = self.ext;
-        let mut work = 0.0;
-        for k in 0..=self.ext.nz as isize {
-            for j in 0..=self.ext.ny as isize {
-                for i in 0..=self.ext.nx as isize {
-                    let m = e.node(i, j, k);
-                    let f = self.node_force(i, j, k);
-                    let mass = self.node_mass[m];
-                    let inv = dt / mass;
-                    let fixed = self.prescribed([i, j, k]);
-                    for d in 0..3 {
-                        let u0 = self.node.u[d][m];
-                        let free = u0 + f[d] * inv;
-                        self.node_1.u[d][m] = match fixed[d] {
-                            Some(v) => {
-                                work += mass * (v - free) * 0.5 * (u0 + v);
-                                v
-                            }
-                            None => free,
-                        };
-                    }
-                }
-            }
-        }
+        let ext = self.ext;
+        let (lo, hi) = interior_planes(ext.node_plane(), ext.ng, ext.nz + 1);
+        let [u0, u1, u2] = &mut self.node_1.u;
+        let out = NodeOut {
+            k0: 0,
+            u: [&mut u0[lo..hi], &mut u1[lo..hi], &mut u2[lo..hi]],
+        };
+        let ctx = NodeCtx {
+            ext,
+            faces: self.faces,
+            node: &self.node,
+            node_mass: &self.node_mass,
+            corner: &self.corner,
+            dt,
+        };
+        let mut work = split_planes(
+            out,
+            ext.nz + 1,
+            ext.node_plane(),
+            &|o| accelerate_planes(&ctx, o),
+            &|a, b| a + b,
+        );
         // Node loads override the faces; their work counts from the
         // unconstrained update, the faces' share of it taken back.
         for l in 0..self.loads.len() {
@@ -736,10 +648,10 @@ impl Block {
                 continue;
             }
             let [i, j, k] = load.node;
-            let m = e.node(i, j, k);
-            let f = self.node_force(i, j, k);
+            let m = ext.node(i, j, k);
+            let f = node_force(ext, &self.corner, i, j, k);
             let mass = self.node_mass[m];
-            let fixed = self.prescribed([i, j, k]);
+            let fixed = prescribed(ext, &self.faces, [i, j, k]);
             for d in 0..3 {
                 let u0 = self.node.u[d][m];
                 let free = u0 + f[d] * dt / mass;
@@ -751,179 +663,628 @@ impl Block {
                 self.node_1.u[d][m] = v;
             }
         }
-        for k in 0..=self.ext.nz as isize {
-            for j in 0..=self.ext.ny as isize {
-                for i in 0..=self.ext.nx as isize {
-                    let m = e.node(i, j, k);
-                    for d in 0..3 {
-                        self.node_1.x[d][m] = self.node.x[d][m]
-                            + 0.5 * dt * (self.node.u[d][m] + self.node_1.u[d][m]);
+        let [x0, x1, x2] = &mut self.node_1.x;
+        let out = NodeOut {
+            k0: 0,
+            u: [&mut x0[lo..hi], &mut x1[lo..hi], &mut x2[lo..hi]],
+        };
+        let (node, node_1u) = (&self.node, &self.node_1.u);
+        split_planes(
+            out,
+            ext.nz + 1,
+            ext.node_plane(),
+            &|o| {
+                let base = (o.k0 + ext.ng as isize) as usize * ext.node_plane();
+                for (d, x) in o.u.into_iter().enumerate() {
+                    for (l, xv) in x.iter_mut().enumerate() {
+                        let m = base + l;
+                        *xv = node.x[d][m] + 0.5 * dt * (node.u[d][m] + node_1u[d][m]);
                     }
                 }
-            }
-        }
+            },
+            &|(), ()| (),
+        );
         work
     }
 
     /// Steps 5–9 (predictor) and 14–18 (corrector): new volume, density,
-    /// compatible energy, pressure and sound speed of every interior cell,
-    /// and in the corrector the stable step of the next cycle.
+    /// compatible energy, stress, pressure and sound speed of every interior
+    /// cell, and in the corrector the stable step of the next cycle; in the
+    /// predictor also the averaged corner forces of step 10. Planes of cells
+    /// in parallel; the first fault and the smallest step are those of the
+    /// first cell in storage order, as in one pass.
     fn cells<const CORRECTOR: bool>(&mut self, dt: f64, cfl: f64) -> Result<DtLimit3, Fault> {
-        let e = self.ext;
-        let mut limit = DtLimit3 {
-            dt: f64::INFINITY,
-            cell: [0; 3],
+        let ext = self.ext;
+        let (lo, hi) = interior_planes(ext.cell_plane(), ext.ng, ext.nz);
+        let c1 = &mut self.cell_1;
+        let out = CellOut {
+            k0: 0,
+            volume: &mut c1.volume[lo..hi],
+            density: &mut c1.density[lo..hi],
+            energy: &mut c1.energy[lo..hi],
+            pressure: &mut c1.pressure[lo..hi],
+            sound_speed: &mut c1.sound_speed[lo..hi],
+            corner: &mut self.corner[lo..hi],
+            stress: self.stress_1.as_mut().map(|s| {
+                let [a, b, c, d, e] = &mut s.s;
+                StressOut {
+                    s: [
+                        &mut a[lo..hi],
+                        &mut b[lo..hi],
+                        &mut c[lo..hi],
+                        &mut d[lo..hi],
+                        &mut e[lo..hi],
+                    ],
+                    eps_p: &mut s.eps_p[lo..hi],
+                    hardening: &mut s.hardening[lo..hi],
+                    damage: &mut s.damage[lo..hi],
+                }
+            }),
         };
-        for k in 0..self.ext.nz as isize {
-            for j in 0..self.ext.ny as isize {
-                for i in 0..self.ext.nx as isize {
-                    let c = e.cell(i, j, k);
-                    let nodes = e.cell_nodes(i, j, k);
-                    let p1 = self.node_1.hex(&nodes);
-                    let u0 = self.node.vel(&nodes);
-                    let u1 = self.node_1.vel(&nodes);
-                    // The predictor needs the corner vectors of the predicted mesh
-                    // for its forces; the corrector only the volume.
-                    let (b1, v1) = if CORRECTOR {
-                        ([[0.0; 3]; 8], hex_volume(&p1))
-                    } else {
-                        corner_vectors(&p1)
+        let ctx = CellCtx {
+            ext,
+            node: &self.node,
+            node_1: &self.node_1,
+            cell: &self.cell,
+            stress: self.stress.as_ref(),
+            mass: &self.mass,
+            qmax: &self.qmax,
+            visc: &self.visc,
+            failure_scale: &self.failure_scale,
+            eos: &self.eos,
+            strength: &self.strength,
+            thermal: self.thermal,
+            failure: self.failure.as_ref(),
+            dt,
+            cfl,
+        };
+        split_planes(
+            out,
+            ext.nz,
+            ext.cell_plane(),
+            &|o| cell_planes::<CORRECTOR>(&ctx, o),
+            &|a, b| match (a, b) {
+                (Err(f), _) => Err(f),
+                (Ok(_), Err(f)) => Err(f),
+                (Ok(a), Ok(b)) => Ok(if b.dt < a.dt { b } else { a }),
+            },
+        )
+    }
+}
+
+/// The storage range of the interior planes (`n` of them after `ng` ghost
+/// planes) of arrays with `plane` entries per plane.
+fn interior_planes(plane: usize, ng: usize, n: usize) -> (usize, usize) {
+    (ng * plane, (ng + n) * plane)
+}
+
+/// Outputs that a run of consecutive planes owns, split in two at a plane.
+trait Planes: Sized + Send {
+    /// The first `n` planes (of `plane` entries each) and the rest.
+    fn split(self, n: usize, plane: usize) -> (Self, Self);
+}
+
+/// Run `leaf` over `planes` planes of `out`, halving the run with
+/// rayon::join down to single planes, and combine the halves' results with
+/// `join` (left first). The tree depends on the plane count only, so the
+/// results do not depend on the number of threads.
+fn split_planes<O: Planes, R: Send>(
+    out: O,
+    planes: usize,
+    plane: usize,
+    leaf: &(impl Fn(O) -> R + Sync),
+    join: &(impl Fn(R, R) -> R + Sync),
+) -> R {
+    if planes <= 1 {
+        return leaf(out);
+    }
+    let half = planes / 2;
+    let (a, b) = out.split(half, plane);
+    let (ra, rb) = rayon::join(
+        || split_planes(a, half, plane, leaf, join),
+        || split_planes(b, planes - half, plane, leaf, join),
+    );
+    join(ra, rb)
+}
+
+/// What the forces at n write, for a run of planes starting at interior
+/// plane `k0`.
+struct ForceOut<'a> {
+    k0: isize,
+    corner: &'a mut [[[f64; 3]; 8]],
+    visc: &'a mut [[[f64; 3]; 8]],
+    qmax: &'a mut [f64],
+}
+
+impl Planes for ForceOut<'_> {
+    fn split(self, n: usize, plane: usize) -> (Self, Self) {
+        let at = n * plane;
+        let (c0, c1) = self.corner.split_at_mut(at);
+        let (v0, v1) = self.visc.split_at_mut(at);
+        let (q0, q1) = self.qmax.split_at_mut(at);
+        (
+            ForceOut {
+                k0: self.k0,
+                corner: c0,
+                visc: v0,
+                qmax: q0,
+            },
+            ForceOut {
+                k0: self.k0 + n as isize,
+                corner: c1,
+                visc: v1,
+                qmax: q1,
+            },
+        )
+    }
+}
+
+/// What the forces at n read.
+struct ForceCtx<'a> {
+    ext: Extent3,
+    node: &'a Nodes,
+    cell: &'a Cells,
+    stress: Option<&'a Stress>,
+    prm: &'a Params,
+}
+
+/// Step 1 over the planes of `o`.
+fn force_planes(ctx: &ForceCtx<'_>, o: ForceOut<'_>) {
+    let e = ctx.ext;
+    let base = (o.k0 + e.ng as isize) as usize * e.cell_plane();
+    let planes = o.qmax.len() / e.cell_plane();
+    for k in o.k0..o.k0 + planes as isize {
+        for j in 0..e.ny as isize {
+            for i in 0..e.nx as isize {
+                let c = e.cell(i, j, k);
+                let nodes = e.cell_nodes(i, j, k);
+                let p = ctx.node.hex(&nodes);
+                let u = ctx.node.vel(&nodes);
+                let (b, v) = corner_vectors(&p);
+                let rho = ctx.cell.density[c];
+                let cs = ctx.cell.sound_speed[c];
+                // The twelve edges with the nodes before and after on their lines.
+                let jumps: [EdgeJump3; 12] = std::array::from_fn(|m| {
+                    let (a, bb) = EDGES[m];
+                    let d = m / 4;
+                    let off = |corner: usize, s: isize| {
+                        let mut ijk = [
+                            i + (corner & 1) as isize,
+                            j + ((corner >> 1) & 1) as isize,
+                            k + (corner >> 2) as isize,
+                        ];
+                        ijk[d] += s;
+                        e.node(ijk[0], ijk[1], ijk[2])
                     };
-                    if !(v1 > 0.0) {
-                        return Err(Fault::NegativeVolume {
-                            cell: [i, j, k],
-                            volume: v1,
-                        });
+                    EdgeJump3::new(
+                        &ctx.node.values(nodes[a]),
+                        &ctx.node.values(nodes[bb]),
+                        &ctx.node.values(off(a, -1)),
+                        &ctx.node.values(off(bb, 1)),
+                    )
+                });
+                let sec =
+                    mid_sections(&p).map(|s| (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt());
+                let (fq, q) = cell_viscosity(&jumps, sec, rho, cs, &ctx.prm.viscosity);
+                let fh = cell_hourglass(ctx.prm.kappa, &p, &b, v, &u, rho, cs);
+                let pr = ctx.cell.pressure[c];
+                let sd = ctx.stress.map_or(Deviator3::default(), |s| s.get(c));
+                let mut visc = [[0.0; 3]; 8];
+                let mut f = [[0.0; 3]; 8];
+                for a in 0..8 {
+                    let fs = stress_force(pr, &sd, &b[a]);
+                    for d in 0..3 {
+                        visc[a][d] = fq[a][d] + fh[a][d];
+                        f[a][d] = fs[d] + visc[a][d];
                     }
-                    // Compatible energy: m Δe = −Δt Σ_a F_a · ū_a.
-                    let f = &self.corner[c];
-                    let mut work = 0.0;
-                    for a in 0..8 {
-                        for d in 0..3 {
-                            work += f[a][d] * 0.5 * (u0[a][d] + u1[a][d]);
+                }
+                let l = c - base;
+                o.visc[l] = visc;
+                o.corner[l] = f;
+                o.qmax[l] = q;
+            }
+        }
+    }
+}
+
+/// Node velocity components (or positions) a run of node planes owns.
+struct NodeOut<'a> {
+    k0: isize,
+    u: [&'a mut [f64]; 3],
+}
+
+impl Planes for NodeOut<'_> {
+    fn split(self, n: usize, plane: usize) -> (Self, Self) {
+        let at = n * plane;
+        let [a, b, c] = self.u;
+        let (a0, a1) = a.split_at_mut(at);
+        let (b0, b1) = b.split_at_mut(at);
+        let (c0, c1) = c.split_at_mut(at);
+        (
+            NodeOut {
+                k0: self.k0,
+                u: [a0, b0, c0],
+            },
+            NodeOut {
+                k0: self.k0 + n as isize,
+                u: [a1, b1, c1],
+            },
+        )
+    }
+}
+
+/// What the node update reads.
+struct NodeCtx<'a> {
+    ext: Extent3,
+    faces: [Face; 6],
+    node: &'a Nodes,
+    node_mass: &'a [f64],
+    corner: &'a [[[f64; 3]; 8]],
+    dt: f64,
+}
+
+/// The velocity update of the owned nodes in the planes of `o`; returns
+/// the constraint work there.
+fn accelerate_planes(ctx: &NodeCtx<'_>, o: NodeOut<'_>) -> f64 {
+    let e = ctx.ext;
+    let base = (o.k0 + e.ng as isize) as usize * e.node_plane();
+    let planes = o.u[0].len() / e.node_plane();
+    let out = o.u;
+    let mut work = 0.0;
+    for k in o.k0..o.k0 + planes as isize {
+        for j in 0..=e.ny as isize {
+            for i in 0..=e.nx as isize {
+                let m = e.node(i, j, k);
+                let f = node_force(e, ctx.corner, i, j, k);
+                let mass = ctx.node_mass[m];
+                let inv = ctx.dt / mass;
+                let fixed = prescribed(e, &ctx.faces, [i, j, k]);
+                for d in 0..3 {
+                    let u0 = ctx.node.u[d][m];
+                    let free = u0 + f[d] * inv;
+                    out[d][m - base] = match fixed[d] {
+                        Some(v) => {
+                            work += mass * (v - free) * 0.5 * (u0 + v);
+                            v
                         }
-                    }
-                    let m = self.mass[c];
-                    let e1 = self.cell.energy[c] - dt * work / m;
-                    let rho1 = m / v1;
-                    let st = self.eos.state(rho1, e1);
-                    if !(e1.is_finite() && st.pressure.is_finite()) {
-                        return Err(Fault::NonFinite {
-                            cell: [i, j, k],
-                            energy: e1,
-                            pressure: st.pressure,
-                        });
-                    }
-                    self.cell_1.volume[c] = v1;
-                    self.cell_1.density[c] = rho1;
-                    self.cell_1.energy[c] = e1;
-                    self.cell_1.pressure[c] = st.pressure;
-                    let g43 = 4.0 * self.strength.shear_modulus() / 3.0;
-                    let c2 = st.sound_speed2 + g43 / rho1;
-                    self.cell_1.sound_speed[c] = c2.sqrt();
-                    let p0 = self.node.hex(&nodes);
-                    let ph: Hex = std::array::from_fn(|a| {
-                        std::array::from_fn(|d| 0.5 * (p0[a][d] + p1[a][d]))
+                        None => free,
+                    };
+                }
+            }
+        }
+    }
+    work
+}
+
+/// The velocity components the faces prescribe at owned node
+/// `(i, j, k)`: the normal one on walls (zero) and pistons, all three on
+/// fixed faces.
+#[inline(always)]
+fn prescribed(e: Extent3, faces: &[Face; 6], ijk: [isize; 3]) -> [Option<f64>; 3] {
+    let n = [e.nx as isize, e.ny as isize, e.nz as isize];
+    let mut out = [None; 3];
+    let mut fixed = false;
+    for d in 0..3 {
+        for (side, at) in [(0, 0), (1, n[d])] {
+            if ijk[d] != at {
+                continue;
+            }
+            match faces[2 * d + side] {
+                Face::Wall => out[d] = Some(0.0),
+                Face::Piston(v) => out[d] = Some(if side == 0 { v } else { -v }),
+                Face::Fixed => fixed = true,
+                Face::Free => {}
+            }
+        }
+    }
+    if fixed { [Some(0.0); 3] } else { out }
+}
+
+/// The sum of the corner forces of the stage at owned node `(i, j, k)`,
+/// gathered from the adjacent interior cells in a fixed order.
+#[inline(always)]
+fn node_force(e: Extent3, corner: &[[[f64; 3]; 8]], i: isize, j: isize, k: isize) -> [f64; 3] {
+    let n = [e.nx as isize, e.ny as isize, e.nz as isize];
+    let mut f = [0.0; 3];
+    for a in 0..8 {
+        let (ci, cj, ck) = (
+            i - (a & 1) as isize,
+            j - ((a >> 1) & 1) as isize,
+            k - (a >> 2) as isize,
+        );
+        if ci < 0 || cj < 0 || ck < 0 || ci >= n[0] || cj >= n[1] || ck >= n[2] {
+            continue;
+        }
+        let fc = &corner[e.cell(ci, cj, ck)][a];
+        for d in 0..3 {
+            f[d] += fc[d];
+        }
+    }
+    f
+}
+
+/// The stress arrays of a run of cell planes.
+struct StressOut<'a> {
+    s: [&'a mut [f64]; 5],
+    eps_p: &'a mut [f64],
+    hardening: &'a mut [f64],
+    damage: &'a mut [f64],
+}
+
+impl StressOut<'_> {
+    #[inline(always)]
+    fn set(&mut self, l: usize, u: &StressUpdate<Deviator3>, damage: f64) {
+        let d = u.s;
+        for (a, v) in self.s.iter_mut().zip([d.xx, d.yy, d.xy, d.yz, d.zx]) {
+            a[l] = v;
+        }
+        self.eps_p[l] = u.eps_p;
+        self.hardening[l] = u.hardening;
+        self.damage[l] = damage;
+    }
+
+    #[inline(always)]
+    fn get(&self, l: usize) -> Deviator3 {
+        Deviator3 {
+            xx: self.s[0][l],
+            yy: self.s[1][l],
+            xy: self.s[2][l],
+            yz: self.s[3][l],
+            zx: self.s[4][l],
+        }
+    }
+}
+
+/// What the cell stage writes for a run of planes starting at interior
+/// plane `k0`.
+struct CellOut<'a> {
+    k0: isize,
+    volume: &'a mut [f64],
+    density: &'a mut [f64],
+    energy: &'a mut [f64],
+    pressure: &'a mut [f64],
+    sound_speed: &'a mut [f64],
+    corner: &'a mut [[[f64; 3]; 8]],
+    stress: Option<StressOut<'a>>,
+}
+
+impl Planes for CellOut<'_> {
+    fn split(self, n: usize, plane: usize) -> (Self, Self) {
+        let at = n * plane;
+        let (v0, v1) = self.volume.split_at_mut(at);
+        let (r0, r1) = self.density.split_at_mut(at);
+        let (e0, e1) = self.energy.split_at_mut(at);
+        let (p0, p1) = self.pressure.split_at_mut(at);
+        let (c0, c1) = self.sound_speed.split_at_mut(at);
+        let (f0, f1) = self.corner.split_at_mut(at);
+        let (s0, s1) = match self.stress {
+            Some(s) => {
+                let [a, b, c, d, e] = s.s;
+                let (a0, a1) = a.split_at_mut(at);
+                let (b0, b1) = b.split_at_mut(at);
+                let (c0, c1) = c.split_at_mut(at);
+                let (d0, d1) = d.split_at_mut(at);
+                let (e0, e1) = e.split_at_mut(at);
+                let (q0, q1) = s.eps_p.split_at_mut(at);
+                let (h0, h1) = s.hardening.split_at_mut(at);
+                let (g0, g1) = s.damage.split_at_mut(at);
+                (
+                    Some(StressOut {
+                        s: [a0, b0, c0, d0, e0],
+                        eps_p: q0,
+                        hardening: h0,
+                        damage: g0,
+                    }),
+                    Some(StressOut {
+                        s: [a1, b1, c1, d1, e1],
+                        eps_p: q1,
+                        hardening: h1,
+                        damage: g1,
+                    }),
+                )
+            }
+            None => (None, None),
+        };
+        (
+            CellOut {
+                k0: self.k0,
+                volume: v0,
+                density: r0,
+                energy: e0,
+                pressure: p0,
+                sound_speed: c0,
+                corner: f0,
+                stress: s0,
+            },
+            CellOut {
+                k0: self.k0 + n as isize,
+                volume: v1,
+                density: r1,
+                energy: e1,
+                pressure: p1,
+                sound_speed: c1,
+                corner: f1,
+                stress: s1,
+            },
+        )
+    }
+}
+
+/// What the cell stage reads.
+struct CellCtx<'a> {
+    ext: Extent3,
+    node: &'a Nodes,
+    node_1: &'a Nodes,
+    cell: &'a Cells,
+    stress: Option<&'a Stress>,
+    mass: &'a [f64],
+    qmax: &'a [f64],
+    visc: &'a [[[f64; 3]; 8]],
+    failure_scale: &'a [f64],
+    eos: &'a EosModel,
+    strength: &'a StrengthModel,
+    thermal: Option<Thermal>,
+    failure: Option<&'a JcFailure>,
+    dt: f64,
+    cfl: f64,
+}
+
+/// The cell stage over the planes of `o`.
+fn cell_planes<const CORRECTOR: bool>(
+    ctx: &CellCtx<'_>,
+    mut o: CellOut<'_>,
+) -> Result<DtLimit3, Fault> {
+    let e = ctx.ext;
+    let dt = ctx.dt;
+    let base = (o.k0 + e.ng as isize) as usize * e.cell_plane();
+    let planes = o.volume.len() / e.cell_plane();
+    let mut limit = DtLimit3 {
+        dt: f64::INFINITY,
+        cell: [0; 3],
+    };
+    for k in o.k0..o.k0 + planes as isize {
+        for j in 0..e.ny as isize {
+            for i in 0..e.nx as isize {
+                let c = e.cell(i, j, k);
+                let l = c - base;
+                let nodes = e.cell_nodes(i, j, k);
+                let p1 = ctx.node_1.hex(&nodes);
+                let u0 = ctx.node.vel(&nodes);
+                let u1 = ctx.node_1.vel(&nodes);
+                // The predictor needs the corner vectors of the predicted mesh
+                // for its forces; the corrector only the volume.
+                let (b1, v1) = if CORRECTOR {
+                    ([[0.0; 3]; 8], hex_volume(&p1))
+                } else {
+                    corner_vectors(&p1)
+                };
+                if !(v1 > 0.0) {
+                    return Err(Fault::NegativeVolume {
+                        cell: [i, j, k],
+                        volume: v1,
                     });
-                    if let (Some(s0), Some(s1)) = (&self.stress, &mut self.stress_1) {
-                        // Steps 7–8 / 16–17: the rate from the time-centred
-                        // velocities on the time-centred mesh, Hooke's law with the
-                        // Jaumann rotation, the return to the yield surface, then
-                        // damage and failure. A failed cell carries no deviator and
-                        // keeps its εp and damage.
-                        let d0 = s0.damage[c];
-                        if self.failure.is_some() && failed(d0) {
-                            s1.set(
-                                c,
-                                &StressUpdate {
-                                    s: Deviator3::default(),
-                                    eps_p: s0.eps_p[c],
-                                    hardening: s0.hardening[c],
-                                },
-                            );
-                            s1.damage[c] = d0;
-                        } else {
-                            let ub: [[f64; 3]; 8] = std::array::from_fn(|a| {
-                                std::array::from_fn(|d| 0.5 * (u0[a][d] + u1[a][d]))
-                            });
-                            let (bh, vh) = corner_vectors(&ph);
-                            let rate = Rate3::from_gradient(&velocity_gradient(&bh, vh, &ub));
-                            let g2dt = 2.0 * self.strength.shear_modulus() * dt;
-                            let trial = trial_deviator3(s0.get(c), &rate, g2dt, dt);
-                            let t_star = self.thermal.map_or(0.0, |t| t.t_star(e1));
-                            let mut upd = update3(
-                                &self.strength,
-                                trial,
-                                s0.eps_p[c],
-                                s0.hardening[c],
-                                rate.equivalent(),
-                                t_star,
-                            );
-                            let mut d1 = d0;
-                            if let Some(f) = &self.failure {
-                                d1 = f.damage(
-                                    d0,
-                                    upd.eps_p - s0.eps_p[c],
-                                    dt,
-                                    st.pressure,
-                                    upd.s.von_mises(),
-                                    t_star,
-                                    self.failure_scale[c],
-                                );
-                                if failed(d1) {
-                                    upd.s = Deviator3::default();
-                                }
-                            }
-                            s1.set(c, &upd);
-                            s1.damage[c] = d1;
-                        }
-                        if let Some(f) = &self.failure
-                            && failed(s1.damage[c])
-                        {
-                            self.cell_1.pressure[c] = f.failed_pressure(st.pressure);
-                        }
+                }
+                // Compatible energy: m Δe = −Δt Σ_a F_a · ū_a.
+                let f = &o.corner[l];
+                let mut work = 0.0;
+                for a in 0..8 {
+                    for d in 0..3 {
+                        work += f[a][d] * 0.5 * (u0[a][d] + u1[a][d]);
                     }
-                    if !CORRECTOR {
-                        // Step 10: F̄ = ½(F(n) + F(p)), F(p) from the predicted
-                        // stress and mesh and the viscous forces of n.
-                        let pr = self.cell_1.pressure[c];
-                        let sd = self
-                            .stress_1
-                            .as_ref()
-                            .map_or(Deviator3::default(), |s| s.get(c));
-                        for a in 0..8 {
-                            let fs = stress_force(pr, &sd, &b1[a]);
-                            for d in 0..3 {
-                                let fp = fs[d] + self.visc[c][a][d];
-                                self.corner[c][a][d] = 0.5 * (self.corner[c][a][d] + fp);
-                            }
-                        }
-                    }
-                    if CORRECTOR {
-                        let (dv, vh) = (v1 - self.cell.volume[c], hex_volume(&ph));
-                        let dtc = stable_step(
-                            cfl,
-                            v1,
-                            largest_section2(&p1),
-                            c2,
-                            self.qmax[c],
-                            v1 / m,
-                            dt,
-                            dv,
-                            vh,
+                }
+                let m = ctx.mass[c];
+                let e1 = ctx.cell.energy[c] - dt * work / m;
+                let rho1 = m / v1;
+                let st = ctx.eos.state(rho1, e1);
+                if !(e1.is_finite() && st.pressure.is_finite()) {
+                    return Err(Fault::NonFinite {
+                        cell: [i, j, k],
+                        energy: e1,
+                        pressure: st.pressure,
+                    });
+                }
+                o.volume[l] = v1;
+                o.density[l] = rho1;
+                o.energy[l] = e1;
+                o.pressure[l] = st.pressure;
+                let g43 = 4.0 * ctx.strength.shear_modulus() / 3.0;
+                let c2 = st.sound_speed2 + g43 / rho1;
+                o.sound_speed[l] = c2.sqrt();
+                let p0 = ctx.node.hex(&nodes);
+                let ph: Hex =
+                    std::array::from_fn(|a| std::array::from_fn(|d| 0.5 * (p0[a][d] + p1[a][d])));
+                let mut s_new = Deviator3::default();
+                if let (Some(s0), Some(s1)) = (ctx.stress, o.stress.as_mut()) {
+                    // Steps 7–8 / 16–17: the rate from the time-centred
+                    // velocities on the time-centred mesh, Hooke's law with the
+                    // Jaumann rotation, the return to the yield surface, then
+                    // damage and failure. A failed cell carries no deviator and
+                    // keeps its εp and damage.
+                    let d0 = s0.damage[c];
+                    if ctx.failure.is_some() && failed(d0) {
+                        let kept = StressUpdate {
+                            s: Deviator3::default(),
+                            eps_p: s0.eps_p[c],
+                            hardening: s0.hardening[c],
+                        };
+                        s1.set(l, &kept, d0);
+                    } else {
+                        let ub: [[f64; 3]; 8] = std::array::from_fn(|a| {
+                            std::array::from_fn(|d| 0.5 * (u0[a][d] + u1[a][d]))
+                        });
+                        let (bh, vh) = corner_vectors(&ph);
+                        let rate = Rate3::from_gradient(&velocity_gradient(&bh, vh, &ub));
+                        let g2dt = 2.0 * ctx.strength.shear_modulus() * dt;
+                        let trial = trial_deviator3(s0.get(c), &rate, g2dt, dt);
+                        let t_star = ctx.thermal.map_or(0.0, |t| t.t_star(e1));
+                        let mut upd = update3(
+                            ctx.strength,
+                            trial,
+                            s0.eps_p[c],
+                            s0.hardening[c],
+                            rate.equivalent(),
+                            t_star,
                         );
-                        if dtc < limit.dt {
-                            limit = DtLimit3 {
-                                dt: dtc,
-                                cell: [i, j, k],
-                            };
+                        let mut d1 = d0;
+                        if let Some(f) = ctx.failure {
+                            d1 = f.damage(
+                                d0,
+                                upd.eps_p - s0.eps_p[c],
+                                dt,
+                                st.pressure,
+                                upd.s.von_mises(),
+                                t_star,
+                                ctx.failure_scale[c],
+                            );
+                            if failed(d1) {
+                                upd.s = Deviator3::default();
+                            }
                         }
+                        s1.set(l, &upd, d1);
+                    }
+                    if let Some(f) = ctx.failure
+                        && failed(s1.damage[l])
+                    {
+                        o.pressure[l] = f.failed_pressure(st.pressure);
+                    }
+                    s_new = s1.get(l);
+                }
+                if !CORRECTOR {
+                    // Step 10: F̄ = ½(F(n) + F(p)), F(p) from the predicted
+                    // stress and mesh and the viscous forces of n.
+                    let pr = o.pressure[l];
+                    for a in 0..8 {
+                        let fs = stress_force(pr, &s_new, &b1[a]);
+                        for d in 0..3 {
+                            let fp = fs[d] + ctx.visc[c][a][d];
+                            o.corner[l][a][d] = 0.5 * (o.corner[l][a][d] + fp);
+                        }
+                    }
+                }
+                if CORRECTOR {
+                    let (dv, vh) = (v1 - ctx.cell.volume[c], hex_volume(&ph));
+                    let dtc = stable_step(
+                        ctx.cfl,
+                        v1,
+                        largest_section2(&p1),
+                        c2,
+                        ctx.qmax[c],
+                        v1 / m,
+                        dt,
+                        dv,
+                        vh,
+                    );
+                    if dtc < limit.dt {
+                        limit = DtLimit3 {
+                            dt: dtc,
+                            cell: [i, j, k],
+                        };
                     }
                 }
             }
         }
-        Ok(limit)
     }
+    Ok(limit)
 }
 
 /// The return to the yield surface of the block's strength law at
@@ -1213,6 +1574,58 @@ mod tests {
         let f = |c: [i64; 3]| jc.factor(0, c);
         assert_ne!(f([1, 2, 3]), f([1, 2, 4]));
         assert_eq!(f([1, 2, 3]), f([1, 2, 3]));
+    }
+
+    #[test]
+    fn one_and_two_threads_give_the_same_bits() {
+        use crate::material::strength::PowerLaw;
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let eos = EosModel::Linear(crate::material::eos::Linear {
+                    k: 0.752,
+                    rho0: 2.7,
+                });
+                let law = StrengthModel::PowerLaw(PowerLaw {
+                    g: 0.248,
+                    a: 0.0046,
+                    b: 0.008,
+                    c: 0.1,
+                });
+                let mut faces = [Face::Free; 6];
+                faces[4] = Face::Wall;
+                let mut b = Block::uniform_box(
+                    ext(5, 4, 7),
+                    [0.0; 3],
+                    [1.0, 0.8, 1.4],
+                    faces,
+                    eos,
+                    law,
+                    |x| (2.7, 0.0, [0.02 * x[1], -0.01 * x[2], -0.05 - 0.02 * x[0]]),
+                );
+                let mut dt = 0.1 * b.initial_dt(0.5);
+                for _ in 0..60 {
+                    dt = b.step(dt, &PRM).unwrap().dt.min(1.1 * dt);
+                }
+                (
+                    b.node.x.clone(),
+                    b.cell.energy.clone(),
+                    b.stress.unwrap().eps_p,
+                    b.boundary_work,
+                    dt,
+                )
+            })
+        };
+        let (a, b) = (run(1), run(2));
+        assert!(a.2.iter().any(|&e| e > 0.0), "it yields");
+        assert_eq!(a.0, b.0);
+        assert_eq!(a.1, b.1);
+        assert_eq!(a.2, b.2);
+        assert_eq!(a.3.to_bits(), b.3.to_bits());
+        assert_eq!(a.4.to_bits(), b.4.to_bits());
     }
 
     #[test]
