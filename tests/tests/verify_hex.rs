@@ -547,3 +547,77 @@ fn the_3d_plate_period_falls_towards_the_continuum_value() {
     );
     assert!((periods[2] - 60.8).abs() < 0.35, "8x32x16: {}", periods[2]);
 }
+
+#[test]
+fn a_ramped_piston_released_by_its_table_is_the_2d_answer() {
+    use spall_solver::Simulation;
+    use spall_solver::bc::{After, VelocityTable};
+    use spall_solver::material::MieGruneisen;
+    use spall_solver::material::strength::PerfectPlastic;
+    // inputs/verify/piston.toml with the drive ramped up over 20 µs, held
+    // to 60 µs, then released (`after = "free"`), to 100 µs.
+    let text = spall_tests::scene_text("verify/piston.toml")
+        .replace(
+            "table = [[0.0, 0.002]]\nafter = \"hold\"",
+            "table = [[0.0, 0.0], [20.0, 0.003], [60.0, 0.003]]\nafter = \"free\"",
+        )
+        .replace("t_end = 150.0", "t_end = 100.0");
+    assert!(text.contains("after = \"free\""));
+    let n = 200;
+    let mut sim = Simulation::from_text(&text, &[format!("mesh.cells=[{n},1]")]).unwrap();
+    run_with(&mut sim, |_| {}).unwrap();
+    let cells2 = sim.cell_records();
+    let eos = EosModel::MieGruneisen(MieGruneisen {
+        rho0: 8.93,
+        c0: 0.394,
+        s: 1.489,
+        gamma0: 2.02,
+    });
+    let strength = StrengthModel::PerfectPlastic(PerfectPlastic {
+        g: 0.45,
+        y0: 0.0009,
+    });
+    for axis in 0..3 {
+        let (ext, hi) = strip(n, axis, 100.0, 0.1);
+        let mut faces = [Face::Wall; 6];
+        faces[2 * axis] = Face::Table(0);
+        faces[2 * axis + 1] = Face::Free;
+        let table = VelocityTable {
+            points: vec![(0.0, 0.0), (20.0, 0.003), (60.0, 0.003)],
+            after: After::Free,
+        };
+        let mut b = Block::uniform_box(ext, [0.0; 3], hi, faces, eos, strength, |_| {
+            (8.93, 0.0, [0.0; 3])
+        })
+        .with_tables(vec![table]);
+        let e0 = b.energies();
+        let cycles = run_block(&mut b, 100.0);
+        assert_eq!(cycles, sim.cycle(), "axis {axis}: the same steps");
+        let mut w = [0.0f64; 2];
+        for c2 in &cells2 {
+            let c = along(&b, axis, c2.i as isize);
+            w[0] = w[0].max((b.cell.density[c] - c2.rho).abs() / c2.rho);
+            w[1] = w[1].max((b.cell.pressure[c] - c2.p).abs() / 1e-2);
+        }
+        // The face node moves with the table, then on its own: it ends
+        // where the 2D run's does.
+        let face_x = b.node.x[axis][b.ext.node(0, 0, 0)];
+        let node2 = sim
+            .node_records()
+            .into_iter()
+            .find(|r| r.i == 0 && r.j == 0)
+            .expect("the piston node");
+        println!(
+            "ramped piston, axis {axis}: {cycles} cycles, density {:.1e}, pressure {:.1e}; face at {face_x:.6} (2D {:.6})",
+            w[0], w[1], node2.x
+        );
+        // Measured: density within 1.3e-13, pressure within 1.8e-11 of its
+        // range.
+        assert!(w[0] < 5e-13 && w[1] < 1e-10, "axis {axis}: {w:?}");
+        assert!((face_x - node2.x).abs() < 1e-12, "axis {axis}");
+        assert!(face_x > 0.1, "the piston pushed: {face_x}");
+        let (k1, i1) = b.energies();
+        let rel = (k1 + i1 - e0.0 - e0.1 - b.boundary_work).abs() / b.boundary_work;
+        assert!(rel < 1e-12, "axis {axis}: energy audit {rel:e}");
+    }
+}

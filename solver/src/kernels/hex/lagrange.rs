@@ -24,16 +24,18 @@
 //! failed step leaves the last good state untouched.
 //!
 //! Boundaries: every face is a wall (zero normal velocity, slip; also a
-//! symmetry plane), a piston (a prescribed normal velocity, slip) or free
-//! (no traction). Ghost nodes beyond the faces are mirror images (paper §3)
+//! symmetry plane), fixed (clamped), a piston (a prescribed normal velocity,
+//! slip; constant or from a velocity table read at the step's end, released
+//! by `after = "free"`) or free (no traction); node loads prescribe single
+//! nodes' velocities for a time. Ghost nodes beyond the faces are mirror images (paper §3)
 //! and feed only the viscosity limiter.
 //!
 //! Johnson–Cook damage (eq. 9–10, with the seeded scatter of the failure
 //! strain hashed from the 3D cell index) and failure (eq. 11) follow each
 //! stress update as in 2D, and Johnson–Cook's thermal softening reads the
 //! temperature from the new energy when the material has a thermal model.
-//! Not yet here (the 3D issue's next steps): velocity tables, and the
-//! row-vectorised form of the 2D kernels (this one runs cell by cell).
+//! Not yet here (the 3D issue's next steps): grips, and the row-vectorised
+//! form of the 2D kernels (this one runs cell by cell, planes in parallel).
 
 use super::extent::Extent3;
 use super::geometry::{
@@ -42,6 +44,7 @@ use super::geometry::{
 };
 use super::hourglass::cell_hourglass;
 use super::viscosity::{EDGES, EdgeJump3, NodeValues3, cell_viscosity};
+use crate::bc::VelocityTable;
 use crate::kernels::quad::lagrange::timestep::stable_step;
 use crate::kernels::quad::lagrange::viscosity::ViscosityCoefficients;
 use crate::material::deviator3::{Deviator3, Rate3, trial_deviator3};
@@ -60,6 +63,10 @@ pub enum Face {
     Piston(f64),
     /// Clamped: every velocity component zero.
     Fixed,
+    /// Normal velocity (into the block when positive) from velocity table
+    /// `n` of [`Block::tables`] at each step's end time; free once a table
+    /// with `after = "free"` has ended.
+    Table(usize),
 }
 
 /// A node whose velocity is prescribed for a while (a point drive).
@@ -289,6 +296,10 @@ pub struct Block {
     pub boundary_work: f64,
     /// Node loads.
     pub loads: Vec<NodeLoad>,
+    /// Velocity tables of [`Face::Table`] faces.
+    pub tables: Vec<VelocityTable>,
+    /// The faces as they act in the current step (tables evaluated).
+    active: [Face; 6],
     /// Time of level n.
     pub t: f64,
     /// Viscous and hourglass corner forces of the step (at n).
@@ -328,6 +339,8 @@ impl Block {
             stress,
             boundary_work: 0.0,
             loads: Vec::new(),
+            tables: Vec::new(),
+            active: faces,
             t: 0.0,
             node: Nodes::new(nl),
             node_1: Nodes::new(nl),
@@ -339,6 +352,7 @@ impl Block {
             corner: vec![[[0.0; 3]; 8]; cl],
             qmax: vec![0.0; cl],
         };
+        b.active = b.resolve(0.0);
         let n = [ext.nx, ext.ny, ext.nz];
         let h: [f64; 3] = std::array::from_fn(|d| (hi[d] - lo[d]) / n[d] as f64);
         let g = ext.ng as isize;
@@ -392,7 +406,7 @@ impl Block {
         }
         for (i, j, k) in b.owned_nodes() {
             let m = ext.node(i, j, k);
-            for (d, v) in prescribed(b.ext, &b.faces, [i, j, k])
+            for (d, v) in prescribed(b.ext, &b.active, [i, j, k])
                 .into_iter()
                 .enumerate()
             {
@@ -424,6 +438,38 @@ impl Block {
         self
     }
 
+    /// The faces as they act at time `t`: tables evaluated into pistons, or
+    /// free once ended with `after = "free"` (a table index without a table
+    /// counts as free).
+    fn resolve(&self, t: f64) -> [Face; 6] {
+        self.faces.map(|f| match f {
+            Face::Table(n) => match self.tables.get(n).and_then(|tab| tab.value(t)) {
+                Some(v) => Face::Piston(v),
+                None => Face::Free,
+            },
+            other => other,
+        })
+    }
+
+    /// The block with the velocity tables its [`Face::Table`] faces read;
+    /// the driven nodes take the tables' values at the current time.
+    pub fn with_tables(mut self, tables: Vec<VelocityTable>) -> Self {
+        self.tables = tables;
+        self.active = self.resolve(self.t);
+        for (i, j, k) in self.owned_nodes() {
+            let m = self.ext.node(i, j, k);
+            for (d, v) in prescribed(self.ext, &self.active, [i, j, k])
+                .into_iter()
+                .enumerate()
+            {
+                if let Some(v) = v {
+                    self.node.u[d][m] = v;
+                }
+            }
+        }
+        self
+    }
+
     /// Check the mesh at level n: every corner Jacobian of every interior
     /// cell positive; else the first inverted corner in storage order.
     pub fn check_mesh(&self) -> Result<(), Fault> {
@@ -447,7 +493,7 @@ impl Block {
         for (i, j, k) in self.owned_nodes() {
             let m = self.ext.node(i, j, k);
             let u = f([0, 1, 2].map(|d| self.node.x[d][m]));
-            for (d, v) in prescribed(self.ext, &self.faces, [i, j, k])
+            for (d, v) in prescribed(self.ext, &self.active, [i, j, k])
                 .into_iter()
                 .enumerate()
             {
@@ -484,6 +530,8 @@ impl Block {
         for d in 0..3 {
             let (a, b) = ((d + 1) % 3, (d + 2) % 3);
             for side in 0..2 {
+                // The declared face decides the mirror rule (a driven face
+                // keeps reflecting after its table releases it, as in 2D).
                 let face = self.faces[2 * d + side];
                 let wall = face.constrains();
                 let clamp = face == Face::Fixed;
@@ -566,6 +614,8 @@ impl Block {
     /// stable step for the next cycle is returned; on failure the block
     /// still holds level n.
     pub fn step(&mut self, dt: f64, prm: &Params) -> Result<DtLimit3, Fault> {
+        // Tables are read at the step's end, as in 2D.
+        self.active = self.resolve(self.t + dt);
         self.fill_ghost_nodes();
         self.forces_n(prm);
         self.accelerate(dt);
@@ -627,7 +677,7 @@ impl Block {
         };
         let ctx = NodeCtx {
             ext,
-            faces: self.faces,
+            faces: self.active,
             node: &self.node,
             node_mass: &self.node_mass,
             corner: &self.corner,
@@ -651,7 +701,7 @@ impl Block {
             let m = ext.node(i, j, k);
             let f = node_force(ext, &self.corner, i, j, k);
             let mass = self.node_mass[m];
-            let fixed = prescribed(ext, &self.faces, [i, j, k]);
+            let fixed = prescribed(ext, &self.active, [i, j, k]);
             for d in 0..3 {
                 let u0 = self.node.u[d][m];
                 let free = u0 + f[d] * dt / mass;
@@ -973,7 +1023,7 @@ fn prescribed(e: Extent3, faces: &[Face; 6], ijk: [isize; 3]) -> [Option<f64>; 3
                 Face::Wall => out[d] = Some(0.0),
                 Face::Piston(v) => out[d] = Some(if side == 0 { v } else { -v }),
                 Face::Fixed => fixed = true,
-                Face::Free => {}
+                Face::Free | Face::Table(_) => {}
             }
         }
     }
