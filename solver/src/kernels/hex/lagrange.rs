@@ -27,8 +27,8 @@
 //! symmetry plane), fixed (clamped), a piston (a prescribed normal velocity,
 //! slip; constant or from a velocity table read at the step's end, released
 //! by `after = "free"`) or free (no traction); node loads prescribe single
-//! nodes' velocities for a time. Ghost nodes beyond the faces are mirror images (paper §3)
-//! and feed only the viscosity limiter.
+//! nodes' velocities for a time. Ghost nodes beyond the faces are mirror
+//! images (paper §3) and feed only the viscosity limiter.
 //!
 //! Johnson–Cook damage (eq. 9–10, with the seeded scatter of the failure
 //! strain hashed from the 3D cell index) and failure (eq. 11) follow each
@@ -173,18 +173,6 @@ impl Nodes {
             u[a] = [self.u[0][k], self.u[1][k], self.u[2][k]];
         }
         u
-    }
-
-    #[inline(always)]
-    fn values(&self, k: usize) -> NodeValues3 {
-        [
-            self.x[0][k],
-            self.x[1][k],
-            self.x[2][k],
-            self.u[0][k],
-            self.u[1][k],
-            self.u[2][k],
-        ]
     }
 }
 
@@ -878,47 +866,109 @@ struct ForceCtx<'a> {
     prm: &'a Params,
 }
 
+/// Offsets (dj, dk) of the node rows around a row of cells: the four rows
+/// of its corners (corner a in row (a₁, a₂), index a₁ + 2a₂), then the rows
+/// before and after along y (for the y-edges' limiter) and along z (for the
+/// z-edges').
+const ROWS: [(isize, isize); 12] = [
+    (0, 0),
+    (1, 0),
+    (0, 1),
+    (1, 1),
+    (-1, 0),
+    (2, 0),
+    (-1, 1),
+    (2, 1),
+    (0, -1),
+    (1, -1),
+    (0, 2),
+    (1, 2),
+];
+
+/// The nodes i = −1 ..= nx + 1 of the twelve [`ROWS`] around cell row
+/// (j, k), for positions and velocities: slices of one length, so the
+/// cell loop's reads need no bounds checks.
+struct NodeRows<'a> {
+    r: [[&'a [f64]; 6]; 12],
+}
+
+impl<'a> NodeRows<'a> {
+    #[inline(always)]
+    fn new(e: Extent3, node: &'a Nodes, j: isize, k: isize) -> Self {
+        let len = e.nx + 3;
+        let r = ROWS.map(|(dj, dk)| {
+            let s = e.node(-1, j + dj, k + dk);
+            [
+                &node.x[0][s..s + len],
+                &node.x[1][s..s + len],
+                &node.x[2][s..s + len],
+                &node.u[0][s..s + len],
+                &node.u[1][s..s + len],
+                &node.u[2][s..s + len],
+            ]
+        });
+        Self { r }
+    }
+
+    /// Position and velocity of the node at slice index `at` of row `row`.
+    #[inline(always)]
+    fn values(&self, row: usize, at: usize) -> NodeValues3 {
+        let r = &self.r[row];
+        [r[0][at], r[1][at], r[2][at], r[3][at], r[4][at], r[5][at]]
+    }
+}
+
 /// Step 1 over the planes of `o`.
 fn force_planes(ctx: &ForceCtx<'_>, o: ForceOut<'_>) {
     let e = ctx.ext;
     let base = (o.k0 + e.ng as isize) as usize * e.cell_plane();
     let planes = o.qmax.len() / e.cell_plane();
+    let nx = e.nx;
     for k in o.k0..o.k0 + planes as isize {
         for j in 0..e.ny as isize {
-            for i in 0..e.nx as isize {
-                let c = e.cell(i, j, k);
-                let nodes = e.cell_nodes(i, j, k);
-                let p = ctx.node.hex(&nodes);
-                let u = ctx.node.vel(&nodes);
+            let rows = NodeRows::new(e, ctx.node, j, k);
+            let c0 = e.cell(0, j, k);
+            let density = &ctx.cell.density[c0..c0 + nx];
+            let sound = &ctx.cell.sound_speed[c0..c0 + nx];
+            let pressure = &ctx.cell.pressure[c0..c0 + nx];
+            let l0 = c0 - base;
+            let visc_out = &mut o.visc[l0..l0 + nx];
+            let corner_out = &mut o.corner[l0..l0 + nx];
+            let q_out = &mut o.qmax[l0..l0 + nx];
+            for i in 0..nx {
+                // Corner a of cell i is at slice index i + 1 + a₀ of its row.
+                let corner: [NodeValues3; 8] =
+                    std::array::from_fn(|a| rows.values((a >> 1) & 3, i + 1 + (a & 1)));
+                let p: Hex = corner.map(|n| [n[0], n[1], n[2]]);
+                let u: [[f64; 3]; 8] = corner.map(|n| [n[3], n[4], n[5]]);
                 let (b, v) = corner_vectors(&p);
-                let rho = ctx.cell.density[c];
-                let cs = ctx.cell.sound_speed[c];
-                // The twelve edges with the nodes before and after on their lines.
+                let (rho, cs) = (density[i], sound[i]);
+                // The twelve edges with the nodes before and after on their
+                // lines.
                 let jumps: [EdgeJump3; 12] = std::array::from_fn(|m| {
                     let (a, bb) = EDGES[m];
-                    let d = m / 4;
-                    let off = |corner: usize, s: isize| {
-                        let mut ijk = [
-                            i + (corner & 1) as isize,
-                            j + ((corner >> 1) & 1) as isize,
-                            k + (corner >> 2) as isize,
-                        ];
-                        ijk[d] += s;
-                        e.node(ijk[0], ijk[1], ijk[2])
+                    let (ia, ib) = (i + 1 + (a & 1), i + 1 + (bb & 1));
+                    let (before, after) = match m / 4 {
+                        0 => (rows.values(a >> 1, ia - 1), rows.values(bb >> 1, ib + 1)),
+                        // a has a₁ = 0: the rows before and after along y
+                        // at its a₂.
+                        1 => {
+                            let dk = a >> 2;
+                            (rows.values(4 + 2 * dk, ia), rows.values(5 + 2 * dk, ib))
+                        }
+                        _ => {
+                            let dj = (a >> 1) & 1;
+                            (rows.values(8 + dj, ia), rows.values(10 + dj, ib))
+                        }
                     };
-                    EdgeJump3::new(
-                        &ctx.node.values(nodes[a]),
-                        &ctx.node.values(nodes[bb]),
-                        &ctx.node.values(off(a, -1)),
-                        &ctx.node.values(off(bb, 1)),
-                    )
+                    EdgeJump3::new(&corner[a], &corner[bb], &before, &after)
                 });
                 let sec =
                     mid_sections(&p).map(|s| (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt());
                 let (fq, q) = cell_viscosity(&jumps, sec, rho, cs, &ctx.prm.viscosity);
                 let fh = cell_hourglass(ctx.prm.kappa, &p, &b, v, &u, rho, cs);
-                let pr = ctx.cell.pressure[c];
-                let sd = ctx.stress.map_or(Deviator3::default(), |s| s.get(c));
+                let pr = pressure[i];
+                let sd = ctx.stress.map_or(Deviator3::default(), |s| s.get(c0 + i));
                 let mut visc = [[0.0; 3]; 8];
                 let mut f = [[0.0; 3]; 8];
                 for a in 0..8 {
@@ -928,10 +978,9 @@ fn force_planes(ctx: &ForceCtx<'_>, o: ForceOut<'_>) {
                         f[a][d] = fs[d] + visc[a][d];
                     }
                 }
-                let l = c - base;
-                o.visc[l] = visc;
-                o.corner[l] = f;
-                o.qmax[l] = q;
+                visc_out[i] = visc;
+                corner_out[i] = f;
+                q_out[i] = q;
             }
         }
     }
