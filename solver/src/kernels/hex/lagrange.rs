@@ -164,16 +164,6 @@ impl Nodes {
         }
         p
     }
-
-    #[inline(always)]
-    fn vel(&self, n: &[usize; 8]) -> [[f64; 3]; 8] {
-        let mut u = [[0.0; 3]; 8];
-        for a in 0..8 {
-            let k = n[a];
-            u[a] = [self.u[0][k], self.u[1][k], self.u[2][k]];
-        }
-        u
-    }
 }
 
 /// Cell fields at one time level.
@@ -1028,20 +1018,38 @@ fn accelerate_planes(ctx: &NodeCtx<'_>, o: NodeOut<'_>) -> f64 {
     let e = ctx.ext;
     let base = (o.k0 + e.ng as isize) as usize * e.node_plane();
     let planes = o.u[0].len() / e.node_plane();
-    let out = o.u;
+    let [o0, o1, o2] = o.u;
+    let out = [o0, o1, o2];
+    let (nx, len) = (e.nx + 1, e.nx + 2);
     let mut work = 0.0;
     for k in o.k0..o.k0 + planes as isize {
         for j in 0..=e.ny as isize {
-            for i in 0..=e.nx as isize {
-                let m = e.node(i, j, k);
-                let f = node_force(e, ctx.corner, i, j, k);
-                let mass = ctx.node_mass[m];
+            // The corner forces of the four cell rows around node row
+            // (j, k), from cell i = −1: corner a of cell i − a₀ in row
+            // (j − a₁, k − a₂). Ghost cells' entries are never written and
+            // stay zero, so the boundary nodes sum only their interior cells.
+            let rows: [&[[[f64; 3]; 8]]; 4] = [(0, 0), (1, 0), (0, 1), (1, 1)].map(|(dj, dk)| {
+                let s = e.cell(-1, j - dj, k - dk);
+                &ctx.corner[s..s + len]
+            });
+            let m0 = e.node(0, j, k);
+            let mass_row = &ctx.node_mass[m0..m0 + nx];
+            let u_row = [0, 1, 2].map(|d| &ctx.node.u[d][m0..m0 + nx]);
+            let l0 = m0 - base;
+            for (i, &mass) in mass_row.iter().enumerate() {
+                let mut f = [0.0; 3];
+                for a in 0..8 {
+                    let fc = &rows[(a >> 1) & 3][i + 1 - (a & 1)][a];
+                    for d in 0..3 {
+                        f[d] += fc[d];
+                    }
+                }
                 let inv = ctx.dt / mass;
-                let fixed = prescribed(e, &ctx.faces, [i, j, k]);
+                let fixed = prescribed(e, &ctx.faces, [i as isize, j, k]);
                 for d in 0..3 {
-                    let u0 = ctx.node.u[d][m];
+                    let u0 = u_row[d][i];
                     let free = u0 + f[d] * inv;
-                    out[d][m - base] = match fixed[d] {
+                    out[d][l0 + i] = match fixed[d] {
                         Some(v) => {
                             work += mass * (v - free) * 0.5 * (u0 + v);
                             v
@@ -1243,13 +1251,21 @@ fn cell_planes<const CORRECTOR: bool>(
     };
     for k in o.k0..o.k0 + planes as isize {
         for j in 0..e.ny as isize {
+            let (rows0, rows1) = (
+                NodeRows::new(e, ctx.node, j, k),
+                NodeRows::new(e, ctx.node_1, j, k),
+            );
             for i in 0..e.nx as isize {
                 let c = e.cell(i, j, k);
                 let l = c - base;
-                let nodes = e.cell_nodes(i, j, k);
-                let p1 = ctx.node_1.hex(&nodes);
-                let u0 = ctx.node.vel(&nodes);
-                let u1 = ctx.node_1.vel(&nodes);
+                let iu = i as usize;
+                let n0: [NodeValues3; 8] =
+                    std::array::from_fn(|a| rows0.values((a >> 1) & 3, iu + 1 + (a & 1)));
+                let n1: [NodeValues3; 8] =
+                    std::array::from_fn(|a| rows1.values((a >> 1) & 3, iu + 1 + (a & 1)));
+                let p1: Hex = n1.map(|n| [n[0], n[1], n[2]]);
+                let u0: [[f64; 3]; 8] = n0.map(|n| [n[3], n[4], n[5]]);
+                let u1: [[f64; 3]; 8] = n1.map(|n| [n[3], n[4], n[5]]);
                 // The predictor needs the corner vectors of the predicted mesh
                 // for its forces; the corrector only the volume.
                 let (b1, v1) = if CORRECTOR {
@@ -1289,7 +1305,7 @@ fn cell_planes<const CORRECTOR: bool>(
                 let g43 = 4.0 * ctx.strength.shear_modulus() / 3.0;
                 let c2 = st.sound_speed2 + g43 / rho1;
                 o.sound_speed[l] = c2.sqrt();
-                let p0 = ctx.node.hex(&nodes);
+                let p0: Hex = n0.map(|n| [n[0], n[1], n[2]]);
                 let ph: Hex =
                     std::array::from_fn(|a| std::array::from_fn(|d| 0.5 * (p0[a][d] + p1[a][d])));
                 let mut s_new = Deviator3::default();
