@@ -1,6 +1,8 @@
 //! `spall bench`: grind time (wall ns per cell update) of the Lagrange step on
 //! a gas scene and on the elastic-plastic impact, on 1 and 2 threads, and the
-//! heap allocations per step (the step loop should make none). Each figure is
+//! heap allocations per step (the step loop should make none); the same for
+//! the 3D hexahedral block (one block of `--cells` cells, gas and
+//! elastic-plastic; not yet a scene). Each figure is
 //! the fastest of `--repeat` runs: on a shared machine the slower runs measure
 //! the neighbours. Then the paper's AMR efficiency study: the 3-level impact
 //! against the uniform mesh of its finest resolution, wall time, cell updates,
@@ -10,6 +12,11 @@
 use crate::alloc_count;
 use crate::scenes;
 use spall_solver::Simulation;
+use spall_solver::kernels::hex::extent::Extent3;
+use spall_solver::kernels::hex::lagrange::{Block, Face, Params};
+use spall_solver::kernels::quad::lagrange::viscosity::ViscosityCoefficients;
+use spall_solver::material::strength::PowerLaw;
+use spall_solver::material::{EosModel, IdealGas, Linear, StrengthModel};
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -137,6 +144,96 @@ fn measure(case: &Case, args: &BenchArgs, threads: usize) -> Result<Measured, St
             wall,
             cycles,
             allocs,
+        })
+    })
+}
+
+/// The 3D cases: a block of gas with a hot corner in a box of walls, and an
+/// aluminium block (power-law hardening) whose corner is set moving.
+const CASES_3D: &[(&str, bool)] = &[
+    ("3D gas: hex block, hot corner", false),
+    ("3D elastic-plastic: hex block", true),
+];
+
+/// One measurement of a 3D case: a cube of about `args.cells` cells, 5
+/// warm-up steps, then `args.cycles` timed ones.
+fn measure_3d(solid: bool, args: &BenchArgs, threads: usize) -> Result<Measured, String> {
+    let n = ((args.cells as f64).cbrt().round() as usize).max(2);
+    let ext = Extent3 {
+        nx: n,
+        ny: n,
+        nz: n,
+        ng: 2,
+    };
+    let prm = Params {
+        viscosity: ViscosityCoefficients {
+            linear: 0.5,
+            quadratic: 1.0,
+        },
+        kappa: 0.1,
+        cfl: 0.5,
+    };
+    let (eos, strength) = if solid {
+        (
+            EosModel::Linear(Linear {
+                k: 0.752,
+                rho0: 2.7,
+            }),
+            StrengthModel::PowerLaw(PowerLaw {
+                g: 0.248,
+                a: 0.0046,
+                b: 0.008,
+                c: 0.1,
+            }),
+        )
+    } else {
+        (
+            EosModel::IdealGas(IdealGas { gamma: 1.4 }),
+            StrengthModel::Fluid,
+        )
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| e.to_string())?;
+    pool.install(|| {
+        let mut b = Block::uniform_box(
+            ext,
+            [0.0; 3],
+            [1.0; 3],
+            [Face::Wall; 6],
+            eos,
+            strength,
+            |x| {
+                let hot = x.iter().all(|&c| c < 0.3);
+                if solid {
+                    let u = if hot { 0.02 } else { 0.0 };
+                    (2.7, 0.0, [u, -u, 0.5 * u])
+                } else {
+                    (1.0, if hot { 2.5 } else { 0.25 }, [0.0; 3])
+                }
+            },
+        );
+        let mut dt = 0.1 * b.initial_dt(prm.cfl);
+        let step = |b: &mut Block, dt: &mut f64| -> Result<(), String> {
+            let lim = b.step(*dt, &prm).map_err(|f| format!("{f:?}"))?;
+            *dt = lim.dt.min(1.1 * *dt);
+            Ok(())
+        };
+        for _ in 0..5 {
+            step(&mut b, &mut dt)?;
+        }
+        let a0 = alloc_count::allocations();
+        let t0 = Instant::now();
+        for _ in 0..args.cycles {
+            step(&mut b, &mut dt)?;
+        }
+        let wall = t0.elapsed().as_secs_f64();
+        Ok(Measured {
+            cells: ext.interior_cells(),
+            wall,
+            cycles: args.cycles,
+            allocs: alloc_count::allocations() - a0,
         })
     })
 }
@@ -353,19 +450,32 @@ pub fn bench(args: &BenchArgs) -> ExitCode {
         "{:36} {:>8} {:>7} {:>6} {:>8} {:>10} {:>8} {:>12}",
         "case", "cells", "threads", "cycles", "wall_s", "grind_ns", "speedup", "allocs/step"
     );
-    for case in CASES {
+    type Measure<'a> = Box<dyn Fn(usize) -> Result<Measured, String> + 'a>;
+    let mut all: Vec<(&str, Measure)> = CASES
+        .iter()
+        .map(|case| {
+            (
+                case.name,
+                Box::new(move |t| measure(case, args, t)) as Measure,
+            )
+        })
+        .collect();
+    for &(name, solid) in CASES_3D {
+        all.push((name, Box::new(move |t| measure_3d(solid, args, t))));
+    }
+    for (name, run) in &all {
         let mut base = None;
         for &t in &args.threads {
             let mut best: Option<Measured> = None;
             for _ in 0..args.repeat.max(1) {
-                match measure(case, args, t) {
+                match run(t) {
                     Ok(m) => {
                         if best.as_ref().is_none_or(|b| m.wall < b.wall) {
                             best = Some(m);
                         }
                     }
                     Err(e) => {
-                        eprintln!("error: {}: {e}", case.name);
+                        eprintln!("error: {name}: {e}");
                         return ExitCode::from(3);
                     }
                 }
@@ -379,7 +489,7 @@ pub fn bench(args: &BenchArgs) -> ExitCode {
                     }
                     println!(
                         "{:36} {:>8} {:>7} {:>6} {:>8.3} {:>10.1} {:>8.2} {:>12.1}",
-                        case.name,
+                        name,
                         m.cells,
                         t,
                         m.cycles,
@@ -390,7 +500,7 @@ pub fn bench(args: &BenchArgs) -> ExitCode {
                     );
                 }
                 Err(e) => {
-                    eprintln!("error: {}: {e}", case.name);
+                    eprintln!("error: {name}: {e}");
                     return ExitCode::from(3);
                 }
             }

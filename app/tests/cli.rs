@@ -337,3 +337,32 @@ fn ctrl_c_stops_a_headless_run_cleanly_and_writes_the_summary() {
     let history = std::fs::read_to_string(out.join("history.csv")).expect("history");
     assert!(history.lines().count() > 2);
 }
+
+#[test]
+fn bench_measures_the_2d_and_3d_steps_without_allocation() {
+    let o = spall(&[
+        "bench",
+        "--cells",
+        "2000",
+        "--cycles",
+        "3",
+        "--repeat",
+        "1",
+        "--threads",
+        "1,2",
+        "--skip-amr",
+        "--skip-workbench",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    for case in ["3D gas: hex block", "3D elastic-plastic: hex block"] {
+        let rows: Vec<&str> = text.lines().filter(|l| l.starts_with(case)).collect();
+        assert_eq!(rows.len(), 2, "{case} on 1 and 2 threads:\n{text}");
+        for r in rows {
+            // cells (a 13³ block), and no allocation in the step loop.
+            let cols: Vec<&str> = r[36..].split_whitespace().collect();
+            assert_eq!(cols[0], "2197", "{r}");
+            assert_eq!(cols.last(), Some(&"0.0"), "allocations per step: {r}");
+        }
+    }
+}
