@@ -14,7 +14,6 @@ use crate::scenes;
 use spall_solver::Simulation;
 use spall_solver::kernels::hex::extent::Extent3;
 use spall_solver::kernels::hex::lagrange::{Block, Face, Params};
-use spall_solver::kernels::quad::lagrange::viscosity::ViscosityCoefficients;
 use spall_solver::material::strength::PowerLaw;
 use spall_solver::material::{EosModel, IdealGas, Linear, StrengthModel};
 use std::process::ExitCode;
@@ -165,14 +164,7 @@ fn measure_3d(solid: bool, args: &BenchArgs, threads: usize) -> Result<Measured,
         nz: n,
         ng: 2,
     };
-    let prm = Params {
-        viscosity: ViscosityCoefficients {
-            linear: 0.5,
-            quadratic: 1.0,
-        },
-        kappa: 0.1,
-        cfl: 0.5,
-    };
+    let prm = Params::SCENE_DEFAULTS;
     let (eos, strength) = if solid {
         (
             EosModel::Linear(Linear {

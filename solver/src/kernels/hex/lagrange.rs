@@ -98,6 +98,19 @@ pub struct Params {
     pub cfl: f64,
 }
 
+impl Params {
+    /// What a scene gets without `[viscosity]`, `[hourglass]` or `cfl`:
+    /// c₁ = 0.5, c₂ = 1.0, κ = 0.1, CFL 0.5.
+    pub const SCENE_DEFAULTS: Params = Params {
+        viscosity: ViscosityCoefficients {
+            linear: 0.5,
+            quadratic: 1.0,
+        },
+        kappa: 0.1,
+        cfl: 0.5,
+    };
+}
+
 /// Why a step failed: the first bad cell in storage order and its value.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Fault {
@@ -1441,14 +1454,7 @@ mod tests {
     use super::*;
     use crate::material::eos::IdealGas;
 
-    const PRM: Params = Params {
-        viscosity: ViscosityCoefficients {
-            linear: 0.5,
-            quadratic: 1.0,
-        },
-        kappa: 0.1,
-        cfl: 0.5,
-    };
+    const PRM: Params = Params::SCENE_DEFAULTS;
 
     fn gas() -> EosModel {
         EosModel::IdealGas(IdealGas { gamma: 1.4 })
