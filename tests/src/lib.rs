@@ -80,6 +80,47 @@ pub fn observed_order(h: &[f64], err: &[f64]) -> f64 {
     sxy / sxx
 }
 
+/// The shock radius of a blast or implosion from (radius, density)
+/// samples: where the shell-averaged density (shells `h` thick, out to
+/// `r_max`) falls through halfway between the profile's top and `ambient`,
+/// searched from outside in. Returns (radius, largest sample density).
+pub fn shock_from_profile(
+    samples: impl IntoIterator<Item = (f64, f64)>,
+    h: f64,
+    r_max: f64,
+    ambient: f64,
+) -> (f64, f64) {
+    let nb = (r_max / h) as usize;
+    let (mut sum, mut cnt) = (vec![0.0; nb], vec![0.0; nb]);
+    let mut peak: f64 = 0.0;
+    for (r, rho) in samples {
+        peak = peak.max(rho);
+        let b = (r / h) as usize;
+        if b < nb {
+            sum[b] += rho;
+            cnt[b] += 1.0;
+        }
+    }
+    let prof: Vec<f64> = (0..nb)
+        .map(|b| {
+            if cnt[b] > 0.0 {
+                sum[b] / cnt[b]
+            } else {
+                ambient
+            }
+        })
+        .collect();
+    let top = prof.iter().cloned().fold(0.0, f64::max);
+    let half = 0.5 * (top + ambient);
+    let k = (1..nb)
+        .rev()
+        .find(|&k| prof[k - 1] >= half && prof[k] < half)
+        .expect("a shock");
+    let (r0, r1) = ((k as f64 - 0.5) * h, (k as f64 + 0.5) * h);
+    let f = (prof[k - 1] - half) / (prof[k - 1] - prof[k]);
+    (r0 + f * (r1 - r0), peak)
+}
+
 /// Mean period of a signal from its upward crossings of its mean, over samples
 /// with `t > t_from`. Returns (mean period, number of periods).
 pub fn mean_period(t: &[f64], x: &[f64], t_from: f64) -> (f64, usize) {

@@ -67,34 +67,10 @@ fn sod_in_eulerian_mode_converges_and_conserves() {
     assert!(errs[2] < 8e-3, "L1 at N = 400: {}", errs[2]);
 }
 
-/// Shock radius from the radial density profile: where the bin-averaged
-/// density falls through halfway between the peak and the ambient density.
+/// Shock radius and peak density of a quarter-plane run's cells
+/// ([`spall_tests::shock_from_profile`], ambient density 1, out to 1.2).
 fn shock_radius(cells: &[spall_solver::diagnostics::CellRecord], h: f64) -> (f64, f64) {
-    let nb = (1.2 / h) as usize;
-    let mut sum = vec![0.0; nb];
-    let mut cnt = vec![0.0; nb];
-    let mut peak: f64 = 0.0;
-    for c in cells {
-        peak = peak.max(c.rho);
-        let r = c.x.hypot(c.y);
-        let b = (r / h) as usize;
-        if b < nb {
-            sum[b] += c.rho;
-            cnt[b] += 1.0;
-        }
-    }
-    let prof: Vec<f64> = (0..nb)
-        .map(|b| if cnt[b] > 0.0 { sum[b] / cnt[b] } else { 1.0 })
-        .collect();
-    let top = prof.iter().cloned().fold(0.0, f64::max);
-    let half = 0.5 * (top + 1.0);
-    let k = (1..nb)
-        .rev()
-        .find(|&k| prof[k - 1] >= half && prof[k] < half)
-        .expect("a shock");
-    let (r0, r1) = ((k as f64 - 0.5) * h, (k as f64 + 0.5) * h);
-    let f = (prof[k - 1] - half) / (prof[k - 1] - prof[k]);
-    (r0 + f * (r1 - r0), peak)
+    spall_tests::shock_from_profile(cells.iter().map(|c| (c.x.hypot(c.y), c.rho)), h, 1.2, 1.0)
 }
 
 #[test]

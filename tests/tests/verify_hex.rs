@@ -8,39 +8,34 @@
 
 use spall_solver::kernels::hex::extent::Extent3;
 use spall_solver::kernels::hex::lagrange::{Block, Face, Params};
-use spall_solver::kernels::quad::lagrange::viscosity::ViscosityCoefficients;
 use spall_solver::material::MieGruneisen;
 use spall_solver::material::eos::IdealGas;
 use spall_solver::material::strength::PerfectPlastic;
 use spall_solver::material::{EosModel, StrengthModel};
 use spall_tests::exact::riemann::{Primitive, RiemannSolution};
-use spall_tests::{build, mean_period, observed_order, run_with};
+use spall_tests::{build, mean_period, observed_order, run_with, shock_from_profile};
 
 const T_END: f64 = 0.25;
 const WIDTH: f64 = 0.01;
 
-/// The defaults of a 2D scene: viscosity 0.5 / 1.0, κ = 0.1, CFL 0.5.
-const PRM: Params = Params {
-    viscosity: ViscosityCoefficients {
-        linear: 0.5,
-        quadratic: 1.0,
-    },
-    kappa: 0.1,
-    cfl: 0.5,
-};
+/// The defaults of a 2D scene, which the 2D runs compared against use.
+const PRM: Params = Params::SCENE_DEFAULTS;
 
-/// Run `b` to `t_end` with the 2D driver's step control (a first step of a
-/// tenth of the stable one, growth 1.1, the last steps fitted to the end);
-/// returns the cycles taken.
-fn run_block(b: &mut Block, t_end: f64) -> u64 {
-    let mut dt = 0.1 * b.initial_dt(PRM.cfl);
-    let (mut t, mut cycles) = (0.0, 0);
-    while t < t_end * (1.0 - 1e-12) {
-        let stable = b.step(dt, &PRM).unwrap_or_else(|f| panic!("{f:?}")).dt;
-        t += dt;
+/// Run `b` to `t_end` from a first step `dt0` with the 2D driver's step
+/// control (growth 1.1, the last steps fitted to the end), calling
+/// `observe` after every step; returns the cycles taken.
+fn run_block_from(b: &mut Block, t_end: f64, dt0: f64, mut observe: impl FnMut(&Block)) -> u64 {
+    let (mut dt, mut cycles) = (dt0, 0);
+    while b.t < t_end * (1.0 - 1e-12) {
+        let t = b.t;
+        let stable = b
+            .step(dt, &PRM)
+            .unwrap_or_else(|f| panic!("t = {t}: {f:?}"))
+            .dt;
         cycles += 1;
+        observe(b);
         let mut next = stable.min(1.1 * dt);
-        let remaining = t_end - t;
+        let remaining = t_end - b.t;
         if next > remaining {
             next = remaining;
         } else if remaining < 1.3 * next {
@@ -49,6 +44,13 @@ fn run_block(b: &mut Block, t_end: f64) -> u64 {
         dt = next;
     }
     cycles
+}
+
+/// [`run_block_from`] with the 2D driver's first step, a tenth of the
+/// stable one.
+fn run_block(b: &mut Block, t_end: f64) -> u64 {
+    let dt0 = 0.1 * b.initial_dt(PRM.cfl);
+    run_block_from(b, t_end, dt0, |_| {})
 }
 
 /// A block of `n` cells along `axis`, one cell of `width` across, from 0 to
@@ -275,24 +277,9 @@ fn sedov_octant(n: usize) -> (Block, f64, u64) {
     );
     let (k0, i0) = b.energies();
     let started = std::time::Instant::now();
-    let mut dt: f64 = 1e-5;
-    let (mut t, mut cycles) = (0.0, 0);
-    while t < 1.0 * (1.0 - 1e-12) {
-        let stable = b
-            .step(dt, &PRM)
-            .unwrap_or_else(|f| panic!("n = {n}, t = {t}: {f:?}"))
-            .dt;
-        t += dt;
-        cycles += 1;
-        let remaining = 1.0 - t;
-        let mut next = stable.min(1.1 * dt);
-        if next > remaining {
-            next = remaining;
-        } else if remaining < 1.3 * next {
-            next = 0.5 * remaining;
-        }
-        dt = next;
-    }
+    // The hot cell's sound speed is huge: a first step of 1e-5, as the 2D
+    // scene's dt_initial.
+    let cycles = run_block_from(&mut b, 1.0, 1e-5, |_| {});
     let secs = started.elapsed().as_secs_f64();
     let (k1, i1) = b.energies();
     let rel = ((k1 + i1) - (k0 + i0)).abs() / (k0 + i0);
@@ -300,38 +287,24 @@ fn sedov_octant(n: usize) -> (Block, f64, u64) {
     (b, secs, cycles)
 }
 
-/// Shock radius from the radial density profile of a block: where the
-/// shell-averaged density falls through halfway between the profile's top
-/// and the ambient density (shells one cell width `h` thick); and the
-/// largest cell density with its cell.
+/// Shock radius from a block's radial density profile
+/// ([`spall_tests::shock_from_profile`], shells `h` thick, ambient 1), the
+/// largest cell density and its cell.
 fn radial_shock(b: &Block, h: f64, r_max: f64) -> (f64, f64, [isize; 3]) {
-    let nb = (r_max / h) as usize;
-    let (mut sum, mut cnt) = (vec![0.0; nb], vec![0.0; nb]);
-    let mut peak = (0.0, [0; 3]);
-    for (i, j, k) in b.interior() {
-        let rho = b.cell.density[b.ext.cell(i, j, k)];
-        if rho > peak.0 {
-            peak = (rho, [i, j, k]);
-        }
-        let x = centre(b, i, j, k);
-        let bin = ((x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt() / h) as usize;
-        if bin < nb {
-            sum[bin] += rho;
-            cnt[bin] += 1.0;
-        }
-    }
-    let prof: Vec<f64> = (0..nb)
-        .map(|b| if cnt[b] > 0.0 { sum[b] / cnt[b] } else { 1.0 })
+    let mut at = ([0; 3], 0.0);
+    let samples: Vec<(f64, f64)> = b
+        .interior()
+        .map(|(i, j, k)| {
+            let rho = b.cell.density[b.ext.cell(i, j, k)];
+            if rho > at.1 {
+                at = ([i, j, k], rho);
+            }
+            let x = centre(b, i, j, k);
+            ((x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt(), rho)
+        })
         .collect();
-    let top = prof.iter().cloned().fold(0.0, f64::max);
-    let half = 0.5 * (top + 1.0);
-    let k = (1..nb)
-        .rev()
-        .find(|&k| prof[k - 1] >= half && prof[k] < half)
-        .expect("a shock");
-    let (r0, r1) = ((k as f64 - 0.5) * h, (k as f64 + 0.5) * h);
-    let f = (prof[k - 1] - half) / (prof[k - 1] - prof[k]);
-    (r0 + f * (r1 - r0), peak.0, peak.1)
+    let (r, peak) = shock_from_profile(samples, h, r_max, 1.0);
+    (r, peak, at.0)
 }
 
 #[test]
@@ -390,23 +363,8 @@ fn noh_octant(n: usize) -> Block {
         if r > 0.0 { x.map(|c| -c / r) } else { [0.0; 3] }
     });
     let (k0, i0) = b.energies();
-    let mut dt = 0.1 * b.initial_dt(PRM.cfl).min(0.5 / n as f64);
-    let mut t = 0.0;
-    while t < 0.6 * (1.0 - 1e-12) {
-        let stable = b
-            .step(dt, &PRM)
-            .unwrap_or_else(|f| panic!("n = {n}, t = {t}: {f:?}"))
-            .dt;
-        t += dt;
-        let remaining = 0.6 - t;
-        let mut next = stable.min(1.1 * dt);
-        if next > remaining {
-            next = remaining;
-        } else if remaining < 1.3 * next {
-            next = 0.5 * remaining;
-        }
-        dt = next;
-    }
+    let dt0 = 0.1 * b.initial_dt(PRM.cfl).min(0.5 / n as f64);
+    run_block_from(&mut b, 0.6, dt0, |_| {});
     // Free faces on a cold gas do no work: the audit closes.
     let (k1, i1) = b.energies();
     let rel = ((k1 + i1) - (k0 + i0)).abs() / (k0 + i0);
@@ -499,20 +457,11 @@ fn plate_period_3d(nx: usize, ny: usize, nz: usize) -> (f64, usize) {
     let mean_x = |b: &Block| line.iter().map(|&m| b.node.x[0][m]).sum::<f64>() / line.len() as f64;
     let (mut t, mut x) = (vec![0.0], vec![mean_x(&b)]);
     let e0 = b.energies();
-    let mut dt = 0.1 * b.initial_dt(PRM.cfl);
-    while b.t < 420.0 * (1.0 - 1e-12) {
-        let stable = b.step(dt, &PRM).unwrap_or_else(|f| panic!("{f:?}")).dt;
+    let dt0 = 0.1 * b.initial_dt(PRM.cfl);
+    run_block_from(&mut b, 420.0, dt0, |b| {
         t.push(b.t);
-        x.push(mean_x(&b));
-        let remaining = 420.0 - b.t;
-        let mut next = stable.min(1.1 * dt);
-        if next > remaining {
-            next = remaining;
-        } else if remaining < 1.3 * next {
-            next = 0.5 * remaining;
-        }
-        dt = next;
-    }
+        x.push(mean_x(b));
+    });
     let (k1, i1) = b.energies();
     let rel = (k1 + i1 - e0.0 - e0.1 - b.boundary_work).abs() / b.boundary_work.abs();
     assert!(rel < 1e-9, "{nx}x{ny}x{nz}: energy audit {rel:e}");
