@@ -15,6 +15,7 @@ mod outputs;
 pub mod ranks;
 mod report;
 mod run;
+mod run_hex;
 mod scenes;
 mod steer;
 mod tui;

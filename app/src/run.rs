@@ -87,7 +87,12 @@ pub fn check(arg: &str, set: &[String]) -> ExitCode {
         Ok(x) => x,
         Err(code) => return code,
     };
-    if let Err(e) = Simulation::from_scene(&scene) {
+    let built = if scene.scene.geometry == spall_solver::kernels::Geometry::ThreeD {
+        spall_solver::HexSimulation::from_scene(&scene).map(|_| ())
+    } else {
+        Simulation::from_scene(&scene).map(|_| ())
+    };
+    if let Err(e) = built {
         report_build_error(&src, e);
         return ExitCode::from(EXIT_INVALID);
     }
@@ -96,7 +101,7 @@ pub fn check(arg: &str, set: &[String]) -> ExitCode {
     ExitCode::SUCCESS
 }
 
-fn report_build_error(src: &SceneText, e: SolverError) {
+pub(crate) fn report_build_error(src: &SceneText, e: SolverError) {
     for line in build_error_lines(src, e) {
         crate::say!("{line}");
     }
@@ -133,6 +138,9 @@ pub fn run(args: &RunArgs, ranks: &Ranks) -> ExitCode {
         Ok(x) => x,
         Err(code) => return code,
     };
+    if scene.scene.geometry == spall_solver::kernels::Geometry::ThreeD {
+        return crate::run_hex::run(args, ranks, src, scene);
+    }
     let comm = ranks.comm.clone();
     let root = ranks.root();
     // What each rank sets up for itself; a failure on any rank stops all
@@ -537,7 +545,7 @@ fn solve(
     }
 }
 
-fn progress_bar(t_end: f64) -> ProgressBar {
+pub(crate) fn progress_bar(t_end: f64) -> ProgressBar {
     let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
     let style =
         ProgressStyle::with_template("{elapsed_precise} [{bar:32}] {percent:>3}% ETA {eta} {msg}")
@@ -548,7 +556,7 @@ fn progress_bar(t_end: f64) -> ProgressBar {
     bar
 }
 
-fn summary_lines(s: &Summary, out: &Path) -> Vec<String> {
+pub(crate) fn summary_lines(s: &Summary, out: &Path) -> Vec<String> {
     let mut lines = vec![format!(
         "{}: {} at t = {:.6e} us after {} cycles; {} cells; wall {:.2} s, grind {:.1} ns/cell-cycle on {} thread(s); energy error {:.2e}, mass error {:.1e}; max eps_p {:.4}; outputs in {}",
         s.scene,

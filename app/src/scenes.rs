@@ -25,9 +25,11 @@ pub const SCENES: &[Bundled] = bundled![
     "paper/vibrating_plate_static_amr.toml",
     "verify/impact_ale.toml",
     "verify/noh.toml",
+    "verify/noh_3d.toml",
     "verify/piston.toml",
     "verify/sedov.toml",
     "verify/sod.toml",
+    "verify/sod_3d.toml",
     "verify/tension_strip.toml",
 ];
 
@@ -93,7 +95,14 @@ mod tests {
                 "{} must open with a comment",
                 s.path
             );
-            if let Err(e) = spall_solver::Simulation::from_text(s.text, &[]) {
+            let scene = spall_solver::scene::load(s.text, &[])
+                .unwrap_or_else(|e| panic!("{} is not valid: {e}", s.path));
+            let built = if scene.scene.geometry == spall_solver::kernels::Geometry::ThreeD {
+                spall_solver::HexSimulation::from_scene(&scene).map(|_| ())
+            } else {
+                spall_solver::Simulation::from_scene(&scene).map(|_| ())
+            };
+            if let Err(e) = built {
                 panic!("{} does not build: {e}", s.path);
             }
         }

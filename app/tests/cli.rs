@@ -71,6 +71,131 @@ tip.x,tip.y,tip.u,tip.v,foot.x,foot.y,foot.u,foot.v,centre.p,centre.rho,centre.e
 }
 
 #[test]
+fn a_3d_run_writes_the_files_with_their_third_columns() {
+    let out = tmp("run3d");
+    let o = spall(&[
+        "run",
+        "noh_3d",
+        "--headless",
+        "--out",
+        out.to_str().unwrap_or(""),
+        "--set",
+        "mesh.cells=[4,5,6]",
+        "--set",
+        "time.t_end=0.1",
+        "--threads",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        first_line(&out.join("history.csv")),
+        "cycle,t,dt,kinetic,internal,total,boundary_work,max_eps_p,max_damage,failed_cells,cells,patches,\
+centre.p,centre.rho,centre.eps_p,centre.damage,corner.x,corner.y,corner.z,corner.u,corner.v,corner.w"
+    );
+    assert_eq!(
+        first_line(&out.join("cells.csv")),
+        "level,i,j,k,x,y,z,volume,mass,rho,p,e,eps_p,damage,failed"
+    );
+    assert_eq!(first_line(&out.join("nodes.csv")), "i,j,k,x,y,z,u,v,w");
+    let rows = |name: &str| -> Vec<Vec<f64>> {
+        std::fs::read_to_string(out.join(name))
+            .expect("table")
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|v| v.parse().expect("number")).collect())
+            .collect()
+    };
+    let cells = rows("cells.csv");
+    assert_eq!(cells.len(), 4 * 5 * 6);
+    // The cells tile the unit cube's octant mesh: volumes add to its volume
+    // (the mesh moves, the cube's faces x, y, z = 0 are walls), masses to
+    // its mass.
+    let mass: f64 = cells.iter().map(|r| r[8]).sum();
+    assert!((mass - 1.0).abs() < 1e-12, "mass {mass}");
+    // x fastest: the second row is cell (1, 0, 0); the last (3, 4, 5).
+    assert_eq!(cells[1][1..4], [1.0, 0.0, 0.0]);
+    assert_eq!(cells[119][1..4], [3.0, 4.0, 5.0]);
+    let nodes = rows("nodes.csv");
+    assert_eq!(nodes.len(), 5 * 6 * 7);
+    // The far corner node still moves inwards near its initial radial
+    // velocity −(1, 1, 1)/√3 (measured within 0.8%: the viscosity of the
+    // converging flow, on cells of unequal sides, slows it a little).
+    let corner = nodes.last().expect("a node");
+    assert_eq!(corner[0..3], [4.0, 5.0, 6.0]);
+    for d in 6..9 {
+        let want = -1.0 / 3f64.sqrt();
+        assert!((corner[d] / want - 1.0).abs() < 0.01, "{corner:?}");
+    }
+    let s = summary(&out);
+    assert_eq!(s["status"], "completed");
+    assert_eq!(s["geometry"], "3d");
+    assert_eq!(s["t_final"], 0.1);
+    assert_eq!(s["threads"], 2);
+    assert_eq!(s["cells"]["final"], 120);
+    assert_eq!(s["patches"]["per_level"][0], 1);
+    assert_eq!(
+        s["zone_cycles"].as_u64().expect("n"),
+        120 * s["cycles"].as_u64().expect("n")
+    );
+    assert!(s["energy"]["relative_error"].as_f64().expect("number") < 1e-12);
+    assert_eq!(s["mass"]["relative_error"], 0.0);
+    assert!(s["max"]["density"].as_f64().expect("number") > 1.0);
+    assert_eq!(s["failure"]["fragments"], 1);
+
+    // What 3D runs do not take yet exits 2 before anything runs, saying why.
+    let out2 = tmp("run3d-refused");
+    for extra in [
+        &["--set", "amr.max_levels=3"][..],
+        &["--web", "127.0.0.1:0"][..],
+        &["--rerun", "run.rrd"][..],
+    ] {
+        let mut a = vec![
+            "run",
+            "noh_3d",
+            "--headless",
+            "--out",
+            out2.to_str().unwrap_or(""),
+        ];
+        a.extend_from_slice(extra);
+        let o = spall(&a);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("3D") || err.contains("3d"), "{extra:?}: {err}");
+        assert!(!out2.join("summary.json").exists(), "{extra:?}");
+    }
+    let o = spall(&["check", "sod_3d"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn a_failed_3d_run_exits_3_and_keeps_the_last_good_state() {
+    let out = tmp("run3d-failed");
+    let o = spall(&[
+        "run",
+        "sod_3d",
+        "--headless",
+        "--out",
+        out.to_str().unwrap_or(""),
+        "--set",
+        "time.dt_min=0.01",
+    ]);
+    assert_eq!(o.status.code(), Some(3));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("time step collapsed") && err.contains("sod_3d") && err.contains("cell ("),
+        "{err}"
+    );
+    let s = summary(&out);
+    assert_eq!(s["status"], "failed");
+    assert!(s["error"].as_str().expect("text").contains("collapsed"));
+    assert_eq!(s["cycles"], 0);
+    // The last good state is the initial one, in full.
+    let cells = std::fs::read_to_string(out.join("cells.csv")).expect("cells");
+    assert_eq!(cells.lines().count(), 1 + 200);
+    assert!(out.join("nodes.csv").exists() && out.join("history.csv").exists());
+}
+
+#[test]
 fn an_amr_run_writes_one_row_per_leaf_cell() {
     let out = tmp("amr");
     let o = spall(&[
@@ -129,7 +254,9 @@ fn bundled_scenes_run_by_name_and_are_listed() {
         "paper/vibrating_plate_2d.toml",
         "paper/vibrating_plate_static_amr.toml",
         "verify/sod.toml",
+        "verify/sod_3d.toml",
         "verify/noh.toml",
+        "verify/noh_3d.toml",
         "verify/sedov.toml",
         "verify/piston.toml",
     ] {

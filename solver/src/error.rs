@@ -35,6 +35,27 @@ impl fmt::Display for CellLoc {
     }
 }
 
+/// Where a cell of a 3D block is: its index and centroid (cm) at the last
+/// good state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CellLoc3 {
+    /// Cell index (i, j, k).
+    pub cell: [i64; 3],
+    /// Centroid.
+    pub centroid: [f64; 3],
+}
+
+impl fmt::Display for CellLoc3 {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let (c, x) = (self.cell, self.centroid);
+        write!(
+            f,
+            "cell ({}, {}, {}) near ({:.6e}, {:.6e}, {:.6e})",
+            c[0], c[1], c[2], x[0], x[1], x[2]
+        )
+    }
+}
+
 /// A problem in a scene: which key, why, and where in the text.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SceneIssue {
@@ -129,6 +150,33 @@ pub enum SolverError {
         density: f64,
         /// Which limit was crossed.
         what: &'static str,
+    },
+
+    /// A step of a 3D block failed at a cell (tangled mesh, inverted
+    /// corner, non-finite state) and the retries with smaller steps did too.
+    #[error("{what} at t = {t:.6e} us, {loc}")]
+    Cell3 {
+        /// The cell.
+        loc: CellLoc3,
+        /// Time of the failed step's end (us).
+        t: f64,
+        /// What went wrong, with the values.
+        what: String,
+    },
+
+    /// The stable time step of a 3D block fell below the floor `dt_min`.
+    #[error(
+        "time step collapsed: dt = {dt:.6e} us < dt_min = {dt_min:.6e} us at t = {t:.6e} us, limited by {loc}"
+    )]
+    TimestepCollapse3 {
+        /// The cell that limits the step.
+        loc: CellLoc3,
+        /// Current time (us).
+        t: f64,
+        /// The step that would be needed (us).
+        dt: f64,
+        /// The floor (us).
+        dt_min: f64,
     },
 
     /// The stable time step fell below the floor `dt_min`.

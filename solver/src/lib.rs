@@ -63,9 +63,10 @@ pub mod mesh;
 pub mod scene;
 pub mod simulation;
 
-pub use error::{CellLoc, Result, SceneIssue, SolverError};
+pub use error::{CellLoc, CellLoc3, Result, SceneIssue, SolverError};
 pub use scene::Scene;
 pub use simulation::Simulation;
+pub use simulation::hex::HexSimulation;
 
 impl Simulation {
     /// Build a simulation from a validated scene.
@@ -114,6 +115,19 @@ impl Simulation {
 
     /// Read, override, validate and build in one call.
     pub fn from_text(text: &str, overrides: &[String]) -> Result<Simulation> {
+        let scene = scene::load(text, overrides)?;
+        Self::from_scene(&scene)
+    }
+}
+
+impl HexSimulation {
+    /// Build the 3D run of a validated scene (`geometry = "3d"`).
+    pub fn from_scene(scene: &Scene) -> Result<HexSimulation> {
+        scene::build_hex::build_hex(scene)
+    }
+
+    /// Read, override, validate and build in one call.
+    pub fn from_text(text: &str, overrides: &[String]) -> Result<HexSimulation> {
         let scene = scene::load(text, overrides)?;
         Self::from_scene(&scene)
     }

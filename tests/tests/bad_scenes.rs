@@ -124,7 +124,12 @@ const CASES: &[(&[&str], &str, &str)] = &[
         "boundary[0].table",
         "increase",
     ),
-    (&["scene.geometry='3d'"], "scene.geometry", "3D"),
+    // A 2D scene switched to 3D: its vectors have two components.
+    (
+        &["scene.geometry='3d'"],
+        "mesh.lo",
+        "needs 3 components in this geometry",
+    ),
     (
         &["scene.geometry='spherical'"],
         "scene.geometry",

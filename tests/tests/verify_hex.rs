@@ -4,8 +4,10 @@
 //! transverse motion and close their energy audits; Sod converges to the
 //! exact Riemann solution; spherical Noh and Sedov in an octant converge
 //! over three meshes; the clamped 1 × 5.25 × 2 plate's period falls towards
-//! the 3D continuum value over three meshes.
+//! the 3D continuum value over three meshes; the bundled 3D Noh scene runs
+//! that octant.
 
+use spall_solver::HexSimulation;
 use spall_solver::kernels::hex::extent::Extent3;
 use spall_solver::kernels::hex::lagrange::{Block, Face, Params};
 use spall_solver::material::MieGruneisen;
@@ -13,7 +15,7 @@ use spall_solver::material::eos::IdealGas;
 use spall_solver::material::strength::PerfectPlastic;
 use spall_solver::material::{EosModel, StrengthModel};
 use spall_tests::exact::riemann::{Primitive, RiemannSolution};
-use spall_tests::{build, mean_period, observed_order, run_with, shock_from_profile};
+use spall_tests::{build, mean_period, observed_order, run_with, scene_text, shock_from_profile};
 
 const T_END: f64 = 0.25;
 const WIDTH: f64 = 0.01;
@@ -569,4 +571,34 @@ fn a_ramped_piston_released_by_its_table_is_the_2d_answer() {
         let rel = (k1 + i1 - e0.0 - e0.1 - b.boundary_work).abs() / b.boundary_work;
         assert!(rel < 1e-12, "axis {axis}: energy audit {rel:e}");
     }
+}
+
+/// The bundled scene `verify/noh_3d.toml` builds and runs the octant of
+/// [`noh_octant`] at 20 cells per side: the scene's regions, walls, radial
+/// velocity and first step are that block's, so its densities agree cell
+/// by cell to round-off (the node velocities are mass-weighted averages
+/// of the same radial field, equal up to the last bits).
+#[test]
+fn the_noh_3d_scene_runs_the_20_cell_octant() {
+    let mut sim = HexSimulation::from_text(&scene_text("verify/noh_3d.toml"), &[])
+        .unwrap_or_else(|e| panic!("noh_3d: {e}"));
+    while !sim.finished() {
+        sim.step().unwrap_or_else(|e| panic!("noh_3d: {e}"));
+    }
+    let b = noh_octant(20);
+    let s = sim.block();
+    assert_eq!(s.ext, b.ext);
+    assert!((s.t - b.t).abs() < 1e-14, "{} vs {}", s.t, b.t);
+    let mut worst = 0.0f64;
+    for (i, j, k) in b.interior() {
+        let c = b.ext.cell(i, j, k);
+        worst = worst.max((s.cell.density[c] - b.cell.density[c]).abs() / b.cell.density[c]);
+    }
+    println!(
+        "noh_3d scene vs the hand-built octant: largest relative density difference {worst:.2e}"
+    );
+    // Measured 7.3e-12.
+    assert!(worst < 2e-11, "{worst:e}");
+    let audit = sim.energy_audit();
+    assert!(audit.relative_error < 1e-12, "{audit:?}");
 }

@@ -11,9 +11,10 @@ pub mod plots;
 pub mod record;
 
 use serde::Serialize;
-use spall_solver::Simulation;
 use spall_solver::checkpoint::AleTally;
+use spall_solver::diagnostics::hex::{CellRecord3, NodeRecord3};
 use spall_solver::diagnostics::{CellRecord, NodeRecord};
+use spall_solver::{HexSimulation, Simulation};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -154,6 +155,28 @@ impl HistoryRow {
     }
 }
 
+impl HistoryRow {
+    /// Observe a 3D run now (also records the largest energy for the audit).
+    pub fn observe_hex(sim: &mut HexSimulation) -> Self {
+        let audit = sim.audit_energy();
+        let max = sim.maxima();
+        HistoryRow {
+            cycle: sim.cycle(),
+            t: sim.time(),
+            dt: sim.dt(),
+            kinetic: audit.now.kinetic,
+            internal: audit.now.internal,
+            boundary_work: audit.boundary_work,
+            max_eps_p: max.eps_p,
+            max_damage: max.damage,
+            failed_cells: max.failed_cells,
+            cells: sim.cells(),
+            patches: 1,
+            probes: sim.probe_values(),
+        }
+    }
+}
+
 /// Streams `history.csv`: a header, then one row per call.
 pub struct HistoryWriter {
     path: PathBuf,
@@ -241,6 +264,51 @@ impl Table {
     /// Start `nodes.csv`: `i,j,x,y,u,v`.
     pub fn nodes(path: &Path) -> Result<Self, VizError> {
         Self::create(path, "i,j,x,y,u,v")
+    }
+
+    /// Start a 3D `cells.csv`:
+    /// `level,i,j,k,x,y,z,volume,mass,rho,p,e,eps_p,damage,failed`.
+    pub fn cells3(path: &Path) -> Result<Self, VizError> {
+        Self::create(
+            path,
+            "level,i,j,k,x,y,z,volume,mass,rho,p,e,eps_p,damage,failed",
+        )
+    }
+
+    /// Start a 3D `nodes.csv`: `i,j,k,x,y,z,u,v,w`.
+    pub fn nodes3(path: &Path) -> Result<Self, VizError> {
+        Self::create(path, "i,j,k,x,y,z,u,v,w")
+    }
+
+    /// Append rows of a 3D `cells.csv`.
+    pub fn cell_rows3(&mut self, cells: &[CellRecord3]) -> Result<(), VizError> {
+        for c in cells {
+            let ([i, j, k], [x, y, z]) = (c.ijk, c.centroid);
+            writeln!(
+                self.out,
+                "{},{i},{j},{k},{x},{y},{z},{},{},{},{},{},{},{},{}",
+                c.level,
+                c.volume,
+                c.mass,
+                c.rho,
+                c.p,
+                c.e,
+                c.eps_p,
+                c.damage,
+                u8::from(c.failed)
+            )
+            .map_err(io(&self.path))?;
+        }
+        Ok(())
+    }
+
+    /// Append rows of a 3D `nodes.csv`.
+    pub fn node_rows3(&mut self, nodes: &[NodeRecord3]) -> Result<(), VizError> {
+        for n in nodes {
+            let ([i, j, k], [x, y, z], [u, v, w]) = (n.ijk, n.x, n.u);
+            writeln!(self.out, "{i},{j},{k},{x},{y},{z},{u},{v},{w}").map_err(io(&self.path))?;
+        }
+        Ok(())
     }
 
     /// Append rows of `cells.csv`.
@@ -637,6 +705,79 @@ impl Summary {
                         .collect(),
                 }
             }),
+        }
+    }
+
+    /// Assemble the summary of a 3D run (at its last good state): one
+    /// level, one patch, one rank.
+    pub fn from_hex(sim: &mut HexSimulation, info: &RunInfo) -> Self {
+        let audit = sim.audit_energy();
+        let (m0, m1) = sim.masses();
+        let max = sim.maxima();
+        let cells = sim.cells();
+        let timers = sim.timers();
+        let zc = sim.zone_cycles();
+        let own = zc.saturating_sub(info.zone_cycles_at_start);
+        let grind = if own > 0 {
+            timers.lagrange.as_secs_f64() * 1e9 / own as f64
+        } else {
+            0.0
+        };
+        let completed = info.error.is_none() && sim.finished();
+        Summary {
+            scene: info.scene.clone(),
+            status: if completed { "completed" } else { "failed" }.into(),
+            error: info.error.clone(),
+            geometry: spall_solver::kernels::Geometry::ThreeD.name().into(),
+            t_end: sim.t_end(),
+            t_final: sim.time(),
+            cycles: sim.cycle(),
+            wall_s: info.wall_s,
+            zone_cycles: zc,
+            grind_ns: grind,
+            threads: info.threads,
+            ranks: 1,
+            cells: CellCounts {
+                final_cells: cells,
+                max: info.max_cells.max(cells),
+                per_level: vec![cells],
+            },
+            patches: PatchCounts { per_level: vec![1] },
+            energy: EnergySummary {
+                initial: audit.initial,
+                final_: audit.now.total(),
+                kinetic: audit.now.kinetic,
+                internal: audit.now.internal,
+                boundary_work: audit.boundary_work,
+                relative_error: audit.relative_error,
+            },
+            mass: MassSummary {
+                initial: m0,
+                final_: m1,
+                relative_error: if m0 > 0.0 { (m1 - m0).abs() / m0 } else { 0.0 },
+            },
+            max: MaxSummary {
+                eps_p: max.eps_p,
+                damage: max.damage,
+                pressure: max.pressure,
+                density: max.density,
+            },
+            failure: FailureSummary {
+                failed_cells: max.failed_cells,
+                first_failure_time: sim.first_failure_time(),
+                fragments: sim.fragments(),
+            },
+            timers: TimerSummary {
+                lagrange_s: timers.lagrange.as_secs_f64(),
+                remap_s: 0.0,
+                regrid_s: 0.0,
+                interlevel_s: 0.0,
+                io_s: info.io_s,
+            },
+            retries: sim.retries(),
+            ale: None,
+            coarsening: None,
+            distribution: None,
         }
     }
 

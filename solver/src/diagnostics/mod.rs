@@ -8,6 +8,8 @@
 //! nor on the rank count; the tables are streamed to rank 0 band by band and
 //! the fragment count is joined across ranks.
 
+pub mod hex;
+
 use crate::amr::level::Level;
 use crate::comm::{Wire, all_gather, decode_all, exchange_per_rank, ordered_sum};
 use crate::kernels::quad::lagrange::volume::cell_centroid;

@@ -82,7 +82,8 @@ impl Mapping {
     }
 }
 
-fn material(m: &MaterialSpec) -> Material {
+/// The solver's material of a scene's `[[material]]`.
+pub(super) fn material(m: &MaterialSpec) -> Material {
     let rho0 = m.rho0.get();
     let eos = match &m.eos {
         EosSpec::Linear { k } => EosModel::Linear(Linear { k: k.get(), rho0 }),
@@ -205,6 +206,12 @@ pub fn build(scene: &Scene) -> Result<Simulation, SolverError> {
 /// level's patches are spread by cell count as they are made, and each rank
 /// sets up the patches it owns, so no rank ever holds another's fields.
 pub fn build_on(scene: &Scene, comm: Arc<dyn Comm>) -> Result<Simulation, SolverError> {
+    if scene.scene.geometry == Geometry::ThreeD {
+        return Err(SolverError::scene(
+            "scene.geometry",
+            "a 3D scene runs as a HexSimulation (HexSimulation::from_scene), not on the 2D hierarchy",
+        ));
+    }
     let a = &scene.amr;
     let dynamic = a.max_levels > 1 && !a.indicator.is_empty();
     if !(dynamic && a.look_ahead.unwrap_or(true)) {

@@ -6,6 +6,7 @@
 //! and unknown variants get the nearest valid name suggested.
 
 pub mod build;
+pub mod build_hex;
 pub mod initial;
 pub mod quantity;
 pub mod schema;

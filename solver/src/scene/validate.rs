@@ -42,13 +42,11 @@ fn dims(key: &str, n: usize, want: usize) -> R {
 /// Check every range and cross-reference of the scene.
 pub fn validate(s: &Scene) -> R {
     let geom = s.scene.geometry;
-    if geom == Geometry::ThreeD {
-        return err(
-            "scene.geometry",
-            "3D hexahedral kernels are not in this build yet; use \"planar\" or \"axisymmetric\"",
-        );
+    let three = geom == Geometry::ThreeD;
+    if three {
+        validate_3d_scope(s)?;
     }
-    let nd = 2usize;
+    let nd = if three { 3usize } else { 2 };
     // [time]
     let t = &s.time;
     positive("time.t_end", t.t_end.get())?;
@@ -368,14 +366,24 @@ pub fn validate(s: &Scene) -> R {
                     }
                 }
                 WhereSpec::Circle { center, radius } => {
+                    if three {
+                        return err(
+                            key("where.circle"),
+                            "a circle selects cells in 2D scenes; use sphere (or box) in 3D",
+                        );
+                    }
                     dims(&key("where.circle.center"), center.len(), nd)?;
                     positive(&key("where.circle.radius"), radius.get())?;
                 }
-                WhereSpec::Sphere { .. } => {
-                    return err(
-                        key("where.sphere"),
-                        "spheres select cells in 3D scenes; use circle in 2D",
-                    );
+                WhereSpec::Sphere { center, radius } => {
+                    if !three {
+                        return err(
+                            key("where.sphere"),
+                            "spheres select cells in 3D scenes; use circle in 2D",
+                        );
+                    }
+                    dims(&key("where.sphere.center"), center.len(), nd)?;
+                    positive(&key("where.sphere.radius"), radius.get())?;
                 }
                 WhereSpec::Point(p) => dims(&key("where.point"), p.len(), nd)?,
             }
@@ -388,6 +396,15 @@ pub fn validate(s: &Scene) -> R {
         let key = |f: &str| format!("boundary[{k}].{f}");
         let valid: &[Side] = if annulus {
             &[Side::RLo, Side::RHi]
+        } else if three {
+            &[
+                Side::XLo,
+                Side::XHi,
+                Side::YLo,
+                Side::YHi,
+                Side::ZLo,
+                Side::ZHi,
+            ]
         } else {
             &[Side::XLo, Side::XHi, Side::YLo, Side::YHi]
         };
@@ -427,8 +444,30 @@ pub fn validate(s: &Scene) -> R {
                 if tab[0].0.get() < 0.0 {
                     return err(key("table"), "times must be >= 0");
                 }
-                if b.component == Component::Z {
+                if b.component == Component::Z && !three {
                     return err(key("component"), "z does not exist in 2D");
+                }
+                if three {
+                    let axis = match b.side {
+                        Side::XLo | Side::XHi => Component::X,
+                        Side::YLo | Side::YHi => Component::Y,
+                        _ => Component::Z,
+                    };
+                    if b.component != Component::Normal && b.component != axis {
+                        return err(
+                            key("component"),
+                            format!(
+                                "a 3D velocity boundary drives the face's normal component (\"normal\" or its axis) in this build; side \"{}\" cannot drive a tangential one yet",
+                                b.side.name()
+                            ),
+                        );
+                    }
+                    if b.grip {
+                        return err(
+                            key("grip"),
+                            "grips on 3D faces are not in this build yet (the 3D issue's next step); drive the normal component only",
+                        );
+                    }
                 }
                 if annulus && matches!(b.component, Component::X | Component::Y) {
                     return err(
@@ -626,6 +665,59 @@ pub fn validate(s: &Scene) -> R {
             (Some(v), None) => dims(&key("node"), v.len(), nd)?,
             (None, Some(v)) => dims(&key("cell"), v.len(), nd)?,
             _ => return err(key("node"), "give exactly one of node or cell"),
+        }
+    }
+    Ok(())
+}
+
+/// What a 3D scene can ask for in this build: one level, no ALE, one box
+/// mesh of one material, no HDF5 or Rerun files yet (each refused with
+/// the key that asks for it).
+fn validate_3d_scope(s: &Scene) -> R {
+    if let MeshSpec::Annulus { .. } = s.mesh {
+        return err(
+            "mesh.kind",
+            "3D annulus meshes are not in this build yet; a 3D scene is a box",
+        );
+    }
+    if s.amr.max_levels > 1 {
+        return err(
+            "amr.max_levels",
+            format!(
+                "3D runs are one level in this build (AMR on hexahedra needs the dimension-generic hierarchy); set max_levels = 1 (got {})",
+                s.amr.max_levels
+            ),
+        );
+    }
+    if s.ale.enabled {
+        return err(
+            "ale.enabled",
+            "the 3D ALE remap is not in this build yet; 3D runs are Lagrangian",
+        );
+    }
+    if let Some(first) = s.region.first() {
+        for (k, r) in s.region.iter().enumerate().skip(1) {
+            if r.material != first.material {
+                return err(
+                    format!("region[{k}].material"),
+                    format!(
+                        "a 3D scene is one material in this build (region[0] is \"{}\", this one \"{}\")",
+                        first.material, r.material
+                    ),
+                );
+            }
+        }
+    }
+    for (name, v) in [
+        ("output.fields_every", &s.output.fields_every),
+        ("output.checkpoint_every", &s.output.checkpoint_every),
+        ("output.rerun_every", &s.output.rerun_every),
+    ] {
+        if v.is_some() {
+            return err(
+                name,
+                "3D field dumps, checkpoints and Rerun recordings are not in this build yet (cells.csv and nodes.csv are)",
+            );
         }
     }
     Ok(())

@@ -29,6 +29,7 @@ use rayon::prelude::*;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+pub mod hex;
 mod restart;
 
 /// Policy for a step that fails: retry with a smaller time step.
@@ -117,6 +118,29 @@ pub struct TimeControl {
     pub growth: f64,
     /// Cycle limit.
     pub max_cycles: Option<u64>,
+}
+
+impl TimeControl {
+    /// The step after one of `dt` ending at `t` whose stable limit is
+    /// `stable`: limited by the growth factor and `dt_max`, and fitted to
+    /// the time left.
+    pub fn next_step(&self, t: f64, stable: f64, dt: f64) -> f64 {
+        let mut next = stable.min(self.growth * dt).min(self.dt_max);
+        let remaining = self.t_end - t;
+        if next > remaining {
+            next = remaining;
+        } else if remaining < 1.3 * next {
+            // Split the rest into two even steps rather than leave a sliver.
+            next = 0.5 * remaining;
+        }
+        next
+    }
+
+    /// Whether a run at time `t` after `cycle` cycles has reached `t_end`
+    /// or `max_cycles`.
+    pub fn finished(&self, t: f64, cycle: u64) -> bool {
+        t >= self.t_end * (1.0 - 1e-12) || self.max_cycles.is_some_and(|m| cycle >= m)
+    }
 }
 
 /// The energy audit.
@@ -340,17 +364,7 @@ impl Simulation {
     /// The step after one of `dt` whose stable limit is `stable`: limited by
     /// the growth factor and `dt_max`, and fitted to the time left.
     pub(crate) fn next_step(&self, stable: f64, dt: f64) -> f64 {
-        let mut next = stable
-            .min(self.control.growth * dt)
-            .min(self.control.dt_max);
-        let remaining = self.control.t_end - self.t;
-        if next > remaining {
-            next = remaining;
-        } else if remaining < 1.3 * next {
-            // Split the rest into two even steps rather than leave a sliver.
-            next = 0.5 * remaining;
-        }
-        next
+        self.control.next_step(self.t, stable, dt)
     }
 
     /// Regrid the levels above the base now (also the workbench's "regrid now").
@@ -612,8 +626,7 @@ impl Simulation {
 
     /// Whether the run reached `t_end` (or `max_cycles`).
     pub fn finished(&self) -> bool {
-        self.t >= self.control.t_end * (1.0 - 1e-12)
-            || self.control.max_cycles.is_some_and(|m| self.cycle >= m)
+        self.control.finished(self.t, self.cycle)
     }
 
     /// Whether the run ended by reaching `t_end`.
@@ -846,8 +859,11 @@ impl Simulation {
                 }
                 ProbeTarget::Cell { patch, cell } if l.owns(patch) => {
                     let c = &l.patches[patch].cell;
-                    let eps = c.strength.as_ref().map_or(0.0, |s| s.eps_p_0[cell]);
-                    mine.push((q, [c.pressure_0[cell], c.density_0[cell], eps, 0.0]));
+                    let (eps, d) = c
+                        .strength
+                        .as_ref()
+                        .map_or((0.0, 0.0), |s| (s.eps_p_0[cell], s.damage_0[cell]));
+                    mine.push((q, [c.pressure_0[cell], c.density_0[cell], eps, d]));
                 }
                 _ => {}
             }

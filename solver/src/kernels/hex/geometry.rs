@@ -324,6 +324,38 @@ pub fn velocity_gradient(b: &[[f64; 3]; 8], v: f64, u: &[[f64; 3]; 8]) -> [[f64;
     g.map(|r| r.map(|x| x * inv))
 }
 
+/// The centroid of a trilinear hexahedron, ∫ x dV / V, by 2×2×2 Gauss
+/// quadrature in the reference cube (exact: x det J has degree ≤ 3 in each
+/// reference coordinate). For output (`cells.csv`), not for the step.
+pub fn hex_centroid(p: &Hex) -> [f64; 3] {
+    let g = [0.5 - 0.5 / 3f64.sqrt(), 0.5 + 0.5 / 3f64.sqrt()];
+    let mut v = 0.0;
+    let mut m = Vector3::zeros();
+    for &z in &g {
+        for &y in &g {
+            for &x in &g {
+                let xi = [x, y, z];
+                let mut j = Matrix3::zeros();
+                let mut pos = Vector3::zeros();
+                for (a, q) in p.iter().enumerate() {
+                    let o = [a & 1, (a >> 1) & 1, a >> 2];
+                    let l = |d: usize| if o[d] == 1 { xi[d] } else { 1.0 - xi[d] };
+                    let s = |d: usize| if o[d] == 1 { 1.0 } else { -1.0 };
+                    let dn =
+                        Vector3::new(s(0) * l(1) * l(2), l(0) * s(1) * l(2), l(0) * l(1) * s(2));
+                    let q = Vector3::from(*q);
+                    j += q * dn.transpose();
+                    pos += q * (l(0) * l(1) * l(2));
+                }
+                let det = j.determinant();
+                v += det;
+                m += pos * det;
+            }
+        }
+    }
+    (m / v).into()
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
@@ -425,6 +457,50 @@ pub(crate) mod tests {
         assert!(corner_jacobians(&p).iter().any(|&j| j < 0.0));
     }
 
+    /// ∫ x dV / V by an n-point Gauss rule per direction.
+    fn centroid_by(p: &Hex, pts: &[(f64, f64)]) -> [f64; 3] {
+        let (mut v, mut m) = (0.0, [0.0; 3]);
+        for &(z, wz) in pts {
+            for &(y, wy) in pts {
+                for &(x, wx) in pts {
+                    let xi = [x, y, z];
+                    let mut j = Matrix3::zeros();
+                    let mut pos = [0.0; 3];
+                    for a in 0..8 {
+                        let o = offsets(a);
+                        let l = |d: usize| if o[d] == 1.0 { xi[d] } else { 1.0 - xi[d] };
+                        let s = |d: usize| if o[d] == 1.0 { 1.0 } else { -1.0 };
+                        let dn = Vector3::new(
+                            s(0) * l(1) * l(2),
+                            l(0) * s(1) * l(2),
+                            l(0) * l(1) * s(2),
+                        );
+                        j += Vector3::from(p[a]) * dn.transpose();
+                        for d in 0..3 {
+                            pos[d] += p[a][d] * l(0) * l(1) * l(2);
+                        }
+                    }
+                    let w = wx * wy * wz * j.determinant();
+                    v += w;
+                    for d in 0..3 {
+                        m[d] += w * pos[d];
+                    }
+                }
+            }
+        }
+        m.map(|x| x / v)
+    }
+
+    #[test]
+    fn a_box_centroid_is_its_centre() {
+        let b = mapped(|o| [1.0 + 2.0 * o[0], -3.0 + 3.0 * o[1], 0.5 * o[2]]);
+        let c = hex_centroid(&b);
+        let want = [2.0, -1.5, 0.25];
+        for d in 0..3 {
+            assert!((c[d] - want[d]).abs() < 1e-15, "{c:?}");
+        }
+    }
+
     proptest! {
         #[test]
         fn corner_vectors_are_the_gradient_of_the_gauss_volume(
@@ -440,6 +516,20 @@ pub(crate) mod tests {
                 for i in 0..3 {
                     prop_assert!((cv[a][i] - grad[a][i]).abs() < 1e-13, "{a} {i} {cv:?} {grad:?}");
                 }
+            }
+        }
+
+        #[test]
+        fn the_centroid_is_the_three_point_gauss_centroid(
+            d in proptest::collection::vec(-0.2f64..0.2, 24)
+        ) {
+            // A three-point rule is exact to degree 5: the reference.
+            let r = (0.6f64).sqrt() / 2.0;
+            let pts = [(0.5 - r, 5.0 / 18.0), (0.5, 8.0 / 18.0), (0.5 + r, 5.0 / 18.0)];
+            let p = distorted(&d);
+            let (c, want) = (hex_centroid(&p), centroid_by(&p, &pts));
+            for k in 0..3 {
+                prop_assert!((c[k] - want[k]).abs() < 1e-13, "{c:?} vs {want:?}");
             }
         }
 

@@ -481,9 +481,15 @@ impl Block {
     /// Set every owned node's velocity from its position, `u = f(x)`, then
     /// the walls' and pistons' normal velocities.
     pub fn set_node_velocities(&mut self, f: impl Fn([f64; 3]) -> [f64; 3]) {
+        self.set_node_velocities_at(|_, x| f(x));
+    }
+
+    /// Set every owned node's velocity from its index and position,
+    /// `u = f((i, j, k), x)`, then the walls' and pistons' normal velocities.
+    pub fn set_node_velocities_at(&mut self, f: impl Fn([isize; 3], [f64; 3]) -> [f64; 3]) {
         for (i, j, k) in self.owned_nodes() {
             let m = self.ext.node(i, j, k);
-            let u = f([0, 1, 2].map(|d| self.node.x[d][m]));
+            let u = f([i, j, k], [0, 1, 2].map(|d| self.node.x[d][m]));
             for (d, v) in prescribed(self.ext, &self.active, [i, j, k])
                 .into_iter()
                 .enumerate()
@@ -502,7 +508,7 @@ impl Block {
     }
 
     /// Owned nodes `(i, j, k)` (interior and boundary), x fastest.
-    fn owned_nodes(&self) -> impl Iterator<Item = (isize, isize, isize)> + use<> {
+    pub fn owned_nodes(&self) -> impl Iterator<Item = (isize, isize, isize)> + use<> {
         let e = self.ext;
         (0..=e.nz as isize).flat_map(move |k| {
             (0..=e.ny as isize).flat_map(move |j| (0..=e.nx as isize).map(move |i| (i, j, k)))

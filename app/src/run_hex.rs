@@ -1,0 +1,254 @@
+//! `spall run` for a 3D scene (`geometry = "3d"`): one block of hexahedra,
+//! headless, on one process. It writes the contract's files with their 3D
+//! columns (`history.csv` with `.z`/`.w` probe columns, `cells.csv` with `k`
+//! and `z`, `nodes.csv` with `k`, `z` and `w`, `summary.json`) and the
+//! history plots; a numerical failure keeps the last good state in them.
+//! What a 3D run cannot do yet (the workbench, restarts, recordings, several
+//! ranks) is refused up front with the reason.
+
+use crate::RunArgs;
+use crate::ranks::Ranks;
+use crate::run::{EXIT_INVALID, EXIT_NUMERICAL, SceneText, report_build_error};
+use spall_solver::{HexSimulation, Scene};
+use spall_viz::plots::{PlotSeries, write_plots};
+use spall_viz::{HistoryRow, HistoryWriter, RunInfo, Summary, Table};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// Options of `spall run` a 3D run does not take yet, with the reason.
+fn refused(args: &RunArgs, ranks: &Ranks) -> Option<String> {
+    let why = "is not available for 3D scenes in this build";
+    if ranks.comm.size() > 1 {
+        return Some(format!(
+            "a distributed run ({} ranks) {why}: run it as one process",
+            ranks.comm.size()
+        ));
+    }
+    let opts = [
+        ("--restart", args.restart.is_some()),
+        ("--web", args.web.is_some()),
+        ("--rerun", args.rerun.is_some()),
+        ("--rerun-serve", args.rerun_serve),
+        ("--rerun-connect", args.rerun_connect.is_some()),
+        ("--paused", args.paused),
+    ];
+    opts.iter()
+        .find(|(_, on)| *on)
+        .map(|(name, _)| format!("{name} {why} (3D runs are headless, with CSV and JSON outputs)"))
+}
+
+/// Run a validated 3D scene.
+pub fn run(args: &RunArgs, ranks: &Ranks, src: SceneText, scene: Scene) -> ExitCode {
+    if let Some(why) = refused(args, ranks) {
+        crate::say!("error: {}: {why}", src.name);
+        return ExitCode::from(EXIT_INVALID);
+    }
+    if !args.headless && std::io::stdout().is_terminal() {
+        crate::say!("note: the terminal workbench does not show 3D runs yet; running headless");
+    }
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(&src.stem));
+    if let Err(e) = std::fs::create_dir_all(&out) {
+        crate::say!(
+            "error: cannot create the output directory {}: {e}",
+            out.display()
+        );
+        return ExitCode::from(EXIT_INVALID);
+    }
+    let threads = args
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let pool = match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
+        Ok(p) => p,
+        Err(e) => {
+            crate::say!("error: cannot start {threads} worker threads: {e}");
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        let handler = move || {
+            if stop.swap(true, Ordering::SeqCst) {
+                std::process::exit(130);
+            }
+        };
+        if let Err(e) = ctrlc::set_handler(handler) {
+            crate::say!("warning: Ctrl-C will not stop the run cleanly: {e}");
+        }
+    }
+    pool.install(|| solve(&src, &scene, &out, threads, &stop))
+}
+
+/// The outputs of a 3D run as it goes: the history file and the series the
+/// plots draw.
+struct History {
+    writer: HistoryWriter,
+    series: PlotSeries,
+    every: u64,
+    io: Duration,
+}
+
+impl History {
+    fn record(&mut self, sim: &mut HexSimulation) -> Result<(), String> {
+        let t = Instant::now();
+        let row = HistoryRow::observe_hex(sim);
+        self.series.push(
+            row.t,
+            row.kinetic,
+            row.internal,
+            row.kinetic + row.internal - row.boundary_work,
+            row.dt,
+            row.max_eps_p,
+            vec![row.cells as usize],
+        );
+        let r = self.writer.write(&row).map_err(|e| e.to_string());
+        self.io += t.elapsed();
+        r
+    }
+}
+
+fn solve(
+    src: &SceneText,
+    scene: &Scene,
+    out: &Path,
+    threads: usize,
+    stop: &AtomicBool,
+) -> ExitCode {
+    let wall = Instant::now();
+    let mut sim = match HexSimulation::from_scene(scene) {
+        Ok(s) => s,
+        Err(e) => {
+            report_build_error(src, e);
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
+    let writer = match HistoryWriter::create(&out.join("history.csv"), &sim.probe_columns()) {
+        Ok(w) => w,
+        Err(e) => {
+            crate::say!("error: {e}");
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
+    let mut hist = History {
+        writer,
+        series: PlotSeries::default(),
+        every: scene.output.history_every,
+        io: Duration::ZERO,
+    };
+    let bar = std::io::stderr()
+        .is_terminal()
+        .then(|| crate::run::progress_bar(sim.t_end()));
+    let mut failure: Option<(String, u8)> = None;
+    let mut io_error = hist.record(&mut sim).err();
+    while io_error.is_none() && !sim.finished() {
+        if stop.load(Ordering::SeqCst) {
+            failure = Some((
+                format!(
+                    "interrupted by the user at t = {:.6e} us, cycle {}",
+                    sim.time(),
+                    sim.cycle()
+                ),
+                130,
+            ));
+            break;
+        }
+        if let Err(e) = sim.step() {
+            let code = if e.is_numerical() {
+                EXIT_NUMERICAL
+            } else {
+                EXIT_INVALID
+            };
+            failure = Some((e.to_string(), code));
+            break;
+        }
+        if sim.cycle().is_multiple_of(hist.every) {
+            io_error = hist.record(&mut sim).err();
+        }
+        if let Some(b) = &bar {
+            b.set_position((1000.0 * sim.time() / sim.t_end()) as u64);
+        }
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    // The last row is the state the files hold (a row for the same cycle
+    // is not written twice).
+    if io_error.is_none() {
+        io_error = hist.record(&mut sim).err();
+    }
+    let t = Instant::now();
+    let mut write_errors: Vec<String> = io_error.into_iter().collect();
+    if let Err(e) = hist.writer.flush() {
+        write_errors.push(e.to_string());
+    }
+    let mut lines = Vec::new();
+    if hist.series.len() >= 2
+        && let Err(e) = write_plots(out, &hist.series)
+    {
+        lines.push(format!("warning: no history plots: {e}"));
+    }
+    write_errors.extend(write_tables(&sim, out));
+    let io = hist.io + t.elapsed();
+    let error = failure
+        .as_ref()
+        .map(|f| f.0.clone())
+        .or_else(|| write_errors.first().cloned());
+    let info = RunInfo {
+        scene: src.name.clone(),
+        error,
+        wall_s: wall.elapsed().as_secs_f64(),
+        threads,
+        io_s: io.as_secs_f64(),
+        max_cells: sim.cells(),
+        zone_cycles_at_start: 0,
+        cycles_at_start: 0,
+    };
+    let summary = Summary::from_hex(&mut sim, &info);
+    if let Err(e) = summary.write(&out.join("summary.json")) {
+        write_errors.push(e.to_string());
+    }
+    for e in &write_errors {
+        lines.push(format!("error: {e}"));
+    }
+    lines.extend(crate::run::summary_lines(&summary, out));
+    let code = if let Some((f, code)) = &failure {
+        lines.push(format!("error: {}: {f}", src.name));
+        lines.push(format!(
+            "the last good state (t = {:.6e} us) is in {}",
+            sim.time(),
+            out.display()
+        ));
+        *code
+    } else if !write_errors.is_empty() {
+        1
+    } else {
+        0
+    };
+    for l in &lines {
+        crate::say!("{l}");
+    }
+    ExitCode::from(code)
+}
+
+/// Write the 3D `cells.csv` and `nodes.csv`; the reasons they could not be.
+fn write_tables(sim: &HexSimulation, out: &Path) -> Vec<String> {
+    let cells = Table::cells3(&out.join("cells.csv")).and_then(|mut t| {
+        t.cell_rows3(&sim.cell_records())?;
+        t.finish()
+    });
+    let nodes = Table::nodes3(&out.join("nodes.csv")).and_then(|mut t| {
+        t.node_rows3(&sim.node_records())?;
+        t.finish()
+    });
+    [cells, nodes]
+        .into_iter()
+        .filter_map(|r| r.err().map(|e| e.to_string()))
+        .collect()
+}

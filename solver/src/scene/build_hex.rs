@@ -1,0 +1,353 @@
+//! The build of a 3D scene (`geometry = "3d"`, validated) into a
+//! [`HexSimulation`]: the box mesh as one block of hexahedra, the regions'
+//! initial state cell by cell (by centroid, later regions winning, as in
+//! 2D), node velocities as the mass-weighted average of the regions' velocity
+//! fields at the node over its cells, the six faces, velocity tables, node
+//! loads, probes and the first step.
+
+use super::build::material;
+use super::schema::{BoundaryKind, MeshSpec, RegionSpec, Scene, Side, WhereSpec};
+use crate::bc::VelocityTable;
+use crate::error::SolverError;
+use crate::kernels::hex::extent::Extent3;
+use crate::kernels::hex::lagrange::{Block, Face, NodeLoad, Params};
+use crate::kernels::quad::lagrange::viscosity::ViscosityCoefficients;
+use crate::material::EosModel;
+use crate::simulation::TimeControl;
+use crate::simulation::hex::{HexSimulation, Probe3, ProbeTarget3};
+
+/// Ghost layers of a 3D block (the viscosity limiter reads one beyond the
+/// faces; two as in the 2D Lagrange patches).
+const GHOSTS: usize = 2;
+
+fn v3(v: &[super::quantity::Q<super::quantity::Length>]) -> [f64; 3] {
+    [v[0].get(), v[1].get(), v[2].get()]
+}
+
+fn dist2(a: [f64; 3], b: [f64; 3]) -> f64 {
+    (0..3).map(|d| (a[d] - b[d]).powi(2)).sum()
+}
+
+/// Velocity region `r` gives to a point `x`.
+fn region_velocity(r: &RegionSpec, x: [f64; 3]) -> [f64; 3] {
+    if let Some(v) = &r.velocity {
+        return [v[0].get(), v[1].get(), v[2].get()];
+    }
+    if let Some(vr) = r.radial_velocity {
+        let l = (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
+        if l > 0.0 {
+            return x.map(|c| vr.get() * c / l);
+        }
+    }
+    [0.0; 3]
+}
+
+/// The box mesh: lower corner, cell size and cells per direction.
+struct BoxMesh {
+    lo: [f64; 3],
+    h: [f64; 3],
+    n: [usize; 3],
+}
+
+impl BoxMesh {
+    fn centre(&self, c: [usize; 3]) -> [f64; 3] {
+        std::array::from_fn(|d| self.lo[d] + (c[d] as f64 + 0.5) * self.h[d])
+    }
+    fn node(&self, c: [usize; 3]) -> [f64; 3] {
+        std::array::from_fn(|d| self.lo[d] + c[d] as f64 * self.h[d])
+    }
+    fn cells(&self) -> impl Iterator<Item = [usize; 3]> + use<> {
+        let n = self.n;
+        (0..n[2]).flat_map(move |k| (0..n[1]).flat_map(move |j| (0..n[0]).map(move |i| [i, j, k])))
+    }
+    fn nodes(&self) -> impl Iterator<Item = [usize; 3]> + use<> {
+        let n = self.n;
+        (0..=n[2])
+            .flat_map(move |k| (0..=n[1]).flat_map(move |j| (0..=n[0]).map(move |i| [i, j, k])))
+    }
+    fn index(&self, c: [usize; 3]) -> usize {
+        c[0] + self.n[0] * (c[1] + self.n[1] * c[2])
+    }
+}
+
+/// Build the run of a validated 3D scene.
+pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
+    let MeshSpec::Box { lo, hi, cells, .. } = &scene.mesh else {
+        return Err(SolverError::scene(
+            "mesh.kind",
+            "a 3D scene is a box in this build",
+        ));
+    };
+    let (lo, hi) = (v3(lo), v3(hi));
+    let n = [cells[0] as usize, cells[1] as usize, cells[2] as usize];
+    let mesh = BoxMesh {
+        lo,
+        h: std::array::from_fn(|d| (hi[d] - lo[d]) / n[d] as f64),
+        n,
+    };
+    let mat_index = scene
+        .material
+        .iter()
+        .position(|m| m.name == scene.region[0].material)
+        .unwrap_or(0);
+    let mat = material(&scene.material[mat_index]);
+
+    // Each cell's region: the last whose shape holds the centroid; a point
+    // region selects the cell whose centroid is nearest its point.
+    let mut points = vec![None; scene.region.len()];
+    for (k, r) in scene.region.iter().enumerate() {
+        if let Some(WhereSpec::Point(p)) = &r.region {
+            let p = v3(p);
+            let mut best = (f64::INFINITY, 0);
+            for c in mesh.cells() {
+                let d = dist2(mesh.centre(c), p);
+                if d < best.0 {
+                    best = (d, mesh.index(c));
+                }
+            }
+            points[k] = Some(best.1);
+        }
+    }
+    let region_of = |c: [usize; 3]| -> Option<usize> {
+        let x = mesh.centre(c);
+        let mut found = None;
+        for (k, r) in scene.region.iter().enumerate() {
+            let inside = match &r.region {
+                None => true,
+                Some(WhereSpec::Box { lo, hi }) => {
+                    let (lo, hi) = (v3(lo), v3(hi));
+                    (0..3).all(|d| x[d] >= lo[d] && x[d] <= hi[d])
+                }
+                Some(WhereSpec::Sphere { center, radius }) => {
+                    dist2(x, v3(center)) <= radius.get() * radius.get()
+                }
+                Some(WhereSpec::Circle { .. }) => false,
+                Some(WhereSpec::Point(_)) => points[k] == Some(mesh.index(c)),
+            };
+            if inside {
+                found = Some(k);
+            }
+        }
+        found
+    };
+    let volume = mesh.h[0] * mesh.h[1] * mesh.h[2];
+    let mut region = Vec::with_capacity(n[0] * n[1] * n[2]);
+    for c in mesh.cells() {
+        match region_of(c) {
+            Some(k) => region.push(k),
+            None => {
+                let x = mesh.centre(c);
+                return Err(SolverError::scene(
+                    "region",
+                    format!(
+                        "cell ({}, {}, {}) at ({:.4}, {:.4}, {:.4}) lies in no region; add a [[region]] without `where` first",
+                        c[0], c[1], c[2], x[0], x[1], x[2]
+                    ),
+                ));
+            }
+        }
+    }
+    // Density and specific energy of each region's cells.
+    let mut state = Vec::with_capacity(scene.region.len());
+    for (k, r) in scene.region.iter().enumerate() {
+        let mut rho = r.density.map_or(mat.rho0, |d| d.get());
+        let mut e = r.energy.map_or(0.0, |e| e.get());
+        if let Some(pr) = r.pressure {
+            match mat.eos.energy_for_pressure(rho, pr.get()) {
+                Some(en) => e = en,
+                None => {
+                    if r.density.is_some() {
+                        return Err(SolverError::scene(
+                            format!("region[{k}].pressure"),
+                            "with a linear EOS pressure fixes the density; give pressure or density, not both",
+                        ));
+                    }
+                    if let EosModel::Linear(l) = mat.eos {
+                        rho = l.rho0 * (1.0 + pr.get() / l.k);
+                    }
+                }
+            }
+        }
+        if let Some(total) = r.energy_deposit {
+            let cells = region.iter().filter(|&&q| q == k).count();
+            if cells == 0 {
+                return Err(SolverError::scene(
+                    format!("region[{k}].where"),
+                    "the region selects no cells",
+                ));
+            }
+            e = total.get() / (rho * volume * cells as f64);
+        }
+        if matches!(mat.eos, EosModel::IdealGas(_)) && !(e >= 0.0) {
+            return Err(SolverError::scene(
+                format!("region[{k}]"),
+                format!(
+                    "an ideal gas needs a non-negative internal energy (this region gives e = {e})"
+                ),
+            ));
+        }
+        state.push((rho, e));
+    }
+
+    // Faces x−, x+, y−, y+, z−, z+, and the velocity tables they read. A
+    // scene's table gives the velocity along +axis; a block's piston pushes
+    // into the block, so a table on a high face is negated.
+    let sides = [
+        Side::XLo,
+        Side::XHi,
+        Side::YLo,
+        Side::YHi,
+        Side::ZLo,
+        Side::ZHi,
+    ];
+    let mut faces = [Face::Free; 6];
+    let mut tables = Vec::new();
+    for (f, side) in sides.iter().enumerate() {
+        let Some(b) = scene.boundary.iter().find(|b| b.side == *side) else {
+            continue;
+        };
+        faces[f] = match b.kind {
+            BoundaryKind::Free => Face::Free,
+            BoundaryKind::Wall => Face::Wall,
+            BoundaryKind::Fixed => Face::Fixed,
+            BoundaryKind::Velocity => {
+                let sign = if f % 2 == 0 { 1.0 } else { -1.0 };
+                let points = b.table.as_ref().map_or(vec![], |t| {
+                    t.iter().map(|(t, v)| (t.get(), sign * v.get())).collect()
+                });
+                tables.push(VelocityTable {
+                    points,
+                    after: b.after,
+                });
+                Face::Table(tables.len() - 1)
+            }
+        };
+    }
+
+    let ext = Extent3 {
+        nx: n[0],
+        ny: n[1],
+        nz: n[2],
+        ng: GHOSTS,
+    };
+    let cell_of = |x: [f64; 3]| -> usize {
+        let c: [usize; 3] = std::array::from_fn(|d| {
+            (((x[d] - mesh.lo[d]) / mesh.h[d]).floor().max(0.0) as usize).min(n[d] - 1)
+        });
+        mesh.index(c)
+    };
+    let block = Block::uniform_box(ext, lo, hi, faces, mat.eos, mat.strength, |x| {
+        let (rho, e) = state[region[cell_of(x)]];
+        (rho, e, [0.0; 3])
+    });
+    let mut block = block
+        .with_failure(mat.thermal, mat.failure, mat_index)
+        .with_tables(tables);
+    // Node velocities: the regions' velocity fields at the node, weighted
+    // by the masses of the cells around it.
+    let cell_mass: Vec<f64> = mesh
+        .cells()
+        .map(|c| block.mass[ext.cell(c[0] as isize, c[1] as isize, c[2] as isize)])
+        .collect();
+    block.set_node_velocities_at(|ijk, x| {
+        let (mut mu, mut m) = ([0.0; 3], 0.0);
+        for a in 0..8 {
+            let c = [
+                ijk[0] - (a & 1) as isize,
+                ijk[1] - ((a >> 1) & 1) as isize,
+                ijk[2] - (a >> 2) as isize,
+            ];
+            if (0..3).any(|d| c[d] < 0 || c[d] >= n[d] as isize) {
+                continue;
+            }
+            let q = mesh.index(c.map(|v| v as usize));
+            let w = cell_mass[q];
+            let v = region_velocity(&scene.region[region[q]], x);
+            for d in 0..3 {
+                mu[d] += w * v[d];
+            }
+            m += w;
+        }
+        if m > 0.0 { mu.map(|x| x / m) } else { [0.0; 3] }
+    });
+
+    // Node loads: the nearest node to each point, held for `until`.
+    let nearest_node = |p: [f64; 3]| -> [usize; 3] {
+        let mut best = (f64::INFINITY, [0; 3]);
+        for q in mesh.nodes() {
+            let d = dist2(mesh.node(q), p);
+            if d < best.0 {
+                best = (d, q);
+            }
+        }
+        best.1
+    };
+    block.loads = scene
+        .load
+        .iter()
+        .map(|l| NodeLoad {
+            node: nearest_node(v3(&l.node)).map(|c| c as isize),
+            velocity: [0, 1, 2].map(|d| l.velocity[d].get()),
+            until: l.until.get(),
+        })
+        .collect();
+
+    // Probes: the nearest node, or the cell whose centroid is nearest.
+    let mut probes = Vec::new();
+    for pr in &scene.output.probe {
+        let target = match (&pr.node, &pr.cell) {
+            (Some(x), _) => {
+                let q = nearest_node(v3(x)).map(|c| c as isize);
+                ProbeTarget3::Node(ext.node(q[0], q[1], q[2]))
+            }
+            (None, Some(x)) => {
+                let p = v3(x);
+                let mut best = (f64::INFINITY, [0; 3]);
+                for c in mesh.cells() {
+                    let d = dist2(mesh.centre(c), p);
+                    if d < best.0 {
+                        best = (d, c);
+                    }
+                }
+                let c = best.1.map(|v| v as isize);
+                ProbeTarget3::Cell(ext.cell(c[0], c[1], c[2]))
+            }
+            _ => continue,
+        };
+        probes.push(Probe3 {
+            name: pr.name.clone(),
+            target,
+        });
+    }
+
+    let t = &scene.time;
+    let t_end = t.t_end.get();
+    let control = TimeControl {
+        t_end,
+        cfl: t.cfl,
+        dt_min: t.dt_min.map_or(1e-12 * t_end, |d| d.get()),
+        dt_max: t.dt_max.map_or(f64::INFINITY, |d| d.get()),
+        growth: t.dt_growth,
+        max_cycles: t.max_cycles,
+    };
+    let prm = Params {
+        viscosity: ViscosityCoefficients {
+            linear: scene.viscosity.linear,
+            quadratic: scene.viscosity.quadratic,
+        },
+        kappa: scene.hourglass.kappa,
+        cfl: t.cfl,
+    };
+    // The first step as in 2D: dt_initial (at most the stable step) or a
+    // tenth of the stable step.
+    let stable = block.initial_dt(control.cfl);
+    let mut dt0 = match t.dt_initial {
+        Some(d) => d.get().min(stable),
+        None => 0.1 * stable,
+    };
+    dt0 = dt0.min(control.dt_max).min(t_end);
+    if !dt0.is_finite() {
+        dt0 = 1e-4 * t_end;
+    }
+    HexSimulation::new(scene.scene.title.clone(), block, prm, control, dt0, probes)
+}

@@ -1,0 +1,374 @@
+//! [`HexSimulation`]: a 3D scene (`geometry = "3d"`) run on one block of
+//! hexahedra, one level, with the same step control, retries, audits and
+//! observations as the 2D [`super::Simulation`]: the paper's
+//! predictor–corrector in 3D (`kernels::hex::lagrange`), Δt from the
+//! stable limit with the growth factor, `dt_max` and the end time, a
+//! faulted step redone from the last good state with a smaller Δt, the
+//! energy audit against the work of pistons and loads, maxima, failure,
+//! fragments and probes.
+//!
+//! What is not here yet is refused by the scene's validation: finer levels
+//! (AMR), the ALE remap, several materials, annulus meshes, grips, and
+//! driving a face's tangential component. A 3D run becomes a hierarchy of
+//! patches once the hierarchy is dimension-generic.
+
+use super::{EnergyAudit, RetryPolicy, TimeControl, Timers};
+use crate::diagnostics::hex::{self as diag, CellRecord3, NodeRecord3};
+use crate::diagnostics::{Energies, Maxima};
+use crate::error::{CellLoc3, SolverError};
+use crate::kernels::hex::geometry::hex_centroid;
+use crate::kernels::hex::lagrange::{Block, DtLimit3, Fault, Params};
+use std::time::Instant;
+
+/// What a 3D probe watches: a storage index of the block.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ProbeTarget3 {
+    /// A node (columns `x,y,z,u,v,w`).
+    Node(usize),
+    /// A cell (columns `p,rho,eps_p,damage`).
+    Cell(usize),
+}
+
+/// A named 3D probe.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Probe3 {
+    /// Column prefix.
+    pub name: String,
+    /// Target.
+    pub target: ProbeTarget3,
+}
+
+/// A 3D run: one block, its step control and its audits.
+#[derive(Debug)]
+pub struct HexSimulation {
+    title: String,
+    block: Block,
+    prm: Params,
+    control: TimeControl,
+    retry: RetryPolicy,
+    probes: Vec<Probe3>,
+    /// Whether the material has a failure model (for the first failure).
+    fails: bool,
+    cycle: u64,
+    dt_last: f64,
+    dt_next: f64,
+    limit: DtLimit3,
+    initial_energy: f64,
+    max_energy: f64,
+    initial_mass: f64,
+    zone_cycles: u64,
+    retries: u64,
+    timers: Timers,
+    first_failure: Option<f64>,
+}
+
+impl HexSimulation {
+    /// A run of `block` (built and initialised) with these step parameters,
+    /// time controls and probes; the first step `dt0`. Checks the mesh
+    /// (every corner Jacobian positive) and the initial state (finite
+    /// pressure and sound speed).
+    pub fn new(
+        title: String,
+        block: Block,
+        prm: Params,
+        control: TimeControl,
+        dt0: f64,
+        probes: Vec<Probe3>,
+    ) -> Result<Self, SolverError> {
+        let mut sim = HexSimulation {
+            title,
+            fails: block.failure.is_some(),
+            block,
+            prm,
+            control,
+            retry: RetryPolicy::default(),
+            probes,
+            cycle: 0,
+            dt_last: 0.0,
+            dt_next: dt0,
+            limit: DtLimit3 {
+                dt: f64::INFINITY,
+                cell: [0; 3],
+            },
+            initial_energy: 0.0,
+            max_energy: 0.0,
+            initial_mass: 0.0,
+            zone_cycles: 0,
+            retries: 0,
+            timers: Timers::default(),
+            first_failure: None,
+        };
+        if let Err(f) = sim.block.check_mesh() {
+            return Err(sim.fault_error(f, 0.0));
+        }
+        let b = &sim.block;
+        if let Some((i, j, k)) = b.interior().find(|&(i, j, k)| {
+            let c = b.ext.cell(i, j, k);
+            !(b.cell.pressure[c].is_finite() && b.cell.sound_speed[c].is_finite())
+        }) {
+            let c = b.ext.cell(i, j, k);
+            return Err(SolverError::scene(
+                "material[0]",
+                format!(
+                    "the initial state of cell ({i}, {j}, {k}) (density {}, energy {}) is outside the equation of state's range",
+                    b.cell.density[c], b.cell.energy[c]
+                ),
+            ));
+        }
+        let e = sim.energies();
+        sim.initial_energy = e.total();
+        sim.max_energy = e.total().abs();
+        sim.initial_mass = sim.block.total_mass();
+        Ok(sim)
+    }
+
+    /// Advance one cycle (paper §3 steps 1–18 on the block); a faulted step
+    /// is redone with a smaller Δt as the [`RetryPolicy`] says. On error the
+    /// state is the last good one.
+    pub fn step(&mut self) -> Result<(), SolverError> {
+        let started = Instant::now();
+        let mut dt = self.dt_next;
+        if dt < self.control.dt_min && !self.finished() {
+            return Err(self.collapse(dt));
+        }
+        let mut attempt = 0;
+        let limit = loop {
+            match self.block.step(dt, &self.prm) {
+                Ok(limit) => break limit,
+                Err(f) => match self.retry.retry(dt, attempt, self.control.dt_min) {
+                    Some(next) => {
+                        attempt += 1;
+                        self.retries += 1;
+                        dt = next;
+                    }
+                    None => {
+                        self.timers.lagrange += started.elapsed();
+                        return Err(self.fault_error(f, self.block.t + dt));
+                    }
+                },
+            }
+        };
+        self.cycle += 1;
+        self.dt_last = dt;
+        self.limit = limit;
+        self.zone_cycles += self.block.ext.interior_cells() as u64;
+        self.dt_next = self.control.next_step(self.block.t, limit.dt, dt);
+        if self.fails && self.first_failure.is_none() && self.failed_cells() > 0 {
+            self.first_failure = Some(self.block.t);
+        }
+        self.timers.lagrange += started.elapsed();
+        Ok(())
+    }
+
+    /// Where storage cell `cell` is at the last good state.
+    fn loc(&self, cell: [isize; 3]) -> CellLoc3 {
+        let b = &self.block;
+        let p = b
+            .ext
+            .cell_nodes(cell[0], cell[1], cell[2])
+            .map(|m| [0, 1, 2].map(|d| b.node.x[d][m]));
+        CellLoc3 {
+            cell: cell.map(|c| c as i64),
+            centroid: hex_centroid(&p),
+        }
+    }
+
+    fn fault_error(&self, f: Fault, t: f64) -> SolverError {
+        let (cell, what) = match f {
+            Fault::NegativeVolume { cell, volume } => (
+                cell,
+                format!("non-positive cell volume {volume:.6e}: the mesh tangled"),
+            ),
+            Fault::InvertedCorner {
+                cell,
+                corner,
+                jacobian,
+            } => (
+                cell,
+                format!("corner {corner} inverted (Jacobian {jacobian:.6e}): the mesh is tangled"),
+            ),
+            Fault::NonFinite {
+                cell,
+                energy,
+                pressure,
+            } => (
+                cell,
+                format!("non-finite state (energy {energy}, pressure {pressure})"),
+            ),
+        };
+        SolverError::Cell3 {
+            loc: self.loc(cell),
+            t,
+            what,
+        }
+    }
+
+    fn collapse(&self, dt: f64) -> SolverError {
+        SolverError::TimestepCollapse3 {
+            loc: self.loc(self.limit.cell),
+            t: self.block.t,
+            dt,
+            dt_min: self.control.dt_min,
+        }
+    }
+
+    /// Whether the run reached `t_end` (or `max_cycles`).
+    pub fn finished(&self) -> bool {
+        self.control.finished(self.block.t, self.cycle)
+    }
+    /// Whether the run ended by reaching `t_end`.
+    pub fn reached_end(&self) -> bool {
+        self.block.t >= self.control.t_end * (1.0 - 1e-12)
+    }
+    /// Current time (µs).
+    pub fn time(&self) -> f64 {
+        self.block.t
+    }
+    /// Completed cycles.
+    pub fn cycle(&self) -> u64 {
+        self.cycle
+    }
+    /// Last step taken (µs); before the first step, the step to be taken.
+    pub fn dt(&self) -> f64 {
+        if self.cycle == 0 {
+            self.dt_next
+        } else {
+            self.dt_last
+        }
+    }
+    /// The step the next cycle will take.
+    pub fn dt_next(&self) -> f64 {
+        self.dt_next
+    }
+    /// End time.
+    pub fn t_end(&self) -> f64 {
+        self.control.t_end
+    }
+    /// Scene title.
+    pub fn title(&self) -> &str {
+        &self.title
+    }
+    /// The block.
+    pub fn block(&self) -> &Block {
+        &self.block
+    }
+    /// Cells of the block.
+    pub fn cells(&self) -> u64 {
+        self.block.ext.interior_cells() as u64
+    }
+    /// Every cell update so far.
+    pub fn zone_cycles(&self) -> u64 {
+        self.zone_cycles
+    }
+    /// Steps redone with a smaller Δt.
+    pub fn retries(&self) -> u64 {
+        self.retries
+    }
+    /// Phase timers (a block has only the Lagrange phase).
+    pub fn timers(&self) -> Timers {
+        self.timers
+    }
+
+    /// Kinetic and internal energy now.
+    pub fn energies(&self) -> Energies {
+        let (kinetic, internal) = self.block.energies();
+        Energies { kinetic, internal }
+    }
+
+    /// The energy audit now; also records the largest total seen (call it
+    /// at points that do not depend on the wall clock, as in 2D).
+    pub fn audit_energy(&mut self) -> EnergyAudit {
+        let audit = self.energy_audit();
+        self.max_energy = self.max_energy.max(audit.now.total().abs());
+        audit
+    }
+
+    /// The energy audit now, without recording: |E − E₀ − W| over the
+    /// larger of |E₀| and the largest |E| seen.
+    pub fn energy_audit(&self) -> EnergyAudit {
+        let now = self.energies();
+        let scale = self
+            .initial_energy
+            .abs()
+            .max(self.max_energy)
+            .max(now.total().abs());
+        let w = self.block.boundary_work;
+        let err = (now.total() - self.initial_energy - w).abs();
+        EnergyAudit {
+            initial: self.initial_energy,
+            now,
+            boundary_work: w,
+            relative_error: if scale > 0.0 { err / scale } else { 0.0 },
+        }
+    }
+
+    /// Total mass at t = 0 and now.
+    pub fn masses(&self) -> (f64, f64) {
+        (self.initial_mass, self.block.total_mass())
+    }
+
+    /// Field maxima over the cells.
+    pub fn maxima(&self) -> Maxima {
+        diag::maxima(&self.block)
+    }
+
+    /// Failed cells (D ≥ 1, eq. 11).
+    pub fn failed_cells(&self) -> u64 {
+        self.maxima().failed_cells
+    }
+
+    /// Face-connected bodies of unfailed cells.
+    pub fn fragments(&self) -> u64 {
+        diag::fragments(&self.block)
+    }
+
+    /// When the first cell failed (end of that step), if one has.
+    pub fn first_failure_time(&self) -> Option<f64> {
+        self.first_failure
+    }
+
+    /// The rows of `cells.csv`.
+    pub fn cell_records(&self) -> Vec<CellRecord3> {
+        diag::cell_records(&self.block)
+    }
+
+    /// The rows of `nodes.csv`.
+    pub fn node_records(&self) -> Vec<NodeRecord3> {
+        diag::node_records(&self.block)
+    }
+
+    /// Names of the probe columns of the history, in order.
+    pub fn probe_columns(&self) -> Vec<String> {
+        let mut cols = Vec::new();
+        for p in &self.probes {
+            let q: &[&str] = match p.target {
+                ProbeTarget3::Node(_) => &["x", "y", "z", "u", "v", "w"],
+                ProbeTarget3::Cell(_) => &["p", "rho", "eps_p", "damage"],
+            };
+            cols.extend(q.iter().map(|s| format!("{}.{s}", p.name)));
+        }
+        cols
+    }
+
+    /// Probe values now, in the order of [`HexSimulation::probe_columns`].
+    pub fn probe_values(&self) -> Vec<f64> {
+        let b = &self.block;
+        let mut out = Vec::new();
+        for p in &self.probes {
+            match p.target {
+                ProbeTarget3::Node(m) => {
+                    out.extend((0..3).map(|d| b.node.x[d][m]));
+                    out.extend((0..3).map(|d| b.node.u[d][m]));
+                }
+                ProbeTarget3::Cell(c) => {
+                    let (eps, d) = b
+                        .stress
+                        .as_ref()
+                        .map_or((0.0, 0.0), |s| (s.eps_p[c], s.damage[c]));
+                    out.extend([b.cell.pressure[c], b.cell.density[c], eps, d]);
+                }
+            }
+        }
+        out
+    }
+}

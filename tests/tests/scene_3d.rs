@@ -1,0 +1,255 @@
+//! 3D scenes (`geometry = "3d"`) end to end through the scene layer: the
+//! bundled Sod tube along z gives the 2D strip's answer to round-off with
+//! no transverse motion; an elastic–plastic piston driven from a high face
+//! (the table's sign: velocity along +axis) mirrors the 2D piston driven
+//! from x−; what a 3D scene cannot ask for yet is refused naming the key;
+//! a numerical failure names the cell and keeps the last good state.
+
+use spall_solver::scene::load;
+use spall_solver::{HexSimulation, Simulation, SolverError};
+use spall_tests::{build, scene_text};
+
+fn hex(text: &str, sets: &[&str]) -> HexSimulation {
+    let o: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    HexSimulation::from_text(text, &o).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn run_hex(sim: &mut HexSimulation) {
+    while !sim.finished() {
+        sim.step()
+            .unwrap_or_else(|e| panic!("t = {}: {e}", sim.time()));
+    }
+}
+
+fn run_2d(sim: &mut Simulation) {
+    while !sim.finished() {
+        sim.step()
+            .unwrap_or_else(|e| panic!("t = {}: {e}", sim.time()));
+    }
+}
+
+/// Largest |a − b| / max|b| over paired values.
+fn rel_diff(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    a.iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+        / scale
+}
+
+#[test]
+fn the_sod_3d_scene_is_the_2d_strip_along_z() {
+    let mut s3 = hex(&scene_text("verify/sod_3d.toml"), &[]);
+    let mut s2 = build("verify/sod.toml", &[]);
+    run_hex(&mut s3);
+    run_2d(&mut s2);
+    assert_eq!(s3.cycle(), s2.cycle(), "the same step sequence");
+    assert!((s3.time() - s2.time()).abs() < 1e-15);
+    let (c3, c2) = (s3.cell_records(), s2.cell_records());
+    assert_eq!(c3.len(), 200);
+    // Cells of the 3D scene are stored x fastest, z slowest: cell k is the
+    // 2D strip's cell i = k.
+    for (a, b) in c3.iter().zip(&c2) {
+        assert_eq!(a.ijk[2], b.i);
+    }
+    let pick =
+        |f: &dyn Fn(usize) -> (f64, f64)| -> (Vec<f64>, Vec<f64>) { (0..200).map(f).unzip() };
+    let (r3, r2) = pick(&|k| (c3[k].rho, c2[k].rho));
+    let (p3, p2) = pick(&|k| (c3[k].p, c2[k].p));
+    let (z3, x2) = pick(&|k| (c3[k].centroid[2], c2[k].x));
+    let (dr, dp, dz) = (rel_diff(&r3, &r2), rel_diff(&p3, &p2), rel_diff(&z3, &x2));
+    println!("sod_3d vs sod (2D): density {dr:.2e}, pressure {dp:.2e}, position {dz:.2e}");
+    // Measured 7.6e-14 (density), 6.6e-14 (pressure), 5.9e-14 (position).
+    assert!(
+        dr < 2e-13 && dp < 2e-13 && dz < 2e-13,
+        "{dr:e} {dp:e} {dz:e}"
+    );
+    // No transverse motion: x and y velocities exactly zero, nodes on the
+    // side walls.
+    for n in s3.node_records() {
+        assert_eq!([n.u[0], n.u[1]], [0.0, 0.0], "node {:?}", n.ijk);
+        assert!(n.x[0] == 0.0 || n.x[0] == 0.01);
+        assert!(n.x[1] == 0.0 || n.x[1] == 0.01);
+    }
+    // Closed by walls: energy to round-off, mass exact.
+    let audit = s3.energy_audit();
+    assert!(audit.relative_error < 1e-13, "{audit:?}");
+    let (m0, m1) = s3.masses();
+    assert_eq!(m0, m1);
+    // The probe reads the cell whose centre is nearest (0.005, 0.005, 0.5).
+    assert_eq!(
+        s3.probe_columns(),
+        [
+            "diaphragm.p",
+            "diaphragm.rho",
+            "diaphragm.eps_p",
+            "diaphragm.damage"
+        ]
+    );
+    let v = s3.probe_values();
+    let at = c3
+        .iter()
+        .min_by(|a, b| {
+            let d = |c: &spall_solver::diagnostics::hex::CellRecord3| {
+                (c.ijk[2] as f64 + 0.5) * 0.005 - 0.5
+            };
+            d(a).abs().total_cmp(&d(b).abs())
+        })
+        .unwrap();
+    assert_eq!(at.ijk[2], 99);
+    assert_eq!([v[0], v[1]], [at.p, at.rho]);
+}
+
+/// The elastic–plastic piston of `verify/piston.toml` in 3D along z,
+/// driven from z+ into the block: the table gives the velocity along +z,
+/// so the face moves at −0.002.
+const PISTON_3D: &str = r#"
+[scene]
+title = "piston from z+"
+geometry = "3d"
+[time]
+t_end = 50.0
+[[material]]
+name = "copper"
+rho0 = 8.93
+eos = { kind = "mie_gruneisen", c0 = 0.394, s = 1.489, gamma0 = 2.02 }
+strength = { kind = "perfect_plastic", g = 0.45, y0 = 0.0009 }
+[mesh]
+kind = "box"
+lo = [0.0, 0.0, 0.0]
+hi = [0.1, 0.1, 100.0]
+cells = [1, 1, 1000]
+[[region]]
+material = "copper"
+[[boundary]]
+side = "z+"
+kind = "velocity"
+component = "z"
+table = [[0.0, -0.002]]
+[[boundary]]
+side = "x-"
+kind = "wall"
+[[boundary]]
+side = "x+"
+kind = "wall"
+[[boundary]]
+side = "y-"
+kind = "wall"
+[[boundary]]
+side = "y+"
+kind = "wall"
+[output]
+[[output.probe]]
+name = "face"
+node = [0.0, 0.0, 100.0]
+"#;
+
+#[test]
+fn a_piston_on_a_high_face_mirrors_the_2d_piston() {
+    let mut s3 = hex(PISTON_3D, &[]);
+    let mut s2 = build("verify/piston.toml", &["time.t_end=50.0"]);
+    run_hex(&mut s3);
+    run_2d(&mut s2);
+    assert_eq!(s3.cycle(), s2.cycle());
+    let (c3, c2) = (s3.cell_records(), s2.cell_records());
+    // 3D cell k is the 2D cell 999 − k.
+    let mirror = |f: &dyn Fn(usize, usize) -> (f64, f64)| -> (Vec<f64>, Vec<f64>) {
+        (0..1000).map(|k| f(k, 999 - k)).unzip()
+    };
+    let (r3, r2) = mirror(&|k, i| (c3[k].rho, c2[i].rho));
+    let (p3, p2) = mirror(&|k, i| (c3[k].p, c2[i].p));
+    let (e3, e2) = mirror(&|k, i| (c3[k].eps_p, c2[i].eps_p));
+    let (dr, dp, de) = (rel_diff(&r3, &r2), rel_diff(&p3, &p2), rel_diff(&e3, &e2));
+    println!("piston from z+ vs x- (2D): density {dr:.2e}, pressure {dp:.2e}, eps_p {de:.2e}");
+    // Measured 7.0e-12 (density), 1.4e-9 (pressure), 7.4e-10 (εp): the
+    // mirrored block's positions sit near z = 100, where a coordinate's last
+    // bit is 100 times coarser than near the 2D piston's x = 0 (the x−
+    // piston of verify_hex.rs agrees to 5e-13 in density); the stiff EOS
+    // amplifies the density's round-off about 200-fold in the pressure.
+    assert!(dr < 1e-11 && dp < 2e-9 && de < 1e-9, "{dr:e} {dp:e} {de:e}");
+    // The face node moved by −0.002 × 50 along z.
+    let v = s3.probe_values();
+    assert!((v[2] - (100.0 - 0.1)).abs() < 1e-11, "face z = {}", v[2]);
+    assert_eq!(v[5], -0.002);
+    // The work of the piston is tallied: the audit closes.
+    let audit = s3.energy_audit();
+    assert!(audit.boundary_work > 0.0);
+    assert!(audit.relative_error < 1e-11, "{audit:?}");
+}
+
+/// The key a scene error names.
+fn refused_key(text: &str, sets: &[&str]) -> String {
+    let o: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    match load(text, &o) {
+        Err(SolverError::Scene(issue)) => issue.key,
+        Err(e) => panic!("not a scene error: {e}"),
+        Ok(s) => match HexSimulation::from_scene(&s) {
+            Err(SolverError::Scene(issue)) => issue.key,
+            other => panic!("accepted: {sets:?} {:?}", other.map(|_| ())),
+        },
+    }
+}
+
+#[test]
+fn what_a_3d_scene_cannot_ask_for_yet_is_refused_by_key() {
+    let sod = scene_text("verify/sod_3d.toml");
+    assert_eq!(refused_key(&sod, &["amr.max_levels=2"]), "amr.max_levels");
+    assert_eq!(refused_key(&sod, &["ale.enabled=true"]), "ale.enabled");
+    assert_eq!(refused_key(&sod, &["mesh.cells=[1,1]"]), "mesh.cells");
+    assert_eq!(
+        refused_key(&sod, &["region[0].velocity=[0.0,1.0]"]),
+        "region[0].velocity"
+    );
+    assert_eq!(
+        refused_key(&sod, &["output.fields_every=0.1"]),
+        "output.fields_every"
+    );
+    let tangential = PISTON_3D.replace("component = \"z\"", "component = \"x\"");
+    assert_eq!(refused_key(&tangential, &[]), "boundary[0].component");
+    let grip = PISTON_3D.replace("component = \"z\"", "component = \"z\"\ngrip = true");
+    assert_eq!(refused_key(&grip, &[]), "boundary[0].grip");
+    let two = sod.replace(
+        "[[region]]                       # ... then",
+        "[[material]]\nname = \"air\"\nrho0 = 0.001\neos = { kind = \"ideal_gas\", gamma = 1.4 }\n\n[[region]]                       # ... then",
+    );
+    let two = two.replacen("material = \"gas\"\nwhere", "material = \"air\"\nwhere", 1);
+    assert_eq!(refused_key(&two, &[]), "region[1].material");
+    let circle = sod.replace(
+        "where = { box = { lo = [0.0, 0.0, 0.5], hi = [0.01, 0.01, 1.0] } }",
+        "where = { circle = { center = [0.0, 0.0, 0.5], radius = 0.1 } }",
+    );
+    assert_eq!(refused_key(&circle, &[]), "region[1].where.circle");
+    // A cell no region covers is named.
+    let gap = sod.replace(
+        "[[region]]                       # left state everywhere ...\nmaterial = \"gas\"",
+        "[[region]]\nmaterial = \"gas\"\nwhere = { box = { lo = [0.0, 0.0, 0.0], hi = [0.01, 0.01, 0.25] } }",
+    );
+    assert_eq!(refused_key(&gap, &[]), "region");
+    // z sides belong to 3D scenes only.
+    let sod2 = scene_text("verify/sod.toml").replace("side = \"y+\"", "side = \"z+\"");
+    assert_eq!(refused_key(&sod2, &[]), "boundary[3].side");
+    // And the 2D build refuses a 3D scene rather than misreading it.
+    let s = load(&sod, &[]).unwrap();
+    assert!(matches!(
+        Simulation::from_scene(&s),
+        Err(SolverError::Scene(i)) if i.key == "scene.geometry"
+    ));
+}
+
+#[test]
+fn a_collapsing_step_names_the_cell_and_keeps_the_last_good_state() {
+    // A floor above the stable step: the run stops before its first step
+    // and the state is the initial one.
+    let mut sim = hex(&scene_text("verify/sod_3d.toml"), &["time.dt_min=0.01"]);
+    let before = sim.cell_records();
+    let e = sim.step().expect_err("dt below dt_min");
+    assert!(e.is_numerical());
+    let text = e.to_string();
+    assert!(
+        text.contains("time step collapsed") && text.contains("cell (0, 0, "),
+        "{text}"
+    );
+    assert_eq!(sim.cycle(), 0);
+    assert_eq!(sim.cell_records(), before);
+}
