@@ -25,14 +25,14 @@ use std::time::{Duration, Instant};
 
 /// A periodic schedule in simulated time.
 #[derive(Clone, Copy, Debug)]
-struct Every {
+pub(crate) struct Every {
     every: f64,
     next: f64,
 }
 
 impl Every {
     /// The first due time strictly after `t`.
-    fn after(every: f64, t: f64) -> Self {
+    pub(crate) fn after(every: f64, t: f64) -> Self {
         let k = (t / every * (1.0 + 1e-12)).floor() + 1.0;
         Every {
             every,
@@ -41,7 +41,7 @@ impl Every {
     }
 
     /// Whether a file is due at `t`; advances the schedule past `t`.
-    fn due(&mut self, t: f64) -> bool {
+    pub(crate) fn due(&mut self, t: f64) -> bool {
         if t < self.next * (1.0 - 1e-12) {
             return false;
         }

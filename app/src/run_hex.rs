@@ -1,15 +1,18 @@
 //! `spall run` for a 3D scene (`geometry = "3d"`): one block of hexahedra,
 //! headless, on one process. It writes the contract's files with their 3D
 //! columns (`history.csv` with `.z`/`.w` probe columns, `cells.csv` with `k`
-//! and `z`, `nodes.csv` with `k`, `z` and `w`, `summary.json`) and the
-//! history plots; a numerical failure keeps the last good state in them.
+//! and `z`, `nodes.csv` with `k`, `z` and `w`, `summary.json`), the history
+//! plots, and with `output.fields_every` the field dumps `fields_<n>.h5` and
+//! `fields.xdmf` (hexahedra, for ParaView); a numerical failure keeps the last good state in them.
 //! What a 3D run cannot do yet (the workbench, restarts, recordings, several
 //! ranks) is refused up front with the reason.
 
 use crate::RunArgs;
+use crate::outputs::Every;
 use crate::ranks::Ranks;
 use crate::run::{EXIT_INVALID, EXIT_NUMERICAL, SceneText, report_build_error};
 use spall_solver::{HexSimulation, Scene};
+use spall_viz::h5::hex::{Dump3, write_fields3, write_xdmf3};
 use spall_viz::plots::{PlotSeries, write_plots};
 use spall_viz::{HistoryRow, HistoryWriter, RunInfo, Summary, Table};
 use std::io::IsTerminal;
@@ -86,13 +89,17 @@ pub fn run(args: &RunArgs, ranks: &Ranks, src: SceneText, scene: Scene) -> ExitC
     pool.install(|| solve(&src, &scene, &out, threads, &stop))
 }
 
-/// The outputs of a 3D run as it goes: the history file and the series the
-/// plots draw.
+/// The outputs of a 3D run as it goes: the history file, the series the
+/// plots draw, and the field dumps with their XDMF series.
 struct History {
     writer: HistoryWriter,
     series: PlotSeries,
     every: u64,
     io: Duration,
+    out: PathBuf,
+    cells: [usize; 3],
+    fields: Option<Every>,
+    dumps: Vec<Dump3>,
 }
 
 impl History {
@@ -111,6 +118,42 @@ impl History {
         let r = self.writer.write(&row).map_err(|e| e.to_string());
         self.io += t.elapsed();
         r
+    }
+
+    /// Write `fields_<n>.h5` and rewrite `fields.xdmf`.
+    fn dump(&mut self, sim: &HexSimulation) -> Result<(), String> {
+        let t = Instant::now();
+        let file = format!("fields_{}.h5", self.dumps.len());
+        let nodes = sim.node_records();
+        write_fields3(
+            &self.out.join(&file),
+            sim.time(),
+            sim.cycle(),
+            self.cells,
+            &nodes,
+            &sim.cell_records(),
+        )
+        .map_err(|e| e.to_string())?;
+        self.dumps.push(Dump3 {
+            t: sim.time(),
+            file,
+            cells: sim.cells() as usize,
+            nodes: nodes.len(),
+        });
+        let r = write_xdmf3(&self.out.join("fields.xdmf"), &self.dumps).map_err(|e| e.to_string());
+        self.io += t.elapsed();
+        r
+    }
+
+    /// After a step: the history row and the dump when due.
+    fn after_step(&mut self, sim: &mut HexSimulation) -> Result<(), String> {
+        if sim.cycle().is_multiple_of(self.every) {
+            self.record(sim)?;
+        }
+        if self.fields.as_mut().is_some_and(|f| f.due(sim.time())) {
+            self.dump(sim)?;
+        }
+        Ok(())
     }
 }
 
@@ -136,17 +179,30 @@ fn solve(
             return ExitCode::from(EXIT_INVALID);
         }
     };
+    let b = sim.block().ext;
     let mut hist = History {
         writer,
         series: PlotSeries::default(),
         every: scene.output.history_every,
         io: Duration::ZERO,
+        out: out.to_path_buf(),
+        cells: [b.nx, b.ny, b.nz],
+        fields: scene
+            .output
+            .fields_every
+            .map(|q| Every::after(q.get(), sim.time())),
+        dumps: Vec::new(),
     };
     let bar = std::io::stderr()
         .is_terminal()
         .then(|| crate::run::progress_bar(sim.t_end()));
     let mut failure: Option<(String, u8)> = None;
+    // The initial state: the first history row, and the first dump when
+    // dumps are asked for (as in 2D).
     let mut io_error = hist.record(&mut sim).err();
+    if io_error.is_none() && hist.fields.is_some() {
+        io_error = hist.dump(&sim).err();
+    }
     while io_error.is_none() && !sim.finished() {
         if stop.load(Ordering::SeqCst) {
             failure = Some((
@@ -168,9 +224,7 @@ fn solve(
             failure = Some((e.to_string(), code));
             break;
         }
-        if sim.cycle().is_multiple_of(hist.every) {
-            io_error = hist.record(&mut sim).err();
-        }
+        io_error = hist.after_step(&mut sim).err();
         if let Some(b) = &bar {
             b.set_position((1000.0 * sim.time() / sim.t_end()) as u64);
         }
@@ -182,6 +236,13 @@ fn solve(
     // is not written twice).
     if io_error.is_none() {
         io_error = hist.record(&mut sim).err();
+    }
+    // A last dump of the state the run ends in, unless one was just written.
+    if io_error.is_none()
+        && hist.fields.is_some()
+        && hist.dumps.last().is_none_or(|d| d.t < sim.time())
+    {
+        io_error = hist.dump(&sim).err();
     }
     let t = Instant::now();
     let mut write_errors: Vec<String> = io_error.into_iter().collect();

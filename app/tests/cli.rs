@@ -142,10 +142,45 @@ centre.p,centre.rho,centre.eps_p,centre.damage,corner.x,corner.y,corner.z,corner
     assert!(s["max"]["density"].as_f64().expect("number") > 1.0);
     assert_eq!(s["failure"]["fragments"], 1);
 
+    // Field dumps: at t = 0, every 0.04 us and at the end, in one XDMF
+    // series of hexahedra.
+    let out3 = tmp("run3d-fields");
+    let o = spall(&[
+        "run",
+        "noh_3d",
+        "--headless",
+        "--out",
+        out3.to_str().unwrap_or(""),
+        "--set",
+        "mesh.cells=[4,5,6]",
+        "--set",
+        "time.t_end=0.1",
+        "--set",
+        "output.fields_every=0.04",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let xdmf = std::fs::read_to_string(out3.join("fields.xdmf")).expect("fields.xdmf");
+    assert_eq!(
+        xdmf.matches("TopologyType=\"Hexahedron\"").count(),
+        4,
+        "{xdmf}"
+    );
+    for n in 0..4 {
+        let f = out3.join(format!("fields_{n}.h5"));
+        let o = spall(&["inspect", f.to_str().unwrap_or("")]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            text.contains("3D field dump") && text.contains("hexahedra: 120 (210 nodes)"),
+            "{text}"
+        );
+    }
+
     // What 3D runs do not take yet exits 2 before anything runs, saying why.
     let out2 = tmp("run3d-refused");
     for extra in [
         &["--set", "amr.max_levels=3"][..],
+        &["--set", "output.checkpoint_every=0.05"][..],
         &["--web", "127.0.0.1:0"][..],
         &["--rerun", "run.rrd"][..],
     ] {

@@ -202,8 +202,8 @@ fn what_a_3d_scene_cannot_ask_for_yet_is_refused_by_key() {
         "region[0].velocity"
     );
     assert_eq!(
-        refused_key(&sod, &["output.fields_every=0.1"]),
-        "output.fields_every"
+        refused_key(&sod, &["output.rerun_every=0.1"]),
+        "output.rerun_every"
     );
     let tangential = PISTON_3D.replace("component = \"z\"", "component = \"x\"");
     assert_eq!(refused_key(&tangential, &[]), "boundary[0].component");

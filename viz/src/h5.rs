@@ -20,6 +20,8 @@
 //! `quads` (`[n, 4]`, indices into `xy`), and one `[n]` dataset per cell field
 //! (`level`, `rho`, `p`, `e`, `eps_p`, `damage`, `volume`, `mass`).
 
+pub mod hex;
+
 use crate::{VizError, atomic};
 use hdf5::types::VarLenUnicode;
 use spall_solver::boxes::IBox;
@@ -40,7 +42,7 @@ pub const DUMP_FIELDS: [&str; 8] = [
     "level", "rho", "p", "e", "eps_p", "damage", "volume", "mass",
 ];
 
-fn h5err(path: &Path, what: impl std::fmt::Display) -> VizError {
+pub(crate) fn h5err(path: &Path, what: impl std::fmt::Display) -> VizError {
     VizError::Hdf5 {
         path: path.to_path_buf(),
         what: what.to_string(),
@@ -52,31 +54,46 @@ fn vlu(path: &Path, s: &str) -> Result<VarLenUnicode, VizError> {
         .map_err(|e| h5err(path, format!("cannot store text: {e}")))
 }
 
-struct W<'a> {
-    path: &'a Path,
+pub(crate) struct W<'a> {
+    pub(crate) path: &'a Path,
 }
 
 impl W<'_> {
-    fn attr_f64(&self, loc: &hdf5::Location, name: &str, v: f64) -> Result<(), VizError> {
+    pub(crate) fn attr_f64(
+        &self,
+        loc: &hdf5::Location,
+        name: &str,
+        v: f64,
+    ) -> Result<(), VizError> {
         loc.new_attr::<f64>()
             .create(name)
             .and_then(|a| a.write_scalar(&v))
             .map_err(|e| h5err(self.path, format!("attribute {name}: {e}")))
     }
-    fn attr_u64(&self, loc: &hdf5::Location, name: &str, v: u64) -> Result<(), VizError> {
+    pub(crate) fn attr_u64(
+        &self,
+        loc: &hdf5::Location,
+        name: &str,
+        v: u64,
+    ) -> Result<(), VizError> {
         loc.new_attr::<u64>()
             .create(name)
             .and_then(|a| a.write_scalar(&v))
             .map_err(|e| h5err(self.path, format!("attribute {name}: {e}")))
     }
-    fn attr_str(&self, loc: &hdf5::Location, name: &str, v: &str) -> Result<(), VizError> {
+    pub(crate) fn attr_str(
+        &self,
+        loc: &hdf5::Location,
+        name: &str,
+        v: &str,
+    ) -> Result<(), VizError> {
         let s = vlu(self.path, v)?;
         loc.new_attr::<VarLenUnicode>()
             .create(name)
             .and_then(|a| a.write_scalar(&s))
             .map_err(|e| h5err(self.path, format!("attribute {name}: {e}")))
     }
-    fn data<T: hdf5::H5Type>(
+    pub(crate) fn data<T: hdf5::H5Type>(
         &self,
         g: &hdf5::Group,
         name: &str,
@@ -91,12 +108,12 @@ impl W<'_> {
     }
 }
 
-struct R<'a> {
-    path: &'a Path,
+pub(crate) struct R<'a> {
+    pub(crate) path: &'a Path,
 }
 
 impl R<'_> {
-    fn attr_f64(&self, loc: &hdf5::Location, name: &str) -> Result<f64, VizError> {
+    pub(crate) fn attr_f64(&self, loc: &hdf5::Location, name: &str) -> Result<f64, VizError> {
         loc.attr(name)
             .and_then(|a| a.read_scalar::<f64>())
             .map_err(|e| {
@@ -106,7 +123,7 @@ impl R<'_> {
                 )
             })
     }
-    fn attr_u64(&self, loc: &hdf5::Location, name: &str) -> Result<u64, VizError> {
+    pub(crate) fn attr_u64(&self, loc: &hdf5::Location, name: &str) -> Result<u64, VizError> {
         loc.attr(name)
             .and_then(|a| a.read_scalar::<u64>())
             .map_err(|e| {
@@ -116,7 +133,7 @@ impl R<'_> {
                 )
             })
     }
-    fn attr_str(&self, loc: &hdf5::Location, name: &str) -> Result<String, VizError> {
+    pub(crate) fn attr_str(&self, loc: &hdf5::Location, name: &str) -> Result<String, VizError> {
         loc.attr(name)
             .and_then(|a| a.read_scalar::<VarLenUnicode>())
             .map(|s| s.as_str().to_string())
@@ -127,7 +144,11 @@ impl R<'_> {
                 )
             })
     }
-    fn data<T: hdf5::H5Type>(&self, g: &hdf5::Group, name: &str) -> Result<Vec<T>, VizError> {
+    pub(crate) fn data<T: hdf5::H5Type>(
+        &self,
+        g: &hdf5::Group,
+        name: &str,
+    ) -> Result<Vec<T>, VizError> {
         g.dataset(name)
             .and_then(|d| d.read_raw::<T>())
             .map_err(|e| {
@@ -137,13 +158,13 @@ impl R<'_> {
                 )
             })
     }
-    fn group(&self, g: &hdf5::Group, name: &str) -> Result<hdf5::Group, VizError> {
+    pub(crate) fn group(&self, g: &hdf5::Group, name: &str) -> Result<hdf5::Group, VizError> {
         g.group(name)
             .map_err(|e| h5err(self.path, format!("group {name} missing: {e}")))
     }
 }
 
-fn open(path: &Path) -> Result<hdf5::File, VizError> {
+pub(crate) fn open(path: &Path) -> Result<hdf5::File, VizError> {
     if !path.exists() {
         return Err(h5err(path, "no such file"));
     }
@@ -155,7 +176,7 @@ fn open(path: &Path) -> Result<hdf5::File, VizError> {
     })
 }
 
-fn format_of(path: &Path, f: &hdf5::File) -> Result<String, VizError> {
+pub(crate) fn format_of(path: &Path, f: &hdf5::File) -> Result<String, VizError> {
     R { path }.attr_str(f, "format").map_err(|_| {
         h5err(
             path,
@@ -875,6 +896,18 @@ pub fn describe(path: &Path) -> Result<String, VizError> {
             let _ = writeln!(s, "leaf cells: {} (per level {:?})", levels.len(), per);
             let _ = writeln!(s, "fields: xy, quads, {}", DUMP_FIELDS.join(", "));
         }
+        hex::FIELDS3_FORMAT => {
+            let dump = hex::read_fields3(path)?;
+            let _ = writeln!(s, "{}: spall 3D field dump", path.display());
+            let _ = writeln!(s, "t = {:.6e} us, cycle {}", dump.t, dump.cycle);
+            let _ = writeln!(
+                s,
+                "hexahedra: {} ({} nodes)",
+                dump.hexes.len(),
+                dump.xyz.len()
+            );
+            let _ = writeln!(s, "fields: xyz, uvw, hexes, {}", DUMP_FIELDS.join(", "));
+        }
         other => {
             let _ = writeln!(s, "{}: format {other}", path.display());
         }
@@ -1080,7 +1113,7 @@ mod tests {
     }
 
     /// An XDMF text parsed (it declares its DTD).
-    fn parse_xdmf(text: &str) -> roxmltree::Document<'_> {
+    pub(crate) fn parse_xdmf(text: &str) -> roxmltree::Document<'_> {
         let opts = roxmltree::ParsingOptions {
             allow_dtd: true,
             ..Default::default()
@@ -1090,7 +1123,10 @@ mod tests {
 
     /// Every `DataItem` under `node` as (file, dataset, dimensions), each
     /// checked to name a dataset of those dimensions in a file in `dir`.
-    fn data_items(node: roxmltree::Node<'_, '_>, dir: &Path) -> Vec<(String, String, Vec<usize>)> {
+    pub(crate) fn data_items(
+        node: roxmltree::Node<'_, '_>,
+        dir: &Path,
+    ) -> Vec<(String, String, Vec<usize>)> {
         node.descendants()
             .filter(|n| n.has_tag_name("DataItem"))
             .map(|item| {
