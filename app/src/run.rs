@@ -332,6 +332,14 @@ fn read_restart(file: &Path, scene: &Scene, comm: &dyn Comm) -> Result<Checkpoin
         (0..boxes.len()).map(|k| map.owns(rank, k)).collect()
     };
     let cp = spall_viz::h5::read_checkpoint_selected(file, &mine).map_err(|e| e.to_string())?;
+    same_scene(&cp.scene, scene)?;
+    Ok(cp)
+}
+
+/// Whether a checkpoint's scene text `then` is `scene` up to what a
+/// restart may change (`time.t_end`, `time.max_cycles`, `[output]`); if
+/// not, which tables differ.
+pub(crate) fn same_scene(then: &str, scene: &Scene) -> Result<(), String> {
     let parse = |text: &str| -> Result<toml::Table, String> {
         let mut t: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
         if let Some(toml::Value::Table(time)) = t.get_mut("time") {
@@ -341,7 +349,7 @@ fn read_restart(file: &Path, scene: &Scene, comm: &dyn Comm) -> Result<Checkpoin
         t.remove("output");
         Ok(t)
     };
-    let then = parse(&cp.scene).map_err(|e| format!("its scene text does not parse: {e}"))?;
+    let then = parse(then).map_err(|e| format!("its scene text does not parse: {e}"))?;
     let now = parse(&spall_solver::scene::to_toml(scene))?;
     if then != now {
         let mut keys: Vec<&String> = then.keys().chain(now.keys()).collect();
@@ -358,7 +366,7 @@ fn read_restart(file: &Path, scene: &Scene, comm: &dyn Comm) -> Result<Checkpoin
             differ.join(", ")
         ));
     }
-    Ok(cp)
+    Ok(())
 }
 
 /// What the solver thread hands back: the exit status and the lines to print

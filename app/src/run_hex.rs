@@ -4,15 +4,19 @@
 //! and `z`, `nodes.csv` with `k`, `z` and `w`, `summary.json`), the history
 //! plots, and with `output.fields_every` the field dumps `fields_<n>.h5` and
 //! `fields.xdmf` (hexahedra, for ParaView); a numerical failure keeps the last good state in them.
-//! What a 3D run cannot do yet (the workbench, restarts, recordings, several
-//! ranks) is refused up front with the reason.
+//! With `output.checkpoint_every` it writes `checkpoint_<cycle>.h5`, and
+//! `--restart FILE` continues from one bit-identically. What a 3D run
+//! cannot do yet (the workbench, recordings, several ranks) is refused up
+//! front with the reason.
 
 use crate::RunArgs;
 use crate::outputs::Every;
 use crate::ranks::Ranks;
 use crate::run::{EXIT_INVALID, EXIT_NUMERICAL, SceneText, report_build_error};
 use spall_solver::{HexSimulation, Scene};
-use spall_viz::h5::hex::{Dump3, write_fields3, write_xdmf3};
+use spall_viz::h5::hex::{
+    Checkpoint3, Dump3, read_checkpoint3, write_checkpoint3, write_fields3, write_xdmf3,
+};
 use spall_viz::plots::{PlotSeries, write_plots};
 use spall_viz::{HistoryRow, HistoryWriter, RunInfo, Summary, Table};
 use std::io::IsTerminal;
@@ -32,7 +36,6 @@ fn refused(args: &RunArgs, ranks: &Ranks) -> Option<String> {
         ));
     }
     let opts = [
-        ("--restart", args.restart.is_some()),
         ("--web", args.web.is_some()),
         ("--rerun", args.rerun.is_some()),
         ("--rerun-serve", args.rerun_serve),
@@ -86,12 +89,27 @@ pub fn run(args: &RunArgs, ranks: &Ranks, src: SceneText, scene: Scene) -> ExitC
             crate::say!("warning: Ctrl-C will not stop the run cleanly: {e}");
         }
     }
-    pool.install(|| solve(&src, &scene, &out, threads, &stop))
+    let restart = match &args.restart {
+        Some(file) => match read_checkpoint3(file)
+            .map_err(|e| e.to_string())
+            .and_then(|cp| crate::run::same_scene(&cp.scene, &scene).map(|()| cp))
+        {
+            Ok(cp) => Some(cp),
+            Err(e) => {
+                crate::say!("error: --restart {}: {e}", file.display());
+                return ExitCode::from(EXIT_INVALID);
+            }
+        },
+        None => None,
+    };
+    pool.install(|| solve(&src, &scene, &out, threads, &stop, restart))
 }
 
 /// The outputs of a 3D run as it goes: the history file, the series the
 /// plots draw, and the field dumps with their XDMF series.
 struct History {
+    scene_toml: String,
+    checkpoints: Option<Every>,
     writer: HistoryWriter,
     series: PlotSeries,
     every: u64,
@@ -145,10 +163,24 @@ impl History {
         r
     }
 
-    /// After a step: the history row and the dump when due.
+    /// Write `checkpoint_<cycle>.h5`.
+    fn checkpoint(&mut self, sim: &HexSimulation) -> Result<(), String> {
+        let t = Instant::now();
+        let path = self.out.join(format!("checkpoint_{}.h5", sim.cycle()));
+        let r =
+            write_checkpoint3(&path, &sim.run_state(), &self.scene_toml).map_err(|e| e.to_string());
+        self.io += t.elapsed();
+        r
+    }
+
+    /// After a step: the history row, and the checkpoint and the dump when
+    /// due.
     fn after_step(&mut self, sim: &mut HexSimulation) -> Result<(), String> {
         if sim.cycle().is_multiple_of(self.every) {
             self.record(sim)?;
+        }
+        if self.checkpoints.as_mut().is_some_and(|c| c.due(sim.time())) {
+            self.checkpoint(sim)?;
         }
         if self.fields.as_mut().is_some_and(|f| f.due(sim.time())) {
             self.dump(sim)?;
@@ -163,9 +195,14 @@ fn solve(
     out: &Path,
     threads: usize,
     stop: &AtomicBool,
+    restart: Option<Checkpoint3>,
 ) -> ExitCode {
     let wall = Instant::now();
-    let mut sim = match HexSimulation::from_scene(scene) {
+    let built = match &restart {
+        Some(cp) => HexSimulation::restore_scene(scene, &cp.state),
+        None => HexSimulation::from_scene(scene),
+    };
+    let mut sim = match built {
         Ok(s) => s,
         Err(e) => {
             report_build_error(src, e);
@@ -181,6 +218,11 @@ fn solve(
     };
     let b = sim.block().ext;
     let mut hist = History {
+        scene_toml: spall_solver::scene::to_toml(scene),
+        checkpoints: scene
+            .output
+            .checkpoint_every
+            .map(|q| Every::after(q.get(), sim.time())),
         writer,
         series: PlotSeries::default(),
         every: scene.output.history_every,
@@ -268,8 +310,8 @@ fn solve(
         threads,
         io_s: io.as_secs_f64(),
         max_cells: sim.cells(),
-        zone_cycles_at_start: 0,
-        cycles_at_start: 0,
+        zone_cycles_at_start: restart.as_ref().map_or(0, |c| c.state.zone_cycles),
+        cycles_at_start: restart.as_ref().map_or(0, |c| c.state.cycle),
     };
     let summary = Summary::from_hex(&mut sim, &info);
     if let Err(e) = summary.write(&out.join("summary.json")) {

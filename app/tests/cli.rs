@@ -180,7 +180,7 @@ centre.p,centre.rho,centre.eps_p,centre.damage,corner.x,corner.y,corner.z,corner
     let out2 = tmp("run3d-refused");
     for extra in [
         &["--set", "amr.max_levels=3"][..],
-        &["--set", "output.checkpoint_every=0.05"][..],
+        &["--set", "output.rerun_every=0.05"][..],
         &["--web", "127.0.0.1:0"][..],
         &["--rerun", "run.rrd"][..],
     ] {
@@ -200,6 +200,84 @@ centre.p,centre.rho,centre.eps_p,centre.damage,corner.x,corner.y,corner.z,corner
     }
     let o = spall(&["check", "sod_3d"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn a_3d_run_restarts_from_its_checkpoint_bit_identically() {
+    let (whole, rest) = (tmp("run3d-whole"), tmp("run3d-rest"));
+    let args = |out: &std::path::Path, cells: &str| -> Vec<String> {
+        let out = out.to_str().unwrap_or("").to_string();
+        let mut a: Vec<String> = ["run", "noh_3d", "--headless", "--out"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        a.push(out);
+        for set in [
+            format!("mesh.cells={cells}"),
+            "output.history_every=1".into(),
+            "output.checkpoint_every=0.1".into(),
+            "time.t_end=0.25".into(),
+        ] {
+            a.push("--set".into());
+            a.push(set);
+        }
+        a
+    };
+    let run = |a: &[String]| {
+        let a: Vec<&str> = a.iter().map(String::as_str).collect();
+        spall(&a)
+    };
+    let o = run(&args(&whole, "[4,5,6]"));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Checkpoints at the first steps past 0.1 and 0.2.
+    let mut cps: Vec<std::path::PathBuf> = std::fs::read_dir(&whole)
+        .expect("dir")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with("checkpoint_"))
+        })
+        .collect();
+    cps.sort();
+    assert_eq!(cps.len(), 2, "{cps:?}");
+    let cp = cps[0].to_string_lossy().into_owned();
+    let o = spall(&["inspect", &cp]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("3D checkpoint") && text.contains("4 x 5 x 6"),
+        "{text}"
+    );
+    // The run continued from the first one ends in the same bits.
+    let mut a = args(&rest, "[4,5,6]");
+    a.extend(["--restart".into(), cp.clone()]);
+    let o = run(&a);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let read = |d: &std::path::Path, f: &str| std::fs::read_to_string(d.join(f)).expect(f);
+    for f in ["cells.csv", "nodes.csv"] {
+        assert!(
+            read(&whole, f) == read(&rest, f),
+            "{f} differs after the restart"
+        );
+    }
+    // The restarted history's rows are the whole run's from the checkpoint on.
+    let (hw, hr) = (read(&whole, "history.csv"), read(&rest, "history.csv"));
+    let tail: Vec<&str> = hr.lines().skip(1).collect();
+    assert!(tail.len() > 1);
+    assert!(
+        hw.ends_with(&(tail.join("\n") + "\n")),
+        "the histories part"
+    );
+    let s = summary(&rest);
+    assert_eq!(s["zone_cycles"], summary(&whole)["zone_cycles"]);
+    // Another scene's checkpoint is refused before anything runs.
+    let bad = tmp("run3d-bad");
+    let mut a = args(&bad, "[4,5,7]");
+    a.extend(["--restart".into(), cp]);
+    let o = run(&a);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("[mesh]"), "{err}");
+    assert!(!bad.join("summary.json").exists());
 }
 
 #[test]

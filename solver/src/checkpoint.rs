@@ -255,3 +255,74 @@ pub fn restore_patch(p: &mut Patch, d: &PatchData, at: &str) -> Result<(), Solve
     p.rebuild_runs();
     Ok(())
 }
+
+/// Node arrays of a 3D block's state, in [`HexState::node`] order.
+pub const HEX_NODE_ARRAYS: [&str; 7] = ["x", "y", "z", "u", "v", "w", "mass"];
+/// Cell arrays of a 3D block's state, in [`HexState::cell`] order.
+pub const HEX_CELL_ARRAYS: [&str; 7] = [
+    "mass",
+    "volume",
+    "density",
+    "energy",
+    "pressure",
+    "sound_speed",
+    "failure_scale",
+];
+/// Stress arrays of a 3D block's state (solids), in [`HexState::stress`]
+/// order: the five deviator components, εp, the cached hardening, damage.
+pub const HEX_STRESS_ARRAYS: [&str; 8] = [
+    "s_xx",
+    "s_yy",
+    "s_xy",
+    "s_yz",
+    "s_zx",
+    "eps_p",
+    "hardening",
+    "damage",
+];
+
+/// Everything needed to continue a 3D run (one block of hexahedra): the
+/// block's persistent arrays at time level n over its owned nodes and
+/// interior cells (x fastest; the step refills the ghosts), the
+/// clock, the step control and the audits' accumulators. The faces, tables,
+/// loads and materials come from the scene, which must be the one that
+/// wrote the state.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HexState {
+    /// Interior cells per direction.
+    pub cells: [usize; 3],
+    /// Ghost layers.
+    pub ng: usize,
+    /// Time (µs).
+    pub t: f64,
+    /// Completed cycles.
+    pub cycle: u64,
+    /// The end time of the run that wrote it (µs).
+    pub t_end: f64,
+    /// Last step (µs).
+    pub dt_last: f64,
+    /// Next step (µs), fitted to that end time.
+    pub dt_next: f64,
+    /// The stable step the last step found and its cell.
+    pub limit: (f64, [i64; 3]),
+    /// Work of pistons and loads so far.
+    pub boundary_work: f64,
+    /// Total energy at t = 0.
+    pub initial_energy: f64,
+    /// Largest |total energy| the audits have seen.
+    pub max_energy: f64,
+    /// Mass at t = 0.
+    pub initial_mass: f64,
+    /// Cell updates so far.
+    pub zone_cycles: u64,
+    /// Steps redone with a smaller Δt.
+    pub retries: u64,
+    /// When the first cell failed.
+    pub first_failure: Option<f64>,
+    /// Node arrays, [`HEX_NODE_ARRAYS`].
+    pub node: Vec<Vec<f64>>,
+    /// Cell arrays, [`HEX_CELL_ARRAYS`].
+    pub cell: Vec<Vec<f64>>,
+    /// Stress arrays, [`HEX_STRESS_ARRAYS`] (empty for a fluid).
+    pub stress: Vec<Vec<f64>>,
+}

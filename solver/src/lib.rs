@@ -126,6 +126,12 @@ impl HexSimulation {
         scene::build_hex::build_hex(scene)
     }
 
+    /// Continue a 3D run: build `scene` (the scene that wrote the state, up
+    /// to its end time and outputs) and put `state` into it.
+    pub fn restore_scene(scene: &Scene, state: &checkpoint::HexState) -> Result<HexSimulation> {
+        Self::from_scene(scene)?.restore(state)
+    }
+
     /// Read, override, validate and build in one call.
     pub fn from_text(text: &str, overrides: &[String]) -> Result<HexSimulation> {
         let scene = scene::load(text, overrides)?;

@@ -253,3 +253,76 @@ fn a_collapsing_step_names_the_cell_and_keeps_the_last_good_state() {
     assert_eq!(sim.cycle(), 0);
     assert_eq!(sim.cell_records(), before);
 }
+
+/// A 3D run restored from its state continues bit-identically: an
+/// elastic–plastic block with damage, a velocity table and a node load,
+/// stopped after 25 steps and restored into a freshly built run, holds the
+/// same bits after 25 more as the run that never stopped.
+#[test]
+fn a_restored_3d_run_continues_bit_identically() {
+    let scene = PISTON_3D
+        .replace("cells = [1, 1, 1000]", "cells = [3, 4, 40]")
+        .replace("hi = [0.1, 0.1, 100.0]", "hi = [0.3, 0.4, 4.0]")
+        .replace(
+            "strength = { kind = \"perfect_plastic\", g = 0.45, y0 = 0.0009 }",
+            "strength = { kind = \"perfect_plastic\", g = 0.45, y0 = 0.0009 }\n\
+             failure = { kind = \"johnson_cook\", d1 = 0.05, d2 = 0.0, d3 = 0.0, d4 = 0.0, d5 = 0.0, eps_dot0 = 1.0, \
+             scatter = { kind = \"uniform\", width = 0.3, seed = 7 } }",
+        )
+        .replace("table = [[0.0, -0.002]]", "table = [[0.0, 0.0], [2.0, -0.05]]")
+        .replace(
+            "[output]",
+            "[[load]]\nkind = \"node_velocity\"\nnode = [0.3, 0.4, 2.0]\nvelocity = [0.01, 0.0, 0.0]\nuntil = 1.0\n\n[output]",
+        );
+    let mut whole = hex(&scene, &[]);
+    for _ in 0..25 {
+        whole.step().expect("step");
+    }
+    let state = whole.run_state();
+    for _ in 0..25 {
+        whole.step().expect("step");
+    }
+    let s = load(&scene, &[]).expect("scene");
+    let mut again = HexSimulation::restore_scene(&s, &state).expect("restore");
+    assert_eq!(again.run_state(), state);
+    for _ in 0..25 {
+        again.step().expect("step");
+    }
+    let (a, b) = (whole.run_state(), again.run_state());
+    assert!(
+        a.stress.iter().flatten().any(|&x| x != 0.0),
+        "the block yields"
+    );
+    // The first value that differs, by array and storage index.
+    let first_difference = |a: &spall_solver::checkpoint::HexState,
+                            b: &spall_solver::checkpoint::HexState|
+     -> Option<String> {
+        let groups = [
+            ("node", &a.node, &b.node),
+            ("cell", &a.cell, &b.cell),
+            ("stress", &a.stress, &b.stress),
+        ];
+        for (what, xa, xb) in groups {
+            for (n, (va, vb)) in xa.iter().zip(xb.iter()).enumerate() {
+                if let Some(i) = (0..va.len()).find(|&i| va[i].to_bits() != vb[i].to_bits()) {
+                    return Some(format!(
+                        "{what} array {n}, index {i}: {} vs {}",
+                        va[i], vb[i]
+                    ));
+                }
+            }
+        }
+        None
+    };
+    assert_eq!(first_difference(&a, &b), None);
+    assert_eq!(a, b);
+    assert_eq!(whole.energy_audit(), again.energy_audit());
+    // A state of another block is refused, naming the shapes.
+    let other = load(
+        &scene.replace("cells = [3, 4, 40]", "cells = [3, 4, 41]"),
+        &[],
+    )
+    .expect("scene");
+    let e = HexSimulation::restore_scene(&other, &state).expect_err("another block");
+    assert!(e.to_string().contains("[3, 4, 40]"), "{e}");
+}

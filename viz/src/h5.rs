@@ -896,6 +896,36 @@ pub fn describe(path: &Path) -> Result<String, VizError> {
             let _ = writeln!(s, "leaf cells: {} (per level {:?})", levels.len(), per);
             let _ = writeln!(s, "fields: xy, quads, {}", DUMP_FIELDS.join(", "));
         }
+        hex::CHECKPOINT3_FORMAT => {
+            let c = hex::read_checkpoint3(path)?;
+            let st = &c.state;
+            let title = c
+                .scene
+                .lines()
+                .find_map(|l| l.trim().strip_prefix("title = "))
+                .unwrap_or("?")
+                .to_string();
+            let _ = writeln!(
+                s,
+                "{}: spall 3D checkpoint (format {}, written by spall {})",
+                path.display(),
+                hex::CHECKPOINT3_VERSION,
+                c.spall_version
+            );
+            let _ = writeln!(s, "scene: {title}");
+            let _ = writeln!(
+                s,
+                "t = {:.6e} us, cycle {}, next dt {:.4e} us",
+                st.t, st.cycle, st.dt_next
+            );
+            let [nx, ny, nz] = st.cells;
+            let _ = writeln!(s, "block: {nx} x {ny} x {nz} hexahedra, one level");
+            let _ = writeln!(
+                s,
+                "energy: initial {:.6e}, boundary work {:.6e}; cell updates {}",
+                st.initial_energy, st.boundary_work, st.zone_cycles
+            );
+        }
         hex::FIELDS3_FORMAT => {
             let dump = hex::read_fields3(path)?;
             let _ = writeln!(s, "{}: spall 3D field dump", path.display());

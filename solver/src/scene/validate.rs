@@ -671,8 +671,8 @@ pub fn validate(s: &Scene) -> R {
 }
 
 /// What a 3D scene can ask for in this build: one level, no ALE, one box
-/// mesh of one material, no checkpoints or Rerun recordings yet (each
-/// refused with the key that asks for it).
+/// mesh of one material, no Rerun recordings yet (each refused with the
+/// key that asks for it).
 fn validate_3d_scope(s: &Scene) -> R {
     if let MeshSpec::Annulus { .. } = s.mesh {
         return err(
@@ -708,16 +708,11 @@ fn validate_3d_scope(s: &Scene) -> R {
             }
         }
     }
-    for (name, v) in [
-        ("output.checkpoint_every", &s.output.checkpoint_every),
-        ("output.rerun_every", &s.output.rerun_every),
-    ] {
-        if v.is_some() {
-            return err(
-                name,
-                "3D checkpoints and Rerun recordings are not in this build yet (field dumps, cells.csv and nodes.csv are)",
-            );
-        }
+    if s.output.rerun_every.is_some() {
+        return err(
+            "output.rerun_every",
+            "3D Rerun recordings are not in this build yet (field dumps with XDMF, checkpoints, cells.csv and nodes.csv are)",
+        );
     }
     Ok(())
 }

@@ -13,6 +13,7 @@
 //! patches once the hierarchy is dimension-generic.
 
 use super::{EnergyAudit, RetryPolicy, TimeControl, Timers};
+use crate::checkpoint::{HEX_CELL_ARRAYS, HEX_NODE_ARRAYS, HEX_STRESS_ARRAYS, HexState};
 use crate::diagnostics::hex::{self as diag, CellRecord3, NodeRecord3};
 use crate::diagnostics::{Energies, Maxima};
 use crate::error::{CellLoc3, SolverError};
@@ -370,5 +371,162 @@ impl HexSimulation {
             }
         }
         out
+    }
+}
+
+impl HexSimulation {
+    /// The state that continues this run ([`HexSimulation::restore`]): the
+    /// owned nodes' and interior cells' arrays (ghosts are refilled by the
+    /// step), the clock and the audits' accumulators.
+    pub fn run_state(&self) -> HexState {
+        let b = &self.block;
+        let nodes: Vec<usize> = b
+            .owned_nodes()
+            .map(|(i, j, k)| b.ext.node(i, j, k))
+            .collect();
+        let cells: Vec<usize> = b.interior().map(|(i, j, k)| b.ext.cell(i, j, k)).collect();
+        let pick = |v: &[f64], at: &[usize]| -> Vec<f64> { at.iter().map(|&m| v[m]).collect() };
+        let mut node: Vec<Vec<f64>> = b.node.x.iter().map(|v| pick(v, &nodes)).collect();
+        node.extend(b.node.u.iter().map(|v| pick(v, &nodes)));
+        node.push(pick(&b.node_mass, &nodes));
+        let c = &b.cell;
+        let cell = [
+            &b.mass,
+            &c.volume,
+            &c.density,
+            &c.energy,
+            &c.pressure,
+            &c.sound_speed,
+            &b.failure_scale,
+        ]
+        .map(|v| pick(v, &cells))
+        .to_vec();
+        let stress = b.stress.as_ref().map_or(Vec::new(), |s| {
+            let mut v: Vec<Vec<f64>> = s.s.iter().map(|a| pick(a, &cells)).collect();
+            v.extend([&s.eps_p, &s.hardening, &s.damage].map(|a| pick(a, &cells)));
+            v
+        });
+        HexState {
+            cells: [b.ext.nx, b.ext.ny, b.ext.nz],
+            ng: b.ext.ng,
+            t: b.t,
+            cycle: self.cycle,
+            t_end: self.control.t_end,
+            dt_last: self.dt_last,
+            dt_next: self.dt_next,
+            limit: (self.limit.dt, self.limit.cell.map(|c| c as i64)),
+            boundary_work: b.boundary_work,
+            initial_energy: self.initial_energy,
+            max_energy: self.max_energy,
+            initial_mass: self.initial_mass,
+            zone_cycles: self.zone_cycles,
+            retries: self.retries,
+            first_failure: self.first_failure,
+            node,
+            cell,
+            stress,
+        }
+    }
+
+    /// Put `state` (from [`HexSimulation::run_state`] of a run of the same
+    /// scene) into this freshly built run: it continues bit-identically.
+    pub fn restore(mut self, state: &HexState) -> Result<Self, SolverError> {
+        let b = &mut self.block;
+        if state.cells != [b.ext.nx, b.ext.ny, b.ext.nz] || state.ng != b.ext.ng {
+            return Err(SolverError::Restart(format!(
+                "the checkpoint holds a {:?} block with {} ghost layers, the scene a {:?} block with {}",
+                state.cells,
+                state.ng,
+                [b.ext.nx, b.ext.ny, b.ext.nz],
+                b.ext.ng
+            )));
+        }
+        let nodes: Vec<usize> = b
+            .owned_nodes()
+            .map(|(i, j, k)| b.ext.node(i, j, k))
+            .collect();
+        let cells: Vec<usize> = b.interior().map(|(i, j, k)| b.ext.cell(i, j, k)).collect();
+        let sized = |arrays: &[Vec<f64>], names: &[&str], len: usize, what: &str| {
+            if arrays.len() != names.len() {
+                return Err(SolverError::Restart(format!(
+                    "{} {what} arrays, not {}",
+                    arrays.len(),
+                    names.len()
+                )));
+            }
+            match arrays.iter().zip(names).find(|(a, _)| a.len() != len) {
+                Some((a, n)) => Err(SolverError::Restart(format!(
+                    "{what} array {n} has {} values, not {len}",
+                    a.len()
+                ))),
+                None => Ok(()),
+            }
+        };
+        sized(&state.node, &HEX_NODE_ARRAYS, nodes.len(), "node")?;
+        sized(&state.cell, &HEX_CELL_ARRAYS, cells.len(), "cell")?;
+        let put = |v: &mut [f64], at: &[usize], from: &[f64]| {
+            for (&m, &x) in at.iter().zip(from) {
+                v[m] = x;
+            }
+        };
+        match b.stress.as_mut() {
+            Some(s) => {
+                sized(&state.stress, &HEX_STRESS_ARRAYS, cells.len(), "stress")?;
+                for d in 0..5 {
+                    put(&mut s.s[d], &cells, &state.stress[d]);
+                }
+                put(&mut s.eps_p, &cells, &state.stress[5]);
+                put(&mut s.hardening, &cells, &state.stress[6]);
+                put(&mut s.damage, &cells, &state.stress[7]);
+            }
+            None if !state.stress.is_empty() => {
+                return Err(SolverError::Restart(
+                    "the checkpoint has stress, the scene's material none".into(),
+                ));
+            }
+            None => {}
+        }
+        for d in 0..3 {
+            put(&mut b.node.x[d], &nodes, &state.node[d]);
+            put(&mut b.node.u[d], &nodes, &state.node[3 + d]);
+        }
+        put(&mut b.node_mass, &nodes, &state.node[6]);
+        let c = &mut b.cell;
+        for (v, from) in [
+            &mut b.mass,
+            &mut c.volume,
+            &mut c.density,
+            &mut c.energy,
+            &mut c.pressure,
+            &mut c.sound_speed,
+            &mut b.failure_scale,
+        ]
+        .into_iter()
+        .zip(&state.cell)
+        {
+            put(v, &cells, from);
+        }
+        b.t = state.t;
+        b.boundary_work = state.boundary_work;
+        self.cycle = state.cycle;
+        self.dt_last = state.dt_last;
+        self.dt_next = if state.t_end == self.control.t_end || state.cycle == 0 {
+            state.dt_next.min(self.control.t_end - state.t)
+        } else {
+            // A continuation to another end time: the next step is fitted to it.
+            self.control
+                .next_step(state.t, state.limit.0, state.dt_last)
+        };
+        self.limit = DtLimit3 {
+            dt: state.limit.0,
+            cell: state.limit.1.map(|c| c as isize),
+        };
+        self.initial_energy = state.initial_energy;
+        self.max_energy = state.max_energy;
+        self.initial_mass = state.initial_mass;
+        self.zone_cycles = state.zone_cycles;
+        self.retries = state.retries;
+        self.first_failure = state.first_failure;
+        Ok(self)
     }
 }

@@ -1,5 +1,13 @@
-//! 3D field dumps (`fields_<n>.h5`, format [`FIELDS3_FORMAT`]) and their
-//! XDMF series with `Hexahedron` topology, which ParaView and VisIt open.
+//! 3D files: checkpoints (`checkpoint_<cycle>.h5`, format
+//! [`CHECKPOINT3_FORMAT`]) that restart bit-identically, field dumps
+//! (`fields_<n>.h5`, format [`FIELDS3_FORMAT`]) and their XDMF series with
+//! `Hexahedron` topology, which ParaView and VisIt open.
+//!
+//! Checkpoint layout: root attributes hold the clock, the step control and
+//! the audits' accumulators, `cells` (`[nx, ny, nz]`), `ng`, the resolved
+//! `scene` TOML and the writer's version; datasets `node_<name>` over the
+//! owned nodes and `cell_<name>`, `stress_<name>` over the interior cells
+//! (x fastest), named as in `spall_solver::checkpoint::HEX_*_ARRAYS`.
 //!
 //! Layout: `xyz` (`[N, 3]`, every node of the block, x fastest), `uvw`
 //! (`[N, 3]`, their velocities), `hexes` (`[C, 8]`, each cell's nodes in
@@ -11,9 +19,155 @@
 
 use super::{DUMP_FIELDS, R, W, format_of, h5err, open};
 use crate::{VizError, atomic};
+use spall_solver::checkpoint::{HEX_CELL_ARRAYS, HEX_NODE_ARRAYS, HEX_STRESS_ARRAYS, HexState};
 use spall_solver::diagnostics::hex::{CellRecord3, NodeRecord3};
 use std::fmt::Write as _;
 use std::path::Path;
+
+/// The `format` attribute of a 3D checkpoint.
+pub const CHECKPOINT3_FORMAT: &str = "spall-checkpoint-3d";
+/// Version of the 3D checkpoint layout.
+pub const CHECKPOINT3_VERSION: u64 = 1;
+
+/// The scalars of a 3D checkpoint's root, by attribute name.
+fn scalars(s: &HexState) -> [(&'static str, f64); 9] {
+    [
+        ("t", s.t),
+        ("t_end", s.t_end),
+        ("dt_last", s.dt_last),
+        ("dt_next", s.dt_next),
+        ("limit_dt", s.limit.0),
+        ("boundary_work", s.boundary_work),
+        ("initial_energy", s.initial_energy),
+        ("max_energy", s.max_energy),
+        ("initial_mass", s.initial_mass),
+    ]
+}
+
+/// Write a 3D checkpoint atomically.
+pub fn write_checkpoint3(path: &Path, state: &HexState, scene_toml: &str) -> Result<(), VizError> {
+    atomic(path, |tmp| {
+        let w = W { path: tmp };
+        let f = hdf5::File::create(tmp).map_err(|e| h5err(tmp, format!("cannot create: {e}")))?;
+        w.attr_str(&f, "format", CHECKPOINT3_FORMAT)?;
+        w.attr_u64(&f, "version", CHECKPOINT3_VERSION)?;
+        w.attr_str(&f, "spall_version", env!("CARGO_PKG_VERSION"))?;
+        w.attr_str(&f, "scene", scene_toml)?;
+        for (name, v) in scalars(state) {
+            w.attr_f64(&f, name, v)?;
+        }
+        // NaN: no cell has failed.
+        w.attr_f64(&f, "first_failure", state.first_failure.unwrap_or(f64::NAN))?;
+        for (name, v) in [
+            ("cycle", state.cycle),
+            ("zone_cycles", state.zone_cycles),
+            ("retries", state.retries),
+            ("ng", state.ng as u64),
+        ] {
+            w.attr_u64(&f, name, v)?;
+        }
+        let cells = state.cells.map(|c| c as u64);
+        let limit_cell = state.limit.1;
+        for (name, v) in [
+            ("cells", cells.to_vec()),
+            ("limit_cell", limit_cell.map(|c| c as u64).to_vec()),
+        ] {
+            f.new_attr::<u64>()
+                .shape(3)
+                .create(name)
+                .and_then(|a| a.write_raw(&v))
+                .map_err(|e| h5err(tmp, format!("attribute {name}: {e}")))?;
+        }
+        for (prefix, names, arrays) in [
+            ("node", &HEX_NODE_ARRAYS[..], &state.node),
+            ("cell", &HEX_CELL_ARRAYS[..], &state.cell),
+            ("stress", &HEX_STRESS_ARRAYS[..], &state.stress),
+        ] {
+            for (name, v) in names.iter().zip(arrays) {
+                w.data(&f, &format!("{prefix}_{name}"), &[v.len()], v)?;
+            }
+        }
+        f.flush()
+            .map_err(|e| h5err(tmp, format!("cannot flush: {e}")))
+    })
+}
+
+/// A 3D checkpoint read back: the state, the resolved scene that wrote
+/// it, and the writer's version.
+#[derive(Clone, Debug)]
+pub struct Checkpoint3 {
+    /// The run's state.
+    pub state: HexState,
+    /// The scene TOML.
+    pub scene: String,
+    /// The spall version that wrote it.
+    pub spall_version: String,
+}
+
+/// Read a 3D checkpoint written by [`write_checkpoint3`].
+pub fn read_checkpoint3(path: &Path) -> Result<Checkpoint3, VizError> {
+    let f = open(path)?;
+    let format = format_of(path, &f)?;
+    if format != CHECKPOINT3_FORMAT {
+        return Err(h5err(path, format!("a {format} file, not a 3D checkpoint")));
+    }
+    let r = R { path };
+    let version = r.attr_u64(&f, "version")?;
+    if version != CHECKPOINT3_VERSION {
+        return Err(h5err(
+            path,
+            format!("layout version {version}; this spall reads version {CHECKPOINT3_VERSION}"),
+        ));
+    }
+    let triple = |name: &str| -> Result<[u64; 3], VizError> {
+        let v: Vec<u64> = f
+            .attr(name)
+            .and_then(|a| a.read_raw::<u64>())
+            .map_err(|e| h5err(path, format!("attribute {name} missing or unreadable: {e}")))?;
+        <[u64; 3]>::try_from(v)
+            .map_err(|_| h5err(path, format!("attribute {name} must have 3 entries")))
+    };
+    let cells = triple("cells")?.map(|c| c as usize);
+    let limit_cell = triple("limit_cell")?.map(|c| c as i64);
+    let arrays =
+        |prefix: &str, names: &[&str], required: bool| -> Result<Vec<Vec<f64>>, VizError> {
+            let first = format!("{prefix}_{}", names[0]);
+            if !required && f.dataset(&first).is_err() {
+                return Ok(Vec::new());
+            }
+            names
+                .iter()
+                .map(|n| r.data::<f64>(&f, &format!("{prefix}_{n}")))
+                .collect()
+        };
+    let attr = |name: &str| r.attr_f64(&f, name);
+    let first_failure = attr("first_failure")?;
+    let state = HexState {
+        cells,
+        ng: r.attr_u64(&f, "ng")? as usize,
+        t: attr("t")?,
+        cycle: r.attr_u64(&f, "cycle")?,
+        t_end: attr("t_end")?,
+        dt_last: attr("dt_last")?,
+        dt_next: attr("dt_next")?,
+        limit: (attr("limit_dt")?, limit_cell),
+        boundary_work: attr("boundary_work")?,
+        initial_energy: attr("initial_energy")?,
+        max_energy: attr("max_energy")?,
+        initial_mass: attr("initial_mass")?,
+        zone_cycles: r.attr_u64(&f, "zone_cycles")?,
+        retries: r.attr_u64(&f, "retries")?,
+        first_failure: (!first_failure.is_nan()).then_some(first_failure),
+        node: arrays("node", &HEX_NODE_ARRAYS, true)?,
+        cell: arrays("cell", &HEX_CELL_ARRAYS, true)?,
+        stress: arrays("stress", &HEX_STRESS_ARRAYS, false)?,
+    };
+    Ok(Checkpoint3 {
+        state,
+        scene: r.attr_str(&f, "scene")?,
+        spall_version: r.attr_str(&f, "spall_version")?,
+    })
+}
 
 /// The `format` attribute of a 3D field dump.
 pub const FIELDS3_FORMAT: &str = "spall-fields-3d";
@@ -288,6 +442,37 @@ mod tests {
         );
         // A wrong block shape is refused rather than written.
         assert!(write_fields3(&path, 0.0, 0, [3, 4, 6], &nodes, &cells).is_err());
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    /// A 3D checkpoint reads back to the same state, bit for bit, with its
+    /// scene; a foreign file is refused.
+    #[test]
+    fn a_3d_checkpoint_reads_back_to_the_same_state() {
+        let mut sim = HexSimulation::from_text(NOH, &["mesh.cells=[3,4,5]".into()]).expect("noh");
+        for _ in 0..7 {
+            sim.step().expect("step");
+        }
+        let state = sim.run_state();
+        let d = dir("checkpoint");
+        let path = d.join("checkpoint_7.h5");
+        write_checkpoint3(&path, &state, NOH).expect("write");
+        let back = read_checkpoint3(&path).expect("read");
+        assert_eq!(back.state, state);
+        assert_eq!(back.scene, NOH);
+        assert_eq!(back.state.first_failure, None);
+        let dump = d.join("fields_0.h5");
+        write_fields3(
+            &dump,
+            0.0,
+            0,
+            [3, 4, 5],
+            &sim.node_records(),
+            &sim.cell_records(),
+        )
+        .expect("dump");
+        let e = read_checkpoint3(&dump).expect_err("a dump is not a checkpoint");
+        assert!(e.to_string().contains("not a 3D checkpoint"), "{e}");
         let _ = std::fs::remove_dir_all(&d);
     }
 
