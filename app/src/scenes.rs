@@ -19,6 +19,7 @@ macro_rules! bundled {
 pub const SCENES: &[Bundled] = bundled![
     "paper/expanding_ring.toml",
     "paper/impact_2d.toml",
+    "paper/impact_3d.toml",
     "paper/impact_rz.toml",
     "paper/tensile_plate.toml",
     "paper/vibrating_plate_2d.toml",

@@ -363,6 +363,7 @@ fn bundled_scenes_run_by_name_and_are_listed() {
     let list = String::from_utf8_lossy(&o.stdout);
     for s in [
         "paper/impact_2d.toml",
+        "paper/impact_3d.toml",
         "paper/impact_rz.toml",
         "paper/vibrating_plate_2d.toml",
         "paper/vibrating_plate_static_amr.toml",

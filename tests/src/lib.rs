@@ -1,5 +1,5 @@
 //! spall-tests: verification of spall against exact solutions and reference
-//! numbers (REFERENCE.md), conservation audits and reproducibility, spanning
+//! numbers (docs/references.md), conservation audits and reproducibility, spanning
 //! the solver and output crates.
 //!
 //! * [`exact`] — exact solutions computed here (Sod's Riemann problem, Noh,

@@ -271,7 +271,7 @@ fn amr_runs_are_bit_identical_on_one_and_two_threads() {
 
 #[test]
 fn a_shock_crossing_a_static_patch_keeps_energy() {
-    // The steel piston (REFERENCE.md §1.5) with a refined band the elastic
+    // The steel piston (docs/references.md §1.5) with a refined band the elastic
     // precursor and the plastic wave both cross.
     let mut sim = run(
         "verify/piston.toml",

@@ -1,6 +1,6 @@
 //! ALE (paper §3, eq. 12–15): the Lagrange step followed by a relaxation or
 //! an Eulerian return and the second-order conservative remap, against exact
-//! solutions (REFERENCE.md §2) and conservation audits.
+//! solutions (docs/references.md §2) and conservation audits.
 //!
 //! * Sod in Eulerian mode: the mesh stays where it started, the L1 density
 //!   error falls with resolution at the order of a capturing scheme, mass

@@ -419,7 +419,7 @@ fn spherical_noh_in_an_octant_converges_to_the_plateau_and_the_shock() {
     );
 }
 
-/// The paper's clamped plate in 3D (REFERENCE.md §1.1: the 1 × 5.25 × 2
+/// The paper's clamped plate in 3D (docs/references.md §1.1: the 1 × 5.25 × 2
 /// box, ≈ 60.8 µs): steel (linear EOS, elastic), both y-ends fixed, the
 /// line of nodes x = 0, y = 2.625 across the width driven at 1e-3 in x for
 /// 50 µs; the period of that line's mean x after the drive, over
@@ -490,7 +490,7 @@ fn the_3d_plate_period_falls_towards_the_continuum_value() {
         periods.push(p);
     }
     // Measured: 61.64, 61.35, 61.08 us; the 3D continuum value of the box
-    // is about 60.8 us (REFERENCE.md §1.1: the plane-strain plate's is
+    // is about 60.8 us (docs/references.md §1.1: the plane-strain plate's is
     // 59.6, the thin beam's 51).
     assert!(
         periods[0] > periods[1] && periods[1] > periods[2],
@@ -601,4 +601,41 @@ fn the_noh_3d_scene_runs_the_20_cell_octant() {
     assert!(worst < 2e-11, "{worst:e}");
     let audit = sim.energy_audit();
     assert!(audit.relative_error < 1e-12, "{audit:?}");
+}
+
+/// The paper's 3D impact (`paper/impact_3d.toml`, a quarter of the
+/// 0.764 × 2.347 × 0.764 box by symmetry) to 30 µs on one level: the
+/// largest plastic strain rises with the mesh towards the paper's
+/// single-mesh figure, max εp = 1.186 on 36 × 180 × 36 (docs/references.md
+/// §1.2, Table 1), and the bar's final length falls; energy is conserved to
+/// round-off. (The paper's own resolution, 18 × 180 × 18 for the quarter,
+/// gives 1.1797, 0.5% below it: README, "Verification".)
+#[test]
+fn the_3d_impact_approaches_the_papers_largest_plastic_strain() {
+    let mut eps = Vec::new();
+    let mut length = Vec::new();
+    for cells in ["[4,40,4]", "[8,80,8]"] {
+        let mut sim = HexSimulation::from_text(
+            &scene_text("paper/impact_3d.toml"),
+            &[format!("mesh.cells={cells}")],
+        )
+        .unwrap_or_else(|e| panic!("impact_3d: {e}"));
+        while !sim.finished() {
+            sim.step()
+                .unwrap_or_else(|e| panic!("impact_3d {cells}: {e}"));
+        }
+        let audit = sim.audit_energy();
+        assert!(audit.relative_error < 1e-12, "{cells}: {audit:?}");
+        // The tip probe: the node on the axis at the bar's far end.
+        let tip_y = sim.probe_values()[1];
+        let e = sim.maxima().eps_p;
+        println!("3D impact {cells}: max eps_p {e:.4} (paper 1.186), final length {tip_y:.4}");
+        eps.push(e);
+        length.push(tip_y);
+    }
+    // Measured: 1.1021 / 1.1733 and 1.9633 / 1.9566.
+    assert!(eps[0] < eps[1] && eps[1] < 1.186, "{eps:?}");
+    assert!(((eps[1] - 1.186) / 1.186).abs() < 0.012, "{eps:?}");
+    assert!(length[1] < length[0], "{length:?}");
+    assert!((length[1] - 1.9566).abs() < 1e-3, "{length:?}");
 }

@@ -1,4 +1,4 @@
-//! Planar Noh problem (REFERENCE.md §2): post-shock plateau density 4,
+//! Planar Noh problem (docs/references.md §2): post-shock plateau density 4,
 //! pressure 4/3, specific energy 1/2, shock at x = 0.2 at t = 0.6.
 
 use spall_tests::exact::noh;

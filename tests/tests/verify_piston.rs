@@ -1,4 +1,4 @@
-//! Elastic-plastic piston in copper (Maire et al. 2013; REFERENCE.md §2):
+//! Elastic-plastic piston in copper (Maire et al. 2013; docs/references.md §2):
 //! elastic precursor at 0.47222 cm/us and plastic wave at 0.39770 cm/us, i.e.
 //! fronts at 70.8 and 59.7 cm at t = 150 us.
 

@@ -1,4 +1,4 @@
-//! The paper's clamped elastic plate (REFERENCE.md §1.1): the period of the
+//! The paper's clamped elastic plate (docs/references.md §1.1): the period of the
 //! driven point converges with the mesh towards the continuum plane-strain
 //! value 59.6 us, not to the paper's thin-beam 51 us.
 

@@ -1,4 +1,4 @@
-//! The expanding tantalum ring (paper §6, REFERENCE.md §1.3):
+//! The expanding tantalum ring (paper §6, docs/references.md §1.3):
 //! `paper/expanding_ring.toml`, Johnson–Cook failure with a seeded ±50%
 //! uniform scatter of the failure strain.
 //!
@@ -111,7 +111,7 @@ fn the_ring_fails_near_30_us_into_a_fragment_count_like_the_experiments() {
         mott(r.radius, r.rate, y, 20.0),
         mott(r.radius, r.rate, y, 100.0),
     );
-    // The derived rate at failure (REFERENCE.md: about 1.1e4 /s at 2.45 cm).
+    // The derived rate at failure (docs/references.md: about 1.1e4 /s at 2.45 cm).
     assert!((0.5e4..2.0e4).contains(&r.rate), "rate {}", r.rate);
 }
 

@@ -1,5 +1,5 @@
 //! Sod's shock tube, Lagrangian, against the exact Riemann solution
-//! (REFERENCE.md §2): L1 density error at three resolutions and the observed
+//! (docs/references.md §2): L1 density error at three resolutions and the observed
 //! order, the star state, and the conservation audit of a closed tube.
 
 use spall_tests::exact::riemann::{Primitive, RiemannSolution};

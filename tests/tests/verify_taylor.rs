@@ -1,5 +1,5 @@
 //! Taylor impact of the aluminium cylinder in axisymmetric geometry against
-//! Wilkins & Guinan's experiment (REFERENCE.md §1.2): Lf/L0 = 0.855 at 250 m/s.
+//! Wilkins & Guinan's experiment (docs/references.md §1.2): Lf/L0 = 0.855 at 250 m/s.
 //!
 //! The paper's strength law is Steinberg-Guinan 6061-T6 without its pressure,
 //! temperature and Ymax terms, and the wall is frictionless: the converged

@@ -1,4 +1,4 @@
-//! The tensile tantalum plate (paper §6, REFERENCE.md §1.4):
+//! The tensile tantalum plate (paper §6, docs/references.md §1.4):
 //! `paper/tensile_plate.toml`, gripped ends pulled apart at 10 m/s, 2 AMR
 //! levels (a static fine patch over the middle plus patches that follow εp).
 //!

@@ -194,7 +194,7 @@ pub fn set_pressure_with_failure(
 mod tests {
     use super::*;
 
-    /// OFHC copper (REFERENCE.md §3; Johnson and Cook 1985).
+    /// OFHC copper (docs/references.md §3; Johnson and Cook 1985).
     const COPPER: JcFailure = JcFailure {
         d: [0.54, 4.89, -3.03, 0.014, 1.12],
         eps_dot0: 1e-6,
