@@ -2,8 +2,10 @@
 //! bundled Sod tube along z gives the 2D strip's answer to round-off with
 //! no transverse motion; an elastic–plastic piston driven from a high face
 //! (the table's sign: velocity along +axis) mirrors the 2D piston driven
-//! from x−; what a 3D scene cannot ask for yet is refused naming the key;
-//! a numerical failure names the cell and keeps the last good state.
+//! from x−; gripped ends and a shear drive on a plane-strain strip are the
+//! 2D ones; a restored run continues bit-identically; what a 3D scene
+//! cannot ask for yet is refused naming the key; a numerical failure names
+//! the cell and keeps the last good state.
 
 use spall_solver::scene::load;
 use spall_solver::{HexSimulation, Simulation, SolverError};
@@ -205,10 +207,6 @@ fn what_a_3d_scene_cannot_ask_for_yet_is_refused_by_key() {
         refused_key(&sod, &["output.rerun_every=0.1"]),
         "output.rerun_every"
     );
-    let tangential = PISTON_3D.replace("component = \"z\"", "component = \"x\"");
-    assert_eq!(refused_key(&tangential, &[]), "boundary[0].component");
-    let grip = PISTON_3D.replace("component = \"z\"", "component = \"z\"\ngrip = true");
-    assert_eq!(refused_key(&grip, &[]), "boundary[0].grip");
     let two = sod.replace(
         "[[region]]                       # ... then",
         "[[material]]\nname = \"air\"\nrho0 = 0.001\neos = { kind = \"ideal_gas\", gamma = 1.4 }\n\n[[region]]                       # ... then",
@@ -325,4 +323,131 @@ fn a_restored_3d_run_continues_bit_identically() {
     .expect("scene");
     let e = HexSimulation::restore_scene(&other, &state).expect_err("another block");
     assert!(e.to_string().contains("[3, 4, 40]"), "{e}");
+}
+
+/// A 2D scene of a copper strip and its 3D twin one cell thick between
+/// walls at z− and z+ (plane strain): `{bc}` holds the boundary tables,
+/// `{lo}`/`{hi}`/`{cells}` the mesh's third components. The steps are fixed
+/// (`dt_max` below the stable step) and the hourglass filter is off: for a
+/// deformation in the x–y plane the 3D filter's modes and coefficient
+/// (κρcV^{2/3}/8) and the step length V/|S|max are the 3D definitions, not
+/// the quadrilateral's, and differ from 2D at the level of 1e-2 in εp
+/// (measured); everything else, the boundary conditions under test among
+/// it, then agrees to round-off.
+const STRIP: &str = r#"
+[scene]
+title = "strip"
+geometry = "{geometry}"
+[time]
+t_end = 20.0
+dt_initial = 0.02
+dt_max = 0.02
+[[material]]
+name = "copper"
+rho0 = 8.93
+eos = { kind = "mie_gruneisen", c0 = 0.394, s = 1.489, gamma0 = 2.02 }
+strength = { kind = "power_law", g = 0.477, a = 0.0012, b = 0.01, c = 0.3 }
+[mesh]
+kind = "box"
+lo = [0.0, 0.0{lo}]
+hi = [2.0, 0.2{hi}]
+cells = [40, 4{cells}]
+[[region]]
+material = "copper"
+{bc}
+[hourglass]
+kappa = 0.0
+"#;
+
+/// The 2D and 3D strips of [`STRIP`] with boundaries `bc`, run to the end:
+/// the largest relative difference of their cells' density, pressure and
+/// εp.
+fn strip_2d_vs_3d(bc: &str) -> [f64; 3] {
+    let two = STRIP
+        .replace("{geometry}", "planar")
+        .replace("{lo}", "")
+        .replace("{hi}", "")
+        .replace("{cells}", "")
+        .replace("{bc}", bc);
+    let walls = "[[boundary]]\nside = \"z-\"\nkind = \"wall\"\n[[boundary]]\nside = \"z+\"\nkind = \"wall\"\n";
+    let three = STRIP
+        .replace("{geometry}", "3d")
+        .replace("{lo}", ", 0.0")
+        .replace("{hi}", ", 0.05")
+        .replace("{cells}", ", 1")
+        .replace("{bc}", &format!("{bc}{walls}"));
+    let mut s2 = Simulation::from_text(&two, &[]).unwrap_or_else(|e| panic!("2D: {e}"));
+    let mut s3 = hex(&three, &[]);
+    run_2d(&mut s2);
+    run_hex(&mut s3);
+    assert_eq!(s2.cycle(), s3.cycle(), "the same steps");
+    let (c2, c3) = (s2.cell_records(), s3.cell_records());
+    assert_eq!(c2.len(), c3.len());
+    for (a, b) in c2.iter().zip(&c3) {
+        assert_eq!([a.i, a.j], [b.ijk[0], b.ijk[1]]);
+    }
+    let field = |f: &dyn Fn(usize) -> (f64, f64)| -> f64 {
+        let (a, b): (Vec<f64>, Vec<f64>) = (0..c2.len()).map(f).unzip();
+        rel_diff(&b, &a)
+    };
+    let out = [
+        field(&|k| (c2[k].rho, c3[k].rho)),
+        field(&|k| (c2[k].p, c3[k].p)),
+        field(&|k| (c2[k].eps_p, c3[k].eps_p)),
+    ];
+    assert!(c3.iter().any(|c| c.eps_p > 0.0), "the strip yields");
+    let audit = s3.energy_audit();
+    assert!(
+        audit.boundary_work > 0.0 && audit.relative_error < 1e-11,
+        "{audit:?}"
+    );
+    out
+}
+
+#[test]
+fn a_gripped_3d_strip_is_the_2d_gripped_strip() {
+    // Both ends pulled apart along x and held in y (and z): the grips.
+    let bc = r#"
+[[boundary]]
+side = "x-"
+kind = "velocity"
+component = "x"
+table = [[0.0, 0.0], [5.0, -0.005]]
+grip = true
+[[boundary]]
+side = "x+"
+kind = "velocity"
+component = "x"
+table = [[0.0, 0.0], [5.0, 0.005]]
+grip = true
+"#;
+    let d = strip_2d_vs_3d(bc);
+    println!(
+        "gripped strip 3D vs 2D: rho {:.2e}, p {:.2e}, eps_p {:.2e}",
+        d[0], d[1], d[2]
+    );
+    // Measured 2.1e-14, 2.7e-11, 2.0e-13.
+    assert!(d[0] < 1e-13 && d[1] < 1e-10 && d[2] < 1e-12, "{d:?}");
+}
+
+#[test]
+fn a_shear_drive_on_a_3d_face_is_the_2d_shear_drive() {
+    // The bottom clamped, the top dragged along x: a tangential drive.
+    let bc = r#"
+[[boundary]]
+side = "y-"
+kind = "fixed"
+[[boundary]]
+side = "y+"
+kind = "velocity"
+component = "x"
+table = [[0.0, 0.0], [10.0, 0.004]]
+"#;
+    let d = strip_2d_vs_3d(bc);
+    println!(
+        "sheared strip 3D vs 2D: rho {:.2e}, p {:.2e}, eps_p {:.2e}",
+        d[0], d[1], d[2]
+    );
+    // Measured 1.3e-14, 2.2e-11, 1.7e-13.
+    assert!(d[0] < 1e-13 && d[1] < 1e-10 && d[2] < 1e-12, "{d:?}");
 }

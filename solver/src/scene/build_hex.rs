@@ -6,7 +6,7 @@
 //! loads, probes and the first step.
 
 use super::build::material;
-use super::schema::{BoundaryKind, MeshSpec, RegionSpec, Scene, Side, WhereSpec};
+use super::schema::{BoundaryKind, Component, MeshSpec, RegionSpec, Scene, Side, WhereSpec};
 use crate::bc::VelocityTable;
 use crate::error::SolverError;
 use crate::kernels::hex::extent::Extent3;
@@ -191,7 +191,7 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
 
     // Faces x−, x+, y−, y+, z−, z+, and the velocity tables they read. A
     // scene's table gives the velocity along +axis; a block's piston pushes
-    // into the block, so a table on a high face is negated.
+    // into the block, so a piston's table on a high face is negated.
     let sides = [
         Side::XLo,
         Side::XHi,
@@ -211,7 +211,17 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
             BoundaryKind::Wall => Face::Wall,
             BoundaryKind::Fixed => Face::Fixed,
             BoundaryKind::Velocity => {
-                let sign = if f % 2 == 0 { 1.0 } else { -1.0 };
+                let normal = f / 2;
+                let axis = match b.component {
+                    Component::Normal => normal,
+                    Component::X => 0,
+                    Component::Y => 1,
+                    Component::Z => 2,
+                };
+                // A plain normal drive is a piston (positive into the block);
+                // any other drive gives the component along +axis.
+                let piston = axis == normal && !b.grip;
+                let sign = if piston && f % 2 == 1 { -1.0 } else { 1.0 };
                 let points = b.table.as_ref().map_or(vec![], |t| {
                     t.iter().map(|(t, v)| (t.get(), sign * v.get())).collect()
                 });
@@ -219,7 +229,16 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
                     points,
                     after: b.after,
                 });
-                Face::Table(tables.len() - 1)
+                let table = tables.len() - 1;
+                if piston {
+                    Face::Table(table)
+                } else {
+                    Face::Drive {
+                        table,
+                        axis,
+                        grip: b.grip,
+                    }
+                }
             }
         };
     }

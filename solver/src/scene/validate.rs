@@ -447,28 +447,6 @@ pub fn validate(s: &Scene) -> R {
                 if b.component == Component::Z && !three {
                     return err(key("component"), "z does not exist in 2D");
                 }
-                if three {
-                    let axis = match b.side {
-                        Side::XLo | Side::XHi => Component::X,
-                        Side::YLo | Side::YHi => Component::Y,
-                        _ => Component::Z,
-                    };
-                    if b.component != Component::Normal && b.component != axis {
-                        return err(
-                            key("component"),
-                            format!(
-                                "a 3D velocity boundary drives the face's normal component (\"normal\" or its axis) in this build; side \"{}\" cannot drive a tangential one yet",
-                                b.side.name()
-                            ),
-                        );
-                    }
-                    if b.grip {
-                        return err(
-                            key("grip"),
-                            "grips on 3D faces are not in this build yet (the 3D issue's next step); drive the normal component only",
-                        );
-                    }
-                }
                 if annulus && matches!(b.component, Component::X | Component::Y) {
                     return err(
                         key("component"),

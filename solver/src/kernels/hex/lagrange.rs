@@ -26,7 +26,9 @@
 //! Boundaries: every face is a wall (zero normal velocity, slip; also a
 //! symmetry plane), fixed (clamped), a piston (a prescribed normal velocity,
 //! slip; constant or from a velocity table read at the step's end, released
-//! by `after = "free"`) or free (no traction); node loads prescribe single
+//! by `after = "free"`), a drive of any one velocity component from a table
+//! (a shear drive when tangential), optionally a grip holding the other two
+//! at zero, or free (no traction); node loads prescribe single
 //! nodes' velocities for a time. Ghost nodes beyond the faces are mirror
 //! images (paper §3) and feed only the viscosity limiter.
 //!
@@ -34,7 +36,7 @@
 //! strain hashed from the 3D cell index) and failure (eq. 11) follow each
 //! stress update as in 2D, and Johnson–Cook's thermal softening reads the
 //! temperature from the new energy when the material has a thermal model.
-//! Not yet here (the 3D issue's next steps): grips, and the row-vectorised
+//! Not yet here (the 3D issue's next steps): the row-vectorised
 //! form of the 2D kernels (this one runs cell by cell, planes in parallel).
 
 use super::extent::Extent3;
@@ -67,6 +69,28 @@ pub enum Face {
     /// `n` of [`Block::tables`] at each step's end time; free once a table
     /// with `after = "free"` has ended.
     Table(usize),
+    /// Velocity component `axis` (along +axis: the face's normal or a
+    /// tangential component, a shear drive) from velocity table `table` at
+    /// each step's end time; with `grip` the other two components are held
+    /// at zero as well (a gripped end that cannot contract sideways). Free
+    /// once a table with `after = "free"` has ended.
+    Drive {
+        /// Velocity table of [`Block::tables`].
+        table: usize,
+        /// The driven component (0, 1, 2 = x, y, z).
+        axis: usize,
+        /// Hold the other components at zero.
+        grip: bool,
+    },
+    /// A [`Face::Drive`] as it acts in a step: component `axis` at `v`.
+    Driven {
+        /// The driven component.
+        axis: usize,
+        /// Its velocity (along +axis).
+        v: f64,
+        /// The other components held at zero.
+        grip: bool,
+    },
 }
 
 /// A node whose velocity is prescribed for a while (a point drive).
@@ -433,11 +457,12 @@ impl Block {
     /// free once ended with `after = "free"` (a table index without a table
     /// counts as free).
     fn resolve(&self, t: f64) -> [Face; 6] {
+        let value = |n: usize| self.tables.get(n).and_then(|tab| tab.value(t));
         self.faces.map(|f| match f {
-            Face::Table(n) => match self.tables.get(n).and_then(|tab| tab.value(t)) {
-                Some(v) => Face::Piston(v),
-                None => Face::Free,
-            },
+            Face::Table(n) => value(n).map_or(Face::Free, Face::Piston),
+            Face::Drive { table, axis, grip } => {
+                value(table).map_or(Face::Free, |v| Face::Driven { axis, v, grip })
+            }
             other => other,
         })
     }
@@ -1083,7 +1108,8 @@ fn accelerate_planes(ctx: &NodeCtx<'_>, o: NodeOut<'_>) -> f64 {
 }
 
 /// The velocity components the faces prescribe at owned node
-/// `(i, j, k)`: the normal one on walls (zero) and pistons, all three on
+/// `(i, j, k)`: the normal one on walls (zero) and pistons, the driven one
+/// (and with a grip the other two, zero) on driven faces, all three on
 /// fixed faces.
 #[inline(always)]
 fn prescribed(e: Extent3, faces: &[Face; 6], ijk: [isize; 3]) -> [Option<f64>; 3] {
@@ -1099,7 +1125,16 @@ fn prescribed(e: Extent3, faces: &[Face; 6], ijk: [isize; 3]) -> [Option<f64>; 3
                 Face::Wall => out[d] = Some(0.0),
                 Face::Piston(v) => out[d] = Some(if side == 0 { v } else { -v }),
                 Face::Fixed => fixed = true,
-                Face::Free | Face::Table(_) => {}
+                Face::Driven { axis, v, grip } => {
+                    if grip {
+                        // Held at zero unless another face prescribes them.
+                        for o in out.iter_mut() {
+                            o.get_or_insert(0.0);
+                        }
+                    }
+                    out[axis] = Some(v);
+                }
+                Face::Free | Face::Table(_) | Face::Drive { .. } => {}
             }
         }
     }
