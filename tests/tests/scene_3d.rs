@@ -3,7 +3,8 @@
 //! no transverse motion; an elastic–plastic piston driven from a high face
 //! (the table's sign: velocity along +axis) mirrors the 2D piston driven
 //! from x−; gripped ends and a shear drive on a plane-strain strip are the
-//! 2D ones; a restored run continues bit-identically; what a 3D scene
+//! 2D ones; a copper flyer striking an aluminium target (two materials)
+//! along z is the 2D impact; a restored run continues bit-identically; what a 3D scene
 //! cannot ask for yet is refused naming the key; a numerical failure names
 //! the cell and keeps the last good state.
 
@@ -207,12 +208,6 @@ fn what_a_3d_scene_cannot_ask_for_yet_is_refused_by_key() {
         refused_key(&sod, &["output.rerun_every=0.1"]),
         "output.rerun_every"
     );
-    let two = sod.replace(
-        "[[region]]                       # ... then",
-        "[[material]]\nname = \"air\"\nrho0 = 0.001\neos = { kind = \"ideal_gas\", gamma = 1.4 }\n\n[[region]]                       # ... then",
-    );
-    let two = two.replacen("material = \"gas\"\nwhere", "material = \"air\"\nwhere", 1);
-    assert_eq!(refused_key(&two, &[]), "region[1].material");
     let circle = sod.replace(
         "where = { box = { lo = [0.0, 0.0, 0.5], hi = [0.01, 0.01, 1.0] } }",
         "where = { circle = { center = [0.0, 0.0, 0.5], radius = 0.1 } }",
@@ -450,4 +445,95 @@ table = [[0.0, 0.0], [10.0, 0.004]]
     );
     // Measured 1.3e-14, 2.2e-11, 1.7e-13.
     assert!(d[0] < 1e-13 && d[1] < 1e-10 && d[2] < 1e-12, "{d:?}");
+}
+
+/// A copper flyer (x < 2, moving at 200 m/s) striking an aluminium target
+/// at rest, along x in 2D (`{mesh}`, `{walls}` fill in the geometry).
+const FLYER: &str = r#"
+[scene]
+title = "flyer"
+geometry = "{geometry}"
+[time]
+t_end = 6.0
+[[material]]
+name = "copper"
+rho0 = 8.93
+eos = { kind = "mie_gruneisen", c0 = 0.394, s = 1.489, gamma0 = 2.02 }
+strength = { kind = "perfect_plastic", g = 0.45, y0 = 0.0009 }
+[[material]]
+name = "aluminium"
+rho0 = 2.74
+eos = { kind = "linear", k = 0.76 }
+strength = { kind = "power_law", g = 0.248, a = 0.0046, b = 0.008, c = 0.1 }
+{mesh}
+[[region]]
+material = "aluminium"
+[[region]]
+material = "copper"
+{flyer}
+{walls}
+"#;
+
+#[test]
+fn a_two_material_impact_along_z_is_the_2d_impact() {
+    let two = FLYER
+        .replace("{geometry}", "planar")
+        .replace(
+            "{mesh}",
+            "[mesh]\nkind = \"box\"\nlo = [0.0, 0.0]\nhi = [10.0, 0.05]\ncells = [200, 1]",
+        )
+        .replace(
+            "{flyer}",
+            "where = { box = { lo = [0.0, 0.0], hi = [2.0, 0.05] } }\nvelocity = [0.02, 0.0]",
+        )
+        .replace(
+            "{walls}",
+            "[[boundary]]\nside = \"y-\"\nkind = \"wall\"\n[[boundary]]\nside = \"y+\"\nkind = \"wall\"",
+        );
+    let mut walls = String::new();
+    for side in ["x-", "x+", "y-", "y+"] {
+        walls += &format!("[[boundary]]\nside = \"{side}\"\nkind = \"wall\"\n");
+    }
+    let three = FLYER
+        .replace("{geometry}", "3d")
+        .replace(
+            "{mesh}",
+            "[mesh]\nkind = \"box\"\nlo = [0.0, 0.0, 0.0]\nhi = [0.05, 0.05, 10.0]\ncells = [1, 1, 200]",
+        )
+        .replace(
+            "{flyer}",
+            "where = { box = { lo = [0.0, 0.0, 0.0], hi = [0.05, 0.05, 2.0] } }\nvelocity = [0.0, 0.0, 0.02]",
+        )
+        .replace("{walls}", &walls);
+    let mut s2 = Simulation::from_text(&two, &[]).unwrap_or_else(|e| panic!("2D: {e}"));
+    let mut s3 = hex(&three, &[]);
+    run_2d(&mut s2);
+    run_hex(&mut s3);
+    assert_eq!(s2.cycle(), s3.cycle(), "the same steps");
+    let (c2, c3) = (s2.cell_records(), s3.cell_records());
+    let field = |f: &dyn Fn(usize) -> (f64, f64)| -> f64 {
+        let (a, b): (Vec<f64>, Vec<f64>) = (0..200).map(f).unzip();
+        rel_diff(&b, &a)
+    };
+    let dr = field(&|k| (c2[k].rho, c3[k].rho));
+    let dp = field(&|k| (c2[k].p, c3[k].p));
+    let de = field(&|k| (c2[k].eps_p, c3[k].eps_p));
+    println!("two-material impact 3D vs 2D: rho {dr:.2e}, p {dp:.2e}, eps_p {de:.2e}");
+    // Both materials yield, and the interface carries the copper density on
+    // one side and aluminium's on the other.
+    assert!(c3[..40].iter().any(|c| c.eps_p > 0.0) && c3[40..].iter().any(|c| c.eps_p > 0.0));
+    assert!(
+        c3[39].rho > 8.0 && c3[40].rho < 3.0,
+        "{} {}",
+        c3[39].rho,
+        c3[40].rho
+    );
+    // Measured 4.3e-12, 5.0e-10, 1.9e-10: round-off, amplified by the stiff
+    // equations of state as in the piston above.
+    assert!(
+        dr < 1e-11 && dp < 1e-9 && de < 5e-10,
+        "{dr:e} {dp:e} {de:e}"
+    );
+    let audit = s3.energy_audit();
+    assert!(audit.relative_error < 1e-12, "{audit:?}");
 }

@@ -1,6 +1,6 @@
 //! The build of a 3D scene (`geometry = "3d"`, validated) into a
 //! [`HexSimulation`]: the box mesh as one block of hexahedra, the regions'
-//! initial state cell by cell (by centroid, later regions winning, as in
+//! material and initial state cell by cell (by centroid, later regions winning, as in
 //! 2D), node velocities as the mass-weighted average of the regions' velocity
 //! fields at the node over its cells, the six faces, velocity tables, node
 //! loads, probes and the first step.
@@ -10,7 +10,7 @@ use super::schema::{BoundaryKind, Component, MeshSpec, RegionSpec, Scene, Side, 
 use crate::bc::VelocityTable;
 use crate::error::SolverError;
 use crate::kernels::hex::extent::Extent3;
-use crate::kernels::hex::lagrange::{Block, Face, NodeLoad, Params};
+use crate::kernels::hex::lagrange::{Block, Face, HexMaterial, NodeLoad, Params};
 use crate::kernels::quad::lagrange::viscosity::ViscosityCoefficients;
 use crate::material::EosModel;
 use crate::simulation::TimeControl;
@@ -85,12 +85,33 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
         h: std::array::from_fn(|d| (hi[d] - lo[d]) / n[d] as f64),
         n,
     };
-    let mat_index = scene
+    // Every material of the scene, in scene order (the index the failure
+    // scatter hashes, as in 2D), and each region's.
+    let mats: Vec<HexMaterial> = scene
         .material
         .iter()
-        .position(|m| m.name == scene.region[0].material)
-        .unwrap_or(0);
-    let mat = material(&scene.material[mat_index]);
+        .map(|m| {
+            let m = material(m);
+            HexMaterial {
+                eos: m.eos,
+                strength: m.strength,
+                thermal: m.thermal,
+                failure: m.failure,
+            }
+        })
+        .collect();
+    let rho0: Vec<f64> = scene.material.iter().map(|m| m.rho0.get()).collect();
+    let material_of: Vec<usize> = scene
+        .region
+        .iter()
+        .map(|r| {
+            scene
+                .material
+                .iter()
+                .position(|m| m.name == r.material)
+                .unwrap_or(0)
+        })
+        .collect();
 
     // Each cell's region: the last whose shape holds the centroid; a point
     // region selects the cell whose centroid is nearest its point.
@@ -150,7 +171,8 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
     // Density and specific energy of each region's cells.
     let mut state = Vec::with_capacity(scene.region.len());
     for (k, r) in scene.region.iter().enumerate() {
-        let mut rho = r.density.map_or(mat.rho0, |d| d.get());
+        let mat = mats[material_of[k]];
+        let mut rho = r.density.map_or(rho0[material_of[k]], |d| d.get());
         let mut e = r.energy.map_or(0.0, |e| e.get());
         if let Some(pr) = r.pressure {
             match mat.eos.energy_for_pressure(rho, pr.get()) {
@@ -255,13 +277,12 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
         });
         mesh.index(c)
     };
-    let block = Block::uniform_box(ext, lo, hi, faces, mat.eos, mat.strength, |x| {
-        let (rho, e) = state[region[cell_of(x)]];
-        (rho, e, [0.0; 3])
+    let block = Block::materials_box(ext, lo, hi, faces, mats, |x| {
+        let k = region[cell_of(x)];
+        let (rho, e) = state[k];
+        (material_of[k], rho, e, [0.0; 3])
     });
-    let mut block = block
-        .with_failure(mat.thermal, mat.failure, mat_index)
-        .with_tables(tables);
+    let mut block = block.with_tables(tables);
     // Node velocities: the regions' velocity fields at the node, weighted
     // by the masses of the cells around it.
     let cell_mass: Vec<f64> = mesh

@@ -648,9 +648,9 @@ pub fn validate(s: &Scene) -> R {
     Ok(())
 }
 
-/// What a 3D scene can ask for in this build: one level, no ALE, one box
-/// mesh of one material, no Rerun recordings yet (each refused with the
-/// key that asks for it).
+/// What a 3D scene can ask for in this build: one level, no ALE, a box
+/// mesh, no Rerun recordings yet (each refused with the key that asks for
+/// it).
 fn validate_3d_scope(s: &Scene) -> R {
     if let MeshSpec::Annulus { .. } = s.mesh {
         return err(
@@ -672,19 +672,6 @@ fn validate_3d_scope(s: &Scene) -> R {
             "ale.enabled",
             "the 3D ALE remap is not in this build yet; 3D runs are Lagrangian",
         );
-    }
-    if let Some(first) = s.region.first() {
-        for (k, r) in s.region.iter().enumerate().skip(1) {
-            if r.material != first.material {
-                return err(
-                    format!("region[{k}].material"),
-                    format!(
-                        "a 3D scene is one material in this build (region[0] is \"{}\", this one \"{}\")",
-                        first.material, r.material
-                    ),
-                );
-            }
-        }
     }
     if s.output.rerun_every.is_some() {
         return err(

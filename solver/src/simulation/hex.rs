@@ -8,8 +8,7 @@
 //! fragments and probes.
 //!
 //! What is not here yet is refused by the scene's validation: finer levels
-//! (AMR), the ALE remap, several materials, annulus meshes, grips, and
-//! driving a face's tangential component. A 3D run becomes a hierarchy of
+//! (AMR), the ALE remap, annulus meshes and Rerun recordings. A 3D run becomes a hierarchy of
 //! patches once the hierarchy is dimension-generic.
 
 use super::{EnergyAudit, RetryPolicy, TimeControl, Timers};
@@ -78,7 +77,7 @@ impl HexSimulation {
     ) -> Result<Self, SolverError> {
         let mut sim = HexSimulation {
             title,
-            fails: block.failure.is_some(),
+            fails: block.fails(),
             block,
             prm,
             control,
@@ -109,7 +108,7 @@ impl HexSimulation {
         }) {
             let c = b.ext.cell(i, j, k);
             return Err(SolverError::scene(
-                "material[0]",
+                format!("material[{}]", b.material[c]),
                 format!(
                     "the initial state of cell ({i}, {j}, {k}) (density {}, energy {}) is outside the equation of state's range",
                     b.cell.density[c], b.cell.energy[c]

@@ -273,22 +273,43 @@ fn stress_force(p: f64, s: &Deviator3, b: &[f64; 3]) -> [f64; 3] {
     std::array::from_fn(|i| p * b[i] - (m[i][0] * b[0] + m[i][1] * b[1] + m[i][2] * b[2]))
 }
 
-/// One block of hexahedra of one material, with its step's scratch (so the
-/// step never allocates).
+/// The laws of one material of a block.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HexMaterial {
+    /// Equation of state.
+    pub eos: EosModel,
+    /// Strength.
+    pub strength: StrengthModel,
+    /// Temperature model (Johnson–Cook's T*), if any.
+    pub thermal: Option<Thermal>,
+    /// Johnson–Cook damage and failure, if the material fails.
+    pub failure: Option<JcFailure>,
+}
+
+impl HexMaterial {
+    /// A material without temperature or failure.
+    pub fn new(eos: EosModel, strength: StrengthModel) -> Self {
+        Self {
+            eos,
+            strength,
+            thermal: None,
+            failure: None,
+        }
+    }
+}
+
+/// One block of hexahedra, each cell of one of the block's materials, with
+/// its step's scratch (so the step never allocates).
 #[derive(Clone, Debug)]
 pub struct Block {
     /// Storage extent.
     pub ext: Extent3,
     /// Faces x−, x+, y−, y+, z−, z+.
     pub faces: [Face; 6],
-    /// The material's equation of state.
-    pub eos: EosModel,
-    /// The material's strength.
-    pub strength: StrengthModel,
-    /// Temperature model (Johnson–Cook's T*), if any.
-    pub thermal: Option<Thermal>,
-    /// Johnson–Cook damage and failure, if the material fails.
-    pub failure: Option<JcFailure>,
+    /// The materials.
+    pub materials: Vec<HexMaterial>,
+    /// Each cell's material (an index into [`Block::materials`]).
+    pub material: Vec<u16>,
     /// Failure-strain factor of each cell (the scatter; 1 without).
     pub failure_scale: Vec<f64>,
     /// Nodes at time level n.
@@ -325,10 +346,10 @@ pub struct Block {
 }
 
 impl Block {
-    /// A block of `ext` on a uniform box mesh from `lo` to `hi`, filled by
-    /// `init(centre) -> (density, specific internal energy, velocity)` at
-    /// each cell centre (velocities: the mean of the adjacent cells' values
-    /// at each node).
+    /// A block of `ext` of one material on a uniform box mesh from `lo` to
+    /// `hi`, filled by `init(centre) -> (density, specific internal energy,
+    /// velocity)` at each cell centre (velocities: the mean of the adjacent
+    /// cells' values at each node).
     pub fn uniform_box(
         ext: Extent3,
         lo: [f64; 3],
@@ -338,17 +359,43 @@ impl Block {
         strength: StrengthModel,
         init: impl Fn([f64; 3]) -> (f64, f64, [f64; 3]),
     ) -> Self {
+        Self::materials_box(
+            ext,
+            lo,
+            hi,
+            faces,
+            vec![HexMaterial::new(eos, strength)],
+            |x| {
+                let (rho, e, u) = init(x);
+                (0, rho, e, u)
+            },
+        )
+    }
+
+    /// A block of `ext` on a uniform box mesh from `lo` to `hi` with these
+    /// materials, filled by `init(centre) -> (material, density, specific
+    /// internal energy, velocity)` at each cell centre (velocities: the mean
+    /// of the adjacent cells' values at each node). Each failing cell's
+    /// failure strain is scaled by its material's scatter, hashed from the
+    /// material's index in `materials` and the cell's index.
+    pub fn materials_box(
+        ext: Extent3,
+        lo: [f64; 3],
+        hi: [f64; 3],
+        faces: [Face; 6],
+        materials: Vec<HexMaterial>,
+        init: impl Fn([f64; 3]) -> (usize, f64, f64, [f64; 3]),
+    ) -> Self {
         let (nl, cl) = (ext.node_len(), ext.cell_len());
-        let stress = strength
-            .has_stress()
-            .then(|| Stress::new(cl, strength.hardening(0.0)));
+        let stress = materials
+            .iter()
+            .any(|m| m.strength.has_stress())
+            .then(|| Stress::new(cl, 0.0));
         let mut b = Block {
             ext,
             faces,
-            eos,
-            strength,
-            thermal: None,
-            failure: None,
+            materials,
+            material: vec![0; cl],
             failure_scale: vec![1.0; cl],
             stress_1: stress.clone(),
             stress,
@@ -390,8 +437,9 @@ impl Block {
             let p = b.node.hex(&nodes);
             let centre: [f64; 3] =
                 std::array::from_fn(|d| p.iter().map(|q| q[d]).sum::<f64>() / 8.0);
-            let (rho, e, u) = init(centre);
+            let (mat, rho, e, u) = init(centre);
             let v = hex_volume(&p);
+            b.material[c] = mat as u16;
             b.cell.volume[c] = v;
             b.cell.density[c] = rho;
             b.cell.energy[c] = e;
@@ -413,12 +461,21 @@ impl Block {
         }
         for (i, j, k) in b.interior() {
             let c = ext.cell(i, j, k);
+            let m = b.materials[b.material[c] as usize];
             let rho = b.cell.density[c];
-            let st = b.eos.state(rho, b.cell.energy[c]);
+            let st = m.eos.state(rho, b.cell.energy[c]);
             b.cell.pressure[c] = st.pressure;
-            let shear = 4.0 * b.strength.shear_modulus() / (3.0 * rho);
+            let shear = 4.0 * m.strength.shear_modulus() / (3.0 * rho);
             b.cell.sound_speed[c] = (st.sound_speed2 + shear).sqrt();
+            if let Some(s) = b.stress.as_mut() {
+                s.hardening[c] = m.strength.hardening(0.0);
+            }
+            if let Some(f) = m.failure {
+                b.failure_scale[c] =
+                    f.factor(b.material[c] as usize, [i as i64, j as i64, k as i64]);
+            }
         }
+        b.stress_1.clone_from(&b.stress);
         for (i, j, k) in b.owned_nodes() {
             let m = ext.node(i, j, k);
             for (d, v) in prescribed(b.ext, &b.active, [i, j, k])
@@ -433,17 +490,19 @@ impl Block {
         b
     }
 
-    /// The block with a temperature model and Johnson–Cook damage and
-    /// failure; each cell's failure strain scaled by the scatter's factor for
-    /// material `material` and the cell's index.
+    /// The block (of one material) with a temperature model and
+    /// Johnson–Cook damage and failure; each cell's failure strain scaled by
+    /// the scatter's factor for material `material` and the cell's index.
     pub fn with_failure(
         mut self,
         thermal: Option<Thermal>,
         failure: Option<JcFailure>,
         material: usize,
     ) -> Self {
-        self.thermal = thermal;
-        self.failure = failure;
+        for m in &mut self.materials {
+            m.thermal = thermal;
+            m.failure = failure;
+        }
         if let Some(f) = failure {
             for (i, j, k) in self.interior() {
                 let c = self.ext.cell(i, j, k);
@@ -451,6 +510,11 @@ impl Block {
             }
         }
         self
+    }
+
+    /// Whether any material of the block fails.
+    pub fn fails(&self) -> bool {
+        self.materials.iter().any(|m| m.failure.is_some())
     }
 
     /// The faces as they act at time `t`: tables evaluated into pistons, or
@@ -803,10 +867,8 @@ impl Block {
             qmax: &self.qmax,
             visc: &self.visc,
             failure_scale: &self.failure_scale,
-            eos: &self.eos,
-            strength: &self.strength,
-            thermal: self.thermal,
-            failure: self.failure.as_ref(),
+            materials: &self.materials,
+            material: &self.material,
             dt,
             cfl,
         };
@@ -1282,10 +1344,8 @@ struct CellCtx<'a> {
     qmax: &'a [f64],
     visc: &'a [[[f64; 3]; 8]],
     failure_scale: &'a [f64],
-    eos: &'a EosModel,
-    strength: &'a StrengthModel,
-    thermal: Option<Thermal>,
-    failure: Option<&'a JcFailure>,
+    materials: &'a [HexMaterial],
+    material: &'a [u16],
     dt: f64,
     cfl: f64,
 }
@@ -1344,7 +1404,8 @@ fn cell_planes<const CORRECTOR: bool>(
                 let m = ctx.mass[c];
                 let e1 = ctx.cell.energy[c] - dt * work / m;
                 let rho1 = m / v1;
-                let st = ctx.eos.state(rho1, e1);
+                let mat = &ctx.materials[ctx.material[c] as usize];
+                let st = mat.eos.state(rho1, e1);
                 if !(e1.is_finite() && st.pressure.is_finite()) {
                     return Err(Fault::NonFinite {
                         cell: [i, j, k],
@@ -1356,7 +1417,7 @@ fn cell_planes<const CORRECTOR: bool>(
                 o.density[l] = rho1;
                 o.energy[l] = e1;
                 o.pressure[l] = st.pressure;
-                let g43 = 4.0 * ctx.strength.shear_modulus() / 3.0;
+                let g43 = 4.0 * mat.strength.shear_modulus() / 3.0;
                 let c2 = st.sound_speed2 + g43 / rho1;
                 o.sound_speed[l] = c2.sqrt();
                 let p0: Hex = n0.map(|n| [n[0], n[1], n[2]]);
@@ -1370,7 +1431,7 @@ fn cell_planes<const CORRECTOR: bool>(
                     // damage and failure. A failed cell carries no deviator and
                     // keeps its εp and damage.
                     let d0 = s0.damage[c];
-                    if ctx.failure.is_some() && failed(d0) {
+                    if mat.failure.is_some() && failed(d0) {
                         let kept = StressUpdate {
                             s: Deviator3::default(),
                             eps_p: s0.eps_p[c],
@@ -1383,11 +1444,11 @@ fn cell_planes<const CORRECTOR: bool>(
                         });
                         let (bh, vh) = corner_vectors(&ph);
                         let rate = Rate3::from_gradient(&velocity_gradient(&bh, vh, &ub));
-                        let g2dt = 2.0 * ctx.strength.shear_modulus() * dt;
+                        let g2dt = 2.0 * mat.strength.shear_modulus() * dt;
                         let trial = trial_deviator3(s0.get(c), &rate, g2dt, dt);
-                        let t_star = ctx.thermal.map_or(0.0, |t| t.t_star(e1));
+                        let t_star = mat.thermal.map_or(0.0, |t| t.t_star(e1));
                         let mut upd = update3(
-                            ctx.strength,
+                            &mat.strength,
                             trial,
                             s0.eps_p[c],
                             s0.hardening[c],
@@ -1395,7 +1456,7 @@ fn cell_planes<const CORRECTOR: bool>(
                             t_star,
                         );
                         let mut d1 = d0;
-                        if let Some(f) = ctx.failure {
+                        if let Some(f) = mat.failure {
                             d1 = f.damage(
                                 d0,
                                 upd.eps_p - s0.eps_p[c],
@@ -1411,7 +1472,7 @@ fn cell_planes<const CORRECTOR: bool>(
                         }
                         s1.set(l, &upd, d1);
                     }
-                    if let Some(f) = ctx.failure
+                    if let Some(f) = mat.failure
                         && failed(s1.damage[l])
                     {
                         o.pressure[l] = f.failed_pressure(st.pressure);
