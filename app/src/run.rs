@@ -173,21 +173,7 @@ pub fn run(args: &RunArgs, ranks: &Ranks) -> ExitCode {
     };
     let recording = args.rerun.is_some() || args.rerun_serve || args.rerun_connect.is_some();
     let recorder = if recording && root {
-        let cfg = RecorderConfig {
-            file: args.rerun.as_ref().map(|f| {
-                if f.is_absolute() || f.parent().is_some_and(|p| !p.as_os_str().is_empty()) {
-                    f.clone()
-                } else {
-                    out.join(f)
-                }
-            }),
-            serve: args.rerun_serve.then_some(ServeConfig {
-                web_port: args.rerun_web_port,
-                grpc_port: args.rerun_grpc_port,
-            }),
-            connect: args.rerun_connect.clone(),
-        };
-        Recorder::new(&cfg, "spall")
+        Recorder::new(&recorder_config(args, &out), "spall")
             .map(Some)
             .map_err(|e| e.to_string())
     } else {
@@ -320,6 +306,25 @@ pub fn run(args: &RunArgs, ranks: &Ranks) -> ExitCode {
         }
     }
     ExitCode::from(finished.code)
+}
+
+/// Where `--rerun`, `--rerun-serve` and `--rerun-connect` send the
+/// recording (a bare `--rerun` file name is put in the output directory).
+pub(crate) fn recorder_config(args: &RunArgs, out: &Path) -> RecorderConfig {
+    RecorderConfig {
+        file: args.rerun.as_ref().map(|f| {
+            if f.is_absolute() || f.parent().is_some_and(|p| !p.as_os_str().is_empty()) {
+                f.clone()
+            } else {
+                out.join(f)
+            }
+        }),
+        serve: args.rerun_serve.then_some(ServeConfig {
+            web_port: args.rerun_web_port,
+            grpc_port: args.rerun_grpc_port,
+        }),
+        connect: args.rerun_connect.clone(),
+    }
 }
 
 /// Read a checkpoint and check that `scene` is the scene that wrote it (only

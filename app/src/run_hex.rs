@@ -7,7 +7,9 @@
 //! With `output.checkpoint_every` it writes `checkpoint_<cycle>.h5`, and
 //! `--restart FILE` continues from one bit-identically. What a 3D run
 //! cannot do yet (the workbench, recordings, several ranks) is refused up
-//! front with the reason.
+//! front with the reason. `--rerun` (and `--rerun-serve`, `--rerun-connect`)
+//! records the block's outer surface coloured by εp, damage, pressure and
+//! density every `output.rerun_every` µs, with the history's scalars.
 
 use crate::RunArgs;
 use crate::outputs::Every;
@@ -18,6 +20,7 @@ use spall_viz::h5::hex::{
     Checkpoint3, Dump3, read_checkpoint3, write_checkpoint3, write_fields3, write_xdmf3,
 };
 use spall_viz::plots::{PlotSeries, write_plots};
+use spall_viz::record::Recorder;
 use spall_viz::{HistoryRow, HistoryWriter, RunInfo, Summary, Table};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -35,16 +38,10 @@ fn refused(args: &RunArgs, ranks: &Ranks) -> Option<String> {
             ranks.comm.size()
         ));
     }
-    let opts = [
-        ("--web", args.web.is_some()),
-        ("--rerun", args.rerun.is_some()),
-        ("--rerun-serve", args.rerun_serve),
-        ("--rerun-connect", args.rerun_connect.is_some()),
-        ("--paused", args.paused),
-    ];
+    let opts = [("--web", args.web.is_some()), ("--paused", args.paused)];
     opts.iter()
         .find(|(_, on)| *on)
-        .map(|(name, _)| format!("{name} {why} (3D runs are headless, with CSV and JSON outputs)"))
+        .map(|(name, _)| format!("{name} {why} (3D runs are headless; record them with --rerun)"))
 }
 
 /// Run a validated 3D scene.
@@ -102,12 +99,31 @@ pub fn run(args: &RunArgs, ranks: &Ranks, src: SceneText, scene: Scene) -> ExitC
         },
         None => None,
     };
-    pool.install(|| solve(&src, &scene, &out, threads, &stop, restart))
+    let recording = args.rerun.is_some() || args.rerun_serve || args.rerun_connect.is_some();
+    let recorder = if recording {
+        match Recorder::new(&crate::run::recorder_config(args, &out), "spall") {
+            Ok(r) => {
+                if let Some(url) = &r.viewer_url {
+                    crate::say!("rerun: serving the web viewer on {url}");
+                }
+                Some(r)
+            }
+            Err(e) => {
+                crate::say!("error: {e}");
+                return ExitCode::from(EXIT_INVALID);
+            }
+        }
+    } else {
+        None
+    };
+    pool.install(|| solve(&src, &scene, &out, threads, &stop, restart, recorder))
 }
 
 /// The outputs of a 3D run as it goes: the history file, the series the
 /// plots draw, and the field dumps with their XDMF series.
 struct History {
+    recorder: Option<Recorder>,
+    frames: Option<Every>,
     scene_toml: String,
     checkpoints: Option<Every>,
     writer: HistoryWriter,
@@ -133,7 +149,31 @@ impl History {
             row.max_eps_p,
             vec![row.cells as usize],
         );
-        let r = self.writer.write(&row).map_err(|e| e.to_string());
+        let mut r = self.writer.write(&row).map_err(|e| e.to_string());
+        if let Some(rec) = self.recorder.as_mut()
+            && r.is_ok()
+        {
+            r = rec.scalars(&row).map_err(|e| e.to_string());
+        }
+        self.io += t.elapsed();
+        r
+    }
+
+    /// Log a Rerun frame of the block now (when recording).
+    fn frame(&mut self, sim: &HexSimulation) -> Result<(), String> {
+        let Some(rec) = self.recorder.as_mut() else {
+            return Ok(());
+        };
+        let t = Instant::now();
+        let r = rec
+            .frame3(
+                sim.time(),
+                sim.cycle(),
+                self.cells,
+                &sim.node_records(),
+                &sim.cell_records(),
+            )
+            .map_err(|e| e.to_string());
         self.io += t.elapsed();
         r
     }
@@ -185,6 +225,9 @@ impl History {
         if self.fields.as_mut().is_some_and(|f| f.due(sim.time())) {
             self.dump(sim)?;
         }
+        if self.frames.as_mut().is_some_and(|f| f.due(sim.time())) {
+            self.frame(sim)?;
+        }
         Ok(())
     }
 }
@@ -196,6 +239,7 @@ fn solve(
     threads: usize,
     stop: &AtomicBool,
     restart: Option<Checkpoint3>,
+    recorder: Option<Recorder>,
 ) -> ExitCode {
     let wall = Instant::now();
     let built = match &restart {
@@ -218,6 +262,14 @@ fn solve(
     };
     let b = sim.block().ext;
     let mut hist = History {
+        frames: recorder.is_some().then(|| {
+            let every = scene
+                .output
+                .rerun_every
+                .map_or(sim.t_end() / 100.0, |q| q.get());
+            Every::after(every, sim.time())
+        }),
+        recorder,
         scene_toml: spall_solver::scene::to_toml(scene),
         checkpoints: scene
             .output
@@ -244,6 +296,9 @@ fn solve(
     let mut io_error = hist.record(&mut sim).err();
     if io_error.is_none() && hist.fields.is_some() {
         io_error = hist.dump(&sim).err();
+    }
+    if io_error.is_none() {
+        io_error = hist.frame(&sim).err();
     }
     while io_error.is_none() && !sim.finished() {
         if stop.load(Ordering::SeqCst) {
@@ -278,6 +333,20 @@ fn solve(
     // is not written twice).
     if io_error.is_none() {
         io_error = hist.record(&mut sim).err();
+    }
+    // The last frame of the recording, then everything logged on disk.
+    if io_error.is_none()
+        && hist
+            .recorder
+            .as_ref()
+            .is_some_and(|r| r.last_frame_t != Some(sim.time()))
+    {
+        io_error = hist.frame(&sim).err();
+    }
+    if let Some(rec) = hist.recorder.as_ref()
+        && io_error.is_none()
+    {
+        io_error = rec.flush().map_err(|e| e.to_string()).err();
     }
     // A last dump of the state the run ends in, unless one was just written.
     if io_error.is_none()

@@ -180,9 +180,8 @@ centre.p,centre.rho,centre.eps_p,centre.damage,corner.x,corner.y,corner.z,corner
     let out2 = tmp("run3d-refused");
     for extra in [
         &["--set", "amr.max_levels=3"][..],
-        &["--set", "output.rerun_every=0.05"][..],
         &["--web", "127.0.0.1:0"][..],
-        &["--rerun", "run.rrd"][..],
+        &["--paused"][..],
     ] {
         let mut a = vec![
             "run",
@@ -198,6 +197,34 @@ centre.p,centre.rho,centre.eps_p,centre.damage,corner.x,corner.y,corner.z,corner
         assert!(err.contains("3D") || err.contains("3d"), "{extra:?}: {err}");
         assert!(!out2.join("summary.json").exists(), "{extra:?}");
     }
+    // A Rerun recording of the block's surface, every 0.025 us.
+    let out4 = tmp("run3d-rerun");
+    let o = spall(&[
+        "run",
+        "noh_3d",
+        "--headless",
+        "--out",
+        out4.to_str().unwrap_or(""),
+        "--set",
+        "mesh.cells=[4,5,6]",
+        "--set",
+        "time.t_end=0.1",
+        "--set",
+        "output.rerun_every=0.025",
+        "--rerun",
+        "run.rrd",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rrd = out4.join("run.rrd");
+    let o = spall(&["inspect", rrd.to_str().unwrap_or("")]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // t = 0, 0.025, 0.05, 0.075 (on the steps past them) and the end.
+    assert!(text.contains("frames: 5;"), "{text}");
+    assert!(
+        text.contains("fields: damage, density, eps_p, pressure"),
+        "{text}"
+    );
     let o = spall(&["check", "sod_3d"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }

@@ -204,10 +204,6 @@ fn what_a_3d_scene_cannot_ask_for_yet_is_refused_by_key() {
         refused_key(&sod, &["region[0].velocity=[0.0,1.0]"]),
         "region[0].velocity"
     );
-    assert_eq!(
-        refused_key(&sod, &["output.rerun_every=0.1"]),
-        "output.rerun_every"
-    );
     let circle = sod.replace(
         "where = { box = { lo = [0.0, 0.0, 0.5], hi = [0.01, 0.01, 1.0] } }",
         "where = { circle = { center = [0.0, 0.0, 0.5], radius = 0.1 } }",

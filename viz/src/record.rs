@@ -12,12 +12,22 @@
 //!   plus the raw per-cell values (`values`, in the order of `cells.csv`);
 //! * `scalars/<name>` — Scalars: kinetic, internal and total energy, dt, max
 //!   εp, cells, patches, fragments.
+//!
+//! A 3D run ([`Recorder::frame3`]) logs `patches/level_0` as Boxes3D (the
+//! block's bounding box), `mesh/level_0` as LineStrips3D (the edges of the
+//! cell faces on the block's outer surface) and `fields/<f>` as the outer
+//! surface of the deformed mesh, each cell face two triangles coloured by
+//! its cell's value (`values` per face, in the order of [`surface3`]).
 
 use crate::{HistoryRow, VizError};
 use rerun::components::Scalar;
-use rerun::{AnyValues, Boxes2D, Color, LineStrips2D, Mesh3D, RecordingStream, Scalars};
+use rerun::{
+    AnyValues, Boxes2D, Boxes3D, Color, LineStrips2D, LineStrips3D, Mesh3D, RecordingStream,
+    Scalars,
+};
 use spall_solver::Simulation;
 use spall_solver::diagnostics::CellRecord;
+use spall_solver::diagnostics::hex::{CellRecord3, NodeRecord3};
 use spall_solver::simulation::PatchExtent;
 use std::path::PathBuf;
 
@@ -86,6 +96,12 @@ enum Job {
         cycle: u64,
         cells: Vec<CellRecord>,
         extents: Vec<Vec<([f64; 2], [f64; 2])>>,
+    },
+    Frame3 {
+        t: f64,
+        cycle: u64,
+        faces: Vec<[[f64; 3]; 4]>,
+        values: Vec<Vec<f64>>,
     },
     Flush(std::sync::mpsc::Sender<Result<(), String>>),
 }
@@ -156,6 +172,15 @@ impl Worker {
             } => {
                 self.set_time(t, cycle);
                 self.frame(&cells, &extents)
+            }
+            Job::Frame3 {
+                t,
+                cycle,
+                faces,
+                values,
+            } => {
+                self.set_time(t, cycle);
+                self.frame3(&faces, &values)
             }
             Job::Flush(reply) => {
                 let mut r = Ok(());
@@ -238,6 +263,121 @@ impl Worker {
         }
         Ok(())
     }
+}
+
+impl Worker {
+    /// A 3D frame: the bounding box, the surface's cell edges and the
+    /// coloured surface of every recorded field.
+    fn frame3(&mut self, faces: &[[[f64; 3]; 4]], values: &[Vec<f64>]) -> Result<(), String> {
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for p in faces.iter().flatten() {
+            for d in 0..3 {
+                lo[d] = lo[d].min(p[d]);
+                hi[d] = hi[d].max(p[d]);
+            }
+        }
+        let c = LEVEL_COLOURS[0];
+        let colour = Color::from_rgb(c[0], c[1], c[2]);
+        let strips: Vec<Vec<[f32; 3]>> = faces
+            .iter()
+            .map(|q| {
+                [q[0], q[1], q[2], q[3], q[0]]
+                    .iter()
+                    .map(|p| p.map(|x| x as f32))
+                    .collect()
+            })
+            .collect();
+        self.each(|s| {
+            s.log(
+                "patches/level_0",
+                &Boxes3D::from_mins_and_sizes(
+                    [lo.map(|x| x as f32)],
+                    [std::array::from_fn::<f32, 3, _>(|d| (hi[d] - lo[d]) as f32)],
+                )
+                .with_colors([colour]),
+            )?;
+            s.log(
+                "mesh/level_0",
+                &LineStrips3D::new(strips.clone())
+                    .with_colors([colour])
+                    .with_radii([rerun::Radius::new_ui_points(0.5)]),
+            )
+        })?;
+        let eps = values
+            .first()
+            .map_or(0.0, |v| v.iter().copied().fold(0.0, f64::max));
+        self.eps_max = self.eps_max.max(eps);
+        for (name, v) in RECORDED_FIELDS.iter().zip(values) {
+            let range = colour_range(name, v, self.eps_max);
+            let mut pos = Vec::with_capacity(4 * faces.len());
+            let mut tri = Vec::with_capacity(2 * faces.len());
+            let mut col = Vec::with_capacity(4 * faces.len());
+            for (k, (q, x)) in faces.iter().zip(v).enumerate() {
+                let rgb = viridis((x - range.0) / (range.1 - range.0));
+                for p in q {
+                    pos.push(p.map(|x| x as f32));
+                    col.push(Color::from_rgb(rgb[0], rgb[1], rgb[2]));
+                }
+                let b = 4 * k as u32;
+                tri.push([b, b + 1, b + 2]);
+                tri.push([b, b + 2, b + 3]);
+            }
+            let mesh = Mesh3D::new(pos)
+                .with_triangle_indices(tri)
+                .with_vertex_colors(col);
+            self.each(|s| {
+                s.log(format!("fields/{name}"), &mesh)?;
+                s.log(
+                    format!("fields/{name}"),
+                    &AnyValues::default()
+                        .with_component::<Scalar>("values", v.iter().copied())
+                        .with_component::<Scalar>("colour_range", [range.0, range.1]),
+                )
+            })?;
+        }
+        Ok(())
+    }
+}
+
+/// The outer surface of a 3D block of `n` cells: every cell face on the
+/// block's six faces (x−, x+, y−, y+, z−, z+ in turn, each row by row) as
+/// its four corners, counter-clockwise seen from outside, with the index
+/// of its cell in `cells` (the order of `cells.csv`, x fastest). `nodes` are
+/// the block's nodes in the order of `nodes.csv`.
+pub fn surface3(nodes: &[NodeRecord3], n: [usize; 3]) -> Vec<([[f64; 3]; 4], usize)> {
+    let node = |p: [usize; 3]| nodes[p[0] + (n[0] + 1) * (p[1] + (n[1] + 1) * p[2])].x;
+    let cell = |c: [usize; 3]| c[0] + n[0] * (c[1] + n[1] * c[2]);
+    let mut out = Vec::new();
+    for d in 0..3 {
+        let (a, b) = ((d + 1) % 3, (d + 2) % 3);
+        for side in 0..2 {
+            let at = if side == 0 { 0 } else { n[d] };
+            for s in 0..n[b] {
+                for r in 0..n[a] {
+                    let p = |da: usize, db: usize| {
+                        let mut q = [0; 3];
+                        q[d] = at;
+                        q[a] = r + da;
+                        q[b] = s + db;
+                        node(q)
+                    };
+                    let mut c = [0; 3];
+                    c[d] = if side == 0 { 0 } else { n[d] - 1 };
+                    c[a] = r;
+                    c[b] = s;
+                    // (a, b) is right-handed about +d: counter-clockwise seen
+                    // from +d, so the high face keeps it, the low one flips.
+                    let quad = if side == 1 {
+                        [p(0, 0), p(1, 0), p(1, 1), p(0, 1)]
+                    } else {
+                        [p(0, 0), p(0, 1), p(1, 1), p(1, 0)]
+                    };
+                    out.push((quad, cell(c)));
+                }
+            }
+        }
+    }
+    out
 }
 
 impl Recorder {
@@ -364,6 +504,45 @@ impl Recorder {
             cycle,
             cells,
             extents,
+        })?;
+        self.frames += 1;
+        self.last_frame_t = Some(t);
+        Ok(())
+    }
+
+    /// Log a 3D frame at time `t`, cycle `cycle`: the block of `n` cells
+    /// from its `nodes.csv` and `cells.csv` records.
+    pub fn frame3(
+        &mut self,
+        t: f64,
+        cycle: u64,
+        n: [usize; 3],
+        nodes: &[NodeRecord3],
+        cells: &[CellRecord3],
+    ) -> Result<(), VizError> {
+        let surface = surface3(nodes, n);
+        let values = RECORDED_FIELDS
+            .iter()
+            .map(|name| {
+                surface
+                    .iter()
+                    .map(|(_, c)| {
+                        let c = &cells[*c];
+                        match *name {
+                            "eps_p" => c.eps_p,
+                            "damage" => c.damage,
+                            "pressure" => c.p,
+                            _ => c.rho,
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        self.send(Job::Frame3 {
+            t,
+            cycle,
+            faces: surface.into_iter().map(|(q, _)| q).collect(),
+            values,
         })?;
         self.frames += 1;
         self.last_frame_t = Some(t);
@@ -554,6 +733,37 @@ pub fn describe_rrd(path: &std::path::Path) -> Result<String, VizError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use spall_solver::HexSimulation;
+
+    /// The surface of a 3 × 4 × 5 block: one face per boundary cell face,
+    /// each a planar quad of its cell's outer face, normals outward.
+    #[test]
+    fn the_3d_surface_is_the_blocks_outer_cell_faces_facing_out() {
+        let text = include_str!("../../inputs/verify/noh_3d.toml");
+        let sim = HexSimulation::from_text(text, &["mesh.cells=[3,4,5]".into()]).expect("noh");
+        let n = [3, 4, 5];
+        let faces = surface3(&sim.node_records(), n);
+        assert_eq!(faces.len(), 2 * (3 * 4 + 4 * 5 + 5 * 3));
+        let cells = sim.cell_records();
+        for (q, c) in &faces {
+            let centre: [f64; 3] =
+                std::array::from_fn(|d| q.iter().map(|p| p[d]).sum::<f64>() / 4.0);
+            // The face lies on the block's boundary and its normal (by the
+            // corner order) points away from its cell's centroid.
+            let e1: [f64; 3] = std::array::from_fn(|d| q[1][d] - q[0][d]);
+            let e2: [f64; 3] = std::array::from_fn(|d| q[3][d] - q[0][d]);
+            let nrm = [
+                e1[1] * e2[2] - e1[2] * e2[1],
+                e1[2] * e2[0] - e1[0] * e2[2],
+                e1[0] * e2[1] - e1[1] * e2[0],
+            ];
+            let out: f64 = (0..3)
+                .map(|d| nrm[d] * (centre[d] - cells[*c].centroid[d]))
+                .sum();
+            assert!(out > 0.0, "face of cell {:?} faces in", cells[*c].ijk);
+            assert!(centre.iter().any(|&x| x == 0.0 || x == 1.0), "{centre:?}");
+        }
+    }
 
     #[test]
     fn colour_map_and_ranges() {

@@ -649,8 +649,7 @@ pub fn validate(s: &Scene) -> R {
 }
 
 /// What a 3D scene can ask for in this build: one level, no ALE, a box
-/// mesh, no Rerun recordings yet (each refused with the key that asks for
-/// it).
+/// mesh (each refused with the key that asks for it).
 fn validate_3d_scope(s: &Scene) -> R {
     if let MeshSpec::Annulus { .. } = s.mesh {
         return err(
@@ -671,12 +670,6 @@ fn validate_3d_scope(s: &Scene) -> R {
         return err(
             "ale.enabled",
             "the 3D ALE remap is not in this build yet; 3D runs are Lagrangian",
-        );
-    }
-    if s.output.rerun_every.is_some() {
-        return err(
-            "output.rerun_every",
-            "3D Rerun recordings are not in this build yet (field dumps with XDMF, checkpoints, cells.csv and nodes.csv are)",
         );
     }
     Ok(())
