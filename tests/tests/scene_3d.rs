@@ -533,3 +533,37 @@ fn a_two_material_impact_along_z_is_the_2d_impact() {
     let audit = s3.energy_audit();
     assert!(audit.relative_error < 1e-12, "{audit:?}");
 }
+
+/// A run continued to a later end time: the state written at the end of a
+/// run to 0.1 (its last steps fitted to 0.1, the next one zero) restored
+/// into the scene run to 0.2 takes its next step from the stable limit and
+/// the growth factor, and runs to the new end with its audit intact.
+#[test]
+fn a_3d_run_continued_to_a_later_end_refits_its_next_step() {
+    let text = scene_text("verify/noh_3d.toml");
+    let sets = |t_end: &str| {
+        vec![
+            "mesh.cells=[5,5,5]".to_string(),
+            format!("time.t_end={t_end}"),
+        ]
+    };
+    let mut first = HexSimulation::from_text(&text, &sets("0.1")).expect("noh");
+    run_hex(&mut first);
+    let state = first.run_state();
+    assert!(
+        first.reached_end() && state.dt_next == 0.0,
+        "{}",
+        state.dt_next
+    );
+    let later = load(&text, &sets("0.2")).expect("scene");
+    let mut more = HexSimulation::restore_scene(&later, &state).expect("restore");
+    let dt = more.dt_next();
+    assert!(
+        dt > 0.0 && dt <= 1.1 * state.dt_last && dt <= state.limit.0,
+        "{dt}"
+    );
+    run_hex(&mut more);
+    assert!(more.reached_end() && more.cycle() > state.cycle);
+    let audit = more.energy_audit();
+    assert!(audit.relative_error < 1e-12, "{audit:?}");
+}
