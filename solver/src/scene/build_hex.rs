@@ -6,6 +6,7 @@
 //! loads, probes and the first step.
 
 use super::build::material;
+use super::initial::region_state;
 use super::schema::{BoundaryKind, Component, MeshSpec, RegionSpec, Scene, Side, WhereSpec};
 use crate::bc::VelocityTable;
 use crate::error::SolverError;
@@ -172,24 +173,7 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
     let mut state = Vec::with_capacity(scene.region.len());
     for (k, r) in scene.region.iter().enumerate() {
         let mat = mats[material_of[k]];
-        let mut rho = r.density.map_or(rho0[material_of[k]], |d| d.get());
-        let mut e = r.energy.map_or(0.0, |e| e.get());
-        if let Some(pr) = r.pressure {
-            match mat.eos.energy_for_pressure(rho, pr.get()) {
-                Some(en) => e = en,
-                None => {
-                    if r.density.is_some() {
-                        return Err(SolverError::scene(
-                            format!("region[{k}].pressure"),
-                            "with a linear EOS pressure fixes the density; give pressure or density, not both",
-                        ));
-                    }
-                    if let EosModel::Linear(l) = mat.eos {
-                        rho = l.rho0 * (1.0 + pr.get() / l.k);
-                    }
-                }
-            }
-        }
+        let (rho, mut e) = region_state(k, r, rho0[material_of[k]], &mat.eos)?;
         if let Some(total) = r.energy_deposit {
             let cells = region.iter().filter(|&&q| q == k).count();
             if cells == 0 {

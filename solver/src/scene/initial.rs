@@ -20,6 +20,37 @@ fn v2(v: &[super::quantity::Q<super::quantity::Length>]) -> [f64; 2] {
     [v[0].get(), v[1].get()]
 }
 
+/// Density and specific internal energy of region `k` (`r`) of a material
+/// of reference density `rho0` and equation of state `eos`: its `density`
+/// (default ρ₀) and `energy` (default 0), or the energy its `pressure` needs
+/// (with a linear EOS, whose pressure fixes the density, the density).
+pub fn region_state(
+    k: usize,
+    r: &RegionSpec,
+    rho0: f64,
+    eos: &EosModel,
+) -> Result<(f64, f64), SolverError> {
+    let mut rho = r.density.map_or(rho0, |d| d.get());
+    let mut e = r.energy.map_or(0.0, |e| e.get());
+    if let Some(pr) = r.pressure {
+        match eos.energy_for_pressure(rho, pr.get()) {
+            Some(en) => e = en,
+            None => {
+                if r.density.is_some() {
+                    return Err(SolverError::scene(
+                        format!("region[{k}].pressure"),
+                        "with a linear EOS pressure fixes the density; give pressure or density, not both",
+                    ));
+                }
+                if let EosModel::Linear(l) = eos {
+                    rho = l.rho0 * (1.0 + pr.get() / l.k);
+                }
+            }
+        }
+    }
+    Ok((rho, e))
+}
+
 /// Velocity a region gives to a point.
 fn region_velocity(r: &RegionSpec, x: [f64; 2]) -> [f64; 2] {
     if let Some(v) = &r.velocity {
@@ -114,24 +145,7 @@ impl InitialState<'_> {
                 } else {
                     quad_volume::<false>(&xs, &ys)
                 };
-                let mut rho = r.density.map_or(m.rho0, |d| d.get());
-                let mut e = r.energy.map_or(0.0, |e| e.get());
-                if let Some(pr) = r.pressure {
-                    match m.eos.energy_for_pressure(rho, pr.get()) {
-                        Some(en) => e = en,
-                        None => {
-                            if r.density.is_some() {
-                                return Err(SolverError::scene(
-                                    format!("region[{k}].pressure"),
-                                    "with a linear EOS pressure fixes the density; give pressure or density, not both",
-                                ));
-                            }
-                            if let EosModel::Linear(l) = m.eos {
-                                rho = l.rho0 * (1.0 + pr.get() / l.k);
-                            }
-                        }
-                    }
-                }
+                let (rho, mut e) = region_state(k, r, m.rho0, &m.eos)?;
                 if let Some(d) = self.deposit[k] {
                     e = d;
                 }
