@@ -8,6 +8,8 @@
 //! cannot ask for yet is refused naming the key; a numerical failure names
 //! the cell and keeps the last good state.
 
+use spall_solver::diagnostics::CellRecord;
+use spall_solver::diagnostics::hex::CellRecord3;
 use spall_solver::scene::load;
 use spall_solver::{HexSimulation, Simulation, SolverError};
 use spall_tests::{build, scene_text};
@@ -41,6 +43,21 @@ fn rel_diff(a: &[f64], b: &[f64]) -> f64 {
         / scale
 }
 
+/// Density, pressure and εp of 3D cell k against 2D cell `of(k)`: the
+/// largest difference of each over the 2D range ([`rel_diff`]).
+fn field_diffs(c3: &[CellRecord3], c2: &[CellRecord], of: impl Fn(usize) -> usize) -> [f64; 3] {
+    let pairs: Vec<([f64; 3], [f64; 3])> = (0..c3.len())
+        .map(|k| {
+            let (x, y) = (&c3[k], &c2[of(k)]);
+            ([x.rho, x.p, x.eps_p], [y.rho, y.p, y.eps_p])
+        })
+        .collect();
+    std::array::from_fn(|f| {
+        let (a, b): (Vec<f64>, Vec<f64>) = pairs.iter().map(|(x, y)| (x[f], y[f])).unzip();
+        rel_diff(&a, &b)
+    })
+}
+
 #[test]
 fn the_sod_3d_scene_is_the_2d_strip_along_z() {
     let mut s3 = hex(&scene_text("verify/sod_3d.toml"), &[]);
@@ -56,12 +73,13 @@ fn the_sod_3d_scene_is_the_2d_strip_along_z() {
     for (a, b) in c3.iter().zip(&c2) {
         assert_eq!(a.ijk[2], b.i);
     }
-    let pick =
-        |f: &dyn Fn(usize) -> (f64, f64)| -> (Vec<f64>, Vec<f64>) { (0..200).map(f).unzip() };
-    let (r3, r2) = pick(&|k| (c3[k].rho, c2[k].rho));
-    let (p3, p2) = pick(&|k| (c3[k].p, c2[k].p));
-    let (z3, x2) = pick(&|k| (c3[k].centroid[2], c2[k].x));
-    let (dr, dp, dz) = (rel_diff(&r3, &r2), rel_diff(&p3, &p2), rel_diff(&z3, &x2));
+    let [dr, dp, _] = field_diffs(&c3, &c2, |k| k);
+    let (z3, x2): (Vec<f64>, Vec<f64>) = c3
+        .iter()
+        .zip(&c2)
+        .map(|(a, b)| (a.centroid[2], b.x))
+        .unzip();
+    let dz = rel_diff(&z3, &x2);
     println!("sod_3d vs sod (2D): density {dr:.2e}, pressure {dp:.2e}, position {dz:.2e}");
     // Measured 7.6e-14 (density), 6.6e-14 (pressure), 5.9e-14 (position).
     assert!(
@@ -94,9 +112,7 @@ fn the_sod_3d_scene_is_the_2d_strip_along_z() {
     let at = c3
         .iter()
         .min_by(|a, b| {
-            let d = |c: &spall_solver::diagnostics::hex::CellRecord3| {
-                (c.ijk[2] as f64 + 0.5) * 0.005 - 0.5
-            };
+            let d = |c: &CellRecord3| (c.ijk[2] as f64 + 0.5) * 0.005 - 0.5;
             d(a).abs().total_cmp(&d(b).abs())
         })
         .unwrap();
@@ -157,13 +173,8 @@ fn a_piston_on_a_high_face_mirrors_the_2d_piston() {
     assert_eq!(s3.cycle(), s2.cycle());
     let (c3, c2) = (s3.cell_records(), s2.cell_records());
     // 3D cell k is the 2D cell 999 − k.
-    let mirror = |f: &dyn Fn(usize, usize) -> (f64, f64)| -> (Vec<f64>, Vec<f64>) {
-        (0..1000).map(|k| f(k, 999 - k)).unzip()
-    };
-    let (r3, r2) = mirror(&|k, i| (c3[k].rho, c2[i].rho));
-    let (p3, p2) = mirror(&|k, i| (c3[k].p, c2[i].p));
-    let (e3, e2) = mirror(&|k, i| (c3[k].eps_p, c2[i].eps_p));
-    let (dr, dp, de) = (rel_diff(&r3, &r2), rel_diff(&p3, &p2), rel_diff(&e3, &e2));
+    assert_eq!((c3.len(), c2.len()), (1000, 1000));
+    let [dr, dp, de] = field_diffs(&c3, &c2, |k| 999 - k);
     println!("piston from z+ vs x- (2D): density {dr:.2e}, pressure {dp:.2e}, eps_p {de:.2e}");
     // Measured 7.0e-12 (density), 1.4e-9 (pressure), 7.4e-10 (εp): the
     // mirrored block's positions sit near z = 100, where a coordinate's last
@@ -377,15 +388,7 @@ fn strip_2d_vs_3d(bc: &str) -> [f64; 3] {
     for (a, b) in c2.iter().zip(&c3) {
         assert_eq!([a.i, a.j], [b.ijk[0], b.ijk[1]]);
     }
-    let field = |f: &dyn Fn(usize) -> (f64, f64)| -> f64 {
-        let (a, b): (Vec<f64>, Vec<f64>) = (0..c2.len()).map(f).unzip();
-        rel_diff(&b, &a)
-    };
-    let out = [
-        field(&|k| (c2[k].rho, c3[k].rho)),
-        field(&|k| (c2[k].p, c3[k].p)),
-        field(&|k| (c2[k].eps_p, c3[k].eps_p)),
-    ];
+    let out = field_diffs(&c3, &c2, |k| k);
     assert!(c3.iter().any(|c| c.eps_p > 0.0), "the strip yields");
     let audit = s3.energy_audit();
     assert!(
@@ -507,13 +510,8 @@ fn a_two_material_impact_along_z_is_the_2d_impact() {
     run_hex(&mut s3);
     assert_eq!(s2.cycle(), s3.cycle(), "the same steps");
     let (c2, c3) = (s2.cell_records(), s3.cell_records());
-    let field = |f: &dyn Fn(usize) -> (f64, f64)| -> f64 {
-        let (a, b): (Vec<f64>, Vec<f64>) = (0..200).map(f).unzip();
-        rel_diff(&b, &a)
-    };
-    let dr = field(&|k| (c2[k].rho, c3[k].rho));
-    let dp = field(&|k| (c2[k].p, c3[k].p));
-    let de = field(&|k| (c2[k].eps_p, c3[k].eps_p));
+    assert_eq!((c3.len(), c2.len()), (200, 200));
+    let [dr, dp, de] = field_diffs(&c3, &c2, |k| k);
     println!("two-material impact 3D vs 2D: rho {dr:.2e}, p {dp:.2e}, eps_p {de:.2e}");
     // Both materials yield, and the interface carries the copper density on
     // one side and aluminium's on the other.

@@ -55,6 +55,21 @@ fn run_block(b: &mut Block, t_end: f64) -> u64 {
     run_block_from(b, t_end, dt0, |_| {})
 }
 
+/// The copper of `verify/piston.toml`: Mie–Grüneisen, perfectly plastic.
+fn copper() -> (EosModel, StrengthModel) {
+    let eos = EosModel::MieGruneisen(MieGruneisen {
+        rho0: 8.93,
+        c0: 0.394,
+        s: 1.489,
+        gamma0: 2.02,
+    });
+    let strength = StrengthModel::PerfectPlastic(PerfectPlastic {
+        g: 0.45,
+        y0: 0.0009,
+    });
+    (eos, strength)
+}
+
 /// A block of `n` cells along `axis`, one cell of `width` across, from 0 to
 /// `length`.
 fn strip(n: usize, axis: usize, length: f64, width: f64) -> (Extent3, [f64; 3]) {
@@ -195,16 +210,7 @@ fn the_elastic_plastic_piston_along_each_axis_is_the_2d_answer() {
         eps_max > 1e-4,
         "the piston drives a plastic wave: {eps_max}"
     );
-    let eos = EosModel::MieGruneisen(MieGruneisen {
-        rho0: 8.93,
-        c0: 0.394,
-        s: 1.489,
-        gamma0: 2.02,
-    });
-    let strength = StrengthModel::PerfectPlastic(PerfectPlastic {
-        g: 0.45,
-        y0: 0.0009,
-    });
+    let (eos, strength) = copper();
     for axis in 0..3 {
         let (ext, hi) = strip(n, axis, 100.0, 0.1);
         let mut faces = [Face::Wall; 6];
@@ -503,8 +509,6 @@ fn the_3d_plate_period_falls_towards_the_continuum_value() {
 fn a_ramped_piston_released_by_its_table_is_the_2d_answer() {
     use spall_solver::Simulation;
     use spall_solver::bc::{After, VelocityTable};
-    use spall_solver::material::MieGruneisen;
-    use spall_solver::material::strength::PerfectPlastic;
     // inputs/verify/piston.toml with the drive ramped up over 20 µs, held
     // to 60 µs, then released (`after = "free"`), to 100 µs.
     let text = spall_tests::scene_text("verify/piston.toml")
@@ -518,16 +522,7 @@ fn a_ramped_piston_released_by_its_table_is_the_2d_answer() {
     let mut sim = Simulation::from_text(&text, &[format!("mesh.cells=[{n},1]")]).unwrap();
     run_with(&mut sim, |_| {}).unwrap();
     let cells2 = sim.cell_records();
-    let eos = EosModel::MieGruneisen(MieGruneisen {
-        rho0: 8.93,
-        c0: 0.394,
-        s: 1.489,
-        gamma0: 2.02,
-    });
-    let strength = StrengthModel::PerfectPlastic(PerfectPlastic {
-        g: 0.45,
-        y0: 0.0009,
-    });
+    let (eos, strength) = copper();
     for axis in 0..3 {
         let (ext, hi) = strip(n, axis, 100.0, 0.1);
         let mut faces = [Face::Wall; 6];

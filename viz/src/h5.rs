@@ -783,6 +783,14 @@ pub fn write_xdmf(path: &Path, entries: &[DumpEntry]) -> Result<(), VizError> {
     })
 }
 
+/// The `title` of a resolved scene's text ("?" without one).
+fn scene_title(scene: &str) -> &str {
+    scene
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("title = "))
+        .unwrap_or("?")
+}
+
 /// A human-readable summary of a checkpoint or a field dump (`spall inspect`).
 pub fn describe(path: &Path) -> Result<String, VizError> {
     let f = open(path)?;
@@ -793,12 +801,7 @@ pub fn describe(path: &Path) -> Result<String, VizError> {
         CHECKPOINT_FORMAT => {
             let c = read_checkpoint(path)?;
             let st = &c.state;
-            let title = c
-                .scene
-                .lines()
-                .find_map(|l| l.trim().strip_prefix("title = "))
-                .unwrap_or("?")
-                .to_string();
+            let title = scene_title(&c.scene);
             let _ = writeln!(
                 s,
                 "{}: spall checkpoint (format {FORMAT_VERSION}, written by spall {})",
@@ -899,12 +902,7 @@ pub fn describe(path: &Path) -> Result<String, VizError> {
         hex::CHECKPOINT3_FORMAT => {
             let c = hex::read_checkpoint3(path)?;
             let st = &c.state;
-            let title = c
-                .scene
-                .lines()
-                .find_map(|l| l.trim().strip_prefix("title = "))
-                .unwrap_or("?")
-                .to_string();
+            let title = scene_title(&c.scene);
             let _ = writeln!(
                 s,
                 "{}: spall 3D checkpoint (format {}, written by spall {})",

@@ -534,6 +534,48 @@ pub struct FailureSummary {
     pub fragments: u64,
 }
 
+impl EnergySummary {
+    /// The summary of an energy audit.
+    pub fn of(audit: &spall_solver::simulation::EnergyAudit) -> Self {
+        EnergySummary {
+            initial: audit.initial,
+            final_: audit.now.total(),
+            kinetic: audit.now.kinetic,
+            internal: audit.now.internal,
+            boundary_work: audit.boundary_work,
+            relative_error: audit.relative_error,
+        }
+    }
+}
+
+impl MassSummary {
+    /// Mass `m0` at the start and `m1` now, against `m0` plus what came in
+    /// through open faces (`inflow`).
+    pub fn of(m0: f64, m1: f64, inflow: f64) -> Self {
+        MassSummary {
+            initial: m0,
+            final_: m1,
+            relative_error: if m0 > 0.0 {
+                (m1 - m0 - inflow).abs() / m0
+            } else {
+                0.0
+            },
+        }
+    }
+}
+
+impl MaxSummary {
+    /// The field maxima.
+    pub fn of(m: &spall_solver::diagnostics::Maxima) -> Self {
+        MaxSummary {
+            eps_p: m.eps_p,
+            damage: m.damage,
+            pressure: m.pressure,
+            density: m.density,
+        }
+    }
+}
+
 /// Phase timers (s).
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct TimerSummary {
@@ -570,6 +612,20 @@ pub struct RunInfo {
     pub cycles_at_start: u64,
 }
 
+impl RunInfo {
+    /// Wall ns per cell update of this process: `time` over the updates
+    /// since it started (`zone_cycles` counts from the run's start, so a
+    /// restart continues it).
+    fn grind_ns(&self, time: std::time::Duration, zone_cycles: u64) -> f64 {
+        let own = zone_cycles.saturating_sub(self.zone_cycles_at_start);
+        if own > 0 {
+            time.as_secs_f64() * 1e9 / own as f64
+        } else {
+            0.0
+        }
+    }
+}
+
 impl Summary {
     /// Assemble the summary of `sim` (at its last good state).
     pub fn new(sim: &mut Simulation, info: &RunInfo) -> Self {
@@ -582,13 +638,8 @@ impl Summary {
         let timers = sim.timers();
         let zc = sim.zone_cycles();
         // This process's updates: a restart continues the count of the run.
-        let own = zc.saturating_sub(info.zone_cycles_at_start);
         // Lagrange plus remap: an ALE run's cost per cell update includes it.
-        let grind = if own > 0 {
-            (timers.lagrange + timers.remap).as_secs_f64() * 1e9 / own as f64
-        } else {
-            0.0
-        };
+        let grind = info.grind_ns(timers.lagrange + timers.remap, zc);
         let completed = info.error.is_none() && sim.finished();
         Summary {
             scene: info.scene.clone(),
@@ -615,30 +666,10 @@ impl Summary {
             patches: PatchCounts {
                 per_level: h.patches_per_level().iter().map(|&c| c as u64).collect(),
             },
-            energy: EnergySummary {
-                initial: audit.initial,
-                final_: audit.now.total(),
-                kinetic: audit.now.kinetic,
-                internal: audit.now.internal,
-                boundary_work: audit.boundary_work,
-                relative_error: audit.relative_error,
-            },
-            mass: MassSummary {
-                initial: m0,
-                final_: m1,
-                // Against what came in through open faces (Eulerian mode).
-                relative_error: if m0 > 0.0 {
-                    (m1 - m0 - sim.mass_inflow()).abs() / m0
-                } else {
-                    0.0
-                },
-            },
-            max: MaxSummary {
-                eps_p: max.eps_p,
-                damage: max.damage,
-                pressure: max.pressure,
-                density: max.density,
-            },
+            energy: EnergySummary::of(&audit),
+            // Against what came in through open faces (Eulerian mode).
+            mass: MassSummary::of(m0, m1, sim.mass_inflow()),
+            max: MaxSummary::of(&max),
             failure: FailureSummary {
                 failed_cells: max.failed_cells,
                 first_failure_time: sim.first_failure_time(),
@@ -717,12 +748,7 @@ impl Summary {
         let cells = sim.cells();
         let timers = sim.timers();
         let zc = sim.zone_cycles();
-        let own = zc.saturating_sub(info.zone_cycles_at_start);
-        let grind = if own > 0 {
-            timers.lagrange.as_secs_f64() * 1e9 / own as f64
-        } else {
-            0.0
-        };
+        let grind = info.grind_ns(timers.lagrange, zc);
         let completed = info.error.is_none() && sim.finished();
         Summary {
             scene: info.scene.clone(),
@@ -743,25 +769,9 @@ impl Summary {
                 per_level: vec![cells],
             },
             patches: PatchCounts { per_level: vec![1] },
-            energy: EnergySummary {
-                initial: audit.initial,
-                final_: audit.now.total(),
-                kinetic: audit.now.kinetic,
-                internal: audit.now.internal,
-                boundary_work: audit.boundary_work,
-                relative_error: audit.relative_error,
-            },
-            mass: MassSummary {
-                initial: m0,
-                final_: m1,
-                relative_error: if m0 > 0.0 { (m1 - m0).abs() / m0 } else { 0.0 },
-            },
-            max: MaxSummary {
-                eps_p: max.eps_p,
-                damage: max.damage,
-                pressure: max.pressure,
-                density: max.density,
-            },
+            energy: EnergySummary::of(&audit),
+            mass: MassSummary::of(m0, m1, 0.0),
+            max: MaxSummary::of(&max),
             failure: FailureSummary {
                 failed_cells: max.failed_cells,
                 first_failure_time: sim.first_failure_time(),

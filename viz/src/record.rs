@@ -250,22 +250,33 @@ impl Worker {
         for name in RECORDED_FIELDS {
             let values: Vec<f64> = cells.iter().map(|c| field(c, name)).collect();
             let range = colour_range(name, &values, self.eps_max);
-            let mesh = coloured_mesh(cells, &values, range);
-            self.each(|s| {
-                s.log(format!("fields/{name}"), &mesh)?;
-                s.log(
-                    format!("fields/{name}"),
-                    &AnyValues::default()
-                        .with_component::<Scalar>("values", values.iter().copied())
-                        .with_component::<Scalar>("colour_range", [range.0, range.1]),
-                )
-            })?;
+            let quads = cells
+                .iter()
+                .map(|c| c.corners.map(|p| [p[0] as f32, p[1] as f32, 0.0]));
+            self.log_field(name, &coloured_mesh(quads, &values, range), &values, range)?;
         }
         Ok(())
     }
-}
 
-impl Worker {
+    /// Log field `name`'s coloured mesh with its values and colour range.
+    fn log_field(
+        &self,
+        name: &str,
+        mesh: &Mesh3D,
+        values: &[f64],
+        range: (f64, f64),
+    ) -> Result<(), String> {
+        self.each(|s| {
+            s.log(format!("fields/{name}"), mesh)?;
+            s.log(
+                format!("fields/{name}"),
+                &AnyValues::default()
+                    .with_component::<Scalar>("values", values.iter().copied())
+                    .with_component::<Scalar>("colour_range", [range.0, range.1]),
+            )
+        })
+    }
+
     /// A 3D frame: the bounding box, the surface's cell edges and the
     /// coloured surface of every recorded field.
     fn frame3(&mut self, faces: &[[[f64; 3]; 4]], values: &[Vec<f64>]) -> Result<(), String> {
@@ -278,30 +289,21 @@ impl Worker {
         }
         let c = LEVEL_COLOURS[0];
         let colour = Color::from_rgb(c[0], c[1], c[2]);
-        let strips: Vec<Vec<[f32; 3]>> = faces
-            .iter()
-            .map(|q| {
-                [q[0], q[1], q[2], q[3], q[0]]
-                    .iter()
-                    .map(|p| p.map(|x| x as f32))
-                    .collect()
-            })
-            .collect();
+        let strips = LineStrips3D::new(
+            faces
+                .iter()
+                .map(|q| [q[0], q[1], q[2], q[3], q[0]].map(|p| p.map(|x| x as f32))),
+        )
+        .with_colors([colour])
+        .with_radii([rerun::Radius::new_ui_points(0.5)]);
+        let bounds = Boxes3D::from_mins_and_sizes(
+            [lo.map(|x| x as f32)],
+            [std::array::from_fn::<f32, 3, _>(|d| (hi[d] - lo[d]) as f32)],
+        )
+        .with_colors([colour]);
         self.each(|s| {
-            s.log(
-                "patches/level_0",
-                &Boxes3D::from_mins_and_sizes(
-                    [lo.map(|x| x as f32)],
-                    [std::array::from_fn::<f32, 3, _>(|d| (hi[d] - lo[d]) as f32)],
-                )
-                .with_colors([colour]),
-            )?;
-            s.log(
-                "mesh/level_0",
-                &LineStrips3D::new(strips.clone())
-                    .with_colors([colour])
-                    .with_radii([rerun::Radius::new_ui_points(0.5)]),
-            )
+            s.log("patches/level_0", &bounds)?;
+            s.log("mesh/level_0", &strips)
         })?;
         let eps = values
             .first()
@@ -309,31 +311,8 @@ impl Worker {
         self.eps_max = self.eps_max.max(eps);
         for (name, v) in RECORDED_FIELDS.iter().zip(values) {
             let range = colour_range(name, v, self.eps_max);
-            let mut pos = Vec::with_capacity(4 * faces.len());
-            let mut tri = Vec::with_capacity(2 * faces.len());
-            let mut col = Vec::with_capacity(4 * faces.len());
-            for (k, (q, x)) in faces.iter().zip(v).enumerate() {
-                let rgb = viridis((x - range.0) / (range.1 - range.0));
-                for p in q {
-                    pos.push(p.map(|x| x as f32));
-                    col.push(Color::from_rgb(rgb[0], rgb[1], rgb[2]));
-                }
-                let b = 4 * k as u32;
-                tri.push([b, b + 1, b + 2]);
-                tri.push([b, b + 2, b + 3]);
-            }
-            let mesh = Mesh3D::new(pos)
-                .with_triangle_indices(tri)
-                .with_vertex_colors(col);
-            self.each(|s| {
-                s.log(format!("fields/{name}"), &mesh)?;
-                s.log(
-                    format!("fields/{name}"),
-                    &AnyValues::default()
-                        .with_component::<Scalar>("values", v.iter().copied())
-                        .with_component::<Scalar>("colour_range", [range.0, range.1]),
-                )
-            })?;
+            let quads = faces.iter().map(|q| q.map(|p| p.map(|x| x as f32)));
+            self.log_field(name, &coloured_mesh(quads, v, range), v, range)?;
         }
         Ok(())
     }
@@ -526,15 +505,7 @@ impl Recorder {
             .map(|name| {
                 surface
                     .iter()
-                    .map(|(_, c)| {
-                        let c = &cells[*c];
-                        match *name {
-                            "eps_p" => c.eps_p,
-                            "damage" => c.damage,
-                            "pressure" => c.p,
-                            _ => c.rho,
-                        }
-                    })
+                    .map(|(_, c)| field3(&cells[*c], name))
                     .collect()
             })
             .collect();
@@ -575,6 +546,17 @@ impl Drop for Recorder {
 
 /// A recorded field of a leaf cell.
 pub fn field(c: &CellRecord, name: &str) -> f64 {
+    match name {
+        "eps_p" => c.eps_p,
+        "damage" => c.damage,
+        "pressure" => c.p,
+        "density" => c.rho,
+        _ => f64::NAN,
+    }
+}
+
+/// A recorded field of a cell of a 3D block.
+pub fn field3(c: &CellRecord3, name: &str) -> f64 {
     match name {
         "eps_p" => c.eps_p,
         "damage" => c.damage,
@@ -640,14 +622,21 @@ pub fn viridis(s: f64) -> [u8; 3] {
     out
 }
 
-fn coloured_mesh(cells: &[CellRecord], values: &[f64], range: (f64, f64)) -> Mesh3D {
-    let mut pos = Vec::with_capacity(4 * cells.len());
-    let mut tri = Vec::with_capacity(2 * cells.len());
-    let mut col = Vec::with_capacity(4 * cells.len());
-    for (k, (c, v)) in cells.iter().zip(values).enumerate() {
+/// Quads (four corners each) as two triangles each, every quad coloured by
+/// its value over `range` with viridis.
+fn coloured_mesh(
+    quads: impl ExactSizeIterator<Item = [[f32; 3]; 4]>,
+    values: &[f64],
+    range: (f64, f64),
+) -> Mesh3D {
+    let n = quads.len();
+    let mut pos = Vec::with_capacity(4 * n);
+    let mut tri = Vec::with_capacity(2 * n);
+    let mut col = Vec::with_capacity(4 * n);
+    for (k, (q, v)) in quads.zip(values).enumerate() {
         let rgb = viridis((v - range.0) / (range.1 - range.0));
-        for p in c.corners {
-            pos.push([p[0] as f32, p[1] as f32, 0.0]);
+        for p in q {
+            pos.push(p);
             col.push(Color::from_rgb(rgb[0], rgb[1], rgb[2]));
         }
         let b = 4 * k as u32;

@@ -72,9 +72,6 @@ pub fn maxima(b: &Block) -> Maxima {
         m.density = m.density.max(b.cell.density[c]);
         m.failed_cells += u64::from(failed(d));
     }
-    if !m.pressure.is_finite() {
-        m.pressure = 0.0;
-    }
     m
 }
 

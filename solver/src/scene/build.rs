@@ -82,6 +82,35 @@ impl Mapping {
     }
 }
 
+/// The step controls of a scene's `[time]`.
+pub(super) fn time_control(t: &TimeSpec) -> TimeControl {
+    let t_end = t.t_end.get();
+    TimeControl {
+        t_end,
+        cfl: t.cfl,
+        dt_min: t.dt_min.map_or(1e-12 * t_end, |d| d.get()),
+        dt_max: t.dt_max.map_or(f64::INFINITY, |d| d.get()),
+        growth: t.dt_growth,
+        max_cycles: t.max_cycles,
+    }
+}
+
+/// The first step of a run whose initial state is stable up to `stable`:
+/// `dt_initial` (at most the stable step) or a tenth of the stable step,
+/// within `dt_max` and the end time.
+pub(super) fn first_step(t: &TimeSpec, control: &TimeControl, stable: f64) -> f64 {
+    let t_end = control.t_end;
+    let mut dt0 = match t.dt_initial {
+        Some(d) => d.get().min(stable),
+        None => 0.1 * stable,
+    };
+    dt0 = dt0.min(control.dt_max).min(t_end);
+    if !dt0.is_finite() {
+        dt0 = 1e-4 * t_end;
+    }
+    dt0
+}
+
 /// The solver's material of a scene's `[[material]]`.
 pub(super) fn material(m: &MaterialSpec) -> Material {
     let rho0 = m.rho0.get();
@@ -612,15 +641,7 @@ fn build_ahead(
 
     // The first step.
     let t = &scene.time;
-    let t_end = t.t_end.get();
-    let control = TimeControl {
-        t_end,
-        cfl: t.cfl,
-        dt_min: t.dt_min.map_or(1e-12 * t_end, |d| d.get()),
-        dt_max: t.dt_max.map_or(f64::INFINITY, |d| d.get()),
-        growth: t.dt_growth,
-        max_cycles: t.max_cycles,
-    };
+    let control = time_control(t);
     let amr = amr_params(scene, &map, &domain);
     let ratio = amr.ratio;
     let mut levels = vec![level];
@@ -687,14 +708,7 @@ fn build_ahead(
             (stable, limit) = (s, (lim, l, k));
         }
     }
-    let mut dt0 = match t.dt_initial {
-        Some(d) => d.get().min(stable),
-        None => 0.1 * stable,
-    };
-    dt0 = dt0.min(control.dt_max).min(t_end);
-    if !dt0.is_finite() {
-        dt0 = 1e-4 * t_end;
-    }
+    let dt0 = first_step(t, &control, stable);
     let ale = scene.ale.enabled.then(|| {
         let eulerian = scene.ale.mode == Some(AleMode::Eulerian);
         let mode = if eulerian {

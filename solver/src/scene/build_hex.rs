@@ -5,7 +5,7 @@
 //! fields at the node over its cells, the six faces, velocity tables, node
 //! loads, probes and the first step.
 
-use super::build::material;
+use super::build::{first_step, material, time_control};
 use super::initial::region_state;
 use super::schema::{BoundaryKind, Component, MeshSpec, RegionSpec, Scene, Side, WhereSpec};
 use crate::bc::VelocityTable;
@@ -14,7 +14,6 @@ use crate::kernels::hex::extent::Extent3;
 use crate::kernels::hex::lagrange::{Block, Face, HexMaterial, NodeLoad, Params};
 use crate::kernels::quad::lagrange::viscosity::ViscosityCoefficients;
 use crate::material::EosModel;
-use crate::simulation::TimeControl;
 use crate::simulation::hex::{HexSimulation, Probe3, ProbeTarget3};
 
 /// Ghost layers of a 3D block (the viscosity limiter reads one beyond the
@@ -195,9 +194,8 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
         state.push((rho, e));
     }
 
-    // Faces x−, x+, y−, y+, z−, z+, and the velocity tables they read. A
-    // scene's table gives the velocity along +axis; a block's piston pushes
-    // into the block, so a piston's table on a high face is negated.
+    // Faces x−, x+, y−, y+, z−, z+, and the velocity tables they read (a
+    // scene's table gives the driven component along +axis).
     let sides = [
         Side::XLo,
         Side::XHi,
@@ -224,26 +222,17 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
                     Component::Y => 1,
                     Component::Z => 2,
                 };
-                // A plain normal drive is a piston (positive into the block);
-                // any other drive gives the component along +axis.
-                let piston = axis == normal && !b.grip;
-                let sign = if piston && f % 2 == 1 { -1.0 } else { 1.0 };
                 let points = b.table.as_ref().map_or(vec![], |t| {
-                    t.iter().map(|(t, v)| (t.get(), sign * v.get())).collect()
+                    t.iter().map(|(t, v)| (t.get(), v.get())).collect()
                 });
                 tables.push(VelocityTable {
                     points,
                     after: b.after,
                 });
-                let table = tables.len() - 1;
-                if piston {
-                    Face::Table(table)
-                } else {
-                    Face::Drive {
-                        table,
-                        axis,
-                        grip: b.grip,
-                    }
+                Face::Drive {
+                    table: tables.len() - 1,
+                    axis,
+                    grip: b.grip,
                 }
             }
         };
@@ -255,14 +244,8 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
         nz: n[2],
         ng: GHOSTS,
     };
-    let cell_of = |x: [f64; 3]| -> usize {
-        let c: [usize; 3] = std::array::from_fn(|d| {
-            (((x[d] - mesh.lo[d]) / mesh.h[d]).floor().max(0.0) as usize).min(n[d] - 1)
-        });
-        mesh.index(c)
-    };
-    let block = Block::materials_box(ext, lo, hi, faces, mats, |x| {
-        let k = region[cell_of(x)];
+    let block = Block::materials_box(ext, lo, hi, faces, mats, |c, _| {
+        let k = region[mesh.index(c.map(|v| v as usize))];
         let (rho, e) = state[k];
         (material_of[k], rho, e, [0.0; 3])
     });
@@ -345,15 +328,7 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
     }
 
     let t = &scene.time;
-    let t_end = t.t_end.get();
-    let control = TimeControl {
-        t_end,
-        cfl: t.cfl,
-        dt_min: t.dt_min.map_or(1e-12 * t_end, |d| d.get()),
-        dt_max: t.dt_max.map_or(f64::INFINITY, |d| d.get()),
-        growth: t.dt_growth,
-        max_cycles: t.max_cycles,
-    };
+    let control = time_control(t);
     let prm = Params {
         viscosity: ViscosityCoefficients {
             linear: scene.viscosity.linear,
@@ -362,16 +337,7 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
         kappa: scene.hourglass.kappa,
         cfl: t.cfl,
     };
-    // The first step as in 2D: dt_initial (at most the stable step) or a
-    // tenth of the stable step.
-    let stable = block.initial_dt(control.cfl);
-    let mut dt0 = match t.dt_initial {
-        Some(d) => d.get().min(stable),
-        None => 0.1 * stable,
-    };
-    dt0 = dt0.min(control.dt_max).min(t_end);
-    if !dt0.is_finite() {
-        dt0 = 1e-4 * t_end;
-    }
+    // The first step as in 2D (the block's sound-speed limit).
+    let dt0 = first_step(t, &control, block.initial_dt(control.cfl));
     HexSimulation::new(scene.scene.title.clone(), block, prm, control, dt0, probes)
 }

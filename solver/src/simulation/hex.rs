@@ -218,7 +218,7 @@ impl HexSimulation {
     }
     /// Whether the run ended by reaching `t_end`.
     pub fn reached_end(&self) -> bool {
-        self.block.t >= self.control.t_end * (1.0 - 1e-12)
+        self.control.reached_end(self.block.t)
     }
     /// Current time (µs).
     pub fn time(&self) -> f64 {
@@ -286,20 +286,13 @@ impl HexSimulation {
     /// The energy audit now, without recording: |E − E₀ − W| over the
     /// larger of |E₀| and the largest |E| seen.
     pub fn energy_audit(&self) -> EnergyAudit {
-        let now = self.energies();
-        let scale = self
-            .initial_energy
-            .abs()
-            .max(self.max_energy)
-            .max(now.total().abs());
-        let w = self.block.boundary_work;
-        let err = (now.total() - self.initial_energy - w).abs();
-        EnergyAudit {
-            initial: self.initial_energy,
-            now,
-            boundary_work: w,
-            relative_error: if scale > 0.0 { err / scale } else { 0.0 },
-        }
+        EnergyAudit::new(
+            self.initial_energy,
+            self.max_energy,
+            self.energies(),
+            self.block.boundary_work,
+            0.0,
+        )
     }
 
     /// Total mass at t = 0 and now.

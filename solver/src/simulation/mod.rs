@@ -139,7 +139,31 @@ impl TimeControl {
     /// Whether a run at time `t` after `cycle` cycles has reached `t_end`
     /// or `max_cycles`.
     pub fn finished(&self, t: f64, cycle: u64) -> bool {
-        t >= self.t_end * (1.0 - 1e-12) || self.max_cycles.is_some_and(|m| cycle >= m)
+        self.reached_end(t) || self.max_cycles.is_some_and(|m| cycle >= m)
+    }
+
+    /// Whether time `t` has reached `t_end`.
+    pub fn reached_end(&self, t: f64) -> bool {
+        t >= self.t_end * (1.0 - 1e-12)
+    }
+}
+
+impl EnergyAudit {
+    /// The audit of a run that started with total energy `initial`, has
+    /// seen totals up to `largest` in magnitude, now holds `now`, has had
+    /// `boundary_work` done on it and has lost `lost` (kinetic energy the
+    /// remap did not return): the relative error is |E + lost − E₀ − W|
+    /// over the larger of |E₀| and the largest |E| (a driven problem that
+    /// starts nearly at rest is measured against the energy it reaches).
+    pub fn new(initial: f64, largest: f64, now: Energies, boundary_work: f64, lost: f64) -> Self {
+        let scale = initial.abs().max(largest.max(now.total().abs()));
+        let err = (now.total() + lost - initial - boundary_work).abs();
+        EnergyAudit {
+            initial,
+            now,
+            boundary_work,
+            relative_error: if scale > 0.0 { err / scale } else { 0.0 },
+        }
     }
 }
 
@@ -631,7 +655,7 @@ impl Simulation {
 
     /// Whether the run ended by reaching `t_end`.
     pub fn reached_end(&self) -> bool {
-        self.t >= self.control.t_end * (1.0 - 1e-12)
+        self.control.reached_end(self.t)
     }
 
     /// Current time (µs).
@@ -742,21 +766,15 @@ impl Simulation {
     /// The energy audit now, without recording the total (for displays
     /// that sample the run at wall-clock times).
     pub fn energy_audit(&self) -> EnergyAudit {
-        let now = self.energies();
-        // |E − E₀ − W| / max(|E₀|, the largest |E| seen): a driven problem that
-        // starts nearly at rest is measured against the energy it reaches.
-        let largest = self.max_energy.max(now.total().abs());
-        let scale = self.initial_energy.abs().max(largest);
         let lost = self.ale().map_or(0.0, |a| a.kinetic_lost);
         let inflow = self.ale().map_or(0.0, |a| a.inflow_energy);
-        let boundary_work = self.boundary_work + inflow;
-        let err = (now.total() + lost - self.initial_energy - boundary_work).abs();
-        EnergyAudit {
-            initial: self.initial_energy,
-            now,
-            boundary_work,
-            relative_error: if scale > 0.0 { err / scale } else { 0.0 },
-        }
+        EnergyAudit::new(
+            self.initial_energy,
+            self.max_energy,
+            self.energies(),
+            self.boundary_work + inflow,
+            lost,
+        )
     }
 
     /// Mass that came in through open faces (Eulerian mode), 0 otherwise.

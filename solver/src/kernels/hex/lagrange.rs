@@ -365,7 +365,7 @@ impl Block {
             hi,
             faces,
             vec![HexMaterial::new(eos, strength)],
-            |x| {
+            |_, x| {
                 let (rho, e, u) = init(x);
                 (0, rho, e, u)
             },
@@ -373,8 +373,8 @@ impl Block {
     }
 
     /// A block of `ext` on a uniform box mesh from `lo` to `hi` with these
-    /// materials, filled by `init(centre) -> (material, density, specific
-    /// internal energy, velocity)` at each cell centre (velocities: the mean
+    /// materials, filled by `init((i, j, k), centre) -> (material, density,
+    /// specific internal energy, velocity)` for each cell (velocities: the mean
     /// of the adjacent cells' values at each node). Each failing cell's
     /// failure strain is scaled by its material's scatter, hashed from the
     /// material's index in `materials` and the cell's index.
@@ -384,7 +384,7 @@ impl Block {
         hi: [f64; 3],
         faces: [Face; 6],
         materials: Vec<HexMaterial>,
-        init: impl Fn([f64; 3]) -> (usize, f64, f64, [f64; 3]),
+        init: impl Fn([isize; 3], [f64; 3]) -> (usize, f64, f64, [f64; 3]),
     ) -> Self {
         let (nl, cl) = (ext.node_len(), ext.cell_len());
         let stress = materials
@@ -437,7 +437,7 @@ impl Block {
             let p = b.node.hex(&nodes);
             let centre: [f64; 3] =
                 std::array::from_fn(|d| p.iter().map(|q| q[d]).sum::<f64>() / 8.0);
-            let (mat, rho, e, u) = init(centre);
+            let (mat, rho, e, u) = init([i, j, k], centre);
             let v = hex_volume(&p);
             b.material[c] = mat as u16;
             b.cell.volume[c] = v;
