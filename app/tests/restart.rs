@@ -116,8 +116,8 @@ fn bad_checkpoints_exit_2_with_the_reason() {
     assert_eq!(o.status.code(), Some(0));
     std::fs::copy(dumps.join("fields_0.h5"), &dump).expect("copy");
     for (file, why) in [
-        (cut.clone(), "not a readable HDF5 file"),
-        (junk.clone(), "not a readable HDF5 file"),
+        (cut.clone(), "cut short"),
+        (junk.clone(), "not a file spall wrote"),
         (dump.clone(), "not a checkpoint"),
         (d.join("missing.h5"), "no such file"),
     ] {

@@ -201,9 +201,89 @@ fn put(dst: &mut [f64], src: &[f64], what: &str, at: &str) -> Result<(), SolverE
     Ok(())
 }
 
+/// The first value of `v` (at the indices `at`) that breaks `ok`, as a
+/// message naming the array `what` and the index.
+pub fn first_bad(
+    v: &[f64],
+    at: impl IntoIterator<Item = usize>,
+    ok: impl Fn(f64) -> bool,
+    what: &str,
+    rule: &str,
+) -> Result<(), String> {
+    match at.into_iter().find(|&k| !ok(v[k])) {
+        Some(k) => Err(format!("{what}[{k}] = {} ({what} must be {rule})", v[k])),
+        None => Ok(()),
+    }
+}
+
+/// Whether the restored patch `p` holds a state a step can take: finite
+/// node positions and velocities, positive finite mass, volume and density
+/// and finite energy, pressure, sound speed and stresses in its interior
+/// cells, εp and damage ≥ 0, and material indices below
+/// `materials` everywhere (they index the scene's material table).
+fn check_patch(p: &Patch, materials: usize) -> Result<(), String> {
+    let e = p.ext;
+    let (nx, ny) = (e.nx as isize, e.ny as isize);
+    let cells = || (0..ny).flat_map(move |j| (0..nx).map(move |i| e.cell(i, j)));
+    let nodes = || (0..=ny).flat_map(move |j| (0..=nx).map(move |i| e.node(i, j)));
+    let finite = |x: f64| x.is_finite();
+    let positive = |x: f64| x > 0.0 && x.is_finite();
+    let n = &p.node;
+    for (v, name) in n.state().into_iter().zip(NODE_ARRAYS) {
+        first_bad(v, nodes(), finite, name, "finite")?;
+    }
+    first_bad(
+        &n.mass,
+        nodes(),
+        |m| m >= 0.0 && m.is_finite(),
+        "node mass",
+        ">= 0",
+    )?;
+    let c = &p.cell;
+    for (k, (v, name)) in c.state().into_iter().zip(CELL_ARRAYS).enumerate() {
+        // mass, volume and density positive; energy, pressure, sound speed finite.
+        if k < 3 {
+            first_bad(v, cells(), positive, name, "> 0 and finite")?;
+        } else {
+            first_bad(v, cells(), finite, name, "finite")?;
+        }
+    }
+    if let Some(s) = &c.strength {
+        for (v, name) in s.state().into_iter().zip(STRENGTH_ARRAYS) {
+            let rule: (&dyn Fn(f64) -> bool, &str) = match name {
+                // Damage passes 1 in the step a cell fails.
+                "eps_p" | "hardening" | "damage" => {
+                    (&|x: f64| x >= 0.0 && x.is_finite(), ">= 0 and finite")
+                }
+                _ => (&finite, "finite"),
+            };
+            first_bad(v, cells(), rule.0, name, rule.1)?;
+        }
+    }
+    if let Some((k, m)) = c
+        .material
+        .iter()
+        .enumerate()
+        .find(|(_, m)| usize::from(**m) >= materials)
+    {
+        return Err(format!(
+            "material[{k}] = {m}, but the scene has {materials} material(s)"
+        ));
+    }
+    Ok(())
+}
+
 /// Put the arrays `d` back into patch `p` (built from the same scene over the
-/// same box); `at` names the patch in errors.
-pub fn restore_patch(p: &mut Patch, d: &PatchData, at: &str) -> Result<(), SolverError> {
+/// same box, whose scene has `materials` materials); `at` names the patch in
+/// errors. Every value is checked before the patch is used: a checkpoint
+/// damaged past its integrity record, or edited, is refused naming the
+/// array and index, never stepped.
+pub fn restore_patch(
+    p: &mut Patch,
+    d: &PatchData,
+    materials: usize,
+    at: &str,
+) -> Result<(), SolverError> {
     if d.node.len() != NODE_ARRAYS.len() || d.cell.len() != CELL_ARRAYS.len() {
         return Err(mismatch(format!("{at}: incomplete patch data")));
     }
@@ -252,6 +332,7 @@ pub fn restore_patch(p: &mut Patch, d: &PatchData, at: &str) -> Result<(), Solve
         return Err(mismatch(format!("{at}: material has the wrong length")));
     }
     c.material.copy_from_slice(&d.material);
+    check_patch(p, materials).map_err(|e| mismatch(format!("{at}: {e}")))?;
     p.rebuild_runs();
     Ok(())
 }

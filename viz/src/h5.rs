@@ -1,5 +1,7 @@
 //! HDF5 files: checkpoints that restart bit-exactly (`checkpoint_<cycle>.h5`,
-//! written atomically: a temporary file, then a rename), field dumps
+//! written atomically: a temporary file, then a rename; every HDF5 file ends
+//! in the integrity record of [`crate::integrity`], checked before the HDF5
+//! library reads it), field dumps
 //! (`fields_<n>.h5`) with one `fields.xdmf` describing the whole series for
 //! ParaView and VisIt, and a summary of either kind for `spall inspect`.
 //!
@@ -22,7 +24,7 @@
 
 pub mod hex;
 
-use crate::{VizError, atomic};
+use crate::{VizError, atomic, atomic_h5};
 use hdf5::types::VarLenUnicode;
 use spall_solver::boxes::IBox;
 use spall_solver::checkpoint::{
@@ -168,6 +170,7 @@ pub(crate) fn open(path: &Path) -> Result<hdf5::File, VizError> {
     if !path.exists() {
         return Err(h5err(path, "no such file"));
     }
+    crate::integrity::verify(path)?;
     hdf5::File::open(path).map_err(|e| {
         h5err(
             path,
@@ -220,7 +223,7 @@ pub fn write_checkpoint_part(
         return write_main(path, state, scene_toml, Some((owners, ranks)));
     }
     let part = part_path(path, rank);
-    atomic(&part, |tmp| {
+    atomic_h5(&part, |tmp| {
         let w = W { path: tmp };
         let f = hdf5::File::create(tmp).map_err(|e| h5err(tmp, format!("cannot create: {e}")))?;
         w.attr_str(&f, "format", PART_FORMAT)?;
@@ -277,7 +280,7 @@ fn write_main(
     owners: Option<(&[Vec<usize>], usize)>,
 ) -> Result<(), VizError> {
     let (owners, ranks) = (owners.map(|o| o.0), owners.map_or(1, |o| o.1));
-    atomic(path, |tmp| {
+    atomic_h5(path, |tmp| {
         let w = W { path: tmp };
         let f = hdf5::File::create(tmp).map_err(|e| h5err(tmp, format!("cannot create: {e}")))?;
         w.attr_str(&f, "format", CHECKPOINT_FORMAT)?;
@@ -367,6 +370,8 @@ pub struct Checkpoint {
     pub scene: String,
     /// The spall version that wrote it.
     pub spall_version: String,
+    /// The file it was read from (named in the errors of a restart).
+    pub file: std::path::PathBuf,
 }
 
 /// Read a checkpoint; truncated, foreign or inconsistent files are refused
@@ -526,6 +531,7 @@ pub fn read_checkpoint_selected(
         state,
         scene: r.attr_str(&f, "scene")?,
         spall_version: r.attr_str(&f, "spall_version")?,
+        file: path.to_path_buf(),
     })
 }
 
@@ -601,7 +607,7 @@ pub fn write_fields_part(
     (rank, ranks): (usize, usize),
     cells: &[CellRecord],
 ) -> Result<(), VizError> {
-    atomic(path, |tmp| {
+    atomic_h5(path, |tmp| {
         let w = W { path: tmp };
         let f = hdf5::File::create(tmp).map_err(|e| h5err(tmp, format!("cannot create: {e}")))?;
         w.attr_str(&f, "format", FIELDS_FORMAT)?;
@@ -1119,7 +1125,7 @@ mod tests {
         let junk = d.join("junk.h5");
         std::fs::write(&junk, b"not hdf5 at all").expect("write");
         let e = read_checkpoint(&junk).expect_err("junk").to_string();
-        assert!(e.contains("not a readable HDF5 file"), "{e}");
+        assert!(e.contains("not a file spall wrote"), "{e}");
         let foreign = d.join("foreign.h5");
         {
             let f = hdf5::File::create(&foreign).expect("create");
@@ -1128,6 +1134,10 @@ mod tests {
                 .create("data")
                 .expect("dataset");
         }
+        let e = read_checkpoint(&foreign).expect_err("foreign").to_string();
+        assert!(e.contains("no spall integrity record"), "{e}");
+        // Sealed, it opens, and has no format attribute.
+        crate::integrity::seal(&foreign).expect("seal");
         let e = read_checkpoint(&foreign).expect_err("foreign").to_string();
         assert!(e.contains("not one spall wrote"), "{e}");
         let dump = d.join("fields_0.h5");

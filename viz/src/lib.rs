@@ -7,6 +7,7 @@
 //! (a temporary file, then a rename), so a crash never leaves half a summary.
 
 pub mod h5;
+pub mod integrity;
 pub mod plots;
 pub mod record;
 
@@ -78,6 +79,19 @@ pub(crate) fn atomic(
     let _ = std::fs::remove_file(&tmp);
     write(&tmp)?;
     std::fs::rename(&tmp, path).map_err(io(path))
+}
+
+/// [`atomic`] for an HDF5 file: once `write` has filled and closed the
+/// temporary file, its integrity record ([`integrity::seal`]) is appended
+/// before the rename.
+pub(crate) fn atomic_h5(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<(), VizError>,
+) -> Result<(), VizError> {
+    atomic(path, |tmp| {
+        write(tmp)?;
+        integrity::seal(tmp)
+    })
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> VizError + '_ {

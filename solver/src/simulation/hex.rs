@@ -456,6 +456,7 @@ impl HexSimulation {
         };
         sized(&state.node, &HEX_NODE_ARRAYS, nodes.len(), "node")?;
         sized(&state.cell, &HEX_CELL_ARRAYS, cells.len(), "cell")?;
+        check_hex_values(state).map_err(SolverError::Restart)?;
         let put = |v: &mut [f64], at: &[usize], from: &[f64]| {
             for (&m, &x) in at.iter().zip(from) {
                 v[m] = x;
@@ -521,4 +522,60 @@ impl HexSimulation {
         self.first_failure = state.first_failure;
         Ok(self)
     }
+}
+
+/// Whether the arrays and clock of a 3D state are ones a step can take:
+/// finite positions and velocities, node masses ≥ 0, positive finite cell
+/// mass, volume, density and failure scale, finite energy, pressure, sound
+/// speed and stresses, εp, hardening and damage ≥ 0, a finite
+/// time ≥ 0 and steps ≥ 0. A damaged or edited file is refused naming the
+/// array and index, never stepped.
+fn check_hex_values(state: &HexState) -> Result<(), String> {
+    use crate::checkpoint::first_bad;
+    let finite = |x: f64| x.is_finite();
+    let positive = |x: f64| x > 0.0 && x.is_finite();
+    let non_negative = |x: f64| x >= 0.0 && x.is_finite();
+    for (v, name) in state.node.iter().zip(HEX_NODE_ARRAYS) {
+        let (ok, rule): (&dyn Fn(f64) -> bool, _) = if name == "mass" {
+            (&non_negative, ">= 0 and finite")
+        } else {
+            (&finite, "finite")
+        };
+        first_bad(v, 0..v.len(), ok, name, rule)?;
+    }
+    for (v, name) in state.cell.iter().zip(HEX_CELL_ARRAYS) {
+        let (ok, rule): (&dyn Fn(f64) -> bool, _) = match name {
+            "mass" | "volume" | "density" | "failure_scale" => (&positive, "> 0 and finite"),
+            _ => (&finite, "finite"),
+        };
+        first_bad(v, 0..v.len(), ok, name, rule)?;
+    }
+    for (v, name) in state.stress.iter().zip(HEX_STRESS_ARRAYS) {
+        let (ok, rule): (&dyn Fn(f64) -> bool, _) = match name {
+            // Damage passes 1 in the step a cell fails.
+            "eps_p" | "hardening" | "damage" => (&non_negative, ">= 0 and finite"),
+            _ => (&finite, "finite"),
+        };
+        first_bad(v, 0..v.len(), ok, name, rule)?;
+    }
+    let clock = [
+        ("t", state.t),
+        ("dt_last", state.dt_last),
+        ("dt_next", state.dt_next),
+    ];
+    if let Some((what, v)) = clock.iter().find(|(_, v)| !non_negative(*v)) {
+        return Err(format!(
+            "{what} = {v} in the checkpoint is not a time a run continues from"
+        ));
+    }
+    let sums = [
+        ("initial_energy", state.initial_energy),
+        ("max_energy", state.max_energy),
+        ("initial_mass", state.initial_mass),
+        ("boundary_work", state.boundary_work),
+    ];
+    if let Some((what, v)) = sums.iter().find(|(_, v)| !v.is_finite()) {
+        return Err(format!("{what} = {v} in the checkpoint is not a number"));
+    }
+    Ok(())
 }

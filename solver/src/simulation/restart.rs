@@ -8,6 +8,7 @@ use super::Simulation;
 use crate::SolverError;
 use crate::amr::regrid::{RegridContext, build_fine_level, mark_leaves};
 use crate::amr::tag::{Indicator, TagField};
+use crate::boxes::IBox;
 use crate::checkpoint::{
     IndicatorState, LevelState, PatchData, RunState, capture, mismatch, restore_patch,
 };
@@ -145,10 +146,21 @@ impl Simulation {
                 sim.amr.indicators.len()
             )));
         }
+        check_clock(state)?;
         let mut indicators = Vec::with_capacity(state.indicators.len());
         for (k, i) in state.indicators.iter().enumerate() {
             let field = TagField::from_name(&i.field)
                 .ok_or_else(|| mismatch(format!("indicator {k}: unknown field {:?}", i.field)))?;
+            if !(i.threshold > 0.0
+                && i.threshold.is_finite()
+                && i.epsilon > 0.0
+                && i.epsilon.is_finite())
+            {
+                return Err(mismatch(format!(
+                    "indicator {k}: threshold {} and epsilon {} must be > 0 and finite",
+                    i.threshold, i.epsilon
+                )));
+            }
             indicators.push(Indicator {
                 field,
                 threshold: i.threshold,
@@ -173,6 +185,12 @@ impl Simulation {
                         "level {l}: a patch is not a union of whole coarse cells"
                     )));
                 }
+                let domain = state.levels[0]
+                    .boxes
+                    .iter()
+                    .fold(state.levels[0].boxes[0], |a, b| a.bounding(b))
+                    .refine(r.pow(l as u32));
+                check_nesting(l, &ls.boxes, &state.levels[l - 1].boxes, domain, r)?;
                 levels[l - 1].fill_ghosts();
                 let fine =
                     build_fine_level(&levels[l - 1], None, &ls.boxes, r, r.pow(l as u32), &ctx);
@@ -180,6 +198,7 @@ impl Simulation {
             }
             mark_leaves(levels, r, sim.amr.skip_covered);
         }
+        let materials = sim.materials.len();
         for (l, (lv, ls)) in sim
             .hierarchy
             .levels
@@ -204,7 +223,7 @@ impl Simulation {
                 .enumerate()
                 .filter(|(k, _)| dist.owns(me, *k))
             {
-                restore_patch(p, d, &format!("level {l}, patch {k}"))?;
+                restore_patch(p, d, materials, &format!("level {l}, patch {k}"))?;
                 w.bc.interface
                     .impulse
                     .iter_mut()
@@ -242,6 +261,77 @@ impl Simulation {
         }
         Ok(sim)
     }
+}
+
+/// Whether the clock of a checkpoint is one a run can continue from: a
+/// finite time ≥ 0 and steps, accumulators and drives that are numbers.
+fn check_clock(state: &RunState) -> Result<(), SolverError> {
+    let bad = |what: &str, v: f64| {
+        mismatch(format!(
+            "{what} = {v} in the checkpoint is not a state a run continues from"
+        ))
+    };
+    if !(state.t >= 0.0 && state.t.is_finite()) {
+        return Err(bad("t", state.t));
+    }
+    for (what, v) in [
+        ("dt_last", state.dt_last),
+        ("dt_next", state.dt_next),
+        ("dt_stable", state.dt_stable),
+    ] {
+        if !(v >= 0.0) || v.is_nan() {
+            return Err(bad(what, v));
+        }
+    }
+    for (what, v) in [
+        ("initial_energy", state.initial_energy),
+        ("max_energy", state.max_energy),
+        ("initial_mass", state.initial_mass),
+        ("boundary_work", state.boundary_work),
+        ("interface_work", state.interface_work),
+    ] {
+        if !v.is_finite() {
+            return Err(bad(what, v));
+        }
+    }
+    if let Some(d) = state.drive.iter().find(|d| d.is_infinite()) {
+        return Err(bad("a boundary drive", *d));
+    }
+    Ok(())
+}
+
+/// Whether the patch boxes of level `l` (`boxes`) are properly nested in
+/// those of level `l - 1` (`coarse`, refined by `r`): each non-empty and
+/// inside the domain (`domain`, in level `l`'s index space), no two
+/// overlapping, each one's coarse cells covered by the coarser level.
+fn check_nesting(
+    l: usize,
+    boxes: &[IBox<2>],
+    coarse: &[IBox<2>],
+    domain: IBox<2>,
+    r: i64,
+) -> Result<(), SolverError> {
+    let under = crate::boxes::BoxArray::new(coarse.to_vec());
+    for (k, b) in boxes.iter().enumerate() {
+        if b.is_empty() {
+            return Err(mismatch(format!("level {l}, patch {k}: an empty box")));
+        }
+        if !domain.contains_box(b) {
+            return Err(mismatch(format!(
+                "level {l}, patch {k}: its box {b:?} reaches outside the mesh ({domain:?} at this level)"
+            )));
+        }
+        if !under.covers(&b.coarsen(r)) {
+            return Err(mismatch(format!(
+                "level {l}, patch {k}: its box {b:?} is not inside level {}'s patches",
+                l - 1
+            )));
+        }
+        if let Some(q) = boxes[..k].iter().position(|o| o.intersects(b)) {
+            return Err(mismatch(format!("level {l}: patches {q} and {k} overlap")));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -18,7 +18,7 @@
 //! the order of `cells.csv`.
 
 use super::{DUMP_FIELDS, R, W, format_of, h5err, open};
-use crate::{VizError, atomic};
+use crate::{VizError, atomic, atomic_h5};
 use spall_solver::checkpoint::{HEX_CELL_ARRAYS, HEX_NODE_ARRAYS, HEX_STRESS_ARRAYS, HexState};
 use spall_solver::diagnostics::hex::{CellRecord3, NodeRecord3};
 use std::fmt::Write as _;
@@ -46,7 +46,7 @@ fn scalars(s: &HexState) -> [(&'static str, f64); 9] {
 
 /// Write a 3D checkpoint atomically.
 pub fn write_checkpoint3(path: &Path, state: &HexState, scene_toml: &str) -> Result<(), VizError> {
-    atomic(path, |tmp| {
+    atomic_h5(path, |tmp| {
         let w = W { path: tmp };
         let f = hdf5::File::create(tmp).map_err(|e| h5err(tmp, format!("cannot create: {e}")))?;
         w.attr_str(&f, "format", CHECKPOINT3_FORMAT)?;
@@ -102,6 +102,8 @@ pub struct Checkpoint3 {
     pub scene: String,
     /// The spall version that wrote it.
     pub spall_version: String,
+    /// The file it was read from (named in the errors of a restart).
+    pub file: std::path::PathBuf,
 }
 
 /// Read a 3D checkpoint written by [`write_checkpoint3`].
@@ -166,6 +168,7 @@ pub fn read_checkpoint3(path: &Path) -> Result<Checkpoint3, VizError> {
         state,
         scene: r.attr_str(&f, "scene")?,
         spall_version: r.attr_str(&f, "spall_version")?,
+        file: path.to_path_buf(),
     })
 }
 
@@ -217,7 +220,7 @@ pub fn write_fields3(
             ),
         ));
     }
-    atomic(path, |tmp| {
+    atomic_h5(path, |tmp| {
         let w = W { path: tmp };
         let f = hdf5::File::create(tmp).map_err(|e| h5err(tmp, format!("cannot create: {e}")))?;
         w.attr_str(&f, "format", FIELDS3_FORMAT)?;
