@@ -3,6 +3,7 @@
 
 use miette::{Diagnostic, NamedSource, SourceSpan};
 use spall_solver::SceneIssue;
+use spall_solver::error::{QUOTE_MAX, clip};
 
 /// A scene problem with its place in the file.
 #[derive(Debug)]
@@ -46,12 +47,12 @@ pub fn scene_error_text(file: &str, text: &str, issue: &SceneIssue) -> String {
     let key = if issue.key.is_empty() {
         String::new()
     } else {
-        format!(" key `{}`:", issue.key)
+        format!(" key `{}`:", clip(&issue.key, QUOTE_MAX))
     };
     let from = issue
         .from_override
         .as_ref()
-        .map(|o| format!(" (from --set {o})"))
+        .map(|o| format!(" (from --set {})", clip(o, QUOTE_MAX)))
         .unwrap_or_default();
     let message = format!("{file}:{key} {}{from}", issue.reason);
     let span = issue

@@ -40,7 +40,7 @@ pub struct SceneText {
 /// Read a scene file, or a bundled scene by name.
 pub fn read_scene(arg: &str) -> Result<SceneText, String> {
     let path = Path::new(arg);
-    match std::fs::read_to_string(path) {
+    match read_limited(path, SCENE_BYTES_MAX) {
         Ok(text) => Ok(SceneText {
             name: arg.to_string(),
             stem: path
@@ -48,6 +48,9 @@ pub fn read_scene(arg: &str) -> Result<SceneText, String> {
                 .map_or("scene".into(), |s| s.to_string_lossy().into_owned()),
             text,
         }),
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            Err(format!("cannot read scene {arg}: {e}"))
+        }
         Err(e) => match scenes::find(arg) {
             Some(s) => Ok(SceneText {
                 name: format!("{} (bundled)", s.path),
@@ -63,14 +66,111 @@ pub fn read_scene(arg: &str) -> Result<SceneText, String> {
     }
 }
 
-fn load(arg: &str, set: &[String]) -> Result<(SceneText, Scene), ExitCode> {
+/// The most worker threads a run may ask for on a machine of `cores` cores:
+/// more only adds switching, and a mistyped count (`--threads 100000`) would
+/// try to start that many threads.
+pub fn max_threads(cores: usize) -> usize {
+    (4 * cores).clamp(4, 1024)
+}
+
+/// The largest scene file read (a scene is a few kB; tables of thousands of
+/// points stay far below this).
+pub const SCENE_BYTES_MAX: u64 = 4 << 20;
+
+/// The text of `path` if it is at most `max` bytes of UTF-8. Reads at most
+/// `max + 1` bytes, so an endless stream (`/dev/zero`) or a huge file is
+/// refused without being read whole.
+pub fn read_limited(path: &Path, max: u64) -> std::io::Result<String> {
+    use std::io::{Error, ErrorKind, Read};
+    let file = std::fs::File::open(path)?;
+    if file.metadata()?.is_dir() {
+        return Err(Error::new(ErrorKind::InvalidInput, "it is a directory"));
+    }
+    let mut bytes = Vec::new();
+    file.take(max + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > max {
+        return Err(Error::new(
+            ErrorKind::InvalidData,
+            format!(
+                "it is larger than {} MB, far more than a scene needs",
+                max >> 20
+            ),
+        ));
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        Error::new(
+            ErrorKind::InvalidData,
+            format!(
+                "it is not UTF-8 text (byte {})",
+                e.utf8_error().valid_up_to()
+            ),
+        )
+    })
+}
+
+/// The memory this machine can give a run (bytes; `MemAvailable` of
+/// /proc/meminfo), if known.
+pub fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Refuse a scene whose base and static levels alone need more memory than
+/// `available` (bytes), saying how much it needs.
+pub fn fits_in_memory(
+    pre: &spall_solver::scene::preflight::Preflight,
+    available: Option<u64>,
+) -> Result<(), SolverError> {
+    match available {
+        Some(avail) if pre.bytes > avail => Err(SolverError::scene(
+            "mesh.cells",
+            format!(
+                "the run needs about {:.1} GB ({} cells{} at about {} bytes each, ghost layers included) and this machine has {:.1} GB available",
+                pre.bytes as f64 / 1e9,
+                pre.cells,
+                if pre.static_cells > 0 {
+                    format!(" and {} on static AMR levels", pre.static_cells)
+                } else {
+                    String::new()
+                },
+                pre.bytes_per_cell,
+                avail as f64 / 1e9
+            ),
+        )),
+        _ => Ok(()),
+    }
+}
+
+type Loaded = (SceneText, Scene, spall_solver::scene::preflight::Preflight);
+
+/// Read, validate and preflight a scene (nothing allocated for its fields).
+fn load(arg: &str, set: &[String]) -> Result<Loaded, ExitCode> {
     let src = read_scene(arg).map_err(|m| {
         crate::say!("error: {m}");
         ExitCode::from(EXIT_INVALID)
     })?;
-    match spall_solver::scene::load(&src.text, set) {
-        Ok(s) => Ok((src, s)),
-        Err(SolverError::Scene(issue)) => {
+    let loaded = spall_solver::scene::load(&src.text, set).and_then(|s| {
+        let pre = spall_solver::scene::preflight::preflight(&s)
+            .and_then(|pre| fits_in_memory(&pre, available_memory()).map(|()| pre))
+            .map_err(|e| spall_solver::scene::attribute(&src.text, set, e))?;
+        Ok((s, pre))
+    });
+    match loaded {
+        Ok((s, pre)) => Ok((src, s, pre)),
+        Err(SolverError::Scene(mut issue)) => {
+            if issue.span.is_none() && issue.from_override.is_none() {
+                let segs: Vec<String> = issue
+                    .key
+                    .replace('[', ".")
+                    .replace(']', "")
+                    .split('.')
+                    .filter(|s| !s.is_empty())
+                    .map(str::to_string)
+                    .collect();
+                issue.span = spall_solver::scene::find_span(&src.text, &segs);
+            }
             scene_error(&src.name, &src.text, &issue);
             Err(ExitCode::from(EXIT_INVALID))
         }
@@ -83,21 +183,23 @@ fn load(arg: &str, set: &[String]) -> Result<(SceneText, Scene), ExitCode> {
 
 /// `spall check`.
 pub fn check(arg: &str, set: &[String]) -> ExitCode {
-    let (src, scene) = match load(arg, set) {
+    let (src, scene, pre) = match load(arg, set) {
         Ok(x) => x,
         Err(code) => return code,
     };
-    let built = if scene.scene.geometry == spall_solver::kernels::Geometry::ThreeD {
-        spall_solver::HexSimulation::from_scene(&scene).map(|_| ())
-    } else {
-        Simulation::from_scene(&scene).map(|_| ())
-    };
-    if let Err(e) = built {
-        report_build_error(&src, e);
-        return ExitCode::from(EXIT_INVALID);
-    }
     print!("{}", spall_solver::scene::to_toml(&scene));
     crate::say!("{}: valid", src.name);
+    crate::say!(
+        "{} cells{}, about {:.1} MB before any finer dynamic level; first step at most {:.3e} us",
+        pre.cells,
+        if pre.static_cells > 0 {
+            format!(" and {} on static levels", pre.static_cells)
+        } else {
+            String::new()
+        },
+        pre.bytes as f64 / 1e6,
+        pre.first_step
+    );
     ExitCode::SUCCESS
 }
 
@@ -130,11 +232,17 @@ fn build_error_lines(src: &SceneText, e: SolverError) -> Vec<String> {
 /// `spall run`, on this process's rank of the job (one process, or an
 /// `mpirun` job: every rank runs this, rank 0 prints, serves and writes).
 pub fn run(args: &RunArgs, ranks: &Ranks) -> ExitCode {
-    if args.threads == Some(0) {
-        crate::say!("error: --threads must be at least 1");
-        return ExitCode::from(EXIT_INVALID);
+    if let Some(n) = args.threads {
+        let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+        let most = max_threads(cores);
+        if n == 0 || n > most {
+            crate::say!(
+                "error: --threads must be in 1..={most} (4 per core on this machine's {cores} cores; got {n})"
+            );
+            return ExitCode::from(EXIT_INVALID);
+        }
     }
-    let (src, scene) = match load(&args.scene, &args.set) {
+    let (src, scene, _) = match load(&args.scene, &args.set) {
         Ok(x) => x,
         Err(code) => return code,
     };
@@ -338,7 +446,21 @@ fn read_restart(file: &Path, scene: &Scene, comm: &dyn Comm) -> Result<Checkpoin
     };
     let cp = spall_viz::h5::read_checkpoint_selected(file, &mine).map_err(|e| e.to_string())?;
     same_scene(&cp.scene, scene)?;
+    left_to_run(cp.state.t, scene)?;
     Ok(cp)
+}
+
+/// Whether a run restarted at time `t` has anything to do before the
+/// scene's `time.t_end`.
+pub(crate) fn left_to_run(t: f64, scene: &Scene) -> Result<(), String> {
+    let t_end = scene.time.t_end.get();
+    if t >= t_end {
+        return Err(format!(
+            "the checkpoint is at t = {t:e} us, at or after time.t_end = {t_end:e} us: nothing is left to run (raise it, e.g. --set time.t_end={:e})",
+            2.0 * t.max(t_end)
+        ));
+    }
+    Ok(())
 }
 
 /// Whether a checkpoint's scene text `then` is `scene` up to what a
@@ -445,9 +567,13 @@ fn solve(
         Some(cp) => Simulation::restore_on(scene, &cp.state, comm),
         None => Simulation::from_scene_on(scene, comm),
     };
-    let mut sim = match built {
-        Ok(s) => s,
-        Err(e) => {
+    let mut sim = match (built, &restart) {
+        (Ok(s), _) => s,
+        (Err(SolverError::Restart(why)), Some(cp)) => {
+            let line = format!("error: --restart {}: {why}", cp.file.display());
+            return fail(&snapshots, vec![line], EXIT_INVALID);
+        }
+        (Err(e), _) => {
             return fail(&snapshots, build_error_lines(src, e), EXIT_INVALID);
         }
     };

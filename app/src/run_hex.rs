@@ -15,7 +15,7 @@ use crate::RunArgs;
 use crate::outputs::Every;
 use crate::ranks::Ranks;
 use crate::run::{EXIT_INVALID, EXIT_NUMERICAL, SceneText, report_build_error};
-use spall_solver::{HexSimulation, Scene};
+use spall_solver::{HexSimulation, Scene, SolverError};
 use spall_viz::h5::hex::{
     Checkpoint3, Dump3, read_checkpoint3, write_checkpoint3, write_fields3, write_xdmf3,
 };
@@ -90,6 +90,7 @@ pub fn run(args: &RunArgs, ranks: &Ranks, src: SceneText, scene: Scene) -> ExitC
         Some(file) => match read_checkpoint3(file)
             .map_err(|e| e.to_string())
             .and_then(|cp| crate::run::same_scene(&cp.scene, &scene).map(|()| cp))
+            .and_then(|cp| crate::run::left_to_run(cp.state.t, &scene).map(|()| cp))
         {
             Ok(cp) => Some(cp),
             Err(e) => {
@@ -246,9 +247,13 @@ fn solve(
         Some(cp) => HexSimulation::restore_scene(scene, &cp.state),
         None => HexSimulation::from_scene(scene),
     };
-    let mut sim = match built {
-        Ok(s) => s,
-        Err(e) => {
+    let mut sim = match (built, &restart) {
+        (Ok(s), _) => s,
+        (Err(SolverError::Restart(why)), Some(cp)) => {
+            crate::say!("error: --restart {}: {why}", cp.file.display());
+            return ExitCode::from(EXIT_INVALID);
+        }
+        (Err(e), _) => {
             report_build_error(src, e);
             return ExitCode::from(EXIT_INVALID);
         }

@@ -602,7 +602,8 @@ impl<'a> Steer<'a> {
                 let f = TagField::from_name(field).ok_or_else(|| {
                     let names: Vec<&str> = TagField::ALL.iter().map(|(n, _)| *n).collect();
                     format!(
-                        "unknown indicator field {field:?}; one of {}",
+                        "unknown indicator field {:?}; one of {}",
+                        spall_solver::error::clip(field, 40),
                         names.join(", ")
                     )
                 })?;

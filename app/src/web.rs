@@ -88,7 +88,33 @@ fn router(state: AppState) -> Router {
         .route("/api/status", get(status))
         .route("/api/patches", get(patches))
         .route("/api/command", post(command))
+        .fallback(not_found)
+        .method_not_allowed_fallback(not_allowed)
+        .layer(axum::extract::DefaultBodyLimit::max(BODY_MAX))
         .with_state(state)
+}
+
+/// The largest command body taken (a command is tens of bytes).
+pub const BODY_MAX: usize = 16 * 1024;
+
+async fn not_found(uri: axum::http::Uri) -> Response {
+    json_response(
+        StatusCode::NOT_FOUND,
+        json!({ "error": format!(
+            "no such page or endpoint: {}; the API is GET /api/status, GET /api/patches, POST /api/command",
+            spall_solver::error::clip(uri.path(), 100)
+        ) }),
+    )
+}
+
+async fn not_allowed(method: axum::http::Method, uri: axum::http::Uri) -> Response {
+    json_response(
+        StatusCode::METHOD_NOT_ALLOWED,
+        json!({ "error": format!(
+            "{method} is not allowed on {}: GET /api/status and /api/patches, POST /api/command",
+            spall_solver::error::clip(uri.path(), 100)
+        ) }),
+    )
 }
 
 async fn page() -> Html<&'static str> {
@@ -200,14 +226,32 @@ pub fn parse_command(body: &[u8]) -> Result<Command, String> {
         "set_amr" => Command::SetAmr(on()?),
         other => {
             return Err(format!(
-                "unknown command {other:?}; one of pause, resume, step, regrid, checkpoint, quit, \
-                 set_threshold, set_field, set_advection, set_amr"
+                "unknown command {:?}; one of pause, resume, step, regrid, checkpoint, quit, \
+                 set_threshold, set_field, set_advection, set_amr",
+                spall_solver::error::clip(other, 40)
             ));
         }
     })
 }
 
-async fn command(State(st): State<AppState>, body: Bytes) -> Response {
+async fn command(
+    State(st): State<AppState>,
+    body: Result<Bytes, axum::extract::rejection::BytesRejection>,
+) -> Response {
+    let body = match body {
+        Ok(b) => b,
+        Err(e) => {
+            let code = e.status();
+            let what = if code == StatusCode::PAYLOAD_TOO_LARGE {
+                format!(
+                    "the body is larger than {BODY_MAX} bytes; a command is a small JSON object"
+                )
+            } else {
+                format!("cannot read the body: {e}")
+            };
+            return json_response(code, json!({ "error": what }));
+        }
+    };
     let cmd = match parse_command(&body) {
         Ok(c) => c,
         Err(e) => return bad(e),

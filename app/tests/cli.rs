@@ -317,7 +317,7 @@ fn a_failed_3d_run_exits_3_and_keeps_the_last_good_state() {
         "--out",
         out.to_str().unwrap_or(""),
         "--set",
-        "time.dt_min=0.01",
+        "time.dt_min=3e-4",
     ]);
     assert_eq!(o.status.code(), Some(3));
     let err = String::from_utf8_lossy(&o.stderr);
@@ -474,7 +474,10 @@ fn check_prints_the_resolved_scene() {
 #[test]
 fn a_numerical_failure_exits_3_and_keeps_the_last_good_state() {
     let out = tmp("fail");
-    // A floor above the stable step: the run must stop at once, naming the cell.
+    // A floor above the first step (2.1e-4 us, a tenth of the stable step
+    // of the 0.005 cm cells) and below the validation's bound for it
+    // (4.2e-4 us, from the longest cell side, 0.01 cm): the scene is valid
+    // and the run stops at its first step, naming the cell.
     let o = spall(&[
         "run",
         &inputs("verify/sod.toml"),
@@ -482,7 +485,7 @@ fn a_numerical_failure_exits_3_and_keeps_the_last_good_state() {
         "--out",
         out.to_str().unwrap_or(""),
         "--set",
-        "time.dt_min=0.01",
+        "time.dt_min=3e-4",
     ]);
     assert_eq!(
         o.status.code(),

@@ -418,7 +418,7 @@ fn a_failure_in_another_ranks_patch_stops_every_rank_with_exit_3_and_the_place()
         "region[0].pressure=0.1",
         "region[1].density=1.0",
         "region[1].pressure=1.0",
-        "time.dt_min=0.01",
+        "time.dt_min=3e-4",
     ];
     let serial = tmp("fault-serial");
     let o = spall(&refs(&run_args(&inputs("verify/sod.toml"), &serial, &set)));

@@ -56,6 +56,23 @@ impl fmt::Display for CellLoc3 {
     }
 }
 
+/// `s` as it may appear in a message: at most `max` bytes (cut at a
+/// character boundary), a longer text ending in `…` and its length, so that
+/// a 100 KB value is not echoed back whole.
+pub fn clip(s: &str, max: usize) -> String {
+    if s.len() <= max {
+        return s.to_string();
+    }
+    let mut end = max;
+    while !s.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!("{}… ({} bytes)", &s[..end], s.len())
+}
+
+/// The longest key or `--set` override a message quotes in full.
+pub const QUOTE_MAX: usize = 200;
+
 /// A problem in a scene: which key, why, and where in the text.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SceneIssue {
@@ -74,10 +91,10 @@ impl fmt::Display for SceneIssue {
         if self.key.is_empty() {
             write!(f, "{}", self.reason)?;
         } else {
-            write!(f, "`{}`: {}", self.key, self.reason)?;
+            write!(f, "`{}`: {}", clip(&self.key, QUOTE_MAX), self.reason)?;
         }
         if let Some(o) = &self.from_override {
-            write!(f, " (from --set {o})")?;
+            write!(f, " (from --set {})", clip(o, QUOTE_MAX))?;
         }
         Ok(())
     }

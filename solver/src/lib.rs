@@ -69,8 +69,10 @@ pub use simulation::Simulation;
 pub use simulation::hex::HexSimulation;
 
 impl Simulation {
-    /// Build a simulation from a validated scene.
+    /// Build a simulation from a validated scene (after its
+    /// [`scene::preflight::preflight`]).
     pub fn from_scene(scene: &Scene) -> Result<Simulation> {
+        scene::preflight::preflight(scene)?;
         scene::build::build(scene)
     }
 
@@ -81,6 +83,7 @@ impl Simulation {
         scene: &Scene,
         comm: std::sync::Arc<dyn comm::Comm>,
     ) -> Result<Simulation> {
+        scene::preflight::preflight(scene)?;
         scene::build::build_on(scene, comm)
     }
 
@@ -116,13 +119,14 @@ impl Simulation {
     /// Read, override, validate and build in one call.
     pub fn from_text(text: &str, overrides: &[String]) -> Result<Simulation> {
         let scene = scene::load(text, overrides)?;
-        Self::from_scene(&scene)
+        Self::from_scene(&scene).map_err(|e| scene::attribute(text, overrides, e))
     }
 }
 
 impl HexSimulation {
     /// Build the 3D run of a validated scene (`geometry = "3d"`).
     pub fn from_scene(scene: &Scene) -> Result<HexSimulation> {
+        scene::preflight::preflight(scene)?;
         scene::build_hex::build_hex(scene)
     }
 
@@ -135,6 +139,6 @@ impl HexSimulation {
     /// Read, override, validate and build in one call.
     pub fn from_text(text: &str, overrides: &[String]) -> Result<HexSimulation> {
         let scene = scene::load(text, overrides)?;
-        Self::from_scene(&scene)
+        Self::from_scene(&scene).map_err(|e| scene::attribute(text, overrides, e))
     }
 }

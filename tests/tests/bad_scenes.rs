@@ -235,6 +235,81 @@ const CASES: &[(&[&str], &str, &str)] = &[
         "material[0].failure.scatter.modulus",
         "> 0",
     ),
+    // Found by the fuzz pass (app/tests/fuzz.rs), each a class of input
+    // that crashed spall or ran as if it meant something.
+    (&["amr.ratio=11"], "amr.ratio", "at most 9"),
+    (&["amr.ratio=4"], "amr.ratio", "odd"),
+    (
+        &[
+            "amr.max_levels=2",
+            "amr.indicator=[{field='density', threshold=0.0}]",
+        ],
+        "amr.indicator[0].threshold",
+        "> 0",
+    ),
+    (
+        &[
+            "amr.max_levels=2",
+            "amr.static=[{level=1, box={lo=[2.0, 0.0], hi=[3.0, 0.01]}}]",
+        ],
+        "amr.static[0].box",
+        "refines nothing",
+    ),
+    (
+        &[
+            "region.1.where.box.lo=[5.0, 0.0]",
+            "region.1.where.box.hi=[6.0, 0.01]",
+        ],
+        "region[1].where",
+        "selects no cell",
+    ),
+    (
+        &["region.1.where={point=[-3.0, 0.0]}"],
+        "region[1].where",
+        "outside the mesh",
+    ),
+    (&["time.t_end=1e300"], "time.t_end", "beyond"),
+    (&["time.t_end=1e20"], "time.t_end", "first step"),
+    (&["time.dt_min=0.01"], "time.dt_min", "first step"),
+    (&["mesh.hi=[1e-300, 0.01]"], "mesh.cells", "underflow"),
+    (
+        &["mesh.lo=[1e10, 0.0]", "mesh.hi=[1.0000000001e10, 0.01]"],
+        "mesh.cells",
+        "last place",
+    ),
+    (&["material.0.rho0=1e300"], "material[0].rho0", "beyond"),
+    (
+        &["region.0.velocity=[-1e300, 0.0]"],
+        "region[0].velocity[0]",
+        "beyond",
+    ),
+    (
+        &["region.0.velocity=[4e4, 0.0]"],
+        "region[0].velocity[0]",
+        "speed of light",
+    ),
+    (&["region.0.pressure=-1.0"], "region[0]", "non-negative"),
+    (
+        &["material.0.t_room=300.0", "material.0.t_melt=-5.0"],
+        "material[0].t_melt",
+        "> 0",
+    ),
+    (
+        &[
+            "material.0.strength={kind='power_law', g=0.2, a=0.004, b=0.01, c=0.1}",
+            "material.0.failure={kind='johnson_cook', d1=-0.6, d2=1.0, d3=-1.5, d4=0, d5=0}",
+        ],
+        "material[0].failure.d1",
+        "failure strain",
+    ),
+    (
+        &[
+            "material.0.strength={kind='power_law', g=0.2, a=0.004, b=0.01, c=0.1}",
+            "material.0.failure={kind='johnson_cook', d1=0.2, d2=1.0, d3=-1.5, d4=-0.5, d5=0}",
+        ],
+        "material[0].failure.d4",
+        "rate factor",
+    ),
 ];
 
 #[test]
@@ -316,4 +391,43 @@ fn a_grip_on_an_annulus_face_is_refused() {
     );
     assert_eq!(i.key, "boundary[0].grip", "{i}");
     assert!(i.reason.contains("annulus"), "{i}");
+}
+
+#[test]
+fn bad_override_paths_are_refused_not_followed() {
+    let base = scene_text("verify/sod.toml");
+    for (o, says) in [
+        ("time..t_end=0.1", "empty"),
+        ("time.t_end.=0.1", "empty"),
+        (".time=0.1", "empty"),
+        ("time[0=1", "brackets"),
+    ] {
+        let i = issue(&base, &[o]);
+        assert!(i.reason.contains(says), "{o}: {i}");
+        assert_eq!(i.from_override.as_deref(), Some(o));
+    }
+    // Tens of thousands of segments used to overflow the stack.
+    let deep = format!("time{}=1", ".x".repeat(30_000));
+    let i = issue(&base, &[&deep]);
+    assert!(i.reason.contains("at most 256 characters"), "{}", i.reason);
+    // Messages quote a long override by its start and length only.
+    let shown = SolverError::Scene(i).to_string();
+    assert!(shown.len() < 1000, "{} bytes", shown.len());
+    assert!(shown.contains("(60006 bytes)"), "{shown}");
+}
+
+#[test]
+fn a_long_value_is_not_echoed_back_whole() {
+    let base = scene_text("verify/sod.toml");
+    let o = format!("scene.title=[{}]", "1,".repeat(50_000));
+    let shown = match Simulation::from_text(&base, &[o]) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("accepted"),
+    };
+    assert!(
+        shown.len() < 1000,
+        "{} bytes: {}",
+        shown.len(),
+        &shown[..300]
+    );
 }

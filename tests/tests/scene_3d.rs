@@ -239,9 +239,11 @@ fn what_a_3d_scene_cannot_ask_for_yet_is_refused_by_key() {
 
 #[test]
 fn a_collapsing_step_names_the_cell_and_keeps_the_last_good_state() {
-    // A floor above the stable step: the run stops before its first step
-    // and the state is the initial one.
-    let mut sim = hex(&scene_text("verify/sod_3d.toml"), &["time.dt_min=0.01"]);
+    // A floor above the first step (2.1e-4 us, a tenth of the stable step
+    // of the 0.005 cm cells) and below the validation's bound for it
+    // (4.2e-4 us, from the longest cell side, 0.01 cm): the scene is valid
+    // and the run stops at its first step, naming the cell.
+    let mut sim = hex(&scene_text("verify/sod_3d.toml"), &["time.dt_min=3e-4"]);
     let before = sim.cell_records();
     let e = sim.step().expect_err("dt below dt_min");
     assert!(e.is_numerical());

@@ -82,6 +82,52 @@ impl Mapping {
     }
 }
 
+/// The level-0 mapping of a 2D mesh, its cells per direction, the largest
+/// patch side and whether it is an annulus.
+pub(super) fn mapping(mesh: &MeshSpec) -> (Mapping, [i64; 2], i64, bool) {
+    match mesh {
+        MeshSpec::Box {
+            lo,
+            hi,
+            cells,
+            max_patch,
+        } => {
+            let (lo, hi) = (v2(lo), v2(hi));
+            let h = [
+                (hi[0] - lo[0]) / cells[0] as f64,
+                (hi[1] - lo[1]) / cells[1] as f64,
+            ];
+            (
+                Mapping::Box { lo, h },
+                [cells[0], cells[1]],
+                max_patch.unwrap_or(DEFAULT_MAX_PATCH),
+                false,
+            )
+        }
+        MeshSpec::Annulus {
+            r_inner,
+            r_outer,
+            cells,
+            max_patch,
+            ..
+        } => {
+            let dr = (r_outer.get() - r_inner.get()) / cells[0] as f64;
+            let dtheta = 2.0 * PI / cells[1] as f64;
+            (
+                Mapping::Annulus {
+                    r0: r_inner.get(),
+                    dr,
+                    dtheta,
+                    n_theta: cells[1],
+                },
+                [cells[0], cells[1]],
+                max_patch.unwrap_or(DEFAULT_MAX_PATCH),
+                true,
+            )
+        }
+    }
+}
+
 /// The step controls of a scene's `[time]`.
 pub(super) fn time_control(t: &TimeSpec) -> TimeControl {
     let t_end = t.t_end.get();
@@ -209,7 +255,8 @@ fn v2(v: &[super::quantity::Q<super::quantity::Length>]) -> [f64; 2] {
     [v[0].get(), v[1].get()]
 }
 
-fn cell_centroid(map: &Mapping, g: [i64; 2]) -> [f64; 2] {
+/// The centroid of level-0 cell `g` of the mesh `map`.
+pub(super) fn cell_centroid(map: &Mapping, g: [i64; 2]) -> [f64; 2] {
     let p = [
         map.node(g[0], g[1]),
         map.node(g[0] + 1, g[1]),
@@ -334,47 +381,7 @@ fn build_ahead(
     let strength = materials.iter().any(|m| m.strength.has_stress());
 
     // Mesh, domain, faces.
-    let (map, n, max_patch, annulus) = match &scene.mesh {
-        MeshSpec::Box {
-            lo,
-            hi,
-            cells,
-            max_patch,
-        } => {
-            let (lo, hi) = (v2(lo), v2(hi));
-            let h = [
-                (hi[0] - lo[0]) / cells[0] as f64,
-                (hi[1] - lo[1]) / cells[1] as f64,
-            ];
-            (
-                Mapping::Box { lo, h },
-                [cells[0], cells[1]],
-                max_patch.unwrap_or(DEFAULT_MAX_PATCH),
-                false,
-            )
-        }
-        MeshSpec::Annulus {
-            r_inner,
-            r_outer,
-            cells,
-            max_patch,
-            ..
-        } => {
-            let dr = (r_outer.get() - r_inner.get()) / cells[0] as f64;
-            let dtheta = 2.0 * PI / cells[1] as f64;
-            (
-                Mapping::Annulus {
-                    r0: r_inner.get(),
-                    dr,
-                    dtheta,
-                    n_theta: cells[1],
-                },
-                [cells[0], cells[1]],
-                max_patch.unwrap_or(DEFAULT_MAX_PATCH),
-                true,
-            )
-        }
-    };
+    let (map, n, max_patch, annulus) = mapping(&scene.mesh);
     let domain = Domain {
         cells: IBox::new([0, 0], [n[0] - 1, n[1] - 1]),
         periodic: [false, annulus],

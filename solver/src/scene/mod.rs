@@ -8,6 +8,7 @@
 pub mod build;
 pub mod build_hex;
 pub mod initial;
+pub mod preflight;
 pub mod quantity;
 pub mod schema;
 pub mod units;
@@ -45,6 +46,25 @@ pub fn load(text: &str, overrides: &[String]) -> Result<Scene, SolverError> {
         other => other,
     })?;
     Ok(scene)
+}
+
+/// `e` (an error about the scene loaded from `text` with `overrides`, found
+/// after [`load`], e.g. by [`preflight::preflight`]) with its place: the
+/// override its key came from, or the key's span in the text.
+pub fn attribute(text: &str, overrides: &[String], e: SolverError) -> SolverError {
+    match e {
+        SolverError::Scene(i) if i.span.is_none() && i.from_override.is_none() => {
+            let paths: Vec<(Vec<String>, String)> = overrides
+                .iter()
+                .map(|o| {
+                    let key = o.split_once('=').map_or(o.as_str(), |x| x.0).trim();
+                    (split_key(key), o.clone())
+                })
+                .collect();
+            locate(text, &paths, i.key, i.reason)
+        }
+        other => other,
+    }
 }
 
 /// Serialise a resolved scene back to TOML (all numbers in internal units).
@@ -224,11 +244,40 @@ fn walk(item: &toml_edit::Item, segs: &[String], best: &mut Option<(usize, usize
     walk(v, rest, best);
 }
 
+/// The longest `--set` key accepted (the deepest scene key is a few
+/// segments; a key tens of thousands of segments deep would nest tables as
+/// deep and exhaust the stack when they are read or dropped).
+pub const OVERRIDE_KEY_MAX: usize = 256;
+
+/// The segments of a `--set` key (`material.0.eos.k` or `material[0].eos.k`),
+/// refusing empty ones (`time..t_end`, a trailing dot) and brackets that do
+/// not hold an index.
+fn override_segments(key: &str) -> Result<Vec<String>, String> {
+    if key.is_empty() {
+        return Err("empty key".into());
+    }
+    let flat = key.replace('[', ".").replace(']', "");
+    if key.matches('[').count() != key.matches(']').count() {
+        return Err(format!("unbalanced brackets in `{key}`"));
+    }
+    let segs: Vec<String> = flat.split('.').map(str::to_string).collect();
+    if let Some(k) = segs.iter().position(|s| s.trim().is_empty()) {
+        return Err(format!(
+            "segment {} of `{key}` is empty (two dots, or a dot at an end); write e.g. time.t_end",
+            k + 1
+        ));
+    }
+    if segs.iter().any(|s| s.trim() != s) {
+        return Err(format!("`{key}` has spaces inside a segment"));
+    }
+    Ok(segs)
+}
+
 /// Apply `KEY=VALUE` to the table, creating missing tables. Returns the path.
 fn apply_override(table: &mut toml::Table, o: &str) -> Result<Vec<String>, SolverError> {
     let bad = |reason: String| {
         SolverError::Scene(SceneIssue {
-            key: o.split('=').next().unwrap_or("").trim().to_string(),
+            key: crate::error::clip(o.split('=').next().unwrap_or("").trim(), 80),
             reason,
             span: None,
             from_override: Some(o.to_string()),
@@ -238,10 +287,13 @@ fn apply_override(table: &mut toml::Table, o: &str) -> Result<Vec<String>, Solve
         return Err(bad("expected KEY=VALUE".into()));
     };
     let key = key.trim();
-    let segs = split_key(key);
-    if segs.is_empty() {
-        return Err(bad("empty key".into()));
+    if key.len() > OVERRIDE_KEY_MAX {
+        return Err(bad(format!(
+            "a key is at most {OVERRIDE_KEY_MAX} characters (this one has {}); no scene key is nested that deep",
+            key.len()
+        )));
     }
+    let segs = override_segments(key).map_err(bad)?;
     let value = parse_value(value.trim()).map_err(bad)?;
     let mut cur: &mut Value = table
         .entry(segs[0].clone())

@@ -8,6 +8,9 @@ use std::collections::HashSet;
 
 type R = Result<(), SolverError>;
 
+/// The largest refinement ratio the interlevel operators hold.
+pub const MAX_RATIO: u32 = crate::kernels::quad::interlevel::MAX_RATIO as u32;
+
 fn err(key: impl Into<String>, reason: impl Into<String>) -> R {
     Err(SolverError::scene(key, reason))
 }
@@ -28,6 +31,24 @@ fn non_negative(key: &str, v: f64) -> R {
     }
 }
 
+/// The speed of light (cm/µs): no velocity in a scene reaches it.
+pub const LIGHT: f64 = 2.997_924_58e4;
+
+/// A velocity component: finite and below the speed of light (a kinetic
+/// energy of ½ m u² with u = 1e300 is not a number).
+fn speed(key: &str, v: f64) -> R {
+    if v.is_finite() && v.abs() < LIGHT {
+        Ok(())
+    } else {
+        err(
+            key,
+            format!(
+                "{v} cm/us is not a velocity this solver models (|v| must be below the speed of light, {LIGHT:.0} cm/us)"
+            ),
+        )
+    }
+}
+
 fn dims(key: &str, n: usize, want: usize) -> R {
     if n == want {
         Ok(())
@@ -39,8 +60,54 @@ fn dims(key: &str, n: usize, want: usize) -> R {
     }
 }
 
+/// The largest magnitude of any number of a scene in internal units (cm,
+/// µs, g, Mbar, K): products of the dozen factors a kernel multiplies stay
+/// far inside double precision.
+pub const MAGNITUDE_MAX: f64 = 1e30;
+
+/// Every number of the resolved scene finite and at most
+/// [`MAGNITUDE_MAX`] in magnitude, naming the first that is not.
+fn magnitudes(s: &Scene) -> R {
+    fn walk(v: &toml::Value, at: &mut String) -> Option<(String, f64)> {
+        match v {
+            toml::Value::Float(x) if !(x.abs() <= MAGNITUDE_MAX) => Some((at.clone(), *x)),
+            toml::Value::Table(t) => t.iter().find_map(|(k, x)| {
+                let len = at.len();
+                if !at.is_empty() {
+                    at.push('.');
+                }
+                at.push_str(k);
+                let r = walk(x, at);
+                at.truncate(len);
+                r
+            }),
+            toml::Value::Array(a) => a.iter().enumerate().find_map(|(k, x)| {
+                let len = at.len();
+                at.push_str(&format!("[{k}]"));
+                let r = walk(x, at);
+                at.truncate(len);
+                r
+            }),
+            _ => None,
+        }
+    }
+    let Ok(v) = toml::Value::try_from(s) else {
+        return Ok(());
+    };
+    match walk(&v, &mut String::new()) {
+        Some((key, x)) => err(
+            key,
+            format!(
+                "{x} is beyond what this solver computes with: every number must be finite and at most {MAGNITUDE_MAX:e} in internal units (cm, us, g, Mbar, K)"
+            ),
+        ),
+        None => Ok(()),
+    }
+}
+
 /// Check every range and cross-reference of the scene.
 pub fn validate(s: &Scene) -> R {
+    magnitudes(s)?;
     let geom = s.scene.geometry;
     let three = geom == Geometry::ThreeD;
     if three {
@@ -166,6 +233,11 @@ pub fn validate(s: &Scene) -> R {
                 }
             }
             positive(&key("failure.eps_dot0"), eps_dot0.get())?;
+            jc_failure_strain_positive(
+                &key("failure"),
+                [d1.get(), d2.get(), d3.get(), d4.get(), d5.get()],
+                m.t_melt.is_some(),
+            )?;
             let plastic = matches!(
                 m.strength,
                 Some(
@@ -217,6 +289,13 @@ pub fn validate(s: &Scene) -> R {
         }
         if let Some(cv) = m.cv {
             positive(&key("cv"), cv.get())?;
+        }
+        // Absolute temperatures (K).
+        if let Some(t) = m.t_room {
+            positive(&key("t_room"), t.get())?;
+        }
+        if let Some(t) = m.t_melt {
+            positive(&key("t_melt"), t.get())?;
         }
         if let (Some(a), Some(b)) = (m.t_room, m.t_melt)
             && !(b.get() > a.get())
@@ -329,12 +408,18 @@ pub fn validate(s: &Scene) -> R {
         }
         if let Some(v) = &r.velocity {
             dims(&key("velocity"), v.len(), nd)?;
+            for (d, c) in v.iter().enumerate() {
+                speed(&key(&format!("velocity[{d}]")), c.get())?;
+            }
             if r.radial_velocity.is_some() {
                 return err(
                     key("radial_velocity"),
                     "give either velocity or radial_velocity, not both",
                 );
             }
+        }
+        if let Some(vr) = r.radial_velocity {
+            speed(&key("radial_velocity"), vr.get())?;
         }
         if let Some(d) = r.density {
             positive(&key("density"), d.get())?;
@@ -444,6 +529,12 @@ pub fn validate(s: &Scene) -> R {
                 if tab[0].0.get() < 0.0 {
                     return err(key("table"), "times must be >= 0");
                 }
+                for (n, (t, v)) in tab.iter().enumerate() {
+                    if !t.get().is_finite() {
+                        return err(key("table"), format!("time {n} is not finite"));
+                    }
+                    speed(&key(&format!("table[{n}]")), v.get())?;
+                }
                 if b.component == Component::Z && !three {
                     return err(key("component"), "z does not exist in 2D");
                 }
@@ -487,6 +578,9 @@ pub fn validate(s: &Scene) -> R {
         let key = |f: &str| format!("load[{k}].{f}");
         dims(&key("node"), l.node.len(), nd)?;
         dims(&key("velocity"), l.velocity.len(), nd)?;
+        for (d, c) in l.velocity.iter().enumerate() {
+            speed(&key(&format!("velocity[{d}]")), c.get())?;
+        }
         positive(&key("until"), l.until.get())?;
     }
 
@@ -538,11 +632,11 @@ pub fn validate(s: &Scene) -> R {
     }
 
     let a = &s.amr;
-    if a.ratio < 3 || a.ratio.is_multiple_of(2) {
+    if !(3..=MAX_RATIO).contains(&a.ratio) || a.ratio.is_multiple_of(2) {
         return err(
             "amr.ratio",
             format!(
-                "must be odd and >= 3, so coarse nodes coincide with fine nodes (got {})",
+                "must be 3, 5, 7 or 9: odd, so coarse nodes coincide with fine nodes, and at most {MAX_RATIO}, the largest the interlevel operators hold (got {})",
                 a.ratio
             ),
         );
@@ -592,7 +686,8 @@ pub fn validate(s: &Scene) -> R {
                 format!("no indicator field \"{}\"{hint}", ind.field),
             );
         }
-        non_negative(&key("threshold"), ind.threshold)?;
+        // A threshold of 0 tags every cell whose indicator is not exactly 0.
+        positive(&key("threshold"), ind.threshold)?;
         if let Some(e) = ind.epsilon {
             positive(&key("epsilon"), e)?;
         }
@@ -644,6 +739,59 @@ pub fn validate(s: &Scene) -> R {
             (None, Some(v)) => dims(&key("cell"), v.len(), nd)?,
             _ => return err(key("node"), "give exactly one of node or cell"),
         }
+    }
+    Ok(())
+}
+
+/// The triaxialities σ* = σ_m/σ̄ over which a Johnson–Cook failure strain
+/// must be positive: uniaxial compression (−1/3) through plane-strain and
+/// equibiaxial tension (2/3) to 1. Beyond (a spall plane's σ* of several) a
+/// fit may reach zero, and a cell there fails at once, as it physically
+/// does.
+pub const JC_TRIAXIALITY: [f64; 2] = [-1.0 / 3.0, 1.0];
+
+/// The largest plastic strain rate over the reference rate the rate term
+/// of a Johnson–Cook failure strain must stay positive to (1e8: 1e8 /s
+/// against the usual reference of 1 /s).
+pub const JC_RATE_MAX: f64 = 1e8;
+
+/// Whether the Johnson–Cook failure strain (eq. 10) of `d` is positive
+/// over [`JC_TRIAXIALITY`], strain rates up to [`JC_RATE_MAX`] times the
+/// reference and, with a temperature model, homologous temperatures in
+/// [0, 1]. Otherwise every plastic cell in that range fails at its first
+/// plastic step (its damage jumps by Δεp / 1e-12).
+fn jc_failure_strain_positive(key: &str, d: [f64; 5], thermal: bool) -> R {
+    let [d1, d2, d3, d4, d5] = d;
+    // d1 + d2 exp(d3 σ*) is monotonic in σ*: its ends bound it.
+    for s in JC_TRIAXIALITY {
+        let f = d1 + d2 * (d3 * s).exp();
+        if !(f > 0.0) {
+            return err(
+                format!("{key}.d1"),
+                format!(
+                    "the failure strain d1 + d2 exp(d3 σ*) is {f:.4} at triaxiality σ* = {s:.3}: it must be > 0 for σ* in [-1/3, 1], or every plastic cell there fails at once"
+                ),
+            );
+        }
+    }
+    let rate = 1.0 + d4 * JC_RATE_MAX.ln();
+    if !(rate > 0.0) {
+        return err(
+            format!("{key}.d4"),
+            format!(
+                "the rate factor 1 + d4 ln(rate/eps_dot0) is {rate:.4} at 1e8 times the reference rate: d4 must be > {:.4}",
+                -1.0 / JC_RATE_MAX.ln()
+            ),
+        );
+    }
+    if thermal && !(1.0 + d5 > 0.0) {
+        return err(
+            format!("{key}.d5"),
+            format!(
+                "the temperature factor 1 + d5 T* is {:.4} at the melt temperature: d5 must be > -1",
+                1.0 + d5
+            ),
+        );
     }
     Ok(())
 }

@@ -10,6 +10,13 @@ use super::lagrange::volume::quad_volume;
 use crate::material::Material;
 use crate::mesh::patch::Patch;
 
+/// The largest refinement ratio these operators hold: the r² fine cells of
+/// a coarse cell are kept in fixed arrays (no allocation per cell).
+pub const MAX_RATIO: usize = 9;
+
+/// The most fine cells of one coarse cell, `MAX_RATIO`².
+const MAX_FINE: usize = MAX_RATIO * MAX_RATIO;
+
 /// Bilinear weights at (ξ, η) ∈ [0, 1]² for the corners SW, SE, NE, NW.
 #[inline]
 pub fn bilinear_weights(xi: f64, eta: f64) -> [f64; 4] {
@@ -78,10 +85,10 @@ pub fn refine_cell(
     };
     let fe = fine.ext;
     let n = (r * r) as usize;
-    let mut vol = [0.0f64; 81];
-    let mut off = [[0.0f64; 2]; 81];
-    let mut idx = [0usize; 81];
-    debug_assert!(n <= 81, "ratio up to 9");
+    let mut vol = [0.0f64; MAX_FINE];
+    let mut off = [[0.0f64; 2]; MAX_FINE];
+    let mut idx = [0usize; MAX_FINE];
+    debug_assert!(n <= MAX_FINE, "ratio up to MAX_RATIO");
     let mut k = 0;
     for b in 0..r {
         for a in 0..r {
@@ -116,7 +123,7 @@ pub fn refine_cell(
     // Density by volume, then masses rescaled to the coarse mass exactly.
     let sr = slope(&cp.cell.density_0);
     let rho_c = cp.cell.density_0[cc];
-    let mut mass = [0.0f64; 81];
+    let mut mass = [0.0f64; MAX_FINE];
     for q in 0..n {
         let rho = rho_c + sr[0] * (off[q][0] - mv[0]) + sr[1] * (off[q][1] - mv[1]);
         mass[q] = rho.max(0.0) * vol[q];
