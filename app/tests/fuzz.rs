@@ -173,6 +173,28 @@ fn mutate(rng: &mut Rng, text: &str) -> (String, String) {
             continue;
         };
         match rng.below(10) {
+            // Plausible but unusual: a number scaled by 10^k, k in -4..=4 (or
+            // its sign flipped), so that many mutated scenes still run.
+            k @ 6..=9 => {
+                if let Some(x) = get_mut(p, last) {
+                    let f = if k == 9 {
+                        -1.0
+                    } else {
+                        10f64.powi(rng.below(9) as i32 - 4)
+                    };
+                    let scaled = match x {
+                        toml::Value::Float(v) => Some(toml::Value::Float(*v * f)),
+                        toml::Value::Integer(v) => {
+                            Some(toml::Value::Integer(((*v as f64) * f).round() as i64))
+                        }
+                        _ => None,
+                    };
+                    if let Some(v) = scaled {
+                        *x = v;
+                        what.push(format!("{} x {f}", path.join(".")));
+                    }
+                }
+            }
             0 => {
                 match p {
                     toml::Value::Table(t) => {
