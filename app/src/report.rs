@@ -3,7 +3,7 @@
 
 use miette::{Diagnostic, NamedSource, SourceSpan};
 use spall_solver::SceneIssue;
-use spall_solver::error::{QUOTE_MAX, clip};
+use spall_solver::error::{QUOTE_MAX, clip, clip_words};
 
 /// A scene problem with its place in the file.
 #[derive(Debug)]
@@ -54,15 +54,25 @@ pub fn scene_error_text(file: &str, text: &str, issue: &SceneIssue) -> String {
         .as_ref()
         .map(|o| format!(" (from --set {})", clip(o, QUOTE_MAX)))
         .unwrap_or_default();
-    let message = format!("{file}:{key} {}{from}", issue.reason);
+    let reason = clip_words(&issue.reason, QUOTE_MAX);
+    let message = format!("{file}:{key} {reason}{from}");
+    // The snippet only where its lines are short enough to read: a 100 KB
+    // line is not printed back.
     let span = issue
         .span
+        .filter(|&(a, b)| {
+            let start = text[..a.min(text.len())].rfind('\n').map_or(0, |k| k + 1);
+            let end = text[b.min(text.len())..]
+                .find('\n')
+                .map_or(text.len(), |k| b + k);
+            text[start..end].lines().all(|l| l.len() <= 2 * QUOTE_MAX)
+        })
         .map(|(a, b)| SourceSpan::new(a.into(), b.saturating_sub(a)));
     let d = SceneDiagnostic {
         message,
         src: NamedSource::new(file, text.to_string()),
         span,
-        label: issue.reason.clone(),
+        label: reason,
     };
     format!("{:?}", miette::Report::new(d))
 }

@@ -865,3 +865,27 @@ fn a_restart_at_or_after_its_end_time_is_refused() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("nothing is left to run"), "{err}");
 }
+
+#[test]
+fn a_long_value_in_a_scene_file_is_not_printed_back() {
+    let dir = tmp("long");
+    std::fs::create_dir_all(&dir).expect("dir");
+    let sod = std::fs::read_to_string(inputs("verify/sod.toml")).expect("sod");
+    for (k, value) in [
+        format!("\"{} us\"", "x".repeat(100_000)),
+        format!("[{}]", "1,".repeat(50_000)),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let text = sod.replacen("t_end = 0.25", &format!("t_end = {value}"), 1);
+        assert_ne!(text, sod);
+        let f = dir.join(format!("long{k}.toml"));
+        std::fs::write(&f, text).expect("write");
+        let (code, err) =
+            bounded(&["check".into(), f.to_string_lossy().into_owned()]).expect("exits");
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains("time.t_end"), "{err}");
+        assert!(err.len() < 2000, "{} bytes of message", err.len());
+    }
+}

@@ -70,6 +70,19 @@ pub fn clip(s: &str, max: usize) -> String {
     format!("{}… ({} bytes)", &s[..end], s.len())
 }
 
+/// `s` with every word (a run without spaces) longer than `max` bytes
+/// clipped by [`clip`]: a reason that quotes a 100 KB value keeps its words
+/// and loses the value's bulk.
+pub fn clip_words(s: &str, max: usize) -> String {
+    if s.len() <= max {
+        return s.to_string();
+    }
+    s.split(' ')
+        .map(|w| clip(w, max))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 /// The longest key or `--set` override a message quotes in full.
 pub const QUOTE_MAX: usize = 200;
 
@@ -89,9 +102,14 @@ pub struct SceneIssue {
 impl fmt::Display for SceneIssue {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         if self.key.is_empty() {
-            write!(f, "{}", self.reason)?;
+            write!(f, "{}", clip_words(&self.reason, QUOTE_MAX))?;
         } else {
-            write!(f, "`{}`: {}", clip(&self.key, QUOTE_MAX), self.reason)?;
+            write!(
+                f,
+                "`{}`: {}",
+                clip(&self.key, QUOTE_MAX),
+                clip_words(&self.reason, QUOTE_MAX)
+            )?;
         }
         if let Some(o) = &self.from_override {
             write!(f, " (from --set {})", clip(o, QUOTE_MAX))?;

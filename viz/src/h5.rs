@@ -361,6 +361,9 @@ fn write_main(
     })
 }
 
+/// The most levels a checkpoint may claim (a scene allows 8).
+const MAX_LEVELS: usize = 8;
+
 /// A checkpoint read back: the state and the resolved scene that wrote it.
 #[derive(Clone, Debug)]
 pub struct Checkpoint {
@@ -432,6 +435,12 @@ pub fn read_checkpoint_selected(
         })
         .collect();
     let nlev = r.attr_u64(&f, "levels")? as usize;
+    if !(1..=MAX_LEVELS).contains(&nlev) {
+        return Err(h5err(
+            path,
+            format!("{nlev} levels: a checkpoint holds 1 to {MAX_LEVELS}"),
+        ));
+    }
     let mut levels = Vec::with_capacity(nlev);
     // The part files opened so far, by rank.
     let mut parts: std::collections::BTreeMap<u64, (std::path::PathBuf, hdf5::File)> =

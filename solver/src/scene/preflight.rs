@@ -25,12 +25,12 @@ pub const BYTES_2D_SOLID: u64 = 620;
 /// What the ALE remap adds per allocated cell (its fluxes and the mesh's
 /// start of step), measured on `verify/impact_ale`.
 pub const BYTES_2D_ALE: u64 = 180;
-/// Bytes per cell of a 3D fluid block (`verify/sod_3d`, 160 000 and 320 000
-/// cells).
-pub const BYTES_3D_FLUID: u64 = 770;
-/// Bytes per cell of a 3D solid block (`paper/impact_3d`, 100 000 and
-/// 200 000 cells).
-pub const BYTES_3D_SOLID: u64 = 870;
+/// Bytes per allocated cell (two ghost layers included) of a 3D fluid
+/// block (`verify/sod_3d` at 400 × 20 × 20 and 800 × 20 × 20).
+pub const BYTES_3D_FLUID: u64 = 540;
+/// Bytes per allocated cell of a 3D solid block (`paper/impact_3d` at
+/// 20 × 100 × 50 and 40 × 100 × 50).
+pub const BYTES_3D_SOLID: u64 = 800;
 
 /// The largest and smallest mesh lengths (cm) a run computes with: the
 /// geometry multiplies up to four lengths, and node positions must differ
@@ -285,8 +285,9 @@ pub fn preflight(scene: &Scene) -> Result<Preflight, SolverError> {
         ),
     };
     let ng = if scene.ale.enabled { 3 } else { 2 };
+    // A 3D run is one block with two ghost layers on every face.
     let base = if three {
-        mesh.cells()
+        allocated(&n, i64::MAX / 4, 2)
     } else {
         allocated(&n, max_patch, ng)
     };
@@ -405,6 +406,12 @@ mod tests {
         assert_eq!(p.cells, 200);
         // 200 cells in two patches of 100 with 2 ghosts each side: 208 × 5.
         assert_eq!(p.bytes, 208 * 5 * BYTES_2D_FLUID);
+        // A 3D block: two ghost layers on each face, 10 × 64 × 10.
+        let b = pre(include_str!("../../../inputs/paper/impact_3d.toml"), &[]).expect("3d");
+        assert_eq!(
+            (b.cells, b.bytes),
+            (6 * 60 * 6, 10 * 64 * 10 * BYTES_3D_SOLID)
+        );
         let q = pre(IMPACT, &[]).expect("impact");
         assert_eq!(q.bytes_per_cell, BYTES_2D_SOLID);
         assert!(q.static_cells == 0);
