@@ -889,3 +889,75 @@ fn a_long_value_in_a_scene_file_is_not_printed_back() {
         assert!(err.len() < 2000, "{} bytes of message", err.len());
     }
 }
+
+#[test]
+fn sealed_3d_checkpoints_with_wrong_values_are_refused_before_a_step() {
+    let dir = tmp("edited3");
+    std::fs::create_dir_all(&dir).expect("dir");
+    let out = dir.join("base");
+    let run3 = |out: &Path, extra: &[&str]| -> Vec<String> {
+        let mut a: Vec<String> = [
+            "run",
+            &inputs("paper/impact_3d.toml"),
+            "--headless",
+            "--threads",
+            "1",
+            "--out",
+            &out.to_string_lossy(),
+            "--set",
+            "time.t_end=3.0",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    let (code, err) =
+        bounded(&run3(&out, &["--set", "output.checkpoint_every=2.0"])).expect("runs");
+    assert_eq!(code, 0, "{err}");
+    let cp = std::fs::read_dir(&out)
+        .expect("out")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.to_string_lossy().contains("checkpoint_"))
+        .expect("a checkpoint");
+    let base = spall_viz::h5::hex::read_checkpoint3(&cp).expect("reads");
+    type Edit = (
+        &'static str,
+        fn(&mut spall_solver::checkpoint::HexState),
+        &'static str,
+    );
+    let edits: &[Edit] = &[
+        ("NaN density", |s| mid(&mut s.cell[2], f64::NAN), "density"),
+        ("zero volume", |s| mid(&mut s.cell[1], 0.0), "volume"),
+        (
+            "infinite velocity",
+            |s| mid(&mut s.node[4], f64::INFINITY),
+            "v",
+        ),
+        ("negative eps_p", |s| mid(&mut s.stress[5], -1.0), "eps_p"),
+        (
+            "short array",
+            |s| {
+                s.cell[3].pop();
+            },
+            "energy",
+        ),
+        ("negative time", |s| s.t = -1.0, "t = -1"),
+    ];
+    let mut failures = Vec::new();
+    for (k, (what, edit, says)) in edits.iter().enumerate() {
+        let mut state = base.state.clone();
+        edit(&mut state);
+        let f = dir.join(format!("edited{k}.h5"));
+        spall_viz::h5::hex::write_checkpoint3(&f, &state, &base.scene).expect("writes");
+        let again = dir.join(format!("again{k}"));
+        let args = run3(&again, &["--restart", &f.to_string_lossy()]);
+        match bounded(&args) {
+            Ok((2, err)) if err.contains(&format!("edited{k}.h5")) && err.contains(says) => {}
+            Ok((c, err)) => failures.push(format!("{what}: exit {c}: {}", tail(&err))),
+            Err(e) => failures.push(format!("{what}: {e}")),
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
