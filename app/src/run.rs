@@ -288,21 +288,20 @@ pub fn run(args: &RunArgs, ranks: &Ranks) -> ExitCode {
         Ok(None)
     };
     let (handle, commands, snapshots, watch) = steer::channels(&scene.scene.title);
-    let web_url = listener.and_then(|l| match l {
+    let web = listener.and_then(|l| match l {
         Some(l) => web::serve(l, handle.clone(), watch.clone())
             .map(Some)
             .map_err(|e| format!("--web: {e}")),
         None => Ok(None),
     });
-    let setup = (|| Ok((restart?, made?, pool?, web_url?, recorder?)))();
-    let (restart, (), pool, web_url, recorder) =
-        match spall_solver::comm::first_error(&*comm, setup) {
-            Ok(x) => x,
-            Err(e) => {
-                crate::say!("error: {e}");
-                return ExitCode::from(EXIT_INVALID);
-            }
-        };
+    let setup = (|| Ok((restart?, made?, pool?, web?, recorder?)))();
+    let (restart, (), pool, web, recorder) = match spall_solver::comm::first_error(&*comm, setup) {
+        Ok(x) => x,
+        Err(e) => {
+            crate::say!("error: {e}");
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
     if let Some(url) = recorder.as_ref().and_then(|r| r.viewer_url.as_ref()) {
         crate::say!("rerun: serving the web viewer on {url}");
     }
@@ -322,6 +321,7 @@ pub fn run(args: &RunArgs, ranks: &Ranks) -> ExitCode {
         }
     }
     let viewer_url = recorder.as_ref().and_then(|r| r.viewer_url.clone());
+    let web_url = web.as_ref().map(|w| w.url.clone());
     if let Some(url) = &web_url
         && !interactive
     {
@@ -395,6 +395,10 @@ pub fn run(args: &RunArgs, ranks: &Ranks) -> ExitCode {
     // No rank ends before rank 0 has written the outputs: a launcher stops
     // the whole job when the first rank exits with a failure status.
     ranks.comm.barrier();
+    // The answers in flight (the one to `quit`) reach their clients.
+    if let Some(w) = web {
+        w.finish(Duration::from_secs(1));
+    }
     if let Some(e) = ui_error {
         crate::say!("error: the terminal UI failed: {e}");
     }

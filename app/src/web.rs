@@ -47,12 +47,40 @@ struct AppState {
     watch: watch::Receiver<Arc<Snapshot>>,
 }
 
-/// Serve on `listener` from a thread of its own; returns the page's URL.
+/// A running web server: its URL, and how to stop it.
+pub struct Served {
+    /// The page's URL.
+    pub url: String,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Served {
+    /// Stop taking connections and let the requests in flight finish (the
+    /// answer to `quit` reaches its client before the process ends), waiting
+    /// at most `grace`.
+    pub fn finish(mut self, grace: Duration) {
+        if let Some(tx) = self.stop.take() {
+            let _ = tx.send(());
+        }
+        if let Some(t) = self.thread.take() {
+            let until = std::time::Instant::now() + grace;
+            while !t.is_finished() && std::time::Instant::now() < until {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            if t.is_finished() {
+                let _ = t.join();
+            }
+        }
+    }
+}
+
+/// Serve on `listener` from a thread of its own.
 pub fn serve(
     listener: TcpListener,
     handle: Handle,
     watch: watch::Receiver<Arc<Snapshot>>,
-) -> Result<String, String> {
+) -> Result<Served, String> {
     listener
         .set_nonblocking(true)
         .map_err(|e| format!("cannot configure the socket: {e}"))?;
@@ -64,13 +92,17 @@ pub fn serve(
         .build()
         .map_err(|e| format!("cannot start the web runtime: {e}"))?;
     let app = router(AppState { handle, watch });
-    std::thread::Builder::new()
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let thread = std::thread::Builder::new()
         .name("spall-web".into())
         .spawn(move || {
             runtime.block_on(async move {
                 match tokio::net::TcpListener::from_std(listener) {
                     Ok(l) => {
-                        if let Err(e) = axum::serve(l, app).await {
+                        let stopped = async {
+                            let _ = rx.await;
+                        };
+                        if let Err(e) = axum::serve(l, app).with_graceful_shutdown(stopped).await {
                             eprintln!("error: the web server stopped: {e}");
                         }
                     }
@@ -79,7 +111,11 @@ pub fn serve(
             });
         })
         .map_err(|e| format!("cannot start the web thread: {e}"))?;
-    Ok(format!("http://{local}/"))
+    Ok(Served {
+        url: format!("http://{local}/"),
+        stop: Some(tx),
+        thread: Some(thread),
+    })
 }
 
 fn router(state: AppState) -> Router {

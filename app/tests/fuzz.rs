@@ -710,7 +710,12 @@ fn raw(url: &str, bytes: &[u8]) -> String {
     s.set_read_timeout(Some(Duration::from_secs(10)))
         .expect("timeout");
     let _ = s.write_all(bytes);
-    let _ = s.shutdown(std::net::Shutdown::Write);
+    // A well-formed request asks the server to close; anything else is
+    // ended by closing our half (hyper drops a request whose client has
+    // half-closed, so the well-formed ones keep it open).
+    if !String::from_utf8_lossy(bytes).contains("Connection: close") {
+        let _ = s.shutdown(std::net::Shutdown::Write);
+    }
     let mut out = Vec::new();
     let _ = s.read_to_end(&mut out);
     String::from_utf8_lossy(&out).into_owned()
@@ -796,12 +801,8 @@ fn malformed_http_requests_get_json_errors_and_the_run_still_obeys() {
     let quit = b"POST /api/command HTTP/1.1\r\nHost: x\r\nContent-Length: 14\r\nConnection: close\r\n\r\n{\"cmd\":\"quit\"}";
     let answer = raw(&url, quit);
     let (code, lines) = server.wait();
-    // The process may end before the answer to quit is on the wire.
-    if !answer.contains("\"ok\":true")
-        && !lines
-            .iter()
-            .any(|l| l.contains("stopped by the user (quit)"))
-    {
+    // The server finishes its answers before the process ends.
+    if !answer.contains("\"ok\":true") {
         failures.push(format!("quit: {answer}"));
     }
     assert!(
