@@ -159,18 +159,7 @@ fn load(arg: &str, set: &[String]) -> Result<Loaded, ExitCode> {
     });
     match loaded {
         Ok((s, pre)) => Ok((src, s, pre)),
-        Err(SolverError::Scene(mut issue)) => {
-            if issue.span.is_none() && issue.from_override.is_none() {
-                let segs: Vec<String> = issue
-                    .key
-                    .replace('[', ".")
-                    .replace(']', "")
-                    .split('.')
-                    .filter(|s| !s.is_empty())
-                    .map(str::to_string)
-                    .collect();
-                issue.span = spall_solver::scene::find_span(&src.text, &segs);
-            }
+        Err(SolverError::Scene(issue)) => {
             scene_error(&src.name, &src.text, &issue);
             Err(ExitCode::from(EXIT_INVALID))
         }

@@ -297,27 +297,27 @@ fn exercise(text: &str, overrides: &[String]) -> Result<(), String> {
                 Err(format!("energies not finite: {e:?}"))
             }
         };
-        if scene.scene.geometry == spall_solver::kernels::Geometry::ThreeD {
-            let Ok(mut sim) = HexSimulation::from_scene(&scene) else {
-                return Ok(());
-            };
-            for _ in 0..3 {
-                if sim.finished() || sim.step().is_err() {
-                    break;
+        // Up to three steps of either kind of run; its energies.
+        macro_rules! three_steps {
+            ($built:expr) => {{
+                let Ok(mut sim) = $built else {
+                    return Ok(());
+                };
+                for _ in 0..3 {
+                    if sim.finished() || sim.step().is_err() {
+                        break;
+                    }
                 }
-            }
-            finite(sim.energies())
-        } else {
-            let Ok(mut sim) = Simulation::from_scene(&scene) else {
-                return Ok(());
-            };
-            for _ in 0..3 {
-                if sim.finished() || sim.step().is_err() {
-                    break;
-                }
-            }
-            finite(sim.energies())
+                sim.energies()
+            }};
         }
+        finite(
+            if scene.scene.geometry == spall_solver::kernels::Geometry::ThreeD {
+                three_steps!(HexSimulation::from_scene(&scene))
+            } else {
+                three_steps!(Simulation::from_scene(&scene))
+            },
+        )
     });
     match r {
         Ok(x) => x,
