@@ -199,21 +199,9 @@ pub(crate) fn report_build_error(src: &SceneText, e: SolverError) {
 }
 
 fn build_error_lines(src: &SceneText, e: SolverError) -> Vec<String> {
-    match e {
-        SolverError::Scene(mut issue) => {
-            if issue.span.is_none() && issue.from_override.is_none() {
-                let segs: Vec<String> = issue
-                    .key
-                    .replace('[', ".")
-                    .replace(']', "")
-                    .split('.')
-                    .filter(|s| !s.is_empty())
-                    .map(str::to_string)
-                    .collect();
-                issue.span = spall_solver::scene::find_span(&src.text, &segs);
-            }
-            vec![scene_error_text(&src.name, &src.text, &issue)]
-        }
+    // A scene issue the build found gets its span in the text.
+    match spall_solver::scene::attribute(&src.text, &[], e) {
+        SolverError::Scene(issue) => vec![scene_error_text(&src.name, &src.text, &issue)],
         other => vec![format!("error: {}: {other}", src.name)],
     }
 }
@@ -558,7 +546,8 @@ fn solve(
     let built = match &restart {
         // Every rank has read the data of the patches it owns.
         Some(cp) => Simulation::restore_on(scene, &cp.state, comm),
-        None => Simulation::from_scene_on(scene, comm),
+        // `load` has run the scene's preflight already.
+        None => spall_solver::scene::build::build_on(scene, comm),
     };
     let mut sim = match (built, &restart) {
         (Ok(s), _) => s,

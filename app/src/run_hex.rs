@@ -245,7 +245,8 @@ fn solve(
     let wall = Instant::now();
     let built = match &restart {
         Some(cp) => HexSimulation::restore_scene(scene, &cp.state),
-        None => HexSimulation::from_scene(scene),
+        // `load` has run the scene's preflight already.
+        None => spall_solver::scene::build_hex::build_hex(scene),
     };
     let mut sim = match (built, &restart) {
         (Ok(s), _) => s,

@@ -446,17 +446,7 @@ fn build_ahead(
     }
     let mut init = InitialState {
         specs: &scene.region,
-        material_of: scene
-            .region
-            .iter()
-            .map(|r| {
-                scene
-                    .material
-                    .iter()
-                    .position(|m| m.name == r.material)
-                    .unwrap_or(0)
-            })
-            .collect(),
+        material_of: super::initial::region_materials(scene),
         materials: &materials,
         points,
         deposit: vec![None; scene.region.len()],

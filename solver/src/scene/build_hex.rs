@@ -6,14 +6,14 @@
 //! loads, probes and the first step.
 
 use super::build::{first_step, material, time_control};
-use super::initial::region_state;
+use super::initial::{check_energy, region_state};
 use super::schema::{BoundaryKind, Component, MeshSpec, RegionSpec, Scene, Side, WhereSpec};
 use crate::bc::VelocityTable;
 use crate::error::SolverError;
 use crate::kernels::hex::extent::Extent3;
 use crate::kernels::hex::lagrange::{Block, Face, HexMaterial, NodeLoad, Params};
 use crate::kernels::quad::lagrange::viscosity::ViscosityCoefficients;
-use crate::material::EosModel;
+
 use crate::simulation::hex::{HexSimulation, Probe3, ProbeTarget3};
 
 /// Ghost layers of a 3D block (the viscosity limiter reads one beyond the
@@ -101,17 +101,7 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
         })
         .collect();
     let rho0: Vec<f64> = scene.material.iter().map(|m| m.rho0.get()).collect();
-    let material_of: Vec<usize> = scene
-        .region
-        .iter()
-        .map(|r| {
-            scene
-                .material
-                .iter()
-                .position(|m| m.name == r.material)
-                .unwrap_or(0)
-        })
-        .collect();
+    let material_of = super::initial::region_materials(scene);
 
     // Each cell's region: the last whose shape holds the centroid; a point
     // region selects the cell whose centroid is nearest its point.
@@ -183,14 +173,7 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
             }
             e = total.get() / (rho * volume * cells as f64);
         }
-        if matches!(mat.eos, EosModel::IdealGas(_)) && !(e >= 0.0) {
-            return Err(SolverError::scene(
-                format!("region[{k}]"),
-                format!(
-                    "an ideal gas needs a non-negative internal energy (this region gives e = {e})"
-                ),
-            ));
-        }
+        check_energy(k, &mat.eos, e)?;
         state.push((rho, e));
     }
 

@@ -6,7 +6,7 @@
 //! its own resolution (a sharp material interface, a wall at rest under the
 //! first fine row) rather than from an interpolation of the coarse level.
 
-use super::schema::{RegionSpec, WhereSpec};
+use super::schema::{RegionSpec, Scene, WhereSpec};
 use crate::bc::{Constraint, constraint_value, direction};
 use crate::boxes::div_floor;
 use crate::error::SolverError;
@@ -18,6 +18,36 @@ use crate::mesh::patch::Patch;
 
 fn v2(v: &[super::quantity::Q<super::quantity::Length>]) -> [f64; 2] {
     [v[0].get(), v[1].get()]
+}
+
+/// The material (index in `[[material]]`) of each region of `scene`, in
+/// region order (validation has checked that every name exists).
+pub fn region_materials(scene: &Scene) -> Vec<usize> {
+    scene
+        .region
+        .iter()
+        .map(|r| {
+            scene
+                .material
+                .iter()
+                .position(|m| m.name == r.material)
+                .unwrap_or(0)
+        })
+        .collect()
+}
+
+/// Refuse the specific energy `e` region `k` gives a material whose
+/// equation of state `eos` cannot take it (an ideal gas below 0).
+pub fn check_energy(k: usize, eos: &EosModel, e: f64) -> Result<(), SolverError> {
+    if matches!(eos, EosModel::IdealGas(_)) && !(e >= 0.0) {
+        return Err(SolverError::scene(
+            format!("region[{k}]"),
+            format!(
+                "an ideal gas needs a non-negative internal energy (this region gives e = {e})"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Density and specific internal energy of region `k` (`r`) of a material
@@ -149,14 +179,7 @@ impl InitialState<'_> {
                 if let Some(d) = self.deposit[k] {
                     e = d;
                 }
-                if matches!(m.eos, EosModel::IdealGas(_)) && !(e >= 0.0) {
-                    return Err(SolverError::scene(
-                        format!("region[{k}]"),
-                        format!(
-                            "an ideal gas needs a non-negative internal energy (this region gives e = {e})"
-                        ),
-                    ));
-                }
+                check_energy(k, &m.eos, e)?;
                 let c = ext.cell(i, j);
                 p.cell.material[c] = mat as u16;
                 p.cell.volume_0[c] = vol;

@@ -187,10 +187,14 @@ fn locate(
     })
 }
 
+/// `material[0].eos.k` written as `material.0.eos.k`.
+fn flat_key(key: &str) -> String {
+    key.replace('[', ".").replace(']', "")
+}
+
 /// Split `material[0].eos.k` or `material.0.eos.k` into segments.
 fn split_key(key: &str) -> Vec<String> {
-    key.replace('[', ".")
-        .replace(']', "")
+    flat_key(key)
         .split('.')
         .filter(|s| !s.is_empty())
         .map(str::to_string)
@@ -256,10 +260,10 @@ fn override_segments(key: &str) -> Result<Vec<String>, String> {
     if key.is_empty() {
         return Err("empty key".into());
     }
-    let flat = key.replace('[', ".").replace(']', "");
     if key.matches('[').count() != key.matches(']').count() {
         return Err(format!("unbalanced brackets in `{key}`"));
     }
+    let flat = flat_key(key);
     let segs: Vec<String> = flat.split('.').map(str::to_string).collect();
     if let Some(k) = segs.iter().position(|s| s.trim().is_empty()) {
         return Err(format!(

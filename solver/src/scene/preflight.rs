@@ -9,10 +9,10 @@
 use super::build::{Mapping, cell_centroid, first_step, mapping, material, time_control};
 // (The builds do not call this module: the layers test forbids the cycle;
 // `Simulation::from_scene` and `HexSimulation::from_scene` run it first.)
-use super::initial::region_state;
+use super::initial::{check_energy, region_materials, region_state};
 use super::schema::{Geometry, MeshSpec, Scene, WhereSpec};
 use crate::error::SolverError;
-use crate::material::{EosModel, Material};
+use crate::material::Material;
 
 /// Bytes a 2D run holds per allocated cell (ghost layers included) of a
 /// fluid: the patch's node and cell arrays at two time levels, the step's
@@ -169,6 +169,7 @@ pub fn preflight(scene: &Scene) -> Result<Preflight, SolverError> {
     // Each region selects a cell, and its initial state is one its equation
     // of state can take.
     let mut fastest: f64 = 0.0;
+    let material_of = region_materials(scene);
     for (k, r) in scene.region.iter().enumerate() {
         let covers = match &r.region {
             None => true,
@@ -197,22 +198,12 @@ pub fn preflight(scene: &Scene) -> Result<Preflight, SolverError> {
             };
             return Err(err(format!("region[{k}].where"), what.to_string()));
         }
-        let Some(mi) = scene.material.iter().position(|m| m.name == r.material) else {
-            continue;
-        };
-        let m = &materials[mi];
+        let m = &materials[material_of[k]];
         let (rho, mut e) = region_state(k, r, m.rho0, &m.eos)?;
         if r.energy_deposit.is_some() {
             e = e.max(0.0);
         }
-        if matches!(m.eos, EosModel::IdealGas(_)) && !(e >= 0.0) {
-            return Err(err(
-                format!("region[{k}]"),
-                format!(
-                    "an ideal gas needs a non-negative internal energy (this region gives e = {e})"
-                ),
-            ));
-        }
+        check_energy(k, &m.eos, e)?;
         let st = m.eos.state(rho, e);
         if !st.pressure.is_finite() || !st.sound_speed2.is_finite() {
             return Err(err(
