@@ -9,6 +9,7 @@
 //! the fragment count is joined across ranks.
 
 pub mod hex;
+pub mod view;
 
 use crate::amr::level::Level;
 use crate::comm::{Wire, all_gather, decode_all, exchange_per_rank, ordered_sum};

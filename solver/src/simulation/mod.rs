@@ -812,6 +812,30 @@ impl Simulation {
         self.first_failure
     }
 
+    /// What the workbench draws now ([`diagnostics::view`]): the leaf cells
+    /// with their fields, indicator values and tags, decimated into blocks
+    /// when there are more than `budget`, and the patch outlines; on rank 0
+    /// (every rank calls it; the others get `None`). Fills every level's
+    /// ghosts first, as a regrid does before tagging, which changes nothing
+    /// the next step computes.
+    pub fn field_view(&mut self, budget: usize) -> Option<diagnostics::view::FieldView> {
+        use diagnostics::view;
+        for lv in &mut self.hierarchy.levels {
+            lv.fill_ghosts();
+        }
+        let levels = &self.hierarchy.levels;
+        let mine = view::local_leaf_cells(levels) as u64;
+        let total: u64 = crate::comm::all_gather(&*self.comm, &[mine]).iter().sum();
+        let block = view::block_size(total as usize, budget);
+        let local = view::local_view(
+            levels,
+            &self.amr.indicators,
+            self.amr.max_levels.saturating_sub(1),
+            block,
+        );
+        view::gather_view(&*self.comm, local)
+    }
+
     /// The leaf cells (for `cells.csv`), on rank 0 (every rank calls it;
     /// the others get none).
     pub fn cell_records(&self) -> Vec<CellRecord> {
