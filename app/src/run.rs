@@ -304,8 +304,15 @@ pub fn run(args: &RunArgs, ranks: &Ranks) -> ExitCode {
     {
         crate::say!("web: serving the workbench on {url}");
     }
+    // A UI (the TUI, the web page) draws field views and keeps the final
+    // state on show until the user leaves; every rank must know, since both
+    // take every rank's part.
+    let mut ui = vec![interactive || web.is_some()];
+    spall_solver::comm::broadcast(&*comm, 0, &mut ui);
+    let ui = ui.first().copied().unwrap_or(false);
     let cfg = LoopConfig {
         start_paused: args.paused,
+        view_budget: ui.then_some(steer::VIEW_BUDGET),
         ..LoopConfig::default()
     };
     let solver = {
@@ -327,6 +334,7 @@ pub fn run(args: &RunArgs, ranks: &Ranks) -> ExitCode {
                         restart,
                         (recorder, recording),
                         comm,
+                        ui,
                     )
                 })
             })
@@ -356,7 +364,15 @@ pub fn run(args: &RunArgs, ranks: &Ranks) -> ExitCode {
         .err()
     } else {
         if root {
-            progress(watch, &solver);
+            let last = progress(watch, &solver);
+            if let Some(url) = &web_url
+                && !solver.is_finished()
+                && last.is_some_and(|s| s != steer::RunStatus::Stopped)
+            {
+                crate::say!(
+                    "web: the run has ended; its final state stays on {url} until quit (the page's quit button, or POST /api/command {{\"cmd\":\"quit\"}}) or Ctrl-C"
+                );
+            }
         }
         None
     };
@@ -488,12 +504,18 @@ pub struct Finished {
     pub recorder: Option<Recorder>,
 }
 
-/// The headless progress bar: follows the snapshots until the solver ends.
-fn progress(mut watch: watch::Receiver<Arc<Snapshot>>, solver: &std::thread::JoinHandle<Finished>) {
+/// The headless progress bar: follows the snapshots until the run ends;
+/// the status it ended with (`None` if the solver ended without saying).
+fn progress(
+    mut watch: watch::Receiver<Arc<Snapshot>>,
+    solver: &std::thread::JoinHandle<Finished>,
+) -> Option<steer::RunStatus> {
     let mut bar: Option<ProgressBar> = None;
+    let mut last = None;
     while !solver.is_finished() {
         let snap = watch.borrow_and_update().clone();
         if snap.status.ended() {
+            last = Some(snap.status);
             break;
         }
         if snap.status != steer::RunStatus::Starting {
@@ -512,10 +534,12 @@ fn progress(mut watch: watch::Receiver<Arc<Snapshot>>, solver: &std::thread::Joi
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    last
 }
 
 /// The solver thread: build the simulation, run the steering loop, write the
-/// outputs (also after a failure or a quit), publish the final snapshot.
+/// outputs (also after a failure or a quit), publish the final snapshot and,
+/// with a UI (`hold`), keep the final state on show until the user leaves.
 #[allow(clippy::too_many_arguments)]
 fn solve(
     src: &SceneText,
@@ -529,6 +553,7 @@ fn solve(
     restart: Option<Checkpoint>,
     (recorder, recording): (Option<Recorder>, bool),
     comm: Arc<dyn Comm>,
+    hold: bool,
 ) -> Finished {
     let wall = Instant::now();
     let mut lines = Vec::new();
@@ -658,7 +683,12 @@ fn solve(
         _ => steer::RunStatus::Failed,
     };
     let mut steer = Steer::with_memory(&mut sim, cfg, snapshots, memory);
-    steer.publish(status, error);
+    if hold && status != steer::RunStatus::Stopped {
+        // The final state stays on show (TUI, web page) until the user leaves.
+        steer.hold(commands, stop, &mut obs, status, error);
+    } else {
+        steer.publish(status, error);
+    }
     Finished {
         code,
         lines,

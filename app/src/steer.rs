@@ -7,6 +7,7 @@ use serde::Serialize;
 use spall_solver::Simulation;
 use spall_solver::amr::tag::TagField;
 use spall_solver::comm::{Comm, Wire};
+use spall_solver::diagnostics::view::FieldView;
 use std::collections::VecDeque;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -241,6 +242,10 @@ pub struct Snapshot {
     pub error: Option<String>,
     /// Snapshot serial number (increases with every publication).
     pub serial: u64,
+    /// What the field views draw (leaf cells in physical space, indicator
+    /// values, tags, patch outlines), when a UI asked for it
+    /// ([`LoopConfig::view_budget`]).
+    pub view: Option<Arc<FieldView>>,
 }
 
 impl Snapshot {
@@ -274,6 +279,7 @@ impl Snapshot {
             message: None,
             error: None,
             serial: 0,
+            view: None,
         }
     }
 
@@ -353,7 +359,14 @@ pub struct LoopConfig {
     pub publish_every: Duration,
     /// How many history points the snapshot keeps.
     pub history_len: usize,
+    /// Publish a field view of at most about this many drawn cells with
+    /// every snapshot (`None`: no view, nothing draws one).
+    pub view_budget: Option<usize>,
 }
+
+/// The drawn cells of a field view a UI asks for: enough for a terminal or
+/// a canvas of about 300 × 200 pixels of cells, cheap to build every 50 ms.
+pub const VIEW_BUDGET: usize = 60_000;
 
 impl Default for LoopConfig {
     fn default() -> Self {
@@ -361,6 +374,7 @@ impl Default for LoopConfig {
             start_paused: false,
             publish_every: Duration::from_millis(50),
             history_len: 400,
+            view_budget: None,
         }
     }
 }
@@ -467,6 +481,11 @@ impl<'a> Steer<'a> {
         });
         let (energy, energy_error) = self.record_point();
         self.memory.serial += 1;
+        let view = self
+            .cfg
+            .view_budget
+            .and_then(|b| self.sim.field_view(b))
+            .map(Arc::new);
         let sim = &*self.sim;
         let h = sim.hierarchy();
         let mut boxes = Vec::new();
@@ -522,6 +541,7 @@ impl<'a> Steer<'a> {
             message: self.memory.message.clone(),
             error,
             serial: self.memory.serial,
+            view,
         }
     }
 
@@ -780,6 +800,77 @@ impl<'a> Steer<'a> {
 
 /// What happens between two steps, as rank 0 decided it: every rank follows
 /// the same plan.
+impl Steer<'_> {
+    /// After the run has ended (outputs written): keep its final state on
+    /// show, with `status` and `error`, until the user leaves — a `quit`, the
+    /// stop flag (Ctrl-C), or every UI gone. The indicators can still be
+    /// tuned and a regrid run on the final state (to see what a threshold
+    /// would refine), a checkpoint written; pausing, resuming and stepping
+    /// are refused. Every rank takes part (commands travel as in
+    /// [`Steer::run`]).
+    pub fn hold(
+        &mut self,
+        commands: &mpsc::Receiver<Request>,
+        stop: &AtomicBool,
+        obs: &mut dyn Observer,
+        status: RunStatus,
+        error: Option<String>,
+    ) {
+        let comm = self.sim.comm();
+        let root = comm.rank() == 0;
+        self.publish(status, error.clone());
+        loop {
+            let mut requests = Vec::new();
+            let mut plan = Plan::default();
+            if root {
+                plan.stop = stop.load(Ordering::SeqCst);
+                if !plan.stop {
+                    match commands.recv_timeout(Duration::from_millis(100)) {
+                        Ok(r) => requests.push(r),
+                        Err(mpsc::RecvTimeoutError::Timeout) => {}
+                        Err(mpsc::RecvTimeoutError::Disconnected) => plan.disconnected = true,
+                    }
+                    while let Ok(r) = commands.try_recv() {
+                        requests.push(r);
+                    }
+                }
+                plan.commands = requests.iter().map(|r| r.cmd.clone()).collect();
+            }
+            plan.share(&*comm);
+            if plan.stop || (plan.disconnected && plan.commands.is_empty()) {
+                return;
+            }
+            let mut replies = requests.into_iter().map(|r| r.reply);
+            for cmd in &plan.commands {
+                let reply_to = replies.next().flatten();
+                let reply = match cmd {
+                    Command::Pause | Command::Resume | Command::TogglePause | Command::Step => {
+                        Err(format!(
+                            "the run has ended ({}); the indicators, regrid, checkpoint and quit still act",
+                            status.name()
+                        ))
+                    }
+                    _ => self.apply(cmd, obs),
+                };
+                self.memory.message = Some(match &reply {
+                    Ok(m) => m.clone(),
+                    Err(e) => format!("refused: {e}"),
+                });
+                if *cmd == Command::Quit {
+                    if let Some(tx) = reply_to {
+                        let _ = tx.send(reply);
+                    }
+                    return;
+                }
+                self.publish(status, error.clone());
+                if let Some(tx) = reply_to {
+                    let _ = tx.send(reply);
+                }
+            }
+        }
+    }
+}
+
 #[derive(Debug, Default, PartialEq)]
 struct Plan {
     /// Ctrl-C: stop now.

@@ -4,6 +4,7 @@
 //! 20 times a second; the terminal is restored on quit, on error and on panic
 //! (ratatui's panic hook).
 
+use crate::fieldmap::{Camera, Mode};
 use crate::run::Finished;
 use crate::steer::{Command, Handle, RunStatus, Snapshot};
 use ratatui::Frame;
@@ -21,7 +22,7 @@ use std::time::{Duration, Instant};
 use tokio::sync::watch;
 
 /// The key bindings, as the help overlay lists them.
-pub const KEYS: [(&str, &str); 12] = [
+pub const KEYS: [(&str, &str); 18] = [
     ("space", "pause / resume"),
     ("s", "advance one step while paused"),
     (
@@ -34,7 +35,19 @@ pub const KEYS: [(&str, &str); 12] = [
     ("r", "toggle AMR regridding"),
     ("g", "regrid now"),
     ("c", "write a checkpoint now"),
+    (
+        "v",
+        "next field view: levels, eps_p, damage, p, rho, indicator",
+    ),
+    (
+        "arrows",
+        "move the cursor (shift: 8 times as far), read its cell",
+    ),
+    ("z / x", "zoom in / out about the cursor"),
+    ("0", "fit the whole mesh again"),
+    ("t", "show / hide the cells a regrid would tag"),
     ("q", "quit (writes summary.json, as at the end of a run)"),
+    ("", "at the end of a run: q leaves the final state"),
     ("?", "show / hide this help"),
     ("esc", "close this help"),
 ];
@@ -52,6 +65,16 @@ pub enum Action {
     CloseHelp,
     /// Leave (stops a running solver first).
     Quit,
+    /// Show the next field in the field view.
+    CycleView,
+    /// Move the field view's cursor by (dx, dy) pixels (y up).
+    Cursor(i32, i32),
+    /// Zoom the field view by a factor about the cursor.
+    Zoom(f64),
+    /// Fit the whole mesh in the field view again.
+    ResetView,
+    /// Show or hide the tagged cells.
+    ToggleTags,
 }
 
 /// The key → action map (`selected` is the selected indicator).
@@ -65,7 +88,22 @@ pub fn action_for(key: KeyEvent, selected: usize) -> Option<Action> {
             _ => None,
         };
     }
+    let far = if key.modifiers.contains(KeyModifiers::SHIFT) {
+        8
+    } else {
+        1
+    };
     Some(match key.code {
+        // One character across is one pixel, one row two.
+        KeyCode::Left => Action::Cursor(-far, 0),
+        KeyCode::Right => Action::Cursor(far, 0),
+        KeyCode::Up => Action::Cursor(0, 2 * far),
+        KeyCode::Down => Action::Cursor(0, -2 * far),
+        KeyCode::Char('v') => Action::CycleView,
+        KeyCode::Char('z') => Action::Zoom(1.5),
+        KeyCode::Char('x') => Action::Zoom(1.0 / 1.5),
+        KeyCode::Char('0') => Action::ResetView,
+        KeyCode::Char('t') => Action::ToggleTags,
         KeyCode::Char(' ') => Action::Send(Command::TogglePause),
         KeyCode::Char('s') => Action::Send(Command::Step),
         KeyCode::Char('+') | KeyCode::Char('=') => Action::Send(Command::ScaleThreshold {
@@ -101,6 +139,14 @@ pub struct App {
     pub notice: Option<String>,
     /// The addresses served (web page, Rerun viewer), shown in the title bar.
     pub web: Option<String>,
+    /// What the field view colours by.
+    pub mode: Mode,
+    /// Where the field view looks, and its cursor.
+    pub camera: Camera,
+    /// Whether the field view shows the cells a regrid would tag.
+    pub tags: bool,
+    /// The field view's last frame (the cursor and zoom move in its pixels).
+    pub frame: std::cell::Cell<Option<crate::fieldmap::Frame>>,
 }
 
 impl App {
@@ -112,6 +158,10 @@ impl App {
             help: false,
             notice: None,
             web: None,
+            mode: Mode::Levels,
+            camera: Camera::default(),
+            tags: true,
+            frame: std::cell::Cell::new(None),
         }
     }
 
@@ -130,6 +180,30 @@ impl App {
             }
             Action::CloseHelp => {
                 self.help = false;
+                None
+            }
+            Action::CycleView => {
+                self.mode = self.mode.next();
+                None
+            }
+            Action::Cursor(dx, dy) => {
+                if let Some(f) = self.frame.get() {
+                    self.camera.move_cursor(&f, f64::from(dx), f64::from(dy));
+                }
+                None
+            }
+            Action::Zoom(factor) => {
+                if let Some(f) = self.frame.get() {
+                    self.camera.zoom_by(&f, factor);
+                }
+                None
+            }
+            Action::ResetView => {
+                self.camera.reset();
+                None
+            }
+            Action::ToggleTags => {
+                self.tags = !self.tags;
                 None
             }
             Action::Quit => None,
@@ -236,7 +310,14 @@ fn status_lines(s: &Snapshot) -> Vec<Line<'static>> {
     vec![
         Line::from(vec![
             Span::raw("status   "),
-            Span::styled(s.status.name(), state_style.add_modifier(Modifier::BOLD)),
+            Span::styled(
+                if s.status == RunStatus::Completed {
+                    "finished (reached its end time)"
+                } else {
+                    s.status.name()
+                },
+                state_style.add_modifier(Modifier::BOLD),
+            ),
         ]),
         Line::from(format!(
             "t        {:.5e} us of {:.4e} ({pct:.1}%)",
@@ -319,6 +400,85 @@ fn chart<'a>(title: &'a str, pts: &'a [(f64, f64)], colour: Color, t_end: f64) -
     )
 }
 
+/// The right-hand panel: the field view when the snapshot carries one (the
+/// deformed mesh in physical space), else the patch map in index space.
+fn draw_map(f: &mut ratatui::Frame, app: &App, area: Rect) {
+    let s = &*app.snap;
+    let Some(view) = s.view.as_deref().filter(|v| !v.cells.is_empty()) else {
+        let legend: Vec<Span> = (0..s.cells_per_level.len())
+            .flat_map(|l| {
+                [
+                    Span::styled(level_symbol(l), Style::default().fg(level_colour(l))),
+                    Span::raw(format!(" L{l} ")),
+                ]
+            })
+            .collect();
+        let block = Block::default()
+            .borders(Borders::ALL)
+            .title("patch map")
+            .title_bottom(Line::from(legend));
+        let inner = block.inner(area);
+        f.render_widget(block, area);
+        f.render_widget(PatchMap::new(s), inner);
+        return;
+    };
+    let selected = app.selected.min(s.indicators.len().saturating_sub(1));
+    let mode = if app.mode == Mode::Indicator && s.indicators.is_empty() {
+        Mode::Levels
+    } else {
+        app.mode
+    };
+    let title = match mode {
+        Mode::Indicator => format!(
+            "field view: indicator {selected} ({}, threshold {})",
+            s.indicators[selected].field,
+            crate::fieldmap::plain(s.indicators[selected].threshold)
+        ),
+        m => format!("field view: {}", m.name()),
+    };
+    let block = Block::default()
+        .borders(Borders::ALL)
+        .title(title)
+        .title_bottom(Line::styled(
+            " v field  arrows cursor  z/x zoom  0 fit  t tags ",
+            Style::default().fg(Color::DarkGray),
+        ));
+    let inner = block.inner(area);
+    f.render_widget(block, area);
+    let [map, bar, read] = Layout::vertical([
+        Constraint::Min(2),
+        Constraint::Length(1),
+        Constraint::Length(2),
+    ])
+    .areas(inner);
+    let frame = crate::fieldmap::Frame::new(map, view, &app.camera);
+    app.frame.set(Some(frame));
+    let px = crate::fieldmap::rasterise(view, &frame, mode, selected, app.tags);
+    let buf = f.buffer_mut();
+    crate::fieldmap::paint(&px, &frame, map, app.camera.cursor, buf);
+    let threshold = (mode == Mode::Indicator).then(|| s.indicators[selected].threshold);
+    crate::fieldmap::colour_bar(view, mode, selected, threshold, bar, buf);
+    let text = match app.camera.cursor {
+        Some(c) => crate::fieldmap::readout(
+            view,
+            c,
+            s.indicators
+                .get(selected)
+                .map(|i| (selected, i.field, i.threshold)),
+        ),
+        None => format!(
+            "{} cells drawn{}; arrows place the cursor",
+            view.cells.len(),
+            if view.block > 1 {
+                format!(" (blocks of {0}x{0})", view.block)
+            } else {
+                String::new()
+            }
+        ),
+    };
+    f.render_widget(Paragraph::new(text).wrap(Wrap { trim: true }), read);
+}
+
 /// Draw the whole UI.
 pub fn draw(f: &mut Frame, app: &App) {
     let s = &*app.snap;
@@ -388,21 +548,7 @@ pub fn draw(f: &mut Frame, app: &App) {
         ),
         indicators,
     );
-    let legend: Vec<Span> = (0..s.cells_per_level.len())
-        .flat_map(|l| {
-            [
-                Span::styled(level_symbol(l), Style::default().fg(level_colour(l))),
-                Span::raw(format!(" L{l} ")),
-            ]
-        })
-        .collect();
-    let map_block = Block::default()
-        .borders(Borders::ALL)
-        .title("patch map")
-        .title_bottom(Line::from(legend));
-    let inner = map_block.inner(right);
-    f.render_widget(map_block, right);
-    f.render_widget(PatchMap::new(s), inner);
+    draw_map(f, app, right);
     let energy: Vec<(f64, f64)> = s.history.iter().map(|p| (p.t, p.energy)).collect();
     let dt: Vec<(f64, f64)> = s.history.iter().map(|p| (p.t, p.dt)).collect();
     let [ce, cd] =
@@ -416,7 +562,7 @@ pub fn draw(f: &mut Frame, app: &App) {
         .or_else(|| s.message.clone())
         .unwrap_or_default();
     let hint = if s.status.ended() {
-        "the run has ended: q leaves"
+        "the run has ended: its final state stays here (v arrows z x look, +/- tab f g tune and regrid, c checkpoint); q leaves"
     } else {
         "space pause  s step  +/- threshold  tab indicator  r AMR  g regrid  q quit"
     };
@@ -531,7 +677,6 @@ fn event_loop(
 ) -> std::io::Result<()> {
     let mut app = App::new(watch.borrow_and_update().clone());
     app.web = web;
-    let mut quitting = false;
     let mut dirty = true;
     let mut last_draw = Instant::now() - Duration::from_secs(1);
     let input = Input::start()?;
@@ -545,12 +690,11 @@ fn event_loop(
             last_draw = Instant::now();
             dirty = false;
         }
-        // Quit done, the solver thread ended without a final snapshot, or a
-        // signal stopped it (SIGHUP when the terminal closes, SIGTERM or
-        // SIGINT from outside): leave. A run that completed or failed stays
-        // on screen until `q`.
-        let stopped = app.snap.status == RunStatus::Stopped;
-        if solver.is_finished() && (quitting || stopped || !app.snap.status.ended()) {
+        // The solver thread ends on quit (also after the end of a run, whose
+        // final state it keeps on show until then), on a signal (SIGHUP when
+        // the terminal closes, SIGTERM or SIGINT from outside), on a quit
+        // from the web page, or when it could not build the run: leave.
+        if solver.is_finished() {
             return Ok(());
         }
         let Some(ev) = input.next(Duration::from_millis(50))? else {
@@ -563,12 +707,17 @@ fn event_loop(
                 };
                 dirty = true;
                 if action == Action::Quit {
-                    if app.snap.status.ended() || solver.is_finished() {
+                    if solver.is_finished() {
                         return Ok(());
                     }
-                    quitting = true;
-                    app.notice = Some("stopping: writing the outputs...".into());
-                    handle.send(Command::Quit);
+                    app.notice = Some(if app.snap.status.ended() {
+                        "leaving...".into()
+                    } else {
+                        "stopping: writing the outputs...".into()
+                    });
+                    if !handle.send(Command::Quit) {
+                        return Ok(());
+                    }
                     continue;
                 }
                 if let Some(cmd) = app.handle(action)
@@ -775,7 +924,18 @@ mod tests {
         );
         assert_eq!(a(KeyCode::Char('q')), Some(Action::Quit));
         assert_eq!(a(KeyCode::Char('?')), Some(Action::ToggleHelp));
-        assert_eq!(a(KeyCode::Char('x')), None);
+        assert_eq!(a(KeyCode::Char('w')), None);
+        assert_eq!(a(KeyCode::Char('v')), Some(Action::CycleView));
+        assert_eq!(a(KeyCode::Char('z')), Some(Action::Zoom(1.5)));
+        assert_eq!(a(KeyCode::Char('x')), Some(Action::Zoom(1.0 / 1.5)));
+        assert_eq!(a(KeyCode::Char('0')), Some(Action::ResetView));
+        assert_eq!(a(KeyCode::Char('t')), Some(Action::ToggleTags));
+        assert_eq!(a(KeyCode::Left), Some(Action::Cursor(-1, 0)));
+        assert_eq!(a(KeyCode::Up), Some(Action::Cursor(0, 2)));
+        assert_eq!(
+            action_for(KeyEvent::new(KeyCode::Down, KeyModifiers::SHIFT), 0),
+            Some(Action::Cursor(0, -16))
+        );
         assert_eq!(
             action_for(KeyEvent::new(KeyCode::Char('c'), KeyModifiers::CONTROL), 0),
             Some(Action::Quit)
@@ -783,6 +943,173 @@ mod tests {
         let mut release = key(KeyCode::Char('s'));
         release.kind = KeyEventKind::Release;
         assert_eq!(action_for(release, 0), None);
+    }
+
+    use crate::fieldmap::{self, colour_map, level_rgb};
+    use spall_solver::diagnostics::view::{FieldView, ViewCell};
+
+    /// Two unit cells side by side: the left at εp 0, the right at εp 1,
+    /// the right one tagged, on levels 0 and 1.
+    fn two_cells() -> FieldView {
+        let cell = |x0: f32, level: u8, eps: f32, tagged: bool| ViewCell {
+            level,
+            patch: 0,
+            index: [x0 as i64, 0],
+            corners: [[x0, 0.0], [x0 + 1.0, 0.0], [x0 + 1.0, 1.0], [x0, 1.0]],
+            fields: [2.7, 0.01 * eps, 0.0, eps, 0.5 * eps],
+            failed: false,
+            tagged,
+        };
+        FieldView {
+            block: 1,
+            cells: vec![cell(0.0, 0, 0.0, false), cell(1.0, 1, 1.0, true)],
+            indicator: vec![0.01, 0.2],
+            indicators: 1,
+            outlines: Vec::new(),
+            bounds: [[0.0, 0.0], [2.0, 1.0]],
+        }
+    }
+
+    fn paint_view(view: &FieldView, mode: Mode, w: u16, h: u16, tags: bool) -> Buffer {
+        let area = Rect::new(0, 0, w, h);
+        let frame = fieldmap::Frame::new(area, view, &Camera::default());
+        let px = fieldmap::rasterise(view, &frame, mode, 0, tags);
+        let mut buf = Buffer::empty(area);
+        fieldmap::paint(&px, &frame, area, None, &mut buf);
+        buf
+    }
+
+    #[test]
+    fn a_known_field_renders_known_colours_in_half_blocks() {
+        let v = two_cells();
+        // 40 x 10 characters: 40 x 20 square pixels for a 2 x 1 domain.
+        let buf = paint_view(&v, Mode::EpsP, 40, 10, false);
+        let at = |x: u16, y: u16| buf.cell((x, y)).unwrap().clone();
+        let left = at(10, 5);
+        assert_eq!(left.symbol(), "▀");
+        assert_eq!((left.fg, left.bg), (colour_map(0.0), colour_map(0.0)));
+        let right = at(30, 5);
+        assert_eq!((right.fg, right.bg), (colour_map(1.0), colour_map(1.0)));
+        // By level: the left cell level 0's colour, the right level 1's.
+        let buf = paint_view(&v, Mode::Levels, 40, 10, false);
+        assert_eq!(buf.cell((10, 5)).unwrap().fg, level_rgb(0));
+        assert_eq!(buf.cell((30, 5)).unwrap().fg, level_rgb(1));
+        // Tags: a checkerboard on the tagged cell only.
+        let buf = paint_view(&v, Mode::EpsP, 40, 10, true);
+        let c = buf.cell((30, 5)).unwrap();
+        assert!(c.fg == fieldmap::TAG_RGB || c.bg == fieldmap::TAG_RGB);
+        assert_ne!(c.fg, c.bg);
+        let c = buf.cell((10, 5)).unwrap();
+        assert!(c.fg != fieldmap::TAG_RGB && c.bg != fieldmap::TAG_RGB);
+    }
+
+    #[test]
+    fn the_field_view_keeps_the_aspect_ratio() {
+        let mut v = two_cells();
+        v.cells.truncate(1);
+        v.bounds = [[0.0, 0.0], [1.0, 1.0]];
+        // A unit square in a wide panel: as many pixels across as down.
+        let buf = paint_view(&v, Mode::Levels, 60, 12, false);
+        let filled = |x: u16, y: u16| {
+            let c = buf.cell((x, y)).unwrap();
+            c.symbol() == "▀"
+        };
+        let across = (0..60).filter(|&x| filled(x, 6)).count();
+        let rows = (0..12).filter(|&y| filled(30, y)).count();
+        // Rows hold two pixels each.
+        assert!(
+            across.abs_diff(2 * rows) <= 1,
+            "{across} across, {rows} rows"
+        );
+        assert!(across >= 22, "the square fills the height: {across}");
+        assert!(
+            !filled(5, 6) && !filled(55, 6),
+            "centred, nothing beside it"
+        );
+    }
+
+    #[test]
+    fn the_cursor_reads_out_its_cell_against_the_threshold() {
+        let v = two_cells();
+        let r = fieldmap::readout(&v, [1.5, 0.5], Some((0, "eps_p", 0.1)));
+        for want in [
+            "L1 (1, 0)",
+            "x 1.5 y 0.5",
+            "rho 2.7",
+            "eps_p 1",
+            "D 0.5",
+            "C[0:eps_p] 0.2 > 0.1 tagged",
+        ] {
+            assert!(r.contains(want), "{want:?} in {r}");
+        }
+        let r = fieldmap::readout(&v, [0.5, 0.5], Some((0, "eps_p", 0.1)));
+        assert!(
+            r.contains("L0 (0, 0)") && r.contains("C[0:eps_p] 0.01 <= 0.1"),
+            "{r}"
+        );
+        assert!(!r.contains("tagged"));
+        assert!(fieldmap::readout(&v, [5.0, 0.5], None).contains("no cell here"));
+        // The cursor moves in the frame's pixels and the window follows it.
+        let area = Rect::new(0, 0, 40, 10);
+        let mut cam = Camera::default();
+        let f = fieldmap::Frame::new(area, &v, &cam);
+        cam.move_cursor(&f, 0.0, 0.0);
+        assert_eq!(cam.cursor, Some(f.centre()));
+        cam.move_cursor(&f, 100.0, 0.0);
+        let f2 = fieldmap::Frame::new(area, &v, &cam);
+        assert!(
+            f2.pixel_of(cam.cursor.unwrap()).is_some(),
+            "panned to the cursor"
+        );
+        cam.zoom_by(&f2, 2.0);
+        let f3 = fieldmap::Frame::new(area, &v, &cam);
+        assert!((f3.scale - f2.scale / 2.0).abs() < 1e-12);
+        assert!(
+            f3.pixel_of(cam.cursor.unwrap()).is_some(),
+            "zoomed about the cursor"
+        );
+        cam.reset();
+        assert_eq!(fieldmap::Frame::new(area, &v, &cam), f);
+    }
+
+    #[test]
+    fn the_map_panel_shows_the_field_view_and_v_cycles_it() {
+        let mut s = snap();
+        s.view = Some(Arc::new(two_cells()));
+        s.status = RunStatus::Completed;
+        let mut app = App::new(Arc::new(s));
+        let screen = render(&app, 120, 40).join("\n");
+        assert!(screen.contains("field view: levels"), "{screen}");
+        assert!(
+            screen.contains("finished (reached its end time)"),
+            "{screen}"
+        );
+        assert!(screen.contains("q leaves"), "{screen}");
+        let names: Vec<String> = (0..6)
+            .map(|_| {
+                app.handle(Action::CycleView);
+                let screen = render(&app, 120, 40).join("\n");
+                let at = screen.find("field view: ").expect("title");
+                screen[at..].chars().take(30).collect()
+            })
+            .collect();
+        for (got, want) in names.iter().zip([
+            "field view: eps_p",
+            "field view: damage",
+            "field view: pressure",
+            "field view: density",
+            "field view: indicator 0 (internal",
+            "field view: levels",
+        ]) {
+            assert!(
+                got.starts_with(&want[..want.len().min(30)]),
+                "{got} / {want}"
+            );
+        }
+        assert_eq!(fieldmap::plain(1.6), "1.6");
+        assert_eq!(fieldmap::plain(0.04455), "0.04455");
+        assert_eq!(fieldmap::plain(1.25e-7), "1.25e-7");
+        assert_eq!(fieldmap::plain(2300.0), "2300");
     }
 
     #[test]

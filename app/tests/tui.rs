@@ -1,7 +1,9 @@
 //! The TUI in a real terminal: `tests/scripts/tui_tmux.sh` starts it under tmux
 //! on paper/impact_2d.toml, pauses, steps, changes a threshold, toggles
 //! advection and AMR, opens the help, quits, and checks the screen each time;
-//! `tests/scripts/tui_hangup.sh` closes the terminal under a paused run.
+//! `tests/scripts/tui_hangup.sh` closes the terminal under a paused run;
+//! `tests/scripts/tui_end.sh` runs a short scene to its end and looks at
+//! the final state, which stays on screen until `q`.
 
 use std::path::Path;
 use std::process::Command;
@@ -54,4 +56,9 @@ fn the_tui_leaves_when_its_terminal_closes() {
 #[test]
 fn the_tui_under_tmux_follows_every_key() {
     run_script("tui_tmux.sh", "spall-tui", "ok: quit wrote");
+}
+
+#[test]
+fn the_tui_keeps_the_final_state_until_q() {
+    run_script("tui_end.sh", "spall-end", "ok: left the final state with q");
 }

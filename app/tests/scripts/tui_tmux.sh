@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Drive the TUI in a real terminal (tmux): start a real scene paused, step,
-# change a threshold, toggle advection and AMR, open the help, resume, pause,
-# quit — and check the screen after each key.
+# change a threshold, toggle advection and AMR, cycle the field view and read
+# the cell under the cursor, open the help, resume, pause, quit — and check
+# the screen after each key.
 # Usage: tui_tmux.sh SPALL_BINARY SCENE OUT_DIR
 set -euo pipefail
 bin=$1 scene=$2 out=$3
@@ -64,6 +65,19 @@ expect "regridded"
 key c
 expect "checkpoint written"
 test -s "$out/checkpoint_2.h5" || { echo "FAIL: no checkpoint_2.h5" >&2; exit 1; }
+key v
+expect "field view: eps_p"
+key Down
+expect "C[0:internal_energy]"
+expect "rho "
+key S-Left
+key z
+expect "field view: eps_p"
+key 0
+for k in v v v v; do key "$k"; done
+expect "field view: indicator 0 (internal_energy, threshold 0.04455)"
+key v
+expect "field view: levels"
 key '?'
 expect "write a checkpoint now"
 key Escape
