@@ -169,7 +169,7 @@ pub struct PatchBox {
 }
 
 /// A point of the short histories the UIs plot.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct HistoryPoint {
     /// Cycle.
     pub cycle: u64,
@@ -181,6 +181,10 @@ pub struct HistoryPoint {
     pub energy: f64,
     /// Energy audit's relative error.
     pub energy_error: f64,
+    /// Largest εp over the leaf cells (from the field view; `None` without one).
+    pub max_eps_p: Option<f64>,
+    /// Cells per level.
+    pub cells_per_level: Vec<usize>,
 }
 
 /// What the solver thread publishes: scalars, short histories, patch boxes.
@@ -444,7 +448,7 @@ impl<'a> Steer<'a> {
         self.snapshots.send_replace(Arc::new(snap));
     }
 
-    fn record_point(&mut self) -> (f64, f64) {
+    fn record_point(&mut self, max_eps_p: Option<f64>) -> (f64, f64) {
         // A display's sample: it must not change the run's audit.
         let audit = self.sim.energy_audit();
         let point = HistoryPoint {
@@ -453,14 +457,17 @@ impl<'a> Steer<'a> {
             dt: self.sim.dt(),
             energy: audit.now.total(),
             energy_error: audit.relative_error,
+            max_eps_p,
+            cells_per_level: self.sim.hierarchy().cells_per_level(),
         };
+        let r = (point.energy, point.energy_error);
         if self.memory.history.back().map(|p| p.cycle) != Some(point.cycle) {
             if self.memory.history.len() >= self.cfg.history_len.max(1) {
                 self.memory.history.pop_front();
             }
             self.memory.history.push_back(point);
         }
-        (point.energy, point.energy_error)
+        r
     }
 
     /// Build a snapshot now (also records a history point).
@@ -479,13 +486,16 @@ impl<'a> Steer<'a> {
                 n
             }
         });
-        let (energy, energy_error) = self.record_point();
-        self.memory.serial += 1;
         let view = self
             .cfg
             .view_budget
             .and_then(|b| self.sim.field_view(b))
             .map(Arc::new);
+        let max_eps_p = view
+            .as_ref()
+            .map(|v| f64::from(v.range(spall_solver::diagnostics::view::ViewField::EpsP).1));
+        let (energy, energy_error) = self.record_point(max_eps_p);
+        self.memory.serial += 1;
         let sim = &*self.sim;
         let h = sim.hierarchy();
         let mut boxes = Vec::new();
@@ -537,7 +547,7 @@ impl<'a> Steer<'a> {
             amr_overhead: if busy > 0.0 { overhead / busy } else { 0.0 },
             failed_cells,
             fragments,
-            history: self.memory.history.iter().copied().collect(),
+            history: self.memory.history.iter().cloned().collect(),
             message: self.memory.message.clone(),
             error,
             serial: self.memory.serial,

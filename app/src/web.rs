@@ -12,6 +12,7 @@ use axum::http::{StatusCode, header};
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{get, post};
 use serde_json::{Value, json};
+use spall_solver::diagnostics::view::{FieldView, ViewField};
 use std::net::{SocketAddr, TcpListener, ToSocketAddrs};
 use std::sync::Arc;
 use std::time::Duration;
@@ -45,7 +46,23 @@ pub fn bind(addr: &str) -> Result<TcpListener, String> {
 struct AppState {
     handle: Handle,
     watch: watch::Receiver<Arc<Snapshot>>,
+    /// The last `/api/mesh` answer: built again for a newer snapshot or
+    /// another field at most every [`MESH_EVERY`].
+    mesh: Arc<std::sync::Mutex<Option<MeshCache>>>,
 }
+
+/// A built `/api/mesh` answer and what it was built from.
+struct MeshCache {
+    serial: u64,
+    which: MeshField,
+    built: std::time::Instant,
+    body: Arc<String>,
+}
+
+/// Least time between two `/api/mesh` answers built afresh (others get the
+/// last one): drawing costs the solver nothing, but serialising tens of
+/// thousands of cells should not run for every poll of every client.
+pub const MESH_EVERY: Duration = Duration::from_millis(200);
 
 /// A running web server: its URL, and how to stop it.
 pub struct Served {
@@ -91,7 +108,11 @@ pub fn serve(
         .enable_all()
         .build()
         .map_err(|e| format!("cannot start the web runtime: {e}"))?;
-    let app = router(AppState { handle, watch });
+    let app = router(AppState {
+        handle,
+        watch,
+        mesh: Arc::default(),
+    });
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let thread = std::thread::Builder::new()
         .name("spall-web".into())
@@ -123,6 +144,8 @@ fn router(state: AppState) -> Router {
         .route("/", get(page))
         .route("/api/status", get(status))
         .route("/api/patches", get(patches))
+        .route("/api/mesh", get(mesh))
+        .route("/api/history", get(history))
         .route("/api/command", post(command))
         .fallback(not_found)
         .method_not_allowed_fallback(not_allowed)
@@ -137,7 +160,7 @@ async fn not_found(uri: axum::http::Uri) -> Response {
     json_response(
         StatusCode::NOT_FOUND,
         json!({ "error": format!(
-            "no such page or endpoint: {}; the API is GET /api/status, GET /api/patches, POST /api/command",
+            "no such page or endpoint: {}; the API is GET /api/status, /api/patches, /api/mesh, /api/history, POST /api/command",
             spall_solver::error::clip(uri.path(), 100)
         ) }),
     )
@@ -147,7 +170,7 @@ async fn not_allowed(method: axum::http::Method, uri: axum::http::Uri) -> Respon
     json_response(
         StatusCode::METHOD_NOT_ALLOWED,
         json!({ "error": format!(
-            "{method} is not allowed on {}: GET /api/status and /api/patches, POST /api/command",
+            "{method} is not allowed on {}: GET /api/status, /api/patches, /api/mesh and /api/history, POST /api/command",
             spall_solver::error::clip(uri.path(), 100)
         ) }),
     )
@@ -201,6 +224,251 @@ async fn status(State(st): State<AppState>) -> Response {
 async fn patches(State(st): State<AppState>) -> Response {
     let s = st.watch.borrow().clone();
     json_response(StatusCode::OK, json!(s.boxes))
+}
+
+/// What `/api/mesh` colours the cells by.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum MeshField {
+    /// The level of each cell.
+    Levels,
+    /// A field of the view.
+    Field(ViewField),
+    /// Indicator `k`'s value C (eq. 22).
+    Indicator(usize),
+}
+
+impl MeshField {
+    /// Parse the query: `field=levels|eps_p|damage|pressure|density|internal_energy|indicator`
+    /// and, for the indicator, `index=k` (default 0).
+    pub fn parse(field: Option<&str>, index: Option<&str>) -> Result<MeshField, String> {
+        let names = "levels, eps_p, damage, pressure, density, internal_energy, indicator";
+        match field.unwrap_or("levels") {
+            "levels" => Ok(MeshField::Levels),
+            "indicator" => index
+                .map_or(Ok(0), |i| {
+                    i.parse::<usize>().map_err(|_| {
+                        format!(
+                            "index must be a non-negative integer, not {:?}",
+                            spall_solver::error::clip(i, 40)
+                        )
+                    })
+                })
+                .map(MeshField::Indicator),
+            f => ViewField::from_name(f)
+                .map(MeshField::Field)
+                .ok_or_else(|| {
+                    format!(
+                        "unknown field {:?}; one of {names}",
+                        spall_solver::error::clip(f, 40)
+                    )
+                }),
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            MeshField::Levels => "levels",
+            MeshField::Field(f) => f.name(),
+            MeshField::Indicator(_) => "indicator",
+        }
+    }
+}
+
+/// Append `v` as JSON (shortest form that reads back as the same `f32`;
+/// `null` when not finite).
+fn push_f32(out: &mut String, v: f32) {
+    use std::fmt::Write;
+    if v.is_finite() {
+        let _ = write!(out, "{v}");
+    } else {
+        out.push_str("null");
+    }
+}
+
+fn push_list<T>(
+    out: &mut String,
+    items: impl IntoIterator<Item = T>,
+    mut f: impl FnMut(&mut String, T),
+) {
+    out.push('[');
+    for (k, x) in items.into_iter().enumerate() {
+        if k > 0 {
+            out.push(',');
+        }
+        f(out, x);
+    }
+    out.push(']');
+}
+
+/// The body of `GET /api/mesh`: the field view of a snapshot as compact
+/// JSON (see the workbench docs): `n` cells with `level[n]`, `xy[8n]` (the
+/// four corners counter-clockwise, x then y), `value[n]` of the chosen
+/// field, `tagged[n]` (0/1), its `range`, the view's `bounds`, the `block`
+/// size of a decimated view, the indicator's `threshold`, and the patch
+/// `outlines` (`level`, `rank`, `xy`). `Err` names an indicator the scene
+/// lacks.
+pub fn mesh_json(s: &Snapshot, view: &FieldView, which: MeshField) -> Result<String, String> {
+    use std::fmt::Write;
+    let threshold = match which {
+        MeshField::Indicator(k) => Some(
+            s.indicators
+                .get(k)
+                .ok_or_else(|| {
+                    format!(
+                        "the scene has {} AMR indicator(s); no indicator {k}",
+                        s.indicators.len()
+                    )
+                })?
+                .threshold,
+        ),
+        _ => None,
+    };
+    let value = |c: usize| -> f32 {
+        match which {
+            MeshField::Levels => f32::from(view.cells[c].level),
+            MeshField::Field(f) => view.cells[c].get(f),
+            MeshField::Indicator(k) => view.indicator_value(c, k),
+        }
+    };
+    let (lo, hi) = match which {
+        MeshField::Levels => (
+            0.0,
+            view.cells
+                .iter()
+                .map(|c| c.level)
+                .max()
+                .map_or(0.0, f32::from),
+        ),
+        MeshField::Field(f) => view.range(f),
+        MeshField::Indicator(k) => (0.0, view.indicator_range(k).1),
+    };
+    let n = view.cells.len();
+    let mut out = String::with_capacity(64 * n + 256);
+    let _ = write!(
+        out,
+        "{{\"serial\":{},\"t\":{},\"cycle\":{},\"status\":\"{}\",\"field\":\"{}\",\"index\":{},\"threshold\":{},\"block\":{},\"n\":{n},\"bounds\":",
+        s.serial,
+        serde_json::to_string(&s.t).unwrap_or_else(|_| "null".into()),
+        s.cycle,
+        s.status.name(),
+        which.name(),
+        match which {
+            MeshField::Indicator(k) => k.to_string(),
+            _ => "null".into(),
+        },
+        threshold.map_or("null".into(), |t| serde_json::to_string(&t)
+            .unwrap_or_else(|_| "null".into())),
+        view.block,
+    );
+    let [b0, b1] = view.bounds;
+    push_list(&mut out, [b0[0], b0[1], b1[0], b1[1]], push_f32);
+    out.push_str(",\"range\":");
+    push_list(&mut out, [lo, hi], push_f32);
+    out.push_str(",\"level\":");
+    push_list(&mut out, view.cells.iter(), |o, c| {
+        let _ = write!(o, "{}", c.level);
+    });
+    out.push_str(",\"xy\":");
+    push_list(
+        &mut out,
+        view.cells
+            .iter()
+            .flat_map(|c| c.corners.into_iter().flatten()),
+        push_f32,
+    );
+    out.push_str(",\"value\":");
+    push_list(&mut out, 0..n, |o, c| push_f32(o, value(c)));
+    out.push_str(",\"tagged\":");
+    push_list(&mut out, view.cells.iter(), |o, c| {
+        o.push(if c.tagged { '1' } else { '0' });
+    });
+    out.push_str(",\"outlines\":");
+    push_list(&mut out, view.outlines.iter(), |o, l| {
+        let _ = write!(o, "{{\"level\":{},\"rank\":{},\"xy\":", l.level, l.rank);
+        push_list(o, l.points.iter().flatten().copied(), push_f32);
+        o.push('}');
+    });
+    out.push('}');
+    Ok(out)
+}
+
+/// The value of `key` in a URL query (`a=1&b=2`; values are plain names
+/// and numbers, so no percent-decoding).
+fn query_value<'a>(query: Option<&'a str>, key: &str) -> Option<&'a str> {
+    query?
+        .split('&')
+        .filter_map(|kv| kv.split_once('='))
+        .find(|(k, _)| *k == key)
+        .map(|(_, v)| v)
+}
+
+async fn mesh(State(st): State<AppState>, uri: axum::http::Uri) -> Response {
+    let which = match MeshField::parse(
+        query_value(uri.query(), "field"),
+        query_value(uri.query(), "index"),
+    ) {
+        Ok(w) => w,
+        Err(e) => return bad(e),
+    };
+    let s = st.watch.borrow().clone();
+    let Some(view) = s.view.clone() else {
+        return json_response(
+            StatusCode::SERVICE_UNAVAILABLE,
+            json!({ "error": "no field view yet (the run is starting)" }),
+        );
+    };
+    let Ok(mut cache) = st.mesh.lock() else {
+        return json_response(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            json!({ "error": "the mesh cache is unusable after a failed request" }),
+        );
+    };
+    let fresh = cache.as_ref().is_some_and(|c| {
+        c.which == which && (c.serial == s.serial || c.built.elapsed() < MESH_EVERY)
+    });
+    if !fresh {
+        let body = match mesh_json(&s, &view, which) {
+            Ok(b) => b,
+            Err(e) => return bad(e),
+        };
+        *cache = Some(MeshCache {
+            serial: s.serial,
+            which,
+            built: std::time::Instant::now(),
+            body: Arc::new(body),
+        });
+    }
+    let body = cache.as_ref().map(|c| c.body.clone()).unwrap_or_default();
+    drop(cache);
+    (
+        StatusCode::OK,
+        [
+            (header::CACHE_CONTROL, "no-store"),
+            (header::CONTENT_TYPE, "application/json"),
+        ],
+        (*body).clone(),
+    )
+        .into_response()
+}
+
+/// The body of `GET /api/history`: the snapshot's recent points (oldest
+/// first) as columns.
+pub fn history_json(s: &Snapshot) -> Value {
+    let h = &s.history;
+    json!({
+        "cycle": h.iter().map(|p| p.cycle).collect::<Vec<_>>(),
+        "t": h.iter().map(|p| p.t).collect::<Vec<_>>(),
+        "dt": h.iter().map(|p| p.dt).collect::<Vec<_>>(),
+        "energy": h.iter().map(|p| p.energy).collect::<Vec<_>>(),
+        "energy_error": h.iter().map(|p| p.energy_error).collect::<Vec<_>>(),
+        "max_eps_p": h.iter().map(|p| p.max_eps_p).collect::<Vec<_>>(),
+        "cells_per_level": h.iter().map(|p| p.cells_per_level.clone()).collect::<Vec<_>>(),
+    })
+}
+
+async fn history(State(st): State<AppState>) -> Response {
+    let s = st.watch.borrow().clone();
+    json_response(StatusCode::OK, history_json(&s))
 }
 
 fn json_response(code: StatusCode, v: Value) -> Response {
@@ -292,9 +560,8 @@ async fn command(
         Ok(c) => c,
         Err(e) => return bad(e),
     };
-    if st.watch.borrow().status.ended() {
-        return bad("the run has ended; it takes no more commands");
-    }
+    // After the end of a run its final state is held until quit: the
+    // solver still takes what acts on it (and says what it refuses).
     let Some(rx) = st.handle.request(cmd) else {
         return bad("the run has ended; it takes no more commands");
     };
