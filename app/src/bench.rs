@@ -334,9 +334,10 @@ fn amr_study(repeat: usize) -> Result<(), String> {
 }
 
 /// One run of the workbench study: paper/impact_2d.toml to 30 us on one
-/// thread, bare (`steer = false`) or under the steering loop while another
-/// thread renders the TUI into an off-screen terminal and serialises the web
-/// status and patches at 20 Hz. Returns the wall time.
+/// thread, bare (`steer = false`) or under the steering loop (publishing a
+/// field view with every snapshot) while another thread renders the TUI with
+/// its εp field view into an off-screen terminal and serialises the web
+/// status, patches, history and mesh at 20 Hz. Returns the wall time.
 fn workbench_run(steer: bool) -> Result<f64, String> {
     use crate::steer::{self, LoopConfig, NoObserver, Steer};
     use std::sync::Arc;
@@ -366,6 +367,7 @@ fn workbench_run(steer: bool) -> Result<f64, String> {
             let backend = ratatui::backend::TestBackend::new(120, 40);
             let mut term = ratatui::Terminal::new(backend).unwrap_or_else(|e| match e {});
             let mut app = crate::tui::App::new(watch.borrow_and_update().clone());
+            app.mode = crate::fieldmap::Mode::EpsP;
             let mut frames = 0usize;
             while !done.load(Ordering::SeqCst) {
                 app.snap = watch.borrow_and_update().clone();
@@ -374,7 +376,18 @@ fn workbench_run(steer: bool) -> Result<f64, String> {
                 }
                 let status = crate::web::status_json(&app.snap).to_string();
                 let patches = serde_json::to_string(&app.snap.boxes).unwrap_or_default();
-                std::hint::black_box((status, patches));
+                let history = crate::web::history_json(&app.snap).to_string();
+                let mesh = app.snap.view.as_ref().and_then(|v| {
+                    crate::web::mesh_json(
+                        &app.snap,
+                        v,
+                        crate::web::MeshField::Field(
+                            spall_solver::diagnostics::view::ViewField::EpsP,
+                        ),
+                    )
+                    .ok()
+                });
+                std::hint::black_box((status, patches, history, mesh));
                 std::thread::sleep(std::time::Duration::from_millis(50));
             }
             frames
@@ -385,7 +398,11 @@ fn workbench_run(steer: bool) -> Result<f64, String> {
     let stop_ref = &stop;
     let wall = pool.install(move || {
         let t0 = Instant::now();
-        let mut s = Steer::new(sim_ref, LoopConfig::default(), snapshots);
+        let cfg = LoopConfig {
+            view_budget: Some(steer::VIEW_BUDGET),
+            ..LoopConfig::default()
+        };
+        let mut s = Steer::new(sim_ref, cfg, snapshots);
         let end = s.run(&commands, stop_ref, &mut NoObserver);
         (t0.elapsed().as_secs_f64(), end)
     });
@@ -414,7 +431,7 @@ fn workbench_study(repeat: usize) -> Result<(), String> {
     let steered = best(true)?;
     println!();
     println!(
-        "Workbench cost: paper/impact_2d.toml to 30 us, 1 solver thread; TUI + web status at 20 Hz"
+        "Workbench cost: paper/impact_2d.toml to 30 us, 1 solver thread; TUI field view + web status, history and mesh at 20 Hz"
     );
     println!(
         "bare loop {bare:.3} s, steered {steered:.3} s: {:+.1}% (target <= 5%)",

@@ -365,31 +365,7 @@ pub fn paint(
     }
 }
 
-/// A number in plain notation where it fits (`1.6`, `0.045`, `2300`), else
-/// in scientific notation (`1.25e-7`).
-pub fn plain(v: f64) -> String {
-    let a = v.abs();
-    if v == 0.0 {
-        "0".into()
-    } else if (1e-3..1e5).contains(&a) {
-        let digits = (3 - a.log10().floor() as i32).clamp(0, 6) as usize;
-        let s = format!("{v:.digits$}");
-        if s.contains('.') {
-            s.trim_end_matches('0').trim_end_matches('.').to_string()
-        } else {
-            s
-        }
-    } else {
-        let s = format!("{v:.3e}");
-        // 1.250e-7 -> 1.25e-7
-        match s.split_once('e') {
-            Some((m, e)) if m.contains('.') => {
-                format!("{}e{e}", m.trim_end_matches('0').trim_end_matches('.'))
-            }
-            _ => s,
-        }
-    }
-}
+pub use spall_viz::plots::plain;
 
 /// The colour bar of a mode: `lo` then a gradient then `hi` across `area`
 /// (one row); the levels legend for [`Mode::Levels`]; the threshold's place
@@ -552,9 +528,11 @@ impl Camera {
         self.fitted = false;
     }
 
-    /// Back to the whole view, the cursor kept.
+    /// Back to the whole view; the cursor is lifted (the next arrow puts
+    /// it in the middle).
     pub fn reset(&mut self) {
         self.zoom = 1.0;
         self.fitted = true;
+        self.cursor = None;
     }
 }

@@ -167,15 +167,16 @@ impl Outputs {
     }
 
     /// Log a Rerun frame (patches, mesh, fields) now, when recording.
-    pub fn frame(&mut self, sim: &Simulation) -> Result<(), String> {
+    pub fn frame(&mut self, sim: &mut Simulation) -> Result<(), String> {
         if self.frames.is_none() {
             return Ok(());
         }
         let t = Instant::now();
         let (cells, extents) = (sim.cell_records(), sim.patch_extents());
+        let extra = spall_viz::record::indicator_fields(sim, &cells);
         let r = match self.recorder.as_mut() {
             Some(rec) => rec
-                .frame_of(sim.time(), sim.cycle(), cells, extents)
+                .frame_of(sim.time(), sim.cycle(), cells, extents, extra)
                 .map_err(|e| e.to_string()),
             None => Ok(()),
         };
@@ -283,7 +284,7 @@ impl Outputs {
 
     /// At the end of a run: a last field dump unless one was just written,
     /// and the last Rerun frame.
-    pub fn finish(&mut self, sim: &Simulation) -> Result<(), String> {
+    pub fn finish(&mut self, sim: &mut Simulation) -> Result<(), String> {
         if self.fields.is_some() && self.dumps.last().is_none_or(|d| d.t < sim.time()) {
             self.dump(sim)?;
         }

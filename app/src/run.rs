@@ -625,7 +625,7 @@ fn solve(
         io_error = Some(e);
     }
     if io_error.is_none()
-        && let Err(e) = obs.finish(&sim)
+        && let Err(e) = obs.finish(&mut sim)
     {
         io_error = Some(e);
     }

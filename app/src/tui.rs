@@ -388,15 +388,14 @@ fn chart<'a>(title: &'a str, pts: &'a [(f64, f64)], colour: Color, t_end: f64) -
             .data(pts),
     ])
     .block(Block::default().borders(Borders::ALL).title(title))
-    .x_axis(
-        Axis::default()
-            .bounds([t0, t1])
-            .labels([format!("{t0:.3e}"), format!("t {t1:.3e}")]),
-    )
+    .x_axis(Axis::default().bounds([t0, t1]).labels([
+        crate::fieldmap::plain(t0),
+        format!("t {} us", crate::fieldmap::plain(t1)),
+    ]))
     .y_axis(
         Axis::default()
             .bounds([lo - pad, hi + pad])
-            .labels([format!("{lo:.4e}"), format!("{hi:.4e}")]),
+            .labels([crate::fieldmap::plain(lo), crate::fieldmap::plain(hi)]),
     )
 }
 

@@ -339,6 +339,8 @@ pub fn mesh_json(s: &Snapshot, view: &FieldView, which: MeshField) -> Result<Str
                 .max()
                 .map_or(0.0, f32::from),
         ),
+        // Damage on its own scale (failure at 1), as in the TUI.
+        MeshField::Field(ViewField::Damage) => (0.0, view.range(ViewField::Damage).1.max(1.0)),
         MeshField::Field(f) => view.range(f),
         MeshField::Indicator(k) => (0.0, view.indicator_range(k).1),
     };
@@ -637,6 +639,97 @@ mod tests {
                 .unwrap_err()
                 .contains("true or false")
         );
+    }
+
+    #[test]
+    fn the_mesh_answer_holds_every_cell_as_columns() {
+        use spall_solver::diagnostics::view::{Outline, ViewCell};
+        let cell = |x0: f32, level: u8, eps: f32| ViewCell {
+            level,
+            patch: 0,
+            index: [x0 as i64, 0],
+            corners: [[x0, 0.0], [x0 + 1.0, 0.0], [x0 + 1.0, 0.1], [x0, 0.1]],
+            fields: [2.7, 1e-3, 0.5, eps, 0.25],
+            failed: false,
+            tagged: level == 1,
+        };
+        let view = FieldView {
+            block: 2,
+            cells: vec![cell(0.0, 0, 0.1), cell(1.0, 1, 0.3)],
+            indicator: vec![0.01, 0.2],
+            indicators: 1,
+            outlines: vec![Outline {
+                level: 1,
+                patch: 0,
+                rank: 1,
+                points: vec![[1.0, 0.0], [2.0, 0.0], [2.0, 0.1], [1.0, 0.1]],
+            }],
+            bounds: [[0.0, 0.0], [2.0, 0.1]],
+        };
+        let mut snap = Snapshot::starting("t");
+        snap.indicators = vec![crate::steer::IndicatorView {
+            field: "eps_p",
+            threshold: 0.05,
+        }];
+        snap.serial = 9;
+        let get =
+            |w| -> Value { serde_json::from_str(&mesh_json(&snap, &view, w).unwrap()).unwrap() };
+        let m = get(MeshField::Field(ViewField::EpsP));
+        assert_eq!(m["n"], 2);
+        assert_eq!(m["serial"], 9);
+        assert_eq!(m["block"], 2);
+        assert_eq!(m["field"], "eps_p");
+        // Shortest forms of the 32-bit values: 0.1 reads back as 0.1.
+        assert_eq!(m["value"], json!([0.1, 0.3]));
+        assert_eq!(m["range"], json!([0.1, 0.3]));
+        assert_eq!(m["xy"].as_array().unwrap().len(), 16);
+        assert_eq!(m["xy"][5], json!(0.1));
+        assert_eq!(m["level"], json!([0, 1]));
+        assert_eq!(m["tagged"], json!([0, 1]));
+        let nums = |v: &Value| -> Vec<f64> {
+            v.as_array()
+                .unwrap()
+                .iter()
+                .filter_map(Value::as_f64)
+                .collect()
+        };
+        assert_eq!(nums(&m["bounds"]), [0.0, 0.0, 2.0, 0.1]);
+        assert_eq!(m["outlines"][0]["rank"], 1);
+        assert_eq!(m["outlines"][0]["xy"].as_array().unwrap().len(), 8);
+        let m = get(MeshField::Indicator(0));
+        assert_eq!(
+            (m["value"].clone(), m["threshold"].clone()),
+            (json!([0.01, 0.2]), json!(0.05))
+        );
+        assert_eq!(nums(&m["range"]), [0.0, 0.2]);
+        let m = get(MeshField::Levels);
+        assert_eq!(nums(&m["value"]), [0.0, 1.0]);
+        // Damage on its own scale, failure at 1.
+        assert_eq!(
+            nums(&get(MeshField::Field(ViewField::Damage))["range"]),
+            [0.0, 1.0]
+        );
+        assert!(
+            mesh_json(&snap, &view, MeshField::Indicator(1))
+                .unwrap_err()
+                .contains("no indicator 1")
+        );
+        assert_eq!(MeshField::parse(None, None), Ok(MeshField::Levels));
+        assert_eq!(
+            MeshField::parse(Some("indicator"), Some("2")),
+            Ok(MeshField::Indicator(2))
+        );
+        assert_eq!(
+            MeshField::parse(Some("damage"), None),
+            Ok(MeshField::Field(ViewField::Damage))
+        );
+        assert!(
+            MeshField::parse(Some("x"), None)
+                .unwrap_err()
+                .contains("unknown field")
+        );
+        assert_eq!(query_value(Some("field=eps_p&index=3"), "index"), Some("3"));
+        assert_eq!(query_value(None, "field"), None);
     }
 
     #[test]

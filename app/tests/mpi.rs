@@ -516,6 +516,9 @@ fn the_web_api_steers_a_two_rank_run_as_it_steers_one_process() {
         assert_eq!(owners, (0..ranks).collect::<Vec<_>>());
         let cells = s["cells"].clone();
         ok(&a, &url, r#"{"cmd":"resume"}"#);
+        // The final state is served until quit.
+        wait_status(&a, &url, |s| s["status"] == "completed");
+        ok(&a, &url, r#"{"cmd":"quit"}"#);
         cells
     };
     let scene = inputs("paper/impact_2d.toml");

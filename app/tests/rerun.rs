@@ -41,10 +41,11 @@ fn rerun_records_a_file_that_inspect_reads() {
     let o = spall(&["inspect", rrd.to_str().unwrap_or("")]);
     assert_ok(&o);
     let text = String::from_utf8_lossy(&o.stdout);
-    // Frames at t = 0, 1, ..., 10 us: 11, on 3 levels; the four fields.
+    // Frames at t = 0, 1, ..., 10 us: 11, on 3 levels; the four fields, the
+    // indicator's value and the cells a regrid would tag.
     assert!(text.contains("frames: 11; levels recorded: 3"), "{text}");
     assert!(
-        text.contains("fields: damage, density, eps_p, pressure"),
+        text.contains("fields: damage, density, eps_p, indicator_0, pressure, tagged"),
         "{text}"
     );
     assert!(

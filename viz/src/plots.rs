@@ -66,6 +66,32 @@ const COLOURS: [RGBColor; 6] = [
     RGBColor(140, 86, 75),
 ];
 
+/// A number in plain notation where it fits (`1.6`, `0.045`, `2300`: four
+/// significant digits), else in scientific notation (`1.25e-7`): the axis
+/// labels of the plots, the TUI and the web page.
+pub fn plain(v: f64) -> String {
+    let a = v.abs();
+    if v == 0.0 {
+        "0".into()
+    } else if (1e-3..1e5).contains(&a) {
+        let digits = (3 - a.log10().floor() as i32).clamp(0, 6) as usize;
+        let s = format!("{v:.digits$}");
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    } else {
+        let s = format!("{v:.3e}");
+        match s.split_once('e') {
+            Some((m, e)) if m.contains('.') => {
+                format!("{}e{e}", m.trim_end_matches('0').trim_end_matches('.'))
+            }
+            _ => s,
+        }
+    }
+}
+
 fn range(vs: &[&[f64]]) -> (f64, f64) {
     let mut lo = f64::INFINITY;
     let mut hi = f64::NEG_INFINITY;
@@ -116,7 +142,8 @@ fn plot(
         .configure_mesh()
         .x_desc("t (us)")
         .y_desc(y_label)
-        .y_label_formatter(&|v| format!("{v:.4e}"))
+        .y_label_formatter(&|v| plain(*v))
+        .x_label_formatter(&|v| plain(*v))
         .draw()
         .map_err(|e| err(&e))?;
     for (k, (name, v)) in series.iter().enumerate() {

@@ -10,6 +10,11 @@
 //!   z = 0, each leaf cell two triangles coloured by the viridis map over the
 //!   range stated beside it in the same entity (`colour_range` = [min, max]),
 //!   plus the raw per-cell values (`values`, in the order of `cells.csv`);
+//! * `fields/indicator_<k>` — each AMR indicator's value C (eq. 22) per leaf
+//!   cell, coloured from 0 to the larger of its maximum and its threshold,
+//!   and `fields/tagged` — 1 where a regrid at that moment would tag the
+//!   cell (a scene with indicators only): a replay shows why each regrid
+//!   happened;
 //! * `scalars/<name>` — Scalars: kinetic, internal and total energy, dt, max
 //!   εp, cells, patches, fragments.
 //!
@@ -96,6 +101,7 @@ enum Job {
         cycle: u64,
         cells: Vec<CellRecord>,
         extents: Vec<Vec<([f64; 2], [f64; 2])>>,
+        extra: Vec<ExtraField>,
     },
     Frame3 {
         t: f64,
@@ -169,9 +175,10 @@ impl Worker {
                 cycle,
                 cells,
                 extents,
+                extra,
             } => {
                 self.set_time(t, cycle);
-                self.frame(&cells, &extents)
+                self.frame(&cells, &extents, &extra)
             }
             Job::Frame3 {
                 t,
@@ -199,6 +206,7 @@ impl Worker {
         &mut self,
         cells: &[CellRecord],
         extents: &[Vec<([f64; 2], [f64; 2])>],
+        extra: &[ExtraField],
     ) -> Result<(), String> {
         let levels = extents.len();
         let previous = self.levels;
@@ -254,6 +262,25 @@ impl Worker {
                 .iter()
                 .map(|c| c.corners.map(|p| [p[0] as f32, p[1] as f32, 0.0]));
             self.log_field(name, &coloured_mesh(quads, &values, range), &values, range)?;
+        }
+        for f in extra.iter().filter(|f| f.values.len() == cells.len()) {
+            let quads = cells
+                .iter()
+                .map(|c| c.corners.map(|p| [p[0] as f32, p[1] as f32, 0.0]));
+            self.log_field(
+                &f.name,
+                &coloured_mesh(quads, &f.values, f.range),
+                &f.values,
+                f.range,
+            )?;
+            if let Some(t) = f.threshold {
+                self.each(|s| {
+                    s.log(
+                        format!("fields/{}", f.name),
+                        &AnyValues::default().with_component::<Scalar>("threshold", [t]),
+                    )
+                })?;
+            }
         }
         Ok(())
     }
@@ -459,30 +486,30 @@ impl Recorder {
     }
 
     /// Log a whole frame: patches, the mesh and the cell fields.
-    pub fn frame(&mut self, sim: &Simulation) -> Result<(), VizError> {
-        self.frame_of(
-            sim.time(),
-            sim.cycle(),
-            sim.cell_records(),
-            sim.patch_extents(),
-        )
+    pub fn frame(&mut self, sim: &mut Simulation) -> Result<(), VizError> {
+        let cells = sim.cell_records();
+        let extra = indicator_fields(sim, &cells);
+        self.frame_of(sim.time(), sim.cycle(), cells, sim.patch_extents(), extra)
     }
 
-    /// Log a whole frame from what [`Simulation::cell_records`] and
-    /// [`Simulation::patch_extents`] gave at time `t`, cycle `cycle` (on a
-    /// distributed run every rank takes part in those, one rank records).
+    /// Log a whole frame from what [`Simulation::cell_records`],
+    /// [`Simulation::patch_extents`] and [`indicator_fields`] gave at time
+    /// `t`, cycle `cycle` (on a distributed run every rank takes part in
+    /// those, one rank records).
     pub fn frame_of(
         &mut self,
         t: f64,
         cycle: u64,
         cells: Vec<CellRecord>,
         extents: Vec<Vec<PatchExtent>>,
+        extra: Vec<ExtraField>,
     ) -> Result<(), VizError> {
         self.send(Job::Frame {
             t,
             cycle,
             cells,
             extents,
+            extra,
         })?;
         self.frames += 1;
         self.last_frame_t = Some(t);
@@ -542,6 +569,73 @@ impl Drop for Recorder {
             let _ = w.join();
         }
     }
+}
+
+/// A per-cell field recorded beside [`RECORDED_FIELDS`] (values in the
+/// order of the frame's cells, with its colour range).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExtraField {
+    /// Entity name under `fields/`.
+    pub name: String,
+    /// One value per cell of the frame.
+    pub values: Vec<f64>,
+    /// Colour range.
+    pub range: (f64, f64),
+    /// The indicator's threshold, logged beside its values.
+    pub threshold: Option<f64>,
+}
+
+/// What a replay needs to see why each regrid happened: each AMR
+/// indicator's value C (eq. 22) as `indicator_<k>` (colour range 0 to the
+/// larger of its maximum and its threshold, the threshold logged beside it)
+/// and the cells a regrid would tag now as `tagged` (0 or 1), in the order
+/// of `cells` (the run's [`Simulation::cell_records`]). Empty for a scene
+/// without indicators; every rank calls it (the others get nothing back).
+pub fn indicator_fields(sim: &mut Simulation, cells: &[CellRecord]) -> Vec<ExtraField> {
+    let thresholds: Vec<f64> = sim.indicators().iter().map(|i| i.threshold).collect();
+    if thresholds.is_empty() {
+        return Vec::new();
+    }
+    let Some(view) = sim.field_view(usize::MAX) else {
+        return Vec::new();
+    };
+    let at: std::collections::HashMap<(u8, i64, i64), usize> = view
+        .cells
+        .iter()
+        .enumerate()
+        .map(|(k, c)| ((c.level, c.index[0], c.index[1]), k))
+        .collect();
+    let index: Vec<Option<usize>> = cells
+        .iter()
+        .map(|c| at.get(&(c.level as u8, c.i, c.j)).copied())
+        .collect();
+    let mut out: Vec<ExtraField> = thresholds
+        .iter()
+        .enumerate()
+        .map(|(k, &t)| {
+            let values: Vec<f64> = index
+                .iter()
+                .map(|i| i.map_or(0.0, |i| f64::from(view.indicator_value(i, k))))
+                .collect();
+            let hi = values.iter().copied().fold(t, f64::max);
+            ExtraField {
+                name: format!("indicator_{k}"),
+                values,
+                range: (0.0, hi),
+                threshold: Some(t),
+            }
+        })
+        .collect();
+    out.push(ExtraField {
+        name: "tagged".into(),
+        values: index
+            .iter()
+            .map(|i| i.map_or(0.0, |i| f64::from(u8::from(view.cells[i].tagged))))
+            .collect(),
+        range: (0.0, 1.0),
+        threshold: None,
+    });
+    out
 }
 
 /// A recorded field of a leaf cell.
@@ -723,6 +817,43 @@ pub fn describe_rrd(path: &std::path::Path) -> Result<String, VizError> {
 mod tests {
     use super::*;
     use spall_solver::HexSimulation;
+
+    /// The indicator fields follow the cells of `cells.csv` one to one: the
+    /// tagged cells are those over the threshold on the refinable levels.
+    #[test]
+    fn the_indicator_fields_explain_the_tags_cell_by_cell() {
+        let text = include_str!("../../inputs/paper/impact_2d.toml");
+        let mut sim = Simulation::from_text(text, &[]).expect("impact");
+        for _ in 0..30 {
+            sim.step().expect("step");
+        }
+        let cells = sim.cell_records();
+        let extra = indicator_fields(&mut sim, &cells);
+        let names: Vec<&str> = extra.iter().map(|f| f.name.as_str()).collect();
+        assert_eq!(names, ["indicator_0", "tagged"]);
+        let thr = sim.indicators()[0].threshold;
+        assert_eq!(extra[0].threshold, Some(thr));
+        assert!(extra[0].range.1 >= thr);
+        let (c, tagged) = (&extra[0].values, &extra[1].values);
+        assert_eq!((c.len(), tagged.len()), (cells.len(), cells.len()));
+        let mut n = 0;
+        for (k, r) in cells.iter().enumerate() {
+            // C is stored in 32 bits: compare away from the threshold.
+            if r.level < 2 && (c[k] / thr - 1.0).abs() > 1e-6 {
+                assert_eq!(tagged[k] == 1.0, c[k] > thr, "cell {k} level {}", r.level);
+            }
+            if r.level == 2 {
+                assert_eq!(tagged[k], 0.0, "the finest level is never tagged");
+            }
+            n += usize::from(tagged[k] == 1.0);
+        }
+        assert!(n > 0, "the impact has tagged cells after 30 steps");
+        // A scene without indicators records none.
+        let sod = include_str!("../../inputs/verify/sod.toml");
+        let mut s = Simulation::from_text(sod, &[]).expect("sod");
+        let cells = s.cell_records();
+        assert!(indicator_fields(&mut s, &cells).is_empty());
+    }
 
     /// The surface of a 3 × 4 × 5 block: one face per boundary cell face,
     /// each a planar quad of its cell's outer face, normals outward.

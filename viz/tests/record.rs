@@ -70,18 +70,18 @@ fn a_recording_reads_back_with_rerun_decoder() {
             "spall-test",
         )
         .expect("recorder");
-        rec.frame(&sim).expect("frame");
+        rec.frame(&mut sim).expect("frame");
         let mut frames = 1;
         while !sim.finished() {
             sim.step().expect("step");
             rec.scalars(&HistoryRow::observe(&mut sim))
                 .expect("scalars");
             if sim.cycle().is_multiple_of(20) {
-                rec.frame(&sim).expect("frame");
+                rec.frame(&mut sim).expect("frame");
                 frames += 1;
             }
         }
-        rec.frame(&sim).expect("frame");
+        rec.frame(&mut sim).expect("frame");
         frames += 1;
         assert_eq!(rec.frames, frames);
         rec.flush().expect("flush");

@@ -687,11 +687,21 @@ mod tests {
                 let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
                 let scene = crate::scene::load(IMPACT, &set).unwrap();
                 let mut s = Simulation::from_scene_on(&scene, Arc::new(c.clone())).unwrap();
-                for _ in 0..12 {
+                for k in 0..12 {
                     s.step().unwrap();
+                    // Drawn every other step: the run must not notice.
+                    if k % 2 == 0 && k < 11 {
+                        s.field_view(300);
+                    }
                 }
-                s.field_view(300)
+                let v = s.field_view(300);
+                (v, bits(&s))
             });
+            let (got, tables): (Vec<_>, Vec<_>) = got.into_iter().unzip();
+            assert!(
+                tables[0] == bits(&one),
+                "{ranks} ranks: the drawn run differs"
+            );
             let mut v = got[0].clone().unwrap();
             let ranks_seen: Vec<u32> = v.outlines.iter().map(|o| o.rank).collect();
             v.outlines.iter_mut().for_each(|o| o.rank = 0);

@@ -816,10 +816,28 @@ impl Simulation {
     /// with their fields, indicator values and tags, decimated into blocks
     /// when there are more than `budget`, and the patch outlines; on rank 0
     /// (every rank calls it; the others get `None`). Fills every level's
-    /// ghosts first, as a regrid does before tagging, which changes nothing
-    /// the next step computes.
+    /// ghosts for the indicators, as a regrid does before tagging, and puts
+    /// them back afterwards: the state is left bit for bit as it was.
     pub fn field_view(&mut self, budget: usize) -> Option<diagnostics::view::FieldView> {
         use diagnostics::view;
+        // The ghosts are filled for the indicator's differences and put back
+        // as they were afterwards, so that drawing leaves every bit of the
+        // state as the run left it, on any number of ranks.
+        let saved: Vec<Vec<PatchState>> = self
+            .hierarchy
+            .levels
+            .iter()
+            .map(|lv| {
+                lv.patches
+                    .iter()
+                    .map(|p| {
+                        let mut s = PatchState::default();
+                        s.capture(p);
+                        s
+                    })
+                    .collect()
+            })
+            .collect();
         for lv in &mut self.hierarchy.levels {
             lv.fill_ghosts();
         }
@@ -833,6 +851,11 @@ impl Simulation {
             self.amr.max_levels.saturating_sub(1),
             block,
         );
+        for (lv, states) in self.hierarchy.levels.iter_mut().zip(&saved) {
+            for (p, s) in lv.patches.iter_mut().zip(states) {
+                s.restore(p);
+            }
+        }
         view::gather_view(&*self.comm, local)
     }
 
