@@ -429,6 +429,33 @@ fn workbench_study(repeat: usize) -> Result<(), String> {
     };
     let bare = best(false)?;
     let steered = best(true)?;
+    // What one field view costs on a large mesh (one level, one thread).
+    let text = scenes::find("paper/impact_2d.toml")
+        .ok_or("bundled scene missing")?
+        .text;
+    let big = [
+        "mesh.cells=[120,360]".to_string(),
+        "amr.max_levels=1".to_string(),
+    ];
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .map_err(|e| e.to_string())?;
+    let (cells, view_s) = pool.install(|| -> Result<(usize, f64), String> {
+        let mut sim = Simulation::from_text(text, &big).map_err(|e| e.to_string())?;
+        for _ in 0..5 {
+            sim.step().map_err(|e| e.to_string())?;
+        }
+        let mut best = f64::INFINITY;
+        let mut cells = 0;
+        for _ in 0..repeat.max(1) {
+            let t0 = Instant::now();
+            let v = sim.field_view(crate::steer::VIEW_BUDGET);
+            best = best.min(t0.elapsed().as_secs_f64());
+            cells = v.map_or(0, |v| v.cells.len());
+        }
+        Ok((cells, best))
+    })?;
     println!();
     println!(
         "Workbench cost: paper/impact_2d.toml to 30 us, 1 solver thread; TUI field view + web status, history and mesh at 20 Hz"
@@ -436,6 +463,11 @@ fn workbench_study(repeat: usize) -> Result<(), String> {
     println!(
         "bare loop {bare:.3} s, steered {steered:.3} s: {:+.1}% (target <= 5%)",
         100.0 * (steered / bare - 1.0)
+    );
+    println!(
+        "a field view of {cells} cells takes {:.2} ms; while a run steps the loop builds one at most every max(50 ms, {:.0} x that)",
+        1e3 * view_s,
+        1.0 / crate::steer::VIEW_SHARE
     );
     Ok(())
 }

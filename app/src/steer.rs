@@ -404,7 +404,14 @@ pub struct Memory {
     zone_cycles_at_start: u64,
     /// The last fragment count and the failed cells it was counted at.
     fragments: Option<(u64, u64)>,
+    /// The last field view, when it was built and what it cost.
+    view: Option<(Arc<FieldView>, Instant, Duration)>,
 }
+
+/// A field view costs at most this share of the wall time while a run steps:
+/// the periodic snapshots reuse the last view until
+/// max(publish interval, cost / share) has passed since it was built.
+pub const VIEW_SHARE: f64 = 0.02;
 
 impl<'a> Steer<'a> {
     /// Wrap a simulation.
@@ -442,10 +449,20 @@ impl<'a> Steer<'a> {
         self.memory
     }
 
-    /// Record a history point and publish a snapshot with this status.
+    /// Record a history point and publish a snapshot with this status (and
+    /// a fresh field view, when a UI asked for views).
     pub fn publish(&mut self, status: RunStatus, error: Option<String>) {
-        let snap = self.snapshot(status, error);
+        let snap = self.snapshot_with(status, error, true);
         self.snapshots.send_replace(Arc::new(snap));
+    }
+
+    /// Whether the next periodic snapshot should build a fresh field view
+    /// (rank 0 decides for all: see [`VIEW_SHARE`]).
+    fn view_due(&self) -> bool {
+        self.cfg.view_budget.is_some()
+            && self.memory.view.as_ref().is_none_or(|(_, at, cost)| {
+                at.elapsed() >= self.cfg.publish_every.max(cost.div_f64(VIEW_SHARE))
+            })
     }
 
     fn record_point(&mut self, max_eps_p: Option<f64>) -> (f64, f64) {
@@ -470,8 +487,15 @@ impl<'a> Steer<'a> {
         r
     }
 
-    /// Build a snapshot now (also records a history point).
-    pub fn snapshot(&mut self, status: RunStatus, error: Option<String>) -> Snapshot {
+    /// Build a snapshot now (also records a history point); `fresh_view`
+    /// false reuses the last field view (every rank must pass the same: a
+    /// view is built by all of them).
+    fn snapshot_with(
+        &mut self,
+        status: RunStatus,
+        error: Option<String>,
+        fresh_view: bool,
+    ) -> Snapshot {
         let failed_cells = self
             .sim
             .materials()
@@ -486,11 +510,18 @@ impl<'a> Steer<'a> {
                 n
             }
         });
-        let view = self
-            .cfg
-            .view_budget
-            .and_then(|b| self.sim.field_view(b))
-            .map(Arc::new);
+        let view = match (self.cfg.view_budget, &self.memory.view) {
+            (None, _) => None,
+            (Some(_), Some((v, _, _))) if !fresh_view => Some(v.clone()),
+            (Some(b), _) => {
+                let started = Instant::now();
+                let v = self.sim.field_view(b).map(Arc::new);
+                if let Some(v) = &v {
+                    self.memory.view = Some((v.clone(), started, started.elapsed()));
+                }
+                v
+            }
+        };
         let max_eps_p = view
             .as_ref()
             .map(|v| f64::from(v.range(spall_solver::diagnostics::view::ViewField::EpsP).1));
@@ -749,11 +780,13 @@ impl<'a> Steer<'a> {
                     }
                 }
                 plan.publish = due;
+                plan.view = due && self.view_due();
                 plan.disconnected = !connected;
             }
             plan.share(&*comm);
             if plan.publish {
-                self.publish(self.status(), None);
+                let snap = self.snapshot_with(self.status(), None, plan.view);
+                self.snapshots.send_replace(Arc::new(snap));
                 last_publish = Instant::now();
             }
             if plan.stop {
@@ -888,6 +921,8 @@ struct Plan {
     /// Publish a snapshot first (the last pass changed something, or it is
     /// time for one).
     publish: bool,
+    /// Whether that periodic snapshot builds a fresh field view.
+    view: bool,
     /// The commands to apply, in order (a quit, if any, last).
     commands: Vec<Command>,
     /// Nobody can send commands any more.
@@ -911,16 +946,17 @@ impl Plan {
 
 impl Wire for Plan {
     fn encode(&self, out: &mut Vec<u8>) {
-        (self.stop, self.publish, self.disconnected).encode(out);
+        (self.stop, self.publish, self.disconnected, self.view).encode(out);
         self.commands.len().encode(out);
         self.commands.iter().for_each(|c| c.encode(out));
     }
     fn decode(input: &mut &[u8]) -> Self {
-        let (stop, publish, disconnected) = Wire::decode(input);
+        let (stop, publish, disconnected, view) = Wire::decode(input);
         let n = usize::decode(input);
         Plan {
             stop,
             publish,
+            view,
             disconnected,
             commands: (0..n).map(|_| Command::decode(input)).collect(),
         }
@@ -1057,6 +1093,7 @@ mod tests {
         let plan = Plan {
             stop: false,
             publish: true,
+            view: true,
             disconnected: true,
             commands: vec![
                 Command::Pause,
