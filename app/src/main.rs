@@ -77,11 +77,48 @@ pub struct RunArgs {
     pub paused: bool,
 }
 
+/// Examples shown by `spall run --help`.
+const RUN_EXAMPLES: &str = "Examples:
+  spall run inputs/paper/impact_2d.toml                 watch and steer it in the TUI (? for the keys)
+  spall run paper/impact_2d --headless                  to the end with a progress bar (a bundled scene by name)
+  spall run paper/impact_2d --set amr.max_levels=1 --set 'mesh.cells=[36,108]'
+                                                        the uniform mesh of the paper's efficiency study
+  spall run paper/expanding_ring --web 8080             the web page on http://127.0.0.1:8080/ as well
+  spall run paper/impact_2d --headless --paused --web 8080
+                                                        held at cycle 0 until a POST /api/command resume
+  spall run paper/impact_2d --rerun run.rrd             a Rerun recording in out/impact_2d/run.rrd
+  spall run paper/impact_2d --restart out/impact_2d/checkpoint_120.h5
+                                                        continue a checkpoint, bit for bit
+  mpirun -n 2 spall run paper/impact_2d --headless --threads 1
+                                                        one hierarchy over 2 MPI ranks
+
+Files go to --out (default out/<scene stem>): summary.json, history.csv, cells.csv, nodes.csv,
+history_*.png, and as the scene asks fields_*.h5 + fields.xdmf, checkpoint_*.h5.
+Exit status: 0 completed, 2 bad command line or scene (nothing run), 3 numerical failure
+(the last good state written), 130 stopped by the user, 1 an output could not be written.
+The keys, the web API and the Rerun entities: docs/workbench.md; every scene key: docs/scenes.md.";
+
+const CHECK_EXAMPLES: &str = "Examples:
+  spall check inputs/verify/sod.toml                    the scene as it resolves, units converted
+  spall check paper/impact_2d --set amr.ratio=5         with an override, validated";
+
+const BENCH_EXAMPLES: &str = "Examples:
+  spall bench                                           grind time of the bundled cases, the AMR and workbench studies
+  spall bench --cells 250000 --cycles 20 --repeat 3 --skip-amr --threads 1
+  spall bench --ranks 1,2                               the distributed study (under mpirun)";
+
+const INSPECT_EXAMPLES: &str = "Examples:
+  spall inspect out/impact_2d/checkpoint_120.h5
+  spall inspect out/impact_2d/fields_3.h5
+  spall inspect out/impact_2d/run.rrd";
+
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Run a scene.
+    #[command(after_help = RUN_EXAMPLES)]
     Run(RunArgs),
     /// Validate a scene and print it resolved (overrides applied, units converted).
+    #[command(after_help = CHECK_EXAMPLES)]
     Check {
         /// Scene file (or bundled scene name).
         scene: String,
@@ -92,8 +129,10 @@ enum Command {
     /// List the bundled scenes.
     Scenes,
     /// Measure grind time (wall ns per cell update) on 1 and 2 threads.
+    #[command(after_help = BENCH_EXAMPLES)]
     Bench(bench::BenchArgs),
     /// Summarise a checkpoint, a field dump or a Rerun recording (time, cycle, levels, patches, fields).
+    #[command(after_help = INSPECT_EXAMPLES)]
     Inspect {
         /// A checkpoint_<cycle>.h5 or fields_<n>.h5 file.
         file: PathBuf,
@@ -108,7 +147,8 @@ fn inspect(file: &std::path::Path) -> ExitCode {
     };
     match r {
         Ok(text) => {
-            print!("{text}");
+            // A closed stdout (`| head`) is not an error of the file.
+            let _ = std::io::Write::write_all(&mut std::io::stdout().lock(), text.as_bytes());
             ExitCode::SUCCESS
         }
         Err(e) => {

@@ -176,7 +176,11 @@ pub fn check(arg: &str, set: &[String]) -> ExitCode {
         Ok(x) => x,
         Err(code) => return code,
     };
-    print!("{}", spall_solver::scene::to_toml(&scene));
+    // A closed stdout (`| head`) is not an error of the scene.
+    let _ = std::io::Write::write_all(
+        &mut std::io::stdout().lock(),
+        spall_solver::scene::to_toml(&scene).as_bytes(),
+    );
     crate::say!("{}: valid", src.name);
     crate::say!(
         "{} cells{}, about {:.1} MB before any finer dynamic level; first step at most {:.3e} us",
@@ -727,7 +731,7 @@ pub(crate) fn summary_lines(s: &Summary, out: &Path) -> Vec<String> {
         lines.push(format!(
             "warning: the energy error {:.1e} exceeds 1%. On an adaptive hierarchy a larger \
              amr.buffer keeps the coarse-fine interfaces further from steep gradients \
-             (README, \"AMR\").",
+             (docs/verification.md, \"AMR\").",
             s.energy.relative_error
         ));
     }

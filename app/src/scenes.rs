@@ -60,10 +60,15 @@ pub fn title(text: &str) -> String {
         .unwrap_or_default()
 }
 
-/// Print the list for `spall scenes`.
+/// Print the list for `spall scenes` (stops quietly when stdout closes, as
+/// under `| head`).
 pub fn print_list() {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
     for s in SCENES {
-        println!("{:32} {}", s.path, title(s.text));
+        if writeln!(out, "{:32} {}", s.path, title(s.text)).is_err() {
+            return;
+        }
     }
 }
 

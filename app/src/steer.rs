@@ -510,10 +510,13 @@ impl<'a> Steer<'a> {
                 n
             }
         });
-        let view = match (self.cfg.view_budget, &self.memory.view) {
+        // Building a view is collective: whether to build one is the same
+        // on every rank (`fresh_view`), never what a rank happens to hold
+        // (only rank 0 keeps the gathered view).
+        let view = match (self.cfg.view_budget, fresh_view) {
             (None, _) => None,
-            (Some(_), Some((v, _, _))) if !fresh_view => Some(v.clone()),
-            (Some(b), _) => {
+            (Some(_), false) => self.memory.view.as_ref().map(|(v, _, _)| v.clone()),
+            (Some(b), true) => {
                 let started = Instant::now();
                 let v = self.sim.field_view(b).map(Arc::new);
                 if let Some(v) = &v {

@@ -1,4 +1,4 @@
-//! The command line of CONTRACT §2 and the files of §4: exit statuses 0/2/3,
+//! The command line and the output files: exit statuses 0/2/3,
 //! messages that name the file and key, the output files and their headers,
 //! and that a failed run still writes its summary and last good state.
 

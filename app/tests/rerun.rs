@@ -1,4 +1,4 @@
-//! The Rerun flags of CONTRACT §2: `--rerun FILE.rrd` records (and `spall
+//! The Rerun flags of `spall run`: `--rerun FILE.rrd` records (and `spall
 //! inspect` reads it back), `--rerun-serve` serves the Rerun web viewer and its
 //! gRPC source from the process on 127.0.0.1 and keeps them up after the run
 //! until Ctrl-C.

@@ -1,4 +1,4 @@
-//! Checkpoints and restart through the command line (CONTRACT §2, §4):
+//! Checkpoints and restart through the command line:
 //! `--restart` ends bit-identical to an uninterrupted run, with and without
 //! AMR; corrupt, truncated, foreign and mismatched checkpoints exit 2 with the
 //! reason; field dumps come with an XDMF series; `spall inspect` summarises.

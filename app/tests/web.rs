@@ -1,4 +1,4 @@
-//! The web API of CONTRACT §5 with a real HTTP client against `spall run --web`
+//! The web API (docs/workbench.md) with a real HTTP client against `spall run --web`
 //! on 127.0.0.1 (every endpoint, every command, the 400s), and the live page in
 //! headless Chromium showing a status that updates.
 

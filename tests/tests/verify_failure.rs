@@ -128,7 +128,7 @@ fn on_an_amr_hierarchy_the_band_fails_on_the_fine_level() {
         sim.hierarchy().cells_per_level()
     );
     assert_eq!(sim.hierarchy().levels.len(), 2);
-    // Coarse-fine interfaces cost about 1e-3 of the energy (README, "AMR").
+    // Coarse-fine interfaces cost about 1e-3 of the energy (docs/verification.md, "AMR").
     assert!(a.relative_error < 5e-3, "energy {}", a.relative_error);
     let failed: Vec<_> = sim
         .cell_records()

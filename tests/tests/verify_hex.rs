@@ -604,7 +604,7 @@ fn the_noh_3d_scene_runs_the_20_cell_octant() {
 /// single-mesh figure, max εp = 1.186 on 36 × 180 × 36 (docs/references.md
 /// §1.2, Table 1), and the bar's final length falls; energy is conserved to
 /// round-off. (The paper's own resolution, 18 × 180 × 18 for the quarter,
-/// gives 1.1797, 0.5% below it: README, "Verification".)
+/// gives 1.1797, 0.5% below it: docs/verification.md.)
 #[test]
 fn the_3d_impact_approaches_the_papers_largest_plastic_strain() {
     let mut eps = Vec::new();

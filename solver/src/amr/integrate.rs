@@ -42,7 +42,7 @@ pub enum Coarsening {
     /// Eq. 21 on the Lagrange fine cells; the coarse cell carries the
     /// difference between their volume and its own as a volume defect (the
     /// default: as exactly conservative, and on the paper's impact study
-    /// closer to the uniform mesh and cheaper; README "AMR" has the figures).
+    /// closer to the uniform mesh and cheaper; docs/verification.md, "AMR", has the figures).
     #[default]
     Defect,
 }
