@@ -381,7 +381,7 @@ fn workbench_run(steer: bool) -> Result<f64, String> {
                     crate::web::mesh_json(
                         &app.snap,
                         v,
-                        crate::web::MeshField::Field(
+                        spall_solver::diagnostics::view::Colouring::Field(
                             spall_solver::diagnostics::view::ViewField::EpsP,
                         ),
                     )

@@ -8,7 +8,7 @@
 use ratatui::buffer::Buffer;
 use ratatui::layout::Rect;
 use ratatui::style::{Color, Style};
-use spall_solver::diagnostics::view::{FieldView, ViewField};
+use spall_solver::diagnostics::view::{Colouring, FieldView, ViewField};
 
 /// What the field view colours by (`v` cycles through them).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -52,6 +52,15 @@ impl Mode {
             Mode::Pressure => Some(ViewField::Pressure),
             Mode::Density => Some(ViewField::Density),
             Mode::Levels | Mode::Indicator => None,
+        }
+    }
+
+    /// What the view is coloured by in this mode, `indicator` the selected one.
+    pub fn colouring(self, indicator: usize) -> Colouring {
+        match self {
+            Mode::Levels => Colouring::Levels,
+            Mode::Indicator => Colouring::Indicator(indicator),
+            m => m.field().map_or(Colouring::Levels, Colouring::Field),
         }
     }
 
@@ -217,26 +226,6 @@ impl Frame {
     }
 }
 
-/// The colour range of a mode over a view (damage always 0 to 1; the
-/// indicator from 0, so its threshold has a place on the bar).
-pub fn range(view: &FieldView, mode: Mode, indicator: usize) -> (f32, f32) {
-    match mode {
-        Mode::Levels => (0.0, 0.0),
-        Mode::Damage => (0.0, 1.0),
-        Mode::Indicator => (0.0, view.indicator_range(indicator).1),
-        m => m.field().map_or((0.0, 0.0), |f| view.range(f)),
-    }
-}
-
-/// The value a mode colours cell `c` by.
-pub fn value(view: &FieldView, mode: Mode, indicator: usize, c: usize) -> f32 {
-    match mode {
-        Mode::Levels => f32::from(view.cells[c].level),
-        Mode::Indicator => view.indicator_value(c, indicator),
-        m => m.field().map_or(0.0, |f| view.cells[c].get(f)),
-    }
-}
-
 /// Rasterise the view: one colour per pixel (`None`: nothing there). Cells
 /// in the view's order (coarse levels first, so finer ones paint over),
 /// then the tags' checkerboard, then the outlines of the patches that cover
@@ -250,12 +239,13 @@ pub fn rasterise(
 ) -> Vec<Option<Color>> {
     let mut px = vec![None; frame.w * frame.h];
     let mut painted: std::collections::HashMap<(u8, u32), usize> = Default::default();
-    let (lo, hi) = range(view, mode, indicator);
+    let by = mode.colouring(indicator);
+    let (lo, hi) = view.colour_range(by);
     let span = if hi > lo { hi - lo } else { 1.0 };
     for (k, c) in view.cells.iter().enumerate() {
         let colour = match mode {
             Mode::Levels => level_rgb(c.level as usize),
-            _ => colour_map((value(view, mode, indicator, k) - lo) / span),
+            _ => colour_map((view.value(k, by) - lo) / span),
         };
         let mut bx = [f64::INFINITY, f64::NEG_INFINITY];
         let mut by = [f64::INFINITY, f64::NEG_INFINITY];
@@ -405,7 +395,7 @@ pub fn colour_bar(
         }
         return;
     }
-    let (lo, hi) = range(view, mode, indicator);
+    let (lo, hi) = view.colour_range(mode.colouring(indicator));
     let left = plain(f64::from(lo));
     let right = plain(f64::from(hi));
     let bar_w = (area.width as usize).saturating_sub(left.len() + right.len() + 2);

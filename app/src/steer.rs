@@ -804,24 +804,10 @@ impl<'a> Steer<'a> {
                 if *cmd == Command::Step && reply.is_ok() {
                     steps += 1;
                 }
-                self.memory.message = Some(match &reply {
-                    Ok(m) => m.clone(),
-                    Err(e) => format!("refused: {e}"),
-                });
-                if *cmd == Command::Quit {
-                    if let Some(tx) = reply_to {
-                        let _ = tx.send(reply);
-                    }
+                if self.answer(cmd, reply, reply_to, self.status(), None) {
                     return LoopEnd::Quit;
                 }
-                // Publish before replying, so that whoever waited for the
-                // reply and then reads the status sees the command's effect.
-                self.publish(self.status(), None);
                 last_publish = Instant::now();
-                if let Some(tx) = reply_to {
-                    // The requester may have given up waiting; that is fine.
-                    let _ = tx.send(reply);
-                }
             }
             if plan.disconnected && self.paused && steps == 0 {
                 // Nobody can resume a held run any more.
@@ -844,9 +830,34 @@ impl<'a> Steer<'a> {
     }
 }
 
-/// What happens between two steps, as rank 0 decided it: every rank follows
-/// the same plan.
 impl Steer<'_> {
+    /// Report the answer to a command that was applied: the message the UIs
+    /// show, then (but for a quit, which ends the loop: true) a snapshot with
+    /// `status` and `error`, published before the reply so that whoever
+    /// waited for the reply and then reads the status sees the command's
+    /// effect. The requester may have given up waiting; that is fine.
+    fn answer(
+        &mut self,
+        cmd: &Command,
+        reply: Reply,
+        to: Option<oneshot::Sender<Reply>>,
+        status: RunStatus,
+        error: Option<String>,
+    ) -> bool {
+        self.memory.message = Some(match &reply {
+            Ok(m) => m.clone(),
+            Err(e) => format!("refused: {e}"),
+        });
+        let quit = *cmd == Command::Quit;
+        if !quit {
+            self.publish(status, error);
+        }
+        if let Some(tx) = to {
+            let _ = tx.send(reply);
+        }
+        quit
+    }
+
     /// After the run has ended (outputs written): keep its final state on
     /// show, with `status` and `error`, until the user leaves — a `quit`, the
     /// stop flag (Ctrl-C), or every UI gone. The indicators can still be
@@ -898,25 +909,16 @@ impl Steer<'_> {
                     }
                     _ => self.apply(cmd, obs),
                 };
-                self.memory.message = Some(match &reply {
-                    Ok(m) => m.clone(),
-                    Err(e) => format!("refused: {e}"),
-                });
-                if *cmd == Command::Quit {
-                    if let Some(tx) = reply_to {
-                        let _ = tx.send(reply);
-                    }
+                if self.answer(cmd, reply, reply_to, status, error.clone()) {
                     return;
-                }
-                self.publish(status, error.clone());
-                if let Some(tx) = reply_to {
-                    let _ = tx.send(reply);
                 }
             }
         }
     }
 }
 
+/// What happens between two steps, as rank 0 decided it: every rank follows
+/// the same plan.
 #[derive(Debug, Default, PartialEq)]
 struct Plan {
     /// Ctrl-C: stop now.

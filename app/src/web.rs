@@ -12,7 +12,7 @@ use axum::http::{StatusCode, header};
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{get, post};
 use serde_json::{Value, json};
-use spall_solver::diagnostics::view::{FieldView, ViewField};
+use spall_solver::diagnostics::view::{Colouring, FieldView, ViewField};
 use std::net::{SocketAddr, TcpListener, ToSocketAddrs};
 use std::sync::Arc;
 use std::time::Duration;
@@ -56,7 +56,7 @@ struct MeshCache {
     serial: u64,
     which: MeshField,
     built: std::time::Instant,
-    body: Arc<String>,
+    body: Bytes,
 }
 
 /// Least time between two `/api/mesh` answers built afresh (others get the
@@ -227,50 +227,33 @@ async fn patches(State(st): State<AppState>) -> Response {
 }
 
 /// What `/api/mesh` colours the cells by.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum MeshField {
-    /// The level of each cell.
-    Levels,
-    /// A field of the view.
-    Field(ViewField),
-    /// Indicator `k`'s value C (eq. 22).
-    Indicator(usize),
-}
+pub type MeshField = Colouring;
 
-impl MeshField {
-    /// Parse the query: `field=levels|eps_p|damage|pressure|density|internal_energy|indicator`
-    /// and, for the indicator, `index=k` (default 0).
-    pub fn parse(field: Option<&str>, index: Option<&str>) -> Result<MeshField, String> {
-        let names = "levels, eps_p, damage, pressure, density, internal_energy, indicator";
-        match field.unwrap_or("levels") {
-            "levels" => Ok(MeshField::Levels),
-            "indicator" => index
-                .map_or(Ok(0), |i| {
-                    i.parse::<usize>().map_err(|_| {
-                        format!(
-                            "index must be a non-negative integer, not {:?}",
-                            spall_solver::error::clip(i, 40)
-                        )
-                    })
-                })
-                .map(MeshField::Indicator),
-            f => ViewField::from_name(f)
-                .map(MeshField::Field)
-                .ok_or_else(|| {
+/// Parse the query of `/api/mesh`:
+/// `field=levels|eps_p|damage|pressure|density|internal_energy|indicator`
+/// and, for the indicator, `index=k` (default 0).
+pub fn parse_mesh_field(field: Option<&str>, index: Option<&str>) -> Result<MeshField, String> {
+    let names = "levels, eps_p, damage, pressure, density, internal_energy, indicator";
+    match field.unwrap_or("levels") {
+        "levels" => Ok(Colouring::Levels),
+        "indicator" => index
+            .map_or(Ok(0), |i| {
+                i.parse::<usize>().map_err(|_| {
                     format!(
-                        "unknown field {:?}; one of {names}",
-                        spall_solver::error::clip(f, 40)
+                        "index must be a non-negative integer, not {:?}",
+                        spall_solver::error::clip(i, 40)
                     )
-                }),
-        }
-    }
-
-    fn name(self) -> &'static str {
-        match self {
-            MeshField::Levels => "levels",
-            MeshField::Field(f) => f.name(),
-            MeshField::Indicator(_) => "indicator",
-        }
+                })
+            })
+            .map(Colouring::Indicator),
+        f => ViewField::from_name(f)
+            .map(Colouring::Field)
+            .ok_or_else(|| {
+                format!(
+                    "unknown field {:?}; one of {names}",
+                    spall_solver::error::clip(f, 40)
+                )
+            }),
     }
 }
 
@@ -310,7 +293,7 @@ fn push_list<T>(
 pub fn mesh_json(s: &Snapshot, view: &FieldView, which: MeshField) -> Result<String, String> {
     use std::fmt::Write;
     let threshold = match which {
-        MeshField::Indicator(k) => Some(
+        Colouring::Indicator(k) => Some(
             s.indicators
                 .get(k)
                 .ok_or_else(|| {
@@ -323,27 +306,7 @@ pub fn mesh_json(s: &Snapshot, view: &FieldView, which: MeshField) -> Result<Str
         ),
         _ => None,
     };
-    let value = |c: usize| -> f32 {
-        match which {
-            MeshField::Levels => f32::from(view.cells[c].level),
-            MeshField::Field(f) => view.cells[c].get(f),
-            MeshField::Indicator(k) => view.indicator_value(c, k),
-        }
-    };
-    let (lo, hi) = match which {
-        MeshField::Levels => (
-            0.0,
-            view.cells
-                .iter()
-                .map(|c| c.level)
-                .max()
-                .map_or(0.0, f32::from),
-        ),
-        // Damage on its own scale (failure at 1), as in the TUI.
-        MeshField::Field(ViewField::Damage) => (0.0, view.range(ViewField::Damage).1.max(1.0)),
-        MeshField::Field(f) => view.range(f),
-        MeshField::Indicator(k) => (0.0, view.indicator_range(k).1),
-    };
+    let (lo, hi) = view.colour_range(which);
     let n = view.cells.len();
     let mut out = String::with_capacity(64 * n + 256);
     let _ = write!(
@@ -355,7 +318,7 @@ pub fn mesh_json(s: &Snapshot, view: &FieldView, which: MeshField) -> Result<Str
         s.status.name(),
         which.name(),
         match which {
-            MeshField::Indicator(k) => k.to_string(),
+            Colouring::Indicator(k) => k.to_string(),
             _ => "null".into(),
         },
         threshold.map_or("null".into(), |t| serde_json::to_string(&t)
@@ -379,7 +342,7 @@ pub fn mesh_json(s: &Snapshot, view: &FieldView, which: MeshField) -> Result<Str
         push_f32,
     );
     out.push_str(",\"value\":");
-    push_list(&mut out, 0..n, |o, c| push_f32(o, value(c)));
+    push_list(&mut out, 0..n, |o, c| push_f32(o, view.value(c, which)));
     out.push_str(",\"tagged\":");
     push_list(&mut out, view.cells.iter(), |o, c| {
         o.push(if c.tagged { '1' } else { '0' });
@@ -405,7 +368,7 @@ fn query_value<'a>(query: Option<&'a str>, key: &str) -> Option<&'a str> {
 }
 
 async fn mesh(State(st): State<AppState>, uri: axum::http::Uri) -> Response {
-    let which = match MeshField::parse(
+    let which = match parse_mesh_field(
         query_value(uri.query(), "field"),
         query_value(uri.query(), "index"),
     ) {
@@ -437,9 +400,10 @@ async fn mesh(State(st): State<AppState>, uri: axum::http::Uri) -> Response {
             serial: s.serial,
             which,
             built: std::time::Instant::now(),
-            body: Arc::new(body),
+            body: Bytes::from(body),
         });
     }
+    // A shared buffer: every client of one answer reads the same bytes.
     let body = cache.as_ref().map(|c| c.body.clone()).unwrap_or_default();
     drop(cache);
     (
@@ -448,7 +412,7 @@ async fn mesh(State(st): State<AppState>, uri: axum::http::Uri) -> Response {
             (header::CACHE_CONTROL, "no-store"),
             (header::CONTENT_TYPE, "application/json"),
         ],
-        (*body).clone(),
+        body,
     )
         .into_response()
 }
@@ -674,7 +638,7 @@ mod tests {
         snap.serial = 9;
         let get =
             |w| -> Value { serde_json::from_str(&mesh_json(&snap, &view, w).unwrap()).unwrap() };
-        let m = get(MeshField::Field(ViewField::EpsP));
+        let m = get(Colouring::Field(ViewField::EpsP));
         assert_eq!(m["n"], 2);
         assert_eq!(m["serial"], 9);
         assert_eq!(m["block"], 2);
@@ -696,35 +660,35 @@ mod tests {
         assert_eq!(nums(&m["bounds"]), [0.0, 0.0, 2.0, 0.1]);
         assert_eq!(m["outlines"][0]["rank"], 1);
         assert_eq!(m["outlines"][0]["xy"].as_array().unwrap().len(), 8);
-        let m = get(MeshField::Indicator(0));
+        let m = get(Colouring::Indicator(0));
         assert_eq!(
             (m["value"].clone(), m["threshold"].clone()),
             (json!([0.01, 0.2]), json!(0.05))
         );
         assert_eq!(nums(&m["range"]), [0.0, 0.2]);
-        let m = get(MeshField::Levels);
+        let m = get(Colouring::Levels);
         assert_eq!(nums(&m["value"]), [0.0, 1.0]);
         // Damage on its own scale, failure at 1.
         assert_eq!(
-            nums(&get(MeshField::Field(ViewField::Damage))["range"]),
+            nums(&get(Colouring::Field(ViewField::Damage))["range"]),
             [0.0, 1.0]
         );
         assert!(
-            mesh_json(&snap, &view, MeshField::Indicator(1))
+            mesh_json(&snap, &view, Colouring::Indicator(1))
                 .unwrap_err()
                 .contains("no indicator 1")
         );
-        assert_eq!(MeshField::parse(None, None), Ok(MeshField::Levels));
+        assert_eq!(parse_mesh_field(None, None), Ok(Colouring::Levels));
         assert_eq!(
-            MeshField::parse(Some("indicator"), Some("2")),
-            Ok(MeshField::Indicator(2))
+            parse_mesh_field(Some("indicator"), Some("2")),
+            Ok(Colouring::Indicator(2))
         );
         assert_eq!(
-            MeshField::parse(Some("damage"), None),
-            Ok(MeshField::Field(ViewField::Damage))
+            parse_mesh_field(Some("damage"), None),
+            Ok(Colouring::Field(ViewField::Damage))
         );
         assert!(
-            MeshField::parse(Some("x"), None)
+            parse_mesh_field(Some("x"), None)
                 .unwrap_err()
                 .contains("unknown field")
         );

@@ -248,11 +248,21 @@ fn every_endpoint_and_command_over_http() {
     assert!(out.join("cells.csv").exists() && out.join("history.csv").exists());
 }
 
+/// Debian's Chromium, or `None` (the test is skipped, except in CI, which
+/// must install it).
 fn chromium() -> Option<PathBuf> {
-    ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
+    let found = ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
         .iter()
         .map(PathBuf::from)
-        .find(|p| p.exists())
+        .find(|p| p.exists());
+    if found.is_none() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must install chromium (.ci/run)"
+        );
+        eprintln!("skipped: chromium is not installed (apt-get install chromium)");
+    }
+    found
 }
 
 /// The cycle shown by the page, and the cycle it showed first (`data-first`).
@@ -285,11 +295,6 @@ fn page_cycles(dom: &str) -> (u64, u64, u64) {
 #[test]
 fn the_live_page_shows_a_status_that_updates_in_headless_chromium() {
     let Some(browser) = chromium() else {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must install chromium (.ci/run)"
-        );
-        eprintln!("skipped: chromium is not installed (apt-get install chromium)");
         return;
     };
     let out = tmp("page");
@@ -371,11 +376,6 @@ fn near(p: &[u8], c: [u8; 3], tol: i32) -> bool {
 #[test]
 fn the_expanding_ring_is_drawn_as_a_ring_in_headless_chromium() {
     let Some(browser) = chromium() else {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must install chromium (.ci/run)"
-        );
-        eprintln!("skipped: chromium is not installed (apt-get install chromium)");
         return;
     };
     let out = tmp("ring-page");

@@ -11,21 +11,8 @@ rm -rf "$out"
 tmux new-session -d -s "$session" -x 120 -y 40 \
   "'$bin' run '$scene' --set time.t_end=2.0 --threads 1 --out '$out'; echo \"EXIT=\$?\"; sleep 60"
 
-screen() { tmux capture-pane -p -t "$session"; }
-expect() {
-  local text=$1 limit=${2:-20} t=0
-  while ! screen | grep -qF -- "$text"; do
-    sleep 0.1
-    t=$((t + 1))
-    if [ "$t" -ge $((limit * 10)) ]; then
-      echo "FAIL: the screen never showed: $text" >&2
-      screen >&2
-      exit 1
-    fi
-  done
-  echo "ok: $text"
-}
-key() { tmux send-keys -t "$session" "$@"; }
+# shellcheck source=tmux_screen.sh
+. "$(dirname "$0")/tmux_screen.sh"
 
 expect "finished (reached its end time)" 60
 # The outputs are written before the final state is held.

@@ -12,32 +12,8 @@ rm -rf "$out"
 tmux new-session -d -s "$session" -x 120 -y 40 \
   "'$bin' run '$scene' --paused --threads 1 --out '$out'; echo \"EXIT=\$?\"; sleep 60"
 
-screen() { tmux capture-pane -p -t "$session"; }
-# expect TEXT [SECONDS]: wait until the screen shows TEXT.
-expect() {
-  local text=$1 limit=${2:-20} t=0
-  while ! screen | grep -qF -- "$text"; do
-    sleep 0.1
-    t=$((t + 1))
-    if [ "$t" -ge $((limit * 10)) ]; then
-      echo "FAIL: the screen never showed: $text" >&2
-      screen >&2
-      exit 1
-    fi
-  done
-  echo "ok: $text"
-}
-# absent TEXT: the screen does not show TEXT.
-absent() {
-  sleep 0.3
-  if screen | grep -qF -- "$1"; then
-    echo "FAIL: the screen still shows: $1" >&2
-    screen >&2
-    exit 1
-  fi
-  echo "ok: gone: $1"
-}
-key() { tmux send-keys -t "$session" "$@"; }
+# shellcheck source=tmux_screen.sh
+. "$(dirname "$0")/tmux_screen.sh"
 
 expect "status   paused" 60
 expect "cycle    0"

@@ -59,6 +59,28 @@ impl ViewField {
     }
 }
 
+/// What a field view is coloured by (the TUI's `v`, the web API's `field`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Colouring {
+    /// The level of each cell.
+    Levels,
+    /// A field of the cells.
+    Field(ViewField),
+    /// Indicator `k`'s value C (eq. 22).
+    Indicator(usize),
+}
+
+impl Colouring {
+    /// Its name (`levels`, a field's name, `indicator`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Colouring::Levels => "levels",
+            Colouring::Field(f) => f.name(),
+            Colouring::Indicator(_) => "indicator",
+        }
+    }
+}
+
 /// One drawn cell: a leaf cell, or a block of a decimated view.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ViewCell {
@@ -168,6 +190,35 @@ impl FieldView {
             }
         }
         best
+    }
+
+    /// The value drawn cell `c` is coloured by.
+    pub fn value(&self, c: usize, by: Colouring) -> f32 {
+        match by {
+            Colouring::Levels => f32::from(self.cells[c].level),
+            Colouring::Field(f) => self.cells[c].get(f),
+            Colouring::Indicator(k) => self.indicator_value(c, k),
+        }
+    }
+
+    /// The colour scale of a colouring: the levels from 0 to the finest
+    /// drawn, damage from 0 to at least 1 (failure, eq. 11), an indicator
+    /// from 0 (so its threshold has a place on the scale), any other field
+    /// over its range.
+    pub fn colour_range(&self, by: Colouring) -> (f32, f32) {
+        match by {
+            Colouring::Levels => (
+                0.0,
+                self.cells
+                    .iter()
+                    .map(|c| c.level)
+                    .max()
+                    .map_or(0.0, f32::from),
+            ),
+            Colouring::Field(ViewField::Damage) => (0.0, self.range(ViewField::Damage).1.max(1.0)),
+            Colouring::Field(f) => self.range(f),
+            Colouring::Indicator(k) => (0.0, self.indicator_range(k).1),
+        }
     }
 
     /// The least and largest value of a field over the drawn cells.
@@ -437,15 +488,15 @@ pub fn gather_view(comm: &dyn Comm, local: FieldView) -> Option<FieldView> {
         return Some(local);
     }
     let ni = local.indicators;
-    let pairs: Vec<(ViewCell, Vec<f32>)> = local
+    // Each cell travels with its indicator values (as bits).
+    let flat: Vec<(ViewCell, Vec<u32>)> = local
         .cells
         .iter()
         .enumerate()
-        .map(|(c, v)| (*v, local.indicator[c * ni..(c + 1) * ni].to_vec()))
-        .collect();
-    let flat: Vec<(ViewCell, Vec<u32>)> = pairs
-        .into_iter()
-        .map(|(c, v)| (c, v.into_iter().map(f32::to_bits).collect()))
+        .map(|(k, c)| {
+            let v = &local.indicator[k * ni..(k + 1) * ni];
+            (*c, v.iter().map(|x| x.to_bits()).collect())
+        })
         .collect();
     let cells = crate::comm::gather(comm, 0, &flat);
     let outlines = crate::comm::gather(comm, 0, &local.outlines);
@@ -713,6 +764,32 @@ mod tests {
             let owners: std::collections::BTreeSet<u32> = ranks_seen.into_iter().collect();
             assert!(owners.len() > 1, "outlines carry their owner");
         }
+    }
+
+    #[test]
+    fn a_view_without_indicators_over_ranks_is_the_view_of_one_process() {
+        // The strip in four patches, two per rank.
+        let set = ["mesh.max_patch=10"];
+        let mut one = sim(STRIP, &set);
+        for _ in 0..50 {
+            one.step().unwrap();
+        }
+        let cycles = one.cycle();
+        let want = one.field_view(usize::MAX).unwrap();
+        assert_eq!((want.indicators, want.outlines.len()), (0, 4));
+        let got = ThreadComm::run(2, |c| {
+            let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+            let scene = crate::scene::load(STRIP, &set).unwrap();
+            let mut s = Simulation::from_scene_on(&scene, Arc::new(c.clone())).unwrap();
+            while s.cycle() < cycles {
+                s.step().unwrap();
+            }
+            s.field_view(usize::MAX)
+        });
+        let mut v = got[0].clone().unwrap();
+        v.outlines.iter_mut().for_each(|o| o.rank = 0);
+        assert_eq!(v.cells.len(), want.cells.len());
+        assert!(v == want);
     }
 
     #[test]
