@@ -2,7 +2,8 @@
 //!
 //! `run` advances a scene and writes its output files, `check` validates
 //! and prints the resolved scene, `scenes` lists the bundled scenes, `bench`
-//! measures the grind time. Exit status: 0 the run reached t_end, 2 invalid
+//! measures the grind time, `study` runs variants of a scene against a
+//! reference and reports their cost and accuracy. Exit status: 0 the run reached t_end, 2 invalid
 //! command line or scene (nothing is run), 3 a numerical failure (the summary
 //! and the last good state are still written).
 
@@ -19,6 +20,7 @@ mod run;
 mod run_hex;
 mod scenes;
 mod steer;
+mod study;
 mod tui;
 mod web;
 
@@ -131,6 +133,10 @@ enum Command {
     /// Measure grind time (wall ns per cell update) on 1 and 2 threads.
     #[command(after_help = BENCH_EXAMPLES)]
     Bench(bench::BenchArgs),
+    /// Vary scene keys, run every combination against a reference, and
+    /// report each variant's cost and the error of its quantities of interest.
+    #[command(after_help = study::STUDY_EXAMPLES)]
+    Study(study::StudyArgs),
     /// Summarise a checkpoint, a field dump or a Rerun recording (time, cycle, levels, patches, fields).
     #[command(after_help = INSPECT_EXAMPLES)]
     Inspect {
@@ -174,6 +180,7 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Command::Bench(args) => bench::bench(&args),
+        Command::Study(args) => study::study(&args),
         Command::Inspect { file } => inspect(&file),
     }
 }

@@ -26,6 +26,8 @@ use tokio::sync::watch;
 pub const EXIT_INVALID: u8 = 2;
 /// Exit status for a numerical failure.
 pub const EXIT_NUMERICAL: u8 = 3;
+/// Exit status for an output that could not be written.
+pub const EXIT_IO: u8 = 1;
 
 /// A scene's text and the name to report it by.
 pub struct SceneText {
@@ -143,10 +145,12 @@ pub fn fits_in_memory(
     }
 }
 
-type Loaded = (SceneText, Scene, spall_solver::scene::preflight::Preflight);
+/// A scene read, validated and preflighted.
+pub type Loaded = (SceneText, Scene, spall_solver::scene::preflight::Preflight);
 
-/// Read, validate and preflight a scene (nothing allocated for its fields).
-fn load(arg: &str, set: &[String]) -> Result<Loaded, ExitCode> {
+/// Read, validate and preflight a scene (nothing allocated for its fields);
+/// an error is printed, and its exit status returned.
+pub fn load(arg: &str, set: &[String]) -> Result<Loaded, ExitCode> {
     let src = read_scene(arg).map_err(|m| {
         crate::say!("error: {m}");
         ExitCode::from(EXIT_INVALID)
@@ -638,14 +642,14 @@ fn solve(
     if let Err(e) = obs.flush() {
         write_errors.push(e);
     }
+    write_errors.extend(write_tables(&sim, out));
+    obs.io_time += t.elapsed();
     // The plots are a convenience: a machine without fonts still gets every
-    // contract file and a clean exit status.
+    // contract file and a clean exit status. (They count their own time.)
     if let Err(e) = obs.plots() {
         lines.push(format!("warning: no history plots: {e}"));
     }
-    write_errors.extend(write_tables(&sim, out));
     let root = sim.comm().rank() == 0;
-    obs.io_time += t.elapsed();
     if let Some(e) = io_error.take() {
         write_errors.push(e);
     }

@@ -5,6 +5,8 @@
 //! The modules are layers; each imports only from the ones listed before it
 //! list (`tests/layers.rs` checks it, `docs/architecture.md` draws it):
 //! * [`error`] — the crate's one error type (usable from every layer);
+//! * [`exact`] — exact solutions (Riemann, Noh, Sedov) for verification and
+//!   `spall study --reference exact`; depends on nothing but `std`;
 //! * [`boxes`] — index boxes and domains, the metadata every process holds;
 //! * [`mesh`] — the data of one patch: fields, structure of arrays, ghosts;
 //! * [`bc`] — boundary conditions: constraints, drives, velocity tables,
@@ -57,6 +59,7 @@ pub mod comm;
 pub mod diagnostics;
 pub mod distribution;
 pub mod error;
+pub mod exact;
 pub mod kernels;
 pub mod material;
 pub mod mesh;

@@ -3,7 +3,7 @@
 //!
 //! ```text
 //! error                      (any layer may name the crate's error type)
-//! boxes → mesh → bc → material → kernels → comm → distribution → amr
+//! exact → boxes → mesh → bc → material → kernels → comm → distribution → amr
 //!       → diagnostics → checkpoint → simulation → scene → lib.rs
 //! ```
 //!
@@ -16,7 +16,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// The layers, bottom first.
-const LAYERS: [&str; 13] = [
+const LAYERS: [&str; 14] = [
+    "exact",
     "boxes",
     "mesh",
     "bc",

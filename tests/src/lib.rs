@@ -2,11 +2,13 @@
 //! numbers (docs/references.md), conservation audits and reproducibility, spanning
 //! the solver and output crates.
 //!
-//! * [`exact`] — exact solutions computed here (Sod's Riemann problem, Noh,
-//!   Sedov), not copied tables;
+//! * [`exact`] — the exact solutions (Sod's Riemann problem, Noh,
+//!   Sedov) of `spall_solver::exact`, computed, not copied tables;
 //! * helpers to load the bundled scenes and run them to the end.
 
-pub mod exact;
+/// The exact solutions live in the solver (`spall_solver::exact`), where
+/// `spall study --reference exact` reads them too.
+pub use spall_solver::exact;
 
 use spall_solver::{Simulation, SolverError};
 use std::path::PathBuf;

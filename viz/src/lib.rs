@@ -396,6 +396,11 @@ pub struct Summary {
     pub cells: CellCounts,
     /// Patch counts.
     pub patches: PatchCounts,
+    /// The mesh's index layout.
+    pub mesh: MeshSummary,
+    /// Peak resident memory of the process (rank 0 of a distributed run),
+    /// MB; null where the system does not say.
+    pub peak_rss_mb: Option<f64>,
     /// Energy audit.
     pub energy: EnergySummary,
     /// Mass audit.
@@ -485,6 +490,26 @@ pub struct CellCounts {
     pub max: u64,
     /// Cells per level at the end.
     pub per_level: Vec<u64>,
+}
+
+/// The index layout of a run's mesh: level-0 cells per direction and the
+/// refinement ratio (what maps a `cells.csv` row's `level,i,j[,k]` to the
+/// part of the domain it covers).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct MeshSummary {
+    /// Level-0 cells per direction.
+    pub base_cells: Vec<u64>,
+    /// Refinement ratio between consecutive levels.
+    pub ratio: u64,
+}
+
+/// Peak resident memory of this process so far, in MB (Linux:
+/// `VmHWM` of `/proc/self/status`; `None` where that is not readable).
+pub fn peak_rss_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
 }
 
 /// Patch counts.
@@ -680,6 +705,13 @@ impl Summary {
             patches: PatchCounts {
                 per_level: h.patches_per_level().iter().map(|&c| c as u64).collect(),
             },
+            mesh: MeshSummary {
+                base_cells: (0..2)
+                    .map(|d| h.levels[0].domain.cells.len(d) as u64)
+                    .collect(),
+                ratio: h.ratio as u64,
+            },
+            peak_rss_mb: peak_rss_mb(),
             energy: EnergySummary::of(&audit),
             // Against what came in through open faces (Eulerian mode).
             mass: MassSummary::of(m0, m1, sim.mass_inflow()),
@@ -783,6 +815,14 @@ impl Summary {
                 per_level: vec![cells],
             },
             patches: PatchCounts { per_level: vec![1] },
+            mesh: MeshSummary {
+                base_cells: {
+                    let e = sim.block().ext;
+                    vec![e.nx as u64, e.ny as u64, e.nz as u64]
+                },
+                ratio: 1,
+            },
+            peak_rss_mb: peak_rss_mb(),
             energy: EnergySummary::of(&audit),
             mass: MassSummary::of(m0, m1, 0.0),
             max: MaxSummary::of(&max),

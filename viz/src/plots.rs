@@ -216,6 +216,187 @@ pub fn write_plots(dir: &Path, s: &PlotSeries) -> Result<Vec<PathBuf>, VizError>
     Ok(out)
 }
 
+/// One point of a study's error-against-cost plot.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParetoPoint {
+    /// Cost (wall seconds).
+    pub cost: f64,
+    /// Magnitude of the error.
+    pub error: f64,
+    /// Label drawn beside the point (the variant's name).
+    pub label: String,
+}
+
+/// The points of `points` on the Pareto front, cheapest first: each is
+/// cheaper than every point with a smaller or equal error (ties in cost
+/// keep the smaller error). Non-finite points are left out.
+pub fn pareto_front(points: &[ParetoPoint]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..points.len())
+        .filter(|&k| points[k].cost.is_finite() && points[k].error.is_finite())
+        .collect();
+    order.sort_by(|&a, &b| {
+        points[a]
+            .cost
+            .total_cmp(&points[b].cost)
+            .then(points[a].error.total_cmp(&points[b].error))
+    });
+    let mut front = Vec::new();
+    let mut best = f64::INFINITY;
+    for k in order {
+        if points[k].error < best {
+            best = points[k].error;
+            front.push(k);
+        }
+    }
+    front
+}
+
+/// Write an error-against-cost plot on log axes: every point labelled, the
+/// Pareto front ([`pareto_front`]) joined and ringed. Errors of exactly
+/// zero are drawn at the bottom of the axis (a tenth of the smallest
+/// non-zero error).
+pub fn write_pareto(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    points: &[ParetoPoint],
+    reference_cost: Option<f64>,
+) -> Result<(), VizError> {
+    let err = |e: &dyn std::fmt::Display| VizError::Plot {
+        path: path.to_path_buf(),
+        what: e.to_string(),
+    };
+    let finite: Vec<&ParetoPoint> = points
+        .iter()
+        .filter(|p| p.cost.is_finite() && p.cost > 0.0 && p.error.is_finite())
+        .collect();
+    let floor = finite
+        .iter()
+        .map(|p| p.error.abs())
+        .filter(|e| *e > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let floor = if floor.is_finite() {
+        floor / 10.0
+    } else {
+        1e-16
+    };
+    let y = |p: &ParetoPoint| p.error.abs().max(floor);
+    // The axes are log10 of the values on linear coordinates (plotters'
+    // log axes label only whole decades), padded by a fifth of the spread.
+    let span = |lo: f64, hi: f64| {
+        if !(lo.is_finite() && hi.is_finite() && lo > 0.0) {
+            (-3.0, 0.0)
+        } else {
+            let (a, b) = (lo.log10(), hi.log10());
+            let pad = (0.2 * (b - a)).max(0.15);
+            (a - pad, b + pad)
+        }
+    };
+    let reference_cost = reference_cost.filter(|c| c.is_finite() && *c > 0.0);
+    let (x0, x1) = span(
+        finite
+            .iter()
+            .map(|p| p.cost)
+            .chain(reference_cost)
+            .fold(f64::INFINITY, f64::min),
+        finite
+            .iter()
+            .map(|p| p.cost)
+            .chain(reference_cost)
+            .fold(f64::NEG_INFINITY, f64::max),
+    );
+    let (y0, y1) = span(
+        finite.iter().map(|p| y(p)).fold(f64::INFINITY, f64::min),
+        finite
+            .iter()
+            .map(|p| y(p))
+            .fold(f64::NEG_INFINITY, f64::max),
+    );
+    let at = |p: &ParetoPoint| (p.cost.log10(), y(p).log10());
+    // Grid lines every few hundredths of a decade; labels only at 1, 2
+    // and 5 times a power of ten (10^0.3 is 2 to 0.25%).
+    let label = |v: &f64| {
+        let x = 10f64.powf(*v);
+        let p = 10f64.powf(x.log10().floor());
+        [1.0, 2.0, 5.0, 10.0]
+            .into_iter()
+            .find(|t| (x / p - t).abs() < 0.012 * t)
+            .map_or(String::new(), |t| plain(t * p))
+    };
+    let root = BitMapBackend::new(path, (900, 600)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(16)
+        .x_label_area_size(44)
+        .y_label_area_size(90)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| err(&e))?;
+    chart
+        .configure_mesh()
+        .x_desc(format!("{x_label} (log scale)"))
+        .y_desc(format!("{y_label} (log scale)"))
+        .x_labels(40)
+        .y_labels(40)
+        .bold_line_style(RGBColor(236, 236, 236))
+        .light_line_style(WHITE)
+        .x_label_formatter(&label)
+        .y_label_formatter(&label)
+        .draw()
+        .map_err(|e| err(&e))?;
+    if let Some(c) = reference_cost {
+        let grey = RGBColor(110, 110, 110);
+        chart
+            .draw_series(LineSeries::new(
+                [(c.log10(), y0), (c.log10(), y1)],
+                grey.stroke_width(2),
+            ))
+            .map_err(|e| err(&e))?
+            .label("the reference's cost")
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], grey.stroke_width(2))
+            });
+    }
+    let front: Vec<&ParetoPoint> = pareto_front(points)
+        .into_iter()
+        .map(|k| &points[k])
+        .collect();
+    let line = COLOURS[3];
+    chart
+        .draw_series(LineSeries::new(
+            front.iter().map(|p| at(p)),
+            line.stroke_width(2),
+        ))
+        .map_err(|e| err(&e))?
+        .label("Pareto front")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], line.stroke_width(2)));
+    chart
+        .draw_series(
+            front
+                .iter()
+                .map(|p| Circle::new(at(p), 9, line.stroke_width(2))),
+        )
+        .map_err(|e| err(&e))?;
+    let dot = COLOURS[0];
+    chart
+        .draw_series(finite.iter().map(|p| {
+            EmptyElement::at(at(p))
+                + Circle::new((0, 0), 5, dot.filled())
+                + Text::new(p.label.clone(), (8, -16), ("sans-serif", 15))
+        }))
+        .map_err(|e| err(&e))?
+        .label("variant")
+        .legend(move |(x, y)| Circle::new((x + 9, y), 5, dot.filled()));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| err(&e))?;
+    root.present().map_err(|e| err(&e))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -268,5 +449,33 @@ mod tests {
                 bytes.len()
             );
         }
+    }
+
+    #[test]
+    fn the_pareto_front_is_every_point_no_cheaper_point_beats() {
+        let p = |cost: f64, error: f64| ParetoPoint {
+            cost,
+            error,
+            label: String::new(),
+        };
+        let pts = [
+            p(1.0, 0.5),
+            p(2.0, 0.6), // dominated by the first
+            p(2.0, 0.2),
+            p(4.0, 0.2), // as good as a cheaper one: not on the front
+            p(8.0, 0.01),
+            p(f64::NAN, 0.0),
+            p(0.5, f64::INFINITY),
+        ];
+        assert_eq!(pareto_front(&pts), [0, 2, 4]);
+        let dir = std::env::temp_dir().join(format!("spall-pareto-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("p.png");
+        write_pareto(&path, "t", "wall (s)", "error", &pts, Some(3.0)).expect("plot");
+        let bytes = std::fs::read(&path).expect("png");
+        assert_eq!(png_size(&bytes), (900, 600));
+        // A single point and an exact zero error still draw.
+        write_pareto(&path, "t", "wall (s)", "error", &[p(1.0, 0.0)], None).expect("one point");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -11,6 +11,7 @@ pub mod initial;
 pub mod preflight;
 pub mod quantity;
 pub mod schema;
+pub mod study;
 pub mod units;
 pub mod validate;
 

@@ -45,6 +45,9 @@ pub struct Scene {
     /// `[output]`.
     #[serde(default)]
     pub output: OutputSpec,
+    /// `[study]`: what `spall study` measures (the solver ignores it).
+    #[serde(default)]
+    pub study: StudySpec,
 }
 
 pub use crate::kernels::Geometry;
@@ -652,4 +655,140 @@ pub struct ProbeSpec {
     pub node: Option<Vec<Q<Length>>>,
     /// Cell containing (nearest to) this point at t = 0.
     pub cell: Option<Vec<Q<Length>>>,
+}
+
+/// `[study]`: the scene's quantities of interest for `spall study`, and its
+/// exact solution where it has one. The solver itself ignores the table.
+#[derive(Clone, Debug, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudySpec {
+    /// Metric names (`max_eps_p`, `tip.y`, `max(ring.x)`, `l1_rho`, ...;
+    /// see [`metric_kind`]).
+    #[serde(default)]
+    pub metrics: Vec<String>,
+    /// The reference a study uses when its command line names none
+    /// (default `uniform`).
+    pub reference: Option<StudyReference>,
+    /// The scene's exact solution (for `--reference exact`).
+    pub exact: Option<ExactSpec>,
+}
+
+/// What a study compares its variants with.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum StudyReference {
+    /// The same scene on one uniform level at the finest resolution of the
+    /// variants.
+    Uniform,
+    /// The scene's `[study.exact]` solution.
+    Exact,
+}
+
+/// `exact = { kind = ... }`: an exact solution sampled at the cell centroids
+/// at the run's final time.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ExactSpec {
+    /// The Riemann problem of an ideal gas along `direction` (Toro, ch. 4).
+    Riemann {
+        /// Ratio of specific heats.
+        gamma: f64,
+        /// Position of the diaphragm along `direction` at t = 0.
+        diaphragm: Q<Length>,
+        /// State on the low side.
+        left: GasState,
+        /// State on the high side.
+        right: GasState,
+        /// Axis of the tube (default x).
+        #[serde(default)]
+        direction: Axis,
+    },
+    /// Noh's implosion of a cold ideal gas (Noh 1987).
+    Noh {
+        /// Planar, cylindrical or spherical.
+        symmetry: Symmetry,
+        /// Ratio of specific heats.
+        gamma: f64,
+        /// Initial density.
+        rho0: Q<Density>,
+        /// Initial inflow speed towards the origin (positive).
+        speed: Q<Velocity>,
+        /// The plane, axis or centre the gas moves to (default the
+        /// coordinate origin).
+        #[serde(default)]
+        origin: Vec<Q<Length>>,
+        /// Normal of the plane for planar symmetry (default x).
+        #[serde(default)]
+        direction: Axis,
+    },
+    /// The Sedov–Taylor point blast in a cold ideal gas (Kamm & Timmes 2007).
+    Sedov {
+        /// Planar, cylindrical or spherical.
+        symmetry: Symmetry,
+        /// Ratio of specific heats.
+        gamma: f64,
+        /// Ambient density.
+        rho0: Q<Density>,
+        /// Energy of the whole blast, internal units: per unit area
+        /// (planar, half space), per unit length (cylindrical), total
+        /// (spherical). A quarter-plane scene deposits a quarter of it.
+        energy: f64,
+        /// The blast's plane, axis or centre (default the coordinate origin).
+        #[serde(default)]
+        origin: Vec<Q<Length>>,
+        /// Normal of the plane for planar symmetry (default x).
+        #[serde(default)]
+        direction: Axis,
+    },
+}
+
+/// A gas state of a Riemann problem.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct GasState {
+    /// Density.
+    pub density: Q<Density>,
+    /// Velocity along the tube.
+    #[serde(default)]
+    pub velocity: Q<Velocity>,
+    /// Pressure.
+    pub pressure: Q<Pressure>,
+}
+
+/// A coordinate axis.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Axis {
+    /// x (r in axisymmetric geometry).
+    #[default]
+    X,
+    /// y (z in axisymmetric geometry).
+    Y,
+    /// z.
+    Z,
+}
+
+/// The symmetry of an exact solution: distance from a plane, an axis or a
+/// point.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Symmetry {
+    /// Distance from the plane through `origin` normal to `direction`.
+    Planar,
+    /// Distance from the axis through `origin` along z (in 2D planar
+    /// geometry: from the point `origin` in the x-y plane; axisymmetric: r).
+    Cylindrical,
+    /// Distance from the point `origin`.
+    Spherical,
+}
+
+impl Symmetry {
+    /// 1, 2 or 3, the exact solutions' geometry index.
+    pub fn index(self) -> u32 {
+        match self {
+            Symmetry::Planar => 1,
+            Symmetry::Cylindrical => 2,
+            Symmetry::Spherical => 3,
+        }
+    }
 }

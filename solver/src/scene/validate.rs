@@ -2,6 +2,7 @@
 //! Capabilities that are not in this build yet are refused here with a clear
 //! reason rather than silently ignored.
 
+use super::quantity::{Length, Q};
 use super::schema::*;
 use crate::error::SolverError;
 use std::collections::HashSet;
@@ -740,7 +741,117 @@ pub fn validate(s: &Scene) -> R {
             _ => return err(key("node"), "give exactly one of node or cell"),
         }
     }
-    Ok(())
+    study(s, nd)
+}
+
+/// `[study]`: metric names the scene can answer, at most once each; an
+/// exact solution with a gas it can describe.
+fn study(s: &Scene, nd: usize) -> R {
+    let st = &s.study;
+    let probes = super::study::probe_columns(s);
+    let mut seen = HashSet::new();
+    for (k, m) in st.metrics.iter().enumerate() {
+        let key = format!("study.metrics[{k}]");
+        if let Err(r) = super::study::metric_kind(m, &probes) {
+            return err(key, r);
+        }
+        if !seen.insert(m.as_str()) {
+            return err(key, format!("metric `{m}` is listed twice"));
+        }
+    }
+    if st.reference == Some(StudyReference::Exact) && st.exact.is_none() {
+        return err(
+            "study.reference",
+            "is \"exact\" but the scene has no [study.exact] solution",
+        );
+    }
+    let Some(ex) = &st.exact else {
+        return Ok(());
+    };
+    let gas = |g: f64| {
+        if g > 1.0 && g.is_finite() {
+            Ok(())
+        } else {
+            err("study.exact.gamma", format!("must be > 1 (got {g})"))
+        }
+    };
+    let origin = |o: &Vec<Q<Length>>| {
+        if o.is_empty() {
+            Ok(())
+        } else {
+            dims("study.exact.origin", o.len(), nd)
+        }
+    };
+    let axis = |a: Axis| {
+        if a == Axis::Z && nd == 2 {
+            err("study.exact.direction", "is z in a 2D scene")
+        } else {
+            Ok(())
+        }
+    };
+    let spherical = |sym: Symmetry| {
+        if sym == Symmetry::Spherical && s.scene.geometry == Geometry::Planar {
+            err(
+                "study.exact.symmetry",
+                "spherical needs an axisymmetric or 3D scene (in plane strain a point is a line: cylindrical)",
+            )
+        } else {
+            Ok(())
+        }
+    };
+    match ex {
+        ExactSpec::Riemann {
+            gamma,
+            left,
+            right,
+            direction,
+            ..
+        } => {
+            gas(*gamma)?;
+            axis(*direction)?;
+            for (side, g) in [("left", left), ("right", right)] {
+                positive(&format!("study.exact.{side}.density"), g.density.get())?;
+                positive(&format!("study.exact.{side}.pressure"), g.pressure.get())?;
+            }
+            Ok(())
+        }
+        ExactSpec::Noh {
+            symmetry,
+            gamma,
+            rho0,
+            speed,
+            origin: o,
+            direction,
+        } => {
+            gas(*gamma)?;
+            spherical(*symmetry)?;
+            positive("study.exact.rho0", rho0.get())?;
+            positive("study.exact.speed", speed.get())?;
+            origin(o)?;
+            axis(*direction)
+        }
+        ExactSpec::Sedov {
+            symmetry,
+            gamma,
+            rho0,
+            energy,
+            origin: o,
+            direction,
+        } => {
+            gas(*gamma)?;
+            spherical(*symmetry)?;
+            if *symmetry == Symmetry::Spherical && *gamma >= 7.0 {
+                return err(
+                    "study.exact.gamma",
+                    "must be < 7 for the spherical Sedov solution",
+                );
+            }
+            positive("study.exact.rho0", rho0.get())?;
+            positive("study.exact.energy", *energy)?;
+            origin(o)?;
+            axis(*direction)
+        }
+    }
 }
 
 /// The triaxialities σ* = σ_m/σ̄ over which a Johnson–Cook failure strain
