@@ -105,7 +105,7 @@ fn sod_against_the_exact_solution_gives_the_verification_l1_errors() {
     assert_eq!(
         header.join(","),
         "variant,status,mesh.cells,wall_s,zone_cycles,peak_rss_mb,l1_rho,l1_rho_error,l1_p,l1_p_error,\
-l1_e,l1_e_error,wall_s_median,repeats,amr_overhead,cycles"
+l1_e,l1_e_error,wall_s_median,repeats,amr_overhead,cycles,wall_ratio,zone_cycles_ratio"
     );
     assert_eq!(rows.len(), 3);
     let mut errs = Vec::new();
@@ -160,6 +160,8 @@ fn amr_variants_are_measured_against_the_uniform_finest_mesh() {
         "amr.max_levels=[2, 3]",
         "--metric",
         "max(tip.v)",
+        "--repeat",
+        "2",
         "--threads",
         "1",
         "--out",
@@ -208,7 +210,16 @@ fn amr_variants_are_measured_against_the_uniform_finest_mesh() {
         assert!(field(&header, row, "l1_rho_error") > 0.0);
         assert!(field(&header, row, "max(tip.v)").is_finite());
         assert!(field(&header, row, "amr_overhead") > 0.0);
+        let zc = s["zone_cycles"].as_f64().expect("zone cycles");
+        let want = zc / rs["zone_cycles"].as_f64().expect("zone cycles");
+        assert_eq!(field(&header, row, "zone_cycles_ratio"), want);
+        assert!(field(&header, row, "wall_ratio") > 0.0);
+        assert_eq!(field(&header, row, "repeats"), 2.0);
     }
+    // The reference is repeated too, and its fastest run is the ratios' base.
+    let runs = doc["reference"]["wall_s_runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 2);
+    assert!(reference.join("repeat_2").join("summary.json").is_file());
     // The finer hierarchy is nearer the uniform finest mesh.
     let e = |k: usize, m: &str| field(&header, &rows[k], m).abs();
     assert!(e(1, "l1_eps_p") < e(0, "l1_eps_p"));

@@ -342,21 +342,35 @@ fn execute(args: &StudyArgs, p: Prepared) -> ExitCode {
             (cores / args.jobs).max(1)
         })
     });
-    // The reference first (the variants are measured against it), then the
-    // variants; repetitions alternate the variants' order so that a drift of
-    // the machine's speed reaches all of them alike.
+    // Each pass runs the reference (when it is a run) and then the
+    // variants; every other pass takes the variants in reverse, so that a
+    // drift of the machine's speed reaches all of them alike.
     let mut jobs = Vec::new();
-    if let Reference::Uniform(sets) = &p.reference {
-        jobs.push(Job {
-            label: "reference".into(),
-            dir: out.join("reference"),
-            sets: sets.clone(),
-            weight: p.weights[p.variants.len()],
-        });
-    }
-    let first_variant_job = jobs.len();
-    let mut which = Vec::new();
+    let mut who = Vec::new();
     for r in 0..args.repeat {
+        let label = |name: &str| {
+            if args.repeat > 1 {
+                format!("{name} ({}/{})", r + 1, args.repeat)
+            } else {
+                name.to_string()
+            }
+        };
+        let dir = |name: &str| {
+            if r == 0 {
+                out.join(name)
+            } else {
+                out.join(name).join(format!("repeat_{}", r + 1))
+            }
+        };
+        if let Reference::Uniform(sets) = &p.reference {
+            jobs.push(Job {
+                label: label("reference"),
+                dir: dir("reference"),
+                sets: sets.clone(),
+                weight: p.weights[p.variants.len()],
+            });
+            who.push(None);
+        }
         let order: Vec<usize> = if r % 2 == 0 {
             (0..p.variants.len()).collect()
         } else {
@@ -364,22 +378,13 @@ fn execute(args: &StudyArgs, p: Prepared) -> ExitCode {
         };
         for k in order {
             let v = &p.variants[k];
-            let dir = if r == 0 {
-                out.join(&v.name)
-            } else {
-                out.join(&v.name).join(format!("repeat_{}", r + 1))
-            };
             jobs.push(Job {
-                label: if args.repeat > 1 {
-                    format!("{} ({}/{})", v.name, r + 1, args.repeat)
-                } else {
-                    v.name.clone()
-                },
-                dir,
+                label: label(&v.name),
+                dir: dir(&v.name),
                 sets: v.sets.clone(),
                 weight: p.weights[k],
             });
-            which.push(k);
+            who.push(Some(k));
         }
     }
     eprintln!(
@@ -401,7 +406,8 @@ fn execute(args: &StudyArgs, p: Prepared) -> ExitCode {
         .metrics
         .iter()
         .any(|m| matches!(m.kind, MetricKind::L1(_)));
-    // The reference's output.
+    // The reference's output (its first run) and every run's wall time.
+    let mut reference_walls = Vec::new();
     let reference_out: Result<Option<RunOutput>, String> = match &p.reference {
         Reference::Uniform(_) => match &ended[0].problem {
             Some(m) => Err(m.clone()),
@@ -410,6 +416,11 @@ fn execute(args: &StudyArgs, p: Prepared) -> ExitCode {
         Reference::Dir(d) => RunOutput::read(d, need_cells).map(Some),
         Reference::Exact(_) => Ok(None),
     };
+    if let (Reference::Dir(_), Ok(Some(r))) = (&p.reference, &reference_out)
+        && let Some(t) = r.compute_wall()
+    {
+        reference_walls.push(t);
+    }
     let reference_out = match reference_out {
         Ok(Some(r)) if r.status() != "completed" => Err(format!(
             "the reference run failed: {}",
@@ -437,9 +448,18 @@ fn execute(args: &StudyArgs, p: Prepared) -> ExitCode {
         })
         .collect();
     let mut outputs: Vec<Option<RunOutput>> = vec![None; rows.len()];
-    for (n, &k) in which.iter().enumerate() {
-        let job = &jobs[first_variant_job + n];
-        let e = &ended[first_variant_job + n];
+    for ((job, e), w) in jobs.iter().zip(&ended).zip(&who) {
+        let Some(k) = *w else {
+            // A repetition of the reference: its wall time.
+            if e.problem.is_none()
+                && let Ok(o) = RunOutput::read(&job.dir, false)
+                && o.status() == "completed"
+                && let Some(t) = o.compute_wall()
+            {
+                reference_walls.push(t);
+            }
+            continue;
+        };
         let row = &mut rows[k];
         let first = outputs[k].is_none() && row.error.is_none();
         if let Some(m) = &e.problem {
@@ -506,6 +526,7 @@ fn execute(args: &StudyArgs, p: Prepared) -> ExitCode {
         reference_error: reference_out.as_ref().err().cloned(),
         reference_output: reference_out.as_ref().ok().cloned().flatten(),
         reference_figures,
+        reference_walls,
         rows,
     };
     let mut code = ExitCode::SUCCESS;

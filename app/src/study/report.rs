@@ -31,8 +31,30 @@ pub struct Study {
     pub reference_output: Option<RunOutput>,
     /// Each scalar metric's reference value.
     pub reference_figures: Vec<Option<f64>>,
+    /// The wall time of each run of the reference (without writing files).
+    pub reference_walls: Vec<f64>,
     /// A row per variant.
     pub rows: Vec<Row>,
+}
+
+impl Study {
+    /// The reference's fastest wall time.
+    pub fn reference_wall(&self) -> Option<f64> {
+        self.reference_walls.iter().copied().reduce(f64::min)
+    }
+
+    /// A variant's cost against the reference's: (wall, cell updates).
+    pub fn ratios(&self, r: &Row) -> (Option<f64>, Option<f64>) {
+        let zc = self
+            .reference_output
+            .as_ref()
+            .and_then(|o| o.figure(&["zone_cycles"]))
+            .filter(|z| *z > 0.0);
+        (
+            r.wall().zip(self.reference_wall()).map(|(a, b)| a / b),
+            r.zone_cycles.zip(zc).map(|(a, b)| a / b),
+        )
+    }
 }
 
 /// A CSV field, quoted when it holds a comma, a quote or a line break.
@@ -62,7 +84,17 @@ pub fn csv(s: &Study) -> String {
         head.push(m.name.clone());
         head.push(format!("{}_error", m.name));
     }
-    head.extend(["wall_s_median", "repeats", "amr_overhead", "cycles"].map(String::from));
+    head.extend(
+        [
+            "wall_s_median",
+            "repeats",
+            "amr_overhead",
+            "cycles",
+            "wall_ratio",
+            "zone_cycles_ratio",
+        ]
+        .map(String::from),
+    );
     let mut out = head
         .iter()
         .map(|h| csv_field(h))
@@ -83,6 +115,9 @@ pub fn csv(s: &Study) -> String {
         f.push(r.walls.len().to_string());
         f.push(num(r.amr_overhead));
         f.push(num(r.cycles));
+        let (w, z) = s.ratios(r);
+        f.push(num(w));
+        f.push(num(z));
         out.push_str(&f.iter().map(|x| csv_field(x)).collect::<Vec<_>>().join(","));
         out.push('\n');
     }
@@ -114,7 +149,8 @@ pub fn json_doc(s: &Study) -> Value {
         "sets": s.reference_sets,
         "status": s.reference_output.as_ref().map(|r| r.status().to_string()),
         "error": s.reference_error,
-        "wall_s": opt(s.reference_output.as_ref().and_then(|r| r.compute_wall())),
+        "wall_s": opt(s.reference_wall()),
+        "wall_s_runs": s.reference_walls,
         "zone_cycles": opt(s.reference_output.as_ref().and_then(|r| r.figure(&["zone_cycles"]))),
         "peak_rss_mb": opt(s.reference_output.as_ref().and_then(|r| r.figure(&["peak_rss_mb"]))),
         "metrics": s.metrics.iter().zip(&s.reference_figures)
@@ -140,6 +176,8 @@ pub fn json_doc(s: &Study) -> Value {
                 "peak_rss_mb": opt(r.peak_rss_mb),
                 "amr_overhead": opt(r.amr_overhead),
                 "cycles": opt(r.cycles),
+                "wall_ratio": opt(s.ratios(r).0),
+                "zone_cycles_ratio": opt(s.ratios(r).1),
                 "metrics": s.metrics.iter().zip(&r.metrics)
                     .map(|(m, v)| (m.name.clone(), measured(v)))
                     .collect::<serde_json::Map<_, _>>(),
@@ -203,7 +241,7 @@ pub fn write(dir: &Path, s: &Study) -> Result<(), String> {
             "wall time (s)",
             &format!("|error| of {}", m.name),
             &points,
-            s.reference_output.as_ref().and_then(|r| r.compute_wall()),
+            s.reference_wall(),
         )
         .map_err(|e| e.to_string())?;
     }
@@ -215,7 +253,12 @@ pub fn write(dir: &Path, s: &Study) -> Result<(), String> {
 pub fn table(s: &Study) -> String {
     let mut head: Vec<String> = vec!["variant".into(), "status".into()];
     head.extend(s.keys.iter().cloned());
-    head.extend(["wall_s", "zone_cycles", "rss_MB"].map(String::from));
+    let ratio = s.reference_wall().is_some();
+    head.push("wall_s".into());
+    if ratio {
+        head.push("x ref".into());
+    }
+    head.extend(["zone_cycles", "rss_MB"].map(String::from));
     for m in &s.metrics {
         head.push(m.name.clone());
         head.push("error".into());
@@ -247,6 +290,9 @@ pub fn table(s: &Study) -> String {
         let mut f: Vec<String> = vec![r.name.clone(), r.status.clone()];
         f.extend(r.values.iter().cloned());
         f.push(cell(r.wall()));
+        if ratio {
+            f.push(s.ratios(r).0.map_or("-".to_string(), |x| format!("{x:.3}")));
+        }
         f.push(cell(r.zone_cycles));
         f.push(cell(r.peak_rss_mb.map(|x| x.round())));
         for (k, m) in r.metrics.iter().enumerate() {
@@ -286,7 +332,7 @@ pub fn table(s: &Study) -> String {
         match &s.reference_output {
             Some(r) => format!(
                 " (wall {} s, {} cell updates)",
-                cell(r.compute_wall()),
+                cell(s.reference_wall()),
                 cell(r.figure(&["zone_cycles"]))
             ),
             None => String::new(),
