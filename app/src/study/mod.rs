@@ -35,8 +35,9 @@ pub struct StudyArgs {
     /// What the variants are compared with: `uniform` (the scene on one
     /// level at the variants' finest resolution), `exact` (the scene's
     /// [study.exact] solution) or a finished run's output folder. Default:
-    /// the scene's [study] reference, else uniform.
-    #[arg(long, value_name = "exact|uniform|DIR")]
+    /// the scene's [study] reference, else uniform. `none`: values and
+    /// costs only.
+    #[arg(long, value_name = "exact|uniform|none|DIR")]
     pub reference: Option<String>,
     /// A quantity of interest beside the scene's [study] metrics
     /// (repeatable): max_eps_p, max_damage, max_pressure, max_density,
@@ -84,6 +85,9 @@ enum Reference {
     Exact(Exact),
     /// A finished run's folder.
     Dir(PathBuf),
+    /// None: the variants' values and costs only (a sweep, e.g. of the
+    /// extremes a scene must survive).
+    Nothing,
 }
 
 /// One quantity of interest.
@@ -248,6 +252,7 @@ fn prepare(args: &StudyArgs) -> Result<Prepared, String> {
     let choice = match args.reference.as_deref() {
         Some("exact") => "exact".to_string(),
         Some("uniform") => "uniform".to_string(),
+        Some("none") => "none".to_string(),
         Some(dir) => dir.to_string(),
         None => match base.study.reference {
             Some(StudyReference::Exact) => "exact".into(),
@@ -267,6 +272,7 @@ fn prepare(args: &StudyArgs) -> Result<Prepared, String> {
                 base.scene.geometry == Geometry::Axisymmetric,
             ))
         }
+        "none" => Reference::Nothing,
         "uniform" => {
             let cells = plan::reference_cells(&finest);
             let sets = plan::uniform_sets(&args.set, &cells);
@@ -414,7 +420,7 @@ fn execute(args: &StudyArgs, p: Prepared) -> ExitCode {
             None => RunOutput::read(&jobs[0].dir, need_cells).map(Some),
         },
         Reference::Dir(d) => RunOutput::read(d, need_cells).map(Some),
-        Reference::Exact(_) => Ok(None),
+        Reference::Exact(_) | Reference::Nothing => Ok(None),
     };
     if let (Reference::Dir(_), Ok(Some(r))) = (&p.reference, &reference_out)
         && let Some(t) = r.compute_wall()
@@ -517,7 +523,7 @@ fn execute(args: &StudyArgs, p: Prepared) -> ExitCode {
         reference_dir: match &p.reference {
             Reference::Uniform(_) => Some(out.join("reference")),
             Reference::Dir(d) => Some(d.clone()),
-            Reference::Exact(_) => None,
+            Reference::Exact(_) | Reference::Nothing => None,
         },
         reference_sets: match &p.reference {
             Reference::Uniform(s) => s.clone(),
@@ -587,6 +593,7 @@ fn measure(
             Err(e) => out.note = Some(e),
         },
         (MetricKind::L1(_), _, _) => out.note = Some("no reference".into()),
+        (k, Reference::Nothing, _) => out.value = run.scalar(k),
         (k, Reference::Exact(_), _) => {
             out.value = run.scalar(k);
             out.note = Some("the exact solution gives cell fields only".into());
