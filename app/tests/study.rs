@@ -319,3 +319,33 @@ fn a_variant_that_fails_numerically_is_a_row_with_its_status() {
     assert!(why.contains("time step collapsed"), "{why}");
     assert!(String::from_utf8_lossy(&o.stdout).contains("v02 failed: time step collapsed"));
 }
+
+#[test]
+fn a_sweep_without_a_reference_reports_values_and_costs() {
+    let out = tmp("none");
+    let o = study(&[
+        &inputs("verify/sod.toml"),
+        "--vary",
+        "time.cfl=[0.25, 0.5]",
+        "--reference",
+        "none",
+        "--metric",
+        "max_density",
+        "--out",
+        out.to_str().expect("path"),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let (header, rows) = read_csv(&out.join("study.csv"));
+    let k = header
+        .iter()
+        .position(|h| h == "max_density_error")
+        .expect("column");
+    for row in &rows {
+        assert_eq!(row[1], "completed");
+        assert_eq!(field(&header, row, "max_density"), 1.0);
+        assert_eq!(row[k], "", "no reference, no error");
+    }
+    assert!(!out.join("reference").exists());
+    assert!(!out.join("study_pareto_max_density.png").exists());
+    assert_eq!(json(&out.join("study.json"))["reference"]["kind"], "none");
+}

@@ -142,7 +142,7 @@ fn measured(m: &Measured) -> Value {
 pub fn json_doc(s: &Study) -> Value {
     let reference = json!({
         "kind": match s.reference.as_str() {
-            "uniform" | "exact" => s.reference.as_str(),
+            "uniform" | "exact" | "none" => s.reference.as_str(),
             _ => "dir",
         },
         "dir": s.reference_dir.as_ref().map(|d| d.display().to_string()),
