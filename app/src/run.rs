@@ -174,12 +174,102 @@ pub fn load(arg: &str, set: &[String]) -> Result<Loaded, ExitCode> {
     }
 }
 
+/// Print the scene's settings that have no effect
+/// ([`spall_solver::scene::validate::inert`]) as notes.
+pub fn print_notes(src: &SceneText, scene: &Scene) {
+    for (key, reason) in spall_solver::scene::validate::inert(scene) {
+        if reason.starts_with(&key) {
+            crate::say!("note: {}: {reason}", src.name);
+        } else {
+            crate::say!("note: {}: `{key}` {reason}", src.name);
+        }
+    }
+}
+
+/// What a scene models, in a few lines: geometry, each material's laws,
+/// AMR, ALE, and the memory a cell needs.
+pub fn physics_lines(
+    scene: &Scene,
+    pre: &spall_solver::scene::preflight::Preflight,
+) -> Vec<String> {
+    use spall_solver::scene::{EosSpec, StrengthSpec};
+    let mut lines = vec![format!("physics: {} geometry", scene.scene.geometry.name())];
+    for m in &scene.material {
+        let eos = match m.eos {
+            EosSpec::Linear { .. } => "linear EOS",
+            EosSpec::MieGruneisen { .. } => "Mie-Gruneisen EOS",
+            EosSpec::IdealGas { .. } => "ideal gas",
+        };
+        let strength = match m.strength {
+            None => "no strength (a fluid)",
+            Some(StrengthSpec::Elastic { .. }) => "elastic",
+            Some(StrengthSpec::PerfectPlastic { .. }) => "perfectly plastic",
+            Some(StrengthSpec::PowerLaw { .. }) => "power-law hardening",
+            Some(StrengthSpec::JohnsonCook { .. }) => "Johnson-Cook strength",
+        };
+        let failure = if m.failure.is_some() {
+            "Johnson-Cook damage and failure"
+        } else {
+            "no failure"
+        };
+        lines.push(format!(
+            "  material {}: {eos}, {strength}, {failure}",
+            m.name
+        ));
+    }
+    let a = &scene.amr;
+    lines.push(if a.max_levels > 1 {
+        let ind: Vec<String> = a
+            .indicator
+            .iter()
+            .map(|i| format!("{} > {}", i.field, i.threshold))
+            .collect();
+        format!(
+            "  AMR: {} levels at ratio {}{}{}",
+            a.max_levels,
+            a.ratio,
+            if ind.is_empty() {
+                String::new()
+            } else {
+                format!(", tagging {}", ind.join(" or "))
+            },
+            if a.static_boxes.is_empty() {
+                String::new()
+            } else {
+                format!(", {} static boxes", a.static_boxes.len())
+            }
+        )
+    } else {
+        "  one level (no AMR)".into()
+    });
+    lines.push(if scene.ale.enabled {
+        format!(
+            "  ALE: {}",
+            match scene.ale.mode {
+                Some(spall_solver::scene::AleMode::Eulerian) => "Eulerian return",
+                _ => "relaxation",
+            }
+        )
+    } else {
+        "  Lagrangian (no ALE)".into()
+    });
+    lines.push(format!(
+        "  memory: about {} bytes per cell (estimated for this physics, ghost layers included)",
+        pre.bytes_per_cell
+    ));
+    lines
+}
+
 /// `spall check`.
 pub fn check(arg: &str, set: &[String]) -> ExitCode {
     let (src, scene, pre) = match load(arg, set) {
         Ok(x) => x,
         Err(code) => return code,
     };
+    print_notes(&src, &scene);
+    for line in physics_lines(&scene, &pre) {
+        crate::say!("{line}");
+    }
     // A closed stdout (`| head`) is not an error of the scene.
     let _ = std::io::Write::write_all(
         &mut std::io::stdout().lock(),
@@ -231,6 +321,7 @@ pub fn run(args: &RunArgs, ranks: &Ranks) -> ExitCode {
         Ok(x) => x,
         Err(code) => return code,
     };
+    print_notes(&src, &scene);
     if scene.scene.geometry == spall_solver::kernels::Geometry::ThreeD {
         return crate::run_hex::run(args, ranks, src, scene);
     }

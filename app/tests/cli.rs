@@ -637,3 +637,49 @@ fn bench_measures_the_2d_and_3d_steps_without_allocation() {
         }
     }
 }
+
+#[test]
+fn check_prints_the_physics_and_names_settings_without_effect() {
+    let o = spall(&["check", &inputs("paper/tensile_plate.toml")]);
+    assert_ok(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("physics: planar geometry"), "{err}");
+    assert!(
+        err.contains("power-law hardening, Johnson-Cook damage and failure"),
+        "{err}"
+    );
+    assert!(
+        err.contains("AMR: 2 levels") || err.contains("AMR: 3 levels"),
+        "{err}"
+    );
+    assert!(err.contains("bytes per cell"), "{err}");
+    assert!(!err.contains("note:"), "{err}");
+    // A uniform run of an AMR scene, and ALE switched off: valid, with notes.
+    let o = spall(&[
+        "check",
+        &inputs("verify/impact_ale.toml"),
+        "--set",
+        "ale.enabled=false",
+    ]);
+    assert_ok(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("note: ") && err.contains("have no effect: ale.enabled is false"),
+        "{err}"
+    );
+    assert!(err.contains("Lagrangian (no ALE)"), "{err}");
+    let o = spall(&[
+        "check",
+        &inputs("paper/impact_2d.toml"),
+        "--set",
+        "amr.indicator=[{field='damage', threshold=0.1}]",
+    ]);
+    assert_ok(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains(
+            "`amr.indicator[0].field` watches damage, and no material has a failure model"
+        ),
+        "{err}"
+    );
+}

@@ -210,6 +210,7 @@ fn prepare(args: &StudyArgs) -> Result<Prepared, String> {
     // The base scene (the study's own overrides) names the metrics and the
     // exact solution.
     let (src, base, _) = crate::run::load(&args.scene, &args.set).map_err(|_| String::new())?;
+    crate::run::print_notes(&src, &base);
     let mut finest = Vec::new();
     let mut weights = Vec::new();
     for v in &variants {

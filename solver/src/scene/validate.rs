@@ -933,3 +933,159 @@ fn validate_3d_scope(s: &Scene) -> R {
     }
     Ok(())
 }
+
+/// Settings of a valid scene that have no effect, each as (key, reason):
+/// an indicator on a field the scene never changes (damage without a
+/// failure model, εp where nothing yields), AMR settings on one level, ALE
+/// settings with ALE off, a failure model on a material that never yields.
+/// The app prints them as notes; none stops a run (`--set
+/// amr.max_levels=1` or `--set ale.enabled=false` on a scene that has those
+/// tables is how a uniform or a Lagrangian run is asked for).
+pub fn inert(s: &Scene) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    let yields = |m: &MaterialSpec| {
+        matches!(
+            m.strength,
+            Some(
+                StrengthSpec::PerfectPlastic { .. }
+                    | StrengthSpec::PowerLaw { .. }
+                    | StrengthSpec::JohnsonCook { .. }
+            )
+        )
+    };
+    for (k, m) in s.material.iter().enumerate() {
+        if m.failure.is_some() && !yields(m) {
+            out.push((
+                format!("material[{k}].failure"),
+                format!(
+                    "damage grows with plastic strain and \"{}\" does not yield: it never fails",
+                    m.name
+                ),
+            ));
+        }
+    }
+    let a = &s.amr;
+    let one_level = a.max_levels <= 1;
+    for (k, ind) in a.indicator.iter().enumerate() {
+        let key = format!("amr.indicator[{k}].field");
+        if one_level {
+            out.push((
+                format!("amr.indicator[{k}]"),
+                "has no effect on one level (amr.max_levels = 1)".into(),
+            ));
+        } else if ind.field == "damage" && s.material.iter().all(|m| m.failure.is_none()) {
+            out.push((
+                key,
+                "watches damage, and no material has a failure model: it never tags".into(),
+            ));
+        } else if ind.field == "eps_p" && !s.material.iter().any(yields) {
+            out.push((
+                key,
+                "watches eps_p, and no material yields: it never tags".into(),
+            ));
+        }
+    }
+    if one_level {
+        let set: Vec<&str> = [
+            ("amr.regrid_interval", a.regrid_interval.is_some()),
+            ("amr.buffer", a.buffer.is_some()),
+            ("amr.efficiency", a.efficiency.is_some()),
+            ("amr.min_patch", a.min_patch.is_some()),
+            ("amr.max_patch", a.max_patch.is_some()),
+            ("amr.subcycle", a.subcycle.is_some()),
+            ("amr.skip_covered", a.skip_covered.is_some()),
+            ("amr.coarsen", a.coarsen.is_some()),
+            ("amr.look_ahead", a.look_ahead.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(k, on)| on.then_some(k))
+        .collect();
+        if !set.is_empty() {
+            out.push((
+                set[0].to_string(),
+                format!(
+                    "{} {} no effect on one level (amr.max_levels = 1)",
+                    set.join(", "),
+                    if set.len() == 1 { "has" } else { "have" }
+                ),
+            ));
+        }
+    }
+    let e = &s.ale;
+    if !e.enabled {
+        let set: Vec<&str> = [
+            ("ale.mode", e.mode.is_some()),
+            ("ale.every", e.every.is_some()),
+            ("ale.distortion", e.distortion.is_some()),
+            ("ale.iterations", e.iterations.is_some()),
+            ("ale.return_kinetic", e.return_kinetic.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(k, on)| on.then_some(k))
+        .collect();
+        if !set.is_empty() {
+            out.push((
+                set[0].to_string(),
+                format!(
+                    "{} {} no effect: ale.enabled is false",
+                    set.join(", "),
+                    if set.len() == 1 { "has" } else { "have" }
+                ),
+            ));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod inert_tests {
+    use super::*;
+
+    fn scene(extra: &str) -> Scene {
+        let text = format!(
+            r#"
+[time]
+t_end = 1.0
+[[material]]
+name = "gas"
+rho0 = 1.0
+eos = {{ kind = "ideal_gas", gamma = 1.4 }}
+[mesh]
+kind = "box"
+lo = [0.0, 0.0]
+hi = [1.0, 1.0]
+cells = [4, 4]
+[[region]]
+material = "gas"
+energy = 1.0
+{extra}
+"#
+        );
+        crate::scene::load(&text, &[]).expect("a valid scene")
+    }
+
+    fn keys(s: &Scene) -> Vec<String> {
+        inert(s).into_iter().map(|(k, _)| k).collect()
+    }
+
+    #[test]
+    fn settings_without_effect_are_named() {
+        assert!(keys(&scene("")).is_empty());
+        let amr = "[amr]\nmax_levels = 2\nratio = 3\n[[amr.indicator]]\nfield = \"damage\"\nthreshold = 0.1\n[[amr.indicator]]\nfield = \"eps_p\"\nthreshold = 0.1\n[[amr.indicator]]\nfield = \"density\"\nthreshold = 0.1";
+        assert_eq!(
+            keys(&scene(amr)),
+            ["amr.indicator[0].field", "amr.indicator[1].field"]
+        );
+        let one = "[amr]\nmax_levels = 1\nbuffer = 2\nsubcycle = true\n[[amr.indicator]]\nfield = \"density\"\nthreshold = 0.1";
+        let notes = inert(&scene(one));
+        assert_eq!(notes.len(), 2, "{notes:?}");
+        assert!(
+            notes[1]
+                .1
+                .contains("amr.buffer, amr.subcycle have no effect")
+        );
+        let ale = "[ale]\nenabled = false\nevery = 3";
+        assert_eq!(keys(&scene(ale)), ["ale.every"]);
+        assert!(keys(&scene("[ale]\nenabled = true\nevery = 3")).is_empty());
+    }
+}
