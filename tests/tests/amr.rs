@@ -442,3 +442,42 @@ fn row_sums_over_leaves_match_the_cell_by_cell_sums() {
     assert_eq!(diagnostics::maxima(&h.levels, h.ratio).eps_p, eps);
     assert!(eps > 0.0 && ke > 0.0 && ie > 0.0);
 }
+
+/// Sod on three levels from 50 cells: the L1 density error against the
+/// exact Riemann solution and the cell updates, with the indicator `ind`.
+fn sod_amr(ind: &str) -> (f64, u64) {
+    use spall_tests::exact::riemann::{Primitive, RiemannSolution};
+    let i = format!("amr.indicator=[{ind}]");
+    let sim = run(
+        "verify/sod.toml",
+        &["mesh.cells=[50,1]", "amr.max_levels=3", i.as_str()],
+    );
+    let ex = RiemannSolution::solve(
+        Primitive::new(1.0, 0.0, 1.0),
+        Primitive::new(0.125, 0.0, 0.1),
+        1.4,
+    );
+    let (mut e, mut v) = (0.0, 0.0);
+    for c in sim.cell_records() {
+        e += (c.rho - ex.sample_at(c.x, sim.time(), 0.5).rho).abs() * c.volume;
+        v += c.volume;
+    }
+    (e / v, sim.zone_cycles())
+}
+
+#[test]
+fn lohners_indicator_keeps_a_gas_shock_refined_where_eq22_lets_it_go() {
+    // At the same cost (measured 5.11e5 and 5.03e5 cell updates), eq. 22 at
+    // 0.02 lets the finest level fall behind the waves (its second
+    // differences shrink as h² on the finer levels): L1 3.35e-3; Löhner's
+    // normalised form at 0.2 keeps them refined: L1 1.93e-3.
+    let (e22, z22) = sod_amr("{field='density', threshold=0.02}");
+    let (el, zl) = sod_amr("{field='density', threshold=0.2, detector='lohner'}");
+    println!("eq. 22: L1 {e22:.4e} in {z22} updates; Löhner: L1 {el:.4e} in {zl} updates");
+    assert!((zl as f64 / z22 as f64 - 1.0).abs() < 0.05, "{z22} vs {zl}");
+    assert!(el < 0.62 * e22, "Löhner {el} against eq. 22 {e22}");
+    // The uniform 450 cells (the finest resolution; 2.8e5 updates: on a
+    // strip one cell high the finer levels refine across it too) reach
+    // 1.21e-3.
+    assert!(el < 1.65 * 1.212e-3, "{el}");
+}

@@ -12,7 +12,7 @@
 
 use super::cluster::TagMap;
 use super::level::Level;
-use crate::boxes::IBox;
+use crate::boxes::{Domain, IBox};
 use crate::kernels::quad::lagrange::volume::cell_centroid;
 use crate::mesh::patch::Patch;
 
@@ -64,15 +64,81 @@ impl TagField {
     }
 }
 
-/// One gradient detector.
+/// How an indicator measures a field's roughness.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Detector {
+    /// The paper's gradient detector, eq. 22: the second differences over
+    /// the level's largest |φ|. It scales as h² φ'' on a smooth field, so a
+    /// finer level tags less of the same feature.
+    #[default]
+    SecondDifference,
+    /// Löhner's normalised second difference (R. Löhner, "An adaptive
+    /// finite element scheme for transient problems in CFD", Comput.
+    /// Methods Appl. Mech. Eng. 61 (1987) 323–338), along the logical
+    /// directions α:
+    ///
+    ///   E = √( Σ_α |φ_{α+1} − 2φ + φ_{α−1}|² / Σ_α (|φ_{α+1} − φ| + |φ − φ_{α−1}|
+    ///          + ε (|φ_{α+1}| + 2|φ| + |φ_{α−1}|))² ),
+    ///
+    /// in [0, 1]: near 1 at a jump on any level, ~h on a smooth field; ε
+    /// (the indicator's `epsilon`) filters ripples small against the field.
+    Lohner,
+}
+
+impl Detector {
+    /// Every detector by its scene name.
+    pub const ALL: [(&'static str, Detector); 2] = [
+        ("second_difference", Detector::SecondDifference),
+        ("lohner", Detector::Lohner),
+    ];
+
+    /// The detector of a scene name.
+    pub fn from_name(name: &str) -> Option<Detector> {
+        Self::ALL.iter().find(|(n, _)| *n == name).map(|(_, d)| *d)
+    }
+
+    /// The scene name.
+    pub fn name(self) -> &'static str {
+        Self::ALL
+            .iter()
+            .find(|(_, d)| *d == self)
+            .map_or("?", |(n, _)| n)
+    }
+
+    /// The `epsilon` an indicator of this kind takes when the scene gives
+    /// none: eq. 22's floor, or Löhner's noise filter.
+    pub fn default_epsilon(self) -> f64 {
+        match self {
+            Detector::SecondDifference => 1e-12,
+            Detector::Lohner => 0.02,
+        }
+    }
+}
+
+/// One error indicator.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Indicator {
     /// The watched field.
     pub field: TagField,
-    /// Tag when C exceeds this.
+    /// Tag when the indicator's value exceeds this.
     pub threshold: f64,
-    /// ε₀ of eq. 22.
+    /// ε₀ of eq. 22, or Löhner's filter ε.
     pub epsilon: f64,
+    /// How the field is measured.
+    pub detector: Detector,
+}
+
+impl Indicator {
+    /// The indicator's value in local cell (i, j) of a patch, given the
+    /// level's normalisation φ₀ ([`normalisation`]; Löhner's form needs
+    /// none). Reads the first ghost layer.
+    #[inline]
+    pub fn value(&self, p: &Patch, domain: &Domain<2>, i: isize, j: isize, phi0: f64) -> f64 {
+        match self.detector {
+            Detector::SecondDifference => detector(p, self.field, i, j, phi0, self.epsilon),
+            Detector::Lohner => lohner(p, domain, self.field, i, j, self.epsilon),
+        }
+    }
 }
 
 /// Value of `field` in local cell (i, j) of a patch (time level n).
@@ -119,6 +185,46 @@ pub fn detector(p: &Patch, field: TagField, i: isize, j: isize, phi0: f64, epsil
     dx.hypot(dy) / phi0.max(epsilon)
 }
 
+/// Löhner's normalised second difference in local cell (i, j)
+/// ([`Detector::Lohner`]) with filter `epsilon`. Reads the first ghost
+/// layer; a direction in which a neighbour lies beyond a physical face of
+/// `domain` (a mirror image, whose kink is not the field's) does not count.
+#[inline]
+pub fn lohner(
+    p: &Patch,
+    domain: &Domain<2>,
+    field: TagField,
+    i: isize,
+    j: isize,
+    epsilon: f64,
+) -> f64 {
+    let c = value(p, field, i, j);
+    let g = p.global(i, j);
+    let inside = |d: usize| {
+        let (mut a, mut b) = (g, g);
+        a[d] += 1;
+        b[d] -= 1;
+        domain.holds_cell(a) && domain.holds_cell(b)
+    };
+    let (mut num, mut den) = (0.0, 0.0);
+    for (d, (a, b)) in [
+        (value(p, field, i + 1, j), value(p, field, i - 1, j)),
+        (value(p, field, i, j + 1), value(p, field, i, j - 1)),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        if !inside(d) {
+            continue;
+        }
+        let d2 = a - 2.0 * c + b;
+        let d = (a - c).abs() + (c - b).abs() + epsilon * (a.abs() + 2.0 * c.abs() + b.abs());
+        num += d2 * d2;
+        den += d * d;
+    }
+    if den > 0.0 { (num / den).sqrt() } else { 0.0 }
+}
+
 /// Every rank's tags on every rank: each rank tagged the cells of the
 /// patches it owns; the tagged cells travel as a list (a regrid tags a
 /// small part of a level), so that every rank clusters the same map.
@@ -141,7 +247,7 @@ pub fn tag_level(level: &Level, indicators: &[Indicator], tags: &mut TagMap<2>) 
         for (_, p) in level.owned() {
             for j in 0..p.ext.ny as isize {
                 for i in 0..p.ext.nx as isize {
-                    if detector(p, ind.field, i, j, phi0, ind.epsilon) > ind.threshold {
+                    if ind.value(p, &level.domain, i, j, phi0) > ind.threshold {
                         tags.set(p.global(i, j));
                     }
                 }
@@ -204,6 +310,7 @@ mod tests {
             field: TagField::InternalEnergy,
             threshold: 0.05,
             epsilon: 1e-10,
+            detector: Detector::SecondDifference,
         }];
         let l = level_with(|i, j| 1.0 + 0.1 * i as f64 + 0.05 * j as f64);
         let mut tags = TagMap::new(l.domain.cells);
@@ -228,6 +335,7 @@ mod tests {
             field: TagField::InternalEnergy,
             threshold: t,
             epsilon: 1e-10,
+            detector: Detector::SecondDifference,
         };
         let a = level_with(|i, _| if i < 10 { 1.0 } else { 2.0 });
         let b = level_with(|i, _| if i < 10 { 1000.0 } else { 2000.0 });
@@ -239,6 +347,63 @@ mod tests {
         );
         assert_eq!(ca, cb);
         let _ = ind(0.1);
+    }
+
+    #[test]
+    fn lohner_flags_a_jump_on_any_level_and_not_a_smooth_field() {
+        let ind = |t| Indicator {
+            field: TagField::InternalEnergy,
+            threshold: t,
+            epsilon: 0.02,
+            detector: Detector::Lohner,
+        };
+        // Linear: zero, the boundary cells too (their mirrored ghosts do
+        // not count); a jump: the two cells beside it, whatever its size.
+        let l = level_with(|i, j| 1.0 + 0.1 * i as f64 + 0.05 * j as f64);
+        let mut tags = TagMap::new(l.domain.cells);
+        tag_level(&l, &[ind(1e-6)], &mut tags);
+        assert_eq!(tags.count(), 0);
+        for (lo, hi) in [(1.0, 2.0), (1000.0, 1001.0)] {
+            let l = level_with(|i, _| if i < 10 { lo } else { hi });
+            let p = l
+                .patches
+                .iter()
+                .find(|p| p.cells.contains([9, 3]))
+                .expect("a patch holds cell (9, 3)");
+            let g = p.local([9, 3]);
+            let e = lohner(p, &l.domain, TagField::InternalEnergy, g.0, g.1, 0.02);
+            // At (9, 3): along x φ− = φ = lo, φ+ = hi: |Δ| over Δ + ε(hi + 3 lo);
+            // along y no difference, only the filter's ε 4 lo.
+            let dx = (hi - lo) + 0.02 * (hi + 3.0 * lo);
+            let dy = 0.02 * 4.0 * lo;
+            let want = (hi - lo) / (dx * dx + dy * dy).sqrt();
+            assert!((e - want).abs() < 1e-14, "{e} vs {want}");
+            assert!(e <= 1.0);
+        }
+        let l = level_with(|i, _| if i < 10 { 1.0 } else { 2.0 });
+        let mut tags = TagMap::new(l.domain.cells);
+        tag_level(&l, &[ind(0.5)], &mut tags);
+        assert_eq!(tags.count(), 2 * 10);
+        // A smooth sine at the same point x = 1/3 on a mesh and on one three
+        // times finer: the value falls as h, where eq. 22's falls as h².
+        let at = |n: f64, i: isize| {
+            let l = level_with(|i, _| 2.0 + (i as f64 / n).sin());
+            let p = &l.patches[0];
+            (
+                lohner(p, &l.domain, TagField::InternalEnergy, i, 3, 0.0),
+                detector(p, TagField::InternalEnergy, i, 3, 3.0, 1e-12),
+            )
+        };
+        let (coarse, fine) = (at(3.0, 1), at(9.0, 3));
+        let order = |a: f64, b: f64| (a / b).ln() / 3f64.ln();
+        assert!(
+            (0.8..1.3).contains(&order(coarse.0, fine.0)),
+            "{coarse:?} {fine:?}"
+        );
+        assert!(
+            (1.8..2.3).contains(&order(coarse.1, fine.1)),
+            "{coarse:?} {fine:?}"
+        );
     }
 
     #[test]

@@ -14,7 +14,7 @@
 //! from the picture), tagged when any of its cells is.
 
 use crate::amr::level::Level;
-use crate::amr::tag::{Indicator, detector, normalisation};
+use crate::amr::tag::{Indicator, normalisation};
 use crate::comm::{Comm, Wire};
 use crate::mesh::patch::Patch;
 
@@ -323,7 +323,7 @@ pub fn local_view(
                                 failed |= crate::material::failure::failed(s.damage_0[c]);
                             }
                             for (m, d) in indicators.iter().enumerate() {
-                                let v = detector(p, d.field, i, j, phi0[m], d.epsilon);
+                                let v = d.value(p, &lv.domain, i, j, phi0[m]);
                                 values[m] = values[m].max(v);
                                 tagged |= tags_here && v > d.threshold;
                             }

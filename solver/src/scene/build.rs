@@ -12,7 +12,7 @@ use crate::amr::interlevel::{coarsen_level, fill_ghosts_from_coarse};
 use crate::amr::level::{Hierarchy, Level, LevelShape};
 use crate::amr::regrid::{AmrParams, RegridContext, RegridHooks, StaticBox, regrid_with};
 use crate::amr::remap::{AleParams, Mode};
-use crate::amr::tag::{Indicator, TagField};
+use crate::amr::tag::{Detector, Indicator, TagField};
 use crate::bc::{Boundaries, FaceFill, VelocityTable, build_constraints};
 use crate::boxes::{Domain, IBox};
 use crate::comm::{Comm, Wire, broadcast, min_loc, ordered_sum};
@@ -806,10 +806,15 @@ fn amr_params(scene: &Scene, map: &Mapping, domain: &Domain<2>) -> AmrParams {
             .indicator
             .iter()
             .filter_map(|i| {
+                let detector = match &i.detector {
+                    Some(d) => Detector::from_name(d)?,
+                    None => Detector::default(),
+                };
                 Some(Indicator {
                     field: TagField::from_name(&i.field)?,
                     threshold: i.threshold,
-                    epsilon: i.epsilon.unwrap_or(1e-12),
+                    epsilon: i.epsilon.unwrap_or(detector.default_epsilon()),
+                    detector,
                 })
             })
             .collect(),

@@ -587,8 +587,10 @@ pub struct IndicatorSpec {
     pub field: String,
     /// Threshold.
     pub threshold: f64,
-    /// ε₀ of eq. 22.
+    /// ε₀ of eq. 22, or Löhner's filter ε.
     pub epsilon: Option<f64>,
+    /// `second_difference` (eq. 22, the default) or `lohner`.
+    pub detector: Option<String>,
 }
 
 /// `[[amr.static]]`.

@@ -687,8 +687,29 @@ pub fn validate(s: &Scene) -> R {
                 format!("no indicator field \"{}\"{hint}", ind.field),
             );
         }
+        if let Some(d) = &ind.detector
+            && crate::amr::tag::Detector::from_name(d).is_none()
+        {
+            let names: Vec<String> = crate::amr::tag::Detector::ALL
+                .iter()
+                .map(|(n, _)| n.to_string())
+                .collect();
+            let hint = super::nearest(d, &names)
+                .map(|n| format!("; did you mean \"{n}\"?"))
+                .unwrap_or_else(|| format!("; detectors: {}", names.join(", ")));
+            return err(key("detector"), format!("no detector \"{d}\"{hint}"));
+        }
         // A threshold of 0 tags every cell whose indicator is not exactly 0.
         positive(&key("threshold"), ind.threshold)?;
+        if ind.detector.as_deref() == Some("lohner") && ind.threshold >= 1.0 {
+            return err(
+                key("threshold"),
+                format!(
+                    "Löhner's indicator lies in [0, 1): a threshold of {} never tags",
+                    ind.threshold
+                ),
+            );
+        }
         if let Some(e) = ind.epsilon {
             positive(&key("epsilon"), e)?;
         }

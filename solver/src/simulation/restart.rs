@@ -165,6 +165,8 @@ impl Simulation {
                 field,
                 threshold: i.threshold,
                 epsilon: i.epsilon,
+                // Not steerable: the scene's.
+                detector: sim.amr.indicators[k].detector,
             });
         }
         // The structure: finer levels built over the saved boxes exactly as a
