@@ -69,6 +69,22 @@ fn three_level_impact_matches_the_uniform_finest_mesh() {
         amr.zone_cycles,
         uniform.zone_cycles
     );
+    // The study's better operating point (README, "Speed against accuracy"):
+    // a lower threshold on level 0 and three times it on level 1
+    // (`level_factor = 3`) is both cheaper and nearer the uniform run than
+    // the scene's one threshold: measured max εp +0.229%, length +0.239% at
+    // 0.379 of the updates (the scene: +1.37%, +0.26% at 0.435).
+    let lf = impact(&[
+        "amr.indicator.0.threshold=0.02",
+        "amr.indicator.0.level_factor=3.0",
+    ]);
+    let de = (lf.eps_p - uniform.eps_p).abs() / uniform.eps_p;
+    let dl = (lf.tip - uniform.tip).abs() / uniform.tip;
+    let dz = lf.zone_cycles as f64 / uniform.zone_cycles as f64;
+    println!("level_factor 3: eps_p {de:.4e} length {dl:.4e} updates {dz:.4}");
+    assert!(de < 0.003 && dl < 0.0026, "eps_p {de}, length {dl}");
+    assert!(dz < 0.385 && lf.zone_cycles < amr.zone_cycles, "{dz}");
+    assert!(lf.mass_error < 1e-12 && lf.energy_error < 5e-3);
 }
 
 /// Every copy of a node shared by several patches of a level holds the same

@@ -126,9 +126,22 @@ pub struct Indicator {
     pub epsilon: f64,
     /// How the field is measured.
     pub detector: Detector,
+    /// The threshold on level l is `threshold × level_factor^l` (1: the
+    /// same on every level).
+    pub level_factor: f64,
 }
 
 impl Indicator {
+    /// The threshold that tags cells of level `level`.
+    #[inline]
+    pub fn threshold_on(&self, level: usize) -> f64 {
+        if self.level_factor == 1.0 {
+            self.threshold
+        } else {
+            self.threshold * self.level_factor.powi(level as i32)
+        }
+    }
+
     /// The indicator's value in local cell (i, j) of a patch, given the
     /// level's normalisation φ₀ ([`normalisation`]; Löhner's form needs
     /// none). Reads the first ghost layer.
@@ -244,10 +257,11 @@ pub fn share_tags(level: &Level, tags: &mut TagMap<2>) {
 pub fn tag_level(level: &Level, indicators: &[Indicator], tags: &mut TagMap<2>) {
     for ind in indicators {
         let phi0 = normalisation(level, ind.field);
+        let threshold = ind.threshold_on(level.index);
         for (_, p) in level.owned() {
             for j in 0..p.ext.ny as isize {
                 for i in 0..p.ext.nx as isize {
-                    if ind.value(p, &level.domain, i, j, phi0) > ind.threshold {
+                    if ind.value(p, &level.domain, i, j, phi0) > threshold {
                         tags.set(p.global(i, j));
                     }
                 }
@@ -311,6 +325,7 @@ mod tests {
             threshold: 0.05,
             epsilon: 1e-10,
             detector: Detector::SecondDifference,
+            level_factor: 1.0,
         }];
         let l = level_with(|i, j| 1.0 + 0.1 * i as f64 + 0.05 * j as f64);
         let mut tags = TagMap::new(l.domain.cells);
@@ -336,6 +351,7 @@ mod tests {
             threshold: t,
             epsilon: 1e-10,
             detector: Detector::SecondDifference,
+            level_factor: 1.0,
         };
         let a = level_with(|i, _| if i < 10 { 1.0 } else { 2.0 });
         let b = level_with(|i, _| if i < 10 { 1000.0 } else { 2000.0 });
@@ -356,6 +372,7 @@ mod tests {
             threshold: t,
             epsilon: 0.02,
             detector: Detector::Lohner,
+            level_factor: 1.0,
         };
         // Linear: zero, the boundary cells too (their mirrored ghosts do
         // not count); a jump: the two cells beside it, whatever its size.

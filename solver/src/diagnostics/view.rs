@@ -325,7 +325,7 @@ pub fn local_view(
                             for (m, d) in indicators.iter().enumerate() {
                                 let v = d.value(p, &lv.domain, i, j, phi0[m]);
                                 values[m] = values[m].max(v);
-                                tagged |= tags_here && v > d.threshold;
+                                tagged |= tags_here && v > d.threshold_on(lv.index);
                             }
                         }
                     }

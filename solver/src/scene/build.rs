@@ -815,6 +815,7 @@ fn amr_params(scene: &Scene, map: &Mapping, domain: &Domain<2>) -> AmrParams {
                     threshold: i.threshold,
                     epsilon: i.epsilon.unwrap_or(detector.default_epsilon()),
                     detector,
+                    level_factor: i.level_factor.unwrap_or(1.0),
                 })
             })
             .collect(),

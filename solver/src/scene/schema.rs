@@ -591,6 +591,8 @@ pub struct IndicatorSpec {
     pub epsilon: Option<f64>,
     /// `second_difference` (eq. 22, the default) or `lohner`.
     pub detector: Option<String>,
+    /// The threshold on level l is `threshold × level_factor^l` (default 1).
+    pub level_factor: Option<f64>,
 }
 
 /// `[[amr.static]]`.

@@ -713,6 +713,9 @@ pub fn validate(s: &Scene) -> R {
         if let Some(e) = ind.epsilon {
             positive(&key("epsilon"), e)?;
         }
+        if let Some(f) = ind.level_factor {
+            positive(&key("level_factor"), f)?;
+        }
     }
     for (k, st) in a.static_boxes.iter().enumerate() {
         let key = |f: &str| format!("amr.static[{k}].{f}");

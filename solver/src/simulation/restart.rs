@@ -167,6 +167,7 @@ impl Simulation {
                 epsilon: i.epsilon,
                 // Not steerable: the scene's.
                 detector: sim.amr.indicators[k].detector,
+                level_factor: sim.amr.indicators[k].level_factor,
             });
         }
         // The structure: finer levels built over the saved boxes exactly as a
