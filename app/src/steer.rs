@@ -151,9 +151,12 @@ impl RunStatus {
 pub struct IndicatorView {
     /// Field name.
     pub field: &'static str,
-    /// Threshold.
+    /// Threshold (on level 0).
     pub threshold: f64,
+    /// The threshold on level l is `threshold × level_factor^l`.
+    pub level_factor: f64,
 }
+
 
 /// One patch's index box on its level (`hi` inclusive).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -563,6 +566,7 @@ impl<'a> Steer<'a> {
                 .map(|i| IndicatorView {
                     field: i.field.name(),
                     threshold: i.threshold,
+                    level_factor: i.level_factor,
                 })
                 .collect(),
             cells_per_level: h.cells_per_level(),

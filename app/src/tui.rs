@@ -463,7 +463,7 @@ fn draw_map(f: &mut ratatui::Frame, app: &App, area: Rect) {
             c,
             s.indicators
                 .get(selected)
-                .map(|i| (selected, i.field, i.threshold)),
+                .map(|i| (selected, i.field, i.threshold, i.level_factor)),
         ),
         None => format!(
             "{} cells drawn{}; arrows place the cursor",
@@ -752,10 +752,12 @@ mod tests {
             IndicatorView {
                 field: "internal_energy",
                 threshold: 0.02,
+                level_factor: 1.0,
             },
             IndicatorView {
                 field: "eps_p",
                 threshold: 0.1,
+                level_factor: 1.0,
             },
         ];
         s.cells_per_level = vec![48, 252, 1836];
@@ -1030,7 +1032,7 @@ mod tests {
     #[test]
     fn the_cursor_reads_out_its_cell_against_the_threshold() {
         let v = two_cells();
-        let r = fieldmap::readout(&v, [1.5, 0.5], Some((0, "eps_p", 0.1)));
+        let r = fieldmap::readout(&v, [1.5, 0.5], Some((0, "eps_p", 0.1, 1.0)));
         for want in [
             "L1 (1, 0)",
             "x 1.5 y 0.5",
@@ -1041,12 +1043,15 @@ mod tests {
         ] {
             assert!(r.contains(want), "{want:?} in {r}");
         }
-        let r = fieldmap::readout(&v, [0.5, 0.5], Some((0, "eps_p", 0.1)));
+        let r = fieldmap::readout(&v, [0.5, 0.5], Some((0, "eps_p", 0.1, 1.0)));
         assert!(
             r.contains("L0 (0, 0)") && r.contains("C[0:eps_p] 0.01 <= 0.1"),
             "{r}"
         );
         assert!(!r.contains("tagged"));
+        // A level factor of 3: the level-1 cell is measured against 0.3.
+        let r = fieldmap::readout(&v, [1.5, 0.5], Some((0, "eps_p", 0.1, 3.0)));
+        assert!(r.contains("C[0:eps_p] 0.2 <= 0.3"), "{r}");
         assert!(fieldmap::readout(&v, [5.0, 0.5], None).contains("no cell here"));
         // The cursor moves in the frame's pixels and the window follows it.
         let area = Rect::new(0, 0, 40, 10);

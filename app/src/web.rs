@@ -287,31 +287,30 @@ fn push_list<T>(
 /// JSON (see the workbench docs): `n` cells with `level[n]`, `xy[8n]` (the
 /// four corners counter-clockwise, x then y), `value[n]` of the chosen
 /// field, `tagged[n]` (0/1), its `range`, the view's `bounds`, the `block`
-/// size of a decimated view, the indicator's `threshold`, and the patch
+/// size of a decimated view, the indicator's `threshold` on level 0 and its
+/// `level_factor` (level l tags above threshold × factor^l), and the patch
 /// `outlines` (`level`, `rank`, `xy`). `Err` names an indicator the scene
 /// lacks.
 pub fn mesh_json(s: &Snapshot, view: &FieldView, which: MeshField) -> Result<String, String> {
     use std::fmt::Write;
-    let threshold = match which {
-        Colouring::Indicator(k) => Some(
-            s.indicators
-                .get(k)
-                .ok_or_else(|| {
-                    format!(
-                        "the scene has {} AMR indicator(s); no indicator {k}",
-                        s.indicators.len()
-                    )
-                })?
-                .threshold,
-        ),
-        _ => None,
+    let (threshold, level_factor) = match which {
+        Colouring::Indicator(k) => {
+            let i = s.indicators.get(k).ok_or_else(|| {
+                format!(
+                    "the scene has {} AMR indicator(s); no indicator {k}",
+                    s.indicators.len()
+                )
+            })?;
+            (Some(i.threshold), i.level_factor)
+        }
+        _ => (None, 1.0),
     };
     let (lo, hi) = view.colour_range(which);
     let n = view.cells.len();
     let mut out = String::with_capacity(64 * n + 256);
     let _ = write!(
         out,
-        "{{\"serial\":{},\"t\":{},\"cycle\":{},\"status\":\"{}\",\"field\":\"{}\",\"index\":{},\"threshold\":{},\"block\":{},\"n\":{n},\"bounds\":",
+        "{{\"serial\":{},\"t\":{},\"cycle\":{},\"status\":\"{}\",\"field\":\"{}\",\"index\":{},\"threshold\":{},\"level_factor\":{},\"block\":{},\"n\":{n},\"bounds\":",
         s.serial,
         serde_json::to_string(&s.t).unwrap_or_else(|_| "null".into()),
         s.cycle,
@@ -323,6 +322,7 @@ pub fn mesh_json(s: &Snapshot, view: &FieldView, which: MeshField) -> Result<Str
         },
         threshold.map_or("null".into(), |t| serde_json::to_string(&t)
             .unwrap_or_else(|_| "null".into())),
+        serde_json::to_string(&level_factor).unwrap_or_else(|_| "1".into()),
         view.block,
     );
     let [b0, b1] = view.bounds;
@@ -634,6 +634,7 @@ mod tests {
         snap.indicators = vec![crate::steer::IndicatorView {
             field: "eps_p",
             threshold: 0.05,
+            level_factor: 1.0,
         }];
         snap.serial = 9;
         let get =
