@@ -175,9 +175,13 @@ pub fn load(arg: &str, set: &[String]) -> Result<Loaded, ExitCode> {
 }
 
 /// Print the scene's settings that have no effect
-/// ([`spall_solver::scene::validate::inert`]) as notes.
+/// ([`spall_solver::scene::validate::inert`]) or risk a wrong answer
+/// ([`spall_solver::scene::validate::risky`]) as notes.
 pub fn print_notes(src: &SceneText, scene: &Scene) {
-    for (key, reason) in spall_solver::scene::validate::inert(scene) {
+    let notes = spall_solver::scene::validate::inert(scene)
+        .into_iter()
+        .chain(spall_solver::scene::validate::risky(scene));
+    for (key, reason) in notes {
         if reason.starts_with(&key) {
             crate::say!("note: {}: {reason}", src.name);
         } else {

@@ -157,7 +157,6 @@ pub struct IndicatorView {
     pub level_factor: f64,
 }
 
-
 /// One patch's index box on its level (`hi` inclusive).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub struct PatchBox {

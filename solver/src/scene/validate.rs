@@ -1061,6 +1061,43 @@ pub fn inert(s: &Scene) -> Vec<(String, String)> {
     out
 }
 
+/// The largest CFL number measured stable with the hourglass filter of
+/// coefficient `kappa` (docs/verification.md, "Extremes"): in 2D the
+/// paper's impact on 36×108 is stable at 0.9 and unstable at 0.93 with
+/// κ = 0.1, stable at 0.96 and unstable at 0.98 with κ = 0.05, stable at
+/// 1.0 with κ = 0 (so 1 − κ); in 3D (6×60×6) the max εp moves by 3–5%
+/// at 0.7–0.8 and by 46% at 0.9 with κ = 0.1 (so 0.8 (1 − κ)/0.9).
+pub fn stable_cfl(geometry: Geometry, kappa: f64) -> f64 {
+    let two_d = (1.0 - kappa.max(0.0)).clamp(0.0, 1.0);
+    if geometry == Geometry::ThreeD {
+        if kappa > 0.0 { two_d * 0.8 / 0.9 } else { 0.8 }
+    } else {
+        two_d
+    }
+}
+
+/// Settings of a valid scene that risk a wrong answer, each as (key,
+/// reason): a CFL number above the stable limit measured for the
+/// hourglass filter ([`stable_cfl`]). Printed as notes: the limit is
+/// measured on the paper's impact, not proved.
+pub fn risky(s: &Scene) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    let limit = stable_cfl(s.scene.geometry, s.hourglass.kappa);
+    if s.time.cfl > limit + 1e-12 {
+        out.push((
+            "time.cfl".to_string(),
+            format!(
+                "= {} is above {limit:.2}, the largest measured stable with the hourglass filter (κ = {}) in {}: the run may go unstable (spurious plastic strain); lower time.cfl{}",
+                s.time.cfl,
+                s.hourglass.kappa,
+                if s.scene.geometry == Geometry::ThreeD { "3D" } else { "2D" },
+                if s.hourglass.kappa > 0.0 { " or hourglass.kappa" } else { "" }
+            ),
+        ));
+    }
+    out
+}
+
 #[cfg(test)]
 mod inert_tests {
     use super::*;
@@ -1108,6 +1145,16 @@ energy = 1.0
                 .1
                 .contains("amr.buffer, amr.subcycle have no effect")
         );
+        // CFL above the hourglass filter's measured limit: a risk, not an
+        // inert setting.
+        let text = "[time]\nt_end = 1.0\ncfl = 0.95\n[[material]]\nname = \"gas\"\n\
+            rho0 = 1.0\neos = { kind = \"ideal_gas\", gamma = 1.4 }\n[mesh]\nkind = \"box\"\n\
+            lo = [0.0, 0.0]\nhi = [1.0, 1.0]\ncells = [4, 4]\n[[region]]\nmaterial = \"gas\"\nenergy = 1.0";
+        let fast = crate::scene::load(text, &[]).expect("valid");
+        assert_eq!(risky(&fast).len(), 1);
+        assert!(risky(&scene("")).is_empty());
+        assert!((stable_cfl(Geometry::Planar, 0.1) - 0.9).abs() < 1e-12);
+        assert!((stable_cfl(Geometry::ThreeD, 0.1) - 0.8).abs() < 1e-12);
         let ale = "[ale]\nenabled = false\nevery = 3";
         assert_eq!(keys(&scene(ale)), ["ale.every"]);
         assert!(keys(&scene("[ale]\nenabled = true\nevery = 3")).is_empty());
