@@ -8,7 +8,6 @@ mod common;
 
 use common::{inputs, spall, tmp};
 use serde_json::Value;
-use spall_solver::exact::riemann::{Primitive, RiemannSolution};
 use std::path::Path;
 use std::process::Output;
 
@@ -65,27 +64,11 @@ fn json(path: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(path).expect("json")).expect("valid JSON")
 }
 
-/// The L1 density error of Sod at `n` cells as the verification test
-/// computes it: the solver in process, the exact Riemann solution at the
-/// cell centroids, each cell weighted by its volume.
+/// The L1 density error of Sod at `n` cells computed in process, as the
+/// verification tests do.
 fn sod_l1_in_process(n: usize) -> f64 {
-    let text = std::fs::read_to_string(inputs("verify/sod.toml")).expect("scene");
-    let sets = [format!("mesh.cells=[{n},1]")];
-    let mut sim = spall_solver::Simulation::from_text(&text, &sets).expect("scene");
-    while !sim.finished() {
-        sim.step().expect("step");
-    }
-    let ex = RiemannSolution::solve(
-        Primitive::new(1.0, 0.0, 1.0),
-        Primitive::new(0.125, 0.0, 0.1),
-        1.4,
-    );
-    let (mut e, mut v) = (0.0, 0.0);
-    for c in sim.cell_records() {
-        e += (c.rho - ex.sample_at(c.x, sim.time(), 0.5).rho).abs() * c.volume;
-        v += c.volume;
-    }
-    e / v
+    let sim = spall_tests::run("verify/sod.toml", &[&format!("mesh.cells=[{n},1]")]);
+    spall_tests::sod_l1_density(&sim)
 }
 
 #[test]

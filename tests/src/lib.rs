@@ -169,3 +169,21 @@ mod tests {
         assert!(n >= 5 && (p - 59.6).abs() < 1e-3, "{p}");
     }
 }
+
+/// The L1 density error of Sod's tube (`verify/sod.toml`, the diaphragm at
+/// 0.5) against the exact Riemann solution at the run's time, sampled at
+/// the cell centroids: Σ |ρ − ρ_exact| V / Σ V.
+pub fn sod_l1_density(sim: &Simulation) -> f64 {
+    use exact::riemann::{Primitive, RiemannSolution};
+    let ex = RiemannSolution::solve(
+        Primitive::new(1.0, 0.0, 1.0),
+        Primitive::new(0.125, 0.0, 0.1),
+        1.4,
+    );
+    let (mut e, mut v) = (0.0, 0.0);
+    for c in sim.cell_records() {
+        e += (c.rho - ex.sample_at(c.x, sim.time(), 0.5).rho).abs() * c.volume;
+        v += c.volume;
+    }
+    e / v
+}

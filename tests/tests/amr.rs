@@ -462,23 +462,12 @@ fn row_sums_over_leaves_match_the_cell_by_cell_sums() {
 /// Sod on three levels from 50 cells: the L1 density error against the
 /// exact Riemann solution and the cell updates, with the indicator `ind`.
 fn sod_amr(ind: &str) -> (f64, u64) {
-    use spall_tests::exact::riemann::{Primitive, RiemannSolution};
     let i = format!("amr.indicator=[{ind}]");
     let sim = run(
         "verify/sod.toml",
         &["mesh.cells=[50,1]", "amr.max_levels=3", i.as_str()],
     );
-    let ex = RiemannSolution::solve(
-        Primitive::new(1.0, 0.0, 1.0),
-        Primitive::new(0.125, 0.0, 0.1),
-        1.4,
-    );
-    let (mut e, mut v) = (0.0, 0.0);
-    for c in sim.cell_records() {
-        e += (c.rho - ex.sample_at(c.x, sim.time(), 0.5).rho).abs() * c.volume;
-        v += c.volume;
-    }
-    (e / v, sim.zone_cycles())
+    (spall_tests::sod_l1_density(&sim), sim.zone_cycles())
 }
 
 #[test]

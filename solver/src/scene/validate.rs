@@ -1009,54 +1009,45 @@ pub fn inert(s: &Scene) -> Vec<(String, String)> {
             ));
         }
     }
-    if one_level {
-        let set: Vec<&str> = [
-            ("amr.regrid_interval", a.regrid_interval.is_some()),
-            ("amr.buffer", a.buffer.is_some()),
-            ("amr.efficiency", a.efficiency.is_some()),
-            ("amr.min_patch", a.min_patch.is_some()),
-            ("amr.max_patch", a.max_patch.is_some()),
-            ("amr.subcycle", a.subcycle.is_some()),
-            ("amr.skip_covered", a.skip_covered.is_some()),
-            ("amr.coarsen", a.coarsen.is_some()),
-            ("amr.look_ahead", a.look_ahead.is_some()),
-        ]
-        .into_iter()
-        .filter_map(|(k, on)| on.then_some(k))
-        .collect();
-        if !set.is_empty() {
+    // The keys given (`Some`) among `keys`, as one note ending `why`.
+    let mut unused = |keys: &[(&str, bool)], why: &str| {
+        let set: Vec<&str> = keys.iter().filter(|k| k.1).map(|k| k.0).collect();
+        if let Some(first) = set.first() {
+            let verb = if set.len() == 1 { "has" } else { "have" };
             out.push((
-                set[0].to_string(),
-                format!(
-                    "{} {} no effect on one level (amr.max_levels = 1)",
-                    set.join(", "),
-                    if set.len() == 1 { "has" } else { "have" }
-                ),
+                first.to_string(),
+                format!("{} {verb} no effect{why}", set.join(", ")),
             ));
         }
+    };
+    if one_level {
+        unused(
+            &[
+                ("amr.regrid_interval", a.regrid_interval.is_some()),
+                ("amr.buffer", a.buffer.is_some()),
+                ("amr.efficiency", a.efficiency.is_some()),
+                ("amr.min_patch", a.min_patch.is_some()),
+                ("amr.max_patch", a.max_patch.is_some()),
+                ("amr.subcycle", a.subcycle.is_some()),
+                ("amr.skip_covered", a.skip_covered.is_some()),
+                ("amr.coarsen", a.coarsen.is_some()),
+                ("amr.look_ahead", a.look_ahead.is_some()),
+            ],
+            " on one level (amr.max_levels = 1)",
+        );
     }
     let e = &s.ale;
     if !e.enabled {
-        let set: Vec<&str> = [
-            ("ale.mode", e.mode.is_some()),
-            ("ale.every", e.every.is_some()),
-            ("ale.distortion", e.distortion.is_some()),
-            ("ale.iterations", e.iterations.is_some()),
-            ("ale.return_kinetic", e.return_kinetic.is_some()),
-        ]
-        .into_iter()
-        .filter_map(|(k, on)| on.then_some(k))
-        .collect();
-        if !set.is_empty() {
-            out.push((
-                set[0].to_string(),
-                format!(
-                    "{} {} no effect: ale.enabled is false",
-                    set.join(", "),
-                    if set.len() == 1 { "has" } else { "have" }
-                ),
-            ));
-        }
+        unused(
+            &[
+                ("ale.mode", e.mode.is_some()),
+                ("ale.every", e.every.is_some()),
+                ("ale.distortion", e.distortion.is_some()),
+                ("ale.iterations", e.iterations.is_some()),
+                ("ale.return_kinetic", e.return_kinetic.is_some()),
+            ],
+            ": ale.enabled is false",
+        );
     }
     out
 }
