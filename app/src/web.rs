@@ -634,7 +634,7 @@ mod tests {
         snap.indicators = vec![crate::steer::IndicatorView {
             field: "eps_p",
             threshold: 0.05,
-            level_factor: 1.0,
+            level_factor: 2.5,
         }];
         snap.serial = 9;
         let get =
@@ -666,6 +666,9 @@ mod tests {
             (m["value"].clone(), m["threshold"].clone()),
             (json!([0.01, 0.2]), json!(0.05))
         );
+        // Level l tags above threshold x level_factor^l: the page needs both.
+        assert_eq!(m["level_factor"], json!(2.5));
+        assert_eq!(get(Colouring::Levels)["level_factor"], json!(1.0));
         assert_eq!(nums(&m["range"]), [0.0, 0.2]);
         let m = get(Colouring::Levels);
         assert_eq!(nums(&m["value"]), [0.0, 1.0]);
