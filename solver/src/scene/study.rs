@@ -58,6 +58,13 @@ pub fn metric_kind(name: &str, probes: &[String]) -> Result<MetricKind, String> 
         return Ok(MetricKind::Summary(section, key));
     }
     if let Some(field) = name.strip_prefix("l1_") {
+        // The fields' long names too (`l1_density` is `l1_rho`).
+        let field = match field {
+            "density" => "rho",
+            "pressure" => "p",
+            "energy" | "internal_energy" => "e",
+            other => other,
+        };
         return L1_FIELDS
             .iter()
             .find(|f| **f == field)
@@ -92,4 +99,35 @@ pub fn metric_kind(name: &str, probes: &[String]) -> Result<MetricKind, String> 
         },
         probes.join(", ")
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn metric_names_parse_and_bad_ones_say_why() {
+        let probes = vec!["tip.y".to_string()];
+        assert_eq!(
+            metric_kind("max_eps_p", &probes),
+            Ok(MetricKind::Summary("max", "eps_p"))
+        );
+        assert_eq!(metric_kind("l1_rho", &probes), Ok(MetricKind::L1("rho")));
+        assert_eq!(
+            metric_kind("l1_density", &probes),
+            Ok(MetricKind::L1("rho"))
+        );
+        assert_eq!(metric_kind("l1_pressure", &probes), Ok(MetricKind::L1("p")));
+        assert_eq!(
+            metric_kind("max(tip.y)", &probes),
+            Ok(MetricKind::ProbeMax("tip.y".into()))
+        );
+        assert_eq!(
+            metric_kind("tip.y", &probes),
+            Ok(MetricKind::ProbeFinal("tip.y".into()))
+        );
+        assert!(metric_kind("l1_speed", &probes).is_err());
+        let e = metric_kind("tip.x", &probes).expect_err("no such probe column");
+        assert!(e.contains("tip.y"), "{e}");
+    }
 }
