@@ -43,6 +43,23 @@ impl Study {
         self.reference_walls.iter().copied().reduce(f64::min)
     }
 
+    /// Each row with a wall time and a finite error of metric `k`: its
+    /// index and its point on the error-against-cost plot.
+    pub fn points(&self, k: usize) -> Vec<(usize, ParetoPoint)> {
+        self.rows
+            .iter()
+            .enumerate()
+            .filter_map(|(n, r)| {
+                let p = ParetoPoint {
+                    cost: r.wall()?,
+                    error: r.metrics[k].error?.abs(),
+                    label: r.name.clone(),
+                };
+                (p.cost.is_finite() && p.error.is_finite()).then_some((n, p))
+            })
+            .collect()
+    }
+
     /// A variant's cost against the reference's: (wall, cell updates).
     pub fn ratios(&self, r: &Row) -> (Option<f64>, Option<f64>) {
         let zc = self
@@ -161,6 +178,7 @@ pub fn json_doc(s: &Study) -> Value {
         .rows
         .iter()
         .map(|r| {
+            let (wall_ratio, zone_cycles_ratio) = s.ratios(r);
             json!({
                 "variant": r.name,
                 "status": r.status,
@@ -176,8 +194,8 @@ pub fn json_doc(s: &Study) -> Value {
                 "peak_rss_mb": opt(r.peak_rss_mb),
                 "amr_overhead": opt(r.amr_overhead),
                 "cycles": opt(r.cycles),
-                "wall_ratio": opt(s.ratios(r).0),
-                "zone_cycles_ratio": opt(s.ratios(r).1),
+                "wall_ratio": opt(wall_ratio),
+                "zone_cycles_ratio": opt(zone_cycles_ratio),
                 "metrics": s.metrics.iter().zip(&r.metrics)
                     .map(|(m, v)| (m.name.clone(), measured(v)))
                     .collect::<serde_json::Map<_, _>>(),
@@ -219,18 +237,7 @@ pub fn write(dir: &Path, s: &Study) -> Result<(), String> {
     let doc = serde_json::to_string_pretty(&json_doc(s)).map_err(|e| e.to_string())?;
     put("study.json", doc + "\n")?;
     for (k, m) in s.metrics.iter().enumerate() {
-        let points: Vec<ParetoPoint> = s
-            .rows
-            .iter()
-            .filter_map(|r| {
-                Some(ParetoPoint {
-                    cost: r.wall()?,
-                    error: r.metrics[k].error?.abs(),
-                    label: r.name.clone(),
-                })
-            })
-            .filter(|p| p.cost.is_finite() && p.error.is_finite())
-            .collect();
+        let points: Vec<ParetoPoint> = s.points(k).into_iter().map(|(_, p)| p).collect();
         if points.is_empty() {
             continue;
         }
@@ -265,23 +272,8 @@ pub fn table(s: &Study) -> String {
     }
     let fronts: Vec<Vec<usize>> = (0..s.metrics.len())
         .map(|k| {
-            let pts: Vec<(usize, ParetoPoint)> = s
-                .rows
-                .iter()
-                .enumerate()
-                .filter_map(|(n, r)| {
-                    Some((
-                        n,
-                        ParetoPoint {
-                            cost: r.wall()?,
-                            error: r.metrics[k].error?.abs(),
-                            label: String::new(),
-                        },
-                    ))
-                })
-                .collect();
-            let only: Vec<ParetoPoint> = pts.iter().map(|p| p.1.clone()).collect();
-            pareto_front(&only).into_iter().map(|i| pts[i].0).collect()
+            let (rows, pts): (Vec<usize>, Vec<ParetoPoint>) = s.points(k).into_iter().unzip();
+            pareto_front(&pts).into_iter().map(|i| rows[i]).collect()
         })
         .collect();
     let cell = |v: Option<f64>| v.filter(|x| x.is_finite()).map_or("-".to_string(), plain);

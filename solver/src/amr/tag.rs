@@ -142,6 +142,16 @@ impl Indicator {
         }
     }
 
+    /// The level's φ₀ this indicator divides by ([`normalisation`]; 1 for
+    /// Löhner's form, which needs none, so no pass over the level is made
+    /// and no reduction across ranks).
+    pub fn normalisation(&self, level: &Level) -> f64 {
+        match self.detector {
+            Detector::SecondDifference => normalisation(level, self.field),
+            Detector::Lohner => 1.0,
+        }
+    }
+
     /// The indicator's value in local cell (i, j) of a patch, given the
     /// level's normalisation φ₀ ([`normalisation`]; Löhner's form needs
     /// none). Reads the first ghost layer.
@@ -256,7 +266,7 @@ pub fn share_tags(level: &Level, tags: &mut TagMap<2>) {
 /// ([`share_tags`] brings the others'). The level's ghosts must be filled.
 pub fn tag_level(level: &Level, indicators: &[Indicator], tags: &mut TagMap<2>) {
     for ind in indicators {
-        let phi0 = normalisation(level, ind.field);
+        let phi0 = ind.normalisation(level);
         let threshold = ind.threshold_on(level.index);
         for (_, p) in level.owned() {
             for j in 0..p.ext.ny as isize {

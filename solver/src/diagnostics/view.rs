@@ -14,7 +14,7 @@
 //! from the picture), tagged when any of its cells is.
 
 use crate::amr::level::Level;
-use crate::amr::tag::{Indicator, normalisation};
+use crate::amr::tag::Indicator;
 use crate::comm::{Comm, Wire};
 use crate::mesh::patch::Patch;
 
@@ -276,10 +276,7 @@ pub fn local_view(
     let mut outlines = Vec::new();
     let mut values = vec![0.0f64; ni];
     for (l, lv) in levels.iter().enumerate() {
-        let phi0: Vec<f64> = indicators
-            .iter()
-            .map(|i| normalisation(lv, i.field))
-            .collect();
+        let phi0: Vec<f64> = indicators.iter().map(|i| i.normalisation(lv)).collect();
         let tags_here = l < refinable;
         for (k, p) in lv.owned() {
             outlines.push(Outline {
