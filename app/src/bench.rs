@@ -54,6 +54,14 @@ pub struct BenchArgs {
     /// imbalance per level. With it, only the distributed study runs.
     #[arg(long, value_delimiter = ',')]
     pub ranks: Vec<usize>,
+    /// Cells per case of the memory study (peak resident memory per cell of
+    /// gas, gas + Eulerian remap, elastic-plastic and Johnson-Cook scenes,
+    /// each a fresh `spall run` process).
+    #[arg(long, default_value_t = 1_000_000)]
+    pub memory_cells: usize,
+    /// Skip the memory study.
+    #[arg(long)]
+    pub skip_memory: bool,
 }
 
 struct Case {
@@ -558,6 +566,16 @@ pub fn bench(args: &BenchArgs) -> ExitCode {
     {
         eprintln!("error: workbench study: {e}");
         return ExitCode::from(3);
+    }
+    if !args.skip_memory {
+        let scratch =
+            std::env::temp_dir().join(format!("spall-bench-memory-{}", std::process::id()));
+        let r = crate::bench_memory::memory_study(args.memory_cells, &scratch);
+        let _ = std::fs::remove_dir_all(&scratch);
+        if let Err(e) = r {
+            eprintln!("error: memory study: {e}");
+            return ExitCode::from(3);
+        }
     }
     ExitCode::SUCCESS
 }

@@ -11,6 +11,7 @@
 
 mod alloc_count;
 mod bench;
+mod bench_memory;
 mod bench_ranks;
 mod fieldmap;
 mod outputs;

@@ -542,33 +542,57 @@ pub struct NodeRecord {
 /// (nothing is exchanged).
 pub fn local_cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRecord> {
     let mut out = Vec::new();
-    for_each_leaf(levels, r, |l, p, i, j| {
-        let c = p.ext.cell(i, j);
-        let g = p.global(i, j);
-        let [x, y] = cell_centroid(p, i, j);
-        let corner = |a: isize, b: isize| {
-            let n = p.ext.node(i + a, j + b);
-            [p.node.x_0[n], p.node.y_0[n]]
-        };
-        out.push(CellRecord {
-            level: l,
-            corners: [corner(0, 0), corner(1, 0), corner(1, 1), corner(0, 1)],
-            i: g[0],
-            j: g[1],
-            x,
-            y,
-            volume: p.cell.volume_0[c] * measure,
-            mass: p.cell.mass[c] * measure,
-            rho: p.cell.density_0[c],
-            p: p.cell.pressure_0[c],
-            e: p.cell.energy_0[c],
-            eps_p: p.cell.strength.as_ref().map_or(0.0, |s| s.eps_p_0[c]),
-            damage: damage_of(p, c),
-            failed: crate::material::failure::failed(damage_of(p, c)),
-        });
-    });
-    out.sort_by_key(|r| (r.level, r.j, r.i));
+    for l in 0..levels.len() {
+        local_cell_band(levels, r, measure, (l, i64::MIN, i64::MAX), &mut out);
+    }
     out
+}
+
+/// Append to `out` the leaf cells this rank owns on level `l` in rows
+/// `j0..=j1` of its index space, sorted by row, then column.
+fn local_cell_band(
+    levels: &[Level],
+    r: i64,
+    measure: f64,
+    (l, j0, j1): (usize, i64, i64),
+    out: &mut Vec<CellRecord>,
+) {
+    let from = out.len();
+    for (_, p) in levels[l].owned() {
+        let (lo, ny) = (p.cells.lo[1], p.ext.ny as i64);
+        let (a, b) = ((j0 - lo).max(0), (j1 - lo).min(ny - 1));
+        for j in a as isize..=b as isize {
+            for i in 0..p.ext.nx as isize {
+                let g = p.global(i, j);
+                if !is_leaf(levels, l, g, r) {
+                    continue;
+                }
+                let c = p.ext.cell(i, j);
+                let [x, y] = cell_centroid(p, i, j);
+                let corner = |a: isize, b: isize| {
+                    let n = p.ext.node(i + a, j + b);
+                    [p.node.x_0[n], p.node.y_0[n]]
+                };
+                out.push(CellRecord {
+                    level: l,
+                    corners: [corner(0, 0), corner(1, 0), corner(1, 1), corner(0, 1)],
+                    i: g[0],
+                    j: g[1],
+                    x,
+                    y,
+                    volume: p.cell.volume_0[c] * measure,
+                    mass: p.cell.mass[c] * measure,
+                    rho: p.cell.density_0[c],
+                    p: p.cell.pressure_0[c],
+                    e: p.cell.energy_0[c],
+                    eps_p: p.cell.strength.as_ref().map_or(0.0, |s| s.eps_p_0[c]),
+                    damage: damage_of(p, c),
+                    failed: crate::material::failure::failed(damage_of(p, c)),
+                });
+            }
+        }
+    }
+    out[from..].sort_by_key(|r| (r.j, r.i));
 }
 
 /// The leaf cells of the hierarchy, sorted by level, then row, then column,
@@ -581,11 +605,14 @@ pub fn cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRecord> {
     out
 }
 
-/// The level-0 nodes this rank owns, sorted by row then column.
-fn local_node_records(level: &Level) -> Vec<NodeRecord> {
-    let mut out = Vec::new();
+/// Append to `out` the level-0 nodes this rank owns in rows `j0..=j1`,
+/// sorted by row then column.
+fn local_node_band(level: &Level, (j0, j1): (i64, i64), out: &mut Vec<NodeRecord>) {
+    let from = out.len();
     for (_, p) in level.owned() {
-        for j in 0..=p.ext.ny as isize {
+        let (lo, ny) = (p.cells.lo[1], p.ext.ny as i64);
+        let (a, b) = ((j0 - lo).max(0), (j1 - lo).min(ny));
+        for j in a as isize..=b as isize {
             for i in 0..=p.ext.nx as isize {
                 if !p.owns(i, j) {
                     continue;
@@ -603,8 +630,7 @@ fn local_node_records(level: &Level) -> Vec<NodeRecord> {
             }
         }
     }
-    out.sort_by_key(|r| (r.j, r.i));
-    out
+    out[from..].sort_by_key(|r| (r.j, r.i));
 }
 
 /// The level-0 nodes sorted by row then column, on rank 0 (each read by its
@@ -617,7 +643,7 @@ pub fn node_records(level: &Level) -> Vec<NodeRecord> {
 
 /// Records that rank 0 holds at most at once (and a little more: a band
 /// is never cut inside a row) when the tables are streamed.
-pub const STREAM_BATCH: usize = 1 << 16;
+pub const STREAM_BATCH: usize = 1 << 14;
 
 /// Runs of consecutive rows `(level, first row, last row)` of about `batch`
 /// records each, from the boxes every rank holds (`rows(l)` lists each box's
@@ -655,37 +681,33 @@ fn bands(
 }
 
 /// Hand rank 0's `sink` the records of every rank, band by band, in the
-/// order of `key`: each rank's `local` is sorted by `key`, whose first two
-/// members are the band's level and row. Rank 0 holds one band at a time;
-/// the other ranks' sinks are never called.
+/// order of `key`: `local(band, out)` appends a band's records this rank
+/// holds to `out`, sorted by `key`. Each rank builds one band at a time and
+/// rank 0 holds one band of every rank's records at a time; the other
+/// ranks' sinks are never called.
 fn stream<T: Wire + Clone, K: Ord>(
     comm: &dyn crate::comm::Comm,
-    local: &[T],
     bands: &[(usize, i64, i64)],
+    mut local: impl FnMut((usize, i64, i64), &mut Vec<T>),
     key: impl Fn(&T) -> K,
-    band_of: impl Fn(&T) -> (usize, i64),
     sink: &mut dyn FnMut(&[T]),
 ) {
-    let mut at = 0;
-    for &(l, _, j1) in bands {
-        let from = at;
-        while at < local.len() && band_of(&local[at]) <= (l, j1) {
-            at += 1;
-        }
-        let mine = &local[from..at];
+    let mut mine = Vec::new();
+    for &band in bands {
+        mine.clear();
+        local(band, &mut mine);
         if comm.size() == 1 {
             if !mine.is_empty() {
-                sink(mine);
+                sink(&mine);
             }
             continue;
         }
-        let mut piece = crate::comm::gather(comm, 0, mine);
+        let mut piece = crate::comm::gather(comm, 0, &mine);
         if comm.rank() == 0 && !piece.is_empty() {
             piece.sort_by_key(&key);
             sink(&piece);
         }
     }
-    debug_assert_eq!(at, local.len(), "a record outside every band");
 }
 
 /// The leaf cells of [`cell_records`], streamed: rank 0's `sink` gets them
@@ -698,7 +720,6 @@ pub fn stream_cell_records(
     batch: usize,
     sink: &mut dyn FnMut(&[CellRecord]),
 ) {
-    let local = local_cell_records(levels, r, measure);
     let rows = |l: usize| {
         let bs = levels[l].boxes();
         bs.iter()
@@ -708,10 +729,9 @@ pub fn stream_cell_records(
     let bands = bands(levels.len(), rows, batch);
     stream(
         levels[0].comm(),
-        &local,
         &bands,
+        |band, out| local_cell_band(levels, r, measure, band, out),
         |c| (c.level, c.j, c.i),
-        |c| (c.level, c.j),
         sink,
     );
 }
@@ -719,7 +739,6 @@ pub fn stream_cell_records(
 /// The level-0 nodes of [`node_records`], streamed as
 /// [`stream_cell_records`] streams the cells.
 pub fn stream_node_records(level: &Level, batch: usize, sink: &mut dyn FnMut(&[NodeRecord])) {
-    let local = local_node_records(level);
     let rows = |_: usize| {
         level
             .boxes()
@@ -730,10 +749,9 @@ pub fn stream_node_records(level: &Level, batch: usize, sink: &mut dyn FnMut(&[N
     let bands = bands(1, rows, batch);
     stream(
         level.comm(),
-        &local,
         &bands,
+        |(_, j0, j1), out| local_node_band(level, (j0, j1), out),
         |n| (n.j, n.i),
-        |n| (0, n.j),
         sink,
     );
 }

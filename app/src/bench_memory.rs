@@ -1,0 +1,140 @@
+//! `spall bench`'s memory study: the peak resident memory per cell of the
+//! four kinds of 2D scene the targets name (gas Lagrange, gas with the
+//! Eulerian remap, elastic–plastic, elastic–plastic with Johnson–Cook
+//! damage) at about `--memory-cells` cells on one level.
+//!
+//! Each case is a whole `spall run --headless --threads 1` child process of
+//! a few cycles, outputs included (so the end-of-run tables' writer counts
+//! too), and its figure is the `peak_rss_mb` (`VmHWM`) its `summary.json`
+//! reports: a fresh process per case, so no case inherits another's peak.
+//! The same case on a 16 × 16 mesh gives the process's fixed part (code,
+//! thread stacks, tables); the marginal figure is the difference over the
+//! difference in cells, what a further cell costs.
+
+use std::path::Path;
+use std::process::Command;
+
+/// One case: its name, bundled scene, aspect ratio ny/nx, overrides, and
+/// the target (bytes per cell of peak resident memory at 10⁶ cells).
+struct MemCase {
+    name: &'static str,
+    scene: &'static str,
+    aspect: f64,
+    set: &'static [&'static str],
+    target: f64,
+}
+
+const JOHNSON_COOK: &str =
+    "material.0.failure={kind='johnson_cook', d1=0.13, d2=0.13, d3=-1.5, d4=0.011, d5=0.0}";
+
+const CASES: &[MemCase] = &[
+    MemCase {
+        name: "gas Lagrange (Noh)",
+        scene: "verify/noh.toml",
+        aspect: 1.0,
+        set: &[
+            "mesh.hi=[1.0,1.0]",
+            "region=[{material='gas', radial_velocity=-1.0, energy=0.0}]",
+            "boundary=[{side='x-', kind='wall'}, {side='y-', kind='wall'}]",
+        ],
+        target: 250.0,
+    },
+    MemCase {
+        name: "gas + Eulerian remap (Noh)",
+        scene: "verify/noh.toml",
+        aspect: 1.0,
+        set: &[
+            "mesh.hi=[1.0,1.0]",
+            "region=[{material='gas', radial_velocity=-1.0, energy=0.0}]",
+            "boundary=[{side='x-', kind='wall'}, {side='y-', kind='wall'}, {side='x+', kind='wall'}, {side='y+', kind='wall'}]",
+            "ale.enabled=true",
+            "ale.mode='eulerian'",
+        ],
+        target: 350.0,
+    },
+    MemCase {
+        name: "elastic-plastic (impact)",
+        scene: "paper/impact_2d.toml",
+        aspect: 3.0,
+        set: &["amr.max_levels=1"],
+        target: 400.0,
+    },
+    MemCase {
+        name: "elastic-plastic + JC damage",
+        scene: "paper/impact_2d.toml",
+        aspect: 3.0,
+        set: &["amr.max_levels=1", JOHNSON_COOK],
+        target: 450.0,
+    },
+];
+
+/// Cells and peak resident memory (MB) of one run of `case` on about
+/// `cells` cells.
+fn one(case: &MemCase, cells: usize, out: &Path) -> Result<(f64, f64), String> {
+    let exe = std::env::current_exe().map_err(|e| format!("where is spall: {e}"))?;
+    let nx = ((cells as f64 / case.aspect).sqrt().round() as i64).max(2);
+    let ny = ((nx as f64 * case.aspect).round() as i64).max(2);
+    let _ = std::fs::remove_dir_all(out);
+    let mut cmd = Command::new(exe);
+    cmd.args(["run", case.scene, "--headless", "--threads", "1", "--out"])
+        .arg(out);
+    let mesh = format!("mesh.cells=[{nx},{ny}]");
+    let fixed = [mesh.as_str(), "time.t_end=1e6", "time.max_cycles=3"];
+    for s in case.set.iter().chain(&fixed) {
+        cmd.args(["--set", s]);
+    }
+    let o = cmd
+        .output()
+        .map_err(|e| format!("cannot start spall: {e}"))?;
+    if !o.status.success() {
+        return Err(format!(
+            "{}: ended with {}: {}",
+            case.name,
+            o.status,
+            String::from_utf8_lossy(&o.stderr).trim()
+        ));
+    }
+    let path = out.join("summary.json");
+    let text = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let s: serde_json::Value =
+        serde_json::from_slice(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    let rss = s["peak_rss_mb"]
+        .as_f64()
+        .ok_or_else(|| format!("{}: no peak_rss_mb (is /proc readable?)", path.display()))?;
+    let n = s["cells"]["max"]
+        .as_f64()
+        .ok_or_else(|| format!("{}: no cells.max", path.display()))?;
+    Ok((n, rss))
+}
+
+/// Run the memory study at about `cells` cells per case (scratch files in
+/// `scratch`) and print its table.
+pub fn memory_study(cells: usize, scratch: &Path) -> Result<(), String> {
+    println!();
+    println!(
+        "Memory: peak resident memory per cell, 2D, one level, about {cells} cells, 1 thread, \
+         3 cycles and the end-of-run outputs"
+    );
+    println!(
+        "{:30} {:>9} {:>9} {:>9} {:>10} {:>8}",
+        "case", "cells", "peak_MB", "B/cell", "marginal", "target"
+    );
+    for (k, case) in CASES.iter().enumerate() {
+        let (n0, r0) = one(case, 256, &scratch.join(format!("m{k}_small")))?;
+        let (n, r) = one(case, cells, &scratch.join(format!("m{k}")))?;
+        let mb = 1024.0 * 1024.0;
+        let per = r * mb / n;
+        let marginal = (r - r0) * mb / (n - n0).max(1.0);
+        println!(
+            "{:30} {:>9} {:>9.1} {:>9.0} {:>10.0} {:>8.0}{}",
+            case.name,
+            n,
+            r,
+            per,
+            marginal,
+            case.target,
+            if per <= case.target { "" } else { "  (above)" }
+        );
+    }
+    Ok(())
+}
