@@ -147,6 +147,24 @@ pub fn mean_period(t: &[f64], x: &[f64], t_from: f64) -> (f64, usize) {
     ((cross[n] - cross[0]) / n as f64, n)
 }
 
+/// The L1 density error of Sod's tube (`verify/sod.toml`, the diaphragm at
+/// 0.5) against the exact Riemann solution at the run's time, sampled at
+/// the cell centroids: Σ |ρ − ρ_exact| V / Σ V.
+pub fn sod_l1_density(sim: &Simulation) -> f64 {
+    use exact::riemann::{Primitive, RiemannSolution};
+    let ex = RiemannSolution::solve(
+        Primitive::new(1.0, 0.0, 1.0),
+        Primitive::new(0.125, 0.0, 0.1),
+        1.4,
+    );
+    let (mut e, mut v) = (0.0, 0.0);
+    for c in sim.cell_records() {
+        e += (c.rho - ex.sample_at(c.x, sim.time(), 0.5).rho).abs() * c.volume;
+        v += c.volume;
+    }
+    e / v
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -168,22 +186,4 @@ mod tests {
         let (p, n) = mean_period(&t, &x, 10.0);
         assert!(n >= 5 && (p - 59.6).abs() < 1e-3, "{p}");
     }
-}
-
-/// The L1 density error of Sod's tube (`verify/sod.toml`, the diaphragm at
-/// 0.5) against the exact Riemann solution at the run's time, sampled at
-/// the cell centroids: Σ |ρ − ρ_exact| V / Σ V.
-pub fn sod_l1_density(sim: &Simulation) -> f64 {
-    use exact::riemann::{Primitive, RiemannSolution};
-    let ex = RiemannSolution::solve(
-        Primitive::new(1.0, 0.0, 1.0),
-        Primitive::new(0.125, 0.0, 0.1),
-        1.4,
-    );
-    let (mut e, mut v) = (0.0, 0.0);
-    for c in sim.cell_records() {
-        e += (c.rho - ex.sample_at(c.x, sim.time(), 0.5).rho).abs() * c.volume;
-        v += c.volume;
-    }
-    e / v
 }

@@ -65,7 +65,7 @@ fn run_checked(sim: &mut Simulation, what: &str, every: u64) -> Result<(), Solve
     observe(sim);
     while !sim.finished() {
         sim.step()?;
-        if sim.cycle() % every == 0 {
+        if sim.cycle().is_multiple_of(every) {
             observe(sim);
         }
     }

@@ -124,3 +124,43 @@ fn the_band_size_of_the_pipelined_lagrange_stage_does_not_change_results() {
         );
     }
 }
+
+#[test]
+fn lent_corner_forces_give_the_bits_of_kept_ones() {
+    // Patches that keep no corner forces borrow a thread's buffer for each
+    // stage and the corrector recomputes the forces at n: the same bits as
+    // keeping them, on one and two threads, on a hierarchy (whose finest
+    // level and the single levels lend), with strength and failure, and
+    // with the remap (which rebuilds the mesh under the patches).
+    for (rel, o) in [
+        (
+            "paper/impact_2d.toml",
+            vec!["time.t_end=6.0", "mesh.max_patch=24"],
+        ),
+        ("verify/tension_strip.toml", vec!["time.max_cycles=300"]),
+        ("verify/impact_ale.toml", vec!["time.max_cycles=120"]),
+        ("verify/sod.toml", vec!["time.max_cycles=200"]),
+    ] {
+        let run = |keep: bool, threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            pool.install(|| {
+                let mut sim: Simulation = build(rel, &o);
+                sim.set_keep_corners(keep);
+                run_with(&mut sim, |_| {}).expect("runs");
+                (sim.cell_records(), sim.node_records(), sim.cycle())
+            })
+        };
+        let kept = run(true, 1);
+        assert!(kept.2 > 50, "{rel}: too few cycles to compare");
+        for threads in [1, 2] {
+            assert_identical(
+                &run(false, threads),
+                &kept,
+                &format!("{rel}: lent corners on {threads} thread(s)"),
+            );
+        }
+    }
+}

@@ -67,6 +67,8 @@ pub struct HierarchyContext<'a> {
     /// Which direction the coarsening remaps sweep first (alternates from
     /// step to step).
     pub parity: bool,
+    /// Every level keeps its corner forces ([`crate::amr::level::Level::keep_corners`]).
+    pub keep_corners: bool,
 }
 
 /// What a hierarchy step produced.
@@ -172,6 +174,8 @@ pub fn advance(
         *d = tab.value(t + dt);
     }
     let params = StepParams { dt, ..ctx.base };
+    let finer = l + 1 < levels.len();
+    levels[l].keep_corners(finer || params.axisymmetric || ctx.keep_corners);
     let o = advance_level(&mut levels[l], ctx.materials, &params, drive).map_err(|failure| {
         HierarchyFailure {
             level: l,

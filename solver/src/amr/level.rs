@@ -78,6 +78,9 @@ pub struct Level {
     dist: DistributionMap,
     /// The ranks the level is spread over.
     comm: Arc<dyn Comm>,
+    /// Corner forces lent to the patches for each Lagrange stage, unless
+    /// they keep their own ([`Level::keep_corners`]).
+    corners: lagrange::CornerPool,
 }
 
 /// What a level is besides its boxes: its number, index domain, physical
@@ -191,7 +194,7 @@ impl Level {
             .iter()
             .map(|p| PatchWork {
                 lagrange: if p.holds_fields() {
-                    lagrange::Scratch::new(p.ext, axisymmetric)
+                    lagrange::Scratch::new(p.ext, axisymmetric, false)
                 } else {
                     lagrange::Scratch::default()
                 },
@@ -368,6 +371,7 @@ impl Level {
             comm,
             computed: boxes.iter().map(|b| b.num_cells() as usize).collect(),
             boxes: array,
+            corners: lagrange::CornerPool::new(rayon::current_num_threads()),
         }
     }
 
@@ -485,6 +489,48 @@ impl Level {
     /// and the ranks: the parts of the level a driver borrows at once.
     pub fn parts_mut(&mut self) -> (&mut [Patch], &mut [PatchWork], &DistributionMap, &dyn Comm) {
         (&mut self.patches, &mut self.work, &self.dist, &*self.comm)
+    }
+
+    /// Whether the patches keep their corner forces through a step and to
+    /// the next: a level a finer one covers must (the finer level's reflux
+    /// reads the corrector's corner forces around the interface), and so
+    /// must an axisymmetric one or one whose step leaves cells out;
+    /// otherwise the level's [`lagrange::CornerPool`] lends them for each
+    /// stage. Allocates or frees them when the answer changes (after a
+    /// regrid).
+    pub fn keep_corners(&mut self, keep: bool) {
+        let me = self.comm.rank();
+        for (k, (p, w)) in self.patches.iter().zip(&mut self.work).enumerate() {
+            if !self.dist.owns(me, k) || !p.holds_fields() {
+                continue;
+            }
+            let keep = keep || p.compute.is_some();
+            let c = &mut w.lagrange.corner;
+            if keep && c.len() != p.ext.cell_len() {
+                *c = lagrange::forces::Corners::new(p.ext.cell_len());
+            } else if !keep && !c.is_empty() {
+                *c = lagrange::forces::Corners::default();
+            }
+        }
+    }
+
+    /// [`Level::owned_mut`] and the pool that lends corner forces to the
+    /// patches that do not keep theirs ([`Level::keep_corners`]).
+    pub fn owned_mut_and_corners(
+        &mut self,
+    ) -> (
+        impl ParallelIterator<Item = (&mut Patch, &mut PatchWork)> + '_,
+        &lagrange::CornerPool,
+    ) {
+        let (dist, me) = (&self.dist, self.comm.rank());
+        let it = self
+            .patches
+            .par_iter_mut()
+            .zip(&mut self.work)
+            .enumerate()
+            .filter(move |(k, _)| dist.owns(me, *k))
+            .map(|(_, pw)| pw);
+        (it, &self.corners)
     }
 
     /// The patches this rank owns with what the level keeps beside each, in

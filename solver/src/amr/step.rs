@@ -45,24 +45,30 @@ pub fn advance_level(
     drive: &[Option<f64>],
 ) -> Result<LevelOutcome, StepFailure> {
     let rz = p.axisymmetric;
-    level.owned_mut().for_each(|(patch, w)| {
-        let s = &mut w.lagrange;
-        s.step = StepScratch::default();
-        s.step.fault = if rz {
-            predict::<true>(patch, &mut w.bc, s, materials, p, drive)
-        } else {
-            predict::<false>(patch, &mut w.bc, s, materials, p, drive)
-        };
+    let (patches, pool) = level.owned_mut_and_corners();
+    patches.for_each(|(patch, w)| {
+        let bc = &mut w.bc;
+        pool.lend(&mut w.lagrange, patch.ext, patch.active, |s| {
+            s.step = StepScratch::default();
+            s.step.fault = if rz {
+                predict::<true>(patch, bc, s, materials, p, drive)
+            } else {
+                predict::<false>(patch, bc, s, materials, p, drive)
+            };
+        });
     });
     first_failure(level)?;
     level.exchange_predicted();
-    level.owned_mut().for_each(|(patch, w)| {
-        let s = &mut w.lagrange;
-        s.step.fault = if rz {
-            correct::<true>(patch, &mut w.bc, s, materials, p, drive)
-        } else {
-            correct::<false>(patch, &mut w.bc, s, materials, p, drive)
-        };
+    let (patches, pool) = level.owned_mut_and_corners();
+    patches.for_each(|(patch, w)| {
+        let bc = &mut w.bc;
+        pool.lend(&mut w.lagrange, patch.ext, patch.active, |s| {
+            s.step.fault = if rz {
+                correct::<true>(patch, bc, s, materials, p, drive)
+            } else {
+                correct::<false>(patch, bc, s, materials, p, drive)
+            };
+        });
     });
     let (work, dist, comm) = (&level.work, level.distribution(), level.comm());
     let me = comm.rank();

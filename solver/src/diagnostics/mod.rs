@@ -888,11 +888,44 @@ mod tests {
         let (r, measure) = (sim.hierarchy.ratio, sim.measure);
         let levels = &sim.hierarchy.levels;
         // The reference: every leaf cell and level-0 node of the whole
-        // hierarchy (one process holds them all), in order.
-        let (cells, nodes) = (
-            local_cell_records(levels, r, measure),
-            local_node_records(&levels[0]),
+        // hierarchy (one process holds them all), collected by another
+        // path than the bands' and sorted.
+        let mut keys = Vec::new();
+        for_each_leaf(levels, r, |l, p, i, j| {
+            let g = p.global(i, j);
+            keys.push((l, g[1], g[0]));
+        });
+        keys.sort();
+        let whole = local_cell_records(levels, r, measure);
+        assert_eq!(
+            whole
+                .iter()
+                .map(|c| (c.level, c.j, c.i))
+                .collect::<Vec<_>>(),
+            keys
         );
+        let cells = whole;
+        let mut nodes = Vec::new();
+        for (_, p) in levels[0].owned() {
+            for j in 0..=p.ext.ny as isize {
+                for i in 0..=p.ext.nx as isize {
+                    if p.owns(i, j) {
+                        let (n, g) = (p.ext.node(i, j), p.global(i, j));
+                        let (x, y, u, v) =
+                            (p.node.x_0[n], p.node.y_0[n], p.node.u_0[n], p.node.v_0[n]);
+                        nodes.push(NodeRecord {
+                            i: g[0],
+                            j: g[1],
+                            x,
+                            y,
+                            u,
+                            v,
+                        });
+                    }
+                }
+            }
+        }
+        nodes.sort_by_key(|n| (n.j, n.i));
         // The most records one row of a level can hold (nodes: one more
         // per box), the piece a band of one row may reach.
         let row_most = levels

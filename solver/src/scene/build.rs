@@ -751,6 +751,7 @@ fn build_ahead(
         kappa: scene.hourglass.kappa,
         retry: RetryPolicy::default(),
         band_cells: crate::kernels::quad::lagrange::BAND_CELLS,
+        keep_corners: false,
         comm: comm.clone(),
         measure,
         t: 0.0,

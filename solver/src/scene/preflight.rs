@@ -16,15 +16,18 @@ use crate::material::Material;
 
 /// Bytes a 2D run holds per allocated cell (ghost layers included) of a
 /// fluid: the patch's node and cell arrays at two time levels, the step's
-/// scratch and the diagnostics. Measured as the growth of the peak resident
-/// memory between 400 000 and 800 000 cells of `verify/sod`.
-pub const BYTES_2D_FLUID: u64 = 420;
-/// [`BYTES_2D_FLUID`] for a solid (stress, εp, damage and their scratch),
-/// measured on `verify/tension_strip` at 200 000 and 400 000 cells.
-pub const BYTES_2D_SOLID: u64 = 620;
-/// What the ALE remap adds per allocated cell (its fluxes and the mesh's
-/// start of step), measured on `verify/impact_ale`.
-pub const BYTES_2D_ALE: u64 = 180;
+/// scratch and the diagnostics. Measured by `spall bench`'s memory study as
+/// the growth of the peak resident memory from 256 to 10⁶ cells of a gas
+/// (cylindrical Noh, one thread, outputs included): 268.
+pub const BYTES_2D_FLUID: u64 = 270;
+/// [`BYTES_2D_FLUID`] for a solid (stress, εp, hardening, damage and their
+/// scratch), measured the same way on `paper/impact_2d` on one level: 368,
+/// 376 with Johnson–Cook damage.
+pub const BYTES_2D_SOLID: u64 = 380;
+/// What the ALE remap adds per allocated cell (its fluxes, slopes, the
+/// mesh's reference and start positions), measured on the Eulerian Noh:
+/// 436 against the Lagrangian 268.
+pub const BYTES_2D_ALE: u64 = 170;
 /// Bytes per allocated cell (two ghost layers included) of a 3D fluid
 /// block (`verify/sod_3d` at 400 × 20 × 20 and 800 × 20 × 20).
 pub const BYTES_3D_FLUID: u64 = 540;

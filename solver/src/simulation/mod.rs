@@ -198,6 +198,9 @@ pub struct Simulation {
     /// Cells per band of the pipelined Lagrange stage (a cache-blocking
     /// knob; results do not depend on it).
     pub(crate) band_cells: usize,
+    /// Every patch keeps its corner forces through the step (a check that
+    /// the lent ones give the same bits; see [`Simulation::set_keep_corners`]).
+    pub(crate) keep_corners: bool,
     pub(crate) comm: Arc<dyn Comm>,
     /// 2π in axisymmetric geometry (quantities are stored per radian), else 1.
     pub(crate) measure: f64,
@@ -323,6 +326,7 @@ impl Simulation {
                 subcycle: self.amr.subcycle,
                 coarsen: self.amr.coarsen,
                 regrid_follows: self.regrid_due(self.cycle + 1),
+                keep_corners: self.keep_corners,
                 parity: self.cycle % 2 == 1,
             };
             let levels = &mut self.hierarchy.levels;
@@ -1056,6 +1060,16 @@ impl Simulation {
     /// value (at least one row per band).
     pub fn set_band_cells(&mut self, cells: usize) {
         self.band_cells = cells;
+    }
+
+    /// Keep every patch's corner forces through the step and to the next
+    /// (`true`), instead of lending them from a per-thread pool for each
+    /// stage where nothing reads them after it (the default: 64 bytes per
+    /// cell less; the corrector then recomputes the forces at n,
+    /// `kernels::quad::lagrange::CornerPool`). Results are bit-identical
+    /// either way.
+    pub fn set_keep_corners(&mut self, keep: bool) {
+        self.keep_corners = keep;
     }
 
     /// Run on the ranks of `comm` (one process by default): the patches of

@@ -614,7 +614,7 @@ mod tests {
     fn a_rigidly_rotating_stressed_cell_keeps_its_invariants() {
         let mut p = Patch::new(crate::boxes::IBox::new([0, 0], [0, 0]), 2, true);
         let ext = p.ext;
-        let s = super::super::Scratch::new(ext, false);
+        let s = super::super::Scratch::new(ext, false, true);
         let dt = 0.01;
         let theta: f64 = 0.3;
         let (sn, cs) = theta.sin_cos();
@@ -712,7 +712,7 @@ mod tests {
             let n = 150usize;
             let mut p = Patch::new(crate::boxes::IBox::new([0, 0], [n as i64 - 1, 0]), 2, true);
             let ext = p.ext;
-            let mut s = super::super::Scratch::new(ext, false);
+            let mut s = super::super::Scratch::new(ext, false, true);
             let dt = 2e-3;
             let law = JohnsonCook {
                 g: 0.69,
@@ -938,7 +938,7 @@ mod tests {
     fn an_inverted_cell_is_a_volume_fault() {
         let mut p = Patch::new(crate::boxes::IBox::new([0, 0], [0, 0]), 2, false);
         let ext = p.ext;
-        let s = super::super::Scratch::new(ext, false);
+        let s = super::super::Scratch::new(ext, false, true);
         let xs = [0.0, 1.0, 1.0, 0.0];
         let ys = [0.0, 0.0, 1.0, 1.0];
         // The NE node pushed through the cell to beyond its SW corner.

@@ -38,7 +38,10 @@ pub struct StressInput<'a> {
 /// Paper step 10: the corner forces at the predicted state, from the predicted
 /// stress and positions and the viscous forces of time level n (the paper keeps
 /// q at n), averaged into `corner`, which holds the forces at n:
-/// corner ← ½ (F(n) + F(p)). `RZ` adds the hoop term and scales each corner by
+/// corner ← ½ (F(n) + F(p)). With `at_n` (the positions and stress at n),
+/// the forces at n are recomputed from it and `visc_corner` with the very
+/// operations [`forces_n`] made them by (planar only: the same bits), and
+/// `corner` is only written. `RZ` adds the hoop term and scales each corner by
 /// its node's area weight `force_scale` (see [`area_weights`]). Reads node
 /// positions and cell stress on the active cells. Does not allocate. Runs over
 /// rows of cells as slices.
@@ -46,33 +49,64 @@ pub fn forces_p<const RZ: bool>(
     ext: Extent,
     active: LocalBox,
     inp: &StressInput<'_>,
+    at_n: Option<&StressInput<'_>>,
     visc_corner: &Corners,
     force_scale: &[f64],
     corner: &mut Corners,
 ) {
-    match inp.deviator {
-        Some(_) => forces_p_rows::<RZ, true>(ext, active, inp, visc_corner, force_scale, corner),
-        None => forces_p_rows::<RZ, false>(ext, active, inp, visc_corner, force_scale, corner),
+    macro_rules! run {
+        ($dev:literal, $again:literal) => {
+            forces_p_rows::<RZ, $dev, $again>(
+                ext,
+                active,
+                inp,
+                at_n,
+                visc_corner,
+                force_scale,
+                corner,
+            )
+        };
+    }
+    debug_assert!(!(RZ && at_n.is_some()), "area weights at n are gone");
+    match (inp.deviator.is_some(), at_n.is_some()) {
+        (true, false) => run!(true, false),
+        (false, false) => run!(false, false),
+        (true, true) => run!(true, true),
+        (false, true) => run!(false, true),
     }
 }
 
-/// [`forces_p`] with the presence of a deviator (`DEV`) known at compile time,
-/// so the cell loop has no branch.
+/// [`forces_p`] with the presence of a deviator (`DEV`) and the
+/// recomputation of the forces at n (`AGAIN`) known at compile time, so the
+/// cell loop has no branch.
 #[inline(always)]
-fn forces_p_rows<const RZ: bool, const DEV: bool>(
+fn forces_p_rows<const RZ: bool, const DEV: bool, const AGAIN: bool>(
     ext: Extent,
     active: LocalBox,
     inp: &StressInput<'_>,
+    at_n: Option<&StressInput<'_>>,
     visc_corner: &Corners,
     force_scale: &[f64],
     corner: &mut Corners,
 ) {
     let n = (active.i1 - active.i0 + 1) as usize;
     let mut buf = [[0.0; CHUNK]; 8];
+    let none = StressInput {
+        x: &[],
+        y: &[],
+        pressure: &[],
+        deviator: None,
+    };
+    let old = at_n.unwrap_or(&none);
     for j in active.j0..=active.j1 {
         let (sa, sb) = (ext.node(active.i0, j), ext.node(active.i0, j + 1));
         let xr = Quads::new(inp.x, sa, sb, n);
         let yr = Quads::new(inp.y, sa, sb, n);
+        let (xo, yo) = if AGAIN {
+            (Quads::new(old.x, sa, sb, n), Quads::new(old.y, sa, sb, n))
+        } else {
+            (Quads::EMPTY, Quads::EMPTY)
+        };
         let fs = if RZ {
             Quads::new(force_scale, sa, sb, n)
         } else {
@@ -85,12 +119,40 @@ fn forces_p_rows<const RZ: bool, const DEV: bool>(
             Some((a, b, d)) if DEV => (&a[cells.clone()], &b[cells.clone()], &d[cells.clone()]),
             _ => (&[][..], &[][..], &[][..]),
         };
+        let (pressure_n, (sxx_n, syy_n, sxy_n)) = if AGAIN {
+            let dev = match old.deviator {
+                Some((a, b, d)) if DEV => (&a[cells.clone()], &b[cells.clone()], &d[cells.clone()]),
+                _ => (&[][..], &[][..], &[][..]),
+            };
+            (&old.pressure[cells.clone()], dev)
+        } else {
+            (&[][..], (&[][..], &[][..], &[][..]))
+        };
         let vc = visc_corner.rows(cells.clone());
         let mut out = corner.rows_mut(cells);
         // In chunks through a local buffer, as in `forces_n_rows`.
         for k0 in (0..n).step_by(CHUNK) {
             let len = CHUNK.min(n - k0);
             let (xr, yr) = (xr.sub(k0, len), yr.sub(k0, len));
+            let (xo, yo) = if AGAIN {
+                (xo.sub(k0, len), yo.sub(k0, len))
+            } else {
+                (Quads::EMPTY, Quads::EMPTY)
+            };
+            let pressure_n = if AGAIN {
+                cut(pressure_n, k0, len)
+            } else {
+                &[][..]
+            };
+            let dev_n = if AGAIN && DEV {
+                (
+                    cut(sxx_n, k0, len),
+                    cut(syy_n, k0, len),
+                    cut(sxy_n, k0, len),
+                )
+            } else {
+                (&[][..], &[][..], &[][..])
+            };
             let fs = if RZ { fs.sub(k0, len) } else { Quads::EMPTY };
             // Every row the loop reads is exactly `len` long (see `cut`),
             // each a slice of its own (read through an array, a row keeps a
@@ -102,11 +164,36 @@ fn forces_p_rows<const RZ: bool, const DEV: bool>(
                 (&[][..], &[][..], &[][..])
             };
             let [v0, v1, v2, v3, v4, v5, v6, v7] = vc.map(|v| cut(v, k0, len));
-            // The forces at n, which the average replaces.
-            let [n0, n1, n2, n3, n4, n5, n6, n7] = out.each_ref().map(|o| cut(o, k0, len));
+            // The forces at n, which the average replaces (unless they are
+            // recomputed).
+            let [n0, n1, n2, n3, n4, n5, n6, n7] = if AGAIN {
+                [&[][..]; 8]
+            } else {
+                out.each_ref().map(|o| cut(o, k0, len))
+            };
             for k in 0..len {
                 let vc = [v0[k], v1[k], v2[k], v3[k], v4[k], v5[k], v6[k], v7[k]];
-                let at_n = [n0[k], n1[k], n2[k], n3[k], n4[k], n5[k], n6[k], n7[k]];
+                let at_n = if AGAIN {
+                    // forces_n_rows's expression for the planar force at n.
+                    let cv = corner_vectors(&xo.quad(k), &yo.quad(k));
+                    let p = pressure_n[k];
+                    let (sxx, syy, sxy) = if DEV {
+                        (dev_n.0[k], dev_n.1[k], dev_n.2[k])
+                    } else {
+                        (0.0, 0.0, 0.0)
+                    };
+                    let (axx, ayy) = (p - sxx, p - syy);
+                    let hoop = 0.0;
+                    let scale = [1.0; 4];
+                    let mut f = [0.0; 8];
+                    for m in 0..4 {
+                        f[2 * m] = scale[m] * (axx * cv[m][0] - sxy * cv[m][1] + hoop + vc[2 * m]);
+                        f[2 * m + 1] = scale[m] * (ayy * cv[m][1] - sxy * cv[m][0] + vc[2 * m + 1]);
+                    }
+                    f
+                } else {
+                    [n0[k], n1[k], n2[k], n3[k], n4[k], n5[k], n6[k], n7[k]]
+                };
                 let x = xr.quad(k);
                 let y = yr.quad(k);
                 let cv = corner_vectors(&x, &y);
@@ -722,6 +809,32 @@ impl Corners {
     pub fn rows(&self, cells: std::ops::Range<usize>) -> [&[f64]; 8] {
         self.slots.each_ref().map(|v| &v[cells.clone()])
     }
+    /// Make room for `len` cells (new cells zero; storage kept when it
+    /// shrinks, so growing back allocates nothing).
+    pub fn resize(&mut self, len: usize) {
+        for v in &mut self.slots {
+            v.resize(len, 0.0);
+        }
+    }
+    /// Zero the cells of a patch of extent `ext` outside the box `active`.
+    pub fn zero_outside(&mut self, ext: Extent, active: LocalBox) {
+        let g = ext.ng as isize;
+        let stride = ext.cell_stride();
+        for j in -g..ext.ny as isize + g {
+            let row = ext.cell(-g, j);
+            if j < active.j0 || j > active.j1 {
+                for v in &mut self.slots {
+                    v[row..row + stride].fill(0.0);
+                }
+                continue;
+            }
+            let (a, b) = ((active.i0 + g) as usize, (active.i1 + g) as usize);
+            for v in &mut self.slots {
+                v[row..row + a].fill(0.0);
+                v[row + b + 1..row + stride].fill(0.0);
+            }
+        }
+    }
     /// The eight components over a range of cells, writable.
     #[inline]
     pub fn rows_mut(&mut self, cells: std::ops::Range<usize>) -> [&mut [f64]; 8] {
@@ -866,7 +979,7 @@ mod tests {
             pressure: &pressure,
             deviator: None,
         };
-        forces_p::<false>(ext, active, &inp, &visc, &[], &mut corner);
+        forces_p::<false>(ext, active, &inp, None, &visc, &[], &mut corner);
         // Averaged into zeros: half the force.
         let f = corner.get(ext.cell(0, 0)).map(|v| 2.0 * v);
         // Work of the corner forces on a velocity field = P dA/dt.

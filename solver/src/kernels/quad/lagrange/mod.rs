@@ -49,7 +49,12 @@ use viscosity::ViscosityCoefficients;
 #[derive(Clone, Debug, Default)]
 pub struct Scratch {
     /// Corner forces of the current stage: (fx, fy) at SW, SE, NE, NW.
+    /// Empty between stages unless the patch keeps them: a [`CornerPool`]
+    /// lends them.
     pub corner: Corners,
+    /// Whether `corner` is lent for this stage only (the corrector then
+    /// recomputes the forces at n instead of reading the predictor's).
+    pub lent: bool,
     /// Viscous and hourglass corner forces of the step, evaluated at n.
     pub visc_corner: Corners,
     /// Limited velocity jumps of three rows of edges (the forces at n, see
@@ -65,11 +70,14 @@ pub struct Scratch {
 }
 
 impl Scratch {
-    /// Zeroed scratch for a patch of extent `ext`.
-    pub fn new(ext: Extent, axisymmetric: bool) -> Self {
+    /// Zeroed scratch for a patch of extent `ext`; with `keep_corners`
+    /// the patch keeps its own corner forces (else a [`CornerPool`] lends
+    /// them for each stage).
+    pub fn new(ext: Extent, axisymmetric: bool, keep_corners: bool) -> Self {
         let len = ext.cell_len();
         Self {
-            corner: Corners::new(len),
+            corner: Corners::new(if keep_corners { len } else { 0 }),
+            lent: false,
             visc_corner: Corners::new(len),
             edge: vec![0.0; forces::forces_n_scratch(ext)],
             viscosity: vec![0.0; len],
@@ -80,6 +88,82 @@ impl Scratch {
             },
             step: StepScratch::default(),
         }
+    }
+}
+
+/// Corner-force storage for the patches of a level that need not keep
+/// their corner forces between the stages: one buffer per worker thread,
+/// lent to a patch for one stage ([`CornerPool::lend`]), so a level's
+/// corner forces take a few patches' worth of memory instead of 64 bytes
+/// per cell. The corrector then recomputes the forces at n it averages
+/// with (paper step 10) from the state at n, which the step leaves intact,
+/// bit for bit as the predictor made them ([`forces::forces_p`]). Patches
+/// keep their own where a finer level's reflux reads the corrector's
+/// corner forces, and in axisymmetric geometry (whose area weights at n
+/// the corrector replaces). Buffers grow to the largest patch on first use
+/// and are then reused (a step allocates nothing after the first).
+#[derive(Debug, Default)]
+pub struct CornerPool {
+    slots: Vec<std::sync::Mutex<Lent>>,
+}
+
+/// One buffer of a [`CornerPool`] and the extent and active box of the
+/// patch it was last zeroed for outside the active box (a stage writes only
+/// inside, so those zeros stay valid for a patch of the same layout).
+#[derive(Debug, Default)]
+struct Lent {
+    corner: Corners,
+    zeroed: Option<(Extent, crate::mesh::patch::LocalBox)>,
+}
+
+impl Clone for CornerPool {
+    fn clone(&self) -> Self {
+        Self::new(self.slots.len())
+    }
+}
+
+impl CornerPool {
+    /// A pool of `threads` empty buffers (at least one).
+    pub fn new(threads: usize) -> Self {
+        Self {
+            slots: (0..threads.max(1))
+                .map(|_| std::sync::Mutex::new(Lent::default()))
+                .collect(),
+        }
+    }
+
+    /// Run `f` with `s.corner` holding `ext.cell_len()` cells: the patch's
+    /// own corner forces when it keeps them, or else the buffer of the
+    /// calling worker thread, with `s.lent` set (a thread of another pool,
+    /// or one past the pool's size, waits for a shared buffer: the results
+    /// do not depend on which buffer a patch gets). A lent buffer's cells
+    /// outside the active box `active`, which no force pass writes and the
+    /// node update reads as zero, are zeroed first; a stage writes every
+    /// cell inside.
+    pub fn lend<R>(
+        &self,
+        s: &mut Scratch,
+        ext: Extent,
+        active: crate::mesh::patch::LocalBox,
+        f: impl FnOnce(&mut Scratch) -> R,
+    ) -> R {
+        let len = ext.cell_len();
+        if s.corner.len() == len || self.slots.is_empty() {
+            return f(s);
+        }
+        let k = rayon::current_thread_index().unwrap_or(0) % self.slots.len();
+        let mut buf = self.slots[k].lock().unwrap_or_else(|e| e.into_inner());
+        if buf.zeroed != Some((ext, active)) {
+            buf.corner.resize(len);
+            buf.corner.zero_outside(ext, active);
+            buf.zeroed = Some((ext, active));
+        }
+        std::mem::swap(&mut s.corner, &mut buf.corner);
+        s.lent = true;
+        let r = f(s);
+        s.lent = false;
+        std::mem::swap(&mut s.corner, &mut buf.corner);
+        r
     }
 }
 
@@ -312,6 +396,9 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
 ) -> (Option<Fault>, DtLimit) {
     let ext = patch.ext;
     let act = patch.active;
+    // A lent corner array holds no forces at n: only a whole-box planar
+    // corrector can recompute them (see `CornerPool`).
+    debug_assert!(!s.lent || (!RZ && patch.compute.is_none()));
     if RZ {
         area_weights(patch, s, CORRECTOR);
     }
@@ -323,6 +410,7 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
         let node = &patch.node;
         let cell = &patch.cell;
         let deviator = deviator(cell.strength.as_ref(), CORRECTOR);
+        let at_n_deviator = self::deviator(cell.strength.as_ref(), false);
         for b in boxes.iter().filter_map(|&b| rows_of(b, band.forces)) {
             if CORRECTOR {
                 let inp = forces::StressInput {
@@ -331,7 +419,21 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
                     pressure: &cell.pressure_1,
                     deviator,
                 };
-                forces::forces_p::<RZ>(ext, b, &inp, &s.visc_corner, &s.force_scale, &mut s.corner);
+                let at_n = s.lent.then(|| forces::StressInput {
+                    x: &node.x_0,
+                    y: &node.y_0,
+                    pressure: &cell.pressure_0,
+                    deviator: at_n_deviator,
+                });
+                forces::forces_p::<RZ>(
+                    ext,
+                    b,
+                    &inp,
+                    at_n.as_ref(),
+                    &s.visc_corner,
+                    &s.force_scale,
+                    &mut s.corner,
+                );
             } else {
                 let inp = forces::ForcesInput {
                     x: &node.x_0,
