@@ -560,7 +560,10 @@ fn local_cell_band(
     let from = out.len();
     for (_, p) in levels[l].owned() {
         let (lo, ny) = (p.cells.lo[1], p.ext.ny as i64);
-        let (a, b) = ((j0 - lo).max(0), (j1 - lo).min(ny - 1));
+        let (a, b) = (
+            j0.saturating_sub(lo).max(0),
+            j1.saturating_sub(lo).min(ny - 1),
+        );
         for j in a as isize..=b as isize {
             for i in 0..p.ext.nx as isize {
                 let g = p.global(i, j);
@@ -611,7 +614,7 @@ fn local_node_band(level: &Level, (j0, j1): (i64, i64), out: &mut Vec<NodeRecord
     let from = out.len();
     for (_, p) in level.owned() {
         let (lo, ny) = (p.cells.lo[1], p.ext.ny as i64);
-        let (a, b) = ((j0 - lo).max(0), (j1 - lo).min(ny));
+        let (a, b) = (j0.saturating_sub(lo).max(0), j1.saturating_sub(lo).min(ny));
         for j in a as isize..=b as isize {
             for i in 0..=p.ext.nx as isize {
                 if !p.owns(i, j) {
@@ -868,6 +871,32 @@ mod tests {
             counts.len() >= 5 && counts.iter().any(|&c| c > 20),
             "{counts:?}"
         );
+    }
+
+    /// Every leaf cell, once, in order, when patches start above row 0 of
+    /// their level (the whole-level band reaches every patch's rows).
+    #[test]
+    fn local_records_hold_every_leaf_cell_of_patches_at_any_row() {
+        let text = include_str!("../../../inputs/paper/impact_2d.toml");
+        let set = ["mesh.max_patch=4".to_string()];
+        let mut sim = crate::Simulation::from_text(text, &set).expect("scene");
+        for _ in 0..12 {
+            sim.step().expect("step");
+        }
+        let (r, measure) = (sim.hierarchy.ratio, sim.measure);
+        let levels = &sim.hierarchy.levels;
+        assert!(levels[0].patches.iter().any(|p| p.cells.lo[1] > 0));
+        let mut keys = Vec::new();
+        for_each_leaf(levels, r, |l, p, i, j| {
+            let g = p.global(i, j);
+            keys.push((l, g[1], g[0]));
+        });
+        keys.sort();
+        let got: Vec<_> = local_cell_records(levels, r, measure)
+            .iter()
+            .map(|c| (c.level, c.j, c.i))
+            .collect();
+        assert_eq!(got, keys);
     }
 
     /// The streamed tables are one process's tables, in the same order, for

@@ -159,7 +159,13 @@ pub fn prepare_patch(
             };
         }
     }
+    // The Eulerian return's selections and the initial mesh it returns to
+    // exist in Eulerian mode only; the relaxations' targets (`tx`, `ty`)
+    // are made by the relaxations that use them.
     a.take = [Mobility::KeepX, Mobility::KeepY].map(|keep| {
+        if !eulerian {
+            return Vec::new();
+        }
         let mut t = vec![0.0; ext.node_len()];
         for j in 0..=ny {
             for i in 0..=nx {
@@ -176,24 +182,23 @@ pub fn prepare_patch(
     a.fluxed = fluxed;
     a.euler = euler;
     a.mobility = mobility;
-    a.x_ref.clone_from(&p.node.x_0);
-    a.y_ref.clone_from(&p.node.y_0);
+    if eulerian {
+        a.x_ref.clone_from(&p.node.x_0);
+        a.y_ref.clone_from(&p.node.y_0);
+    } else {
+        (a.x_ref, a.y_ref) = (Vec::new(), Vec::new());
+    }
     let (cl, nl) = (ext.cell_len(), ext.node_len());
     a.vol = [vec![0.0; cl], vec![0.0; cl]];
-    a.mass = vec![0.0; cl];
     a.spare_mass = vec![0.0; cl];
     // Rows of faces and dual faces run along i in both sweeps.
     let row = ext.node_stride();
     a.slopes = std::array::from_fn(|_| SlopeRows::new(row));
-    a.energy = vec![0.0; cl];
-    a.hist = std::array::from_fn(|_| vec![0.0; cl]);
-    a.nm = vec![0.0; nl];
-    a.dual = vec![0.0; nl];
-    a.mom = std::array::from_fn(|_| vec![0.0; nl]);
+    // The fluxes and nodal masses of a sweep are lent by the sweeping
+    // thread (see `sweep::sweep`).
     a.dissipated = vec![0.0; nl];
     a.share = vec![0.0; nl];
-    a.tx = vec![0.0; nl];
-    a.ty = vec![0.0; nl];
+    (a.tx, a.ty) = (Vec::new(), Vec::new());
     open
 }
 
@@ -305,6 +310,10 @@ pub fn interpolated_targets(p: &Patch, a: &mut PatchAle, r: i64, finer: &[IBox<2
 #[inline(never)]
 pub fn eulerian_targets(p: &mut Patch, a: &PatchAle, limit: f64) -> bool {
     let ext = p.ext;
+    assert!(
+        a.x_ref.len() == ext.node_len(),
+        "an Eulerian return on a patch prepared for relaxation"
+    );
     let ny = ext.ny as isize;
     let (s, len) = (ext.node_stride(), ext.nx + 1);
     let nf = &mut p.node;
@@ -345,6 +354,9 @@ pub fn winslow(p: &mut Patch, a: &mut PatchAle) {
     let s = ext.node_stride();
     let (x, y) = (&p.node.x_1, &p.node.y_1);
     let (tx, ty) = (&mut a.tx, &mut a.ty);
+    // Made on first use (ghost nodes: never read).
+    tx.resize(ext.node_len(), 0.0);
+    ty.resize(ext.node_len(), 0.0);
     for j in 0..=ext.ny as isize {
         for i in 0..=ext.nx as isize {
             let c = ext.node(i, j);

@@ -61,14 +61,15 @@ pub struct PatchAle {
     /// Transport volumes through the low i- and j-faces of each cell.
     pub(super) vol: [Vec<f64>; 2],
     /// Mass, energy, stress (xx, yy, xy), εp and damage fluxes of the
-    /// current sweep.
+    /// current sweep (lent by the sweeping thread; empty between sweeps).
     pub(super) mass: Vec<f64>,
     pub(super) energy: Vec<f64>,
     pub(super) hist: [Vec<f64>; 5],
-    /// Nodal masses (ghost nodes included) at the start of the sweep.
+    /// Nodal masses (ghost nodes included) at the start of the sweep (lent
+    /// as the fluxes are).
     pub(super) nm: Vec<f64>,
     /// Dual mass, momentum (u, v) and kinetic-energy fluxes of the current
-    /// sweep.
+    /// sweep (lent as the fluxes are).
     pub(super) dual: Vec<f64>,
     pub(super) mom: [Vec<f64>; 3],
     /// Kinetic energy dissipated at each node in this remap.
@@ -99,6 +100,18 @@ impl PatchAle {
     /// Whether [`prepare_patch`] has set this up for a patch of extent `ext`.
     pub fn is_prepared(&self, ext: Extent) -> bool {
         self.mobility.len() == ext.node_len()
+    }
+
+    /// Bytes the patch holds in the buffers a sweep borrows from its thread
+    /// (fluxes and nodal masses): zero between sweeps.
+    pub fn lent_bytes(&self) -> usize {
+        let n = [&self.mass, &self.energy, &self.nm, &self.dual]
+            .into_iter()
+            .chain(&self.hist)
+            .chain(&self.mom)
+            .map(Vec::capacity)
+            .sum::<usize>();
+        n * std::mem::size_of::<f64>()
     }
 
     /// Start a remap: nothing dissipated yet.

@@ -168,6 +168,69 @@ impl Ranges {
 /// order) that would lose all its volume or mass; the patch is then left
 /// part-way.
 pub fn sweep(p: &mut Patch, a: &mut PatchAle, d: usize, first: bool) -> Option<Fault> {
+    // The fluxes and nodal masses live only through one sweep of one
+    // patch: the worker thread's buffers are lent for it (every entry a
+    // sweep reads it writes first), so they cost a patch's worth of memory
+    // per thread, not about 60 bytes per cell (100 with strength).
+    thread_local! {
+        static LENT: std::cell::RefCell<SweepBuffers> = std::cell::RefCell::default();
+    }
+    LENT.with_borrow_mut(|b| {
+        let strength = p.cell.strength.is_some();
+        b.swap(a, Some((p.ext, strength)));
+        let fault = sweep_patch(p, a, d, first);
+        b.swap(a, None);
+        fault
+    })
+}
+
+/// A worker thread's flux and nodal-mass buffers (see [`sweep`]): while
+/// lent, they are the patch's `PatchAle` fields of the same names.
+#[derive(Default)]
+struct SweepBuffers {
+    mass: Vec<f64>,
+    energy: Vec<f64>,
+    hist: [Vec<f64>; 5],
+    nm: Vec<f64>,
+    dual: Vec<f64>,
+    mom: [Vec<f64>; 3],
+}
+
+impl SweepBuffers {
+    /// Exchange the buffers with the patch's: lend them sized for a patch
+    /// of extent `ext` (`Some((ext, strength))`; the history fluxes only for
+    /// strength), or take them back (`None`).
+    fn swap(&mut self, a: &mut PatchAle, lend: Option<(Extent, bool)>) {
+        let (cl, nl, h) = match lend {
+            Some((ext, strength)) => {
+                let cl = ext.cell_len();
+                (cl, ext.node_len(), if strength { cl } else { 0 })
+            }
+            None => (0, 0, 0),
+        };
+        let cells = [&mut self.mass, &mut self.energy]
+            .into_iter()
+            .zip([&mut a.mass, &mut a.energy]);
+        let hist = self.hist.iter_mut().zip(a.hist.iter_mut());
+        let nodes = [&mut self.nm, &mut self.dual]
+            .into_iter()
+            .chain(self.mom.iter_mut())
+            .zip([&mut a.nm, &mut a.dual].into_iter().chain(a.mom.iter_mut()));
+        for (len, (mine, theirs)) in std::iter::repeat(cl)
+            .zip(cells)
+            .chain(std::iter::repeat(h).zip(hist))
+            .chain(std::iter::repeat(nl).zip(nodes))
+        {
+            std::mem::swap(mine, theirs);
+            if lend.is_some() {
+                theirs.resize(len, 0.0);
+            }
+        }
+    }
+}
+
+/// [`sweep`] with the patch's flux buffers in place.
+fn sweep_patch(p: &mut Patch, a: &mut PatchAle, d: usize, first: bool) -> Option<Fault> {
     let ext = p.ext;
     let r = Ranges {
         d,
