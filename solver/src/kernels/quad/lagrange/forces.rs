@@ -35,6 +35,30 @@ pub struct StressInput<'a> {
     pub deviator: Option<(&'a [f64], &'a [f64], &'a [f64])>,
 }
 
+/// The corner forces of one cell (paper steps 2 and 10, F = −σ·C + F_q):
+/// from its stress as `axx` = P − s_xx, `ayy` = P − s_yy and `sxy`, its
+/// corner vectors `cv`, the axisymmetric hoop term `hoop` (0 in planar
+/// geometry), the viscous and hourglass forces `vf`, each corner scaled by
+/// its area weight `scale` (1 in planar geometry). The one expression of the
+/// predictor's forces at n, the corrector's at the predicted state and the
+/// corrector's recomputation of those at n, so the last gives the bits of
+/// the first.
+#[inline(always)]
+fn cell_forces(
+    (axx, ayy, sxy): (f64, f64, f64),
+    cv: &[[f64; 2]; 4],
+    hoop: f64,
+    vf: &[f64; 8],
+    scale: [f64; 4],
+) -> [f64; 8] {
+    let mut f = [0.0; 8];
+    for m in 0..4 {
+        f[2 * m] = scale[m] * (axx * cv[m][0] - sxy * cv[m][1] + hoop + vf[2 * m]);
+        f[2 * m + 1] = scale[m] * (ayy * cv[m][1] - sxy * cv[m][0] + vf[2 * m + 1]);
+    }
+    f
+}
+
 /// Paper step 10: the corner forces at the predicted state, from the predicted
 /// stress and positions and the viscous forces of time level n (the paper keeps
 /// q at n), averaged into `corner`, which holds the forces at n:
@@ -174,7 +198,7 @@ fn forces_p_rows<const RZ: bool, const DEV: bool, const AGAIN: bool>(
             for k in 0..len {
                 let vc = [v0[k], v1[k], v2[k], v3[k], v4[k], v5[k], v6[k], v7[k]];
                 let at_n = if AGAIN {
-                    // forces_n_rows's expression for the planar force at n.
+                    // The planar forces at n, as forces_n_rows made them.
                     let cv = corner_vectors(&xo.quad(k), &yo.quad(k));
                     let p = pressure_n[k];
                     let (sxx, syy, sxy) = if DEV {
@@ -182,15 +206,7 @@ fn forces_p_rows<const RZ: bool, const DEV: bool, const AGAIN: bool>(
                     } else {
                         (0.0, 0.0, 0.0)
                     };
-                    let (axx, ayy) = (p - sxx, p - syy);
-                    let hoop = 0.0;
-                    let scale = [1.0; 4];
-                    let mut f = [0.0; 8];
-                    for m in 0..4 {
-                        f[2 * m] = scale[m] * (axx * cv[m][0] - sxy * cv[m][1] + hoop + vc[2 * m]);
-                        f[2 * m + 1] = scale[m] * (ayy * cv[m][1] - sxy * cv[m][0] + vc[2 * m + 1]);
-                    }
-                    f
+                    cell_forces((p - sxx, p - syy, sxy), &cv, 0.0, &vc, [1.0; 4])
                 } else {
                     [n0[k], n1[k], n2[k], n3[k], n4[k], n5[k], n6[k], n7[k]]
                 };
@@ -213,12 +229,9 @@ fn forces_p_rows<const RZ: bool, const DEV: bool, const AGAIN: bool>(
                     hoop = 0.25 * a * (2.0 * sxx + syy) / rbar;
                 }
                 let scale = if RZ { fs.quad(k) } else { [1.0; 4] };
-                for m in 0..4 {
-                    let s = scale[m];
-                    let fx = s * (axx * cv[m][0] - sxy * cv[m][1] + hoop + vc[2 * m]);
-                    let fy = s * (ayy * cv[m][1] - sxy * cv[m][0] + vc[2 * m + 1]);
-                    buf[2 * m][k] = 0.5 * (at_n[2 * m] + fx);
-                    buf[2 * m + 1][k] = 0.5 * (at_n[2 * m + 1] + fy);
+                let fp = cell_forces((axx, ayy, sxy), &cv, hoop, &vc, scale);
+                for m in 0..8 {
+                    buf[m][k] = 0.5 * (at_n[m] + fp[m]);
                 }
             }
             for (o, b) in out.iter_mut().zip(&buf) {
@@ -692,11 +705,9 @@ fn forces_n_rows<const RZ: bool, const HG: bool, const DEV: bool>(
                     hoop = 0.25 * a * (2.0 * sxx + syy) / rbar;
                 }
                 let scale = if RZ { fs.quad(k) } else { [1.0; 4] };
-                for m in 0..4 {
-                    buf.force[2 * m][k] =
-                        scale[m] * (axx * cv[m][0] - sxy * cv[m][1] + hoop + vf[2 * m]);
-                    buf.force[2 * m + 1][k] =
-                        scale[m] * (ayy * cv[m][1] - sxy * cv[m][0] + vf[2 * m + 1]);
+                let f = cell_forces((axx, ayy, sxy), &cv, hoop, &vf, scale);
+                for m in 0..8 {
+                    buf.force[m][k] = f[m];
                 }
             }
             for m in 0..8 {
