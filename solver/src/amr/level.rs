@@ -536,13 +536,7 @@ impl Level {
     /// The patches this rank owns with what the level keeps beside each, in
     /// parallel (in patch order where the order matters to the caller).
     pub fn owned_mut(&mut self) -> impl ParallelIterator<Item = (&mut Patch, &mut PatchWork)> + '_ {
-        let (dist, me) = (&self.dist, self.comm.rank());
-        self.patches
-            .par_iter_mut()
-            .zip(&mut self.work)
-            .enumerate()
-            .filter(move |(k, _)| dist.owns(me, *k))
-            .map(|(_, pw)| pw)
+        self.owned_mut_and_corners().0
     }
 
     /// The first patch, in order over all ranks, whose `fault` (read from

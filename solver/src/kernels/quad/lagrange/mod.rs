@@ -102,7 +102,7 @@ impl Scratch {
 /// corner forces, and in axisymmetric geometry (whose area weights at n
 /// the corrector replaces). Buffers grow to the largest patch on first use
 /// and are then reused (a step allocates nothing after the first).
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct CornerPool {
     slots: Vec<std::sync::Mutex<Lent>>,
 }
@@ -148,7 +148,7 @@ impl CornerPool {
         f: impl FnOnce(&mut Scratch) -> R,
     ) -> R {
         let len = ext.cell_len();
-        if s.corner.len() == len || self.slots.is_empty() {
+        if s.corner.len() == len {
             return f(s);
         }
         let k = rayon::current_thread_index().unwrap_or(0) % self.slots.len();
@@ -410,7 +410,6 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
         let node = &patch.node;
         let cell = &patch.cell;
         let deviator = deviator(cell.strength.as_ref(), CORRECTOR);
-        let at_n_deviator = self::deviator(cell.strength.as_ref(), false);
         for b in boxes.iter().filter_map(|&b| rows_of(b, band.forces)) {
             if CORRECTOR {
                 let inp = forces::StressInput {
@@ -423,7 +422,7 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
                     x: &node.x_0,
                     y: &node.y_0,
                     pressure: &cell.pressure_0,
-                    deviator: at_n_deviator,
+                    deviator: self::deviator(cell.strength.as_ref(), false),
                 });
                 forces::forces_p::<RZ>(
                     ext,

@@ -60,18 +60,9 @@ pub struct PatchAle {
     pub y_ref: Vec<f64>,
     /// Transport volumes through the low i- and j-faces of each cell.
     pub(super) vol: [Vec<f64>; 2],
-    /// Mass, energy, stress (xx, yy, xy), εp and damage fluxes of the
-    /// current sweep (lent by the sweeping thread; empty between sweeps).
-    pub(super) mass: Vec<f64>,
-    pub(super) energy: Vec<f64>,
-    pub(super) hist: [Vec<f64>; 5],
-    /// Nodal masses (ghost nodes included) at the start of the sweep (lent
-    /// as the fluxes are).
-    pub(super) nm: Vec<f64>,
-    /// Dual mass, momentum (u, v) and kinetic-energy fluxes of the current
-    /// sweep (lent as the fluxes are).
-    pub(super) dual: Vec<f64>,
-    pub(super) mom: [Vec<f64>; 3],
+    /// The fluxes and nodal masses of the current sweep (lent by the
+    /// sweeping thread; empty between sweeps).
+    pub(super) flux: SweepFluxes,
     /// Kinetic energy dissipated at each node in this remap.
     pub dissipated: Vec<f64>,
     /// Its sum over the nodes the patch owns (set at the end of a remap).
@@ -105,13 +96,7 @@ impl PatchAle {
     /// Bytes the patch holds in the buffers a sweep borrows from its thread
     /// (fluxes and nodal masses): zero between sweeps.
     pub fn lent_bytes(&self) -> usize {
-        let n = [&self.mass, &self.energy, &self.nm, &self.dual]
-            .into_iter()
-            .chain(&self.hist)
-            .chain(&self.mom)
-            .map(Vec::capacity)
-            .sum::<usize>();
-        n * std::mem::size_of::<f64>()
+        self.flux.arrays().map(Vec::capacity).sum::<usize>() * std::mem::size_of::<f64>()
     }
 
     /// Start a remap: nothing dissipated yet.
@@ -166,6 +151,50 @@ impl PatchAle {
                 p.node.y_1[n] = self.ty[n];
             }
         }
+    }
+}
+
+/// What one sweep of one patch computes and then applies: the face fluxes
+/// and the nodal masses. They live only through the sweep, so the sweeping
+/// thread lends them (`sweep::sweep`): a patch's worth of memory per
+/// thread, not 56 bytes per cell (96 with strength).
+#[derive(Clone, Debug, Default)]
+pub struct SweepFluxes {
+    /// Mass, energy, stress (xx, yy, xy), εp and damage fluxes.
+    pub(super) mass: Vec<f64>,
+    pub(super) energy: Vec<f64>,
+    pub(super) hist: [Vec<f64>; 5],
+    /// Nodal masses (ghost nodes included) at the start of the sweep.
+    pub(super) nm: Vec<f64>,
+    /// Dual mass, momentum (u, v) and kinetic-energy fluxes.
+    pub(super) dual: Vec<f64>,
+    pub(super) mom: [Vec<f64>; 3],
+}
+
+impl SweepFluxes {
+    /// Size the arrays for a patch of extent `ext` (the history fluxes only
+    /// with `strength`); kept storage is reused.
+    pub(super) fn fit(&mut self, ext: Extent, strength: bool) {
+        let (cl, nl) = (ext.cell_len(), ext.node_len());
+        let h = if strength { cl } else { 0 };
+        let lens = [cl, cl, h, h, h, h, h, nl, nl, nl, nl, nl];
+        let arrays = [&mut self.mass, &mut self.energy]
+            .into_iter()
+            .chain(&mut self.hist)
+            .chain([&mut self.nm, &mut self.dual])
+            .chain(&mut self.mom);
+        for (v, len) in arrays.zip(lens) {
+            v.resize(len, 0.0);
+        }
+    }
+
+    /// Every array.
+    fn arrays(&self) -> impl Iterator<Item = &Vec<f64>> {
+        [&self.mass, &self.energy]
+            .into_iter()
+            .chain(&self.hist)
+            .chain([&self.nm, &self.dual])
+            .chain(&self.mom)
     }
 }
 

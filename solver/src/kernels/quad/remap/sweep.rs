@@ -10,7 +10,7 @@
 //! indexing by it, so a row compiles to vector code; the arithmetic of each
 //! value is the same as one face at a time.
 
-use super::state::{PatchAle, SlopeRows};
+use super::state::{PatchAle, SlopeRows, SweepFluxes};
 use crate::kernels::quad::lagrange::cells::{CellFault, Fault};
 use crate::mesh::chunk::finite;
 use crate::mesh::patch::{CellFields, Extent, NodeFields, Patch};
@@ -169,64 +169,18 @@ impl Ranges {
 /// part-way.
 pub fn sweep(p: &mut Patch, a: &mut PatchAle, d: usize, first: bool) -> Option<Fault> {
     // The fluxes and nodal masses live only through one sweep of one
-    // patch: the worker thread's buffers are lent for it (every entry a
-    // sweep reads it writes first), so they cost a patch's worth of memory
-    // per thread, not about 60 bytes per cell (100 with strength).
+    // patch: the worker thread's are lent for it (every entry a sweep reads
+    // it writes first; see `SweepFluxes`).
     thread_local! {
-        static LENT: std::cell::RefCell<SweepBuffers> = std::cell::RefCell::default();
+        static LENT: std::cell::RefCell<SweepFluxes> = std::cell::RefCell::default();
     }
-    LENT.with_borrow_mut(|b| {
-        let strength = p.cell.strength.is_some();
-        b.swap(a, Some((p.ext, strength)));
+    LENT.with_borrow_mut(|lent| {
+        std::mem::swap(&mut a.flux, lent);
+        a.flux.fit(p.ext, p.cell.strength.is_some());
         let fault = sweep_patch(p, a, d, first);
-        b.swap(a, None);
+        std::mem::swap(&mut a.flux, lent);
         fault
     })
-}
-
-/// A worker thread's flux and nodal-mass buffers (see [`sweep`]): while
-/// lent, they are the patch's `PatchAle` fields of the same names.
-#[derive(Default)]
-struct SweepBuffers {
-    mass: Vec<f64>,
-    energy: Vec<f64>,
-    hist: [Vec<f64>; 5],
-    nm: Vec<f64>,
-    dual: Vec<f64>,
-    mom: [Vec<f64>; 3],
-}
-
-impl SweepBuffers {
-    /// Exchange the buffers with the patch's: lend them sized for a patch
-    /// of extent `ext` (`Some((ext, strength))`; the history fluxes only for
-    /// strength), or take them back (`None`).
-    fn swap(&mut self, a: &mut PatchAle, lend: Option<(Extent, bool)>) {
-        let (cl, nl, h) = match lend {
-            Some((ext, strength)) => {
-                let cl = ext.cell_len();
-                (cl, ext.node_len(), if strength { cl } else { 0 })
-            }
-            None => (0, 0, 0),
-        };
-        let cells = [&mut self.mass, &mut self.energy]
-            .into_iter()
-            .zip([&mut a.mass, &mut a.energy]);
-        let hist = self.hist.iter_mut().zip(a.hist.iter_mut());
-        let nodes = [&mut self.nm, &mut self.dual]
-            .into_iter()
-            .chain(self.mom.iter_mut())
-            .zip([&mut a.nm, &mut a.dual].into_iter().chain(a.mom.iter_mut()));
-        for (len, (mine, theirs)) in std::iter::repeat(cl)
-            .zip(cells)
-            .chain(std::iter::repeat(h).zip(hist))
-            .chain(std::iter::repeat(nl).zip(nodes))
-        {
-            std::mem::swap(mine, theirs);
-            if lend.is_some() {
-                theirs.resize(len, 0.0);
-            }
-        }
-    }
 }
 
 /// [`sweep`] with the patch's flux buffers in place.
@@ -332,9 +286,13 @@ fn face_fluxes(ext: Extent, r: Ranges, a: &mut PatchAle, cell: &mut CellFields) 
     let len = (i1 - i0 + 1) as usize;
     let PatchAle {
         vol,
-        mass: fm,
-        energy: fe,
-        hist,
+        flux:
+            SweepFluxes {
+                mass: fm,
+                energy: fe,
+                hist,
+                ..
+            },
         slopes,
         ..
     } = a;
@@ -434,7 +392,7 @@ fn nodal_masses(ext: Extent, a: &mut PatchAle, cell: &CellFields) {
     let len = (nx + 2 * g - 1) as usize;
     for j in 1 - g..ny + g {
         let (n0, c0) = (ext.node(1 - g, j), ext.cell(1 - g, j));
-        let nm = &mut a.nm[n0..][..len];
+        let nm = &mut a.flux.nm[n0..][..len];
         nm.fill(0.0);
         // One pass per cell of the four, in order: the same sums as one
         // node at a time (a cell without flux adds 0 × its finite,
@@ -461,10 +419,14 @@ fn dual_fluxes(ext: Extent, r: Ranges, a: &mut PatchAle, node: &NodeFields) {
     let ([i0, i1], [j0, j1]) = r.rows(-1, 0, 0, 0);
     let len = (i1 - i0 + 1) as usize;
     let PatchAle {
-        mass: face_mass,
-        nm,
-        dual,
-        mom,
+        flux:
+            SweepFluxes {
+                mass: face_mass,
+                nm,
+                dual,
+                mom,
+                ..
+            },
         slopes,
         ..
     } = a;
@@ -549,9 +511,13 @@ fn update_cells(
     let len = ext.nx;
     let PatchAle {
         vol,
-        mass: fmass,
-        energy: fenergy,
-        hist,
+        flux:
+            SweepFluxes {
+                mass: fmass,
+                energy: fenergy,
+                hist,
+                ..
+            },
         spare_mass,
         ..
     } = a;
@@ -805,9 +771,7 @@ fn update_nodes(ext: Extent, d: usize, a: &mut PatchAle, node: &mut NodeFields, 
     let na = if d == 0 { 1 } else { ext.node_stride() };
     let len = ext.nx + 1;
     let PatchAle {
-        nm,
-        dual,
-        mom,
+        flux: SweepFluxes { nm, dual, mom, .. },
         dissipated,
         ..
     } = a;
