@@ -429,11 +429,11 @@ pub fn colour_bar(
 
 /// The readout of the cell under the cursor: level, index, position, fields,
 /// and the selected indicator's value against its threshold on the cell's
-/// level (`indicator`: number, field, threshold, level factor).
+/// level (`indicator`: its number and view).
 pub fn readout(
     view: &FieldView,
     cursor: [f64; 2],
-    indicator: Option<(usize, &str, f64, f64)>,
+    indicator: Option<(usize, &crate::steer::IndicatorView)>,
 ) -> String {
     let Some(c) = view.cell_at(cursor[0] as f32, cursor[1] as f32) else {
         return format!(
@@ -462,11 +462,12 @@ pub fn readout(
         plain(f64::from(cell.get(ViewField::Damage))),
         if cell.failed { " failed" } else { "" },
     );
-    if let Some((k, field, threshold, factor)) = indicator {
-        let threshold = threshold * factor.powi(cell.level as i32);
+    if let Some((k, ind)) = indicator {
+        let threshold = ind.threshold_on(cell.level as usize);
         let v = f64::from(view.indicator_value(c, k));
         s.push_str(&format!(
-            "  C[{k}:{field}] {} {} {}{}",
+            "  C[{k}:{}] {} {} {}{}",
+            ind.field,
             plain(v),
             if v > threshold { ">" } else { "<=" },
             plain(threshold),

@@ -157,6 +157,14 @@ pub struct IndicatorView {
     pub level_factor: f64,
 }
 
+impl IndicatorView {
+    /// The threshold that tags cells of level `level` (the regrid's rule,
+    /// [`spall_solver::amr::tag::level_threshold`]).
+    pub fn threshold_on(&self, level: usize) -> f64 {
+        spall_solver::amr::tag::level_threshold(self.threshold, self.level_factor, level)
+    }
+}
+
 /// One patch's index box on its level (`hi` inclusive).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub struct PatchBox {

@@ -458,13 +458,9 @@ fn draw_map(f: &mut ratatui::Frame, app: &App, area: Rect) {
     let threshold = (mode == Mode::Indicator).then(|| s.indicators[selected].threshold);
     crate::fieldmap::colour_bar(view, mode, selected, threshold, bar, buf);
     let text = match app.camera.cursor {
-        Some(c) => crate::fieldmap::readout(
-            view,
-            c,
-            s.indicators
-                .get(selected)
-                .map(|i| (selected, i.field, i.threshold, i.level_factor)),
-        ),
+        Some(c) => {
+            crate::fieldmap::readout(view, c, s.indicators.get(selected).map(|i| (selected, i)))
+        }
         None => format!(
             "{} cells drawn{}; arrows place the cursor",
             view.cells.len(),
@@ -1032,7 +1028,12 @@ mod tests {
     #[test]
     fn the_cursor_reads_out_its_cell_against_the_threshold() {
         let v = two_cells();
-        let r = fieldmap::readout(&v, [1.5, 0.5], Some((0, "eps_p", 0.1, 1.0)));
+        let ind = |level_factor| IndicatorView {
+            field: "eps_p",
+            threshold: 0.1,
+            level_factor,
+        };
+        let r = fieldmap::readout(&v, [1.5, 0.5], Some((0, &ind(1.0))));
         for want in [
             "L1 (1, 0)",
             "x 1.5 y 0.5",
@@ -1043,14 +1044,14 @@ mod tests {
         ] {
             assert!(r.contains(want), "{want:?} in {r}");
         }
-        let r = fieldmap::readout(&v, [0.5, 0.5], Some((0, "eps_p", 0.1, 1.0)));
+        let r = fieldmap::readout(&v, [0.5, 0.5], Some((0, &ind(1.0))));
         assert!(
             r.contains("L0 (0, 0)") && r.contains("C[0:eps_p] 0.01 <= 0.1"),
             "{r}"
         );
         assert!(!r.contains("tagged"));
         // A level factor of 3: the level-1 cell is measured against 0.3.
-        let r = fieldmap::readout(&v, [1.5, 0.5], Some((0, "eps_p", 0.1, 3.0)));
+        let r = fieldmap::readout(&v, [1.5, 0.5], Some((0, &ind(3.0))));
         assert!(r.contains("C[0:eps_p] 0.2 <= 0.3"), "{r}");
         assert!(fieldmap::readout(&v, [5.0, 0.5], None).contains("no cell here"));
         // The cursor moves in the frame's pixels and the window follows it.

@@ -287,30 +287,39 @@ fn push_list<T>(
 /// JSON (see the workbench docs): `n` cells with `level[n]`, `xy[8n]` (the
 /// four corners counter-clockwise, x then y), `value[n]` of the chosen
 /// field, `tagged[n]` (0/1), its `range`, the view's `bounds`, the `block`
-/// size of a decimated view, the indicator's `threshold` on level 0 and its
-/// `level_factor` (level l tags above threshold × factor^l), and the patch
+/// size of a decimated view, the indicator's `threshold` on level 0, its
+/// `level_factor` (level l tags above threshold × factor^l) and the
+/// `thresholds` on each level the view draws, and the patch
 /// `outlines` (`level`, `rank`, `xy`). `Err` names an indicator the scene
 /// lacks.
 pub fn mesh_json(s: &Snapshot, view: &FieldView, which: MeshField) -> Result<String, String> {
     use std::fmt::Write;
-    let (threshold, level_factor) = match which {
-        Colouring::Indicator(k) => {
-            let i = s.indicators.get(k).ok_or_else(|| {
-                format!(
-                    "the scene has {} AMR indicator(s); no indicator {k}",
-                    s.indicators.len()
-                )
-            })?;
-            (Some(i.threshold), i.level_factor)
-        }
-        _ => (None, 1.0),
+    let indicator = match which {
+        Colouring::Indicator(k) => Some(s.indicators.get(k).ok_or_else(|| {
+            format!(
+                "the scene has {} AMR indicator(s); no indicator {k}",
+                s.indicators.len()
+            )
+        })?),
+        _ => None,
     };
+    let threshold = indicator.map(|i| i.threshold);
+    let level_factor = indicator.map_or(1.0, |i| i.level_factor);
+    // The threshold on each level the view draws (what its tags compare).
+    let levels = view
+        .cells
+        .iter()
+        .map(|c| usize::from(c.level) + 1)
+        .max()
+        .unwrap_or(0);
+    let thresholds: Option<Vec<f64>> =
+        indicator.map(|i| (0..levels).map(|l| i.threshold_on(l)).collect());
     let (lo, hi) = view.colour_range(which);
     let n = view.cells.len();
     let mut out = String::with_capacity(64 * n + 256);
     let _ = write!(
         out,
-        "{{\"serial\":{},\"t\":{},\"cycle\":{},\"status\":\"{}\",\"field\":\"{}\",\"index\":{},\"threshold\":{},\"level_factor\":{},\"block\":{},\"n\":{n},\"bounds\":",
+        "{{\"serial\":{},\"t\":{},\"cycle\":{},\"status\":\"{}\",\"field\":\"{}\",\"index\":{},\"threshold\":{},\"level_factor\":{},\"thresholds\":{},\"block\":{},\"n\":{n},\"bounds\":",
         s.serial,
         serde_json::to_string(&s.t).unwrap_or_else(|_| "null".into()),
         s.cycle,
@@ -323,6 +332,7 @@ pub fn mesh_json(s: &Snapshot, view: &FieldView, which: MeshField) -> Result<Str
         threshold.map_or("null".into(), |t| serde_json::to_string(&t)
             .unwrap_or_else(|_| "null".into())),
         serde_json::to_string(&level_factor).unwrap_or_else(|_| "1".into()),
+        serde_json::to_string(&thresholds).unwrap_or_else(|_| "null".into()),
         view.block,
     );
     let [b0, b1] = view.bounds;
@@ -669,6 +679,9 @@ mod tests {
         // Level l tags above threshold x level_factor^l: the page needs both.
         assert_eq!(m["level_factor"], json!(2.5));
         assert_eq!(get(Colouring::Levels)["level_factor"], json!(1.0));
+        // And the threshold on each level drawn (levels 0 and 1 here).
+        assert_eq!(m["thresholds"], json!([0.05, 0.05 * 2.5]));
+        assert_eq!(get(Colouring::Levels)["thresholds"], Value::Null);
         assert_eq!(nums(&m["range"]), [0.0, 0.2]);
         let m = get(Colouring::Levels);
         assert_eq!(nums(&m["value"]), [0.0, 1.0]);

@@ -135,11 +135,7 @@ impl Indicator {
     /// The threshold that tags cells of level `level`.
     #[inline]
     pub fn threshold_on(&self, level: usize) -> f64 {
-        if self.level_factor == 1.0 {
-            self.threshold
-        } else {
-            self.threshold * self.level_factor.powi(level as i32)
-        }
+        level_threshold(self.threshold, self.level_factor, level)
     }
 
     /// The level's φ₀ this indicator divides by ([`normalisation`]; 1 for
@@ -162,6 +158,14 @@ impl Indicator {
             Detector::Lohner => lohner(p, domain, self.field, i, j, self.epsilon),
         }
     }
+}
+
+/// The threshold that tags cells of level `level`: `threshold ×
+/// level_factor^level` (the one rule of the regrid, the field views and the
+/// workbench's readouts).
+#[inline]
+pub fn level_threshold(threshold: f64, level_factor: f64, level: usize) -> f64 {
+    threshold * level_factor.powi(level as i32)
 }
 
 /// Value of `field` in local cell (i, j) of a patch (time level n).
