@@ -4,15 +4,17 @@
 //! damage) at about `--memory-cells` cells on one level.
 //!
 //! Each case is a whole `spall run --headless --threads 1` child process of
-//! a few cycles, outputs included (so the end-of-run tables' writer counts
+//! a few cycles, run as `spall study` runs its variants (its log in
+//! `run.log`), outputs included (so the end-of-run tables' writer counts
 //! too), and its figure is the `peak_rss_mb` (`VmHWM`) its `summary.json`
 //! reports: a fresh process per case, so no case inherits another's peak.
 //! The same case on a 16 × 16 mesh gives the process's fixed part (code,
 //! thread stacks, tables); the marginal figure is the difference over the
 //! difference in cells, what a further cell costs.
 
+use crate::study::exec::{Job, run_one};
+use crate::study::measure::RunOutput;
 use std::path::Path;
-use std::process::Command;
 
 /// One case: its name, bundled scene, aspect ratio ny/nx, overrides, and
 /// the target (bytes per cell of peak resident memory at 10⁶ cells).
@@ -69,41 +71,34 @@ const CASES: &[MemCase] = &[
 ];
 
 /// Cells and peak resident memory (MB) of one run of `case` on about
-/// `cells` cells.
+/// `cells` cells, in the folder `out` (as a study runs its variants).
 fn one(case: &MemCase, cells: usize, out: &Path) -> Result<(f64, f64), String> {
     let exe = std::env::current_exe().map_err(|e| format!("where is spall: {e}"))?;
     let nx = ((cells as f64 / case.aspect).sqrt().round() as i64).max(2);
     let ny = ((nx as f64 * case.aspect).round() as i64).max(2);
-    let _ = std::fs::remove_dir_all(out);
-    let mut cmd = Command::new(exe);
-    cmd.args(["run", case.scene, "--headless", "--threads", "1", "--out"])
-        .arg(out);
-    let mesh = format!("mesh.cells=[{nx},{ny}]");
-    let fixed = [mesh.as_str(), "time.t_end=1e6", "time.max_cycles=3"];
-    for s in case.set.iter().chain(&fixed) {
-        cmd.args(["--set", s]);
+    let mut sets: Vec<String> = case.set.iter().map(|s| s.to_string()).collect();
+    sets.extend([
+        format!("mesh.cells=[{nx},{ny}]"),
+        "time.t_end=1e6".into(),
+        "time.max_cycles=3".into(),
+    ]);
+    let job = Job {
+        label: case.name.into(),
+        dir: out.to_path_buf(),
+        sets,
+        weight: 1.0,
+    };
+    let ended = run_one(&exe, case.scene, Some(1), &job);
+    if let Some(p) = ended.problem {
+        return Err(format!("{}: {p}", case.name));
     }
-    let o = cmd
-        .output()
-        .map_err(|e| format!("cannot start spall: {e}"))?;
-    if !o.status.success() {
-        return Err(format!(
-            "{}: ended with {}: {}",
-            case.name,
-            o.status,
-            String::from_utf8_lossy(&o.stderr).trim()
-        ));
-    }
-    let path = out.join("summary.json");
-    let text = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let s: serde_json::Value =
-        serde_json::from_slice(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-    let rss = s["peak_rss_mb"]
-        .as_f64()
-        .ok_or_else(|| format!("{}: no peak_rss_mb (is /proc readable?)", path.display()))?;
-    let n = s["cells"]["max"]
-        .as_f64()
-        .ok_or_else(|| format!("{}: no cells.max", path.display()))?;
+    let run = RunOutput::read(out, false)?;
+    let rss = run
+        .figure(&["peak_rss_mb"])
+        .ok_or_else(|| format!("{}: no peak_rss_mb (is /proc readable?)", case.name))?;
+    let n = run
+        .figure(&["cells", "max"])
+        .ok_or_else(|| format!("{}: no cells.max in its summary", case.name))?;
     Ok((n, rss))
 }
 

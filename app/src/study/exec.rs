@@ -45,7 +45,7 @@ fn log_tail(log: &Path) -> String {
 
 /// Run `spall run SCENE --headless --out DIR` with the job's overrides;
 /// its output goes to `DIR/run.log`.
-fn run_one(exe: &Path, scene: &str, threads: Option<usize>, job: &Job) -> Ended {
+pub fn run_one(exe: &Path, scene: &str, threads: Option<usize>, job: &Job) -> Ended {
     let t0 = Instant::now();
     let fail = |m: String| Ended {
         code: None,

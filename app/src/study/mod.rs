@@ -6,8 +6,8 @@
 //! `[study]` metrics and `--metric`). Writes `study.csv`, `study.json`,
 //! one `study_pareto_<metric>.png` per metric and prints the table.
 
-mod exec;
-mod measure;
+pub(crate) mod exec;
+pub(crate) mod measure;
 mod plan;
 mod report;
 
