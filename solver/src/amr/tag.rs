@@ -46,7 +46,7 @@ impl TagField {
 
     /// The field of a scene name.
     pub fn from_name(name: &str) -> Option<TagField> {
-        Self::ALL.iter().find(|(n, _)| *n == name).map(|(_, f)| *f)
+        by_name(&Self::ALL, name)
     }
 
     /// The next field of [`TagField::ALL`], wrapping around (the TUI's `f`).
@@ -57,11 +57,18 @@ impl TagField {
 
     /// The scene name.
     pub fn name(self) -> &'static str {
-        Self::ALL
-            .iter()
-            .find(|(_, f)| *f == self)
-            .map_or("?", |(n, _)| n)
+        name_in(&Self::ALL, self)
     }
+}
+
+/// The value a scene name stands for in a table of (name, value).
+fn by_name<T: Copy>(table: &[(&'static str, T)], name: &str) -> Option<T> {
+    table.iter().find(|(n, _)| *n == name).map(|(_, v)| *v)
+}
+
+/// The scene name of `v` in a table of (name, value).
+fn name_in<T: PartialEq>(table: &[(&'static str, T)], v: T) -> &'static str {
+    table.iter().find(|(_, t)| *t == v).map_or("?", |(n, _)| n)
 }
 
 /// How an indicator measures a field's roughness.
@@ -94,15 +101,12 @@ impl Detector {
 
     /// The detector of a scene name.
     pub fn from_name(name: &str) -> Option<Detector> {
-        Self::ALL.iter().find(|(n, _)| *n == name).map(|(_, d)| *d)
+        by_name(&Self::ALL, name)
     }
 
     /// The scene name.
     pub fn name(self) -> &'static str {
-        Self::ALL
-            .iter()
-            .find(|(_, d)| *d == self)
-            .map_or("?", |(n, _)| n)
+        name_in(&Self::ALL, self)
     }
 
     /// The `epsilon` an indicator of this kind takes when the scene gives

@@ -16,6 +16,15 @@ fn err(key: impl Into<String>, reason: impl Into<String>) -> R {
     Err(SolverError::scene(key, reason))
 }
 
+/// What follows "no X \"given\"" in a message: the nearest of the table's
+/// names as "; did you mean ...?", or else the list of them (`what`).
+fn name_hint<T>(given: &str, table: &[(&str, T)], what: &str) -> String {
+    let names: Vec<String> = table.iter().map(|(n, _)| n.to_string()).collect();
+    super::nearest(given, &names)
+        .map(|n| format!("; did you mean \"{n}\"?"))
+        .unwrap_or_else(|| format!("; {what}: {}", names.join(", ")))
+}
+
 fn positive(key: &str, v: f64) -> R {
     if v > 0.0 && v.is_finite() {
         Ok(())
@@ -674,34 +683,27 @@ pub fn validate(s: &Scene) -> R {
     }
     for (k, ind) in a.indicator.iter().enumerate() {
         let key = |f: &str| format!("amr.indicator[{k}].{f}");
-        if crate::amr::tag::TagField::from_name(&ind.field).is_none() {
-            let names: Vec<String> = crate::amr::tag::TagField::ALL
-                .iter()
-                .map(|(n, _)| n.to_string())
-                .collect();
-            let hint = super::nearest(&ind.field, &names)
-                .map(|n| format!("; did you mean \"{n}\"?"))
-                .unwrap_or_else(|| format!("; fields: {}", names.join(", ")));
+        use crate::amr::tag::{Detector, TagField};
+        if TagField::from_name(&ind.field).is_none() {
+            let hint = name_hint(&ind.field, &TagField::ALL, "fields");
             return err(
                 key("field"),
                 format!("no indicator field \"{}\"{hint}", ind.field),
             );
         }
-        if let Some(d) = &ind.detector
-            && crate::amr::tag::Detector::from_name(d).is_none()
-        {
-            let names: Vec<String> = crate::amr::tag::Detector::ALL
-                .iter()
-                .map(|(n, _)| n.to_string())
-                .collect();
-            let hint = super::nearest(d, &names)
-                .map(|n| format!("; did you mean \"{n}\"?"))
-                .unwrap_or_else(|| format!("; detectors: {}", names.join(", ")));
-            return err(key("detector"), format!("no detector \"{d}\"{hint}"));
-        }
+        let detector = match &ind.detector {
+            None => Detector::default(),
+            Some(d) => match Detector::from_name(d) {
+                Some(det) => det,
+                None => {
+                    let hint = name_hint(d, &Detector::ALL, "detectors");
+                    return err(key("detector"), format!("no detector \"{d}\"{hint}"));
+                }
+            },
+        };
         // A threshold of 0 tags every cell whose indicator is not exactly 0.
         positive(&key("threshold"), ind.threshold)?;
-        if ind.detector.as_deref() == Some("lohner") && ind.threshold >= 1.0 {
+        if detector == Detector::Lohner && ind.threshold >= 1.0 {
             return err(
                 key("threshold"),
                 format!(
@@ -1118,6 +1120,39 @@ energy = 1.0
 
     fn keys(s: &Scene) -> Vec<String> {
         inert(s).into_iter().map(|(k, _)| k).collect()
+    }
+
+    #[test]
+    fn bad_indicator_names_and_lohner_thresholds_are_refused() {
+        let base = "[time]\nt_end = 1.0\n[[material]]\nname = \"gas\"\nrho0 = 1.0\n\
+            eos = { kind = \"ideal_gas\", gamma = 1.4 }\n[mesh]\nkind = \"box\"\n\
+            lo = [0.0, 0.0]\nhi = [1.0, 1.0]\ncells = [4, 4]\n[[region]]\nmaterial = \"gas\"\n\
+            energy = 1.0\n[amr]\nmax_levels = 2\n[[amr.indicator]]\n";
+        let issue = |ind: &str| match crate::scene::load(&format!("{base}{ind}"), &[]) {
+            Err(SolverError::Scene(i)) => (i.key, i.reason),
+            other => panic!("{ind}: {other:?}"),
+        };
+        let (k, r) = issue("field = \"densty\"\nthreshold = 0.1");
+        assert_eq!(k, "amr.indicator[0].field");
+        assert!(r.contains("did you mean \"density\""), "{r}");
+        let (k, r) = issue("field = \"density\"\nthreshold = 0.1\ndetector = \"lohnr\"");
+        assert_eq!(k, "amr.indicator[0].detector");
+        assert!(r.contains("did you mean \"lohner\""), "{r}");
+        let (_, r) = issue("field = \"density\"\nthreshold = 0.1\ndetector = \"gradient\"");
+        assert!(r.contains("detectors: second_difference, lohner"), "{r}");
+        let (k, r) = issue("field = \"density\"\nthreshold = 1.0\ndetector = \"lohner\"");
+        assert_eq!(k, "amr.indicator[0].threshold");
+        assert!(r.contains("never tags"), "{r}");
+        // The same threshold with eq. 22 is fine, and Löhner's below 1.
+        for ok in [
+            "field = \"density\"\nthreshold = 1.0",
+            "field = \"density\"\nthreshold = 0.5\ndetector = \"lohner\"",
+        ] {
+            assert!(
+                crate::scene::load(&format!("{base}{ok}"), &[]).is_ok(),
+                "{ok}"
+            );
+        }
     }
 
     #[test]
