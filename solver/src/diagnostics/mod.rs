@@ -548,6 +548,58 @@ pub fn local_cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRec
     out
 }
 
+/// The local rows of patch `p` among the level rows `j0..=j1`, of the
+/// patch's rows `0..=last`.
+fn patch_rows(p: &Patch, (j0, j1): (i64, i64), last: i64) -> std::ops::RangeInclusive<isize> {
+    let lo = p.cells.lo[1];
+    let (a, b) = (
+        j0.saturating_sub(lo).max(0),
+        j1.saturating_sub(lo).min(last),
+    );
+    a as isize..=b as isize
+}
+
+/// The `cells.csv` record of local cell (i, j) of patch `p` on level `l`.
+fn cell_record(l: usize, p: &Patch, i: isize, j: isize, measure: f64) -> CellRecord {
+    let c = p.ext.cell(i, j);
+    let g = p.global(i, j);
+    let [x, y] = cell_centroid(p, i, j);
+    let corner = |a: isize, b: isize| {
+        let n = p.ext.node(i + a, j + b);
+        [p.node.x_0[n], p.node.y_0[n]]
+    };
+    CellRecord {
+        level: l,
+        corners: [corner(0, 0), corner(1, 0), corner(1, 1), corner(0, 1)],
+        i: g[0],
+        j: g[1],
+        x,
+        y,
+        volume: p.cell.volume_0[c] * measure,
+        mass: p.cell.mass[c] * measure,
+        rho: p.cell.density_0[c],
+        p: p.cell.pressure_0[c],
+        e: p.cell.energy_0[c],
+        eps_p: p.cell.strength.as_ref().map_or(0.0, |s| s.eps_p_0[c]),
+        damage: damage_of(p, c),
+        failed: crate::material::failure::failed(damage_of(p, c)),
+    }
+}
+
+/// The `nodes.csv` record of local node (i, j) of patch `p`.
+fn node_record(p: &Patch, i: isize, j: isize) -> NodeRecord {
+    let n = p.ext.node(i, j);
+    let g = p.global(i, j);
+    NodeRecord {
+        i: g[0],
+        j: g[1],
+        x: p.node.x_0[n],
+        y: p.node.y_0[n],
+        u: p.node.u_0[n],
+        v: p.node.v_0[n],
+    }
+}
+
 /// Append to `out` the leaf cells this rank owns on level `l` in rows
 /// `j0..=j1` of its index space, sorted by row, then column.
 fn local_cell_band(
@@ -559,39 +611,11 @@ fn local_cell_band(
 ) {
     let from = out.len();
     for (_, p) in levels[l].owned() {
-        let (lo, ny) = (p.cells.lo[1], p.ext.ny as i64);
-        let (a, b) = (
-            j0.saturating_sub(lo).max(0),
-            j1.saturating_sub(lo).min(ny - 1),
-        );
-        for j in a as isize..=b as isize {
+        for j in patch_rows(p, (j0, j1), p.ext.ny as i64 - 1) {
             for i in 0..p.ext.nx as isize {
-                let g = p.global(i, j);
-                if !is_leaf(levels, l, g, r) {
-                    continue;
+                if is_leaf(levels, l, p.global(i, j), r) {
+                    out.push(cell_record(l, p, i, j, measure));
                 }
-                let c = p.ext.cell(i, j);
-                let [x, y] = cell_centroid(p, i, j);
-                let corner = |a: isize, b: isize| {
-                    let n = p.ext.node(i + a, j + b);
-                    [p.node.x_0[n], p.node.y_0[n]]
-                };
-                out.push(CellRecord {
-                    level: l,
-                    corners: [corner(0, 0), corner(1, 0), corner(1, 1), corner(0, 1)],
-                    i: g[0],
-                    j: g[1],
-                    x,
-                    y,
-                    volume: p.cell.volume_0[c] * measure,
-                    mass: p.cell.mass[c] * measure,
-                    rho: p.cell.density_0[c],
-                    p: p.cell.pressure_0[c],
-                    e: p.cell.energy_0[c],
-                    eps_p: p.cell.strength.as_ref().map_or(0.0, |s| s.eps_p_0[c]),
-                    damage: damage_of(p, c),
-                    failed: crate::material::failure::failed(damage_of(p, c)),
-                });
             }
         }
     }
@@ -610,26 +634,14 @@ pub fn cell_records(levels: &[Level], r: i64, measure: f64) -> Vec<CellRecord> {
 
 /// Append to `out` the level-0 nodes this rank owns in rows `j0..=j1`,
 /// sorted by row then column.
-fn local_node_band(level: &Level, (j0, j1): (i64, i64), out: &mut Vec<NodeRecord>) {
+fn local_node_band(level: &Level, rows: (i64, i64), out: &mut Vec<NodeRecord>) {
     let from = out.len();
     for (_, p) in level.owned() {
-        let (lo, ny) = (p.cells.lo[1], p.ext.ny as i64);
-        let (a, b) = (j0.saturating_sub(lo).max(0), j1.saturating_sub(lo).min(ny));
-        for j in a as isize..=b as isize {
+        for j in patch_rows(p, rows, p.ext.ny as i64) {
             for i in 0..=p.ext.nx as isize {
-                if !p.owns(i, j) {
-                    continue;
+                if p.owns(i, j) {
+                    out.push(node_record(p, i, j));
                 }
-                let n = p.ext.node(i, j);
-                let g = p.global(i, j);
-                out.push(NodeRecord {
-                    i: g[0],
-                    j: g[1],
-                    x: p.node.x_0[n],
-                    y: p.node.y_0[n],
-                    u: p.node.u_0[n],
-                    v: p.node.v_0[n],
-                });
             }
         }
     }
@@ -916,41 +928,16 @@ mod tests {
         assert_eq!(sim.hierarchy.levels.len(), 3);
         let (r, measure) = (sim.hierarchy.ratio, sim.measure);
         let levels = &sim.hierarchy.levels;
-        // The reference: every leaf cell and level-0 node of the whole
-        // hierarchy (one process holds them all), collected by another
-        // path than the bands' and sorted.
-        let mut keys = Vec::new();
-        for_each_leaf(levels, r, |l, p, i, j| {
-            let g = p.global(i, j);
-            keys.push((l, g[1], g[0]));
-        });
-        keys.sort();
-        let whole = local_cell_records(levels, r, measure);
-        assert_eq!(
-            whole
-                .iter()
-                .map(|c| (c.level, c.j, c.i))
-                .collect::<Vec<_>>(),
-            keys
-        );
-        let cells = whole;
+        // The reference: every leaf cell (whole-level bands, which
+        // `local_records_hold_every_leaf_cell_of_patches_at_any_row` checks
+        // against `for_each_leaf`) and every owned level-0 node, one
+        // process holding them all, sorted.
+        let cells = local_cell_records(levels, r, measure);
         let mut nodes = Vec::new();
         for (_, p) in levels[0].owned() {
             for j in 0..=p.ext.ny as isize {
-                for i in 0..=p.ext.nx as isize {
-                    if p.owns(i, j) {
-                        let (n, g) = (p.ext.node(i, j), p.global(i, j));
-                        let (x, y, u, v) =
-                            (p.node.x_0[n], p.node.y_0[n], p.node.u_0[n], p.node.v_0[n]);
-                        nodes.push(NodeRecord {
-                            i: g[0],
-                            j: g[1],
-                            x,
-                            y,
-                            u,
-                            v,
-                        });
-                    }
+                for i in (0..=p.ext.nx as isize).filter(|&i| p.owns(i, j)) {
+                    nodes.push(node_record(p, i, j));
                 }
             }
         }
