@@ -10,7 +10,10 @@
 //! reports: a fresh process per case, so no case inherits another's peak.
 //! The same case on a 16 × 16 mesh gives the process's fixed part (code,
 //! thread stacks, tables); the marginal figure is the difference over the
-//! difference in cells, what a further cell costs.
+//! difference in cells, what a further cell costs. Each case runs twice:
+//! as the scene is, and lean (`memory.lean = true`: the corrector
+//! recomputes the step's viscous and hourglass forces instead of keeping
+//! them; the same results bit for bit).
 
 use crate::study::exec::{Job, run_one};
 use crate::study::measure::RunOutput;
@@ -71,8 +74,9 @@ const CASES: &[MemCase] = &[
 ];
 
 /// Cells and peak resident memory (MB) of one run of `case` on about
-/// `cells` cells, in the folder `out` (as a study runs its variants).
-fn one(case: &MemCase, cells: usize, out: &Path) -> Result<(f64, f64), String> {
+/// `cells` cells, lean or not, in the folder `out` (as a study runs its
+/// variants).
+fn one(case: &MemCase, cells: usize, lean: bool, out: &Path) -> Result<(f64, f64), String> {
     let exe = std::env::current_exe().map_err(|e| format!("where is spall: {e}"))?;
     let nx = ((cells as f64 / case.aspect).sqrt().round() as i64).max(2);
     let ny = ((nx as f64 * case.aspect).round() as i64).max(2);
@@ -81,6 +85,7 @@ fn one(case: &MemCase, cells: usize, out: &Path) -> Result<(f64, f64), String> {
         format!("mesh.cells=[{nx},{ny}]"),
         "time.t_end=1e6".into(),
         "time.max_cycles=3".into(),
+        format!("memory.lean={lean}"),
     ]);
     let job = Job {
         label: case.name.into(),
@@ -111,25 +116,29 @@ pub fn memory_study(cells: usize, scratch: &Path) -> Result<(), String> {
          3 cycles and the end-of-run outputs"
     );
     println!(
-        "{:30} {:>9} {:>9} {:>9} {:>10} {:>8}",
+        "{:34} {:>9} {:>9} {:>9} {:>10} {:>8}",
         "case", "cells", "peak_MB", "B/cell", "marginal", "target"
     );
     for (k, case) in CASES.iter().enumerate() {
-        let (n0, r0) = one(case, 256, &scratch.join(format!("m{k}_small")))?;
-        let (n, r) = one(case, cells, &scratch.join(format!("m{k}")))?;
-        let mb = 1024.0 * 1024.0;
-        let per = r * mb / n;
-        let marginal = (r - r0) * mb / (n - n0).max(1.0);
-        println!(
-            "{:30} {:>9} {:>9.1} {:>9.0} {:>10.0} {:>8.0}{}",
-            case.name,
-            n,
-            r,
-            per,
-            marginal,
-            case.target,
-            if per <= case.target { "" } else { "  (above)" }
-        );
+        for lean in [false, true] {
+            let tag = if lean { "_lean" } else { "" };
+            let (n0, r0) = one(case, 256, lean, &scratch.join(format!("m{k}{tag}_small")))?;
+            let (n, r) = one(case, cells, lean, &scratch.join(format!("m{k}{tag}")))?;
+            let mb = 1024.0 * 1024.0;
+            let per = r * mb / n;
+            let marginal = (r - r0) * mb / (n - n0).max(1.0);
+            let name = format!("{}{}", case.name, if lean { ", lean" } else { "" });
+            println!(
+                "{:34} {:>9} {:>9.1} {:>9.0} {:>10.0} {:>8.0}{}",
+                name,
+                n,
+                r,
+                per,
+                marginal,
+                case.target,
+                if per <= case.target { "" } else { "  (above)" }
+            );
+        }
     }
     Ok(())
 }

@@ -11,10 +11,10 @@ use crate::comm::Wire;
 use crate::mesh::patch::Patch;
 
 /// Version of the layout (bumped when a field is added or changes meaning).
-pub const FORMAT_VERSION: u32 = 3;
+pub const FORMAT_VERSION: u32 = 4;
 
 /// Node arrays of a patch, in [`PatchData::node`] order.
-pub const NODE_ARRAYS: [&str; 6] = ["x", "y", "u", "v", "mass", "inv_mass"];
+pub const NODE_ARRAYS: [&str; 5] = ["x", "y", "u", "v", "mass"];
 /// Cell arrays of a patch, in [`PatchData::cell`] order.
 pub const CELL_ARRAYS: [&str; 7] = [
     "mass",
@@ -132,15 +132,20 @@ pub use crate::amr::remap::AleTally;
 /// The persistent arrays of a patch.
 pub fn capture(p: &Patch) -> PatchData {
     let (n, c) = (&p.node, &p.cell);
-    let node = n.state().into_iter().chain([&n.mass, &n.inv_mass]);
+    let node = n.state().into_iter().chain([&n.mass]);
     let cell = c.state().into_iter().chain([&c.volume_defect]);
     PatchData {
         node: node.cloned().collect(),
         cell: cell.cloned().collect(),
-        strength: c
-            .strength
-            .as_ref()
-            .map_or_else(Vec::new, |s| s.state().into_iter().cloned().collect()),
+        // Damage is written (as zeros) also where no material can fail, so
+        // the layout does not depend on the physics.
+        strength: c.strength.as_ref().map_or_else(Vec::new, |s| {
+            let mut v: Vec<Vec<f64>> = s.state().into_iter().cloned().collect();
+            if !s.has_damage() {
+                v[5] = vec![0.0; c.mass.len()];
+            }
+            v
+        }),
         material: c.material.clone(),
     }
 }
@@ -250,6 +255,9 @@ fn check_patch(p: &Patch, materials: usize) -> Result<(), String> {
     }
     if let Some(s) = &c.strength {
         for (v, name) in s.state().into_iter().zip(STRENGTH_ARRAYS) {
+            if name == "damage" && !s.has_damage() {
+                continue;
+            }
             let rule: (&dyn Fn(f64) -> bool, &str) = match name {
                 // Damage passes 1 in the step a cell fails.
                 "eps_p" | "hardening" | "damage" => {
@@ -292,7 +300,7 @@ pub fn restore_patch(
     for (dst, (src, name)) in n.state_mut().into_iter().zip(sources.by_ref()) {
         put(dst, src, name, at)?;
     }
-    for (dst, (src, name)) in [&mut n.mass, &mut n.inv_mass].into_iter().zip(sources) {
+    for (dst, (src, name)) in [&mut n.mass].into_iter().zip(sources) {
         put(dst, src, name, at)?;
     }
     let c = &mut p.cell;
@@ -311,8 +319,19 @@ pub fn restore_patch(
     c.volume_defect.clone_from(defect);
     match (c.strength.as_mut(), d.strength.len()) {
         (Some(s), 6) => {
+            let damage = s.has_damage();
             let arrays = s.state_mut().into_iter().zip(&d.strength);
             for ((dst, src), name) in arrays.zip(STRENGTH_ARRAYS) {
+                if name == "damage" && !damage {
+                    // Not carried: no material of this scene can fail.
+                    if let Some(k) = src.iter().position(|&x| x != 0.0) {
+                        return Err(mismatch(format!(
+                            "{at}: damage[{k}] = {} in the checkpoint, but no material of this scene can fail",
+                            src[k]
+                        )));
+                    }
+                    continue;
+                }
                 put(dst, src, name, at)?;
             }
         }

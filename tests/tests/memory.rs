@@ -55,6 +55,67 @@ fn corner_forces_are_kept_only_where_a_finer_level_reads_them() {
     assert_eq!(kept_corners(&three), all);
 }
 
+/// Patches keeping their viscous forces on each level after some steps.
+fn kept_viscous(sim: &Simulation) -> Vec<usize> {
+    sim.hierarchy()
+        .levels
+        .iter()
+        .map(|l| {
+            l.work
+                .iter()
+                .filter(|w| !w.lagrange.visc_corner.is_empty() && !w.lagrange.viscosity.is_empty())
+                .count()
+        })
+        .collect()
+}
+
+#[test]
+fn a_lean_run_keeps_viscous_forces_only_where_it_keeps_corner_forces() {
+    // By default every patch keeps the viscous forces of its step (the
+    // last step without a regrid after it: a regrid's new patches make
+    // theirs at their first step).
+    let mut three: Simulation = build("paper/impact_2d.toml", &[]);
+    for _ in 0..12 {
+        three.step().expect("step");
+    }
+    three.set_regridding(false).expect("regrid off");
+    three.step().expect("step");
+    let all: Vec<usize> = three
+        .hierarchy()
+        .levels
+        .iter()
+        .map(|l| l.patches.len())
+        .collect();
+    assert_eq!(kept_viscous(&three), all);
+    // Lean (the scene key): the finest level, which lends its corner
+    // forces, keeps no viscous forces either; the coarse levels keep both.
+    let mut lean: Simulation = build("paper/impact_2d.toml", &["memory.lean=true"]);
+    for _ in 0..12 {
+        lean.step().expect("step");
+    }
+    lean.set_regridding(false).expect("regrid off");
+    lean.step().expect("step");
+    let levels = &lean.hierarchy().levels;
+    assert_eq!(levels.len(), 3);
+    let kept = kept_viscous(&lean);
+    assert_eq!(
+        kept[..2],
+        [levels[0].patches.len(), levels[1].patches.len()]
+    );
+    assert_eq!(kept[2], 0);
+    assert_eq!(kept_corners(&lean)[2], 0);
+    // Axisymmetric runs keep their corner forces, hence their viscous ones.
+    let mut rz: Simulation = build(
+        "paper/impact_rz.toml",
+        &["memory.lean=true", "amr.max_levels=1"],
+    );
+    rz.step().expect("step");
+    assert_eq!(
+        kept_viscous(&rz),
+        vec![rz.hierarchy().levels[0].patches.len()]
+    );
+}
+
 #[test]
 fn remap_fluxes_are_lent_for_a_sweep_only() {
     let mut sim: Simulation = build("verify/impact_ale.toml", &["mesh.max_patch=8"]);
@@ -68,4 +129,63 @@ fn remap_fluxes_are_lent_for_a_sweep_only() {
         assert!(w.ale.is_prepared(p.ext));
         assert_eq!(w.ale.lent_bytes(), 0, "a patch kept its sweep buffers");
     }
+}
+
+/// The optional cell arrays of every patch of every level: (deviator and
+/// εp carried, damage and scatter carried with their full length).
+fn carried(sim: &Simulation) -> Vec<(bool, bool)> {
+    sim.hierarchy()
+        .levels
+        .iter()
+        .flat_map(|l| &l.patches)
+        .map(|p| match &p.cell.strength {
+            None => (false, false),
+            Some(s) => {
+                let len = p.cell.mass.len();
+                assert_eq!(s.eps_p_0.len(), len);
+                let d = [&s.damage_0, &s.damage_1, &s.failure_scale];
+                if s.has_damage() {
+                    assert!(d.iter().all(|a| a.len() == len), "damage arrays short");
+                } else {
+                    assert!(d.iter().all(|a| a.is_empty()), "damage arrays kept");
+                }
+                (true, s.has_damage())
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn damage_arrays_exist_only_where_a_material_can_fail() {
+    // Strength without failure, on three levels through regrids and
+    // coarsening: deviator and εp, no damage or scatter.
+    let mut plastic: Simulation = build("paper/impact_2d.toml", &[]);
+    for _ in 0..12 {
+        plastic.step().expect("step");
+    }
+    assert_eq!(plastic.hierarchy().levels.len(), 3);
+    assert!(carried(&plastic).iter().all(|&c| c == (true, false)));
+    // The same with Johnson–Cook failure: damage everywhere, and it grows.
+    let jc =
+        "material.0.failure={kind='johnson_cook', d1=0.13, d2=0.13, d3=-1.5, d4=0.011, d5=0.0}";
+    let mut failing: Simulation = build("paper/impact_2d.toml", &[jc]);
+    for _ in 0..12 {
+        failing.step().expect("step");
+    }
+    assert!(carried(&failing).iter().all(|&c| c == (true, true)));
+    let damage = failing.hierarchy().levels.iter().flat_map(|l| &l.patches);
+    let most = damage
+        .filter_map(|p| p.cell.strength.as_ref())
+        .flat_map(|s| s.damage_0.iter().copied())
+        .fold(0.0, f64::max);
+    assert!(most > 0.0, "no damage accumulated");
+    // A gas: no strength arrays at all; the ALE impact of a solid without
+    // failure remaps without damage arrays.
+    let gas: Simulation = build("verify/sod.toml", &[]);
+    assert!(carried(&gas).iter().all(|&c| c == (false, false)));
+    let mut ale: Simulation = build("verify/impact_ale.toml", &["mesh.max_patch=8"]);
+    for _ in 0..4 {
+        ale.step().expect("step");
+    }
+    assert!(carried(&ale).iter().all(|&c| c == (true, false)));
 }

@@ -131,7 +131,9 @@ fn lent_corner_forces_give_the_bits_of_kept_ones() {
     // stage and the corrector recomputes the forces at n: the same bits as
     // keeping them, on one and two threads, on a hierarchy (whose finest
     // level and the single levels lend), with strength and failure, and
-    // with the remap (which rebuilds the mesh under the patches).
+    // with the remap (which rebuilds the mesh under the patches); and so
+    // does a lean run, whose corrector recomputes the viscous and
+    // hourglass forces too.
     for (rel, o) in [
         (
             "paper/impact_2d.toml",
@@ -141,7 +143,7 @@ fn lent_corner_forces_give_the_bits_of_kept_ones() {
         ("verify/impact_ale.toml", vec!["time.max_cycles=120"]),
         ("verify/sod.toml", vec!["time.max_cycles=200"]),
     ] {
-        let run = |keep: bool, threads: usize| {
+        let run = |keep: bool, lean: bool, threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
@@ -149,17 +151,24 @@ fn lent_corner_forces_give_the_bits_of_kept_ones() {
             pool.install(|| {
                 let mut sim: Simulation = build(rel, &o);
                 sim.set_keep_corners(keep);
+                sim.set_lean(lean);
                 run_with(&mut sim, |_| {}).expect("runs");
                 (sim.cell_records(), sim.node_records(), sim.cycle())
             })
         };
-        let kept = run(true, 1);
+        let kept = run(true, false, 1);
         assert!(kept.2 > 50, "{rel}: too few cycles to compare");
         for threads in [1, 2] {
             assert_identical(
-                &run(false, threads),
+                &run(false, false, threads),
                 &kept,
                 &format!("{rel}: lent corners on {threads} thread(s)"),
+            );
+            // Lean: the viscous forces lent too and recomputed.
+            assert_identical(
+                &run(false, true, threads),
+                &kept,
+                &format!("{rel}: lean on {threads} thread(s)"),
             );
         }
     }

@@ -69,6 +69,9 @@ pub struct HierarchyContext<'a> {
     pub parity: bool,
     /// Every level keeps its corner forces ([`crate::amr::level::Level::keep_corners`]).
     pub keep_corners: bool,
+    /// A lean run: patches that lend their corner forces keep no viscous
+    /// forces either (`[memory] lean`).
+    pub lean: bool,
 }
 
 /// What a hierarchy step produced.
@@ -175,7 +178,7 @@ pub fn advance(
     }
     let params = StepParams { dt, ..ctx.base };
     let finer = l + 1 < levels.len();
-    levels[l].keep_corners(finer || params.axisymmetric || ctx.keep_corners);
+    levels[l].keep_corners(finer || params.axisymmetric || ctx.keep_corners, ctx.lean);
     let o = advance_level(&mut levels[l], ctx.materials, &params, drive).map_err(|failure| {
         HierarchyFailure {
             level: l,

@@ -312,8 +312,8 @@ pub fn copy_overlap(old: &LevelView<'_>, fine: &mut Patch) -> usize {
                 fs.stress_xy_0[d] = os.stress_xy_0[s];
                 fs.eps_p_0[d] = os.eps_p_0[s];
                 fs.hardening_0[d] = os.hardening_0[s];
-                fs.damage_0[d] = os.damage_0[s];
-                fs.failure_scale[d] = os.failure_scale[s];
+                fs.set_damage(d, os.damage(s));
+                fs.set_failure_scale(d, os.failure_scale(s));
             }
             copied += 1;
         }
@@ -771,7 +771,7 @@ pub fn fill_ghosts_from_coarse(theta: f64, links: &CoarseLinks, halo: &CoarseHal
             fs.stress_yy_0[fc] = c[6];
             fs.stress_xy_0[fc] = c[7];
             fs.eps_p_0[fc] = c[8];
-            fs.damage_0[fc] = c[9];
+            fs.set_damage(fc, c[9]);
         }
     }
 }
@@ -1050,6 +1050,7 @@ mod tests {
     use crate::boxes::{Domain, IBox};
     use crate::kernels::quad::lagrange::accelerate::update_nodal_mass;
     use crate::material::{EosModel, IdealGas, Material, PowerLaw, StrengthModel};
+    use crate::mesh::fields::Carried;
 
     fn material() -> Material {
         Material {
@@ -1137,7 +1138,7 @@ mod tests {
         let ctx = RegridContext {
             materials: &mats,
             rz: false,
-            strength: true,
+            carried: Carried::Failure,
             boundaries: &b,
         };
         let boxes: Vec<IBox<2>> = fine_box

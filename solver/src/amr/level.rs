@@ -12,7 +12,7 @@ use crate::distribution::ghost::{ExchangeBuffers, GhostPlan, Slot, exchange};
 use crate::kernels::quad::lagrange;
 use crate::kernels::quad::lagrange::cells::Fault;
 use crate::kernels::quad::remap::state::PatchAle;
-use crate::mesh::fields::{CELL_FIELDS, CellField, NODE_FIELDS, NodeField};
+use crate::mesh::fields::{CELL_FIELDS, Carried, CellField, NODE_FIELDS, NodeField};
 use crate::mesh::patch::{LocalBox, Patch, PatchState};
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -84,8 +84,8 @@ pub struct Level {
 }
 
 /// What a level is besides its boxes: its number, index domain, physical
-/// face fills, ghost layers, and whether its patches carry strength fields
-/// and axisymmetric scratch.
+/// face fills, ghost layers, the optional fields its patches carry and
+/// whether they carry axisymmetric scratch.
 #[derive(Clone, Copy, Debug)]
 pub struct LevelShape {
     /// Level number (0 = coarsest).
@@ -96,8 +96,8 @@ pub struct LevelShape {
     pub faces: [FaceFill; 4],
     /// Ghost layers per patch.
     pub ng: usize,
-    /// Whether the patches carry strength fields.
-    pub strength: bool,
+    /// The optional fields the patches carry (strength, damage).
+    pub carried: Carried,
     /// Axisymmetric geometry.
     pub axisymmetric: bool,
 }
@@ -150,7 +150,7 @@ impl Level {
         faces: [FaceFill; 4],
         boxes: &[IBox<2>],
         ng: usize,
-        strength: bool,
+        carried: impl Into<Carried>,
         axisymmetric: bool,
     ) -> Self {
         let shape = LevelShape {
@@ -158,7 +158,7 @@ impl Level {
             domain,
             faces,
             ng,
-            strength,
+            carried: carried.into(),
             axisymmetric,
         };
         Self::spread(shape, boxes, Arc::new(Serial))
@@ -174,9 +174,10 @@ impl Level {
             domain,
             faces,
             ng,
-            strength,
+            carried,
             axisymmetric,
         } = shape;
+        let strength = carried.strength();
         let dist = DistributionMap::for_level(boxes, comm.size());
         let me = comm.rank();
         let mut patches: Vec<Patch> = boxes
@@ -184,9 +185,9 @@ impl Level {
             .enumerate()
             .map(|(k, b)| {
                 if dist.owns(me, k) {
-                    Patch::new(*b, ng, strength)
+                    Patch::new(*b, ng, carried)
                 } else {
-                    Patch::shell(*b, ng, strength)
+                    Patch::shell(*b, ng, carried)
                 }
             })
             .collect();
@@ -317,7 +318,7 @@ impl Level {
         let plan = GhostPlan::build(&array, &domain, ng as i64);
         let cell_slots: Vec<CellField> = CELL_FIELDS
             .iter()
-            .filter(|f| strength || !f.strength_only)
+            .filter(|f| carried >= f.needs)
             .map(|f| f.field)
             .collect();
         let mut mid_slots = vec![Slot::NodeX1, Slot::NodeY1, Slot::Pressure1];
@@ -338,7 +339,7 @@ impl Level {
             CellField::StressXy,
         ]
         .into_iter()
-        .filter(|f| strength || !CELL_FIELDS[*f as usize].strength_only)
+        .filter(|f| carried.has(*f))
         .collect();
         let mut step_slots: Vec<Slot> = NODE_FIELDS.iter().map(|f| Slot::Node(*f)).collect();
         step_slots.extend(step_cells.iter().map(|f| Slot::Cell(*f)));
@@ -496,20 +497,33 @@ impl Level {
     /// reads the corrector's corner forces around the interface), and so
     /// must an axisymmetric one or one whose step leaves cells out;
     /// otherwise the level's [`lagrange::CornerPool`] lends them for each
-    /// stage. Allocates or frees them when the answer changes (after a
-    /// regrid).
-    pub fn keep_corners(&mut self, keep: bool) {
+    /// stage. With `lean`, a patch that lends its corner forces keeps no
+    /// viscous forces or edge viscosities either: the pool lends those too
+    /// and the corrector recomputes them from the state at n (72 bytes
+    /// per cell less, for a second evaluation of the viscosity and the
+    /// hourglass filter; the same bits). Allocates or frees them when the
+    /// answer changes (after a regrid).
+    pub fn keep_corners(&mut self, keep: bool, lean: bool) {
         let me = self.comm.rank();
         for (k, (p, w)) in self.patches.iter().zip(&mut self.work).enumerate() {
             if !self.dist.owns(me, k) || !p.holds_fields() {
                 continue;
             }
             let keep = keep || p.compute.is_some();
-            let c = &mut w.lagrange.corner;
-            if keep && c.len() != p.ext.cell_len() {
-                *c = lagrange::forces::Corners::new(p.ext.cell_len());
-            } else if !keep && !c.is_empty() {
-                *c = lagrange::forces::Corners::default();
+            let len = p.ext.cell_len();
+            let s = &mut w.lagrange;
+            if keep && s.corner.len() != len {
+                s.corner = lagrange::forces::Corners::new(len);
+            } else if !keep && !s.corner.is_empty() {
+                s.corner = lagrange::forces::Corners::default();
+            }
+            let keep_visc = keep || !lean;
+            if keep_visc && s.visc_corner.len() != len {
+                s.visc_corner = lagrange::forces::Corners::new(len);
+                s.viscosity = vec![0.0; len];
+            } else if !keep_visc && !s.visc_corner.is_empty() {
+                s.visc_corner = lagrange::forces::Corners::default();
+                s.viscosity = Vec::new();
             }
         }
     }

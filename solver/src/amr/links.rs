@@ -120,7 +120,7 @@ pub fn cell_values(p: &crate::mesh::patch::Patch, c: usize) -> [f64; CELL_VALUES
             s.stress_yy_0[c],
             s.stress_xy_0[c],
             s.eps_p_0[c],
-            s.damage_0[c],
+            s.damage(c),
         ]);
     }
     v

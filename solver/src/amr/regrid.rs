@@ -16,6 +16,7 @@ use crate::bc::{Boundaries, build_constraints};
 use crate::boxes::{Domain, IBox};
 use crate::kernels::quad::lagrange::accelerate::update_nodal_mass;
 use crate::material::Material;
+use crate::mesh::fields::Carried;
 use crate::mesh::patch::{LocalBox, Patch};
 use rayon::prelude::*;
 
@@ -71,8 +72,8 @@ pub struct RegridContext<'a> {
     pub materials: &'a [Material],
     /// Axisymmetric geometry.
     pub rz: bool,
-    /// Whether patches carry strength fields.
-    pub strength: bool,
+    /// The optional fields patches carry.
+    pub carried: Carried,
     /// Boundary constraints of every level.
     pub boundaries: &'a Boundaries,
 }
@@ -639,7 +640,7 @@ pub fn build_fine_level(
         domain,
         faces: coarse.faces,
         ng: coarse.ng,
-        strength: ctx.strength,
+        carried: ctx.carried,
         axisymmetric: ctx.rz,
     };
     let mut lv = Level::spread(shape, boxes, coarse.shared_comm());

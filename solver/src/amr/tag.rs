@@ -181,7 +181,7 @@ fn value(p: &Patch, field: TagField, i: isize, j: isize) -> f64 {
         TagField::Pressure => p.cell.pressure_0[c],
         TagField::Density => p.cell.density_0[c],
         TagField::EpsP => p.cell.strength.as_ref().map_or(0.0, |s| s.eps_p_0[c]),
-        TagField::Damage => p.cell.strength.as_ref().map_or(0.0, |s| s.damage_0[c]),
+        TagField::Damage => p.cell.strength.as_ref().map_or(0.0, |s| s.damage(c)),
         TagField::Velocity => {
             let n = p.ext.cell_nodes(i, j);
             n.iter()

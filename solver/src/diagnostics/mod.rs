@@ -213,7 +213,13 @@ pub fn maxima(levels: &[Level], r: i64) -> Maxima {
             for &v in &s.eps_p_0[cells.clone()] {
                 m.eps_p = m.eps_p.max(v);
             }
-            for &d in &s.damage_0[cells] {
+            // Damage only where a material can fail (else every cell's is 0).
+            let damage = if s.has_damage() {
+                &s.damage_0[cells]
+            } else {
+                &[]
+            };
+            for &d in damage {
                 m.damage = m.damage.max(d);
                 m.failed_cells += u64::from(crate::material::failure::failed(d));
             }
@@ -246,7 +252,7 @@ pub fn maxima(levels: &[Level], r: i64) -> Maxima {
 /// Damage of leaf cell `c` of `p` (0 without strength fields).
 #[inline]
 fn damage_of(p: &Patch, c: usize) -> f64 {
-    p.cell.strength.as_ref().map_or(0.0, |s| s.damage_0[c])
+    p.cell.strength.as_ref().map_or(0.0, |s| s.damage(c))
 }
 
 /// Connected bodies of `solid` cells on an `nx` × `ny` grid (row by row),

@@ -316,8 +316,8 @@ pub fn local_view(
                             sums[2] += p.cell.energy_0[c];
                             if let Some(s) = &p.cell.strength {
                                 maxes[0] = maxes[0].max(s.eps_p_0[c]);
-                                maxes[1] = maxes[1].max(s.damage_0[c]);
-                                failed |= crate::material::failure::failed(s.damage_0[c]);
+                                maxes[1] = maxes[1].max(s.damage(c));
+                                failed |= crate::material::failure::failed(s.damage(c));
                             }
                             for (m, d) in indicators.iter().enumerate() {
                                 let v = d.value(p, &lv.domain, i, j, phi0[m]);

@@ -13,6 +13,7 @@
 
 use crate::boxes::IBox;
 use crate::comm::Wire;
+use crate::mesh::fields::Carried;
 use crate::mesh::patch::Patch;
 
 /// The storage box of patch `p` in level indices: its cells grown by its
@@ -50,7 +51,8 @@ pub fn encode(p: &Patch, b: &IBox<2>, out: &mut Vec<u8>) {
     debug_assert!(storage(p).contains_box(b), "window {b:?} beyond the patch");
     let strength = p.cell.strength.as_ref();
     let defect = !p.cell.volume_defect.is_empty();
-    (b.lo, b.hi, strength.is_some(), defect).encode(out);
+    let carried = p.carried();
+    (b.lo, b.hi, [carried.strength(), carried.damage()], defect).encode(out);
     for a in node_arrays(p) {
         indices(p, *b, true).for_each(|n| a[n].encode(out));
     }
@@ -62,8 +64,12 @@ pub fn encode(p: &Patch, b: &IBox<2>, out: &mut Vec<u8>) {
         indices(p, *b, false).for_each(|c| p.cell.volume_defect[c].encode(out));
     }
     if let Some(s) = strength {
-        for a in s.state().into_iter().chain([&s.failure_scale]) {
+        let carried = if s.has_damage() { 6 } else { 5 };
+        for a in s.state().into_iter().take(carried) {
             indices(p, *b, false).for_each(|c| a[c].encode(out));
+        }
+        if s.has_damage() {
+            indices(p, *b, false).for_each(|c| s.failure_scale[c].encode(out));
         }
     }
 }
@@ -71,9 +77,15 @@ pub fn encode(p: &Patch, b: &IBox<2>, out: &mut Vec<u8>) {
 /// Read one window from the front of `input`: a patch over the window's box
 /// with no ghost layers, holding what [`encode`] packed.
 pub fn decode(input: &mut &[u8]) -> Patch {
-    let (lo, hi, strength, defect) = <([i64; 2], [i64; 2], bool, bool)>::decode(input);
+    let (lo, hi, [strength, damage], defect) =
+        <([i64; 2], [i64; 2], [bool; 2], bool)>::decode(input);
     let b = IBox::new(lo, hi);
-    let mut w = Patch::new(b, 0, strength);
+    let carried = match (strength, damage) {
+        (false, _) => Carried::Fluid,
+        (true, false) => Carried::Strength,
+        (true, true) => Carried::Failure,
+    };
+    let mut w = Patch::new(b, 0, carried);
     let cells: Vec<usize> = indices(&w, b, false).collect();
     let nodes: Vec<usize> = indices(&w, b, true).collect();
     {
@@ -97,12 +109,15 @@ pub fn decode(input: &mut &[u8]) -> Patch {
             .for_each(|&k| c.volume_defect[k] = f64::decode(input));
     }
     if let Some(s) = c.strength.as_mut() {
-        for a in s.state_mut() {
+        let damage = s.has_damage();
+        for a in s.state_mut().into_iter().take(if damage { 6 } else { 5 }) {
             cells.iter().for_each(|&k| a[k] = f64::decode(input));
         }
-        cells
-            .iter()
-            .for_each(|&k| s.failure_scale[k] = f64::decode(input));
+        if damage {
+            cells
+                .iter()
+                .for_each(|&k| s.failure_scale[k] = f64::decode(input));
+        }
     }
     w
 }
@@ -178,7 +193,23 @@ mod tests {
         encode(&q, &second, &mut out);
         let w = decode(&mut out.as_slice());
         assert!(w.cell.strength.is_none() && w.cell.volume_defect.is_empty());
-        // A box of 1 x 3 cells has 2 x 4 nodes.
-        assert_eq!(out.len(), 4 * 8 + 2 + (5 * 8 + 6 * 3) * 8 + 3 * 2);
+        // A box of 1 x 3 cells has 2 x 4 nodes; the header is the box and
+        // three flags.
+        let fluid = 4 * 8 + 3 + (5 * 8 + 6 * 3) * 8 + 3 * 2;
+        assert_eq!(out.len(), fluid);
+        // Strength without failure: the deviator, εp and hardening travel,
+        // damage and the scatter do not.
+        let q = Patch::new(cells, 2, Carried::Strength);
+        let mut out = Vec::new();
+        encode(&q, &second, &mut out);
+        let w = decode(&mut out.as_slice());
+        assert_eq!(w.carried(), Carried::Strength);
+        assert!(
+            w.cell
+                .strength
+                .as_ref()
+                .is_some_and(|s| s.damage_0.is_empty())
+        );
+        assert_eq!(out.len(), fluid + 5 * 3 * 8);
     }
 }

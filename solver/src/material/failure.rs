@@ -175,7 +175,7 @@ pub fn set_pressure_with_failure(
     p: f64,
 ) -> bool {
     let failed = match (failure, cell.strength.as_mut()) {
-        (Some(f), Some(s)) if failed(s.damage_0[c]) => {
+        (Some(f), Some(s)) if failed(s.damage(c)) => {
             s.stress_xx_0[c] = 0.0;
             s.stress_yy_0[c] = 0.0;
             s.stress_xy_0[c] = 0.0;

@@ -71,24 +71,67 @@ pub struct FieldInfo {
     pub positive: bool,
     /// Whether the field is advected in a remap (false: recomputed afterwards).
     pub advected: bool,
-    /// Only present for materials with strength.
-    pub strength_only: bool,
+    /// The least physics whose patches carry it.
+    pub needs: Carried,
+}
+
+/// The optional cell fields a patch carries, by the physics of the scene
+/// (ordered: each carries the fields of those before it), so a scene pays
+/// only for what it models.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Carried {
+    /// Fluids only: no deviator, εp or damage arrays.
+    #[default]
+    Fluid,
+    /// A material has strength: deviatoric stress, εp and its hardening.
+    Strength,
+    /// A material with strength can also fail: Johnson–Cook damage and the
+    /// failure-strain scatter too.
+    Failure,
+}
+
+impl Carried {
+    /// Whether deviatoric stress and εp are carried.
+    pub fn strength(self) -> bool {
+        self >= Carried::Strength
+    }
+
+    /// Whether damage and the failure scatter are carried.
+    pub fn damage(self) -> bool {
+        self == Carried::Failure
+    }
+
+    /// Whether the field `f` is carried.
+    pub fn has(self, f: CellField) -> bool {
+        self >= CELL_FIELDS[f as usize].needs
+    }
+}
+
+impl From<bool> for Carried {
+    /// `true`: every field (strength and failure); `false`: fluids only.
+    fn from(strength: bool) -> Self {
+        if strength {
+            Carried::Failure
+        } else {
+            Carried::Fluid
+        }
+    }
 }
 
 /// The table of cell fields.
 #[rustfmt::skip]
 pub const CELL_FIELDS: [FieldInfo; 11] = [
-    FieldInfo { field: CellField::Mass, name: "mass", basis: Basis::Derived, positive: true, advected: true, strength_only: false },
-    FieldInfo { field: CellField::Volume, name: "volume", basis: Basis::Derived, positive: true, advected: true, strength_only: false },
-    FieldInfo { field: CellField::Density, name: "rho", basis: Basis::Volume, positive: true, advected: false, strength_only: false },
-    FieldInfo { field: CellField::Energy, name: "e", basis: Basis::Mass, positive: false, advected: true, strength_only: false },
-    FieldInfo { field: CellField::Pressure, name: "p", basis: Basis::Derived, positive: false, advected: false, strength_only: false },
-    FieldInfo { field: CellField::SoundSpeed, name: "c", basis: Basis::Derived, positive: true, advected: false, strength_only: false },
-    FieldInfo { field: CellField::StressXx, name: "s_xx", basis: Basis::Volume, positive: false, advected: true, strength_only: true },
-    FieldInfo { field: CellField::StressYy, name: "s_yy", basis: Basis::Volume, positive: false, advected: true, strength_only: true },
-    FieldInfo { field: CellField::StressXy, name: "s_xy", basis: Basis::Volume, positive: false, advected: true, strength_only: true },
-    FieldInfo { field: CellField::EpsP, name: "eps_p", basis: Basis::Volume, positive: true, advected: true, strength_only: true },
-    FieldInfo { field: CellField::Damage, name: "damage", basis: Basis::Volume, positive: true, advected: true, strength_only: true },
+    FieldInfo { field: CellField::Mass, name: "mass", basis: Basis::Derived, positive: true, advected: true, needs: Carried::Fluid },
+    FieldInfo { field: CellField::Volume, name: "volume", basis: Basis::Derived, positive: true, advected: true, needs: Carried::Fluid },
+    FieldInfo { field: CellField::Density, name: "rho", basis: Basis::Volume, positive: true, advected: false, needs: Carried::Fluid },
+    FieldInfo { field: CellField::Energy, name: "e", basis: Basis::Mass, positive: false, advected: true, needs: Carried::Fluid },
+    FieldInfo { field: CellField::Pressure, name: "p", basis: Basis::Derived, positive: false, advected: false, needs: Carried::Fluid },
+    FieldInfo { field: CellField::SoundSpeed, name: "c", basis: Basis::Derived, positive: true, advected: false, needs: Carried::Fluid },
+    FieldInfo { field: CellField::StressXx, name: "s_xx", basis: Basis::Volume, positive: false, advected: true, needs: Carried::Strength },
+    FieldInfo { field: CellField::StressYy, name: "s_yy", basis: Basis::Volume, positive: false, advected: true, needs: Carried::Strength },
+    FieldInfo { field: CellField::StressXy, name: "s_xy", basis: Basis::Volume, positive: false, advected: true, needs: Carried::Strength },
+    FieldInfo { field: CellField::EpsP, name: "eps_p", basis: Basis::Volume, positive: true, advected: true, needs: Carried::Strength },
+    FieldInfo { field: CellField::Damage, name: "damage", basis: Basis::Volume, positive: true, advected: true, needs: Carried::Failure },
 ];
 
 /// Node fields.

@@ -7,7 +7,7 @@
 //! for `-ng <= i <= nx + ng` (node `(i, j)` is the lower-left corner of cell
 //! `(i, j)`).
 
-use super::fields::{CellField, NodeField};
+use super::fields::{Carried, CellField, NodeField};
 use crate::boxes::IBox;
 
 /// Storage extent of a 2D patch: `nx × ny` interior cells and `ng` ghost layers.
@@ -134,10 +134,9 @@ pub struct NodeFields {
     pub u_1: Vec<f64>,
     /// v at the predictor, then at n+1.
     pub v_1: Vec<f64>,
-    /// Nodal mass m̃ = Σ m_z / 4 over the surrounding cells (constant).
+    /// Nodal mass m̃ = Σ m_z / 4 over the surrounding cells (constant
+    /// through a Lagrange step; 0 on ghost nodes).
     pub mass: Vec<f64>,
-    /// 1 / m̃ on the patch nodes (0 on ghost nodes), for the velocity update.
-    pub inv_mass: Vec<f64>,
 }
 
 impl NodeFields {
@@ -153,7 +152,6 @@ impl NodeFields {
             u_1: z(),
             v_1: z(),
             mass: z(),
-            inv_mass: z(),
         }
     }
 
@@ -223,13 +221,17 @@ pub struct StrengthFields {
     /// Y_h(εp) at the predictor / n+1.
     pub hardening_1: Vec<f64>,
     /// Johnson–Cook damage D at n (eq. 9; zero without a failure model; the
-    /// cell has failed when D ≥ 1, eq. 11).
+    /// cell has failed when D ≥ 1, eq. 11). Empty when no material of the
+    /// scene can fail (see [`StrengthFields::has_damage`]).
     pub damage_0: Vec<f64>,
-    /// D at the predictor / n+1.
+    /// D at the predictor / n+1 (empty without a failure model).
     pub damage_1: Vec<f64>,
     /// Failure-strain factor of each cell (the seeded scatter; 1 without),
-    /// set from the cell's level-0 index when the patch is filled.
+    /// set from the cell's level-0 index when the patch is filled (empty
+    /// without a failure model).
     pub failure_scale: Vec<f64>,
+    /// Whether damage and the scatter are carried.
+    damage: bool,
 }
 
 impl StrengthFields {
@@ -258,8 +260,9 @@ impl StrengthFields {
         ]
     }
 
-    fn new(len: usize) -> Self {
+    fn new(len: usize, damage: bool) -> Self {
         let z = || vec![0.0; len];
+        let d = if damage { len } else { 0 };
         Self {
             stress_xx_0: z(),
             stress_yy_0: z(),
@@ -271,9 +274,52 @@ impl StrengthFields {
             eps_p_1: z(),
             hardening_0: z(),
             hardening_1: z(),
-            damage_0: z(),
-            damage_1: z(),
-            failure_scale: vec![1.0; len],
+            damage_0: vec![0.0; d],
+            damage_1: vec![0.0; d],
+            failure_scale: vec![1.0; d],
+            damage,
+        }
+    }
+
+    /// Whether the patch carries damage and the failure scatter (a
+    /// material of the scene can fail); without, every cell's damage is 0
+    /// and its scatter factor 1.
+    #[inline]
+    pub fn has_damage(&self) -> bool {
+        self.damage
+    }
+
+    /// Damage D of cell `c` at n (0 when not carried).
+    #[inline]
+    pub fn damage(&self, c: usize) -> f64 {
+        if self.damage { self.damage_0[c] } else { 0.0 }
+    }
+
+    /// Set the damage of cell `c` at n (nothing when not carried: the
+    /// value is then 0, as nothing can damage a cell).
+    #[inline]
+    pub fn set_damage(&mut self, c: usize, d: f64) {
+        if self.damage {
+            self.damage_0[c] = d;
+        }
+    }
+
+    /// The failure-strain factor of cell `c` (1 when not carried).
+    #[inline]
+    pub fn failure_scale(&self, c: usize) -> f64 {
+        if self.damage {
+            self.failure_scale[c]
+        } else {
+            1.0
+        }
+    }
+
+    /// Set the failure-strain factor of cell `c` (nothing when not
+    /// carried).
+    #[inline]
+    pub fn set_failure_scale(&mut self, c: usize, f: f64) {
+        if self.damage {
+            self.failure_scale[c] = f;
         }
     }
 
@@ -325,7 +371,7 @@ pub struct CellFields {
 }
 
 impl CellFields {
-    fn new(len: usize, strength: bool) -> Self {
+    fn new(len: usize, carried: Carried) -> Self {
         let z = || vec![0.0; len];
         Self {
             material: vec![0; len],
@@ -340,7 +386,9 @@ impl CellFields {
             pressure_1: z(),
             sound_speed_0: z(),
             sound_speed_1: z(),
-            strength: strength.then(|| StrengthFields::new(len)),
+            strength: carried
+                .strength()
+                .then(|| StrengthFields::new(len, carried.damage())),
             volume_defect: Vec::new(),
         }
     }
@@ -360,7 +408,7 @@ impl CellFields {
             CellField::StressYy => s.map(|s| &s.stress_yy_0),
             CellField::StressXy => s.map(|s| &s.stress_xy_0),
             CellField::EpsP => s.map(|s| &s.eps_p_0),
-            CellField::Damage => s.map(|s| &s.damage_0),
+            CellField::Damage => s.filter(|s| s.damage).map(|s| &s.damage_0),
         }
     }
 
@@ -378,7 +426,7 @@ impl CellFields {
             CellField::StressYy => s.map(|s| &mut s.stress_yy_0),
             CellField::StressXy => s.map(|s| &mut s.stress_xy_0),
             CellField::EpsP => s.map(|s| &mut s.eps_p_0),
-            CellField::Damage => s.map(|s| &mut s.damage_0),
+            CellField::Damage => s.filter(|s| s.damage).map(|s| &mut s.damage_0),
         }
     }
 
@@ -540,18 +588,19 @@ pub struct Patch {
 }
 
 impl Patch {
-    /// A patch over `cells` with `ng` ghost layers and zeroed fields.
-    pub fn new(cells: IBox<2>, ng: usize, strength: bool) -> Self {
-        Self::with_fields(cells, ng, strength, true)
+    /// A patch over `cells` with `ng` ghost layers and zeroed fields, with
+    /// the optional fields `carried` says (`true`: all of them).
+    pub fn new(cells: IBox<2>, ng: usize, carried: impl Into<Carried>) -> Self {
+        Self::with_fields(cells, ng, carried.into(), true)
     }
 
     /// A patch over `cells` without field storage (one another process
     /// owns: see [`Patch::release`]).
-    pub fn shell(cells: IBox<2>, ng: usize, strength: bool) -> Self {
-        Self::with_fields(cells, ng, strength, false)
+    pub fn shell(cells: IBox<2>, ng: usize, carried: impl Into<Carried>) -> Self {
+        Self::with_fields(cells, ng, carried.into(), false)
     }
 
-    fn with_fields(cells: IBox<2>, ng: usize, strength: bool, fields: bool) -> Self {
+    fn with_fields(cells: IBox<2>, ng: usize, carried: Carried, fields: bool) -> Self {
         let ext = Extent {
             nx: cells.len(0) as usize,
             ny: cells.len(1) as usize,
@@ -577,7 +626,7 @@ impl Patch {
             leaf: Vec::new(),
             owned: Vec::new(),
             node: NodeFields::new(if fields { ext.node_len() } else { 0 }),
-            cell: CellFields::new(if fields { ext.cell_len() } else { 0 }, strength),
+            cell: CellFields::new(if fields { ext.cell_len() } else { 0 }, carried),
             runs: Vec::new(),
         }
     }
@@ -586,10 +635,19 @@ impl Patch {
     /// box, extent and masks stay, as every process holds them; a read of
     /// a field is then out of bounds, never a stale value).
     pub fn release(&mut self) {
-        let strength = self.cell.strength.is_some();
+        let carried = self.carried();
         self.node = NodeFields::new(0);
-        self.cell = CellFields::new(0, strength);
+        self.cell = CellFields::new(0, carried);
         self.runs = Vec::new();
+    }
+
+    /// The optional fields the patch carries.
+    pub fn carried(&self) -> Carried {
+        match &self.cell.strength {
+            None => Carried::Fluid,
+            Some(s) if s.damage => Carried::Failure,
+            Some(_) => Carried::Strength,
+        }
     }
 
     /// Whether the patch holds its fields (see [`Patch::release`]).

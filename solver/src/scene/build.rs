@@ -27,6 +27,7 @@ use crate::material::{
     Elastic, EosModel, IdealGas, JcFailure, JohnsonCook, Linear, Material, MieGruneisen,
     PerfectPlastic, PowerLaw, StrengthModel, Thermal,
 };
+use crate::mesh::fields::Carried;
 use crate::mesh::patch::Patch;
 use crate::simulation::AleRun;
 use crate::simulation::{Probe, ProbeTarget, RetryPolicy, Simulation, TimeControl, Timers};
@@ -378,7 +379,16 @@ fn build_ahead(
     let rz = geometry == Geometry::Axisymmetric;
     let measure = if rz { 2.0 * PI } else { 1.0 };
     let materials: Vec<Material> = scene.material.iter().map(material).collect();
-    let strength = materials.iter().any(|m| m.strength.has_stress());
+    // The optional fields the patches carry: a scene pays only for the
+    // physics it models.
+    let solid = |m: &Material| m.strength.has_stress();
+    let carried = if materials.iter().any(|m| solid(m) && m.failure.is_some()) {
+        Carried::Failure
+    } else if materials.iter().any(solid) {
+        Carried::Strength
+    } else {
+        Carried::Fluid
+    };
 
     // Mesh, domain, faces.
     let (map, n, max_patch, annulus) = mapping(&scene.mesh);
@@ -423,7 +433,7 @@ fn build_ahead(
         domain,
         faces,
         ng: ghosts,
-        strength,
+        carried,
         axisymmetric: rz,
     };
     let mut level = Level::spread(shape, &boxes, comm.clone());
@@ -646,7 +656,7 @@ fn build_ahead(
         let ctx = RegridContext {
             materials: &materials,
             rz,
-            strength,
+            carried,
             boundaries: &boundaries,
         };
         let mut hooks = InitialHooks {
@@ -752,6 +762,7 @@ fn build_ahead(
         retry: RetryPolicy::default(),
         band_cells: crate::kernels::quad::lagrange::BAND_CELLS,
         keep_corners: false,
+        lean: scene.memory.lean,
         comm: comm.clone(),
         measure,
         t: 0.0,
@@ -762,7 +773,7 @@ fn build_ahead(
         dt_limit: limit,
         amr,
         boundaries,
-        strength,
+        carried,
         interface_work: 0.0,
         backup: Vec::new(),
         initial_energy: 0.0,
@@ -950,14 +961,7 @@ fn synchronise_initial(
                 continue;
             }
             let ext = p.ext;
-            nodal_mass(
-                ext,
-                p.active,
-                &p.acts,
-                &p.cell.mass,
-                &mut p.node.mass,
-                &mut p.node.inv_mass,
-            );
+            nodal_mass(ext, p.active, &p.acts, &p.cell.mass, &mut p.node.mass);
             apply_initial_constraints(p, &w.bc.constraints, drive0);
         }
         coarse.fill_ghosts();

@@ -193,7 +193,7 @@ impl InitialState<'_> {
                     s.stress_yy_0[c] = 0.0;
                     s.stress_xy_0[c] = 0.0;
                     s.eps_p_0[c] = 0.0;
-                    s.failure_scale[c] = m.failure.map_or(1.0, |f| f.factor(mat, g0));
+                    s.set_failure_scale(c, m.failure.map_or(1.0, |f| f.factor(mat, g0)));
                 }
             }
         }
@@ -225,14 +225,7 @@ impl InitialState<'_> {
         let active = |i: isize, j: isize| {
             act.contains(i, j) && acts.get(ext.cell(i, j)).copied().unwrap_or(true)
         };
-        nodal_mass(
-            ext,
-            p.active,
-            &p.acts,
-            &p.cell.mass,
-            &mut p.node.mass,
-            &mut p.node.inv_mass,
-        );
+        nodal_mass(ext, p.active, &p.acts, &p.cell.mass, &mut p.node.mass);
         for j in 0..=ext.ny as isize {
             for i in 0..=ext.nx as isize {
                 let s = ext.node(i, j);

@@ -18,16 +18,25 @@ use crate::material::Material;
 /// fluid: the patch's node and cell arrays at two time levels, the step's
 /// scratch and the diagnostics. Measured by `spall bench`'s memory study as
 /// the growth of the peak resident memory from 256 to 10⁶ cells of a gas
-/// (cylindrical Noh, one thread, outputs included): 268.
-pub const BYTES_2D_FLUID: u64 = 270;
-/// [`BYTES_2D_FLUID`] for a solid (stress, εp, hardening, damage and their
-/// scratch), measured the same way on `paper/impact_2d` on one level: 368,
-/// 376 with Johnson–Cook damage.
-pub const BYTES_2D_SOLID: u64 = 380;
-/// What the ALE remap adds per allocated cell (its fluxes, slopes, the
-/// mesh's reference and start positions), measured on the Eulerian Noh:
-/// 436 against the Lagrangian 268.
-pub const BYTES_2D_ALE: u64 = 170;
+/// (cylindrical Noh, one thread, outputs included): 259.
+pub const BYTES_2D_FLUID: u64 = 260;
+/// [`BYTES_2D_FLUID`] for a solid without a failure model (deviator, εp,
+/// hardening and their scratch), measured the same way on
+/// `paper/impact_2d` on one level: 342.
+pub const BYTES_2D_SOLID: u64 = 345;
+/// [`BYTES_2D_SOLID`] with a failure model (damage at two time levels and
+/// the scatter), measured on `paper/impact_2d` with Johnson–Cook damage:
+/// 368.
+pub const BYTES_2D_FAILURE: u64 = 370;
+/// What the ALE remap adds per allocated cell (its transport volumes,
+/// slopes, the Eulerian return's start mesh and selections, a third ghost
+/// layer), measured on the Eulerian Noh: 365 against the Lagrangian 259.
+pub const BYTES_2D_ALE: u64 = 105;
+/// What `memory.lean` saves per allocated cell in planar geometry (the
+/// step's viscous and hourglass corner forces and edge viscosities, which
+/// the corrector then recomputes), measured by the same study: 76 on the
+/// gas, 79 with the Eulerian remap, 70 on the solid, 68 with damage.
+pub const BYTES_2D_LEAN: u64 = 70;
 /// Bytes per allocated cell (two ghost layers included) of a 3D fluid
 /// block (`verify/sod_3d` at 400 × 20 × 20 and 800 × 20 × 20).
 pub const BYTES_3D_FLUID: u64 = 540;
@@ -260,13 +269,18 @@ pub fn preflight(scene: &Scene) -> Result<Preflight, SolverError> {
     }
 
     // Memory: the base level and the static levels.
-    let solid = materials.iter().any(|m| m.strength.has_stress());
-    let per_cell = match (three, solid) {
-        (true, false) => BYTES_3D_FLUID,
-        (true, true) => BYTES_3D_SOLID,
-        (false, false) => BYTES_2D_FLUID,
-        (false, true) => BYTES_2D_SOLID,
-    } + if scene.ale.enabled { BYTES_2D_ALE } else { 0 };
+    let solid = |m: &Material| m.strength.has_stress();
+    let fails = materials.iter().any(|m| solid(m) && m.failure.is_some());
+    let solid = materials.iter().any(solid);
+    let lean = scene.memory.lean && scene.scene.geometry == Geometry::Planar;
+    let per_cell = match (three, solid, fails) {
+        (true, false, _) => BYTES_3D_FLUID,
+        (true, true, _) => BYTES_3D_SOLID,
+        (false, false, _) => BYTES_2D_FLUID,
+        (false, true, false) => BYTES_2D_SOLID,
+        (false, true, true) => BYTES_2D_FAILURE,
+    } + if scene.ale.enabled { BYTES_2D_ALE } else { 0 }
+        - if lean { BYTES_2D_LEAN } else { 0 };
     let (n, max_patch) = match &scene.mesh {
         MeshSpec::Box {
             cells, max_patch, ..
@@ -409,6 +423,21 @@ mod tests {
         let q = pre(IMPACT, &[]).expect("impact");
         assert_eq!(q.bytes_per_cell, BYTES_2D_SOLID);
         assert!(q.static_cells == 0);
+        // The estimate follows the physics in use: damage arrays with a
+        // failure model, the remap's with ALE, less in a lean planar run
+        // (none in axisymmetric geometry, where corner forces are kept).
+        let jc =
+            "material.0.failure={kind='johnson_cook', d1=0.13, d2=0.13, d3=-1.5, d4=0.011, d5=0.0}";
+        let per = |sets: &[&str]| pre(IMPACT, sets).expect("impact").bytes_per_cell;
+        assert_eq!(per(&[jc]), BYTES_2D_FAILURE);
+        assert_eq!(per(&["ale.enabled=true"]), BYTES_2D_SOLID + BYTES_2D_ALE);
+        assert_eq!(per(&["memory.lean=true"]), BYTES_2D_SOLID - BYTES_2D_LEAN);
+        let rz = per(&["memory.lean=true", "scene.geometry='axisymmetric'"]);
+        assert_eq!(rz, BYTES_2D_SOLID);
+        assert_eq!(
+            pre(SOD, &["memory.lean=true"]).expect("sod").bytes_per_cell,
+            BYTES_2D_FLUID - BYTES_2D_LEAN
+        );
     }
 
     #[test]

@@ -36,6 +36,9 @@ pub struct Scene {
     /// `[hourglass]`.
     #[serde(default)]
     pub hourglass: HourglassSpec,
+    /// `[memory]`: memory against speed.
+    #[serde(default)]
+    pub memory: MemorySpec,
     /// `[ale]`.
     #[serde(default)]
     pub ale: AleSpec,
@@ -459,6 +462,19 @@ fn default_linear() -> f64 {
 }
 fn default_quadratic() -> f64 {
     1.0
+}
+
+/// `[memory]`: what a run keeps in memory and what it recomputes.
+#[derive(Clone, Debug, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct MemorySpec {
+    /// Recompute in the corrector, instead of keeping from the predictor,
+    /// the step's viscous and hourglass forces (72 bytes per cell less on
+    /// the patches that lend their corner forces, for a second evaluation
+    /// of the viscosity and the hourglass filter; the same results bit for
+    /// bit). Default false.
+    #[serde(default)]
+    pub lean: bool,
 }
 
 /// `[hourglass]`.

@@ -1051,6 +1051,23 @@ pub fn inert(s: &Scene) -> Vec<(String, String)> {
             ": ale.enabled is false",
         );
     }
+    // A lean run recomputes the viscous forces where a patch lends its
+    // corner forces: never in axisymmetric geometry (the corrector replaces
+    // the area weights at n) nor in 3D (one block, its own kernels).
+    if s.memory.lean {
+        match s.scene.geometry {
+            Geometry::Axisymmetric => out.push((
+                "memory.lean".into(),
+                "has no effect in axisymmetric geometry (every patch keeps its corner forces)"
+                    .into(),
+            )),
+            Geometry::ThreeD => out.push((
+                "memory.lean".into(),
+                "has no effect in 3D (only the 2D kernels recompute their viscous forces)".into(),
+            )),
+            Geometry::Planar => {}
+        }
+    }
     out
 }
 

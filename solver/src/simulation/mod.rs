@@ -24,6 +24,7 @@ use crate::kernels::quad::lagrange::timestep::DtLimit;
 use crate::kernels::quad::lagrange::viscosity::ViscosityCoefficients;
 use crate::kernels::quad::lagrange::volume::cell_centroid;
 use crate::material::Material;
+use crate::mesh::fields::Carried;
 use crate::mesh::patch::PatchState;
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -201,6 +202,8 @@ pub struct Simulation {
     /// Every patch keeps its corner forces through the step (a check that
     /// the lent ones give the same bits; see [`Simulation::set_keep_corners`]).
     pub(crate) keep_corners: bool,
+    /// `[memory] lean`: see [`Simulation::set_lean`].
+    pub(crate) lean: bool,
     pub(crate) comm: Arc<dyn Comm>,
     /// 2π in axisymmetric geometry (quantities are stored per radian), else 1.
     pub(crate) measure: f64,
@@ -213,7 +216,7 @@ pub struct Simulation {
     pub(crate) dt_limit: (DtLimit, usize, usize),
     pub(crate) amr: AmrParams,
     pub(crate) boundaries: Boundaries,
-    pub(crate) strength: bool,
+    pub(crate) carried: Carried,
     pub(crate) interface_work: f64,
     /// The hierarchy's state at the start of the current step (multi-level runs).
     pub(crate) backup: Vec<Vec<PatchState>>,
@@ -327,6 +330,7 @@ impl Simulation {
                 coarsen: self.amr.coarsen,
                 regrid_follows: self.regrid_due(self.cycle + 1),
                 keep_corners: self.keep_corners,
+                lean: self.lean,
                 parity: self.cycle % 2 == 1,
             };
             let levels = &mut self.hierarchy.levels;
@@ -402,7 +406,7 @@ impl Simulation {
         let ctx = RegridContext {
             materials: &self.materials,
             rz: self.geometry == Geometry::Axisymmetric,
-            strength: self.strength,
+            carried: self.carried,
             boundaries: &self.boundaries,
         };
         // The cell that limits the step, by level index: the regrid renumbers
@@ -931,7 +935,7 @@ impl Simulation {
                     let (eps, d) = c
                         .strength
                         .as_ref()
-                        .map_or((0.0, 0.0), |s| (s.eps_p_0[cell], s.damage_0[cell]));
+                        .map_or((0.0, 0.0), |s| (s.eps_p_0[cell], s.damage(cell)));
                     mine.push((q, [c.pressure_0[cell], c.density_0[cell], eps, d]));
                 }
                 _ => {}
@@ -1070,6 +1074,15 @@ impl Simulation {
     /// either way.
     pub fn set_keep_corners(&mut self, keep: bool) {
         self.keep_corners = keep;
+    }
+
+    /// Recompute, instead of keeping, the viscous and hourglass forces the
+    /// corrector reuses, where a patch lends its corner forces (the
+    /// scene's `[memory] lean`): 72 bytes per cell less for a second
+    /// evaluation of the viscosity and the hourglass filter in the
+    /// corrector. Results are bit-identical either way.
+    pub fn set_lean(&mut self, lean: bool) {
+        self.lean = lean;
     }
 
     /// Run on the ranks of `comm` (one process by default): the patches of

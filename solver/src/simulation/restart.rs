@@ -177,7 +177,7 @@ impl Simulation {
             let ctx = RegridContext {
                 materials: &sim.materials,
                 rz: sim.geometry == crate::kernels::Geometry::Axisymmetric,
-                strength: sim.strength,
+                carried: sim.carried,
                 boundaries: &sim.boundaries,
             };
             let levels = &mut sim.hierarchy.levels;

@@ -163,8 +163,12 @@ pub fn refine_cell(
         };
         let ep = s.eps_p_0[cc];
         let sep = positive(ep, slope(&s.eps_p_0));
-        let dc = s.damage_0[cc];
-        let sd = positive(dc, slope(&s.damage_0));
+        let dc = s.damage(cc);
+        let sd = if s.has_damage() {
+            positive(dc, slope(&s.damage_0))
+        } else {
+            [0.0; 2]
+        };
         (
             [
                 s.stress_xx_0[cc],
@@ -174,7 +178,7 @@ pub fn refine_cell(
                 dc,
             ],
             [sxx, syy, sxy, sep, sd],
-            s.failure_scale[cc],
+            s.failure_scale(cc),
         )
     });
     let m = &materials[mat as usize];
@@ -195,9 +199,9 @@ pub fn refine_cell(
             fs.stress_xy_0[c] = v(2);
             fs.eps_p_0[c] = v(3).max(0.0);
             fs.hardening_0[c] = m.strength.hardening(fs.eps_p_0[c]);
-            fs.damage_0[c] = v(4).max(0.0);
+            fs.set_damage(c, v(4).max(0.0));
             // The scatter factor is the level-0 ancestor's: inject it.
-            fs.failure_scale[c] = scale;
+            fs.set_failure_scale(c, scale);
         }
         // Failure from the interpolated damage (eq. 11), as the paper does.
         let st = m.eos.state(rho, e);
@@ -269,7 +273,7 @@ pub fn block_sums(p: &Patch, r: i64, cg: [i64; 2], mat_mass: &mut Vec<(u16, f64)
                 hist[1] += vf * s.stress_yy_0[c];
                 hist[2] += vf * s.stress_xy_0[c];
                 hist[3] += vf * s.eps_p_0[c];
-                hist[4] += vf * s.damage_0[c];
+                hist[4] += vf * s.damage(c);
             }
             let mat = material[a];
             match mat_mass.iter_mut().find(|x| x.0 == mat) {
@@ -343,7 +347,7 @@ pub fn finish_coarse_cell(
         s.stress_xy_0[c] = hist[2] / v;
         s.eps_p_0[c] = hist[3] / v;
         s.hardening_0[c] = mt.strength.hardening(s.eps_p_0[c]);
-        s.damage_0[c] = hist[4] / v;
+        s.set_damage(c, hist[4] / v);
     }
     let st = mt.eos.state(rho, e);
     crate::material::failure::set_pressure_with_failure(

@@ -38,7 +38,7 @@ pub fn accelerate(
     ext: Extent,
     dt: f64,
     corner: &Corners,
-    inv_mass: &[f64],
+    mass: &[f64],
     n0: NodeState<'_>,
     n1: NodeStateMut<'_>,
     rows: std::ops::RangeInclusive<isize>,
@@ -55,7 +55,7 @@ pub fn accelerate(
         let (sw, se, ne, nw) = (c - cs - 1, c - cs, c, c - 1);
         let fxs = [part(4, sw), part(6, se), part(0, ne), part(2, nw)];
         let fys = [part(5, sw), part(7, se), part(1, ne), part(3, nw)];
-        let inv_mass = &inv_mass[n..][..len];
+        let mass = &mass[n..][..len];
         let (x0, y0, u0, v0) = (
             &n0.x[n..][..len],
             &n0.y[n..][..len],
@@ -77,12 +77,14 @@ pub fn accelerate(
                 &u0[r.clone()],
                 &v0[r.clone()],
             );
-            let inv_mass = &inv_mass[r.clone()];
+            let mass = &mass[r.clone()];
             let [bu, bv, bx, by] = buf.each_mut().map(|b| &mut b[..m]);
             for k in 0..m {
                 let fx = fx[0][k] + fx[1][k] + fx[2][k] + fx[3][k];
                 let fy = fy[0][k] + fy[1][k] + fy[2][k] + fy[3][k];
-                let w = dt * inv_mass[k];
+                // 1/m̃ each time (not stored: 8 bytes per node): the bits
+                // of a stored inverse, for a division per node and stage.
+                let w = dt * (1.0 / mass[k]);
                 let u = u0[k] + w * fx;
                 let v = v0[k] + w * fy;
                 bu[k] = u;
@@ -127,8 +129,8 @@ pub struct NodeStateMut<'a> {
     pub v: &'a mut [f64],
 }
 
-/// Nodal mass m̃ = Σ m_z / 4 over the active cells around each patch node, and
-/// its inverse: the cells of the box `active` that `acts` marks (every cell
+/// Nodal mass m̃ = Σ m_z / 4 over the active cells around each patch node:
+/// the cells of the box `active` that `acts` marks (every cell
 /// of the box when `acts` does not cover the patch). Sums in the order SW,
 /// SE, NE, NW cell, over node rows as slices.
 pub fn nodal_mass(
@@ -137,13 +139,12 @@ pub fn nodal_mass(
     acts: &[bool],
     cell_mass: &[f64],
     mass: &mut [f64],
-    inv_mass: &mut [f64],
 ) {
     // Without per-cell marks every cell of the box acts (no allocation).
     if acts.len() >= ext.cell_len() {
-        nodal_mass_rows::<true>(ext, active, acts, cell_mass, mass, inv_mass);
+        nodal_mass_rows::<true>(ext, active, acts, cell_mass, mass);
     } else {
-        nodal_mass_rows::<false>(ext, active, acts, cell_mass, mass, inv_mass);
+        nodal_mass_rows::<false>(ext, active, acts, cell_mass, mass);
     }
 }
 
@@ -156,7 +157,6 @@ fn nodal_mass_rows<const MARKED: bool>(
     acts: &[bool],
     cell_mass: &[f64],
     mass: &mut [f64],
-    inv_mass: &mut [f64],
 ) {
     let cs = ext.cell_stride();
     let len = ext.nx + 1;
@@ -195,12 +195,9 @@ fn nodal_mass_rows<const MARKED: bool>(
                 }
             }
         }
-        for (inv, m) in inv_mass[n..][..len].iter_mut().zip(&*mass) {
-            *inv = 1.0 / m;
-        }
     }
 }
-/// Nodal masses (and their inverses) as the quarter sums of the masses
+/// Nodal masses as the quarter sums of the masses
 /// of the active cells (eq. 2's lumped mass; ghost cells across a
 /// coarse–fine interface or a physical face do not count).
 pub fn update_nodal_mass(p: &mut Patch) {
@@ -208,12 +205,5 @@ pub fn update_nodal_mass(p: &mut Patch) {
     // Every cell of the active box acts unless some are listed inactive:
     // then the marks need not be read.
     let marks: &[bool] = if p.inactive.is_empty() { &[] } else { &p.acts };
-    nodal_mass(
-        ext,
-        act,
-        marks,
-        &p.cell.mass,
-        &mut p.node.mass,
-        &mut p.node.inv_mass,
-    );
+    nodal_mass(ext, act, marks, &p.cell.mass, &mut p.node.mass);
 }

@@ -56,7 +56,12 @@ pub struct Scratch {
     /// recomputes the forces at n instead of reading the predictor's).
     pub lent: bool,
     /// Viscous and hourglass corner forces of the step, evaluated at n.
+    /// Empty between stages in a lean run ([`Scratch::visc_lent`]).
     pub visc_corner: Corners,
+    /// Whether `visc_corner` and `viscosity` are lent for this stage only
+    /// (the corrector then recomputes every force at n, viscosity and
+    /// hourglass included, instead of reading the predictor's).
+    pub visc_lent: bool,
     /// Limited velocity jumps of three rows of edges (the forces at n, see
     /// [`forces::forces_n_scratch`]).
     pub edge: Vec<f64>,
@@ -71,14 +76,17 @@ pub struct Scratch {
 
 impl Scratch {
     /// Zeroed scratch for a patch of extent `ext`; with `keep_corners`
-    /// the patch keeps its own corner forces (else a [`CornerPool`] lends
-    /// them for each stage).
+    /// the patch keeps its own corner and viscous forces, else they are
+    /// made by [`crate::amr::level::Level::keep_corners`] before its first
+    /// step, as the run keeps them (or a [`CornerPool`] lends them for
+    /// each stage).
     pub fn new(ext: Extent, axisymmetric: bool, keep_corners: bool) -> Self {
-        let len = ext.cell_len();
+        let len = if keep_corners { ext.cell_len() } else { 0 };
         Self {
-            corner: Corners::new(if keep_corners { len } else { 0 }),
+            corner: Corners::new(len),
             lent: false,
             visc_corner: Corners::new(len),
+            visc_lent: false,
             edge: vec![0.0; forces::forces_n_scratch(ext)],
             viscosity: vec![0.0; len],
             force_scale: if axisymmetric {
@@ -109,11 +117,14 @@ pub struct CornerPool {
 
 /// One buffer of a [`CornerPool`] and the extent and active box of the
 /// patch it was last zeroed for outside the active box (a stage writes only
-/// inside, so those zeros stay valid for a patch of the same layout).
+/// inside, so those zeros stay valid for a patch of the same layout); in a
+/// lean run also the viscous forces and edge viscosities of a stage.
 #[derive(Debug, Default)]
 struct Lent {
     corner: Corners,
     zeroed: Option<(Extent, crate::mesh::patch::LocalBox)>,
+    visc_corner: Corners,
+    viscosity: Vec<f64>,
 }
 
 impl Clone for CornerPool {
@@ -140,6 +151,10 @@ impl CornerPool {
     /// outside the active box `active`, which no force pass writes and the
     /// node update reads as zero, are zeroed first; a stage writes every
     /// cell inside.
+    ///
+    /// A patch that keeps no viscous forces either (a lean run, see
+    /// [`crate::amr::level::Level::keep_corners`]) is lent those and the
+    /// edge viscosities too, with `s.visc_lent` set.
     pub fn lend<R>(
         &self,
         s: &mut Scratch,
@@ -149,20 +164,36 @@ impl CornerPool {
     ) -> R {
         let len = ext.cell_len();
         if s.corner.len() == len {
+            debug_assert_eq!(s.visc_corner.len(), len, "kept corners, no viscous forces");
             return f(s);
         }
         let k = rayon::current_thread_index().unwrap_or(0) % self.slots.len();
         let mut buf = self.slots[k].lock().unwrap_or_else(|e| e.into_inner());
-        if buf.zeroed != Some((ext, active)) {
+        let visc = s.visc_corner.len() != len;
+        if buf.zeroed != Some((ext, active)) || (visc && buf.visc_corner.len() != len) {
             buf.corner.resize(len);
             buf.corner.zero_outside(ext, active);
+            if visc {
+                buf.visc_corner.resize(len);
+                buf.visc_corner.zero_outside(ext, active);
+                buf.viscosity.resize(len, 0.0);
+            }
             buf.zeroed = Some((ext, active));
         }
-        std::mem::swap(&mut s.corner, &mut buf.corner);
+        let swap = |s: &mut Scratch, buf: &mut Lent| {
+            std::mem::swap(&mut s.corner, &mut buf.corner);
+            if visc {
+                std::mem::swap(&mut s.visc_corner, &mut buf.visc_corner);
+                std::mem::swap(&mut s.viscosity, &mut buf.viscosity);
+            }
+        };
+        swap(s, &mut buf);
         s.lent = true;
+        s.visc_lent = visc;
         let r = f(s);
         s.lent = false;
-        std::mem::swap(&mut s.corner, &mut buf.corner);
+        s.visc_lent = false;
+        swap(s, &mut buf);
         r
     }
 }
@@ -411,7 +442,52 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
         let cell = &patch.cell;
         let deviator = deviator(cell.strength.as_ref(), CORRECTOR);
         for b in boxes.iter().filter_map(|&b| rows_of(b, band.forces)) {
-            if CORRECTOR {
+            // Every force at n, as the predictor made it: the predictor's
+            // own, and the corrector's when it keeps no viscous forces.
+            let forces_at_n = |s: &mut Scratch| {
+                let inp = forces::ForcesInput {
+                    x: &node.x_0,
+                    y: &node.y_0,
+                    u: &node.u_0,
+                    v: &node.v_0,
+                    density: &cell.density_0,
+                    sound_speed: &cell.sound_speed_0,
+                    pressure: &cell.pressure_0,
+                    deviator: self::deviator(cell.strength.as_ref(), false),
+                };
+                forces::forces_n::<RZ>(
+                    ext,
+                    b,
+                    &p.viscosity,
+                    p.kappa,
+                    &inp,
+                    &s.force_scale,
+                    &mut s.edge,
+                    &mut s.visc_corner,
+                    &mut s.viscosity,
+                    &mut s.corner,
+                );
+            };
+            if CORRECTOR && s.visc_lent {
+                // Recomputed from the state at n, which the step leaves
+                // intact: the bits of the kept forces (a lean run).
+                forces_at_n(s);
+                let inp = forces::StressInput {
+                    x: &node.x_1,
+                    y: &node.y_1,
+                    pressure: &cell.pressure_1,
+                    deviator,
+                };
+                forces::forces_p::<RZ>(
+                    ext,
+                    b,
+                    &inp,
+                    None,
+                    &s.visc_corner,
+                    &s.force_scale,
+                    &mut s.corner,
+                );
+            } else if CORRECTOR {
                 let inp = forces::StressInput {
                     x: &node.x_1,
                     y: &node.y_1,
@@ -434,28 +510,7 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
                     &mut s.corner,
                 );
             } else {
-                let inp = forces::ForcesInput {
-                    x: &node.x_0,
-                    y: &node.y_0,
-                    u: &node.u_0,
-                    v: &node.v_0,
-                    density: &cell.density_0,
-                    sound_speed: &cell.sound_speed_0,
-                    pressure: &cell.pressure_0,
-                    deviator,
-                };
-                forces::forces_n::<RZ>(
-                    ext,
-                    b,
-                    &p.viscosity,
-                    p.kappa,
-                    &inp,
-                    &s.force_scale,
-                    &mut s.edge,
-                    &mut s.visc_corner,
-                    &mut s.viscosity,
-                    &mut s.corner,
-                );
+                forces_at_n(s);
             }
         }
         zero_inactive(&patch.inactive, cell_range(ext, band.forces), s);
@@ -508,7 +563,7 @@ fn move_nodes(
         ext,
         dt,
         &s.corner,
-        &node.inv_mass,
+        &node.mass,
         n0,
         NodeStateMut {
             x: n1.x,

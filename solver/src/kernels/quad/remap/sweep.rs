@@ -241,7 +241,9 @@ fn for_each_level_pair(
         f(ext, false, &mut s.stress_xy_0, &mut s.stress_xy_1);
         f(ext, false, &mut s.eps_p_0, &mut s.eps_p_1);
         f(ext, false, &mut s.hardening_0, &mut s.hardening_1);
-        f(ext, false, &mut s.damage_0, &mut s.damage_1);
+        if s.has_damage() {
+            f(ext, false, &mut s.damage_0, &mut s.damage_1);
+        }
     }
     f(ext, true, &mut n.u_0, &mut n.u_1);
     f(ext, true, &mut n.v_0, &mut n.v_1);
@@ -325,8 +327,11 @@ fn face_fluxes(ext: Extent, r: Ranges, a: &mut PatchAle, cell: &mut CellFields) 
             &st.eps_p_0,
             &st.damage_0,
         ];
+        // Damage only where a material can fail (else it is not carried).
+        let carried = if st.has_damage() { 5 } else { 4 };
         for ((q, out), sl) in fields
             .into_iter()
+            .take(carried)
             .zip(hist.iter_mut())
             .zip(s_hist.iter_mut())
         {
@@ -527,6 +532,7 @@ fn update_cells(
         let vol = [&vol[d][s..][..len], &vol[d][s + ca..][..len]];
         // History by volume first, while the volumes are those before.
         if let Some(st) = cell.strength.as_mut() {
+            let carried = if st.has_damage() { 5 } else { 4 };
             let fields = [
                 (&mut st.stress_xx_0, &mut st.stress_xx_1, false),
                 (&mut st.stress_yy_0, &mut st.stress_yy_1, false),
@@ -535,7 +541,7 @@ fn update_cells(
                 (&mut st.damage_0, &mut st.damage_1, true),
             ];
             let volume = &cell.volume_0[s..][..len];
-            for ((q0, q1, clamp), h) in fields.into_iter().zip(hist.iter()) {
+            for ((q0, q1, clamp), h) in fields.into_iter().take(carried).zip(hist.iter()) {
                 let h = [&h[s..][..len], &h[s + ca..][..len]];
                 if first {
                     history_row(vol, h, volume, &q0[s..][..len], &mut q1[s..][..len], clamp);
