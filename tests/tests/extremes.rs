@@ -1,5 +1,5 @@
 //! Stability at the extremes a user may ask for: impact speeds from 1 m/s to
-//! 6 km/s, CFL numbers from 0.05 to 0.9, meshes of one cell across a part,
+//! 6 km/s, CFL numbers from 0.05 to 1.0, meshes of one cell across a part,
 //! domains from micrometres to metres, 10⁵ cycles, five AMR levels, soft,
 //! stiff and nearly incompressible solids, a material at its failure strain
 //! from the first step. Each case either completes with its audits within
@@ -138,9 +138,9 @@ fn impacts_from_1_m_s_to_1_km_s_complete_and_6_km_s_stops_at_a_named_cell() {
 }
 
 #[test]
-fn cfl_numbers_from_0_05_to_0_9_give_the_same_answer() {
+fn cfl_numbers_from_0_05_to_1_0_give_the_same_answer() {
     let mut eps = Vec::new();
-    for cfl in ["0.05", "0.5", "0.9"] {
+    for cfl in ["0.05", "0.5", "0.9", "1.0"] {
         let c = format!("time.cfl={cfl}");
         let sets = [
             "amr.max_levels=1",
@@ -152,9 +152,23 @@ fn cfl_numbers_from_0_05_to_0_9_give_the_same_answer() {
         eps.push((sim.maxima().eps_p, probe(&sim, "tip.y")));
     }
     // Measured: max εp 0.6833 / 0.6835 / 0.6998 (+2.4% at 0.9), tip
-    // 2.12086 / 2.12085 / 2.12294 (+0.10%). (At CFL 1.0 the linear edge
-    // viscosity with the hourglass filter goes unstable: max εp 2.9; see
-    // docs/verification.md, "Extremes".)
+    // 2.12086 / 2.12085 / 2.12294 (+0.10%). Above 0.9 the hourglass
+    // filter's damping makes the step unstable (max εp 2.9 at 1.0 when it
+    // was taken; docs/verification.md, "Extremes"), so the steps use 0.9,
+    // with a note: CFL 1.0 is the 0.9 run.
+    assert_eq!(eps[3], eps[2], "CFL 1.0 is not lowered to 0.9");
+    let scene = spall_solver::scene::load(
+        include_str!("../../inputs/paper/impact_2d.toml"),
+        &["time.cfl=1.0".to_string()],
+    )
+    .expect("scene");
+    let notes = spall_solver::scene::validate::risky(&scene);
+    assert!(
+        notes
+            .iter()
+            .any(|(k, why)| k == "time.cfl" && why.contains("the steps use 0.90")),
+        "{notes:?}"
+    );
     let (e0, y0) = eps[1];
     for (e, y) in &eps {
         assert!((e / e0 - 1.0).abs() < 0.03, "{eps:?}");

@@ -129,12 +129,18 @@ pub(super) fn mapping(mesh: &MeshSpec) -> (Mapping, [i64; 2], i64, bool) {
     }
 }
 
-/// The step controls of a scene's `[time]`.
-pub(super) fn time_control(t: &TimeSpec) -> TimeControl {
+/// The step controls of a scene's `[time]`: its CFL number no larger than
+/// the largest measured stable with the scene's hourglass filter
+/// ([`super::validate::stable_cfl`]; a note says when it is lowered).
+pub(super) fn time_control(s: &Scene) -> TimeControl {
+    let t = &s.time;
     let t_end = t.t_end.get();
     TimeControl {
         t_end,
-        cfl: t.cfl,
+        cfl: t.cfl.min(super::validate::stable_cfl(
+            s.scene.geometry,
+            s.hourglass.kappa,
+        )),
         dt_min: t.dt_min.map_or(1e-12 * t_end, |d| d.get()),
         dt_max: t.dt_max.map_or(f64::INFINITY, |d| d.get()),
         growth: t.dt_growth,
@@ -648,7 +654,7 @@ fn build_ahead(
 
     // The first step.
     let t = &scene.time;
-    let control = time_control(t);
+    let control = time_control(scene);
     let amr = amr_params(scene, &map, &domain);
     let ratio = amr.ratio;
     let mut levels = vec![level];

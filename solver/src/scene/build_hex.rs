@@ -311,7 +311,7 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
     }
 
     let t = &scene.time;
-    let control = time_control(t);
+    let control = time_control(scene);
     let prm = Params {
         viscosity: ViscosityCoefficients {
             linear: scene.viscosity.linear,

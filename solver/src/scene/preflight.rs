@@ -245,7 +245,7 @@ pub fn preflight(scene: &Scene) -> Result<Preflight, SolverError> {
     }
 
     // The first step against dt_min.
-    let control = time_control(&scene.time);
+    let control = time_control(scene);
     let side = mesh.longest_side();
     let stable = if fastest > 0.0 {
         control.cfl * side / fastest

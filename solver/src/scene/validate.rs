@@ -1086,10 +1086,10 @@ pub fn stable_cfl(geometry: Geometry, kappa: f64) -> f64 {
     }
 }
 
-/// Settings of a valid scene that risk a wrong answer, each as (key,
+/// Settings of a valid scene that are not taken as given, each as (key,
 /// reason): a CFL number above the stable limit measured for the
-/// hourglass filter ([`stable_cfl`]). Printed as notes: the limit is
-/// measured on the paper's impact, not proved.
+/// hourglass filter ([`stable_cfl`]), which the steps use instead (the
+/// limit is measured on the paper's impact, not proved). Printed as notes.
 pub fn risky(s: &Scene) -> Vec<(String, String)> {
     let mut out = Vec::new();
     let limit = stable_cfl(s.scene.geometry, s.hourglass.kappa);
@@ -1097,11 +1097,11 @@ pub fn risky(s: &Scene) -> Vec<(String, String)> {
         out.push((
             "time.cfl".to_string(),
             format!(
-                "= {} is above {limit:.2}, the largest measured stable with the hourglass filter (κ = {}) in {}: the run may go unstable (spurious plastic strain); lower time.cfl{}",
+                "= {} is above {limit:.2}, the largest measured stable with the hourglass filter (κ = {}) in {}: the steps use {limit:.2} (above it the filter's damping makes the step unstable and spurious plastic strain grows){}",
                 s.time.cfl,
                 s.hourglass.kappa,
                 if s.scene.geometry == Geometry::ThreeD { "3D" } else { "2D" },
-                if s.hourglass.kappa > 0.0 { " or hourglass.kappa" } else { "" }
+                if s.hourglass.kappa > 0.0 { "; a smaller hourglass.kappa allows more" } else { "" }
             ),
         ));
     }
