@@ -145,6 +145,43 @@ pub fn fits_in_memory(
     }
 }
 
+/// A scene fitted to the machine's memory, its preflight and the note that
+/// says it was made lean ([`fit_memory`]).
+pub type Fitted = (
+    Scene,
+    spall_solver::scene::preflight::Preflight,
+    Option<String>,
+);
+
+/// The scene to run in `available` bytes: as it is when it fits (or the
+/// memory is unknown); lean (`memory.lean = true`, the same results bit for
+/// bit, a slower corrector) when only that fits, with a note; else the
+/// error of [`fits_in_memory`] for the scene as given.
+pub fn fit_memory(
+    scene: Scene,
+    pre: spall_solver::scene::preflight::Preflight,
+    available: Option<u64>,
+) -> Result<Fitted, SolverError> {
+    let fits = fits_in_memory(&pre, available);
+    let planar = scene.scene.geometry == spall_solver::scene::Geometry::Planar;
+    if fits.is_ok() || scene.memory.lean || !planar {
+        return fits.map(|()| (scene, pre, None));
+    }
+    let mut lean = scene.clone();
+    lean.memory.lean = true;
+    let lean_pre = spall_solver::scene::preflight::preflight(&lean)?;
+    if fits_in_memory(&lean_pre, available).is_err() {
+        return fits.map(|()| (scene, pre, None));
+    }
+    let note = format!(
+        "the run needs about {:.1} GB and this machine has {:.1} GB available: running lean (`memory.lean = true`, about {:.1} GB: the corrector recomputes the viscous forces instead of keeping them; the same results, a slower step)",
+        pre.bytes as f64 / 1e9,
+        available.unwrap_or(0) as f64 / 1e9,
+        lean_pre.bytes as f64 / 1e9
+    );
+    Ok((lean, lean_pre, Some(note)))
+}
+
 /// A scene read, validated and preflighted.
 pub type Loaded = (SceneText, Scene, spall_solver::scene::preflight::Preflight);
 
@@ -156,9 +193,12 @@ pub fn load(arg: &str, set: &[String]) -> Result<Loaded, ExitCode> {
         ExitCode::from(EXIT_INVALID)
     })?;
     let loaded = spall_solver::scene::load(&src.text, set).and_then(|s| {
-        let pre = spall_solver::scene::preflight::preflight(&s)
-            .and_then(|pre| fits_in_memory(&pre, available_memory()).map(|()| pre))
+        let (s, pre, note) = spall_solver::scene::preflight::preflight(&s)
+            .and_then(|pre| fit_memory(s, pre, available_memory()))
             .map_err(|e| spall_solver::scene::attribute(&src.text, set, e))?;
+        if let Some(note) = note {
+            crate::say!("note: {}: {note}", src.name);
+        }
         Ok((s, pre))
     });
     match loaded {
@@ -870,4 +910,46 @@ fn write_tables(sim: &Simulation, out: &Path) -> Vec<String> {
         .flatten()
         .filter_map(|t| t.and_then(|t| t.finish().map_err(|e| e.to_string())).err())
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn impact(sets: &[&str]) -> (Scene, spall_solver::scene::preflight::Preflight) {
+        let text = include_str!("../../inputs/paper/impact_2d.toml");
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let s = spall_solver::scene::load(text, &sets).expect("scene");
+        let pre = spall_solver::scene::preflight::preflight(&s).expect("preflight");
+        (s, pre)
+    }
+
+    #[test]
+    fn a_run_that_fits_only_lean_runs_lean_and_one_that_does_not_fit_is_refused() {
+        let (s, pre) = impact(&[]);
+        let (_, lean_pre) = impact(&["memory.lean=true"]);
+        assert!(lean_pre.bytes < pre.bytes);
+        // Room for it: as it is.
+        let (s1, _, note) = fit_memory(s.clone(), pre.clone(), Some(pre.bytes)).expect("fits");
+        assert!(!s1.memory.lean && note.is_none());
+        // Unknown memory: as it is.
+        let (s1, _, _) = fit_memory(s.clone(), pre.clone(), None).expect("unknown");
+        assert!(!s1.memory.lean);
+        // Room for the lean run only: lean, with a note and its estimate.
+        let (s1, p1, note) =
+            fit_memory(s.clone(), pre.clone(), Some(lean_pre.bytes)).expect("lean fits");
+        assert!(s1.memory.lean && p1 == lean_pre);
+        assert!(note.is_some_and(|n| n.contains("running lean")));
+        // Not even lean: refused, naming the key and the default's need.
+        match fit_memory(s, pre.clone(), Some(lean_pre.bytes - 1)) {
+            Err(SolverError::Scene(i)) => {
+                assert_eq!(i.key, "mesh.cells");
+                assert!(i.reason.contains("GB available"), "{}", i.reason);
+            }
+            other => panic!("expected a refusal, got {other:?}"),
+        }
+        // Axisymmetric runs keep their forces: no lean fallback.
+        let (rz, rz_pre) = impact(&["scene.geometry='axisymmetric'"]);
+        assert!(fit_memory(rz, rz_pre.clone(), Some(rz_pre.bytes - 1)).is_err());
+    }
 }
