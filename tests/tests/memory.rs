@@ -3,70 +3,64 @@
 //! (the figures per cell are `spall bench`'s memory study).
 
 use spall_solver::Simulation;
+use spall_solver::kernels::quad::lagrange::Scratch;
 use spall_tests::build;
 
-/// Corner forces kept per patch on each level after some steps.
-fn kept_corners(sim: &Simulation) -> Vec<usize> {
-    sim.hierarchy()
-        .levels
+/// `scene` with `sets` after `steps` steps.
+fn stepped(scene: &str, sets: &[&str], steps: usize) -> Simulation {
+    let mut sim: Simulation = build(scene, sets);
+    for _ in 0..steps {
+        sim.step().expect("step");
+    }
+    sim
+}
+
+/// Patches on each level whose Lagrange scratch `holds` something.
+fn kept(sim: &Simulation, holds: impl Fn(&Scratch) -> bool) -> Vec<usize> {
+    let levels = &sim.hierarchy().levels;
+    levels
         .iter()
-        .map(|l| {
-            l.work
-                .iter()
-                .filter(|w| !w.lagrange.corner.is_empty())
-                .count()
-        })
+        .map(|l| l.work.iter().filter(|w| holds(&w.lagrange)).count())
         .collect()
+}
+
+/// Patches on each level.
+fn patches(sim: &Simulation) -> Vec<usize> {
+    let levels = &sim.hierarchy().levels;
+    levels.iter().map(|l| l.patches.len()).collect()
+}
+
+/// Corner forces kept per patch on each level.
+fn kept_corners(sim: &Simulation) -> Vec<usize> {
+    kept(sim, |s| !s.corner.is_empty())
+}
+
+/// Viscous forces and edge viscosities kept per patch on each level.
+fn kept_viscous(sim: &Simulation) -> Vec<usize> {
+    kept(sim, |s| {
+        !s.visc_corner.is_empty() && !s.viscosity.is_empty()
+    })
 }
 
 #[test]
 fn corner_forces_are_kept_only_where_a_finer_level_reads_them() {
     // One level: no patch keeps corner forces between steps.
-    let mut one: Simulation = build(
+    let one = stepped(
         "paper/impact_2d.toml",
         &["amr.max_levels=1", "mesh.max_patch=6"],
+        5,
     );
-    for _ in 0..5 {
-        one.step().expect("step");
-    }
     assert!(one.hierarchy().levels[0].patches.len() > 1);
     assert_eq!(kept_corners(&one), vec![0]);
     // Three levels: the two coarse ones keep theirs (the finer level's
     // reflux reads them), the finest lends.
-    let mut three: Simulation = build("paper/impact_2d.toml", &[]);
-    for _ in 0..12 {
-        three.step().expect("step");
-    }
-    let levels = &three.hierarchy().levels;
-    assert_eq!(levels.len(), 3);
-    let kept = kept_corners(&three);
-    assert_eq!(kept[0], levels[0].patches.len());
-    assert_eq!(kept[1], levels[1].patches.len());
-    assert_eq!(kept[2], 0);
+    let mut three = stepped("paper/impact_2d.toml", &[], 12);
+    let n = patches(&three);
+    assert_eq!(kept_corners(&three), [n[0], n[1], 0]);
     // Kept, when asked, on every level (and the run goes on).
     three.set_keep_corners(true);
     three.step().expect("step");
-    let all: Vec<usize> = three
-        .hierarchy()
-        .levels
-        .iter()
-        .map(|l| l.patches.len())
-        .collect();
-    assert_eq!(kept_corners(&three), all);
-}
-
-/// Patches keeping their viscous forces on each level after some steps.
-fn kept_viscous(sim: &Simulation) -> Vec<usize> {
-    sim.hierarchy()
-        .levels
-        .iter()
-        .map(|l| {
-            l.work
-                .iter()
-                .filter(|w| !w.lagrange.visc_corner.is_empty() && !w.lagrange.viscosity.is_empty())
-                .count()
-        })
-        .collect()
+    assert_eq!(kept_corners(&three), patches(&three));
 }
 
 #[test]
@@ -74,54 +68,31 @@ fn a_lean_run_keeps_viscous_forces_only_where_it_keeps_corner_forces() {
     // By default every patch keeps the viscous forces of its step (the
     // last step without a regrid after it: a regrid's new patches make
     // theirs at their first step).
-    let mut three: Simulation = build("paper/impact_2d.toml", &[]);
-    for _ in 0..12 {
-        three.step().expect("step");
-    }
+    let mut three = stepped("paper/impact_2d.toml", &[], 12);
     three.set_regridding(false).expect("regrid off");
     three.step().expect("step");
-    let all: Vec<usize> = three
-        .hierarchy()
-        .levels
-        .iter()
-        .map(|l| l.patches.len())
-        .collect();
-    assert_eq!(kept_viscous(&three), all);
+    assert_eq!(kept_viscous(&three), patches(&three));
     // Lean (the scene key): the finest level, which lends its corner
     // forces, keeps no viscous forces either; the coarse levels keep both.
-    let mut lean: Simulation = build("paper/impact_2d.toml", &["memory.lean=true"]);
-    for _ in 0..12 {
-        lean.step().expect("step");
-    }
+    let mut lean = stepped("paper/impact_2d.toml", &["memory.lean=true"], 12);
     lean.set_regridding(false).expect("regrid off");
     lean.step().expect("step");
-    let levels = &lean.hierarchy().levels;
-    assert_eq!(levels.len(), 3);
-    let kept = kept_viscous(&lean);
-    assert_eq!(
-        kept[..2],
-        [levels[0].patches.len(), levels[1].patches.len()]
-    );
-    assert_eq!(kept[2], 0);
+    let n = patches(&lean);
+    assert_eq!(n.len(), 3);
+    assert_eq!(kept_viscous(&lean), [n[0], n[1], 0]);
     assert_eq!(kept_corners(&lean)[2], 0);
     // Axisymmetric runs keep their corner forces, hence their viscous ones.
-    let mut rz: Simulation = build(
+    let rz = stepped(
         "paper/impact_rz.toml",
         &["memory.lean=true", "amr.max_levels=1"],
+        1,
     );
-    rz.step().expect("step");
-    assert_eq!(
-        kept_viscous(&rz),
-        vec![rz.hierarchy().levels[0].patches.len()]
-    );
+    assert_eq!(kept_viscous(&rz), patches(&rz));
 }
 
 #[test]
 fn remap_fluxes_are_lent_for_a_sweep_only() {
-    let mut sim: Simulation = build("verify/impact_ale.toml", &["mesh.max_patch=8"]);
-    for _ in 0..4 {
-        sim.step().expect("step");
-    }
+    let sim = stepped("verify/impact_ale.toml", &["mesh.max_patch=8"], 4);
     let level = &sim.hierarchy().levels[0];
     assert!(level.patches.len() > 1);
     for (p, w) in level.patches.iter().zip(&level.work) {
@@ -159,19 +130,13 @@ fn carried(sim: &Simulation) -> Vec<(bool, bool)> {
 fn damage_arrays_exist_only_where_a_material_can_fail() {
     // Strength without failure, on three levels through regrids and
     // coarsening: deviator and εp, no damage or scatter.
-    let mut plastic: Simulation = build("paper/impact_2d.toml", &[]);
-    for _ in 0..12 {
-        plastic.step().expect("step");
-    }
+    let plastic = stepped("paper/impact_2d.toml", &[], 12);
     assert_eq!(plastic.hierarchy().levels.len(), 3);
     assert!(carried(&plastic).iter().all(|&c| c == (true, false)));
     // The same with Johnson–Cook failure: damage everywhere, and it grows.
     let jc =
         "material.0.failure={kind='johnson_cook', d1=0.13, d2=0.13, d3=-1.5, d4=0.011, d5=0.0}";
-    let mut failing: Simulation = build("paper/impact_2d.toml", &[jc]);
-    for _ in 0..12 {
-        failing.step().expect("step");
-    }
+    let failing = stepped("paper/impact_2d.toml", &[jc], 12);
     assert!(carried(&failing).iter().all(|&c| c == (true, true)));
     let damage = failing.hierarchy().levels.iter().flat_map(|l| &l.patches);
     let most = damage
@@ -181,11 +146,8 @@ fn damage_arrays_exist_only_where_a_material_can_fail() {
     assert!(most > 0.0, "no damage accumulated");
     // A gas: no strength arrays at all; the ALE impact of a solid without
     // failure remaps without damage arrays.
-    let gas: Simulation = build("verify/sod.toml", &[]);
+    let gas = stepped("verify/sod.toml", &[], 0);
     assert!(carried(&gas).iter().all(|&c| c == (false, false)));
-    let mut ale: Simulation = build("verify/impact_ale.toml", &["mesh.max_patch=8"]);
-    for _ in 0..4 {
-        ale.step().expect("step");
-    }
+    let ale = stepped("verify/impact_ale.toml", &["mesh.max_patch=8"], 4);
     assert!(carried(&ale).iter().all(|&c| c == (true, false)));
 }

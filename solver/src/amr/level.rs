@@ -318,7 +318,7 @@ impl Level {
         let plan = GhostPlan::build(&array, &domain, ng as i64);
         let cell_slots: Vec<CellField> = CELL_FIELDS
             .iter()
-            .filter(|f| carried >= f.needs)
+            .filter(|f| carried.has(f.field))
             .map(|f| f.field)
             .collect();
         let mut mid_slots = vec![Slot::NodeX1, Slot::NodeY1, Slot::Pressure1];

@@ -15,6 +15,10 @@
 //!                          stable Δt                   timestep
 //! ```
 //!
+//! The forces at n the corrector averages with are kept from the predictor,
+//! or recomputed from the state at n where a [`CornerPool`] lends the
+//! patch its corner forces (and, in a lean run, its viscous forces too).
+//!
 //! Both stages start from level n and write only level n+1 arrays (`_1`), so a
 //! failed step leaves the last good state untouched; the caller commits (swaps
 //! the levels) only after every patch succeeded. Energy is compatible: the
@@ -415,8 +419,8 @@ pub fn correct<const RZ: bool>(
 
 /// One stage on one patch, band by band of rows: forces (the predictor's
 /// F(n) with viscosity and hourglass, or the corrector's F(p) added to the
-/// kept viscous part), node update, cell stage. Returns the first fault and,
-/// in the corrector, the stable step.
+/// viscous part, kept or recomputed), node update, cell stage. Returns the
+/// first fault and, in the corrector, the stable step.
 fn stage<const RZ: bool, const CORRECTOR: bool>(
     patch: &mut Patch,
     bc: &PatchBc,
@@ -468,50 +472,38 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
                     &mut s.corner,
                 );
             };
-            if CORRECTOR && s.visc_lent {
-                // Recomputed from the state at n, which the step leaves
-                // intact: the bits of the kept forces (a lean run).
+            if !CORRECTOR {
                 forces_at_n(s);
-                let inp = forces::StressInput {
-                    x: &node.x_1,
-                    y: &node.y_1,
-                    pressure: &cell.pressure_1,
-                    deviator,
-                };
-                forces::forces_p::<RZ>(
-                    ext,
-                    b,
-                    &inp,
-                    None,
-                    &s.visc_corner,
-                    &s.force_scale,
-                    &mut s.corner,
-                );
-            } else if CORRECTOR {
-                let inp = forces::StressInput {
-                    x: &node.x_1,
-                    y: &node.y_1,
-                    pressure: &cell.pressure_1,
-                    deviator,
-                };
-                let at_n = s.lent.then(|| forces::StressInput {
-                    x: &node.x_0,
-                    y: &node.y_0,
-                    pressure: &cell.pressure_0,
-                    deviator: self::deviator(cell.strength.as_ref(), false),
-                });
-                forces::forces_p::<RZ>(
-                    ext,
-                    b,
-                    &inp,
-                    at_n.as_ref(),
-                    &s.visc_corner,
-                    &s.force_scale,
-                    &mut s.corner,
-                );
-            } else {
+                continue;
+            }
+            // The forces at n the corrector averages with: kept, recomputed
+            // whole from the state at n, which the step leaves intact (a
+            // lean run: the viscous forces were lent), or their stress part
+            // recomputed beside the kept viscous forces (lent corners).
+            if s.visc_lent {
                 forces_at_n(s);
             }
+            let at_n = (s.lent && !s.visc_lent).then(|| forces::StressInput {
+                x: &node.x_0,
+                y: &node.y_0,
+                pressure: &cell.pressure_0,
+                deviator: self::deviator(cell.strength.as_ref(), false),
+            });
+            let inp = forces::StressInput {
+                x: &node.x_1,
+                y: &node.y_1,
+                pressure: &cell.pressure_1,
+                deviator,
+            };
+            forces::forces_p::<RZ>(
+                ext,
+                b,
+                &inp,
+                at_n.as_ref(),
+                &s.visc_corner,
+                &s.force_scale,
+                &mut s.corner,
+            );
         }
         zero_inactive(&patch.inactive, cell_range(ext, band.forces), s);
         move_nodes(patch, bc, s, p.dt, drive, band.nodes);
