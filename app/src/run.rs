@@ -297,8 +297,20 @@ pub fn physics_lines(
     } else {
         "  Lagrangian (no ALE)".into()
     });
+    // Where lean has an effect (planar 2D), say what it would save.
+    let lean = spall_solver::scene::preflight::BYTES_2D_LEAN;
+    let choice = match (scene.scene.geometry, scene.memory.lean) {
+        (spall_solver::scene::Geometry::Planar, true) => {
+            "; lean: the corrector recomputes the viscous forces".to_string()
+        }
+        (spall_solver::scene::Geometry::Planar, false) => format!(
+            "; about {} with memory.lean = true, for a slower step",
+            pre.bytes_per_cell.saturating_sub(lean)
+        ),
+        _ => String::new(),
+    };
     lines.push(format!(
-        "  memory: about {} bytes per cell (estimated for this physics, ghost layers included)",
+        "  memory: about {} bytes per cell (estimated for this physics, ghost layers included{choice})",
         pre.bytes_per_cell
     ));
     lines

@@ -652,8 +652,22 @@ fn check_prints_the_physics_and_names_settings_without_effect() {
         err.contains("AMR: 2 levels") || err.contains("AMR: 3 levels"),
         "{err}"
     );
-    assert!(err.contains("bytes per cell"), "{err}");
+    assert!(err.contains("about 370 bytes per cell"), "{err}");
+    assert!(err.contains("about 300 with memory.lean = true"), "{err}");
     assert!(!err.contains("note:"), "{err}");
+    // Lean: the smaller estimate, and what it does.
+    let o = spall(&[
+        "check",
+        &inputs("paper/tensile_plate.toml"),
+        "--set",
+        "memory.lean=true",
+    ]);
+    assert_ok(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("about 300 bytes per cell") && err.contains("lean: the corrector recomputes"),
+        "{err}"
+    );
     // A uniform run of an AMR scene, and ALE switched off: valid, with notes.
     let o = spall(&[
         "check",
