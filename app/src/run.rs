@@ -163,8 +163,8 @@ pub fn fit_memory(
     available: Option<u64>,
 ) -> Result<Fitted, SolverError> {
     let fits = fits_in_memory(&pre, available);
-    let planar = scene.scene.geometry == spall_solver::scene::Geometry::Planar;
-    if fits.is_ok() || scene.memory.lean || !planar {
+    let lean_applies = spall_solver::scene::preflight::lean_applies(&scene);
+    if fits.is_ok() || scene.memory.lean || !lean_applies {
         return fits.map(|()| (scene, pre, None));
     }
     let mut lean = scene.clone();
@@ -297,17 +297,15 @@ pub fn physics_lines(
     } else {
         "  Lagrangian (no ALE)".into()
     });
-    // Where lean has an effect (planar 2D), say what it would save.
-    let lean = spall_solver::scene::preflight::BYTES_2D_LEAN;
-    let choice = match (scene.scene.geometry, scene.memory.lean) {
-        (spall_solver::scene::Geometry::Planar, true) => {
-            "; lean: the corrector recomputes the viscous forces".to_string()
-        }
-        (spall_solver::scene::Geometry::Planar, false) => format!(
+    // Where lean has an effect, say what it would save.
+    use spall_solver::scene::preflight::{BYTES_2D_LEAN, lean_applies};
+    let choice = match (lean_applies(scene), scene.memory.lean) {
+        (false, _) => String::new(),
+        (true, true) => "; lean: the corrector recomputes the viscous forces".to_string(),
+        (true, false) => format!(
             "; about {} with memory.lean = true, for a slower step",
-            pre.bytes_per_cell.saturating_sub(lean)
+            pre.bytes_per_cell.saturating_sub(BYTES_2D_LEAN)
         ),
-        _ => String::new(),
     };
     lines.push(format!(
         "  memory: about {} bytes per cell (estimated for this physics, ghost layers included{choice})",

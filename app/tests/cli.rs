@@ -638,11 +638,17 @@ fn bench_measures_the_2d_and_3d_steps_without_allocation() {
     }
 }
 
+/// What `spall check` with `args` prints on stderr, once it has passed.
+fn checked(args: &[&str]) -> String {
+    let o = spall(&[&["check"], args].concat());
+    assert_ok(&o);
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
 #[test]
 fn check_prints_the_physics_and_names_settings_without_effect() {
-    let o = spall(&["check", &inputs("paper/tensile_plate.toml")]);
-    assert_ok(&o);
-    let err = String::from_utf8_lossy(&o.stderr);
+    let plate = inputs("paper/tensile_plate.toml");
+    let err = checked(&[&plate]);
     assert!(err.contains("physics: planar geometry"), "{err}");
     assert!(
         err.contains("power-law hardening, Johnson-Cook damage and failure"),
@@ -656,40 +662,27 @@ fn check_prints_the_physics_and_names_settings_without_effect() {
     assert!(err.contains("about 300 with memory.lean = true"), "{err}");
     assert!(!err.contains("note:"), "{err}");
     // Lean: the smaller estimate, and what it does.
-    let o = spall(&[
-        "check",
-        &inputs("paper/tensile_plate.toml"),
-        "--set",
-        "memory.lean=true",
-    ]);
-    assert_ok(&o);
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = checked(&[&plate, "--set", "memory.lean=true"]);
     assert!(
         err.contains("about 300 bytes per cell") && err.contains("lean: the corrector recomputes"),
         "{err}"
     );
     // A uniform run of an AMR scene, and ALE switched off: valid, with notes.
-    let o = spall(&[
-        "check",
+    let err = checked(&[
         &inputs("verify/impact_ale.toml"),
         "--set",
         "ale.enabled=false",
     ]);
-    assert_ok(&o);
-    let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains("note: ") && err.contains("have no effect: ale.enabled is false"),
         "{err}"
     );
     assert!(err.contains("Lagrangian (no ALE)"), "{err}");
-    let o = spall(&[
-        "check",
+    let err = checked(&[
         &inputs("paper/impact_2d.toml"),
         "--set",
         "amr.indicator=[{field='damage', threshold=0.1}]",
     ]);
-    assert_ok(&o);
-    let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains(
             "`amr.indicator[0].field` watches damage, and no material has a failure model"

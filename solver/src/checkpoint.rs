@@ -141,8 +141,8 @@ pub fn capture(p: &Patch) -> PatchData {
         // the layout does not depend on the physics.
         strength: c.strength.as_ref().map_or_else(Vec::new, |s| {
             let mut v: Vec<Vec<f64>> = s.state().into_iter().cloned().collect();
-            if !s.has_damage() {
-                v[5] = vec![0.0; c.mass.len()];
+            for a in &mut v[s.carried_len()..] {
+                *a = vec![0.0; c.mass.len()];
             }
             v
         }),
@@ -254,10 +254,7 @@ fn check_patch(p: &Patch, materials: usize) -> Result<(), String> {
         }
     }
     if let Some(s) = &c.strength {
-        for (v, name) in s.state().into_iter().zip(STRENGTH_ARRAYS) {
-            if name == "damage" && !s.has_damage() {
-                continue;
-            }
+        for (v, name) in s.carried_state().zip(STRENGTH_ARRAYS) {
             let rule: (&dyn Fn(f64) -> bool, &str) = match name {
                 // Damage passes 1 in the step a cell fails.
                 "eps_p" | "hardening" | "damage" => {
@@ -319,20 +316,20 @@ pub fn restore_patch(
     c.volume_defect.clone_from(defect);
     match (c.strength.as_mut(), d.strength.len()) {
         (Some(s), 6) => {
-            let damage = s.has_damage();
-            let arrays = s.state_mut().into_iter().zip(&d.strength);
+            let carried = s.carried_len();
+            let arrays = s.carried_state_mut().zip(&d.strength);
             for ((dst, src), name) in arrays.zip(STRENGTH_ARRAYS) {
-                if name == "damage" && !damage {
-                    // Not carried: no material of this scene can fail.
-                    if let Some(k) = src.iter().position(|&x| x != 0.0) {
-                        return Err(mismatch(format!(
-                            "{at}: damage[{k}] = {} in the checkpoint, but no material of this scene can fail",
-                            src[k]
-                        )));
-                    }
-                    continue;
-                }
                 put(dst, src, name, at)?;
+            }
+            // Damage not carried (no material of this scene can fail): the
+            // file's must be the zeros such a run writes.
+            for (src, name) in d.strength.iter().zip(STRENGTH_ARRAYS).skip(carried) {
+                if let Some(k) = src.iter().position(|&x| x != 0.0) {
+                    return Err(mismatch(format!(
+                        "{at}: {name}[{k}] = {} in the checkpoint, but no material of this scene can fail",
+                        src[k]
+                    )));
+                }
             }
         }
         (None, 0) => {}

@@ -64,8 +64,7 @@ pub fn encode(p: &Patch, b: &IBox<2>, out: &mut Vec<u8>) {
         indices(p, *b, false).for_each(|c| p.cell.volume_defect[c].encode(out));
     }
     if let Some(s) = strength {
-        let carried = if s.has_damage() { 6 } else { 5 };
-        for a in s.state().into_iter().take(carried) {
+        for a in s.carried_state() {
             indices(p, *b, false).for_each(|c| a[c].encode(out));
         }
         if s.has_damage() {
@@ -109,11 +108,10 @@ pub fn decode(input: &mut &[u8]) -> Patch {
             .for_each(|&k| c.volume_defect[k] = f64::decode(input));
     }
     if let Some(s) = c.strength.as_mut() {
-        let damage = s.has_damage();
-        for a in s.state_mut().into_iter().take(if damage { 6 } else { 5 }) {
+        for a in s.carried_state_mut() {
             cells.iter().for_each(|&k| a[k] = f64::decode(input));
         }
-        if damage {
+        if s.has_damage() {
             cells
                 .iter()
                 .for_each(|&k| s.failure_scale[k] = f64::decode(input));

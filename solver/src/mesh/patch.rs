@@ -260,6 +260,25 @@ impl StrengthFields {
         ]
     }
 
+    /// How many of the [`StrengthFields::state`] arrays the patch carries:
+    /// all six, or the first five without damage.
+    #[inline]
+    pub fn carried_len(&self) -> usize {
+        if self.damage { 6 } else { 5 }
+    }
+
+    /// The [`StrengthFields::state`] arrays the patch carries, in order.
+    pub fn carried_state(&self) -> impl Iterator<Item = &Vec<f64>> {
+        let n = self.carried_len();
+        self.state().into_iter().take(n)
+    }
+
+    /// [`StrengthFields::carried_state`], mutably.
+    pub fn carried_state_mut(&mut self) -> impl Iterator<Item = &mut Vec<f64>> {
+        let n = self.carried_len();
+        self.state_mut().into_iter().take(n)
+    }
+
     fn new(len: usize, damage: bool) -> Self {
         let z = || vec![0.0; len];
         let d = if damage { len } else { 0 };

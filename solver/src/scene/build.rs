@@ -165,6 +165,20 @@ pub(super) fn first_step(t: &TimeSpec, control: &TimeControl, stable: f64) -> f6
 }
 
 /// The solver's material of a scene's `[[material]]`.
+/// The optional cell fields a scene's materials need (a scene pays only
+/// for the physics it models): the deviator and εp where one has strength,
+/// damage and the failure scatter where one with strength can fail.
+pub(super) fn carried(materials: &[Material]) -> Carried {
+    let solids = || materials.iter().filter(|m| m.strength.has_stress());
+    if solids().any(|m| m.failure.is_some()) {
+        Carried::Failure
+    } else if solids().next().is_some() {
+        Carried::Strength
+    } else {
+        Carried::Fluid
+    }
+}
+
 pub(super) fn material(m: &MaterialSpec) -> Material {
     let rho0 = m.rho0.get();
     let eos = match &m.eos {
@@ -385,16 +399,7 @@ fn build_ahead(
     let rz = geometry == Geometry::Axisymmetric;
     let measure = if rz { 2.0 * PI } else { 1.0 };
     let materials: Vec<Material> = scene.material.iter().map(material).collect();
-    // The optional fields the patches carry: a scene pays only for the
-    // physics it models.
-    let solid = |m: &Material| m.strength.has_stress();
-    let carried = if materials.iter().any(|m| solid(m) && m.failure.is_some()) {
-        Carried::Failure
-    } else if materials.iter().any(solid) {
-        Carried::Strength
-    } else {
-        Carried::Fluid
-    };
+    let carried = carried(&materials);
 
     // Mesh, domain, faces.
     let (map, n, max_patch, annulus) = mapping(&scene.mesh);

@@ -6,13 +6,14 @@
 //! `spall check` runs this instead of building the simulation, and every
 //! build runs it first, so both refuse the same scenes with the same words.
 
-use super::build::{Mapping, cell_centroid, first_step, mapping, material, time_control};
+use super::build::{Mapping, carried, cell_centroid, first_step, mapping, material, time_control};
 // (The builds do not call this module: the layers test forbids the cycle;
 // `Simulation::from_scene` and `HexSimulation::from_scene` run it first.)
 use super::initial::{check_energy, region_materials, region_state};
 use super::schema::{Geometry, MeshSpec, Scene, WhereSpec};
 use crate::error::SolverError;
 use crate::material::Material;
+use crate::mesh::fields::Carried;
 
 /// Bytes a 2D run holds per allocated cell (ghost layers included) of a
 /// fluid: the patch's node and cell arrays at two time levels, the step's
@@ -43,6 +44,12 @@ pub const BYTES_3D_FLUID: u64 = 540;
 /// Bytes per allocated cell of a 3D solid block (`paper/impact_3d` at
 /// 20 × 100 × 50 and 40 × 100 × 50).
 pub const BYTES_3D_SOLID: u64 = 800;
+
+/// Whether `memory.lean` changes what a run of `scene` holds: in planar 2D
+/// (axisymmetric patches keep their corner forces; 3D has its own kernels).
+pub fn lean_applies(scene: &Scene) -> bool {
+    scene.scene.geometry == Geometry::Planar
+}
 
 /// The largest and smallest mesh lengths (cm) a run computes with: the
 /// geometry multiplies up to four lengths, and node positions must differ
@@ -269,18 +276,18 @@ pub fn preflight(scene: &Scene) -> Result<Preflight, SolverError> {
     }
 
     // Memory: the base level and the static levels.
-    let solid = |m: &Material| m.strength.has_stress();
-    let fails = materials.iter().any(|m| solid(m) && m.failure.is_some());
-    let solid = materials.iter().any(solid);
-    let lean = scene.memory.lean && scene.scene.geometry == Geometry::Planar;
-    let per_cell = match (three, solid, fails) {
-        (true, false, _) => BYTES_3D_FLUID,
-        (true, true, _) => BYTES_3D_SOLID,
-        (false, false, _) => BYTES_2D_FLUID,
-        (false, true, false) => BYTES_2D_SOLID,
-        (false, true, true) => BYTES_2D_FAILURE,
+    let per_cell = match (three, carried(&materials)) {
+        (true, Carried::Fluid) => BYTES_3D_FLUID,
+        (true, _) => BYTES_3D_SOLID,
+        (false, Carried::Fluid) => BYTES_2D_FLUID,
+        (false, Carried::Strength) => BYTES_2D_SOLID,
+        (false, Carried::Failure) => BYTES_2D_FAILURE,
     } + if scene.ale.enabled { BYTES_2D_ALE } else { 0 }
-        - if lean { BYTES_2D_LEAN } else { 0 };
+        - if scene.memory.lean && lean_applies(scene) {
+            BYTES_2D_LEAN
+        } else {
+            0
+        };
     let (n, max_patch) = match &scene.mesh {
         MeshSpec::Box {
             cells, max_patch, ..

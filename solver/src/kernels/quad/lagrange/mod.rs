@@ -122,7 +122,8 @@ pub struct CornerPool {
 /// One buffer of a [`CornerPool`] and the extent and active box of the
 /// patch it was last zeroed for outside the active box (a stage writes only
 /// inside, so those zeros stay valid for a patch of the same layout); in a
-/// lean run also the viscous forces and edge viscosities of a stage.
+/// lean run also the viscous forces and edge viscosities of a stage (read
+/// only inside the box they are written in, so never zeroed).
 #[derive(Debug, Default)]
 struct Lent {
     corner: Corners,
@@ -173,16 +174,15 @@ impl CornerPool {
         }
         let k = rayon::current_thread_index().unwrap_or(0) % self.slots.len();
         let mut buf = self.slots[k].lock().unwrap_or_else(|e| e.into_inner());
-        let visc = s.visc_corner.len() != len;
-        if buf.zeroed != Some((ext, active)) || (visc && buf.visc_corner.len() != len) {
+        if buf.zeroed != Some((ext, active)) {
             buf.corner.resize(len);
             buf.corner.zero_outside(ext, active);
-            if visc {
-                buf.visc_corner.resize(len);
-                buf.visc_corner.zero_outside(ext, active);
-                buf.viscosity.resize(len, 0.0);
-            }
             buf.zeroed = Some((ext, active));
+        }
+        let visc = s.visc_corner.len() != len;
+        if visc {
+            buf.visc_corner.resize(len);
+            buf.viscosity.resize(len, 0.0);
         }
         let swap = |s: &mut Scratch, buf: &mut Lent| {
             std::mem::swap(&mut s.corner, &mut buf.corner);
@@ -444,6 +444,7 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
     for band in stage_bands(patch, p.band_cells) {
         let node = &patch.node;
         let cell = &patch.cell;
+        let deviator_n = deviator(cell.strength.as_ref(), false);
         let deviator = deviator(cell.strength.as_ref(), CORRECTOR);
         for b in boxes.iter().filter_map(|&b| rows_of(b, band.forces)) {
             // Every force at n, as the predictor made it: the predictor's
@@ -457,7 +458,7 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
                     density: &cell.density_0,
                     sound_speed: &cell.sound_speed_0,
                     pressure: &cell.pressure_0,
-                    deviator: self::deviator(cell.strength.as_ref(), false),
+                    deviator: deviator_n,
                 };
                 forces::forces_n::<RZ>(
                     ext,
@@ -487,7 +488,7 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
                 x: &node.x_0,
                 y: &node.y_0,
                 pressure: &cell.pressure_0,
-                deviator: self::deviator(cell.strength.as_ref(), false),
+                deviator: deviator_n,
             });
             let inp = forces::StressInput {
                 x: &node.x_1,

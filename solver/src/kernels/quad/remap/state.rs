@@ -172,19 +172,21 @@ pub struct SweepFluxes {
 }
 
 impl SweepFluxes {
-    /// Size the arrays for a patch of extent `ext` (the history fluxes only
-    /// with `strength`); kept storage is reused.
-    pub(super) fn fit(&mut self, ext: Extent, strength: bool) {
+    /// Size the arrays for a patch of extent `ext` with `histories` history
+    /// fields (0 for a fluid); kept storage is reused.
+    pub(super) fn fit(&mut self, ext: Extent, histories: usize) {
         let (cl, nl) = (ext.cell_len(), ext.node_len());
-        let h = if strength { cl } else { 0 };
-        let lens = [cl, cl, h, h, h, h, h, nl, nl, nl, nl, nl];
-        let arrays = [&mut self.mass, &mut self.energy]
+        for (k, h) in self.hist.iter_mut().enumerate() {
+            h.resize(if k < histories { cl } else { 0 }, 0.0);
+        }
+        for v in [&mut self.mass, &mut self.energy] {
+            v.resize(cl, 0.0);
+        }
+        for v in [&mut self.nm, &mut self.dual]
             .into_iter()
-            .chain(&mut self.hist)
-            .chain([&mut self.nm, &mut self.dual])
-            .chain(&mut self.mom);
-        for (v, len) in arrays.zip(lens) {
-            v.resize(len, 0.0);
+            .chain(&mut self.mom)
+        {
+            v.resize(nl, 0.0);
         }
     }
 

@@ -176,11 +176,18 @@ pub fn sweep(p: &mut Patch, a: &mut PatchAle, d: usize, first: bool) -> Option<F
     }
     LENT.with_borrow_mut(|lent| {
         std::mem::swap(&mut a.flux, lent);
-        a.flux.fit(p.ext, p.cell.strength.is_some());
+        a.flux
+            .fit(p.ext, p.cell.strength.as_ref().map_or(0, histories));
         let fault = sweep_patch(p, a, d, first);
         std::mem::swap(&mut a.flux, lent);
         fault
     })
+}
+
+/// How many history fields a sweep advects: s_xx, s_yy, s_xy, εp, and
+/// damage where a material can fail (else it is not carried).
+fn histories(st: &crate::mesh::patch::StrengthFields) -> usize {
+    if st.has_damage() { 5 } else { 4 }
 }
 
 /// [`sweep`] with the patch's flux buffers in place.
@@ -327,11 +334,9 @@ fn face_fluxes(ext: Extent, r: Ranges, a: &mut PatchAle, cell: &mut CellFields) 
             &st.eps_p_0,
             &st.damage_0,
         ];
-        // Damage only where a material can fail (else it is not carried).
-        let carried = if st.has_damage() { 5 } else { 4 };
         for ((q, out), sl) in fields
             .into_iter()
-            .take(carried)
+            .take(histories(st))
             .zip(hist.iter_mut())
             .zip(s_hist.iter_mut())
         {
@@ -532,7 +537,7 @@ fn update_cells(
         let vol = [&vol[d][s..][..len], &vol[d][s + ca..][..len]];
         // History by volume first, while the volumes are those before.
         if let Some(st) = cell.strength.as_mut() {
-            let carried = if st.has_damage() { 5 } else { 4 };
+            let carried = histories(st);
             let fields = [
                 (&mut st.stress_xx_0, &mut st.stress_xx_1, false),
                 (&mut st.stress_yy_0, &mut st.stress_yy_1, false),
