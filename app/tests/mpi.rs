@@ -156,8 +156,9 @@ fn the_expanding_ring_fails_and_fragments_alike_on_1_2_and_3_ranks() {
         &inputs("paper/expanding_ring.toml"),
         &["mesh.max_patch=60"],
     );
-    // It did fail and break up (else the comparison proves less).
-    assert!(s["failure"]["fragments"].as_u64().unwrap_or(0) > 1, "{s}");
+    // It did fail and break up (else the comparison proves less): the 20
+    // fragments of seed 1 (tests/tests/verify_ring.rs), on every rank count.
+    assert_eq!(s["failure"]["fragments"].as_u64(), Some(20), "{s}");
     assert!(
         s["failure"]["failed_cells"].as_u64().unwrap_or(0) > 0,
         "{s}"
@@ -359,10 +360,20 @@ fn a_checkpoint_written_in_parallel_on_2_ranks_continues_on_1_and_3_bit_identica
         let (s, r) = (summary(&serial), summary(&out));
         assert_eq!(r["ranks"], n as u64);
         assert_eq!((&r["cycles"], &r["energy"]), (&s["cycles"], &s["energy"]));
-        // It continued from the checkpoint: its history starts at that cycle.
+        // It continued from the checkpoint: its history starts at that cycle,
+        // and its rows are the serial run's from there on, byte for byte.
         let history = std::fs::read_to_string(out.join("history.csv")).expect("history");
         let first = history.lines().nth(1).expect("a row");
         assert!(first.starts_with(&format!("{cycle},")), "{first:.40}");
+        let full = std::fs::read_to_string(serial.join("history.csv")).expect("history");
+        let from = full
+            .lines()
+            .position(|l| l.starts_with(&format!("{cycle},")))
+            .expect("the checkpoint's cycle in the serial history");
+        assert!(
+            full.lines().skip(from).eq(history.lines().skip(1)),
+            "the history on {n} ranks after the checkpoint differs"
+        );
     }
     // Without its part the checkpoint is refused, naming the missing file.
     std::fs::remove_file(two.join(format!("checkpoint_{cycle}.part1.h5"))).expect("remove");

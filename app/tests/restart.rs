@@ -1,7 +1,7 @@
 //! Checkpoints and restart through the command line:
 //! `--restart` ends bit-identical to an uninterrupted run, with and without
-//! AMR; corrupt, truncated, foreign and mismatched checkpoints exit 2 with the
-//! reason; field dumps come with an XDMF series; `spall inspect` summarises.
+//! AMR, on the same and on a different thread count; corrupt, truncated,
+//! foreign and mismatched checkpoints exit 2 with the reason; field dumps come with an XDMF series; `spall inspect` summarises.
 
 mod common;
 
@@ -16,7 +16,11 @@ fn same_file(a: &Path, b: &Path) {
     assert!(x == y, "{} and {} differ", a.display(), b.display());
 }
 
-fn check_restart(name: &str, set: &[&str]) {
+/// Run the impact with `set` and checkpoints every 10 µs on one thread, then
+/// continue from its first checkpoint on `threads` threads in a fresh folder:
+/// `cells.csv`, `nodes.csv` and the history's rows from the checkpoint's
+/// cycle on are byte for byte the uninterrupted run's.
+fn check_restart(name: &str, set: &[&str], threads: &str) {
     let whole = tmp(&format!("{name}-whole"));
     let mut args: Vec<&str> = vec!["--set", "output.checkpoint_every=10.0"];
     for s in set {
@@ -33,7 +37,14 @@ fn check_restart(name: &str, set: &[&str]) {
     for s in set {
         args2.extend(["--set", s]);
     }
-    let o = run(&resumed, &args2);
+    let mut resume = common::impact_args(&resumed, &args2);
+    let at = resume
+        .iter()
+        .position(|a| a == "--threads")
+        .expect("--threads")
+        + 1;
+    resume[at] = threads.to_string();
+    let o = spall(&resume.iter().map(String::as_str).collect::<Vec<_>>());
     assert_ok(&o);
     same_file(&whole.join("cells.csv"), &resumed.join("cells.csv"));
     same_file(&whole.join("nodes.csv"), &resumed.join("nodes.csv"));
@@ -57,30 +68,52 @@ fn check_restart(name: &str, set: &[&str]) {
         "the resumed history starts at {first:.40}, not at cycle {cycle}"
     );
     assert!(cycle > 0);
+    // Its rows are the uninterrupted run's from that cycle on, byte for byte.
+    let full = std::fs::read_to_string(whole.join("history.csv")).expect("history");
+    let from = full
+        .lines()
+        .position(|l| l.starts_with(&format!("{cycle},")))
+        .expect("the checkpoint's cycle in the whole history");
+    let (a, b): (Vec<&str>, Vec<&str>) = (
+        full.lines().skip(from).collect(),
+        history.lines().skip(1).collect(),
+    );
+    assert_eq!(
+        full.lines().next(),
+        history.lines().next(),
+        "history header"
+    );
+    assert_eq!(a.len(), b.len(), "history rows after the checkpoint");
+    if let Some(k) = (0..a.len()).find(|&k| a[k] != b[k]) {
+        panic!(
+            "history row {k} after the checkpoint differs:\n{}\n{}",
+            a[k], b[k]
+        );
+    }
 }
 
 #[test]
 fn a_restarted_amr_run_ends_bit_identical() {
-    check_restart("amr", &[]);
+    check_restart("amr", &[], "1");
 }
 
 #[test]
 fn a_restarted_amr_run_with_the_coarsening_remap_ends_bit_identical() {
     // The remap alternates its sweep order with the cycle and the fine
     // levels go on from the remapped state (three ghost layers).
-    check_restart("amr-remap", &["amr.coarsen=\"remap\""]);
+    check_restart("amr-remap", &["amr.coarsen=\"remap\""], "2");
 }
 
 #[test]
 fn a_restarted_amr_run_with_ale_relaxation_ends_bit_identical() {
     // Relaxation on the hierarchy every 5 cycles: the remap parity and the
     // ALE tallies come back from the checkpoint.
-    check_restart("amr-ale", &["ale.enabled=true", "ale.every=5"]);
+    check_restart("amr-ale", &["ale.enabled=true", "ale.every=5"], "2");
 }
 
 #[test]
 fn a_restarted_single_level_run_ends_bit_identical() {
-    check_restart("uniform", &["amr.max_levels=1", "mesh.cells=[8,24]"]);
+    check_restart("uniform", &["amr.max_levels=1", "mesh.cells=[8,24]"], "2");
 }
 
 #[test]

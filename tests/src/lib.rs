@@ -52,6 +52,28 @@ pub fn run(rel: &str, overrides: &[&str]) -> Simulation {
     sim
 }
 
+/// Assert that `got` is the figure `want` the docs state for `what`, within
+/// `rel` of it (relative). The verification pages' golden values are held at
+/// about their own precision (0.5% or tighter), so a regression of a few
+/// tenths of a percent fails.
+#[track_caller]
+pub fn assert_figure(what: &str, got: f64, want: f64, rel: f64) {
+    assert!(
+        (got - want).abs() <= rel * want.abs(),
+        "{what}: {got} where the docs state {want} (within {rel:e} relative)"
+    );
+}
+
+/// Assert that `got` is `want` within `abs` (absolute): for figures stated
+/// to a number of decimals, such as a position or a time.
+#[track_caller]
+pub fn assert_within(what: &str, got: f64, want: f64, abs: f64) {
+    assert!(
+        (got - want).abs() <= abs,
+        "{what}: {got} where the docs state {want} (within {abs:e})"
+    );
+}
+
 /// Assert a run's audits: its mass against the initial mass plus what came
 /// in through open faces, within `mass_tol` relative, and the energy audit's
 /// relative error below `energy_tol`.

@@ -7,7 +7,7 @@
 use spall_solver::amr::cluster::box_union_contains;
 use spall_solver::amr::level::Hierarchy;
 use spall_solver::diagnostics;
-use spall_tests::{build, mean_period, run, run_with};
+use spall_tests::{assert_figure, assert_within, build, mean_period, run, run_with};
 
 /// Final bar length (the tip probe's y) and the run's figures.
 struct Impact {
@@ -52,23 +52,30 @@ fn three_level_impact_matches_the_uniform_finest_mesh() {
         "uniform 36x108: eps_p {:.4} tip {:.4} zone-cycles {}",
         uniform.eps_p, uniform.tip, uniform.zone_cycles
     );
-    let de = (amr.eps_p - uniform.eps_p).abs() / uniform.eps_p;
-    assert!(de < 0.03, "max eps_p {} vs {}", amr.eps_p, uniform.eps_p);
-    let dl = (amr.tip - uniform.tip).abs() / uniform.tip;
-    assert!(dl < 0.01, "bar length {} vs {}", amr.tip, uniform.tip);
-    // The bar shortened (it hit the wall) and flowed plastically.
-    assert!(amr.tip < 2.347 * 0.9 && amr.eps_p > 0.5);
-    assert!(amr.energy_error < 5e-3, "energy error {}", amr.energy_error);
-    assert!(amr.mass_error < 1e-12, "mass error {}", amr.mass_error);
-    // The point of AMR: far fewer cell updates than the uniform mesh (0.44
-    // of them at the scene's threshold; the wall-time ratio is measured by
-    // `spall bench`, not here).
-    assert!(
-        (amr.zone_cycles as f64) < 0.5 * uniform.zone_cycles as f64,
-        "{} vs {} zone-cycles",
-        amr.zone_cycles,
-        uniform.zone_cycles
+    println!(
+        "mass errors: AMR {:.2e}, uniform {:.2e}; uniform energy {:.2e}",
+        amr.mass_error, uniform.mass_error, uniform.energy_error
     );
+    // The figures of the README and docs/verification.md ("AMR"), each to
+    // its last stated digit: max εp 1.6286 against 1.6067 (+1.37%), length
+    // 1.9883 against 1.9832 (+0.26%), energy 1.8e-3 lost at the coarse-fine
+    // interfaces (the uniform run: round-off), mass exact, 0.435 of the
+    // uniform run's 17 849 808 cell updates (the wall-time ratio is measured
+    // by `spall bench`, not here).
+    assert_within("AMR max eps_p", amr.eps_p, 1.6286, 1e-4);
+    assert_within("uniform max eps_p", uniform.eps_p, 1.6067, 1e-4);
+    assert_within("AMR length", amr.tip, 1.9883, 1e-4);
+    assert_within("uniform length", uniform.tip, 1.9832, 1e-4);
+    assert_figure("AMR energy error", amr.energy_error, 1.80e-3, 5e-3);
+    assert!(
+        uniform.energy_error < 5e-13,
+        "uniform energy {}",
+        uniform.energy_error
+    );
+    assert!(amr.mass_error < 1e-14, "mass error {}", amr.mass_error);
+    assert_eq!(uniform.zone_cycles, 17_849_808);
+    let dz = amr.zone_cycles as f64 / uniform.zone_cycles as f64;
+    assert_within("AMR share of the cell updates", dz, 0.435, 1e-3);
     // The study's better operating point (README, "Speed against accuracy"):
     // a lower threshold on level 0 and three times it on level 1
     // (`level_factor = 3`) is both cheaper and nearer the uniform run than
@@ -82,9 +89,43 @@ fn three_level_impact_matches_the_uniform_finest_mesh() {
     let dl = (lf.tip - uniform.tip).abs() / uniform.tip;
     let dz = lf.zone_cycles as f64 / uniform.zone_cycles as f64;
     println!("level_factor 3: eps_p {de:.4e} length {dl:.4e} updates {dz:.4}");
-    assert!(de < 0.003 && dl < 0.0026, "eps_p {de}, length {dl}");
-    assert!(dz < 0.385 && lf.zone_cycles < amr.zone_cycles, "{dz}");
-    assert!(lf.mass_error < 1e-12 && lf.energy_error < 5e-3);
+    assert_within("level_factor 3: max eps_p error", de, 2.29e-3, 1e-5);
+    assert_within("level_factor 3: length error", dl, 2.39e-3, 1e-5);
+    assert_within("level_factor 3: share of the updates", dz, 0.379, 1e-3);
+    assert!(lf.mass_error < 1e-14 && lf.energy_error < 5e-3);
+}
+
+/// The README's `spall study` table over the indicator's threshold (3 levels
+/// from 4x12 against the uniform 36x108 run): each row's cell updates and
+/// its signed errors of max εp and of the length, to the digits the table
+/// prints (the scene's own threshold, 0.045, is the row the test above
+/// holds).
+#[test]
+fn the_readme_threshold_study_rows_hold() {
+    let uniform = impact(&["mesh.cells=[36,108]", "amr.max_levels=1"]);
+    for (threshold, updates, eps_err, tip_err) in [
+        ("0.01", 1.025e7, 0.467, 0.054),
+        ("0.02", 8.528e6, 1.021, 0.110),
+        ("0.1", 4.214e6, -10.757, 0.517),
+    ] {
+        let set = format!("amr.indicator.0.threshold={threshold}");
+        let r = impact(&[&set]);
+        let de = 100.0 * (r.eps_p - uniform.eps_p) / uniform.eps_p;
+        let dl = 100.0 * (r.tip - uniform.tip) / uniform.tip;
+        println!(
+            "threshold {threshold}: {} cell updates, max eps_p {de:+.3}%, length {dl:+.3}%",
+            r.zone_cycles
+        );
+        let what = format!("threshold {threshold}");
+        assert_figure(
+            &format!("{what}: cell updates"),
+            r.zone_cycles as f64,
+            updates,
+            5e-4,
+        );
+        assert_within(&format!("{what}: max eps_p error (%)"), de, eps_err, 5e-4);
+        assert_within(&format!("{what}: length error (%)"), dl, tip_err, 5e-4);
+    }
 }
 
 /// Every copy of a node shared by several patches of a level holds the same
@@ -158,11 +199,18 @@ fn a_finer_hierarchy_matches_its_uniform_mesh_too() {
         "8x24+2 levels: eps_p {:.4} tip {:.4} energy {:.2e}; uniform 72x216: eps_p {:.4} tip {:.4}",
         amr.eps_p, amr.tip, amr.energy_error, uniform.eps_p, uniform.tip
     );
-    assert!((amr.eps_p - uniform.eps_p).abs() < 0.03 * uniform.eps_p);
-    assert!((amr.tip - uniform.tip).abs() < 0.005 * uniform.tip);
-    assert!(amr.energy_error < 5e-3, "energy error {}", amr.energy_error);
-    assert!(amr.mass_error < 1e-12);
-    assert!((amr.zone_cycles as f64) < 0.6 * uniform.zone_cycles as f64);
+    let dz = amr.zone_cycles as f64 / uniform.zone_cycles as f64;
+    println!("8x24+2 levels: {dz:.4} of the uniform run's cell updates");
+    // docs/verification.md ("Coarse-fine interfaces"): εp 1.7108 against
+    // 1.6898 (+1.2%), length 1.9831 against 1.9806 cm (+0.13%), energy error
+    // 1.64e-3, at 0.392 of the cell updates.
+    assert_within("AMR max eps_p", amr.eps_p, 1.7108, 1e-4);
+    assert_within("uniform max eps_p", uniform.eps_p, 1.6898, 1e-4);
+    assert_within("AMR length", amr.tip, 1.9831, 1e-4);
+    assert_within("uniform length", uniform.tip, 1.9806, 1e-4);
+    assert_figure("AMR energy error", amr.energy_error, 1.64e-3, 5e-3);
+    assert!(amr.mass_error < 1e-14, "mass error {}", amr.mass_error);
+    assert_within("share of the cell updates", dz, 0.392, 1e-3);
 }
 
 #[test]
@@ -218,10 +266,22 @@ fn the_papers_coarsening_remap_matches_the_uniform_mesh_too() {
             "{coarsen}: eps_p {:.4} tip {:.4} energy {:.2e} (uniform {:.4} {:.4})",
             amr.eps_p, amr.tip, amr.energy_error, uniform.eps_p, uniform.tip
         );
-        assert!((amr.eps_p - uniform.eps_p).abs() < 0.03 * uniform.eps_p);
-        assert!((amr.tip - uniform.tip).abs() < 0.01 * uniform.tip);
-        assert!(amr.energy_error < 5e-3, "energy error {}", amr.energy_error);
-        assert!(amr.mass_error < 1e-12, "mass error {:e}", amr.mass_error);
+        // docs/verification.md's table: remap 1.6401, 1.9861, 1.0e-3;
+        // before_regrid 1.6391, 1.9860, 9.9e-4 (uniform 1.6067, 1.9832).
+        let (eps, tip, energy) = if coarsen == "remap" {
+            (1.6401, 1.9861, 1.00e-3)
+        } else {
+            (1.6391, 1.9860, 9.94e-4)
+        };
+        assert_within(&format!("{coarsen}: max eps_p"), amr.eps_p, eps, 1e-4);
+        assert_within(&format!("{coarsen}: length"), amr.tip, tip, 1e-4);
+        assert_figure(
+            &format!("{coarsen}: energy error"),
+            amr.energy_error,
+            energy,
+            5e-3,
+        );
+        assert!(amr.mass_error < 1e-14, "mass error {:e}", amr.mass_error);
     }
     let mut sim = build(
         "paper/impact_2d.toml",
@@ -247,8 +307,12 @@ fn subcycled_and_global_steps_agree() {
         "subcycle eps_p {:.4} tip {:.5}; global eps_p {:.4} tip {:.5}",
         sub.eps_p, sub.tip, glob.eps_p, glob.tip
     );
-    assert!((sub.eps_p - glob.eps_p).abs() < 0.03 * glob.eps_p);
-    assert!((sub.tip - glob.tip).abs() < 2e-3 * glob.tip);
+    // docs/verification.md: they agree to 0.4% in εp (1.0593 against
+    // 1.0553) and 0.01% in length (2.04838 against 2.04819) at 15 µs.
+    assert_within("subcycled max eps_p", sub.eps_p, 1.0593, 1e-4);
+    assert_within("global max eps_p", glob.eps_p, 1.0553, 1e-4);
+    assert_within("subcycled length", sub.tip, 2.04838, 1e-5);
+    assert_within("global length", glob.tip, 2.04819, 1e-5);
     // Global stepping takes every level at the finest step: more cell
     // updates, and r^2 = 9 times as many base steps give or take the
     // hierarchy's evolution.
@@ -260,12 +324,12 @@ fn subcycled_and_global_steps_agree() {
         sub.cycles
     );
     for r in [&sub, &glob] {
-        assert!(r.energy_error < 1e-2 && r.mass_error < 1e-12);
+        assert!(r.energy_error < 1e-2 && r.mass_error < 1e-14);
     }
 }
 
 #[test]
-fn amr_runs_are_bit_identical_on_one_and_two_threads() {
+fn amr_runs_are_bit_identical_on_any_thread_count() {
     let o = ["time.t_end=12.0", "mesh.cells=[8,24]", "mesh.max_patch=8"];
     let on = |threads: usize| {
         rayon::ThreadPoolBuilder::new()
@@ -274,15 +338,21 @@ fn amr_runs_are_bit_identical_on_one_and_two_threads() {
             .expect("pool")
             .install(|| run("paper/impact_2d.toml", &o))
     };
-    let (one, two) = (on(1), on(2));
+    let one = on(1);
     assert!(one.hierarchy().levels.len() > 1);
-    assert_eq!(one.patch_boxes(), two.patch_boxes());
-    assert_eq!(one.cycle(), two.cycle());
-    assert!(
-        one.cell_records() == two.cell_records(),
-        "leaf cells differ"
-    );
-    assert!(one.node_records() == two.node_records(), "nodes differ");
+    for threads in [2, 3, 8] {
+        let other = on(threads);
+        assert_eq!(one.patch_boxes(), other.patch_boxes(), "{threads} threads");
+        assert_eq!(one.cycle(), other.cycle(), "{threads} threads");
+        assert!(
+            one.cell_records() == other.cell_records(),
+            "{threads} threads: leaf cells differ"
+        );
+        assert!(
+            one.node_records() == other.node_records(),
+            "{threads} threads: nodes differ"
+        );
+    }
 }
 
 #[test]
@@ -304,10 +374,8 @@ fn a_shock_crossing_a_static_patch_keeps_energy() {
     let w = a.boundary_work;
     let err = (a.now.total() - a.initial - w).abs() / w.abs();
     println!("piston with static patch: |E - E0 - W| / W = {err:.2e}");
-    assert!(
-        err < 1e-4,
-        "interface energy error {err:e} of the piston work"
-    );
+    // docs/verification.md: 4.7e-6 of the piston work.
+    assert_figure("interface energy error", err, 4.71e-6, 5e-3);
     let (m0, m) = sim.masses();
     assert!(((m - m0) / m0).abs() < 1e-13);
 }
@@ -335,10 +403,9 @@ fn an_l_shaped_fine_level_keeps_energy() {
     let a = sim.audit_energy();
     let err = (a.now.total() - a.initial - a.boundary_work).abs() / a.boundary_work.abs();
     println!("piston with an L-shaped fine level: |E - E0 - W| / W = {err:.2e}");
-    assert!(
-        err < 1e-4,
-        "interface energy error {err:e} of the piston work"
-    );
+    // docs/verification.md: 3.1e-5 of the piston work (7e-2 when the coarse
+    // ghosts' corner forces reached the interface nodes).
+    assert_figure("interface energy error", err, 3.14e-5, 5e-3);
 }
 
 #[test]
@@ -368,10 +435,14 @@ fn plate_with_a_static_patch_keeps_the_uniform_period() {
         "plate: static AMR {p_amr:.3} us (drift {drift:.2e}), uniform 12x72 {p_uni:.3} \
          (drift {drift_uni:.2e}), base 4x24 {p_base:.3}"
     );
-    assert!((p_amr - p_uni).abs() < 0.01 * p_uni, "{p_amr} vs {p_uni}");
-    // The refined patch moves the period from the base mesh's towards the fine one.
-    assert!(p_amr < p_base, "{p_amr} vs base {p_base}");
-    assert!(drift < 0.01, "energy drifted by {drift:e} after the drive");
+    // docs/verification.md: 60.10 µs with the static patch against 59.78
+    // uniform 12x72 (0.5%) and 60.39 on the 4x24 base alone; the energy
+    // drifts 0.14% after the drive (the uniform mesh: round-off).
+    assert_within("static AMR period", p_amr, 60.10, 0.01);
+    assert_within("uniform 12x72 period", p_uni, 59.78, 0.01);
+    assert_within("base 4x24 period", p_base, 60.39, 0.01);
+    assert_figure("drift after the drive", drift, 1.38e-3, 5e-3);
+    assert!(drift_uni < 1e-14, "uniform drift {drift_uni:e}");
 }
 
 #[test]
@@ -410,7 +481,11 @@ fn leaving_out_the_cells_deep_under_a_finer_level_changes_nothing() {
             full.zone_cycles() - skip.zone_cycles(),
             full.zone_cycles()
         );
-        assert!(skip.zone_cycles() < full.zone_cycles());
+        // docs/verification.md: leaving them out takes 1.5% of the 8x24
+        // hierarchy's cell updates and 2.7% of the 4x12 one's (to 12 µs).
+        let share = (full.zone_cycles() - skip.zone_cycles()) as f64 / full.zone_cycles() as f64;
+        let want = if base.len() == 3 { 0.0151 } else { 0.0274 };
+        assert_within("cell updates left out", share, want, 2e-4);
     }
 }
 

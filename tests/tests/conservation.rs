@@ -19,7 +19,7 @@ fn audit(rel: &str, overrides: &[&str]) {
         a.relative_error
     );
     assert!(
-        a.relative_error < 1e-9,
+        a.relative_error < 5e-13,
         "{rel}: energy error {}",
         a.relative_error
     );
@@ -56,8 +56,12 @@ fn driven_problems_balance_energy_with_boundary_work() {
     );
     let a = sim.audit_energy();
     assert!(a.boundary_work > 0.0, "the piston does positive work");
+    println!(
+        "verify/piston.toml: relative error {:.2e}",
+        a.relative_error
+    );
     assert!(
-        a.relative_error < 1e-9,
+        a.relative_error < 5e-13,
         "piston energy error {}",
         a.relative_error
     );

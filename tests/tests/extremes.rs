@@ -9,7 +9,7 @@
 //! keeps a finite last good state.
 
 use spall_solver::{Simulation, SolverError};
-use spall_tests::build;
+use spall_tests::{assert_figure, assert_within, build};
 
 /// Check the state: every cell finite with positive volume and density,
 /// εp and damage non-negative, failed exactly where D ≥ 1.
@@ -79,8 +79,14 @@ fn completes(rel: &str, sets: &[&str], every: u64, energy_tol: f64) -> Simulatio
     let what = format!("{rel} {sets:?}");
     let mut sim = build(rel, sets);
     run_checked(&mut sim, &what, every).unwrap_or_else(|e| panic!("{what}: {e}"));
+    // Mass is exact on one level (cell masses never change) and to
+    // round-off of the sums on a hierarchy (regrids regroup them).
     let (m0, m1) = sim.masses();
-    assert!(((m1 - m0) / m0).abs() < 1e-13, "{what}: mass {m0} -> {m1}");
+    if sim.hierarchy().levels.len() == 1 {
+        assert_eq!(m0, m1, "{what}: mass");
+    } else {
+        assert!(((m1 - m0) / m0).abs() < 1e-14, "{what}: mass {m0} -> {m1}");
+    }
     let a = sim.audit_energy();
     assert!(
         a.relative_error < energy_tol,
@@ -133,8 +139,9 @@ fn impacts_from_1_m_s_to_1_km_s_complete_and_6_km_s_stops_at_a_named_cell() {
     let msg = e.to_string();
     assert!(msg.contains("cell (") && msg.contains("near ("), "{msg}");
     check_state(&sim, "6 km/s, the last good state");
+    assert_within("6 km/s: last good state's time", sim.time(), 4.3, 0.05);
     let a = sim.audit_energy();
-    assert!(a.relative_error < 3e-8, "{}", a.relative_error);
+    assert_figure("6 km/s: energy error", a.relative_error, 1.4e-8, 0.05);
 }
 
 #[test]
@@ -151,7 +158,7 @@ fn cfl_numbers_from_0_05_to_1_0_give_the_same_answer() {
         let sim = completes("paper/impact_2d.toml", &sets, 50, 1e-12);
         eps.push((sim.maxima().eps_p, probe(&sim, "tip.y")));
     }
-    // Measured: max εp 0.6833 / 0.6835 / 0.6998 (+2.4% at 0.9), tip
+    // docs/verification.md: max εp 0.6833 / 0.6835 / 0.6998 (+2.4% at 0.9), tip
     // 2.12086 / 2.12085 / 2.12294 (+0.10%). Above 0.9 the hourglass
     // filter's damping makes the step unstable (max εp 2.9 at 1.0 when it
     // was taken; docs/verification.md, "Extremes"), so the steps use 0.9,
@@ -169,11 +176,35 @@ fn cfl_numbers_from_0_05_to_1_0_give_the_same_answer() {
             .any(|(k, why)| k == "time.cfl" && why.contains("the steps use 0.90")),
         "{notes:?}"
     );
-    let (e0, y0) = eps[1];
-    for (e, y) in &eps {
-        assert!((e / e0 - 1.0).abs() < 0.03, "{eps:?}");
-        assert!((y / y0 - 1.0).abs() < 1.2e-3, "{eps:?}");
+    // The docs' figures, each to its last stated digit.
+    let want = [(0.6833, 2.12086), (0.6835, 2.12085), (0.6998, 2.12294)];
+    for (k, (e, y)) in want.into_iter().enumerate() {
+        assert_within(&format!("max eps_p, CFL case {k}"), eps[k].0, e, 1e-4);
+        assert_within(&format!("tip, CFL case {k}"), eps[k].1, y, 1e-5);
     }
+}
+
+#[test]
+fn a_gas_a_millionth_of_its_neighbours_density_is_crushed_at_the_wall() {
+    // Sod's tube with rho = 1e-6, p = 1e-7 on the right (docs/verification.md,
+    // "Extremes"): the light gas's Lagrangian cells take the whole
+    // compression and the one at the right wall collapses at t = 0.158: a
+    // numerical error naming it, the last good state kept.
+    let light = "region.1.density=1e-6";
+    let p = "region.1.pressure=1e-7";
+    let mut sim = build("verify/sod.toml", &[light, p]);
+    let e = run_checked(&mut sim, "light gas", 10).expect_err("the wall cell collapses");
+    assert!(e.is_numerical(), "{e}");
+    let msg = e.to_string();
+    println!("light gas: {msg}");
+    assert!(
+        msg.contains("near (1.000000e0, "),
+        "the cell at the right wall: {msg}"
+    );
+    check_state(&sim, "light gas, the last good state");
+    assert_within("light gas: last good state's time", sim.time(), 0.158, 5e-4);
+    let (m0, m1) = sim.masses();
+    assert_eq!(m0, m1, "mass of the last good state");
 }
 
 #[test]
@@ -223,7 +254,7 @@ fn a_hundred_thousand_cycles_keep_mass_exact_and_energy_to_round_off() {
         ],
         10_000,
         // Measured 2.3e-15.
-        1e-13,
+        5e-15,
     );
     assert_eq!(sim.cycle(), 100_000);
 }
@@ -241,7 +272,7 @@ fn five_levels_keep_mass_exact() {
         5,
         // The coarse-fine interfaces lose energy (docs/verification.md,
         // "AMR"): measured 4.5e-7 with 14 337 cells on level 4.
-        1e-6,
+        5e-7,
     );
     assert_eq!(sim.hierarchy().levels.len(), 5, "all five levels in use");
 }

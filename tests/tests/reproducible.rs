@@ -1,4 +1,5 @@
-//! Reproducibility: results are bit-identical for any thread count and for any
+//! Reproducibility: results are bit-identical for any thread count (1, 2, 3
+//! and 8 threads on the one-level, 3-level and ALE impacts) and for any
 //! split of the base level into patches (the ghost exchange and the fixed-order
 //! nodal sums make a node shared by two patches identical in both).
 
@@ -37,33 +38,58 @@ fn assert_identical(
     }
 }
 
+/// The thread counts every whole-run comparison covers: one, the machine's
+/// two, an odd count (rows and patches split unevenly) and more threads than
+/// cores.
+const THREADS: [usize; 4] = [1, 2, 3, 8];
+
 #[test]
-fn one_and_two_threads_are_bit_identical() {
+fn every_thread_count_gives_the_same_bits() {
     let o = [
         "mesh.cells=[24,72]",
         "mesh.max_patch=16",
         "time.t_end=10.0",
         "amr.max_levels=1",
     ];
-    same_on_one_and_two_threads(&o, "impact 1 vs 2 threads");
+    same_on_every_thread_count("paper/impact_2d.toml", &o, "impact on one level");
 }
 
-/// The impact with `overrides` on 1 and on 2 threads: identical.
-fn same_on_one_and_two_threads(overrides: &[&str], what: &str) {
-    let one = run_on(1, "paper/impact_2d.toml", overrides);
-    let two = run_on(2, "paper/impact_2d.toml", overrides);
-    assert_identical(&one, &two, what);
+/// `rel` with `overrides` on each of [`THREADS`]: identical to one thread.
+fn same_on_every_thread_count(rel: &str, overrides: &[&str], what: &str) {
+    let one = run_on(1, rel, overrides);
+    for &n in &THREADS[1..] {
+        let other = run_on(n, rel, overrides);
+        assert_identical(&one, &other, &format!("{what}: 1 vs {n} threads"));
+    }
 }
 
 #[test]
-fn ale_on_a_hierarchy_with_the_coarsening_remap_is_bit_identical_on_one_and_two_threads() {
+fn the_three_level_impact_is_bit_identical_on_every_thread_count() {
+    // The paper's scene as bundled (3 levels from 4x12, regrids every 4
+    // steps, subcycled) to 12 µs.
+    same_on_every_thread_count(
+        "paper/impact_2d.toml",
+        &["time.t_end=12.0"],
+        "3-level impact",
+    );
+}
+
+#[test]
+fn the_relaxed_fast_impact_is_bit_identical_on_every_thread_count() {
+    // verify/impact_ale at 1300 m/s, relaxed every cycle, into the splash
+    // (the Lagrangian mesh of this scene folds at 26 µs).
+    same_on_every_thread_count("verify/impact_ale.toml", &["time.t_end=15.0"], "ALE impact");
+}
+
+#[test]
+fn ale_on_a_hierarchy_with_the_coarsening_remap_is_bit_identical_on_every_thread_count() {
     let o = [
         "time.t_end=15.0",
         "ale.enabled=true",
         "ale.every=5",
         "amr.coarsen=\"remap\"",
     ];
-    same_on_one_and_two_threads(&o, "3-level ALE impact 1 vs 2 threads");
+    same_on_every_thread_count("paper/impact_2d.toml", &o, "3-level ALE impact");
 }
 
 #[test]

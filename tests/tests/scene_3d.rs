@@ -83,7 +83,7 @@ fn the_sod_3d_scene_is_the_2d_strip_along_z() {
     println!("sod_3d vs sod (2D): density {dr:.2e}, pressure {dp:.2e}, position {dz:.2e}");
     // Measured 7.6e-14 (density), 6.6e-14 (pressure), 5.9e-14 (position).
     assert!(
-        dr < 2e-13 && dp < 2e-13 && dz < 2e-13,
+        dr < 1e-13 && dp < 1e-13 && dz < 1e-13,
         "{dr:e} {dp:e} {dz:e}"
     );
     // No transverse motion: x and y velocities exactly zero, nodes on the
@@ -181,7 +181,11 @@ fn a_piston_on_a_high_face_mirrors_the_2d_piston() {
     // bit is 100 times coarser than near the 2D piston's x = 0 (the x−
     // piston of verify_hex.rs agrees to 5e-13 in density); the stiff EOS
     // amplifies the density's round-off about 200-fold in the pressure.
-    assert!(dr < 1e-11 && dp < 2e-9 && de < 1e-9, "{dr:e} {dp:e} {de:e}");
+    // docs/verification.md: 7.0e-12, 1.4e-9, 7.4e-10.
+    assert!(
+        dr < 8e-12 && dp < 1.5e-9 && de < 8e-10,
+        "{dr:e} {dp:e} {de:e}"
+    );
     // The face node moved by −0.002 × 50 along z.
     let v = s3.probe_values();
     assert!((v[2] - (100.0 - 0.1)).abs() < 1e-11, "face z = {}", v[2]);
@@ -423,7 +427,9 @@ grip = true
         d[0], d[1], d[2]
     );
     // Measured 2.1e-14, 2.7e-11, 2.0e-13.
-    assert!(d[0] < 1e-13 && d[1] < 1e-10 && d[2] < 1e-12, "{d:?}");
+    // docs/verification.md: ρ 2.1e-14 / 1.3e-14, p 2.7e-11 / 2.2e-11, εp
+    // 2.0e-13 / 1.7e-13 (gripped / sheared).
+    assert!(d[0] < 3e-14 && d[1] < 3e-11 && d[2] < 3e-13, "{d:?}");
 }
 
 #[test]
@@ -445,7 +451,9 @@ table = [[0.0, 0.0], [10.0, 0.004]]
         d[0], d[1], d[2]
     );
     // Measured 1.3e-14, 2.2e-11, 1.7e-13.
-    assert!(d[0] < 1e-13 && d[1] < 1e-10 && d[2] < 1e-12, "{d:?}");
+    // docs/verification.md: ρ 2.1e-14 / 1.3e-14, p 2.7e-11 / 2.2e-11, εp
+    // 2.0e-13 / 1.7e-13 (gripped / sheared).
+    assert!(d[0] < 3e-14 && d[1] < 3e-11 && d[2] < 3e-13, "{d:?}");
 }
 
 /// A copper flyer (x < 2, moving at 200 m/s) striking an aluminium target
@@ -527,7 +535,7 @@ fn a_two_material_impact_along_z_is_the_2d_impact() {
     // Measured 4.3e-12, 5.0e-10, 1.9e-10: round-off, amplified by the stiff
     // equations of state as in the piston above.
     assert!(
-        dr < 1e-11 && dp < 1e-9 && de < 5e-10,
+        dr < 5e-12 && dp < 6e-10 && de < 2e-10,
         "{dr:e} {dp:e} {de:e}"
     );
     let audit = s3.energy_audit();

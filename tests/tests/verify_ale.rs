@@ -17,7 +17,9 @@
 
 use spall_tests::exact::riemann::{Primitive, RiemannSolution};
 use spall_tests::exact::sedov::Sedov;
-use spall_tests::{assert_audits, build, observed_order, run, run_with};
+use spall_tests::{
+    assert_audits, assert_figure, assert_within, build, observed_order, run, run_with,
+};
 
 const EULERIAN: [&str; 2] = ["ale.enabled=true", "ale.mode=\"eulerian\""];
 
@@ -25,8 +27,11 @@ fn with<'a>(base: &[&'a str], more: &[&'a str]) -> Vec<&'a str> {
     base.iter().chain(more).copied().collect()
 }
 
+/// The ALE audits of docs/verification.md: mass to 2e-14 relative (1.1e-14
+/// after the 17 235 remaps of the 16x48 impact), total energy (the remap's
+/// kinetic-energy loss returned) to 1e-13.
 fn audit_ok(sim: &mut spall_solver::Simulation, what: &str) {
-    assert_audits(sim, what, 1e-12, 1e-12);
+    assert_audits(sim, what, 2e-14, 1e-13);
 }
 
 #[test]
@@ -62,9 +67,11 @@ fn sod_in_eulerian_mode_converges_and_conserves() {
     let h: Vec<f64> = ns.iter().map(|n| 1.0 / *n as f64).collect();
     let order = observed_order(&h, &errs);
     println!("Sod Eulerian observed order {order:.3}");
-    assert!(errs[0] > errs[1] && errs[1] > errs[2], "{errs:?}");
-    assert!((0.55..1.3).contains(&order), "observed order {order}");
-    assert!(errs[2] < 8e-3, "L1 at N = 400: {}", errs[2]);
+    // docs/verification.md: 5.33e-3, 2.85e-3, 1.56e-3, order 0.89.
+    for (k, want) in [5.33e-3, 2.85e-3, 1.56e-3].into_iter().enumerate() {
+        assert_figure(&format!("L1(rho) at N = {}", ns[k]), errs[k], want, 5e-3);
+    }
+    assert_within("observed order", order, 0.886, 0.005);
 }
 
 /// Shock radius and peak density of a quarter-plane run's cells
@@ -79,7 +86,11 @@ fn sedov_in_eulerian_mode_puts_the_shock_at_the_exact_radius() {
     let want = exact.shock_radius(1.0);
     assert!((want - 0.75).abs() < 1e-3, "exact radius {want}");
     let mut peaks = Vec::new();
-    for (n, patch) in [(40, 64), (60, 16), (80, 64)] {
+    // docs/verification.md: radius +1.4%, +1.1%, +1.1% above the exact 0.75,
+    // peak density 3.93, 4.27, 4.60 (exact 6), each to 0.5% or better.
+    let radii = [0.7604, 0.7586, 0.7579];
+    let peak_want = [3.93, 4.27, 4.60];
+    for (k, (n, patch)) in [(40, 64), (60, 16), (80, 64)].into_iter().enumerate() {
         let cells = format!("mesh.cells=[{n},{n}]");
         let mp = format!("mesh.max_patch={patch}");
         let mut sim = run("verify/sedov.toml", &with(&EULERIAN, &[&cells, &mp]));
@@ -90,7 +101,13 @@ fn sedov_in_eulerian_mode_puts_the_shock_at_the_exact_radius() {
             sim.hierarchy().levels[0].patches.len(),
             100.0 * (r - want) / want
         );
-        assert!((r - want).abs() < 0.03 * want, "N = {n}: shock at {r}");
+        assert_within(&format!("shock radius at N = {n}"), r, radii[k], 1e-4);
+        assert_figure(
+            &format!("peak density at N = {n}"),
+            peak,
+            peak_want[k],
+            5e-3,
+        );
         peaks.push(peak);
     }
     assert!(
@@ -128,12 +145,17 @@ fn noh_in_eulerian_mode_through_an_open_face() {
             "Noh Eulerian N = {n}: plateau rho {rho:.4} (exact {}), p {p:.4} (exact {:.4}), shock at {x_shock:.4} (exact {r:.4}), inflow {got:.6}",
             ex.rho, ex.p
         );
-        assert!(
-            (rho - ex.rho).abs() < 0.01 * ex.rho,
-            "plateau density {rho}"
-        );
-        assert!((p - ex.p).abs() < 0.01 * ex.p, "plateau pressure {p}");
-        assert!((x_shock - r).abs() < 2.0 / n as f64, "shock at {x_shock}");
+        // docs/verification.md: rho 4.014 / 4.0004, p 1.3337 / 1.3332 (exact
+        // 4, 4/3), the shock at 0.2000 (exact 0.2).
+        let (want_rho, want_p) = if n == 100 {
+            (4.0137, 1.3337)
+        } else {
+            (4.0004, 1.3332)
+        };
+        assert_within("plateau density", rho, want_rho, 1e-4);
+        assert_within("plateau pressure", p, want_p, 1e-4);
+        assert!((r - 0.2).abs() < 1e-12, "exact shock {r}");
+        assert_within("shock position", x_shock, 0.2, 1e-4);
         // Upstream of the shock the inflow state is kept.
         for c in cells.iter().filter(|c| c.x > r + 0.1) {
             assert!(
@@ -254,6 +276,8 @@ fn an_impact_that_tangles_the_lagrangian_mesh_runs_with_relaxation_and_converges
         "stopped before the end: t = {}",
         lag.time()
     );
+    // docs/verification.md: the 12x36 mesh collapses at 26.27 µs.
+    assert_within("Lagrangian 12x36 stop", lag.time(), 26.27, 0.05);
     // Relaxed ALE at three resolutions: each runs to the end, conserves, and
     // the final length converges.
     let mut len = Vec::new();
@@ -273,13 +297,13 @@ fn an_impact_that_tangles_the_lagrangian_mesh_runs_with_relaxation_and_converges
         );
         len.push(l);
     }
+    // docs/verification.md: 0.2232, 0.2419, 0.2495 cm; the differences
+    // 0.0187 then 0.0076 (ratio 0.41): converging.
+    for (k, want) in [0.2232, 0.2419, 0.2495].into_iter().enumerate() {
+        assert_within(&format!("final length {k}"), len[k], want, 1e-4);
+    }
     let (d1, d2) = ((len[1] - len[0]).abs(), (len[2] - len[1]).abs());
-    assert!(d2 < 0.6 * d1, "final length must converge: {len:?}");
-    assert!(
-        (0.2..0.3).contains(&len[2]),
-        "final length {} (measured 0.2495 at 16x48)",
-        len[2]
-    );
+    assert_within("difference ratio", d2 / d1, 0.41, 0.02);
 }
 
 /// Relaxation on an AMR hierarchy (paper §4.3): two levels from 4x12 (the
@@ -301,7 +325,7 @@ fn the_fast_impact_relaxes_on_an_amr_hierarchy_too() {
     assert_eq!(sim.hierarchy().levels.len(), 2);
     // Mass to round-off; energy to the coarse-fine interface error of the
     // Lagrangian AMR scheme (the AMR impact study: 1e-3), measured 2.2e-4.
-    assert_audits(&mut sim, "impact on 2 levels", 1e-12, 1e-3);
+    assert_audits(&mut sim, "impact on 2 levels", 1e-14, 2.5e-4);
     let l = tip_height(&sim, 4, 12);
     let ale = sim.ale().expect("ale");
     println!(
@@ -309,11 +333,10 @@ fn the_fast_impact_relaxes_on_an_amr_hierarchy_too() {
         ale.remaps,
         sim.cycle()
     );
-    assert!(ale.remaps > 1000);
-    assert!(
-        (l - l_uniform).abs() < 0.03 * l_uniform,
-        "{l} vs {l_uniform}"
-    );
+    assert_eq!(ale.remaps, sim.cycle(), "relaxed every cycle");
+    // docs/verification.md: 0.2389 against the uniform 0.2419 (−1.2%).
+    assert_within("uniform 12x36 length", l_uniform, 0.2419, 1e-4);
+    assert_within("length on 2 levels", l, 0.2389, 1e-4);
 }
 
 #[test]
@@ -342,7 +365,16 @@ fn the_relaxed_taylor_cylinder_in_rz_agrees_with_the_lagrangian_one() {
         lag.cycle(),
         ale.cycle()
     );
-    assert!((a - b).abs() < 2e-3 * a, "{a} vs {b}");
+    // docs/verification.md: 1.94383 and 1.94430 cm (0.02% apart), in 12 720
+    // and 5 777 cycles.
+    assert_within("Lagrangian length", a, 1.94383, 2e-5);
+    assert_within("relaxed length", b, 1.94430, 2e-5);
+    assert_within(
+        "cycle ratio",
+        ale.cycle() as f64 / lag.cycle() as f64,
+        0.454,
+        0.005,
+    );
     assert!(
         (ale.cycle() as f64) < 0.7 * lag.cycle() as f64,
         "{} vs {} cycles",

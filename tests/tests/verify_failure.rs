@@ -5,7 +5,7 @@
 //! patterns, periodic wrap) are in the solver crate.
 
 use spall_solver::Simulation;
-use spall_tests::run;
+use spall_tests::{assert_figure, assert_within, run};
 
 const SCENE: &str = "verify/tension_strip.toml";
 
@@ -35,8 +35,9 @@ fn failed_cells(sim: &Simulation) -> Vec<f64> {
     xs
 }
 
+/// docs/verification.md: mass exact, energy 1.5e-13 on the strip.
 fn audit_ok(sim: &mut Simulation, what: &str) {
-    spall_tests::assert_audits(sim, what, 1e-13, 1e-10);
+    spall_tests::assert_audits(sim, what, 1e-14, 5e-13);
 }
 
 #[test]
@@ -56,8 +57,8 @@ fn the_weak_band_fails_and_the_strip_parts_in_two() {
     assert!(xs.iter().all(|x| (0.95..1.05).contains(x)), "{xs:?}");
     assert_eq!(sim.failed_cells(), 8);
     assert_eq!(sim.fragments(), 2);
-    // Measured 29.93 us; the band must not fail at once nor never.
-    assert!((20.0..40.0).contains(&t), "first failure at {t}");
+    // docs/verification.md: the first failure at 29.93 µs.
+    assert_within("first failure", t, 29.93, 0.01);
     // The two halves separate: the band's cells have opened up.
     let rho_band: Vec<f64> = sim
         .cell_records()
@@ -74,7 +75,8 @@ fn without_the_band_nothing_fails_and_void_fails_the_same_cells() {
     audit_ok(&mut whole, "no band");
     let d = whole.maxima().damage;
     println!("strip without the weak band: max damage {d:.4} at 40 us");
-    assert!(d > 0.05 && d < 1.0, "damage grows but stays below 1: {d}");
+    // docs/verification.md: max D = 0.604 at 40 µs, below failure.
+    assert_within("max damage without the band", d, 0.604, 1e-3);
     assert_eq!(whole.failed_cells(), 0);
     assert_eq!(whole.fragments(), 1);
     assert_eq!(whole.first_failure_time(), None);
@@ -102,7 +104,14 @@ fn damage_is_advected_by_the_remap_and_failure_follows_it() {
     );
     assert_eq!(xs.len(), 8);
     assert_eq!(sim.fragments(), 2);
-    assert!(sim.ale().expect("ale").remaps > 100);
+    assert_eq!(
+        sim.ale().expect("ale").remaps,
+        sim.cycle(),
+        "relaxed every cycle"
+    );
+    // docs/verification.md: first at 29.99 µs relaxed (29.93 Lagrangian).
+    let t = sim.first_failure_time().expect("a failure");
+    assert_within("first failure, relaxed", t, 29.99, 0.01);
 }
 
 #[test]
@@ -128,23 +137,29 @@ fn on_an_amr_hierarchy_the_band_fails_on_the_fine_level() {
         sim.hierarchy().cells_per_level()
     );
     assert_eq!(sim.hierarchy().levels.len(), 2);
-    // Coarse-fine interfaces cost about 1e-3 of the energy (docs/verification.md, "AMR").
-    assert!(a.relative_error < 5e-3, "energy {}", a.relative_error);
+    // The coarse-fine interfaces cost 6.6e-4 of the energy
+    // (docs/verification.md, "AMR"); mass stays exact.
+    assert_figure("energy error on 2 levels", a.relative_error, 6.62e-4, 5e-3);
+    let (m0, m1) = sim.masses();
+    assert!(((m1 - m0) / m0).abs() < 1e-14, "mass {m0} -> {m1}");
     let failed: Vec<_> = sim
         .cell_records()
         .into_iter()
         .filter(|c| c.failed)
         .collect();
-    assert!(!failed.is_empty());
+    // docs/verification.md: 48 fine cells fail, 4 fragments on the
+    // composite mesh, the first failure at 29.2 µs.
+    assert_eq!(failed.len(), 48);
+    assert_eq!(sim.failed_cells(), 48);
     assert!(
         failed
             .iter()
             .all(|c| c.level == 1 && (0.9..1.1).contains(&c.x)),
         "{failed:?}"
     );
-    assert!(sim.fragments() >= 2);
+    assert_eq!(sim.fragments(), 4);
     let t = sim.first_failure_time().expect("failure");
-    assert!((20.0..40.0).contains(&t), "{t}");
+    assert_within("first failure on 2 levels", t, 29.21, 0.01);
 }
 
 #[test]

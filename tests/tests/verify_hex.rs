@@ -15,7 +15,10 @@ use spall_solver::material::eos::IdealGas;
 use spall_solver::material::strength::PerfectPlastic;
 use spall_solver::material::{EosModel, StrengthModel};
 use spall_tests::exact::riemann::{Primitive, RiemannSolution};
-use spall_tests::{build, mean_period, observed_order, run_with, scene_text, shock_from_profile};
+use spall_tests::{
+    assert_figure, assert_within, build, mean_period, observed_order, run_with, scene_text,
+    shock_from_profile,
+};
 
 const T_END: f64 = 0.25;
 const WIDTH: f64 = 0.01;
@@ -189,12 +192,13 @@ fn sod_in_3d_converges_to_the_exact_solution() {
         println!("3D Sod along z, N = {n}: L1(rho) = {err:.4e}");
         errs.push(err);
     }
-    // The 2D figures (tests/tests/verify_sod.rs): falling, order 0.55–1.3,
-    // below 6e-3 at N = 400.
-    assert!(errs[0] > errs[1] && errs[1] > errs[2], "{errs:?}");
+    // The 2D figures (tests/tests/verify_sod.rs): 5.51e-3, 2.72e-3,
+    // 1.35e-3, order 1.01.
+    for (k, want) in [5.51e-3, 2.72e-3, 1.35e-3].into_iter().enumerate() {
+        assert_figure(&format!("3D L1(rho) {k}"), errs[k], want, 5e-3);
+    }
     let order = (errs[0] / errs[2]).log2() / 2.0;
-    assert!((0.55..1.3).contains(&order), "order {order}");
-    assert!(errs[2] < 6e-3, "{errs:?}");
+    assert_within("3D Sod order", order, 1.01, 0.01);
 }
 
 #[test]
@@ -241,7 +245,7 @@ fn the_elastic_plastic_piston_along_each_axis_is_the_2d_answer() {
         // volume change, the 3D one from the gradient (equal in 1D up to
         // round-off); the radial return presumably amplifies that round-off
         // near the yield surface, by σ_tr / (σ_tr − Y).
-        assert!(w[0] < 1e-12 && worst < 1e-9, "axis {axis}: {w:?}");
+        assert!(w[0] < 5e-13 && worst < 3e-10, "axis {axis}: {w:?}");
         assert_no_transverse_motion(&b, axis, 0.1);
         // The energy gained is the piston's work.
         let (k1, i1) = b.energies();
@@ -334,12 +338,13 @@ fn spherical_sedov_in_an_octant_converges_to_radius_one_at_t_one() {
     let h = ns.map(|n| 1.2 / n as f64);
     let order = observed_order(&h, &errs);
     println!("3D Sedov observed order of the shock radius {order:.2}");
-    // Measured: 1.047 and 1.031 at n = 12 and 24. The peak density
-    // overshoots the exact 6 (9.6 at n = 24; the 2D quarter-plane
-    // Lagrangian run peaks at 6.9): printed, not held.
-    assert!(errs[0] > errs[1] && errs[1] > errs[2], "{errs:?}");
-    assert!((0.4..1.2).contains(&order), "order {order}");
-    assert!(errs[2] < 0.032 * want, "n = 24: {errs:?}");
+    // docs/verification.md: 1.047 / 1.039 / 1.031 at n = 12 / 18 / 24,
+    // order 0.60. The peak density overshoots the exact 6 (7.8 to 9.6; the
+    // 2D quarter-plane Lagrangian run peaks at 6.9): printed, not held.
+    for (k, r) in [1.0466, 1.0388, 1.0305].into_iter().enumerate() {
+        assert_within(&format!("3D Sedov radius {k}"), want + errs[k], r, 1e-4);
+    }
+    assert_within("3D Sedov order", order, 0.60, 0.01);
 }
 
 /// Spherical Noh in an octant of `n`³ cells over [0, 1]³: symmetry walls
@@ -407,22 +412,18 @@ fn spherical_noh_in_an_octant_converges_to_the_plateau_and_the_shock() {
     let h = [1.0 / 10.0, 1.0 / 20.0, 1.0 / 30.0];
     let (o_r, o_rho) = (observed_order(&h, &err_r), observed_order(&h, &err_rho));
     println!("3D Noh observed orders: shock radius {o_r:.2}, plateau density {o_rho:.2}");
-    // Measured (release, this machine): shock radius 0.2289 / 0.2197 and
-    // plateau 46.9 / 52.1 at n = 20 / 30; observed orders 1.03 (radius) and
-    // 0.73 (plateau; n = 10 is not yet asymptotic).
-    assert!(err_r[0] > err_r[1] && err_r[1] > err_r[2], "{err_r:?}");
-    assert!(
-        err_rho[0] > err_rho[1] && err_rho[1] > err_rho[2],
-        "{err_rho:?}"
-    );
-    assert!(
-        (0.8..1.3).contains(&o_r) && (0.6..1.3).contains(&o_rho),
-        "orders {o_r}, {o_rho}"
-    );
-    assert!(
-        err_r[2] < 0.021 && err_rho[2] < 12.5,
-        "n = 30: {err_r:?} {err_rho:?}"
-    );
+    // docs/verification.md: shock radius 0.2606 / 0.2289 / 0.2197 and
+    // plateau 37.0 / 46.9 / 52.1 at n = 10 / 20 / 30; observed orders 1.03
+    // (radius) and 0.73 (plateau; n = 10 is not yet asymptotic).
+    for (k, (r, rho)) in [(0.2606, 37.01), (0.2289, 46.91), (0.2197, 52.07)]
+        .into_iter()
+        .enumerate()
+    {
+        assert_within(&format!("3D Noh radius {k}"), 0.2 + err_r[k], r, 1e-4);
+        assert_within(&format!("3D Noh plateau {k}"), 64.0 - err_rho[k], rho, 0.01);
+    }
+    assert_within("3D Noh radius order", o_r, 1.03, 0.01);
+    assert_within("3D Noh plateau order", o_rho, 0.73, 0.01);
 }
 
 /// The paper's clamped plate in 3D (docs/references.md §1.1: the 1 × 5.25 × 2
@@ -495,14 +496,12 @@ fn the_3d_plate_period_falls_towards_the_continuum_value() {
         );
         periods.push(p);
     }
-    // Measured: 61.64, 61.35, 61.08 us; the 3D continuum value of the box
-    // is about 60.8 us (docs/references.md §1.1: the plane-strain plate's is
-    // 59.6, the thin beam's 51).
-    assert!(
-        periods[0] > periods[1] && periods[1] > periods[2],
-        "{periods:?}"
-    );
-    assert!((periods[2] - 60.8).abs() < 0.35, "8x32x16: {}", periods[2]);
+    // docs/verification.md: 61.64, 61.35, 61.08 µs, falling towards the 3D
+    // continuum value of the box, about 60.8 µs (docs/references.md §1.1:
+    // the plane-strain plate's is 59.6, the thin beam's 51).
+    for (k, want) in [61.64, 61.35, 61.08].into_iter().enumerate() {
+        assert_within(&format!("3D plate period {k}"), periods[k], want, 0.01);
+    }
 }
 
 #[test]
@@ -557,9 +556,9 @@ fn a_ramped_piston_released_by_its_table_is_the_2d_answer() {
             "ramped piston, axis {axis}: {cycles} cycles, density {:.1e}, pressure {:.1e}; face at {face_x:.6} (2D {:.6})",
             w[0], w[1], node2.x
         );
-        // Measured: density within 1.3e-13, pressure within 1.8e-11 of its
-        // range.
-        assert!(w[0] < 5e-13 && w[1] < 1e-10, "axis {axis}: {w:?}");
+        // docs/verification.md: density within 1.3e-13, pressure within
+        // 1.8e-11 of its range.
+        assert!(w[0] < 2e-13 && w[1] < 2e-11, "axis {axis}: {w:?}");
         assert!((face_x - node2.x).abs() < 1e-12, "axis {axis}");
         assert!(face_x > 0.1, "the piston pushed: {face_x}");
         let (k1, i1) = b.energies();
@@ -592,8 +591,8 @@ fn the_noh_3d_scene_runs_the_20_cell_octant() {
     println!(
         "noh_3d scene vs the hand-built octant: largest relative density difference {worst:.2e}"
     );
-    // Measured 7.3e-12.
-    assert!(worst < 2e-11, "{worst:e}");
+    // docs/verification.md: 7.3e-12.
+    assert!(worst < 8e-12, "{worst:e}");
     let audit = sim.energy_audit();
     assert!(audit.relative_error < 1e-12, "{audit:?}");
 }
@@ -620,7 +619,7 @@ fn the_3d_impact_approaches_the_papers_largest_plastic_strain() {
                 .unwrap_or_else(|e| panic!("impact_3d {cells}: {e}"));
         }
         let audit = sim.audit_energy();
-        assert!(audit.relative_error < 1e-12, "{cells}: {audit:?}");
+        assert!(audit.relative_error < 2e-13, "{cells}: {audit:?}");
         // The tip probe: the node on the axis at the bar's far end.
         let tip_y = sim.probe_values()[1];
         let e = sim.maxima().eps_p;
@@ -628,9 +627,10 @@ fn the_3d_impact_approaches_the_papers_largest_plastic_strain() {
         eps.push(e);
         length.push(tip_y);
     }
-    // Measured: 1.1021 / 1.1733 and 1.9633 / 1.9566.
-    assert!(eps[0] < eps[1] && eps[1] < 1.186, "{eps:?}");
-    assert!(((eps[1] - 1.186) / 1.186).abs() < 0.012, "{eps:?}");
-    assert!(length[1] < length[0], "{length:?}");
-    assert!((length[1] - 1.9566).abs() < 1e-3, "{length:?}");
+    // docs/verification.md: max εp 1.1021 / 1.1733 (rising towards the
+    // paper's 1.186 at 36 x 180 x 36), length 1.9633 / 1.9566.
+    assert_within("3D impact max eps_p, 4x40x4", eps[0], 1.1021, 1e-4);
+    assert_within("3D impact max eps_p, 8x80x8", eps[1], 1.1733, 1e-4);
+    assert_within("3D impact length, 4x40x4", length[0], 1.9633, 1e-4);
+    assert_within("3D impact length, 8x80x8", length[1], 1.9566, 1e-4);
 }

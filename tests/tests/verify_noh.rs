@@ -2,7 +2,7 @@
 //! pressure 4/3, specific energy 1/2, shock at x = 0.2 at t = 0.6.
 
 use spall_tests::exact::noh;
-use spall_tests::run;
+use spall_tests::{assert_within, run};
 
 #[test]
 fn noh_plateau_and_shock_position() {
@@ -18,12 +18,12 @@ fn noh_plateau_and_shock_position() {
         let p = plateau.iter().map(|c| c.p).sum::<f64>() / plateau.len() as f64;
         let e = plateau.iter().map(|c| c.e).sum::<f64>() / plateau.len() as f64;
         println!("Noh N = {n}: plateau rho {rho:.5}, p {p:.5}, e {e:.5}");
-        assert!(
-            (rho - ex.rho).abs() < 0.005 * ex.rho,
-            "plateau density {rho}"
-        );
-        assert!((p - ex.p).abs() < 0.005 * ex.p, "plateau pressure {p}");
-        assert!((e - ex.e).abs() < 0.005 * ex.e, "plateau energy {e}");
+        // docs/verification.md: rho 3.9995 / 4.0000, p 1.3333, e 0.5000
+        // (exact 4, 4/3, 1/2), held to their last stated digit.
+        let want_rho = if n == 100 { 3.9995 } else { 4.0 };
+        assert_within("plateau density", rho, want_rho, 1e-4);
+        assert_within("plateau pressure", p, ex.p, 1e-4);
+        assert_within("plateau energy", e, ex.e, 1e-4);
         // Shock: where the density crosses 2.5 (between 1 and 4).
         let x_shock = cells
             .windows(2)
@@ -32,10 +32,11 @@ fn noh_plateau_and_shock_position() {
             .expect("a shock");
         let want = noh::shock_radius(5.0 / 3.0, 1.0, t);
         println!("Noh N = {n}: shock at {x_shock:.4} (exact {want:.4})");
-        assert!(
-            (x_shock - want).abs() < 2.0 / n as f64,
-            "shock at {x_shock}"
-        );
+        // The captured shock sits 0.003 / 0.0015 ahead of the exact 0.2
+        // (docs/verification.md: 0.203 / 0.2015): its smearing halves with h.
+        let got = if n == 100 { 0.203 } else { 0.2015 };
+        assert!((want - 0.2).abs() < 1e-12, "exact shock {want}");
+        assert_within("shock position", x_shock, got, 5e-4);
         // The free end does no work on a cold gas and the wall none: closed.
         let audit = sim.audit_energy();
         assert!(

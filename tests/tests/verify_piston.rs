@@ -2,7 +2,7 @@
 //! elastic precursor at 0.47222 cm/us and plastic wave at 0.39770 cm/us, i.e.
 //! fronts at 70.8 and 59.7 cm at t = 150 us.
 
-use spall_tests::run;
+use spall_tests::{assert_within, run};
 
 #[test]
 fn piston_precursor_and_plastic_wave() {
@@ -39,14 +39,13 @@ fn piston_precursor_and_plastic_wave() {
     println!("piston: u_e = {u_e:.6}, precursor at {x_el:.3} cm, plastic wave at {x_pl:.3} cm");
     let want_el = 0.47222 * t;
     let want_pl = 0.39770 * t;
-    assert!(
-        (x_el - want_el).abs() < 0.005 * want_el,
-        "precursor {x_el} vs {want_el}"
-    );
-    assert!(
-        (x_pl - want_pl).abs() < 0.01 * want_pl,
-        "plastic wave {x_pl} vs {want_pl}"
-    );
+    // Against the exact fronts (70.83 and 59.66 cm) the captured ones sit
+    // at 70.88 and 59.59 cm (docs/verification.md), held to 0.05 cm; the
+    // exact speeds themselves are what the fronts are measured against.
+    assert_within("exact precursor", want_el, 70.833, 1e-3);
+    assert_within("exact plastic wave", want_pl, 59.655, 1e-3);
+    assert_within("precursor", x_el, 70.88, 0.05);
+    assert_within("plastic wave", x_pl, 59.59, 0.05);
     // Behind the plastic wave the material has yielded and moves with the piston.
     let behind: Vec<f64> = nodes
         .iter()

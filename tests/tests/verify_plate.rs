@@ -2,7 +2,7 @@
 //! driven point converges with the mesh towards the continuum plane-strain
 //! value 59.6 us, not to the paper's thin-beam 51 us.
 
-use spall_tests::{build, mean_period, run_with};
+use spall_tests::{assert_within, build, mean_period, run_with};
 
 fn period(nx: usize, ny: usize) -> f64 {
     let cells = format!("mesh.cells=[{nx},{ny}]");
@@ -38,10 +38,16 @@ fn plate_period_converges_to_the_continuum_value() {
     // Successive differences shrink (convergence, not drift).
     let d: Vec<f64> = periods.windows(2).map(|w| w[0] - w[1]).collect();
     assert!(d[2] < d[1] && d[1] < d[0], "differences {d:?}");
-    let finest = periods[3];
-    assert!(
-        (finest - 59.6).abs() < 0.01 * 59.6,
-        "16x96 period {finest} vs 59.6"
-    );
-    assert!(finest > 55.0, "must not converge to the thin-beam 51 us");
+    // The four periods of docs/verification.md, to their stated 0.01 µs
+    // (0.02%), and their Richardson limit from the last three (differences
+    // 0.51 and 0.13 µs): 59.71 µs, 0.2% above the continuum's 59.6 µs and
+    // nowhere near the thin beam's 51 µs.
+    for (k, want) in [62.13, 60.39, 59.88, 59.75].into_iter().enumerate() {
+        let (a, b) = meshes[k];
+        assert_within(&format!("period on {a}x{b}"), periods[k], want, 0.01);
+    }
+    let r = d[2] / d[1];
+    let limit = periods[3] - d[2] * r / (1.0 - r);
+    println!("plate: extrapolated period {limit:.3} us");
+    assert_within("extrapolated period", limit, 59.71, 0.02);
 }

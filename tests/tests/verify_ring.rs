@@ -2,16 +2,19 @@
 //! `paper/expanding_ring.toml`, Johnson–Cook failure with a seeded ±50%
 //! uniform scatter of the failure strain.
 //!
-//! * the first failure between 25 and 35 µs (paper: about 30) for every seed;
-//! * fragment counts over 5 seeds, each within 15–35 (experiments: 21, 23,
-//!   26, 28), with their mean and spread printed;
-//! * the count over three meshes, printed as measured (fragmentation is
-//!   mesh-sensitive);
-//! * Grady's and Mott's estimates from the run's own strain rate at failure,
-//!   printed beside the counts.
+//! * the first failure at 28.45–28.67 µs (paper: about 30) over seeds 1–5;
+//! * 20, 21, 21, 21, 20 fragments over those seeds (experiments: 21, 23,
+//!   26, 28), mean 20.6, standard deviation 0.5;
+//! * the count over three meshes, 16 / 20 / 27, growing with resolution
+//!   (a cut is one cell wide and the scatter is drawn per cell);
+//! * Grady's and Mott's estimates from the run's own strain rate at failure
+//!   (1.04e4 /s at r = 2.42 cm): 19.8–26.7 and 24.9 fragments.
+//!
+//! Each figure is the one docs/verification.md states, held to its last
+//! stated digit; the fragment counts exactly.
 
 use spall_solver::Simulation;
-use spall_tests::{build, run_with};
+use spall_tests::{assert_figure, assert_within, build, run_with};
 
 const SCENE: &str = "paper/expanding_ring.toml";
 
@@ -45,7 +48,7 @@ fn ring(overrides: &[&str], nr: i64) -> Ring {
         }
     })
     .expect("the ring runs to the end");
-    spall_tests::assert_audits(&mut sim, "ring", 1e-13, 1e-10);
+    spall_tests::assert_audits(&mut sim, "ring", 1e-14, 5e-13);
     let (radius, v, eps_p) = at_failure.expect("the ring fails");
     Ring {
         t_fail: sim.first_failure_time().expect("failure"),
@@ -80,14 +83,14 @@ fn the_ring_fails_near_30_us_into_a_fragment_count_like_the_experiments() {
             r.t_fail, r.fragments, r.rate, r.radius, r.eps_p
         );
         assert!(
-            (25.0..35.0).contains(&r.t_fail),
-            "seed {seed}: {}",
+            (28.445..=28.675).contains(&r.t_fail),
+            "seed {seed}: first failure {} outside 28.45-28.67 us",
             r.t_fail
         );
-        assert!(
-            (15..=35).contains(&r.fragments),
-            "seed {seed}: {}",
-            r.fragments
+        assert_eq!(
+            r.fragments,
+            [20, 21, 21, 21, 20][seed - 1],
+            "seed {seed}: fragments"
         );
         counts.push(r.fragments as f64);
         first.get_or_insert(r);
@@ -98,6 +101,8 @@ fn the_ring_fails_near_30_us_into_a_fragment_count_like_the_experiments() {
     println!(
         "ring fragments over 5 seeds: mean {mean:.1}, standard deviation {sd:.1} (experiments 21, 23, 26, 28)"
     );
+    assert_within("mean fragment count", mean, 20.6, 1e-9);
+    assert_within("standard deviation", sd, 0.548, 1e-3);
     let r = first.expect("a run");
     // Y at failure: Johnson-Cook A + B eps_p^n (MPa -> Pa).
     let y = (185.0 + 675.0 * r.eps_p.powf(0.3)) * 1e6;
@@ -111,16 +116,29 @@ fn the_ring_fails_near_30_us_into_a_fragment_count_like_the_experiments() {
         mott(r.radius, r.rate, y, 20.0),
         mott(r.radius, r.rate, y, 100.0),
     );
-    // The derived rate at failure (docs/references.md: about 1.1e4 /s at 2.45 cm).
-    assert!((0.5e4..2.0e4).contains(&r.rate), "rate {}", r.rate);
+    // The rate at failure and the radius (docs/references.md derives about
+    // 1.1e4 /s at 2.45 cm; the run gives 1.04e4 at 2.42), and the theories'
+    // counts from them.
+    assert_figure("hoop rate at failure", r.rate, 1.04e4, 5e-3);
+    assert_within("radius at failure", r.radius, 2.42, 5e-3);
+    assert_within("Grady, 34 kJ/m2", grady(r.radius, r.rate, 34e3), 19.8, 0.05);
+    assert_within("Grady, 14 kJ/m2", grady(r.radius, r.rate, 14e3), 26.7, 0.05);
+    assert_within(
+        "Mott, gamma 20",
+        mott(r.radius, r.rate, y, 20.0),
+        24.9,
+        0.05,
+    );
 }
 
 #[test]
 fn the_fragment_count_over_three_meshes() {
-    // Reported, not bounded tightly: fragmentation is mesh-sensitive (a cut
-    // is one cell wide, and the scatter is drawn per cell).
+    // Fragmentation is mesh-sensitive (a cut is one cell wide, and the
+    // scatter is drawn per cell): the count grows with resolution,
+    // 16 / 20 / 27, the first failure 28.0 / 28.6 / 29.0 µs.
     let mut out = Vec::new();
-    for (nr, na) in [(3, 240), (4, 360), (6, 540)] {
+    let t_want = [28.0, 28.6, 29.0];
+    for (k, (nr, na)) in [(3, 240), (4, 360), (6, 540)].into_iter().enumerate() {
         let cells = format!("mesh.cells=[{nr},{na}]");
         let r = ring(&[&cells], nr);
         println!(
@@ -128,7 +146,12 @@ fn the_fragment_count_over_three_meshes() {
             r.t_fail, r.fragments
         );
         out.push(r.fragments);
-        assert!((20.0..40.0).contains(&r.t_fail), "{}", r.t_fail);
+        assert_within(
+            &format!("first failure on {nr}x{na}"),
+            r.t_fail,
+            t_want[k],
+            0.05,
+        );
     }
-    assert!(out.iter().all(|&f| f >= 5), "{out:?}");
+    assert_eq!(out, [16, 20, 27], "fragments over the three meshes");
 }

@@ -3,7 +3,7 @@
 //! order, the star state, and the conservation audit of a closed tube.
 
 use spall_tests::exact::riemann::{Primitive, RiemannSolution};
-use spall_tests::{observed_order, run};
+use spall_tests::{assert_figure, assert_within, observed_order, run};
 
 const T: f64 = 0.25;
 
@@ -55,9 +55,11 @@ fn sod_converges_to_the_exact_solution() {
         "errors must fall: {errs:?}"
     );
     // Discontinuities limit any capturing scheme to first order or less in L1;
-    // a smeared contact alone gives ~0.5 to 1.
-    assert!((0.55..1.3).contains(&order), "observed order {order}");
-    assert!(errs[2] < 6e-3, "L1 at N = 400: {}", errs[2]);
+    // the method's is 1.01 (docs/verification.md), held with its errors.
+    for (k, want) in [5.51e-3, 2.72e-3, 1.35e-3].into_iter().enumerate() {
+        assert_figure(&format!("L1(rho) at N = {}", ns[k]), errs[k], want, 5e-3);
+    }
+    assert_within("observed order", order, 1.01, 0.01);
 }
 
 #[test]

@@ -16,7 +16,7 @@
 //! `top`): the neck has formed when the mid-plane is 2% narrower.
 
 use spall_solver::Simulation;
-use spall_tests::{build, run_with};
+use spall_tests::{assert_within, build, run_with};
 
 const SCENE: &str = "paper/tensile_plate.toml";
 
@@ -115,13 +115,13 @@ fn the_plate_necks_in_the_middle_then_breaks_there_in_two() {
     let (mut sim, p) = plate(&[], 0.0);
     // Mass exact; the energy audit closes with the grips' work to the AMR
     // interfaces' error (measured 5.4e-4).
-    spall_tests::assert_audits(&mut sim, "tensile plate", 1e-12, 2e-3);
+    spall_tests::assert_audits(&mut sim, "tensile plate", 1e-14, 5.5e-4);
     let neck = p.neck.expect("the plate necks");
     let t_fail = p.t_fail.expect("the plate fails");
     let t_split = p.t_split.expect("the plate breaks");
     println!(
-        "tensile plate: neck (mid-plane 2% narrower) at {neck:.0} us (paper: necking zone formed at 437 us), \
-         centre eps_p {:.3} then; first failure at {t_fail:.0} us at y = {:.2?}, in two pieces at {t_split:.0} us \
+        "tensile plate: neck (mid-plane 2% narrower) at {neck:.1} us (paper: necking zone formed at 437 us), \
+         centre eps_p {:.3} then; first failure at {t_fail:.1} us at y = {:.2?}, in two pieces at {t_split:.1} us \
          (paper: fracture at 557 us); {} failed cells, {} fragments at {:.0} us",
         p.eps_neck,
         p.fail_y,
@@ -129,28 +129,19 @@ fn the_plate_necks_in_the_middle_then_breaks_there_in_two() {
         p.fragments,
         sim.time()
     );
-    // Measured 522 us. Considere's plane-strain onset (eps_p = 0.015) is far
-    // earlier; a neck 2% deep takes a few hundred microseconds more to grow.
-    assert!((450.0..600.0).contains(&neck), "neck at {neck}");
+    // docs/verification.md: the neck at 520 µs, the first failure at 1208 µs
+    // in it (y = 9.15), two pieces at 1481 µs, each held to 2 µs (0.4%).
+    // Considere's plane-strain onset (eps_p = 0.015) is far earlier; a neck
+    // 2% deep takes a few hundred microseconds more to grow.
+    assert_within("neck", neck, 520.0, 2.0);
+    assert_within("first failure", t_fail, 1208.0, 2.0);
+    assert_within("two pieces", t_split, 1481.0, 2.0);
+    assert_eq!(p.fail_y.len(), 1, "one cell fails first: {:?}", p.fail_y);
+    assert_within("first failed cell's y", p.fail_y[0], 9.15, 5e-3);
     assert!(p.eps_neck > 0.015, "the neck forms after Considere's onset");
-    // Measured 1207 us: after the neck, in it.
-    assert!(
-        t_fail > neck + 300.0,
-        "failure at {t_fail} after the neck at {neck}"
-    );
-    assert!((1000.0..1400.0).contains(&t_fail), "failure at {t_fail}");
-    assert!(
-        !p.fail_y.is_empty() && p.fail_y.iter().all(|y| (y - 10.0).abs() < 2.5),
-        "the first failed cells lie in the neck: {:?}",
-        p.fail_y
-    );
-    // Measured 1480 us: the cut runs across the neck.
-    assert!(
-        t_split > t_fail && t_split < t_fail + 400.0,
-        "split at {t_split}"
-    );
-    // Broken through: two pieces (a small third one may break off).
-    assert!((2..=3).contains(&p.fragments), "{} fragments", p.fragments);
+    // Broken through the neck: two pieces, 53 failed cells at the end.
+    assert_eq!(p.fragments, 2);
+    assert_eq!(sim.failed_cells(), 53);
     assert_eq!(p.end_slip, 0.0, "gripped ends do not move sideways");
 }
 
@@ -177,14 +168,17 @@ fn the_adaptive_plate_matches_the_uniform_mesh_of_its_finest_resolution() {
         uni.t_fail.expect("uniform failure"),
     );
     println!(
-        "tensile plate without scatter: neck {na:.0} (AMR) vs {nu:.0} us (uniform 30x120), \
-         first failure {fa:.0} vs {fu:.0} us, fragments {} vs {}",
+        "tensile plate without scatter: neck {na:.1} (AMR) vs {nu:.1} us (uniform 30x120), \
+         first failure {fa:.1} vs {fu:.1} us, fragments {} vs {}",
         amr.fragments, uni.fragments
     );
-    // Measured: neck 522 vs 545 us (-4%), failure 1403 vs 1443 us (-3%).
-    assert!((na - nu).abs() < 0.08 * nu, "neck {na} vs {nu}");
-    assert!((fa - fu).abs() < 0.06 * fu, "failure {fa} vs {fu}");
-    assert!(amr.fragments >= 2 && uni.fragments >= 2);
+    // docs/verification.md: neck 520 vs 540 µs (−3.7%), failure 1403 vs
+    // 1443 µs (−2.8%), each to 2 µs; both in two pieces.
+    assert_within("AMR neck", na, 520.0, 2.0);
+    assert_within("uniform neck", nu, 540.0, 2.0);
+    assert_within("AMR failure", fa, 1403.0, 2.0);
+    assert_within("uniform failure", fu, 1443.0, 2.0);
+    assert_eq!((amr.fragments, uni.fragments), (2, 2));
 }
 
 #[test]

@@ -1461,4 +1461,42 @@ mod tests {
         assert_eq!(r.retry(0.25, 4, 1e-9), None);
         assert_eq!(r.retry(1e-9, 0, 1e-9), None);
     }
+
+    /// The energy audit is not vacuous: the same Sod run with its internal
+    /// energy advanced by the non-compatible p dV form after every step,
+    /// e^{n+1} = e^n − p^n (V^{n+1} − V^n) / m (the pressure of the ideal gas
+    /// refreshed; no viscous heating, the corner forces' work not matched),
+    /// fails the audit by many orders of magnitude where the compatible
+    /// update (steps 6/15) passes at round-off.
+    #[test]
+    fn a_non_compatible_energy_update_fails_the_audit() {
+        let text = include_str!("../../../inputs/verify/sod.toml");
+        let scene = crate::scene::load(text, &["mesh.cells=[100,1]".to_string()]).expect("scene");
+        let mut exact = Simulation::from_scene(&scene).expect("build");
+        let mut mutant = Simulation::from_scene(&scene).expect("build");
+        for _ in 0..80 {
+            exact.step().expect("step");
+            mutant.step().expect("step");
+            for level in &mut mutant.hierarchy.levels {
+                for p in &mut level.patches {
+                    let ext = p.ext;
+                    let c = &mut p.cell;
+                    for j in 0..ext.ny as isize {
+                        for i in 0..ext.nx as isize {
+                            // After the commit, level n sits in the `_1` arrays.
+                            let k = ext.cell(i, j);
+                            let dv = c.volume_0[k] - c.volume_1[k];
+                            c.energy_0[k] = c.energy_1[k] - c.pressure_1[k] * dv / c.mass[k];
+                            c.pressure_0[k] = 0.4 * c.density_0[k] * c.energy_0[k];
+                        }
+                    }
+                }
+            }
+        }
+        let good = exact.audit_energy().relative_error;
+        let bad = mutant.audit_energy().relative_error;
+        println!("energy audit after 80 Sod steps: compatible {good:.2e}, p dV {bad:.2e}");
+        assert!(good < 5e-13, "compatible update: {good:e}");
+        assert!(bad > 1e-4, "p dV update: {bad:e}");
+    }
 }

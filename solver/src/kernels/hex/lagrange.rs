@@ -1800,7 +1800,7 @@ mod tests {
     }
 
     #[test]
-    fn one_and_two_threads_give_the_same_bits() {
+    fn any_thread_count_gives_the_same_bits() {
         use crate::material::strength::PowerLaw;
         let run = |threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new()
@@ -1842,13 +1842,18 @@ mod tests {
                 )
             })
         };
-        let (a, b) = (run(1), run(2));
+        let a = run(1);
         assert!(a.2.iter().any(|&e| e > 0.0), "it yields");
-        assert_eq!(a.0, b.0);
-        assert_eq!(a.1, b.1);
-        assert_eq!(a.2, b.2);
-        assert_eq!(a.3.to_bits(), b.3.to_bits());
-        assert_eq!(a.4.to_bits(), b.4.to_bits());
+        // Seven planes of cells over 2, 3 and 8 threads: even, uneven and
+        // more threads than planes.
+        for threads in [2, 3, 8] {
+            let b = run(threads);
+            assert_eq!(a.0, b.0, "{threads} threads: positions");
+            assert_eq!(a.1, b.1, "{threads} threads: energies");
+            assert_eq!(a.2, b.2, "{threads} threads: eps_p");
+            assert_eq!(a.3.to_bits(), b.3.to_bits(), "{threads} threads: work");
+            assert_eq!(a.4.to_bits(), b.4.to_bits(), "{threads} threads: step");
+        }
     }
 
     #[test]
