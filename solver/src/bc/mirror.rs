@@ -51,6 +51,7 @@ fn ghost_node(
 ) -> [f64; 4] {
     let (ug, vg) = match face {
         FaceFill::Free | FaceFill::Periodic => (um, vm),
+        FaceFill::Inflow(s) => (s.velocity[0], s.velocity[1]),
         FaceFill::Clamp => (2.0 * ub - um, 2.0 * vb - vm),
         FaceFill::Reflect => {
             let (nx, ny) = (xb - xm, yb - ym);
@@ -65,6 +66,19 @@ fn ghost_node(
         }
     };
     [2.0 * xb - xm, 2.0 * yb - ym, ug, vg]
+}
+
+/// Set the ghost layer that starts at `g0` to `v`: `len` cells of a row
+/// (y-faces, `d` = 1) or the same column position in every row of stride
+/// `cs` (x-faces).
+fn set_layer(arr: &mut [f64], d: usize, g0: usize, len: usize, cs: usize, v: f64) {
+    if d == 1 {
+        arr[g0..g0 + len].fill(v);
+    } else {
+        for row in arr.chunks_exact_mut(cs) {
+            row[g0] = v;
+        }
+    }
 }
 
 /// Row `g` of `arr` (length `len`, mutable) beside rows `a` and `b` (read),
@@ -137,6 +151,45 @@ fn mirror(
                 for row in arr.chunks_exact_mut(cs) {
                     row[g0] = row[p0];
                 }
+            }
+            // Beyond an inflow face the cells hold the inflowing state (at
+            // rest in stress, undamaged); their geometry is the mirror's.
+            if let FaceFill::Inflow(st) = face {
+                let value = match f {
+                    CellField::Density => Some(st.density),
+                    CellField::Energy => Some(st.energy),
+                    CellField::Pressure => Some(st.pressure),
+                    CellField::SoundSpeed => Some(st.sound_speed),
+                    CellField::StressXx
+                    | CellField::StressYy
+                    | CellField::StressXy
+                    | CellField::EpsP
+                    | CellField::Damage => Some(0.0),
+                    CellField::Mass | CellField::Volume => None,
+                };
+                if let Some(v) = value {
+                    set_layer(arr, d, g0, len, cs, v);
+                }
+            }
+        }
+    }
+    // The inflow ghosts' mass is their density times their (mirrored)
+    // volume, so the remap's fluxes and nodal masses see the inflowing state.
+    if let FaceFill::Inflow(st) = face
+        && cell_slots.contains(&CellField::Mass)
+    {
+        for k in 0..ng {
+            let ghost = bcell - inw * (k + 1);
+            let (gi, gj) = at(ghost, o0);
+            let g0 = ext.cell(gi, gj);
+            let cells = &mut p.cell;
+            let (first, step, count) = if d == 1 {
+                (g0, 1, len)
+            } else {
+                (g0, cs, cells.mass.len() / cs)
+            };
+            for c in (first..).step_by(step).take(count) {
+                cells.mass[c] = st.density * cells.volume_0[c];
             }
         }
     }

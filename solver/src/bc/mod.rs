@@ -68,6 +68,12 @@ pub struct PatchBc {
     pub constraints: Vec<Constraint>,
     /// The coarse–fine interface nodes (empty on level 0).
     pub interface: Interface,
+    /// The sides of the patch (x−, x+, y−, y+) that lie on an outflow face:
+    /// the boundary cells' stress acts on their nodes as a traction.
+    pub outflow: [bool; 4],
+    /// The pressure an outflow side holds instead (a subsonic outlet's back
+    /// pressure), if its face gives one.
+    pub back_pressure: [Option<f64>; 4],
 }
 
 /// The coarse–fine interface of a fine patch (paper §4.3): the nodes whose
@@ -211,7 +217,7 @@ pub fn build_constraints(
                     [0.0, 1.0]
                 };
                 match b.faces[f] {
-                    None | Some((BoundaryKind::Free, ..)) => {
+                    None | Some((BoundaryKind::Free | BoundaryKind::Outflow, ..)) => {
                         if f == 0 && b.axis {
                             push([1.0, 0.0], fixed, Drive::Zero);
                         }
@@ -241,6 +247,12 @@ pub fn build_constraints(
                             push([n[1], n[0]], fixed, Drive::Table(k + 1));
                         }
                     }
+                    Some((BoundaryKind::Inflow, _, k, _)) => {
+                        // Both components move with the inflow (tables k
+                        // and k + 1, constant).
+                        push([1.0, 0.0], fixed, Drive::Table(k));
+                        push([0.0, 1.0], fixed, Drive::Table(k + 1));
+                    }
                 }
             }
             for &(node, k) in &b.loads {
@@ -258,6 +270,26 @@ pub fn build_constraints(
         }
     }
     out.sort_by_key(|c| c.node);
+    // Two driven constraints on one component of one node (a corner where
+    // two inflow or driven faces meet): the first face's acts, once, so its
+    // work is counted once.
+    let mut keep = vec![true; out.len()];
+    for a in 0..out.len() {
+        for b in a + 1..out.len() {
+            if out[b].node != out[a].node {
+                break;
+            }
+            let driven = |c: &Constraint| matches!(c.drive, Drive::Table(_));
+            if out[b].n == out[a].n && driven(&out[a]) && driven(&out[b]) {
+                keep[b] = false;
+            }
+        }
+    }
+    let mut k = 0;
+    out.retain(|_| {
+        k += 1;
+        keep[k - 1]
+    });
     out
 }
 
@@ -273,6 +305,16 @@ pub enum BoundaryKind {
     Wall,
     /// Prescribed velocity from a table.
     Velocity,
+    /// Open face of an Eulerian run through which material leaves (or enters
+    /// with the state beside the face): transmissive for the remap, the
+    /// ghost cells a zero-gradient copy of the boundary cells, whose stress
+    /// acts on the face nodes as a traction (so a uniform state flows
+    /// through unchanged).
+    Outflow,
+    /// Open face of an Eulerian run through which a prescribed state enters:
+    /// the ghost cells hold it, the face nodes move with its velocity during
+    /// the Lagrange step and return with the remap, which fluxes it in.
+    Inflow,
 }
 
 /// Which component a velocity boundary drives.
@@ -293,16 +335,43 @@ pub enum Component {
 
 /// How ghost node velocities are mirrored across a physical face (they feed the
 /// viscosity limiter only).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum FaceFill {
     /// The face is periodic: filled by copies, no mirror.
     Periodic,
-    /// Free surface: velocities mirrored evenly.
+    /// Free surface (and an outflow face): velocities mirrored evenly.
     Free,
     /// Wall, driven face or axis: normal velocity odd about the face's, tangential even.
     Reflect,
     /// Clamped: velocity odd about the face's.
     Clamp,
+    /// Inflow: the ghost cells hold the inflowing state and the ghost nodes
+    /// its velocity; positions mirrored as for a free face.
+    Inflow(InflowState),
+}
+
+impl FaceFill {
+    /// Whether material crosses the face in an Eulerian run (the remap
+    /// fluxes the ghost cells beyond it): free, outflow and inflow faces.
+    pub fn is_open(self) -> bool {
+        matches!(self, FaceFill::Free | FaceFill::Inflow(_))
+    }
+}
+
+/// The state an inflow face lets in (constant in time), as the ghost cells
+/// beyond it hold it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InflowState {
+    /// Density.
+    pub density: f64,
+    /// Specific internal energy.
+    pub energy: f64,
+    /// Pressure (from the material's equation of state).
+    pub pressure: f64,
+    /// Longitudinal sound speed.
+    pub sound_speed: f64,
+    /// Velocity (u, v).
+    pub velocity: [f64; 2],
 }
 
 #[cfg(test)]

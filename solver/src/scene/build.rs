@@ -420,10 +420,14 @@ fn build_ahead(
             faces[f] = FaceFill::Periodic;
             continue;
         }
-        faces[f] = match spec_of(side_of_face[f]).map(|b| b.kind) {
-            None | Some(BoundaryKind::Free) => FaceFill::Free,
-            Some(BoundaryKind::Wall) | Some(BoundaryKind::Velocity) => FaceFill::Reflect,
-            Some(BoundaryKind::Fixed) => FaceFill::Clamp,
+        faces[f] = match spec_of(side_of_face[f]) {
+            None => FaceFill::Free,
+            Some(b) => match b.kind {
+                BoundaryKind::Free | BoundaryKind::Outflow => FaceFill::Free,
+                BoundaryKind::Wall | BoundaryKind::Velocity => FaceFill::Reflect,
+                BoundaryKind::Fixed => FaceFill::Clamp,
+                BoundaryKind::Inflow => FaceFill::Inflow(inflow_state(scene, b, &materials)?),
+            },
         };
     }
     if axis {
@@ -526,6 +530,20 @@ fn build_ahead(
     let mut tables: Vec<VelocityTable> = Vec::new();
     let mut side_table = std::collections::HashMap::new();
     for b in &scene.boundary {
+        if b.kind == BoundaryKind::Inflow {
+            // Both components of the face nodes' velocity, constant.
+            let v = b
+                .velocity
+                .as_ref()
+                .map_or([0.0; 2], |v| [v[0].get(), v[1].get()]);
+            side_table.insert(b.side, tables.len());
+            for c in v {
+                tables.push(VelocityTable {
+                    points: vec![(0.0, c)],
+                    after: After::Hold,
+                });
+            }
+        }
         if b.kind == BoundaryKind::Velocity {
             let points = b.table.as_ref().map_or(vec![], |t| {
                 t.iter().map(|(t, v)| (t.get(), v.get())).collect()
@@ -586,11 +604,27 @@ fn build_ahead(
         loads: load_nodes,
     };
     let drive0: Vec<Option<f64>> = tables.iter().map(|t| t.value(0.0)).collect();
+    let outflow: [bool; 4] = std::array::from_fn(|f| {
+        spec_of(side_of_face[f]).is_some_and(|b| b.kind == BoundaryKind::Outflow)
+    });
     for (p, w) in level.patches.iter_mut().zip(&mut level.work) {
         if p.holds_fields() {
             w.bc.constraints = build_constraints(p, &domain, &boundaries, 1);
             apply_initial_constraints(p, &w.bc.constraints, &drive0);
         }
+        // The patch's sides on an outflow face.
+        let touches = [
+            p.cells.lo[0] == domain.cells.lo[0],
+            p.cells.hi[0] == domain.cells.hi[0],
+            p.cells.lo[1] == domain.cells.lo[1],
+            p.cells.hi[1] == domain.cells.hi[1],
+        ];
+        w.bc.outflow = std::array::from_fn(|f| outflow[f] && touches[f]);
+        w.bc.back_pressure = std::array::from_fn(|f| {
+            spec_of(side_of_face[f])
+                .filter(|b| b.kind == BoundaryKind::Outflow && touches[f])
+                .and_then(|b| b.pressure.map(|p| p.get()))
+        });
     }
     level.fill_ghosts();
 
@@ -988,4 +1022,64 @@ fn synchronise_initial(
         }
         f[0].fill_ghosts();
     }
+}
+
+/// The state an inflow face `b` lets in: its density (default ρ₀), velocity
+/// and energy (or the energy its pressure needs), the pressure and sound
+/// speed from the material's equation of state.
+fn inflow_state(
+    scene: &Scene,
+    b: &super::schema::BoundarySpec,
+    materials: &[Material],
+) -> Result<crate::bc::InflowState, SolverError> {
+    let k = scene
+        .boundary
+        .iter()
+        .position(|x| x.side == b.side)
+        .unwrap_or(0);
+    let m = match &b.material {
+        Some(name) => scene
+            .material
+            .iter()
+            .position(|m| &m.name == name)
+            .ok_or_else(|| {
+                SolverError::scene(
+                    format!("boundary[{k}].material"),
+                    format!("no material named {name:?}"),
+                )
+            })?,
+        None => 0,
+    };
+    let mat = &materials[m];
+    let rho = b.density.map_or(scene.material[m].rho0.get(), |d| d.get());
+    let mut e = b.energy.map_or(0.0, |e| e.get());
+    if let Some(p) = b.pressure {
+        e = mat.eos.energy_for_pressure(rho, p.get()).ok_or_else(|| {
+            SolverError::scene(
+                format!("boundary[{k}].pressure"),
+                "this equation of state cannot reach that pressure at the inflow density",
+            )
+        })?;
+    }
+    let velocity = b
+        .velocity
+        .as_ref()
+        .map_or([0.0; 2], |v| [v[0].get(), v[1].get()]);
+    let st = mat.eos.state(rho, e);
+    let c = mat.longitudinal_c2(rho, e).max(0.0).sqrt();
+    if !(st.pressure.is_finite() && c.is_finite()) {
+        return Err(SolverError::scene(
+            format!("boundary[{k}]"),
+            format!(
+                "the inflow state (density {rho}, energy {e}) is outside the equation of state's range"
+            ),
+        ));
+    }
+    Ok(crate::bc::InflowState {
+        density: rho,
+        energy: e,
+        pressure: st.pressure,
+        sound_speed: c,
+        velocity,
+    })
 }

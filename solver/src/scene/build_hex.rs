@@ -194,6 +194,19 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
             continue;
         };
         faces[f] = match b.kind {
+            BoundaryKind::Outflow | BoundaryKind::Inflow => {
+                // Open faces belong to the Eulerian mode, which 3D lacks
+                // (validation says so first).
+                let k = scene
+                    .boundary
+                    .iter()
+                    .position(|x| x.side == *side)
+                    .unwrap_or(0);
+                return Err(SolverError::scene(
+                    format!("boundary[{k}].kind"),
+                    "inflow and outflow faces need the Eulerian mode, which 3D runs do not have yet",
+                ));
+            }
             BoundaryKind::Free => Face::Free,
             BoundaryKind::Wall => Face::Wall,
             BoundaryKind::Fixed => Face::Fixed,

@@ -397,7 +397,7 @@ pub use crate::bc::{After, BoundaryKind, Component};
 pub struct BoundarySpec {
     /// Which side.
     pub side: Side,
-    /// free | fixed | wall | velocity.
+    /// free | fixed | wall | velocity | outflow | inflow.
     pub kind: BoundaryKind,
     /// For velocity: the component.
     #[serde(default)]
@@ -413,6 +413,19 @@ pub struct BoundarySpec {
     /// `after = "free"`. False (the default) leaves that component free.
     #[serde(default)]
     pub grip: bool,
+    /// For inflow: the material that enters (default: the scene's only
+    /// material).
+    pub material: Option<String>,
+    /// For inflow: the density that enters.
+    pub density: Option<Q<Density>>,
+    /// For inflow: the velocity (u, v) it enters with.
+    pub velocity: Option<Vec<Q<Velocity>>>,
+    /// For inflow: its pressure (sets the energy through the EOS); for
+    /// outflow: the back pressure the face holds (default: the pressure of
+    /// the cells beside it).
+    pub pressure: Option<Q<Pressure>>,
+    /// For inflow: its specific internal energy (default 0, or from `pressure`).
+    pub energy: Option<Q<SpecificEnergy>>,
 }
 
 /// `[[load]]`.

@@ -520,7 +520,34 @@ pub fn validate(s: &Scene) -> R {
                 format!("side \"{}\" has two boundary conditions", b.side.name()),
             );
         }
+        let eulerian = s.ale.enabled && s.ale.mode == Some(AleMode::Eulerian);
         match b.kind {
+            BoundaryKind::Outflow | BoundaryKind::Inflow => {
+                if !eulerian {
+                    return err(
+                        key("kind"),
+                        "an open face (inflow, outflow) lets material cross the mesh, which only the Eulerian mode does: set ale.enabled = true and ale.mode = \"eulerian\"",
+                    );
+                }
+                if geom != Geometry::Planar || annulus {
+                    return err(
+                        key("kind"),
+                        "inflow and outflow faces are for planar box meshes in this build",
+                    );
+                }
+                if b.table.is_some() || b.grip {
+                    return err(
+                        key(if b.grip { "grip" } else { "table" }),
+                        "only velocity boundaries take a table or a grip",
+                    );
+                }
+            }
+            BoundaryKind::Velocity if eulerian => {
+                return err(
+                    key("kind"),
+                    "in the Eulerian mode the mesh returns to its initial position after every remap, so a velocity-driven face cannot move; let material in with kind = \"inflow\" (density, velocity, pressure or energy), or use ale.mode = \"relax\"",
+                );
+            }
             BoundaryKind::Velocity => {
                 let Some(tab) = &b.table else {
                     return err(
@@ -567,6 +594,61 @@ pub fn validate(s: &Scene) -> R {
                 }
                 if b.grip {
                     return err(key("grip"), "only velocity boundaries take a grip");
+                }
+            }
+        }
+        if b.kind == BoundaryKind::Inflow {
+            let Some(v) = &b.velocity else {
+                return err(
+                    key("velocity"),
+                    "an inflow face needs the velocity [u, v] the material enters with",
+                );
+            };
+            dims(&key("velocity"), v.len(), 2)?;
+            for (d, c) in v.iter().enumerate() {
+                speed(&key(&format!("velocity[{d}]")), c.get())?;
+            }
+            if let Some(d) = b.density {
+                positive(&key("density"), d.get())?;
+            }
+            if b.pressure.is_some() && b.energy.is_some() {
+                return err(
+                    key("pressure"),
+                    "give the inflow's pressure or its energy, not both",
+                );
+            }
+            if let Some(p) = b.pressure {
+                non_negative(&key("pressure"), p.get())?;
+            }
+            if let Some(e) = b.energy {
+                non_negative(&key("energy"), e.get())?;
+            }
+            if let Some(m) = &b.material
+                && !s.material.iter().any(|x| &x.name == m)
+            {
+                return err(key("material"), format!("no material named {m:?}"));
+            }
+        } else {
+            if let Some(p) = b.pressure
+                && b.kind == BoundaryKind::Outflow
+            {
+                non_negative(&key("pressure"), p.get())?;
+            }
+            for (f, given) in [
+                ("density", b.density.is_some()),
+                ("velocity", b.velocity.is_some()),
+                (
+                    "pressure",
+                    b.pressure.is_some() && b.kind != BoundaryKind::Outflow,
+                ),
+                ("energy", b.energy.is_some()),
+                ("material", b.material.is_some()),
+            ] {
+                if given {
+                    return err(
+                        key(f),
+                        "only inflow boundaries take a state (and outflow ones a back pressure)",
+                    );
                 }
             }
         }

@@ -507,6 +507,9 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
             );
         }
         zero_inactive(&patch.inactive, cell_range(ext, band.forces), s);
+        if bc.back_pressure.iter().any(Option::is_some) {
+            outflow_traction::<CORRECTOR>(patch, bc, s, band.forces);
+        }
         move_nodes(patch, bc, s, p.dt, drive, band.nodes);
         let (f, l) = cell_stage::<RZ, CORRECTOR>(
             patch,
@@ -567,6 +570,17 @@ fn move_nodes(
         rows.0..=rows.1,
     );
     let band = node_range(ext, rows);
+    let extrapolated: [bool; 4] =
+        std::array::from_fn(|f| bc.outflow[f] && bc.back_pressure[f].is_none());
+    if extrapolated.contains(&true) {
+        outflow_velocities(ext, &extrapolated, dt, n0, &mut n1, rows);
+        // A y− face's nodes took their velocity with node row 1 (this band):
+        // their constraints (a wall across a corner) act again.
+        if extrapolated[2] && rows.0 <= 1 && 1 <= rows.1 && rows.0 > 0 {
+            let row0 = node_range(ext, (0, 0));
+            boundary::apply_constraints(&bc.constraints, drive, dt, n0, &mut n1, row0);
+        }
+    }
     boundary::apply_constraints(&bc.constraints, drive, dt, n0, &mut n1, band.clone());
     // Coarse–fine interface nodes move as the coarser level prescribes.
     for (k, n) in bc.interface.nodes.iter().enumerate() {
@@ -586,6 +600,210 @@ fn move_nodes(
         n1.x[n] = n0.x[n] + dt * n0.u[n];
         n1.y[n] = n0.y[n] + dt * n0.v[n];
     }
+}
+
+/// The back pressure of the outflow faces that hold one (a subsonic
+/// outlet), for the cell rows `rows` of the stage: into the corner slots of
+/// the ghost cells beyond each such side of the patch, the force p_b · ½N on
+/// both nodes of the face edge, N the ghost cell's outward normal of the
+/// edge (eq. 2's corner force of a cell at pressure p_b, with the face
+/// edge's share of the corner vector only), so the face nodes feel the
+/// difference between the pressure beside them and p_b as an interior node
+/// feels its neighbours'. The predictor's traction is at the positions at
+/// n; the corrector's is ½(F(n) + F(p)), like every corner force it
+/// gathers. Ghost cells across a patch boundary inside the domain (active
+/// rows and columns) are included, so a node shared by two patches gets the
+/// same traction in both. Planar geometry (validation keeps outflow faces
+/// out of axisymmetric runs).
+fn outflow_traction<const CORRECTOR: bool>(
+    patch: &Patch,
+    bc: &PatchBc,
+    s: &mut Scratch,
+    rows: (isize, isize),
+) {
+    let ext = patch.ext;
+    let act = patch.active;
+    let (nx, ny) = (ext.nx as isize, ext.ny as isize);
+    let node = &patch.node;
+    let held = |f: usize| bc.outflow[f] && bc.back_pressure[f].is_some();
+    // p_b ½N on both ends of the edge from node a to node b (the ghost
+    // cell's counter-clockwise order).
+    let force = |pb: f64, a: usize, b: usize, predicted: bool| -> [f64; 2] {
+        let (x, y) = if predicted {
+            (&node.x_1, &node.y_1)
+        } else {
+            (&node.x_0, &node.y_0)
+        };
+        [0.5 * pb * (y[b] - y[a]), -0.5 * pb * (x[b] - x[a])]
+    };
+    let traction = |side: usize, a: usize, b: usize| -> [f64; 2] {
+        let pb = bc.back_pressure[side].unwrap_or(0.0);
+        let f = force(pb, a, b, false);
+        if CORRECTOR {
+            let g = force(pb, a, b, true);
+            [0.5 * (f[0] + g[0]), 0.5 * (f[1] + g[1])]
+        } else {
+            f
+        }
+    };
+    // Ghost cell, boundary cell, the edge's nodes in the ghost's order and
+    // the ghost's corner slots at them.
+    let mut put = |side: usize, ghost: (isize, isize), a: usize, b: usize, slots: [usize; 2]| {
+        let f = traction(side, a, b);
+        let mut v = [0.0; 8];
+        for k in slots {
+            v[2 * k] = f[0];
+            v[2 * k + 1] = f[1];
+        }
+        s.corner.set(ext.cell(ghost.0, ghost.1), v);
+    };
+    for j in rows.0..=rows.1 {
+        if held(0) {
+            // x−: the ghost's edge SE → NE.
+            put(0, (-1, j), ext.node(0, j), ext.node(0, j + 1), [1, 2]);
+        }
+        if held(1) {
+            // x+: the ghost's edge NW → SW.
+            put(1, (nx, j), ext.node(nx, j + 1), ext.node(nx, j), [3, 0]);
+        }
+    }
+    for i in act.i0..=act.i1 {
+        if held(2) && (rows.0..=rows.1).contains(&0) {
+            // y−: the ghost's edge NE → NW.
+            put(2, (i, -1), ext.node(i + 1, 0), ext.node(i, 0), [2, 3]);
+        }
+        if held(3) && (rows.0..=rows.1).contains(&(ny - 1)) {
+            // y+: the ghost's edge SW → SE.
+            put(3, (i, ny), ext.node(i, ny), ext.node(i + 1, ny), [0, 1]);
+        }
+    }
+}
+
+/// The velocity of the outflow faces' nodes among the node rows `rows`
+/// (moved, constraints not yet imposed): the velocity of the next node
+/// inwards (zero gradient across the face), so the face moves with the
+/// material beside it; positions x¹ = x⁰ + ½Δt (u⁰ + u¹). A y− face takes
+/// node row 1's velocity in the band that moves row 1, a y+ face row
+/// ny − 1's in the band that moves row ny (the last). With the boundary
+/// cells' stress as the traction (`outflow_traction`), what the face must
+/// exert to move so is small; its work is in `outflow_work`.
+fn outflow_velocities(
+    ext: crate::mesh::patch::Extent,
+    outflow: &[bool; 4],
+    dt: f64,
+    n0: NodeState<'_>,
+    n1: &mut NodeStateMut<'_>,
+    rows: (isize, isize),
+) {
+    let (nx, ny) = (ext.nx as isize, ext.ny as isize);
+    let mut copy = |to: (isize, isize), from: (isize, isize)| {
+        let (t, f) = (ext.node(to.0, to.1), ext.node(from.0, from.1));
+        n1.u[t] = n1.u[f];
+        n1.v[t] = n1.v[f];
+        n1.x[t] = n0.x[t] + 0.5 * dt * (n0.u[t] + n1.u[t]);
+        n1.y[t] = n0.y[t] + 0.5 * dt * (n0.v[t] + n1.v[t]);
+    };
+    for j in rows.0..=rows.1 {
+        if outflow[0] {
+            copy((0, j), (1, j));
+        }
+        if outflow[1] {
+            copy((nx, j), (nx - 1, j));
+        }
+    }
+    if outflow[2] && rows.0 <= 1 && 1 <= rows.1 {
+        for i in 0..=nx {
+            copy((i, 0), (i, 1));
+        }
+    }
+    if outflow[3] && rows.1 == ny {
+        for i in 0..=nx {
+            copy((i, ny), (i, ny - 1));
+        }
+    }
+}
+
+/// The work over the step of what the outflow faces exert on the patch's
+/// owned face nodes (the traction and the velocity the face nodes take):
+/// (m̃ (u¹ − u⁰) − Δt F)·ū with F the force of the cells on this side of the
+/// faces and ū = ½(u⁰ + u¹); less what `boundary::boundary_work` counts for
+/// the constraints on those nodes (a wall across a corner), which this
+/// already holds.
+fn outflow_work(
+    patch: &Patch,
+    outflow: &[bool; 4],
+    constraints: &[crate::bc::Constraint],
+    s: &Scratch,
+    dt: f64,
+) -> f64 {
+    let ext = patch.ext;
+    let (nx, ny) = (ext.nx as isize, ext.ny as isize);
+    let node = &patch.node;
+    let beyond = |ci: isize, cj: isize| {
+        (outflow[0] && ci < 0)
+            || (outflow[1] && ci >= nx)
+            || (outflow[2] && cj < 0)
+            || (outflow[3] && cj >= ny)
+    };
+    let mut w = 0.0;
+    let mut at = |i: isize, j: isize| {
+        let n = ext.node(i, j);
+        if !patch.owned[n] {
+            return;
+        }
+        let mut f = [0.0; 2];
+        // The node's cells SW, SE, NE, NW and their corner slot at it.
+        for (ci, cj, k) in [(i - 1, j - 1, 2), (i, j - 1, 3), (i, j, 0), (i - 1, j, 1)] {
+            if !beyond(ci, cj) {
+                let c = ext.cell(ci, cj);
+                f[0] += s.corner.slot(2 * k)[c];
+                f[1] += s.corner.slot(2 * k + 1)[c];
+            }
+        }
+        let m = node.mass[n];
+        let (u0, u1) = ([node.u_0[n], node.v_0[n]], [node.u_1[n], node.v_1[n]]);
+        for d in 0..2 {
+            let reaction = m * (u1[d] - u0[d]) - dt * f[d];
+            w += reaction * 0.5 * (u0[d] + u1[d]);
+        }
+        // The constraints on this node: their work is in the sum above.
+        let lo = constraints.partition_point(|c| c.node < n);
+        let hi = constraints.partition_point(|c| c.node <= n);
+        if hi > lo {
+            w -= boundary::boundary_work(
+                ext,
+                &constraints[lo..hi],
+                dt,
+                &s.corner,
+                &node.mass,
+                [&node.x_0, &node.y_0],
+                [&node.u_0, &node.v_0],
+                [&node.u_1, &node.v_1],
+                None,
+            );
+        }
+    };
+    for j in 0..=ny {
+        if outflow[0] {
+            at(0, j);
+        }
+        if outflow[1] {
+            at(nx, j);
+        }
+    }
+    for i in 0..=nx {
+        let corner = |i: isize| (i == 0 && outflow[0]) || (i == nx && outflow[1]);
+        if corner(i) {
+            continue;
+        }
+        if outflow[2] {
+            at(i, 0);
+        }
+        if outflow[3] {
+            at(i, ny);
+        }
+    }
+    w
 }
 
 /// The corrector's work of the constraints and of the coarser level through
@@ -618,6 +836,9 @@ fn constraint_work(patch: &Patch, bc: &mut PatchBc, s: &mut Scratch, dt: f64) {
         [&node.u_1, &node.v_1],
         (!patch.leaf.is_empty()).then_some((patch.leaf.as_slice(), patch.cell.mass.as_slice())),
     );
+    if bc.outflow.contains(&true) {
+        s.step.boundary_work += outflow_work(patch, &bc.outflow, &bc.constraints, s, dt);
+    }
 }
 
 /// Run the cell stage over the material runs of the patch on the interior

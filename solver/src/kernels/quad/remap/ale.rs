@@ -88,8 +88,8 @@ pub fn prepare_patch(
             let beyond_open = (0..2).all(|d| {
                 domain.periodic[d]
                     || (gl[d] >= domain.cells.lo[d] && gl[d] <= domain.cells.hi[d])
-                    || (gl[d] < domain.cells.lo[d] && faces[2 * d] == FaceFill::Free)
-                    || (gl[d] > domain.cells.hi[d] && faces[2 * d + 1] == FaceFill::Free)
+                    || (gl[d] < domain.cells.lo[d] && faces[2 * d].is_open())
+                    || (gl[d] > domain.cells.hi[d] && faces[2 * d + 1].is_open())
             });
             fluxed[c] = real[c] || (eulerian && beyond_open);
             open |= fluxed[c] && !real[c];
@@ -100,6 +100,7 @@ pub fn prepare_patch(
         let side = usize::from(gl[d] != domain.cells.lo[d]);
         faces[2 * d + side] == FaceFill::Free
     };
+    let fills = faces;
     let mut mobility = vec![Mobility::Lagrangian; ext.node_len()];
     // Eulerian return: every node without a driven, fixed or curved
     // constraint and off material interfaces (walls and the axis keep their
@@ -131,7 +132,14 @@ pub fn prepare_patch(
             let interface = mats.windows(2).any(|w| w[0] != w[1]);
             let cons = by_node.get(&n).map_or(&[][..], Vec::as_slice);
             let wall_like = |c: &&Constraint| c.along == Along::Fixed && c.drive == Drive::Zero;
-            euler[n] = !interface && cons.len() <= 1 && cons.iter().all(wall_like);
+            // Inflow faces move their nodes with the inflow in the Lagrange
+            // step; the return brings them back and fluxes the state in.
+            let inflow_face = faces.iter().any(|&d| {
+                let side = usize::from(gl[d] != domain.cells.lo[d]);
+                matches!(fills[2 * d + side], FaceFill::Inflow(_))
+            });
+            euler[n] =
+                !interface && (inflow_face || (cons.len() <= 1 && cons.iter().all(wall_like)));
             mobility[n] = if interface {
                 Mobility::Lagrangian
             } else {
