@@ -100,13 +100,20 @@ fn a_uniform_flow_passes_through_inflow_and_outflow_faces_unchanged() {
         ),
     ];
     for (what, u, faces) in cases {
-        // A unit square of 20 x 20 cells, five flow-through times.
+        // A unit square of 20 x 20 cells, five flow-through times; the
+        // diagonal flow on 3 x 3 patches, through which it crosses the
+        // open faces' shared nodes.
         let region = format!(
             "density = 1.0\npressure = 1.0\nvelocity = [{}, {}]",
             u[0], u[1]
         );
         let t_end = 5.0 / u[0].max(u[1]);
-        let mut sim = run_text(&gas_box([20, 20], 1.0, t_end, &region, &faces), &[]);
+        let patches = if what == "diagonally" {
+            "mesh.max_patch=7"
+        } else {
+            "mesh.max_patch=128"
+        };
+        let mut sim = run_text(&gas_box([20, 20], 1.0, t_end, &region, &faces), &[patches]);
         let d = departure(&sim, 1.0, 1.0, u);
         let (m0, m1) = sim.masses();
         println!(
@@ -350,4 +357,93 @@ fn open_faces_are_refused_where_they_cannot_work() {
         e.contains("boundary[1].kind") && e.contains("planar"),
         "{e}"
     );
+}
+
+#[test]
+fn open_faces_give_the_same_bits_for_any_patch_split_band_and_thread_count() {
+    // The open Sod tube after the shock has left, on one patch, on 8
+    // patches of 25 cells, one row per band, and on 1 and 3 threads: the
+    // same cells and nodes (the totals' sums group by patch).
+    let sod = |set: &[&str], band: Option<usize>, threads: usize| {
+        let text = scene_text("verify/sod.toml");
+        let mut all = vec![
+            "ale.enabled=true".to_string(),
+            "ale.mode=\"eulerian\"".to_string(),
+            "time.t_end=0.35".to_string(),
+            "boundary=[{side='x-', kind='outflow'}, {side='x+', kind='outflow'}, {side='y-', kind='wall'}, {side='y+', kind='wall'}]".to_string(),
+        ];
+        all.extend(set.iter().map(|s| s.to_string()));
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
+        pool.install(|| {
+            let mut sim = Simulation::from_text(&text, &all).unwrap_or_else(|e| panic!("{e}"));
+            if let Some(b) = band {
+                sim.set_band_cells(b);
+            }
+            run_with(&mut sim, |_| {}).unwrap_or_else(|e| panic!("{e}"));
+            (
+                sim.cell_records(),
+                sim.node_records(),
+                sim.energies().total(),
+            )
+        })
+    };
+    let one = sod(&[], None, 1);
+    for (set, band, threads) in [
+        (&["mesh.max_patch=25"][..], None, 1),
+        (&["mesh.max_patch=25"][..], Some(1), 3),
+        (&[][..], Some(1), 1),
+    ] {
+        let other = sod(set, band, threads);
+        let what = format!("{set:?}, band {band:?}, {threads} threads");
+        assert!(one.0 == other.0, "{what}: cells differ");
+        assert!(one.1 == other.1, "{what}: nodes differ");
+    }
+    // Through y faces too: the uniform diagonal flow (inflow x−, y−; outflow x+, y+) on 20 x 20 cells, one patch or
+    // 3 x 3, the default bands or one row per band, 1 or 3 threads.
+    let u = [0.4, 0.3];
+    let faces = ["x-", "y-"]
+        .map(|side| {
+            format!(
+                "[[boundary]]\nside = \"{side}\"\nkind = \"inflow\"\ndensity = 1.0\npressure = 1.0\nvelocity = [{}, {}]\n",
+                u[0], u[1]
+            )
+        })
+        .join("")
+        + "[[boundary]]\nside = \"x+\"\nkind = \"outflow\"\n[[boundary]]\nside = \"y+\"\nkind = \"outflow\"\npressure = 1.0\n";
+    // A pressure pulse in the middle, so the faces see waves, not a uniform state.
+    let region = format!(
+        "density = 1.0\npressure = 1.0\nvelocity = [{}, {}]\n[[region]]\nmaterial = \"gas\"\nwhere = {{ box = {{ lo = [0.4, 0.4], hi = [0.6, 0.6] }} }}\ndensity = 1.0\npressure = 2.0\nvelocity = [{}, {}]",
+        u[0], u[1], u[0], u[1]
+    );
+    let text = gas_box([20, 20], 1.0, 1.5, &region, &faces);
+    let flow = |patch: &str, band: Option<usize>, threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
+        pool.install(|| {
+            let set = [patch.to_string()];
+            let mut sim = Simulation::from_text(&text, &set).unwrap_or_else(|e| panic!("{e}"));
+            if let Some(b) = band {
+                sim.set_band_cells(b);
+            }
+            run_with(&mut sim, |_| {}).unwrap_or_else(|e| panic!("{e}"));
+            assert_audits(&mut sim, "pulse through open faces", 1e-14, 1e-12);
+            (sim.cell_records(), sim.node_records())
+        })
+    };
+    let one = flow("mesh.max_patch=128", None, 1);
+    for (patch, band, threads) in [
+        ("mesh.max_patch=7", None, 1),
+        ("mesh.max_patch=7", Some(1), 3),
+        ("mesh.max_patch=128", Some(1), 1),
+    ] {
+        let other = flow(patch, band, threads);
+        let what = format!("{patch}, band {band:?}, {threads} threads");
+        assert!(one.0 == other.0, "{what}: cells differ");
+        assert!(one.1 == other.1, "{what}: nodes differ");
+    }
 }

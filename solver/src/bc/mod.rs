@@ -69,7 +69,8 @@ pub struct PatchBc {
     /// The coarse–fine interface nodes (empty on level 0).
     pub interface: Interface,
     /// The sides of the patch (x−, x+, y−, y+) that lie on an outflow face:
-    /// the boundary cells' stress acts on their nodes as a traction.
+    /// their nodes take the velocity of the next node inwards, or are pushed
+    /// by the side's back pressure.
     pub outflow: [bool; 4],
     /// The pressure an outflow side holds instead (a subsonic outlet's back
     /// pressure), if its face gives one.
@@ -270,26 +271,6 @@ pub fn build_constraints(
         }
     }
     out.sort_by_key(|c| c.node);
-    // Two driven constraints on one component of one node (a corner where
-    // two inflow or driven faces meet): the first face's acts, once, so its
-    // work is counted once.
-    let mut keep = vec![true; out.len()];
-    for a in 0..out.len() {
-        for b in a + 1..out.len() {
-            if out[b].node != out[a].node {
-                break;
-            }
-            let driven = |c: &Constraint| matches!(c.drive, Drive::Table(_));
-            if out[b].n == out[a].n && driven(&out[a]) && driven(&out[b]) {
-                keep[b] = false;
-            }
-        }
-    }
-    let mut k = 0;
-    out.retain(|_| {
-        k += 1;
-        keep[k - 1]
-    });
     out
 }
 
@@ -307,9 +288,10 @@ pub enum BoundaryKind {
     Velocity,
     /// Open face of an Eulerian run through which material leaves (or enters
     /// with the state beside the face): transmissive for the remap, the
-    /// ghost cells a zero-gradient copy of the boundary cells, whose stress
-    /// acts on the face nodes as a traction (so a uniform state flows
-    /// through unchanged).
+    /// ghost cells a zero-gradient copy of the boundary cells; the face
+    /// nodes take the velocity of the next node inwards, or, with a back
+    /// pressure, are pushed by it (so a uniform state flows through
+    /// unchanged).
     Outflow,
     /// Open face of an Eulerian run through which a prescribed state enters:
     /// the ghost cells hold it, the face nodes move with its velocity during

@@ -421,8 +421,8 @@ pub struct BoundarySpec {
     /// For inflow: the velocity (u, v) it enters with.
     pub velocity: Option<Vec<Q<Velocity>>>,
     /// For inflow: its pressure (sets the energy through the EOS); for
-    /// outflow: the back pressure the face holds (default: the pressure of
-    /// the cells beside it).
+    /// outflow: the back pressure the face holds (without it the face nodes
+    /// move with the material beside them).
     pub pressure: Option<Q<Pressure>>,
     /// For inflow: its specific internal energy (default 0, or from `pressure`).
     pub energy: Option<Q<SpecificEnergy>>,

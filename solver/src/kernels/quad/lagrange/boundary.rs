@@ -65,7 +65,9 @@ pub fn apply_constraints(
 /// axis (ū·n = 0) do no work exactly. With `leaf = Some((is_leaf, cell_mass))`
 /// (a level under finer ones) only the leaf cells around a node count in m̃
 /// and F: the composite solution's share of that node. `pos` are the node
-/// positions at the start of the step (for radial directions).
+/// positions at the start of the step (for radial directions); `drive` the
+/// velocity tables' values at the step's end (a released constraint does not
+/// override an earlier one).
 #[allow(clippy::too_many_arguments)]
 pub fn boundary_work(
     ext: Extent,
@@ -77,12 +79,27 @@ pub fn boundary_work(
     u0: [&[f64]; 2],
     u1: [&[f64]; 2],
     leaf: Option<(&[bool], &[f64])>,
+    drive: &[Option<f64>],
 ) -> f64 {
     let mut w = 0.0;
     let mut last = usize::MAX;
     let mut reaction = [0.0; 2];
-    for c in constraints {
+    for (k, c) in constraints.iter().enumerate() {
         if !c.owned {
+            continue;
+        }
+        // Where a later constraint on the same component of this node acts
+        // (two faces meeting at a corner), it is the one `apply_constraints`
+        // imposed last: its work counts, this one's not (else twice).
+        let overridden = constraints[k + 1..]
+            .iter()
+            .take_while(|o| o.node == c.node)
+            .any(|o| {
+                matches!((c.along, o.along), (Along::Fixed, Along::Fixed))
+                    && o.n == c.n
+                    && constraint_value(o, drive).is_some()
+            });
+        if overridden {
             continue;
         }
         let n = c.node;
@@ -323,6 +340,7 @@ mod tests {
             [&zero, &zero],
             [&zero, &zero],
             None,
+            &[],
         );
         assert_eq!(w, 0.0);
         // Driven from 0 to 1 with no internal force: work = ΔKE = ½ m.
@@ -336,6 +354,7 @@ mod tests {
             [&zero, &zero],
             [&one, &zero],
             None,
+            &[],
         );
         assert!((w - 1.0).abs() < 1e-15);
     }

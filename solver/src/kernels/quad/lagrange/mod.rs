@@ -155,7 +155,12 @@ impl CornerPool {
     /// do not depend on which buffer a patch gets). A lent buffer's cells
     /// outside the active box `active`, which no force pass writes and the
     /// node update reads as zero, are zeroed first; a stage writes every
-    /// cell inside.
+    /// cell inside. The one exception, an outflow face's back pressure in
+    /// the ghost cells beyond it (`outflow_traction`), is rewritten by every
+    /// stage of every patch with the same `(ext, active)`: on the single
+    /// level of an Eulerian run (the only place open faces exist) that box
+    /// says which physical faces a patch touches, hence which ghosts carry
+    /// it. Open faces on a hierarchy would have to zero them here.
     ///
     /// A patch that keeps no viscous forces either (a lean run, see
     /// [`crate::amr::level::Level::keep_corners`]) is lent those and the
@@ -412,7 +417,7 @@ pub fn correct<const RZ: bool>(
     drive: &[Option<f64>],
 ) -> Option<Fault> {
     let (fault, limit) = stage::<RZ, true>(patch, bc, s, materials, p, drive);
-    constraint_work(patch, bc, s, p.dt);
+    constraint_work(patch, bc, s, p.dt, drive);
     s.step.dt = limit;
     fault
 }
@@ -727,14 +732,15 @@ fn outflow_velocities(
 /// owned face nodes (the traction and the velocity the face nodes take):
 /// (m̃ (u¹ − u⁰) − Δt F)·ū with F the force of the cells on this side of the
 /// faces and ū = ½(u⁰ + u¹); less what `boundary::boundary_work` counts for
-/// the constraints on those nodes (a wall across a corner), which this
-/// already holds.
+/// the constraints on those nodes (a wall or an inflow across a corner),
+/// which this already holds.
 fn outflow_work(
     patch: &Patch,
     outflow: &[bool; 4],
     constraints: &[crate::bc::Constraint],
     s: &Scratch,
     dt: f64,
+    drive: &[Option<f64>],
 ) -> f64 {
     let ext = patch.ext;
     let (nx, ny) = (ext.nx as isize, ext.ny as isize);
@@ -770,17 +776,9 @@ fn outflow_work(
         let lo = constraints.partition_point(|c| c.node < n);
         let hi = constraints.partition_point(|c| c.node <= n);
         if hi > lo {
-            w -= boundary::boundary_work(
-                ext,
-                &constraints[lo..hi],
-                dt,
-                &s.corner,
-                &node.mass,
-                [&node.x_0, &node.y_0],
-                [&node.u_0, &node.v_0],
-                [&node.u_1, &node.v_1],
-                None,
-            );
+            // The whole node, as the reaction above (no finer level over
+            // an Eulerian run's patches).
+            w -= constraints_work(patch, &constraints[lo..hi], s, dt, drive, false);
         }
     };
     for j in 0..=ny {
@@ -806,9 +804,42 @@ fn outflow_work(
     w
 }
 
+/// The work of `constraints` (a patch's, or those of one node) over the
+/// step, once every node has moved (`boundary::boundary_work`; under a finer
+/// level only the leaf cells' share when `leaf`).
+fn constraints_work(
+    patch: &Patch,
+    constraints: &[crate::bc::Constraint],
+    s: &Scratch,
+    dt: f64,
+    drive: &[Option<f64>],
+    leaf: bool,
+) -> f64 {
+    let node = &patch.node;
+    boundary::boundary_work(
+        patch.ext,
+        constraints,
+        dt,
+        &s.corner,
+        &node.mass,
+        [&node.x_0, &node.y_0],
+        [&node.u_0, &node.v_0],
+        [&node.u_1, &node.v_1],
+        (leaf && !patch.leaf.is_empty())
+            .then_some((patch.leaf.as_slice(), patch.cell.mass.as_slice())),
+        drive,
+    )
+}
+
 /// The corrector's work of the constraints and of the coarser level through
 /// the interface nodes, once every node has moved.
-fn constraint_work(patch: &Patch, bc: &mut PatchBc, s: &mut Scratch, dt: f64) {
+fn constraint_work(
+    patch: &Patch,
+    bc: &mut PatchBc,
+    s: &mut Scratch,
+    dt: f64,
+    drive: &[Option<f64>],
+) {
     let ext = patch.ext;
     let node = &patch.node;
     let interface = &mut bc.interface;
@@ -825,19 +856,9 @@ fn constraint_work(patch: &Patch, bc: &mut PatchBc, s: &mut Scratch, dt: f64) {
             &mut interface.impulse,
         );
     }
-    s.step.boundary_work = boundary::boundary_work(
-        ext,
-        &bc.constraints,
-        dt,
-        &s.corner,
-        &node.mass,
-        [&node.x_0, &node.y_0],
-        [&node.u_0, &node.v_0],
-        [&node.u_1, &node.v_1],
-        (!patch.leaf.is_empty()).then_some((patch.leaf.as_slice(), patch.cell.mass.as_slice())),
-    );
+    s.step.boundary_work = constraints_work(patch, &bc.constraints, s, dt, drive, true);
     if bc.outflow.contains(&true) {
-        s.step.boundary_work += outflow_work(patch, &bc.outflow, &bc.constraints, s, dt);
+        s.step.boundary_work += outflow_work(patch, &bc.outflow, &bc.constraints, s, dt, drive);
     }
 }
 
