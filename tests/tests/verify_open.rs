@@ -10,7 +10,7 @@
 //!   holding the downstream pressure, for 38 upstream flow-through times;
 //! * planar Noh with the gas entering through an inflow face gives the
 //!   free open face's plateau and shock;
-//! * what the open faces need is refused by key.
+//! * what the open faces cannot do is refused by key.
 
 use spall_solver::Simulation;
 use spall_tests::exact::riemann::{Primitive, RiemannSolution};
@@ -344,6 +344,23 @@ fn open_faces_are_refused_where_they_cannot_work() {
         "boundary.0={side='x-', kind='inflow', velocity=[0.1, 0.0], pressure=1.0, energy=2.5}",
     ]);
     assert!(e.contains("boundary[0].pressure"), "{e}");
+    // An inflow whose velocity leaves the mesh, and a table's keys on an
+    // open face.
+    let e = refused(&[
+        eulerian[0],
+        eulerian[1],
+        "boundary.1={side='x+', kind='inflow', velocity=[0.1, 0.0], pressure=0.1}",
+    ]);
+    assert!(
+        e.contains("boundary[1].velocity") && e.contains("outflow"),
+        "{e}"
+    );
+    let e = refused(&[
+        eulerian[0],
+        eulerian[1],
+        "boundary.1={side='x+', kind='outflow', after='free'}",
+    ]);
+    assert!(e.contains("boundary[1].after"), "{e}");
     // Axisymmetric.
     let e = refused(&[
         eulerian[0],

@@ -541,6 +541,16 @@ pub fn validate(s: &Scene) -> R {
                         "only velocity boundaries take a table or a grip",
                     );
                 }
+                if b.component != Component::Normal || b.after != After::Hold {
+                    return err(
+                        key(if b.after != After::Hold {
+                            "after"
+                        } else {
+                            "component"
+                        }),
+                        "only velocity boundaries take a component or an after",
+                    );
+                }
             }
             BoundaryKind::Velocity if eulerian => {
                 return err(
@@ -607,6 +617,19 @@ pub fn validate(s: &Scene) -> R {
             dims(&key("velocity"), v.len(), 2)?;
             for (d, c) in v.iter().enumerate() {
                 speed(&key(&format!("velocity[{d}]")), c.get())?;
+            }
+            // Into the mesh (or along the face): the inward normal of the side.
+            let (d, inward) = match b.side {
+                Side::XLo => (0, 1.0),
+                Side::XHi => (0, -1.0),
+                Side::YLo => (1, 1.0),
+                _ => (1, -1.0),
+            };
+            if v[d].get() * inward < 0.0 {
+                return err(
+                    key("velocity"),
+                    "an inflow's velocity points out of the mesh here; material leaves through kind = \"outflow\"",
+                );
             }
             if let Some(d) = b.density {
                 positive(&key("density"), d.get())?;
