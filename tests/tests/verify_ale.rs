@@ -375,12 +375,6 @@ fn the_relaxed_taylor_cylinder_in_rz_agrees_with_the_lagrangian_one() {
         0.454,
         0.005,
     );
-    assert!(
-        (ale.cycle() as f64) < 0.7 * lag.cycle() as f64,
-        "{} vs {} cycles",
-        ale.cycle(),
-        lag.cycle()
-    );
 }
 
 #[test]

@@ -241,10 +241,6 @@ kind = "wall"
     );
     assert_within("shock position", x_shock, 0.4984, 5e-4);
     assert!(
-        (x_shock - 0.5).abs() < 0.005,
-        "the shock moved to {x_shock}"
-    );
-    assert!(
         (down.rho / rho2 - 1.0).abs() < 1e-3,
         "downstream density {}",
         down.rho
@@ -303,77 +299,76 @@ fn noh_through_an_inflow_face_is_noh_through_a_free_open_face() {
 #[test]
 fn open_faces_are_refused_where_they_cannot_work() {
     let text = scene_text("verify/sod.toml");
-    let refused = |set: &[&str]| {
-        let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-        match Simulation::from_text(&text, &set) {
-            Ok(_) => panic!("accepted: {set:?}"),
-            Err(e) => e.to_string(),
+    // Each case: whether it runs Eulerian, its settings, and what the
+    // message must name.
+    let cases: [(bool, &[&str], &[&str]); 8] = [
+        // An open face in a Lagrangian run.
+        (
+            false,
+            &["boundary.1.kind=\"outflow\""],
+            &["boundary[1].kind", "eulerian"],
+        ),
+        // A velocity-driven face in the Eulerian mode.
+        (
+            true,
+            &["boundary.0={side='x-', kind='velocity', table=[[0.0, 0.1]]}"],
+            &["boundary[0].kind", "inflow"],
+        ),
+        // An inflow without its velocity.
+        (
+            true,
+            &["boundary.0={side='x-', kind='inflow', density=1.0}"],
+            &["boundary[0].velocity"],
+        ),
+        // A state on a wall.
+        (
+            false,
+            &["boundary.0={side='x-', kind='wall', density=1.0}"],
+            &["boundary[0].density"],
+        ),
+        // Pressure and energy both.
+        (
+            true,
+            &[
+                "boundary.0={side='x-', kind='inflow', velocity=[0.1, 0.0], pressure=1.0, energy=2.5}",
+            ],
+            &["boundary[0].pressure"],
+        ),
+        // An inflow whose velocity leaves the mesh.
+        (
+            true,
+            &["boundary.1={side='x+', kind='inflow', velocity=[0.1, 0.0], pressure=0.1}"],
+            &["boundary[1].velocity", "outflow"],
+        ),
+        // A table's keys on an open face.
+        (
+            true,
+            &["boundary.1={side='x+', kind='outflow', after='free'}"],
+            &["boundary[1].after"],
+        ),
+        // Axisymmetric.
+        (
+            true,
+            &[
+                "scene.geometry=\"axisymmetric\"",
+                "mesh.lo=[1.0, 0.0]",
+                "mesh.hi=[2.0, 0.01]",
+                "boundary.1.kind=\"outflow\"",
+            ],
+            &["boundary[1].kind", "planar"],
+        ),
+    ];
+    for (eulerian, set, names) in cases {
+        let mut all: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+        if eulerian {
+            all.extend(["ale.enabled=true".into(), "ale.mode=\"eulerian\"".into()]);
         }
-    };
-    let eulerian = ["ale.enabled=true", "ale.mode=\"eulerian\""];
-    // An open face in a Lagrangian run.
-    let e = refused(&["boundary.1.kind=\"outflow\""]);
-    assert!(
-        e.contains("boundary[1].kind") && e.contains("eulerian"),
-        "{e}"
-    );
-    // A velocity-driven face in the Eulerian mode.
-    let e = refused(&[
-        eulerian[0],
-        eulerian[1],
-        "boundary.0={side='x-', kind='velocity', table=[[0.0, 0.1]]}",
-    ]);
-    assert!(
-        e.contains("boundary[0].kind") && e.contains("inflow"),
-        "{e}"
-    );
-    // An inflow without its velocity.
-    let e = refused(&[
-        eulerian[0],
-        eulerian[1],
-        "boundary.0={side='x-', kind='inflow', density=1.0}",
-    ]);
-    assert!(e.contains("boundary[0].velocity"), "{e}");
-    // A state on a wall.
-    let e = refused(&["boundary.0={side='x-', kind='wall', density=1.0}"]);
-    assert!(e.contains("boundary[0].density"), "{e}");
-    // Pressure and energy both.
-    let e = refused(&[
-        eulerian[0],
-        eulerian[1],
-        "boundary.0={side='x-', kind='inflow', velocity=[0.1, 0.0], pressure=1.0, energy=2.5}",
-    ]);
-    assert!(e.contains("boundary[0].pressure"), "{e}");
-    // An inflow whose velocity leaves the mesh, and a table's keys on an
-    // open face.
-    let e = refused(&[
-        eulerian[0],
-        eulerian[1],
-        "boundary.1={side='x+', kind='inflow', velocity=[0.1, 0.0], pressure=0.1}",
-    ]);
-    assert!(
-        e.contains("boundary[1].velocity") && e.contains("outflow"),
-        "{e}"
-    );
-    let e = refused(&[
-        eulerian[0],
-        eulerian[1],
-        "boundary.1={side='x+', kind='outflow', after='free'}",
-    ]);
-    assert!(e.contains("boundary[1].after"), "{e}");
-    // Axisymmetric.
-    let e = refused(&[
-        eulerian[0],
-        eulerian[1],
-        "scene.geometry=\"axisymmetric\"",
-        "mesh.lo=[1.0, 0.0]",
-        "mesh.hi=[2.0, 0.01]",
-        "boundary.1.kind=\"outflow\"",
-    ]);
-    assert!(
-        e.contains("boundary[1].kind") && e.contains("planar"),
-        "{e}"
-    );
+        let e = match Simulation::from_text(&text, &all) {
+            Ok(_) => panic!("accepted: {all:?}"),
+            Err(e) => e.to_string(),
+        };
+        assert!(names.iter().all(|n| e.contains(n)), "{set:?}: {e}");
+    }
 }
 
 #[test]

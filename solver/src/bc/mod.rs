@@ -68,13 +68,26 @@ pub struct PatchBc {
     pub constraints: Vec<Constraint>,
     /// The coarse–fine interface nodes (empty on level 0).
     pub interface: Interface,
-    /// The sides of the patch (x−, x+, y−, y+) that lie on an outflow face:
-    /// their nodes take the velocity of the next node inwards, or are pushed
-    /// by the side's back pressure.
-    pub outflow: [bool; 4],
-    /// The pressure an outflow side holds instead (a subsonic outlet's back
-    /// pressure), if its face gives one.
-    pub back_pressure: [Option<f64>; 4],
+    /// The sides of the patch (x−, x+, y−, y+) that lie on an outflow face,
+    /// and how their nodes move.
+    pub outflow: [Option<Outlet>; 4],
+}
+
+/// How the nodes of an outflow face move.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Outlet {
+    /// With the velocity of the next node inwards (zero gradient).
+    Extrapolated,
+    /// Pushed by this back pressure through the face edges (a subsonic
+    /// outlet).
+    BackPressure(f64),
+}
+
+impl PatchBc {
+    /// The sides whose outflow nodes move as `pick` says.
+    pub fn outflow_sides(&self, pick: impl Fn(Outlet) -> bool) -> [bool; 4] {
+        self.outflow.map(|o| o.is_some_and(&pick))
+    }
 }
 
 /// The coarse–fine interface of a fine patch (paper §4.3): the nodes whose

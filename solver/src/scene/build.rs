@@ -604,8 +604,13 @@ fn build_ahead(
         loads: load_nodes,
     };
     let drive0: Vec<Option<f64>> = tables.iter().map(|t| t.value(0.0)).collect();
-    let outflow: [bool; 4] = std::array::from_fn(|f| {
-        spec_of(side_of_face[f]).is_some_and(|b| b.kind == BoundaryKind::Outflow)
+    let outflow: [Option<crate::bc::Outlet>; 4] = std::array::from_fn(|f| {
+        spec_of(side_of_face[f])
+            .filter(|b| b.kind == BoundaryKind::Outflow)
+            .map(|b| match b.pressure {
+                Some(p) => crate::bc::Outlet::BackPressure(p.get()),
+                None => crate::bc::Outlet::Extrapolated,
+            })
     });
     for (p, w) in level.patches.iter_mut().zip(&mut level.work) {
         if p.holds_fields() {
@@ -619,12 +624,7 @@ fn build_ahead(
             p.cells.lo[1] == domain.cells.lo[1],
             p.cells.hi[1] == domain.cells.hi[1],
         ];
-        w.bc.outflow = std::array::from_fn(|f| outflow[f] && touches[f]);
-        w.bc.back_pressure = std::array::from_fn(|f| {
-            spec_of(side_of_face[f])
-                .filter(|b| b.kind == BoundaryKind::Outflow && touches[f])
-                .and_then(|b| b.pressure.map(|p| p.get()))
-        });
+        w.bc.outflow = std::array::from_fn(|f| outflow[f].filter(|_| touches[f]));
     }
     level.fill_ghosts();
 
@@ -1051,16 +1051,16 @@ fn inflow_state(
         None => 0,
     };
     let mat = &materials[m];
-    let rho = b.density.map_or(scene.material[m].rho0.get(), |d| d.get());
-    let mut e = b.energy.map_or(0.0, |e| e.get());
-    if let Some(p) = b.pressure {
-        e = mat.eos.energy_for_pressure(rho, p.get()).ok_or_else(|| {
-            SolverError::scene(
-                format!("boundary[{k}].pressure"),
-                "this equation of state cannot reach that pressure at the inflow density",
-            )
-        })?;
-    }
+    let (rho, e) = super::initial::density_and_energy(
+        &format!("boundary[{k}]"),
+        [
+            b.density.map(|d| d.get()),
+            b.energy.map(|e| e.get()),
+            b.pressure.map(|p| p.get()),
+        ],
+        scene.material[m].rho0.get(),
+        &mat.eos,
+    )?;
     let velocity = b
         .velocity
         .as_ref()

@@ -51,29 +51,51 @@ pub fn check_energy(k: usize, eos: &EosModel, e: f64) -> Result<(), SolverError>
 }
 
 /// Density and specific internal energy of region `k` (`r`) of a material
-/// of reference density `rho0` and equation of state `eos`: its `density`
-/// (default ρ₀) and `energy` (default 0), or the energy its `pressure` needs
-/// (with a linear EOS, whose pressure fixes the density, the density).
+/// of reference density `rho0` and equation of state `eos`
+/// ([`density_and_energy`] with the region's keys).
 pub fn region_state(
     k: usize,
     r: &RegionSpec,
     rho0: f64,
     eos: &EosModel,
 ) -> Result<(f64, f64), SolverError> {
-    let mut rho = r.density.map_or(rho0, |d| d.get());
-    let mut e = r.energy.map_or(0.0, |e| e.get());
-    if let Some(pr) = r.pressure {
-        match eos.energy_for_pressure(rho, pr.get()) {
+    density_and_energy(
+        &format!("region[{k}]"),
+        [
+            r.density.map(|d| d.get()),
+            r.energy.map(|e| e.get()),
+            r.pressure.map(|p| p.get()),
+        ],
+        rho0,
+        eos,
+    )
+}
+
+/// Density and specific internal energy of a state given (under `key`) as
+/// `[density, energy, pressure]`: the density (default ρ₀) and energy
+/// (default 0), or the energy the pressure needs (with a linear EOS, whose
+/// pressure fixes the density, the density). A region's and an inflow
+/// face's state alike.
+pub fn density_and_energy(
+    key: &str,
+    [density, energy, pressure]: [Option<f64>; 3],
+    rho0: f64,
+    eos: &EosModel,
+) -> Result<(f64, f64), SolverError> {
+    let mut rho = density.unwrap_or(rho0);
+    let mut e = energy.unwrap_or(0.0);
+    if let Some(pr) = pressure {
+        match eos.energy_for_pressure(rho, pr) {
             Some(en) => e = en,
             None => {
-                if r.density.is_some() {
+                if density.is_some() {
                     return Err(SolverError::scene(
-                        format!("region[{k}].pressure"),
+                        format!("{key}.pressure"),
                         "with a linear EOS pressure fixes the density; give pressure or density, not both",
                     ));
                 }
                 if let EosModel::Linear(l) = eos {
-                    rho = l.rho0 * (1.0 + pr.get() / l.k);
+                    rho = l.rho0 * (1.0 + pr / l.k);
                 }
             }
         }

@@ -35,7 +35,7 @@ pub mod timestep;
 pub mod viscosity;
 pub mod volume;
 
-use crate::bc::PatchBc;
+use crate::bc::{Outlet, PatchBc};
 use crate::material::{
     EosModel, FlowStress, JohnsonCook, Material, NoStrength, PerfectPlastic, PowerLaw,
     StrengthModel, strength::Elastic,
@@ -512,7 +512,10 @@ fn stage<const RZ: bool, const CORRECTOR: bool>(
             );
         }
         zero_inactive(&patch.inactive, cell_range(ext, band.forces), s);
-        if bc.back_pressure.iter().any(Option::is_some) {
+        if bc
+            .outflow_sides(|o| matches!(o, Outlet::BackPressure(_)))
+            .contains(&true)
+        {
             outflow_traction::<CORRECTOR>(patch, bc, s, band.forces);
         }
         move_nodes(patch, bc, s, p.dt, drive, band.nodes);
@@ -575,8 +578,7 @@ fn move_nodes(
         rows.0..=rows.1,
     );
     let band = node_range(ext, rows);
-    let extrapolated: [bool; 4] =
-        std::array::from_fn(|f| bc.outflow[f] && bc.back_pressure[f].is_none());
+    let extrapolated = bc.outflow_sides(|o| o == Outlet::Extrapolated);
     if extrapolated.contains(&true) {
         outflow_velocities(ext, &extrapolated, dt, n0, &mut n1, rows);
         // A y− face's nodes took their velocity with node row 1 (this band):
@@ -630,7 +632,7 @@ fn outflow_traction<const CORRECTOR: bool>(
     let act = patch.active;
     let (nx, ny) = (ext.nx as isize, ext.ny as isize);
     let node = &patch.node;
-    let held = |f: usize| bc.outflow[f] && bc.back_pressure[f].is_some();
+    let held = |f: usize| matches!(bc.outflow[f], Some(Outlet::BackPressure(_)));
     // p_b ½N on both ends of the edge from node a to node b (the ghost
     // cell's counter-clockwise order).
     let force = |pb: f64, a: usize, b: usize, predicted: bool| -> [f64; 2] {
@@ -642,7 +644,9 @@ fn outflow_traction<const CORRECTOR: bool>(
         [0.5 * pb * (y[b] - y[a]), -0.5 * pb * (x[b] - x[a])]
     };
     let traction = |side: usize, a: usize, b: usize| -> [f64; 2] {
-        let pb = bc.back_pressure[side].unwrap_or(0.0);
+        let Some(Outlet::BackPressure(pb)) = bc.outflow[side] else {
+            return [0.0; 2];
+        };
         let f = force(pb, a, b, false);
         if CORRECTOR {
             let g = force(pb, a, b, true);
@@ -857,8 +861,9 @@ fn constraint_work(
         );
     }
     s.step.boundary_work = constraints_work(patch, &bc.constraints, s, dt, drive, true);
-    if bc.outflow.contains(&true) {
-        s.step.boundary_work += outflow_work(patch, &bc.outflow, &bc.constraints, s, dt, drive);
+    let outflow = bc.outflow_sides(|_| true);
+    if outflow.contains(&true) {
+        s.step.boundary_work += outflow_work(patch, &outflow, &bc.constraints, s, dt, drive);
     }
 }
 
