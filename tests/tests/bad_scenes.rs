@@ -196,6 +196,16 @@ const CASES: &[(&[&str], &str, &str)] = &[
         &[
             "ale.enabled=true",
             "ale.mode='eulerian'",
+            "ale.every=2",
+            "amr.max_levels=2",
+        ],
+        "ale.every",
+        "every cycle",
+    ),
+    (
+        &[
+            "ale.enabled=true",
+            "ale.mode='eulerian'",
             "material.1={name='air', rho0=0.001, eos={kind='ideal_gas', gamma=1.4}}",
         ],
         "ale.mode",
@@ -368,11 +378,11 @@ fn not_yet_built_capabilities_are_refused_not_ignored() {
         &[
             "ale.enabled=true",
             "ale.mode=\"eulerian\"",
-            "amr.max_levels=2",
+            "material.1={name='air', rho0=0.001, eos={kind='ideal_gas', gamma=1.4}}",
         ],
     );
     assert_eq!(i.key, "ale.mode");
-    assert!(i.reason.contains("not in this build"), "{}", i.reason);
+    assert!(i.reason.contains("mixed cells"), "{}", i.reason);
     for (o, key) in [
         ("output.checkpoint_every=0.0", "output.checkpoint_every"),
         ("output.fields_every=-1.0", "output.fields_every"),

@@ -416,6 +416,48 @@ impl Level {
         );
     }
 
+    /// Make the nodes patches share (edges and corners) equal to their
+    /// owner's copy: positions and velocities at time level n. The Lagrange
+    /// step computes a shared node alike on every patch holding it, up to
+    /// the last bits where the coarse–fine interface turns a corner; an
+    /// Eulerian remap on a hierarchy starts from one value per node so that
+    /// the patches on both sides of a face flux the same volume through it.
+    pub fn sync_shared_nodes(&mut self) {
+        // The owner from the boxes alone (as [`Level::new`] marks `owned`),
+        // so every rank plans the same copies.
+        let domain = self.domain;
+        let wrap = |mut g: [i64; 2]| {
+            for d in 0..2 {
+                if domain.periodic[d] {
+                    let lo = domain.cells.lo[d];
+                    g[d] = lo + (g[d] - lo).rem_euclid(domain.period(d));
+                }
+            }
+            g
+        };
+        let boxes = &self.boxes;
+        let plan = GhostPlan::shared_nodes(boxes, &domain, |k, g| {
+            wrap(g) == g && node_owner(boxes, g, wrap).map(|(o, _)| o) == Some(k)
+        });
+        let mut bufs = ExchangeBuffers::default();
+        let slots = [
+            Slot::Node(NodeField::X),
+            Slot::Node(NodeField::Y),
+            Slot::Node(NodeField::U),
+            Slot::Node(NodeField::V),
+        ];
+        exchange(
+            &mut self.patches,
+            &plan,
+            &self.dist,
+            &*self.comm,
+            &mut bufs,
+            &slots,
+        );
+        // And the ghost copies of those nodes.
+        self.exchange(&slots);
+    }
+
     /// One of the level's ghost fills: the same-level copies of its slots,
     /// then (but for the predicted state) the mirrors beyond the physical
     /// faces on the patches this rank owns.

@@ -8,14 +8,15 @@
 use super::level::Level;
 use crate::boxes::IBox;
 use crate::comm;
+use crate::comm::Wire;
 use crate::distribution::ghost::Slot;
 use crate::kernels::quad::lagrange::accelerate::update_nodal_mass;
-use crate::kernels::quad::lagrange::cells::Fault;
+use crate::kernels::quad::lagrange::cells::{CellFault, Fault};
 use crate::kernels::quad::remap::ale::{
     eulerian_targets, finish, interpolated_targets, limit_motion, patch_distortion, patch_fluxes,
     pin_nodes, prepare_patch, winslow,
 };
-use crate::kernels::quad::remap::state::PatchAle;
+use crate::kernels::quad::remap::state::{FluxRegister, PatchAle, REGISTERED};
 use crate::kernels::quad::remap::sweep::{swap_levels, sweep};
 use crate::material::Material;
 use crate::mesh::patch::Patch;
@@ -214,6 +215,23 @@ fn remap_passes(
     params: &AleParams,
     rz: bool,
     parity: bool,
+    targets: impl FnMut(&mut Level) -> bool,
+    kept: &mut Kept,
+) -> Result<RemapOutcome, RemapFailure> {
+    let mut out = sweep_passes(level, params, rz, parity, targets, kept)?;
+    out.kinetic_dissipated = finish_level(level, materials, params, rz, kept)?;
+    Ok(out)
+}
+
+/// The passes of a level's remap: targets, transport volumes and the split
+/// sweeps (eq. 13–14) until the targets are reached (Eulerian) or once
+/// (relaxation), the nodes left at their new positions; [`finish_level`]
+/// is still to come.
+fn sweep_passes(
+    level: &mut Level,
+    params: &AleParams,
+    rz: bool,
+    parity: bool,
     mut targets: impl FnMut(&mut Level) -> bool,
     kept: &mut Kept,
 ) -> Result<RemapOutcome, RemapFailure> {
@@ -260,6 +278,21 @@ fn remap_passes(
         }
         level.fill_ghosts();
     }
+    Ok(out)
+}
+
+/// The end of a level's remap after its sweeps: nodal masses, constraints,
+/// the equation of state, the return to the yield surface and the kinetic
+/// energy the momentum remap dissipated ([`finish`] on every owned patch),
+/// then the level's ghosts. Returns that kinetic energy, summed over the
+/// patches in order.
+fn finish_level(
+    level: &mut Level,
+    materials: &[Material],
+    params: &AleParams,
+    rz: bool,
+    kept: &mut Kept,
+) -> Result<f64, RemapFailure> {
     kept.finished = true;
     level.owned_mut().for_each(|(p, w)| {
         let c = &w.bc.constraints;
@@ -269,7 +302,7 @@ fn remap_passes(
     // Per patch in parallel, then over the patches in order (the same sum
     // on any number of threads).
     level.owned_mut().for_each(|(p, w)| w.ale.sum_dissipated(p));
-    out.kinetic_dissipated = if level.comm().size() == 1 {
+    let dissipated = if level.comm().size() == 1 {
         // One process: the same sum in patch order, without a list.
         level.work.iter().map(|w| w.ale.dissipated_owned()).sum()
     } else {
@@ -280,7 +313,7 @@ fn remap_passes(
         comm::ordered_sum(level.comm(), &parts)[0]
     };
     level.fill_ghosts();
-    Ok(out)
+    Ok(dissipated)
 }
 
 /// The intermediate step of coarsening (paper §4.2): the fine level's
@@ -373,7 +406,9 @@ pub fn remap_hierarchy(
     rz: bool,
     parity: bool,
 ) -> Result<RemapOutcome, (usize, RemapFailure)> {
-    debug_assert!(params.mode == Mode::Relax);
+    if params.mode == Mode::Eulerian {
+        return eulerian_hierarchy(levels, r, materials, params, rz, parity);
+    }
     let mut out = RemapOutcome {
         reached: true,
         ..Default::default()
@@ -405,6 +440,389 @@ pub fn remap_hierarchy(
         super::interlevel::interface_velocities(&mut f[0]);
     }
     Ok(out)
+}
+
+/// The Eulerian return of an AMR hierarchy, once every level has reached
+/// the base level's time: every level, its coarse–fine interface nodes
+/// included, goes back to its initial mesh (the bilinear refinement of the
+/// coarser one) with the passes of [`remap_level`], the fine levels drawing
+/// what enters them across their interfaces from ghosts holding the coarse
+/// state before the remap. The coarse level's own fluxes through the faces
+/// of the region a finer level covers are then replaced by the fine level's
+/// (Berger–Colella refluxing: the cells outside that region take the
+/// difference, eq. 14's mass, energy and history by volume), finest first,
+/// before each level's finish; then, finest first, each coarser level takes
+/// the remapped solution beneath it (eq. 21) and the fine interface nodes
+/// its velocities, as after a relaxation. Mass and internal energy are
+/// conserved across the levels to round-off; momentum and kinetic energy
+/// at the interface nodes only to the truncation error of the coarse
+/// level's remap there. On failure (level, fault), the levels partly
+/// remapped: the caller restores its copy.
+fn eulerian_hierarchy(
+    levels: &mut [Level],
+    r: i64,
+    materials: &[Material],
+    params: &AleParams,
+    rz: bool,
+    parity: bool,
+) -> Result<RemapOutcome, (usize, RemapFailure)> {
+    let n = levels.len();
+    let mut out = RemapOutcome {
+        reached: true,
+        ..Default::default()
+    };
+    // One value per shared node: both sides of a face flux the same volume.
+    for level in levels.iter_mut() {
+        level.sync_shared_nodes();
+    }
+    // What enters a fine level across its interface comes from the coarse
+    // state before the remap: into its ghosts beyond the interface, with
+    // the volumes and masses of the fine ghost cells.
+    for l in 1..n {
+        let (c, f) = levels.split_at_mut(l);
+        super::interlevel::refresh(&c[l - 1], &mut f[0]);
+        f[0].owned_mut().for_each(|(p, w)| {
+            super::interlevel::fill_ghosts_from_coarse(1.0, &w.links, &w.halo, p);
+            coarse_ghost_masses(p, &w.links, rz);
+        });
+    }
+    for l in 0..n {
+        let (lower, upper) = levels.split_at_mut(l + 1);
+        let level = &mut lower[l];
+        let (domain, faces) = (level.domain, level.faces);
+        level.owned_mut().for_each(|(p, w)| {
+            if w.ale.x_ref.len() != p.ext.node_len() {
+                prepare_patch(p, &w.bc.constraints, &mut w.ale, &domain, &faces, true);
+            }
+        });
+        set_registers(level, upper.first(), r);
+    }
+    let mut kept = vec![
+        Kept {
+            swapped: false,
+            positions: Positions::Current,
+            finished: false,
+        };
+        n
+    ];
+    for (l, (level, kept)) in levels.iter_mut().zip(&mut kept).enumerate() {
+        let o = sweep_passes(level, params, rz, parity, |lv| targets(lv, params), kept)
+            .map_err(|e| (l, e))?;
+        out.cell_updates += o.cell_updates;
+        out.reached &= o.reached;
+    }
+    for l in (0..n).rev() {
+        if l + 1 < n {
+            let (c, f) = levels.split_at_mut(l + 1);
+            reflux_remap(&f[0], r, &mut c[l]).map_err(|e| (l, e))?;
+        }
+        let (lower, upper) = levels.split_at_mut(l + 1);
+        keep_visible_dissipation(&mut lower[l], upper.first(), r);
+        out.kinetic_dissipated += finish_level(&mut levels[l], materials, params, rz, &mut kept[l])
+            .map_err(|e| (l, e))?;
+    }
+    for level in levels.iter_mut() {
+        level.owned_mut().for_each(|(_, w)| w.ale.register.clear());
+    }
+    for l in (0..n - 1).rev() {
+        let (c, f) = levels.split_at_mut(l + 1);
+        super::interlevel::coarsen_level(&f[0], r, materials, rz, &mut c[l]);
+        c[l].fill_ghosts();
+        super::interlevel::refresh(&c[l], &mut f[0]);
+        super::interlevel::interface_velocities(&mut f[0]);
+        // The interface nodes' new velocities on the other patches' ghosts.
+        f[0].fill_ghosts();
+    }
+    Ok(out)
+}
+
+/// Drop the kinetic energy the sweeps dissipated at nodes whose velocity
+/// another level sets after the remap: a fine level's interface nodes (the
+/// coarse level's node there counts) and the nodes all of whose cells the
+/// next finer level covers, so that each node of the composite mesh counts
+/// its dissipation once and returns it once.
+fn keep_visible_dissipation(level: &mut Level, finer: Option<&Level>, r: i64) {
+    let fine = level.index > 0;
+    let covered: Vec<IBox<2>> = finer
+        .map(|f| f.boxes().iter().map(|b| b.coarsen(r)).collect())
+        .unwrap_or_default();
+    let in_finer =
+        |g: [i64; 2]| finer.is_some_and(|f| f.locate_cell([g[0] * r, g[1] * r]).is_some());
+    level.owned_mut().for_each(|(p, w)| {
+        let d = &mut w.ale.dissipated;
+        if fine {
+            for &n in &p.interface {
+                d[n] = 0.0;
+            }
+        }
+        let ext = p.ext;
+        let lo = p.cells.lo;
+        for b in &covered {
+            let Some(o) = b.nodes().intersect(&p.cells.nodes()) else {
+                continue;
+            };
+            for g in o.iter() {
+                let hidden = [[-1, -1], [0, -1], [0, 0], [-1, 0]]
+                    .iter()
+                    .all(|c| in_finer([g[0] + c[0], g[1] + c[1]]));
+                if hidden {
+                    d[ext.node((g[0] - lo[0]) as isize, (g[1] - lo[1]) as isize)] = 0.0;
+                }
+            }
+        }
+    });
+}
+
+/// Prepare for an Eulerian return the patches of the finer levels that are
+/// not yet (new patches of a regrid or a restart): their initial mesh is
+/// the one they have now, which must be the bilinear refinement of the
+/// coarser level's initial mesh (call between steps, after a remap).
+pub fn prepare_eulerian_fine_levels(levels: &mut [Level]) {
+    for level in levels.iter_mut().skip(1) {
+        let (domain, faces) = (level.domain, level.faces);
+        level.owned_mut().for_each(|(p, w)| {
+            if w.ale.x_ref.len() != p.ext.node_len() {
+                prepare_patch(p, &w.bc.constraints, &mut w.ale, &domain, &faces, true);
+            }
+        });
+    }
+}
+
+/// The volumes (from the ghost nodes) and masses (density × volume) of the
+/// ghost cells of a fine patch that the coarse level fills (`links`), after
+/// their fields were filled: the donors' volumes and masses the sweeps'
+/// upwind fractions read.
+fn coarse_ghost_masses(p: &mut Patch, links: &super::links::CoarseLinks, rz: bool) {
+    use crate::kernels::quad::lagrange::volume::{quad_area, quad_volume_rz};
+    let ext = p.ext;
+    for &(c, _) in &links.ghost_cells {
+        let (i, j) = ext.cell_ij(c);
+        let nodes = ext.cell_nodes(i, j);
+        let x = nodes.map(|n| p.node.x_0[n]);
+        let y = nodes.map(|n| p.node.y_0[n]);
+        let v = if rz {
+            quad_volume_rz(&x, &y)
+        } else {
+            quad_area(&x, &y)
+        };
+        p.cell.volume_0[c] = v;
+        p.cell.mass[c] = p.cell.density_0[c] * v;
+    }
+}
+
+/// The faces of a level's flux registers, on the patches this rank owns:
+/// on the coarse side, the faces between a cell outside the next finer
+/// level (`finer`) and one it covers, held by the patch of the outside
+/// cell; on the fine side, the faces between a patch's cell and a ghost no
+/// patch of the level holds (the coarse level fills it) inside the domain.
+fn set_registers(level: &mut Level, finer: Option<&Level>, r: i64) {
+    type CoarseFaces = Vec<(u8, usize, [i64; 2], bool)>;
+    type FineFaces = Vec<(u8, usize, [i64; 2])>;
+    let covered: Vec<IBox<2>> = finer
+        .map(|f| f.boxes().iter().map(|b| b.coarsen(r)).collect())
+        .unwrap_or_default();
+    let fine_level = level.index > 0;
+    let domain = level.domain;
+    let in_finer =
+        |g: [i64; 2]| finer.is_some_and(|f| f.locate_cell([g[0] * r, g[1] * r]).is_some());
+    let faces: Vec<(usize, CoarseFaces, FineFaces)> = level
+        .owned()
+        .map(|(k, p)| {
+            let ext = p.ext;
+            let lo = p.cells.lo;
+            let local = |g: [i64; 2]| ext.cell((g[0] - lo[0]) as isize, (g[1] - lo[1]) as isize);
+            let mut coarse_faces = Vec::new();
+            // Coarse side: the strips just outside each covered box.
+            for b in &covered {
+                for d in 0..2 {
+                    let t = 1 - d;
+                    for high_side in [false, true] {
+                        // The outside cells' index along d, and the covered
+                        // cells' next to them.
+                        let (outside, inside) = if high_side {
+                            (b.hi[d] + 1, b.hi[d])
+                        } else {
+                            (b.lo[d] - 1, b.lo[d])
+                        };
+                        for s in b.lo[t]..=b.hi[t] {
+                            let mut o = [0; 2];
+                            o[d] = outside;
+                            o[t] = s;
+                            if !p.cells.contains(o) || !domain.holds_cell(o) || in_finer(o) {
+                                continue;
+                            }
+                            let mut c = o;
+                            c[d] = inside;
+                            // The face's high-side cell.
+                            let high = if high_side { o } else { c };
+                            coarse_faces.push((d as u8, local(high), high, !high_side));
+                        }
+                    }
+                }
+            }
+            // Fine side: the patch's faces towards ghosts the coarse level
+            // fills.
+            let mut fine_faces = Vec::new();
+            if fine_level {
+                let (nx, ny) = (ext.nx as isize, ext.ny as isize);
+                for d in 0..2 {
+                    let (n_along, n_across) = if d == 0 { (nx, ny) } else { (ny, nx) };
+                    let at = |a: isize, s: isize| if d == 0 { (a, s) } else { (s, a) };
+                    for s in 0..n_across {
+                        for (ghost, high) in [(-1, 0), (n_along, n_along)] {
+                            let (gi, gj) = at(ghost, s);
+                            let g = p.global(gi, gj);
+                            if !domain.holds_cell(g) || level.locate_cell(g).is_some() {
+                                continue;
+                            }
+                            let (hi, hj) = at(high, s);
+                            fine_faces.push((d as u8, ext.cell(hi, hj), p.global(hi, hj)));
+                        }
+                    }
+                }
+            }
+            (k, coarse_faces, fine_faces)
+        })
+        .collect();
+    for (k, coarse_faces, fine_faces) in faces {
+        level.work[k].ale.register.set(&coarse_faces, &fine_faces);
+    }
+}
+
+/// One fine face's part in [`reflux_remap`]: its order (fine patch, face),
+/// the coarse face it lies in (direction, high-side coarse cell) and what
+/// crossed it.
+type RemapReflux = ((u64, u64), (u64, [i64; 2]), [f64; REGISTERED]);
+
+/// Berger–Colella refluxing of a remap (after the sweeps of both levels,
+/// before the coarse level's finish): each cell of `coarse` outside the
+/// region `fine` covers, next to it, takes what the fine level's faces
+/// carried across their coarse face in place of what the coarse face
+/// carried: mass, mass × energy, and the history fields by volume. The fine
+/// faces' sums are added per coarse face in the order (fine patch, face)
+/// over all ranks, on the rank owning the outside cell.
+fn reflux_remap(fine: &Level, r: i64, coarse: &mut Level) -> Result<(), RemapFailure> {
+    use std::collections::BTreeMap;
+    let comm = fine.comm();
+    let me = comm.rank();
+    let distributed = comm.size() > 1;
+    let mut mine: Vec<RemapReflux> = Vec::new();
+    let mut out: Vec<Vec<u8>> = vec![Vec::new(); comm.size()];
+    for (f, (_, w)) in fine.patches.iter().zip(&fine.work).enumerate() {
+        if !fine.owns(f) {
+            continue;
+        }
+        let reg = &w.ale.register;
+        for e in reg.coarse_side..reg.faces.len() {
+            let d = reg.faces[e].0 as usize;
+            let g = reg.high[e];
+            let high = [g[0].div_euclid(r), g[1].div_euclid(r)];
+            let entry = ((f as u64, e as u64), (d as u64, high), reg.sums[e]);
+            if !distributed {
+                mine.push(entry);
+                continue;
+            }
+            // The outside coarse cell: on the side of the face the fine
+            // patch does not hold.
+            let mut outside = high;
+            if fine.locate_cell(g).is_some() {
+                outside[d] -= 1;
+            }
+            match coarse.locate_cell(outside) {
+                Some((cp, _, _)) => {
+                    let rank = coarse.distribution().owner(cp);
+                    if rank == me {
+                        mine.push(entry);
+                    } else {
+                        entry.encode(&mut out[rank]);
+                    }
+                }
+                None => continue,
+            }
+        }
+    }
+    if distributed {
+        for (_, bytes) in crate::comm::exchange_per_rank(comm, out) {
+            mine.extend(crate::comm::decode_all::<RemapReflux>(&bytes));
+        }
+        mine.sort_by_key(|(o, _, _)| *o);
+    }
+    let mut sums: BTreeMap<(u64, [i64; 2]), [f64; REGISTERED]> = BTreeMap::new();
+    for (_, key, v) in mine {
+        let s = sums.entry(key).or_insert([0.0; REGISTERED]);
+        for (a, b) in s.iter_mut().zip(v) {
+            *a += b;
+        }
+    }
+    coarse
+        .owned_mut()
+        .for_each(|(p, w)| w.ale.fault = reflux_patch(p, &w.ale.register, &sums));
+    first_failure(coarse)
+}
+
+/// The coarse side of [`reflux_remap`] on one patch: each registered face
+/// on the coarse side of an interface gives its outside cell the fine
+/// faces' sum `sums` in place of its own flux. Returns the first cell left
+/// without a positive, finite mass.
+fn reflux_patch(
+    p: &mut Patch,
+    reg: &FluxRegister,
+    sums: &std::collections::BTreeMap<(u64, [i64; 2]), [f64; REGISTERED]>,
+) -> Option<Fault> {
+    let ext = p.ext;
+    let mut fault = None;
+    for e in 0..reg.coarse_side {
+        let (d, c) = reg.faces[e];
+        let g = reg.high[e];
+        let Some(fine) = sums.get(&(u64::from(d), g)) else {
+            continue;
+        };
+        // What crosses a face moves from its high side to its low side: the
+        // low side gains it. The outside cell is the face's low side when
+        // its high side is covered.
+        let stride = if d == 0 { 1 } else { ext.cell_stride() };
+        let (o, sign) = if reg.covered_high[e] {
+            (c - stride, 1.0)
+        } else {
+            (c, -1.0)
+        };
+        let delta: [f64; REGISTERED] = std::array::from_fn(|q| sign * (fine[q] - reg.sums[e][q]));
+        let cell = &mut p.cell;
+        let m0 = cell.mass[o];
+        let m1 = m0 + delta[0];
+        let v = cell.volume_0[o];
+        if !(m1 > 0.0 && m1.is_finite()) {
+            if fault.is_none() {
+                let (i, j) = ext.cell_ij(o);
+                fault = Some(Fault {
+                    i,
+                    j,
+                    kind: CellFault::NonFinite("mass", m1),
+                });
+            }
+            continue;
+        }
+        cell.energy_0[o] = (m0 * cell.energy_0[o] + delta[1]) / m1;
+        cell.mass[o] = m1;
+        cell.density_0[o] = m1 / v;
+        if let Some(st) = cell.strength.as_mut() {
+            let damage = st.has_damage();
+            let fields = [
+                (&mut st.stress_xx_0, false),
+                (&mut st.stress_yy_0, false),
+                (&mut st.stress_xy_0, false),
+                (&mut st.eps_p_0, true),
+            ];
+            for (k, (q, clamp)) in fields.into_iter().enumerate() {
+                let x = q[o] + delta[2 + k] / v;
+                q[o] = if clamp { x.max(0.0) } else { x };
+            }
+            if damage {
+                st.damage_0[o] = (st.damage_0[o] + delta[6] / v).max(0.0);
+            }
+        }
+    }
+    fault
 }
 
 /// The first patch, in order over all ranks, whose remap stage failed.

@@ -103,6 +103,71 @@ impl<const D: usize> GhostPlan<D> {
     }
 }
 
+impl GhostPlan<2> {
+    /// The copies that make the nodes patches share on their common edges
+    /// and corners equal to the copy of the patch that owns them
+    /// (`owns(patch, node)`, a node in global index space), in the shape of
+    /// a ghost plan (no cell copies): for each patch, for each neighbour in
+    /// order whose node box meets its own, the shared nodes that neighbour
+    /// owns, as single-node boxes in runs along i. A level's patches compute
+    /// their shared nodes alike and need no such copy; a remap that fluxes
+    /// across them uses it to start from one value per node.
+    pub fn shared_nodes(
+        boxes: &BoxArray<2>,
+        domain: &Domain<2>,
+        owns: impl Fn(usize, IVec<2>) -> bool,
+    ) -> Self {
+        let n = boxes.len();
+        let mut plan = GhostPlan {
+            cells: Vec::new(),
+            nodes: Vec::new(),
+            cells_into: vec![Vec::new(); n],
+            nodes_into: vec![Vec::new(); n],
+        };
+        let all = boxes.boxes();
+        for (dst, db) in all.iter().enumerate() {
+            for &shift in &domain.periodic_shifts() {
+                let back = [-shift[0], -shift[1]];
+                for (src, _) in boxes.intersecting(&db.grow(1).shift(back)) {
+                    if src == dst && shift == [0; 2] {
+                        continue;
+                    }
+                    let shifted = all[src].shift(shift);
+                    let Some(common) = db.nodes().intersect(&shifted.nodes()) else {
+                        continue;
+                    };
+                    // Runs along i of the shared nodes the source owns.
+                    let mut parts = Vec::new();
+                    for j in common.lo[1]..=common.hi[1] {
+                        let mut run: Option<i64> = None;
+                        for i in common.lo[0]..=common.hi[0] + 1 {
+                            let own = i <= common.hi[0] && owns(src, [i - shift[0], j - shift[1]]);
+                            match (run, own) {
+                                (None, true) => run = Some(i),
+                                (Some(a), false) => {
+                                    parts.push(IBox::new([a, j], [i - 1, j]));
+                                    run = None;
+                                }
+                                _ => {}
+                            }
+                        }
+                    }
+                    if !parts.is_empty() {
+                        plan.nodes_into[dst].push(plan.nodes.len());
+                        plan.nodes.push(CopyOp {
+                            src,
+                            dst,
+                            shift,
+                            boxes: parts,
+                        });
+                    }
+                }
+            }
+        }
+        plan
+    }
+}
+
 /// Which array of a patch a ghost operation moves.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Slot {

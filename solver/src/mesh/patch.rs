@@ -61,6 +61,13 @@ impl Extent {
         let g = self.ng as isize;
         ((n % s) as isize - g, (n / s) as isize - g)
     }
+    /// Local cell `(i, j)` of a cell storage index.
+    #[inline]
+    pub fn cell_ij(&self, c: usize) -> (isize, isize) {
+        let s = self.cell_stride();
+        let g = self.ng as isize;
+        ((c % s) as isize - g, (c / s) as isize - g)
+    }
     /// Storage indices of the four nodes of local cell `(i, j)`, counter-clockwise
     /// from the lower left: SW, SE, NE, NW.
     #[inline]

@@ -707,10 +707,13 @@ pub fn validate(s: &Scene) -> R {
     }
 
     if s.ale.enabled {
-        if s.amr.max_levels > 1 && s.ale.mode == Some(AleMode::Eulerian) {
+        if s.amr.max_levels > 1
+            && s.ale.mode == Some(AleMode::Eulerian)
+            && s.ale.every.is_some_and(|n| n > 1)
+        {
             return err(
-                "ale.mode",
-                "Eulerian ALE on an AMR hierarchy is not in this build yet (returning the coarse-fine interface nodes moves material between levels, which needs refluxing); use mode = \"relax\" on a hierarchy, or amr.max_levels = 1",
+                "ale.every",
+                "an Eulerian run on an AMR hierarchy remaps every cycle (a regrid builds the finer levels' initial mesh from the returned coarse one): leave ale.every out or set it to 1",
             );
         }
         if let Some(n) = s.ale.every

@@ -275,6 +275,13 @@ impl Simulation {
         if dt < self.control.dt_min && !self.finished() {
             return Err(self.collapse(dt));
         }
+        // An Eulerian hierarchy: the finer levels' new patches (of a regrid
+        // or a restart) keep the mesh they start on as the one they return to.
+        if self.hierarchy.levels.len() > 1
+            && self.ale_mode() == Some(crate::amr::remap::Mode::Eulerian)
+        {
+            crate::amr::remap::prepare_eulerian_fine_levels(&mut self.hierarchy.levels);
+        }
         // Paper §3 steps 1–18 on every level, finer levels subcycled and
         // synchronised (§4.1–4.3); redone with a smaller Δt if a cell faults.
         let (dt, outcome) = self.lagrange_step(dt, started)?;
@@ -1342,6 +1349,31 @@ mod tests {
         ];
         let boxes = check_over_ranks(text, &set, 12, 40);
         assert_eq!(boxes.last().map(Vec::len), Some(2));
+    }
+
+    /// The Eulerian Sedov blast on three levels regridded every step over
+    /// ranks: shared nodes synchronised from their owners, the fine levels'
+    /// ghosts from the coarse state, the flux registers' fine sums sent to
+    /// the owners of the outside coarse cells and added in one order.
+    #[test]
+    fn an_eulerian_hierarchy_over_ranks_holds_the_bits_of_one_process() {
+        let text = include_str!("../../../inputs/verify/sedov.toml");
+        let set = [
+            "ale.enabled=true",
+            "ale.mode=\"eulerian\"",
+            "mesh.cells=[20,20]",
+            "mesh.max_patch=5",
+            "amr.max_levels=3",
+            "amr.max_patch=9",
+            "amr.regrid_interval=1",
+            "amr.indicator=[{field='density', threshold=0.02}]",
+        ];
+        let boxes = check_over_ranks(text, &set, 16, 70);
+        let last = boxes.last().expect("steps");
+        assert!(
+            last.len() == 3 && last[1].len() > 1 && last[2].len() > 1,
+            "{last:?}"
+        );
     }
 
     /// A Lagrangian impact that tangles, over ranks: every rank stops at

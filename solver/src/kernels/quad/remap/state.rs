@@ -83,8 +83,89 @@ pub struct PatchAle {
     /// Relaxation scratch (targets of a coarsening remap).
     pub(super) tx: Vec<f64>,
     pub(super) ty: Vec<f64>,
+    /// The faces whose fluxes an Eulerian remap on a hierarchy refluxes
+    /// between levels, and what crossed them (empty elsewhere).
+    pub register: FluxRegister,
     /// First fault of the current remap stage on this patch.
     pub fault: Option<Fault>,
+}
+
+/// What crossed chosen faces of a patch over the sweeps of one remap: the
+/// flux register of Berger–Colella refluxing (paper §4.3). On a coarse
+/// patch it holds the faces between its cells outside the next finer level
+/// and the cells that level covers; on a fine patch, its faces on the
+/// coarse–fine interface. Each sweep adds what its fluxes carried through
+/// the faces of its direction ([`FluxRegister::add`]).
+#[derive(Clone, Debug, Default)]
+pub struct FluxRegister {
+    /// The faces: direction (0: faces of constant i, 1: of constant j) and
+    /// the storage index of the cell on their high side (the index of a
+    /// face in the sweep's flux arrays).
+    pub faces: Vec<(u8, usize)>,
+    /// Per face, the global index of the cell on its high side (the face's
+    /// name across patches and levels).
+    pub high: Vec<[i64; 2]>,
+    /// How many of the faces, from the first, are on the coarse side of an
+    /// interface (the rest are on the fine side of one).
+    pub coarse_side: usize,
+    /// Per face on the coarse side, whether the finer level covers its
+    /// high side (else its low side).
+    pub covered_high: Vec<bool>,
+    /// Per face, what crossed it from its high side to its low side:
+    /// mass, mass × specific energy, then volume × (s_xx, s_yy, s_xy, εp,
+    /// damage).
+    pub sums: Vec<[f64; REGISTERED]>,
+}
+
+/// How many quantities a [`FluxRegister`] keeps per face.
+pub const REGISTERED: usize = 7;
+
+impl FluxRegister {
+    /// Register faces: those on the coarse side of an interface, then those
+    /// on its fine side, each as (direction, storage index of the high-side
+    /// cell, its global index); nothing crossed yet.
+    /// The coarse-side faces also say whether the finer level covers their
+    /// high side.
+    pub fn set(&mut self, coarse: &[(u8, usize, [i64; 2], bool)], fine: &[(u8, usize, [i64; 2])]) {
+        self.clear();
+        for &(d, c, g, covered) in coarse {
+            self.faces.push((d, c));
+            self.high.push(g);
+            self.covered_high.push(covered);
+        }
+        for &(d, c, g) in fine {
+            self.faces.push((d, c));
+            self.high.push(g);
+        }
+        self.coarse_side = coarse.len();
+        self.sums.resize(self.faces.len(), [0.0; REGISTERED]);
+    }
+
+    /// No faces.
+    pub fn clear(&mut self) {
+        self.faces.clear();
+        self.high.clear();
+        self.covered_high.clear();
+        self.sums.clear();
+        self.coarse_side = 0;
+    }
+
+    /// Add what the fluxes of a sweep of direction `d` carried through the
+    /// registered faces of that direction.
+    pub(super) fn add(&mut self, flux: &SweepFluxes, d: usize) {
+        for (&(fd, c), sum) in self.faces.iter().zip(&mut self.sums) {
+            if usize::from(fd) != d {
+                continue;
+            }
+            sum[0] += flux.mass[c];
+            sum[1] += flux.energy[c];
+            for (s, h) in sum[2..].iter_mut().zip(&flux.hist) {
+                if let Some(v) = h.get(c) {
+                    *s += v;
+                }
+            }
+        }
+    }
 }
 
 impl PatchAle {

@@ -179,6 +179,9 @@ pub fn sweep(p: &mut Patch, a: &mut PatchAle, d: usize, first: bool) -> Option<F
         a.flux
             .fit(p.ext, p.cell.strength.as_ref().map_or(0, histories));
         let fault = sweep_patch(p, a, d, first);
+        if !a.register.faces.is_empty() {
+            a.register.add(&a.flux, d);
+        }
         std::mem::swap(&mut a.flux, lent);
         fault
     })
