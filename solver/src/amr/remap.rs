@@ -438,6 +438,7 @@ pub fn remap_hierarchy(
         c[l].fill_ghosts();
         super::interlevel::refresh(&c[l], &mut f[0]);
         super::interlevel::interface_velocities(&mut f[0]);
+        f[0].fill_ghosts();
     }
     Ok(out)
 }

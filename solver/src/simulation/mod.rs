@@ -1532,3 +1532,55 @@ mod tests {
         assert!(bad > 1e-4, "p dV update: {bad:e}");
     }
 }
+#[cfg(test)]
+mod shared_nodes {
+    use super::*;
+
+    /// The largest difference of a node's position or velocity between
+    /// the patches of `level` that share it, and how many nodes differ.
+    fn apart(level: &crate::amr::level::Level) -> (f64, usize) {
+        let mut seen: std::collections::HashMap<[i64; 2], [f64; 4]> = Default::default();
+        let (mut worst, mut count) = (0.0f64, 0);
+        for (_, p) in level.owned() {
+            for j in 0..=p.ext.ny as isize {
+                for i in 0..=p.ext.nx as isize {
+                    let k = p.ext.node(i, j);
+                    let v = [p.node.x_0[k], p.node.y_0[k], p.node.u_0[k], p.node.v_0[k]];
+                    let g = p.global(i, j);
+                    if let Some(o) = seen.get(&g) {
+                        let d = (0..4).map(|q| (o[q] - v[q]).abs()).fold(0.0, f64::max);
+                        count += usize::from(d > 0.0);
+                        worst = worst.max(d);
+                    } else {
+                        seen.insert(g, v);
+                    }
+                }
+            }
+        }
+        (worst, count)
+    }
+
+    /// The relaxation of a hierarchy leaves every node that two fine
+    /// patches share with one position and one velocity: the interface
+    /// nodes' new velocities reach the other patches' ghosts (before, 6 to
+    /// 13 of them drifted apart in the last bits from the fourth step on).
+    #[test]
+    fn a_relaxed_hierarchy_keeps_its_shared_nodes_equal() {
+        let text = include_str!("../../../inputs/verify/impact_ale.toml");
+        let set: Vec<String> = [
+            "mesh.max_patch=8",
+            "amr.max_patch=12",
+            "amr.max_levels=2",
+            "amr.indicator=[{field='eps_p', threshold=0.05}]",
+        ]
+        .map(String::from)
+        .to_vec();
+        let mut sim = Simulation::from_text(text, &set).expect("scene");
+        for _ in 0..30 {
+            sim.step().expect("step");
+            let levels = &sim.hierarchy.levels;
+            assert!(levels.len() == 2 && levels[1].patches.len() > 1);
+            assert_eq!(apart(&levels[1]), (0.0, 0), "cycle {}", sim.cycle);
+        }
+    }
+}
