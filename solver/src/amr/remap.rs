@@ -432,6 +432,16 @@ pub fn remap_hierarchy(
         out.cell_updates += o.cell_updates;
         out.reached &= o.reached;
     }
+    synchronise_remapped(levels, r, materials, rz);
+    Ok(out)
+}
+
+/// After every level of a hierarchy remapped its own mesh: finest first,
+/// each coarser level takes the solution beneath it (eq. 21), the fine
+/// interface nodes the coarse velocities, and the other patches' ghost
+/// copies of those nodes their new values (else the next Lagrange step
+/// moves nodes two patches share apart).
+fn synchronise_remapped(levels: &mut [Level], r: i64, materials: &[Material], rz: bool) {
     for l in (0..levels.len().saturating_sub(1)).rev() {
         let (c, f) = levels.split_at_mut(l + 1);
         super::interlevel::coarsen_level(&f[0], r, materials, rz, &mut c[l]);
@@ -440,7 +450,6 @@ pub fn remap_hierarchy(
         super::interlevel::interface_velocities(&mut f[0]);
         f[0].fill_ghosts();
     }
-    Ok(out)
 }
 
 /// The Eulerian return of an AMR hierarchy, once every level has reached
@@ -525,15 +534,7 @@ fn eulerian_hierarchy(
     for level in levels.iter_mut() {
         level.owned_mut().for_each(|(_, w)| w.ale.register.clear());
     }
-    for l in (0..n - 1).rev() {
-        let (c, f) = levels.split_at_mut(l + 1);
-        super::interlevel::coarsen_level(&f[0], r, materials, rz, &mut c[l]);
-        c[l].fill_ghosts();
-        super::interlevel::refresh(&c[l], &mut f[0]);
-        super::interlevel::interface_velocities(&mut f[0]);
-        // The interface nodes' new velocities on the other patches' ghosts.
-        f[0].fill_ghosts();
-    }
+    synchronise_remapped(levels, r, materials, rz);
     Ok(out)
 }
 
