@@ -96,10 +96,8 @@ fn a_uniform_flow_across_the_interfaces_of_three_levels_stays_uniform() {
     // levels (9.4e-12; one level 2.5e-12: the round-off of the swept
     // volumes, relatively larger on the finer cells), energy and velocity
     // within 1e-13.
-    assert!(
-        one[0] < 1e-11 && three[0] < 1e-11,
-        "density {one:?} {three:?}"
-    );
+    assert!(one[0] < 3e-12, "density on one level {one:?}");
+    assert!(three[0] < 1e-11, "density on three levels {three:?}");
     assert!(
         three[1] < 1e-13 && three[2] < 1e-13,
         "energy, velocity {three:?}"

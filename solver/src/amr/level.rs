@@ -55,6 +55,9 @@ pub struct Level {
     pub plan: GhostPlan<2>,
     /// Message buffers of the same-level copies.
     buffers: ExchangeBuffers,
+    /// The copies of [`Level::sync_shared_nodes`] (planned at its first
+    /// call: only an Eulerian hierarchy needs them) and their buffers.
+    shared: Option<(GhostPlan<2>, ExchangeBuffers)>,
     /// Cell slots of the full ghost fill (the fields the patches carry).
     cell_slots: Vec<CellField>,
     /// Slots of the mid-step exchange.
@@ -361,6 +364,7 @@ impl Level {
             work,
             plan,
             buffers: ExchangeBuffers::default(),
+            shared: None,
             cell_slots,
             mid_slots,
             full_slots,
@@ -423,35 +427,36 @@ impl Level {
     /// Eulerian remap on a hierarchy starts from one value per node so that
     /// the patches on both sides of a face flux the same volume through it.
     pub fn sync_shared_nodes(&mut self) {
-        // The owner from the boxes alone (as [`Level::new`] marks `owned`),
-        // so every rank plans the same copies.
-        let domain = self.domain;
-        let wrap = |mut g: [i64; 2]| {
-            for d in 0..2 {
-                if domain.periodic[d] {
-                    let lo = domain.cells.lo[d];
-                    g[d] = lo + (g[d] - lo).rem_euclid(domain.period(d));
-                }
-            }
-            g
-        };
-        let boxes = &self.boxes;
-        let plan = GhostPlan::shared_nodes(boxes, &domain, |k, g| {
-            wrap(g) == g && node_owner(boxes, g, wrap).map(|(o, _)| o) == Some(k)
-        });
-        let mut bufs = ExchangeBuffers::default();
         let slots = [
             Slot::Node(NodeField::X),
             Slot::Node(NodeField::Y),
             Slot::Node(NodeField::U),
             Slot::Node(NodeField::V),
         ];
+        let (boxes, domain) = (&self.boxes, self.domain);
+        let (plan, bufs) = self.shared.get_or_insert_with(|| {
+            // The owner from the boxes alone (as [`Level::new`] marks
+            // `owned`), so every rank plans the same copies.
+            let wrap = |mut g: [i64; 2]| {
+                for d in 0..2 {
+                    if domain.periodic[d] {
+                        let lo = domain.cells.lo[d];
+                        g[d] = lo + (g[d] - lo).rem_euclid(domain.period(d));
+                    }
+                }
+                g
+            };
+            let plan = GhostPlan::shared_nodes(boxes, &domain, |k, g| {
+                wrap(g) == g && node_owner(boxes, g, wrap).map(|(o, _)| o) == Some(k)
+            });
+            (plan, ExchangeBuffers::default())
+        });
         exchange(
             &mut self.patches,
-            &plan,
+            plan,
             &self.dist,
             &*self.comm,
-            &mut bufs,
+            bufs,
             &slots,
         );
         // And the ghost copies of those nodes.

@@ -393,8 +393,7 @@ pub fn remap_for_coarsening(
 /// so no material crosses from one level to another and every level
 /// conserves on its own; then, finest first, each coarser level takes the
 /// remapped solution beneath it again (eq. 21) and the fine interface nodes
-/// its velocities. Relaxation only: an Eulerian return would move the
-/// interface nodes, whose fluxes would then need refluxing between levels.
+/// its velocities. An Eulerian return goes to [`eulerian_hierarchy`].
 /// `r` is the refinement ratio. On failure (level, fault); the failed level
 /// is as before, the coarser ones are remapped already: the caller
 /// restores its copy.
@@ -496,16 +495,12 @@ fn eulerian_hierarchy(
             coarse_ghost_masses(p, &w.links, rz);
         });
     }
+    // Patches a steering regrid made since the last step (the step
+    // prepares the others before it moves them).
+    prepare_eulerian_fine_levels(levels);
     for l in 0..n {
         let (lower, upper) = levels.split_at_mut(l + 1);
-        let level = &mut lower[l];
-        let (domain, faces) = (level.domain, level.faces);
-        level.owned_mut().for_each(|(p, w)| {
-            if w.ale.x_ref.len() != p.ext.node_len() {
-                prepare_patch(p, &w.bc.constraints, &mut w.ale, &domain, &faces, true);
-            }
-        });
-        set_registers(level, upper.first(), r);
+        set_registers(&mut lower[l], upper.first(), r);
     }
     let mut kept = vec![
         Kept {

@@ -45,19 +45,23 @@ pub struct GhostPlan<const D: usize> {
 }
 
 impl<const D: usize> GhostPlan<D> {
+    /// No copies, for `n` patches.
+    fn empty(n: usize) -> Self {
+        GhostPlan {
+            cells: Vec::new(),
+            nodes: Vec::new(),
+            cells_into: vec![Vec::new(); n],
+            nodes_into: vec![Vec::new(); n],
+        }
+    }
+
     /// Plan the same-level copies for patches with interiors `boxes` and `ng`
     /// ghost layers: for each destination patch, for each periodic image
     /// (the unshifted one first), the source patches in order whose cells
     /// or nodes meet its ghost region, found through the box array's index.
     pub fn build(boxes: &BoxArray<D>, domain: &Domain<D>, ng: i64) -> Self {
         let shifts = domain.periodic_shifts();
-        let n = boxes.len();
-        let mut plan = GhostPlan {
-            cells: Vec::new(),
-            nodes: Vec::new(),
-            cells_into: vec![Vec::new(); n],
-            nodes_into: vec![Vec::new(); n],
-        };
+        let mut plan = Self::empty(boxes.len());
         let all = boxes.boxes();
         for (dst, db) in all.iter().enumerate() {
             let grown = db.grow(ng);
@@ -117,13 +121,7 @@ impl GhostPlan<2> {
         domain: &Domain<2>,
         owns: impl Fn(usize, IVec<2>) -> bool,
     ) -> Self {
-        let n = boxes.len();
-        let mut plan = GhostPlan {
-            cells: Vec::new(),
-            nodes: Vec::new(),
-            cells_into: vec![Vec::new(); n],
-            nodes_into: vec![Vec::new(); n],
-        };
+        let mut plan = Self::empty(boxes.len());
         let all = boxes.boxes();
         for (dst, db) in all.iter().enumerate() {
             for &shift in &domain.periodic_shifts() {
