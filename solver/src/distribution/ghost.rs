@@ -187,36 +187,96 @@ pub enum Slot {
     StressXy1,
 }
 
-impl Slot {
-    /// Whether the slot is node-centred.
-    pub fn is_node(self) -> bool {
+/// What names one array of a patch for [`exchange`]: its centring.
+pub trait SlotKind: Copy + Send + Sync {
+    /// Whether the array is node-centred.
+    fn is_node(self) -> bool;
+}
+
+/// Where a patch stores the cells and nodes of the level's index space.
+pub trait StorageMap<const D: usize>: Copy {
+    /// Storage index of level cell (or node, with `node`) `g`.
+    fn index(&self, node: bool, g: IVec<D>) -> usize;
+}
+
+/// The arrays of a patch that same-level copies move, addressed in the
+/// level's index space: what [`exchange`] needs of a patch of any dimension
+/// (the 2D [`Patch`] and the 3D hexahedral block implement it). Storage
+/// rows must be contiguous along direction 0.
+pub trait GhostStore<const D: usize>: Send + Sync {
+    /// Names one of the patch's arrays.
+    type Slot: SlotKind;
+    /// The patch's storage map.
+    type Map: StorageMap<D>;
+    /// Where the patch stores each index.
+    fn map(&self) -> Self::Map;
+    /// The array `slot` names, if the patch has it.
+    fn slot(&self, slot: Self::Slot) -> Option<&[f64]>;
+    /// The array `slot` names, mutably, if the patch has it.
+    fn slot_mut(&mut self, slot: Self::Slot) -> Option<&mut [f64]>;
+}
+
+/// The storage map of a 2D patch: its extent and interior origin.
+#[derive(Clone, Copy, Debug)]
+pub struct PatchMap {
+    ext: crate::mesh::patch::Extent,
+    lo: IVec<2>,
+}
+
+impl StorageMap<2> for PatchMap {
+    #[inline(always)]
+    fn index(&self, node: bool, g: IVec<2>) -> usize {
+        let (li, lj) = ((g[0] - self.lo[0]) as isize, (g[1] - self.lo[1]) as isize);
+        if node {
+            self.ext.node(li, lj)
+        } else {
+            self.ext.cell(li, lj)
+        }
+    }
+}
+
+impl SlotKind for Slot {
+    fn is_node(self) -> bool {
         matches!(self, Slot::Node(_) | Slot::NodeX1 | Slot::NodeY1)
     }
+}
 
-    fn get(self, p: &Patch) -> Option<&[f64]> {
-        let s = p.cell.strength.as_ref();
-        Some(match self {
-            Slot::Node(f) => p.node.get(f),
-            Slot::NodeX1 => &p.node.x_1,
-            Slot::NodeY1 => &p.node.y_1,
-            Slot::Cell(f) => return p.cell.get(f).map(|v| v.as_slice()),
-            Slot::Pressure1 => &p.cell.pressure_1,
+impl GhostStore<2> for Patch {
+    type Slot = Slot;
+    type Map = PatchMap;
+
+    #[inline(always)]
+    fn map(&self) -> PatchMap {
+        PatchMap {
+            ext: self.ext,
+            lo: self.cells.lo,
+        }
+    }
+
+    fn slot(&self, slot: Slot) -> Option<&[f64]> {
+        let s = self.cell.strength.as_ref();
+        Some(match slot {
+            Slot::Node(f) => self.node.get(f),
+            Slot::NodeX1 => &self.node.x_1,
+            Slot::NodeY1 => &self.node.y_1,
+            Slot::Cell(f) => return self.cell.get(f).map(|v| v.as_slice()),
+            Slot::Pressure1 => &self.cell.pressure_1,
             Slot::StressXx1 => &s?.stress_xx_1,
             Slot::StressYy1 => &s?.stress_yy_1,
             Slot::StressXy1 => &s?.stress_xy_1,
         })
     }
 
-    fn get_mut(self, p: &mut Patch) -> Option<&mut [f64]> {
-        Some(match self {
-            Slot::Node(f) => p.node.get_mut(f),
-            Slot::NodeX1 => &mut p.node.x_1,
-            Slot::NodeY1 => &mut p.node.y_1,
-            Slot::Cell(f) => return p.cell.get_mut(f).map(|v| v.as_mut_slice()),
-            Slot::Pressure1 => &mut p.cell.pressure_1,
-            Slot::StressXx1 => &mut p.cell.strength.as_mut()?.stress_xx_1,
-            Slot::StressYy1 => &mut p.cell.strength.as_mut()?.stress_yy_1,
-            Slot::StressXy1 => &mut p.cell.strength.as_mut()?.stress_xy_1,
+    fn slot_mut(&mut self, slot: Slot) -> Option<&mut [f64]> {
+        Some(match slot {
+            Slot::Node(f) => self.node.get_mut(f),
+            Slot::NodeX1 => &mut self.node.x_1,
+            Slot::NodeY1 => &mut self.node.y_1,
+            Slot::Cell(f) => return self.cell.get_mut(f).map(|v| v.as_mut_slice()),
+            Slot::Pressure1 => &mut self.cell.pressure_1,
+            Slot::StressXx1 => &mut self.cell.strength.as_mut()?.stress_xx_1,
+            Slot::StressYy1 => &mut self.cell.strength.as_mut()?.stress_yy_1,
+            Slot::StressXy1 => &mut self.cell.strength.as_mut()?.stress_xy_1,
         })
     }
 }
@@ -253,49 +313,51 @@ fn copy_run(dst: &mut [f64], src: &[f64]) {
     }
 }
 
-/// Storage index of level index (i, j) in a patch with extent `ext` and
-/// interior origin `lo`; rows are contiguous in i.
-#[inline(always)]
-fn storage(ext: crate::mesh::patch::Extent, lo: [i64; 2], node: bool, i: i64, j: i64) -> usize {
-    let (li, lj) = ((i - lo[0]) as isize, (j - lo[1]) as isize);
-    if node {
-        ext.node(li, lj)
-    } else {
-        ext.cell(li, lj)
-    }
+/// The rows a copy fills, box after box: (first index, length) in the
+/// destination's index space, rows along direction 0.
+fn op_rows<const D: usize>(op: &CopyOp<D>) -> impl Iterator<Item = (IVec<D>, usize)> + '_ {
+    op.boxes.iter().flat_map(|b| {
+        let mut starts = *b;
+        starts.hi[0] = b.lo[0];
+        let w = b.len(0) as usize;
+        starts.iter().map(move |g| (g, w))
+    })
 }
 
-/// The rows a copy fills, box after box: (first i, j, length) in the
-/// destination's index space.
-fn op_rows(op: &CopyOp<2>) -> impl Iterator<Item = (i64, i64, usize)> + '_ {
-    op.boxes
-        .iter()
-        .flat_map(|b| (b.lo[1]..=b.hi[1]).map(move |j| (b.lo[0], j, b.len(0) as usize)))
+/// `g` less `shift`: the source index of destination index `g`.
+#[inline(always)]
+fn unshift<const D: usize>(g: IVec<D>, shift: IVec<D>) -> IVec<D> {
+    std::array::from_fn(|d| g[d] - shift[d])
 }
 
 /// Values one copy moves per slot.
-fn op_len(op: &CopyOp<2>) -> usize {
+fn op_len<const D: usize>(op: &CopyOp<D>) -> usize {
     op.boxes.iter().map(|b| b.num_cells() as usize).sum()
 }
 
 /// Pack the values `op` moves out of its source patch, slot after slot.
-fn pack(patches: &[Patch], op: &CopyOp<2>, node: bool, slots: &[Slot], msg: &mut Message) {
+fn pack<const D: usize, P: GhostStore<D>>(
+    patches: &[P],
+    op: &CopyOp<D>,
+    node: bool,
+    slots: &[P::Slot],
+    msg: &mut Message,
+) {
     let sp = &patches[op.src];
-    let (ext, lo) = (sp.ext, sp.cells.lo);
-    let [sx, sy] = op.shift;
+    let map = sp.map();
     let len = op_len(op);
     msg.packed = 0;
     let present = slots
         .iter()
         .enumerate()
         .filter(|(_, s)| s.is_node() == node)
-        .filter_map(|(k, s)| Some((k, s.get(sp)?)));
+        .filter_map(|(k, s)| Some((k, sp.slot(*s)?)));
     msg.values.resize(present.clone().count() * len, 0.0);
     let mut at = 0;
     for (k, src) in present {
         msg.packed |= 1 << k;
-        for (i, j, w) in op_rows(op) {
-            let s = storage(ext, lo, node, i - sx, j - sy);
+        for (g, w) in op_rows(op) {
+            let s = map.index(node, unshift(g, op.shift));
             copy_run(&mut msg.values[at..at + w], &src[s..s + w]);
             at += w;
         }
@@ -303,19 +365,25 @@ fn pack(patches: &[Patch], op: &CopyOp<2>, node: bool, slots: &[Slot], msg: &mut
 }
 
 /// Unpack a message of `op` into its destination patch `dp`.
-fn unpack(dp: &mut Patch, op: &CopyOp<2>, node: bool, slots: &[Slot], msg: &Message) {
-    let (ext, lo) = (dp.ext, dp.cells.lo);
+fn unpack<const D: usize, P: GhostStore<D>>(
+    dp: &mut P,
+    op: &CopyOp<D>,
+    node: bool,
+    slots: &[P::Slot],
+    msg: &Message,
+) {
+    let map = dp.map();
     let mut at = 0;
     for (k, slot) in slots.iter().enumerate() {
         if slot.is_node() != node || msg.packed & (1 << k) == 0 {
             continue;
         }
-        let Some(dst) = slot.get_mut(dp) else {
+        let Some(dst) = dp.slot_mut(*slot) else {
             at += op_len(op);
             continue;
         };
-        for (i, j, w) in op_rows(op) {
-            let d = storage(ext, lo, node, i, j);
+        for (g, w) in op_rows(op) {
+            let d = map.index(node, g);
             copy_run(&mut dst[d..d + w], &msg.values[at..at + w]);
             at += w;
         }
@@ -335,13 +403,13 @@ fn unpack(dp: &mut Patch, op: &CopyOp<2>, node: bool, slots: &[Slot], msg: &Mess
 /// straight across instead (the same values), and only what goes to other
 /// ranks is packed. Allocates only while the buffers grow (and for the
 /// messages between ranks).
-pub fn exchange(
-    patches: &mut [Patch],
-    plan: &GhostPlan<2>,
+pub fn exchange<const D: usize, P: GhostStore<D>>(
+    patches: &mut [P],
+    plan: &GhostPlan<D>,
     dist: &DistributionMap,
     comm: &dyn Comm,
     bufs: &mut ExchangeBuffers,
-    slots: &[Slot],
+    slots: &[P::Slot],
 ) {
     debug_assert!(slots.len() <= 64);
     let distributed = comm.size() > 1;
@@ -355,11 +423,11 @@ pub fn exchange(
     // what goes to other ranks and copies the rest straight across
     // ([`local_and_remote`]).
     let one_thread = rayon::current_num_threads() == 1;
-    let packs = |op: &CopyOp<2>| mine(op.src) && (!one_thread || !mine(op.dst));
+    let packs = |op: &CopyOp<D>| mine(op.src) && (!one_thread || !mine(op.dst));
     if distributed || !one_thread {
         bufs.cells.resize_with(plan.cells.len(), Message::default);
         bufs.nodes.resize_with(plan.nodes.len(), Message::default);
-        let shared: &[Patch] = patches;
+        let shared: &[P] = patches;
         if has_cells {
             bufs.cells
                 .par_iter_mut()
@@ -404,8 +472,8 @@ pub fn exchange(
 /// Send the packed messages of the copies from this rank's patches into
 /// other ranks' patches, and receive theirs into the buffers: per copy, its
 /// kind (cells 0, nodes 1), number, packed slots and values.
-fn send_remote(
-    plan: &GhostPlan<2>,
+fn send_remote<const D: usize>(
+    plan: &GhostPlan<D>,
     dist: &DistributionMap,
     comm: &dyn Comm,
     bufs: &mut ExchangeBuffers,
@@ -463,12 +531,12 @@ fn send_remote(
 /// message received (the order of the copies into one patch is the plan's,
 /// as on any rank count, so a ghost node two sources share ends with the
 /// same source's bits).
-fn local_and_remote(
-    patches: &mut [Patch],
-    plan: &GhostPlan<2>,
+fn local_and_remote<const D: usize, P: GhostStore<D>>(
+    patches: &mut [P],
+    plan: &GhostPlan<D>,
     mine: &dyn Fn(usize) -> bool,
     bufs: &ExchangeBuffers,
-    slots: &[Slot],
+    slots: &[P::Slot],
     has_cells: bool,
     has_nodes: bool,
 ) {
@@ -496,35 +564,33 @@ fn local_and_remote(
 }
 
 /// One copy of one slot, straight from the source patch to the destination.
-fn copy_op(patches: &mut [Patch], op: &CopyOp<2>, slot: Slot) {
+fn copy_op<const D: usize, P: GhostStore<D>>(patches: &mut [P], op: &CopyOp<D>, slot: P::Slot) {
     let node = slot.is_node();
-    let [sx, sy] = op.shift;
     if op.src == op.dst {
         let p = &mut patches[op.dst];
-        let (ext, lo) = (p.ext, p.cells.lo);
-        let Some(arr) = slot.get_mut(p) else { return };
-        for (i, j, w) in op_rows(op) {
-            let d = storage(ext, lo, node, i, j);
-            let s = storage(ext, lo, node, i - sx, j - sy);
+        let map = p.map();
+        let Some(arr) = p.slot_mut(slot) else { return };
+        for (g, w) in op_rows(op) {
+            let d = map.index(node, g);
+            let s = map.index(node, unshift(g, op.shift));
             arr.copy_within(s..s + w, d);
         }
     } else {
         let (sp, dp) = pair(patches, op.src, op.dst);
-        let (sext, slo) = (sp.ext, sp.cells.lo);
-        let (dext, dlo) = (dp.ext, dp.cells.lo);
-        let (Some(src), Some(dst)) = (slot.get(sp), slot.get_mut(dp)) else {
+        let (smap, dmap) = (sp.map(), dp.map());
+        let (Some(src), Some(dst)) = (sp.slot(slot), dp.slot_mut(slot)) else {
             return;
         };
-        for (i, j, w) in op_rows(op) {
-            let d = storage(dext, dlo, node, i, j);
-            let s = storage(sext, slo, node, i - sx, j - sy);
+        for (g, w) in op_rows(op) {
+            let d = dmap.index(node, g);
+            let s = smap.index(node, unshift(g, op.shift));
             copy_run(&mut dst[d..d + w], &src[s..s + w]);
         }
     }
 }
 
 /// Two distinct patches, one shared and one mutable.
-fn pair(patches: &mut [Patch], src: usize, dst: usize) -> (&Patch, &mut Patch) {
+fn pair<P>(patches: &mut [P], src: usize, dst: usize) -> (&P, &mut P) {
     debug_assert_ne!(src, dst);
     if src < dst {
         let (a, b) = patches.split_at_mut(dst);
