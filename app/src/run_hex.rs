@@ -266,7 +266,7 @@ fn solve(
             return ExitCode::from(EXIT_INVALID);
         }
     };
-    let b = sim.block().ext;
+    let shape = sim.shape();
     let mut hist = History {
         frames: recorder.is_some().then(|| {
             let every = scene
@@ -286,7 +286,7 @@ fn solve(
         every: scene.output.history_every,
         io: Duration::ZERO,
         out: out.to_path_buf(),
-        cells: [b.nx, b.ny, b.nz],
+        cells: shape,
         fields: scene
             .output
             .fields_every

@@ -264,9 +264,10 @@ fn a_collapsing_step_names_the_cell_and_keeps_the_last_good_state() {
 /// elastic–plastic block with damage, a velocity table and a node load,
 /// stopped after 25 steps and restored into a freshly built run, holds the
 /// same bits after 25 more as the run that never stopped.
-#[test]
-fn a_restored_3d_run_continues_bit_identically() {
-    let scene = PISTON_3D
+/// [`PISTON_3D`] on a 3 × 4 × 40 box with Johnson–Cook failure and a
+/// scattered failure strain, a ramped piston and a node load.
+fn failing_piston() -> String {
+    PISTON_3D
         .replace("cells = [1, 1, 1000]", "cells = [3, 4, 40]")
         .replace("hi = [0.1, 0.1, 100.0]", "hi = [0.3, 0.4, 4.0]")
         .replace(
@@ -279,7 +280,12 @@ fn a_restored_3d_run_continues_bit_identically() {
         .replace(
             "[output]",
             "[[load]]\nkind = \"node_velocity\"\nnode = [0.3, 0.4, 2.0]\nvelocity = [0.01, 0.0, 0.0]\nuntil = 1.0\n\n[output]",
-        );
+        )
+}
+
+#[test]
+fn a_restored_3d_run_continues_bit_identically() {
+    let scene = failing_piston();
     let mut whole = hex(&scene, &[]);
     for _ in 0..25 {
         whole.step().expect("step");
@@ -574,4 +580,97 @@ fn a_3d_run_continued_to_a_later_end_refits_its_next_step() {
     assert!(more.reached_end() && more.cycle() > state.cycle);
     let audit = more.energy_audit();
     assert!(audit.relative_error < 1e-12, "{audit:?}");
+}
+
+/// The fields of a 3D state as bits, without the boundary work (a sum over
+/// blocks, the same to round-off only).
+fn state_bits(s: &spall_solver::checkpoint::HexState) -> Vec<u64> {
+    s.node
+        .iter()
+        .chain(&s.cell)
+        .chain(&s.stress)
+        .flatten()
+        .chain([&s.t, &s.dt_last, &s.dt_next, &s.limit.0])
+        .map(|x| x.to_bits())
+        .collect()
+}
+
+/// `cycles` steps of `scene` with `sets`: its cells, nodes, probe values
+/// and state at the end, and the energy audit's error.
+fn blocked_run(
+    scene: &str,
+    sets: &[&str],
+    cycles: usize,
+) -> (
+    HexSimulation,
+    Vec<CellRecord3>,
+    Vec<spall_solver::diagnostics::hex::NodeRecord3>,
+    Vec<f64>,
+) {
+    let mut sim = hex(scene, sets);
+    for _ in 0..cycles {
+        sim.step().unwrap_or_else(|e| panic!("{sets:?}: {e}"));
+    }
+    let (c, n, p) = (sim.cell_records(), sim.node_records(), sim.probe_values());
+    (sim, c, n, p)
+}
+
+#[test]
+fn a_3d_scene_cut_into_blocks_holds_the_fields_of_one_block_bit_for_bit() {
+    // The failing piston (failure with scatter, a ramped table, a node
+    // load, a probe) in 28 blocks, some one cell thick; the two-material
+    // 3D impact in blocks of at most 4 cells a side.
+    let piston = failing_piston();
+    let impact = scene_text("paper/impact_3d.toml");
+    for (scene, cut, cycles) in [
+        (piston.as_str(), "mesh.max_patch=3", 60),
+        (impact.as_str(), "mesh.max_patch=4", 40),
+    ] {
+        let (one, c1, n1, p1) = blocked_run(scene, &[], cycles);
+        let (many, c2, n2, p2) = blocked_run(scene, &[cut], cycles);
+        assert_eq!(one.level().blocks.len(), 1);
+        assert!(
+            many.level().blocks.len() > 20,
+            "{}",
+            many.level().blocks.len()
+        );
+        assert!(c1 == c2, "{cut}: cells.csv differs");
+        assert!(n1 == n2, "{cut}: nodes.csv differs");
+        assert_eq!(
+            p1.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            p2.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
+        assert_eq!(one.fragments(), many.fragments());
+        assert_eq!(one.maxima(), many.maxima());
+        let (s1, s2) = (one.run_state(), many.run_state());
+        assert!(
+            state_bits(&s1) == state_bits(&s2),
+            "{cut}: the state differs"
+        );
+        // Sums over blocks agree to round-off.
+        let (a1, a2) = (one.energy_audit(), many.energy_audit());
+        let e = (a1.now.total() - a2.now.total()).abs() / a1.now.total().abs();
+        assert!(e < 1e-14, "{cut}: energy {e:e}");
+        let w = (s1.boundary_work - s2.boundary_work).abs();
+        assert!(w <= 1e-14 * a1.now.total().abs(), "{cut}: work {w:e}");
+        // A checkpoint continues on another cut: one block's state in
+        // blocks, and the blocks' in one block.
+        let s = load(scene, &[cut.to_string()]).expect("scene");
+        let mut cont = HexSimulation::restore_scene(&s, &s1).expect("restore in blocks");
+        let mut more = one;
+        for _ in 0..10 {
+            cont.step().expect("step");
+            more.step().expect("step");
+        }
+        assert!(state_bits(&cont.run_state()) == state_bits(&more.run_state()));
+        let back = HexSimulation::restore_scene(&load(scene, &[]).expect("scene"), &s2)
+            .expect("restore in one block");
+        assert!(state_bits(&back.run_state()) == state_bits(&s2));
+    }
+    let s = failing_piston();
+    let (sim, ..) = blocked_run(&s, &[], 60);
+    assert!(
+        sim.maxima().failed_cells > 0,
+        "the piston's run fails cells"
+    );
 }

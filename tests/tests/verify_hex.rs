@@ -580,7 +580,7 @@ fn the_noh_3d_scene_runs_the_20_cell_octant() {
         sim.step().unwrap_or_else(|e| panic!("noh_3d: {e}"));
     }
     let b = noh_octant(20);
-    let s = sim.block();
+    let s = &sim.level().blocks[0];
     assert_eq!(s.ext, b.ext);
     assert!((s.t - b.t).abs() < 1e-14, "{} vs {}", s.t, b.t);
     let mut worst = 0.0f64;

@@ -185,7 +185,7 @@ impl HistoryRow {
             max_damage: max.damage,
             failed_cells: max.failed_cells,
             cells: sim.cells(),
-            patches: 1,
+            patches: sim.level().blocks.len() as u64,
             probes: sim.probe_values(),
         }
     }
@@ -814,12 +814,11 @@ impl Summary {
                 max: info.max_cells.max(cells),
                 per_level: vec![cells],
             },
-            patches: PatchCounts { per_level: vec![1] },
+            patches: PatchCounts {
+                per_level: vec![sim.level().blocks.len() as u64],
+            },
             mesh: MeshSummary {
-                base_cells: {
-                    let e = sim.block().ext;
-                    vec![e.nx as u64, e.ny as u64, e.nz as u64]
-                },
+                base_cells: { sim.shape().map(|n| n as u64).to_vec() },
                 ratio: 1,
             },
             peak_rss_mb: peak_rss_mb(),

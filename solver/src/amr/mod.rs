@@ -11,10 +11,13 @@
 //! * [`remap`] — the ALE remap of a level and of a hierarchy;
 //! * [`tag`], [`cluster`], [`regrid`] — eq. 22 indicators, Berger–Rigoutsos
 //!   clustering, and building the finer levels;
+//! * [`hex_level`] — a 3D level of hexahedral blocks over ranks, its step
+//!   with the ghost copies between the stages;
 //! * [`view`] — what a rank reads of a level's patches while it builds
 //!   another over it (its own, and windows of the others').
 
 pub mod cluster;
+pub mod hex_level;
 pub mod integrate;
 pub mod interlevel;
 pub mod level;

@@ -1,12 +1,12 @@
-//! Audits and output tables of a 3D block of hexahedra: field maxima, the
-//! fragment count (face-connected bodies of unfailed cells), and the rows of
-//! `cells.csv` and `nodes.csv` with their third index and coordinate.
-//!
-//! Sums and scans run over the interior cells and owned nodes in storage
-//! order (x fastest, then y, then z), so they do not depend on the thread
-//! count.
+//! Audits and output tables of a 3D level of hexahedral blocks: field
+//! maxima, the fragment count (face-connected bodies of unfailed cells), and
+//! the rows of `cells.csv` and `nodes.csv` with their third index and
+//! coordinate, in the level's storage order (x fastest, then y, then z)
+//! whatever the blocks, so they depend neither on the blocks nor on the
+//! thread count.
 
 use super::Maxima;
+use crate::amr::hex_level::HexLevel;
 use crate::kernels::hex::geometry::hex_centroid;
 use crate::kernels::hex::lagrange::Block;
 use crate::material::failure::failed;
@@ -56,21 +56,24 @@ fn plastic(b: &Block, c: usize) -> (f64, f64) {
         .map_or((0.0, 0.0), |s| (s.eps_p[c], s.damage[c]))
 }
 
-/// Largest εp, damage, pressure and density over the interior cells, and
-/// the failed cells.
-pub fn maxima(b: &Block) -> Maxima {
+/// Largest εp, damage, pressure and density over the interior cells of
+/// the level's blocks, and the failed cells (maxima need no order; the
+/// count is exact).
+pub fn maxima(level: &HexLevel) -> Maxima {
     let mut m = Maxima {
         pressure: f64::NEG_INFINITY,
         ..Maxima::default()
     };
-    for (i, j, k) in b.interior() {
-        let c = b.ext.cell(i, j, k);
-        let (eps, d) = plastic(b, c);
-        m.eps_p = m.eps_p.max(eps);
-        m.damage = m.damage.max(d);
-        m.pressure = m.pressure.max(b.cell.pressure[c]);
-        m.density = m.density.max(b.cell.density[c]);
-        m.failed_cells += u64::from(failed(d));
+    for (_, b) in level.owned() {
+        for (i, j, k) in b.interior() {
+            let c = b.ext.cell(i, j, k);
+            let (eps, d) = plastic(b, c);
+            m.eps_p = m.eps_p.max(eps);
+            m.damage = m.damage.max(d);
+            m.pressure = m.pressure.max(b.cell.pressure[c]);
+            m.density = m.density.max(b.cell.density[c]);
+            m.failed_cells += u64::from(failed(d));
+        }
     }
     m
 }
@@ -113,28 +116,45 @@ pub fn count_bodies3(n: [usize; 3], solid: &[bool]) -> u64 {
         .count() as u64
 }
 
-/// Fragments: face-connected bodies of the block's unfailed cells.
-pub fn fragments(b: &Block) -> u64 {
-    let solid: Vec<bool> = b
-        .interior()
-        .map(|(i, j, k)| !failed(plastic(b, b.ext.cell(i, j, k)).1))
-        .collect();
-    count_bodies3([b.ext.nx, b.ext.ny, b.ext.nz], &solid)
+/// The level's cell count per direction and the storage index there of
+/// level cell `g` (x fastest).
+fn level_index(level: &HexLevel) -> ([usize; 3], impl Fn([isize; 3]) -> usize) {
+    let n = level.domain.cells.shape().map(|v| v as usize);
+    (n, move |g: [isize; 3]| {
+        g[0] as usize + n[0] * (g[1] as usize + n[1] * g[2] as usize)
+    })
 }
 
-/// The rows of `cells.csv`, level 0, in storage order (x fastest).
-pub fn cell_records(b: &Block) -> Vec<CellRecord3> {
-    b.interior()
-        .map(|(i, j, k)| {
+/// Fragments: face-connected bodies of the level's unfailed cells (the
+/// level's blocks on this process).
+pub fn fragments(level: &HexLevel) -> u64 {
+    let (n, at) = level_index(level);
+    let mut solid = vec![false; n[0] * n[1] * n[2]];
+    for (_, b) in level.owned() {
+        for (i, j, k) in b.interior() {
+            solid[at(b.global([i, j, k]))] = !failed(plastic(b, b.ext.cell(i, j, k)).1);
+        }
+    }
+    count_bodies3(n, &solid)
+}
+
+/// The rows of `cells.csv`, level 0, in the level's storage order (x
+/// fastest), from the level's blocks on this process.
+pub fn cell_records(level: &HexLevel) -> Vec<CellRecord3> {
+    let (_, at) = level_index(level);
+    let mut rows: Vec<(usize, CellRecord3)> = Vec::with_capacity(level.num_cells() as usize);
+    for (_, b) in level.owned() {
+        rows.extend(b.interior().map(|(i, j, k)| {
             let c = b.ext.cell(i, j, k);
             let p = b
                 .ext
                 .cell_nodes(i, j, k)
                 .map(|m| [0, 1, 2].map(|d| b.node.x[d][m]));
             let (eps_p, damage) = plastic(b, c);
-            CellRecord3 {
+            let g = b.global([i, j, k]);
+            let row = CellRecord3 {
                 level: 0,
-                ijk: [i as i64, j as i64, k as i64],
+                ijk: g.map(|v| v as i64),
                 centroid: hex_centroid(&p),
                 volume: b.cell.volume[c],
                 mass: b.mass[c],
@@ -144,23 +164,38 @@ pub fn cell_records(b: &Block) -> Vec<CellRecord3> {
                 eps_p,
                 damage,
                 failed: failed(damage),
-            }
-        })
-        .collect()
+            };
+            (at(g), row)
+        }));
+    }
+    rows.sort_unstable_by_key(|(k, _)| *k);
+    rows.into_iter().map(|(_, r)| r).collect()
 }
 
-/// The rows of `nodes.csv`, in storage order (x fastest).
-pub fn node_records(b: &Block) -> Vec<NodeRecord3> {
-    b.owned_nodes()
-        .map(|(i, j, k)| {
-            let m = b.ext.node(i, j, k);
-            NodeRecord3 {
-                ijk: [i as i64, j as i64, k as i64],
-                x: [0, 1, 2].map(|d| b.node.x[d][m]),
-                u: [0, 1, 2].map(|d| b.node.u[d][m]),
-            }
-        })
-        .collect()
+/// The rows of `nodes.csv`, each node once, in the level's storage order
+/// (x fastest), from the level's blocks on this process.
+pub fn node_records(level: &HexLevel) -> Vec<NodeRecord3> {
+    let n = level.domain.cells.shape().map(|v| v as usize + 1);
+    let mut rows = Vec::with_capacity(n[0] * n[1] * n[2]);
+    for (_, b) in level.owned() {
+        rows.extend(
+            b.owned_nodes()
+                .filter(|&(i, j, k)| b.counts_node(i, j, k))
+                .map(|(i, j, k)| {
+                    let m = b.ext.node(i, j, k);
+                    let g = b.global([i, j, k]);
+                    let key = g[0] as usize + n[0] * (g[1] as usize + n[1] * g[2] as usize);
+                    let row = NodeRecord3 {
+                        ijk: g.map(|v| v as i64),
+                        x: [0, 1, 2].map(|d| b.node.x[d][m]),
+                        u: [0, 1, 2].map(|d| b.node.u[d][m]),
+                    };
+                    (key, row)
+                }),
+        );
+    }
+    rows.sort_unstable_by_key(|(k, _)| *k);
+    rows.into_iter().map(|(_, r)| r).collect()
 }
 
 #[cfg(test)]

@@ -1,18 +1,24 @@
 //! The build of a 3D scene (`geometry = "3d"`, validated) into a
-//! [`HexSimulation`]: the box mesh as one block of hexahedra, the regions'
+//! [`HexSimulation`]: the box mesh as a level of hexahedral blocks (one up
+//! to `mesh.max_patch` cells a side), the regions'
 //! material and initial state cell by cell (by centroid, later regions winning, as in
 //! 2D), node velocities as the mass-weighted average of the regions' velocity
 //! fields at the node over its cells, the six faces, velocity tables, node
 //! loads, probes and the first step.
 
+use super::build::DEFAULT_MAX_PATCH;
 use super::build::{first_step, material, time_control};
 use super::initial::{check_energy, region_state};
 use super::schema::{BoundaryKind, Component, MeshSpec, RegionSpec, Scene, Side, WhereSpec};
+use crate::amr::hex_level::HexLevel;
 use crate::bc::VelocityTable;
+use crate::boxes::IBox;
+use crate::comm::Serial;
 use crate::error::SolverError;
 use crate::kernels::hex::extent::Extent3;
-use crate::kernels::hex::lagrange::{Block, Face, HexMaterial, NodeLoad, Params};
+use crate::kernels::hex::lagrange::{Block, Face, HexMaterial, NodeLoad, Params, Placement};
 use crate::kernels::quad::lagrange::viscosity::ViscosityCoefficients;
+use std::sync::Arc;
 
 use crate::simulation::hex::{HexSimulation, Probe3, ProbeTarget3};
 
@@ -72,7 +78,13 @@ impl BoxMesh {
 
 /// Build the run of a validated 3D scene.
 pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
-    let MeshSpec::Box { lo, hi, cells, .. } = &scene.mesh else {
+    let MeshSpec::Box {
+        lo,
+        hi,
+        cells,
+        max_patch,
+    } = &scene.mesh
+    else {
         return Err(SolverError::scene(
             "mesh.kind",
             "a 3D scene is a box in this build",
@@ -234,46 +246,6 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
         };
     }
 
-    let ext = Extent3 {
-        nx: n[0],
-        ny: n[1],
-        nz: n[2],
-        ng: GHOSTS,
-    };
-    let block = Block::materials_box(ext, lo, hi, faces, mats, |c, _| {
-        let k = region[mesh.index(c.map(|v| v as usize))];
-        let (rho, e) = state[k];
-        (material_of[k], rho, e, [0.0; 3])
-    });
-    let mut block = block.with_tables(tables);
-    // Node velocities: the regions' velocity fields at the node, weighted
-    // by the masses of the cells around it.
-    let cell_mass: Vec<f64> = mesh
-        .cells()
-        .map(|c| block.mass[ext.cell(c[0] as isize, c[1] as isize, c[2] as isize)])
-        .collect();
-    block.set_node_velocities_at(|ijk, x| {
-        let (mut mu, mut m) = ([0.0; 3], 0.0);
-        for a in 0..8 {
-            let c = [
-                ijk[0] - (a & 1) as isize,
-                ijk[1] - ((a >> 1) & 1) as isize,
-                ijk[2] - (a >> 2) as isize,
-            ];
-            if (0..3).any(|d| c[d] < 0 || c[d] >= n[d] as isize) {
-                continue;
-            }
-            let q = mesh.index(c.map(|v| v as usize));
-            let w = cell_mass[q];
-            let v = region_velocity(&scene.region[region[q]], x);
-            for d in 0..3 {
-                mu[d] += w * v[d];
-            }
-            m += w;
-        }
-        if m > 0.0 { mu.map(|x| x / m) } else { [0.0; 3] }
-    });
-
     // Node loads: the nearest node to each point, held for `until`.
     let nearest_node = |p: [f64; 3]| -> [usize; 3] {
         let mut best = (f64::INFINITY, [0; 3]);
@@ -285,24 +257,78 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
         }
         best.1
     };
-    block.loads = scene
+    let loads: Vec<([usize; 3], [f64; 3], f64)> = scene
         .load
         .iter()
-        .map(|l| NodeLoad {
-            node: nearest_node(v3(&l.node)).map(|c| c as isize),
-            velocity: [0, 1, 2].map(|d| l.velocity[d].get()),
-            until: l.until.get(),
+        .map(|l| {
+            (
+                nearest_node(v3(&l.node)),
+                [0, 1, 2].map(|d| l.velocity[d].get()),
+                l.until.get(),
+            )
         })
         .collect();
+
+    // The box cut into blocks of at most `max_patch` cells a side (one
+    // block by default up to 128 a side; the fields do not depend on it).
+    let whole = IBox::from_shape(n);
+    let side = max_patch.unwrap_or(DEFAULT_MAX_PATCH);
+    let boxes = whole.chop([side; 3]);
+    let make = |place: Placement, ext: Extent3, faces: [Face; 6]| -> Block {
+        let block = Block::materials_box_in(place, ext, lo, hi, faces, mats.clone(), |c, _| {
+            let k = region[mesh.index(c.map(|v| v as usize))];
+            let (rho, e) = state[k];
+            (material_of[k], rho, e, [0.0; 3])
+        });
+        let mut block = block.with_tables(tables.clone());
+        // Node velocities: the regions' velocity fields at the node,
+        // weighted by the masses of the cells around it (in the level).
+        let cell_mass = block.mass.clone();
+        let origin = block.origin;
+        block.set_node_velocities_at(|ijk, x| {
+            let (mut mu, mut m) = ([0.0; 3], 0.0);
+            for a in 0..8 {
+                let c = [
+                    ijk[0] - (a & 1) as isize,
+                    ijk[1] - ((a >> 1) & 1) as isize,
+                    ijk[2] - (a >> 2) as isize,
+                ];
+                if (0..3).any(|d| c[d] < 0 || c[d] >= n[d] as isize) {
+                    continue;
+                }
+                let q = mesh.index(c.map(|v| v as usize));
+                let l: [isize; 3] = std::array::from_fn(|d| c[d] - origin[d] as isize);
+                let w = cell_mass[ext.cell(l[0], l[1], l[2])];
+                let v = region_velocity(&scene.region[region[q]], x);
+                for d in 0..3 {
+                    mu[d] += w * v[d];
+                }
+                m += w;
+            }
+            if m > 0.0 { mu.map(|x| x / m) } else { [0.0; 3] }
+        });
+        // Each block holding a loaded node drives it (blocks sharing a
+        // node compute it alike).
+        let shape = [ext.nx, ext.ny, ext.nz];
+        let node_box = IBox::new(origin, std::array::from_fn(|d| origin[d] + shape[d] as i64));
+        block.loads = loads
+            .iter()
+            .filter(|(q, _, _)| node_box.contains(q.map(|v| v as i64)))
+            .map(|&(q, velocity, until)| NodeLoad {
+                node: std::array::from_fn(|d| q[d] as isize - origin[d] as isize),
+                velocity,
+                until,
+            })
+            .collect();
+        block
+    };
+    let level = HexLevel::new(whole, boxes, faces, GHOSTS, Arc::new(Serial), make);
 
     // Probes: the nearest node, or the cell whose centroid is nearest.
     let mut probes = Vec::new();
     for pr in &scene.output.probe {
         let target = match (&pr.node, &pr.cell) {
-            (Some(x), _) => {
-                let q = nearest_node(v3(x)).map(|c| c as isize);
-                ProbeTarget3::Node(ext.node(q[0], q[1], q[2]))
-            }
+            (Some(x), _) => ProbeTarget3::Node(nearest_node(v3(x)).map(|c| c as i64)),
             (None, Some(x)) => {
                 let p = v3(x);
                 let mut best = (f64::INFINITY, [0; 3]);
@@ -312,8 +338,7 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
                         best = (d, c);
                     }
                 }
-                let c = best.1.map(|v| v as isize);
-                ProbeTarget3::Cell(ext.cell(c[0], c[1], c[2]))
+                ProbeTarget3::Cell(best.1.map(|v| v as i64))
             }
             _ => continue,
         };
@@ -333,7 +358,11 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
         kappa: scene.hourglass.kappa,
         cfl: t.cfl,
     };
-    // The first step as in 2D (the block's sound-speed limit).
-    let dt0 = first_step(t, &control, block.initial_dt(control.cfl));
-    HexSimulation::new(scene.scene.title.clone(), block, prm, control, dt0, probes)
+    // The first step as in 2D (the level's sound-speed limit).
+    let initial_dt = level
+        .owned()
+        .map(|(_, b)| b.initial_dt(control.cfl))
+        .fold(f64::INFINITY, f64::min);
+    let dt0 = first_step(t, &control, initial_dt);
+    HexSimulation::new(scene.scene.title.clone(), level, prm, control, dt0, probes)
 }

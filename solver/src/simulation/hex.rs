@@ -1,5 +1,7 @@
-//! [`HexSimulation`]: a 3D scene (`geometry = "3d"`) run on one block of
-//! hexahedra, one level, with the same step control, retries, audits and
+//! [`HexSimulation`]: a 3D scene (`geometry = "3d"`) run on one level of
+//! hexahedral blocks ([`HexLevel`]: one block, or the box cut by
+//! `mesh.max_patch`, the fields the same bit for bit), with the same step
+//! control, retries, audits and
 //! observations as the 2D [`super::Simulation`]: the paper's
 //! predictor–corrector in 3D (`kernels::hex::lagrange`), Δt from the
 //! stable limit with the growth factor, `dt_max` and the end time, a
@@ -12,21 +14,22 @@
 //! patches once the hierarchy is dimension-generic.
 
 use super::{EnergyAudit, RetryPolicy, TimeControl, Timers};
+use crate::amr::hex_level::{HexLevel, LevelFault};
 use crate::checkpoint::{HEX_CELL_ARRAYS, HEX_NODE_ARRAYS, HEX_STRESS_ARRAYS, HexState};
 use crate::diagnostics::hex::{self as diag, CellRecord3, NodeRecord3};
 use crate::diagnostics::{Energies, Maxima};
 use crate::error::{CellLoc3, SolverError};
 use crate::kernels::hex::geometry::hex_centroid;
-use crate::kernels::hex::lagrange::{Block, DtLimit3, Fault, Params};
+use crate::kernels::hex::lagrange::{DtLimit3, Fault, Params};
 use std::time::Instant;
 
-/// What a 3D probe watches: a storage index of the block.
+/// What a 3D probe watches: a node or cell of the level.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ProbeTarget3 {
     /// A node (columns `x,y,z,u,v,w`).
-    Node(usize),
+    Node([i64; 3]),
     /// A cell (columns `p,rho,eps_p,damage`).
-    Cell(usize),
+    Cell([i64; 3]),
 }
 
 /// A named 3D probe.
@@ -38,11 +41,11 @@ pub struct Probe3 {
     pub target: ProbeTarget3,
 }
 
-/// A 3D run: one block, its step control and its audits.
+/// A 3D run: one level of blocks, its step control and its audits.
 #[derive(Debug)]
 pub struct HexSimulation {
     title: String,
-    block: Block,
+    level: HexLevel,
     prm: Params,
     control: TimeControl,
     retry: RetryPolicy,
@@ -63,22 +66,23 @@ pub struct HexSimulation {
 }
 
 impl HexSimulation {
-    /// A run of `block` (built and initialised) with these step parameters,
-    /// time controls and probes; the first step `dt0`. Checks the mesh
-    /// (every corner Jacobian positive) and the initial state (finite
-    /// pressure and sound speed).
+    /// A run of `level` (its blocks built and initialised) with these step
+    /// parameters, time controls and probes; the first step `dt0`. Checks
+    /// the mesh (every corner Jacobian positive) and the initial state
+    /// (finite pressure and sound speed).
     pub fn new(
         title: String,
-        block: Block,
+        level: HexLevel,
         prm: Params,
         control: TimeControl,
         dt0: f64,
         probes: Vec<Probe3>,
     ) -> Result<Self, SolverError> {
+        let fails = level.owned().any(|(_, b)| b.fails());
         let mut sim = HexSimulation {
             title,
-            fails: block.fails(),
-            block,
+            fails,
+            level,
             prm,
             control,
             retry: RetryPolicy::default(),
@@ -98,15 +102,18 @@ impl HexSimulation {
             timers: Timers::default(),
             first_failure: None,
         };
-        if let Err(f) = sim.block.check_mesh() {
+        if let Err(f) = sim.level.check_mesh() {
             return Err(sim.fault_error(f, 0.0));
         }
-        let b = &sim.block;
-        if let Some((i, j, k)) = b.interior().find(|&(i, j, k)| {
-            let c = b.ext.cell(i, j, k);
-            !(b.cell.pressure[c].is_finite() && b.cell.sound_speed[c].is_finite())
-        }) {
-            let c = b.ext.cell(i, j, k);
+        let bad = sim.level.owned().find_map(|(_, b)| {
+            b.interior()
+                .find(|&(i, j, k)| {
+                    let c = b.ext.cell(i, j, k);
+                    !(b.cell.pressure[c].is_finite() && b.cell.sound_speed[c].is_finite())
+                })
+                .map(|(i, j, k)| (b, b.ext.cell(i, j, k), b.global([i, j, k])))
+        });
+        if let Some((b, c, [i, j, k])) = bad {
             return Err(SolverError::scene(
                 format!("material[{}]", b.material[c]),
                 format!(
@@ -118,7 +125,7 @@ impl HexSimulation {
         let e = sim.energies();
         sim.initial_energy = e.total();
         sim.max_energy = e.total().abs();
-        sim.initial_mass = sim.block.total_mass();
+        sim.initial_mass = sim.level.total_mass();
         Ok(sim)
     }
 
@@ -133,7 +140,7 @@ impl HexSimulation {
         }
         let mut attempt = 0;
         let limit = loop {
-            match self.block.step(dt, &self.prm) {
+            match self.level.step(dt, &self.prm) {
                 Ok(limit) => break limit,
                 Err(f) => match self.retry.retry(dt, attempt, self.control.dt_min) {
                     Some(next) => {
@@ -143,7 +150,7 @@ impl HexSimulation {
                     }
                     None => {
                         self.timers.lagrange += started.elapsed();
-                        return Err(self.fault_error(f, self.block.t + dt));
+                        return Err(self.fault_error(f, self.level.time() + dt));
                     }
                 },
             }
@@ -151,30 +158,31 @@ impl HexSimulation {
         self.cycle += 1;
         self.dt_last = dt;
         self.limit = limit;
-        self.zone_cycles += self.block.ext.interior_cells() as u64;
-        self.dt_next = self.control.next_step(self.block.t, limit.dt, dt);
+        self.zone_cycles += self.level.num_cells();
+        self.dt_next = self.control.next_step(self.level.time(), limit.dt, dt);
         if self.fails && self.first_failure.is_none() && self.failed_cells() > 0 {
-            self.first_failure = Some(self.block.t);
+            self.first_failure = Some(self.level.time());
         }
         self.timers.lagrange += started.elapsed();
         Ok(())
     }
 
-    /// Where storage cell `cell` is at the last good state.
+    /// Where level cell `cell` is at the last good state.
     fn loc(&self, cell: [isize; 3]) -> CellLoc3 {
-        let b = &self.block;
-        let p = b
-            .ext
-            .cell_nodes(cell[0], cell[1], cell[2])
-            .map(|m| [0, 1, 2].map(|d| b.node.x[d][m]));
-        CellLoc3 {
-            cell: cell.map(|c| c as i64),
-            centroid: hex_centroid(&p),
-        }
+        let g = cell.map(|c| c as i64);
+        let centroid = self.level.cell_at(g).map_or([f64::NAN; 3], |(b, _)| {
+            let l: [isize; 3] = std::array::from_fn(|d| cell[d] - b.origin[d] as isize);
+            let p = b
+                .ext
+                .cell_nodes(l[0], l[1], l[2])
+                .map(|m| [0, 1, 2].map(|d| b.node.x[d][m]));
+            hex_centroid(&p)
+        });
+        CellLoc3 { cell: g, centroid }
     }
 
-    fn fault_error(&self, f: Fault, t: f64) -> SolverError {
-        let (cell, what) = match f {
+    fn fault_error(&self, f: LevelFault, t: f64) -> SolverError {
+        let (cell, what) = match f.fault {
             Fault::NegativeVolume { cell, volume } => (
                 cell,
                 format!("non-positive cell volume {volume:.6e}: the mesh tangled"),
@@ -206,7 +214,7 @@ impl HexSimulation {
     fn collapse(&self, dt: f64) -> SolverError {
         SolverError::TimestepCollapse3 {
             loc: self.loc(self.limit.cell),
-            t: self.block.t,
+            t: self.level.time(),
             dt,
             dt_min: self.control.dt_min,
         }
@@ -214,15 +222,15 @@ impl HexSimulation {
 
     /// Whether the run reached `t_end` (or `max_cycles`).
     pub fn finished(&self) -> bool {
-        self.control.finished(self.block.t, self.cycle)
+        self.control.finished(self.level.time(), self.cycle)
     }
     /// Whether the run ended by reaching `t_end`.
     pub fn reached_end(&self) -> bool {
-        self.control.reached_end(self.block.t)
+        self.control.reached_end(self.level.time())
     }
     /// Current time (µs).
     pub fn time(&self) -> f64 {
-        self.block.t
+        self.level.time()
     }
     /// Completed cycles.
     pub fn cycle(&self) -> u64 {
@@ -248,13 +256,17 @@ impl HexSimulation {
     pub fn title(&self) -> &str {
         &self.title
     }
-    /// The block.
-    pub fn block(&self) -> &Block {
-        &self.block
+    /// The level of blocks.
+    pub fn level(&self) -> &HexLevel {
+        &self.level
     }
-    /// Cells of the block.
+    /// Cells of the level per direction.
+    pub fn shape(&self) -> [usize; 3] {
+        self.level.domain.cells.shape().map(|n| n as usize)
+    }
+    /// Cells of the level.
     pub fn cells(&self) -> u64 {
-        self.block.ext.interior_cells() as u64
+        self.level.num_cells()
     }
     /// Every cell update so far.
     pub fn zone_cycles(&self) -> u64 {
@@ -264,14 +276,14 @@ impl HexSimulation {
     pub fn retries(&self) -> u64 {
         self.retries
     }
-    /// Phase timers (a block has only the Lagrange phase).
+    /// Phase timers (a 3D level has only the Lagrange phase).
     pub fn timers(&self) -> Timers {
         self.timers
     }
 
     /// Kinetic and internal energy now.
     pub fn energies(&self) -> Energies {
-        let (kinetic, internal) = self.block.energies();
+        let (kinetic, internal) = self.level.energies();
         Energies { kinetic, internal }
     }
 
@@ -290,19 +302,19 @@ impl HexSimulation {
             self.initial_energy,
             self.max_energy,
             self.energies(),
-            self.block.boundary_work,
+            self.level.boundary_work(),
             0.0,
         )
     }
 
     /// Total mass at t = 0 and now.
     pub fn masses(&self) -> (f64, f64) {
-        (self.initial_mass, self.block.total_mass())
+        (self.initial_mass, self.level.total_mass())
     }
 
     /// Field maxima over the cells.
     pub fn maxima(&self) -> Maxima {
-        diag::maxima(&self.block)
+        diag::maxima(&self.level)
     }
 
     /// Failed cells (D ≥ 1, eq. 11).
@@ -312,7 +324,7 @@ impl HexSimulation {
 
     /// Face-connected bodies of unfailed cells.
     pub fn fragments(&self) -> u64 {
-        diag::fragments(&self.block)
+        diag::fragments(&self.level)
     }
 
     /// When the first cell failed (end of that step), if one has.
@@ -322,12 +334,12 @@ impl HexSimulation {
 
     /// The rows of `cells.csv`.
     pub fn cell_records(&self) -> Vec<CellRecord3> {
-        diag::cell_records(&self.block)
+        diag::cell_records(&self.level)
     }
 
     /// The rows of `nodes.csv`.
     pub fn node_records(&self) -> Vec<NodeRecord3> {
-        diag::node_records(&self.block)
+        diag::node_records(&self.level)
     }
 
     /// Names of the probe columns of the history, in order.
@@ -345,15 +357,21 @@ impl HexSimulation {
 
     /// Probe values now, in the order of [`HexSimulation::probe_columns`].
     pub fn probe_values(&self) -> Vec<f64> {
-        let b = &self.block;
         let mut out = Vec::new();
         for p in &self.probes {
             match p.target {
-                ProbeTarget3::Node(m) => {
-                    out.extend((0..3).map(|d| b.node.x[d][m]));
-                    out.extend((0..3).map(|d| b.node.u[d][m]));
-                }
-                ProbeTarget3::Cell(c) => {
+                ProbeTarget3::Node(g) => match self.level.node_at(g) {
+                    Some((b, m)) => {
+                        out.extend((0..3).map(|d| b.node.x[d][m]));
+                        out.extend((0..3).map(|d| b.node.u[d][m]));
+                    }
+                    None => out.extend([f64::NAN; 6]),
+                },
+                ProbeTarget3::Cell(g) => {
+                    let Some((b, c)) = self.level.cell_at(g) else {
+                        out.extend([f64::NAN; 4]);
+                        continue;
+                    };
                     let (eps, d) = b
                         .stress
                         .as_ref()
@@ -368,46 +386,67 @@ impl HexSimulation {
 
 impl HexSimulation {
     /// The state that continues this run ([`HexSimulation::restore`]): the
-    /// owned nodes' and interior cells' arrays (ghosts are refilled by the
-    /// step), the clock and the audits' accumulators.
+    /// level's nodes' and cells' arrays in the level's storage order (x
+    /// fastest; ghosts are refilled by the step), the clock and the audits'
+    /// accumulators. The same whatever the blocks, so a run continues on
+    /// another `mesh.max_patch`.
     pub fn run_state(&self) -> HexState {
-        let b = &self.block;
-        let nodes: Vec<usize> = b
-            .owned_nodes()
-            .map(|(i, j, k)| b.ext.node(i, j, k))
-            .collect();
-        let cells: Vec<usize> = b.interior().map(|(i, j, k)| b.ext.cell(i, j, k)).collect();
-        let pick = |v: &[f64], at: &[usize]| -> Vec<f64> { at.iter().map(|&m| v[m]).collect() };
-        let mut node: Vec<Vec<f64>> = b.node.x.iter().map(|v| pick(v, &nodes)).collect();
-        node.extend(b.node.u.iter().map(|v| pick(v, &nodes)));
-        node.push(pick(&b.node_mass, &nodes));
-        let c = &b.cell;
-        let cell = [
-            &b.mass,
-            &c.volume,
-            &c.density,
-            &c.energy,
-            &c.pressure,
-            &c.sound_speed,
-            &b.failure_scale,
-        ]
-        .map(|v| pick(v, &cells))
-        .to_vec();
-        let stress = b.stress.as_ref().map_or(Vec::new(), |s| {
-            let mut v: Vec<Vec<f64>> = s.s.iter().map(|a| pick(a, &cells)).collect();
-            v.extend([&s.eps_p, &s.hardening, &s.damage].map(|a| pick(a, &cells)));
-            v
-        });
+        let [nx, ny, nz] = self.shape();
+        let ncell = nx * ny * nz;
+        let nnode = (nx + 1) * (ny + 1) * (nz + 1);
+        let cell_at = |g: [isize; 3]| g[0] as usize + nx * (g[1] as usize + ny * g[2] as usize);
+        let node_at =
+            |g: [isize; 3]| g[0] as usize + (nx + 1) * (g[1] as usize + (ny + 1) * g[2] as usize);
+        let solid = self.level.owned().any(|(_, b)| b.stress.is_some());
+        let mut node = vec![vec![0.0; nnode]; HEX_NODE_ARRAYS.len()];
+        let mut cell = vec![vec![0.0; ncell]; HEX_CELL_ARRAYS.len()];
+        let mut stress = if solid {
+            vec![vec![0.0; ncell]; HEX_STRESS_ARRAYS.len()]
+        } else {
+            Vec::new()
+        };
+        for (_, b) in self.level.owned() {
+            for (i, j, k) in b.owned_nodes() {
+                let (m, g) = (b.ext.node(i, j, k), node_at(b.global([i, j, k])));
+                for d in 0..3 {
+                    node[d][g] = b.node.x[d][m];
+                    node[3 + d][g] = b.node.u[d][m];
+                }
+                node[6][g] = b.node_mass[m];
+            }
+            let c = &b.cell;
+            let arrays = [
+                &b.mass,
+                &c.volume,
+                &c.density,
+                &c.energy,
+                &c.pressure,
+                &c.sound_speed,
+                &b.failure_scale,
+            ];
+            for (i, j, k) in b.interior() {
+                let (m, g) = (b.ext.cell(i, j, k), cell_at(b.global([i, j, k])));
+                for (to, from) in cell.iter_mut().zip(arrays) {
+                    to[g] = from[m];
+                }
+                if let Some(s) = &b.stress {
+                    let from = s.s.iter().chain([&s.eps_p, &s.hardening, &s.damage]);
+                    for (to, from) in stress.iter_mut().zip(from) {
+                        to[g] = from[m];
+                    }
+                }
+            }
+        }
         HexState {
-            cells: [b.ext.nx, b.ext.ny, b.ext.nz],
-            ng: b.ext.ng,
-            t: b.t,
+            cells: [nx, ny, nz],
+            ng: self.level.blocks[0].ext.ng,
+            t: self.level.time(),
             cycle: self.cycle,
             t_end: self.control.t_end,
             dt_last: self.dt_last,
             dt_next: self.dt_next,
             limit: (self.limit.dt, self.limit.cell.map(|c| c as i64)),
-            boundary_work: b.boundary_work,
+            boundary_work: self.level.boundary_work(),
             initial_energy: self.initial_energy,
             max_energy: self.max_energy,
             initial_mass: self.initial_mass,
@@ -421,23 +460,21 @@ impl HexSimulation {
     }
 
     /// Put `state` (from [`HexSimulation::run_state`] of a run of the same
-    /// scene) into this freshly built run: it continues bit-identically.
+    /// scene, on any blocks) into this freshly built run: it continues
+    /// bit-identically. The work of the faces so far goes to the first
+    /// block (a sum of the blocks' shares continues it to round-off).
     pub fn restore(mut self, state: &HexState) -> Result<Self, SolverError> {
-        let b = &mut self.block;
-        if state.cells != [b.ext.nx, b.ext.ny, b.ext.nz] || state.ng != b.ext.ng {
+        let shape = self.shape();
+        let ng = self.level.blocks[0].ext.ng;
+        if state.cells != shape || state.ng != ng {
             return Err(SolverError::Restart(format!(
                 "the checkpoint holds a {:?} block with {} ghost layers, the scene a {:?} block with {}",
-                state.cells,
-                state.ng,
-                [b.ext.nx, b.ext.ny, b.ext.nz],
-                b.ext.ng
+                state.cells, state.ng, shape, ng
             )));
         }
-        let nodes: Vec<usize> = b
-            .owned_nodes()
-            .map(|(i, j, k)| b.ext.node(i, j, k))
-            .collect();
-        let cells: Vec<usize> = b.interior().map(|(i, j, k)| b.ext.cell(i, j, k)).collect();
+        let [nx, ny, nz] = shape;
+        let ncell = nx * ny * nz;
+        let nnode = (nx + 1) * (ny + 1) * (nz + 1);
         let sized = |arrays: &[Vec<f64>], names: &[&str], len: usize, what: &str| {
             if arrays.len() != names.len() {
                 return Err(SolverError::Restart(format!(
@@ -454,53 +491,73 @@ impl HexSimulation {
                 None => Ok(()),
             }
         };
-        sized(&state.node, &HEX_NODE_ARRAYS, nodes.len(), "node")?;
-        sized(&state.cell, &HEX_CELL_ARRAYS, cells.len(), "cell")?;
+        sized(&state.node, &HEX_NODE_ARRAYS, nnode, "node")?;
+        sized(&state.cell, &HEX_CELL_ARRAYS, ncell, "cell")?;
         check_hex_values(state).map_err(SolverError::Restart)?;
-        let put = |v: &mut [f64], at: &[usize], from: &[f64]| {
-            for (&m, &x) in at.iter().zip(from) {
-                v[m] = x;
-            }
-        };
-        match b.stress.as_mut() {
-            Some(s) => {
-                sized(&state.stress, &HEX_STRESS_ARRAYS, cells.len(), "stress")?;
-                for d in 0..5 {
-                    put(&mut s.s[d], &cells, &state.stress[d]);
+        let solid = self.level.owned().any(|(_, b)| b.stress.is_some());
+        if solid {
+            sized(&state.stress, &HEX_STRESS_ARRAYS, ncell, "stress")?;
+        } else if !state.stress.is_empty() {
+            return Err(SolverError::Restart(
+                "the checkpoint has stress, the scene's material none".into(),
+            ));
+        }
+        let cell_at = |g: [isize; 3]| g[0] as usize + nx * (g[1] as usize + ny * g[2] as usize);
+        let node_at =
+            |g: [isize; 3]| g[0] as usize + (nx + 1) * (g[1] as usize + (ny + 1) * g[2] as usize);
+        let first = self.level.owned().next().map(|(k, _)| k);
+        let owned: Vec<usize> = self.level.owned().map(|(k, _)| k).collect();
+        for k in owned {
+            let b = &mut self.level.blocks[k];
+            for (i, j, kk) in b.owned_nodes() {
+                let (m, g) = (b.ext.node(i, j, kk), node_at(b.global([i, j, kk])));
+                for d in 0..3 {
+                    b.node.x[d][m] = state.node[d][g];
+                    b.node.u[d][m] = state.node[3 + d][g];
                 }
-                put(&mut s.eps_p, &cells, &state.stress[5]);
-                put(&mut s.hardening, &cells, &state.stress[6]);
-                put(&mut s.damage, &cells, &state.stress[7]);
+                b.node_mass[m] = state.node[6][g];
             }
-            None if !state.stress.is_empty() => {
-                return Err(SolverError::Restart(
-                    "the checkpoint has stress, the scene's material none".into(),
-                ));
+            for (i, j, kk) in b.interior() {
+                let (m, g) = (b.ext.cell(i, j, kk), cell_at(b.global([i, j, kk])));
+                let c = &mut b.cell;
+                for (to, from) in [
+                    &mut b.mass,
+                    &mut c.volume,
+                    &mut c.density,
+                    &mut c.energy,
+                    &mut c.pressure,
+                    &mut c.sound_speed,
+                    &mut b.failure_scale,
+                ]
+                .into_iter()
+                .zip(&state.cell)
+                {
+                    to[m] = from[g];
+                }
+                if let Some(s) = b.stress.as_mut() {
+                    let [s0, s1, s2, s3, s4] = &mut s.s;
+                    let to = [
+                        s0,
+                        s1,
+                        s2,
+                        s3,
+                        s4,
+                        &mut s.eps_p,
+                        &mut s.hardening,
+                        &mut s.damage,
+                    ];
+                    for (to, from) in to.into_iter().zip(&state.stress) {
+                        to[m] = from[g];
+                    }
+                }
             }
-            None => {}
+            b.boundary_work = if Some(k) == first {
+                state.boundary_work
+            } else {
+                0.0
+            };
         }
-        for d in 0..3 {
-            put(&mut b.node.x[d], &nodes, &state.node[d]);
-            put(&mut b.node.u[d], &nodes, &state.node[3 + d]);
-        }
-        put(&mut b.node_mass, &nodes, &state.node[6]);
-        let c = &mut b.cell;
-        for (v, from) in [
-            &mut b.mass,
-            &mut c.volume,
-            &mut c.density,
-            &mut c.energy,
-            &mut c.pressure,
-            &mut c.sound_speed,
-            &mut b.failure_scale,
-        ]
-        .into_iter()
-        .zip(&state.cell)
-        {
-            put(v, &cells, from);
-        }
-        b.t = state.t;
-        b.boundary_work = state.boundary_work;
+        self.level.set_time(state.t);
         self.cycle = state.cycle;
         self.dt_last = state.dt_last;
         self.dt_next = if state.t_end == self.control.t_end || state.cycle == 0 {

@@ -1,4 +1,4 @@
-//! The Lagrange step of one 3D block of hexahedra of one material: the
+//! The Lagrange step of one 3D block of hexahedra: the
 //! paper's time-centred predictor–corrector (§3, steps 1–18) with pressure,
 //! artificial viscosity, hourglass filter and, for solids, the deviatoric
 //! stress (Hooke's law with the Jaumann rotation and the radial return, eq.
@@ -29,8 +29,17 @@
 //! by `after = "free"`), a drive of any one velocity component from a table
 //! (a shear drive when tangential), optionally a grip holding the other two
 //! at zero, or free (no traction); node loads prescribe single
-//! nodes' velocities for a time. Ghost nodes beyond the faces are mirror
-//! images (paper §3) and feed only the viscosity limiter.
+//! nodes' velocities for a time. Ghost nodes beyond the level's faces are
+//! mirror images (paper §3) and feed only the viscosity limiter.
+//!
+//! A block is its whole level or one of several ([`Placement`]): beyond a
+//! face it shares with another block ([`Face::Interior`]) its ghosts are
+//! copied from that block between the step's stages ([`Block::predict_nodes`],
+//! [`Block::predict_cells`], [`Block::correct`], [`Block::finish`]; the
+//! driver is `amr::hex_level`), and the predictor computes the first layer
+//! of cells beyond it as the neighbour does, so every node sums the corner
+//! forces of all its cells in the same order as in one block: the fields of
+//! a level are the same bits for any cut into blocks.
 //!
 //! Johnson–Cook damage (eq. 9–10, with the seeded scatter of the failure
 //! strain hashed from the 3D cell index) and failure (eq. 11) follow each
@@ -82,6 +91,11 @@ pub enum Face {
         /// Hold the other components at zero.
         grip: bool,
     },
+    /// Another block of the same level lies beyond: the ghosts are copied
+    /// from it (a same-level exchange), not mirrored, and the block computes
+    /// the first layer of cells beyond as its neighbour does, so that its
+    /// nodes on the face gather every adjacent cell's force.
+    Interior,
     /// A [`Face::Drive`] as it acts in a step: component `axis` at `v`.
     Driven {
         /// The driven component.
@@ -298,12 +312,59 @@ impl HexMaterial {
     }
 }
 
+/// Where a block lies in its level: the level index of its first interior
+/// cell and the level's cell counts (the mesh spacing is the level's box
+/// over these, so every block computes a shared node's position alike).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Placement {
+    /// Level index of the block's first interior cell.
+    pub origin: [i64; 3],
+    /// Cells of the level per direction.
+    pub level: [usize; 3],
+}
+
+impl Placement {
+    /// A block that is its whole level.
+    pub fn whole(ext: Extent3) -> Self {
+        Placement {
+            origin: [0; 3],
+            level: [ext.nx, ext.ny, ext.nz],
+        }
+    }
+
+    /// The faces of a block of `ext` here in a level bounded by `faces`:
+    /// the level's where the block reaches its boundary, else
+    /// [`Face::Interior`].
+    pub fn block_faces(&self, ext: Extent3, faces: [Face; 6]) -> [Face; 6] {
+        let n = [ext.nx, ext.ny, ext.nz];
+        std::array::from_fn(|f| {
+            let d = f / 2;
+            let edge = if f % 2 == 0 {
+                self.origin[d] == 0
+            } else {
+                self.origin[d] + n[d] as i64 == self.level[d] as i64
+            };
+            if edge { faces[f] } else { Face::Interior }
+        })
+    }
+}
+
 /// One block of hexahedra, each cell of one of the block's materials, with
 /// its step's scratch (so the step never allocates).
 #[derive(Clone, Debug)]
 pub struct Block {
     /// Storage extent.
     pub ext: Extent3,
+    /// Index in the level of the block's first interior cell (zero for a
+    /// block that is the whole level).
+    pub origin: [i64; 3],
+    /// The cells the predictor computes, inclusive local ranges per
+    /// direction: the interior and, beyond each [`Face::Interior`], the
+    /// first ghost layer.
+    computed: [[isize; 2]; 3],
+    /// The level's faces and cell counts: ghost nodes beyond the level's
+    /// faces are mirrored wherever the block's storage reaches them.
+    level: ([Face; 6], [usize; 3]),
     /// Faces x−, x+, y−, y+, z−, z+.
     pub faces: [Face; 6],
     /// The materials.
@@ -386,13 +447,42 @@ impl Block {
         materials: Vec<HexMaterial>,
         init: impl Fn([isize; 3], [f64; 3]) -> (usize, f64, f64, [f64; 3]),
     ) -> Self {
+        Self::materials_box_in(Placement::whole(ext), ext, lo, hi, faces, materials, init)
+    }
+
+    /// [`Block::materials_box`] for a block at `place` of a level whose
+    /// uniform mesh spans `lo` to `hi` and whose faces are `level_faces`
+    /// (the block's faces between blocks are [`Face::Interior`]): `init`
+    /// takes level cell indices, and the block initialises the first ghost
+    /// layer beyond its interior faces too, so its face nodes sum the same
+    /// masses as the neighbour's.
+    pub fn materials_box_in(
+        place: Placement,
+        ext: Extent3,
+        lo: [f64; 3],
+        hi: [f64; 3],
+        level_faces: [Face; 6],
+        materials: Vec<HexMaterial>,
+        init: impl Fn([isize; 3], [f64; 3]) -> (usize, f64, f64, [f64; 3]),
+    ) -> Self {
+        let faces = place.block_faces(ext, level_faces);
         let (nl, cl) = (ext.node_len(), ext.cell_len());
+        let n = [ext.nx as isize, ext.ny as isize, ext.nz as isize];
+        let computed = std::array::from_fn(|d| {
+            [
+                -((faces[2 * d] == Face::Interior) as isize),
+                n[d] - 1 + (faces[2 * d + 1] == Face::Interior) as isize,
+            ]
+        });
         let stress = materials
             .iter()
             .any(|m| m.strength.has_stress())
             .then(|| Stress::new(cl, 0.0));
         let mut b = Block {
             ext,
+            origin: place.origin,
+            computed,
+            level: (level_faces, place.level),
             faces,
             materials,
             material: vec![0; cl],
@@ -415,14 +505,13 @@ impl Block {
             qmax: vec![0.0; cl],
         };
         b.active = b.resolve(0.0);
-        let n = [ext.nx, ext.ny, ext.nz];
-        let h: [f64; 3] = std::array::from_fn(|d| (hi[d] - lo[d]) / n[d] as f64);
+        let h: [f64; 3] = std::array::from_fn(|d| (hi[d] - lo[d]) / place.level[d] as f64);
         let g = ext.ng as isize;
         for k in -g..=ext.nz as isize + g {
             for j in -g..=ext.ny as isize + g {
                 for i in -g..=ext.nx as isize + g {
                     let m = ext.node(i, j, k);
-                    let ijk = [i, j, k];
+                    let ijk = b.global([i, j, k]);
                     for d in 0..3 {
                         b.node.x[d][m] = lo[d] + ijk[d] as f64 * h[d];
                     }
@@ -431,13 +520,13 @@ impl Block {
         }
         let mut vel_sum = [vec![0.0; nl], vec![0.0; nl], vec![0.0; nl]];
         let mut count = vec![0u32; nl];
-        for (i, j, k) in b.interior() {
+        for (i, j, k) in b.computed_cells() {
             let c = ext.cell(i, j, k);
             let nodes = ext.cell_nodes(i, j, k);
             let p = b.node.hex(&nodes);
             let centre: [f64; 3] =
                 std::array::from_fn(|d| p.iter().map(|q| q[d]).sum::<f64>() / 8.0);
-            let (mat, rho, e, u) = init([i, j, k], centre);
+            let (mat, rho, e, u) = init(b.global([i, j, k]), centre);
             let v = hex_volume(&p);
             b.material[c] = mat as u16;
             b.cell.volume[c] = v;
@@ -459,7 +548,7 @@ impl Block {
                 }
             }
         }
-        for (i, j, k) in b.interior() {
+        for (i, j, k) in b.computed_cells() {
             let c = ext.cell(i, j, k);
             let m = b.materials[b.material[c] as usize];
             let rho = b.cell.density[c];
@@ -471,8 +560,10 @@ impl Block {
                 s.hardening[c] = m.strength.hardening(0.0);
             }
             if let Some(f) = m.failure {
-                b.failure_scale[c] =
-                    f.factor(b.material[c] as usize, [i as i64, j as i64, k as i64]);
+                b.failure_scale[c] = f.factor(
+                    b.material[c] as usize,
+                    b.global([i, j, k]).map(|v| v as i64),
+                );
             }
         }
         b.stress_1.clone_from(&b.stress);
@@ -490,6 +581,37 @@ impl Block {
         b
     }
 
+    /// A block another rank owns: its extent, place and faces, no fields.
+    pub fn shell(place: Placement, ext: Extent3, level_faces: [Face; 6]) -> Self {
+        let faces = place.block_faces(ext, level_faces);
+        Block {
+            ext,
+            origin: place.origin,
+            computed: [[0, -1]; 3],
+            level: (level_faces, place.level),
+            faces,
+            materials: Vec::new(),
+            material: Vec::new(),
+            failure_scale: Vec::new(),
+            node: Nodes::default(),
+            node_1: Nodes::default(),
+            node_mass: Vec::new(),
+            mass: Vec::new(),
+            cell: Cells::default(),
+            cell_1: Cells::default(),
+            stress: None,
+            stress_1: None,
+            boundary_work: 0.0,
+            loads: Vec::new(),
+            tables: Vec::new(),
+            active: faces,
+            t: 0.0,
+            visc: Vec::new(),
+            corner: Vec::new(),
+            qmax: Vec::new(),
+        }
+    }
+
     /// The block (of one material) with a temperature model and
     /// Johnson–Cook damage and failure; each cell's failure strain scaled by
     /// the scatter's factor for material `material` and the cell's index.
@@ -504,9 +626,10 @@ impl Block {
             m.failure = failure;
         }
         if let Some(f) = failure {
-            for (i, j, k) in self.interior() {
+            for (i, j, k) in self.computed_cells() {
                 let c = self.ext.cell(i, j, k);
-                self.failure_scale[c] = f.factor(material, [i as i64, j as i64, k as i64]);
+                self.failure_scale[c] =
+                    f.factor(material, self.global([i, j, k]).map(|v| v as i64));
             }
         }
         self
@@ -573,12 +696,12 @@ impl Block {
         self.set_node_velocities_at(|_, x| f(x));
     }
 
-    /// Set every owned node's velocity from its index and position,
+    /// Set every owned node's velocity from its level index and position,
     /// `u = f((i, j, k), x)`, then the walls' and pistons' normal velocities.
     pub fn set_node_velocities_at(&mut self, f: impl Fn([isize; 3], [f64; 3]) -> [f64; 3]) {
         for (i, j, k) in self.owned_nodes() {
             let m = self.ext.node(i, j, k);
-            let u = f([i, j, k], [0, 1, 2].map(|d| self.node.x[d][m]));
+            let u = f(self.global([i, j, k]), [0, 1, 2].map(|d| self.node.x[d][m]));
             for (d, v) in prescribed(self.ext, &self.active, [i, j, k])
                 .into_iter()
                 .enumerate()
@@ -604,24 +727,63 @@ impl Block {
         })
     }
 
-    /// Mirror the first ghost layer of nodes at level n beyond every face:
-    /// positions point-reflected through the boundary node, velocities
-    /// copied (free) or with the normal part of the velocity relative to
-    /// the boundary node reversed (wall). Directions in turn, over the
-    /// whole width of the others, so edges and corners reflect twice.
+    /// The cells the predictor computes (the interior and the first ghost
+    /// layer beyond each interior face), x fastest.
+    pub fn computed_cells(&self) -> impl Iterator<Item = (isize, isize, isize)> + use<> {
+        let [ci, cj, ck] = self.computed;
+        (ck[0]..=ck[1]).flat_map(move |k| {
+            (cj[0]..=cj[1]).flat_map(move |j| (ci[0]..=ci[1]).map(move |i| (i, j, k)))
+        })
+    }
+
+    /// Level index of local index `ijk` (cell or node).
+    #[inline]
+    pub fn global(&self, ijk: [isize; 3]) -> [isize; 3] {
+        std::array::from_fn(|d| self.origin[d] as isize + ijk[d])
+    }
+
+    /// Whether the block counts owned node `(i, j, k)` in the level's sums:
+    /// a node on an interior face between blocks is counted by the block on
+    /// its high side only, so each node of the level is counted once.
+    #[inline]
+    pub fn counts_node(&self, i: isize, j: isize, k: isize) -> bool {
+        let e = self.ext;
+        let top = |d: usize, at: isize, n: usize| {
+            at < n as isize || self.faces[2 * d + 1] != Face::Interior
+        };
+        top(0, i, e.nx) && top(1, j, e.ny) && top(2, k, e.nz)
+    }
+
+    /// Mirror the first ghost layer of nodes at level n beyond every face
+    /// of the level the block's storage reaches: positions point-reflected
+    /// through the boundary node, velocities copied (free) or with the
+    /// normal part of the velocity relative to the boundary node reversed
+    /// (wall). Directions in turn, over the whole width of the others, so
+    /// edges and corners reflect twice.
     fn fill_ghost_nodes(&mut self) {
         let e = self.ext;
         let g = e.ng as isize;
         let n = [e.nx as isize, e.ny as isize, e.nz as isize];
+        let (faces, level) = self.level;
         for d in 0..3 {
             let (a, b) = ((d + 1) % 3, (d + 2) % 3);
             for side in 0..2 {
                 // The declared face decides the mirror rule (a driven face
                 // keeps reflecting after its table releases it, as in 2D).
-                let face = self.faces[2 * d + side];
+                let face = faces[2 * d + side];
                 let wall = face.constrains();
                 let clamp = face == Face::Fixed;
-                let (bnd, step) = if side == 0 { (0, -1) } else { (n[d], 1) };
+                // The level's face, in the block's local index.
+                let o = self.origin[d] as isize;
+                let (bnd, step) = if side == 0 {
+                    (-o, -1)
+                } else {
+                    (level[d] as isize - o, 1)
+                };
+                let reach = -g..=n[d] + g;
+                if !(reach.contains(&(bnd + step)) && reach.contains(&(bnd - step))) {
+                    continue;
+                }
                 for s in -g..=n[b] + g {
                     for r in -g..=n[a] + g {
                         let at = |t: isize| {
@@ -662,6 +824,9 @@ impl Block {
     pub fn energies(&self) -> (f64, f64) {
         let mut ke = 0.0;
         for (i, j, k) in self.owned_nodes() {
+            if !self.counts_node(i, j, k) {
+                continue;
+            }
             let m = self.ext.node(i, j, k);
             let u2: f64 = (0..3).map(|d| self.node.u[d][m] * self.node.u[d][m]).sum();
             ke += 0.5 * self.node_mass[m] * u2;
@@ -700,22 +865,50 @@ impl Block {
     /// stable step for the next cycle is returned; on failure the block
     /// still holds level n.
     pub fn step(&mut self, dt: f64, prm: &Params) -> Result<DtLimit3, Fault> {
-        // Tables are read at the step's end, as in 2D.
+        self.predict_nodes(dt, prm);
+        self.predict_cells(dt, prm)?;
+        let (limit, work) = self.correct(dt, prm)?;
+        self.finish(dt, work);
+        Ok(limit)
+    }
+
+    /// Steps 1–3 of [`Block::step`]: the faces as they act in the step
+    /// (tables read at its end, as in 2D), the mirrored ghost nodes, the
+    /// corner forces at n and the predicted node velocities and positions.
+    /// A block of a level of many runs this after the ghosts of level n are
+    /// copied from its neighbours.
+    pub fn predict_nodes(&mut self, dt: f64, prm: &Params) {
         self.active = self.resolve(self.t + dt);
         self.fill_ghost_nodes();
         self.forces_n(prm);
         self.accelerate(dt);
-        // The predictor's cell stage also averages the corner forces with
-        // those of the predicted state (step 10).
-        self.cells::<false>(dt, prm.cfl)?;
+    }
+
+    /// Steps 4–10: the predicted cells (and the corner forces averaged with
+    /// those of the predicted state), on the cells the block computes. A
+    /// block of a level of many runs this after the predicted ghost nodes
+    /// are copied from its neighbours. A fault is an interior cell's (a
+    /// ghost cell's is its owner's to report).
+    pub fn predict_cells(&mut self, dt: f64, prm: &Params) -> Result<(), Fault> {
+        self.cells::<false>(dt, prm.cfl).map(|_| ())
+    }
+
+    /// Steps 11–18: the corrected nodes and interior cells; the stable step
+    /// of the next cycle and the work of the constraint forces over the
+    /// step (on the nodes the block counts).
+    pub fn correct(&mut self, dt: f64, prm: &Params) -> Result<(DtLimit3, f64), Fault> {
         let work = self.accelerate(dt);
         let limit = self.cells::<true>(dt, prm.cfl)?;
+        Ok((limit, work))
+    }
+
+    /// The step's end: level n+1 becomes level n.
+    pub fn finish(&mut self, dt: f64, work: f64) {
         std::mem::swap(&mut self.node, &mut self.node_1);
         std::mem::swap(&mut self.cell, &mut self.cell_1);
         std::mem::swap(&mut self.stress, &mut self.stress_1);
         self.boundary_work += work;
         self.t += dt;
-        Ok(limit)
     }
 
     /// Step 1: corner forces at n, F(n) = P B + viscous + hourglass; the
@@ -723,15 +916,18 @@ impl Block {
     /// in parallel.
     fn forces_n(&mut self, prm: &Params) {
         let ext = self.ext;
-        let (lo, hi) = interior_planes(ext.cell_plane(), ext.ng, ext.nz);
+        let [ci, cj, ck] = self.computed;
+        let (lo, hi) = planes_range(ext.cell_plane(), ext.ng, ck);
         let out = ForceOut {
-            k0: 0,
+            k0: ck[0],
             corner: &mut self.corner[lo..hi],
             visc: &mut self.visc[lo..hi],
             qmax: &mut self.qmax[lo..hi],
         };
         let ctx = ForceCtx {
             ext,
+            cols: ci,
+            rows: cj,
             node: &self.node,
             cell: &self.cell,
             stress: self.stress.as_ref(),
@@ -739,7 +935,7 @@ impl Block {
         };
         split_planes(
             out,
-            ext.nz,
+            (ck[1] - ck[0] + 1) as usize,
             ext.cell_plane(),
             &|o| force_planes(&ctx, o),
             &|(), ()| (),
@@ -764,6 +960,7 @@ impl Block {
         let ctx = NodeCtx {
             ext,
             faces: self.active,
+            counts_top: [0, 1, 2].map(|d| self.faces[2 * d + 1] != Face::Interior),
             node: &self.node,
             node_mass: &self.node_mass,
             corner: &self.corner,
@@ -788,14 +985,17 @@ impl Block {
             let f = node_force(ext, &self.corner, i, j, k);
             let mass = self.node_mass[m];
             let fixed = prescribed(ext, &self.active, [i, j, k]);
+            let counted = self.counts_node(i, j, k);
             for d in 0..3 {
                 let u0 = self.node.u[d][m];
                 let free = u0 + f[d] * dt / mass;
-                if let Some(v) = fixed[d] {
-                    work -= mass * (v - free) * 0.5 * (u0 + v);
-                }
                 let v = load.velocity[d];
-                work += mass * (v - free) * 0.5 * (u0 + v);
+                if counted {
+                    if let Some(v) = fixed[d] {
+                        work -= mass * (v - free) * 0.5 * (u0 + v);
+                    }
+                    work += mass * (v - free) * 0.5 * (u0 + v);
+                }
                 self.node_1.u[d][m] = v;
             }
         }
@@ -831,10 +1031,17 @@ impl Block {
     /// first cell in storage order, as in one pass.
     fn cells<const CORRECTOR: bool>(&mut self, dt: f64, cfl: f64) -> Result<DtLimit3, Fault> {
         let ext = self.ext;
-        let (lo, hi) = interior_planes(ext.cell_plane(), ext.ng, ext.nz);
+        // The corrector computes the interior; the predictor also the
+        // ghost layer beyond interior faces.
+        let [ci, cj, ck] = if CORRECTOR {
+            [ext.nx, ext.ny, ext.nz].map(|n| [0, n as isize - 1])
+        } else {
+            self.computed
+        };
+        let (lo, hi) = planes_range(ext.cell_plane(), ext.ng, ck);
         let c1 = &mut self.cell_1;
         let out = CellOut {
-            k0: 0,
+            k0: ck[0],
             volume: &mut c1.volume[lo..hi],
             density: &mut c1.density[lo..hi],
             energy: &mut c1.energy[lo..hi],
@@ -859,6 +1066,8 @@ impl Block {
         };
         let ctx = CellCtx {
             ext,
+            cols: ci,
+            rows: cj,
             node: &self.node,
             node_1: &self.node_1,
             cell: &self.cell,
@@ -874,7 +1083,7 @@ impl Block {
         };
         split_planes(
             out,
-            ext.nz,
+            (ck[1] - ck[0] + 1) as usize,
             ext.cell_plane(),
             &|o| cell_planes::<CORRECTOR>(&ctx, o),
             &|a, b| match (a, b) {
@@ -890,6 +1099,13 @@ impl Block {
 /// planes) of arrays with `plane` entries per plane.
 fn interior_planes(plane: usize, ng: usize, n: usize) -> (usize, usize) {
     (ng * plane, (ng + n) * plane)
+}
+
+/// The storage range of local planes `k[0] ..= k[1]` of arrays with `plane`
+/// entries per plane and `ng` ghost planes.
+fn planes_range(plane: usize, ng: usize, k: [isize; 2]) -> (usize, usize) {
+    let at = |k: isize| (k + ng as isize) as usize * plane;
+    (at(k[0]), at(k[1] + 1))
 }
 
 /// Outputs that a run of consecutive planes owns, split in two at a plane.
@@ -956,6 +1172,10 @@ impl Planes for ForceOut<'_> {
 /// What the forces at n read.
 struct ForceCtx<'a> {
     ext: Extent3,
+    /// Local cells i of each computed row, inclusive.
+    cols: [isize; 2],
+    /// Local rows j computed, inclusive.
+    rows: [isize; 2],
     node: &'a Nodes,
     cell: &'a Cells,
     stress: Option<&'a Stress>,
@@ -981,19 +1201,19 @@ const ROWS: [(isize, isize); 12] = [
     (1, 2),
 ];
 
-/// The nodes i = −1 ..= nx + 1 of the twelve [`ROWS`] around cell row
-/// (j, k), for positions and velocities: slices of one length, so the
-/// cell loop's reads need no bounds checks.
+/// The nodes i = i₀ − 1 ..= i₀ + w + 1 of the twelve [`ROWS`] around the run
+/// of `w` cells from i₀ of cell row (j, k), for positions and velocities:
+/// slices of one length, so the cell loop's reads need no bounds checks.
 struct NodeRows<'a> {
     r: [[&'a [f64]; 6]; 12],
 }
 
 impl<'a> NodeRows<'a> {
     #[inline(always)]
-    fn new(e: Extent3, node: &'a Nodes, j: isize, k: isize) -> Self {
-        let len = e.nx + 3;
+    fn new(e: Extent3, node: &'a Nodes, i0: isize, w: usize, j: isize, k: isize) -> Self {
+        let len = w + 3;
         let r = ROWS.map(|(dj, dk)| {
-            let s = e.node(-1, j + dj, k + dk);
+            let s = e.node(i0 - 1, j + dj, k + dk);
             [
                 &node.x[0][s..s + len],
                 &node.x[1][s..s + len],
@@ -1019,11 +1239,11 @@ fn force_planes(ctx: &ForceCtx<'_>, o: ForceOut<'_>) {
     let e = ctx.ext;
     let base = (o.k0 + e.ng as isize) as usize * e.cell_plane();
     let planes = o.qmax.len() / e.cell_plane();
-    let nx = e.nx;
+    let (i0, nx) = (ctx.cols[0], (ctx.cols[1] - ctx.cols[0] + 1) as usize);
     for k in o.k0..o.k0 + planes as isize {
-        for j in 0..e.ny as isize {
-            let rows = NodeRows::new(e, ctx.node, j, k);
-            let c0 = e.cell(0, j, k);
+        for j in ctx.rows[0]..=ctx.rows[1] {
+            let rows = NodeRows::new(e, ctx.node, i0, nx, j, k);
+            let c0 = e.cell(i0, j, k);
             let density = &ctx.cell.density[c0..c0 + nx];
             let sound = &ctx.cell.sound_speed[c0..c0 + nx];
             let pressure = &ctx.cell.pressure[c0..c0 + nx];
@@ -1112,6 +1332,9 @@ impl Planes for NodeOut<'_> {
 struct NodeCtx<'a> {
     ext: Extent3,
     faces: [Face; 6],
+    /// Whether the nodes on each high face count in the work (not on an
+    /// interior face: the neighbour counts them).
+    counts_top: [bool; 3],
     node: &'a Nodes,
     node_mass: &'a [f64],
     corner: &'a [[[f64; 3]; 8]],
@@ -1128,8 +1351,10 @@ fn accelerate_planes(ctx: &NodeCtx<'_>, o: NodeOut<'_>) -> f64 {
     let out = [o0, o1, o2];
     let (nx, len) = (e.nx + 1, e.nx + 2);
     let mut work = 0.0;
+    let n = [e.nx as isize, e.ny as isize, e.nz as isize];
     for k in o.k0..o.k0 + planes as isize {
         for j in 0..=e.ny as isize {
+            let row_counts = (j < n[1] || ctx.counts_top[1]) && (k < n[2] || ctx.counts_top[2]);
             // The corner forces of the four cell rows around node row
             // (j, k), from cell i = −1: corner a of cell i − a₀ in row
             // (j − a₁, k − a₂). Ghost cells' entries are never written and
@@ -1152,12 +1377,15 @@ fn accelerate_planes(ctx: &NodeCtx<'_>, o: NodeOut<'_>) -> f64 {
                 }
                 let inv = ctx.dt / mass;
                 let fixed = prescribed(e, &ctx.faces, [i as isize, j, k]);
+                let counts = row_counts && ((i as isize) < n[0] || ctx.counts_top[0]);
                 for d in 0..3 {
                     let u0 = u_row[d][i];
                     let free = u0 + f[d] * inv;
                     out[d][l0 + i] = match fixed[d] {
                         Some(v) => {
-                            work += mass * (v - free) * 0.5 * (u0 + v);
+                            if counts {
+                                work += mass * (v - free) * 0.5 * (u0 + v);
+                            }
                             v
                         }
                         None => free,
@@ -1196,7 +1424,7 @@ fn prescribed(e: Extent3, faces: &[Face; 6], ijk: [isize; 3]) -> [Option<f64>; 3
                     }
                     out[axis] = Some(v);
                 }
-                Face::Free | Face::Table(_) | Face::Drive { .. } => {}
+                Face::Free | Face::Table(_) | Face::Drive { .. } | Face::Interior => {}
             }
         }
     }
@@ -1336,6 +1564,10 @@ impl Planes for CellOut<'_> {
 /// What the cell stage reads.
 struct CellCtx<'a> {
     ext: Extent3,
+    /// Local cells i of each computed row, inclusive.
+    cols: [isize; 2],
+    /// Local rows j computed, inclusive.
+    rows: [isize; 2],
     node: &'a Nodes,
     node_1: &'a Nodes,
     cell: &'a Cells,
@@ -1363,16 +1595,22 @@ fn cell_planes<const CORRECTOR: bool>(
         dt: f64::INFINITY,
         cell: [0; 3],
     };
+    let (i0, w) = (ctx.cols[0], (ctx.cols[1] - ctx.cols[0] + 1) as usize);
+    let n = [e.nx as isize, e.ny as isize, e.nz as isize];
     for k in o.k0..o.k0 + planes as isize {
-        for j in 0..e.ny as isize {
+        for j in ctx.rows[0]..=ctx.rows[1] {
             let (rows0, rows1) = (
-                NodeRows::new(e, ctx.node, j, k),
-                NodeRows::new(e, ctx.node_1, j, k),
+                NodeRows::new(e, ctx.node, i0, w, j, k),
+                NodeRows::new(e, ctx.node_1, i0, w, j, k),
             );
-            for i in 0..e.nx as isize {
+            for i in ctx.cols[0]..=ctx.cols[1] {
                 let c = e.cell(i, j, k);
                 let l = c - base;
-                let iu = i as usize;
+                let iu = (i - i0) as usize;
+                // A ghost cell's fault is its owner's to report; the ghost
+                // is left as it is.
+                let interior = CORRECTOR
+                    || (0..n[0]).contains(&i) && (0..n[1]).contains(&j) && (0..n[2]).contains(&k);
                 let n0: [NodeValues3; 8] =
                     std::array::from_fn(|a| rows0.values((a >> 1) & 3, iu + 1 + (a & 1)));
                 let n1: [NodeValues3; 8] =
@@ -1388,6 +1626,9 @@ fn cell_planes<const CORRECTOR: bool>(
                     corner_vectors(&p1)
                 };
                 if !(v1 > 0.0) {
+                    if !interior {
+                        continue;
+                    }
                     return Err(Fault::NegativeVolume {
                         cell: [i, j, k],
                         volume: v1,
@@ -1407,6 +1648,9 @@ fn cell_planes<const CORRECTOR: bool>(
                 let mat = &ctx.materials[ctx.material[c] as usize];
                 let st = mat.eos.state(rho1, e1);
                 if !(e1.is_finite() && st.pressure.is_finite()) {
+                    if !interior {
+                        continue;
+                    }
                     return Err(Fault::NonFinite {
                         cell: [i, j, k],
                         energy: e1,
