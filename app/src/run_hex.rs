@@ -1,13 +1,15 @@
-//! `spall run` for a 3D scene (`geometry = "3d"`): one block of hexahedra,
-//! headless, on one process. It writes the contract's files with their 3D
+//! `spall run` for a 3D scene (`geometry = "3d"`): one level of blocks of
+//! hexahedra, headless, on one process or the ranks of an `mpirun` job
+//! (every rank steps its blocks and takes part in every collective; rank 0
+//! prints and writes). It writes the contract's files with their 3D
 //! columns (`history.csv` with `.z`/`.w` probe columns, `cells.csv` with `k`
 //! and `z`, `nodes.csv` with `k`, `z` and `w`, `summary.json`), the history
 //! plots, and with `output.fields_every` the field dumps `fields_<n>.h5` and
 //! `fields.xdmf` (hexahedra, for ParaView); a numerical failure keeps the last good state in them.
 //! With `output.checkpoint_every` it writes `checkpoint_<cycle>.h5`, and
-//! `--restart FILE` continues from one bit-identically. What a 3D run
-//! cannot do yet (the workbench, recordings, several ranks) is refused up
-//! front with the reason. `--rerun` (and `--rerun-serve`, `--rerun-connect`)
+//! `--restart FILE` continues from one bit-identically, on any rank count.
+//! What a 3D run cannot do yet (the workbench) is refused up front with the
+//! reason. `--rerun` (and `--rerun-serve`, `--rerun-connect`)
 //! records the block's outer surface coloured by εp, damage, pressure and
 //! density every `output.rerun_every` µs, with the history's scalars.
 
@@ -15,6 +17,7 @@ use crate::RunArgs;
 use crate::outputs::Every;
 use crate::ranks::Ranks;
 use crate::run::{EXIT_INVALID, EXIT_NUMERICAL, SceneText, report_build_error};
+use spall_solver::comm::{Comm, any, first_error};
 use spall_solver::{HexSimulation, Scene, SolverError};
 use spall_viz::h5::hex::{
     Checkpoint3, Dump3, read_checkpoint3, write_checkpoint3, write_fields3, write_xdmf3,
@@ -30,14 +33,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// Options of `spall run` a 3D run does not take yet, with the reason.
-fn refused(args: &RunArgs, ranks: &Ranks) -> Option<String> {
+fn refused(args: &RunArgs) -> Option<String> {
     let why = "is not available for 3D scenes in this build";
-    if ranks.comm.size() > 1 {
-        return Some(format!(
-            "a distributed run ({} ranks) {why}: run it as one process",
-            ranks.comm.size()
-        ));
-    }
     let opts = [("--web", args.web.is_some()), ("--paused", args.paused)];
     opts.iter()
         .find(|(_, on)| *on)
@@ -46,11 +43,11 @@ fn refused(args: &RunArgs, ranks: &Ranks) -> Option<String> {
 
 /// Run a validated 3D scene.
 pub fn run(args: &RunArgs, ranks: &Ranks, src: SceneText, scene: Scene) -> ExitCode {
-    if let Some(why) = refused(args, ranks) {
+    if let Some(why) = refused(args) {
         crate::say!("error: {}: {why}", src.name);
         return ExitCode::from(EXIT_INVALID);
     }
-    if !args.headless && std::io::stdout().is_terminal() {
+    if !args.headless && ranks.root() && std::io::stdout().is_terminal() {
         crate::say!("note: the terminal workbench does not show 3D runs yet; running headless");
     }
     let out = args
@@ -101,7 +98,7 @@ pub fn run(args: &RunArgs, ranks: &Ranks, src: SceneText, scene: Scene) -> ExitC
         None => None,
     };
     let recording = args.rerun.is_some() || args.rerun_serve || args.rerun_connect.is_some();
-    let recorder = if recording {
+    let recorder = if recording && ranks.root() {
         match Recorder::new(&crate::run::recorder_config(args, &out), "spall") {
             Ok(r) => {
                 if let Some(url) = &r.viewer_url {
@@ -117,17 +114,41 @@ pub fn run(args: &RunArgs, ranks: &Ranks, src: SceneText, scene: Scene) -> ExitC
     } else {
         None
     };
-    pool.install(|| solve(&src, &scene, &out, threads, &stop, restart, recorder))
+    let job = Job {
+        src: &src,
+        scene: &scene,
+        out: &out,
+        threads,
+        comm: ranks.comm.clone(),
+    };
+    let code = pool.install(|| solve(&job, &stop, restart, recording, recorder));
+    // No rank ends before rank 0 has written the outputs: a launcher stops
+    // the whole job when the first rank exits with a failure status.
+    ranks.comm.barrier();
+    code
+}
+
+/// What a 3D run is: its scene, where it writes, its threads and ranks.
+struct Job<'a> {
+    src: &'a SceneText,
+    scene: &'a Scene,
+    out: &'a Path,
+    threads: usize,
+    comm: Arc<dyn Comm>,
 }
 
 /// The outputs of a 3D run as it goes: the history file, the series the
 /// plots draw, and the field dumps with their XDMF series.
 struct History {
+    /// Rank 0, which writes (every rank computes what is written).
+    root: bool,
     recorder: Option<Recorder>,
     frames: Option<Every>,
+    /// Time of the last frame logged.
+    last_frame: Option<f64>,
     scene_toml: String,
     checkpoints: Option<Every>,
-    writer: HistoryWriter,
+    writer: Option<HistoryWriter>,
     series: PlotSeries,
     every: u64,
     io: Duration,
@@ -150,7 +171,10 @@ impl History {
             row.max_eps_p,
             vec![row.cells as usize],
         );
-        let mut r = self.writer.write(&row).map_err(|e| e.to_string());
+        let mut r = match self.writer.as_mut() {
+            Some(w) => w.write(&row).map_err(|e| e.to_string()),
+            None => Ok(()),
+        };
         if let Some(rec) = self.recorder.as_mut()
             && r.is_ok()
         {
@@ -160,21 +184,21 @@ impl History {
         r
     }
 
-    /// Log a Rerun frame of the block now (when recording).
+    /// Log a Rerun frame of the level now (when recording; every rank
+    /// gathers the records, rank 0 logs them).
     fn frame(&mut self, sim: &HexSimulation) -> Result<(), String> {
-        let Some(rec) = self.recorder.as_mut() else {
+        if self.frames.is_none() {
             return Ok(());
-        };
+        }
         let t = Instant::now();
-        let r = rec
-            .frame3(
-                sim.time(),
-                sim.cycle(),
-                self.cells,
-                &sim.node_records(),
-                &sim.cell_records(),
-            )
-            .map_err(|e| e.to_string());
+        self.last_frame = Some(sim.time());
+        let (nodes, cells) = (sim.node_records(), sim.cell_records());
+        let r = match self.recorder.as_mut() {
+            Some(rec) => rec
+                .frame3(sim.time(), sim.cycle(), self.cells, &nodes, &cells)
+                .map_err(|e| e.to_string()),
+            None => Ok(()),
+        };
         self.io += t.elapsed();
         r
     }
@@ -183,23 +207,29 @@ impl History {
     fn dump(&mut self, sim: &HexSimulation) -> Result<(), String> {
         let t = Instant::now();
         let file = format!("fields_{}.h5", self.dumps.len());
-        let nodes = sim.node_records();
-        write_fields3(
-            &self.out.join(&file),
-            sim.time(),
-            sim.cycle(),
-            self.cells,
-            &nodes,
-            &sim.cell_records(),
-        )
-        .map_err(|e| e.to_string())?;
+        let (nodes, cells) = (sim.node_records(), sim.cell_records());
+        if self.root {
+            write_fields3(
+                &self.out.join(&file),
+                sim.time(),
+                sim.cycle(),
+                self.cells,
+                &nodes,
+                &cells,
+            )
+            .map_err(|e| e.to_string())?;
+        }
         self.dumps.push(Dump3 {
             t: sim.time(),
             file,
             cells: sim.cells() as usize,
             nodes: nodes.len(),
         });
-        let r = write_xdmf3(&self.out.join("fields.xdmf"), &self.dumps).map_err(|e| e.to_string());
+        let r = if self.root {
+            write_xdmf3(&self.out.join("fields.xdmf"), &self.dumps).map_err(|e| e.to_string())
+        } else {
+            Ok(())
+        };
         self.io += t.elapsed();
         r
     }
@@ -208,14 +238,18 @@ impl History {
     fn checkpoint(&mut self, sim: &HexSimulation) -> Result<(), String> {
         let t = Instant::now();
         let path = self.out.join(format!("checkpoint_{}.h5", sim.cycle()));
-        let r =
-            write_checkpoint3(&path, &sim.run_state(), &self.scene_toml).map_err(|e| e.to_string());
+        let state = sim.run_state();
+        let r = if self.root {
+            write_checkpoint3(&path, &state, &self.scene_toml).map_err(|e| e.to_string())
+        } else {
+            Ok(())
+        };
         self.io += t.elapsed();
         r
     }
 
     /// After a step: the history row, and the checkpoint and the dump when
-    /// due.
+    /// due (the same on every rank: the clock decides).
     fn after_step(&mut self, sim: &mut HexSimulation) -> Result<(), String> {
         if sim.cycle().is_multiple_of(self.every) {
             self.record(sim)?;
@@ -234,19 +268,26 @@ impl History {
 }
 
 fn solve(
-    src: &SceneText,
-    scene: &Scene,
-    out: &Path,
-    threads: usize,
+    job: &Job<'_>,
     stop: &AtomicBool,
     restart: Option<Checkpoint3>,
+    recording: bool,
     recorder: Option<Recorder>,
 ) -> ExitCode {
+    let Job {
+        src,
+        scene,
+        out,
+        threads,
+        ..
+    } = *job;
+    let comm = job.comm.clone();
+    let root = comm.rank() == 0;
     let wall = Instant::now();
     let built = match &restart {
-        Some(cp) => HexSimulation::restore_scene(scene, &cp.state),
+        Some(cp) => HexSimulation::restore_scene_on(scene, &cp.state, comm.clone()),
         // `load` has run the scene's preflight already.
-        None => spall_solver::scene::build_hex::build_hex(scene),
+        None => spall_solver::scene::build_hex::build_hex_on(scene, comm.clone()),
     };
     let mut sim = match (built, &restart) {
         (Ok(s), _) => s,
@@ -259,7 +300,14 @@ fn solve(
             return ExitCode::from(EXIT_INVALID);
         }
     };
-    let writer = match HistoryWriter::create(&out.join("history.csv"), &sim.probe_columns()) {
+    let writer = if root {
+        HistoryWriter::create(&out.join("history.csv"), &sim.probe_columns())
+            .map(Some)
+            .map_err(|e| e.to_string())
+    } else {
+        Ok(None)
+    };
+    let writer = match first_error(&*comm, writer) {
         Ok(w) => w,
         Err(e) => {
             crate::say!("error: {e}");
@@ -268,7 +316,9 @@ fn solve(
     };
     let shape = sim.shape();
     let mut hist = History {
-        frames: recorder.is_some().then(|| {
+        root,
+        last_frame: None,
+        frames: recording.then(|| {
             let every = scene
                 .output
                 .rerun_every
@@ -293,9 +343,8 @@ fn solve(
             .map(|q| Every::after(q.get(), sim.time())),
         dumps: Vec::new(),
     };
-    let bar = std::io::stderr()
-        .is_terminal()
-        .then(|| crate::run::progress_bar(sim.t_end()));
+    let bar =
+        (root && std::io::stderr().is_terminal()).then(|| crate::run::progress_bar(sim.t_end()));
     let mut failure: Option<(String, u8)> = None;
     // The initial state: the first history row, and the first dump when
     // dumps are asked for (as in 2D).
@@ -306,8 +355,10 @@ fn solve(
     if io_error.is_none() {
         io_error = hist.frame(&sim).err();
     }
+    // Every rank goes on or stops together.
+    io_error = first_error(&*comm, io_error.map_or(Ok(()), Err)).err();
     while io_error.is_none() && !sim.finished() {
-        if stop.load(Ordering::SeqCst) {
+        if any(&*comm, stop.load(Ordering::SeqCst)) {
             failure = Some((
                 format!(
                     "interrupted by the user at t = {:.6e} us, cycle {}",
@@ -327,7 +378,7 @@ fn solve(
             failure = Some((e.to_string(), code));
             break;
         }
-        io_error = hist.after_step(&mut sim).err();
+        io_error = first_error(&*comm, hist.after_step(&mut sim)).err();
         if let Some(b) = &bar {
             b.set_position((1000.0 * sim.time() / sim.t_end()) as u64);
         }
@@ -341,12 +392,7 @@ fn solve(
         io_error = hist.record(&mut sim).err();
     }
     // The last frame of the recording, then everything logged on disk.
-    if io_error.is_none()
-        && hist
-            .recorder
-            .as_ref()
-            .is_some_and(|r| r.last_frame_t != Some(sim.time()))
-    {
+    if io_error.is_none() && hist.frames.is_some() && hist.last_frame != Some(sim.time()) {
         io_error = hist.frame(&sim).err();
     }
     if let Some(rec) = hist.recorder.as_ref()
@@ -363,16 +409,17 @@ fn solve(
     }
     let t = Instant::now();
     let mut write_errors: Vec<String> = io_error.into_iter().collect();
-    if let Err(e) = hist.writer.flush() {
+    if let Some(Err(e)) = hist.writer.as_mut().map(|w| w.flush()) {
         write_errors.push(e.to_string());
     }
     let mut lines = Vec::new();
-    if hist.series.len() >= 2
+    if root
+        && hist.series.len() >= 2
         && let Err(e) = write_plots(out, &hist.series)
     {
         lines.push(format!("warning: no history plots: {e}"));
     }
-    write_errors.extend(write_tables(&sim, out));
+    write_errors.extend(write_tables(&sim, out, root));
     let io = hist.io + t.elapsed();
     let error = failure
         .as_ref()
@@ -389,7 +436,7 @@ fn solve(
         cycles_at_start: restart.as_ref().map_or(0, |c| c.state.cycle),
     };
     let summary = Summary::from_hex(&mut sim, &info);
-    if let Err(e) = summary.write(&out.join("summary.json")) {
+    if root && let Err(e) = summary.write(&out.join("summary.json")) {
         write_errors.push(e.to_string());
     }
     for e in &write_errors {
@@ -415,14 +462,19 @@ fn solve(
     ExitCode::from(code)
 }
 
-/// Write the 3D `cells.csv` and `nodes.csv`; the reasons they could not be.
-fn write_tables(sim: &HexSimulation, out: &Path) -> Vec<String> {
+/// Write the 3D `cells.csv` and `nodes.csv` (every rank gathers the
+/// records, rank 0 writes them); the reasons they could not be.
+fn write_tables(sim: &HexSimulation, out: &Path, root: bool) -> Vec<String> {
+    let (cell_rows, node_rows) = (sim.cell_records(), sim.node_records());
+    if !root {
+        return Vec::new();
+    }
     let cells = Table::cells3(&out.join("cells.csv")).and_then(|mut t| {
-        t.cell_rows3(&sim.cell_records())?;
+        t.cell_rows3(&cell_rows)?;
         t.finish()
     });
     let nodes = Table::nodes3(&out.join("nodes.csv")).and_then(|mut t| {
-        t.node_rows3(&sim.node_records())?;
+        t.node_rows3(&node_rows)?;
         t.finish()
     });
     [cells, nodes]

@@ -10,7 +10,9 @@
 //! web API steers a 2-rank run as it steers one process; rank 0's Rerun
 //! recording holds every rank's patches; a rank killed mid-run ends the job
 //! within seconds; Ctrl-C stops every rank with the files written; ranks and
-//! threads combine; `spall bench --ranks 1,2` runs and reports.
+//! threads combine; `spall bench --ranks 1,2` runs and reports; a 3D scene
+//! cut into blocks gives the serial files on 1, 2 and 3 ranks, and its
+//! checkpoint from 2 ranks continues on 3 and on one process.
 //!
 //! Every case splits its levels into several patches (`mesh.max_patch`,
 //! `amr.max_patch`), so every rank owns some. Each `mpirun` is bounded by
@@ -198,6 +200,55 @@ fn eulerian_sedov_is_the_same_on_1_2_and_3_ranks() {
 /// `mpirun` on 2 ranks and reports, per rank count, the figures it promises
 /// (on meshes small enough for a test: the figures are not checked, the
 /// runs and their table are).
+#[test]
+fn the_3d_impact_in_blocks_is_the_same_on_1_2_and_3_ranks() {
+    // 6 x 60 x 6 cells in blocks of at most 4 a side: 60 blocks, two
+    // materials, strength.
+    let s = check_over_ranks(
+        "impact3d",
+        &inputs("paper/impact_3d.toml"),
+        &["mesh.max_patch=4", "time.max_cycles=30"],
+    );
+    assert_eq!(s["geometry"], "3d");
+}
+
+#[test]
+fn a_3d_checkpoint_of_a_2_rank_run_continues_on_3_ranks_and_one_process_bit_identically() {
+    let set = [
+        "mesh.max_patch=4",
+        "time.t_end=0.5",
+        "output.checkpoint_every=0.2",
+    ];
+    let scene = inputs("paper/impact_3d.toml");
+    let serial = tmp("restart3d-serial");
+    assert_ok(&spall(&refs(&run_args(&scene, &serial, &set))));
+    let two = tmp("restart3d-2");
+    assert_ok(&output(mpirun(2, &run_args(&scene, &two, &set))));
+    same(&serial, &two, "the 3D run on 2 ranks");
+    let cps = checkpoints(&two);
+    assert!(!cps.is_empty(), "{cps:?}");
+    for n in [3, 1] {
+        let out = tmp(&format!("restart3d-on-{n}"));
+        let mut args = run_args(&scene, &out, &set);
+        args.extend(["--restart".into(), cps[0].to_string_lossy().into_owned()]);
+        let o = if n == 1 {
+            spall(&refs(&args))
+        } else {
+            output(mpirun(n, &args))
+        };
+        assert_ok(&o);
+        for f in ["cells.csv", "nodes.csv"] {
+            assert!(
+                std::fs::read(serial.join(f)).ok() == std::fs::read(out.join(f)).ok(),
+                "the 3D restart on {n} ranks ends elsewhere ({f})"
+            );
+        }
+        let (s, r) = (summary(&serial), summary(&out));
+        assert_eq!(r["ranks"], n as u64);
+        assert_eq!(r["cycles"], s["cycles"]);
+    }
+}
+
 #[test]
 fn bench_ranks_runs_each_case_on_every_rank_count_and_prints_its_figures() {
     let args = ["bench", "--ranks", "1,2", "--repeat", "2"];

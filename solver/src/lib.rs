@@ -129,14 +129,33 @@ impl Simulation {
 impl HexSimulation {
     /// Build the 3D run of a validated scene (`geometry = "3d"`).
     pub fn from_scene(scene: &Scene) -> Result<HexSimulation> {
+        Self::from_scene_on(scene, std::sync::Arc::new(comm::Serial))
+    }
+
+    /// Build the 3D run of a validated scene spread over the ranks of
+    /// `comm`: each rank builds the blocks it owns.
+    pub fn from_scene_on(
+        scene: &Scene,
+        comm: std::sync::Arc<dyn comm::Comm>,
+    ) -> Result<HexSimulation> {
         scene::preflight::preflight(scene)?;
-        scene::build_hex::build_hex(scene)
+        scene::build_hex::build_hex_on(scene, comm)
     }
 
     /// Continue a 3D run: build `scene` (the scene that wrote the state, up
     /// to its end time and outputs) and put `state` into it.
     pub fn restore_scene(scene: &Scene, state: &checkpoint::HexState) -> Result<HexSimulation> {
         Self::from_scene(scene)?.restore(state)
+    }
+
+    /// [`HexSimulation::restore_scene`] over the ranks of `comm`: every rank
+    /// takes its blocks' part of `state`.
+    pub fn restore_scene_on(
+        scene: &Scene,
+        state: &checkpoint::HexState,
+        comm: std::sync::Arc<dyn comm::Comm>,
+    ) -> Result<HexSimulation> {
+        Self::from_scene_on(scene, comm)?.restore(state)
     }
 
     /// Read, override, validate and build in one call.

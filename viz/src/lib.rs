@@ -808,7 +808,7 @@ impl Summary {
             zone_cycles: zc,
             grind_ns: grind,
             threads: info.threads,
-            ranks: 1,
+            ranks: sim.level().comm().size(),
             cells: CellCounts {
                 final_cells: cells,
                 max: info.max_cells.max(cells),

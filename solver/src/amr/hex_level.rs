@@ -356,6 +356,11 @@ impl HexLevel {
         }
     }
 
+    /// Ghost layers of the blocks.
+    pub fn ghosts(&self) -> usize {
+        self.blocks.first().map_or(0, |b| b.ext.ng)
+    }
+
     /// Interior cells of the level.
     pub fn num_cells(&self) -> u64 {
         self.domain.cells.num_cells() as u64
@@ -384,6 +389,90 @@ impl HexLevel {
                 let l: [isize; 3] = std::array::from_fn(|d| (g[d] - b.origin[d]) as isize);
                 (b, b.ext.node(l[0], l[1], l[2]))
             })
+    }
+
+    /// `f(block, storage index)` of every interior cell of the level, on
+    /// every rank, in the level's storage order (x fastest): each rank's
+    /// blocks in block order, gathered. For files and audits that read the
+    /// whole level (records, fragments, checkpoints), not for the step.
+    pub fn gather_cells<const N: usize>(
+        &self,
+        f: impl Fn(&Block, usize) -> [f64; N],
+    ) -> Vec<[f64; N]> {
+        self.gather(false, |b, i, j, k| f(b, b.ext.cell(i, j, k)))
+    }
+
+    /// `f(block, storage index)` of every node of the level, on every
+    /// rank, in the level's storage order (a node blocks share from the
+    /// block that counts it, [`Block::counts_node`]).
+    pub fn gather_nodes<const N: usize>(
+        &self,
+        f: impl Fn(&Block, usize) -> [f64; N],
+    ) -> Vec<[f64; N]> {
+        self.gather(true, |b, i, j, k| f(b, b.ext.node(i, j, k)))
+    }
+
+    /// The cells (or with `nodes` the counted nodes) of a block, local
+    /// indices in storage order.
+    fn items(b: &Block, nodes: bool) -> Vec<[isize; 3]> {
+        let n = [b.ext.nx, b.ext.ny, b.ext.nz].map(|v| v as isize);
+        let hi = if nodes { n } else { n.map(|v| v - 1) };
+        IBox::new([0; 3], hi.map(|v| v as i64))
+            .iter()
+            .map(|g| g.map(|v| v as isize))
+            .filter(|&[i, j, k]| !nodes || b.counts_node(i, j, k))
+            .collect()
+    }
+
+    fn gather<const N: usize>(
+        &self,
+        nodes: bool,
+        f: impl Fn(&Block, isize, isize, isize) -> [f64; N],
+    ) -> Vec<[f64; N]> {
+        let n = self
+            .domain
+            .cells
+            .shape()
+            .map(|v| v as usize + nodes as usize);
+        let at = |g: [isize; 3]| g[0] as usize + n[0] * (g[1] as usize + n[1] * g[2] as usize);
+        let mut out = vec![[0.0; N]; n[0] * n[1] * n[2]];
+        let mine: Vec<[f64; N]> = self
+            .owned()
+            .flat_map(|(_, b)| {
+                Self::items(b, nodes)
+                    .into_iter()
+                    .map(|[i, j, k]| f(b, i, j, k))
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        let all = if self.comm.size() == 1 {
+            mine
+        } else {
+            all_gather(&*self.comm, &mine)
+        };
+        // Every rank's blocks in order, each block's items in order.
+        let mut values = all.into_iter();
+        for r in 0..self.comm.size() {
+            for k in self.dist.owned(r) {
+                let b = &self.blocks[k];
+                for l in Self::items(b, nodes) {
+                    if let Some(v) = values.next() {
+                        out[at(b.global(l))] = v;
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The one value some rank has (`Some` on the rank that owns what it
+    /// reads, `None` elsewhere), on every rank; `None` if none has it.
+    pub fn share<const N: usize>(&self, local: Option<[f64; N]>) -> Option<[f64; N]> {
+        if self.comm.size() == 1 {
+            return local;
+        }
+        let mine: Vec<[f64; N]> = local.into_iter().collect();
+        all_gather(&*self.comm, &mine).into_iter().next()
     }
 
     /// Check the mesh at level n: the first inverted corner in the level's

@@ -3,10 +3,12 @@
 //! the rows of `cells.csv` and `nodes.csv` with their third index and
 //! coordinate, in the level's storage order (x fastest, then y, then z)
 //! whatever the blocks, so they depend neither on the blocks nor on the
-//! thread count.
+//! rank or thread count (every rank gets the whole table).
 
 use super::Maxima;
 use crate::amr::hex_level::HexLevel;
+use crate::boxes::IBox;
+use crate::comm::all_gather;
 use crate::kernels::hex::geometry::hex_centroid;
 use crate::kernels::hex::lagrange::Block;
 use crate::material::failure::failed;
@@ -57,8 +59,8 @@ fn plastic(b: &Block, c: usize) -> (f64, f64) {
 }
 
 /// Largest εp, damage, pressure and density over the interior cells of
-/// the level's blocks, and the failed cells (maxima need no order; the
-/// count is exact).
+/// the level's blocks on every rank, and the failed cells (maxima need no
+/// order; the count is exact).
 pub fn maxima(level: &HexLevel) -> Maxima {
     let mut m = Maxima {
         pressure: f64::NEG_INFINITY,
@@ -75,7 +77,24 @@ pub fn maxima(level: &HexLevel) -> Maxima {
             m.failed_cells += u64::from(failed(d));
         }
     }
-    m
+    let comm = level.comm();
+    if comm.size() == 1 {
+        return m;
+    }
+    let part = ([m.eps_p, m.damage, m.pressure, m.density], m.failed_cells);
+    all_gather(comm, &[part]).into_iter().fold(
+        Maxima {
+            pressure: f64::NEG_INFINITY,
+            ..Maxima::default()
+        },
+        |a, (v, n)| Maxima {
+            eps_p: a.eps_p.max(v[0]),
+            damage: a.damage.max(v[1]),
+            pressure: a.pressure.max(v[2]),
+            density: a.density.max(v[3]),
+            failed_cells: a.failed_cells + n,
+        },
+    )
 }
 
 /// Connected bodies of `solid` cells on an `n[0] × n[1] × n[2]` grid (x
@@ -116,86 +135,78 @@ pub fn count_bodies3(n: [usize; 3], solid: &[bool]) -> u64 {
         .count() as u64
 }
 
-/// The level's cell count per direction and the storage index there of
-/// level cell `g` (x fastest).
-fn level_index(level: &HexLevel) -> ([usize; 3], impl Fn([isize; 3]) -> usize) {
-    let n = level.domain.cells.shape().map(|v| v as usize);
-    (n, move |g: [isize; 3]| {
-        g[0] as usize + n[0] * (g[1] as usize + n[1] * g[2] as usize)
-    })
-}
-
-/// Fragments: face-connected bodies of the level's unfailed cells (the
-/// level's blocks on this process).
+/// Fragments: face-connected bodies of the level's unfailed cells.
 pub fn fragments(level: &HexLevel) -> u64 {
-    let (n, at) = level_index(level);
-    let mut solid = vec![false; n[0] * n[1] * n[2]];
-    for (_, b) in level.owned() {
-        for (i, j, k) in b.interior() {
-            solid[at(b.global([i, j, k]))] = !failed(plastic(b, b.ext.cell(i, j, k)).1);
-        }
-    }
+    let n = level.domain.cells.shape().map(|v| v as usize);
+    let solid: Vec<bool> = level
+        .gather_cells(|b, c| [f64::from(u8::from(!failed(plastic(b, c).1)))])
+        .into_iter()
+        .map(|[s]| s == 1.0)
+        .collect();
     count_bodies3(n, &solid)
 }
 
 /// The rows of `cells.csv`, level 0, in the level's storage order (x
-/// fastest), from the level's blocks on this process.
+/// fastest), on every rank.
 pub fn cell_records(level: &HexLevel) -> Vec<CellRecord3> {
-    let (_, at) = level_index(level);
-    let mut rows: Vec<(usize, CellRecord3)> = Vec::with_capacity(level.num_cells() as usize);
-    for (_, b) in level.owned() {
-        rows.extend(b.interior().map(|(i, j, k)| {
-            let c = b.ext.cell(i, j, k);
-            let p = b
-                .ext
-                .cell_nodes(i, j, k)
-                .map(|m| [0, 1, 2].map(|d| b.node.x[d][m]));
-            let (eps_p, damage) = plastic(b, c);
-            let g = b.global([i, j, k]);
-            let row = CellRecord3 {
-                level: 0,
-                ijk: g.map(|v| v as i64),
-                centroid: hex_centroid(&p),
-                volume: b.cell.volume[c],
-                mass: b.mass[c],
-                rho: b.cell.density[c],
-                p: b.cell.pressure[c],
-                e: b.cell.energy[c],
-                eps_p,
-                damage,
-                failed: failed(damage),
-            };
-            (at(g), row)
-        }));
-    }
-    rows.sort_unstable_by_key(|(k, _)| *k);
-    rows.into_iter().map(|(_, r)| r).collect()
+    let n = level.domain.cells.shape();
+    let values = level.gather_cells(|b, c| {
+        let (i, j, k) = b.ext.cell_ijk(c);
+        let p = b
+            .ext
+            .cell_nodes(i, j, k)
+            .map(|m| [0, 1, 2].map(|d| b.node.x[d][m]));
+        let x = hex_centroid(&p);
+        let (eps_p, damage) = plastic(b, c);
+        [
+            x[0],
+            x[1],
+            x[2],
+            b.cell.volume[c],
+            b.mass[c],
+            b.cell.density[c],
+            b.cell.pressure[c],
+            b.cell.energy[c],
+            eps_p,
+            damage,
+        ]
+    });
+    IBox::new([0; 3], n.map(|v| v - 1))
+        .iter()
+        .zip(values)
+        .map(|(g, v)| CellRecord3 {
+            level: 0,
+            ijk: g,
+            centroid: [v[0], v[1], v[2]],
+            volume: v[3],
+            mass: v[4],
+            rho: v[5],
+            p: v[6],
+            e: v[7],
+            eps_p: v[8],
+            damage: v[9],
+            failed: failed(v[9]),
+        })
+        .collect()
 }
 
 /// The rows of `nodes.csv`, each node once, in the level's storage order
-/// (x fastest), from the level's blocks on this process.
+/// (x fastest), on every rank.
 pub fn node_records(level: &HexLevel) -> Vec<NodeRecord3> {
-    let n = level.domain.cells.shape().map(|v| v as usize + 1);
-    let mut rows = Vec::with_capacity(n[0] * n[1] * n[2]);
-    for (_, b) in level.owned() {
-        rows.extend(
-            b.owned_nodes()
-                .filter(|&(i, j, k)| b.counts_node(i, j, k))
-                .map(|(i, j, k)| {
-                    let m = b.ext.node(i, j, k);
-                    let g = b.global([i, j, k]);
-                    let key = g[0] as usize + n[0] * (g[1] as usize + n[1] * g[2] as usize);
-                    let row = NodeRecord3 {
-                        ijk: g.map(|v| v as i64),
-                        x: [0, 1, 2].map(|d| b.node.x[d][m]),
-                        u: [0, 1, 2].map(|d| b.node.u[d][m]),
-                    };
-                    (key, row)
-                }),
-        );
-    }
-    rows.sort_unstable_by_key(|(k, _)| *k);
-    rows.into_iter().map(|(_, r)| r).collect()
+    let n = level.domain.cells.shape();
+    let values = level.gather_nodes(|b, m| {
+        let (x, u) = (&b.node.x, &b.node.u);
+        [x[0][m], x[1][m], x[2][m], u[0][m], u[1][m], u[2][m]]
+    });
+    IBox::new([0; 3], n)
+        .iter()
+        .zip(values)
+        .map(|(g, v)| NodeRecord3 {
+            ijk: g,
+            x: [v[0], v[1], v[2]],
+            u: [v[3], v[4], v[5]],
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -13,7 +13,7 @@ use super::schema::{BoundaryKind, Component, MeshSpec, RegionSpec, Scene, Side, 
 use crate::amr::hex_level::HexLevel;
 use crate::bc::VelocityTable;
 use crate::boxes::IBox;
-use crate::comm::Serial;
+use crate::comm::{Comm, Serial};
 use crate::error::SolverError;
 use crate::kernels::hex::extent::Extent3;
 use crate::kernels::hex::lagrange::{Block, Face, HexMaterial, NodeLoad, Params, Placement};
@@ -76,8 +76,14 @@ impl BoxMesh {
     }
 }
 
-/// Build the run of a validated 3D scene.
+/// Build the run of a validated 3D scene on one process.
 pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
+    build_hex_on(scene, Arc::new(Serial))
+}
+
+/// Build the run of a validated 3D scene over the ranks of `comm`: each
+/// rank builds the blocks it owns.
+pub fn build_hex_on(scene: &Scene, comm: Arc<dyn Comm>) -> Result<HexSimulation, SolverError> {
     let MeshSpec::Box {
         lo,
         hi,
@@ -322,7 +328,7 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
             .collect();
         block
     };
-    let level = HexLevel::new(whole, boxes, faces, GHOSTS, Arc::new(Serial), make);
+    let level = HexLevel::new(whole, boxes, faces, GHOSTS, comm, make);
 
     // Probes: the nearest node, or the cell whose centroid is nearest.
     let mut probes = Vec::new();
@@ -363,6 +369,6 @@ pub fn build_hex(scene: &Scene) -> Result<HexSimulation, SolverError> {
         .owned()
         .map(|(_, b)| b.initial_dt(control.cfl))
         .fold(f64::INFINITY, f64::min);
-    let dt0 = first_step(t, &control, initial_dt);
+    let dt0 = first_step(t, &control, level.comm().min(initial_dt));
     HexSimulation::new(scene.scene.title.clone(), level, prm, control, dt0, probes)
 }

@@ -16,6 +16,7 @@
 use super::{EnergyAudit, RetryPolicy, TimeControl, Timers};
 use crate::amr::hex_level::{HexLevel, LevelFault};
 use crate::checkpoint::{HEX_CELL_ARRAYS, HEX_NODE_ARRAYS, HEX_STRESS_ARRAYS, HexState};
+use crate::comm::{all_gather, any};
 use crate::diagnostics::hex::{self as diag, CellRecord3, NodeRecord3};
 use crate::diagnostics::{Energies, Maxima};
 use crate::error::{CellLoc3, SolverError};
@@ -78,7 +79,7 @@ impl HexSimulation {
         dt0: f64,
         probes: Vec<Probe3>,
     ) -> Result<Self, SolverError> {
-        let fails = level.owned().any(|(_, b)| b.fails());
+        let fails = any(level.comm(), level.owned().any(|(_, b)| b.fails()));
         let mut sim = HexSimulation {
             title,
             fails,
@@ -105,20 +106,36 @@ impl HexSimulation {
         if let Err(f) = sim.level.check_mesh() {
             return Err(sim.fault_error(f, 0.0));
         }
-        let bad = sim.level.owned().find_map(|(_, b)| {
-            b.interior()
-                .find(|&(i, j, k)| {
-                    let c = b.ext.cell(i, j, k);
-                    !(b.cell.pressure[c].is_finite() && b.cell.sound_speed[c].is_finite())
-                })
-                .map(|(i, j, k)| (b, b.ext.cell(i, j, k), b.global([i, j, k])))
-        });
-        if let Some((b, c, [i, j, k])) = bad {
+        // The first cell in the level's storage order whose initial state
+        // the equation of state does not take: (plane, row, cell), its
+        // material, density and energy.
+        let bad: Vec<BadCell> = sim
+            .level
+            .owned()
+            .filter_map(|(_, b)| {
+                b.interior()
+                    .find(|&(i, j, k)| {
+                        let c = b.ext.cell(i, j, k);
+                        !(b.cell.pressure[c].is_finite() && b.cell.sound_speed[c].is_finite())
+                    })
+                    .map(|(i, j, k)| {
+                        let c = b.ext.cell(i, j, k);
+                        let [gi, gj, gk] = b.global([i, j, k]).map(|v| v as i64);
+                        let what = [b.cell.density[c], b.cell.energy[c]];
+                        ([gk, gj, gi], (u64::from(b.material[c]), what))
+                    })
+            })
+            .collect();
+        let bad = if sim.level.comm().size() == 1 {
+            bad
+        } else {
+            all_gather(sim.level.comm(), &bad)
+        };
+        if let Some(([k, j, i], (mat, [rho, e]))) = bad.into_iter().min_by_key(|(key, _)| *key) {
             return Err(SolverError::scene(
-                format!("material[{}]", b.material[c]),
+                format!("material[{mat}]"),
                 format!(
-                    "the initial state of cell ({i}, {j}, {k}) (density {}, energy {}) is outside the equation of state's range",
-                    b.cell.density[c], b.cell.energy[c]
+                    "the initial state of cell ({i}, {j}, {k}) (density {rho}, energy {e}) is outside the equation of state's range"
                 ),
             ));
         }
@@ -170,7 +187,7 @@ impl HexSimulation {
     /// Where level cell `cell` is at the last good state.
     fn loc(&self, cell: [isize; 3]) -> CellLoc3 {
         let g = cell.map(|c| c as i64);
-        let centroid = self.level.cell_at(g).map_or([f64::NAN; 3], |(b, _)| {
+        let mine = self.level.cell_at(g).map(|(b, _)| {
             let l: [isize; 3] = std::array::from_fn(|d| cell[d] - b.origin[d] as isize);
             let p = b
                 .ext
@@ -178,6 +195,7 @@ impl HexSimulation {
                 .map(|m| [0, 1, 2].map(|d| b.node.x[d][m]));
             hex_centroid(&p)
         });
+        let centroid = self.level.share(mine).unwrap_or([f64::NAN; 3]);
         CellLoc3 { cell: g, centroid }
     }
 
@@ -360,23 +378,22 @@ impl HexSimulation {
         let mut out = Vec::new();
         for p in &self.probes {
             match p.target {
-                ProbeTarget3::Node(g) => match self.level.node_at(g) {
-                    Some((b, m)) => {
-                        out.extend((0..3).map(|d| b.node.x[d][m]));
-                        out.extend((0..3).map(|d| b.node.u[d][m]));
-                    }
-                    None => out.extend([f64::NAN; 6]),
-                },
+                ProbeTarget3::Node(g) => {
+                    let mine = self.level.node_at(g).map(|(b, m)| {
+                        let (x, u) = (&b.node.x, &b.node.u);
+                        [x[0][m], x[1][m], x[2][m], u[0][m], u[1][m], u[2][m]]
+                    });
+                    out.extend(self.level.share(mine).unwrap_or([f64::NAN; 6]));
+                }
                 ProbeTarget3::Cell(g) => {
-                    let Some((b, c)) = self.level.cell_at(g) else {
-                        out.extend([f64::NAN; 4]);
-                        continue;
-                    };
-                    let (eps, d) = b
-                        .stress
-                        .as_ref()
-                        .map_or((0.0, 0.0), |s| (s.eps_p[c], s.damage[c]));
-                    out.extend([b.cell.pressure[c], b.cell.density[c], eps, d]);
+                    let mine = self.level.cell_at(g).map(|(b, c)| {
+                        let (eps, d) = b
+                            .stress
+                            .as_ref()
+                            .map_or((0.0, 0.0), |s| (s.eps_p[c], s.damage[c]));
+                        [b.cell.pressure[c], b.cell.density[c], eps, d]
+                    });
+                    out.extend(self.level.share(mine).unwrap_or([f64::NAN; 4]));
                 }
             }
         }
@@ -392,54 +409,57 @@ impl HexSimulation {
     /// another `mesh.max_patch`.
     pub fn run_state(&self) -> HexState {
         let [nx, ny, nz] = self.shape();
-        let ncell = nx * ny * nz;
-        let nnode = (nx + 1) * (ny + 1) * (nz + 1);
-        let cell_at = |g: [isize; 3]| g[0] as usize + nx * (g[1] as usize + ny * g[2] as usize);
-        let node_at =
-            |g: [isize; 3]| g[0] as usize + (nx + 1) * (g[1] as usize + (ny + 1) * g[2] as usize);
-        let solid = self.level.owned().any(|(_, b)| b.stress.is_some());
-        let mut node = vec![vec![0.0; nnode]; HEX_NODE_ARRAYS.len()];
-        let mut cell = vec![vec![0.0; ncell]; HEX_CELL_ARRAYS.len()];
-        let mut stress = if solid {
-            vec![vec![0.0; ncell]; HEX_STRESS_ARRAYS.len()]
+        let solid = any(
+            self.level.comm(),
+            self.level.owned().any(|(_, b)| b.stress.is_some()),
+        );
+        let node = transpose(self.level.gather_nodes(|b, m| {
+            let (x, u) = (&b.node.x, &b.node.u);
+            [
+                x[0][m],
+                x[1][m],
+                x[2][m],
+                u[0][m],
+                u[1][m],
+                u[2][m],
+                b.node_mass[m],
+            ]
+        }));
+        let cell = transpose(self.level.gather_cells(|b, c| {
+            let q = &b.cell;
+            [
+                b.mass[c],
+                q.volume[c],
+                q.density[c],
+                q.energy[c],
+                q.pressure[c],
+                q.sound_speed[c],
+                b.failure_scale[c],
+            ]
+        }));
+        let stress = if solid {
+            transpose(self.level.gather_cells(|b, c| {
+                let s = b
+                    .stress
+                    .as_ref()
+                    .expect("a solid level's blocks carry stress");
+                [
+                    s.s[0][c],
+                    s.s[1][c],
+                    s.s[2][c],
+                    s.s[3][c],
+                    s.s[4][c],
+                    s.eps_p[c],
+                    s.hardening[c],
+                    s.damage[c],
+                ]
+            }))
         } else {
             Vec::new()
         };
-        for (_, b) in self.level.owned() {
-            for (i, j, k) in b.owned_nodes() {
-                let (m, g) = (b.ext.node(i, j, k), node_at(b.global([i, j, k])));
-                for d in 0..3 {
-                    node[d][g] = b.node.x[d][m];
-                    node[3 + d][g] = b.node.u[d][m];
-                }
-                node[6][g] = b.node_mass[m];
-            }
-            let c = &b.cell;
-            let arrays = [
-                &b.mass,
-                &c.volume,
-                &c.density,
-                &c.energy,
-                &c.pressure,
-                &c.sound_speed,
-                &b.failure_scale,
-            ];
-            for (i, j, k) in b.interior() {
-                let (m, g) = (b.ext.cell(i, j, k), cell_at(b.global([i, j, k])));
-                for (to, from) in cell.iter_mut().zip(arrays) {
-                    to[g] = from[m];
-                }
-                if let Some(s) = &b.stress {
-                    let from = s.s.iter().chain([&s.eps_p, &s.hardening, &s.damage]);
-                    for (to, from) in stress.iter_mut().zip(from) {
-                        to[g] = from[m];
-                    }
-                }
-            }
-        }
         HexState {
             cells: [nx, ny, nz],
-            ng: self.level.blocks[0].ext.ng,
+            ng: self.level.ghosts(),
             t: self.level.time(),
             cycle: self.cycle,
             t_end: self.control.t_end,
@@ -461,11 +481,12 @@ impl HexSimulation {
 
     /// Put `state` (from [`HexSimulation::run_state`] of a run of the same
     /// scene, on any blocks) into this freshly built run: it continues
-    /// bit-identically. The work of the faces so far goes to the first
-    /// block (a sum of the blocks' shares continues it to round-off).
+    /// bit-identically. Each rank takes its blocks' part. The work of the
+    /// faces so far goes to the first block (a sum of the blocks' shares
+    /// continues it to round-off).
     pub fn restore(mut self, state: &HexState) -> Result<Self, SolverError> {
         let shape = self.shape();
-        let ng = self.level.blocks[0].ext.ng;
+        let ng = self.level.ghosts();
         if state.cells != shape || state.ng != ng {
             return Err(SolverError::Restart(format!(
                 "the checkpoint holds a {:?} block with {} ghost layers, the scene a {:?} block with {}",
@@ -494,7 +515,10 @@ impl HexSimulation {
         sized(&state.node, &HEX_NODE_ARRAYS, nnode, "node")?;
         sized(&state.cell, &HEX_CELL_ARRAYS, ncell, "cell")?;
         check_hex_values(state).map_err(SolverError::Restart)?;
-        let solid = self.level.owned().any(|(_, b)| b.stress.is_some());
+        let solid = any(
+            self.level.comm(),
+            self.level.owned().any(|(_, b)| b.stress.is_some()),
+        );
         if solid {
             sized(&state.stress, &HEX_STRESS_ARRAYS, ncell, "stress")?;
         } else if !state.stress.is_empty() {
@@ -505,7 +529,6 @@ impl HexSimulation {
         let cell_at = |g: [isize; 3]| g[0] as usize + nx * (g[1] as usize + ny * g[2] as usize);
         let node_at =
             |g: [isize; 3]| g[0] as usize + (nx + 1) * (g[1] as usize + (ny + 1) * g[2] as usize);
-        let first = self.level.owned().next().map(|(k, _)| k);
         let owned: Vec<usize> = self.level.owned().map(|(k, _)| k).collect();
         for k in owned {
             let b = &mut self.level.blocks[k];
@@ -551,11 +574,7 @@ impl HexSimulation {
                     }
                 }
             }
-            b.boundary_work = if Some(k) == first {
-                state.boundary_work
-            } else {
-                0.0
-            };
+            b.boundary_work = if k == 0 { state.boundary_work } else { 0.0 };
         }
         self.level.set_time(state.t);
         self.cycle = state.cycle;
@@ -579,6 +598,17 @@ impl HexSimulation {
         self.first_failure = state.first_failure;
         Ok(self)
     }
+}
+
+/// A cell whose initial state the equation of state does not take: its
+/// (plane, row, cell) in the level, material, density and energy.
+type BadCell = ([i64; 3], (u64, [f64; 2]));
+
+/// The columns of rows of `N` values.
+fn transpose<const N: usize>(rows: Vec<[f64; N]>) -> Vec<Vec<f64>> {
+    (0..N)
+        .map(|q| rows.iter().map(|r| r[q]).collect())
+        .collect()
 }
 
 /// Whether the arrays and clock of a 3D state are ones a step can take:

@@ -90,6 +90,17 @@ impl Extent3 {
             (n / p) as isize - g,
         )
     }
+    /// Local cell `(i, j, k)` of a cell storage index.
+    #[inline]
+    pub fn cell_ijk(&self, c: usize) -> (isize, isize, isize) {
+        let (r, p) = (self.cell_row(), self.cell_plane());
+        let g = self.ng as isize;
+        (
+            (c % r) as isize - g,
+            ((c % p) / r) as isize - g,
+            (c / p) as isize - g,
+        )
+    }
     /// Storage indices of the eight nodes of local cell `(i, j, k)` in corner
     /// order: corner `a` is node `(i + a₀, j + a₁, k + a₂)` with `a = a₀ + 2a₁
     /// + 4a₂` (the order of [`super::geometry`]).
@@ -142,6 +153,7 @@ mod tests {
                     let c = e.cell(i, j, k);
                     assert!(!seen[c]);
                     seen[c] = true;
+                    assert_eq!(e.cell_ijk(c), (i, j, k));
                 }
             }
         }
