@@ -1241,7 +1241,7 @@ fn force_planes(ctx: &ForceCtx<'_>, o: ForceOut<'_>) {
     let planes = o.qmax.len() / e.cell_plane();
     let (i0, nx) = (ctx.cols[0], (ctx.cols[1] - ctx.cols[0] + 1) as usize);
     for k in o.k0..o.k0 + planes as isize {
-        for j in ctx.rows[0]..=ctx.rows[1] {
+        for j in ctx.rows[0]..ctx.rows[1] + 1 {
             let rows = NodeRows::new(e, ctx.node, i0, nx, j, k);
             let c0 = e.cell(i0, j, k);
             let density = &ctx.cell.density[c0..c0 + nx];
@@ -1377,13 +1377,12 @@ fn accelerate_planes(ctx: &NodeCtx<'_>, o: NodeOut<'_>) -> f64 {
                 }
                 let inv = ctx.dt / mass;
                 let fixed = prescribed(e, &ctx.faces, [i as isize, j, k]);
-                let counts = row_counts && ((i as isize) < n[0] || ctx.counts_top[0]);
                 for d in 0..3 {
                     let u0 = u_row[d][i];
                     let free = u0 + f[d] * inv;
                     out[d][l0 + i] = match fixed[d] {
                         Some(v) => {
-                            if counts {
+                            if row_counts && ((i as isize) < n[0] || ctx.counts_top[0]) {
                                 work += mass * (v - free) * 0.5 * (u0 + v);
                             }
                             v
@@ -1597,20 +1596,21 @@ fn cell_planes<const CORRECTOR: bool>(
     };
     let (i0, w) = (ctx.cols[0], (ctx.cols[1] - ctx.cols[0] + 1) as usize);
     let n = [e.nx as isize, e.ny as isize, e.nz as isize];
+    // A ghost cell's fault is its owner's to report; the ghost is left as
+    // it is (asked on the fault's path only).
+    let interior = |i: isize, j: isize, k: isize| {
+        CORRECTOR || (0..n[0]).contains(&i) && (0..n[1]).contains(&j) && (0..n[2]).contains(&k)
+    };
     for k in o.k0..o.k0 + planes as isize {
-        for j in ctx.rows[0]..=ctx.rows[1] {
+        for j in ctx.rows[0]..ctx.rows[1] + 1 {
             let (rows0, rows1) = (
                 NodeRows::new(e, ctx.node, i0, w, j, k),
                 NodeRows::new(e, ctx.node_1, i0, w, j, k),
             );
-            for i in ctx.cols[0]..=ctx.cols[1] {
+            for i in ctx.cols[0]..ctx.cols[1] + 1 {
                 let c = e.cell(i, j, k);
                 let l = c - base;
                 let iu = (i - i0) as usize;
-                // A ghost cell's fault is its owner's to report; the ghost
-                // is left as it is.
-                let interior = CORRECTOR
-                    || (0..n[0]).contains(&i) && (0..n[1]).contains(&j) && (0..n[2]).contains(&k);
                 let n0: [NodeValues3; 8] =
                     std::array::from_fn(|a| rows0.values((a >> 1) & 3, iu + 1 + (a & 1)));
                 let n1: [NodeValues3; 8] =
@@ -1626,7 +1626,7 @@ fn cell_planes<const CORRECTOR: bool>(
                     corner_vectors(&p1)
                 };
                 if !(v1 > 0.0) {
-                    if !interior {
+                    if !interior(i, j, k) {
                         continue;
                     }
                     return Err(Fault::NegativeVolume {
@@ -1648,7 +1648,7 @@ fn cell_planes<const CORRECTOR: bool>(
                 let mat = &ctx.materials[ctx.material[c] as usize];
                 let st = mat.eos.state(rho1, e1);
                 if !(e1.is_finite() && st.pressure.is_finite()) {
-                    if !interior {
+                    if !interior(i, j, k) {
                         continue;
                     }
                     return Err(Fault::NonFinite {
