@@ -21,12 +21,10 @@
 //! add one partial per block in block order, so they depend on the layout
 //! of blocks at round-off only, never on the rank count.
 
-use crate::boxes::{BoxArray, Domain, IBox};
+use crate::boxes::{Domain, IBox};
 use crate::comm::{Comm, Serial, all_gather, min_loc, ordered_sum};
-use crate::distribution::DistributionMap;
-use crate::distribution::ghost::{
-    ExchangeBuffers, GhostPlan, GhostStore, SlotKind, StorageMap, exchange,
-};
+use crate::distribution::ghost::{GhostStore, SlotKind, StorageMap};
+use crate::distribution::layout::Layout;
 use crate::kernels::hex::extent::Extent3;
 use crate::kernels::hex::lagrange::{Block, DtLimit3, Face, Fault, Params, Placement};
 use rayon::prelude::*;
@@ -262,11 +260,8 @@ pub struct HexLevel {
     /// The blocks in level order: this rank's with their fields, the
     /// others' as shells (extent and origin only).
     pub blocks: Vec<Block>,
-    boxes: BoxArray<3>,
-    plan: GhostPlan<3>,
-    buffers: ExchangeBuffers,
-    dist: DistributionMap,
-    comm: Arc<dyn Comm>,
+    /// The block boxes, who owns each, the ranks, and the ghost copies.
+    layout: Layout<3>,
     /// Time of level n.
     t: f64,
 }
@@ -290,8 +285,7 @@ impl HexLevel {
             cells,
             periodic: [false; 3],
         };
-        let dist = DistributionMap::for_level(&boxes, comm.size());
-        let me = comm.rank();
+        let layout = Layout::new(&boxes, &domain, ng, comm);
         let level = cells.shape().map(|n| n as usize);
         let blocks: Vec<Block> = boxes
             .par_iter()
@@ -307,23 +301,17 @@ impl HexLevel {
                     origin: b.lo,
                     level,
                 };
-                if dist.owns(me, k) {
+                if layout.owns(k) {
                     make(place, ext, faces)
                 } else {
                     Block::shell(place, ext, faces)
                 }
             })
             .collect();
-        let boxes = BoxArray::new(boxes);
-        let plan = GhostPlan::build(&boxes, &domain, ng as i64);
         HexLevel {
             domain,
             blocks,
-            boxes,
-            plan,
-            buffers: ExchangeBuffers::default(),
-            dist,
-            comm,
+            layout,
             t: 0.0,
         }
     }
@@ -340,7 +328,7 @@ impl HexLevel {
 
     /// The blocks' boxes.
     pub fn boxes(&self) -> &[IBox<3>] {
-        self.boxes.boxes()
+        self.layout.boxes().boxes()
     }
 
     /// Time of level n.
@@ -369,7 +357,7 @@ impl HexLevel {
     /// The block this rank owns holding level cell `g`, and its storage
     /// index there.
     pub fn cell_at(&self, g: [i64; 3]) -> Option<(&Block, usize)> {
-        let k = self.boxes.find(g)?;
+        let k = self.layout.boxes().find(g)?;
         let b = &self.blocks[k];
         self.owns(k).then(|| {
             let l: [isize; 3] = std::array::from_fn(|d| (g[d] - b.origin[d]) as isize);
@@ -382,7 +370,7 @@ impl HexLevel {
     pub fn node_at(&self, g: [i64; 3]) -> Option<(&Block, usize)> {
         (0..8)
             .map(|a| [g[0] - (a & 1), g[1] - ((a >> 1) & 1), g[2] - (a >> 2)])
-            .filter_map(|c| self.boxes.find(c))
+            .filter_map(|c| self.layout.boxes().find(c))
             .find(|&k| self.owns(k))
             .map(|k| {
                 let b = &self.blocks[k];
@@ -445,15 +433,15 @@ impl HexLevel {
                     .collect::<Vec<_>>()
             })
             .collect();
-        let all = if self.comm.size() == 1 {
+        let all = if self.layout.comm().size() == 1 {
             mine
         } else {
-            all_gather(&*self.comm, &mine)
+            all_gather(self.layout.comm(), &mine)
         };
         // Every rank's blocks in order, each block's items in order.
         let mut values = all.into_iter();
-        for r in 0..self.comm.size() {
-            for k in self.dist.owned(r) {
+        for r in 0..self.layout.comm().size() {
+            for k in self.layout.dist().owned(r) {
                 let b = &self.blocks[k];
                 for l in Self::items(b, nodes) {
                     if let Some(v) = values.next() {
@@ -468,11 +456,11 @@ impl HexLevel {
     /// The one value some rank has (`Some` on the rank that owns what it
     /// reads, `None` elsewhere), on every rank; `None` if none has it.
     pub fn share<const N: usize>(&self, local: Option<[f64; N]>) -> Option<[f64; N]> {
-        if self.comm.size() == 1 {
+        if self.layout.comm().size() == 1 {
             return local;
         }
         let mine: Vec<[f64; N]> = local.into_iter().collect();
-        all_gather(&*self.comm, &mine).into_iter().next()
+        all_gather(self.layout.comm(), &mine).into_iter().next()
     }
 
     /// Check the mesh at level n: the first inverted corner in the level's
@@ -490,12 +478,12 @@ impl HexLevel {
 
     /// Whether this rank owns block `k`.
     pub fn owns(&self, k: usize) -> bool {
-        self.dist.owns(self.comm.rank(), k)
+        self.layout.owns(k)
     }
 
     /// The ranks the level is spread over.
     pub fn comm(&self) -> &dyn Comm {
-        &*self.comm
+        self.layout.comm()
     }
 
     /// This rank's blocks and their numbers.
@@ -508,24 +496,17 @@ impl HexLevel {
 
     /// Copy the ghosts `slots` name from the neighbouring blocks.
     fn exchange(&mut self, slots: &[Slot3]) {
-        exchange(
-            &mut self.blocks,
-            &self.plan,
-            &self.dist,
-            &*self.comm,
-            &mut self.buffers,
-            slots,
-        );
+        self.layout.exchange(&mut self.blocks, slots);
     }
 
     /// Run `f` on every owned block in parallel (blocks in parallel, each
     /// block's planes in parallel inside), collecting per block.
     fn each<R: Send>(&mut self, f: impl Fn(&mut Block) -> R + Sync + Send) -> Vec<(usize, R)> {
-        let (dist, me) = (&self.dist, self.comm.rank());
+        let layout = &self.layout;
         self.blocks
             .par_iter_mut()
             .enumerate()
-            .filter(|(k, _)| dist.owns(me, *k))
+            .filter(|(k, _)| layout.owns(*k))
             .map(|(k, b)| (k, f(b)))
             .collect()
     }
@@ -542,10 +523,10 @@ impl HexLevel {
                 Some((order_key(fault_cell(&f)), (k as u64, fault_to_wire(&f))))
             })
             .collect();
-        let all = if self.comm.size() == 1 {
+        let all = if self.layout.comm().size() == 1 {
             mine
         } else {
-            all_gather(&*self.comm, &mine)
+            all_gather(self.layout.comm(), &mine)
         };
         let (_, (k, w)) = all.into_iter().min_by_key(|(key, _)| *key)?;
         Some(LevelFault {
@@ -593,7 +574,7 @@ impl HexLevel {
             self.blocks[k].finish(dt, work);
         }
         self.t += dt;
-        let (dt_next, key) = min_loc(&*self.comm, limit).unwrap_or((f64::INFINITY, [0; 3]));
+        let (dt_next, key) = min_loc(self.layout.comm(), limit).unwrap_or((f64::INFINITY, [0; 3]));
         Ok(DtLimit3 {
             dt: dt_next,
             cell: [key[2] as isize, key[1] as isize, key[0] as isize],
@@ -610,7 +591,7 @@ impl HexLevel {
                 (k as u64, [ke, ie])
             })
             .collect();
-        let [ke, ie] = ordered_sum(&*self.comm, &parts);
+        let [ke, ie] = ordered_sum(self.layout.comm(), &parts);
         (ke, ie)
     }
 
@@ -620,7 +601,7 @@ impl HexLevel {
             .owned()
             .map(|(k, b)| (k as u64, [b.total_mass()]))
             .collect();
-        ordered_sum(&*self.comm, &parts)[0]
+        ordered_sum(self.layout.comm(), &parts)[0]
     }
 
     /// Work done on the level by its pistons and loads so far.
@@ -629,7 +610,7 @@ impl HexLevel {
             .owned()
             .map(|(k, b)| (k as u64, [b.boundary_work]))
             .collect();
-        ordered_sum(&*self.comm, &parts)[0]
+        ordered_sum(self.layout.comm(), &parts)[0]
     }
 }
 

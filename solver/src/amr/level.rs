@@ -8,7 +8,8 @@ use crate::bc::{FaceFill, PatchBc};
 use crate::boxes::{BoxArray, Domain, IBox};
 use crate::comm::{Comm, Serial, all_gather};
 use crate::distribution::DistributionMap;
-use crate::distribution::ghost::{ExchangeBuffers, GhostPlan, Slot, exchange};
+use crate::distribution::ghost::{ExchangeBuffers, GhostPlan, Slot};
+use crate::distribution::layout::Layout;
 use crate::kernels::quad::lagrange;
 use crate::kernels::quad::lagrange::cells::Fault;
 use crate::kernels::quad::remap::state::PatchAle;
@@ -51,10 +52,9 @@ pub struct Level {
     pub patches: Vec<Patch>,
     /// What the level keeps beside each patch's fields, in patch order.
     pub work: Vec<PatchWork>,
-    /// Same-level ghost copies.
-    pub plan: GhostPlan<2>,
-    /// Message buffers of the same-level copies.
-    buffers: ExchangeBuffers,
+    /// The patch boxes, who owns each, the ranks, and the same-level ghost
+    /// copies.
+    layout: Layout<2>,
     /// The copies of [`Level::sync_shared_nodes`] (planned at its first
     /// call: only an Eulerian hierarchy needs them) and their buffers.
     shared: Option<(GhostPlan<2>, ExchangeBuffers)>,
@@ -72,15 +72,9 @@ pub struct Level {
     remap_cells: Vec<CellField>,
     /// Slots a remap sweep changes.
     remap_slots: Vec<Slot>,
-    /// The patch boxes, indexed for intersection queries.
-    boxes: BoxArray<2>,
     /// Interior cells the Lagrange step computes on each patch, every rank's
     /// (what [`Patch::num_computed_cells`] says on the owner).
     computed: Vec<usize>,
-    /// Who owns which patch.
-    dist: DistributionMap,
-    /// The ranks the level is spread over.
-    comm: Arc<dyn Comm>,
     /// Corner forces lent to the patches for each Lagrange stage, unless
     /// they keep their own ([`Level::keep_corners`]).
     corners: lagrange::CornerPool,
@@ -181,13 +175,12 @@ impl Level {
             axisymmetric,
         } = shape;
         let strength = carried.strength();
-        let dist = DistributionMap::for_level(boxes, comm.size());
-        let me = comm.rank();
+        let layout = Layout::new(boxes, &domain, ng, comm);
         let mut patches: Vec<Patch> = boxes
             .iter()
             .enumerate()
             .map(|(k, b)| {
-                if dist.owns(me, k) {
+                if layout.owns(k) {
                     Patch::new(*b, ng, carried)
                 } else {
                     Patch::shell(*b, ng, carried)
@@ -211,7 +204,7 @@ impl Level {
                 domain.periodic[d] || (g[d] >= domain.cells.lo[d] && g[d] <= domain.cells.hi[d])
             })
         };
-        let array = BoxArray::new(boxes.to_vec());
+        let array = layout.boxes();
         let covered = |g: [i64; 2]| {
             shifts
                 .iter()
@@ -312,13 +305,11 @@ impl Level {
                     if gc != g {
                         continue;
                     }
-                    owned[p.ext.node(i, j)] =
-                        node_owner(&array, g, wrap).map(|(o, _)| o) == Some(k);
+                    owned[p.ext.node(i, j)] = node_owner(array, g, wrap).map(|(o, _)| o) == Some(k);
                 }
             }
             p.owned = owned;
         }
-        let plan = GhostPlan::build(&array, &domain, ng as i64);
         let cell_slots: Vec<CellField> = CELL_FIELDS
             .iter()
             .filter(|f| carried.has(f.field))
@@ -362,8 +353,6 @@ impl Level {
             ng,
             patches,
             work,
-            plan,
-            buffers: ExchangeBuffers::default(),
             shared: None,
             cell_slots,
             mid_slots,
@@ -372,10 +361,8 @@ impl Level {
             step_slots,
             remap_cells,
             remap_slots,
-            dist,
-            comm,
+            layout,
             computed: boxes.iter().map(|b| b.num_cells() as usize).collect(),
-            boxes: array,
             corners: lagrange::CornerPool::new(rayon::current_num_threads()),
         }
     }
@@ -410,14 +397,7 @@ impl Level {
 
     /// Same-level copies of `slots` only (no mirrors at the physical faces).
     pub fn exchange(&mut self, slots: &[Slot]) {
-        exchange(
-            &mut self.patches,
-            &self.plan,
-            &self.dist,
-            &*self.comm,
-            &mut self.buffers,
-            slots,
-        );
+        self.layout.exchange(&mut self.patches, slots);
     }
 
     /// Make the nodes patches share (edges and corners) equal to their
@@ -433,7 +413,7 @@ impl Level {
             Slot::Node(NodeField::U),
             Slot::Node(NodeField::V),
         ];
-        let (boxes, domain) = (&self.boxes, self.domain);
+        let (boxes, domain) = (self.layout.boxes(), self.domain);
         let (plan, bufs) = self.shared.get_or_insert_with(|| {
             // The owner from the boxes alone (as [`Level::new`] marks
             // `owned`), so every rank plans the same copies.
@@ -451,14 +431,8 @@ impl Level {
             });
             (plan, ExchangeBuffers::default())
         });
-        exchange(
-            &mut self.patches,
-            plan,
-            &self.dist,
-            &*self.comm,
-            bufs,
-            &slots,
-        );
+        self.layout
+            .exchange_with(&mut self.patches, plan, bufs, &slots);
         // And the ghost copies of those nodes.
         self.exchange(&slots);
     }
@@ -473,18 +447,16 @@ impl Level {
             Fill::Remap => (&self.remap_slots, Some(&self.remap_cells)),
             Fill::Predicted => (&self.mid_slots, None),
         };
-        exchange(
-            &mut self.patches,
-            &self.plan,
-            &self.dist,
-            &*self.comm,
-            &mut self.buffers,
-            slots,
-        );
+        self.layout.exchange(&mut self.patches, slots);
         let Some(cells) = cells else {
             return;
         };
-        let (domain, faces, dist, me) = (&self.domain, &self.faces, &self.dist, self.comm.rank());
+        let (domain, faces, dist, me) = (
+            &self.domain,
+            &self.faces,
+            self.layout.dist(),
+            self.layout.comm().rank(),
+        );
         self.patches
             .par_iter_mut()
             .enumerate()
@@ -502,10 +474,9 @@ impl Level {
             "level {}: a level already spread over ranks is not spread again",
             self.index
         );
-        self.dist = DistributionMap::for_level(self.boxes.boxes(), comm.size());
-        let me = comm.rank();
+        self.layout.spread_over(comm);
         for (k, (p, w)) in self.patches.iter_mut().zip(&mut self.work).enumerate() {
-            if !self.dist.owns(me, k) {
+            if !self.layout.owns(k) {
                 // The links and the interface stay: they are metadata, and
                 // the owners of the sources read them to know what to send.
                 p.release();
@@ -514,29 +485,33 @@ impl Level {
                 w.ale = PatchAle::default();
             }
         }
-        self.comm = comm;
     }
 
     /// Who owns which patch.
     pub fn distribution(&self) -> &DistributionMap {
-        &self.dist
+        self.layout.dist()
     }
 
     /// The communicator of the ranks the level is spread over.
     pub fn comm(&self) -> &dyn Comm {
-        &*self.comm
+        self.layout.comm()
     }
 
     /// A handle on the communicator, to spread another level over the same
     /// ranks.
     pub fn shared_comm(&self) -> Arc<dyn Comm> {
-        self.comm.clone()
+        self.layout.shared_comm()
     }
 
     /// The patches' fields, what the level keeps beside them, who owns them
     /// and the ranks: the parts of the level a driver borrows at once.
     pub fn parts_mut(&mut self) -> (&mut [Patch], &mut [PatchWork], &DistributionMap, &dyn Comm) {
-        (&mut self.patches, &mut self.work, &self.dist, &*self.comm)
+        (
+            &mut self.patches,
+            &mut self.work,
+            self.layout.dist(),
+            self.layout.comm(),
+        )
     }
 
     /// Whether the patches keep their corner forces through a step and to
@@ -551,9 +526,9 @@ impl Level {
     /// hourglass filter; the same bits). Allocates or frees them when the
     /// answer changes (after a regrid).
     pub fn keep_corners(&mut self, keep: bool, lean: bool) {
-        let me = self.comm.rank();
+        let me = self.layout.comm().rank();
         for (k, (p, w)) in self.patches.iter().zip(&mut self.work).enumerate() {
-            if !self.dist.owns(me, k) || !p.holds_fields() {
+            if !self.layout.dist().owns(me, k) || !p.holds_fields() {
                 continue;
             }
             let keep = keep || p.compute.is_some();
@@ -583,7 +558,7 @@ impl Level {
         impl ParallelIterator<Item = (&mut Patch, &mut PatchWork)> + '_,
         &lagrange::CornerPool,
     ) {
-        let (dist, me) = (&self.dist, self.comm.rank());
+        let (dist, me) = (self.layout.dist(), self.layout.comm().rank());
         let it = self
             .patches
             .par_iter_mut()
@@ -609,7 +584,7 @@ impl Level {
         let mine = (0..self.work.len())
             .filter(|&k| self.owns(k))
             .find_map(|k| Some((k as u64, fault(&self.work[k])?)));
-        let first = if self.comm.size() == 1 {
+        let first = if self.layout.comm().size() == 1 {
             mine
         } else {
             all_gather(self.comm(), &mine.into_iter().collect::<Vec<_>>())
@@ -621,17 +596,17 @@ impl Level {
 
     /// The patches this rank owns, with their numbers, in order.
     pub fn owned(&self) -> impl Iterator<Item = (usize, &Patch)> + '_ {
-        let me = self.comm.rank();
+        let me = self.layout.comm().rank();
         self.patches
             .iter()
             .enumerate()
-            .filter(move |(k, _)| self.dist.owns(me, *k))
+            .filter(move |(k, _)| self.layout.dist().owns(me, *k))
     }
 
     /// Whether this rank owns patch `k`.
     #[inline]
     pub fn owns(&self, k: usize) -> bool {
-        self.dist.owns(self.comm.rank(), k)
+        self.layout.dist().owns(self.layout.comm().rank(), k)
     }
 
     /// Wrap an index into the domain along periodic directions (`node`: the
@@ -649,7 +624,7 @@ impl Level {
     /// The patch holding interior cell `g` and its local index.
     pub fn locate_cell(&self, g: [i64; 2]) -> Option<(usize, isize, isize)> {
         let g = self.wrap(g);
-        let k = self.boxes.find(g)?;
+        let k = self.layout.boxes().find(g)?;
         let p = &self.patches[k];
         let (i, j) = p.local(g);
         Some((k, i, j))
@@ -661,7 +636,7 @@ impl Level {
     pub fn locate_node(&self, g: [i64; 2]) -> Option<(usize, isize, isize)> {
         let g = self.wrap(g);
         // The node is corner (g − c) of the owner's cell c.
-        let (k, c) = node_owner(&self.boxes, g, |c| self.wrap(c))?;
+        let (k, c) = node_owner(self.layout.boxes(), g, |c| self.wrap(c))?;
         let (ci, cj) = self.patches[k].local(self.wrap(c));
         Some((k, ci + (g[0] - c[0]) as isize, cj + (g[1] - c[1]) as isize))
     }
@@ -698,7 +673,7 @@ impl Level {
             .owned()
             .map(|(k, p)| (k as u64, p.num_computed_cells() as u64))
             .collect();
-        let all = if self.comm.size() == 1 {
+        let all = if self.layout.comm().size() == 1 {
             mine
         } else {
             all_gather(self.comm(), &mine)
@@ -710,13 +685,13 @@ impl Level {
 
     /// The patch boxes.
     pub fn boxes(&self) -> &[IBox<2>] {
-        self.boxes.boxes()
+        self.layout.boxes().boxes()
     }
 
     /// The patch boxes with their intersection index (every process holds
     /// them).
     pub fn box_array(&self) -> &BoxArray<2> {
-        &self.boxes
+        self.layout.boxes()
     }
 
     /// Whether local cell `(i, j)` of patch `p` acts on that patch's nodes.

@@ -3,8 +3,11 @@
 //! from the patches that own the sources and unpacked into the patches that
 //! own the destinations, so that one code path serves one process and many;
 //! and the [`window`]s a rebuild of a level reads of patches other ranks own.
+//! A [`layout::Layout`] holds a level's boxes, owners, ranks and ghost plan
+//! in any dimension.
 
 pub mod ghost;
+pub mod layout;
 pub mod map;
 pub mod window;
 
