@@ -355,8 +355,10 @@ fn solve(
     if io_error.is_none() {
         io_error = hist.frame(&sim).err();
     }
-    // Every rank goes on or stops together.
-    io_error = first_error(&*comm, io_error.map_or(Ok(()), Err)).err();
+    // Rank 0's write errors are every rank's before the next gather, so
+    // every rank goes on or stops together.
+    let agree = |e: Option<String>| first_error(&*comm, e.map_or(Ok(()), Err)).err();
+    io_error = agree(io_error);
     while io_error.is_none() && !sim.finished() {
         if any(&*comm, stop.load(Ordering::SeqCst)) {
             failure = Some((
@@ -389,7 +391,7 @@ fn solve(
     // The last row is the state the files hold (a row for the same cycle
     // is not written twice).
     if io_error.is_none() {
-        io_error = hist.record(&mut sim).err();
+        io_error = agree(hist.record(&mut sim).err());
     }
     // The last frame of the recording, then everything logged on disk.
     if io_error.is_none() && hist.frames.is_some() && hist.last_frame != Some(sim.time()) {
@@ -400,6 +402,7 @@ fn solve(
     {
         io_error = rec.flush().map_err(|e| e.to_string()).err();
     }
+    io_error = agree(io_error);
     // A last dump of the state the run ends in, unless one was just written.
     if io_error.is_none()
         && hist.fields.is_some()
