@@ -228,23 +228,9 @@ fn a_3d_checkpoint_of_a_2_rank_run_continues_on_3_ranks_and_one_process_bit_iden
     let cps = checkpoints(&two);
     assert!(!cps.is_empty(), "{cps:?}");
     for n in [3, 1] {
-        let out = tmp(&format!("restart3d-on-{n}"));
-        let mut args = run_args(&scene, &out, &set);
-        args.extend(["--restart".into(), cps[0].to_string_lossy().into_owned()]);
-        let o = if n == 1 {
-            spall(&refs(&args))
-        } else {
-            output(mpirun(n, &args))
-        };
-        assert_ok(&o);
-        for f in ["cells.csv", "nodes.csv"] {
-            assert!(
-                std::fs::read(serial.join(f)).ok() == std::fs::read(out.join(f)).ok(),
-                "the 3D restart on {n} ranks ends elsewhere ({f})"
-            );
-        }
-        let (s, r) = (summary(&serial), summary(&out));
-        assert_eq!(r["ranks"], n as u64);
+        // The sums continue to round-off (the faces' work so far goes to
+        // the first block), so the cells and nodes are compared.
+        let (_, s, r) = continued("restart3d", &scene, &set, &cps[0], n, &serial);
         assert_eq!(r["cycles"], s["cycles"]);
     }
 }
@@ -393,23 +379,7 @@ fn a_checkpoint_written_in_parallel_on_2_ranks_continues_on_1_and_3_bit_identica
     // Continued on 3 ranks (each reading the patches it will own, from
     // whichever file holds them) and on one process: the serial run's end.
     for n in [3, 1] {
-        let out = tmp(&format!("restart-on-{n}"));
-        let mut args = run_args(&scene, &out, &set);
-        args.extend(["--restart".into(), cps[0].to_string_lossy().into_owned()]);
-        let o = if n == 1 {
-            spall(&refs(&args))
-        } else {
-            output(mpirun(n, &args))
-        };
-        assert_ok(&o);
-        for f in ["cells.csv", "nodes.csv"] {
-            assert!(
-                std::fs::read(serial.join(f)).ok() == std::fs::read(out.join(f)).ok(),
-                "the restart on {n} ranks ends elsewhere ({f})"
-            );
-        }
-        let (s, r) = (summary(&serial), summary(&out));
-        assert_eq!(r["ranks"], n as u64);
+        let (out, s, r) = continued("restart", &scene, &set, &cps[0], n, &serial);
         assert_eq!((&r["cycles"], &r["energy"]), (&s["cycles"], &s["energy"]));
         // It continued from the checkpoint: its history starts at that cycle,
         // and its rows are the serial run's from there on, byte for byte.
@@ -435,6 +405,37 @@ fn a_checkpoint_written_in_parallel_on_2_ranks_continues_on_1_and_3_bit_identica
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("part1.h5"), "{err}");
+}
+
+/// `scene` with `set` continued from checkpoint `cp` on `n` ranks (one
+/// process for 1): it ends on the cells and nodes of the `serial` run and
+/// reports `n` ranks. Its output folder, the serial run's summary and its.
+fn continued(
+    name: &str,
+    scene: &str,
+    set: &[&str],
+    cp: &Path,
+    n: usize,
+    serial: &Path,
+) -> (std::path::PathBuf, serde_json::Value, serde_json::Value) {
+    let out = tmp(&format!("{name}-on-{n}"));
+    let mut args = run_args(scene, &out, set);
+    args.extend(["--restart".into(), cp.to_string_lossy().into_owned()]);
+    let o = if n == 1 {
+        spall(&refs(&args))
+    } else {
+        output(mpirun(n, &args))
+    };
+    assert_ok(&o);
+    for f in ["cells.csv", "nodes.csv"] {
+        assert!(
+            std::fs::read(serial.join(f)).ok() == std::fs::read(out.join(f)).ok(),
+            "{name}: the restart on {n} ranks ends elsewhere ({f})"
+        );
+    }
+    let (s, r) = (summary(serial), summary(&out));
+    assert_eq!(r["ranks"], n as u64);
+    (out, s, r)
 }
 
 /// `spall ARGS` on `n` ranks, each rank's exit status recorded in `dir`:
