@@ -246,6 +246,41 @@ fn fault_from_wire((kind, c, corner, v): FaultWire) -> Fault {
     }
 }
 
+/// A block's fault: the storage-order key of its level cell, the block,
+/// and the fault with its cell a level index.
+type Found = ([i64; 3], usize, Fault);
+
+/// Block `k`'s fault `f` (local cell) as found at `origin`.
+fn found(k: usize, origin: [i64; 3], f: Fault) -> Found {
+    let f = shift_fault(f, origin);
+    (order_key(fault_cell(&f)), k, f)
+}
+
+/// The fault of the earlier cell.
+fn earlier(a: Found, b: Found) -> Found {
+    if b.0 < a.0 { b } else { a }
+}
+
+/// [`earlier`] of what each side found.
+fn earlier_of(a: Option<Found>, b: Option<Found>) -> Option<Found> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(earlier(a, b)),
+        (a, b) => a.or(b),
+    }
+}
+
+/// The smaller stable step, ties to the earlier cell.
+fn smaller(a: Option<(f64, [i64; 3])>, b: Option<(f64, [i64; 3])>) -> Option<(f64, [i64; 3])> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(if b.0 < a.0 || (b.0 == a.0 && b.1 < a.1) {
+            b
+        } else {
+            a
+        }),
+        (a, b) => a.or(b),
+    }
+}
+
 /// Storage order of a level cell: planes, then rows, then cells (as one
 /// block of the whole level stores them).
 fn order_key(c: [isize; 3]) -> [i64; 3] {
@@ -264,6 +299,9 @@ pub struct HexLevel {
     layout: Layout<3>,
     /// Time of level n.
     t: f64,
+    /// Each block's work of the constraint forces over the step, kept from
+    /// its correction to its finish.
+    works: Vec<f64>,
 }
 
 impl HexLevel {
@@ -287,6 +325,7 @@ impl HexLevel {
         };
         let layout = Layout::new(&boxes, &domain, ng, comm);
         let level = cells.shape().map(|n| n as usize);
+        let n = boxes.len();
         let blocks: Vec<Block> = boxes
             .par_iter()
             .enumerate()
@@ -313,6 +352,7 @@ impl HexLevel {
             blocks,
             layout,
             t: 0.0,
+            works: vec![0.0; n],
         }
     }
 
@@ -468,8 +508,8 @@ impl HexLevel {
     pub fn check_mesh(&self) -> Result<(), LevelFault> {
         let local = self
             .owned()
-            .map(|(k, b)| (k, b.check_mesh()))
-            .collect::<Vec<_>>();
+            .filter_map(|(k, b)| Some(found(k, b.origin, b.check_mesh().err()?)))
+            .reduce(|a, b| if b.0 < a.0 { b } else { a });
         match self.first_fault(local) {
             Some(f) => Err(f),
             None => Ok(()),
@@ -499,82 +539,91 @@ impl HexLevel {
         self.layout.exchange(&mut self.blocks, slots);
     }
 
-    /// Run `f` on every owned block in parallel (blocks in parallel, each
-    /// block's planes in parallel inside), collecting per block.
-    fn each<R: Send>(&mut self, f: impl Fn(&mut Block) -> R + Sync + Send) -> Vec<(usize, R)> {
-        let layout = &self.layout;
-        self.blocks
-            .par_iter_mut()
-            .enumerate()
-            .filter(|(k, _)| layout.owns(*k))
-            .map(|(k, b)| (k, f(b)))
-            .collect()
-    }
-
-    /// The first fault of a stage over every rank's blocks, the fault of
-    /// the first cell in the level's storage order (as one block of the
-    /// whole level reports it); every rank agrees.
-    fn first_fault(&self, local: Vec<(usize, Result<(), Fault>)>) -> Option<LevelFault> {
-        let origin = |k: usize| self.blocks[k].origin;
-        let mine: Vec<([i64; 3], (u64, FaultWire))> = local
-            .into_iter()
-            .filter_map(|(k, r)| {
-                let f = shift_fault(r.err()?, origin(k));
-                Some((order_key(fault_cell(&f)), (k as u64, fault_to_wire(&f))))
-            })
-            .collect();
-        let all = if self.layout.comm().size() == 1 {
-            mine
+    /// The first of this rank's faults over every rank, the fault of the
+    /// first cell in the level's storage order (as one block of the whole
+    /// level reports it); every rank agrees.
+    fn first_fault(&self, local: Option<Found>) -> Option<LevelFault> {
+        let comm = self.layout.comm();
+        let (_, block, fault) = if comm.size() == 1 {
+            local?
         } else {
-            all_gather(self.layout.comm(), &mine)
+            let mine: Vec<([i64; 3], (u64, FaultWire))> = local
+                .into_iter()
+                .map(|(key, k, f)| (key, (k as u64, fault_to_wire(&f))))
+                .collect();
+            let (key, (k, w)) = all_gather(comm, &mine)
+                .into_iter()
+                .min_by_key(|(key, _)| *key)?;
+            (key, k as usize, fault_from_wire(w))
         };
-        let (_, (k, w)) = all.into_iter().min_by_key(|(key, _)| *key)?;
-        Some(LevelFault {
-            block: k as usize,
-            fault: fault_from_wire(w),
-        })
+        Some(LevelFault { block, fault })
     }
 
     /// One step of `dt` of every block (the stages as the module describes):
     /// on success the level holds time level n+1 and the stable step of the
     /// next cycle is returned, its cell a level index (the first in the
     /// level's storage order on ties); on failure the first fault, and every
-    /// block still holds level n.
+    /// block still holds level n. The blocks run in parallel (each block's
+    /// planes in parallel inside); the stages' outcomes are reductions, so
+    /// one process allocates nothing.
     pub fn step(&mut self, dt: f64, prm: &Params) -> Result<DtLimit3, LevelFault> {
         self.exchange(&STEP_SLOTS);
-        self.each(|b| b.predict_nodes(dt, prm));
+        let layout = &self.layout;
+        self.blocks
+            .par_iter_mut()
+            .enumerate()
+            .filter(|(k, _)| layout.owns(*k))
+            .for_each(|(_, b)| b.predict_nodes(dt, prm));
         self.exchange(&PREDICTED_SLOTS);
-        let predicted = self.each(|b| b.predict_cells(dt, prm));
+        let layout = &self.layout;
+        let predicted = self
+            .blocks
+            .par_iter_mut()
+            .enumerate()
+            .filter(|(k, _)| layout.owns(*k))
+            .filter_map(|(k, b)| Some(found(k, b.origin, b.predict_cells(dt, prm).err()?)))
+            .reduce_with(earlier);
         if let Some(f) = self.first_fault(predicted) {
             return Err(f);
         }
-        let corrected = self.each(|b| b.correct(dt, prm));
-        let faults = corrected
-            .iter()
-            .map(|(k, r)| (*k, r.map(|_| ())))
-            .collect::<Vec<_>>();
-        if let Some(f) = self.first_fault(faults) {
+        // The corrector: each block's work kept for its finish, the first
+        // fault and the smallest step (ties to the first cell in the
+        // level's storage order) reduced.
+        let layout = &self.layout;
+        let (fault, limit) = self
+            .blocks
+            .par_iter_mut()
+            .zip(self.works.par_iter_mut())
+            .enumerate()
+            .filter(|(k, _)| layout.owns(*k))
+            .map(|(k, (b, work))| match b.correct(dt, prm) {
+                Ok((l, w)) => {
+                    *work = w;
+                    let cell = b.global(l.cell);
+                    (None, Some((l.dt, order_key(cell))))
+                }
+                Err(f) => (Some(found(k, b.origin, f)), None),
+            })
+            .reduce(
+                || (None, None),
+                |(fa, la), (fb, lb)| (earlier_of(fa, fb), smaller(la, lb)),
+            );
+        if let Some(f) = self.first_fault(fault) {
             return Err(f);
         }
-        let mut limit = None::<(f64, [i64; 3])>;
-        let mut works = Vec::with_capacity(corrected.len());
-        for (k, r) in corrected {
-            let Ok((l, work)) = r else {
-                unreachable!("faults returned above")
-            };
-            let o = self.blocks[k].origin;
-            let cell: [isize; 3] = std::array::from_fn(|d| l.cell[d] + o[d] as isize);
-            let cand = (l.dt, order_key(cell));
-            if limit.is_none_or(|(dt, key)| cand.0 < dt || (cand.0 == dt && cand.1 < key)) {
-                limit = Some(cand);
-            }
-            works.push((k, work));
-        }
-        for (k, work) in works {
-            self.blocks[k].finish(dt, work);
-        }
+        let (layout, works) = (&self.layout, &self.works);
+        self.blocks
+            .par_iter_mut()
+            .enumerate()
+            .filter(|(k, _)| layout.owns(*k))
+            .for_each(|(k, b)| b.finish(dt, works[k]));
         self.t += dt;
-        let (dt_next, key) = min_loc(self.layout.comm(), limit).unwrap_or((f64::INFINITY, [0; 3]));
+        let limit = if self.layout.comm().size() == 1 {
+            limit
+        } else {
+            min_loc(self.layout.comm(), limit)
+        };
+        let (dt_next, key) = limit.unwrap_or((f64::INFINITY, [0; 3]));
         Ok(DtLimit3 {
             dt: dt_next,
             cell: [key[2] as isize, key[1] as isize, key[0] as isize],

@@ -57,11 +57,6 @@ impl<const D: usize> Layout<D> {
         self.comm.clone()
     }
 
-    /// The same-level ghost copies.
-    pub fn plan(&self) -> &GhostPlan<D> {
-        &self.plan
-    }
-
     /// Whether this rank owns patch `k`.
     #[inline]
     pub fn owns(&self, k: usize) -> bool {
