@@ -281,6 +281,12 @@ fn smaller(a: Option<(f64, [i64; 3])>, b: Option<(f64, [i64; 3])>) -> Option<(f6
     }
 }
 
+/// [`HexLevel::index`] for a level of `cells`.
+pub fn storage_index(cells: IBox<3>, nodes: bool, g: [isize; 3]) -> usize {
+    let n = cells.shape().map(|v| (v + nodes as i64) as usize);
+    g[0] as usize + n[0] * (g[1] as usize + n[1] * g[2] as usize)
+}
+
 /// Storage order of a level cell: planes, then rows, then cells (as one
 /// block of the whole level stores them).
 fn order_key(c: [isize; 3]) -> [i64; 3] {
@@ -462,7 +468,7 @@ impl HexLevel {
             .cells
             .shape()
             .map(|v| v as usize + nodes as usize);
-        let at = |g: [isize; 3]| g[0] as usize + n[0] * (g[1] as usize + n[1] * g[2] as usize);
+        let at = |g: [isize; 3]| self.index(nodes, g);
         let mut out = vec![[0.0; N]; n[0] * n[1] * n[2]];
         let mine: Vec<[f64; N]> = self
             .owned()
@@ -491,6 +497,13 @@ impl HexLevel {
             }
         }
         out
+    }
+
+    /// Where level cell (or with `nodes` node) `g` is in the level's storage
+    /// order (x fastest): the index of [`HexLevel::gather_cells`] and
+    /// [`HexLevel::gather_nodes`] and of a checkpoint's arrays.
+    pub fn index(&self, nodes: bool, g: [isize; 3]) -> usize {
+        storage_index(self.domain.cells, nodes, g)
     }
 
     /// The one value some rank has (`Some` on the rank that owns what it

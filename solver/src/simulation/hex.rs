@@ -14,7 +14,7 @@
 //! patches once the hierarchy is dimension-generic.
 
 use super::{EnergyAudit, RetryPolicy, TimeControl, Timers};
-use crate::amr::hex_level::{HexLevel, LevelFault};
+use crate::amr::hex_level::{HexLevel, LevelFault, storage_index};
 use crate::checkpoint::{HEX_CELL_ARRAYS, HEX_NODE_ARRAYS, HEX_STRESS_ARRAYS, HexState};
 use crate::comm::{all_gather, any};
 use crate::diagnostics::hex::{self as diag, CellRecord3, NodeRecord3};
@@ -526,9 +526,9 @@ impl HexSimulation {
                 "the checkpoint has stress, the scene's material none".into(),
             ));
         }
-        let cell_at = |g: [isize; 3]| g[0] as usize + nx * (g[1] as usize + ny * g[2] as usize);
-        let node_at =
-            |g: [isize; 3]| g[0] as usize + (nx + 1) * (g[1] as usize + (ny + 1) * g[2] as usize);
+        let cells = self.level.domain.cells;
+        let cell_at = |g| storage_index(cells, false, g);
+        let node_at = |g| storage_index(cells, true, g);
         let owned: Vec<usize> = self.level.owned().map(|(k, _)| k).collect();
         for k in owned {
             let b = &mut self.level.blocks[k];
