@@ -422,4 +422,7 @@ pub struct HexState {
     pub cell: Vec<Vec<f64>>,
     /// Stress arrays, [`HEX_STRESS_ARRAYS`] (empty for a fluid).
     pub stress: Vec<Vec<f64>>,
+    /// ALE tallies, for a run with `[ale]` (the remap count also sets the
+    /// order of the next remap's sweeps).
+    pub ale: Option<AleTally>,
 }

@@ -786,7 +786,7 @@ impl Summary {
     }
 
     /// Assemble the summary of a 3D run (at its last good state): one
-    /// level, one patch, one rank.
+    /// level of blocks, with its remaps when it has `[ale]`.
     pub fn from_hex(sim: &mut HexSimulation, info: &RunInfo) -> Self {
         let audit = sim.audit_energy();
         let (m0, m1) = sim.masses();
@@ -832,13 +832,16 @@ impl Summary {
             },
             timers: TimerSummary {
                 lagrange_s: timers.lagrange.as_secs_f64(),
-                remap_s: 0.0,
+                remap_s: timers.remap.as_secs_f64(),
                 regrid_s: 0.0,
                 interlevel_s: 0.0,
                 io_s: info.io_s,
             },
             retries: sim.retries(),
-            ale: None,
+            ale: sim.ale().map(|a| AleSummary {
+                mode: "eulerian".into(),
+                tally: *a,
+            }),
             coarsening: None,
             distribution: None,
         }

@@ -21,12 +21,14 @@
 //! add one partial per block in block order, so they depend on the layout
 //! of blocks at round-off only, never on the rank count.
 
+use crate::amr::remap::{AleParams, RemapOutcome};
 use crate::boxes::{Domain, IBox};
 use crate::comm::{Comm, Serial, all_gather, min_loc, ordered_sum};
 use crate::distribution::ghost::{GhostStore, SlotKind, StorageMap};
 use crate::distribution::layout::Layout;
 use crate::kernels::hex::extent::Extent3;
 use crate::kernels::hex::lagrange::{Block, DtLimit3, Face, Fault, Params, Placement};
+use crate::kernels::hex::remap::{self, BlockAle};
 use rayon::prelude::*;
 use std::sync::Arc;
 
@@ -57,6 +59,10 @@ pub enum Slot3 {
     Hardening,
     /// Damage at n.
     Damage,
+    /// Cell mass (changed by the remap).
+    Mass,
+    /// Cell volume at n.
+    Volume,
 }
 
 impl SlotKind for Slot3 {
@@ -98,6 +104,35 @@ const PREDICTED_SLOTS: [Slot3; 6] = [
     Slot3::U1(0),
     Slot3::U1(1),
     Slot3::U1(2),
+];
+
+/// What a remap's sweep reads on ghosts: the conserved cell fields and the
+/// node velocities.
+const SWEEP_SLOTS: [Slot3; 14] = [
+    Slot3::Mass,
+    Slot3::Volume,
+    Slot3::Density,
+    Slot3::Energy,
+    Slot3::Stress(0),
+    Slot3::Stress(1),
+    Slot3::Stress(2),
+    Slot3::Stress(3),
+    Slot3::Stress(4),
+    Slot3::EpsP,
+    Slot3::Damage,
+    Slot3::U(0),
+    Slot3::U(1),
+    Slot3::U(2),
+];
+
+/// The node positions and velocities at the remap's start.
+const REMAP_NODE_SLOTS: [Slot3; 6] = [
+    Slot3::X(0),
+    Slot3::X(1),
+    Slot3::X(2),
+    Slot3::U(0),
+    Slot3::U(1),
+    Slot3::U(2),
 ];
 
 /// The storage map of a block: its extent and the level index of its
@@ -146,6 +181,8 @@ impl GhostStore<3> for Block {
             Slot3::EpsP => &s?.eps_p,
             Slot3::Hardening => &s?.hardening,
             Slot3::Damage => &s?.damage,
+            Slot3::Mass => &self.mass,
+            Slot3::Volume => &self.cell.volume,
         })
     }
 
@@ -163,6 +200,8 @@ impl GhostStore<3> for Block {
             Slot3::EpsP => &mut self.stress.as_mut()?.eps_p,
             Slot3::Hardening => &mut self.stress.as_mut()?.hardening,
             Slot3::Damage => &mut self.stress.as_mut()?.damage,
+            Slot3::Mass => &mut self.mass,
+            Slot3::Volume => &mut self.cell.volume,
         })
     }
 }
@@ -308,6 +347,8 @@ pub struct HexLevel {
     /// Each block's work of the constraint forces over the step, kept from
     /// its correction to its finish.
     works: Vec<f64>,
+    /// Each block's remap data (empty until [`HexLevel::prepare_ale`]).
+    ale: Vec<BlockAle>,
 }
 
 impl HexLevel {
@@ -359,6 +400,7 @@ impl HexLevel {
             layout,
             t: 0.0,
             works: vec![0.0; n],
+            ale: Vec::new(),
         }
     }
 
@@ -643,6 +685,160 @@ impl HexLevel {
         })
     }
 
+    /// Make the remap data of this rank's blocks (built with
+    /// [`remap::ALE_GHOSTS`] ghost layers): the initial mesh they return to,
+    /// which nodes return and the sweeps' scratch.
+    pub fn prepare_ale(&mut self) {
+        let layout = &self.layout;
+        self.ale = self
+            .blocks
+            .par_iter()
+            .enumerate()
+            .map(|(k, b)| {
+                if layout.owns(k) {
+                    BlockAle::new(b)
+                } else {
+                    BlockAle::default()
+                }
+            })
+            .collect();
+    }
+
+    /// Whether the level is prepared for the remap.
+    pub fn has_ale(&self) -> bool {
+        !self.ale.is_empty()
+    }
+
+    /// Copy the cell masses of the ghost layers from the neighbouring
+    /// blocks (after a restart of a run whose remaps changed them).
+    pub fn exchange_masses(&mut self) {
+        self.exchange(&[Slot3::Mass]);
+    }
+
+    /// Run `f` on every owned block and its remap data, in parallel; the
+    /// first fault in the level's storage order, on every rank.
+    fn each_ale(
+        &mut self,
+        f: impl Fn(&mut Block, &mut BlockAle) -> Option<Fault> + Sync,
+    ) -> Option<LevelFault> {
+        let layout = &self.layout;
+        let local = self
+            .blocks
+            .par_iter_mut()
+            .zip(self.ale.par_iter_mut())
+            .enumerate()
+            .filter(|(k, _)| layout.owns(*k))
+            .filter_map(|(k, (b, a))| Some(found(k, b.origin, f(b, a)?)))
+            .reduce_with(earlier);
+        self.first_fault(local)
+    }
+
+    /// The Eulerian remap of the level (paper §3, eq. 12–15; the kernels
+    /// are [`remap`]): the nodes return to the initial mesh (at most
+    /// `params.limit` of their shortest edge per pass, up to
+    /// `params.max_passes` passes) and every pass sweeps x, y, z (z, y, x
+    /// with `parity`, alternating from pass to pass), the ghosts copied
+    /// before each sweep; then the finish on every block. Returns what it
+    /// did, the dissipated kinetic energy summed one partial per block in
+    /// block order; on a fault the level is as before the remap.
+    pub fn remap(&mut self, params: &AleParams, parity: bool) -> Result<RemapOutcome, LevelFault> {
+        assert!(self.has_ale(), "a remap of a level not prepared for it");
+        self.each_ale(|b, a| {
+            remap::begin(b, a);
+            None
+        });
+        let result = self.remap_passes(params, parity);
+        if result.is_err() {
+            self.each_ale(|b, a| {
+                remap::undo(b, a);
+                None
+            });
+        }
+        result
+    }
+
+    /// The body of [`HexLevel::remap`].
+    fn remap_passes(
+        &mut self,
+        params: &AleParams,
+        parity: bool,
+    ) -> Result<RemapOutcome, LevelFault> {
+        let mut out = RemapOutcome::default();
+        // After a Lagrange step the ghosts hold predicted positions.
+        self.exchange(&REMAP_NODE_SLOTS);
+        let limit = params.limit;
+        for pass in 0..params.max_passes.max(1) {
+            let layout = &self.layout;
+            let reached = self
+                .blocks
+                .par_iter_mut()
+                .zip(self.ale.par_iter())
+                .enumerate()
+                .filter(|(k, _)| layout.owns(*k))
+                .map(|(_, (b, a))| {
+                    b.fill_ghost_nodes();
+                    remap::eulerian_targets(b, a, limit)
+                })
+                .reduce(|| true, |x, y| x && y);
+            let reached = crate::comm::all(self.layout.comm(), reached);
+            out.reached = reached;
+            self.exchange(&[Slot3::X1(0), Slot3::X1(1), Slot3::X1(2)]);
+            self.each_ale(|b, a| {
+                remap::transport_volumes(b, a);
+                None
+            });
+            let order = if parity ^ (pass % 2 == 1) {
+                [2, 1, 0]
+            } else {
+                [0, 1, 2]
+            };
+            for d in order {
+                self.exchange(&SWEEP_SLOTS);
+                if let Some(f) = self.each_ale(|b, a| {
+                    b.fill_ghost_nodes();
+                    remap::sweep(b, a, d)
+                }) {
+                    return Err(f);
+                }
+            }
+            // The nodes are at their targets (ghosts included: copied).
+            self.each_ale(|b, _| {
+                std::mem::swap(&mut b.node.x, &mut b.node_1.x);
+                None
+            });
+            out.cell_updates += self.num_cells();
+            if reached {
+                break;
+            }
+        }
+        // The nodal masses of face nodes read the ghost layer's masses.
+        self.exchange(&[Slot3::Mass]);
+        let return_kinetic = params.return_kinetic;
+        let layout = &self.layout;
+        let (fault, parts): (Option<Found>, Vec<(u64, [f64; 1])>) = self
+            .blocks
+            .par_iter_mut()
+            .zip(self.ale.par_iter_mut())
+            .enumerate()
+            .filter(|(k, _)| layout.owns(*k))
+            .map(|(k, (b, a))| match remap::finish(b, a, return_kinetic) {
+                Ok(sum) => (None, vec![(k as u64, [sum])]),
+                Err(f) => (Some(found(k, b.origin, f)), Vec::new()),
+            })
+            .reduce(
+                || (None, Vec::new()),
+                |(fa, mut pa), (fb, pb)| {
+                    pa.extend(pb);
+                    (earlier_of(fa, fb), pa)
+                },
+            );
+        if let Some(f) = self.first_fault(fault) {
+            return Err(f);
+        }
+        out.kinetic_dissipated = ordered_sum(self.layout.comm(), &parts)[0];
+        Ok(out)
+    }
+
     /// Kinetic and internal energy of the level, one partial per block
     /// added in block order.
     pub fn energies(&self) -> (f64, f64) {
@@ -794,14 +990,30 @@ mod tests {
         out
     }
 
-    fn ext() -> Extent3 {
+    fn ext(ng: usize) -> Extent3 {
         Extent3 {
             nx: CELLS[0],
             ny: CELLS[1],
             nz: CELLS[2],
-            ng: 2,
+            ng,
         }
     }
+
+    /// Ghost layers of the Lagrange step alone and with the remap.
+    fn ghosts(ale: bool) -> usize {
+        if ale { remap::ALE_GHOSTS } else { 2 }
+    }
+
+    /// The remap settings of a 3D scene (`scene/build_hex.rs`).
+    const ALE: AleParams = AleParams {
+        mode: crate::amr::remap::Mode::Eulerian,
+        every: Some(1),
+        distortion: None,
+        iterations: 0,
+        return_kinetic: true,
+        limit: 0.5,
+        max_passes: 8,
+    };
 
     /// The steps' limits, the fields of every owned block against `whole`
     /// (one block of the level), and the level's energies and work.
@@ -865,6 +1077,7 @@ mod tests {
     /// `cycles` steps of the level of `boxes` over `ranks` simulated ranks,
     /// from the first step `dt0`, each next step the stable one (at most
     /// 1.1 times the last).
+    #[allow(clippy::too_many_arguments)]
     fn run_level(
         boxes: &[IBox<3>],
         ranks: usize,
@@ -872,14 +1085,22 @@ mod tests {
         make: fn(Placement, Extent3, [Face; 6]) -> Block,
         dt0: f64,
         cycles: usize,
+        ale: bool,
     ) -> Vec<Run> {
         ThreadComm::run(ranks, |c| {
             let comm: Arc<dyn Comm> = Arc::new(c.clone());
-            let mut level = HexLevel::new(level_box(), boxes.to_vec(), faces, 2, comm, make);
+            let ng = ghosts(ale);
+            let mut level = HexLevel::new(level_box(), boxes.to_vec(), faces, ng, comm, make);
+            if ale {
+                level.prepare_ale();
+            }
             let mut dt = dt0;
             let mut limits = Vec::new();
-            for _ in 0..cycles {
+            for n in 0..cycles {
                 let l = level.step(dt, &PRM).expect("no fault");
+                if ale {
+                    level.remap(&ALE, n % 2 == 1).expect("no remap fault");
+                }
                 limits.push(l);
                 dt = l.dt.min(1.1 * dt);
             }
@@ -889,16 +1110,31 @@ mod tests {
         })
     }
 
-    /// The same steps of one block of the whole level.
+    /// The same steps of one block of the whole level (with the remap, a
+    /// level of that one block).
     fn run_whole(
         faces: [Face; 6],
         make: fn(Placement, Extent3, [Face; 6]) -> Block,
         cycles: usize,
+        ale: bool,
     ) -> (Block, f64, Vec<DtLimit3>) {
-        let mut b = make(Placement::whole(ext()), ext(), faces);
+        let e = ext(ghosts(ale));
+        let mut b = make(Placement::whole(e), e, faces);
         let dt0 = 0.1 * b.initial_dt(0.5);
         let mut dt = dt0;
         let mut limits = Vec::new();
+        if ale {
+            let mut level = HexLevel::single(e, faces, make);
+            level.prepare_ale();
+            for n in 0..cycles {
+                let l = level.step(dt, &PRM).expect("no fault");
+                level.remap(&ALE, n % 2 == 1).expect("no remap fault");
+                limits.push(l);
+                dt = l.dt.min(1.1 * dt);
+            }
+            b = level.blocks.swap_remove(0);
+            return (b, dt0, limits);
+        }
         for _ in 0..cycles {
             let l = b.step(dt, &PRM).expect("no fault");
             limits.push(l);
@@ -912,14 +1148,15 @@ mod tests {
         make: fn(Placement, Extent3, [Face; 6]) -> Block,
         cycles: usize,
         layouts: &[(Vec<IBox<3>>, &[usize])],
+        ale: bool,
     ) -> Block {
-        let (whole, dt0, limits) = run_whole(faces, make, cycles);
+        let (whole, dt0, limits) = run_whole(faces, make, cycles, ale);
         let (ke, ie) = whole.energies();
         let total = ke + ie - whole.boundary_work;
         for (boxes, rank_counts) in layouts {
             let mut sums: Option<[f64; 3]> = None;
             for &ranks in *rank_counts {
-                let runs = run_level(boxes, ranks, faces, make, dt0, cycles);
+                let runs = run_level(boxes, ranks, faces, make, dt0, cycles, ale);
                 let mut seen = vec![false; boxes.len()];
                 for (lim, fields, e) in &runs {
                     assert_eq!(
@@ -962,6 +1199,7 @@ mod tests {
             copper,
             160,
             &[(uneven(), &[1, 2, 3]), (chopped, &[2])],
+            false,
         );
         // The run exercises plasticity and failure.
         let s = whole.stress.as_ref().expect("a solid");
@@ -975,12 +1213,34 @@ mod tests {
 
     #[test]
     fn a_level_of_gas_blocks_holds_the_bits_of_one_block() {
-        check_against_whole(blast_faces(), blast, 60, &[(uneven(), &[1, 3])]);
+        check_against_whole(blast_faces(), blast, 60, &[(uneven(), &[1, 3])], false);
+    }
+
+    #[test]
+    fn an_eulerian_level_of_blocks_holds_the_bits_of_one_block() {
+        // A remap after every step: the gas blast (walls and a piston),
+        // and the copper bar (strength, damage, failure; its free, fixed
+        // and driven faces keep their nodes Lagrangian, the rest return).
+        check_against_whole(blast_faces(), blast, 40, &[(uneven(), &[1, 3])], true);
+        let whole = check_against_whole(
+            copper_faces(),
+            copper,
+            120,
+            &[(uneven(), &[2]), (level_box().chop([4, 4, 4]), &[3])],
+            true,
+        );
+        let s = whole.stress.as_ref().expect("a solid");
+        let failed = s.damage.iter().filter(|&&d| d >= 1.0).count();
+        let yielded = s.eps_p.iter().filter(|&&e| e > 0.0).count();
+        assert!(
+            yielded > 50 && failed > 0,
+            "{yielded} yielded, {failed} failed"
+        );
     }
 
     #[test]
     fn a_fault_is_the_first_in_the_levels_storage_order_and_keeps_level_n() {
-        let mut whole = blast(Placement::whole(ext()), ext(), blast_faces());
+        let mut whole = blast(Placement::whole(ext(2)), ext(2), blast_faces());
         let mut level = HexLevel::new(
             level_box(),
             uneven(),

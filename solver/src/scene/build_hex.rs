@@ -11,6 +11,7 @@ use super::build::{first_step, material, time_control};
 use super::initial::{check_energy, region_state};
 use super::schema::{BoundaryKind, Component, MeshSpec, RegionSpec, Scene, Side, WhereSpec};
 use crate::amr::hex_level::HexLevel;
+use crate::amr::remap::{AleParams, Mode};
 use crate::bc::VelocityTable;
 use crate::boxes::IBox;
 use crate::comm::{Comm, Serial};
@@ -18,6 +19,7 @@ use crate::error::SolverError;
 use crate::kernels::hex::extent::Extent3;
 use crate::kernels::hex::lagrange::{Block, Face, HexMaterial, NodeLoad, Params, Placement};
 use crate::kernels::quad::lagrange::viscosity::ViscosityCoefficients;
+use crate::simulation::AleRun;
 use std::sync::Arc;
 
 use crate::simulation::hex::{HexSimulation, Probe3, ProbeTarget3};
@@ -328,7 +330,13 @@ pub fn build_hex_on(scene: &Scene, comm: Arc<dyn Comm>) -> Result<HexSimulation,
             .collect();
         block
     };
-    let level = HexLevel::new(whole, boxes, faces, GHOSTS, comm, make);
+    // The remap's second-order sweeps read three ghost layers.
+    let ghosts = if scene.ale.enabled {
+        crate::kernels::hex::remap::ALE_GHOSTS
+    } else {
+        GHOSTS
+    };
+    let level = HexLevel::new(whole, boxes, faces, ghosts, comm, make);
 
     // Probes: the nearest node, or the cell whose centroid is nearest.
     let mut probes = Vec::new();
@@ -370,5 +378,20 @@ pub fn build_hex_on(scene: &Scene, comm: Arc<dyn Comm>) -> Result<HexSimulation,
         .map(|(_, b)| b.initial_dt(control.cfl))
         .fold(f64::INFINITY, f64::min);
     let dt0 = first_step(t, &control, level.comm().min(initial_dt));
-    HexSimulation::new(scene.scene.title.clone(), level, prm, control, dt0, probes)
+    let sim = HexSimulation::new(scene.scene.title.clone(), level, prm, control, dt0, probes)?;
+    // Eulerian mode (validated: the only 3D ALE mode in this build), every
+    // cycle unless `ale.every` says otherwise.
+    Ok(if scene.ale.enabled {
+        sim.with_ale(AleRun::new(AleParams {
+            mode: Mode::Eulerian,
+            every: Some(scene.ale.every.unwrap_or(1)),
+            distortion: None,
+            iterations: 0,
+            return_kinetic: scene.ale.return_kinetic.unwrap_or(true),
+            limit: 0.5,
+            max_passes: 8,
+        }))
+    } else {
+        sim
+    })
 }

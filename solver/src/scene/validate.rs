@@ -1060,10 +1060,42 @@ fn validate_3d_scope(s: &Scene) -> R {
         );
     }
     if s.ale.enabled {
-        return err(
-            "ale.enabled",
-            "the 3D ALE remap is not in this build yet; 3D runs are Lagrangian",
-        );
+        if s.ale.mode != Some(AleMode::Eulerian) {
+            return err(
+                "ale.mode",
+                "3D ALE is the Eulerian remap in this build (equipotential relaxation in 3D is not yet): set mode = \"eulerian\"",
+            );
+        }
+        if s.ale.distortion.is_some() {
+            return err(
+                "ale.distortion",
+                "a 3D Eulerian remap runs every ale.every cycles; the distortion trigger is 2D only",
+            );
+        }
+        // A side without an entry is free.
+        let open = "free faces are open in Eulerian mode, and 3D open faces are not in this build (material cannot flow in or out of a 3D block yet): use walls (symmetry planes), velocity or fixed faces, or run Lagrangian";
+        let sides = [
+            (Side::XLo, "x-"),
+            (Side::XHi, "x+"),
+            (Side::YLo, "y-"),
+            (Side::YHi, "y+"),
+            (Side::ZLo, "z-"),
+            (Side::ZHi, "z+"),
+        ];
+        for (side, name) in sides {
+            match s.boundary.iter().position(|b| b.side == side) {
+                None => {
+                    return err(
+                        "boundary",
+                        format!("side \"{name}\" has no entry, so it is free; {open}"),
+                    );
+                }
+                Some(k) if s.boundary[k].kind == BoundaryKind::Free => {
+                    return err(format!("boundary[{k}].kind"), open);
+                }
+                Some(_) => {}
+            }
+        }
     }
     Ok(())
 }

@@ -9,12 +9,16 @@
 //! energy audit against the work of pistons and loads, maxima, failure,
 //! fragments and probes.
 //!
+//! With `[ale]` in Eulerian mode the level is remapped back onto its
+//! initial mesh after every due step ([`HexLevel::remap`]).
+//!
 //! What is not here yet is refused by the scene's validation: finer levels
-//! (AMR), the ALE remap, annulus meshes and Rerun recordings. A 3D run becomes a hierarchy of
+//! (AMR), ALE relaxation, annulus meshes and Rerun recordings. A 3D run becomes a hierarchy of
 //! patches once the hierarchy is dimension-generic.
 
-use super::{EnergyAudit, RetryPolicy, TimeControl, Timers};
+use super::{AleRun, EnergyAudit, RetryPolicy, TimeControl, Timers};
 use crate::amr::hex_level::{HexLevel, LevelFault, storage_index};
+use crate::amr::remap::AleTally;
 use crate::checkpoint::{HEX_CELL_ARRAYS, HEX_NODE_ARRAYS, HEX_STRESS_ARRAYS, HexState};
 use crate::comm::{all_gather, any};
 use crate::diagnostics::hex::{self as diag, CellRecord3, NodeRecord3};
@@ -64,6 +68,8 @@ pub struct HexSimulation {
     retries: u64,
     timers: Timers,
     first_failure: Option<f64>,
+    /// The remap's settings and tally, when the scene remaps.
+    ale: Option<AleRun>,
 }
 
 impl HexSimulation {
@@ -102,6 +108,7 @@ impl HexSimulation {
             retries: 0,
             timers: Timers::default(),
             first_failure: None,
+            ale: None,
         };
         if let Err(f) = sim.level.check_mesh() {
             return Err(sim.fault_error(f, 0.0));
@@ -146,6 +153,61 @@ impl HexSimulation {
         Ok(sim)
     }
 
+    /// The run remapped as `ale` says (Eulerian mode): the level's blocks
+    /// get their remap data (they must have been built with
+    /// [`crate::kernels::hex::remap::ALE_GHOSTS`] ghost layers).
+    pub fn with_ale(mut self, ale: AleRun) -> Self {
+        self.level.prepare_ale();
+        self.ale = Some(ale);
+        self
+    }
+
+    /// What the remaps have done, when the scene remaps.
+    pub fn ale(&self) -> Option<&AleTally> {
+        self.ale.as_ref().map(|a| &a.tally)
+    }
+
+    /// Remap now (paper §3, eq. 12–15, Eulerian): on failure the state
+    /// after the last Lagrange step is kept and the error names the cell.
+    pub fn remap_now(&mut self) -> Result<(), SolverError> {
+        let started = Instant::now();
+        let Some(ale) = self.ale.as_ref() else {
+            return Err(SolverError::Steering("this run has no ALE".into()));
+        };
+        let params = ale.params;
+        let parity = ale.tally.remaps % 2 == 1;
+        let result = self.level.remap(&params, parity);
+        self.timers.remap += started.elapsed();
+        match result {
+            Ok(o) => {
+                if let Some(a) = self.ale.as_mut().map(|a| &mut a.tally) {
+                    a.remaps += 1;
+                    a.unreached += u64::from(!o.reached);
+                    a.cell_updates += o.cell_updates;
+                    a.kinetic_dissipated += o.kinetic_dissipated;
+                    if !params.return_kinetic {
+                        a.kinetic_lost += o.kinetic_dissipated;
+                    }
+                }
+                Ok(())
+            }
+            Err(f) => Err(SolverError::Remap(Box::new(
+                self.fault_error(f, self.level.time()),
+            ))),
+        }
+    }
+
+    /// Remap if the scene's trigger says so after this cycle.
+    fn maybe_remap(&mut self) -> Result<(), SolverError> {
+        let Some(ale) = self.ale.as_ref() else {
+            return Ok(());
+        };
+        if !ale.tally.advection || !ale.params.due(self.cycle, || 0.0) {
+            return Ok(());
+        }
+        self.remap_now()
+    }
+
     /// Advance one cycle (paper §3 steps 1–18 on the block); a faulted step
     /// is redone with a smaller Δt as the [`RetryPolicy`] says. On error the
     /// state is the last good one.
@@ -177,10 +239,12 @@ impl HexSimulation {
         self.limit = limit;
         self.zone_cycles += self.level.num_cells();
         self.dt_next = self.control.next_step(self.level.time(), limit.dt, dt);
+        self.timers.lagrange += started.elapsed();
+        // ALE: back to the initial mesh when due (paper §3, eq. 12–15).
+        self.maybe_remap()?;
         if self.fails && self.first_failure.is_none() && self.failed_cells() > 0 {
             self.first_failure = Some(self.level.time());
         }
-        self.timers.lagrange += started.elapsed();
         Ok(())
     }
 
@@ -321,7 +385,7 @@ impl HexSimulation {
             self.max_energy,
             self.energies(),
             self.level.boundary_work(),
-            0.0,
+            self.ale.as_ref().map_or(0.0, |a| a.tally.kinetic_lost),
         )
     }
 
@@ -476,6 +540,7 @@ impl HexSimulation {
             node,
             cell,
             stress,
+            ale: self.ale.as_ref().map(|a| a.tally),
         }
     }
 
@@ -596,6 +661,24 @@ impl HexSimulation {
         self.zone_cycles = state.zone_cycles;
         self.retries = state.retries;
         self.first_failure = state.first_failure;
+        match (self.ale.as_mut(), state.ale) {
+            (Some(a), Some(t)) => a.tally = t,
+            (None, None) => {}
+            (Some(_), None) => {
+                return Err(SolverError::Restart(
+                    "the scene remaps ([ale]) but the checkpoint's run did not".into(),
+                ));
+            }
+            (None, Some(_)) => {
+                return Err(SolverError::Restart(
+                    "the checkpoint's run remapped ([ale]) but the scene does not".into(),
+                ));
+            }
+        }
+        // The remaps changed the cell masses: the ghost layers' copies too.
+        if self.level.has_ale() {
+            self.level.exchange_masses();
+        }
         Ok(self)
     }
 }

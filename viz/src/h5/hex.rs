@@ -7,7 +7,8 @@
 //! the audits' accumulators, `cells` (`[nx, ny, nz]`), `ng`, the resolved
 //! `scene` TOML and the writer's version; datasets `node_<name>` over the
 //! owned nodes and `cell_<name>`, `stress_<name>` over the interior cells
-//! (x fastest), named as in `spall_solver::checkpoint::HEX_*_ARRAYS`.
+//! (x fastest), named as in `spall_solver::checkpoint::HEX_*_ARRAYS`, and
+//! for a run with `[ale]` the dataset `ale` of its remap tallies (as in 2D).
 //!
 //! Layout: `xyz` (`[N, 3]`, every node of the block, x fastest), `uvw`
 //! (`[N, 3]`, their velocities), `hexes` (`[C, 8]`, each cell's nodes in
@@ -19,7 +20,9 @@
 
 use super::{DUMP_FIELDS, R, W, format_of, h5err, open};
 use crate::{VizError, atomic, atomic_h5};
-use spall_solver::checkpoint::{HEX_CELL_ARRAYS, HEX_NODE_ARRAYS, HEX_STRESS_ARRAYS, HexState};
+use spall_solver::checkpoint::{
+    AleTally, HEX_CELL_ARRAYS, HEX_NODE_ARRAYS, HEX_STRESS_ARRAYS, HexState,
+};
 use spall_solver::diagnostics::hex::{CellRecord3, NodeRecord3};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -77,6 +80,9 @@ pub fn write_checkpoint3(path: &Path, state: &HexState, scene_toml: &str) -> Res
                 .create(name)
                 .and_then(|a| a.write_raw(&v))
                 .map_err(|e| h5err(tmp, format!("attribute {name}: {e}")))?;
+        }
+        if let Some(a) = state.ale {
+            w.data(&f, "ale", &[AleTally::LEN], &a.to_values())?;
         }
         for (prefix, names, arrays) in [
             ("node", &HEX_NODE_ARRAYS[..], &state.node),
@@ -163,6 +169,17 @@ pub fn read_checkpoint3(path: &Path) -> Result<Checkpoint3, VizError> {
         node: arrays("node", &HEX_NODE_ARRAYS, true)?,
         cell: arrays("cell", &HEX_CELL_ARRAYS, true)?,
         stress: arrays("stress", &HEX_STRESS_ARRAYS, false)?,
+        ale: if f.link_exists("ale") {
+            let v: Vec<f64> = r.data(&f, "ale")?;
+            Some(AleTally::from_values(&v).ok_or_else(|| {
+                h5err(
+                    path,
+                    format!("ale: {} values, expected {}", v.len(), AleTally::LEN),
+                )
+            })?)
+        } else {
+            None
+        },
     };
     Ok(Checkpoint3 {
         state,

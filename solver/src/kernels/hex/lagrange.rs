@@ -711,6 +711,32 @@ impl Block {
         }
     }
 
+    /// The faces of the level the block belongs to (x−, x+, y−, y+, z−, z+)
+    /// and the level's cell counts.
+    pub fn level_bounds(&self) -> ([Face; 6], [usize; 3]) {
+        self.level
+    }
+
+    /// The velocity components faces prescribe at local node `ijk` in the
+    /// current step (walls, pistons, clamps, drives; `None` where free).
+    pub fn prescribed_at(&self, ijk: [isize; 3]) -> [Option<f64>; 3] {
+        prescribed(self.ext, &self.active, ijk)
+    }
+
+    /// Nodal masses m̃ = Σ m_z / 8 from the cell masses, over the cells the
+    /// block computes, in the order the block was built with (a remap
+    /// changes the cell masses).
+    pub fn update_node_mass(&mut self) {
+        self.node_mass.fill(0.0);
+        for (i, j, k) in self.computed_cells() {
+            let c = self.ext.cell(i, j, k);
+            let m = self.mass[c] / 8.0;
+            for n in self.ext.cell_nodes(i, j, k) {
+                self.node_mass[n] += m;
+            }
+        }
+    }
+
     /// Interior cells `(i, j, k)`, x fastest.
     pub fn interior(&self) -> impl Iterator<Item = (isize, isize, isize)> + use<> {
         let e = self.ext;
@@ -760,7 +786,7 @@ impl Block {
     /// normal part of the velocity relative to the boundary node reversed
     /// (wall). Directions in turn, over the whole width of the others, so
     /// edges and corners reflect twice.
-    fn fill_ghost_nodes(&mut self) {
+    pub(crate) fn fill_ghost_nodes(&mut self) {
         let e = self.ext;
         let g = e.ng as isize;
         let n = [e.nx as isize, e.ny as isize, e.nz as isize];

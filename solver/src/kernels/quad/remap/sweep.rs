@@ -128,7 +128,7 @@ fn slopes(q: &[f64], first: usize, s: usize, out: &mut [f64]) {
 /// middle of the swept region, from the donor's `basis` (what the flux is a
 /// fraction of: volume, mass or nodal mass) on the high and low sides.
 #[inline(always)]
-fn upwind(flux: f64, basis_hi: f64, basis_lo: f64) -> (bool, f64) {
+pub fn upwind(flux: f64, basis_hi: f64, basis_lo: f64) -> (bool, f64) {
     let hi = flux > 0.0;
     let b = std::hint::select_unpredictable(hi, basis_hi, basis_lo);
     // As `min(1)`, NaN included: a NaN ratio gives 1.
