@@ -155,22 +155,83 @@ fn measure(case: &Case, args: &BenchArgs, threads: usize) -> Result<Measured, St
     })
 }
 
-/// The 3D cases: a block of gas with a hot corner in a box of walls, and an
-/// aluminium block (power-law hardening) whose corner is set moving.
-const CASES_3D: &[(&str, bool)] = &[
-    ("3D gas: hex block, hot corner", false),
-    ("3D elastic-plastic: hex block", true),
+/// [`measure_3d`] of the Eulerian case: a level of the one block, every
+/// step followed by the remap (as a scene with `[ale]` mode "eulerian").
+fn measure_eulerian_3d(
+    ext: Extent3,
+    make: impl Fn(Extent3) -> Block + Sync,
+    args: &BenchArgs,
+) -> Result<Measured, String> {
+    use spall_solver::amr::hex_level::HexLevel;
+    use spall_solver::amr::remap::{AleParams, Mode};
+    let prm = Params::SCENE_DEFAULTS;
+    let ale = AleParams {
+        mode: Mode::Eulerian,
+        every: Some(1),
+        distortion: None,
+        iterations: 0,
+        return_kinetic: true,
+        limit: 0.5,
+        max_passes: 8,
+    };
+    let mut level = HexLevel::single(ext, [Face::Wall; 6], |_, e, _| make(e));
+    level.prepare_ale();
+    let mut dt = 0.1 * level.blocks[0].initial_dt(prm.cfl);
+    let mut remaps = 0u64;
+    let mut step = |level: &mut HexLevel, dt: &mut f64| -> Result<(), String> {
+        let lim = level.step(*dt, &prm).map_err(|f| format!("{f:?}"))?;
+        level
+            .remap(&ale, remaps % 2 == 1)
+            .map_err(|f| format!("remap: {f:?}"))?;
+        remaps += 1;
+        *dt = lim.dt.min(1.1 * *dt);
+        Ok(())
+    };
+    for _ in 0..5 {
+        step(&mut level, &mut dt)?;
+    }
+    let a0 = alloc_count::allocations();
+    let t0 = Instant::now();
+    for _ in 0..args.cycles {
+        step(&mut level, &mut dt)?;
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    Ok(Measured {
+        cells: ext.interior_cells(),
+        wall,
+        cycles: args.cycles,
+        allocs: alloc_count::allocations() - a0,
+    })
+}
+
+/// The 3D cases: a block of gas with a hot corner in a box of walls, the
+/// same gas remapped back to its initial mesh after every step (a level of
+/// one block, `kernels::hex::remap`), and an aluminium block (power-law
+/// hardening) whose corner is set moving: (name, solid, Eulerian).
+const CASES_3D: &[(&str, bool, bool)] = &[
+    ("3D gas: hex block, hot corner", false, false),
+    ("3D gas + Eulerian remap every step", false, true),
+    ("3D elastic-plastic: hex block", true, false),
 ];
 
 /// One measurement of a 3D case: a cube of about `args.cells` cells, 5
 /// warm-up steps, then `args.cycles` timed ones.
-fn measure_3d(solid: bool, args: &BenchArgs, threads: usize) -> Result<Measured, String> {
+fn measure_3d(
+    solid: bool,
+    eulerian: bool,
+    args: &BenchArgs,
+    threads: usize,
+) -> Result<Measured, String> {
     let n = ((args.cells as f64).cbrt().round() as usize).max(2);
     let ext = Extent3 {
         nx: n,
         ny: n,
         nz: n,
-        ng: 2,
+        ng: if eulerian {
+            spall_solver::kernels::hex::remap::ALE_GHOSTS
+        } else {
+            2
+        },
     };
     let prm = Params::SCENE_DEFAULTS;
     let (eos, strength) = if solid {
@@ -196,8 +257,8 @@ fn measure_3d(solid: bool, args: &BenchArgs, threads: usize) -> Result<Measured,
         .num_threads(threads)
         .build()
         .map_err(|e| e.to_string())?;
-    pool.install(|| {
-        let mut b = Block::uniform_box(
+    let make = move |ext: Extent3| {
+        Block::uniform_box(
             ext,
             [0.0; 3],
             [1.0; 3],
@@ -213,7 +274,13 @@ fn measure_3d(solid: bool, args: &BenchArgs, threads: usize) -> Result<Measured,
                     (1.0, if hot { 2.5 } else { 0.25 }, [0.0; 3])
                 }
             },
-        );
+        )
+    };
+    if eulerian {
+        return pool.install(|| measure_eulerian_3d(ext, make, args));
+    }
+    pool.install(|| {
+        let mut b = make(ext);
         let mut dt = 0.1 * b.initial_dt(prm.cfl);
         let step = |b: &mut Block, dt: &mut f64| -> Result<(), String> {
             let lim = b.step(*dt, &prm).map_err(|f| format!("{f:?}"))?;
@@ -509,8 +576,11 @@ pub fn bench(args: &BenchArgs) -> ExitCode {
             )
         })
         .collect();
-    for &(name, solid) in CASES_3D {
-        all.push((name, Box::new(move |t| measure_3d(solid, args, t))));
+    for &(name, solid, eulerian) in CASES_3D {
+        all.push((
+            name,
+            Box::new(move |t| measure_3d(solid, eulerian, args, t)),
+        ));
     }
     for (name, run) in &all {
         let mut base = None;

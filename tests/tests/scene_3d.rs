@@ -213,7 +213,19 @@ fn refused_key(text: &str, sets: &[&str]) -> String {
 fn what_a_3d_scene_cannot_ask_for_yet_is_refused_by_key() {
     let sod = scene_text("verify/sod_3d.toml");
     assert_eq!(refused_key(&sod, &["amr.max_levels=2"]), "amr.max_levels");
-    assert_eq!(refused_key(&sod, &["ale.enabled=true"]), "ale.enabled");
+    // 3D ALE is the Eulerian remap between walls, velocity and fixed faces.
+    assert_eq!(refused_key(&sod, &["ale.enabled=true"]), "ale.mode");
+    let eulerian = ["ale.enabled=true", "ale.mode='eulerian'"];
+    assert_eq!(
+        refused_key(&sod, &[eulerian[0], eulerian[1], "ale.distortion=0.5"]),
+        "ale.distortion"
+    );
+    assert_eq!(
+        refused_key(&sod, &[eulerian[0], eulerian[1], "boundary[5].kind='free'"]),
+        "boundary[5].kind"
+    );
+    let open = sod.replace("[[boundary]]\nside = \"z+\"\nkind = \"wall\"\n", "");
+    assert_eq!(refused_key(&open, &eulerian), "boundary");
     assert_eq!(refused_key(&sod, &["mesh.cells=[1,1]"]), "mesh.cells");
     assert_eq!(
         refused_key(&sod, &["region[0].velocity=[0.0,1.0]"]),
@@ -673,4 +685,85 @@ fn a_3d_scene_cut_into_blocks_holds_the_fields_of_one_block_bit_for_bit() {
         sim.maxima().failed_cells > 0,
         "the piston's run fails cells"
     );
+}
+
+/// The L1 density error of a 3D Sod run along z against the exact
+/// solution.
+fn sod_l1(sim: &HexSimulation) -> f64 {
+    let ex = spall_tests::exact::riemann::RiemannSolution::solve(
+        spall_tests::exact::riemann::Primitive::new(1.0, 0.0, 1.0),
+        spall_tests::exact::riemann::Primitive::new(0.125, 0.0, 0.1),
+        1.4,
+    );
+    let cells = sim.cell_records();
+    let h = 1.0 / cells.len() as f64;
+    cells
+        .iter()
+        .map(|c| (c.rho - ex.sample((c.centroid[2] - 0.5) / 0.25).rho).abs() * h)
+        .sum()
+}
+
+#[test]
+fn the_3d_eulerian_sod_scene_converges_and_is_the_same_in_blocks_and_after_a_restart() {
+    let sod = scene_text("verify/sod_3d.toml");
+    let eulerian = ["ale.enabled=true", "ale.mode='eulerian'"];
+    // The L1 errors of the 2D Eulerian runs (tests/tests/verify_ale.rs:
+    // 5.33e-3, 2.85e-3, 1.56e-3), which the 3D tube matches to round-off.
+    for (n, want) in [(100, 5.33e-3), (200, 2.85e-3), (400, 1.56e-3)] {
+        let cells = format!("mesh.cells=[1,1,{n}]");
+        let mut sim = hex(&sod, &[eulerian[0], eulerian[1], &cells]);
+        run_hex(&mut sim);
+        let err = sod_l1(&sim);
+        let ale = *sim.ale().expect("a remapping run");
+        println!(
+            "3D Eulerian Sod N = {n}: L1(rho) {err:.4e}, {} cycles, {} remaps, KE dissipated {:.3e}",
+            sim.cycle(),
+            ale.remaps,
+            ale.kinetic_dissipated
+        );
+        assert_eq!(ale.remaps, sim.cycle(), "one remap per cycle");
+        assert!(ale.kinetic_dissipated > 0.0);
+        spall_tests::assert_figure(&format!("3D Eulerian L1(rho), N = {n}"), err, want, 5e-3);
+        let (m0, m1) = sim.masses();
+        assert!(((m1 - m0) / m0).abs() < 1e-14, "mass {m0} → {m1}");
+        let audit = sim.energy_audit();
+        assert!(audit.relative_error < 1e-13, "{audit:?}");
+        // The mesh is where it started.
+        for c in sim.cell_records() {
+            let want = (c.ijk[2] as f64 + 0.5) / n as f64;
+            let z = c.centroid[2];
+            assert!((z - want).abs() < 1e-14, "cell {:?} at {z}", c.ijk);
+        }
+    }
+    // In blocks of 16 (7 of them) the same bits as one block, and a
+    // checkpoint taken half-way continues bit-identically on another cut
+    // (the remap count, which orders the sweeps, comes with it).
+    let sets = [eulerian[0], eulerian[1], "mesh.cells=[1,1,100]"];
+    let (one, c1, n1, _) = blocked_run(&sod, &sets, 60);
+    let cut = [sets[0], sets[1], sets[2], "mesh.max_patch=16"];
+    let (many, c2, n2, _) = blocked_run(&sod, &cut, 60);
+    assert_eq!(many.level().blocks.len(), 7);
+    assert!(
+        c1 == c2 && n1 == n2,
+        "cells.csv or nodes.csv differ in blocks"
+    );
+    assert!(state_bits(&one.run_state()) == state_bits(&many.run_state()));
+    let mut first = hex(&sod, &sets);
+    for _ in 0..25 {
+        first.step().expect("step");
+    }
+    let state = first.run_state();
+    assert_eq!(state.ale.map(|a| a.remaps), Some(25));
+    let owned: Vec<String> = cut.iter().map(|s| s.to_string()).collect();
+    let mut again =
+        HexSimulation::restore_scene(&load(&sod, &owned).expect("scene"), &state).expect("restore");
+    for _ in 0..35 {
+        again.step().expect("step");
+    }
+    assert!(state_bits(&again.run_state()) == state_bits(&one.run_state()));
+    assert_eq!(again.ale(), one.ale());
+    // A Lagrangian scene does not take an Eulerian run's checkpoint.
+    let lagrangian = load(&sod, &["mesh.cells=[1,1,100]".to_string()]).expect("scene");
+    let e = HexSimulation::restore_scene(&lagrangian, &state).expect_err("not remapping");
+    assert!(e.to_string().contains("ghost layers"), "{e}");
 }

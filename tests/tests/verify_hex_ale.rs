@@ -1,15 +1,13 @@
 //! The 3D Eulerian remap (paper §3, eq. 12–15, three sweeps on hexahedra)
-//! against the 2D solver, an exact solution and conservation audits:
+//! against the 2D solver and conservation audits: Sod in Eulerian mode
+//! along each axis of a 3D level is the 2D Eulerian answer to round-off,
+//! takes the same steps, has no transverse motion, keeps the mesh where it
+//! started, and conserves mass and total energy to round-off through every
+//! remap.
 //!
-//! * Sod in Eulerian mode along each axis of a 3D level is the 2D Eulerian
-//!   answer to round-off, takes the same steps, has no transverse motion,
-//!   keeps the mesh where it started, and conserves mass and total energy
-//!   to round-off through every remap;
-//! * Sod in 3D Eulerian mode converges to the exact Riemann solution at the
-//!   2D Eulerian run's L1 errors;
-//! * a 3D Eulerian scene cut into blocks is the same bits as one block.
+//! The scene-level runs (convergence to the exact solution, blocks,
+//! restart) are in `tests/tests/scene_3d.rs`.
 
-use spall_solver::HexSimulation;
 use spall_solver::amr::hex_level::HexLevel;
 use spall_solver::amr::remap::{AleParams, Mode};
 use spall_solver::kernels::hex::extent::Extent3;
@@ -17,8 +15,7 @@ use spall_solver::kernels::hex::lagrange::{Block, Face, Params};
 use spall_solver::kernels::hex::remap::ALE_GHOSTS;
 use spall_solver::material::eos::IdealGas;
 use spall_solver::material::{EosModel, StrengthModel};
-use spall_tests::exact::riemann::{Primitive, RiemannSolution};
-use spall_tests::{assert_figure, build, run_with};
+use spall_tests::{build, run_with};
 
 const T_END: f64 = 0.25;
 const WIDTH: f64 = 0.01;
@@ -124,12 +121,11 @@ fn sod_in_eulerian_mode_along_each_axis_is_the_2d_answer() {
         // The mesh is the initial one and nothing moves across.
         for (i, j, k) in b.owned_nodes() {
             let m = b.ext.node(i, j, k);
-            let ijk = [i, j, k];
-            for d in 0..3 {
+            for (d, &l) in [i, j, k].iter().enumerate() {
                 let want = if d == axis {
-                    ijk[d] as f64 / n as f64
+                    l as f64 / n as f64
                 } else {
-                    ijk[d] as f64 * WIDTH
+                    l as f64 * WIDTH
                 };
                 assert!((b.node.x[d][m] - want).abs() < 1e-15, "axis {axis}");
                 if d != axis {

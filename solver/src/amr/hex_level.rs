@@ -814,28 +814,39 @@ impl HexLevel {
         // The nodal masses of face nodes read the ghost layer's masses.
         self.exchange(&[Slot3::Mass]);
         let return_kinetic = params.return_kinetic;
+        // Each block's dissipated energy kept in `works` (scratch between
+        // steps), summed in block order below.
         let layout = &self.layout;
-        let (fault, parts): (Option<Found>, Vec<(u64, [f64; 1])>) = self
+        let fault = self
             .blocks
             .par_iter_mut()
             .zip(self.ale.par_iter_mut())
+            .zip(self.works.par_iter_mut())
             .enumerate()
             .filter(|(k, _)| layout.owns(*k))
-            .map(|(k, (b, a))| match remap::finish(b, a, return_kinetic) {
-                Ok(sum) => (None, vec![(k as u64, [sum])]),
-                Err(f) => (Some(found(k, b.origin, f)), Vec::new()),
-            })
-            .reduce(
-                || (None, Vec::new()),
-                |(fa, mut pa), (fb, pb)| {
-                    pa.extend(pb);
-                    (earlier_of(fa, fb), pa)
+            .filter_map(
+                |(k, ((b, a), w))| match remap::finish(b, a, return_kinetic) {
+                    Ok(sum) => {
+                        *w = sum;
+                        None
+                    }
+                    Err(f) => Some(found(k, b.origin, f)),
                 },
-            );
+            )
+            .reduce_with(earlier);
         if let Some(f) = self.first_fault(fault) {
             return Err(f);
         }
-        out.kinetic_dissipated = ordered_sum(self.layout.comm(), &parts)[0];
+        out.kinetic_dissipated = if self.layout.comm().size() == 1 {
+            // One process: the same sum in block order, without a list.
+            self.works.iter().fold(-0.0, |s, w| s + w)
+        } else {
+            let parts: Vec<(u64, [f64; 1])> = (0..self.works.len())
+                .filter(|&k| self.owns(k))
+                .map(|k| (k as u64, [self.works[k]]))
+                .collect();
+            ordered_sum(self.layout.comm(), &parts)[0]
+        };
         Ok(out)
     }
 

@@ -175,7 +175,11 @@ impl BlockAle {
             vol: std::array::from_fn(|_| zeros(cl)),
             fm: zeros(cl),
             fe: zeros(cl),
-            fh: std::array::from_fn(|_| zeros(cl)),
+            // Only the histories the block carries (none for a gas).
+            fh: std::array::from_fn(|k| {
+                let carried = b.stress.is_some() && (k < HISTORIES - 1 || carries_damage(b));
+                if carried { zeros(cl) } else { Vec::new() }
+            }),
             nm: zeros(nl),
             dual: zeros(nl),
             fp: std::array::from_fn(|_| zeros(nl)),
