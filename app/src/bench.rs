@@ -163,17 +163,8 @@ fn measure_eulerian_3d(
     args: &BenchArgs,
 ) -> Result<Measured, String> {
     use spall_solver::amr::hex_level::HexLevel;
-    use spall_solver::amr::remap::{AleParams, Mode};
     let prm = Params::SCENE_DEFAULTS;
-    let ale = AleParams {
-        mode: Mode::Eulerian,
-        every: Some(1),
-        distortion: None,
-        iterations: 0,
-        return_kinetic: true,
-        limit: 0.5,
-        max_passes: 8,
-    };
+    let ale = spall_solver::amr::remap::AleParams::eulerian(1, true);
     let mut level = HexLevel::single(ext, [Face::Wall; 6], |_, e, _| make(e));
     level.prepare_ale();
     let mut dt = 0.1 * level.blocks[0].initial_dt(prm.cfl);

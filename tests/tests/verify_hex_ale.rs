@@ -9,7 +9,7 @@
 //! restart) are in `tests/tests/scene_3d.rs`.
 
 use spall_solver::amr::hex_level::HexLevel;
-use spall_solver::amr::remap::{AleParams, Mode};
+use spall_solver::amr::remap::AleParams;
 use spall_solver::kernels::hex::extent::Extent3;
 use spall_solver::kernels::hex::lagrange::{Block, Face, Params};
 use spall_solver::kernels::hex::remap::ALE_GHOSTS;
@@ -24,15 +24,7 @@ const EULERIAN: [&str; 2] = ["ale.enabled=true", "ale.mode=\"eulerian\""];
 
 /// The 2D scene's remap settings (`scene/build.rs`): every cycle, the
 /// kinetic energy returned, half an edge per pass, up to eight passes.
-const ALE: AleParams = AleParams {
-    mode: Mode::Eulerian,
-    every: Some(1),
-    distortion: None,
-    iterations: 0,
-    return_kinetic: true,
-    limit: 0.5,
-    max_passes: 8,
-};
+const ALE: AleParams = AleParams::eulerian(1, true);
 
 /// Sod's tube of `n` cells along `axis` of a level one cell wide across
 /// (each `WIDTH`), walls on every face, run to `T_END` with the 2D driver's

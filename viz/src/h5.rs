@@ -377,6 +377,21 @@ pub struct Checkpoint {
     pub file: std::path::PathBuf,
 }
 
+/// The `ale` dataset of a checkpoint (2D or 3D): the remap tallies of a run
+/// with `[ale]`, `None` without.
+pub(crate) fn read_ale(r: &R<'_>, f: &hdf5::File) -> Result<Option<AleTally>, VizError> {
+    if !f.link_exists("ale") {
+        return Ok(None);
+    }
+    let v: Vec<f64> = r.data(f, "ale")?;
+    AleTally::from_values(&v).map(Some).ok_or_else(|| {
+        h5err(
+            r.path,
+            format!("ale: {} values, expected {}", v.len(), AleTally::LEN),
+        )
+    })
+}
+
 /// Read a checkpoint; truncated, foreign or inconsistent files are refused
 /// with the reason. A distributed run's checkpoint is read whole, its part
 /// files included.
@@ -511,17 +526,7 @@ pub fn read_checkpoint_selected(
         ratio: r.attr_u64(&f, "ratio")? as i64,
         levels,
         first_failure: Some(r.attr_f64(&f, "first_failure")?).filter(|t| !t.is_nan()),
-        ale: if f.link_exists("ale") {
-            let v: Vec<f64> = r.data(&f, "ale")?;
-            Some(AleTally::from_values(&v).ok_or_else(|| {
-                h5err(
-                    path,
-                    format!("ale: {} values, expected {}", v.len(), AleTally::LEN),
-                )
-            })?)
-        } else {
-            None
-        },
+        ale: read_ale(&r, &f)?,
         coarsening: {
             let v: Vec<f64> = r.data(&f, "coarsening")?;
             CoarseningTally::from_values(&v).ok_or_else(|| {

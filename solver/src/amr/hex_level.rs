@@ -1016,15 +1016,7 @@ mod tests {
     }
 
     /// The remap settings of a 3D scene (`scene/build_hex.rs`).
-    const ALE: AleParams = AleParams {
-        mode: crate::amr::remap::Mode::Eulerian,
-        every: Some(1),
-        distortion: None,
-        iterations: 0,
-        return_kinetic: true,
-        limit: 0.5,
-        max_passes: 8,
-    };
+    const ALE: AleParams = AleParams::eulerian(1, true);
 
     /// The steps' limits, the fields of every owned block against `whole`
     /// (one block of the level), and the level's energies and work.

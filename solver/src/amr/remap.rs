@@ -55,6 +55,21 @@ pub struct AleParams {
 }
 
 impl AleParams {
+    /// The Eulerian return of a scene's `[ale]` (`mode = "eulerian"`):
+    /// every `every` cycles, the dissipated kinetic energy returned or not,
+    /// at most half an edge per pass, up to eight passes.
+    pub const fn eulerian(every: u64, return_kinetic: bool) -> Self {
+        Self {
+            mode: Mode::Eulerian,
+            every: Some(every),
+            distortion: None,
+            iterations: 0,
+            return_kinetic,
+            limit: 0.5,
+            max_passes: 8,
+        }
+    }
+
     /// Whether a remap is due after `cycle`, given the level's distortion
     /// (evaluated only when needed).
     pub fn due(&self, cycle: u64, distortion: impl FnOnce() -> f64) -> bool {

@@ -11,7 +11,7 @@ use super::build::{first_step, material, time_control};
 use super::initial::{check_energy, region_state};
 use super::schema::{BoundaryKind, Component, MeshSpec, RegionSpec, Scene, Side, WhereSpec};
 use crate::amr::hex_level::HexLevel;
-use crate::amr::remap::{AleParams, Mode};
+use crate::amr::remap::AleParams;
 use crate::bc::VelocityTable;
 use crate::boxes::IBox;
 use crate::comm::{Comm, Serial};
@@ -382,15 +382,10 @@ pub fn build_hex_on(scene: &Scene, comm: Arc<dyn Comm>) -> Result<HexSimulation,
     // Eulerian mode (validated: the only 3D ALE mode in this build), every
     // cycle unless `ale.every` says otherwise.
     Ok(if scene.ale.enabled {
-        sim.with_ale(AleRun::new(AleParams {
-            mode: Mode::Eulerian,
-            every: Some(scene.ale.every.unwrap_or(1)),
-            distortion: None,
-            iterations: 0,
-            return_kinetic: scene.ale.return_kinetic.unwrap_or(true),
-            limit: 0.5,
-            max_passes: 8,
-        }))
+        sim.with_ale(AleRun::new(AleParams::eulerian(
+            scene.ale.every.unwrap_or(1),
+            scene.ale.return_kinetic.unwrap_or(true),
+        )))
     } else {
         sim
     })

@@ -169,17 +169,7 @@ pub fn read_checkpoint3(path: &Path) -> Result<Checkpoint3, VizError> {
         node: arrays("node", &HEX_NODE_ARRAYS, true)?,
         cell: arrays("cell", &HEX_CELL_ARRAYS, true)?,
         stress: arrays("stress", &HEX_STRESS_ARRAYS, false)?,
-        ale: if f.link_exists("ale") {
-            let v: Vec<f64> = r.data(&f, "ale")?;
-            Some(AleTally::from_values(&v).ok_or_else(|| {
-                h5err(
-                    path,
-                    format!("ale: {} values, expected {}", v.len(), AleTally::LEN),
-                )
-            })?)
-        } else {
-            None
-        },
+        ale: super::read_ale(&r, &f)?,
     };
     Ok(Checkpoint3 {
         state,
