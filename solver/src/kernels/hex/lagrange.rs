@@ -1129,13 +1129,13 @@ fn interior_planes(plane: usize, ng: usize, n: usize) -> (usize, usize) {
 
 /// The storage range of local planes `k[0] ..= k[1]` of arrays with `plane`
 /// entries per plane and `ng` ghost planes.
-fn planes_range(plane: usize, ng: usize, k: [isize; 2]) -> (usize, usize) {
+pub(crate) fn planes_range(plane: usize, ng: usize, k: [isize; 2]) -> (usize, usize) {
     let at = |k: isize| (k + ng as isize) as usize * plane;
     (at(k[0]), at(k[1] + 1))
 }
 
 /// Outputs that a run of consecutive planes owns, split in two at a plane.
-trait Planes: Sized + Send {
+pub(crate) trait Planes: Sized + Send {
     /// The first `n` planes (of `plane` entries each) and the rest.
     fn split(self, n: usize, plane: usize) -> (Self, Self);
 }
@@ -1144,7 +1144,7 @@ trait Planes: Sized + Send {
 /// rayon::join down to single planes, and combine the halves' results with
 /// `join` (left first). The tree depends on the plane count only, so the
 /// results do not depend on the number of threads.
-fn split_planes<O: Planes, R: Send>(
+pub(crate) fn split_planes<O: Planes, R: Send>(
     out: O,
     planes: usize,
     plane: usize,

@@ -46,7 +46,7 @@
 
 use super::extent::Extent3;
 use super::geometry::{Hex, hex_volume};
-use super::lagrange::{Block, Face, Fault};
+use super::lagrange::{Block, Face, Fault, Planes, Stress, planes_range, split_planes};
 use crate::kernels::quad::remap::sweep::{monotonized_central, upwind};
 use crate::material::failure::failed;
 
@@ -279,35 +279,104 @@ pub fn eulerian_targets(b: &mut Block, a: &BlockAle, limit: f64) -> bool {
     reached
 }
 
+/// The planes of up to `N` arrays that one run of planes owns (an array a
+/// block does not carry is empty), for [`on_planes`].
+struct Slabs<'a, const N: usize> {
+    k0: isize,
+    s: [&'a mut [f64]; N],
+}
+
+impl<const N: usize> Planes for Slabs<'_, N> {
+    fn split(self, n: usize, plane: usize) -> (Self, Self) {
+        let at = n * plane;
+        let mut lo: [&mut [f64]; N] = std::array::from_fn(|_| &mut [][..]);
+        let mut hi: [&mut [f64]; N] = std::array::from_fn(|_| &mut [][..]);
+        for (q, x) in self.s.into_iter().enumerate() {
+            if !x.is_empty() {
+                (lo[q], hi[q]) = x.split_at_mut(at);
+            }
+        }
+        (
+            Slabs { k0: self.k0, s: lo },
+            Slabs {
+                k0: self.k0 + n as isize,
+                s: hi,
+            },
+        )
+    }
+}
+
+/// Run `leaf(k, base, slices)` on every plane `k` of `k[0] ..= k[1]` of
+/// `arrays` (storage arrays with `plane` entries per plane and `ng` ghost
+/// planes), in parallel: `slices` are the arrays' entries of that plane,
+/// storage index `base + l` at `l`. The results are combined by `join`,
+/// left first, in a tree that depends on the plane count only (so on no
+/// thread count).
+fn on_planes<const N: usize, R: Send>(
+    arrays: [&mut [f64]; N],
+    plane: usize,
+    ng: usize,
+    k: [isize; 2],
+    leaf: &(impl Fn(isize, usize, &mut [&mut [f64]; N]) -> R + Sync),
+    join: &(impl Fn(R, R) -> R + Sync),
+) -> R {
+    let (lo, hi) = planes_range(plane, ng, k);
+    let s = arrays.map(|a| if a.is_empty() { a } else { &mut a[lo..hi] });
+    let planes = (k[1] - k[0] + 1) as usize;
+    split_planes(
+        Slabs { k0: k[0], s },
+        planes,
+        plane,
+        &|mut o: Slabs<'_, N>| {
+            let base = planes_range(plane, ng, [o.k0, o.k0]).0;
+            leaf(o.k0, base, &mut o.s)
+        },
+        join,
+    )
+}
+
+/// Nothing to combine.
+fn none(_: (), _: ()) {}
+
+/// The earlier of two planes' first faults.
+fn first_of(a: Option<Fault>, b: Option<Fault>) -> Option<Fault> {
+    a.or(b)
+}
+
 /// The transport volumes (eq. 13) of the faces the sweeps read: through
 /// the low face of direction d of the cells −1 ..= n+1 along d and −1 ..= n
 /// across, from the node positions `node.x` to the targets `node_1.x`; zero
-/// next to a cell outside the level.
+/// next to a cell outside the level. Planes in parallel.
 pub fn transport_volumes(b: &Block, a: &mut BlockAle) {
     let e = b.ext;
     let (cs, _) = strides(e);
     let n = [e.nx, e.ny, e.nz].map(|v| v as isize);
+    let real = &a.real;
     for d in 0..3 {
         let mut lo = [-1; 3];
         let mut hi = n;
         hi[d] = n[d] + 1;
         lo[d] = -1;
-        let vol = &mut a.vol[d];
-        each(lo, hi, |c| {
-            let s = e.cell(c[0], c[1], c[2]);
-            if !(a.real[s] && a.real[s - cs[d]]) {
-                vol[s] = 0.0;
-                return;
-            }
-            let corners = e.cell_nodes(c[0], c[1], c[2]);
-            let bit = 1 << d;
-            let p: Hex = std::array::from_fn(|k| {
-                let m = corners[k & !bit];
-                let from = if k & bit == 0 { &b.node.x } else { &b.node_1.x };
-                [from[0][m], from[1][m], from[2][m]]
+        let leaf = |k: isize, base: usize, o: &mut [&mut [f64]; 1]| {
+            each([lo[0], lo[1], k], [hi[0], hi[1], k], |c| {
+                let s = e.cell(c[0], c[1], c[2]);
+                let out = &mut o[0][s - base];
+                if !(real[s] && real[s - cs[d]]) {
+                    *out = 0.0;
+                    return;
+                }
+                let corners = e.cell_nodes(c[0], c[1], c[2]);
+                let bit = 1 << d;
+                let p: Hex = std::array::from_fn(|q| {
+                    let m = corners[q & !bit];
+                    let from = if q & bit == 0 { &b.node.x } else { &b.node_1.x };
+                    [from[0][m], from[1][m], from[2][m]]
+                });
+                *out = hex_volume(&p);
             });
-            vol[s] = hex_volume(&p);
-        });
+        };
+        let vol = &mut a.vol[d][..];
+        on_planes([vol], e.cell_plane(), e.ng, [lo[2], hi[2]], &leaf, &none);
     }
 }
 
@@ -326,13 +395,30 @@ fn node_slope(q: &[f64], m: usize, s: usize) -> f64 {
     monotonized_central(q[m] - q[m - s], q[m + s] - q[m])
 }
 
+/// The history arrays a sweep carries, in flux order: s_xx, s_yy, s_xy,
+/// s_yz, s_zx, εp, damage (empty where the block carries none).
+fn histories(st: Option<&mut Stress>, damage: bool) -> [&mut [f64]; HISTORIES] {
+    let mut out: [&mut [f64]; HISTORIES] = std::array::from_fn(|_| &mut [][..]);
+    if let Some(st) = st {
+        let [s0, s1, s2, s3, s4] = &mut st.s;
+        let fields = [s0, s1, s2, s3, s4, &mut st.eps_p];
+        for (o, f) in out.iter_mut().zip(fields) {
+            *o = &mut f[..];
+        }
+        if damage {
+            out[HISTORIES - 1] = &mut st.damage[..];
+        }
+    }
+    out
+}
+
 /// One sweep along `d` (0, 1, 2 = x, y, z) of a block whose three ghost
 /// layers are current and whose transport volumes are made
 /// ([`transport_volumes`]): the interior cells take the face fluxes of the
 /// sweep (volume, mass, energy, stress, εp, damage), the owned nodes the
-/// dual fluxes (momentum), in place. Returns the first interior cell in
-/// storage order left without volume or mass (the block is then part-way,
-/// for [`undo`]).
+/// dual fluxes (momentum), in place; each stage's planes in parallel.
+/// Returns the first interior cell in storage order left without volume or
+/// mass (the block is then part-way, for [`undo`]).
 pub fn sweep(b: &mut Block, a: &mut BlockAle, d: usize) -> Option<Fault> {
     let e = b.ext;
     let (cs, ns) = strides(e);
@@ -343,7 +429,22 @@ pub fn sweep(b: &mut Block, a: &mut BlockAle, d: usize) -> Option<Fault> {
     } else {
         0
     };
-    let sd = cs[d];
+    let (sd, sn) = (cs[d], ns[d]);
+    let (cp, np, ng) = (e.cell_plane(), e.node_plane(), e.ng);
+    let BlockAle {
+        vol,
+        real,
+        fm,
+        fe,
+        fh,
+        nm,
+        dual,
+        fp,
+        fk,
+        dissipated,
+        ..
+    } = a;
+    let (vol, real) = (&vol[d], &*real);
     // Face fluxes: faces −1 ..= n+1 along d, cells −1 ..= n across.
     {
         let mut lo = [-1; 3];
@@ -351,50 +452,55 @@ pub fn sweep(b: &mut Block, a: &mut BlockAle, d: usize) -> Option<Fault> {
         hi[d] = n[d] + 1;
         lo[d] = -1;
         let c = &b.cell;
+        let mass = &b.mass;
         let st = b.stress.as_ref();
-        let fields: [Option<&[f64]>; HISTORIES] = std::array::from_fn(|k| {
-            let st = st?;
-            Some(match k {
+        let fields: [&[f64]; HISTORIES] = std::array::from_fn(|k| match st {
+            Some(st) if k < hist => match k {
                 0..5 => &st.s[k][..],
                 5 => &st.eps_p[..],
                 _ => &st.damage[..],
-            })
+            },
+            _ => &[][..],
         });
-        let BlockAle {
-            vol,
-            real,
-            fm,
-            fe,
-            fh,
-            ..
-        } = a;
-        let vol = &vol[d];
-        each(lo, hi, |q| {
-            let s = e.cell(q[0], q[1], q[2]);
-            let f = vol[s];
-            if f == 0.0 {
-                fm[s] = 0.0;
-                fe[s] = 0.0;
-                for h in fh.iter_mut().take(hist) {
-                    h[s] = 0.0;
+        let leaf = |k: isize, base: usize, o: &mut [&mut [f64]; 2 + HISTORIES]| {
+            each([lo[0], lo[1], k], [hi[0], hi[1], k], |q| {
+                let s = e.cell(q[0], q[1], q[2]);
+                let l = s - base;
+                let f = vol[s];
+                if f == 0.0 {
+                    for out in o.iter_mut().take(2 + hist) {
+                        out[l] = 0.0;
+                    }
+                    return;
                 }
-                return;
-            }
-            let below = s - sd;
-            let (from_hi, half) = upwind(f, c.volume[s], c.volume[below]);
-            let donor = if from_hi { s } else { below };
-            let rho = c.density[donor] + half * cell_slope(&c.density, real, donor, sd);
-            let m = f * rho;
-            let (from_hi_m, half_m) = upwind(m, b.mass[s], b.mass[below]);
-            let donor_m = if from_hi_m { s } else { below };
-            let en = c.energy[donor_m] + half_m * cell_slope(&c.energy, real, donor_m, sd);
-            fm[s] = m;
-            fe[s] = m * en;
-            for (h, q) in fh.iter_mut().zip(fields).take(hist) {
-                let q = q.expect("a block with histories carries stress");
-                h[s] = f * (q[donor] + half * cell_slope(q, real, donor, sd));
-            }
-        });
+                let below = s - sd;
+                let (from_hi, half) = upwind(f, c.volume[s], c.volume[below]);
+                let donor = if from_hi { s } else { below };
+                let rho = c.density[donor] + half * cell_slope(&c.density, real, donor, sd);
+                let m = f * rho;
+                let (from_hi_m, half_m) = upwind(m, mass[s], mass[below]);
+                let donor_m = if from_hi_m { s } else { below };
+                let en = c.energy[donor_m] + half_m * cell_slope(&c.energy, real, donor_m, sd);
+                o[0][l] = m;
+                o[1][l] = m * en;
+                for (out, q) in o[2..].iter_mut().zip(fields).take(hist) {
+                    out[l] = f * (q[donor] + half * cell_slope(q, real, donor, sd));
+                }
+            });
+        };
+        let [h0, h1, h2, h3, h4, h5, h6] = fh;
+        let arrays = [
+            &mut fm[..],
+            &mut fe[..],
+            &mut h0[..],
+            &mut h1[..],
+            &mut h2[..],
+            &mut h3[..],
+            &mut h4[..],
+            &mut h5[..],
+            &mut h6[..],
+        ];
+        on_planes(arrays, cp, ng, [lo[2], hi[2]], &leaf, &none);
     }
     // Nodal masses: nodes −1 ..= n+1 along d, the owned nodes across.
     {
@@ -402,19 +508,22 @@ pub fn sweep(b: &mut Block, a: &mut BlockAle, d: usize) -> Option<Fault> {
         let mut hi = n;
         lo[d] = -1;
         hi[d] = n[d] + 1;
-        let BlockAle { nm, real, .. } = a;
-        each(lo, hi, |q| {
-            let m = e.node(q[0], q[1], q[2]);
-            let c0 = e.cell(q[0] - 1, q[1] - 1, q[2] - 1);
-            let mut sum = 0.0;
-            for k in 0..8 {
-                let c = c0 + (k & 1) * cs[0] + ((k >> 1) & 1) * cs[1] + (k >> 2) * cs[2];
-                if real[c] {
-                    sum += 0.125 * b.mass[c];
+        let mass = &b.mass;
+        let leaf = |k: isize, base: usize, o: &mut [&mut [f64]; 1]| {
+            each([lo[0], lo[1], k], [hi[0], hi[1], k], |q| {
+                let m = e.node(q[0], q[1], q[2]);
+                let c0 = e.cell(q[0] - 1, q[1] - 1, q[2] - 1);
+                let mut sum = 0.0;
+                for k in 0..8 {
+                    let c = c0 + (k & 1) * cs[0] + ((k >> 1) & 1) * cs[1] + (k >> 2) * cs[2];
+                    if real[c] {
+                        sum += 0.125 * mass[c];
+                    }
                 }
-            }
-            nm[m] = sum;
-        });
+                o[0][m - base] = sum;
+            });
+        };
+        on_planes([&mut nm[..]], np, ng, [lo[2], hi[2]], &leaf, &none);
     }
     // Dual fluxes between node a and a + 1 along d (a = −1 ..= n), the
     // owned nodes across: the mean of the eight cell-face mass fluxes
@@ -424,128 +533,136 @@ pub fn sweep(b: &mut Block, a: &mut BlockAle, d: usize) -> Option<Fault> {
         let hi = n;
         lo[d] = -1;
         let (t, u) = ((d + 1) % 3, (d + 2) % 3);
-        let BlockAle {
-            fm,
-            nm,
-            dual,
-            fp,
-            fk,
-            ..
-        } = a;
-        let vel = &b.node.u;
-        let sn = ns[d];
-        each(lo, hi, |q| {
-            let m = e.node(q[0], q[1], q[2]);
-            // The cell whose low d-face is the dual face's low side, at
-            // the node's transverse position (the cells −1, 0 across).
-            let c = e.cell(q[0], q[1], q[2]);
-            let mut g = 0.0;
-            for o in [0, sd] {
-                for k in 0..4 {
-                    let off = (k & 1) * cs[t] + (k >> 1) * cs[u];
-                    g += fm[c + o - off];
+        let (fm, nm, vel) = (&*fm, &*nm, &b.node.u);
+        let leaf = |k: isize, base: usize, o: &mut [&mut [f64]; 5]| {
+            each([lo[0], lo[1], k], [hi[0], hi[1], k], |q| {
+                let m = e.node(q[0], q[1], q[2]);
+                let l = m - base;
+                // The cell whose low d-face is the dual face's low side, at
+                // the node's transverse position (the cells −1, 0 across).
+                let c = e.cell(q[0], q[1], q[2]);
+                let mut g = 0.0;
+                for off_d in [0, sd] {
+                    for k in 0..4 {
+                        let off = (k & 1) * cs[t] + (k >> 1) * cs[u];
+                        g += fm[c + off_d - off];
+                    }
                 }
-            }
-            let g = 0.125 * g;
-            dual[m] = g;
-            if g == 0.0 {
-                fk[m] = 0.0;
-                for p in fp.iter_mut() {
-                    p[m] = 0.0;
+                let g = 0.125 * g;
+                o[0][l] = g;
+                if g == 0.0 {
+                    for out in o[1..].iter_mut() {
+                        out[l] = 0.0;
+                    }
+                    return;
                 }
-                return;
-            }
-            let (from_hi, half) = upwind(g, nm[m + sn], nm[m]);
-            let donor = if from_hi { m + sn } else { m };
-            let mut ke = 0.0;
-            for k in 0..3 {
-                let uf = vel[k][donor] + half * node_slope(&vel[k], donor, sn);
-                fp[k][m] = g * uf;
-                ke += uf * uf;
-            }
-            fk[m] = g * 0.5 * ke;
-        });
+                let (from_hi, half) = upwind(g, nm[m + sn], nm[m]);
+                let donor = if from_hi { m + sn } else { m };
+                let mut ke = 0.0;
+                for k in 0..3 {
+                    let uf = vel[k][donor] + half * node_slope(&vel[k], donor, sn);
+                    o[1 + k][l] = g * uf;
+                    ke += uf * uf;
+                }
+                o[4][l] = g * 0.5 * ke;
+            });
+        };
+        let [p0, p1, p2] = fp;
+        let arrays = [
+            &mut dual[..],
+            &mut p0[..],
+            &mut p1[..],
+            &mut p2[..],
+            &mut fk[..],
+        ];
+        on_planes(arrays, np, ng, [lo[2], hi[2]], &leaf, &none);
     }
     // Cells: histories by volume first, with the volumes before.
-    let mut fault = None;
-    {
-        let BlockAle {
-            vol, fm, fe, fh, ..
-        } = a;
-        let vol = &vol[d];
+    let fault = {
+        let (fm, fe, fh) = (&*fm, &*fe, &*fh);
         let c = &mut b.cell;
-        let mut st = b.stress.as_mut();
-        each([0; 3], n.map(|v| v - 1), |q| {
-            let s = e.cell(q[0], q[1], q[2]);
-            let above = s + sd;
-            let v0 = c.volume[s];
-            let v1 = v0 + vol[above] - vol[s];
-            if let Some(st) = st.as_deref_mut() {
+        let pressure = &c.pressure;
+        let leaf = |k: isize, base: usize, o: &mut [&mut [f64]; 4 + HISTORIES]| {
+            let mut fault = None;
+            each([0, 0, k], [n[0] - 1, n[1] - 1, k], |q| {
+                let s = e.cell(q[0], q[1], q[2]);
+                let l = s - base;
+                let above = s + sd;
+                let v0 = o[0][l];
+                let v1 = v0 + vol[above] - vol[s];
                 let inv = 1.0 / v1;
-                for (k, h) in fh.iter().enumerate().take(hist) {
-                    let field = match k {
-                        0..5 => &mut st.s[k],
-                        5 => &mut st.eps_p,
-                        _ => &mut st.damage,
-                    };
-                    let x = (v0 * field[s] + h[above] - h[s]) * inv;
-                    field[s] = if k >= 5 { x.max(0.0) } else { x };
+                for (h, (kq, field)) in fh.iter().zip(o[4..].iter_mut().enumerate()).take(hist) {
+                    let x = (v0 * field[l] + h[above] - h[s]) * inv;
+                    field[l] = if kq >= 5 { x.max(0.0) } else { x };
                 }
-            }
-            let m0 = b.mass[s];
-            let m1 = m0 + fm[above] - fm[s];
-            let e1 = (m0 * c.energy[s] + fe[above] - fe[s]) / m1;
-            let ok = v1 > 0.0 && m1 > 0.0 && v1.is_finite() && m1.is_finite();
-            if !ok && fault.is_none() {
-                fault = Some(if v1 > 0.0 {
-                    Fault::NonFinite {
-                        cell: q,
-                        energy: e1,
-                        pressure: c.pressure[s],
-                    }
-                } else {
-                    Fault::NegativeVolume {
-                        cell: q,
-                        volume: v1,
-                    }
-                });
-            }
-            c.volume[s] = v1;
-            b.mass[s] = m1;
-            c.density[s] = m1 / v1;
-            c.energy[s] = e1;
-        });
-    }
+                let m0 = o[1][l];
+                let m1 = m0 + fm[above] - fm[s];
+                let e1 = (m0 * o[3][l] + fe[above] - fe[s]) / m1;
+                let ok = v1 > 0.0 && m1 > 0.0 && v1.is_finite() && m1.is_finite();
+                if !ok && fault.is_none() {
+                    fault = Some(if v1 > 0.0 {
+                        Fault::NonFinite {
+                            cell: q,
+                            energy: e1,
+                            pressure: pressure[s],
+                        }
+                    } else {
+                        Fault::NegativeVolume {
+                            cell: q,
+                            volume: v1,
+                        }
+                    });
+                }
+                o[0][l] = v1;
+                o[1][l] = m1;
+                o[2][l] = m1 / v1;
+                o[3][l] = e1;
+            });
+            fault
+        };
+        let [h0, h1, h2, h3, h4, h5, h6] = histories(b.stress.as_mut(), damage);
+        let arrays = [
+            &mut c.volume[..],
+            &mut b.mass[..],
+            &mut c.density[..],
+            &mut c.energy[..],
+            h0,
+            h1,
+            h2,
+            h3,
+            h4,
+            h5,
+            h6,
+        ];
+        on_planes(arrays, cp, ng, [0, n[2] - 1], &leaf, &first_of)
+    };
     // Nodes: momentum through the dual faces, the kinetic energy lost.
     {
-        let BlockAle {
-            nm,
-            dual,
-            fp,
-            fk,
-            dissipated,
-            ..
-        } = a;
-        let vel = &mut b.node.u;
-        let sn = ns[d];
-        each([0; 3], n, |q| {
-            let m = e.node(q[0], q[1], q[2]);
-            let m0 = nm[m];
-            let m1 = m0 + dual[m] - dual[m - sn];
-            if !(m1 > 0.0) {
-                return;
-            }
-            let inv = 1.0 / m1;
-            let (mut before, mut after) = (0.0, 0.0);
-            for k in 0..3 {
-                let u0 = vel[k][m];
-                let u1 = (m0 * u0 + fp[k][m] - fp[k][m - sn]) * inv;
-                before += u0 * u0;
-                after += u1 * u1;
-                vel[k][m] = u1;
-            }
-            dissipated[m] += 0.5 * m0 * before + fk[m] - fk[m - sn] - 0.5 * m1 * after;
-        });
+        let (nm, dual, fp, fk) = (&*nm, &*dual, &*fp, &*fk);
+        let leaf = |k: isize, base: usize, o: &mut [&mut [f64]; 4]| {
+            each([0, 0, k], [n[0], n[1], k], |q| {
+                let m = e.node(q[0], q[1], q[2]);
+                let l = m - base;
+                let m0 = nm[m];
+                let m1 = m0 + dual[m] - dual[m - sn];
+                if !(m1 > 0.0) {
+                    return;
+                }
+                let inv = 1.0 / m1;
+                let (mut before, mut after) = (0.0, 0.0);
+                for kq in 0..3 {
+                    let u0 = o[kq][l];
+                    let u1 = (m0 * u0 + fp[kq][m] - fp[kq][m - sn]) * inv;
+                    before += u0 * u0;
+                    after += u1 * u1;
+                    o[kq][l] = u1;
+                }
+                o[3][l] += 0.5 * m0 * before + fk[m] - fk[m - sn] - 0.5 * m1 * after;
+            });
+        };
+        let [u0, u1, u2] = &mut b.node.u;
+        let arrays = [&mut u0[..], &mut u1[..], &mut u2[..], &mut dissipated[..]];
+        on_planes(arrays, np, ng, [0, n[2]], &leaf, &none);
     }
     fault
 }
@@ -587,79 +704,113 @@ pub fn finish(b: &mut Block, a: &mut BlockAle, return_kinetic: bool) -> Result<f
             0.0
         };
     }
-    let mut fault = None;
-    each([0; 3], n.map(|v| v - 1), |q| {
-        if fault.is_some() {
-            return;
-        }
-        let s = e.cell(q[0], q[1], q[2]);
-        let corners = e.cell_nodes(q[0], q[1], q[2]);
-        let p: Hex = corners.map(|m| [b.node.x[0][m], b.node.x[1][m], b.node.x[2][m]]);
-        let v = hex_volume(&p);
-        if !(v > 0.0) {
-            fault = Some(Fault::NegativeVolume { cell: q, volume: v });
-            return;
-        }
-        let c = &mut b.cell;
-        c.volume[s] = v;
-        c.density[s] = b.mass[s] / v;
-        if return_kinetic {
-            let mut de = 0.0;
-            for m in corners {
-                de += a.nm[m];
+    // The cells, planes in parallel.
+    let solid = b.stress.is_some();
+    let (x, mass, share) = (&b.node.x, &b.mass, &a.nm);
+    let (materials, material) = (&b.materials, &b.material);
+    let leaf = |k: isize, base: usize, o: &mut [&mut [f64]; 13]| {
+        let mut fault = None;
+        each([0, 0, k], [n[0] - 1, n[1] - 1, k], |q| {
+            let s = e.cell(q[0], q[1], q[2]);
+            let l = s - base;
+            let corners = e.cell_nodes(q[0], q[1], q[2]);
+            let p: Hex = corners.map(|m| [x[0][m], x[1][m], x[2][m]]);
+            let v = hex_volume(&p);
+            if !(v > 0.0) {
+                fault.get_or_insert(Fault::NegativeVolume { cell: q, volume: v });
+                return;
             }
-            c.energy[s] += de;
-        }
-        let (rho, en) = (c.density[s], c.energy[s]);
-        let mat = &b.materials[b.material[s] as usize];
-        let t_star = mat.thermal.map_or(0.0, |t| t.t_star(en));
-        let mut broken = false;
-        if let Some(st) = b.stress.as_mut() {
-            let eps = st.eps_p[s];
-            let h = mat.strength.hardening(eps);
-            st.hardening[s] = h;
-            broken = mat.failure.is_some() && failed(st.damage[s]);
-            if broken {
-                for k in 0..5 {
-                    st.s[k][s] = 0.0;
+            o[0][l] = v;
+            o[1][l] = mass[s] / v;
+            if return_kinetic {
+                let mut de = 0.0;
+                for m in corners {
+                    de += share[m];
                 }
-            } else if mat.strength.has_stress() && h.is_finite() {
-                let y = mat.strength.quasi_static_flow_stress(eps, t_star);
-                let dev = crate::material::deviator3::Deviator3 {
-                    xx: st.s[0][s],
-                    yy: st.s[1][s],
-                    xy: st.s[2][s],
-                    yz: st.s[3][s],
-                    zx: st.s[4][s],
-                };
-                let (two_j, lim) = (dev.contract(), 2.0 / 3.0 * y * y);
-                if two_j > lim && two_j > 0.0 {
-                    // Paper step 4 / eq. 8: scale back to the yield surface.
-                    let back = dev.scaled((lim / two_j).sqrt());
-                    let comps = [back.xx, back.yy, back.xy, back.yz, back.zx];
-                    for (k, v) in comps.into_iter().enumerate() {
-                        st.s[k][s] = v;
+                o[2][l] += de;
+            }
+            let (rho, en) = (o[1][l], o[2][l]);
+            let mat = &materials[material[s] as usize];
+            let t_star = mat.thermal.map_or(0.0, |t| t.t_star(en));
+            let mut broken = false;
+            if solid {
+                let eps = o[10][l];
+                let h = mat.strength.hardening(eps);
+                o[11][l] = h;
+                broken = mat.failure.is_some() && failed(o[12][l]);
+                if broken {
+                    for c in 5..10 {
+                        o[c][l] = 0.0;
+                    }
+                } else if mat.strength.has_stress() && h.is_finite() {
+                    let y = mat.strength.quasi_static_flow_stress(eps, t_star);
+                    let dev = crate::material::deviator3::Deviator3 {
+                        xx: o[5][l],
+                        yy: o[6][l],
+                        xy: o[7][l],
+                        yz: o[8][l],
+                        zx: o[9][l],
+                    };
+                    let (two_j, lim) = (dev.contract(), 2.0 / 3.0 * y * y);
+                    if two_j > lim && two_j > 0.0 {
+                        // Paper step 4 / eq. 8: scale back to the yield surface.
+                        let back = dev.scaled((lim / two_j).sqrt());
+                        let comps = [back.xx, back.yy, back.xy, back.yz, back.zx];
+                        for (c, v) in comps.into_iter().enumerate() {
+                            o[5 + c][l] = v;
+                        }
                     }
                 }
             }
+            let state = mat.eos.state(rho, en);
+            let g43 = 4.0 * mat.strength.shear_modulus() / 3.0;
+            let cs = (state.sound_speed2 + g43 / rho).sqrt();
+            if !(en.is_finite() && state.pressure.is_finite() && cs.is_finite()) {
+                fault.get_or_insert(Fault::NonFinite {
+                    cell: q,
+                    energy: en,
+                    pressure: state.pressure,
+                });
+                return;
+            }
+            o[3][l] = match (broken, mat.failure) {
+                (true, Some(f)) => f.failed_pressure(state.pressure),
+                _ => state.pressure,
+            };
+            o[4][l] = cs;
+        });
+        fault
+    };
+    let c = &mut b.cell;
+    let mut arrays: [&mut [f64]; 13] = std::array::from_fn(|_| &mut [][..]);
+    arrays[0] = &mut c.volume[..];
+    arrays[1] = &mut c.density[..];
+    arrays[2] = &mut c.energy[..];
+    arrays[3] = &mut c.pressure[..];
+    arrays[4] = &mut c.sound_speed[..];
+    if let Some(st) = b.stress.as_mut() {
+        let [s0, s1, s2, s3, s4] = &mut st.s;
+        for (o, f) in arrays[5..].iter_mut().zip([
+            s0,
+            s1,
+            s2,
+            s3,
+            s4,
+            &mut st.eps_p,
+            &mut st.hardening,
+            &mut st.damage,
+        ]) {
+            *o = &mut f[..];
         }
-        let state = mat.eos.state(rho, en);
-        let g43 = 4.0 * mat.strength.shear_modulus() / 3.0;
-        let cs = (state.sound_speed2 + g43 / rho).sqrt();
-        if !(en.is_finite() && state.pressure.is_finite() && cs.is_finite()) {
-            fault = Some(Fault::NonFinite {
-                cell: q,
-                energy: en,
-                pressure: state.pressure,
-            });
-            return;
-        }
-        c.pressure[s] = match (broken, mat.failure) {
-            (true, Some(f)) => f.failed_pressure(state.pressure),
-            _ => state.pressure,
-        };
-        c.sound_speed[s] = cs;
-    });
+    }
+    let fault = on_planes(
+        arrays,
+        e.cell_plane(),
+        e.ng,
+        [0, n[2] - 1],
+        &leaf,
+        &first_of,
+    );
     match fault {
         Some(f) => Err(f),
         None => Ok(sum),
