@@ -1242,6 +1242,35 @@ mod tests {
     }
 
     #[test]
+    fn an_eulerian_level_is_the_same_bits_on_any_thread_count() {
+        // The remap's planes run in parallel: 1, 2 and 5 threads give the
+        // same fields (the copper bar, 40 steps and remaps, in blocks).
+        let run = |boxes: &[IBox<3>], threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("a pool");
+            pool.install(|| {
+                let runs = run_level(boxes, 1, copper_faces(), copper, 1e-3, 40, true);
+                runs.into_iter().next().expect("one rank")
+            })
+        };
+        for boxes in [vec![level_box()], uneven()] {
+            let one = run(&boxes, 1);
+            for threads in [2, 5] {
+                let other = run(&boxes, threads);
+                let n = boxes.len();
+                assert_eq!(one.0, other.0, "{n} blocks, {threads} threads: the steps");
+                assert!(
+                    one.1 == other.1,
+                    "{n} blocks, {threads} threads: the fields"
+                );
+                assert_eq!(one.2.map(f64::to_bits), other.2.map(f64::to_bits));
+            }
+        }
+    }
+
+    #[test]
     fn a_fault_is_the_first_in_the_levels_storage_order_and_keeps_level_n() {
         let mut whole = blast(Placement::whole(ext(2)), ext(2), blast_faces());
         let mut level = HexLevel::new(
