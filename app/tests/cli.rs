@@ -399,6 +399,7 @@ fn bundled_scenes_run_by_name_and_are_listed() {
         "verify/noh.toml",
         "verify/noh_3d.toml",
         "verify/sedov.toml",
+        "verify/sedov_3d.toml",
         "verify/piston.toml",
     ] {
         assert!(list.contains(s), "{s} missing from `spall scenes`");

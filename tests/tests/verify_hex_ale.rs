@@ -225,3 +225,31 @@ fn spherical_sedov_in_eulerian_mode_puts_the_shock_at_radius_one() {
     }
     spall_tests::assert_within("3D Eulerian Sedov order", order, 1.45, 0.01);
 }
+
+#[test]
+fn the_sedov_3d_scene_runs_the_eulerian_octant() {
+    // `verify/sedov_3d.toml` at 12³ is the octant above: the same steps
+    // and the same bits (the scene deposits 0.106384 as written, the
+    // octant 0.851072 / 8: the same double).
+    let text = spall_tests::scene_text("verify/sedov_3d.toml");
+    let mut sim = spall_solver::HexSimulation::from_text(&text, &["mesh.cells=[12,12,12]".into()])
+        .expect("the scene");
+    while !sim.finished() {
+        sim.step().expect("a good step");
+    }
+    let (level, cycles, ..) = sedov_octant(12);
+    assert_eq!(sim.cycle(), cycles);
+    let ale = sim.ale().expect("a remapping run");
+    assert_eq!(ale.remaps, cycles);
+    let b = &level.blocks[0];
+    let mut worst: f64 = 0.0;
+    for c in sim.cell_records() {
+        let [i, j, k] = c.ijk.map(|v| v as isize);
+        let rho = b.cell.density[b.ext.cell(i, j, k)];
+        worst = worst.max((c.rho - rho).abs() / rho);
+    }
+    println!("sedov_3d scene against the octant: densities within {worst:.1e}");
+    assert_eq!(worst, 0.0);
+    let audit = sim.energy_audit();
+    assert!(audit.relative_error < 3e-13, "{audit:?}");
+}
