@@ -29,6 +29,7 @@ pub const SCENES: &[Bundled] = bundled![
     "verify/noh_3d.toml",
     "verify/piston.toml",
     "verify/sedov.toml",
+    "verify/sedov_3d.toml",
     "verify/sod.toml",
     "verify/sod_3d.toml",
     "verify/tension_strip.toml",
