@@ -169,29 +169,14 @@ fn measure_eulerian_3d(
     level.prepare_ale();
     let mut dt = 0.1 * level.blocks[0].initial_dt(prm.cfl);
     let mut remaps = 0u64;
-    let mut step = |level: &mut HexLevel, dt: &mut f64| -> Result<(), String> {
-        let lim = level.step(*dt, &prm).map_err(|f| format!("{f:?}"))?;
+    time_3d(ext, args, || {
+        let lim = level.step(dt, &prm).map_err(|f| format!("{f:?}"))?;
         level
             .remap(&ale, remaps % 2 == 1)
             .map_err(|f| format!("remap: {f:?}"))?;
         remaps += 1;
-        *dt = lim.dt.min(1.1 * *dt);
+        dt = lim.dt.min(1.1 * dt);
         Ok(())
-    };
-    for _ in 0..5 {
-        step(&mut level, &mut dt)?;
-    }
-    let a0 = alloc_count::allocations();
-    let t0 = Instant::now();
-    for _ in 0..args.cycles {
-        step(&mut level, &mut dt)?;
-    }
-    let wall = t0.elapsed().as_secs_f64();
-    Ok(Measured {
-        cells: ext.interior_cells(),
-        wall,
-        cycles: args.cycles,
-        allocs: alloc_count::allocations() - a0,
     })
 }
 
@@ -273,26 +258,35 @@ fn measure_3d(
     pool.install(|| {
         let mut b = make(ext);
         let mut dt = 0.1 * b.initial_dt(prm.cfl);
-        let step = |b: &mut Block, dt: &mut f64| -> Result<(), String> {
-            let lim = b.step(*dt, &prm).map_err(|f| format!("{f:?}"))?;
-            *dt = lim.dt.min(1.1 * *dt);
+        time_3d(ext, args, || {
+            let lim = b.step(dt, &prm).map_err(|f| format!("{f:?}"))?;
+            dt = lim.dt.min(1.1 * dt);
             Ok(())
-        };
-        for _ in 0..5 {
-            step(&mut b, &mut dt)?;
-        }
-        let a0 = alloc_count::allocations();
-        let t0 = Instant::now();
-        for _ in 0..args.cycles {
-            step(&mut b, &mut dt)?;
-        }
-        let wall = t0.elapsed().as_secs_f64();
-        Ok(Measured {
-            cells: ext.interior_cells(),
-            wall,
-            cycles: args.cycles,
-            allocs: alloc_count::allocations() - a0,
         })
+    })
+}
+
+/// Time a 3D case of `ext`: 5 warm-up calls of `step`, then `args.cycles`
+/// timed ones, counting the allocations they make.
+fn time_3d(
+    ext: Extent3,
+    args: &BenchArgs,
+    mut step: impl FnMut() -> Result<(), String>,
+) -> Result<Measured, String> {
+    for _ in 0..5 {
+        step()?;
+    }
+    let a0 = alloc_count::allocations();
+    let t0 = Instant::now();
+    for _ in 0..args.cycles {
+        step()?;
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    Ok(Measured {
+        cells: ext.interior_cells(),
+        wall,
+        cycles: args.cycles,
+        allocs: alloc_count::allocations() - a0,
     })
 }
 

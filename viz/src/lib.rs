@@ -730,10 +730,7 @@ impl Summary {
             },
             retries: sim.retries(),
             ale: sim.ale().zip(sim.ale_mode()).map(|(a, mode)| AleSummary {
-                mode: match mode {
-                    spall_solver::amr::remap::Mode::Relax => "relax".into(),
-                    spall_solver::amr::remap::Mode::Eulerian => "eulerian".into(),
-                },
+                mode: mode.name().into(),
                 tally: *a,
             }),
             coarsening: sim.adaptive().then(|| *sim.coarsening()),
@@ -838,9 +835,9 @@ impl Summary {
                 io_s: info.io_s,
             },
             retries: sim.retries(),
-            ale: sim.ale().map(|a| AleSummary {
-                mode: "eulerian".into(),
-                tally: *a,
+            ale: sim.ale_run().map(|a| AleSummary {
+                mode: a.params.mode.name().into(),
+                tally: a.tally,
             }),
             coarsening: None,
             distribution: None,

@@ -1204,7 +1204,12 @@ mod tests {
             &[(uneven(), &[1, 2, 3]), (chopped, &[2])],
             false,
         );
-        // The run exercises plasticity and failure.
+        assert_yields_and_fails(&whole);
+    }
+
+    /// The copper bar's run exercises plasticity (over 50 cells yield) and
+    /// failure (some cell fails).
+    fn assert_yields_and_fails(whole: &Block) {
         let s = whole.stress.as_ref().expect("a solid");
         let failed = s.damage.iter().filter(|&&d| d >= 1.0).count();
         let yielded = s.eps_p.iter().filter(|&&e| e > 0.0).count();
@@ -1232,13 +1237,7 @@ mod tests {
             &[(uneven(), &[2]), (level_box().chop([4, 4, 4]), &[3])],
             true,
         );
-        let s = whole.stress.as_ref().expect("a solid");
-        let failed = s.damage.iter().filter(|&&d| d >= 1.0).count();
-        let yielded = s.eps_p.iter().filter(|&&e| e > 0.0).count();
-        assert!(
-            yielded > 50 && failed > 0,
-            "{yielded} yielded, {failed} failed"
-        );
+        assert_yields_and_fails(&whole);
     }
 
     #[test]

@@ -54,6 +54,16 @@ pub struct AleParams {
     pub max_passes: usize,
 }
 
+impl Mode {
+    /// The mode as scenes and summaries spell it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Relax => "relax",
+            Mode::Eulerian => "eulerian",
+        }
+    }
+}
+
 impl AleParams {
     /// The Eulerian return of a scene's `[ale]` (`mode = "eulerian"`):
     /// every `every` cycles, the dissipated kinetic energy returned or not,

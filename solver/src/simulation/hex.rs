@@ -167,6 +167,11 @@ impl HexSimulation {
         self.ale.as_ref().map(|a| &a.tally)
     }
 
+    /// The remap's settings and tally, when the scene remaps.
+    pub fn ale_run(&self) -> Option<&AleRun> {
+        self.ale.as_ref()
+    }
+
     /// Remap now (paper §3, eq. 12–15, Eulerian): on failure the state
     /// after the last Lagrange step is kept and the error names the cell.
     pub fn remap_now(&mut self) -> Result<(), SolverError> {

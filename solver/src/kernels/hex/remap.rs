@@ -191,11 +191,6 @@ impl BlockAle {
             keep_node_mass: zeros(nl),
         }
     }
-
-    /// Whether the data was made for a block of extent `e`.
-    pub fn fits(&self, e: Extent3) -> bool {
-        self.real.len() == e.cell_len() && self.nm.len() == e.node_len()
-    }
 }
 
 /// Copy `src` into `dst` (same lengths).
