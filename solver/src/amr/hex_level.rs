@@ -63,6 +63,8 @@ pub enum Slot3 {
     Mass,
     /// Cell volume at n.
     Volume,
+    /// Cell volume defect (levels a finer one covers).
+    Defect,
 }
 
 impl SlotKind for Slot3 {
@@ -183,6 +185,7 @@ impl GhostStore<3> for Block {
             Slot3::Damage => &s?.damage,
             Slot3::Mass => &self.mass,
             Slot3::Volume => &self.cell.volume,
+            Slot3::Defect => (!self.defect.is_empty()).then_some(&self.defect[..])?,
         })
     }
 
@@ -202,6 +205,7 @@ impl GhostStore<3> for Block {
             Slot3::Damage => &mut self.stress.as_mut()?.damage,
             Slot3::Mass => &mut self.mass,
             Slot3::Volume => &mut self.cell.volume,
+            Slot3::Defect => (!self.defect.is_empty()).then_some(&mut self.defect[..])?,
         })
     }
 }
@@ -437,9 +441,16 @@ impl HexLevel {
         self.blocks.first().map_or(0, |b| b.ext.ng)
     }
 
-    /// Interior cells of the level.
+    /// Interior cells of the level (of its blocks: a finer level of a
+    /// hierarchy covers part of its domain).
     pub fn num_cells(&self) -> u64 {
-        self.domain.cells.num_cells() as u64
+        self.boxes().iter().map(|b| b.num_cells() as u64).sum()
+    }
+
+    /// The blocks' boxes and owners (the layout's box index finds the
+    /// block holding a cell).
+    pub fn layout(&self) -> &Layout<3> {
+        &self.layout
     }
 
     /// The block this rank owns holding level cell `g`, and its storage
@@ -590,7 +601,7 @@ impl HexLevel {
     }
 
     /// Copy the ghosts `slots` name from the neighbouring blocks.
-    fn exchange(&mut self, slots: &[Slot3]) {
+    pub(crate) fn exchange(&mut self, slots: &[Slot3]) {
         self.layout.exchange(&mut self.blocks, slots);
     }
 
@@ -622,6 +633,19 @@ impl HexLevel {
     /// planes in parallel inside); the stages' outcomes are reductions, so
     /// one process allocates nothing.
     pub fn step(&mut self, dt: f64, prm: &Params) -> Result<DtLimit3, LevelFault> {
+        self.step_with(dt, prm, &|_, _| {})
+    }
+
+    /// [`HexLevel::step`] with `predicted(k, block)` run on each of this
+    /// rank's blocks once its nodes are predicted and its same-level ghosts
+    /// copied, before its cells are: where a finer level of a hierarchy
+    /// sets the predicted ghost nodes the coarser level drives.
+    pub fn step_with(
+        &mut self,
+        dt: f64,
+        prm: &Params,
+        predicted: &(dyn Fn(usize, &mut Block) + Sync),
+    ) -> Result<DtLimit3, LevelFault> {
         self.exchange(&STEP_SLOTS);
         let layout = &self.layout;
         self.blocks
@@ -630,6 +654,12 @@ impl HexLevel {
             .filter(|(k, _)| layout.owns(*k))
             .for_each(|(_, b)| b.predict_nodes(dt, prm));
         self.exchange(&PREDICTED_SLOTS);
+        let layout = &self.layout;
+        self.blocks
+            .par_iter_mut()
+            .enumerate()
+            .filter(|(k, _)| layout.owns(*k))
+            .for_each(|(k, b)| predicted(k, b));
         let layout = &self.layout;
         let predicted = self
             .blocks

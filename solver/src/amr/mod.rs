@@ -11,12 +11,15 @@
 //! * [`remap`] — the ALE remap of a level and of a hierarchy;
 //! * [`tag`], [`cluster`], [`regrid`] — eq. 22 indicators, Berger–Rigoutsos
 //!   clustering, and building the finer levels;
+//! * [`hex_hierarchy`] — 3D levels nested on the moving mesh: interface,
+//!   reflux, eq. 21, subcycling;
 //! * [`hex_level`] — a 3D level of hexahedral blocks over ranks, its step
 //!   with the ghost copies between the stages;
 //! * [`view`] — what a rank reads of a level's patches while it builds
 //!   another over it (its own, and windows of the others').
 
 pub mod cluster;
+pub mod hex_hierarchy;
 pub mod hex_level;
 pub mod integrate;
 pub mod interlevel;

@@ -181,7 +181,7 @@ pub enum Fault {
 }
 
 /// The stable step after the corrector and the cell that sets it.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DtLimit3 {
     /// Largest stable step.
     pub dt: f64,
@@ -206,8 +206,9 @@ impl Nodes {
         }
     }
 
+    /// The eight corners `n` (storage indices) as a hexahedron.
     #[inline(always)]
-    fn hex(&self, n: &[usize; 8]) -> Hex {
+    pub fn hex(&self, n: &[usize; 8]) -> Hex {
         let mut p = [[0.0; 3]; 8];
         for a in 0..8 {
             let k = n[a];
@@ -404,6 +405,18 @@ pub struct Block {
     /// Corner forces of the stage: F(n), then in place ½(F(n) + F(p)).
     corner: Vec<[[f64; 3]; 8]>,
     qmax: Vec<f64>,
+    /// Each cell's volume defect (empty: none): the volume a cell carries
+    /// beyond its hexahedron's, set when a synchronisation makes a coarse
+    /// cell stand for fine cells whose faces bend where its own are
+    /// bilinear (eq. 21 with the volume of the fine cells); its density is
+    /// then its mass over the hexahedron's volume plus the defect.
+    pub defect: Vec<f64>,
+    /// Nodes on a coarse–fine interface (storage index) and the velocity
+    /// the coarser level prescribes for them at the step's end (paper
+    /// §4.3); set by the hierarchy before each step, applied after the
+    /// faces and loads in both stages, their work not counted (the coarser
+    /// level accounts for it).
+    pub interface: Vec<(usize, [f64; 3])>,
 }
 
 impl Block {
@@ -503,6 +516,8 @@ impl Block {
             visc: vec![[[0.0; 3]; 8]; cl],
             corner: vec![[[0.0; 3]; 8]; cl],
             qmax: vec![0.0; cl],
+            defect: Vec::new(),
+            interface: Vec::new(),
         };
         b.active = b.resolve(0.0);
         let h: [f64; 3] = std::array::from_fn(|d| (hi[d] - lo[d]) / place.level[d] as f64);
@@ -609,6 +624,8 @@ impl Block {
             visc: Vec::new(),
             corner: Vec::new(),
             qmax: Vec::new(),
+            defect: Vec::new(),
+            interface: Vec::new(),
         }
     }
 
@@ -928,6 +945,14 @@ impl Block {
         Ok((limit, work))
     }
 
+    /// The corner forces of the last step, ½(F(n) + F(p)) per cell and
+    /// corner (corner `a` at offset (a & 1, (a >> 1) & 1, a >> 2) from the
+    /// cell's lowest node), on the cells the block computes: what moved
+    /// the nodes (the hierarchy's reflux reads them).
+    pub fn corner_forces(&self) -> &[[[f64; 3]; 8]] {
+        &self.corner
+    }
+
     /// The step's end: level n+1 becomes level n.
     pub fn finish(&mut self, dt: f64, work: f64) {
         std::mem::swap(&mut self.node, &mut self.node_1);
@@ -1025,6 +1050,11 @@ impl Block {
                 self.node_1.u[d][m] = v;
             }
         }
+        for &(m, u) in &self.interface {
+            for (d, v) in u.into_iter().enumerate() {
+                self.node_1.u[d][m] = v;
+            }
+        }
         let [x0, x1, x2] = &mut self.node_1.x;
         let out = NodeOut {
             k0: 0,
@@ -1104,6 +1134,7 @@ impl Block {
             failure_scale: &self.failure_scale,
             materials: &self.materials,
             material: &self.material,
+            defect: &self.defect,
             dt,
             cfl,
         };
@@ -1603,6 +1634,8 @@ struct CellCtx<'a> {
     failure_scale: &'a [f64],
     materials: &'a [HexMaterial],
     material: &'a [u16],
+    /// Volume defects (empty: none).
+    defect: &'a [f64],
     dt: f64,
     cfl: f64,
 }
@@ -1646,20 +1679,21 @@ fn cell_planes<const CORRECTOR: bool>(
                 let u1: [[f64; 3]; 8] = n1.map(|n| [n[3], n[4], n[5]]);
                 // The predictor needs the corner vectors of the predicted mesh
                 // for its forces; the corrector only the volume.
-                let (b1, v1) = if CORRECTOR {
+                let (b1, vg) = if CORRECTOR {
                     ([[0.0; 3]; 8], hex_volume(&p1))
                 } else {
                     corner_vectors(&p1)
                 };
-                if !(v1 > 0.0) {
+                if !(vg > 0.0) {
                     if !interior(i, j, k) {
                         continue;
                     }
                     return Err(Fault::NegativeVolume {
                         cell: [i, j, k],
-                        volume: v1,
+                        volume: vg,
                     });
                 }
+                let v1 = ctx.defect.get(c).map_or(vg, |d| vg + d);
                 // Compatible energy: m Δe = −Δt Σ_a F_a · ū_a.
                 let f = &o.corner[l];
                 let mut work = 0.0;
@@ -1765,7 +1799,7 @@ fn cell_planes<const CORRECTOR: bool>(
                     let (dv, vh) = (v1 - ctx.cell.volume[c], hex_volume(&ph));
                     let dtc = stable_step(
                         ctx.cfl,
-                        v1,
+                        vg,
                         largest_section2(&p1),
                         c2,
                         ctx.qmax[c],
