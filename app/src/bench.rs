@@ -266,6 +266,73 @@ fn measure_3d(
     })
 }
 
+/// The 3D hierarchy case: the hot-corner gas on a base cube of N³ cells
+/// with a static patch over its middle third at ratio 3, subcycled
+/// (`amr::hex_hierarchy`), N³ + 3 N³ cell updates per base step for about
+/// `args.cells`; `cells` of the result counts the updates of a base step.
+/// Prints the share of the wall time in the interlevel operations (the
+/// interface drive, reflux and eq. 21).
+fn measure_amr_3d(args: &BenchArgs, threads: usize) -> Result<Measured, String> {
+    use spall_solver::amr::hex_hierarchy::HexHierarchy;
+    use spall_solver::amr::hex_level::HexLevel;
+    use spall_solver::boxes::IBox;
+    use spall_solver::comm::Serial;
+    use spall_solver::kernels::hex::lagrange::{HexMaterial, Placement};
+    use std::sync::Arc;
+    let n = (((args.cells as f64) / 4.0).cbrt() / 3.0).round().max(1.0) as i64 * 3;
+    let prm = Params::SCENE_DEFAULTS;
+    let gas = HexMaterial::new(
+        EosModel::IdealGas(IdealGas { gamma: 1.4 }),
+        StrengthModel::Fluid,
+    );
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| e.to_string())?;
+    pool.install(|| {
+        let level = |shape: i64, boxes: Vec<IBox<3>>| {
+            let make = |place: Placement, ext: Extent3, f: [Face; 6]| {
+                Block::materials_box_in(place, ext, [0.0; 3], [1.0; 3], f, vec![gas], |_, x| {
+                    let hot = x.iter().all(|&c| c < 0.45);
+                    (0, 1.0, if hot { 2.5 } else { 0.25 }, [0.0; 3])
+                })
+            };
+            let cells = IBox::new([0; 3], [shape - 1; 3]);
+            HexLevel::new(cells, boxes, [Face::Wall; 6], 2, Arc::new(Serial), make)
+        };
+        let coarse = level(n, vec![IBox::new([0; 3], [n - 1; 3])]);
+        let third = n / 3;
+        let patch = IBox::new([3 * third; 3], [6 * third - 1; 3]);
+        let fine = level(3 * n, patch.chop([3 * 42; 3]));
+        let mut h = HexHierarchy::new(vec![coarse, fine], 3, true).map_err(|e| e.to_string())?;
+        let mut dt = 0.1 * h.initial_dt(prm.cfl);
+        let updates = h.levels()[0].num_cells() + 3 * h.levels()[1].num_cells();
+        // The interlevel time of the timed steps (after time_3d's 5
+        // warm-up calls).
+        let (mut interlevel, mut calls) = (0.0, 0u64);
+        let ext = Extent3 {
+            nx: updates as usize,
+            ny: 1,
+            nz: 1,
+            ng: 0,
+        };
+        let m = time_3d(ext, args, || {
+            let o = h.step(dt, &prm).map_err(|f| format!("{f:?}"))?;
+            if calls >= 5 {
+                interlevel += o.interlevel.as_secs_f64();
+            }
+            calls += 1;
+            dt = o.stable.min(1.1 * dt);
+            Ok(())
+        })?;
+        eprintln!(
+            "note: 3D AMR on {threads} thread(s): {:.1}% of the wall time in the interlevel operations",
+            100.0 * interlevel / m.wall
+        );
+        Ok(m)
+    })
+}
+
 /// Time a 3D case of `ext`: 5 warm-up calls of `step`, then `args.cycles`
 /// timed ones, counting the allocations they make.
 fn time_3d(
@@ -567,6 +634,10 @@ pub fn bench(args: &BenchArgs) -> ExitCode {
             Box::new(move |t| measure_3d(solid, eulerian, args, t)),
         ));
     }
+    all.push((
+        "3D gas, 2 levels: static patch",
+        Box::new(move |t| measure_amr_3d(args, t)),
+    ));
     for (name, run) in &all {
         let mut base = None;
         for &t in &args.threads {

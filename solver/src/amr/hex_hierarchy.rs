@@ -56,7 +56,6 @@ use crate::boxes::IBox;
 use crate::kernels::hex::geometry::hex_volume;
 use crate::kernels::hex::lagrange::{Block, DtLimit3, Params};
 use crate::material::failure::failed;
-use std::collections::BTreeMap;
 use std::fmt;
 use std::time::{Duration, Instant};
 
@@ -175,6 +174,10 @@ struct Links {
     /// Impulse Δt F̄ of the covered fine cells on each interface node over
     /// the coarse step so far.
     impulse: Vec<[f64; 3]>,
+    /// Per interface node and corner of its source, the entry of
+    /// [`SyncPlan::reflux_nodes`] it adds to (`u32::MAX`: a zero weight or
+    /// a node another block counts).
+    targets: Vec<[u32; 8]>,
 }
 
 impl Links {
@@ -192,6 +195,22 @@ impl Links {
         }
         v
     }
+}
+
+/// What the synchronisation of a coarser level with a finer one touches,
+/// from the boxes alone, and its scratch (so a step allocates nothing).
+#[derive(Clone, Debug, Default)]
+struct SyncPlan {
+    /// Coarse nodes eq. 21 injects (all their cells in the domain covered).
+    nodes: Vec<[i64; 3]>,
+    /// Covered coarse cells.
+    cells: Vec<[i64; 3]>,
+    /// Coarse nodes the fine interface nodes drive from, each once.
+    reflux_nodes: Vec<[i64; 3]>,
+    /// Per reflux node: fine impulse and mass, summed.
+    reflux: Vec<[f64; 4]>,
+    /// Mass per material of one coarse cell's fine cells.
+    mat_mass: Vec<(u16, f64)>,
 }
 
 /// Statistics of a hierarchy step.
@@ -220,6 +239,8 @@ pub struct HexHierarchy {
     subcycle: bool,
     /// Per finer level (index ℓ − 1 for level ℓ), per block.
     links: Vec<Vec<Links>>,
+    /// Per finer level (index ℓ − 1), its synchronisation.
+    plans: Vec<SyncPlan>,
     /// Per level, the fraction of the coarser level's step at which its
     /// current step ends (its predicted ghosts are taken there).
     theta1: Vec<f64>,
@@ -315,6 +336,7 @@ impl HexHierarchy {
             ratio,
             subcycle,
             links: Vec::new(),
+            plans: Vec::new(),
             theta1: Vec::new(),
             reflux: true,
         };
@@ -324,6 +346,8 @@ impl HexHierarchy {
                 .map(|k| h.build_links(l, k))
                 .collect();
             h.links.push(links);
+            let plan = h.build_plan(l);
+            h.plans.push(plan);
         }
         for l in 0..h.levels.len().saturating_sub(1) {
             for b in &mut h.levels[l].blocks {
@@ -477,6 +501,73 @@ impl HexHierarchy {
             nodes,
             cells,
             impulse: vec![[0.0; 3]; m],
+            targets: Vec::new(),
+        }
+    }
+
+    /// The synchronisation plan of level `l − 1` with level `l`, and the
+    /// reflux targets of level `l`'s interface nodes.
+    fn build_plan(&mut self, l: usize) -> SyncPlan {
+        let r = self.ratio;
+        let (coarse, fine) = (&self.levels[l - 1], &self.levels[l]);
+        let covered = |cc: [i64; 3]| fine.layout().boxes().find(cc.map(|v| v * r)).is_some();
+        let cdom = coarse.domain.cells;
+        let mut nodes = Vec::new();
+        let mut cells = Vec::new();
+        for b in fine.boxes() {
+            let cb = b.coarsen(r);
+            cells.extend(cb.iter());
+            for gn in cb.nodes().iter() {
+                let inside = (0..8i64).all(|a| {
+                    let cc = [gn[0] - (a & 1), gn[1] - ((a >> 1) & 1), gn[2] - (a >> 2)];
+                    !cdom.contains(cc) || covered(cc)
+                });
+                if inside {
+                    nodes.push([gn[2], gn[1], gn[0]]);
+                }
+            }
+        }
+        nodes.sort_unstable();
+        nodes.dedup();
+        let nodes = nodes.into_iter().map(|k| [k[2], k[1], k[0]]).collect();
+        let corner = |s: &Source, a: usize| {
+            [
+                s.cell[0] + (a as i64 & 1),
+                s.cell[1] + ((a as i64 >> 1) & 1),
+                s.cell[2] + (a as i64 >> 2),
+            ]
+        };
+        let mut reflux_nodes = Vec::new();
+        for links in &self.links[l - 1] {
+            for (q, (_, _, s)) in links.interface.iter().enumerate() {
+                if links.counted[q] {
+                    reflux_nodes.extend((0..8).filter(|&a| s.w[a] != 0.0).map(|a| corner(s, a)));
+                }
+            }
+        }
+        reflux_nodes.sort_unstable();
+        reflux_nodes.dedup();
+        for links in &mut self.links[l - 1] {
+            links.targets = links
+                .interface
+                .iter()
+                .enumerate()
+                .map(|(q, (_, _, s))| {
+                    std::array::from_fn(|a| {
+                        if !links.counted[q] || s.w[a] == 0.0 {
+                            return u32::MAX;
+                        }
+                        reflux_nodes.partition_point(|n| *n < corner(s, a)) as u32
+                    })
+                })
+                .collect();
+        }
+        SyncPlan {
+            nodes,
+            cells,
+            reflux: vec![[0.0; 4]; reflux_nodes.len()],
+            reflux_nodes,
+            mat_mass: Vec::new(),
         }
     }
 
@@ -708,7 +799,8 @@ impl HexHierarchy {
         let (coarse, fine) = (&mut c[l - 1], &f[0]);
         // Per coarse node: fine impulse and mass, in the order (fine block,
         // interface node, corner).
-        let mut g: BTreeMap<[i64; 3], [f64; 4]> = BTreeMap::new();
+        let plan = &mut self.plans[l - 1];
+        plan.reflux.iter_mut().for_each(|e| *e = [0.0; 4]);
         for links in &self.links[l - 1] {
             for (q, (_, gn, s)) in links.interface.iter().enumerate() {
                 if !links.counted[q] {
@@ -722,16 +814,11 @@ impl HexHierarchy {
                     }
                 }
                 let imp = links.impulse[q];
-                for a in 0..8 {
-                    if s.w[a] == 0.0 {
+                for (a, &t) in links.targets[q].iter().enumerate() {
+                    if t == u32::MAX {
                         continue;
                     }
-                    let key = [
-                        s.cell[0] + (a as i64 & 1),
-                        s.cell[1] + ((a as i64 >> 1) & 1),
-                        s.cell[2] + (a as i64 >> 2),
-                    ];
-                    let e = g.entry(key).or_insert([0.0; 4]);
+                    let e = &mut plan.reflux[t as usize];
                     for d in 0..3 {
                         e[d] += s.w[a] * imp[d];
                     }
@@ -741,7 +828,7 @@ impl HexHierarchy {
         }
         let covered = |cc: [i64; 3]| fine.layout().boxes().find(cc.map(|v| v * r)).is_some();
         let mut largest: f64 = 0.0;
-        for (&gn, &[gx, gy, gz, mf]) in &g {
+        for (&gn, &[gx, gy, gz, mf]) in plan.reflux_nodes.iter().zip(&plan.reflux) {
             let Some((k, m)) = holders(coarse, gn).next() else {
                 continue;
             };
@@ -784,12 +871,11 @@ impl HexHierarchy {
                 change = change.max((u[d] - b.node.u[d][m]).abs());
             }
             largest = largest.max(change);
-            let all: Vec<(usize, usize)> = holders(coarse, gn).collect();
-            for (k, m) in all {
+            set_node(coarse, gn, |b, m| {
                 for d in 0..3 {
-                    coarse.blocks[k].node.u[d][m] = u[d];
+                    b.node.u[d][m] = u[d];
                 }
-            }
+            });
         }
         largest
     }
@@ -800,24 +886,9 @@ impl HexHierarchy {
         let h = (r - 1) / 2;
         let (c, f) = self.levels.split_at_mut(l);
         let (coarse, fine) = (&mut c[l - 1], &f[0]);
-        let covered = |cc: [i64; 3]| fine.layout().boxes().find(cc.map(|v| v * r)).is_some();
         let fdom = fine.domain.cells;
-        let cdom = coarse.domain.cells;
-        // Nodes: those whose cells in the domain the fine level all covers.
-        let mut nodes = std::collections::BTreeSet::new();
-        for b in fine.boxes() {
-            for gn in b.coarsen(r).nodes().iter() {
-                let inside = (0..8i64).all(|a| {
-                    let cc = [gn[0] - (a & 1), gn[1] - ((a >> 1) & 1), gn[2] - (a >> 2)];
-                    !cdom.contains(cc) || covered(cc)
-                });
-                if inside {
-                    nodes.insert([gn[2], gn[1], gn[0]]);
-                }
-            }
-        }
-        for key in nodes {
-            let gn = [key[2], key[1], key[0]];
+        let plan = &mut self.plans[l - 1];
+        for &gn in &plan.nodes {
             let fg = gn.map(|v| v * r);
             let Some((k, m)) = node_holder(fine, fg) else {
                 continue;
@@ -842,8 +913,7 @@ impl HexHierarchy {
                 }
                 ms += mass;
             }
-            let all: Vec<(usize, usize)> = holders(coarse, gn).collect();
-            let Some(&(ck, _)) = all.first() else {
+            let Some((ck, _)) = holders(coarse, gn).next() else {
                 continue;
             };
             let cb = &coarse.blocks[ck];
@@ -856,22 +926,19 @@ impl HexHierarchy {
                     mu[d] / ms
                 }
             });
-            for (k, m) in all {
+            set_node(coarse, gn, |b, m| {
                 for d in 0..3 {
-                    coarse.blocks[k].node.x[d][m] = x[d];
-                    coarse.blocks[k].node.u[d][m] = u[d];
+                    b.node.x[d][m] = x[d];
+                    b.node.u[d][m] = u[d];
                 }
-            }
+            });
         }
-        // Cells.
-        for b in fine.boxes() {
-            for cc in b.coarsen(r).iter() {
-                let Some((ck, c)) = cell_holder(coarse, cc) else {
-                    continue;
-                };
-                let sums = fine_sums(fine, cc, r);
-                finish_coarse_cell(&mut coarse.blocks[ck], cc, c, &sums);
-            }
+        for &cc in &plan.cells {
+            let Some((ck, c)) = cell_holder(coarse, cc) else {
+                continue;
+            };
+            let sums = fine_sums(fine, cc, r, &mut plan.mat_mass);
+            finish_coarse_cell(&mut coarse.blocks[ck], cc, c, &sums);
         }
         coarse.exchange(&[Slot3::Mass, Slot3::Defect]);
         for b in &mut coarse.blocks {
@@ -919,6 +986,19 @@ impl HexHierarchy {
     }
 }
 
+/// Run `f(block, storage index)` on every block of `level` holding node
+/// `g` (a node on faces between blocks has a copy in each).
+fn set_node(level: &mut HexLevel, g: [i64; 3], f: impl Fn(&mut Block, usize)) {
+    for b in &mut level.blocks {
+        let l: [i64; 3] = std::array::from_fn(|d| g[d] - b.origin[d]);
+        let n = [b.ext.nx, b.ext.ny, b.ext.nz];
+        if (0..3).all(|d| l[d] >= 0 && l[d] <= n[d] as i64) {
+            let m = b.ext.node(l[0] as isize, l[1] as isize, l[2] as isize);
+            f(b, m);
+        }
+    }
+}
+
 /// A block of `level` holding node `g` (every block holding it computes
 /// it alike), and its storage index there.
 fn node_holder(level: &HexLevel, g: [i64; 3]) -> Option<(usize, usize)> {
@@ -945,7 +1025,7 @@ struct FineSums {
     material: u16,
 }
 
-fn fine_sums(fine: &HexLevel, cc: [i64; 3], r: i64) -> FineSums {
+fn fine_sums(fine: &HexLevel, cc: [i64; 3], r: i64, mat_mass: &mut Vec<(u16, f64)>) -> FineSums {
     let mut s = FineSums {
         mass: 0.0,
         mass_energy: 0.0,
@@ -954,7 +1034,7 @@ fn fine_sums(fine: &HexLevel, cc: [i64; 3], r: i64) -> FineSums {
         hist: [0.0; 7],
         material: 0,
     };
-    let mut mat_mass: Vec<(u16, f64)> = Vec::new();
+    mat_mass.clear();
     let cells = IBox::new(cc.map(|v| v * r), cc.map(|v| v * r + r - 1));
     for g in cells.iter() {
         let Some((k, c)) = cell_holder(fine, g) else {
