@@ -637,6 +637,20 @@ fn bench_measures_the_2d_and_3d_steps_without_allocation() {
             assert_eq!(cols.last(), Some(&"0.0"), "allocations per step: {r}");
         }
     }
+    // Two levels: a 9³ base and its middle 3³ cells refined by 3 (9³ fine
+    // cells, three steps each per base step), no allocation either.
+    let rows: Vec<&str> = text
+        .lines()
+        .filter(|l| l.starts_with("3D gas, 2 levels"))
+        .collect();
+    assert_eq!(rows.len(), 2, "3D AMR on 1 and 2 threads:\n{text}");
+    for r in rows {
+        let cols: Vec<&str> = r[36..].split_whitespace().collect();
+        assert_eq!(cols[0], "2916", "{r}");
+        assert_eq!(cols.last(), Some(&"0.0"), "allocations per step: {r}");
+    }
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("in the interlevel operations"), "{stderr}");
 }
 
 /// What `spall check` with `args` prints on stderr, once it has passed.
