@@ -23,6 +23,7 @@ pub const SCENES: &[Bundled] = bundled![
     "paper/impact_rz.toml",
     "paper/tensile_plate.toml",
     "paper/vibrating_plate_2d.toml",
+    "paper/vibrating_plate_3d.toml",
     "paper/vibrating_plate_static_amr.toml",
     "verify/impact_ale.toml",
     "verify/noh.toml",

@@ -393,6 +393,7 @@ fn bundled_scenes_run_by_name_and_are_listed() {
         "paper/impact_3d.toml",
         "paper/impact_rz.toml",
         "paper/vibrating_plate_2d.toml",
+        "paper/vibrating_plate_3d.toml",
         "paper/vibrating_plate_static_amr.toml",
         "verify/sod.toml",
         "verify/sod_3d.toml",

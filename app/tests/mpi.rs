@@ -213,6 +213,21 @@ fn the_3d_impact_in_blocks_is_the_same_on_1_2_and_3_ranks() {
 }
 
 #[test]
+fn a_3d_amr_scene_over_ranks_is_refused_by_key() {
+    // 3D AMR runs on one process in this build: on 2 ranks the scene is
+    // refused (exit 2) naming the key, on every rank alike.
+    let out = tmp("plate3d-2");
+    let scene = inputs("paper/vibrating_plate_3d.toml");
+    let o = output(mpirun(2, &run_args(&scene, &out, &["time.max_cycles=2"])));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("amr.max_levels") && err.contains("one process"),
+        "{err}"
+    );
+}
+
+#[test]
 fn a_3d_checkpoint_of_a_2_rank_run_continues_on_3_ranks_and_one_process_bit_identically() {
     let set = [
         "mesh.max_patch=4",

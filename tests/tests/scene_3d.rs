@@ -209,10 +209,50 @@ fn refused_key(text: &str, sets: &[&str]) -> String {
     }
 }
 
+fn eulerian_on() -> [&'static str; 2] {
+    ["ale.enabled=true", "ale.mode='eulerian'"]
+}
+
 #[test]
 fn what_a_3d_scene_cannot_ask_for_yet_is_refused_by_key() {
     let sod = scene_text("verify/sod_3d.toml");
-    assert_eq!(refused_key(&sod, &["amr.max_levels=2"]), "amr.max_levels");
+    // 3D AMR is static boxes, on one level of ALE, without checkpoints.
+    assert_eq!(refused_key(&sod, &["amr.max_levels=2"]), "amr.static");
+    let patch = "amr.static=[{level=1, box={lo=[0.0, 0.0, 0.4], hi=[0.01, 0.01, 0.6]}}]";
+    assert_eq!(
+        refused_key(
+            &sod,
+            &[
+                "amr.max_levels=2",
+                patch,
+                "amr.indicator=[{field='density', threshold=0.1}]"
+            ]
+        ),
+        "amr.indicator"
+    );
+    assert_eq!(
+        refused_key(
+            &sod,
+            &[
+                "amr.max_levels=2",
+                patch,
+                eulerian_on()[0],
+                eulerian_on()[1]
+            ]
+        ),
+        "ale.enabled"
+    );
+    assert_eq!(
+        refused_key(
+            &sod,
+            &["amr.max_levels=2", patch, "output.checkpoint_every=10.0"]
+        ),
+        "output.checkpoint_every"
+    );
+    assert_eq!(
+        refused_key(&sod, &["amr.max_levels=3", patch]),
+        "amr.static"
+    );
     // 3D ALE is the Eulerian remap between walls, velocity and fixed faces.
     assert_eq!(refused_key(&sod, &["ale.enabled=true"]), "ale.mode");
     let eulerian = ["ale.enabled=true", "ale.mode='eulerian'"];

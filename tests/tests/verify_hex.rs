@@ -460,6 +460,7 @@ fn plate_period_3d(nx: usize, ny: usize, nz: usize) -> (f64, usize) {
             node: [0, jm, k],
             velocity: [1e-3, 0.0, 0.0],
             until: 50.0,
+            counts_work: true,
         })
         .collect();
     let line: Vec<usize> = (0..=nz as isize).map(|k| b.ext.node(0, jm, k)).collect();
@@ -633,4 +634,55 @@ fn the_3d_impact_approaches_the_papers_largest_plastic_strain() {
     assert_within("3D impact max eps_p, 8x80x8", eps[1], 1.1733, 1e-4);
     assert_within("3D impact length, 4x40x4", length[0], 1.9633, 1e-4);
     assert_within("3D impact length, 8x80x8", length[1], 1.9566, 1e-4);
+}
+
+/// `paper/vibrating_plate_3d.toml` with `sets`: the period of the drive
+/// probe's x after the drive (from 60 µs), the periods counted, the
+/// relative energy drift from 60 µs to the end (no work is done then),
+/// and the cell updates.
+fn plate_scene_3d(sets: &[&str]) -> (f64, usize, f64, u64) {
+    let text = spall_tests::scene_text("paper/vibrating_plate_3d.toml");
+    let o: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let mut sim = HexSimulation::from_text(&text, &o).unwrap_or_else(|e| panic!("{e}"));
+    let col = sim
+        .probe_columns()
+        .iter()
+        .position(|c| c == "drive.x")
+        .expect("drive probe");
+    let (mut t, mut x) = (vec![sim.time()], vec![sim.probe_values()[col]]);
+    let mut after_drive = None;
+    while !sim.finished() {
+        sim.step().unwrap_or_else(|e| panic!("{e}"));
+        t.push(sim.time());
+        x.push(sim.probe_values()[col]);
+        if after_drive.is_none() && sim.time() >= 60.0 {
+            after_drive = Some(sim.energies().total());
+        }
+    }
+    let e60 = after_drive.expect("the drive ended");
+    let drift = (sim.energies().total() - e60) / e60;
+    let (p, n) = mean_period(&t, &x, 60.0);
+    (p, n, drift, sim.zone_cycles())
+}
+
+#[test]
+fn the_3d_plate_with_a_static_patch_vibrates_at_the_box_period() {
+    let (p_amr, n, drift, updates) = plate_scene_3d(&[]);
+    let (p_base, _, drift_base, _) = plate_scene_3d(&["amr.max_levels=1", "amr.static=[]"]);
+    println!(
+        "3D plate: static patch {p_amr:.3} us over {n} periods (drift {drift:.2e}, {updates} \
+         cell updates), base 4x16x7 alone {p_base:.3} us (drift {drift_base:.2e})"
+    );
+    assert!(n >= 4, "only {n} periods");
+    // docs/verification.md: 61.259 µs with the patch (24.7 M cell
+    // updates), 61.437 on the base alone, 61.041 on the uniform 12×48×21
+    // mesh of the patch's resolution (63.4 M updates; not run here, two
+    // minutes): the patch closes 45% of the gap for 39% of the cost (2D:
+    // 48%). After the drive the energy drifts −1.99e-3 (the base alone:
+    // round-off).
+    assert_within("3D plate period, static patch", p_amr, 61.259, 0.01);
+    assert_within("3D plate period, base alone", p_base, 61.437, 0.01);
+    assert_figure("3D plate drift after the drive", drift, -1.99e-3, 1e-2);
+    assert!(drift_base.abs() < 1e-14, "base drift {drift_base:e}");
+    assert_eq!(updates, 24_668_280, "cell updates");
 }

@@ -788,7 +788,9 @@ impl Summary {
         let audit = sim.audit_energy();
         let (m0, m1) = sim.masses();
         let max = sim.maxima();
-        let cells = sim.cells();
+        let levels = sim.hierarchy().levels();
+        // Every level's cells, as the 2D summary counts them.
+        let cells: u64 = levels.iter().map(|l| l.num_cells()).sum();
         let timers = sim.timers();
         let zc = sim.zone_cycles();
         let grind = info.grind_ns(timers.lagrange, zc);
@@ -809,14 +811,18 @@ impl Summary {
             cells: CellCounts {
                 final_cells: cells,
                 max: info.max_cells.max(cells),
-                per_level: vec![cells],
+                per_level: levels.iter().map(|l| l.num_cells()).collect(),
             },
             patches: PatchCounts {
-                per_level: vec![sim.level().blocks.len() as u64],
+                per_level: levels.iter().map(|l| l.blocks.len() as u64).collect(),
             },
             mesh: MeshSummary {
                 base_cells: { sim.shape().map(|n| n as u64).to_vec() },
-                ratio: 1,
+                ratio: if levels.len() > 1 {
+                    sim.hierarchy().ratio() as u64
+                } else {
+                    1
+                },
             },
             peak_rss_mb: peak_rss_mb(),
             energy: EnergySummary::of(&audit),
@@ -831,7 +837,7 @@ impl Summary {
                 lagrange_s: timers.lagrange.as_secs_f64(),
                 remap_s: timers.remap.as_secs_f64(),
                 regrid_s: 0.0,
-                interlevel_s: 0.0,
+                interlevel_s: timers.interlevel.as_secs_f64(),
                 io_s: info.io_s,
             },
             retries: sim.retries(),

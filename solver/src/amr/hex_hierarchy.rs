@@ -246,6 +246,9 @@ pub struct HexHierarchy {
     theta1: Vec<f64>,
     /// Whether synchronisations reflux.
     reflux: bool,
+    /// The levels' blocks at the start of the last step, for
+    /// [`HexHierarchy::step_or_restore`] (empty until its first call).
+    saved: Vec<Vec<Block>>,
 }
 
 /// Every block of `level` holding node `g` (level index) and its storage
@@ -305,7 +308,7 @@ impl HexHierarchy {
         if ratio < 3 || ratio % 2 == 0 {
             return Err(HierarchyError::Ratio(ratio));
         }
-        if levels.iter().any(|l| l.comm().size() > 1) {
+        if levels.len() > 1 && levels.iter().any(|l| l.comm().size() > 1) {
             return Err(HierarchyError::Distributed);
         }
         for l in 1..levels.len() {
@@ -339,6 +342,7 @@ impl HexHierarchy {
             plans: Vec::new(),
             theta1: Vec::new(),
             reflux: true,
+            saved: Vec::new(),
         };
         h.theta1 = vec![1.0; h.levels.len()];
         for l in 1..h.levels.len() {
@@ -366,6 +370,21 @@ impl HexHierarchy {
     /// measure what it buys (on by default).
     pub fn set_reflux(&mut self, on: bool) {
         self.reflux = on;
+    }
+
+    /// One level as a hierarchy (its step is the level's).
+    pub fn single(level: HexLevel) -> Self {
+        Self::new(vec![level], 3, true).expect("one level nests trivially")
+    }
+
+    /// The base level.
+    pub fn base(&self) -> &HexLevel {
+        &self.levels[0]
+    }
+
+    /// The base level, to change.
+    pub fn base_mut(&mut self) -> &mut HexLevel {
+        &mut self.levels[0]
     }
 
     /// The levels, coarsest first.
@@ -698,6 +717,42 @@ impl HexHierarchy {
         Ok(out)
     }
 
+    /// [`HexHierarchy::step`] that, on failure, puts every level back to
+    /// its state at the step's start (one level needs no copy: its step
+    /// keeps level n on failure), so the caller can retry with a smaller
+    /// step or stop on the last good state. The copy's arrays are made at
+    /// the first call and reused.
+    pub fn step_or_restore(
+        &mut self,
+        dt: f64,
+        prm: &Params,
+    ) -> Result<HierarchyOutcome, HierarchyFault> {
+        if self.levels.len() == 1 {
+            return self.step(dt, prm);
+        }
+        if self.saved.is_empty() {
+            self.saved = self.levels.iter().map(|l| l.blocks.clone()).collect();
+        } else {
+            for (saved, level) in self.saved.iter_mut().zip(&self.levels) {
+                for (s, b) in saved.iter_mut().zip(&level.blocks) {
+                    s.copy_state_from(b);
+                }
+            }
+        }
+        // Every level is at the base level's time between base steps.
+        let t0 = self.time();
+        let result = self.step(dt, prm);
+        if result.is_err() {
+            for (saved, level) in self.saved.iter().zip(&mut self.levels) {
+                for (b, s) in level.blocks.iter_mut().zip(saved) {
+                    b.copy_state_from(s);
+                }
+                level.set_time(t0);
+            }
+        }
+        result
+    }
+
     fn advance(
         &mut self,
         l: usize,
@@ -946,23 +1001,36 @@ impl HexHierarchy {
         }
     }
 
-    /// Mass of the leaf cells (those no finer level covers), one partial
-    /// per level added coarsest first.
+    /// Mass of the leaf cells (those no finer level covers); of one level,
+    /// the level's own sum.
     pub fn total_mass(&self) -> f64 {
+        if self.levels.len() == 1 {
+            return self.levels[0].total_mass();
+        }
         self.leaf_sums().0
     }
 
     /// Kinetic and internal energy of the leaf cells: m e per cell, and
-    /// m |u|²/16 per cell and corner (½ m̃ u² of one level's
-    /// nodes, m̃ = Σ m/8, regrouped by cell).
+    /// m |u|²/16 per cell and corner (½ m̃ u² of one level's nodes, m̃ =
+    /// Σ m/8, regrouped by cell); of one level, the level's own sums.
     pub fn energies(&self) -> (f64, f64) {
+        if self.levels.len() == 1 {
+            return self.levels[0].energies();
+        }
         let (_, ke, ie) = self.leaf_sums();
         (ke, ie)
     }
 
-    fn leaf_sums(&self) -> (f64, f64, f64) {
+    /// Work done by the faces and loads so far: every level's (the scene
+    /// build leaves the faces' work to the base level and counts each load
+    /// on the finest level whose interior holds it).
+    pub fn boundary_work(&self) -> f64 {
+        self.levels.iter().map(|l| l.boundary_work()).sum()
+    }
+
+    /// `f(block, storage index)` on every leaf cell, coarsest level first.
+    pub fn for_each_leaf(&self, mut f: impl FnMut(&Block, usize)) {
         let r = self.ratio;
-        let (mut mass, mut ke, mut ie) = (0.0, 0.0, 0.0);
         for (l, level) in self.levels.iter().enumerate() {
             let finer = self.levels.get(l + 1);
             for b in &level.blocks {
@@ -971,17 +1039,24 @@ impl HexHierarchy {
                     if finer.is_some_and(|f| f.layout().boxes().find(g.map(|v| v * r)).is_some()) {
                         continue;
                     }
-                    let c = b.ext.cell(i, j, k);
-                    let m = b.mass[c];
-                    mass += m;
-                    ie += m * b.cell.energy[c];
-                    for n in b.ext.cell_nodes(i, j, k) {
-                        let u2: f64 = (0..3).map(|d| b.node.u[d][n] * b.node.u[d][n]).sum();
-                        ke += m * u2 / 16.0;
-                    }
+                    f(b, b.ext.cell(i, j, k));
                 }
             }
         }
+    }
+
+    fn leaf_sums(&self) -> (f64, f64, f64) {
+        let (mut mass, mut ke, mut ie) = (0.0, 0.0, 0.0);
+        self.for_each_leaf(|b, c| {
+            let m = b.mass[c];
+            mass += m;
+            ie += m * b.cell.energy[c];
+            let (i, j, k) = b.ext.cell_ijk(c);
+            for n in b.ext.cell_nodes(i, j, k) {
+                let u2: f64 = (0..3).map(|d| b.node.u[d][n] * b.node.u[d][n]).sum();
+                ke += m * u2 / 16.0;
+            }
+        });
         (mass, ke, ie)
     }
 }

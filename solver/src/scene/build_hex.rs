@@ -10,6 +10,7 @@ use super::build::DEFAULT_MAX_PATCH;
 use super::build::{first_step, material, time_control};
 use super::initial::{check_energy, region_state};
 use super::schema::{BoundaryKind, Component, MeshSpec, RegionSpec, Scene, Side, WhereSpec};
+use crate::amr::hex_hierarchy::{HexHierarchy, HierarchyError};
 use crate::amr::hex_level::HexLevel;
 use crate::amr::remap::AleParams;
 use crate::bc::VelocityTable;
@@ -281,62 +282,137 @@ pub fn build_hex_on(scene: &Scene, comm: Arc<dyn Comm>) -> Result<HexSimulation,
     // block by default up to 128 a side; the fields do not depend on it).
     let whole = IBox::from_shape(n);
     let side = max_patch.unwrap_or(DEFAULT_MAX_PATCH);
-    let boxes = whole.chop([side; 3]);
-    let make = |place: Placement, ext: Extent3, faces: [Face; 6]| -> Block {
-        let block = Block::materials_box_in(place, ext, lo, hi, faces, mats.clone(), |c, _| {
-            let k = region[mesh.index(c.map(|v| v as usize))];
-            let (rho, e) = state[k];
-            (material_of[k], rho, e, [0.0; 3])
-        });
-        let mut block = block.with_tables(tables.clone());
-        // Node velocities: the regions' velocity fields at the node,
-        // weighted by the masses of the cells around it (in the level).
-        let cell_mass = block.mass.clone();
-        let origin = block.origin;
-        block.set_node_velocities_at(|ijk, x| {
-            let (mut mu, mut m) = ([0.0; 3], 0.0);
-            for a in 0..8 {
-                let c = [
-                    ijk[0] - (a & 1) as isize,
-                    ijk[1] - ((a >> 1) & 1) as isize,
-                    ijk[2] - (a >> 2) as isize,
-                ];
-                if (0..3).any(|d| c[d] < 0 || c[d] >= n[d] as isize) {
-                    continue;
-                }
-                let q = mesh.index(c.map(|v| v as usize));
-                let l: [isize; 3] = std::array::from_fn(|d| c[d] - origin[d] as isize);
-                let w = cell_mass[ext.cell(l[0], l[1], l[2])];
-                let v = region_velocity(&scene.region[region[q]], x);
-                for d in 0..3 {
-                    mu[d] += w * v[d];
-                }
-                m += w;
-            }
-            if m > 0.0 { mu.map(|x| x / m) } else { [0.0; 3] }
-        });
-        // Each block holding a loaded node drives it (blocks sharing a
-        // node compute it alike).
-        let shape = [ext.nx, ext.ny, ext.nz];
-        let node_box = IBox::new(origin, std::array::from_fn(|d| origin[d] + shape[d] as i64));
-        block.loads = loads
-            .iter()
-            .filter(|(q, _, _)| node_box.contains(q.map(|v| v as i64)))
-            .map(|&(q, velocity, until)| NodeLoad {
-                node: std::array::from_fn(|d| q[d] as isize - origin[d] as isize),
-                velocity,
-                until,
-            })
-            .collect();
-        block
-    };
     // The remap's second-order sweeps read three ghost layers.
     let ghosts = if scene.ale.enabled {
         crate::kernels::hex::remap::ALE_GHOSTS
     } else {
         GHOSTS
     };
-    let level = HexLevel::new(whole, boxes, faces, ghosts, comm, make);
+    // The levels: the base box, then each finer level's static boxes
+    // (validated: 3D AMR is static in this build), refined by the ratio.
+    let ratio = i64::from(scene.amr.ratio);
+    let level_boxes: Vec<Vec<IBox<3>>> = std::iter::once(whole.chop([side; 3]))
+        .chain(static_levels(scene, &mesh, ratio, side)?)
+        .collect();
+    // Whether node `g` of level `m` is inside the level's region: every
+    // cell of the level's domain around it in one of its boxes.
+    let interior = |m: usize, g: [i64; 3]| {
+        let shape = n.map(|v| v as i64 * ratio.pow(m as u32));
+        (0..8i64).all(|a| {
+            let c = [g[0] - (a & 1), g[1] - ((a >> 1) & 1), g[2] - (a >> 2)];
+            let in_domain = (0..3).all(|d| c[d] >= 0 && c[d] < shape[d]);
+            !in_domain || level_boxes[m].iter().any(|b| b.contains(c))
+        })
+    };
+    let mut levels = Vec::with_capacity(level_boxes.len());
+    for (l, boxes) in level_boxes.iter().cloned().enumerate() {
+        // Level l's cells are r^l per base cell: a finer level takes the
+        // base cells' regions (what refining the base state gives).
+        let s = ratio.pow(l as u32);
+        // The loads at the level's node nearest each load's point (the base
+        // level's found as before; a finer level's by rounding, ties to
+        // the lower node as the base's search in storage order).
+        let loads_l: Vec<([usize; 3], [f64; 3], f64)> = if l == 0 {
+            loads.clone()
+        } else {
+            scene
+                .load
+                .iter()
+                .zip(&loads)
+                .map(|(ld, &(_, velocity, until))| {
+                    let p = v3(&ld.node);
+                    let q = std::array::from_fn(|d| {
+                        let x = (p[d] - lo[d]) / mesh.h[d] * s as f64;
+                        ((x - 0.5).ceil().max(0.0) as usize).min(n[d] * s as usize)
+                    });
+                    (q, velocity, until)
+                })
+                .collect()
+        };
+        // One load per node (the first in scene order), its work counted
+        // on the finest level whose interior holds the node.
+        let loads_l: Vec<([usize; 3], [f64; 3], f64, bool)> = loads_l
+            .iter()
+            .enumerate()
+            .filter(|(k, (q, _, _))| !loads_l[..*k].iter().any(|(p, _, _)| p == q))
+            .map(|(_, &(q, velocity, until))| {
+                let g = q.map(|v| v as i64);
+                let finer = l + 1 < level_boxes.len() && interior(l + 1, g.map(|v| v * ratio));
+                (q, velocity, until, interior(l, g) && !finer)
+            })
+            .collect();
+
+        let ancestor = |c: [isize; 3]| -> [usize; 3] {
+            std::array::from_fn(|d| (c[d] as i64).div_euclid(s).clamp(0, n[d] as i64 - 1) as usize)
+        };
+        let make = |place: Placement, ext: Extent3, faces: [Face; 6]| -> Block {
+            let block = Block::materials_box_in(place, ext, lo, hi, faces, mats.clone(), |c, _| {
+                let k = region[mesh.index(ancestor(c))];
+                let (rho, e) = state[k];
+                (material_of[k], rho, e, [0.0; 3])
+            });
+            let mut block = block.with_tables(tables.clone());
+            // Node velocities: the regions' velocity fields at the node,
+            // weighted by the masses of the cells around it (in the level).
+            let cell_mass = block.mass.clone();
+            let origin = block.origin;
+            block.set_node_velocities_at(|ijk, x| {
+                let (mut mu, mut m) = ([0.0; 3], 0.0);
+                for a in 0..8 {
+                    let c = [
+                        ijk[0] - (a & 1) as isize,
+                        ijk[1] - ((a >> 1) & 1) as isize,
+                        ijk[2] - (a >> 2) as isize,
+                    ];
+                    if (0..3).any(|d| c[d] < 0 || c[d] >= n[d] as isize * s as isize) {
+                        continue;
+                    }
+                    let q = mesh.index(ancestor(c));
+                    let l: [isize; 3] = std::array::from_fn(|d| c[d] - origin[d] as isize);
+                    let w = cell_mass[ext.cell(l[0], l[1], l[2])];
+                    let v = region_velocity(&scene.region[region[q]], x);
+                    for d in 0..3 {
+                        mu[d] += w * v[d];
+                    }
+                    m += w;
+                }
+                if m > 0.0 { mu.map(|x| x / m) } else { [0.0; 3] }
+            });
+            // Each block holding a loaded node drives it (blocks sharing a
+            // node compute it alike).
+            let shape = [ext.nx, ext.ny, ext.nz];
+            let node_box = IBox::new(origin, std::array::from_fn(|d| origin[d] + shape[d] as i64));
+            block.loads = loads_l
+                .iter()
+                .filter(|(q, _, _, _)| node_box.contains(q.map(|v| v as i64)))
+                .map(|&(q, velocity, until, counts_work)| NodeLoad {
+                    node: std::array::from_fn(|d| q[d] as isize - origin[d] as isize),
+                    velocity,
+                    until,
+                    counts_work,
+                })
+                .collect();
+            block.face_work = l == 0;
+            block
+        };
+        let cells = IBox::new([0; 3], n.map(|v| v as i64 * s - 1));
+        levels.push(HexLevel::new(
+            cells,
+            boxes,
+            faces,
+            ghosts,
+            comm.clone(),
+            make,
+        ));
+    }
+    let hier =
+        HexHierarchy::new(levels, ratio, scene.amr.subcycle.unwrap_or(true)).map_err(|e| {
+            let key = match e {
+                HierarchyError::Distributed => "amr.max_levels",
+                _ => "amr.static",
+            };
+            SolverError::scene(key, e.to_string())
+        })?;
 
     // Probes: the nearest node, or the cell whose centroid is nearest.
     let mut probes = Vec::new();
@@ -372,13 +448,12 @@ pub fn build_hex_on(scene: &Scene, comm: Arc<dyn Comm>) -> Result<HexSimulation,
         kappa: scene.hourglass.kappa,
         cfl: t.cfl,
     };
-    // The first step as in 2D (the level's sound-speed limit).
-    let initial_dt = level
-        .owned()
-        .map(|(_, b)| b.initial_dt(control.cfl))
-        .fold(f64::INFINITY, f64::min);
-    let dt0 = first_step(t, &control, level.comm().min(initial_dt));
-    let sim = HexSimulation::new(scene.scene.title.clone(), level, prm, control, dt0, probes)?;
+    // The first step as in 2D (the levels' sound-speed limit, each finer
+    // level's scaled by its steps per base step).
+    let initial_dt = hier.initial_dt(control.cfl);
+    let dt0 = first_step(t, &control, hier.base().comm().min(initial_dt));
+    let sim =
+        HexSimulation::with_levels(scene.scene.title.clone(), hier, prm, control, dt0, probes)?;
     // Eulerian mode (validated: the only 3D ALE mode in this build), every
     // cycle unless `ale.every` says otherwise.
     Ok(if scene.ale.enabled {
@@ -389,4 +464,67 @@ pub fn build_hex_on(scene: &Scene, comm: Arc<dyn Comm>) -> Result<HexSimulation,
     } else {
         sim
     })
+}
+
+/// The boxes of each finer level (level 1 first) of a 3D scene's static
+/// refinement: per `amr.static` entry of that level, the cells of the
+/// next coarser level whose centroids lie in its box (as in 2D), refined by
+/// `ratio`; the entries of a level made disjoint, then cut into blocks of
+/// at most `side` cells a side along whole coarse cells.
+fn static_levels(
+    scene: &Scene,
+    mesh: &BoxMesh,
+    ratio: i64,
+    side: i64,
+) -> Result<Vec<Vec<IBox<3>>>, SolverError> {
+    let levels = scene.amr.max_levels as usize;
+    let mut out = Vec::new();
+    for l in 1..levels {
+        let s = ratio.pow(l as u32 - 1);
+        let mut boxes: Vec<IBox<3>> = Vec::new();
+        for (k, st) in scene.amr.static_boxes.iter().enumerate() {
+            if st.level as usize != l {
+                continue;
+            }
+            let (blo, bhi) = (v3(&st.region.lo), v3(&st.region.hi));
+            let mut lo = [0i64; 3];
+            let mut hi = [0i64; 3];
+            for d in 0..3 {
+                let h = mesh.h[d] / s as f64;
+                let last = mesh.n[d] as i64 * s - 1;
+                lo[d] = (((blo[d] - mesh.lo[d]) / h - 0.5).ceil() as i64).max(0);
+                hi[d] = (((bhi[d] - mesh.lo[d]) / h - 0.5).floor() as i64).min(last);
+            }
+            let b = IBox::new(lo, hi);
+            if b.is_empty() {
+                return Err(SolverError::scene(
+                    format!("amr.static[{k}].box"),
+                    format!("holds the centroid of no cell of level {}", l - 1),
+                ));
+            }
+            // Disjoint from the level's boxes so far.
+            let mut parts = vec![b];
+            for old in &boxes {
+                parts = parts.iter().flat_map(|p| p.difference(old)).collect();
+            }
+            boxes.extend(parts);
+        }
+        if boxes.is_empty() {
+            return Err(SolverError::scene(
+                "amr.static",
+                format!(
+                    "level {l} has no box; 3D AMR is static boxes in this build (amr.max_levels = {levels})"
+                ),
+            ));
+        }
+        let per = (side / ratio).max(1);
+        out.push(
+            boxes
+                .iter()
+                .flat_map(|b| b.chop([per; 3]))
+                .map(|b| b.refine(ratio))
+                .collect(),
+        );
+    }
+    Ok(out)
 }

@@ -1041,8 +1041,9 @@ fn jc_failure_strain_positive(key: &str, d: [f64; 5], thermal: bool) -> R {
     Ok(())
 }
 
-/// What a 3D scene can ask for in this build: one level, no ALE, a box
-/// mesh (each refused with the key that asks for it).
+/// What a 3D scene can ask for in this build: a box mesh; static AMR
+/// levels without ALE or checkpoints; the Eulerian remap on one level with
+/// closed faces (each refused with the key that asks for it).
 fn validate_3d_scope(s: &Scene) -> R {
     if let MeshSpec::Annulus { .. } = s.mesh {
         return err(
@@ -1051,13 +1052,34 @@ fn validate_3d_scope(s: &Scene) -> R {
         );
     }
     if s.amr.max_levels > 1 {
-        return err(
-            "amr.max_levels",
-            format!(
-                "3D runs are one level in this build (AMR on hexahedra needs the dimension-generic hierarchy); set max_levels = 1 (got {})",
-                s.amr.max_levels
-            ),
-        );
+        // 3D AMR is the static hierarchy (amr::hex_hierarchy) in this build.
+        let why = "3D AMR in this build is static boxes ([[amr.static]], the hierarchy stays as built): tags, clustering and regrids on hexahedra are not yet";
+        if !s.amr.indicator.is_empty() {
+            return err("amr.indicator", why);
+        }
+        if s.ale.enabled {
+            return err(
+                "ale.enabled",
+                "3D ALE runs on one level in this build (the remap of a 3D hierarchy is not yet): set amr.max_levels = 1 or ale.enabled = false",
+            );
+        }
+        if s.output.checkpoint_every.is_some() {
+            return err(
+                "output.checkpoint_every",
+                "checkpoints of 3D AMR runs are not in this build (a 3D hierarchy is not written yet)",
+            );
+        }
+        for l in 1..s.amr.max_levels {
+            if !s.amr.static_boxes.iter().any(|b| b.level == l) {
+                return err(
+                    "amr.static",
+                    format!(
+                        "level {l} has no box; {why} (amr.max_levels = {})",
+                        s.amr.max_levels
+                    ),
+                );
+            }
+        }
     }
     if s.ale.enabled {
         if s.ale.mode != Some(AleMode::Eulerian) {

@@ -17,6 +17,7 @@
 //! patches once the hierarchy is dimension-generic.
 
 use super::{AleRun, EnergyAudit, RetryPolicy, TimeControl, Timers};
+use crate::amr::hex_hierarchy::HexHierarchy;
 use crate::amr::hex_level::{HexLevel, LevelFault, storage_index};
 use crate::amr::remap::AleTally;
 use crate::checkpoint::{HEX_CELL_ARRAYS, HEX_NODE_ARRAYS, HEX_STRESS_ARRAYS, HexState};
@@ -50,7 +51,9 @@ pub struct Probe3 {
 #[derive(Debug)]
 pub struct HexSimulation {
     title: String,
-    level: HexLevel,
+    /// The levels: one, or a base level and finer ones
+    /// (`amr::hex_hierarchy`).
+    hier: HexHierarchy,
     prm: Params,
     control: TimeControl,
     retry: RetryPolicy,
@@ -61,6 +64,8 @@ pub struct HexSimulation {
     dt_last: f64,
     dt_next: f64,
     limit: DtLimit3,
+    /// The level whose cell `limit` names.
+    limit_level: usize,
     initial_energy: f64,
     max_energy: f64,
     initial_mass: f64,
@@ -85,11 +90,36 @@ impl HexSimulation {
         dt0: f64,
         probes: Vec<Probe3>,
     ) -> Result<Self, SolverError> {
-        let fails = any(level.comm(), level.owned().any(|(_, b)| b.fails()));
+        Self::with_levels(
+            title,
+            HexHierarchy::single(level),
+            prm,
+            control,
+            dt0,
+            probes,
+        )
+    }
+
+    /// [`HexSimulation::new`] of a hierarchy of levels (its finer levels'
+    /// fields set, the coarser ones synchronised): outputs read the base
+    /// level, which every base step synchronises with the finer ones (eq.
+    /// 21); the audits and maxima read the leaf cells.
+    pub fn with_levels(
+        title: String,
+        hier: HexHierarchy,
+        prm: Params,
+        control: TimeControl,
+        dt0: f64,
+        probes: Vec<Probe3>,
+    ) -> Result<Self, SolverError> {
+        let fails = hier
+            .levels()
+            .iter()
+            .any(|level| any(level.comm(), level.owned().any(|(_, b)| b.fails())));
         let mut sim = HexSimulation {
             title,
             fails,
-            level,
+            hier,
             prm,
             control,
             retry: RetryPolicy::default(),
@@ -101,6 +131,7 @@ impl HexSimulation {
                 dt: f64::INFINITY,
                 cell: [0; 3],
             },
+            limit_level: 0,
             initial_energy: 0.0,
             max_energy: 0.0,
             initial_mass: 0.0,
@@ -110,15 +141,19 @@ impl HexSimulation {
             first_failure: None,
             ale: None,
         };
-        if let Err(f) = sim.level.check_mesh() {
-            return Err(sim.fault_error(f, 0.0));
+        for l in 0..sim.hier.levels().len() {
+            if let Err(f) = sim.hier.levels()[l].check_mesh() {
+                return Err(sim.fault_error(l, f, 0.0));
+            }
         }
         // The first cell in the level's storage order whose initial state
         // the equation of state does not take: (plane, row, cell), its
         // material, density and energy.
         let bad: Vec<BadCell> = sim
-            .level
-            .owned()
+            .hier
+            .levels()
+            .iter()
+            .flat_map(|level| level.owned())
             .filter_map(|(_, b)| {
                 b.interior()
                     .find(|&(i, j, k)| {
@@ -133,10 +168,10 @@ impl HexSimulation {
                     })
             })
             .collect();
-        let bad = if sim.level.comm().size() == 1 {
+        let bad = if sim.hier.base().comm().size() == 1 {
             bad
         } else {
-            all_gather(sim.level.comm(), &bad)
+            all_gather(sim.hier.base().comm(), &bad)
         };
         if let Some(([k, j, i], (mat, [rho, e]))) = bad.into_iter().min_by_key(|(key, _)| *key) {
             return Err(SolverError::scene(
@@ -149,7 +184,7 @@ impl HexSimulation {
         let e = sim.energies();
         sim.initial_energy = e.total();
         sim.max_energy = e.total().abs();
-        sim.initial_mass = sim.level.total_mass();
+        sim.initial_mass = sim.hier.total_mass();
         Ok(sim)
     }
 
@@ -157,7 +192,7 @@ impl HexSimulation {
     /// get their remap data (they must have been built with
     /// [`crate::kernels::hex::remap::ALE_GHOSTS`] ghost layers).
     pub fn with_ale(mut self, ale: AleRun) -> Self {
-        self.level.prepare_ale();
+        self.hier.base_mut().prepare_ale();
         self.ale = Some(ale);
         self
     }
@@ -181,7 +216,7 @@ impl HexSimulation {
         };
         let params = ale.params;
         let parity = ale.tally.remaps % 2 == 1;
-        let result = self.level.remap(&params, parity);
+        let result = self.hier.base_mut().remap(&params, parity);
         self.timers.remap += started.elapsed();
         match result {
             Ok(o) => {
@@ -196,9 +231,11 @@ impl HexSimulation {
                 }
                 Ok(())
             }
-            Err(f) => Err(SolverError::Remap(Box::new(
-                self.fault_error(f, self.level.time()),
-            ))),
+            Err(f) => Err(SolverError::Remap(Box::new(self.fault_error(
+                0,
+                f,
+                self.hier.base().time(),
+            )))),
         }
     }
 
@@ -223,9 +260,9 @@ impl HexSimulation {
             return Err(self.collapse(dt));
         }
         let mut attempt = 0;
-        let limit = loop {
-            match self.level.step(dt, &self.prm) {
-                Ok(limit) => break limit,
+        let o = loop {
+            match self.hier.step_or_restore(dt, &self.prm) {
+                Ok(o) => break o,
                 Err(f) => match self.retry.retry(dt, attempt, self.control.dt_min) {
                     Some(next) => {
                         attempt += 1;
@@ -234,29 +271,33 @@ impl HexSimulation {
                     }
                     None => {
                         self.timers.lagrange += started.elapsed();
-                        return Err(self.fault_error(f, self.level.time() + dt));
+                        let t = self.hier.time() + dt;
+                        return Err(self.fault_error(f.level, f.fault, t));
                     }
                 },
             }
         };
         self.cycle += 1;
         self.dt_last = dt;
-        self.limit = limit;
-        self.zone_cycles += self.level.num_cells();
-        self.dt_next = self.control.next_step(self.level.time(), limit.dt, dt);
-        self.timers.lagrange += started.elapsed();
+        self.limit = o.limit;
+        self.limit_level = o.limiting_level;
+        self.zone_cycles += o.cell_updates;
+        self.dt_next = self.control.next_step(self.hier.time(), o.stable, dt);
+        self.timers.lagrange += started.elapsed() - o.interlevel;
+        self.timers.interlevel += o.interlevel;
         // ALE: back to the initial mesh when due (paper §3, eq. 12–15).
         self.maybe_remap()?;
         if self.fails && self.first_failure.is_none() && self.failed_cells() > 0 {
-            self.first_failure = Some(self.level.time());
+            self.first_failure = Some(self.hier.base().time());
         }
         Ok(())
     }
 
-    /// Where level cell `cell` is at the last good state.
-    fn loc(&self, cell: [isize; 3]) -> CellLoc3 {
+    /// Where cell `cell` of level `level` is at the last good state.
+    fn loc(&self, level: usize, cell: [isize; 3]) -> CellLoc3 {
         let g = cell.map(|c| c as i64);
-        let mine = self.level.cell_at(g).map(|(b, _)| {
+        let lv = &self.hier.levels()[level];
+        let mine = lv.cell_at(g).map(|(b, _)| {
             let l: [isize; 3] = std::array::from_fn(|d| cell[d] - b.origin[d] as isize);
             let p = b
                 .ext
@@ -264,11 +305,11 @@ impl HexSimulation {
                 .map(|m| [0, 1, 2].map(|d| b.node.x[d][m]));
             hex_centroid(&p)
         });
-        let centroid = self.level.share(mine).unwrap_or([f64::NAN; 3]);
+        let centroid = lv.share(mine).unwrap_or([f64::NAN; 3]);
         CellLoc3 { cell: g, centroid }
     }
 
-    fn fault_error(&self, f: LevelFault, t: f64) -> SolverError {
+    fn fault_error(&self, level: usize, f: LevelFault, t: f64) -> SolverError {
         let (cell, what) = match f.fault {
             Fault::NegativeVolume { cell, volume } => (
                 cell,
@@ -292,7 +333,7 @@ impl HexSimulation {
             ),
         };
         SolverError::Cell3 {
-            loc: self.loc(cell),
+            loc: self.loc(level, cell),
             t,
             what,
         }
@@ -300,8 +341,8 @@ impl HexSimulation {
 
     fn collapse(&self, dt: f64) -> SolverError {
         SolverError::TimestepCollapse3 {
-            loc: self.loc(self.limit.cell),
-            t: self.level.time(),
+            loc: self.loc(self.limit_level, self.limit.cell),
+            t: self.hier.base().time(),
             dt,
             dt_min: self.control.dt_min,
         }
@@ -309,15 +350,15 @@ impl HexSimulation {
 
     /// Whether the run reached `t_end` (or `max_cycles`).
     pub fn finished(&self) -> bool {
-        self.control.finished(self.level.time(), self.cycle)
+        self.control.finished(self.hier.base().time(), self.cycle)
     }
     /// Whether the run ended by reaching `t_end`.
     pub fn reached_end(&self) -> bool {
-        self.control.reached_end(self.level.time())
+        self.control.reached_end(self.hier.base().time())
     }
     /// Current time (µs).
     pub fn time(&self) -> f64 {
-        self.level.time()
+        self.hier.base().time()
     }
     /// Completed cycles.
     pub fn cycle(&self) -> u64 {
@@ -343,17 +384,21 @@ impl HexSimulation {
     pub fn title(&self) -> &str {
         &self.title
     }
-    /// The level of blocks.
+    /// The levels (one, or a base level and its static finer levels).
+    pub fn hierarchy(&self) -> &HexHierarchy {
+        &self.hier
+    }
+    /// The base level of blocks (the only one without AMR).
     pub fn level(&self) -> &HexLevel {
-        &self.level
+        self.hier.base()
     }
     /// Cells of the level per direction.
     pub fn shape(&self) -> [usize; 3] {
-        self.level.domain.cells.shape().map(|n| n as usize)
+        self.hier.base().domain.cells.shape().map(|n| n as usize)
     }
     /// Cells of the level.
     pub fn cells(&self) -> u64 {
-        self.level.num_cells()
+        self.hier.base().num_cells()
     }
     /// Every cell update so far.
     pub fn zone_cycles(&self) -> u64 {
@@ -363,14 +408,15 @@ impl HexSimulation {
     pub fn retries(&self) -> u64 {
         self.retries
     }
-    /// Phase timers (a 3D level has only the Lagrange phase).
+    /// Phase timers (Lagrange, remap, and with finer levels the interlevel
+    /// operations).
     pub fn timers(&self) -> Timers {
         self.timers
     }
 
     /// Kinetic and internal energy now.
     pub fn energies(&self) -> Energies {
-        let (kinetic, internal) = self.level.energies();
+        let (kinetic, internal) = self.hier.energies();
         Energies { kinetic, internal }
     }
 
@@ -389,19 +435,44 @@ impl HexSimulation {
             self.initial_energy,
             self.max_energy,
             self.energies(),
-            self.level.boundary_work(),
+            self.hier.boundary_work(),
             self.ale.as_ref().map_or(0.0, |a| a.tally.kinetic_lost),
         )
     }
 
     /// Total mass at t = 0 and now.
     pub fn masses(&self) -> (f64, f64) {
-        (self.initial_mass, self.level.total_mass())
+        (self.initial_mass, self.hier.total_mass())
     }
 
     /// Field maxima over the cells.
     pub fn maxima(&self) -> Maxima {
-        diag::maxima(&self.level)
+        if self.hier.levels().len() == 1 {
+            return diag::maxima(self.hier.base());
+        }
+        // A covered cell holds its fine cells' volume-weighted means, so
+        // the maxima over every level are those of the leaf cells; the
+        // failed cells are counted on the leaves.
+        let mut m = self
+            .hier
+            .levels()
+            .iter()
+            .map(diag::maxima)
+            .reduce(|a, b| Maxima {
+                eps_p: a.eps_p.max(b.eps_p),
+                damage: a.damage.max(b.damage),
+                pressure: a.pressure.max(b.pressure),
+                density: a.density.max(b.density),
+                failed_cells: 0,
+            })
+            .unwrap_or_default();
+        let mut failed_cells = 0;
+        self.hier.for_each_leaf(|b, c| {
+            let d = b.stress.as_ref().map_or(0.0, |s| s.damage[c]);
+            failed_cells += u64::from(crate::material::failure::failed(d));
+        });
+        m.failed_cells = failed_cells;
+        m
     }
 
     /// Failed cells (D ≥ 1, eq. 11).
@@ -411,7 +482,7 @@ impl HexSimulation {
 
     /// Face-connected bodies of unfailed cells.
     pub fn fragments(&self) -> u64 {
-        diag::fragments(&self.level)
+        diag::fragments(self.hier.base())
     }
 
     /// When the first cell failed (end of that step), if one has.
@@ -421,12 +492,12 @@ impl HexSimulation {
 
     /// The rows of `cells.csv`.
     pub fn cell_records(&self) -> Vec<CellRecord3> {
-        diag::cell_records(&self.level)
+        diag::cell_records(self.hier.base())
     }
 
     /// The rows of `nodes.csv`.
     pub fn node_records(&self) -> Vec<NodeRecord3> {
-        diag::node_records(&self.level)
+        diag::node_records(self.hier.base())
     }
 
     /// Names of the probe columns of the history, in order.
@@ -448,21 +519,21 @@ impl HexSimulation {
         for p in &self.probes {
             match p.target {
                 ProbeTarget3::Node(g) => {
-                    let mine = self.level.node_at(g).map(|(b, m)| {
+                    let mine = self.hier.base().node_at(g).map(|(b, m)| {
                         let (x, u) = (&b.node.x, &b.node.u);
                         [x[0][m], x[1][m], x[2][m], u[0][m], u[1][m], u[2][m]]
                     });
-                    out.extend(self.level.share(mine).unwrap_or([f64::NAN; 6]));
+                    out.extend(self.hier.base().share(mine).unwrap_or([f64::NAN; 6]));
                 }
                 ProbeTarget3::Cell(g) => {
-                    let mine = self.level.cell_at(g).map(|(b, c)| {
+                    let mine = self.hier.base().cell_at(g).map(|(b, c)| {
                         let (eps, d) = b
                             .stress
                             .as_ref()
                             .map_or((0.0, 0.0), |s| (s.eps_p[c], s.damage[c]));
                         [b.cell.pressure[c], b.cell.density[c], eps, d]
                     });
-                    out.extend(self.level.share(mine).unwrap_or([f64::NAN; 4]));
+                    out.extend(self.hier.base().share(mine).unwrap_or([f64::NAN; 4]));
                 }
             }
         }
@@ -479,10 +550,10 @@ impl HexSimulation {
     pub fn run_state(&self) -> HexState {
         let [nx, ny, nz] = self.shape();
         let solid = any(
-            self.level.comm(),
-            self.level.owned().any(|(_, b)| b.stress.is_some()),
+            self.hier.base().comm(),
+            self.hier.base().owned().any(|(_, b)| b.stress.is_some()),
         );
-        let node = transpose(self.level.gather_nodes(|b, m| {
+        let node = transpose(self.hier.base().gather_nodes(|b, m| {
             let (x, u) = (&b.node.x, &b.node.u);
             [
                 x[0][m],
@@ -494,7 +565,7 @@ impl HexSimulation {
                 b.node_mass[m],
             ]
         }));
-        let cell = transpose(self.level.gather_cells(|b, c| {
+        let cell = transpose(self.hier.base().gather_cells(|b, c| {
             let q = &b.cell;
             [
                 b.mass[c],
@@ -507,7 +578,7 @@ impl HexSimulation {
             ]
         }));
         let stress = if solid {
-            transpose(self.level.gather_cells(|b, c| {
+            transpose(self.hier.base().gather_cells(|b, c| {
                 let s = b
                     .stress
                     .as_ref()
@@ -528,14 +599,14 @@ impl HexSimulation {
         };
         HexState {
             cells: [nx, ny, nz],
-            ng: self.level.ghosts(),
-            t: self.level.time(),
+            ng: self.hier.base().ghosts(),
+            t: self.hier.base().time(),
             cycle: self.cycle,
             t_end: self.control.t_end,
             dt_last: self.dt_last,
             dt_next: self.dt_next,
             limit: (self.limit.dt, self.limit.cell.map(|c| c as i64)),
-            boundary_work: self.level.boundary_work(),
+            boundary_work: self.hier.base().boundary_work(),
             initial_energy: self.initial_energy,
             max_energy: self.max_energy,
             initial_mass: self.initial_mass,
@@ -555,8 +626,13 @@ impl HexSimulation {
     /// faces so far goes to the first block (a sum of the blocks' shares
     /// continues it to round-off).
     pub fn restore(mut self, state: &HexState) -> Result<Self, SolverError> {
+        if self.hier.levels().len() > 1 {
+            return Err(SolverError::Restart(
+                "the scene has finer levels ([amr]), and checkpoints of 3D AMR runs are not in this build".into(),
+            ));
+        }
         let shape = self.shape();
-        let ng = self.level.ghosts();
+        let ng = self.hier.base().ghosts();
         if state.cells != shape || state.ng != ng {
             return Err(SolverError::Restart(format!(
                 "the checkpoint holds a {:?} block with {} ghost layers, the scene a {:?} block with {}",
@@ -586,8 +662,8 @@ impl HexSimulation {
         sized(&state.cell, &HEX_CELL_ARRAYS, ncell, "cell")?;
         check_hex_values(state).map_err(SolverError::Restart)?;
         let solid = any(
-            self.level.comm(),
-            self.level.owned().any(|(_, b)| b.stress.is_some()),
+            self.hier.base().comm(),
+            self.hier.base().owned().any(|(_, b)| b.stress.is_some()),
         );
         if solid {
             sized(&state.stress, &HEX_STRESS_ARRAYS, ncell, "stress")?;
@@ -596,12 +672,12 @@ impl HexSimulation {
                 "the checkpoint has stress, the scene's material none".into(),
             ));
         }
-        let cells = self.level.domain.cells;
+        let cells = self.hier.base().domain.cells;
         let cell_at = |g| storage_index(cells, false, g);
         let node_at = |g| storage_index(cells, true, g);
-        let owned: Vec<usize> = self.level.owned().map(|(k, _)| k).collect();
+        let owned: Vec<usize> = self.hier.base().owned().map(|(k, _)| k).collect();
         for k in owned {
-            let b = &mut self.level.blocks[k];
+            let b = &mut self.hier.base_mut().blocks[k];
             for (i, j, kk) in b.owned_nodes() {
                 let (m, g) = (b.ext.node(i, j, kk), node_at(b.global([i, j, kk])));
                 for d in 0..3 {
@@ -646,7 +722,7 @@ impl HexSimulation {
             }
             b.boundary_work = if k == 0 { state.boundary_work } else { 0.0 };
         }
-        self.level.set_time(state.t);
+        self.hier.base_mut().set_time(state.t);
         self.cycle = state.cycle;
         self.dt_last = state.dt_last;
         self.dt_next = if state.t_end == self.control.t_end || state.cycle == 0 {
@@ -681,8 +757,8 @@ impl HexSimulation {
             }
         }
         // The remaps changed the cell masses: the ghost layers' copies too.
-        if self.level.has_ale() {
-            self.level.exchange_masses();
+        if self.hier.base().has_ale() {
+            self.hier.base_mut().exchange_masses();
         }
         Ok(self)
     }

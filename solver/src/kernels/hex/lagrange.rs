@@ -116,6 +116,10 @@ pub struct NodeLoad {
     pub velocity: [f64; 3],
     /// Time until which it holds (steps that start before it).
     pub until: f64,
+    /// Whether its work counts in the block's boundary work (in a
+    /// hierarchy, the load counts on the finest level whose interior holds
+    /// the node).
+    pub counts_work: bool,
 }
 
 impl Face {
@@ -392,6 +396,10 @@ pub struct Block {
     pub stress_1: Option<Stress>,
     /// Work done on the block by its pistons and loads so far.
     pub boundary_work: f64,
+    /// Whether the faces' work counts in `boundary_work` (a finer level of
+    /// a hierarchy leaves it to the base level, whose nodes under it are
+    /// synchronised with it).
+    pub face_work: bool,
     /// Node loads.
     pub loads: Vec<NodeLoad>,
     /// Velocity tables of [`Face::Table`] faces.
@@ -503,6 +511,7 @@ impl Block {
             stress_1: stress.clone(),
             stress,
             boundary_work: 0.0,
+            face_work: true,
             loads: Vec::new(),
             tables: Vec::new(),
             active: faces,
@@ -617,6 +626,7 @@ impl Block {
             stress: None,
             stress_1: None,
             boundary_work: 0.0,
+            face_work: true,
             loads: Vec::new(),
             tables: Vec::new(),
             active: faces,
@@ -953,6 +963,40 @@ impl Block {
         &self.corner
     }
 
+    /// Copy the state of level n from `o` (a block of the same extent):
+    /// nodes, cells, stress, masses, volume defects, the faces' work and the
+    /// clock, into the arrays already there (no allocation); what a step
+    /// recomputes (its stage arrays, forces) is left.
+    pub fn copy_state_from(&mut self, o: &Block) {
+        for d in 0..3 {
+            self.node.x[d].copy_from_slice(&o.node.x[d]);
+            self.node.u[d].copy_from_slice(&o.node.u[d]);
+        }
+        let (c, oc) = (&mut self.cell, &o.cell);
+        for (to, from) in [
+            (&mut c.volume, &oc.volume),
+            (&mut c.density, &oc.density),
+            (&mut c.energy, &oc.energy),
+            (&mut c.pressure, &oc.pressure),
+            (&mut c.sound_speed, &oc.sound_speed),
+            (&mut self.mass, &o.mass),
+            (&mut self.node_mass, &o.node_mass),
+            (&mut self.defect, &o.defect),
+        ] {
+            to.copy_from_slice(from);
+        }
+        if let (Some(s), Some(os)) = (self.stress.as_mut(), o.stress.as_ref()) {
+            for q in 0..5 {
+                s.s[q].copy_from_slice(&os.s[q]);
+            }
+            s.eps_p.copy_from_slice(&os.eps_p);
+            s.hardening.copy_from_slice(&os.hardening);
+            s.damage.copy_from_slice(&os.damage);
+        }
+        self.boundary_work = o.boundary_work;
+        self.t = o.t;
+    }
+
     /// The step's end: level n+1 becomes level n.
     pub fn finish(&mut self, dt: f64, work: f64) {
         std::mem::swap(&mut self.node, &mut self.node_1);
@@ -1024,6 +1068,9 @@ impl Block {
             &|o| accelerate_planes(&ctx, o),
             &|a, b| a + b,
         );
+        if !self.face_work {
+            work = 0.0;
+        }
         // Node loads override the faces; their work counts from the
         // unconstrained update, the faces' share of it taken back.
         for l in 0..self.loads.len() {
@@ -1041,10 +1088,13 @@ impl Block {
                 let u0 = self.node.u[d][m];
                 let free = u0 + f[d] * dt / mass;
                 let v = load.velocity[d];
-                if counted {
-                    if let Some(v) = fixed[d] {
-                        work -= mass * (v - free) * 0.5 * (u0 + v);
-                    }
+                if counted
+                    && self.face_work
+                    && let Some(v) = fixed[d]
+                {
+                    work -= mass * (v - free) * 0.5 * (u0 + v);
+                }
+                if counted && load.counts_work {
                     work += mass * (v - free) * 0.5 * (u0 + v);
                 }
                 self.node_1.u[d][m] = v;
