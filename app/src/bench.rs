@@ -130,10 +130,7 @@ fn measure(case: &Case, args: &BenchArgs, threads: usize) -> Result<Measured, St
     ];
     set.extend(case.extra.iter().map(|s| s.to_string()));
     set.extend(args.set.iter().cloned());
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| e.to_string())?;
+    let pool = thread_pool(threads)?;
     pool.install(|| {
         let mut sim = Simulation::from_text(text, &set).map_err(|e| e.to_string())?;
         for _ in 0..5 {
@@ -229,10 +226,7 @@ fn measure_3d(
             StrengthModel::Fluid,
         )
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| e.to_string())?;
+    let pool = thread_pool(threads)?;
     let make = move |ext: Extent3| {
         Block::uniform_box(
             ext,
@@ -285,10 +279,7 @@ fn measure_amr_3d(args: &BenchArgs, threads: usize) -> Result<Measured, String> 
         EosModel::IdealGas(IdealGas { gamma: 1.4 }),
         StrengthModel::Fluid,
     );
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| e.to_string())?;
+    let pool = thread_pool(threads)?;
     pool.install(|| {
         let level = |shape: i64, boxes: Vec<IBox<3>>| {
             let make = |place: Placement, ext: Extent3, f: [Face; 6]| {
@@ -333,6 +324,14 @@ fn measure_amr_3d(args: &BenchArgs, threads: usize) -> Result<Measured, String> 
     })
 }
 
+/// A pool of `threads` threads for one measurement.
+fn thread_pool(threads: usize) -> Result<rayon::ThreadPool, String> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| e.to_string())
+}
+
 /// Time a 3D case of `ext`: 5 warm-up calls of `step`, then `args.cycles`
 /// timed ones, counting the allocations they make.
 fn time_3d(
@@ -371,10 +370,7 @@ fn study_run(set: &[&str]) -> Result<Study, String> {
         .ok_or("bundled scene missing")?
         .text;
     let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .map_err(|e| e.to_string())?;
+    let pool = thread_pool(1)?;
     pool.install(|| {
         let t0 = Instant::now();
         let mut sim = Simulation::from_text(text, &set).map_err(|e| e.to_string())?;
@@ -472,10 +468,7 @@ fn workbench_run(steer: bool) -> Result<f64, String> {
     let text = scenes::find("paper/impact_2d.toml")
         .ok_or("bundled scene missing")?
         .text;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .map_err(|e| e.to_string())?;
+    let pool = thread_pool(1)?;
     let mut sim = Simulation::from_text(text, &[]).map_err(|e| e.to_string())?;
     if !steer {
         return pool.install(|| {
@@ -564,10 +557,7 @@ fn workbench_study(repeat: usize) -> Result<(), String> {
         "mesh.cells=[120,360]".to_string(),
         "amr.max_levels=1".to_string(),
     ];
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .map_err(|e| e.to_string())?;
+    let pool = thread_pool(1)?;
     let (cells, view_s) = pool.install(|| -> Result<(usize, f64), String> {
         let mut sim = Simulation::from_text(text, &big).map_err(|e| e.to_string())?;
         for _ in 0..5 {

@@ -184,8 +184,14 @@ impl HistoryRow {
             max_eps_p: max.eps_p,
             max_damage: max.damage,
             failed_cells: max.failed_cells,
-            cells: sim.cells(),
-            patches: sim.level().blocks.len() as u64,
+            // Every level's cells and blocks, as the 2D rows count them.
+            cells: sim.hierarchy().levels().iter().map(|l| l.num_cells()).sum(),
+            patches: sim
+                .hierarchy()
+                .levels()
+                .iter()
+                .map(|l| l.blocks.len() as u64)
+                .sum(),
             probes: sim.probe_values(),
         }
     }

@@ -56,6 +56,7 @@ use crate::boxes::IBox;
 use crate::kernels::hex::geometry::hex_volume;
 use crate::kernels::hex::lagrange::{Block, DtLimit3, Params};
 use crate::material::failure::failed;
+use std::collections::BTreeMap;
 use std::fmt;
 use std::time::{Duration, Instant};
 
@@ -1061,6 +1062,272 @@ impl HexHierarchy {
     }
 }
 
+/// Fill the cells and nodes of `fine` (a level of blocks inside `coarse`
+/// refined by `r`, built with its faces, tables and loads) from `coarse` by
+/// refinement (paper eq. 16–20, `kernels::hex::interlevel`): on every cell
+/// each fine block computes (its interior and the ghost layer beyond its
+/// interior faces) and the nodes of those cells.
+///
+/// * Positions: the trilinear map of the coarse cell.
+/// * Cells: density and history by volume, energy by mass, van Leer slopes
+///   from the coarse neighbours of the same material in each direction.
+/// * Velocities: each coarse node's over its (2h + 1)³ fine nodes with
+///   van Leer slopes between coarse nodes, measured from the block's
+///   mass-weighted mean offset, so the block's mass-weighted mean is the
+///   coarse velocity (eq. 21 inverts it exactly); the faces' constraints
+///   then.
+/// * The kinetic energy the fine velocities do not carry goes into the
+///   fine cells' internal energy, coarse cell by coarse cell (total energy
+///   conserved where the fine level holds all of a coarse cell's cells).
+pub fn refine_level(coarse: &HexLevel, r: i64, fine: &mut HexLevel) {
+    use crate::kernels::hex::interlevel::{self as il, CoarseCell};
+    let ru = r as usize;
+    let h = (r - 1) / 2;
+    let cdom = coarse.domain.cells;
+    let van_leer = crate::kernels::quad::interlevel::van_leer;
+    // The nine cell fields of a coarse cell (as CoarseCell::values).
+    let values = |b: &Block, c: usize| -> [f64; 9] {
+        let mut v = [0.0; 9];
+        v[il::RHO] = b.cell.density[c];
+        v[il::E] = b.cell.energy[c];
+        if let Some(s) = b.stress.as_ref() {
+            for q in 0..5 {
+                v[il::S + q] = s.s[q][c];
+            }
+            v[il::EPS_P] = s.eps_p[c];
+            v[il::DAMAGE] = s.damage[c];
+        }
+        v
+    };
+    let mut out = Vec::new();
+    for b in &mut fine.blocks {
+        let (Some(first), Some(last)) = (b.computed_cells().next(), b.computed_cells().last())
+        else {
+            continue;
+        };
+        let lo = b.global([first.0, first.1, first.2]).map(|v| v as i64);
+        let hi = b.global([last.0, last.1, last.2]).map(|v| v as i64);
+        let inside_cell = |g: [i64; 3]| (0..3).all(|d| g[d] >= lo[d] && g[d] <= hi[d]);
+        let inside_node = |g: [i64; 3]| (0..3).all(|d| g[d] >= lo[d] && g[d] <= hi[d] + 1);
+        let cbox = IBox::new(lo.map(|v| v.div_euclid(r)), hi.map(|v| v.div_euclid(r)));
+        for cc in cbox.iter() {
+            let Some((ck, c)) = cell_holder(coarse, cc) else {
+                continue;
+            };
+            let cb = &coarse.blocks[ck];
+            let l: [isize; 3] = std::array::from_fn(|d| (cc[d] - cb.origin[d]) as isize);
+            let corners = cb.node.hex(&cb.ext.cell_nodes(l[0], l[1], l[2]));
+            let centre = values(cb, c);
+            let mat = cb.material[c];
+            let mut slopes = [[0.0; 3]; 9];
+            for d in 0..3 {
+                let mut e = [0i64; 3];
+                e[d] = 1;
+                let side = |sign: i64| {
+                    let g: [i64; 3] = std::array::from_fn(|q| cc[q] + sign * e[q]);
+                    cdom.contains(g).then_some(())?;
+                    let (nk, n) = cell_holder(coarse, g)?;
+                    let nb = &coarse.blocks[nk];
+                    (nb.material[n] == mat).then(|| values(nb, n))
+                };
+                if let (Some(m), Some(p)) = (side(-1), side(1)) {
+                    for q in 0..9 {
+                        slopes[q][d] = van_leer(m[q], centre[q], p[q]);
+                    }
+                }
+            }
+            let coarse_cell = CoarseCell {
+                corners,
+                mass: cb.mass[c],
+                values: centre,
+                slopes,
+            };
+            il::refine_cell(&coarse_cell, ru, &mut out);
+            let m = cb.materials[mat as usize];
+            for f in &out {
+                let g: [i64; 3] = std::array::from_fn(|d| cc[d] * r + f.at[d] as i64);
+                if !inside_cell(g) {
+                    continue;
+                }
+                let fl: [isize; 3] = std::array::from_fn(|d| (g[d] - b.origin[d]) as isize);
+                let q = b.ext.cell(fl[0], fl[1], fl[2]);
+                b.material[q] = mat;
+                b.failure_scale[q] = cb.failure_scale[c];
+                b.mass[q] = f.mass;
+                b.cell.volume[q] = f.volume;
+                b.cell.density[q] = f.values[il::RHO];
+                b.cell.energy[q] = f.values[il::E];
+                if let Some(s) = b.stress.as_mut() {
+                    for k in 0..5 {
+                        s.s[k][q] = f.values[il::S + k];
+                    }
+                    s.eps_p[q] = f.values[il::EPS_P];
+                    s.damage[q] = f.values[il::DAMAGE];
+                    s.hardening[q] = m.strength.hardening(s.eps_p[q]);
+                }
+            }
+            for nk in 0..=ru {
+                for nj in 0..=ru {
+                    for ni in 0..=ru {
+                        let at = [ni, nj, nk];
+                        let g: [i64; 3] = std::array::from_fn(|d| cc[d] * r + at[d] as i64);
+                        if !inside_node(g) {
+                            continue;
+                        }
+                        let fl: [isize; 3] = std::array::from_fn(|d| (g[d] - b.origin[d]) as isize);
+                        let n = b.ext.node(fl[0], fl[1], fl[2]);
+                        let x = il::trilinear_point(&corners, at.map(|a| a as f64 / ru as f64));
+                        for d in 0..3 {
+                            b.node.x[d][n] = x[d];
+                        }
+                    }
+                }
+            }
+        }
+        b.update_node_mass();
+    }
+    // Velocities, from the fine nodal masses just made.
+    let mut new_u: Vec<Vec<(usize, [f64; 3])>> = Vec::with_capacity(fine.blocks.len());
+    for b in &fine.blocks {
+        let mut mine = Vec::new();
+        let (Some(first), Some(last)) = (b.computed_cells().next(), b.computed_cells().last())
+        else {
+            new_u.push(mine);
+            continue;
+        };
+        let lo = b.global([first.0, first.1, first.2]).map(|v| v as i64);
+        let hi = b.global([last.0, last.1, last.2]).map(|v| v as i64 + 1);
+        for g in IBox::new(lo, hi).iter() {
+            let cn = g.map(|v| (v + h).div_euclid(r));
+            let Some((ck, cm)) = node_holder(coarse, cn) else {
+                continue;
+            };
+            let cb = &coarse.blocks[ck];
+            // The block's mass-weighted mean offset.
+            let (mut sm, mut so) = (0.0, [0.0; 3]);
+            let around = IBox::new(cn.map(|v| v * r - h), cn.map(|v| v * r + h));
+            for q in around.iter() {
+                let Some((qk, qm)) = node_holder(fine, q) else {
+                    continue;
+                };
+                let mass = fine.blocks[qk].node_mass[qm];
+                sm += mass;
+                for d in 0..3 {
+                    so[d] += mass * (q[d] - cn[d] * r) as f64 / r as f64;
+                }
+            }
+            let mean = if sm > 0.0 {
+                so.map(|v| v / sm)
+            } else {
+                [0.0; 3]
+            };
+            let off: [f64; 3] =
+                std::array::from_fn(|d| (g[d] - cn[d] * r) as f64 / r as f64 - mean[d]);
+            let reach = off.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let lim = if reach > 0.5 { 0.5 / reach } else { 1.0 };
+            let mut u = [0.0; 3];
+            for (c, uc) in u.iter_mut().enumerate() {
+                let centre = cb.node.u[c][cm];
+                let mut v = centre;
+                for d in 0..3 {
+                    let mut e = [0i64; 3];
+                    e[d] = 1;
+                    let side = |sign: i64| {
+                        let q: [i64; 3] = std::array::from_fn(|k| cn[k] + sign * e[k]);
+                        let (nk, nm) = node_holder(coarse, q)?;
+                        Some(coarse.blocks[nk].node.u[c][nm])
+                    };
+                    if let (Some(m), Some(p)) = (side(-1), side(1)) {
+                        v += lim * van_leer(m, centre, p) * off[d];
+                    }
+                }
+                *uc = v;
+            }
+            let fl: [isize; 3] = std::array::from_fn(|d| (g[d] - b.origin[d]) as isize);
+            let owned =
+                (0..3).all(|d| fl[d] >= 0 && fl[d] <= [b.ext.nx, b.ext.ny, b.ext.nz][d] as isize);
+            if owned {
+                for (d, v) in b.prescribed_at(fl).into_iter().enumerate() {
+                    if let Some(v) = v {
+                        u[d] = v;
+                    }
+                }
+            }
+            mine.push((b.ext.node(fl[0], fl[1], fl[2]), u));
+        }
+        new_u.push(mine);
+    }
+    for (b, mine) in fine.blocks.iter_mut().zip(new_u) {
+        for (n, u) in mine {
+            for d in 0..3 {
+                b.node.u[d][n] = u[d];
+            }
+        }
+    }
+    // The kinetic energy balance, per coarse cell whose fine cells the level
+    // all holds.
+    let mut de: BTreeMap<[i64; 3], f64> = BTreeMap::new();
+    for cb in fine.boxes().iter().map(|b| b.coarsen(r).grow(1)) {
+        for cc in cb.iter() {
+            if !cdom.contains(cc) || de.contains_key(&cc) {
+                continue;
+            }
+            let Some((ck, c)) = cell_holder(coarse, cc) else {
+                continue;
+            };
+            let b = &coarse.blocks[ck];
+            let l: [isize; 3] = std::array::from_fn(|d| (cc[d] - b.origin[d]) as isize);
+            let m_c = b.mass[c];
+            let ke_c: f64 = b
+                .ext
+                .cell_nodes(l[0], l[1], l[2])
+                .iter()
+                .map(|&n| m_c * (0..3).map(|d| b.node.u[d][n].powi(2)).sum::<f64>() / 16.0)
+                .sum();
+            let cells = IBox::new(cc.map(|v| v * r), cc.map(|v| v * r + r - 1));
+            let mut ke_f = 0.0;
+            let mut all = true;
+            for g in cells.iter() {
+                let Some((fk, f)) = cell_holder(fine, g) else {
+                    all = false;
+                    break;
+                };
+                let fb = &fine.blocks[fk];
+                let fl: [isize; 3] = std::array::from_fn(|d| (g[d] - fb.origin[d]) as isize);
+                let m = fb.mass[f];
+                for n in fb.ext.cell_nodes(fl[0], fl[1], fl[2]) {
+                    ke_f += m * (0..3).map(|d| fb.node.u[d][n].powi(2)).sum::<f64>() / 16.0;
+                }
+            }
+            if all && m_c > 0.0 {
+                de.insert(cc, (ke_c - ke_f) / m_c);
+            }
+        }
+    }
+    for b in &mut fine.blocks {
+        for (i, j, k) in b.computed_cells() {
+            let g = b.global([i, j, k]).map(|v| v as i64);
+            let cc = g.map(|v| v.div_euclid(r));
+            let q = b.ext.cell(i, j, k);
+            if let Some(d) = de.get(&cc) {
+                b.cell.energy[q] += d;
+            }
+            let m = b.materials[b.material[q] as usize];
+            let (rho, e) = (b.cell.density[q], b.cell.energy[q]);
+            let st = m.eos.state(rho, e);
+            let mut pressure = st.pressure;
+            if let (Some(f), Some(s)) = (m.failure, b.stress.as_ref())
+                && failed(s.damage[q])
+            {
+                pressure = f.failed_pressure(pressure);
+            }
+            b.cell.pressure[q] = pressure;
+            let shear = 4.0 * m.strength.shear_modulus() / (3.0 * rho);
+            b.cell.sound_speed[q] = (st.sound_speed2 + shear).max(0.0).sqrt();
+        }
+    }
+}
+
 /// Run `f(block, storage index)` on every block of `level` holding node
 /// `g` (a node on faces between blocks has a copy in each).
 fn set_node(level: &mut HexLevel, g: [i64; 3], f: impl Fn(&mut Block, usize)) {
@@ -1449,6 +1716,84 @@ mod tests {
             })
         };
         assert!(run(1) == run(2), "1 and 2 threads differ");
+    }
+
+    /// The cell of `g` of `level`: (mass, energy, density, Σ corners m u²/16).
+    fn cell_state(level: &HexLevel, g: [i64; 3]) -> [f64; 4] {
+        let (b, c) = level.cell_at(g).unwrap();
+        let (i, j, k) = b.ext.cell_ijk(c);
+        let m = b.mass[c];
+        let ke: f64 = b
+            .ext
+            .cell_nodes(i, j, k)
+            .iter()
+            .map(|&n| m * (0..3).map(|d| b.node.u[d][n].powi(2)).sum::<f64>() / 16.0)
+            .sum();
+        [m, b.cell.energy[c], b.cell.density[c], ke]
+    }
+
+    #[test]
+    fn refinement_conserves_cell_by_cell_and_coarsening_inverts_it() {
+        // A smooth moving gas on 6³ refined by 3 over its cells 1..4 in two
+        // fine blocks (paper §4.2, principles (d) and (e)).
+        let init = |x: [f64; 3]| {
+            (
+                1.0 + 0.3 * x[0] + 0.2 * x[1] * x[2],
+                1.0 + 0.5 * x[1] * x[1],
+                [0.2 * x[2], -0.1 * x[0] * x[0], 0.3 * x[1] * x[0]],
+            )
+        };
+        let faces = [Face::Wall; 6];
+        let coarse = level([6; 3], whole([6; 3]), [1.0; 3], faces, gas(), &init);
+        let blocks = vec![
+            IBox::new([3; 3], [8, 14, 14]),
+            IBox::new([9, 3, 3], [14; 3]),
+        ];
+        let blank = |_: [f64; 3]| (1.0, 1.0, [0.0; 3]);
+        let mut fine = level([18; 3], blocks, [1.0; 3], faces, gas(), &blank);
+        refine_level(&coarse, 3, &mut fine);
+        let (mut worst_m, mut worst_e): (f64, f64) = (0.0, 0.0);
+        for cc in IBox::new([1; 3], [4; 3]).iter() {
+            let [m_c, e_c, _, ke_c] = cell_state(&coarse, cc);
+            let (mut m, mut e) = (0.0, 0.0);
+            for g in IBox::new(cc.map(|v| 3 * v), cc.map(|v| 3 * v + 2)).iter() {
+                let [mf, ef, _, kf] = cell_state(&fine, g);
+                m += mf;
+                e += mf * ef + kf;
+            }
+            worst_m = worst_m.max((m - m_c).abs() / m_c);
+            worst_e = worst_e.max((e - m_c * e_c - ke_c).abs() / (m_c * e_c + ke_c));
+        }
+        assert!(worst_m < 1e-14, "mass {worst_m:e}");
+        assert!(worst_e < 1e-14, "total energy {worst_e:e}");
+        // The fine fields vary: the slopes were taken.
+        let a = cell_state(&fine, [3; 3]);
+        let b = cell_state(&fine, [5; 3]);
+        assert!(a[2] != b[2] && a[1] != b[1]);
+        // Eq. 21 on the refined level gives the coarse state back.
+        let again = level([6; 3], whole([6; 3]), [1.0; 3], faces, gas(), &init);
+        let h = HexHierarchy::new(vec![again, fine], 3, true).unwrap();
+        let back = &h.levels()[0];
+        for cc in IBox::new([1; 3], [4; 3]).iter() {
+            let (want, got) = (cell_state(&coarse, cc), cell_state(back, cc));
+            for q in 0..4 {
+                let e = (got[q] - want[q]).abs() / want[q].abs().max(1e-300);
+                assert!(
+                    e < 1e-13,
+                    "cell {cc:?} field {q}: {} {} ({e:e})",
+                    got[q],
+                    want[q]
+                );
+            }
+        }
+        for g in IBox::new([2; 3], [4; 3]).iter() {
+            let ((b0, n0), (b1, n1)) = (coarse.node_at(g).unwrap(), back.node_at(g).unwrap());
+            for d in 0..3 {
+                let e = (b1.node.u[d][n1] - b0.node.u[d][n0]).abs();
+                assert!(e < 1e-15, "node {g:?} u{d} off by {e:e}");
+                assert_eq!(b1.node.x[d][n1], b0.node.x[d][n0], "node {g:?} x{d}");
+            }
+        }
     }
 
     /// Sod's problem along x in a 3D slab; `fine`: a patch over the middle

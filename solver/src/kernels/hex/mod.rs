@@ -7,6 +7,7 @@
 pub mod extent;
 pub mod geometry;
 pub mod hourglass;
+pub mod interlevel;
 pub mod lagrange;
 pub mod remap;
 pub mod viscosity;
