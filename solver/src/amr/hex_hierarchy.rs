@@ -51,7 +51,9 @@
 // Loops over `0..3` index several arrays at once.
 #![allow(clippy::needless_range_loop)]
 
+use super::cluster::TagMap;
 use super::hex_level::{HexLevel, LevelFault, Slot3};
+use super::tag::{Detector, Indicator, TagField};
 use crate::boxes::IBox;
 use crate::kernels::hex::geometry::hex_volume;
 use crate::kernels::hex::lagrange::{Block, DtLimit3, Params};
@@ -1328,6 +1330,85 @@ pub fn refine_level(coarse: &HexLevel, r: i64, fine: &mut HexLevel) {
     }
 }
 
+/// Value of `field` in cell storage index `c` of block `b` (time level n).
+fn field_value(b: &Block, field: TagField, c: usize) -> f64 {
+    match field {
+        TagField::InternalEnergy => b.cell.energy[c],
+        TagField::Pressure => b.cell.pressure[c],
+        TagField::Density => b.cell.density[c],
+        TagField::EpsP => b.stress.as_ref().map_or(0.0, |s| s.eps_p[c]),
+        TagField::Damage => b.stress.as_ref().map_or(0.0, |s| s.damage[c]),
+        TagField::Velocity => {
+            let (i, j, k) = b.ext.cell_ijk(c);
+            b.ext
+                .cell_nodes(i, j, k)
+                .iter()
+                .map(|&n| (0..3).map(|d| b.node.u[d][n].powi(2)).sum::<f64>().sqrt())
+                .sum::<f64>()
+                / 8.0
+        }
+    }
+}
+
+/// Tag the cells of 3D level `level` (level number `l`, for the
+/// indicators' level factor) where any indicator fires (paper eq. 22, in
+/// three logical directions), into `tags`: the second-difference detector
+/// over the level's largest |φ| (beyond a physical face the cell mirrors
+/// itself, as the 2D ghosts do), or Löhner's form (a direction reaching
+/// beyond a physical face left out). Reads the neighbours through the
+/// level's blocks, so no ghost fill is needed.
+pub fn tag_level(level: &HexLevel, l: usize, indicators: &[Indicator], tags: &mut TagMap<3>) {
+    let dom = level.domain.cells;
+    for ind in indicators {
+        let mut phi0: f64 = 0.0;
+        if ind.detector == Detector::SecondDifference {
+            for b in &level.blocks {
+                for (i, j, k) in b.interior() {
+                    phi0 = phi0.max(field_value(b, ind.field, b.ext.cell(i, j, k)).abs());
+                }
+            }
+        }
+        let threshold = ind.threshold_on(l);
+        let at = |g: [i64; 3]| {
+            cell_holder(level, g).map(|(k, c)| field_value(&level.blocks[k], ind.field, c))
+        };
+        for b in &level.blocks {
+            for (i, j, k) in b.interior() {
+                let g = b.global([i, j, k]).map(|v| v as i64);
+                let c = field_value(b, ind.field, b.ext.cell(i, j, k));
+                let (mut num, mut den) = (0.0, 0.0);
+                for d in 0..3 {
+                    let (mut gp, mut gm) = (g, g);
+                    gp[d] += 1;
+                    gm[d] -= 1;
+                    let inside = dom.contains(gp) && dom.contains(gm);
+                    let (p, m) = (at(gp).unwrap_or(c), at(gm).unwrap_or(c));
+                    let d2 = p - 2.0 * c + m;
+                    match ind.detector {
+                        Detector::SecondDifference => num += d2 * d2,
+                        Detector::Lohner if inside => {
+                            let w = (p - c).abs()
+                                + (c - m).abs()
+                                + ind.epsilon * (p.abs() + 2.0 * c.abs() + m.abs());
+                            num += d2 * d2;
+                            den += w * w;
+                        }
+                        Detector::Lohner => {}
+                    }
+                }
+                let value = match ind.detector {
+                    Detector::SecondDifference => num.sqrt() / phi0.max(ind.epsilon),
+                    Detector::Lohner if den > 0.0 => (num / den).sqrt(),
+                    Detector::Lohner => 0.0,
+                };
+                if value > threshold {
+                    tags.set(g);
+                }
+            }
+        }
+    }
+}
+
 /// Run `f(block, storage index)` on every block of `level` holding node
 /// `g` (a node on faces between blocks has a copy in each).
 fn set_node(level: &mut HexLevel, g: [i64; 3], f: impl Fn(&mut Block, usize)) {
@@ -1794,6 +1875,70 @@ mod tests {
                 assert_eq!(b1.node.x[d][n1], b0.node.x[d][n0], "node {g:?} x{d}");
             }
         }
+    }
+
+    #[test]
+    fn eq_22_tags_the_cells_beside_a_jump_and_nothing_in_a_constant_field() {
+        use crate::amr::cluster::{ClusterParams, cluster};
+        // Density 2 for x < 0.5, 1 beyond, on 8×5×4 cells in two blocks:
+        // C = |Δρ| / max ρ = 0.5 in the two columns beside the jump, 0
+        // elsewhere (the faces mirror).
+        let init = |x: [f64; 3]| (if x[0] < 0.5 { 2.0 } else { 1.0 }, 1.0, [0.0; 3]);
+        let blocks = vec![
+            IBox::new([0; 3], [2, 4, 3]),
+            IBox::new([3, 0, 0], [7, 4, 3]),
+        ];
+        let lv = level([8, 5, 4], blocks, [1.0; 3], [Face::Wall; 6], gas(), &init);
+        let ind = |field, threshold, detector| Indicator {
+            field,
+            threshold,
+            epsilon: 1e-3,
+            detector,
+            level_factor: 1.0,
+        };
+        let mut tags = TagMap::new(lv.domain.cells);
+        tag_level(
+            &lv,
+            0,
+            &[ind(TagField::Density, 0.3, Detector::SecondDifference)],
+            &mut tags,
+        );
+        assert_eq!(tags.count(), 2 * 5 * 4);
+        assert!(tags.tagged().all(|g| g[0] == 3 || g[0] == 4), "{tags:?}");
+        // Above the detector's value, and on the constant energy: nothing.
+        let mut none = TagMap::new(lv.domain.cells);
+        tag_level(
+            &lv,
+            0,
+            &[ind(TagField::Density, 0.6, Detector::SecondDifference)],
+            &mut none,
+        );
+        tag_level(
+            &lv,
+            0,
+            &[ind(TagField::InternalEnergy, 1e-9, Detector::Lohner)],
+            &mut none,
+        );
+        assert!(none.is_empty(), "{none:?}");
+        // Löhner's form tags the same columns (its value is about 1 there,
+        // 0 elsewhere).
+        let mut lohner = TagMap::new(lv.domain.cells);
+        tag_level(
+            &lv,
+            0,
+            &[ind(TagField::Density, 0.4, Detector::Lohner)],
+            &mut lohner,
+        );
+        assert!(lohner == tags, "{lohner:?}");
+        // The level factor raises the threshold on finer levels.
+        let mut finer = TagMap::new(lv.domain.cells);
+        let mut strict = ind(TagField::Density, 0.3, Detector::SecondDifference);
+        strict.level_factor = 2.0;
+        tag_level(&lv, 1, &[strict], &mut finer);
+        assert!(finer.is_empty());
+        // Clustered, the tags make one slab box two cells thick.
+        let boxes = cluster(&tags.buffered(0), &ClusterParams::default());
+        assert_eq!(boxes, vec![IBox::new([3, 0, 0], [4, 4, 3])]);
     }
 
     /// Sod's problem along x in a 3D slab; `fine`: a patch over the middle
