@@ -44,7 +44,9 @@
 //! A level a finer one covers also advances under it; synchronisation
 //! overwrites it there. The fine level's fields are built by the caller (a
 //! static level at t = 0 from the scene's initial conditions on the fine
-//! mesh) and the coarser levels are synchronised from them at once.
+//! mesh, or [`refine_level`] from the coarser level, eq. 16–20) and the
+//! coarser levels are synchronised from them at once. [`tag_level`] is eq.
+//! 22 on a 3D level, for the regrids of dynamic AMR (not yet in scenes).
 //! One process (threads inside the levels); the rank-distributed form is
 //! the distributed issue's next step.
 
