@@ -185,13 +185,8 @@ impl HistoryRow {
             max_damage: max.damage,
             failed_cells: max.failed_cells,
             // Every level's cells and blocks, as the 2D rows count them.
-            cells: sim.hierarchy().levels().iter().map(|l| l.num_cells()).sum(),
-            patches: sim
-                .hierarchy()
-                .levels()
-                .iter()
-                .map(|l| l.blocks.len() as u64)
-                .sum(),
+            cells: sim.hierarchy().num_cells(),
+            patches: sim.hierarchy().num_blocks(),
             probes: sim.probe_values(),
         }
     }
@@ -796,7 +791,7 @@ impl Summary {
         let max = sim.maxima();
         let levels = sim.hierarchy().levels();
         // Every level's cells, as the 2D summary counts them.
-        let cells: u64 = levels.iter().map(|l| l.num_cells()).sum();
+        let cells = sim.hierarchy().num_cells();
         let timers = sim.timers();
         let zc = sim.zone_cycles();
         let grind = info.grind_ns(timers.lagrange, zc);

@@ -58,6 +58,7 @@ use super::hex_level::{HexLevel, LevelFault, Slot3};
 use super::tag::{Detector, Indicator, TagField};
 use crate::boxes::IBox;
 use crate::kernels::hex::geometry::hex_volume;
+use crate::kernels::hex::interlevel::trilinear_weights;
 use crate::kernels::hex::lagrange::{Block, DtLimit3, Params};
 use crate::material::failure::failed;
 use std::collections::BTreeMap;
@@ -162,6 +163,10 @@ struct Links {
     /// Whether this block counts each interface node (each node of the
     /// level once: the first block holding it).
     counted: Vec<bool>,
+    /// Per interface node, bit `a` set when the cell whose corner `a` it is
+    /// lies in the level (the cells its impulse and mass come from; all in
+    /// the block's computed range).
+    covered: Vec<u8>,
     /// Ghost nodes no block of the level holds (storage index) and their
     /// sources.
     ghost_nodes: Vec<(usize, Source)>,
@@ -276,12 +281,13 @@ fn cell_holder(level: &HexLevel, g: [i64; 3]) -> Option<(usize, usize)> {
     Some((k, b.ext.cell(l[0], l[1], l[2])))
 }
 
-/// Whether some block of `level` holds node `g`.
-fn holds_node(level: &HexLevel, g: [i64; 3]) -> bool {
-    (0..8).any(|a| {
-        let c = [g[0] - (a & 1), g[1] - ((a >> 1) & 1), g[2] - (a >> 2)];
-        level.layout().boxes().find(c).is_some()
-    })
+/// The storage index in `b` of the cell whose corner `a` is node `g`
+/// (level index).
+#[inline]
+fn corner_cell(b: &Block, g: [i64; 3], a: usize) -> usize {
+    let bit = [a & 1, (a >> 1) & 1, a >> 2];
+    let l: [isize; 3] = std::array::from_fn(|d| (g[d] - b.origin[d]) as isize - bit[d] as isize);
+    b.ext.cell(l[0], l[1], l[2])
 }
 
 /// The coarse cell and trilinear coordinates of fine node `g`: the cell
@@ -294,13 +300,6 @@ fn node_in_coarse(g: [i64; 3], r: i64, coarse_cells: [i64; 3]) -> ([i64; 3], [f6
         xi[d] = (g[d] - c[d] * r) as f64 / r as f64;
     }
     (c, xi)
-}
-
-/// The trilinear weight of corner `a` at `xi`.
-#[inline]
-fn weight(a: usize, xi: [f64; 3]) -> f64 {
-    let f = |d: usize, bit: usize| if bit == 1 { xi[d] } else { 1.0 - xi[d] };
-    f(0, a & 1) * f(1, (a >> 1) & 1) * f(2, a >> 2)
 }
 
 impl HexHierarchy {
@@ -430,27 +429,27 @@ impl HexHierarchy {
         let mut raw_nodes: Vec<(u32, u32)> = Vec::new();
         let mut source = |gf: [i64; 3]| -> ([i64; 3], [(u32, u32); 8], [f64; 8]) {
             let (c, xi) = node_in_coarse(gf, r, ccells);
+            // The block holding the cell holds its nodes.
+            let (cb, _) = cell_holder(coarse, c).expect("nesting checked at build");
+            let cbk = &coarse.blocks[cb];
             let mut ns = [(0, 0); 8];
-            let mut w = [0.0; 8];
-            for a in 0..8 {
+            for (a, n) in ns.iter_mut().enumerate() {
                 let gc = [
                     c[0] + (a as i64 & 1),
                     c[1] + ((a as i64 >> 1) & 1),
                     c[2] + (a as i64 >> 2),
                 ];
-                // The block holding the cell holds its nodes.
-                let (cb, _) = cell_holder(coarse, c).expect("nesting checked at build");
-                let cbk = &coarse.blocks[cb];
                 let lc: [isize; 3] = std::array::from_fn(|d| (gc[d] - cbk.origin[d]) as isize);
-                ns[a] = (cb as u32, cbk.ext.node(lc[0], lc[1], lc[2]) as u32);
-                w[a] = weight(a, xi);
+                *n = (cb as u32, cbk.ext.node(lc[0], lc[1], lc[2]) as u32);
             }
+            let w = trilinear_weights(xi);
             raw_nodes.extend(ns.iter().copied());
             (c, ns, w)
         };
         let covered = |c: [i64; 3]| fine.layout().boxes().find(c).is_some();
         let mut interface = Vec::new();
         let mut counted = Vec::new();
+        let mut mask = Vec::new();
         let mut ghost_nodes = Vec::new();
         let box_nodes = IBox::new([-g; 3], [n[0] + g, n[1] + g, n[2] + g]);
         for lg in box_nodes.iter() {
@@ -472,8 +471,12 @@ impl HexHierarchy {
                     let first = holders(fine, gn).next().map(|(q, _)| q);
                     interface.push((storage, gn, source(gn)));
                     counted.push(first == Some(k));
+                    mask.push((0..8).fold(0u8, |m, a| {
+                        let c = [gn[0] - (a & 1), gn[1] - ((a >> 1) & 1), gn[2] - (a >> 2)];
+                        m | (u8::from(covered(c)) << a)
+                    }));
                 }
-            } else if !holds_node(fine, gn) {
+            } else if node_holder(fine, gn).is_none() {
                 ghost_nodes.push((storage, source(gn)));
             }
         }
@@ -512,6 +515,7 @@ impl HexHierarchy {
                 .map(|(s, gn, src)| (*s, *gn, to_source(src)))
                 .collect(),
             counted,
+            covered: mask,
             ghost_nodes: ghost_nodes
                 .iter()
                 .map(|(s, src)| (*s, to_source(src)))
@@ -831,17 +835,8 @@ impl HexHierarchy {
                 if !links.counted[q] {
                     continue;
                 }
-                for a in 0..8 {
-                    let c = [
-                        gn[0] - (a as i64 & 1),
-                        gn[1] - ((a as i64 >> 1) & 1),
-                        gn[2] - (a as i64 >> 2),
-                    ];
-                    if level.layout().boxes().find(c).is_none() {
-                        continue;
-                    }
-                    let lc: [isize; 3] = std::array::from_fn(|d| (c[d] - b.origin[d]) as isize);
-                    let fc = &f[b.ext.cell(lc[0], lc[1], lc[2])][a];
+                for a in (0..8).filter(|a| links.covered[q] & (1 << a) != 0) {
+                    let fc = &f[corner_cell(b, *gn, a)][a];
                     for d in 0..3 {
                         links.impulse[q][d] += dt * fc[d];
                     }
@@ -861,18 +856,15 @@ impl HexHierarchy {
         // interface node, corner).
         let plan = &mut self.plans[l - 1];
         plan.reflux.iter_mut().for_each(|e| *e = [0.0; 4]);
-        for links in &self.links[l - 1] {
+        for (b, links) in fine.blocks.iter().zip(&self.links[l - 1]) {
             for (q, (_, gn, s)) in links.interface.iter().enumerate() {
                 if !links.counted[q] {
                     continue;
                 }
-                let mut mf = 0.0;
-                for a in 0..8i64 {
-                    let cf = [gn[0] - (a & 1), gn[1] - ((a >> 1) & 1), gn[2] - (a >> 2)];
-                    if let Some((k, cs)) = cell_holder(fine, cf) {
-                        mf += fine.blocks[k].mass[cs] / 8.0;
-                    }
-                }
+                let mf: f64 = (0..8)
+                    .filter(|a| links.covered[q] & (1 << a) != 0)
+                    .map(|a| b.mass[corner_cell(b, *gn, a)] / 8.0)
+                    .sum();
                 let imp = links.impulse[q];
                 for (a, &t) in links.targets[q].iter().enumerate() {
                     if t == u32::MAX {
@@ -1024,6 +1016,16 @@ impl HexHierarchy {
         }
         let (_, ke, ie) = self.leaf_sums();
         (ke, ie)
+    }
+
+    /// Cells of every level.
+    pub fn num_cells(&self) -> u64 {
+        self.levels.iter().map(|l| l.num_cells()).sum()
+    }
+
+    /// Blocks of every level.
+    pub fn num_blocks(&self) -> u64 {
+        self.levels.iter().map(|l| l.blocks.len() as u64).sum()
     }
 
     /// Work done by the faces and loads so far: every level's (the scene
